@@ -1,0 +1,27 @@
+# Two entry points (see README): `make run` and `make test`. Both create the project-local
+# virtual environment on first use. torch 2.13.0 (CPU) goes in first so the project's
+# torch range is already satisfied and pip never pulls a multi-GB CUDA build.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+TORCH_SPEC ?= torch==2.13.0
+
+.PHONY: install run test clean
+
+install: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "$(TORCH_SPEC)"
+	$(PY) -m pip install --quiet -e ".[dev]"
+	touch $@
+
+run: install
+	$(VENV)/bin/activepusher predict --object cracker_box --push 0,0,0.1 --push 0,0.3,0.2 --push 1,-0.2,0.15
+
+test: install
+	$(PY) -m pytest
+
+clean:
+	rm -rf $(VENV) results/*

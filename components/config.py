@@ -1,0 +1,145 @@
+"""Typed, validated configuration: YAML files plus `a.b=value` overrides, checked by pydantic
+models that forbid unknown keys, so a typo or an out-of-range number fails before any work
+with a message that names the key, the value and what is allowed.
+
+Each area defines its own schema next to the code that uses it (by subclassing
+`StrictModel`); this module only holds the shared machinery.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, Iterable, TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+CONFIG_ROOT = REPO_ROOT / "configs"
+
+M = TypeVar("M", bound=BaseModel)
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used; the message says where and why."""
+
+
+class StrictModel(BaseModel):
+    """Base for every config schema: unknown keys are errors, values are validated on assignment."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping; a missing file or a non-mapping top level is a ConfigError."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file not found: {p}")
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{p}: not valid YAML: {e}") from e
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: the top level must be a mapping of keys to values, got {type(data).__name__}")
+    return data
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """'a.b=value' → (['a', 'b'], value); the value is read as YAML, so 3, 0.5, true, [1, 2] work."""
+    if "=" not in text:
+        raise ConfigError(f"override {text!r} must look like key.path=value")
+    key, raw = text.split("=", 1)
+    parts = [p for p in key.strip().split(".")]
+    if not key.strip() or any(not p for p in parts):
+        raise ConfigError(f"override {text!r}: the key path {key!r} is malformed")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as e:
+        raise ConfigError(f"override {text!r}: the value {raw!r} is not valid YAML: {e}") from e
+    return parts, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
+    """A copy of `data` with each override applied; unknown keys are left for validation to reject."""
+    out = copy.deepcopy(data)
+    for text in overrides:
+        parts, value = parse_override(text)
+        node = out
+        for i, part in enumerate(parts[:-1]):
+            nxt = node.get(part)
+            if nxt is None:
+                nxt = node[part] = {}
+            elif not isinstance(nxt, dict):
+                raise ConfigError(
+                    f"override {text!r}: {'.'.join(parts[: i + 1])} is a value ({nxt!r}), not a section"
+                )
+            node = nxt
+        node[parts[-1]] = value
+    return out
+
+
+def _describe(err: dict[str, Any]) -> str:
+    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+    if err["type"] == "extra_forbidden":
+        return f"{key}: unknown key (value {err['input']!r})"
+    if err["type"] == "missing":
+        return f"{key}: required key is missing"
+    return f"{key} = {err['input']!r}: {err['msg']}"
+
+
+def validate(model_cls: type[M], data: dict[str, Any], source: str = "config") -> M:
+    """Build `model_cls` from `data`, turning pydantic's errors into one readable ConfigError."""
+    try:
+        return model_cls.model_validate(data)
+    except ValidationError as e:
+        lines = [_describe(err) for err in e.errors(include_url=False)]
+        allowed = _allowed_keys_hint(model_cls, e)
+        raise ConfigError(f"invalid {source}:\n  " + "\n  ".join(lines) + allowed) from None
+
+
+def _allowed_keys_hint(model_cls: type[BaseModel], e: ValidationError) -> str:
+    hints = []
+    for err in e.errors(include_url=False):
+        if err["type"] != "extra_forbidden":
+            continue
+        node: Any = model_cls
+        for part in err["loc"][:-1]:
+            field = node.model_fields.get(str(part)) if isinstance(node, type) and issubclass(node, BaseModel) else None
+            node = field.annotation if field is not None else None
+        if isinstance(node, type) and issubclass(node, BaseModel):
+            where = ".".join(str(p) for p in err["loc"][:-1]) or "the top level"
+            hints.append(f"\n  allowed keys in {where}: {', '.join(sorted(node.model_fields))}")
+    return "".join(dict.fromkeys(hints))
+
+
+def load(model_cls: type[M], path: str | Path, overrides: Iterable[str] = ()) -> M:
+    """Read, override and validate one config file."""
+    data = apply_overrides(read_yaml(path), overrides)
+    return validate(model_cls, data, source=f"config {path}")
+
+
+def dump(model: BaseModel) -> str:
+    """The fully resolved config as YAML (what gets logged to MLflow)."""
+    return yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False)
+
+
+def flatten(model: BaseModel | dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested config → {'a.b': value}, the shape MLflow params want."""
+    data = model.model_dump(mode="json") if isinstance(model, BaseModel) else model
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def config_hash(model: BaseModel) -> str:
+    """A short stable hash of the resolved config, to recognise a run of the same cell."""
+    blob = json.dumps(model.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -1,0 +1,49 @@
+"""The `activepusher` command. Subcommands live in `orchestration.commands.*`; this module
+only assembles them and turns known input errors into one clear line and exit status 2."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from components.config import ConfigError
+from components.push import InvalidPushError
+
+# Order is the order shown in --help.
+COMMAND_MODULES = [
+    "orchestration.commands.config_show",
+    "orchestration.commands.predict",
+]
+
+
+class UsageError(ValueError):
+    """Bad command-line input detected before any work started."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="activepusher",
+        description="Learn push skills actively and plan with them (ActivePusher, ICRA 2026).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ConfigError, InvalidPushError, UsageError) as e:
+        print(f"activepusher {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"activepusher {args.command}: interrupted; finished work is kept on disk", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per `activepusher` subcommand; each exposes `register(subparsers)`."""

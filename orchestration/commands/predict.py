@@ -1,0 +1,41 @@
+"""`activepusher predict`: the analytical push model's effect for pushes on a named object."""
+
+from __future__ import annotations
+
+import argparse
+
+import torch
+
+from components import push as push_mod
+from components.objects import known_objects, load_object
+from components.physics import push_physics
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("predict", help="predict push effects with the analytical (Lynch) model")
+    p.add_argument("--object", required=True, help=f"one of {', '.join(known_objects())}")
+    p.add_argument("--push", action="append", required=True, metavar="SIDE,OFFSET,DISTANCE",
+                   help="a push, e.g. 0,0.2,0.1 (repeatable)")
+    p.add_argument("--c-ratio", type=float, default=0.0187, help="frictional moment/force ratio c (m)")
+    p.set_defaults(func=run)
+
+
+def _parse(text: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise push_mod.InvalidPushError(f"--push {text!r}: expected three numbers SIDE,OFFSET,DISTANCE") from None
+    if len(vals) != 3:
+        raise push_mod.InvalidPushError(f"--push {text!r}: expected three numbers SIDE,OFFSET,DISTANCE")
+    return vals
+
+
+def run(args: argparse.Namespace) -> int:
+    obj = load_object(args.object)
+    u = push_mod.validate([_parse(t) for t in args.push])
+    effect = push_physics(torch.as_tensor(u), obj.size_xy, c_ratio=args.c_ratio)
+    print(f"object {obj.name}  size_xy {obj.size_xy[0]:.4f} x {obj.size_xy[1]:.4f} m  c_ratio {args.c_ratio}")
+    print(f"{'side':>4} {'offset':>7} {'dist[m]':>8} | {'dx[m]':>8} {'dy[m]':>8} {'dθ[rad]':>8}")
+    for (s, o, d), (dx, dy, dth) in zip(u.tolist(), effect.tolist()):
+        print(f"{int(s):>4} {o:>7.3f} {d:>8.3f} | {dx:>8.4f} {dy:>8.4f} {dth:>8.4f}")
+    return 0

@@ -1,0 +1,36 @@
+import subprocess
+import sys
+
+from orchestration.cli import build_parser, main
+
+
+def test_help_lists_every_command_with_help_text():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert sub.choices, "no subcommands registered"
+    helps = {a.dest: a.help for a in sub._choices_actions}
+    for name in sub.choices:
+        assert helps.get(name), f"command {name} has no help text"
+    out = subprocess.run([sys.executable, "-m", "orchestration.cli", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0
+    for name in sub.choices:
+        assert name in out.stdout
+
+
+def test_predict_prints_the_analytical_effect(capsys):
+    assert main(["predict", "--object", "cracker_box", "--push", "0,0,0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "-0.1000" in out  # a centred side-0 push of 0.1 m moves the box 0.1 m towards −x
+
+
+def test_bad_input_is_one_clear_line_and_exit_2(capsys):
+    assert main(["predict", "--object", "cracker_box", "--push", "5,0,0.1"]) == 2
+    err = capsys.readouterr().err
+    assert "side must be one of" in err and "Traceback" not in err
+    assert main(["predict", "--object", "teapot", "--push", "0,0,0.1"]) == 2
+    assert "known objects" in capsys.readouterr().err
+
+
+def test_config_show_applies_overrides(capsys):
+    assert main(["config", "object", "mug", "--set", "mass=0.2"]) == 0
+    assert "mass: 0.2" in capsys.readouterr().out
