@@ -5,16 +5,18 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import pkgutil
 import sys
 
 from components.config import ConfigError
 from components.push import InvalidPushError
 
-# Order is the order shown in --help.
-COMMAND_MODULES = [
-    "orchestration.commands.config_show",
-    "orchestration.commands.predict",
-]
+import orchestration.commands as _commands
+
+
+def command_modules() -> list[str]:
+    """Every module in orchestration/commands registers one subcommand; listed alphabetically."""
+    return sorted(f"{_commands.__name__}.{m.name}" for m in pkgutil.iter_modules(_commands.__path__))
 
 
 class UsageError(ValueError):
@@ -27,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Learn push skills actively and plan with them (ActivePusher, ICRA 2026).",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in COMMAND_MODULES:
+    for name in command_modules():
         importlib.import_module(name).register(sub)
     return parser
 

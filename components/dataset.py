@@ -1,0 +1,73 @@
+"""The push dataset: one row per push, stored as parquet. This module is the contract between
+the collector (who writes it), the learner and the planner (who read it).
+
+Columns (SI units, effect in the object's start frame):
+  push_id (int64)                         position in the seed's push sequence, unique
+  side (int8), offset, distance           the push u
+  start_x, start_y, start_theta           object pose on the table before the push
+  dx, dy, dtheta                          measured effect ΔT (NaN when the push is not ok)
+  status (str)                            one of STATUSES; only 'ok' rows are used for training
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+PUSH_COLUMNS = ["side", "offset", "distance"]
+START_COLUMNS = ["start_x", "start_y", "start_theta"]
+EFFECT_COLUMNS = ["dx", "dy", "dtheta"]
+STATUSES = ("ok", "fell_off", "tipped", "unstable", "not_settled")
+REQUIRED_COLUMNS = ["push_id", *PUSH_COLUMNS, *START_COLUMNS, *EFFECT_COLUMNS, "status"]
+
+
+class DatasetError(ValueError):
+    """A dataset that cannot be used as asked; the message names the file and the problem."""
+
+
+def check_frame(df: pd.DataFrame, source: str = "dataset") -> pd.DataFrame:
+    """Raise if columns are missing, push ids repeat, or ok rows hold non-finite values."""
+    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
+    if missing:
+        raise DatasetError(f"{source}: missing columns {missing}")
+    if df["push_id"].duplicated().any():
+        dup = df.loc[df["push_id"].duplicated(), "push_id"].iloc[0]
+        raise DatasetError(f"{source}: push_id {dup} appears more than once")
+    bad_status = set(df["status"].unique()) - set(STATUSES)
+    if bad_status:
+        raise DatasetError(f"{source}: unknown status values {sorted(bad_status)}; known: {list(STATUSES)}")
+    ok = df[df["status"] == "ok"]
+    vals = ok[PUSH_COLUMNS + EFFECT_COLUMNS].to_numpy(dtype=np.float64)
+    if not np.isfinite(vals).all():
+        raise DatasetError(f"{source}: rows with status 'ok' contain NaN or infinite values")
+    return df
+
+
+def read(path: str | Path) -> pd.DataFrame:
+    """Read and check a dataset file, sorted by push_id."""
+    p = Path(path)
+    if not p.is_file():
+        raise DatasetError(f"dataset not found: {p}")
+    df = pd.read_parquet(p)
+    return check_frame(df, str(p)).sort_values("push_id", ignore_index=True)
+
+
+def ok_rows(df: pd.DataFrame) -> pd.DataFrame:
+    """Rows usable for training and testing (status 'ok'), in push_id order."""
+    return df[df["status"] == "ok"].sort_values("push_id", ignore_index=True)
+
+
+def arrays(df: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """(pushes u (N, 3), effects ΔT (N, 3)) of the ok rows, float64."""
+    ok = ok_rows(df)
+    return ok[PUSH_COLUMNS].to_numpy(np.float64), ok[EFFECT_COLUMNS].to_numpy(np.float64)
+
+
+def split_pool_test(df: pd.DataFrame, n_pool: int, n_test: int) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The paper's split of the ok rows: the first n_pool are the pool, the next n_test the test set."""
+    ok = ok_rows(df)
+    if n_pool + n_test > len(ok):
+        raise DatasetError(f"asked for a pool of {n_pool} and a test set of {n_test}, but only {len(ok)} pushes are ok")
+    return ok.iloc[:n_pool].reset_index(drop=True), ok.iloc[n_pool : n_pool + n_test].reset_index(drop=True)
