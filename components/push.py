@@ -55,7 +55,7 @@ def validate(u: Any, bounds: PushBounds = DEFAULT_BOUNDS) -> np.ndarray:
         raise InvalidPushError(f"pushes must have shape (N, 3) as (side, offset, distance), got {arr.shape}")
     checks = [
         (~np.isfinite(arr).all(axis=1), "contains NaN or infinity"),
-        (~np.isin(arr[:, 0], np.arange(N_SIDES)), f"side must be one of 0, 1, 2, 3"),
+        (~np.isin(arr[:, 0], np.arange(N_SIDES)), "side must be one of 0, 1, 2, 3"),
         (np.abs(arr[:, 1]) > bounds.offset_max, f"offset must be in [−{bounds.offset_max}, {bounds.offset_max}]"),
         ((arr[:, 2] < 0) | (arr[:, 2] > bounds.distance_max), f"distance must be in [0, {bounds.distance_max}] m"),
     ]
@@ -84,18 +84,22 @@ def from_continuous(u: Any) -> Any:
     return lib.stack([side, u[..., 1], u[..., 2]], -1) if lib is torch else np.stack([side, u[..., 1], u[..., 2]], axis=-1)
 
 
+def _stack2(lib: Any, a: Any, b: Any) -> Any:
+    return torch.stack([a, b], -1) if lib is torch else np.stack([a, b], axis=-1)
+
+
 def face_frame(side: Any, size_xy: Any) -> tuple[Any, Any, Any, Any]:
     """For each side: outward normal n, tangent t (both unit, object frame), the distance
     from the centre to the face along n, and the face length along t."""
     lib = torch if isinstance(side, torch.Tensor) else np
     ang = side * (math.pi / 2)
-    n = lib.stack([lib.cos(ang), lib.sin(ang)], -1) if lib is torch else np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-    t = lib.stack([-n[..., 1], n[..., 0]], -1) if lib is torch else np.stack([-n[..., 1], n[..., 0]], axis=-1)
+    n = _stack2(lib, lib.cos(ang), lib.sin(ang))
+    t = _stack2(lib, -n[..., 1], n[..., 0])
     sx, sy = size_xy[0], size_xy[1]
-    # exact integer sides: even sides are ±x faces, odd sides ±y faces
-    even = lib.remainder(side, 2) == 0
-    half_depth = lib.where(even, sx / 2 + 0 * ang, sy / 2 + 0 * ang)
-    length = lib.where(even, sy + 0 * ang, sx + 0 * ang)
+    even = lib.remainder(side, 2) == 0  # even sides are the ±x faces, odd sides the ±y faces
+    zero = lib.zeros_like(ang)
+    half_depth = lib.where(even, zero + sx / 2, zero + sy / 2)
+    length = lib.where(even, zero + sy, zero + sx)
     return n, t, half_depth, length
 
 
@@ -109,8 +113,7 @@ def push_direction(side: Any) -> Any:
     """Unit direction (..., 2) the pusher moves in, in the object frame: the inward normal."""
     lib = torch if isinstance(side, torch.Tensor) else np
     ang = side * (math.pi / 2)
-    d = [-lib.cos(ang), -lib.sin(ang)]
-    return lib.stack(d, -1) if lib is torch else np.stack(d, axis=-1)
+    return _stack2(lib, -lib.cos(ang), -lib.sin(ang))
 
 
 def pusher_travel(t: Any, distance: Any, tau: float = PUSH_DURATION) -> Any:
