@@ -1,27 +1,175 @@
 """Object descriptions: the extents the push geometry needs and the physical properties the
-simulator needs, loaded from `configs/objects/NAME.yaml`."""
+simulator needs, loaded from `configs/objects/NAME.yaml`.
+
+An object's shape is a list of MuJoCo primitives (boxes, capsules, cylinders, spheres) given in
+the object frame, whose origin is the centre of the oriented bounding box (DESIGN.md): z = 0 is
+half way up the object. The config is checked when loaded: the primitives' bounding box must have
+the declared extents and be centred on the origin, so the push geometry (which only knows
+`size_xy`) and the simulated body agree. Mass is spread over the primitives by volume times
+`density_scale`, which is how an off-centre centre of mass (the mustard bottle's cap end) is
+expressed without a separate inertia model.
+
+Pure numpy: no MuJoCo here, so the planner and the learner can read objects without a simulator.
+"""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
-from pydantic import Field
+import numpy as np
+from pydantic import Field, model_validator
 
 from components.config import CONFIG_ROOT, ConfigError, StrictModel, load
 
 Positive = Annotated[float, Field(gt=0)]
+Vec3 = tuple[float, float, float]
+
+EXTENT_TOLERANCE = 1e-3  # m: primitives' bounding box vs declared extents / centring
+
+
+class GeomConfig(StrictModel):
+    """One primitive of the object's shape, in the object frame.
+
+    box: `pos` and `half_size` (+ optional `yaw` about z); sphere: `pos` and `radius`;
+    capsule / cylinder: `fromto` (the two end points of the axis) and `radius`.
+    """
+
+    type: Literal["box", "sphere", "capsule", "cylinder"]
+    pos: Vec3 = (0.0, 0.0, 0.0)
+    half_size: tuple[Positive, Positive, Positive] | None = None
+    yaw: float = 0.0
+    fromto: tuple[float, float, float, float, float, float] | None = None
+    radius: Positive | None = None
+    density_scale: Positive = 1.0  # relative density; masses follow volume × density_scale
+
+    @model_validator(mode="after")
+    def _fields_for_type(self) -> "GeomConfig":
+        if self.type == "box" and self.half_size is None:
+            raise ValueError("a box needs half_size: [hx, hy, hz]")
+        if self.type in ("sphere", "capsule", "cylinder") and self.radius is None:
+            raise ValueError(f"a {self.type} needs radius")
+        if self.type in ("capsule", "cylinder"):
+            if self.fromto is None:
+                raise ValueError(f"a {self.type} needs fromto: [x1, y1, z1, x2, y2, z2]")
+            if np.linalg.norm(np.subtract(self.fromto[3:], self.fromto[:3])) <= 0:
+                raise ValueError(f"a {self.type}'s fromto end points must differ")
+        return self
+
+    def axis_and_length(self) -> tuple[np.ndarray, float, np.ndarray]:
+        """For capsules and cylinders: unit axis, length and centre."""
+        a, b = np.asarray(self.fromto[:3]), np.asarray(self.fromto[3:])
+        length = float(np.linalg.norm(b - a))
+        return (b - a) / length, length, (a + b) / 2
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Exact axis-aligned bounding box (lo, hi) in the object frame."""
+        if self.type == "box":
+            c, s = math.cos(self.yaw), math.sin(self.yaw)
+            hx, hy, hz = self.half_size
+            ex = abs(c) * hx + abs(s) * hy
+            ey = abs(s) * hx + abs(c) * hy
+            half = np.array([ex, ey, hz])
+            p = np.asarray(self.pos)
+            return p - half, p + half
+        if self.type == "sphere":
+            p = np.asarray(self.pos)
+            return p - self.radius, p + self.radius
+        a, b = np.asarray(self.fromto[:3]), np.asarray(self.fromto[3:])
+        if self.type == "capsule":  # segment ⊕ ball
+            return np.minimum(a, b) - self.radius, np.maximum(a, b) + self.radius
+        axis, _, _ = self.axis_and_length()  # cylinder: segment ⊕ disc ⟂ axis
+        disc = self.radius * np.sqrt(np.clip(1.0 - axis**2, 0.0, 1.0))
+        return np.minimum(a, b) - disc, np.maximum(a, b) + disc
+
+    def volume(self) -> float:
+        if self.type == "box":
+            return 8.0 * float(np.prod(self.half_size))
+        if self.type == "sphere":
+            return 4.0 / 3.0 * math.pi * self.radius**3
+        _, length, _ = self.axis_and_length()
+        cyl = math.pi * self.radius**2 * length
+        return cyl + (4.0 / 3.0 * math.pi * self.radius**3 if self.type == "capsule" else 0.0)
+
+    def centre(self) -> np.ndarray:
+        return np.asarray(self.pos, dtype=float) if self.fromto is None else self.axis_and_length()[2]
 
 
 class ObjectConfig(StrictModel):
     """One object lying on the table. `size_xy` is the oriented bounding box's footprint,
-    whose centre is the object frame (DESIGN.md)."""
+    whose centre is the object frame (DESIGN.md); `height` its extent along z.
+
+    `geoms` empty means a single box filling the bounding box (handy for tests and new objects).
+    Friction: `friction` is the object–table sliding coefficient, `pusher_friction` the
+    object–pusher one; `torsional_friction` and `rolling_friction` only act with condim 4 / 6.
+    """
 
     name: str
     size_xy: tuple[Positive, Positive]
     height: Positive
     mass: Positive
     friction: Annotated[float, Field(ge=0, le=2)] = 0.2
+    pusher_friction: Annotated[float, Field(ge=0, le=2)] = 0.2
+    torsional_friction: Annotated[float, Field(ge=0, le=1)] = 0.005
+    rolling_friction: Annotated[float, Field(ge=0, le=1)] = 0.0001
+    condim: Literal[1, 3, 4, 6] = 6
+    geoms: list[GeomConfig] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _geometry_matches_extents(self) -> "ObjectConfig":
+        if not self.geoms:
+            return self
+        lo, hi = self.bounds()
+        want = np.array([self.size_xy[0], self.size_xy[1], self.height])
+        got = hi - lo
+        centre = (hi + lo) / 2
+        if np.any(np.abs(got - want) > EXTENT_TOLERANCE):
+            raise ValueError(
+                f"geoms span {np.round(got, 4).tolist()} m but size_xy/height say {want.tolist()} "
+                f"(tolerance {EXTENT_TOLERANCE} m)"
+            )
+        if np.any(np.abs(centre) > EXTENT_TOLERANCE):
+            raise ValueError(
+                f"geoms' bounding box is centred at {np.round(centre, 4).tolist()}, not at the object "
+                f"frame origin (the bounding-box centre, DESIGN.md)"
+            )
+        return self
+
+    def shape(self) -> list[GeomConfig]:
+        """The primitives, with the default single box when none are given."""
+        if self.geoms:
+            return list(self.geoms)
+        hx, hy = self.size_xy[0] / 2, self.size_xy[1] / 2
+        return [GeomConfig(type="box", half_size=(hx, hy, self.height / 2))]
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounding box (lo, hi) of all primitives in the object frame."""
+        boxes = [g.bounds() for g in self.shape()]
+        return np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+
+    def geom_masses(self) -> np.ndarray:
+        """Mass (kg) of each primitive: volume × density_scale, scaled to total `mass`."""
+        w = np.array([g.volume() * g.density_scale for g in self.shape()])
+        return self.mass * w / w.sum()
+
+    def com(self) -> np.ndarray:
+        """Centre of mass (3,) in the object frame (primitives weighted by their masses)."""
+        m = self.geom_masses()
+        return (m[:, None] * np.array([g.centre() for g in self.shape()])).sum(0) / m.sum()
+
+    def rest_height(self) -> float:
+        """z of the object frame when resting on the table top (z = 0): its lowest point lifted to 0."""
+        return float(-self.bounds()[0][2])
+
+    def footprint(self) -> np.ndarray:
+        """Corners (4, 2) of the bounding-box footprint in the object frame, counter-clockwise."""
+        hx, hy = self.size_xy[0] / 2, self.size_xy[1] / 2
+        return np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+
+    def circumradius(self) -> float:
+        """Distance from the origin to the farthest footprint corner."""
+        return float(math.hypot(self.size_xy[0] / 2, self.size_xy[1] / 2))
 
 
 OBJECTS_DIR = CONFIG_ROOT / "objects"

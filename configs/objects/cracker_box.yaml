@@ -3,4 +3,8 @@ name: cracker_box
 size_xy: [0.1636, 0.2138]
 height: 0.0717
 mass: 0.411
-friction: 0.2
+friction: 0.2          # object–table sliding friction (the authors' 0.2)
+pusher_friction: 0.2   # object–pusher
+condim: 6
+geoms:
+  - {type: box, half_size: [0.0818, 0.1069, 0.03585]}
