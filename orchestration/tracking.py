@@ -1,0 +1,252 @@
+"""MLflow as the record of every sweep: one experiment per sweep, a parent run for the sweep,
+one child run per cell carrying the cell's fully resolved config as params, its identity as
+tags, stepped metrics and artifacts.
+
+Why it looks like this:
+- Only the driver process talks to MLflow. Several processes writing one sqlite file race
+  ("database is locked"), and a Ray worker on another node cannot see a local sqlite file
+  anyway, so workers return results and the driver logs them.
+- Everything goes through `MlflowClient.log_batch` (about 50x cheaper than one call per
+  metric on sqlite), chunked to MLflow's per-call limits.
+- The default store is embedded: `sqlite:///<repo>/results/mlflow.db` with artifacts under
+  `<repo>/results/mlartifacts/<experiment>`; set explicitly so nothing lands relative to the
+  current directory. A tracking server URI (`http://...`) replaces it, and is what
+  multi-node runs need.
+- Resume works on tags: every child run carries `activepusher.cell_key`; a cell is done when a
+  FINISHED run with that key and config hash exists.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+from components.config import REPO_ROOT, ConfigError
+
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+
+RESULTS_DIR = REPO_ROOT / "results"
+DEFAULT_DB = RESULTS_DIR / "mlflow.db"
+DEFAULT_ARTIFACTS = RESULTS_DIR / "mlartifacts"
+
+TAG_SWEEP = "activepusher.sweep"
+TAG_ROLE = "activepusher.role"  # "sweep" (parent) or "cell" (child)
+TAG_CELL_KEY = "activepusher.cell_key"
+TAG_CELL_KIND = "activepusher.cell_kind"
+TAG_CONFIG_HASH = "activepusher.config_hash"
+TAG_GIT_COMMIT = "activepusher.git_commit"
+TAG_ERROR = "activepusher.error"
+TAG_SUPERSEDED = "activepusher.superseded"
+TAG_PARENT = "mlflow.parentRunId"
+TAG_RUN_NAME = "mlflow.runName"
+
+# MLflow's log_batch limits (per call): 1000 metrics, 100 params, 100 tags; param values ≤ 6000 chars.
+_MAX_METRICS, _MAX_PARAMS, _MAX_TAGS, _MAX_PARAM_VALUE = 1000, 100, 100, 6000
+
+
+class TrackingError(ConfigError):
+    """The tracking store cannot be used (unreachable, not writable); raised before any work."""
+
+
+def default_tracking_uri() -> str:
+    return f"sqlite:///{DEFAULT_DB}"
+
+
+def resolve_tracking_uri(uri: str | None = None) -> str:
+    """An explicit URI, else MLFLOW_TRACKING_URI, else the project's embedded sqlite store."""
+    return uri or os.environ.get("MLFLOW_TRACKING_URI") or default_tracking_uri()
+
+
+def git_commit(repo: Path = REPO_ROOT) -> str:
+    """The checkout's commit (with '-dirty' when tracked files changed); 'unknown' outside git."""
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True,
+                             timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return sha + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+@dataclass(frozen=True)
+class CellRecord:
+    """What the store knows about one earlier run of a cell."""
+
+    run_id: str
+    status: str  # MLflow run status: RUNNING, FINISHED, FAILED, KILLED, SCHEDULED
+    config_hash: str
+    start_time: int
+
+
+def _chunks(seq: Sequence[Any], n: int) -> Iterable[Sequence[Any]]:
+    for i in range(0, len(seq), n):
+        yield seq[i : i + n]
+
+
+class Tracker:
+    """The driver's single handle on the MLflow store.
+
+    `Tracker(uri).check()` raises TrackingError with a message naming the store when it cannot
+    be reached or written; the driver calls it before it starts any work.
+    """
+
+    def __init__(self, uri: str | None = None, artifact_root: str | Path | None = None):
+        self.uri = resolve_tracking_uri(uri)
+        self.is_sqlite = self.uri.startswith("sqlite:")
+        if artifact_root is None and self.is_sqlite:
+            db_path = Path(self.uri.removeprefix("sqlite:///"))
+            artifact_root = db_path.parent / "mlartifacts"
+        self.artifact_root = Path(artifact_root).resolve() if artifact_root is not None else None
+        self._client = None
+
+    # ---- connection ---------------------------------------------------------------------
+    @property
+    def client(self):
+        if self._client is None:
+            from mlflow.tracking import MlflowClient
+
+            self._client = MlflowClient(tracking_uri=self.uri)
+        return self._client
+
+    def check(self, timeout_s: float = 10.0) -> None:
+        """Raise TrackingError unless the store answers (and, for sqlite, its folder is writable)."""
+        if self.is_sqlite:
+            db_path = Path(self.uri.removeprefix("sqlite:///"))
+            try:
+                db_path.parent.mkdir(parents=True, exist_ok=True)
+                probe = db_path.parent / f".write-probe-{os.getpid()}"
+                probe.write_text("")
+                probe.unlink()
+            except OSError as e:
+                raise TrackingError(f"tracking store {self.uri}: folder {db_path.parent} is not writable ({e})") from None
+        elif self.uri.startswith(("http://", "https://")):
+            import urllib.error
+            import urllib.request
+
+            url = self.uri.rstrip("/") + "/health"
+            try:
+                with urllib.request.urlopen(url, timeout=timeout_s) as r:  # noqa: S310 (user-given URI)
+                    if r.status != 200:
+                        raise TrackingError(f"tracking server {self.uri} answered {r.status} on /health")
+            except (urllib.error.URLError, OSError, ValueError) as e:
+                raise TrackingError(
+                    f"tracking server {self.uri} cannot be reached ({e}); start it "
+                    f"(mlflow server --host 127.0.0.1 --port PORT ...) or pass another --tracking-uri"
+                ) from None
+        try:
+            self.client.search_experiments(max_results=1)
+        except Exception as e:  # noqa: BLE001 - any store failure means "cannot use it"
+            raise TrackingError(f"tracking store {self.uri} cannot be used: {type(e).__name__}: {e}") from None
+
+    # ---- experiments and runs -------------------------------------------------------------
+    def experiment(self, name: str) -> str:
+        """The id of the experiment named `name`, created (artifacts under the project's results) if new."""
+        exp = self.client.get_experiment_by_name(name)
+        if exp is not None:
+            if exp.lifecycle_stage == "deleted":
+                self.client.restore_experiment(exp.experiment_id)
+            return exp.experiment_id
+        location = None
+        if self.artifact_root is not None:
+            location = (self.artifact_root / name).as_uri()
+        return self.client.create_experiment(name, artifact_location=location)
+
+    def parent_run(self, experiment_id: str, sweep: str, params: Mapping[str, Any],
+                   tags: Mapping[str, str] = ()) -> str:
+        """The sweep's parent run: the existing one (reopened) on resume, else a new one."""
+        runs = self.client.search_runs(
+            [experiment_id], filter_string=f"tags.`{TAG_ROLE}` = 'sweep' and tags.`{TAG_SWEEP}` = '{sweep}'",
+            order_by=["attributes.start_time ASC"], max_results=10)
+        if runs:
+            run_id = runs[0].info.run_id
+            self.client.update_run(run_id, status="RUNNING")
+            self.log(run_id, tags=dict(tags))
+            return run_id
+        all_tags = {TAG_ROLE: "sweep", TAG_SWEEP: sweep, TAG_RUN_NAME: sweep, TAG_GIT_COMMIT: git_commit(), **dict(tags)}
+        run = self.client.create_run(experiment_id, tags=all_tags, run_name=sweep)
+        self.log(run.info.run_id, params=params)
+        return run.info.run_id
+
+    def cell_runs(self, experiment_id: str, parent_id: str | None = None) -> dict[str, list[CellRecord]]:
+        """Every earlier child run in the experiment, grouped by cell key (oldest first)."""
+        filt = f"tags.`{TAG_ROLE}` = 'cell'"
+        if parent_id:
+            filt += f" and tags.`{TAG_PARENT}` = '{parent_id}'"
+        out: dict[str, list[CellRecord]] = {}
+        token = None
+        while True:
+            page = self.client.search_runs([experiment_id], filter_string=filt, max_results=1000,
+                                           order_by=["attributes.start_time ASC"], page_token=token)
+            for r in page:
+                key = r.data.tags.get(TAG_CELL_KEY)
+                if key is None or r.data.tags.get(TAG_SUPERSEDED):
+                    continue
+                out.setdefault(key, []).append(CellRecord(
+                    r.info.run_id, r.info.status, r.data.tags.get(TAG_CONFIG_HASH, ""), r.info.start_time))
+            token = page.token
+            if not token:
+                break
+        return out
+
+    def start_cell(self, experiment_id: str, parent_id: str, key: str, kind: str, config_hash: str,
+                   params: Mapping[str, Any], tags: Mapping[str, str] = ()) -> str:
+        """A new child run for one cell, with its resolved config as params."""
+        all_tags = {TAG_ROLE: "cell", TAG_PARENT: parent_id, TAG_CELL_KEY: key, TAG_CELL_KIND: kind,
+                    TAG_CONFIG_HASH: config_hash, TAG_GIT_COMMIT: git_commit(), **dict(tags)}
+        run = self.client.create_run(experiment_id, tags=all_tags, run_name=key)
+        self.log(run.info.run_id, params=params)
+        return run.info.run_id
+
+    def finish(self, run_id: str, status: str = "FINISHED", error: str | None = None) -> None:
+        """Close a run; a failed one keeps the error (last 5000 chars) as a tag for the UI."""
+        if error:
+            self.log(run_id, tags={TAG_ERROR: error[-5000:]})
+        self.client.set_terminated(run_id, status=status)
+
+    def mark_superseded(self, run_id: str, by: str) -> None:
+        """Hide an earlier run of a cell from resume and reports (it stays in the store)."""
+        self.client.set_tag(run_id, TAG_SUPERSEDED, by)
+
+    # ---- logging -------------------------------------------------------------------------
+    def log(self, run_id: str, metrics: Iterable[tuple[str, float, int]] = (),
+            params: Mapping[str, Any] | None = None, tags: Mapping[str, str] | None = None) -> None:
+        """Batched logging: metrics as (name, value, step); params and tags as mappings."""
+        from mlflow.entities import Metric, Param, RunTag
+
+        now = int(time.time() * 1000)
+        ms = [Metric(_clean_key(k), float(v), now, int(s)) for k, v, s in metrics
+              if v is not None and not (isinstance(v, float) and math.isnan(v))]
+        ps = [Param(_clean_key(k), _param_value(v)) for k, v in (params or {}).items()]
+        ts = [RunTag(k, str(v)) for k, v in (tags or {}).items()]
+        for chunk in _chunks(ps, _MAX_PARAMS):
+            self.client.log_batch(run_id, params=chunk)
+        for chunk in _chunks(ts, _MAX_TAGS):
+            self.client.log_batch(run_id, tags=chunk)
+        for chunk in _chunks(ms, _MAX_METRICS):
+            self.client.log_batch(run_id, metrics=chunk)
+
+    def log_artifacts(self, run_id: str, local_path: str | Path, artifact_path: str | None = None) -> None:
+        p = Path(local_path)
+        if p.is_dir():
+            self.client.log_artifacts(run_id, str(p), artifact_path)
+        elif p.is_file():
+            self.client.log_artifact(run_id, str(p), artifact_path)
+
+    def metric_history(self, run_id: str, key: str) -> list[tuple[int, float]]:
+        return sorted((m.step, m.value) for m in self.client.get_metric_history(run_id, key))
+
+
+def _clean_key(key: str) -> str:
+    """MLflow keys allow alphanumerics, _ - . space / : only."""
+    return "".join(c if c.isalnum() or c in "_-. /:" else "_" for c in str(key))[:250]
+
+
+def _param_value(v: Any) -> str:
+    s = "" if v is None else str(v)
+    return s if len(s) <= _MAX_PARAM_VALUE else s[: _MAX_PARAM_VALUE - 3] + "..."

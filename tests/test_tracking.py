@@ -1,0 +1,100 @@
+"""The MLflow layer against a real sqlite store: experiments, nested runs, batched stepped
+metrics, params, failure records, resume bookkeeping, and clear errors for unusable stores."""
+
+from __future__ import annotations
+
+import os
+import socket
+from pathlib import Path
+
+import pytest
+
+from orchestration import tracking as tr
+
+
+@pytest.fixture()
+def tracker(tmp_path: Path) -> tr.Tracker:
+    t = tr.Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    t.check()
+    return t
+
+
+def test_parent_and_child_runs_roundtrip(tracker: tr.Tracker, tmp_path: Path) -> None:
+    exp = tracker.experiment("s1")
+    assert tracker.experiment("s1") == exp  # idempotent
+    parent = tracker.parent_run(exp, "s1", {"objects": "['mug']"})
+    assert tracker.parent_run(exp, "s1", {}) == parent  # resume reopens the same parent
+    run = tracker.start_cell(exp, parent, "learn/mug/mlp-random/seed0", "learn", "abc123",
+                             {f"p{i}": i for i in range(250)})  # more params than one log_batch takes
+    tracker.log(run, [("test_se2", 0.1 / n, n) for n in (10, 20, 30)] +
+                [(f"m{i}", float(i), 0) for i in range(1500)])  # more metrics than one log_batch takes
+    art = tmp_path / "a.txt"
+    art.write_text("hello")
+    tracker.log_artifacts(run, art, "files")
+    tracker.finish(run)
+
+    c = tracker.client
+    r = c.get_run(run)
+    assert r.info.status == "FINISHED"
+    assert r.data.tags[tr.TAG_PARENT] == parent
+    assert r.data.tags[tr.TAG_CELL_KEY] == "learn/mug/mlp-random/seed0"
+    assert r.data.tags[tr.TAG_CONFIG_HASH] == "abc123"
+    assert len(r.data.params) == 250 and r.data.params["p249"] == "249"
+    assert tracker.metric_history(run, "test_se2") == [(10, 0.01), (20, 0.005), (30, 0.1 / 30)]
+    assert len(r.data.metrics) == 1501
+    assert [f.path for f in c.list_artifacts(run, "files")] == ["files/a.txt"]
+    # artifacts live under the store's folder, never relative to the current directory
+    loc = Path(c.get_experiment(exp).artifact_location.removeprefix("file://"))
+    assert loc == (tmp_path / "mlartifacts" / "s1")
+    assert (loc / run / "artifacts" / "files" / "a.txt").read_text() == "hello"
+
+
+def test_failed_cell_keeps_error_and_resume_sees_it(tracker: tr.Tracker) -> None:
+    exp = tracker.experiment("s2")
+    parent = tracker.parent_run(exp, "s2", {})
+    a = tracker.start_cell(exp, parent, "k/a", "learn", "h1", {})
+    tracker.finish(a, "FAILED", error="Traceback ...\nValueError: boom")
+    b = tracker.start_cell(exp, parent, "k/a", "learn", "h1", {})
+    tracker.finish(b)
+    other = tracker.start_cell(exp, parent, "k/b", "plan", "h2", {})  # left RUNNING, as after a crash
+    runs = tracker.cell_runs(exp, parent)
+    assert [x.status for x in runs["k/a"]] == ["FAILED", "FINISHED"]
+    assert [x.run_id for x in runs["k/b"]] == [other] and runs["k/b"][0].status == "RUNNING"
+    assert "ValueError: boom" in tracker.client.get_run(a).data.tags[tr.TAG_ERROR]
+    tracker.mark_superseded(a, b)
+    assert [x.run_id for x in tracker.cell_runs(exp, parent)["k/a"]] == [b]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_unreachable_server_is_a_clear_error_before_work() -> None:
+    t = tr.Tracker(f"http://127.0.0.1:{_free_port()}")
+    with pytest.raises(tr.TrackingError, match="cannot be reached"):
+        t.check(timeout_s=2)
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")
+def test_unwritable_store_folder_is_a_clear_error(tmp_path: Path) -> None:
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        with pytest.raises(tr.TrackingError, match="not writable"):
+            tr.Tracker(f"sqlite:///{ro / 'sub' / 'mlflow.db'}").check()
+    finally:
+        ro.chmod(0o700)
+
+
+def test_default_store_is_under_results() -> None:
+    env = os.environ.pop("MLFLOW_TRACKING_URI", None)
+    try:
+        t = tr.Tracker()
+        assert t.uri == f"sqlite:///{tr.RESULTS_DIR / 'mlflow.db'}"
+        assert t.artifact_root == tr.RESULTS_DIR / "mlartifacts"
+    finally:
+        if env is not None:
+            os.environ["MLFLOW_TRACKING_URI"] = env
