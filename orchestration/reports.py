@@ -1,0 +1,329 @@
+"""Tables and figures from a sweep's finished runs, read back from the MLflow store.
+
+The report is built only from what the store holds (params, stepped metrics), so it can be
+regenerated at any time, for any sweep in the store, without re-running anything:
+- learning curves per object: mean ± std over seeds of the test SE(2) error against the
+  number of labelled pushes, one line per model × strategy, the analytical model as a line;
+- data efficiency: the share of MLP-random's final budget that residual-BAIT needs to reach
+  MLP-random's final error (the paper reports 55 % on average);
+- planning: success rate and tracking error per sampler, model and data size;
+- path-length change of active against uniform sampling (the paper: +9–13 %);
+- REPORT.md with the tables. `write_report` returns the files it wrote.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from components.config import ConfigError
+from orchestration import tracking as tr
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+LEARN_METRICS = ("test_se2", "test_position", "test_rotation")
+PLAN_METRICS = ("success_rate", "invalid_rate", "tracking_error", "path_length", "planning_time", "pushes")
+
+
+@dataclass
+class SweepRecords:
+    """Everything the report needs, as tidy frames."""
+
+    sweep: str
+    learning: pd.DataFrame  # object, model, strategy, seed, n_labelled, test_se2, test_position, test_rotation
+    baseline: pd.DataFrame  # object, test_se2, test_position, test_rotation
+    planning: pd.DataFrame  # task, sampler, model, strategy, data_size, repetition, + PLAN_METRICS
+    failed: pd.DataFrame  # key, error
+    parent_run_id: str | None
+
+
+def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
+    """Read a sweep's finished child runs (the newest per cell key) from the store."""
+    client = tracker.client
+    exp = client.get_experiment_by_name(sweep)
+    if exp is None:
+        known = [e.name for e in client.search_experiments()]
+        raise ConfigError(f"no sweep {sweep!r} in the tracking store {tracker.uri}; sweeps there: {', '.join(known) or '(none)'}")
+    parents = client.search_runs([exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'sweep'")
+    parent_id = parents[0].info.run_id if parents else None
+    runs = []
+    token = None
+    while True:
+        page = client.search_runs([exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'cell'",
+                                  max_results=1000, page_token=token, order_by=["attributes.start_time ASC"])
+        runs.extend(page)
+        token = page.token
+        if not token:
+            break
+    newest: dict[str, Any] = {}
+    failed_rows = []
+    for r in runs:
+        if r.data.tags.get(tr.TAG_SUPERSEDED):
+            continue
+        key = r.data.tags.get(tr.TAG_CELL_KEY)
+        if r.info.status == "FINISHED":
+            newest[key] = r
+        elif r.info.status == "FAILED":
+            failed_rows.append({"key": key, "error": r.data.tags.get(tr.TAG_ERROR, "")[-300:]})
+    learn_rows, base_rows, plan_rows = [], [], []
+    for key, r in newest.items():
+        kind = r.data.tags.get(tr.TAG_CELL_KIND)
+        p = r.data.params
+        if kind == "learn":
+            hist = {m: dict(tracker.metric_history(r.info.run_id, m)) for m in LEARN_METRICS}
+            for n in sorted(hist["test_se2"]):
+                learn_rows.append({"object": p["object"], "model": p["model"], "strategy": p["strategy"],
+                                   "seed": int(p["seed"]), "n_labelled": int(n),
+                                   **{m: hist[m].get(n, math.nan) for m in LEARN_METRICS}})
+        elif kind == "baseline":
+            base_rows.append({"object": p["object"], **{m: r.data.metrics.get(m, math.nan) for m in LEARN_METRICS}})
+        elif kind == "plan":
+            plan_rows.append({"task": p["task"], "sampler": p["sampler"], "model": p["model"],
+                              "strategy": p["strategy"], "data_size": int(p["data_size"]),
+                              "repetition": int(p["repetition"]),
+                              **{m: r.data.metrics.get(m, math.nan) for m in PLAN_METRICS}})
+    failed = pd.DataFrame(failed_rows, columns=["key", "error"])
+    failed = failed[~failed["key"].isin(newest.keys())] if len(failed) else failed
+    return SweepRecords(sweep, pd.DataFrame(learn_rows, columns=["object", "model", "strategy", "seed", "n_labelled",
+                                                                 *LEARN_METRICS]),
+                        pd.DataFrame(base_rows, columns=["object", *LEARN_METRICS]),
+                        pd.DataFrame(plan_rows, columns=["task", "sampler", "model", "strategy", "data_size",
+                                                         "repetition", *PLAN_METRICS]),
+                        failed.drop_duplicates("key", keep="last"), parent_id)
+
+
+# ---- analysis ---------------------------------------------------------------------------------
+
+def learning_summary(learning: pd.DataFrame) -> pd.DataFrame:
+    """Mean and std over seeds of the test SE(2) error per object, model × strategy, n labelled."""
+    if learning.empty:
+        return pd.DataFrame(columns=["object", "method", "n_labelled", "mean", "std", "seeds"])
+    df = learning.assign(method=learning["model"] + "-" + learning["strategy"])
+    g = df.groupby(["object", "method", "n_labelled"])["test_se2"]
+    out = g.agg(["mean", "std", "count"]).reset_index().rename(columns={"count": "seeds"})
+    out["std"] = out["std"].fillna(0.0)
+    return out
+
+
+def budget_to_reach(ns: np.ndarray, errs: np.ndarray, target: float) -> float:
+    """The smallest number of labelled pushes at which a (mean) learning curve reaches `target`,
+    interpolating linearly between measured sizes; NaN if it never does."""
+    order = np.argsort(ns)
+    ns, errs = np.asarray(ns, float)[order], np.asarray(errs, float)[order]
+    if len(ns) == 0:
+        return math.nan
+    if errs[0] <= target:
+        return float(ns[0])
+    for i in range(1, len(ns)):
+        if errs[i] <= target:
+            e0, e1 = errs[i - 1], errs[i]
+            frac = (e0 - target) / (e0 - e1) if e0 != e1 else 1.0
+            return float(ns[i - 1] + frac * (ns[i] - ns[i - 1]))
+    return math.nan
+
+
+def data_efficiency(summary: pd.DataFrame, reference: str = "mlp-random", method: str = "residual-bait") -> pd.DataFrame:
+    """Per object: the share of `reference`'s final budget that `method` needs to reach
+    `reference`'s final error."""
+    rows = []
+    for obj, g in summary.groupby("object"):
+        ref = g[g["method"] == reference].sort_values("n_labelled")
+        m = g[g["method"] == method].sort_values("n_labelled")
+        if ref.empty or m.empty:
+            continue
+        budget = float(ref["n_labelled"].iloc[-1])
+        target = float(ref["mean"].iloc[-1])
+        needed = budget_to_reach(m["n_labelled"].to_numpy(), m["mean"].to_numpy(), target)
+        rows.append({"object": obj, "reference_budget": budget, "reference_final_se2": target,
+                     "pushes_needed": needed, "share": needed / budget if not math.isnan(needed) else math.nan})
+    return pd.DataFrame(rows, columns=["object", "reference_budget", "reference_final_se2", "pushes_needed", "share"])
+
+
+def planning_summary(planning: pd.DataFrame) -> pd.DataFrame:
+    """Mean ± std over repetitions per task, sampler, model, data size."""
+    if planning.empty:
+        return pd.DataFrame(columns=["task", "sampler", "method", "data_size", "reps"])
+    df = planning.assign(method=planning["model"] + "-" + planning["strategy"])
+    g = df.groupby(["task", "sampler", "method", "data_size"])
+    out = g[list(PLAN_METRICS)].mean().add_suffix("")
+    std = g[["success_rate", "tracking_error"]].std().fillna(0.0).add_suffix("_std")
+    reps = g.size().rename("reps")
+    return pd.concat([out, std, reps], axis=1).reset_index()
+
+
+def path_length_change(psum: pd.DataFrame) -> pd.DataFrame:
+    """Relative change of mean planned path length, active against uniform sampling."""
+    if psum.empty or not {"uniform", "active"} <= set(psum["sampler"]):
+        return pd.DataFrame(columns=["task", "method", "data_size", "uniform", "active", "change_pct"])
+    idx = ["task", "method", "data_size"]
+    u = psum[psum["sampler"] == "uniform"].set_index(idx)["path_length"]
+    a = psum[psum["sampler"] == "active"].set_index(idx)["path_length"]
+    df = pd.concat([u.rename("uniform"), a.rename("active")], axis=1).dropna().reset_index()
+    df["change_pct"] = 100.0 * (df["active"] / df["uniform"] - 1.0)
+    return df
+
+
+# ---- figures ------------------------------------------------------------------------------
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_learning_curves(summary: pd.DataFrame, baseline: pd.DataFrame, out: Path) -> list[Path]:
+    plt = _plt()
+    paths = []
+    for obj, g in summary.groupby("object"):
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        for method, gm in g.groupby("method"):
+            gm = gm.sort_values("n_labelled")
+            ax.plot(gm["n_labelled"], gm["mean"], marker="o", ms=3, label=method)
+            ax.fill_between(gm["n_labelled"], gm["mean"] - gm["std"], gm["mean"] + gm["std"], alpha=0.2)
+        b = baseline[baseline["object"] == obj]
+        if not b.empty:
+            ax.axhline(float(b["test_se2"].iloc[0]), color="k", ls="--", lw=1, label="pure physics")
+        ax.set(xlabel="labelled pushes", ylabel="test SE(2) error", title=f"{obj}: learning curves (mean ± std)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        p = out / f"learning_curve_{obj}.png"
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def plot_data_efficiency(eff: pd.DataFrame, out: Path) -> list[Path]:
+    if eff.empty:
+        return []
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    shares = eff["share"].to_numpy(float)
+    labels = list(eff["object"])
+    vals = np.nan_to_num(shares * 100, nan=0.0)
+    bars = ax.bar(labels, vals, color="tab:green")
+    for b, s in zip(bars, shares):
+        ax.text(b.get_x() + b.get_width() / 2, b.get_height() + 1, "not reached" if math.isnan(s) else f"{100 * s:.0f}%",
+                ha="center", fontsize=8)
+    if np.isfinite(shares).any():
+        ax.axhline(100 * np.nanmean(shares), color="k", ls="--", lw=1, label=f"mean {100 * np.nanmean(shares):.0f}%")
+        ax.legend(fontsize=8)
+    ax.set(ylabel="% of MLP-random's budget", ylim=(0, 110),
+           title="residual-BAIT pushes needed to reach\nMLP-random's final error")
+    fig.tight_layout()
+    p = out / "data_efficiency.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    return [p]
+
+
+def plot_planning(psum: pd.DataFrame, out: Path) -> list[Path]:
+    if psum.empty:
+        return []
+    plt = _plt()
+    paths = []
+    for task, g in psum.groupby("task"):
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for (sampler, method), gm in g.groupby(["sampler", "method"]):
+            gm = gm.sort_values("data_size")
+            ls = "-" if sampler == "active" else "--"
+            for ax, m in zip(axes, ("success_rate", "tracking_error")):
+                ax.errorbar(gm["data_size"], gm[m], yerr=gm[f"{m}_std"], ls=ls, marker="o", ms=3, capsize=2,
+                            label=f"{method} / {sampler}")
+        axes[0].set(xlabel="training pushes", ylabel="success rate", ylim=(-0.05, 1.05), title=f"{task}: success")
+        axes[1].set(xlabel="training pushes", ylabel="path-tracking SE(2) error", title=f"{task}: tracking error")
+        for ax in axes:
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        p = out / f"planning_{task}.png"
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+# ---- report -------------------------------------------------------------------------------
+
+def _table(df: pd.DataFrame, floatfmt: str = ".4f") -> str:
+    if df.empty:
+        return "_(no finished runs)_\n"
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, row in df.iterrows():
+        cells = []
+        for c in cols:
+            v = row[c]
+            if isinstance(v, (float, np.floating)):
+                cells.append("—" if math.isnan(v) else format(v, floatfmt))
+            else:
+                cells.append(str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = None,
+                 log_to_parent: bool = True) -> list[Path]:
+    """Write results/reports/SWEEP/ (figures, CSV tables, REPORT.md); log them to the parent run."""
+    rec = collect(tracker, sweep)
+    out = Path(out_dir) if out_dir is not None else tr.RESULTS_DIR / "reports" / sweep
+    out.mkdir(parents=True, exist_ok=True)
+    lsum = learning_summary(rec.learning)
+    eff = data_efficiency(lsum)
+    psum = planning_summary(rec.planning)
+    plc = path_length_change(psum)
+    files: list[Path] = []
+    files += plot_learning_curves(lsum, rec.baseline, out)
+    files += plot_data_efficiency(eff, out)
+    files += plot_planning(psum, out)
+    for name, df in (("learning_curves.csv", lsum), ("learning_runs.csv", rec.learning),
+                     ("physics_baseline.csv", rec.baseline), ("data_efficiency.csv", eff),
+                     ("planning.csv", psum), ("planning_runs.csv", rec.planning),
+                     ("path_length_change.csv", plc)):
+        df.to_csv(out / name, index=False)
+        files.append(out / name)
+    md = [f"# Sweep `{sweep}`\n",
+          f"Tracking store: `{tracker.uri}`; parent run `{rec.parent_run_id}`.\n",
+          f"Finished cells: {len(rec.learning.groupby(['object', 'model', 'strategy', 'seed'])) if not rec.learning.empty else 0} "
+          f"learning, {len(rec.baseline)} physics baseline, {len(rec.planning)} planning; "
+          f"failed cells: {len(rec.failed)}.\n"]
+    md.append("\n## Learning: test SE(2) error (mean ± std over seeds)\n")
+    if not lsum.empty:
+        wide = lsum.assign(cell=lsum.apply(lambda r: f"{r['mean']:.4f} ± {r['std']:.4f}", axis=1))
+        wide = wide.pivot_table(index=["object", "n_labelled"], columns="method", values="cell", aggfunc="first")
+        md.append(_table(wide.reset_index()))
+    else:
+        md.append(_table(lsum))
+    md.append("\nPure-physics baseline:\n\n" + _table(rec.baseline))
+    for p in files:
+        if p.name.startswith("learning_curve_"):
+            md.append(f"\n![{p.stem}]({p.name})\n")
+    md.append("\n## Data efficiency\n\nShare of MLP-random's final budget that residual-BAIT needs to reach "
+              "MLP-random's final test error (the paper: 55 % on average).\n\n" + _table(eff, ".3f"))
+    if not eff.empty and np.isfinite(eff["share"].to_numpy(float)).any():
+        md.append(f"\nMean share: **{100 * np.nanmean(eff['share'].to_numpy(float)):.0f} %**.\n")
+    if (out / "data_efficiency.png").exists():
+        md.append("\n![data efficiency](data_efficiency.png)\n")
+    md.append("\n## Planning (mean over repetitions)\n\n" + _table(psum, ".3f"))
+    for p in files:
+        if p.name.startswith("planning_") and p.suffix == ".png":
+            md.append(f"\n![{p.stem}]({p.name})\n")
+    md.append("\n## Path length: active against uniform sampling (the paper: +9–13 %)\n\n" + _table(plc, ".3f"))
+    if not rec.failed.empty:
+        md.append("\n## Failed cells\n\n" + _table(rec.failed))
+    report = out / "REPORT.md"
+    report.write_text("".join(md))
+    files.append(report)
+    if log_to_parent and rec.parent_run_id:
+        tracker.log_artifacts(rec.parent_run_id, out, "report")
+    return files
