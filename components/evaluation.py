@@ -1,0 +1,381 @@
+"""Executing plans and scoring them the way the paper does.
+
+Open loop: the planned pushes run one after another, each from the object's measured pose
+(MuJoCo with the finite table and the obstacles as real bodies). Closed loop: a plan that ends
+valid but short of the goal is replanned from the measured pose within `replan_time`, up to
+`max_pushes` pushes in all. Execution stops at the goal (a robot would) or at the first
+invalid push (hit an obstacle, fell off the table, or a push the simulator could not finish).
+
+Per problem: success (the goal reached at some step, never invalid before), invalid,
+path-tracking error (mean SE(2) deviation of executed from planned states over the pushes
+run), planned path length, pushes used, planning time and the planner's status.
+
+`plan_and_evaluate` is the plain entry point used by the `plan` command and the sweep driver.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from components import se2
+from components.config import ConfigError
+from components.planning import geometry as geo
+from components.planning.planner import Plan, Planner
+from components.planning.predictors import Predictor, learned_predictor, physics_predictor
+from components.planning.tasks import RegionGoal, Task, load_task
+
+# simulator outcomes that end an execution; 'not_settled' (still creeping at the settling cap)
+# is not one of them: the measured pose is still on the table and the next push starts from it
+INVALID_STATUSES = ("fell_off", "tipped", "unstable", "rejected")
+
+
+# --------------------------------------------------------------------------------------------
+# worlds: where plans are executed
+
+
+@dataclass
+class PushOutcome:
+    end_pose: np.ndarray
+    status: str  # 'ok' or one of INVALID_STATUSES (or 'rejected' for a start the world refuses)
+    hit_obstacle: bool
+
+
+class World(Protocol):
+    def push(self, pose: np.ndarray, u: np.ndarray) -> PushOutcome: ...
+
+
+class ModelWorld:
+    """A deterministic world that moves the object exactly as a push model predicts; hits are
+    judged geometrically along the predicted motion. With the planner's own model this is the
+    noise-free check that an executed plan matches its plan."""
+
+    def __init__(self, task: Task, predictor: Predictor, motion_checks: int = 12):
+        self.task, self.predictor, self.motion_checks = task, predictor, motion_checks
+
+    def push(self, pose: np.ndarray, u: np.ndarray) -> PushOutcome:
+        delta = self.predictor.effects(np.asarray(u, dtype=np.float64)[None])[0]
+        poses = se2.compose(np.asarray(pose, dtype=np.float64), geo.motion_steps(delta, self.motion_checks))
+        end = poses[-1]
+        status = "ok" if geo.centre_on_table(end, self.task.table_half) else "fell_off"
+        return PushOutcome(end_pose=end, status=status, hit_obstacle=bool(self.task.collides(poses).any()))
+
+
+class SimulatorWorld:
+    """MuJoCo: the task's object on its finite table with its obstacles as real bodies."""
+
+    def __init__(self, task: Task, sim_config: Any = None):
+        from components.simulation.simulator import PushSimulator, StartPoseError
+
+        self._start_error = StartPoseError
+        self.sim = PushSimulator(task.object, task.cfg.table, list(task.cfg.obstacles), sim_config)
+
+    def push(self, pose: np.ndarray, u: np.ndarray) -> PushOutcome:
+        try:
+            r = self.sim.push(np.asarray(pose, dtype=np.float64), np.asarray(u, dtype=np.float64))
+        except self._start_error:
+            # the simulator places objects only with the whole footprint on the table
+            return PushOutcome(end_pose=np.asarray(pose, dtype=np.float64), status="rejected", hit_obstacle=False)
+        return PushOutcome(end_pose=np.asarray(r.end_pose, dtype=np.float64), status=r.status,
+                           hit_obstacle=bool(r.hit_obstacle))
+
+
+def make_world(kind: str | World, task: Task, predictor: Predictor | None = None) -> World:
+    if not isinstance(kind, str):
+        return kind
+    if kind == "sim":
+        return SimulatorWorld(task)
+    if kind == "model":
+        if predictor is None:
+            raise ConfigError("the 'model' world needs a push model")
+        return ModelWorld(task, predictor)
+    raise ConfigError(f"unknown world {kind!r}; choose 'sim' (MuJoCo) or 'model' (the push model itself)")
+
+
+# --------------------------------------------------------------------------------------------
+# execution
+
+
+@dataclass
+class Execution:
+    """Executed pushes against their plans. `planned[k]` is the state the plan in force
+    expected after executed push k-1 (planned[0] = executed[0] = the start)."""
+
+    executed: list[np.ndarray] = field(default_factory=list)
+    planned: list[np.ndarray] = field(default_factory=list)
+    pushes: list[np.ndarray] = field(default_factory=list)
+    statuses: list[str] = field(default_factory=list)
+    reached_at: int | None = None
+    invalid_at: int | None = None
+    failure: str = ""
+
+    @property
+    def n_pushes(self) -> int:
+        return len(self.pushes)
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self.executed[-1]
+
+    def tracking_error(self, w_o: float) -> float:
+        if self.n_pushes == 0:
+            return math.nan
+        ex, pl = np.array(self.executed[1:]), np.array(self.planned[1:])
+        ok = np.isfinite(ex).all(axis=1)
+        return float(se2.se2_error(ex[ok], pl[ok], w_o).mean()) if ok.any() else math.nan
+
+
+def _invalid_reason(task: Task, out: PushOutcome) -> str:
+    if out.hit_obstacle:
+        return "hit_obstacle"
+    if out.status in INVALID_STATUSES:
+        return out.status
+    if not np.isfinite(out.end_pose).all() or not geo.centre_on_table(out.end_pose, task.table_half):
+        return "fell_off"
+    if task.collides(out.end_pose):
+        return "hit_obstacle"
+    return ""
+
+
+def execute(task: Task, plan: Plan, world: World, log: Execution | None = None, max_pushes: int | None = None) -> Execution:
+    """Run the plan's pushes from the current pose (the plan's start), each from the measured
+    pose, until the goal, an invalid push, the plan's end or `max_pushes`."""
+    log = log if log is not None else Execution()
+    if not log.executed:
+        log.executed.append(np.asarray(plan.start, dtype=np.float64))
+        log.planned.append(np.asarray(plan.start, dtype=np.float64))
+    pushes = plan.pushes if max_pushes is None else plan.pushes[:max_pushes]
+    for k, u in enumerate(pushes):
+        out = world.push(log.pose, u)
+        log.pushes.append(np.asarray(u, dtype=np.float64))
+        log.executed.append(np.asarray(out.end_pose, dtype=np.float64))
+        log.planned.append(plan.states[k + 1])
+        log.statuses.append(out.status)
+        reason = _invalid_reason(task, out)
+        if reason:
+            log.invalid_at, log.failure = log.n_pushes, reason
+            return log
+        if task.in_goal(log.pose):
+            log.reached_at = log.n_pushes
+            return log
+    return log
+
+
+# --------------------------------------------------------------------------------------------
+# one problem
+
+
+@dataclass
+class ProblemOutcome:
+    record: dict
+    plans: list[Plan]
+    execution: Execution
+
+
+def evaluate_problem(
+    task: Task, planner: Planner, world: World, start: np.ndarray, seed: int, closed_loop: bool = False,
+    time_limit: float | None = None, mode: str | None = None,
+) -> ProblemOutcome:
+    """Plan from `start`, execute, and replan in closed loop; every call is bounded in time."""
+    p = task.cfg.planner
+    plan = planner.plan(start, seed, time_limit=time_limit, mode=mode)
+    plans = [plan]
+    log = Execution()
+    if not closed_loop:
+        if plan.solved:
+            execute(task, plan, world, log)
+        else:
+            log.executed.append(np.asarray(start, dtype=np.float64))
+            log.planned.append(np.asarray(start, dtype=np.float64))
+            log.failure = "plan_failed"
+    else:
+        while True:
+            left = p.max_pushes - log.n_pushes
+            before = log.n_pushes
+            execute(task, plan, world, log, max_pushes=left)
+            if log.reached_at is not None or log.invalid_at is not None:
+                break
+            if log.n_pushes >= p.max_pushes:
+                log.failure = "push_budget"
+                break
+            if log.n_pushes == before:
+                log.failure = "plan_failed"  # the planner found no push that helps from here
+                break
+            try:
+                plan = planner.plan(log.pose, seed + 7919 * len(plans), time_limit=p.replan_time, mode="first")
+            except ConfigError:  # the measured pose is valid but not plannable (e.g. within the margin)
+                log.failure = "replan_start_invalid"
+                break
+            plans.append(plan)
+    if not log.failure and log.reached_at is None:
+        log.failure = "short_of_goal"
+    success = log.reached_at is not None
+    first = plans[0]
+    record = {
+        "start_x": float(start[0]), "start_y": float(start[1]), "start_theta": float(start[2]),
+        "success": bool(success),
+        "invalid": log.invalid_at is not None,
+        "failure": "" if success else log.failure,
+        "tracking_error": log.tracking_error(p.orientation_weight),
+        "path_length": first.path_length,
+        "planned_pushes": first.n_pushes,
+        "pushes_used": log.n_pushes,
+        "planning_time": float(sum(pl.planning_time for pl in plans)),
+        "first_planning_time": first.planning_time,
+        "planner_status": first.status,
+        "plan_goal_distance": first.goal_distance,
+        "final_goal_distance": float(task.goal_distance(log.pose)) if np.isfinite(log.pose).all() else math.nan,
+        "replans": len(plans) - 1,
+        "propagations": int(sum(pl.propagations for pl in plans)),
+        "plan_mean_variance": first.mean_variance,
+    }
+    return ProblemOutcome(record=record, plans=plans, execution=log)
+
+
+# --------------------------------------------------------------------------------------------
+# figures
+
+
+def plot_problem(task: Task, outcome: ProblemOutcome, path: str | Path, title: str = "") -> Path:
+    """Top-down figure: table, obstacles, goal, planned (blue) and executed (orange) footprints."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Polygon, Rectangle
+
+    hx, hy = task.table_half
+    fig, ax = plt.subplots(figsize=(7.6, 4.4))
+    ax.add_patch(Rectangle((-hx, -hy), 2 * hx, 2 * hy, facecolor="#f3efe6", edgecolor="black", lw=1.2))
+    for o in task.obstacles:
+        ax.add_patch(Circle((o[0], o[1]), o[2], color="dimgray"))
+        if task.cfg.obstacle_margin > 0:
+            ax.add_patch(Circle((o[0], o[1]), o[2] + task.cfg.obstacle_margin, fill=False, ls=":", color="dimgray"))
+    g = task.cfg.goal
+    if isinstance(g, RegionGoal):
+        ax.add_patch(Rectangle((g.centre[0] - g.size[0] / 2, g.centre[1] - g.size[1] / 2), g.size[0], g.size[1],
+                               facecolor="#b8e6b8", edgecolor="green", alpha=0.7))
+    else:
+        for e in g.edges:
+            axis, sign = (0 if e[1] == "x" else 1), (1.0 if e[0] == "+" else -1.0)
+            if axis == 0:
+                ax.axvline(sign * (hx + g.overhang), color="green", ls="--", lw=1)
+            else:
+                ax.axhline(sign * (hy + g.overhang), color="green", ls="--", lw=1)
+    for i, pl in enumerate(outcome.plans):
+        for k, s in enumerate(pl.states):
+            ax.add_patch(Polygon(geo.footprint(s, task.size_xy), closed=True, fill=False, ec="tab:blue",
+                                 lw=0.8, alpha=0.35 + 0.65 * (k == len(pl.states) - 1), ls="-" if i == 0 else "--"))
+        ax.plot(pl.states[:, 0], pl.states[:, 1], ".-", color="tab:blue", lw=0.8, ms=3)
+    ex = np.array(outcome.execution.executed)
+    ex = ex[np.isfinite(ex).all(axis=1)]
+    for s in ex:
+        ax.add_patch(Polygon(geo.footprint(s, task.size_xy), closed=True, fill=False, ec="tab:orange", lw=1.0))
+    if len(ex):
+        ax.plot(ex[:, 0], ex[:, 1], "o-", color="tab:orange", lw=1.0, ms=3)
+    r = outcome.record
+    verdict = "success" if r["success"] else f"failure: {r['failure']}"
+    ax.set_title(title + (" — " if title else "") + f"{verdict}, {r['pushes_used']} pushes, "
+                 f"tracking {r['tracking_error']:.3f}", fontsize=9)
+    ax.set_xlim(-hx - 0.12, hx + 0.12)
+    ax.set_ylim(-hy - 0.12, hy + 0.12)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return p
+
+
+# --------------------------------------------------------------------------------------------
+# the entry point
+
+
+def check_model_object(task: Task, meta: dict | None = None, model: Any = None) -> None:
+    """ConfigError unless the model was trained on the task's object (by its meta, or its size)."""
+    if meta is not None and meta.get("object") not in (None, task.cfg.object):
+        raise ConfigError(
+            f"the model checkpoint is for object {meta.get('object')!r}, but task {task.name!r} pushes {task.cfg.object!r}"
+        )
+    size = getattr(model, "size_xy", None)
+    if size is not None:
+        size = [float(v) for v in (size.tolist() if hasattr(size, "tolist") else size)]
+        if not np.allclose(size, task.size_xy, atol=1e-6):
+            raise ConfigError(
+                f"the model is for an object of size {tuple(size)}, but task {task.name!r} pushes "
+                f"{task.cfg.object!r} of size {task.size_xy}"
+            )
+
+
+def make_predictor(task: Task, model: Any, train_u: np.ndarray | None, sampler: str) -> Predictor:
+    """A planner model from 'physics', a Predictor, or a `components.models` module."""
+    if isinstance(model, Predictor):
+        return model
+    if isinstance(model, str):
+        if model != "physics":
+            raise ConfigError(f"model {model!r}: pass a loaded model, a Predictor, or 'physics'")
+        if sampler == "active":
+            raise ConfigError("active sampling needs a learned model and its training pushes, not the analytical model")
+        return physics_predictor(task.size_xy)
+    check_model_object(task, model=model)
+    if sampler == "active" and train_u is None:
+        raise ConfigError("active sampling needs the model's training pushes (train_u / --train-data)")
+    return learned_predictor(model, train_u if sampler == "active" else None, task.cfg.planner.sigma)
+
+
+def problem_seed(seed: int, i: int) -> int:
+    """A per-problem seed: independent of how many problems run and of their order."""
+    return int(np.random.SeedSequence([int(seed), int(i)]).generate_state(1)[0])
+
+
+def plan_and_evaluate(
+    task: Task | str,
+    model: Any = "physics",
+    train_u: np.ndarray | None = None,
+    sampler: str = "uniform",
+    problems: int | np.ndarray = 10,
+    seed: int = 0,
+    closed_loop: bool = False,
+    world: str | World = "sim",
+    controls: np.ndarray | None = None,
+    figures_dir: str | Path | None = None,
+    time_limit: float | None = None,
+    mode: str | None = None,
+    progress: bool = False,
+) -> list[dict]:
+    """Plan and execute `problems` (a count of seeded problems, or start poses (N, 3)) and return
+    one record per problem. Everything is checked before the first plan starts."""
+    task = load_task(task) if isinstance(task, str) else task
+    if sampler not in ("uniform", "active"):
+        raise ConfigError(f"unknown sampler {sampler!r}; choose 'uniform' or 'active'")
+    predictor = make_predictor(task, model, train_u, sampler)
+    if isinstance(problems, (int, np.integer)):
+        starts = task.problems(int(problems), seed)
+    else:
+        starts = np.asarray(problems, dtype=np.float64).reshape(-1, 3)
+        for s in starts:
+            task.check_start(s)
+    planner = Planner(task, predictor, sampler, controls=controls)
+    w = make_world(world, task, predictor)
+    rows = range(len(starts))
+    if progress:
+        from tqdm import tqdm
+
+        rows = tqdm(rows, desc=f"{task.name} {sampler}", unit="problem")
+    records = []
+    for i in rows:
+        out = evaluate_problem(task, planner, w, starts[i], problem_seed(seed, i), closed_loop, time_limit, mode)
+        rec = {"task": task.name, "object": task.cfg.object, "model": predictor.name, "sampler": sampler,
+               "closed_loop": bool(closed_loop), "seed": int(seed), "problem": i, **out.record}
+        if figures_dir is not None:
+            fig = plot_problem(task, out, Path(figures_dir) / f"{task.name}_{sampler}_{i:03d}.png",
+                               title=f"{task.name} #{i} ({sampler})")
+            rec["figure"] = str(fig)
+        records.append(rec)
+    return records

@@ -1,0 +1,145 @@
+"""Batched planar geometry of the planning problems: the object's footprint, its clearance to
+the cylinder obstacles, validity on the finite table, the goal tests and goal sampling, and
+the interpolation of a push's motion for checking it on the way.
+
+Pure numpy on poses (..., 3) in the table frame, so the planner's callbacks, the problem
+generator, the evaluation and the figures all judge a pose the same way.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from components import se2
+
+_CORNER_SIGNS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+EDGE_NAMES = ("+x", "-x", "+y", "-y")
+
+
+def footprint(poses: np.ndarray, size_xy) -> np.ndarray:
+    """Corners (..., 4, 2) of the object's oriented bounding box at `poses` (..., 3)."""
+    poses = np.asarray(poses, dtype=np.float64)
+    local = _CORNER_SIGNS * (np.asarray(size_xy, dtype=np.float64) / 2)
+    c, s = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
+    x = poses[..., 0:1] + c * local[:, 0] - s * local[:, 1]
+    y = poses[..., 1:2] + s * local[:, 0] + c * local[:, 1]
+    return np.stack([x, y], axis=-1)
+
+
+def obstacle_array(obstacles) -> np.ndarray:
+    """Obstacles as an (M, 3) array of (x, y, radius)."""
+    return np.array([[o.x, o.y, o.radius] for o in obstacles], dtype=np.float64).reshape(-1, 3)
+
+
+def obstacle_clearance(poses: np.ndarray, size_xy, obstacles: np.ndarray) -> np.ndarray:
+    """Distance (..., M) from the footprint at each pose to each cylinder's surface; negative
+    when they overlap. Exact for a rectangle and a circle: the obstacle centre is moved into
+    the object frame and its distance to the box is taken there."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if len(obstacles) == 0:
+        return np.zeros(poses.shape[:-1] + (0,))
+    dx = obstacles[:, 0] - poses[..., 0:1]
+    dy = obstacles[:, 1] - poses[..., 1:2]
+    c, s = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
+    lx, ly = np.abs(c * dx + s * dy), np.abs(-s * dx + c * dy)
+    hx, hy = size_xy[0] / 2, size_xy[1] / 2
+    ox, oy = np.maximum(lx - hx, 0.0), np.maximum(ly - hy, 0.0)
+    outside = np.sqrt(ox * ox + oy * oy)
+    inside = np.minimum(np.maximum(lx - hx, ly - hy), 0.0)  # ≤ 0 when the centre is inside the box
+    return outside + inside - obstacles[:, 2]
+
+
+def centre_on_table(poses: np.ndarray, table_half: tuple[float, float]) -> np.ndarray:
+    poses = np.asarray(poses)
+    return (np.abs(poses[..., 0]) <= table_half[0]) & (np.abs(poses[..., 1]) <= table_half[1])
+
+
+def valid(poses: np.ndarray, size_xy, table_half, obstacles: np.ndarray, margin: float) -> np.ndarray:
+    """Valid poses: the centre on the table top and the footprint at least `margin` from every obstacle."""
+    ok = centre_on_table(poses, table_half)
+    if len(obstacles):
+        ok &= (obstacle_clearance(poses, size_xy, obstacles) > margin).all(axis=-1)
+    return ok
+
+
+def region_distance(poses: np.ndarray, centre, size) -> np.ndarray:
+    """How far the centre is outside an axis-aligned square goal (0 inside), any yaw."""
+    poses = np.asarray(poses)
+    ox = np.maximum(np.abs(poses[..., 0] - centre[0]) - size[0] / 2, 0.0)
+    oy = np.maximum(np.abs(poses[..., 1] - centre[1]) - size[1] / 2, 0.0)
+    return np.sqrt(ox * ox + oy * oy)
+
+
+def overhang(poses: np.ndarray, size_xy, table_half, edge: str) -> np.ndarray:
+    """How far the footprint's furthest corner reaches beyond the named table edge (m)."""
+    corners = footprint(poses, size_xy)
+    axis = 0 if edge[1] == "x" else 1
+    sign = 1.0 if edge[0] == "+" else -1.0
+    return (sign * corners[..., axis]).max(axis=-1) - table_half[axis]
+
+
+def edge_distance(poses: np.ndarray, size_xy, table_half, edges, min_overhang: float) -> np.ndarray:
+    """0 when the centre is on the table and a corner reaches ≥ min_overhang beyond one of
+    `edges`; otherwise the shortfall (plus how far the centre is off the table)."""
+    poses = np.asarray(poses)
+    off = np.sqrt(
+        np.maximum(np.abs(poses[..., 0]) - table_half[0], 0.0) ** 2
+        + np.maximum(np.abs(poses[..., 1]) - table_half[1], 0.0) ** 2
+    )
+    short = np.min(
+        [np.maximum(min_overhang - overhang(poses, size_xy, table_half, e), 0.0) for e in edges], axis=0
+    )
+    return short + off
+
+
+def sample_edge_goal(
+    rng: np.random.Generator, size_xy, table_half, edges, min_overhang: float, max_tries: int = 100
+) -> np.ndarray | None:
+    """A pose that meets the edge goal: random yaw, a random one of `edges`, the centre at a
+    random place along it and placed so the overhang lies in [min_overhang, the most that
+    keeps the centre on the table]. None when the yaws tried leave no such place."""
+    for _ in range(max_tries):
+        yaw = rng.uniform(-math.pi, math.pi)
+        edge = edges[rng.integers(len(edges))]
+        axis = 0 if edge[1] == "x" else 1
+        c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
+        half_ext = (size_xy[0] * c + size_xy[1] * s) / 2 if axis == 0 else (size_xy[0] * s + size_xy[1] * c) / 2
+        slack = half_ext - min_overhang
+        if slack <= 0:
+            continue
+        depth = table_half[axis] + min_overhang - half_ext + rng.uniform(0.0, slack)
+        along = rng.uniform(-table_half[1 - axis], table_half[1 - axis])
+        sign = 1.0 if edge[0] == "+" else -1.0
+        pose = np.zeros(3)
+        pose[axis], pose[1 - axis], pose[2] = sign * depth, along, yaw
+        return pose
+    return None
+
+
+def log_effect(delta: np.ndarray) -> np.ndarray:
+    """Body twist (vx, vy, ω) whose exponential over unit time is ΔT (..., 3): the inverse of
+    `components.se2.exp_twist(·, 1)`, so scaling it gives the poses along a push's motion."""
+    delta = np.asarray(delta, dtype=np.float64)
+    phi = delta[..., 2]
+    small = np.abs(phi) < 1e-4
+    phi_safe = np.where(small, 1.0, phi)
+    phi2 = phi * phi
+    a = np.where(small, 1 - phi2 / 6, np.sin(phi_safe) / phi_safe)
+    b = np.where(small, phi / 2 - phi * phi2 / 24, (1 - np.cos(phi_safe)) / phi_safe)
+    det = a * a + b * b
+    vx = (a * delta[..., 0] + b * delta[..., 1]) / det
+    vy = (-b * delta[..., 0] + a * delta[..., 1]) / det
+    return np.stack([vx, vy, phi], axis=-1)
+
+
+def motion_steps(delta: np.ndarray, steps: int) -> np.ndarray:
+    """Relative poses (..., steps, 3) along each push's motion at fractions 1/steps … 1 of it
+    (the last one is ΔT itself), following the constant-twist motion the model implies."""
+    delta = np.asarray(delta, dtype=np.float64)
+    twist = log_effect(delta)
+    frac = np.arange(1, steps + 1, dtype=np.float64) / steps
+    rel = se2.exp_twist(twist[..., None, :], np.broadcast_to(frac, delta.shape[:-1] + (steps,)))
+    rel[..., -1, :] = delta
+    return rel

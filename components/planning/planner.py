@@ -1,0 +1,138 @@
+"""Plan one multi-push problem with SST: wire a task (validity, goal), a push model (through the
+control cache) and a sampler into the OMPL adapter, and return the plan as arrays.
+
+Bounded by construction: one SST call per problem within its time budget; a path that does
+not end in the goal is returned as a failed plan with its distance to the goal, never retried.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from components import se2
+from components.planning import ompl_adapter as oa
+from components.planning.predictors import Predictor
+from components.planning.sampling import ControlCache, Strategy
+from components.planning.tasks import Task
+from components.push import DEFAULT_BOUNDS, N_SIDES
+
+
+@dataclass
+class Plan:
+    """A planned push sequence: states (K+1, 3) from the start, pushes (K, 3) canonical, the
+    predicted effects (K, 3). `solved` only when the last state meets the goal."""
+
+    start: np.ndarray
+    states: np.ndarray
+    pushes: np.ndarray
+    effects: np.ndarray
+    solved: bool
+    status: str
+    goal_distance: float
+    planning_time: float
+    propagations: int
+    path_length: float
+    controls_drawn: int = 0
+    model_time: float = 0.0
+    mean_variance: float = math.nan
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def n_pushes(self) -> int:
+        return len(self.pushes)
+
+
+def path_length(states: np.ndarray, w_o: float = se2.W_ORIENTATION) -> float:
+    """Sum of SE(2) distances between consecutive states (SST's path-length objective)."""
+    states = np.asarray(states)
+    if len(states) < 2:
+        return 0.0
+    return float(se2.se2_error(states[1:], states[:-1], w_o).sum())
+
+
+class Planner:
+    """SST on one task with one model and one sampler; `plan` solves a problem from a start."""
+
+    def __init__(
+        self,
+        task: Task,
+        predictor: Predictor,
+        sampler: Strategy = "uniform",
+        controls: np.ndarray | None = None,
+    ):
+        self.task, self.predictor, self.sampler, self.controls = task, predictor, sampler, controls
+        # fail now, not at the first problem, when active sampling has no variance to use
+        ControlCache(predictor, np.random.default_rng(0), sampler, controls=controls)
+
+    def _cache(self, rng: np.random.Generator) -> ControlCache:
+        p = self.task.cfg.planner
+        return ControlCache(
+            self.predictor, rng, self.sampler, batch_size=p.batch_size, candidates=p.candidates,
+            motion_checks=p.motion_checks, controls=self.controls,
+        )
+
+    def plan(self, start, seed: int, time_limit: float | None = None, mode: str | None = None) -> Plan:
+        """Plan from `start` (checked first) with the per-problem `seed`."""
+        task, p = self.task, self.task.cfg.planner
+        start = task.check_start(start)
+        rng = np.random.default_rng(seed)
+        cache = self._cache(rng)
+        hx, hy = task.table_half
+
+        def sample_state():
+            if p.goal_bias > 0 and rng.random() < p.goal_bias:
+                g = task.sample_goal(rng)
+                if g is not None:
+                    return float(g[0]), float(g[1]), float(g[2])
+            return rng.uniform(-hx, hx), rng.uniform(-hy, hy), rng.uniform(-math.pi, math.pi)
+
+        def is_valid(pose):
+            return bool(task.valid(np.asarray(pose)))
+
+        def propagate(pose, index):
+            poses = se2.compose(np.asarray(pose), cache.motion(index))
+            if len(poses) > 1 and not task.valid(poses[:-1]).all():
+                return None
+            end = poses[-1]
+            return float(end[0]), float(end[1]), float(end[2])
+
+        def goal_distance(pose):
+            return float(task.goal_distance(np.asarray(pose)))
+
+        problem = oa.SSTProblem(
+            bounds_xy=((-hx, hx), (-hy, hy)),
+            control_bounds=((0.0, float(N_SIDES)), (-DEFAULT_BOUNDS.offset_max, DEFAULT_BOUNDS.offset_max),
+                            (0.0, DEFAULT_BOUNDS.distance_max)),
+            start=(float(start[0]), float(start[1]), float(start[2])),
+            is_valid=is_valid, propagate=propagate, sample_control=cache.draw,
+            sample_state=sample_state, goal_distance=goal_distance,
+        )
+        params = oa.SSTParams(
+            selection_radius=p.selection_radius, pruning_radius=p.pruning_radius,
+            time_limit=float(time_limit if time_limit is not None else p.time_limit),
+            first_solution=(mode or p.mode) == "first", orientation_weight=p.orientation_weight,
+        )
+        res = oa.solve_sst(problem, params)
+        return self._to_plan(start, res, cache)
+
+    def _to_plan(self, start: np.ndarray, res: oa.SSTResult, cache: ControlCache) -> Plan:
+        idx = res.control_indices
+        pushes = np.array([cache.push(i) for i in idx]).reshape(-1, 3)
+        effects = np.array([cache.effect(i) for i in idx]).reshape(-1, 3)
+        states = np.array(res.states).reshape(-1, 3) if res.states else start[None, :].copy()
+        dist = float(self.task.goal_distance(states[-1]))
+        solved = bool(res.exact and dist <= 0.0)
+        mean_var = math.nan
+        if self.predictor.has_variance and len(pushes):
+            mean_var = float(self.predictor.variance(pushes).mean())
+        return Plan(
+            start=start, states=states, pushes=pushes, effects=effects, solved=solved,
+            status="exact" if solved else ("approximate" if res.states else "none"),
+            goal_distance=dist, planning_time=res.solve_time, propagations=res.propagations,
+            path_length=path_length(states, self.task.cfg.planner.orientation_weight),
+            controls_drawn=cache.drawn, model_time=cache.model_time, mean_variance=mean_var,
+            extra={"ompl_status": res.status, "drawn_pushes": cache.drawn_pushes()},
+        )

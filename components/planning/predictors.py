@@ -1,0 +1,93 @@
+"""What the planner needs from a push model, behind one small interface: batched effects
+ΔT of canonical pushes and, for active sampling, their posterior variance.
+
+Both are called with thousands of pushes at once (the control cache), never per propagation.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from components.config import ConfigError
+from components.physics import C_RATIO, push_physics
+
+VARIANCE_CHUNK = 4096  # query pushes per posterior-variance call: bounds the NTK features' memory
+
+
+class PlanningModelError(ConfigError):
+    """A model that cannot serve the planning asked of it (wrong object, no uncertainty, …)."""
+
+
+class Predictor:
+    """Effects (N, 3) and optional posterior variance (N,) of canonical pushes (N, 3), numpy in and out."""
+
+    def __init__(
+        self,
+        effects: Callable[[np.ndarray], np.ndarray],
+        variance: Callable[[np.ndarray], np.ndarray] | None = None,
+        name: str = "model",
+    ):
+        self._effects = effects
+        self._variance = variance
+        self.name = name
+
+    @property
+    def has_variance(self) -> bool:
+        return self._variance is not None
+
+    def effects(self, u: np.ndarray) -> np.ndarray:
+        u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
+        if not len(u):
+            return np.zeros((0, 3))
+        return np.asarray(self._effects(u), dtype=np.float64).reshape(-1, 3)
+
+    def variance(self, u: np.ndarray) -> np.ndarray:
+        if self._variance is None:
+            raise PlanningModelError(
+                f"{self.name} has no posterior variance: active sampling needs a learned model and its training pushes"
+            )
+        u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
+        parts = [np.asarray(self._variance(u[i : i + VARIANCE_CHUNK]), dtype=np.float64).reshape(-1)
+                 for i in range(0, len(u), VARIANCE_CHUNK)]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def physics_predictor(size_xy, c_ratio: float = C_RATIO) -> Predictor:
+    """The analytical (Lynch) model as a planner model; it has no posterior variance."""
+
+    def effects(u: np.ndarray) -> np.ndarray:
+        return push_physics(torch.as_tensor(u, dtype=torch.float64), size_xy, c_ratio=c_ratio).numpy()
+
+    return Predictor(effects, None, name="physics")
+
+
+def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: float = 0.005) -> Predictor:
+    """A model from `components.models` as a planner model. With its training pushes, it also
+    gives the NTK posterior variance (the training side is factorized once, reused per batch)."""
+    from components import models as models_mod  # the learning package; imported only when used
+
+    params = list(model.parameters())
+    dtype = params[0].dtype if params else torch.float64
+
+    def effects(u: np.ndarray) -> np.ndarray:
+        out = models_mod.predict(model, torch.as_tensor(u, dtype=dtype))
+        return out.detach().cpu().double().numpy()
+
+    variance = None
+    if train_u is not None:
+        from components.uncertainty import UncertaintyModel
+
+        if not params:
+            raise PlanningModelError(
+                f"a {getattr(model, 'kind', type(model).__name__)} model has no parameters, so no NTK "
+                f"posterior variance: active sampling needs a learned model (mlp or residual)"
+            )
+        unc = UncertaintyModel(model, np.asarray(train_u, dtype=np.float64).reshape(-1, 3), sigma)
+
+        def variance(u: np.ndarray) -> np.ndarray:
+            return unc.variance(u).detach().cpu().double().numpy()
+
+    return Predictor(effects, variance, name=str(getattr(model, "kind", type(model).__name__)))

@@ -1,0 +1,144 @@
+"""Control sampling for SST: pushes are drawn in large batches, their effects predicted (and
+for `active`, the candidates' posterior variances computed) in one model call per batch, and
+each drawn push carries a cache index, so the propagator looks its motion up instead of
+calling the network.
+
+`uniform`: pushes uniform over the bounds (side continuous in [0, 4), floored).
+`active`: each push is the lowest-variance of `candidates` uniform ones (the paper's b = 5).
+Either can draw from a predefined list of pushes (e.g. a dataset's pool) instead.
+Batches start small and double up to `batch_size`, so a 1 s replan does not wait on a full
+batch while long runs still amortize the model calls.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import numpy as np
+
+from components import push as push_mod
+from components.planning import geometry as geo
+from components.planning.predictors import Predictor
+
+Strategy = Literal["uniform", "active"]
+STRATEGIES = ("uniform", "active")
+FIRST_BATCH = 1000
+
+
+class ControlCache:
+    """Drawn pushes, their predicted effects and the relative poses along their motion."""
+
+    def __init__(
+        self,
+        predictor: Predictor,
+        rng: np.random.Generator,
+        strategy: Strategy = "uniform",
+        batch_size: int = 10_000,
+        candidates: int = 5,
+        motion_checks: int = 6,
+        controls: np.ndarray | None = None,
+        bounds: push_mod.PushBounds = push_mod.DEFAULT_BOUNDS,
+    ):
+        if strategy not in STRATEGIES:
+            raise ValueError(f"unknown sampler {strategy!r}; choose one of {', '.join(STRATEGIES)}")
+        if strategy == "active" and not predictor.has_variance:
+            predictor.variance(np.zeros((0, 3)))  # raises the clear PlanningModelError
+        self.predictor, self.rng, self.strategy = predictor, rng, strategy
+        self.batch_size, self.candidates, self.motion_checks = batch_size, candidates, motion_checks
+        self.bounds = bounds
+        self.controls = None if controls is None else push_mod.validate(controls, bounds)
+        self._control_var: np.ndarray | None = None
+        self._pushes: list[np.ndarray] = []  # per block: canonical pushes (B, 3)
+        self._sides: list[np.ndarray] = []  # continuous side in [0, 4) (B,)
+        self._effects: list[np.ndarray] = []  # (B, 3)
+        self._motion: list[np.ndarray] = []  # (B, K, 3)
+        self._starts: list[int] = []  # global index of each block's first row
+        self._next = 0  # global index of the next push to hand out
+        self._size = 0
+        self.model_time = 0.0  # seconds spent in model calls (effects and variance)
+
+    # --- filling ----------------------------------------------------------------------------
+    def _uniform(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        side = self.rng.uniform(0.0, push_mod.N_SIDES, n)
+        side = np.minimum(side, np.nextafter(push_mod.N_SIDES, 0))
+        off = self.rng.uniform(-self.bounds.offset_max, self.bounds.offset_max, n)
+        dist = self.rng.uniform(0.0, self.bounds.distance_max, n)
+        cont = np.stack([side, off, dist], axis=1)
+        return push_mod.from_continuous(cont), side
+
+    def _draw_batch(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        b = self.candidates if self.strategy == "active" else 1
+        if self.controls is not None:
+            rows = self.rng.integers(0, len(self.controls), n * b)
+            if b > 1:
+                if self._control_var is None:
+                    t0 = time.perf_counter()
+                    self._control_var = self.predictor.variance(self.controls)
+                    self.model_time += time.perf_counter() - t0
+                pick = self._control_var[rows].reshape(n, b).argmin(axis=1)
+                rows = rows.reshape(n, b)[np.arange(n), pick]
+            pushes = self.controls[rows]
+            return pushes, pushes[:, 0] + self.rng.uniform(0.0, 1.0, n) * 0.999
+        pushes, side = self._uniform(n * b)
+        if b > 1:
+            t0 = time.perf_counter()
+            var = self.predictor.variance(pushes).reshape(n, b)
+            self.model_time += time.perf_counter() - t0
+            pick = var.argmin(axis=1)
+            pushes = pushes.reshape(n, b, 3)[np.arange(n), pick]
+            side = side.reshape(n, b)[np.arange(n), pick]
+        return pushes, side
+
+    def _refill(self) -> None:
+        n = min(self.batch_size, max(FIRST_BATCH, self._size)) if self._size else min(FIRST_BATCH, self.batch_size)
+        pushes, side = self._draw_batch(n)
+        t0 = time.perf_counter()
+        effects = self.predictor.effects(pushes)
+        self.model_time += time.perf_counter() - t0
+        self._starts.append(self._size)
+        self._pushes.append(pushes)
+        self._sides.append(side)
+        self._effects.append(effects)
+        self._motion.append(geo.motion_steps(effects, self.motion_checks))
+        self._size += n
+
+    # --- use --------------------------------------------------------------------------------
+    def _locate(self, index: int) -> tuple[int, int]:
+        blk = int(np.searchsorted(self._starts, index, side="right")) - 1
+        if blk < 0 or index >= self._size:
+            raise IndexError(f"control index {index} was never drawn (cache holds {self._size})")
+        return blk, index - self._starts[blk]
+
+    def draw(self) -> tuple[float, float, float, int]:
+        """The next push as a planner control (side continuous, offset, distance, cache index)."""
+        if self._next >= self._size:
+            self._refill()
+        index = self._next
+        self._next += 1
+        blk, row = self._locate(index)
+        p = self._pushes[blk][row]
+        return float(self._sides[blk][row]), float(p[1]), float(p[2]), index
+
+    def motion(self, index: int) -> np.ndarray:
+        """Relative poses (K, 3) along the push's predicted motion; the last is its ΔT."""
+        blk, row = self._locate(index)
+        return self._motion[blk][row]
+
+    def push(self, index: int) -> np.ndarray:
+        blk, row = self._locate(index)
+        return self._pushes[blk][row]
+
+    def effect(self, index: int) -> np.ndarray:
+        blk, row = self._locate(index)
+        return self._effects[blk][row]
+
+    @property
+    def drawn(self) -> int:
+        return self._next
+
+    def drawn_pushes(self) -> np.ndarray:
+        """Canonical pushes handed out so far (n, 3), in order."""
+        if not self._pushes:
+            return np.zeros((0, 3))
+        return np.concatenate(self._pushes)[: self._next]

@@ -1,0 +1,222 @@
+"""Planning tasks (`configs/tasks/NAME.yaml`): the object, the scene, the goal, where problems
+start, and the planner settings — validated when loaded, and checked for feasibility on this
+table before any planning starts.
+
+Geometry follows the authors' setup moved into our table frame. Their table spans
+x ∈ [−0.76, 0.76], y ∈ [−1.1, −0.3] in the robot frame, i.e. 1.52 m × 0.80 m like ours, so
+ours is theirs shifted by +0.7 m in y: their region starts x ~ U(−0.2, 0.2), y ~ U(−0.9, −0.5)
+become y ~ U(−0.2, 0.2) around the table centre; their edge starts x ~ U(0.1, 0.2),
+y ~ U(−0.8, −0.6) and obstacles at (0.45, −0.6), (0.45, −0.8) become y ~ U(−0.1, 0.1) and
+obstacles at (0.45, ±0.1), between the starts and the +x edge they push to.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from components.config import CONFIG_ROOT, ConfigError, StrictModel, load
+from components.objects import known_objects, load_object
+from components.planning import geometry as geo
+from components.push import DEFAULT_BOUNDS
+from components.scene import ObstacleConfig, TableConfig
+
+TASKS_DIR = CONFIG_ROOT / "tasks"
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+Edge = Literal["+x", "-x", "+y", "-y"]
+
+
+class RegionGoal(StrictModel):
+    """The object's centre inside an axis-aligned rectangle, any yaw."""
+
+    kind: Literal["region"] = "region"
+    centre: tuple[float, float] = (0.0, 0.0)
+    size: tuple[Positive, Positive] = (0.1, 0.1)
+
+
+class EdgeGoal(StrictModel):
+    """The centre on the table and at least one footprint corner `overhang` beyond one of `edges`."""
+
+    kind: Literal["edge"] = "edge"
+    edges: list[Edge] = Field(default_factory=lambda: ["+x"], min_length=1)
+    overhang: Positive = 0.03
+
+
+class StartRegion(StrictModel):
+    """Problem starts are drawn uniformly from this box of poses (rejecting invalid ones and ones in the goal)."""
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+    yaw: tuple[float, float] = (-math.pi, math.pi)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "StartRegion":
+        for name in ("x", "y", "yaw"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"starts.{name} = ({lo}, {hi}): the lower limit exceeds the upper")
+        return self
+
+
+class PlannerConfig(StrictModel):
+    """SST and sampler settings; the defaults are OMPL's radii and the paper's budget."""
+
+    time_limit: Positive = 3.0  # s per problem
+    mode: Literal["first", "anytime"] = "first"  # stop at the first solution, or refine to the time limit
+    selection_radius: Positive = 0.2
+    pruning_radius: Positive = 0.1
+    goal_bias: Annotated[float, Field(ge=0, le=1)] = 0.05
+    batch_size: Annotated[int, Field(ge=1)] = 10_000  # controls drawn (and predicted) at once
+    candidates: Annotated[int, Field(ge=1)] = 5  # b: candidates per active sample
+    sigma: Positive = 0.005  # noise of the GP posterior used by the active sampler
+    motion_checks: Annotated[int, Field(ge=1)] = 6  # poses checked along each push
+    replan_time: Positive = 1.0  # s per closed-loop replan
+    max_pushes: Annotated[int, Field(ge=1)] = 10  # closed-loop budget of pushes in all
+    orientation_weight: NonNegative = 0.2  # w_o in the SE(2) metric of SST and of the reported errors
+
+    @model_validator(mode="after")
+    def _radii(self) -> "PlannerConfig":
+        if self.pruning_radius >= DEFAULT_BOUNDS.distance_max:
+            raise ValueError(
+                f"pruning_radius {self.pruning_radius} must be smaller than a push "
+                f"(≤ {DEFAULT_BOUNDS.distance_max} m), or the tree never grows"
+            )
+        return self
+
+
+class TaskConfig(StrictModel):
+    name: str
+    object: str
+    table: TableConfig = Field(default_factory=TableConfig)
+    obstacles: list[ObstacleConfig] = Field(default_factory=list)
+    obstacle_margin: NonNegative = 0.01  # m of clearance the planner keeps from obstacles
+    goal: Annotated[Union[RegionGoal, EdgeGoal], Field(discriminator="kind")]
+    starts: StartRegion
+    planner: PlannerConfig = Field(default_factory=PlannerConfig)
+
+
+def known_tasks(directory: Path = TASKS_DIR) -> list[str]:
+    return sorted(p.stem for p in directory.glob("*.yaml"))
+
+
+def load_task(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path = TASKS_DIR) -> "Task":
+    """The named task, validated and checked for feasibility; an unknown name lists the known ones."""
+    path = directory / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown task {name!r}; known tasks: {', '.join(known_tasks(directory))}")
+    cfg = load(TaskConfig, path, overrides)
+    if cfg.name != name:
+        raise ConfigError(f"{path}: name {cfg.name!r} does not match the file name {name!r}")
+    return Task(cfg)
+
+
+class Task:
+    """A validated task with its geometry resolved: the one object every planning and
+    evaluation function takes. Construction fails (ConfigError) on a task that cannot work."""
+
+    def __init__(self, cfg: TaskConfig):
+        if cfg.object not in known_objects():
+            raise ConfigError(f"task {cfg.name!r}: unknown object {cfg.object!r}; known objects: {', '.join(known_objects())}")
+        self.cfg = cfg
+        self.object = load_object(cfg.object)
+        self.size_xy = tuple(float(v) for v in self.object.size_xy)
+        self.table_half = (cfg.table.size[0] / 2, cfg.table.size[1] / 2)
+        self.obstacles = geo.obstacle_array(cfg.obstacles)
+        self._check_goal_feasible()
+
+    @property
+    def name(self) -> str:
+        return self.cfg.name
+
+    # --- judging poses -------------------------------------------------------------------
+    def valid(self, poses: np.ndarray) -> np.ndarray:
+        return geo.valid(poses, self.size_xy, self.table_half, self.obstacles, self.cfg.obstacle_margin)
+
+    def collides(self, poses: np.ndarray) -> np.ndarray:
+        """Whether the footprint touches an obstacle (no margin): what execution counts as a hit."""
+        if not len(self.obstacles):
+            return np.zeros(np.asarray(poses).shape[:-1], dtype=bool)
+        return (geo.obstacle_clearance(poses, self.size_xy, self.obstacles) < 0).any(axis=-1)
+
+    def goal_distance(self, poses: np.ndarray) -> np.ndarray:
+        g = self.cfg.goal
+        if isinstance(g, RegionGoal):
+            return geo.region_distance(poses, g.centre, g.size)
+        return geo.edge_distance(poses, self.size_xy, self.table_half, g.edges, g.overhang)
+
+    def in_goal(self, poses: np.ndarray) -> np.ndarray:
+        return self.goal_distance(poses) <= 0.0
+
+    def sample_goal(self, rng: np.random.Generator) -> np.ndarray | None:
+        """A pose in the goal (possibly invalid: the planner only steers toward it)."""
+        g = self.cfg.goal
+        if isinstance(g, RegionGoal):
+            return np.array(
+                [
+                    rng.uniform(g.centre[0] - g.size[0] / 2, g.centre[0] + g.size[0] / 2),
+                    rng.uniform(g.centre[1] - g.size[1] / 2, g.centre[1] + g.size[1] / 2),
+                    rng.uniform(-math.pi, math.pi),
+                ]
+            )
+        return geo.sample_edge_goal(rng, self.size_xy, self.table_half, g.edges, g.overhang)
+
+    # --- checks before planning ----------------------------------------------------------
+    def _check_goal_feasible(self) -> None:
+        """Raise unless some valid pose meets the goal (a deterministic search over goal samples)."""
+        rng = np.random.default_rng(0)
+        samples = [self.sample_goal(rng) for _ in range(2000)]
+        samples = np.array([s for s in samples if s is not None]).reshape(-1, 3)
+        if not len(samples) or not (self.valid(samples) & self.in_goal(samples)).any():
+            g = self.cfg.goal
+            what = (
+                f"a {g.size[0]} m × {g.size[1]} m region at {tuple(g.centre)}"
+                if isinstance(g, RegionGoal)
+                else f"a corner {g.overhang} m beyond edge(s) {', '.join(g.edges)} with the centre on the table"
+            )
+            raise ConfigError(
+                f"task {self.name!r}: the goal ({what}) cannot be met by a valid pose of {self.cfg.object} "
+                f"(size {self.size_xy}) on the {self.cfg.table.size[0]} m × {self.cfg.table.size[1]} m table "
+                f"with these obstacles"
+            )
+
+    def check_start(self, pose) -> np.ndarray:
+        """The start as a float array (3,), or a ConfigError naming why it cannot be planned from."""
+        p = np.asarray(pose, dtype=np.float64).reshape(-1)
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise ConfigError(f"task {self.name!r}: a start must be three finite numbers (x, y, θ), got {pose!r}")
+        if not geo.centre_on_table(p, self.table_half):
+            raise ConfigError(f"task {self.name!r}: start {tuple(p.round(4))} is off the table (half extents {self.table_half})")
+        if len(self.obstacles):
+            clear = geo.obstacle_clearance(p, self.size_xy, self.obstacles)
+            if (clear <= self.cfg.obstacle_margin).any():
+                i = int(np.argmin(clear))
+                raise ConfigError(
+                    f"task {self.name!r}: start {tuple(p.round(4))} overlaps obstacle {i} at "
+                    f"{tuple(self.obstacles[i, :2])} (clearance {clear[i]:.3f} m, margin {self.cfg.obstacle_margin} m)"
+                )
+        return p
+
+    def problems(self, n: int, seed: int) -> np.ndarray:
+        """n seeded start poses (n, 3): uniform over `starts`, valid, and not already in the goal."""
+        if n < 0:
+            raise ConfigError(f"number of problems must be ≥ 0, got {n}")
+        rng = np.random.default_rng(seed)
+        s = self.cfg.starts
+        out: list[np.ndarray] = []
+        for _ in range(200):
+            if len(out) >= n:
+                break
+            m = max(4 * (n - len(out)), 16)
+            cand = np.stack([rng.uniform(*s.x, m), rng.uniform(*s.y, m), rng.uniform(*s.yaw, m)], axis=1)
+            keep = self.valid(cand) & ~self.in_goal(cand)
+            out.extend(cand[keep])
+        if len(out) < n:
+            raise ConfigError(
+                f"task {self.name!r}: could not draw {n} valid starts outside the goal from starts {s.model_dump()}"
+            )
+        return np.array(out[:n]).reshape(n, 3)

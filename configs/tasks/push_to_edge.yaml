@@ -1,0 +1,33 @@
+# Push to edge (paper): push the (flipped) cracker box until a corner is at least 0.03 m
+# beyond the table edge, centre of mass still on the table, so it can be grasped. Two
+# cylinder obstacles (r = 0.04 m) stand between the starts and the +x edge. The authors'
+# geometry (robot frame: starts x ~ U(0.1, 0.2), y ~ U(−0.8, −0.6); obstacles at
+# (0.45, −0.6) and (0.45, −0.8); goal at the x = 0.76 edge) moved into our table frame
+# (y + 0.7 m). They planned with r = 0.05 as a margin: here r = 0.04 and obstacle_margin 0.01.
+name: push_to_edge
+object: cracker_box
+table:
+  size: [1.52, 0.80]
+obstacles:
+  - {x: 0.45, y: 0.1, radius: 0.04, height: 0.1}
+  - {x: 0.45, y: -0.1, radius: 0.04, height: 0.1}
+obstacle_margin: 0.01
+goal:
+  kind: edge
+  edges: ["+x"]
+  overhang: 0.03
+starts:
+  x: [0.1, 0.2]
+  y: [-0.1, 0.1]
+  yaw: [-3.141592653589793, 3.141592653589793]
+planner:
+  time_limit: 3.0
+  mode: first
+  selection_radius: 0.2
+  pruning_radius: 0.1
+  goal_bias: 0.05
+  batch_size: 10000
+  candidates: 5
+  motion_checks: 6
+  replan_time: 1.0
+  max_pushes: 10

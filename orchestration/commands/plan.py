@@ -1,0 +1,109 @@
+"""`activepusher plan`: plan a task's problems with SST and a push model, execute them in
+MuJoCo (open or closed loop), print the scores and write per-problem results and figures."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from components import dataset
+from components.config import ConfigError
+from components.planning.tasks import known_tasks, load_task
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan", help="plan and execute push tasks with SST (uniform or active sampling)")
+    p.add_argument("--task", required=True, help=f"one of {', '.join(known_tasks())}")
+    p.add_argument("--model", required=True, metavar="CHECKPOINT",
+                   help="a model checkpoint (.pt) trained on the task's object, or 'physics' for the analytical model")
+    p.add_argument("--train-data", type=Path, metavar="PARQUET",
+                   help="the model's training pushes (a push dataset); needed by --sampler active")
+    p.add_argument("--train-size", type=int, metavar="N", help="use only the first N ok rows of --train-data")
+    p.add_argument("--sampler", choices=["active", "uniform"], default="active")
+    p.add_argument("--problems", type=int, default=10, help="number of seeded problems (default 10)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--closed-loop", action="store_true", help="replan from the measured pose when short of the goal")
+    p.add_argument("--world", choices=["sim", "model"], default="sim",
+                   help="execute in MuJoCo (default) or with the planning model itself")
+    p.add_argument("--time-limit", type=float, help="planning seconds per problem (default: the task's)")
+    p.add_argument("--mode", choices=["first", "anytime"], help="stop at the first solution or refine to the limit")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a task value, e.g. --set planner.candidates=10 (repeatable)")
+    p.add_argument("--out", type=Path, help="output folder (default results/plan/TASK_SAMPLER_sSEED)")
+    p.add_argument("--no-figures", action="store_true", help="skip the per-problem figures")
+    p.set_defaults(func=run)
+
+
+def _train_pushes(args: argparse.Namespace) -> np.ndarray | None:
+    if args.train_data is None:
+        return None
+    try:
+        u, _ = dataset.arrays(dataset.read(args.train_data))
+    except dataset.DatasetError as e:
+        raise ConfigError(str(e)) from None
+    if args.train_size is not None:
+        if not 0 < args.train_size <= len(u):
+            raise ConfigError(f"--train-size {args.train_size}: {args.train_data} has {len(u)} ok pushes")
+        u = u[: args.train_size]
+    return u
+
+
+def summarize(df: pd.DataFrame) -> dict[str, float]:
+    """The table's summary line: rates and means over problems."""
+    return {
+        "problems": len(df),
+        "success": float(df["success"].mean()) if len(df) else math.nan,
+        "invalid": float(df["invalid"].mean()) if len(df) else math.nan,
+        "tracking_error": float(df["tracking_error"].mean()),
+        "path_length": float(df["path_length"].mean()),
+        "pushes_used": float(df["pushes_used"].mean()),
+        "planning_time": float(df["planning_time"].mean()),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from orchestration.cli import UsageError
+    from components.evaluation import check_model_object, plan_and_evaluate
+
+    if args.problems < 1:
+        raise UsageError(f"--problems must be at least 1, got {args.problems}")
+    if args.time_limit is not None and not args.time_limit > 0:
+        raise UsageError(f"--time-limit must be positive, got {args.time_limit}")
+    task = load_task(args.task, args.overrides)
+    if args.model == "physics" and args.sampler == "active":
+        raise UsageError("--sampler active needs a learned model: the analytical model has no posterior variance "
+                         "(use --sampler uniform with --model physics)")
+    if args.model == "physics":
+        model = "physics"
+    else:
+        from components.models import load_checkpoint
+
+        model, meta = load_checkpoint(args.model)
+        check_model_object(task, meta, model)
+    train_u = _train_pushes(args)
+    if args.sampler == "active" and train_u is None:
+        raise UsageError("--sampler active needs --train-data (the pushes the model was trained on)")
+    out = args.out or Path("results") / "plan" / f"{task.name}_{args.sampler}_s{args.seed}"
+    records = plan_and_evaluate(
+        task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed,
+        closed_loop=args.closed_loop, world=args.world, figures_dir=None if args.no_figures else out / "figures",
+        time_limit=args.time_limit, mode=args.mode, progress=True,
+    )
+    df = pd.DataFrame(records)
+    out.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out / "results.csv", index=False)
+    cols = ["problem", "success", "invalid", "failure", "tracking_error", "path_length", "pushes_used",
+            "planning_time", "planner_status"]
+    with pd.option_context("display.width", 160, "display.max_columns", 20, "display.float_format", "{:.3f}".format):
+        print(df[cols].to_string(index=False))
+    s = summarize(df)
+    loop = "closed loop" if args.closed_loop else "open loop"
+    print(f"\n{task.name} | model {args.model} | sampler {args.sampler} | {loop} | world {args.world} | seed {args.seed}")
+    print(f"success {s['success']:.0%}  invalid {s['invalid']:.0%}  tracking error {s['tracking_error']:.3f}  "
+          f"path length {s['path_length']:.3f}  pushes {s['pushes_used']:.1f}  planning time {s['planning_time']:.3f} s")
+    print(f"results: {out / 'results.csv'}" + ("" if args.no_figures else f"  figures: {out / 'figures'}"))
+    return 0
