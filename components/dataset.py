@@ -7,20 +7,34 @@ Columns (SI units, effect in the object's start frame):
   start_x, start_y, start_theta           object pose on the table before the push
   dx, dy, dtheta                          measured effect ΔT (NaN when the push is not ok)
   status (str)                            one of STATUSES; only 'ok' rows are used for training
+Extra columns written by the collector (readers must not rely on them): end_x, end_y, end_theta
+(resting pose after the push), max_tilt, settle_time, tracking_error.
+
+File metadata (parquet schema metadata under the key b"activepusher", JSON; `read_metadata`):
+object name and full object config, seed, scene (table) and physics (sim) parameters, push
+bounds, start-pose sampling, package version, format version.
 """
 
 from __future__ import annotations
 
+import json
+import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 PUSH_COLUMNS = ["side", "offset", "distance"]
 START_COLUMNS = ["start_x", "start_y", "start_theta"]
 EFFECT_COLUMNS = ["dx", "dy", "dtheta"]
 STATUSES = ("ok", "fell_off", "tipped", "unstable", "not_settled")
 REQUIRED_COLUMNS = ["push_id", *PUSH_COLUMNS, *START_COLUMNS, *EFFECT_COLUMNS, "status"]
+EXTRA_COLUMNS = ["end_x", "end_y", "end_theta", "max_tilt", "settle_time", "tracking_error"]
+METADATA_KEY = b"activepusher"
+FORMAT_VERSION = 1
 
 
 class DatasetError(ValueError):
@@ -71,3 +85,29 @@ def split_pool_test(df: pd.DataFrame, n_pool: int, n_test: int) -> tuple[pd.Data
     if n_pool + n_test > len(ok):
         raise DatasetError(f"asked for a pool of {n_pool} and a test set of {n_test}, but only {len(ok)} pushes are ok")
     return ok.iloc[:n_pool].reset_index(drop=True), ok.iloc[n_pool : n_pool + n_test].reset_index(drop=True)
+
+
+def write(df: pd.DataFrame, path: str | Path, metadata: dict[str, Any] | None = None) -> Path:
+    """Check and write a dataset (sorted by push_id) atomically: a temporary file renamed into
+    place, so a reader or a resumed run never sees half a file. `metadata` is stored as JSON."""
+    p = Path(path)
+    frame = check_frame(df, str(p)).sort_values("push_id", ignore_index=True)
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    meta = dict(table.schema.metadata or {})
+    meta.pop(b"pandas", None)  # pandas' blob holds nothing we need and varies between versions
+    meta[METADATA_KEY] = json.dumps({"format_version": FORMAT_VERSION, **(metadata or {})}, sort_keys=True).encode()
+    table = table.replace_schema_metadata(meta)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")
+    pq.write_table(table, tmp)
+    os.replace(tmp, p)
+    return p
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    """The JSON metadata stored with a dataset file ({} if it has none)."""
+    p = Path(path)
+    if not p.is_file():
+        raise DatasetError(f"dataset not found: {p}")
+    raw = (pq.read_schema(p).metadata or {}).get(METADATA_KEY)
+    return json.loads(raw) if raw else {}

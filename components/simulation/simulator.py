@@ -247,13 +247,27 @@ class PushSimulator:
             sens.append(self._wsens[0].copy())
             settle_steps += self.n_window
             last = self._wstate[0, -1]
-            v = self._wstate[0, :, self._qvel0 + ix.obj_qvel : self._qvel0 + ix.obj_qvel + 6]
-            if (np.linalg.norm(v[:, :3], axis=1).max() < s.settle_linear_speed
-                    and np.linalg.norm(v[:, 3:], axis=1).max() < s.settle_angular_speed):
+            if self._at_rest(self._wstate[0]):
                 settled = True
                 break
         return self._measure(start, u, np.concatenate(states), np.concatenate(sens), settled,
                              settle_steps, tracking)
+
+    def _at_rest(self, window: np.ndarray) -> bool:
+        """Whether the object stayed put over a window of states: its planar position moved less
+        than settle_linear_speed·window and its yaw less than settle_angular_speed·window.
+        Judged by the planar pose rather than instantaneous speeds, because a box resting across
+        the table edge chatters vertically (~0.1 mm, velocities flickering around zero) without
+        going anywhere; tipping is judged separately by the tilt."""
+        s, ix = self.sim, self.index
+        q = window[:, self._qpos0 + ix.obj_qpos : self._qpos0 + ix.obj_qpos + 7]
+        if not np.isfinite(q).all():
+            return False
+        yaw, _ = _yaw_and_tilt(q[:, 3:7])
+        duration = len(window) * s.timestep
+        moved = float(np.max(np.ptp(q[:, :2], axis=0)))
+        turned = float(np.ptp(np.unwrap(yaw)))
+        return moved < s.settle_linear_speed * duration and turned < s.settle_angular_speed * duration
 
     def _fallen(self, state: np.ndarray) -> bool:
         q = state[self._qpos0 + self.index.obj_qpos : self._qpos0 + self.index.obj_qpos + 3]
@@ -272,7 +286,9 @@ class PushSimulator:
         final = oq[-1]
         end = np.array([final[0], final[1], yaw[-1]])
         on_table = bool(self.table.contains(final[:2]))
-        if not finite or min_dist < -s.max_penetration or np.nanmax(np.linalg.norm(ov, axis=1)) > s.max_speed:
+        on_top = oq[:, 2] >= self.rest_z - s.fall_drop  # free fall after leaving the table is not a blow-up
+        too_fast = bool(finite and np.any(np.linalg.norm(ov[on_top], axis=1) > s.max_speed))
+        if not finite or min_dist < -s.max_penetration or too_fast:
             status = "unstable"
         elif not on_table or final[2] < self.rest_z - s.fall_drop:
             status = "fell_off"

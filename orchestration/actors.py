@@ -1,0 +1,53 @@
+"""Actor classes: thin holders of state that call components. They run unchanged in-process
+(`local` backend) or as Ray actors, so they take and return plain picklable data."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from components.objects import ObjectConfig
+from components.scene import ObstacleConfig, TableConfig
+
+
+def push_row(push_id: int, r: Any) -> dict[str, Any]:
+    """One dataset row (components.dataset columns) from a PushResult; effect NaN unless ok."""
+    ok = r.status == "ok"
+    d = r.delta if ok else np.full(3, np.nan)
+    return {
+        "push_id": int(push_id), "side": int(r.u[0]), "offset": float(r.u[1]), "distance": float(r.u[2]),
+        "start_x": float(r.start_pose[0]), "start_y": float(r.start_pose[1]), "start_theta": float(r.start_pose[2]),
+        "dx": float(d[0]), "dy": float(d[1]), "dtheta": float(d[2]), "status": r.status,
+        "end_x": float(r.end_pose[0]), "end_y": float(r.end_pose[1]), "end_theta": float(r.end_pose[2]),
+        "max_tilt": float(r.max_tilt), "settle_time": float(r.settle_time), "tracking_error": float(r.tracking_error),
+    }
+
+
+class SimulatorActor:
+    """Holds one PushSimulator (one MjModel + MjData) and labels pushes with it."""
+
+    def __init__(self, obj: dict, table: dict | None = None, obstacles: list[dict] | None = None,
+                 sim: dict | None = None) -> None:
+        from components.simulation import PushSimulator, SimConfig
+
+        self.sim = PushSimulator(
+            ObjectConfig.model_validate(obj),
+            TableConfig.model_validate(table or {}),
+            [ObstacleConfig.model_validate(o) for o in obstacles or []],
+            SimConfig.model_validate(sim or {}),
+        )
+
+    def pid(self) -> int:
+        return os.getpid()
+
+    def run_pushes(self, push_ids: list[int], pushes: np.ndarray, starts: np.ndarray) -> list[dict[str, Any]]:
+        """Simulate pushes[i] from starts[i]; one dataset row per push id."""
+        return [push_row(i, self.sim.push(s, u)) for i, u, s in zip(push_ids, pushes, starts)]
+
+    def push(self, start_pose: np.ndarray, u: np.ndarray) -> Any:
+        return self.sim.push(start_pose, u)
+
+    def execute_sequence(self, start_pose: np.ndarray, pushes: np.ndarray) -> Any:
+        return self.sim.execute_sequence(start_pose, pushes)

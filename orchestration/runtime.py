@@ -1,0 +1,261 @@
+"""Execution backends for actors: `local` (in-process, the same classes, for tests and laptops)
+and `ray` (a local Ray sized to the machine, or a cluster joined by address).
+
+A small general API, used by data collection and the sweep driver alike:
+
+    with make_runtime("ray", address=None) as rt:
+        a = rt.start_actor(SimulatorActor, cfg, num_cpus=1)
+        calls = [rt.submit(a, "run_pushes", ids, tag=shard) for ...]
+        for done in rt.as_completed(calls):
+            if done.actor_died:            # the process is gone: its work must be redone
+                a2 = rt.restart(done.call.actor)
+                ...
+            elif done.error: raise done.error
+            else: use(done.value)
+
+Why our own layer: Ray's `local_mode` was removed, and tests must run the real actor code
+without a cluster; the same calls then run unchanged on Ray. A dead actor is reported as a
+result (`Done.actor_died`), not an exception, so the caller decides what to redo.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Iterator
+
+BACKENDS = ("local", "ray")
+
+
+class ActorDiedError(RuntimeError):
+    """The actor's process ended (killed, crashed, node lost) before the call returned."""
+
+
+class RuntimeConfigError(ValueError):
+    """A backend that cannot be started as asked (unknown name, unreachable address)."""
+
+
+@dataclass(eq=False)
+class Actor:
+    """A handle to one actor; `restart` gives a new handle built with the same arguments."""
+
+    id: int
+    cls: type
+    args: tuple
+    kwargs: dict
+    num_cpus: float
+    handle: Any = field(repr=False, default=None)
+    alive: bool = True
+
+
+@dataclass(eq=False)
+class Call:
+    """One submitted method call; `tag` is whatever the caller wants back with the result."""
+
+    id: int
+    actor: Actor
+    method: str
+    args: tuple
+    kwargs: dict
+    tag: Any = None
+    ref: Any = field(repr=False, default=None)
+
+
+@dataclass(eq=False)
+class Done:
+    """A finished call: `value` on success, otherwise `error` (ActorDiedError if the actor died)."""
+
+    call: Call
+    value: Any = None
+    error: BaseException | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+    @property
+    def actor_died(self) -> bool:
+        return isinstance(self.error, ActorDiedError)
+
+
+class Runtime(ABC):
+    """Start actors, call their methods, collect results as they complete."""
+
+    name: str = "?"
+
+    def __init__(self) -> None:
+        self._ids = itertools.count()
+        self.actors: list[Actor] = []
+
+    @property
+    @abstractmethod
+    def num_cpus(self) -> int:
+        """CPUs this runtime can use (the cluster's, for Ray)."""
+
+    @abstractmethod
+    def _create(self, actor: Actor) -> Any: ...
+
+    @abstractmethod
+    def _submit(self, call: Call) -> Any: ...
+
+    @abstractmethod
+    def as_completed(self, calls: Iterable[Call], timeout: float | None = None) -> Iterator[Done]:
+        """Yield a Done for each call, in completion order."""
+
+    @abstractmethod
+    def _kill(self, actor: Actor) -> None: ...
+
+    def start_actor(self, cls: type, *args: Any, num_cpus: float = 1.0, **kwargs: Any) -> Actor:
+        actor = Actor(next(self._ids), cls, args, kwargs, num_cpus)
+        actor.handle = self._create(actor)
+        self.actors.append(actor)
+        return actor
+
+    def submit(self, actor: Actor, method: str, *args: Any, tag: Any = None, **kwargs: Any) -> Call:
+        call = Call(next(self._ids), actor, method, args, kwargs, tag)
+        call.ref = self._submit(call)
+        return call
+
+    def call(self, actor: Actor, method: str, *args: Any, **kwargs: Any) -> Any:
+        """Submit one call and wait for its value (raising its error)."""
+        done = next(iter(self.as_completed([self.submit(actor, method, *args, **kwargs)])))
+        if done.error is not None:
+            raise done.error
+        return done.value
+
+    def kill(self, actor: Actor) -> None:
+        if actor.alive:
+            actor.alive = False
+            self._kill(actor)
+        if actor in self.actors:
+            self.actors.remove(actor)
+
+    def restart(self, actor: Actor) -> Actor:
+        """Replace an actor (dead or alive) by a fresh one built with the same arguments."""
+        self.kill(actor)
+        return self.start_actor(actor.cls, *actor.args, num_cpus=actor.num_cpus, **actor.kwargs)
+
+    def shutdown(self) -> None:
+        for a in list(self.actors):
+            self.kill(a)
+
+    def __enter__(self) -> "Runtime":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.shutdown()
+
+
+class LocalRuntime(Runtime):
+    """In-process: actors are plain instances; a call runs when its result is asked for, in
+    submission order. Exceptions come back as `Done.error`, exactly as on Ray."""
+
+    name = "local"
+
+    @property
+    def num_cpus(self) -> int:
+        return 1
+
+    def _create(self, actor: Actor) -> Any:
+        return actor.cls(*actor.args, **actor.kwargs)
+
+    def _submit(self, call: Call) -> Any:
+        return None
+
+    def as_completed(self, calls: Iterable[Call], timeout: float | None = None) -> Iterator[Done]:
+        for call in list(calls):
+            if not call.actor.alive:
+                yield Done(call, error=ActorDiedError(f"actor {call.actor.id} was killed"))
+                continue
+            try:
+                value = getattr(call.actor.handle, call.method)(*call.args, **call.kwargs)
+            except Exception as e:  # noqa: BLE001 - handed to the caller, like Ray does
+                yield Done(call, error=e)
+            else:
+                yield Done(call, value=value)
+
+    def _kill(self, actor: Actor) -> None:
+        actor.handle = None
+
+
+class RayRuntime(Runtime):
+    """Ray: joins `address` (or RAY_ADDRESS) if given, else starts a local Ray sized to the
+    machine (or `num_cpus`). Shuts Ray down on exit only if it started it."""
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, num_cpus: int | None = None) -> None:
+        super().__init__()
+        import ray  # orchestration only; components never import ray
+
+        self._ray = ray
+        address = address or os.environ.get("RAY_ADDRESS") or None
+        self._owns = False
+        if not ray.is_initialized():
+            try:
+                if address:
+                    ray.init(address=address, logging_level="WARNING", log_to_driver=False)
+                else:
+                    ray.init(num_cpus=num_cpus or os.cpu_count() or 1, include_dashboard=False,
+                             logging_level="WARNING", log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError) as e:
+                raise RuntimeConfigError(f"could not start or join Ray (address={address!r}): {e}") from e
+            self._owns = True
+        self._remote_classes: dict[type, Any] = {}
+
+    @property
+    def num_cpus(self) -> int:
+        return int(self._ray.cluster_resources().get("CPU", 1))
+
+    def _create(self, actor: Actor) -> Any:
+        remote = self._remote_classes.get(actor.cls)
+        if remote is None:
+            remote = self._remote_classes[actor.cls] = self._ray.remote(actor.cls)
+        return remote.options(num_cpus=actor.num_cpus, max_restarts=0, max_task_retries=0).remote(
+            *actor.args, **actor.kwargs
+        )
+
+    def _submit(self, call: Call) -> Any:
+        return getattr(call.actor.handle, call.method).remote(*call.args, **call.kwargs)
+
+    def as_completed(self, calls: Iterable[Call], timeout: float | None = None) -> Iterator[Done]:
+        ray = self._ray
+        pending = {c.ref: c for c in calls}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=timeout)
+            if not ready:
+                raise TimeoutError(f"no result within {timeout} s ({len(pending)} calls pending)")
+            call = pending.pop(ready[0])
+            try:
+                value = ray.get(ready[0])
+            except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError) as e:
+                call.actor.alive = False
+                yield Done(call, error=ActorDiedError(f"actor {call.actor.id} ({call.actor.cls.__name__}) died: {e}"))
+            except ray.exceptions.RayTaskError as e:
+                yield Done(call, error=e.as_instanceof_cause())
+            else:
+                yield Done(call, value=value)
+
+    def _kill(self, actor: Actor) -> None:
+        try:
+            self._ray.kill(actor.handle, no_restart=True)
+        except Exception:  # noqa: BLE001 - already gone is fine
+            pass
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        if self._owns and self._ray.is_initialized():
+            self._ray.shutdown()
+
+
+def make_runtime(backend: str, address: str | None = None, num_cpus: int | None = None) -> Runtime:
+    """The named backend; `address` only makes sense for ray."""
+    if backend == "local":
+        if address:
+            raise RuntimeConfigError("--address needs --backend ray")
+        return LocalRuntime()
+    if backend == "ray":
+        return RayRuntime(address=address, num_cpus=num_cpus)
+    raise RuntimeConfigError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
