@@ -1,0 +1,89 @@
+"""Sweep configs: the shipped ones load and expand into the cells the grid implies; bad ones fail
+with an error naming the problem before any work (no store, no simulator touched)."""
+
+from __future__ import annotations
+
+import pytest
+
+from components.config import ConfigError
+from orchestration.cells import expand
+from orchestration.sweep_config import load_sweep
+
+
+@pytest.mark.parametrize("name", ["smoke", "quick", "paper"])
+def test_shipped_sweeps_load_and_expand(name: str) -> None:
+    cfg = load_sweep(name)
+    cells = expand(cfg)
+    keys = [c.key for c in cells]
+    assert len(set(keys)) == len(keys)
+    lg, pg = cfg.learning, cfg.planning
+    n_learn = len(cfg.objects) * len(lg.models) * len(lg.strategies) * len(lg.seeds)
+    n_plan = len(pg.tasks) * len(pg.samplers) * len(pg.models) * len(pg.data_sizes) * pg.repetitions
+    kinds = [c.kind for c in cells]
+    assert kinds.count("data") == len(cfg.objects)
+    assert kinds.count("learn") == n_learn and kinds.count("plan") == n_plan
+    pos = {k: i for i, k in enumerate(keys)}
+    for c in cells:  # dependencies come first and exist
+        assert all(pos[d] < pos[c.key] for d in c.deps)
+
+
+def test_paper_sweep_has_the_papers_scale() -> None:
+    cfg = load_sweep("paper")
+    assert cfg.data.n_pool == 9000 and cfg.data.n_test == 1000
+    assert cfg.learning.seeds == [0, 1, 2, 3, 4] and cfg.learning.sizes()[-1] == 100
+    assert cfg.planning.problems == 100 and cfg.planning.repetitions == 5
+
+
+def test_config_hash_changes_with_the_config_and_only_then() -> None:
+    a = {c.key: c.config_hash for c in expand(load_sweep("smoke"))}
+    b = {c.key: c.config_hash for c in expand(load_sweep("smoke"))}
+    assert a == b
+    c = {c.key: c.config_hash for c in expand(load_sweep("smoke", ["learning.training.epochs=31"]))}
+    changed = {k for k in a if a[k] != c[k]}
+    assert changed == {k for k in a if k.startswith("learn/")}
+
+
+def test_planning_reuses_learning_seeds_per_repetition() -> None:
+    cfg = load_sweep("smoke", ["learning.seeds=[3,4]", "planning.repetitions=3"])
+    plan = [c for c in expand(cfg) if c.kind == "plan"]
+    assert sorted({(c.config["repetition"], c.config["learn_seed"]) for c in plan}) == [(0, 3), (1, 4), (2, 3)]
+    assert all(c.deps[0].endswith(f"seed{c.config['learn_seed']}") for c in plan)
+
+
+@pytest.mark.parametrize("override, message", [
+    ("objects=[cracker_box,teapot]", "unknown object 'teapot'; known objects: banana, cracker_box"),
+    ("learning.strategies=[random,oracle]", "unknown strategy 'oracle'; known: "),
+    ("planning.tasks=[push_to_moon]", "unknown task 'push_to_moon'; known tasks: push_to_edge, push_to_region"),
+    ("learning.seeds=[]", "learning.seeds is empty"),
+    ("planning.data_sizes=[500]", "500 is larger than the pool"),
+    ("planning.data_sizes=[13]", "13 is not a number of labelled pushes"),
+    ("learning.rounds=100", "but data.n_pool is only 60"),
+    ("planning.tasks=[push_to_region]", "pushes 'mustard_bottle', which is not in objects"),
+    ("planning.models=[mlp-random]", "'mlp-random' is not learned by this sweep"),
+    ("learning.models=[transformer]", "learning.models.0 = 'transformer'"),
+    ("learning.labels=robot", "learning.labels = 'robot'"),
+    ("learning.training.epochz=3", "epochz: unknown key"),
+    ("planning.planner.time_limt=1", "planner.time_limt: unknown key"),
+    ("data.simulation.timestep=1", "timestep = 1"),
+    ("learning.seeds=[0,0]", "lists 0 twice"),
+])
+def test_bad_sweeps_fail_before_any_work(override: str, message: str, tmp_path, monkeypatch) -> None:
+    # nothing may be created: point the default store somewhere we can watch
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    with pytest.raises(ConfigError) as e:
+        load_sweep("smoke", [override])
+    assert message in str(e.value)
+    assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_bad_sweep_through_the_cli_is_one_line_and_exit_2(capsys) -> None:
+    from orchestration.cli import main
+
+    assert main(["sweep", "smoke", "--backend", "local", "--set", "learning.seeds=[]"]) == 2
+    err = capsys.readouterr().err
+    assert "activepusher sweep: error:" in err and "learning.seeds is empty" in err
+
+
+def test_unknown_sweep_name_lists_the_known() -> None:
+    with pytest.raises(ConfigError, match="known sweeps: paper, quick, smoke"):
+        load_sweep("huge")
