@@ -72,12 +72,18 @@ def region_distance(poses: np.ndarray, centre, size) -> np.ndarray:
     return np.sqrt(ox * ox + oy * oy)
 
 
+def half_extents(yaw: np.ndarray, size_xy) -> tuple[np.ndarray, np.ndarray]:
+    """Half extents along the table's x and y of the footprint turned by `yaw`."""
+    c, s = np.abs(np.cos(yaw)), np.abs(np.sin(yaw))
+    return (size_xy[0] * c + size_xy[1] * s) / 2, (size_xy[0] * s + size_xy[1] * c) / 2
+
+
 def overhang(poses: np.ndarray, size_xy, table_half, edge: str) -> np.ndarray:
     """How far the footprint's furthest corner reaches beyond the named table edge (m)."""
-    corners = footprint(poses, size_xy)
+    poses = np.asarray(poses, dtype=np.float64)
     axis = 0 if edge[1] == "x" else 1
     sign = 1.0 if edge[0] == "+" else -1.0
-    return (sign * corners[..., axis]).max(axis=-1) - table_half[axis]
+    return sign * poses[..., axis] + half_extents(poses[..., 2], size_xy)[axis] - table_half[axis]
 
 
 def edge_distance(poses: np.ndarray, size_xy, table_half, edges, min_overhang: float) -> np.ndarray:
@@ -143,3 +149,45 @@ def motion_steps(delta: np.ndarray, steps: int) -> np.ndarray:
     rel = se2.exp_twist(twist[..., None, :], np.broadcast_to(frac, delta.shape[:-1] + (steps,)))
     rel[..., -1, :] = delta
     return rel
+
+
+def pose_checks(size_xy, table_half, obstacles: np.ndarray, margin: float, goal) -> tuple:
+    """Scalar versions of `valid` and the goal distance for one pose (x, y, θ), in plain Python:
+    the planner calls them once per propagation, where numpy's per-call overhead dominates.
+    They agree with the batched functions (tested)."""
+    hx, hy = float(table_half[0]), float(table_half[1])
+    ex, ey = float(size_xy[0]) / 2, float(size_xy[1]) / 2
+    obs = [(float(o[0]), float(o[1]), float(o[2]) + float(margin)) for o in obstacles]
+    cos, sin, hypot = math.cos, math.sin, math.hypot
+
+    def is_valid(x: float, y: float, yaw: float) -> bool:
+        if abs(x) > hx or abs(y) > hy:
+            return False
+        if obs:
+            c, s = cos(yaw), sin(yaw)
+            for ox, oy, reach in obs:
+                dx, dy = ox - x, oy - y
+                lx, ly = abs(c * dx + s * dy) - ex, abs(c * dy - s * dx) - ey
+                d = hypot(max(lx, 0.0), max(ly, 0.0)) if (lx > 0.0 or ly > 0.0) else max(lx, ly)
+                if d <= reach:
+                    return False
+        return True
+
+    if goal.kind == "region":
+        gx, gy = float(goal.centre[0]), float(goal.centre[1])
+        gw, gh = float(goal.size[0]) / 2, float(goal.size[1]) / 2
+
+        def goal_distance(x: float, y: float, yaw: float) -> float:
+            return hypot(max(abs(x - gx) - gw, 0.0), max(abs(y - gy) - gh, 0.0))
+    else:
+        edges = [(0 if e[1] == "x" else 1, 1.0 if e[0] == "+" else -1.0) for e in goal.edges]
+        need = float(goal.overhang)
+
+        def goal_distance(x: float, y: float, yaw: float) -> float:
+            c, s = abs(cos(yaw)), abs(sin(yaw))
+            half = ((2 * ex) * c + (2 * ey) * s) / 2, ((2 * ex) * s + (2 * ey) * c) / 2
+            pos, lim = (x, y), (hx, hy)
+            short = min(max(need - (sign * pos[a] + half[a] - lim[a]), 0.0) for a, sign in edges)
+            return short + hypot(max(abs(x) - hx, 0.0), max(abs(y) - hy, 0.0))
+
+    return is_valid, goal_distance

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from components import se2
+from components.planning import geometry as geo
 from components.planning import ompl_adapter as oa
 from components.planning.predictors import Predictor
 from components.planning.sampling import ControlCache, Strategy
@@ -89,18 +90,25 @@ class Planner:
                     return float(g[0]), float(g[1]), float(g[2])
             return rng.uniform(-hx, hx), rng.uniform(-hy, hy), rng.uniform(-math.pi, math.pi)
 
+        valid_xy, goal_xy = geo.pose_checks(task.size_xy, task.table_half, task.obstacles,
+                                            task.cfg.obstacle_margin, task.cfg.goal)
+        cos, sin, remainder, two_pi = math.cos, math.sin, math.remainder, 2 * math.pi
+
         def is_valid(pose):
-            return bool(task.valid(np.asarray(pose)))
+            return valid_xy(pose[0], pose[1], pose[2])
 
         def propagate(pose, index):
-            poses = se2.compose(np.asarray(pose), cache.motion(index))
-            if len(poses) > 1 and not task.valid(poses[:-1]).all():
-                return None
-            end = poses[-1]
-            return float(end[0]), float(end[1]), float(end[2])
+            x, y, yaw = pose
+            c, s = cos(yaw), sin(yaw)
+            steps = cache.motion(index)
+            for rx, ry, rt in steps[:-1]:  # the end pose is checked by is_valid
+                if not valid_xy(x + c * rx - s * ry, y + s * rx + c * ry, yaw + rt):
+                    return None
+            rx, ry, rt = steps[-1]
+            return x + c * rx - s * ry, y + s * rx + c * ry, remainder(yaw + rt, two_pi)
 
         def goal_distance(pose):
-            return float(task.goal_distance(np.asarray(pose)))
+            return goal_xy(pose[0], pose[1], pose[2])
 
         problem = oa.SSTProblem(
             bounds_xy=((-hx, hx), (-hy, hy)),

@@ -15,6 +15,26 @@ from components.config import ConfigError
 from components.physics import C_RATIO, push_physics
 
 VARIANCE_CHUNK = 4096  # query pushes per posterior-variance call: bounds the NTK features' memory
+MODEL_THREADS = 1  # torch threads during planner model calls (see `_threads`)
+
+
+class _threads:
+    """Run torch on `n` threads inside the block, then restore. A control batch is a few
+    thousand tiny MLP evaluations: one thread does it in milliseconds, while torch's default
+    pool oversubscribes a shared CPU (planners run several to a machine) and was measured
+    50–100× slower on a busy 2-core host."""
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def __enter__(self):
+        self.old = torch.get_num_threads()
+        if self.n and self.n != self.old:
+            torch.set_num_threads(self.n)
+
+    def __exit__(self, *exc):
+        if torch.get_num_threads() != self.old:
+            torch.set_num_threads(self.old)
 
 
 class PlanningModelError(ConfigError):
@@ -29,10 +49,12 @@ class Predictor:
         effects: Callable[[np.ndarray], np.ndarray],
         variance: Callable[[np.ndarray], np.ndarray] | None = None,
         name: str = "model",
+        threads: int = MODEL_THREADS,
     ):
         self._effects = effects
         self._variance = variance
         self.name = name
+        self.threads = threads
 
     @property
     def has_variance(self) -> bool:
@@ -42,7 +64,8 @@ class Predictor:
         u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
         if not len(u):
             return np.zeros((0, 3))
-        return np.asarray(self._effects(u), dtype=np.float64).reshape(-1, 3)
+        with _threads(self.threads):
+            return np.asarray(self._effects(u), dtype=np.float64).reshape(-1, 3)
 
     def variance(self, u: np.ndarray) -> np.ndarray:
         if self._variance is None:
@@ -50,8 +73,9 @@ class Predictor:
                 f"{self.name} has no posterior variance: active sampling needs a learned model and its training pushes"
             )
         u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
-        parts = [np.asarray(self._variance(u[i : i + VARIANCE_CHUNK]), dtype=np.float64).reshape(-1)
-                 for i in range(0, len(u), VARIANCE_CHUNK)]
+        with _threads(self.threads):
+            parts = [np.asarray(self._variance(u[i : i + VARIANCE_CHUNK]), dtype=np.float64).reshape(-1)
+                     for i in range(0, len(u), VARIANCE_CHUNK)]
         return np.concatenate(parts) if parts else np.zeros(0)
 
 

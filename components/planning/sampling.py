@@ -49,13 +49,11 @@ class ControlCache:
         self.bounds = bounds
         self.controls = None if controls is None else push_mod.validate(controls, bounds)
         self._control_var: np.ndarray | None = None
-        self._pushes: list[np.ndarray] = []  # per block: canonical pushes (B, 3)
-        self._sides: list[np.ndarray] = []  # continuous side in [0, 4) (B,)
-        self._effects: list[np.ndarray] = []  # (B, 3)
-        self._motion: list[np.ndarray] = []  # (B, K, 3)
-        self._starts: list[int] = []  # global index of each block's first row
-        self._next = 0  # global index of the next push to hand out
-        self._size = 0
+        self._pushes = np.zeros((0, 3))  # canonical pushes handed out by index
+        self._sides = np.zeros(0)  # their continuous side in [0, 4)
+        self._effects = np.zeros((0, 3))
+        self._motion = np.zeros((0, motion_checks, 3))  # per index: K relative poses (x, y, θ)
+        self._next = 0  # index of the next push to hand out
         self.model_time = 0.0  # seconds spent in model calls (effects and variance)
 
     # --- filling ----------------------------------------------------------------------------
@@ -91,47 +89,37 @@ class ControlCache:
         return pushes, side
 
     def _refill(self) -> None:
-        n = min(self.batch_size, max(FIRST_BATCH, self._size)) if self._size else min(FIRST_BATCH, self.batch_size)
+        size = len(self._sides)
+        n = min(self.batch_size, max(FIRST_BATCH, size))
         pushes, side = self._draw_batch(n)
         t0 = time.perf_counter()
         effects = self.predictor.effects(pushes)
         self.model_time += time.perf_counter() - t0
-        self._starts.append(self._size)
-        self._pushes.append(pushes)
-        self._sides.append(side)
-        self._effects.append(effects)
-        self._motion.append(geo.motion_steps(effects, self.motion_checks))
-        self._size += n
+        self._pushes = np.concatenate([self._pushes, pushes])
+        self._sides = np.concatenate([self._sides, side])
+        self._effects = np.concatenate([self._effects, effects])
+        self._motion = np.concatenate([self._motion, geo.motion_steps(effects, self.motion_checks)])
 
     # --- use --------------------------------------------------------------------------------
-    def _locate(self, index: int) -> tuple[int, int]:
-        blk = int(np.searchsorted(self._starts, index, side="right")) - 1
-        if blk < 0 or index >= self._size:
-            raise IndexError(f"control index {index} was never drawn (cache holds {self._size})")
-        return blk, index - self._starts[blk]
-
     def draw(self) -> tuple[float, float, float, int]:
         """The next push as a planner control (side continuous, offset, distance, cache index)."""
-        if self._next >= self._size:
+        if self._next >= len(self._sides):
             self._refill()
-        index = self._next
+        i = self._next
         self._next += 1
-        blk, row = self._locate(index)
-        p = self._pushes[blk][row]
-        return float(self._sides[blk][row]), float(p[1]), float(p[2]), index
+        p = self._pushes[i]
+        return float(self._sides[i]), float(p[1]), float(p[2]), i
 
-    def motion(self, index: int) -> np.ndarray:
-        """Relative poses (K, 3) along the push's predicted motion; the last is its ΔT."""
-        blk, row = self._locate(index)
-        return self._motion[blk][row]
+    def motion(self, index: int) -> list[list[float]]:
+        """Relative poses (K × (x, y, θ)) along the push's predicted motion, the last its ΔT, as
+        plain lists: the propagator's scalar arithmetic on them beats numpy for one push."""
+        return self._motion[index].tolist()
 
     def push(self, index: int) -> np.ndarray:
-        blk, row = self._locate(index)
-        return self._pushes[blk][row]
+        return self._pushes[index]
 
     def effect(self, index: int) -> np.ndarray:
-        blk, row = self._locate(index)
-        return self._effects[blk][row]
+        return self._effects[index]
 
     @property
     def drawn(self) -> int:
@@ -139,6 +127,4 @@ class ControlCache:
 
     def drawn_pushes(self) -> np.ndarray:
         """Canonical pushes handed out so far (n, 3), in order."""
-        if not self._pushes:
-            return np.zeros((0, 3))
-        return np.concatenate(self._pushes)[: self._next]
+        return self._pushes[: self._next]

@@ -1,0 +1,95 @@
+"""`activepusher bench plan`: SST speed with uniform against active control sampling, same
+process, same problems, same model.
+
+Reports propagations per second (SST iterations: one control sampled, propagated and checked
+each) and the median time to the first solution over a fixed, seeded problem set. The model
+is a small residual network fitted for the benchmark to pushes labelled by the analytical
+model (speed does not depend on what the labels are); active sampling pays for the NTK
+posterior variance of b candidates per control, batched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan", help="SST propagations/s and time to first solution, uniform vs active sampling")
+    p.add_argument("--task", default="push_to_region")
+    p.add_argument("--problems", type=int, default=10, help="fixed seeded problems (default 10)")
+    p.add_argument("--time-limit", type=float, default=3.0, help="seconds per problem (default 3)")
+    p.add_argument("--anytime", type=float, default=1.0,
+                   help="seconds of anytime refinement per problem for the steady-state rate (default 1; 0 skips)")
+    p.add_argument("--train-size", type=int, default=50, help="training pushes of the benchmark model")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def _model(task, n: int, seed: int):
+    from components import models
+    from components import push as push_mod
+    from components.physics import push_physics
+
+    u = push_mod.sample(n, np.random.default_rng(seed))
+    y = push_physics(torch.as_tensor(u), task.size_xy).numpy()
+    model = models.build_model("residual", task.size_xy, seed=seed)
+    models.fit(model, u, y, models.TrainingConfig(epochs=100), seed=seed)
+    return model, u
+
+
+def run(args: argparse.Namespace) -> int:
+    from orchestration.cli import UsageError
+    from components.evaluation import problem_seed
+    from components.planning.planner import Planner
+    from components.planning.predictors import learned_predictor
+    from components.planning.tasks import load_task
+
+    if args.problems < 1 or args.train_size < 1 or not args.time_limit > 0:
+        raise UsageError("--problems, --train-size and --time-limit must be positive")
+    task = load_task(args.task)
+    model, train_u = _model(task, args.train_size, args.seed)
+    predictor = learned_predictor(model, train_u, task.cfg.planner.sigma)
+    starts = task.problems(args.problems, args.seed)
+    rows = {}
+    for sampler in ("uniform", "active"):
+        planner = Planner(task, predictor, sampler)
+        planner.plan(starts[0], seed=1, time_limit=0.2)  # warm-up: imports, first allocations
+        first, props, solve, solved, var = [], 0, 0.0, 0, []
+        for i, s in enumerate(starts):
+            p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.time_limit, mode="first")
+            first.append(p.planning_time if p.solved else float("inf"))
+            props += p.propagations
+            solve += p.planning_time
+            solved += p.solved
+            var.append(p.mean_variance)
+        any_props, any_time = 0, 0.0
+        if args.anytime > 0:
+            for i, s in enumerate(starts[:3]):
+                p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.anytime, mode="anytime")
+                any_props += p.propagations
+                any_time += p.planning_time
+        rows[sampler] = {
+            "props_per_s": props / solve if solve else float("nan"),
+            "anytime_props_per_s": any_props / any_time if any_time else float("nan"),
+            "median_first": statistics.median(first),
+            "solved": solved,
+            "plan_variance": float(np.nanmean(var)) if not np.isnan(var).all() else float("nan"),
+        }
+    print(f"bench plan: task {task.name}, {args.problems} problems, first-solution budget {args.time_limit} s, "
+          f"residual model on {args.train_size} pushes, b = {task.cfg.planner.candidates}, "
+          f"batch {task.cfg.planner.batch_size}, model calls on {predictor.threads} torch thread(s)")
+    print(f"{'sampler':>8} | {'solved':>6} | {'median t_first [s]':>18} | {'props/s (first)':>15} | "
+          f"{'props/s (anytime)':>17} | {'mean var of plan pushes':>23}")
+    for name, r in rows.items():
+        print(f"{name:>8} | {r['solved']:>3}/{args.problems:<2} | {r['median_first']:>18.4f} | {r['props_per_s']:>15.0f} | "
+              f"{r['anytime_props_per_s']:>17.0f} | {r['plan_variance']:>23.4g}")
+    u, a = rows["uniform"], rows["active"]
+    print(f"active/uniform: propagations/s ×{a['props_per_s'] / u['props_per_s']:.2f} (first), "
+          f"×{a['anytime_props_per_s'] / u['anytime_props_per_s']:.2f} (anytime); "
+          f"median time to first solution ×{a['median_first'] / u['median_first']:.2f}")
+    return 0

@@ -1,0 +1,175 @@
+"""Executing plans and scoring them: the noise-free model world reproduces plans exactly, the
+MuJoCo pipeline runs end to end on a tiny problem set, success/invalid follow their
+definitions, closed loop stays within its push budget, and the command reports and rejects."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from components import push as push_mod
+from components.config import ConfigError
+from components.evaluation import (
+    Execution, ModelWorld, PushOutcome, check_model_object, evaluate_problem, execute, plan_and_evaluate,
+)
+from components.physics import push_physics
+from components.planning import load_task
+from components.planning.planner import Plan, Planner
+from components.planning.predictors import physics_predictor
+from orchestration.cli import main
+
+RECORD_KEYS = {"success", "invalid", "failure", "tracking_error", "path_length", "pushes_used", "planning_time",
+               "planner_status", "planned_pushes", "final_goal_distance", "replans", "problem", "sampler"}
+
+
+@pytest.mark.parametrize("name", ["push_to_region", "push_to_edge"])
+def test_with_the_planning_model_as_the_world_the_executed_path_is_the_plan(name):
+    task = load_task(name)
+    pred = physics_predictor(task.size_xy)
+    planner = Planner(task, pred)
+    for i, start in enumerate(task.problems(2, 1)):
+        out = evaluate_problem(task, planner, ModelWorld(task, pred), start, seed=i)
+        plan, log = out.plans[0], out.execution
+        assert out.record["success"] and not out.record["invalid"]
+        assert log.n_pushes == plan.n_pushes and np.allclose(np.array(log.executed), plan.states, atol=1e-9)
+        assert out.record["tracking_error"] < 1e-9
+
+
+class _ScriptedWorld:
+    """A world whose pushes move the object by fixed steps and can report a hit at one push."""
+
+    def __init__(self, step, hit_at=None):
+        self.step, self.hit_at, self.n = np.asarray(step), hit_at, 0
+
+    def push(self, pose, u):
+        self.n += 1
+        return PushOutcome(np.asarray(pose) + self.step, "ok", self.n == self.hit_at)
+
+
+def _line_plan(start, step, k):
+    states = np.array([start + i * np.asarray(step) for i in range(k + 1)])
+    pushes = np.tile([0.0, 0.0, 0.1], (k, 1))
+    return Plan(start=start, states=states, pushes=pushes, effects=np.tile(step, (k, 1)), solved=True,
+                status="exact", goal_distance=0.0, planning_time=0.0, propagations=k, path_length=0.0)
+
+
+def test_success_needs_the_goal_before_any_invalid_push():
+    task = load_task("push_to_region")
+    start, step = np.array([-0.3, 0.0, 0.0]), np.array([0.1, 0.0, 0.0])
+    ok = execute(task, _line_plan(start, step, 4), _ScriptedWorld(step))
+    assert ok.reached_at == 3 and ok.invalid_at is None and ok.n_pushes == 3  # stops at the goal
+    hit = execute(task, _line_plan(start, step, 4), _ScriptedWorld(step, hit_at=2))
+    assert hit.invalid_at == 2 and hit.failure == "hit_obstacle" and hit.reached_at is None and hit.n_pushes == 2
+    off = execute(task, _line_plan(np.array([0.6, 0.3, 0.0]), step, 2), _ScriptedWorld(step))
+    assert off.invalid_at == 2 and off.failure == "fell_off"
+
+
+def test_tracking_error_is_the_mean_se2_deviation_from_the_plan():
+    task = load_task("push_to_region")
+    start, step = np.array([-0.35, 0.0, 0.0]), np.array([0.1, 0.0, 0.0])
+    drift = np.array([0.1, 0.01, 0.05])  # each executed push drifts by 0.01 m and 0.05 rad more
+    log = execute(task, _line_plan(start, step, 2), _ScriptedWorld(drift))
+    assert log.tracking_error(0.2) == pytest.approx(np.mean([0.01 + 0.2 * 0.05, 0.02 + 0.2 * 0.1]))
+
+
+def test_mujoco_pipeline_runs_on_a_tiny_problem_set(tmp_path):
+    records = plan_and_evaluate("push_to_region", "physics", sampler="uniform", problems=2, seed=0, world="sim",
+                                figures_dir=tmp_path)
+    assert len(records) == 2
+    for r in records:
+        assert RECORD_KEYS <= set(r)
+        assert r["planner_status"] == "exact" and 1 <= r["pushes_used"] <= r["planned_pushes"]
+        assert r["success"] == (r["final_goal_distance"] == 0.0 and not r["invalid"])
+        assert math.isfinite(r["tracking_error"]) and r["tracking_error"] >= 0
+        assert (tmp_path / r["figure"].split("/")[-1]).stat().st_size > 5000
+
+
+def test_closed_loop_replans_within_the_push_budget():
+    task = load_task("push_to_edge", ["planner.max_pushes=4"])
+    records = plan_and_evaluate(task, "physics", problems=2, seed=1, world="sim", closed_loop=True)
+    for r in records:
+        assert r["pushes_used"] <= 4
+        if not r["success"]:
+            assert r["failure"] in ("push_budget", "plan_failed", "hit_obstacle", "fell_off", "tipped", "unstable",
+                                    "rejected", "replan_start_invalid")
+
+
+def test_unsolved_plans_are_recorded_not_executed():
+    task = load_task("push_to_region")
+    tiny = np.array([[s, 0.0, 0.002] for s in range(4)])
+    planner = Planner(task, physics_predictor(task.size_xy), controls=tiny)
+    out = evaluate_problem(task, planner, ModelWorld(task, physics_predictor(task.size_xy)),
+                           np.array([0.2, 0.2, 0.0]), seed=0, time_limit=0.2)
+    r = out.record
+    assert not r["success"] and r["failure"] == "plan_failed" and r["pushes_used"] == 0
+    assert r["planner_status"] != "exact" and r["plan_goal_distance"] > 0.1
+
+
+# --- models and the command --------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_checkpoint(tmp_path_factory):
+    from components import models
+
+    d = tmp_path_factory.mktemp("model")
+    task = load_task("push_to_region")
+    u = push_mod.sample(30, np.random.default_rng(0))
+    y = push_physics(torch.as_tensor(u), task.size_xy).numpy()
+    df = pd.DataFrame({"push_id": np.arange(30), "side": u[:, 0].astype(np.int8), "offset": u[:, 1],
+                       "distance": u[:, 2], "start_x": 0.0, "start_y": 0.0, "start_theta": 0.0,
+                       "dx": y[:, 0], "dy": y[:, 1], "dtheta": y[:, 2], "status": "ok"})
+    df.to_parquet(d / "train.parquet")
+    paths = {}
+    for obj in ("mustard_bottle", "banana"):
+        from components.objects import load_object
+
+        m = models.build_model("residual", load_object(obj).size_xy, config=models.ModelConfig(hidden=[16, 16]))
+        models.fit(m, u, y, models.TrainingConfig(epochs=30), seed=0)
+        paths[obj] = models.save_checkpoint(d / f"{obj}.pt", m, {"object": obj})
+    return paths, d / "train.parquet"
+
+
+def test_a_checkpoint_of_another_object_is_rejected_before_planning(small_checkpoint):
+    from components.models import load_checkpoint
+
+    paths, _ = small_checkpoint
+    task = load_task("push_to_region")
+    model, meta = load_checkpoint(paths["banana"])
+    with pytest.raises(ConfigError, match="'banana'.*'mustard_bottle'"):
+        check_model_object(task, meta, model)
+    with pytest.raises(ConfigError, match="size"):
+        plan_and_evaluate(task, model, problems=1, world="model")
+
+
+def test_plan_command_active_with_a_checkpoint_writes_results(small_checkpoint, tmp_path, capsys):
+    paths, train = small_checkpoint
+    rc = main(["plan", "--task", "push_to_region", "--model", str(paths["mustard_bottle"]), "--train-data", str(train),
+               "--sampler", "active", "--problems", "2", "--seed", "3", "--world", "model", "--out", str(tmp_path)])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "success" in out and "sampler active" in out
+    df = pd.read_csv(tmp_path / "results.csv")
+    assert len(df) == 2 and (df["sampler"] == "active").all() and df["plan_mean_variance"].notna().all()
+    assert len(list((tmp_path / "figures").glob("*.png"))) == 2
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--task", "push_to_moon", "--model", "physics"], "unknown task"),
+    (["--task", "push_to_region", "--model", "physics", "--sampler", "active"], "needs a learned model"),
+    (["--task", "push_to_region", "--model", "/nonexistent.pt", "--sampler", "uniform"], "checkpoint not found"),
+    (["--task", "push_to_region", "--model", "physics", "--sampler", "uniform", "--problems", "0"], "at least 1"),
+])
+def test_plan_command_bad_input_is_one_line_and_exit_2(argv, message, capsys):
+    assert main(["plan", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_plan_command_rejects_a_checkpoint_of_another_object(small_checkpoint, capsys):
+    paths, train = small_checkpoint
+    rc = main(["plan", "--task", "push_to_region", "--model", str(paths["banana"]), "--train-data", str(train),
+               "--problems", "1", "--world", "model"])
+    assert rc == 2 and "banana" in capsys.readouterr().err
