@@ -74,7 +74,8 @@ class LearningGrid(StrictModel):
     physics_baseline: bool = True  # one cell per object scoring the analytical model on the test set
     training: dict[str, Any] = Field(default_factory=dict)  # overrides of components.models.TrainingConfig
     model: dict[str, Any] = Field(default_factory=dict)  # overrides of components.models.ModelConfig
-    acquisition: dict[str, Any] = Field(default_factory=dict)  # options for components.acquisition.select
+    # per strategy, options for components.acquisition.select, e.g. {bait: {mode: forward}}
+    acquisition: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
     @field_validator("models", "strategies")
     @classmethod
@@ -208,6 +209,9 @@ def check_sweep(cfg: SweepConfig) -> None:
     for s in cfg.learning.strategies:
         if s not in strategies:
             problems.append(f"learning.strategies: unknown strategy {s!r}; known: {', '.join(strategies)}")
+    for s, opts in cfg.learning.acquisition.items():
+        if s not in cfg.learning.strategies:
+            problems.append(f"learning.acquisition: options for {s!r}, which is not in learning.strategies")
     if cfg.planning.enabled:
         for t in cfg.planning.tasks:
             try:
@@ -225,6 +229,10 @@ def check_sweep(cfg: SweepConfig) -> None:
     if problems:
         raise ConfigError(f"invalid sweep {cfg.name!r}:\n  " + "\n  ".join(problems))
     # The owners' schemas validate the overrides the sweep passes through.
+    from components.acquisition import check_strategy
+
+    for s in cfg.learning.strategies:
+        check_strategy(s, cfg.learning.acquisition.get(s))
     training_config(cfg.learning.training)
     model_config(cfg.learning.model)
     simulation_config(cfg.data.simulation)

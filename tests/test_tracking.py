@@ -98,3 +98,37 @@ def test_default_store_is_under_results() -> None:
     finally:
         if env is not None:
             os.environ["MLFLOW_TRACKING_URI"] = env
+
+
+def test_ui_serves_the_store_on_localhost(tmp_path: Path) -> None:
+    """`activepusher ui` serves the project's store on 127.0.0.1; the Tracker can use it as a server."""
+    import subprocess
+    import sys
+    import time
+    import urllib.request
+
+    store = tr.Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    store.check()
+    exp = store.experiment("served")
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "orchestration.cli", "ui", "--port", str(port),
+                             "--tracking-uri", store.uri], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        url = f"http://127.0.0.1:{port}"
+        deadline = time.time() + 60
+        while True:
+            try:
+                with urllib.request.urlopen(url + "/health", timeout=2) as r:
+                    if r.status == 200:
+                        break
+            except OSError:
+                if time.time() > deadline or proc.poll() is not None:
+                    raise
+                time.sleep(0.5)
+        remote = tr.Tracker(url)
+        remote.check()
+        assert remote.client.get_experiment_by_name("served").experiment_id == exp
+    finally:
+        os.killpg(proc.pid, 15)
+        proc.wait(timeout=30)

@@ -20,7 +20,7 @@ def command(tracking_uri: str | None, port: int) -> list[str]:
     from orchestration.tracking import Tracker
 
     t = Tracker(tracking_uri)
-    cmd = [sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port),
+    cmd = [sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port), "--workers", "1",
            "--backend-store-uri", t.uri]
     if t.artifact_root is not None:
         cmd += ["--artifacts-destination", str(t.artifact_root)]
