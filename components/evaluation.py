@@ -66,20 +66,33 @@ class ModelWorld:
 
 
 class SimulatorWorld:
-    """MuJoCo: the task's object on its finite table with its obstacles as real bodies."""
+    """MuJoCo: the task's object on its finite table with its obstacles as real bodies.
+
+    `PushSimulator.push` refuses a start whose footprint is not entirely on the table, but
+    executing a plan must continue from a measured pose whose corner overhangs an edge with the
+    centre of mass still supported (push-to-edge passes through such poses on the way to its
+    goal). Such a start is run through the simulator's episode directly; a start with the centre
+    off the table is 'rejected' (the object would have fallen).
+    """
 
     def __init__(self, task: Task, sim_config: Any = None):
         from components.simulation.simulator import PushSimulator, StartPoseError
 
         self._start_error = StartPoseError
+        self.task = task
         self.sim = PushSimulator(task.object, task.cfg.table, list(task.cfg.obstacles), sim_config)
 
     def push(self, pose: np.ndarray, u: np.ndarray) -> PushOutcome:
+        from components import push as push_mod
+
+        pose = np.asarray(pose, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
         try:
-            r = self.sim.push(np.asarray(pose, dtype=np.float64), np.asarray(u, dtype=np.float64))
+            r = self.sim.push(pose, u)
         except self._start_error:
-            # the simulator places objects only with the whole footprint on the table
-            return PushOutcome(end_pose=np.asarray(pose, dtype=np.float64), status="rejected", hit_obstacle=False)
+            if not (np.isfinite(pose).all() and geo.centre_on_table(pose, self.task.table_half)):
+                return PushOutcome(end_pose=pose, status="rejected", hit_obstacle=False)
+            r = self.sim._push(pose, push_mod.validate(u)[0])  # overhanging but supported start
         return PushOutcome(end_pose=np.asarray(r.end_pose, dtype=np.float64), status=r.status,
                            hit_obstacle=bool(r.hit_obstacle))
 
@@ -206,7 +219,7 @@ def evaluate_problem(
                 log.failure = "plan_failed"  # the planner found no push that helps from here
                 break
             try:
-                plan = planner.plan(log.pose, seed + 7919 * len(plans), time_limit=p.replan_time, mode="first")
+                plan = planner.plan(log.pose, seed + 7919 * len(plans), time_limit=p.replan_time, mode=mode)
             except ConfigError:  # the measured pose is valid but not plannable (e.g. within the margin)
                 log.failure = "replan_start_invalid"
                 break

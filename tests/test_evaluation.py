@@ -20,13 +20,14 @@ from components.planning.planner import Plan, Planner
 from components.planning.predictors import physics_predictor
 from orchestration.cli import main
 
+FIRST = ["planner.mode=first"]  # stop at the first solution: the tests need plans, not refined ones
 RECORD_KEYS = {"success", "invalid", "failure", "tracking_error", "path_length", "pushes_used", "planning_time",
                "planner_status", "planned_pushes", "final_goal_distance", "replans", "problem", "sampler"}
 
 
 @pytest.mark.parametrize("name", ["push_to_region", "push_to_edge"])
 def test_with_the_planning_model_as_the_world_the_executed_path_is_the_plan(name):
-    task = load_task(name)
+    task = load_task(name, FIRST)
     pred = physics_predictor(task.size_xy)
     planner = Planner(task, pred)
     for i, start in enumerate(task.problems(2, 1)):
@@ -76,7 +77,7 @@ def test_tracking_error_is_the_mean_se2_deviation_from_the_plan():
 
 def test_mujoco_pipeline_runs_on_a_tiny_problem_set(tmp_path):
     records = plan_and_evaluate("push_to_region", "physics", sampler="uniform", problems=2, seed=0, world="sim",
-                                figures_dir=tmp_path)
+                                figures_dir=tmp_path, mode="first")
     assert len(records) == 2
     for r in records:
         assert RECORD_KEYS <= set(r)
@@ -87,7 +88,7 @@ def test_mujoco_pipeline_runs_on_a_tiny_problem_set(tmp_path):
 
 
 def test_closed_loop_replans_within_the_push_budget():
-    task = load_task("push_to_edge", ["planner.max_pushes=4"])
+    task = load_task("push_to_edge", ["planner.max_pushes=4", *FIRST])
     records = plan_and_evaluate(task, "physics", problems=2, seed=1, world="sim", closed_loop=True)
     for r in records:
         assert r["pushes_used"] <= 4
@@ -97,7 +98,7 @@ def test_closed_loop_replans_within_the_push_budget():
 
 
 def test_unsolved_plans_are_recorded_not_executed():
-    task = load_task("push_to_region")
+    task = load_task("push_to_region", FIRST)
     tiny = np.array([[s, 0.0, 0.002] for s in range(4)])
     planner = Planner(task, physics_predictor(task.size_xy), controls=tiny)
     out = evaluate_problem(task, planner, ModelWorld(task, physics_predictor(task.size_xy)),
@@ -141,13 +142,14 @@ def test_a_checkpoint_of_another_object_is_rejected_before_planning(small_checkp
     with pytest.raises(ConfigError, match="'banana'.*'mustard_bottle'"):
         check_model_object(task, meta, model)
     with pytest.raises(ConfigError, match="size"):
-        plan_and_evaluate(task, model, problems=1, world="model")
+        plan_and_evaluate(task, model, problems=1, world="model", mode="first")
 
 
 def test_plan_command_active_with_a_checkpoint_writes_results(small_checkpoint, tmp_path, capsys):
     paths, train = small_checkpoint
     rc = main(["plan", "--task", "push_to_region", "--model", str(paths["mustard_bottle"]), "--train-data", str(train),
-               "--sampler", "active", "--problems", "2", "--seed", "3", "--world", "model", "--out", str(tmp_path)])
+               "--sampler", "active", "--problems", "2", "--seed", "3", "--world", "model", "--out", str(tmp_path),
+               "--mode", "first"])
     assert rc == 0
     out = capsys.readouterr().out
     assert "success" in out and "sampler active" in out
@@ -171,5 +173,5 @@ def test_plan_command_bad_input_is_one_line_and_exit_2(argv, message, capsys):
 def test_plan_command_rejects_a_checkpoint_of_another_object(small_checkpoint, capsys):
     paths, train = small_checkpoint
     rc = main(["plan", "--task", "push_to_region", "--model", str(paths["banana"]), "--train-data", str(train),
-               "--problems", "1", "--world", "model"])
+               "--problems", "1", "--world", "model", "--mode", "first"])
     assert rc == 2 and "banana" in capsys.readouterr().err

@@ -20,14 +20,17 @@ from components.planning.predictors import PlanningModelError, Predictor, physic
 from components.planning.sampling import ControlCache
 
 
+FIRST = ["planner.mode=first"]  # stop at the first solution: the tests need plans, not refined ones
+
+
 @pytest.fixture(scope="module")
 def region():
-    return load_task("push_to_region")
+    return load_task("push_to_region", FIRST)
 
 
 @pytest.fixture(scope="module")
 def edge():
-    return load_task("push_to_edge")
+    return load_task("push_to_edge", FIRST)
 
 
 # --- tasks and bad input ----------------------------------------------------------------------
@@ -187,7 +190,7 @@ def _check_plan_follows_the_model(task, plan, predictor):
 
 @pytest.mark.parametrize("name", ["push_to_region", "push_to_edge"])
 def test_sst_solves_easy_problems_and_the_plan_follows_the_model(name):
-    task = load_task(name)
+    task = load_task(name, FIRST)
     pred = physics_predictor(task.size_xy)
     planner = Planner(task, pred)
     for i, start in enumerate(task.problems(3, 0)):
@@ -224,7 +227,7 @@ def test_a_problem_it_cannot_solve_in_its_budget_is_a_recorded_failure(region):
 
 def test_importing_ompl_through_the_adapter_exits_cleanly():
     code = ("from components.planning import load_task; from components.planning.planner import Planner;"
-            "from components.planning.predictors import physics_predictor; t = load_task('push_to_region');"
+            "from components.planning.predictors import physics_predictor; t = load_task('push_to_region', ['planner.mode=first']);"
             "p = Planner(t, physics_predictor(t.size_xy)).plan(t.problems(1, 0)[0], seed=0); print(p.solved)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]  # the 1.7.0 wheel alone segfaults at exit

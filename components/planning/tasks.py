@@ -67,7 +67,9 @@ class PlannerConfig(StrictModel):
     """SST and sampler settings; the defaults are OMPL's radii and the paper's budget."""
 
     time_limit: Positive = 3.0  # s per problem
-    mode: Literal["first", "anytime"] = "first"  # stop at the first solution, or refine to the time limit
+    # 'anytime' refines the path for the whole budget, which is what OMPL's SST does unless told
+    # otherwise, so it is how the paper's 3 s runs behaved; 'first' stops at the first solution
+    mode: Literal["first", "anytime"] = "anytime"
     selection_radius: Positive = 0.2
     pruning_radius: Positive = 0.1
     goal_bias: Annotated[float, Field(ge=0, le=1)] = 0.05

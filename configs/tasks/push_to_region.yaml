@@ -18,7 +18,7 @@ starts:
   yaw: [-3.141592653589793, 3.141592653589793]
 planner:
   time_limit: 3.0
-  mode: first
+  mode: anytime      # refine for the whole budget, as the paper's SST runs did; 'first' stops at the first solution
   selection_radius: 0.2
   pruning_radius: 0.1
   goal_bias: 0.05
