@@ -1,0 +1,347 @@
+"""Batch acquisition: which pool pushes to label next. Every strategy but `random` works on the
+same kernel, the scaled empirical NTK of `components.uncertainty` with noise σ.
+
+  random     uniform without replacement (seeded).
+  bald       the B largest posterior variances given the training set (no batch awareness).
+  batchbald  greedy largest log-determinant of the batch's posterior covariance + σ²I, i.e.
+             repeatedly take the largest posterior variance and condition on it (for a GP this
+             is the greedy joint-information batch).
+  bait       BAIT (Ash et al. 2021) in kernel form (Holzmüller et al. 2023), with the paper's
+             change of summing over train ∪ pool: choose the batch S that minimizes
+             Σ_{u ∈ train ∪ pool} k[train ∪ S](u, u). Greedy forward to `oversample`·B, then
+             greedy backward removal to B ('forward_backward', the default: it is the algorithm
+             of the BAIT paper, which the ActivePusher paper says it adopts; the authors' code ran
+             the forward step only, available as mode='forward'). Removal is cheap here: it
+             only needs the |S|×|S| matrices of the over-selected batch.
+  badge      k-means++ seeding in the kernel's feature space (BADGE's gradient embedding), the
+             training points as the initial centres: next point drawn ∝ squared distance.
+  lcmd       largest-cluster maximum-distance (Holzmüller et al. 2023): assign every pool point
+             to its nearest centre (train ∪ selected), take the cluster with the largest sum of
+             squared distances, add its farthest point.
+  coreset    greedy k-centre: the pool point farthest (kernel distance) from train ∪ selected.
+Distances for badge, lcmd and coreset are those of the (scaled, prior) NTK feature space, as
+in Holzmüller et al.; bald, batchbald and bait use the posterior given the training set.
+
+All inputs are checked before any kernel is computed. The physics-only model has no kernel:
+only `random` works with it (others raise NoParametersError).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from torch import nn
+
+from components.config import ConfigError
+from components.uncertainty import (SIGMA, Factors, NoParametersError, UncertaintyModel, _check_model, check_inputs,
+                                    concat, kernel, kernel_diag)
+
+STRATEGIES = ("random", "bait", "bald", "batchbald", "badge", "lcmd", "coreset")
+OPTIONS: dict[str, dict[str, Any]] = {
+    "random": {},
+    "bald": {},
+    "batchbald": {},
+    "bait": {"mode": "forward_backward", "oversample": 2.0},
+    "badge": {},
+    "lcmd": {},
+    "coreset": {},
+}
+BAIT_MODES = ("forward_backward", "forward")
+_CHUNK = 2048  # rows of a kernel block computed at once (bounds temporary memory)
+
+
+class UnknownStrategyError(ConfigError):
+    """A strategy name that is not one of STRATEGIES."""
+
+
+def check_strategy(strategy: str, options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The strategy's options with defaults filled in; unknown names and options are errors."""
+    if strategy not in STRATEGIES:
+        raise UnknownStrategyError(f"unknown acquisition strategy {strategy!r}; known strategies: {', '.join(STRATEGIES)}")
+    options = dict(options or {})
+    allowed = OPTIONS[strategy]
+    extra = sorted(set(options) - set(allowed))
+    if extra:
+        raise ConfigError(f"strategy {strategy!r} has no option(s) {extra}; its options: {sorted(allowed) or 'none'}")
+    out = {**allowed, **options}
+    if strategy == "bait":
+        if out["mode"] not in BAIT_MODES:
+            raise ConfigError(f"bait mode {out['mode']!r} is not one of {', '.join(BAIT_MODES)}")
+        if not (isinstance(out["oversample"], (int, float)) and out["oversample"] >= 1):
+            raise ConfigError(f"bait oversample must be a number ≥ 1, got {out['oversample']!r}")
+    return out
+
+
+def select(strategy: str, model: nn.Module, x_train: Any, x_pool: Any, batch_size: int, *,
+           sigma: float = SIGMA, seed: int = 0, **options: Any) -> np.ndarray:
+    """Indices (batch_size,) of distinct pool rows to label next, chosen by `strategy`.
+
+    x_train and x_pool are in the model's input space (canonical pushes for push models).
+    Deterministic given the seed (only random and badge draw random numbers).
+    """
+    opts = check_strategy(strategy, options)
+    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
+        raise ConfigError(f"batch_size must be a positive integer, got {batch_size!r}")
+    if strategy != "random":
+        _check_model(model)
+    pool = check_inputs(model, x_pool, "x_pool") if strategy != "random" or _has_params(model) else _rows(x_pool)
+    if batch_size > len(pool):
+        raise ConfigError(f"batch_size {batch_size} is larger than the pool ({len(pool)} pushes)")
+    if strategy == "random":
+        if _has_params(model):
+            check_inputs(model, x_train, "x_train")
+        return np.random.default_rng(seed).choice(len(pool), size=batch_size, replace=False).astype(np.int64)
+    um = UncertaintyModel(model, x_train, sigma)
+    fp = um.factors(pool, "x_pool")
+    fn: Callable[..., np.ndarray] = {
+        "bald": _bald, "batchbald": _batchbald, "bait": _bait, "badge": _badge, "lcmd": _lcmd, "coreset": _coreset,
+    }[strategy]
+    idx = fn(um, fp, batch_size, np.random.default_rng(seed), **opts)
+    idx = np.asarray(idx, dtype=np.int64)
+    assert len(np.unique(idx)) == batch_size, "a strategy returned repeated indices"
+    return idx
+
+
+def _has_params(model: nn.Module) -> bool:
+    return any(p.requires_grad for p in model.parameters())
+
+
+def _rows(x: Any) -> np.ndarray:
+    """For the parameterless model with random selection: a finite (N, 3) push matrix."""
+    from components.models import check_pushes
+
+    return check_pushes(x, "x_pool")
+
+
+# ---------------------------------------------------------------------------------------------
+# helpers on the kernel
+
+
+def _blocks(n: int, chunk: int = _CHUNK) -> list[slice]:
+    return [slice(i, min(i + chunk, n)) for i in range(0, n, chunk)]
+
+
+def _take(f: Factors, s: Any) -> Factors:
+    return [(d if isinstance(d, float) else d[s], None if h is None else h[s]) for d, h in f]
+
+
+def _whitened_pool(um: UncertaintyModel, fp: Factors) -> torch.Tensor:
+    """L⁻¹ s k(T, pool) (n_train, n_pool), computed once per selection (cached on `um`)."""
+    v = getattr(um, "_pool_whitened", None)
+    if v is None or v[0] is not fp:
+        v = (fp, torch.cat([um.whitened(_take(fp, s)) for s in _blocks(_n(fp))], 1))
+        um._pool_whitened = v  # type: ignore[attr-defined]
+    return v[1]
+
+
+def _column(um: UncertaintyModel, fp: Factors, j: int, posterior: bool) -> torch.Tensor:
+    """k(pool, pool_j) (prior or train-posterior), float64 (n_pool,)."""
+    fj = _take(fp, slice(j, j + 1))
+    col = torch.cat([um.prior_kernel(_take(fp, s), fj)[:, 0] for s in _blocks(_n(fp))])
+    if posterior:
+        vp = _whitened_pool(um, fp)
+        col = col - vp.t() @ vp[:, j]
+    return col
+
+
+def _n(f: Factors) -> int:
+    for d, h in f:
+        if not isinstance(d, float):
+            return len(d)
+        if h is not None:
+            return len(h)
+    raise ValueError("empty factors")
+
+
+def _masked_argmax(score: torch.Tensor, taken: torch.Tensor) -> int:
+    s = score.clone()
+    s[taken] = -torch.inf
+    return int(torch.argmax(s))
+
+
+def _posterior_diag(um: UncertaintyModel, fp: Factors) -> torch.Tensor:
+    return torch.cat([um.variance_from_factors(_take(fp, s)) for s in _blocks(_n(fp))])
+
+
+# ---------------------------------------------------------------------------------------------
+# strategies
+
+
+def _bald(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -> np.ndarray:
+    var = _posterior_diag(um, fp)
+    # stable sort: ties go to the lower index, so the choice is deterministic
+    return torch.argsort(-var, stable=True)[:b].numpy()
+
+
+def _batchbald(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -> np.ndarray:
+    """Greedy log-det = pivoted Cholesky of the train-posterior kernel with noise σ²."""
+    var = _posterior_diag(um, fp)
+    n = len(var)
+    taken = torch.zeros(n, dtype=torch.bool)
+    cols: list[torch.Tensor] = []
+    chosen = []
+    s2 = um.sigma**2
+    for _ in range(b):
+        j = _masked_argmax(var, taken)
+        chosen.append(j)
+        taken[j] = True
+        c = _column(um, fp, j, posterior=True)
+        for e in cols:
+            c = c - e * e[j]
+        e = c / torch.sqrt(var[j] + s2)
+        cols.append(e)
+        var = (var - e * e).clamp_min(0.0)
+    return np.array(chosen)
+
+
+def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, mode: str = "forward_backward",
+          oversample: float = 2.0) -> np.ndarray:
+    """Minimize Σ_{u ∈ train ∪ pool} k[train ∪ S](u, u) over batches S (see module docstring).
+
+    M = k_T(P, X), X = train ∪ pool, is formed once, row c holding candidate c's posterior
+    covariances (in the model's dtype: the one big object, 4·|P|·|X| bytes in float32). The
+    greedy steps never modify it: the selected points' conditioning is kept as Cholesky columns
+    E (|X| × j), so a step costs one pass M e.
+    score(c) = Σ_u k_S(u, c)² / (k_S(c, c) + σ²), the decrease of the objective if c is added;
+    Σ_u k_S(u, c)² = ‖M_c‖² − 2 (M E)_c·e(c) + e(c)ᵀ (EᵀE) e(c), with e(c) = E at row c.
+    """
+    n_p = _n(fp)
+    n_t = _n(um.train_factors)
+    fx = concat(um.train_factors, fp)
+    n_x = n_t + n_p
+    s2 = um.sigma**2
+    vp = _whitened_pool(um, fp)
+    vx_m = torch.cat([um.whitened(um.train_factors), vp], 1).to(um.dtype)
+    vp_m = vp.to(um.dtype)
+    m = torch.empty(n_p, n_x, dtype=um.dtype)
+    row_sq = torch.empty(n_p, dtype=torch.float64)
+    for s in _blocks(n_p, 256):  # cache-sized tiles: the elementwise work stays in cache
+        fs = _take(fp, s)
+        for t in _blocks(n_x, 1024):
+            blk = kernel(fs, _take(fx, t)).mul_(um.scale)
+            m[s, t] = blk.sub_(vp_m[:, s].t() @ vx_m[:, t])
+        row_sq[s] = (m[s] * m[s]).sum(1).double()
+    # k_T(c, c) from the float64 posterior, where float32 would lose the digits near σ²
+    var = _posterior_diag(um, fp)
+    n_sel = b if mode == "forward" else min(n_p, max(b, int(round(oversample * b))))
+    e_cols = torch.zeros(n_x, n_sel, dtype=torch.float64)
+    me = torch.zeros(n_p, n_sel, dtype=torch.float64)  # M E
+    taken = torch.zeros(n_p, dtype=torch.bool)
+    chosen: list[int] = []
+    for j in range(n_sel):
+        ep = e_cols[n_t:, :j]  # e_i(c) for every candidate c
+        ete = e_cols[:, :j].t() @ e_cols[:, :j]
+        num = row_sq - 2 * (me[:, :j] * ep).sum(1) + ((ep @ ete) * ep).sum(1)
+        cur_var = (var - (ep * ep).sum(1)).clamp_min(0.0)
+        score = num.clamp_min(0.0) / (cur_var + s2)
+        c = _masked_argmax(score, taken)
+        taken[c] = True
+        chosen.append(c)
+        col = m[c].double() - e_cols[:, :j] @ ep[c]
+        e = col / torch.sqrt(cur_var[c] + s2)
+        e_cols[:, j] = e
+        me[:, j] = (m @ e.to(m.dtype)).double()
+    if mode == "forward" or n_sel == b:
+        return np.array(chosen)
+    # backward: drop points until b remain, each time the one whose removal costs least.
+    # objective(S) = const − tr((K_SS + σ²I)⁻¹ Q_SS), K = k_T, Q = K_SX K_XS (|S|×|S|).
+    sel = torch.tensor(chosen)
+    k_sx = m[sel].double()
+    k_ss = k_sx[:, n_t + sel]
+    k_ss = 0.5 * (k_ss + k_ss.t())
+    k_ss[range(len(sel)), range(len(sel))] = var[sel]
+    q = k_sx @ k_sx.t()
+    keep = list(range(len(chosen)))
+    while len(keep) > b:
+        best, best_val = keep[-1], -np.inf
+        for r in keep:
+            rest = [i for i in keep if i != r]
+            a = k_ss[rest][:, rest] + s2 * torch.eye(len(rest), dtype=torch.float64)
+            val = float(torch.trace(torch.linalg.solve(a, q[rest][:, rest])))
+            if val > best_val:
+                best, best_val = r, val
+        keep.remove(best)
+    return np.array([chosen[i] for i in keep])
+
+
+def _prior_diag(um: UncertaintyModel, f: Factors) -> torch.Tensor:
+    return kernel_diag(f).double() * um.scale
+
+
+def _sq_dist_to_train(um: UncertaintyModel, fp: Factors) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per pool point: squared kernel distance to the nearest training point, and its index."""
+    dt = _prior_diag(um, um.train_factors)
+    best, arg = [], []
+    for s in _blocks(_n(fp)):
+        fs = _take(fp, s)
+        d2 = _prior_diag(um, fs)[:, None] + dt[None, :] - 2 * um.prior_kernel(fs, um.train_factors)
+        v, i = d2.min(1)
+        best.append(v.clamp_min(0.0))
+        arg.append(i)
+    return torch.cat(best), torch.cat(arg)
+
+
+def _sq_dist_to(um: UncertaintyModel, fp: Factors, dp: torch.Tensor, j: int) -> torch.Tensor:
+    return (dp + dp[j] - 2 * _column(um, fp, j, posterior=False)).clamp_min(0.0)
+
+
+def _coreset(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -> np.ndarray:
+    dp = _prior_diag(um, fp)
+    mind, _ = _sq_dist_to_train(um, fp)
+    taken = torch.zeros(len(dp), dtype=torch.bool)
+    chosen = []
+    for _ in range(b):
+        j = _masked_argmax(mind, taken)
+        chosen.append(j)
+        taken[j] = True
+        mind = torch.minimum(mind, _sq_dist_to(um, fp, dp, j))
+    return np.array(chosen)
+
+
+def _badge(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -> np.ndarray:
+    dp = _prior_diag(um, fp)
+    mind, _ = _sq_dist_to_train(um, fp)
+    taken = torch.zeros(len(dp), dtype=torch.bool)
+    chosen = []
+    for _ in range(b):
+        w = mind.clone()
+        w[taken] = 0.0
+        total = float(w.sum())
+        if total > 0:
+            j = int(rng.choice(len(w), p=(w / total).numpy()))
+        else:  # every remaining point coincides with a centre: any of them
+            j = int(rng.choice(np.flatnonzero(~taken.numpy())))
+        chosen.append(j)
+        taken[j] = True
+        mind = torch.minimum(mind, _sq_dist_to(um, fp, dp, j))
+    return np.array(chosen)
+
+
+def _lcmd(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -> np.ndarray:
+    dp = _prior_diag(um, fp)
+    mind, centre = _sq_dist_to_train(um, fp)
+    n_t = _n(um.train_factors)
+    taken = torch.zeros(len(dp), dtype=torch.bool)
+    chosen = []
+    for k in range(b):
+        d = mind.clone()
+        d[taken] = 0.0
+        sizes = torch.zeros(n_t + b, dtype=torch.float64).index_add_(0, centre, d)
+        big = int(torch.argmax(sizes))
+        in_big = (centre == big) & ~taken
+        if not bool(in_big.any()) or float(sizes[big]) <= 0:  # all remaining points sit on centres
+            j = int(np.flatnonzero(~taken.numpy())[0])
+        else:
+            j = _masked_argmax(torch.where(in_big, d, -torch.inf), taken)
+        chosen.append(j)
+        taken[j] = True
+        dj = _sq_dist_to(um, fp, dp, j)
+        closer = dj < mind
+        centre = torch.where(closer, n_t + k, centre)
+        mind = torch.minimum(mind, dj)
+    return np.array(chosen)
+
+
+__all__ = ["STRATEGIES", "OPTIONS", "select", "check_strategy", "NoParametersError", "UnknownStrategyError"]

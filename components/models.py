@@ -1,0 +1,462 @@
+"""Push-effect models: a plain MLP, the residual-physics model of the paper, and the analytical
+model alone; training, prediction and checkpoints.
+
+Every model maps CANONICAL pushes u = (side, offset, distance) (N, 3) to effects ΔT (N, 3) in
+the object's start frame. The encoding (`components.push.encode`) and, for `residual`, the
+analytical prediction are computed inside the module, so callers (the planner, the NTK, the
+acquisition functions) never have to know how a model sees a push.
+
+Each learned model is split into three parts so that both training and the NTK can skip work
+that does not depend on the network's parameters:
+  features(u)  the network's input (encoding, plus the physics prediction for `residual`)
+  base(u)      what is added to the network's output (zero, or the physics prediction)
+  net          an `nn.Sequential` of Linear / LeakyReLU layers
+forward(u) = base(u) + net(features(u)). Training precomputes features and base once per fit.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import torch
+from pydantic import Field
+from torch import nn
+
+from components import push as push_mod
+from components.config import ConfigError, StrictModel
+from components.physics import C_RATIO, push_physics
+from components.se2 import W_ORIENTATION, position_error, rotation_error, se2_error
+
+MODEL_KINDS = ("mlp", "residual", "physics")
+PosInt = Annotated[int, Field(gt=0)]
+PosFloat = Annotated[float, Field(gt=0)]
+
+
+class ModelConfig(StrictModel):
+    """The network and the analytical model it may sit on (the paper's defaults)."""
+
+    hidden: list[PosInt] = Field(default_factory=lambda: [32, 64, 64, 32, 32])
+    negative_slope: Annotated[float, Field(ge=0, lt=1)] = 0.01  # LeakyReLU; torch's default
+    c_ratio: PosFloat = C_RATIO  # Lynch's frictional moment/force ratio for the physics part
+    dtype: Literal["float32", "float64"] = "float32"
+
+
+class TrainingConfig(StrictModel):
+    """Adam with a plateau schedule on the training loss, as in the paper and its code."""
+
+    lr: PosFloat = 1e-3
+    batch_size: PosInt = 20  # the paper's mini-batch; the authors' script used 10
+    epochs: PosInt = 1000
+    plateau_patience: Annotated[int, Field(ge=0)] = 20
+    plateau_factor: Annotated[float, Field(gt=0, lt=1)] = 0.5
+    weight_decay: Annotated[float, Field(ge=0)] = 0.0
+    w_o: Annotated[float, Field(ge=0)] = W_ORIENTATION  # SE(2) loss weight of |Δθ|
+
+
+def _dtype(name: str) -> torch.dtype:
+    return torch.float64 if name == "float64" else torch.float32
+
+
+def make_mlp(width_in: int, hidden: list[int], width_out: int, negative_slope: float) -> nn.Sequential:
+    """Linear → LeakyReLU → … → Linear; the structure the fast NTK recognizes."""
+    layers: list[nn.Module] = []
+    w = width_in
+    for h in hidden:
+        layers += [nn.Linear(w, h), nn.LeakyReLU(negative_slope)]
+        w = h
+    layers.append(nn.Linear(w, width_out))
+    return nn.Sequential(*layers)
+
+
+class PushModel(nn.Module):
+    """Base of the push models: canonical pushes in, ΔT out; see the module docstring."""
+
+    kind: str = ""
+
+    def __init__(self, size_xy: Any, config: ModelConfig) -> None:
+        super().__init__()
+        self.size_xy = (float(size_xy[0]), float(size_xy[1]))
+        self.config = config
+        self.dtype = _dtype(config.dtype)
+
+    def _pushes(self, u: Any) -> torch.Tensor:
+        ut = u if isinstance(u, torch.Tensor) else torch.as_tensor(np.asarray(u, dtype=np.float64))
+        if ut.ndim != 2 or ut.shape[-1] != 3:
+            raise ValueError(f"pushes must have shape (N, 3) as (side, offset, distance), got {tuple(ut.shape)}")
+        return ut.to(self.dtype)
+
+    def physics(self, u: torch.Tensor) -> torch.Tensor:
+        return push_physics(u, self.size_xy, c_ratio=self.config.c_ratio)
+
+    def features(self, u: Any) -> torch.Tensor:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def base(self, u: Any) -> torch.Tensor:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def head(self, x: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
+        """The parameterized part applied to precomputed features."""
+        return base + self.net(x)
+
+    def forward(self, u: Any) -> torch.Tensor:
+        u = self._pushes(u)
+        return self.head(self.features(u), self.base(u))
+
+
+class MLPModel(PushModel):
+    """The baseline: a network from the encoded push straight to ΔT."""
+
+    kind = "mlp"
+
+    def __init__(self, size_xy: Any, config: ModelConfig) -> None:
+        super().__init__(size_xy, config)
+        self.net = make_mlp(push_mod.INPUT_WIDTH, list(config.hidden), 3, config.negative_slope).to(self.dtype)
+
+    def features(self, u: Any) -> torch.Tensor:
+        return push_mod.encode(self._pushes(u))
+
+    def base(self, u: Any) -> torch.Tensor:
+        return torch.zeros(len(u), 3, dtype=self.dtype)
+
+
+# The physics prediction enters the network scaled to order one like the encoded push.
+_PHYS_SCALE = (push_mod.DEFAULT_BOUNDS.distance_max, push_mod.DEFAULT_BOUNDS.distance_max, 1.0)
+
+
+class ResidualModel(PushModel):
+    """The paper's model: the network sees (push, physics prediction) and outputs a correction
+    that is added to the physics prediction, so with little data it starts from physics."""
+
+    kind = "residual"
+
+    def __init__(self, size_xy: Any, config: ModelConfig) -> None:
+        super().__init__(size_xy, config)
+        self.net = make_mlp(push_mod.INPUT_WIDTH + 3, list(config.hidden), 3, config.negative_slope).to(self.dtype)
+        self.register_buffer("_phys_scale", torch.tensor(_PHYS_SCALE, dtype=self.dtype), persistent=False)
+
+    def features(self, u: Any) -> torch.Tensor:
+        u = self._pushes(u)
+        return torch.cat([push_mod.encode(u), self.physics(u) / self._phys_scale], -1)
+
+    def base(self, u: Any) -> torch.Tensor:
+        return self.physics(self._pushes(u))
+
+
+class PhysicsModel(PushModel):
+    """The analytical model alone: nothing to train. It has no parameters, so it has no NTK;
+    `components.uncertainty` refuses it with a clear error rather than pretend to know."""
+
+    kind = "physics"
+
+    def forward(self, u: Any) -> torch.Tensor:
+        return self.physics(self._pushes(u))
+
+
+def build_model(kind: str, size_xy: Any, config: ModelConfig | None = None, seed: int = 0) -> PushModel:
+    """A freshly initialized model of `kind` for an object of extents `size_xy`; the weights
+    depend only on `seed` (the global torch RNG is left untouched)."""
+    if kind not in MODEL_KINDS:
+        raise ConfigError(f"unknown model kind {kind!r}; known kinds: {', '.join(MODEL_KINDS)}")
+    config = config or ModelConfig()
+    if len(size_xy) != 2 or not all(float(s) > 0 and math.isfinite(float(s)) for s in size_xy):
+        raise ConfigError(f"size_xy must be two positive extents in metres, got {size_xy!r}")
+    cls = {"mlp": MLPModel, "residual": ResidualModel, "physics": PhysicsModel}[kind]
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return cls(size_xy, config)
+
+
+# ---------------------------------------------------------------------------------------------
+# data checks
+
+
+def check_pushes(u: Any, name: str = "pushes") -> np.ndarray:
+    """Canonical pushes as float64 (N, 3), or a clear InvalidPushError naming the first bad one."""
+    try:
+        return push_mod.validate(u)
+    except push_mod.InvalidPushError as e:
+        raise push_mod.InvalidPushError(f"{name}: {e}") from None
+
+
+def check_effects(y: Any, n: int, name: str = "effects") -> np.ndarray:
+    """Effects ΔT as float64 (n, 3): right shape, all finite."""
+    arr = np.asarray(y.detach().cpu().numpy() if isinstance(y, torch.Tensor) else y, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (N, 3) as (dx, dy, dtheta), got {arr.shape}")
+    if len(arr) != n:
+        raise ValueError(f"{name}: {len(arr)} rows for {n} pushes")
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        raise ValueError(f"{name}: row {int(np.flatnonzero(bad)[0])} contains NaN or infinity")
+    return arr
+
+
+# ---------------------------------------------------------------------------------------------
+# training
+
+
+def fit(model: nn.Module, u: Any, y: Any, config: TrainingConfig | None = None, seed: int = 0,
+        engine: Literal["auto", "fused", "autograd"] = "auto") -> dict[str, Any]:
+    """Train `model` in place on pushes u (N, 3) and effects y (N, 3); returns the history
+    {'loss': per-epoch mean training loss, 'lr': final learning rate, 'seconds', 'engine'}.
+
+    Adam on the SE(2) loss, mini-batches drawn by a seeded permutation each epoch, and
+    ReduceLROnPlateau on the epoch's training loss: deterministic given the seed.
+
+    Fast on a CPU because nothing that does not depend on the parameters is recomputed:
+    features and the physics base are computed once, minibatches are index tensors into them
+    (no DataLoader, no collation), and for our Linear/LeakyReLU networks the 'fused' engine
+    replaces autograd and torch.optim with a hand-written backward pass and one Adam update on
+    a single flat parameter vector (the per-step cost of a 10k-parameter net is Python and
+    dispatch overhead, not arithmetic). 'autograd' is the same algorithm through torch's
+    autograd and Adam, for any module; both give the same result up to float rounding.
+    """
+    config = config or TrainingConfig()
+    u64 = check_pushes(u)
+    y64 = check_effects(y, len(u64))
+    t0 = time.perf_counter()
+    params = [p for p in model.parameters() if p.requires_grad]
+    if not params or len(u64) == 0:
+        return {"loss": [], "lr": config.lr, "seconds": 0.0, "epochs": 0, "engine": "none"}
+    dtype = params[0].dtype
+    ut = torch.as_tensor(u64, dtype=dtype)
+    yt = torch.as_tensor(y64, dtype=dtype)
+    if isinstance(model, PushModel):
+        with torch.no_grad():
+            x, b = model.features(ut), model.base(ut)
+    else:
+        x, b = ut, None
+    fusable = isinstance(model, PushModel) and mlp_layers(model.net) is not None
+    if engine == "fused" and not fusable:
+        raise ValueError("the fused engine needs a push model whose net is Linear/LeakyReLU layers")
+    use_fused = fusable and engine in ("auto", "fused")
+    model.train()
+    if use_fused:
+        losses, lr = _fit_fused(model, x, b, yt, config, int(seed))
+    else:
+        losses, lr = _fit_autograd(model, x, b, yt, config, int(seed))
+    model.eval()
+    return {"loss": losses, "lr": lr, "seconds": time.perf_counter() - t0, "epochs": config.epochs,
+            "engine": "fused" if use_fused else "autograd"}
+
+
+class _Plateau:
+    """ReduceLROnPlateau(mode='min', threshold=1e-4 relative), as torch defines it."""
+
+    def __init__(self, lr: float, patience: int, factor: float) -> None:
+        self.lr, self.patience, self.factor = lr, patience, factor
+        self.best, self.bad = math.inf, 0
+
+    def step(self, loss: float) -> float:
+        if loss < self.best * (1 - 1e-4):
+            self.best, self.bad = loss, 0
+        else:
+            self.bad += 1
+        if self.bad > self.patience:
+            new = self.lr * self.factor
+            if self.lr - new > 1e-8:
+                self.lr = new
+            self.bad = 0
+        return self.lr
+
+
+def _fit_autograd(model: nn.Module, x: torch.Tensor, b: torch.Tensor | None, yt: torch.Tensor,
+                  config: TrainingConfig, seed: int) -> tuple[list[float], float]:
+    params = [p for p in model.parameters() if p.requires_grad]
+    gen = torch.Generator().manual_seed(seed)
+    opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
+    plateau = _Plateau(config.lr, config.plateau_patience, config.plateau_factor)
+    n, bs = len(x), min(config.batch_size, len(x))
+    losses: list[float] = []
+    for _ in range(config.epochs):
+        perm = torch.randperm(n, generator=gen)
+        total = torch.zeros((), dtype=yt.dtype)
+        for start in range(0, n, bs):
+            idx = perm[start : start + bs]
+            pred = model.head(x[idx], b[idx]) if b is not None else model(x[idx])
+            loss = se2_error(pred, yt[idx], config.w_o).mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += loss.detach() * len(idx)
+        losses.append(float(total) / n)
+        lr = plateau.step(losses[-1])
+        for g in opt.param_groups:
+            g["lr"] = lr
+    return losses, plateau.lr
+
+
+def mlp_layers(net: nn.Module) -> list[tuple[nn.Linear, float | None]] | None:
+    """[(linear, slope of the activation after it or None)] if `net` is Linear/LeakyReLU/ReLU
+    layers ending in a Linear, else None. The structure the fused trainer and fast NTK need."""
+    if not isinstance(net, nn.Sequential) or len(net) == 0:
+        return None
+    out: list[tuple[nn.Linear, float | None]] = []
+    for m in net:
+        if isinstance(m, nn.Linear):
+            out.append((m, None))
+        elif isinstance(m, (nn.LeakyReLU, nn.ReLU)) and out and out[-1][1] is None:
+            out[-1] = (out[-1][0], float(getattr(m, "negative_slope", 0.0)))
+        else:
+            return None
+    return out if out[-1][1] is None else None
+
+
+def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Tensor,
+               config: TrainingConfig, seed: int) -> tuple[list[float], float]:
+    layers = mlp_layers(model.net)
+    assert layers is not None
+    dtype = x.dtype
+    # one flat vector for all parameters (and one for their gradients): Adam is 5 tensor ops
+    shapes = []
+    for lin, _ in layers:
+        shapes += [lin.weight.shape, lin.bias.shape]
+    sizes = [int(math.prod(s)) for s in shapes]
+    flat = torch.cat([t.detach().reshape(-1) for lin, _ in layers for t in (lin.weight, lin.bias)]).to(dtype)
+    grad = torch.zeros_like(flat)
+    views = list(torch.split(flat, sizes))
+    gviews = list(torch.split(grad, sizes))
+    W = [views[2 * i].view(shapes[2 * i]) for i in range(len(layers))]
+    B = [views[2 * i + 1] for i in range(len(layers))]
+    gW = [gviews[2 * i].view(shapes[2 * i]) for i in range(len(layers))]
+    gB = [gviews[2 * i + 1] for i in range(len(layers))]
+    slopes = [s for _, s in layers]
+    m1, m2 = torch.zeros_like(flat), torch.zeros_like(flat)
+    b1, b2, eps = 0.9, 0.999, 1e-8
+    wd, w_o = config.weight_decay, config.w_o
+    gen = torch.Generator().manual_seed(seed)
+    plateau = _Plateau(config.lr, config.plateau_patience, config.plateau_factor)
+    n, bs = len(x), min(config.batch_size, len(x))
+    losses: list[float] = []
+    step = 0
+    with torch.no_grad():
+        for _ in range(config.epochs):
+            perm = torch.randperm(n, generator=gen)
+            total = torch.zeros((), dtype=dtype)
+            lr = plateau.lr
+            for start in range(0, n, bs):
+                idx = perm[start : start + bs]
+                h = x[idx]
+                acts, masks = [h], []
+                for i, s in enumerate(slopes):
+                    z = torch.addmm(B[i], h, W[i].t())
+                    if s is not None:
+                        pos = z > 0
+                        h = torch.where(pos, z, z * s)
+                        masks.append(pos)
+                        acts.append(h)
+                    else:
+                        h = z
+                pred = h + b[idx]
+                # SE(2) loss mean(‖Δp‖ + w_o |wrap Δθ|) and its gradient w.r.t. the prediction
+                d = pred - yt[idx]
+                r = torch.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+                dth = torch.remainder(d[:, 2] + math.pi, 2 * math.pi) - math.pi
+                k = len(idx)
+                total += (r.sum() + w_o * dth.abs().sum())
+                inv = torch.where(r > 0, 1.0 / r.clamp_min(1e-30), torch.zeros_like(r)) / k
+                g = torch.stack([d[:, 0] * inv, d[:, 1] * inv, torch.sign(dth) * (w_o / k)], 1)
+                for i in range(len(slopes) - 1, -1, -1):
+                    torch.mm(g.t(), acts[i], out=gW[i])
+                    torch.sum(g, 0, out=gB[i])
+                    if i > 0:
+                        g = torch.mm(g, W[i])
+                        s = slopes[i - 1]
+                        g = torch.where(masks[i - 1], g, g * s)
+                if wd:
+                    grad.add_(flat, alpha=wd)
+                step += 1
+                m1.mul_(b1).add_(grad, alpha=1 - b1)
+                m2.mul_(b2).addcmul_(grad, grad, value=1 - b2)
+                bc1, bc2 = 1 - b1**step, 1 - b2**step
+                denom = (m2.sqrt() / math.sqrt(bc2)).add_(eps)
+                flat.addcdiv_(m1, denom, value=-lr / bc1)
+            losses.append(float(total) / n)
+            plateau.step(losses[-1])
+        i = 0
+        for lin, _ in layers:
+            lin.weight.copy_(W[i])
+            lin.bias.copy_(B[i])
+            i += 1
+    return losses, plateau.lr
+
+
+@torch.no_grad()
+def predict(model: nn.Module, u: Any, batch: int = 65536) -> torch.Tensor:
+    """ΔT (N, 3) for canonical pushes u, without gradients, in batches (any N)."""
+    ut = u if isinstance(u, torch.Tensor) else torch.as_tensor(np.asarray(u, dtype=np.float64))
+    if ut.ndim != 2 or ut.shape[-1] != 3:
+        raise ValueError(f"pushes must have shape (N, 3) as (side, offset, distance), got {tuple(ut.shape)}")
+    was_training = model.training
+    model.eval()
+    out = [model(ut[i : i + batch]) for i in range(0, len(ut), batch)] or [torch.zeros(0, 3)]
+    model.train(was_training)
+    return torch.cat(out)
+
+
+def errors(pred: Any, obs: Any, w_o: float = W_ORIENTATION) -> dict[str, float]:
+    """Mean SE(2), position (m) and rotation (rad) errors, the paper's reported figures."""
+    p = torch.as_tensor(np.asarray(pred, dtype=np.float64)) if not isinstance(pred, torch.Tensor) else pred.double()
+    o = torch.as_tensor(np.asarray(obs, dtype=np.float64)) if not isinstance(obs, torch.Tensor) else obs.double()
+    return {
+        "se2": float(se2_error(p, o, w_o).mean()),
+        "position": float(position_error(p, o).mean()),
+        "rotation": float(rotation_error(p, o).mean()),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# checkpoints
+
+
+def checkpoint_payload(model: PushModel, meta: dict[str, Any] | None = None) -> dict[str, Any]:
+    """What a checkpoint holds: the state dict plus everything needed to rebuild the model.
+    Only tensors, plain containers, strings and numbers, so `weights_only=True` loads it."""
+    meta = dict(meta or {})
+    meta.setdefault("kind", model.kind)
+    meta.setdefault("size_xy", list(model.size_xy))
+    meta.setdefault("model_config", model.config.model_dump(mode="json"))
+    if "object" not in meta:
+        raise ValueError("checkpoint meta must name the object ('object': name), the planner checks it")
+    if meta["kind"] != model.kind:
+        raise ValueError(f"meta kind {meta['kind']!r} does not match the model's kind {model.kind!r}")
+    state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+    return {"format": "activepusher-model-1", "meta": meta, "state_dict": state}
+
+
+def save_checkpoint(path: str | Path, model: PushModel, meta: dict[str, Any]) -> Path:
+    """Write a checkpoint (state dict + meta with object, kind, size_xy, model_config)."""
+    return write_payload(path, checkpoint_payload(model, meta))
+
+
+def write_payload(path: str | Path, payload: dict[str, Any]) -> Path:
+    """Write a payload from `checkpoint_payload` atomically (a reader never sees half a file)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_suffix(p.suffix + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(p)
+    return p
+
+
+def model_from_payload(payload: dict[str, Any]) -> tuple[PushModel, dict[str, Any]]:
+    """Rebuild a model from a checkpoint payload (loaded or in memory)."""
+    if not isinstance(payload, dict) or payload.get("format") != "activepusher-model-1":
+        raise ConfigError("not an activepusher model checkpoint")
+    meta = payload["meta"]
+    model = build_model(meta["kind"], meta["size_xy"], ModelConfig.model_validate(meta["model_config"]))
+    model.load_state_dict(payload["state_dict"])
+    model.eval()
+    return model, meta
+
+
+def load_checkpoint(path: str | Path) -> tuple[PushModel, dict[str, Any]]:
+    """(model in eval mode, meta) from a checkpoint file, loaded with weights_only=True."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"checkpoint not found: {p}")
+    return model_from_payload(torch.load(p, weights_only=True, map_location="cpu"))
