@@ -1,0 +1,69 @@
+"""`activepusher simulate`: run pushes in MuJoCo from a start pose, print what was measured and
+save a top-down figure (and, where offscreen rendering works, a short video)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from components.config import ConfigError
+from components.objects import known_objects, load_object
+from components.push import InvalidPushError
+from components.scene import ObstacleConfig
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="run pushes (a sequence) in MuJoCo; print the effects, save a figure/video")
+    p.add_argument("--object", required=True, help=f"one of {', '.join(known_objects())}")
+    p.add_argument("--start", default="0,0,0", metavar="X,Y,THETA", help="start pose in the table frame")
+    p.add_argument("--push", action="append", required=True, metavar="SIDE,OFFSET,DISTANCE",
+                   help="a push (repeat for a sequence, each from the pose the previous one left)")
+    p.add_argument("--obstacle", action="append", default=[], metavar="X,Y[,RADIUS]", help="a cylinder obstacle")
+    p.add_argument("--figure", type=Path, default=None, help="top-down figure (default results/figures/OBJECT_sim.png)")
+    p.add_argument("--video", type=Path, default=None, help="animated GIF of the first push (needs offscreen GL)")
+    p.set_defaults(func=run)
+
+
+def _numbers(text: str, what: str, n: tuple[int, ...], err: type[Exception]) -> list[float]:
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise err(f"{what} {text!r}: expected {' or '.join(map(str, n))} comma-separated numbers") from None
+    if len(vals) not in n:
+        raise err(f"{what} {text!r}: expected {' or '.join(map(str, n))} comma-separated numbers")
+    return vals
+
+
+def run(args: argparse.Namespace) -> int:
+    obj = load_object(args.object)
+    start = np.array(_numbers(args.start, "--start", (3,), ConfigError))
+    pushes = np.array([_numbers(t, "--push", (3,), InvalidPushError) for t in args.push])
+    obstacles = [ObstacleConfig(**dict(zip(("x", "y", "radius"), _numbers(t, "--obstacle", (2, 3), ConfigError))))
+                 for t in args.obstacle]
+    from components.simulation import PushSimulator
+    from components.simulation.figures import plot_push, plot_sequence
+
+    sim = PushSimulator(obj, obstacles=obstacles)
+    seq = sim.execute_sequence(start, pushes)  # validates pushes and start pose first
+    print(f"{'#':>2} {'side':>4} {'offset':>7} {'dist':>6} | {'dx':>8} {'dy':>8} {'dθ':>8} | status      obstacle")
+    for k, r in enumerate(seq.results):
+        print(f"{k:>2} {int(r.u[0]):>4} {r.u[1]:>7.3f} {r.u[2]:>6.3f} | {r.delta[0]:>8.4f} {r.delta[1]:>8.4f} "
+              f"{r.delta[2]:>8.4f} | {r.status:<11} {'hit' if r.hit_obstacle else '-'}")
+    if seq.stopped_early:
+        print(f"stopped after push {seq.n_executed - 1}: {seq.statuses[seq.n_executed - 1]}")
+    fig_path = args.figure or Path("results/figures") / f"{obj.name}_sim.png"
+    fig = plot_push(seq.results[0], obj, sim.table, obstacles) if len(pushes) == 1 else plot_sequence(seq, obj, sim.table, obstacles)
+    fig_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(fig_path, dpi=120)
+    print(f"figure: {fig_path}")
+    if args.video:
+        from components.simulation.video import RenderingUnavailable, save_push_video
+
+        try:
+            path, gl = save_push_video(obj, sim.table, obstacles, sim.sim, start, pushes[0], args.video)
+            print(f"video: {path} (MUJOCO_GL={gl})")
+        except RenderingUnavailable as e:
+            print(f"video: {e}")
+    return 0
