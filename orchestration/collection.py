@@ -211,6 +211,7 @@ def collect(
     n_workers = max(1, min(workers or runtime.num_cpus, len(chunks)))
     ctor = (job.obj.model_dump(mode="json"), job.table.model_dump(mode="json"), [], job.sim.model_dump(mode="json"))
     actors = [runtime.start_actor(SimulatorActor, *ctor, num_cpus=1) for _ in range(n_workers)]
+    mine = list(actors)  # every actor this job started (restarts included), to stop them at the end
     pids = {a.id: runtime.call(a, "pid") for a in actors}
     in_flight: dict[Any, Any] = {}
 
@@ -239,6 +240,7 @@ def collect(
                     raise RuntimeError(f"shard {k} lost its worker {restarts_of[k]} times; giving up") from result.error
                 queue.insert(0, k)  # redo the whole shard: nothing of it was written
                 actor = runtime.restart(actor)
+                mine.append(actor)
                 pids[actor.id] = runtime.call(actor, "pid")
                 bar.set_postfix_str(f"restarted a dead worker ({restarts})")
             elif result.error is not None:
@@ -259,11 +261,8 @@ def collect(
                 submit(actor)
     finally:
         bar.close()
-        for a in actors + [c.actor for c in in_flight]:
+        for a in mine:  # only ours: the runtime may hold other actors (a sweep driver's)
             runtime.kill(a)
-        for a in list(runtime.actors):
-            if a.cls is SimulatorActor:
-                runtime.kill(a)
 
     final, shards = _done_ids(job)
     df = _merge(job, final, shards)

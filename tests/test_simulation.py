@@ -122,8 +122,10 @@ def test_sequence_stops_at_the_first_failed_push(box_sim):
 
 
 def test_bad_input_is_refused_before_simulating(box_sim):
-    with pytest.raises(StartPoseError, match="not on the"):
-        box_sim.push(np.array([0.75, 0.0, 0.0]), np.array([0, 0.0, 0.1]))
+    with pytest.raises(StartPoseError, match="off the"):
+        box_sim.push(np.array([0.77, 0.0, 0.0]), np.array([0, 0.0, 0.1]))
+    with pytest.raises(StartPoseError, match="finite"):
+        box_sim.push(np.array([0.0, np.nan, 0.0]), np.array([0, 0.0, 0.1]))
     with pytest.raises(InvalidPushError, match="offset"):
         box_sim.push(np.zeros(3), np.array([0, 0.6, 0.1]))
     with pytest.raises(InvalidPushError, match="side"):
@@ -141,8 +143,15 @@ def test_object_geometry_must_match_its_extents():
     np.testing.assert_allclose(hi - lo, [0.0692, 0.1976, 0.0363], atol=1e-4)
 
 
+def test_an_overhanging_but_supported_start_is_allowed_and_rests(box_sim):
+    hx = box_sim.table.size[0] / 2
+    start = np.array([hx - 0.05, 0.0, 0.0])  # 3 cm of the box beyond the edge
+    r = box_sim.push(start, np.array([2, 0.0, 0.0]))
+    assert r.status == "ok" and np.abs(r.delta).max() < 2e-3
+
+
 def test_table_size_comes_from_config():
     small = PushSimulator(load_object("cracker_box"), table=TableConfig(size=(0.5, 0.5)))
     with pytest.raises(StartPoseError):
-        small.push(np.array([0.3, 0.0, 0.0]), np.array([0, 0.0, 0.1]))
+        small.push(np.array([0.3, 0.0, 0.0]), np.array([0, 0.0, 0.1]))  # on the default table, not this one
     assert small.push(np.array([0.0, 0.0, 0.0]), np.array([2, 0.0, 0.3])).status == "fell_off"

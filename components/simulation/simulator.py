@@ -156,17 +156,18 @@ class PushSimulator:
 
     # ----------------------------------------------------------------- placing
     def check_start_pose(self, pose: np.ndarray) -> np.ndarray:
-        """The pose as float (3,), or StartPoseError if it is not finite or the object's
-        footprint is not entirely on the table."""
+        """The pose as float (3,), or StartPoseError if it is not finite or the object would not
+        be supported: its centre of mass must lie on the table top. A footprint overhanging an
+        edge is allowed (push-to-edge passes through such poses)."""
         p = np.asarray(pose, dtype=np.float64).reshape(-1)
         if p.shape != (3,) or not np.isfinite(p).all():
             raise StartPoseError(f"start pose must be three finite numbers (x, y, θ), got {np.asarray(pose).tolist()}")
-        corners = se2.transform_points(p, self.obj.footprint())
-        if not self.table.contains(corners).all():
+        com = se2.transform_points(p, self.obj.com()[None, :2])[0]
+        if not self.table.contains(com):
             raise StartPoseError(
-                f"start pose {tuple(np.round(p, 4).tolist())}: the {self.obj.name}'s footprint is not on the "
-                f"{self.table.size[0]} m × {self.table.size[1]} m table (x in ±{self.table.size[0] / 2}, "
-                f"y in ±{self.table.size[1] / 2})"
+                f"start pose {tuple(np.round(p, 4).tolist())}: the {self.obj.name}'s centre of mass "
+                f"({com[0]:.3f}, {com[1]:.3f}) is off the {self.table.size[0]} m × {self.table.size[1]} m table "
+                f"(x in ±{self.table.size[0] / 2}, y in ±{self.table.size[1] / 2})"
             )
         return p
 
