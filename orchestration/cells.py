@@ -67,7 +67,7 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                 for seed in lg.seeds:
                     c = {**common, "model": model, "strategy": strategy, "seed": seed, "initial": lg.initial,
                          "rounds": lg.rounds, "batch": lg.batch, "labels": lg.labels,
-                         "training": lg.training, "model_config": lg.model, "acquisition": lg.acquisition.get(strategy, {}),
+                         "training": lg.training, "model_config": lg.model, "options": lg.options,
                          "simulation": data.simulation if lg.labels == "simulator" else {}}
                     cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", c, (f"data/{obj}",)))
     pg = cfg.planning

@@ -74,8 +74,8 @@ class LearningGrid(StrictModel):
     physics_baseline: bool = True  # one cell per object scoring the analytical model on the test set
     training: dict[str, Any] = Field(default_factory=dict)  # overrides of components.models.TrainingConfig
     model: dict[str, Any] = Field(default_factory=dict)  # overrides of components.models.ModelConfig
-    # per strategy, options for components.acquisition.select, e.g. {bait: {mode: forward}}
-    acquisition: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    # the other fields of components.learning.LearningConfig: sigma, bait_mode, bait_oversample
+    options: dict[str, Any] = Field(default_factory=dict)
 
     @field_validator("models", "strategies")
     @classmethod
@@ -209,9 +209,6 @@ def check_sweep(cfg: SweepConfig) -> None:
     for s in cfg.learning.strategies:
         if s not in strategies:
             problems.append(f"learning.strategies: unknown strategy {s!r}; known: {', '.join(strategies)}")
-    for s, opts in cfg.learning.acquisition.items():
-        if s not in cfg.learning.strategies:
-            problems.append(f"learning.acquisition: options for {s!r}, which is not in learning.strategies")
     if cfg.planning.enabled:
         for t in cfg.planning.tasks:
             try:
@@ -229,12 +226,7 @@ def check_sweep(cfg: SweepConfig) -> None:
     if problems:
         raise ConfigError(f"invalid sweep {cfg.name!r}:\n  " + "\n  ".join(problems))
     # The owners' schemas validate the overrides the sweep passes through.
-    from components.acquisition import check_strategy
-
-    for s in cfg.learning.strategies:
-        check_strategy(s, cfg.learning.acquisition.get(s))
-    training_config(cfg.learning.training)
-    model_config(cfg.learning.model)
+    learning_config(cfg)
     simulation_config(cfg.data.simulation)
     if cfg.planning.enabled:
         for t in cfg.planning.tasks:
@@ -243,11 +235,31 @@ def check_sweep(cfg: SweepConfig) -> None:
 
 # ---- the owners' config models, composed from the sweep's overrides ---------------------------
 
-def training_config(overrides: dict[str, Any]):
-    from components.config import validate
-    from components.models import TrainingConfig
+_GRID_KEYS = {"initial_size": "initial", "rounds": "rounds", "batch_size": "batch", "n_pool": "data.n_pool",
+              "n_test": "data.n_test", "model": "model", "training": "training"}
 
-    return validate(TrainingConfig, overrides, source="sweep learning.training")
+
+def learning_config_from(c: dict[str, Any]):
+    """components.learning.LearningConfig for one learning cell's resolved config."""
+    from components.config import validate
+    from components.learning import LearningConfig
+
+    opts = dict(c.get("options") or {})
+    clash = sorted(set(opts) & set(_GRID_KEYS))
+    if clash:
+        raise ConfigError(f"learning.options: set {', '.join('learning.' + _GRID_KEYS[k] for k in clash)} "
+                          f"instead of learning.options.{clash[0]}")
+    data = {"model": c.get("model_config") or {}, "training": c.get("training") or {},
+            "initial_size": c["initial"], "rounds": c["rounds"], "batch_size": c["batch"],
+            "n_pool": c["n_pool"], "n_test": c["n_test"], **opts}
+    return validate(LearningConfig, data, source="sweep learning (training / model / options)")
+
+
+def learning_config(cfg: SweepConfig):
+    lg = cfg.learning
+    return learning_config_from({"options": lg.options, "model_config": lg.model, "training": lg.training,
+                                 "initial": lg.initial, "rounds": lg.rounds, "batch": lg.batch,
+                                 "n_pool": cfg.data.n_pool, "n_test": cfg.data.n_test})
 
 
 def model_config(overrides: dict[str, Any]):

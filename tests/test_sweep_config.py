@@ -63,6 +63,8 @@ def test_planning_reuses_learning_seeds_per_repetition() -> None:
     ("learning.models=[transformer]", "learning.models.0 = 'transformer'"),
     ("learning.labels=robot", "learning.labels = 'robot'"),
     ("learning.training.epochz=3", "epochz: unknown key"),
+    ("learning.options.bait_mode=sideways", "bait_mode = 'sideways'"),
+    ("learning.options.rounds=3", "set learning.rounds instead"),
     ("planning.planner.time_limt=1", "planner.time_limt: unknown key"),
     ("data.simulation.timestep=1", "timestep = 1"),
     ("learning.seeds=[0,0]", "lists 0 twice"),

@@ -1,0 +1,80 @@
+"""The pool of planners: worker actors that plan one cell's problems with SST and execute the
+plans in MuJoCo (`components.evaluation.plan_and_evaluate`), returning per-problem records and
+figures as plain data to the driver.
+
+Planning and execution happen in the same worker on purpose: a plan is a handful of pushes,
+cheaper to simulate where it was planned than to ship to a simulator actor and back, and the
+worker already holds the task's scene. The driver keeps as many planners busy as there are free
+CPU slots once learners have what they need.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+class PlannerActor:
+    def __init__(self, torch_threads: int = 1):
+        import torch
+
+        torch.set_num_threads(max(1, int(torch_threads)))
+
+    def pid(self) -> int:
+        return os.getpid()
+
+    def run_plan(self, cfg: dict[str, Any], checkpoint: bytes, train_u: np.ndarray,
+                 figures: int = 4) -> dict[str, Any]:
+        """Plan and execute `cfg['problems']` problems; figures for the first `figures` of them."""
+        from components.evaluation import check_model_object, plan_and_evaluate
+        from components.models import model_from_payload
+        from orchestration.learners import payload_from_bytes
+        from orchestration.sweep_config import load_task_config
+
+        task = load_task_config(cfg["task"], cfg.get("planner") or {})
+        model, meta = model_from_payload(payload_from_bytes(checkpoint))
+        check_model_object(task, meta, model)
+        files: dict[str, bytes] = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            n = int(cfg["problems"])
+            k = min(n, figures)
+            starts = task.problems(n, int(cfg["problem_seed"]))
+            # the first k problems with figures, the rest without (plan_and_evaluate seeds problem i by (seed, i)
+            # only through its index, so split runs would reseed: run them all at once, then drop surplus figures)
+            records = plan_and_evaluate(task, model, np.asarray(train_u), cfg["sampler"], starts,
+                                        seed=int(cfg["problem_seed"]), closed_loop=bool(cfg["closed_loop"]),
+                                        world="sim", figures_dir=tmp if k else None)
+            for rec in records:
+                fig = rec.pop("figure", None)
+                if fig and rec["problem"] < k:
+                    files[f"figures/{Path(fig).name}"] = Path(fig).read_bytes()
+        return {"records": records, "files": files}
+
+
+def plan_metrics(records: list[dict[str, Any]]) -> dict[str, float]:
+    """One planning cell's scores over its problems (the paper's metrics)."""
+
+    def mean(key: str, where: Any = None) -> float:
+        vals = [float(r[key]) for r in records if (where is None or where(r)) and r.get(key) is not None]
+        vals = [v for v in vals if math.isfinite(v)]
+        return float(np.mean(vals)) if vals else math.nan
+
+    solved = lambda r: int(r.get("planned_pushes") or 0) > 0 or bool(r.get("success"))  # noqa: E731
+    return {
+        "problems": float(len(records)),
+        "success_rate": mean("success"),
+        "invalid_rate": mean("invalid"),
+        "solved_rate": float(np.mean([solved(r) for r in records])) if records else math.nan,
+        "tracking_error": mean("tracking_error"),
+        "path_length": mean("path_length", solved),
+        "planning_time": mean("planning_time"),
+        "pushes": mean("pushes_used"),
+        "replans": mean("replans"),
+    }

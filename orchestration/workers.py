@@ -1,0 +1,247 @@
+"""The driver's worker actors and their CPU slots: learners, planners and (for live labels)
+simulators, sized so none of them starves the others.
+
+Every worker actor holds one logical CPU. Ray would queue an actor that finds no free CPU
+behind idle actors forever, so the pool keeps the number of live actors within the cluster's
+CPUs itself: simulators for live labelling are reserved first (learners block on them), the
+remaining slots go to learners and planners, and an idle actor of one kind is released when
+another kind needs its CPU. Learning cells are preferred by the driver (planning needs them).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from orchestration.cells import Cell
+from orchestration.learners import LearnerActor
+from orchestration.planners import PlannerActor, plan_metrics
+
+KIND_ACTOR = {"learn": "learner", "baseline": "learner", "plan": "planner"}
+
+
+class WorkerPool:
+    def __init__(self, driver: Any, rt: Any):
+        self.d = driver
+        self.rt = rt
+        res = driver.cfg.resources
+        self.threads = res.torch_threads
+        cpus = max(1, int(rt.num_cpus))
+        live = driver.cfg.learning.labels == "simulator"
+        self.n_sims = (res.simulators or max(1, cpus // 4)) if live else 0
+        self.slots = max(1, cpus - self.n_sims)
+        self.caps = {"learner": min(self.slots, res.learners or self.slots),
+                     "planner": min(self.slots, res.planners or self.slots)}
+        self.idle: dict[str, list[Any]] = {"learner": [], "planner": []}
+        self.busy: dict[Any, str] = {}
+        self.loaded: dict[int, set[str]] = {}  # learner actor id -> objects it holds
+        self.sims: dict[str, list[Any]] = {}  # object -> its simulator actors (live labels, one object at a time)
+        self.on_object: dict[int, str] = {}  # learner actor id -> object of the cell it runs
+
+    # ---- slots -----------------------------------------------------------------------------
+    def _count(self, kind: str) -> int:
+        return len(self.idle[kind]) + sum(1 for k in self.busy.values() if k == kind)
+
+    def has_slot(self, cell: Cell) -> bool:
+        kind = KIND_ACTOR[cell.kind]
+        if len(self.busy) >= self.slots:
+            return False
+        if cell.kind == "learn" and cell.config["labels"] == "simulator":
+            # the simulators' CPUs are reserved for one object at a time: switch only when idle
+            others = [o for o in self.sims if o != cell.config["object"]]
+            if any(self._learning_on(o) for o in others):
+                return False
+            for o in others:
+                self._stop_simulators(o)
+        if self.idle[kind]:
+            return True
+        return self._count(kind) < self.caps[kind]
+
+    def _actor(self, kind: str) -> Any:
+        if self.idle[kind]:
+            return self.idle[kind].pop()
+        other = "planner" if kind == "learner" else "learner"
+        while self._count("learner") + self._count("planner") >= self.slots and self.idle[other]:
+            self._kill(self.idle[other].pop())  # give its CPU to the kind that needs it
+        cls = LearnerActor if kind == "learner" else PlannerActor
+        a = self.rt.start_actor(cls, self.threads, num_cpus=1)
+        a.pid = self.rt.call(a, "pid")  # tests kill workers by pid; users see it in the logs
+        self.loaded[a.id] = set()
+        return a
+
+    def _kill(self, actor: Any) -> None:
+        self.loaded.pop(actor.id, None)
+        self.rt.kill(actor)
+
+    def free(self, actor: Any) -> None:
+        kind = self.busy.pop(actor, None)
+        if kind is not None and actor.alive:
+            self.idle[kind].append(actor)
+
+    def replace(self, actor: Any) -> None:
+        """A dead actor: forget it; a fresh one is made when a cell needs it."""
+        self.busy.pop(actor, None)
+        self._kill(actor)
+
+    def release_idle(self, pending: list[Cell]) -> None:
+        """Release idle actors of a kind no pending cell needs any more."""
+        needed = {KIND_ACTOR[c.kind] for c in pending}
+        for kind in ("learner", "planner"):
+            if kind not in needed:
+                while self.idle[kind]:
+                    self._kill(self.idle[kind].pop())
+        learning = {c.config["object"] for c in pending if c.kind == "learn"}
+        for obj in [o for o in self.sims if o not in learning and not self._learning_on(o)]:
+            self._stop_simulators(obj)
+
+    def _learning_on(self, obj: str) -> bool:
+        return any(k == "learner" and self.on_object.get(a.id) == obj for a, k in self.busy.items())
+
+    def shutdown(self) -> None:
+        for kind in self.idle:
+            while self.idle[kind]:
+                self._kill(self.idle[kind].pop())
+        for a in list(self.busy):
+            self._kill(a)
+        self.busy.clear()
+        for obj in list(self.sims):
+            self._stop_simulators(obj)
+
+    # ---- live-labelling simulators ----------------------------------------------------------
+    def simulators(self, obj: str) -> list[Any]:
+        """The object's simulator actors for live labels (started on first use)."""
+        if obj not in self.sims:
+            from components.objects import load_object
+            from orchestration.actors import SimulatorActor
+
+            ctor = (load_object(obj).model_dump(mode="json"), None, None, dict(self.d.cfg.data.simulation))
+            self.sims[obj] = [self.rt.start_actor(SimulatorActor, *ctor, num_cpus=1) for _ in range(self.n_sims)]
+            for a in self.sims[obj]:
+                a.pid = self.rt.call(a, "pid")
+        return self.sims[obj]
+
+    def restart_simulators(self, obj: str) -> None:
+        """After a simulator died mid-label: replace the dead ones (a round is then redone)."""
+        fresh = []
+        for a in self.sims.get(obj, []):
+            alive = a.alive
+            if alive:
+                try:
+                    self.rt.call(a, "pid")
+                except Exception:  # noqa: BLE001 - any failure means it is gone
+                    alive = False
+            if alive:
+                fresh.append(a)
+            else:
+                b = self.rt.restart(a)
+                b.pid = self.rt.call(b, "pid")
+                fresh.append(b)
+        self.sims[obj] = fresh
+
+    def _stop_simulators(self, obj: str) -> None:
+        for a in self.sims.pop(obj, []):
+            self.rt.kill(a)
+
+    # ---- cells ----------------------------------------------------------------------------
+    def submit(self, cell: Cell, records: list[dict[str, Any]] | None = None, actor: Any = None) -> tuple[Any, Any]:
+        """Start a cell (or, for learning, its next round) on a free actor or on `actor`."""
+        kind = KIND_ACTOR[cell.kind]
+        if actor is None or not actor.alive:
+            actor = self._actor(kind)
+        self.busy[actor] = kind
+        c = cell.config
+        if kind == "learner":
+            obj = c["object"]
+            data = None
+            if obj not in self.loaded.get(actor.id, set()):  # ship the object's data once per actor
+                data = self.d.object_data(obj)
+                self.loaded.setdefault(actor.id, set()).add(obj)
+            self.on_object[actor.id] = obj
+            if cell.kind == "baseline":
+                return self.rt.submit(actor, "run_baseline", c, data), actor
+            records = records or []
+            sims = [a.handle for a in self.simulators(obj)] if c["labels"] == "simulator" else None
+            resume = [dict(r, checkpoint=None) for r in records]
+            if resume:
+                resume[-1]["checkpoint"] = records[-1]["checkpoint"]
+            return self.rt.submit(actor, "run_learning", c, data, resume, len(records), sims), actor
+        learn = self.d.cells[c["learn_cell"]]
+        ckpt, train_u = self.d.learned_model(learn, int(c["data_size"]))
+        return self.rt.submit(actor, "run_plan", c, ckpt, train_u), actor
+
+    def finish(self, cell: Cell, value: dict[str, Any]) -> dict[str, Any]:
+        """A worker's return value → what the driver records (metrics, stepped metrics, files)."""
+        if cell.kind == "baseline":
+            return {"metrics": value["metrics"], "step": 0}
+        recs = value["records"]
+        files = dict(value.get("files", {}))
+        files["problems.csv"] = pd.DataFrame(recs).to_csv(index=False).encode()
+        return {"metrics": plan_metrics(recs), "step": int(cell.config["data_size"]), "_files": files}
+
+
+def nominal_size(rec: dict[str, Any]) -> int:
+    """Pushes labelled so far, including any that failed: the schedule's size (initial + r·batch)."""
+    return len(rec["labelled"])
+
+
+def round_steps(rec: dict[str, Any]) -> list[tuple[str, float, int]]:
+    """One round's stepped metrics, at step = pushes labelled."""
+    n = nominal_size(rec)
+    out = [(k, float(rec[k]), n) for k in ("test_se2", "test_position", "test_rotation")]
+    for k in ("fit_seconds", "select_seconds", "train_loss", "n_failed"):
+        v = rec.get(k)
+        if v is not None and math.isfinite(float(v)):
+            out.append((k, float(v), n))
+    return out
+
+
+def learn_result(records: list[dict[str, Any]], live_labels: int) -> dict[str, Any]:
+    """The finished learning cell: summary metrics and its files (chosen indices, curve)."""
+    import json
+
+    chosen = [{"round": r["round"], "n_labelled": nominal_size(r), "pool_indices": [int(x) for x in r["chosen"]]}
+              for r in records]
+    last = records[-1]
+    files = {"chosen_indices.json": json.dumps(chosen, indent=1).encode(),
+             "train_indices.json": json.dumps([int(x) for x in last["labelled"]]).encode(),
+             "learning_curve.png": _curve_png(records)}
+    metrics = {"final_test_se2": float(last["test_se2"]), "final_test_position": float(last["test_position"]),
+               "final_test_rotation": float(last["test_rotation"]), "labels": float(nominal_size(last)),
+               "labels_ok": float(last["n_labelled"]), "live_labels": float(live_labels),
+               "seconds": float(sum(float(r.get("fit_seconds") or 0) + float(r.get("select_seconds") or 0)
+                                    for r in records))}
+    return {"metrics": metrics, "step": nominal_size(last), "_files": files}
+
+
+def train_indices_at(train_indices: list[int], n: int) -> np.ndarray:
+    """The first n labelled pool indices (labelling order), i.e. the training set at size n."""
+    if n > len(train_indices):
+        raise ValueError(f"asked for the training set at {n} pushes, but only {len(train_indices)} were labelled")
+    return np.asarray(train_indices[:n], dtype=np.int64)
+
+
+def _curve_png(rounds: list[dict[str, Any]]) -> bytes:
+    """This cell's test errors against labelled pushes, as a PNG."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = [nominal_size(r) for r in rounds]
+    fig, ax = plt.subplots(figsize=(4.5, 3.2))
+    ax.plot(n, [r["test_se2"] for r in rounds], "o-", label="SE(2)")
+    ax.plot(n, [r["test_position"] for r in rounds], "s--", ms=3, label="position (m)")
+    ax.plot(n, [r["test_rotation"] for r in rounds], "^--", ms=3, label="rotation (rad)")
+    ax.set(xlabel="labelled pushes", ylabel="test error")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()

@@ -1,0 +1,79 @@
+"""Shared checks for the sweep tests: read a sweep back from the MLflow store and assert it is
+complete and consistent (one finished run per cell, params, stepped metrics, artifacts)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from mlflow.tracking import MlflowClient
+
+from orchestration import tracking as tr
+from orchestration.cells import expand
+from orchestration.sweep_config import SweepConfig
+
+
+def smoke_overrides(data_dir: Path) -> list[str]:
+    return [f"data.dir={data_dir}"]
+
+
+def live_runs(client: MlflowClient, exp_id: str) -> list[Any]:
+    runs = client.search_runs([exp_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'cell'", max_results=1000)
+    return [r for r in runs if not r.data.tags.get(tr.TAG_SUPERSEDED)]
+
+
+def check_recorded_sweep(uri: str, cfg: SweepConfig) -> dict[str, Any]:
+    """Assert the store holds the whole sweep; return {cell key: run} of the finished runs."""
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name(cfg.name)
+    assert exp is not None
+    parents = client.search_runs([exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'sweep'")
+    assert len(parents) == 1
+    parent = parents[0]
+    assert parent.info.status == "FINISHED"
+    assert parent.data.params["learning.rounds"] == str(cfg.learning.rounds)
+    cells = expand(cfg)
+    runs = live_runs(client, exp.experiment_id)
+    finished = [r for r in runs if r.info.status == "FINISHED"]
+    keys = [r.data.tags[tr.TAG_CELL_KEY] for r in finished]
+    assert sorted(keys) == sorted(c.key for c in cells), "exactly one finished run per cell"
+    by_key = {r.data.tags[tr.TAG_CELL_KEY]: r for r in finished}
+    for c in cells:
+        r = by_key[c.key]
+        assert r.data.tags[tr.TAG_PARENT] == parent.info.run_id
+        assert r.data.tags[tr.TAG_CONFIG_HASH] == c.config_hash
+        assert r.data.tags[tr.TAG_GIT_COMMIT]
+        assert r.data.params["cell.key"] == c.key
+        arts = {f.path for f in client.list_artifacts(r.info.run_id)}
+        if c.kind == "data":
+            assert Path(c.config["path"]).name in arts
+            assert r.data.metrics["pushes_ok"] >= cfg.data.n_pool + cfg.data.n_test
+        elif c.kind == "learn":
+            assert r.data.params["object"] == c.config["object"] and r.data.params["strategy"] == c.config["strategy"]
+            assert r.data.params["training.epochs"] == str(cfg.learning.training["epochs"])
+            hist = client.get_metric_history(r.info.run_id, "test_se2")
+            assert sorted(m.step for m in hist) == cfg.learning.sizes()
+            assert all(m.value > 0 for m in hist)
+            assert {"checkpoints", "chosen_indices.json", "train_indices.json", "learning_curve.png"} <= arts
+            ck = {f.path for f in client.list_artifacts(r.info.run_id, "checkpoints")}
+            assert ck == {f"checkpoints/n{n}.pt" for n in cfg.learning.sizes()}
+        elif c.kind == "plan":
+            for m in ("success_rate", "invalid_rate", "planning_time"):
+                assert m in r.data.metrics
+            assert 0.0 <= r.data.metrics["success_rate"] <= 1.0
+            assert "problems.csv" in arts and "figures" in arts
+        elif c.kind == "baseline":
+            assert r.data.metrics["test_se2"] > 0
+    report = {f.path for f in client.list_artifacts(parent.info.run_id, "report")}
+    assert "report/REPORT.md" in report
+    return by_key
+
+
+def labelled_indices(results_dir: Path, cfg: SweepConfig) -> dict[str, list[int]]:
+    """Per learning cell, the pool indices it labelled, in order (from the driver's results)."""
+    out = {}
+    for c in expand(cfg):
+        if c.kind == "learn":
+            out[c.key] = json.loads((results_dir / "sweeps" / cfg.name / c.slug / "train_indices.json").read_text())
+    return out

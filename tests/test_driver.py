@@ -1,0 +1,118 @@
+"""The sweep driver on the in-process backend: the smoke sweep end to end, read back from a
+real MLflow store; resume after an interruption without duplicate finished runs; a failing
+cell recorded as failed while the others finish; a finished sweep re-run does nothing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mlflow.tracking import MlflowClient
+from orchestration import tracking as tr
+from orchestration.driver import run_sweep
+from orchestration.sweep_config import load_sweep
+
+from sweep_checks import check_recorded_sweep, labelled_indices, live_runs
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory) -> Path:
+    """One dataset for the module: collection is exercised by the first sweep, reused after."""
+    return tmp_path_factory.mktemp("datasets")
+
+
+def _cfg(data_dir: Path, *extra: str):
+    return load_sweep("smoke", [f"data.dir={data_dir}", *extra])
+
+
+def test_smoke_sweep_local_end_to_end(tmp_path: Path, data_dir: Path) -> None:
+    cfg = _cfg(data_dir)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
+    assert s.failed == 0 and s.done == s.total
+    runs = check_recorded_sweep(uri, cfg)
+    # the active-learning cells labelled distinct pool pushes, as many as the schedule says
+    for key, idx in labelled_indices(tmp_path, cfg).items():
+        assert len(idx) == cfg.learning.sizes()[-1] and len(set(idx)) == len(idx), key
+    # BAIT and random chose differently from the same initial batch
+    lab = labelled_indices(tmp_path, cfg)
+    r, b = lab["learn/cracker_box/residual-random/seed0"], lab["learn/cracker_box/residual-bait/seed0"]
+    assert r[: cfg.learning.initial] == b[: cfg.learning.initial] and r != b
+    assert (tmp_path / "reports" / "smoke" / "REPORT.md").is_file()
+    assert (tmp_path / "reports" / "smoke" / "learning_curve_cracker_box.png").is_file()
+
+    # a second run of the finished sweep skips everything and adds no run
+    before = len(live_runs(MlflowClient(uri), runs["data/cracker_box"].info.experiment_id))
+    s2 = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, report=False)
+    assert (s2.skipped, s2.done, s2.failed) == (s.total, 0, 0)
+    assert len(live_runs(MlflowClient(uri), runs["data/cracker_box"].info.experiment_id)) == before
+
+
+class Interrupt(BaseException):
+    """Stands for the driver being killed (Ctrl-C, SIGKILL) mid-sweep."""
+
+
+def test_resume_after_interrupt_finishes_without_duplicates(tmp_path: Path, data_dir: Path) -> None:
+    cfg = _cfg(data_dir)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    finished: list[str] = []
+
+    def stop_after_three(event, cell, rt, actor):
+        if event == "done":
+            finished.append(cell.key)
+        if event == "start" and len(finished) >= 3:
+            raise Interrupt  # a cell has started (its run is RUNNING) when the driver dies
+
+    with pytest.raises(Interrupt):
+        run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, hook=stop_after_three)
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("smoke").experiment_id
+    first = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp)}
+    assert sorted(k for k, r in first.items() if r.info.status == "FINISHED") == sorted(finished)
+    assert [r.info.status for r in first.values()].count("RUNNING") == 1
+
+    s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
+    assert s.skipped == 3 and s.done == s.total - 3 and s.failed == 0
+    runs = check_recorded_sweep(uri, cfg)
+    for key in finished:  # finished cells were not redone
+        assert runs[key].info.run_id == first[key].info.run_id
+    statuses = sorted(r.info.status for r in live_runs(client, exp))
+    assert statuses.count("KILLED") == 1 and statuses.count("FINISHED") == s.total
+
+
+def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path: Path, data_dir: Path, monkeypatch) -> None:
+    from orchestration.planners import PlannerActor
+
+    real = PlannerActor.run_plan
+
+    def flaky(self, cfg, *a, **k):
+        if cfg["sampler"] == "active":
+            raise RuntimeError("planner crashed on purpose")
+        return real(self, cfg, *a, **k)
+
+    monkeypatch.setattr(PlannerActor, "run_plan", flaky)
+    cfg = _cfg(data_dir)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
+    bad = "plan/push_to_edge/active/residual-bait/n12/rep0"
+    assert s.failed == 1 and [k for k, _ in s.failures] == [bad] and s.done == s.total - 1
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("smoke").experiment_id
+    runs = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp)}
+    assert runs[bad].info.status == "FAILED"
+    assert "planner crashed on purpose" in runs[bad].data.tags[tr.TAG_ERROR]
+    assert sum(r.info.status == "FINISHED" for r in runs.values()) == s.total - 1
+    assert "planner crashed on purpose" in (tmp_path / "reports" / "smoke" / "REPORT.md").read_text()
+
+    monkeypatch.setattr(PlannerActor, "run_plan", real)  # the fault is gone: a rerun redoes only that cell
+    s2 = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
+    assert (s2.skipped, s2.done, s2.failed) == (s.total - 1, 1, 0)
+    check_recorded_sweep(uri, cfg)
+
+
+def test_unreachable_store_fails_before_any_work(tmp_path: Path, data_dir: Path) -> None:
+    cfg = _cfg(tmp_path / "never")
+    with pytest.raises(tr.TrackingError, match="cannot be reached"):
+        run_sweep(cfg, backend="local", tracking_uri="http://127.0.0.1:9", results_dir=tmp_path, progress=False)
+    assert not (tmp_path / "never").exists() and not (tmp_path / "sweeps").exists()
