@@ -193,7 +193,11 @@ def evaluate_problem(
     task: Task, planner: Planner, world: World, start: np.ndarray, seed: int, closed_loop: bool = False,
     time_limit: float | None = None, mode: str | None = None,
 ) -> ProblemOutcome:
-    """Plan from `start`, execute, and replan in closed loop; every call is bounded in time."""
+    """Plan from `start`, execute, and replan in closed loop; every call is bounded in time.
+
+    Open loop executes only a plan that reaches the goal (an approximate one is a recorded
+    'plan_failed' with its distance to the goal). Closed loop also executes approximate plans,
+    since each brings the object closer and the next replan starts from where it got to."""
     p = task.cfg.planner
     plan = planner.plan(start, seed, time_limit=time_limit, mode=mode)
     plans = [plan]

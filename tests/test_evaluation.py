@@ -87,6 +87,20 @@ def test_mujoco_pipeline_runs_on_a_tiny_problem_set(tmp_path):
         assert (tmp_path / r["figure"].split("/")[-1]).stat().st_size > 5000
 
 
+def test_mujoco_runs_pushes_from_an_overhanging_but_supported_pose():
+    from components.evaluation import SimulatorWorld
+
+    task = load_task("push_to_edge", FIRST)
+    world = SimulatorWorld(task)
+    hx, sx = task.table_half[0], task.size_xy[0]
+    start = np.array([hx - sx / 2 + 0.02, 0.25, 0.0])  # 2 cm over the +x edge, centre well on the table
+    out = world.push(start, np.array([2.0, 0.0, 0.02]))  # from the −x face: towards the edge
+    assert out.status == "ok" and out.end_pose[0] > start[0] + 0.01
+    assert task.goal_distance(out.end_pose) < task.goal_distance(start)
+    gone = world.push(np.array([hx + 0.01, 0.25, 0.0]), np.array([2.0, 0.0, 0.02]))
+    assert gone.status == "rejected"
+
+
 def test_closed_loop_replans_within_the_push_budget():
     task = load_task("push_to_edge", ["planner.max_pushes=4", *FIRST])
     records = plan_and_evaluate(task, "physics", problems=2, seed=1, world="sim", closed_loop=True)
