@@ -1,45 +1,66 @@
-"""The smoke sweep on a real local Ray with 2 CPUs: recorded completely in MLflow, the same
-learning choices as in-process, and a learner actor killed mid-cell is replaced and its cell
-redone with exactly the same labels."""
+"""The smoke sweep on a real local Ray with 2 CPUs, labels live from simulator actors: recorded
+completely in MLflow, and with a learner actor and a simulator actor killed mid-cell, every
+learning cell still ends with exactly the labels, choices and errors of an undisturbed run."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from components import dataset as ds
+from components import learning
+from components.objects import load_object
+from orchestration.actors import SimulatorActor
+from orchestration.cells import expand
 from orchestration.driver import run_sweep
-from orchestration.sweep_config import load_sweep
+from orchestration.sweep_config import learning_config_from, load_sweep
 
 from sweep_checks import check_recorded_sweep, labelled_indices
 
 pytestmark = pytest.mark.ray
 
 
-def test_smoke_sweep_on_ray_survives_a_killed_learner(tmp_path: Path) -> None:
-    data_dir = tmp_path / "datasets"
-    cfg = load_sweep("smoke", [f"data.dir={data_dir}"])
-    uri = f"sqlite:///{tmp_path / 'ray' / 'mlflow.db'}"
-    killed: list[tuple[str, int]] = []
+def test_smoke_sweep_on_ray_survives_killed_learner_and_simulator(tmp_path: Path) -> None:
+    cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}", "learning.labels=simulator"])
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    killed: list[str] = []
 
-    def kill_first_learner(event, cell, rt, actor):
-        if event == "start" and cell.kind == "learn" and not killed:
-            os.kill(actor.pid, signal.SIGKILL)  # the worker process dies while running the cell
-            killed.append((cell.key, actor.pid))
+    def kill_workers(event, cell, rt, actor):
+        if event != "start" or cell.kind != "learn":
+            return
+        if not killed:  # the learner running the first learning cell
+            os.kill(actor.pid, signal.SIGKILL)
+            killed.append(f"learner {cell.key}")
+        elif len(killed) == 1:  # a simulator labelling for the second one
+            sim = next(a for a in rt.actors if a.cls is SimulatorActor)
+            os.kill(sim.pid, signal.SIGKILL)
+            killed.append(f"simulator {cell.key}")
 
-    s = run_sweep(cfg, backend="ray", num_cpus=2, tracking_uri=uri, results_dir=tmp_path / "ray",
-                  progress=False, hook=kill_first_learner)
-    assert killed and s.restarts >= 1
+    s = run_sweep(cfg, backend="ray", num_cpus=2, tracking_uri=uri, results_dir=tmp_path, progress=False,
+                  hook=kill_workers)
+    assert len(killed) == 2 and s.restarts >= 2
     assert s.failed == 0 and s.done == s.total
     runs = check_recorded_sweep(uri, cfg)
-    key = killed[0][0]
-    assert runs[key].data.metrics["labels"] == cfg.learning.sizes()[-1]
 
-    # the same sweep in-process (reusing the dataset) chooses exactly the same pushes
-    local_uri = f"sqlite:///{tmp_path / 'local' / 'mlflow.db'}"
-    s2 = run_sweep(cfg, backend="local", tracking_uri=local_uri, results_dir=tmp_path / "local",
-                   progress=False, report=False)
-    assert s2.failed == 0
-    assert labelled_indices(tmp_path / "ray", cfg) == labelled_indices(tmp_path / "local", cfg)
+    # reference: the same runs in this process, labels from the pool, nothing killed
+    data = next(c for c in expand(cfg) if c.kind == "data").config
+    pool, test = ds.split_pool_test(ds.read(data["path"]), cfg.data.n_pool, cfg.data.n_test)
+    (pu, py), (tu, ty) = ds.arrays(pool), ds.arrays(test)
+    got = labelled_indices(tmp_path, cfg)
+    for c in expand(cfg):
+        if c.kind != "learn":
+            continue
+        ref = learning.run(pu, py, tu, ty, kind=c.config["model"], strategy=c.config["strategy"],
+                           size_xy=load_object("cracker_box").size_xy, object_name="cracker_box",
+                           config=learning_config_from(c.config), seed=c.config["seed"])
+        assert got[c.key] == ref[-1]["labelled"], c.key  # same pushes, in the same order, none twice
+        r = runs[c.key]
+        assert r.data.metrics["labels"] == r.data.metrics["live_labels"] == len(ref[-1]["labelled"])
+        np.testing.assert_allclose(r.data.metrics["final_test_se2"], ref[-1]["test_se2"], rtol=1e-6)
+        rounds = sorted((tmp_path / "sweeps" / "smoke" / c.slug / "rounds").glob("round*.json"))
+        assert [json.loads(p.read_text())["round"] for p in rounds] == list(range(cfg.learning.rounds + 1))
