@@ -96,6 +96,10 @@ def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None
             print(f"  {c.key}  [{c.config_hash}]")
         return SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
     tracker.check()
+    if backend == "ray" and address and tracker.is_sqlite:
+        print(f"note: joining the Ray cluster at {address} with the embedded store {tracker.uri}: only this "
+              "driver writes to it, so it works, but the results stay on this machine; pass --tracking-uri "
+              "http://HOST:PORT (an `mlflow server`) to share them with the cluster", flush=True)
     driver = Driver(cfg, cells, tracker, Path(results_dir) if results_dir else None, hook, progress)
     from orchestration.runtime import make_runtime
 
@@ -151,6 +155,19 @@ class Driver:
             else:
                 self.superseded[key] = [r.run_id for r in recs if r.status == "FINISHED"]
         self.summary.skipped = len(self.done)
+
+    def _stored_result(self, cell: Cell) -> dict[str, Any] | None:
+        """The result an earlier driver wrote to disk for this very config, if any."""
+        f = self.cell_dir(cell) / "result.json"
+        if not f.is_file():
+            return None
+        try:
+            data = json.loads(f.read_text())
+        except ValueError:
+            return None
+        if data.get("config_hash") != cell.config_hash:
+            return None
+        return {k: v for k, v in data.items() if k not in ("key", "config_hash", "config")}
 
     def _start_run(self, cell: Cell) -> str:
         params = {"cell.key": cell.key, "cell.kind": cell.kind, **flatten(cell.config)}
@@ -377,6 +394,12 @@ class Driver:
                         continue
                     pending.remove(cell)
                     run_id = self._start_run(cell)
+                    stored = self._stored_result(cell)
+                    if stored is not None:  # computed by an earlier driver that could not record it
+                        if cell.kind == "learn":
+                            self._load_rounds(cell, run_id)
+                        self._record_success(cell, run_id, stored)
+                        continue
                     self.running[cell.key] = time.time()
                     try:
                         if cell.kind == "learn":

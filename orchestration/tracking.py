@@ -62,8 +62,18 @@ def resolve_tracking_uri(uri: str | None = None) -> str:
     return uri or os.environ.get("MLFLOW_TRACKING_URI") or default_tracking_uri()
 
 
+_COMMITS: dict[Path, str] = {}
+
+
 def git_commit(repo: Path = REPO_ROOT) -> str:
-    """The checkout's commit (with '-dirty' when tracked files changed); 'unknown' outside git."""
+    """The checkout's commit (with '-dirty' when tracked files changed); 'unknown' outside git.
+    Read once per process: a sweep's cells all run the code the driver started with."""
+    if repo not in _COMMITS:
+        _COMMITS[repo] = _git_commit(repo)
+    return _COMMITS[repo]
+
+
+def _git_commit(repo: Path) -> str:
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True,
                              timeout=10, check=True).stdout.strip()

@@ -116,3 +116,31 @@ def test_unreachable_store_fails_before_any_work(tmp_path: Path, data_dir: Path)
     with pytest.raises(tr.TrackingError, match="cannot be reached"):
         run_sweep(cfg, backend="local", tracking_uri="http://127.0.0.1:9", results_dir=tmp_path, progress=False)
     assert not (tmp_path / "never").exists() and not (tmp_path / "sweeps").exists()
+
+
+def test_results_computed_before_a_store_failure_are_kept_and_recorded_on_rerun(
+        tmp_path: Path, data_dir: Path, monkeypatch) -> None:
+    from orchestration.planners import PlannerActor
+
+    cfg = _cfg(data_dir)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    real_log = tr.Tracker.log_artifacts
+
+    def store_down_for_plans(self, run_id, path, artifact_path=None):
+        if "plan__" in str(path):
+            raise ConnectionError("tracking store went away")
+        return real_log(self, run_id, path, artifact_path)
+
+    monkeypatch.setattr(tr.Tracker, "log_artifacts", store_down_for_plans)
+    s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, report=False)
+    assert s.failed == 2 and all(k.startswith("plan/") for k, _ in s.failures)
+    kept = sorted((tmp_path / "sweeps" / "smoke").glob("plan__*/problems.csv"))
+    assert len(kept) == 2  # the plans were computed and are on disk
+
+    monkeypatch.setattr(tr.Tracker, "log_artifacts", real_log)
+    calls = []
+    real_plan = PlannerActor.run_plan
+    monkeypatch.setattr(PlannerActor, "run_plan", lambda self, *a, **k: calls.append(1) or real_plan(self, *a, **k))
+    s2 = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
+    assert (s2.done, s2.failed) == (2, 0) and calls == []  # recorded from disk, not planned again
+    check_recorded_sweep(uri, cfg)
