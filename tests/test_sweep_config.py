@@ -89,3 +89,21 @@ def test_bad_sweep_through_the_cli_is_one_line_and_exit_2(capsys) -> None:
 def test_unknown_sweep_name_lists_the_known() -> None:
     with pytest.raises(ConfigError, match="known sweeps: paper, quick, smoke"):
         load_sweep("huge")
+
+
+def test_dry_run_lists_the_cells_and_touches_nothing(tmp_path, capsys) -> None:
+    from orchestration.cli import main
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    assert main(["sweep", "smoke", "--backend", "local", "--dry-run", "--tracking-uri", uri]) == 0
+    out = capsys.readouterr().out
+    assert "6 cells (1 data, 1 baseline, 2 learn, 2 plan)" in out
+    assert "learn/cracker_box/residual-bait/seed0" in out
+    assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_address_without_ray_backend_is_a_usage_error(capsys) -> None:
+    from orchestration.cli import main
+
+    assert main(["sweep", "smoke", "--backend", "local", "--address", "auto"]) == 2
+    assert "--address (or RAY_ADDRESS) needs --backend ray" in capsys.readouterr().err

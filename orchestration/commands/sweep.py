@@ -31,9 +31,17 @@ def run(args: argparse.Namespace) -> int:
     from orchestration.driver import run_sweep
     from orchestration.sweep_config import load_sweep
 
+    from orchestration.cli import UsageError
+    from orchestration.runtime import RuntimeConfigError
+
     cfg = load_sweep(args.config, args.overrides)
     address = args.address or os.environ.get("RAY_ADDRESS") or None
-    summary = run_sweep(cfg, backend=args.backend, address=address, tracking_uri=args.tracking_uri,
-                        report=not args.no_report, dry_run=args.dry_run)
+    if address and args.backend != "ray":
+        raise UsageError("--address (or RAY_ADDRESS) needs --backend ray")
+    try:
+        summary = run_sweep(cfg, backend=args.backend, address=address, tracking_uri=args.tracking_uri,
+                            report=not args.no_report, dry_run=args.dry_run)
+    except RuntimeConfigError as e:
+        raise UsageError(str(e)) from None
     print(summary.describe())
     return 0 if summary.failed == 0 else 1
