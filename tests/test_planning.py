@@ -49,6 +49,8 @@ def test_unknown_task_lists_the_known_ones():
 
 def test_a_goal_that_cannot_be_met_on_this_table_is_rejected_at_load():
     with pytest.raises(ConfigError, match="cannot be met"):
+        load_task("push_to_edge", ["allow_overhang=[]"])  # the goal needs the box over the edge
+    with pytest.raises(ConfigError, match="cannot be met"):
         load_task("push_to_edge", ["goal.overhang=0.5"])  # beyond the box's half diagonal
     with pytest.raises(ConfigError, match="cannot be met"):
         load_task("push_to_region", ["goal.centre=[1.5, 0.0]"])  # off the table
@@ -66,6 +68,9 @@ def test_bad_config_values_name_the_key():
 def test_starts_off_the_table_or_inside_an_obstacle_are_rejected(edge):
     with pytest.raises(ConfigError, match="off the table"):
         edge.check_start([0.9, 0.0, 0.0])
+    with pytest.raises(ConfigError, match="hangs over a table edge"):
+        edge.check_start([0.0, -0.35, 0.0])  # centre on the table, footprint over the −y edge
+    edge.check_start([0.7, -0.25, 0.0])  # over the +x (goal) edge is allowed
     with pytest.raises(ConfigError, match="overlaps obstacle 0"):
         edge.check_start([0.45, 0.1, 0.0])
     planner = Planner(edge, physics_predictor(edge.size_xy))
@@ -111,7 +116,8 @@ def test_scalar_pose_checks_agree_with_the_batched_ones(name):
     poses = np.stack([rng.uniform(-0.85, 0.85, 4000), rng.uniform(-0.45, 0.45, 4000),
                       rng.uniform(-math.pi, math.pi, 4000)], axis=1)
     poses[:500, 0] = rng.uniform(0.3, 0.6, 500)  # many near the obstacles
-    valid, dist = geo.pose_checks(task.size_xy, task.table_half, task.obstacles, task.cfg.obstacle_margin, task.cfg.goal)
+    valid, dist = geo.pose_checks(task.size_xy, task.table_half, task.obstacles, task.cfg.obstacle_margin,
+                                  task.cfg.goal, task.contained)
     assert [valid(*p) for p in poses] == task.valid(poses).tolist()
     assert np.allclose([dist(*p) for p in poses], task.goal_distance(poses))
 

@@ -56,9 +56,18 @@ def centre_on_table(poses: np.ndarray, table_half: tuple[float, float]) -> np.nd
     return (np.abs(poses[..., 0]) <= table_half[0]) & (np.abs(poses[..., 1]) <= table_half[1])
 
 
-def valid(poses: np.ndarray, size_xy, table_half, obstacles: np.ndarray, margin: float) -> np.ndarray:
-    """Valid poses: the centre on the table top and the footprint at least `margin` from every obstacle."""
+def valid(poses: np.ndarray, size_xy, table_half, obstacles: np.ndarray, margin: float,
+          contained: tuple[str, ...] = EDGE_NAMES) -> np.ndarray:
+    """Valid poses: the centre on the table top, the footprint inside every edge named in
+    `contained` (it may hang over the others, as push-to-edge needs) and at least `margin`
+    from every obstacle."""
+    poses = np.asarray(poses, dtype=np.float64)
     ok = centre_on_table(poses, table_half)
+    if contained:
+        half = half_extents(poses[..., 2], size_xy)
+        for e in contained:
+            a, sign = (0 if e[1] == "x" else 1), (1.0 if e[0] == "+" else -1.0)
+            ok &= sign * poses[..., a] + half[a] <= table_half[a]
     if len(obstacles):
         ok &= (obstacle_clearance(poses, size_xy, obstacles) > margin).all(axis=-1)
     return ok
@@ -151,7 +160,8 @@ def motion_steps(delta: np.ndarray, steps: int) -> np.ndarray:
     return rel
 
 
-def pose_checks(size_xy, table_half, obstacles: np.ndarray, margin: float, goal) -> tuple:
+def pose_checks(size_xy, table_half, obstacles: np.ndarray, margin: float, goal,
+                contained: tuple[str, ...] = EDGE_NAMES) -> tuple:
     """Scalar versions of `valid` and the goal distance for one pose (x, y, θ), in plain Python:
     the planner calls them once per propagation, where numpy's per-call overhead dominates.
     They agree with the batched functions (tested)."""
@@ -159,12 +169,21 @@ def pose_checks(size_xy, table_half, obstacles: np.ndarray, margin: float, goal)
     ex, ey = float(size_xy[0]) / 2, float(size_xy[1]) / 2
     obs = [(float(o[0]), float(o[1]), float(o[2]) + float(margin)) for o in obstacles]
     cos, sin, hypot = math.cos, math.sin, math.hypot
+    inside = [(0 if e[1] == "x" else 1, 1.0 if e[0] == "+" else -1.0) for e in contained]
+    sx, sy = float(size_xy[0]), float(size_xy[1])
 
     def is_valid(x: float, y: float, yaw: float) -> bool:
         if abs(x) > hx or abs(y) > hy:
             return False
+        c, s = cos(yaw), sin(yaw)
+        if inside:
+            ac, as_ = abs(c), abs(s)
+            half = ((sx * ac + sy * as_) / 2, (sx * as_ + sy * ac) / 2)
+            pos, lim = (x, y), (hx, hy)
+            for a, sign in inside:
+                if sign * pos[a] + half[a] > lim[a]:
+                    return False
         if obs:
-            c, s = cos(yaw), sin(yaw)
             for ox, oy, reach in obs:
                 dx, dy = ox - x, oy - y
                 lx, ly = abs(c * dx + s * dy) - ex, abs(c * dy - s * dx) - ey

@@ -91,7 +91,7 @@ class Planner:
             return rng.uniform(-hx, hx), rng.uniform(-hy, hy), rng.uniform(-math.pi, math.pi)
 
         valid_xy, goal_xy = geo.pose_checks(task.size_xy, task.table_half, task.obstacles,
-                                            task.cfg.obstacle_margin, task.cfg.goal)
+                                            task.cfg.obstacle_margin, task.cfg.goal, task.contained)
         cos, sin, remainder, two_pi = math.cos, math.sin, math.remainder, 2 * math.pi
 
         def is_valid(pose):

@@ -97,6 +97,9 @@ class TaskConfig(StrictModel):
     table: TableConfig = Field(default_factory=TableConfig)
     obstacles: list[ObstacleConfig] = Field(default_factory=list)
     obstacle_margin: NonNegative = 0.01  # m of clearance the planner keeps from obstacles
+    # table edges the footprint may hang over (the centre stays on the table); over every other
+    # edge the whole footprint must stay on the table top. Push-to-edge allows its goal edge.
+    allow_overhang: list[Edge] = Field(default_factory=list)
     goal: Annotated[Union[RegionGoal, EdgeGoal], Field(discriminator="kind")]
     starts: StartRegion
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
@@ -129,6 +132,7 @@ class Task:
         self.size_xy = tuple(float(v) for v in self.object.size_xy)
         self.table_half = (cfg.table.size[0] / 2, cfg.table.size[1] / 2)
         self.obstacles = geo.obstacle_array(cfg.obstacles)
+        self.contained = tuple(e for e in geo.EDGE_NAMES if e not in cfg.allow_overhang)
         self._check_goal_feasible()
 
     @property
@@ -137,7 +141,7 @@ class Task:
 
     # --- judging poses -------------------------------------------------------------------
     def valid(self, poses: np.ndarray) -> np.ndarray:
-        return geo.valid(poses, self.size_xy, self.table_half, self.obstacles, self.cfg.obstacle_margin)
+        return geo.valid(poses, self.size_xy, self.table_half, self.obstacles, self.cfg.obstacle_margin, self.contained)
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
         """Whether the footprint touches an obstacle (no margin): what execution counts as a hit."""
@@ -178,7 +182,8 @@ class Task:
             what = (
                 f"a {g.size[0]} m × {g.size[1]} m region at {tuple(g.centre)}"
                 if isinstance(g, RegionGoal)
-                else f"a corner {g.overhang} m beyond edge(s) {', '.join(g.edges)} with the centre on the table"
+                else f"a corner {g.overhang} m beyond edge(s) {', '.join(g.edges)} with the centre on the table; "
+                f"allow_overhang = {self.cfg.allow_overhang}"
             )
             raise ConfigError(
                 f"task {self.name!r}: the goal ({what}) cannot be met by a valid pose of {self.cfg.object} "
@@ -193,6 +198,11 @@ class Task:
             raise ConfigError(f"task {self.name!r}: a start must be three finite numbers (x, y, θ), got {pose!r}")
         if not geo.centre_on_table(p, self.table_half):
             raise ConfigError(f"task {self.name!r}: start {tuple(p.round(4))} is off the table (half extents {self.table_half})")
+        if not geo.valid(p, self.size_xy, self.table_half, np.zeros((0, 3)), 0.0, self.contained):
+            raise ConfigError(
+                f"task {self.name!r}: start {tuple(p.round(4))}: the {self.cfg.object} hangs over a table edge "
+                f"(allowed only over {self.cfg.allow_overhang or 'none'})"
+            )
         if len(self.obstacles):
             clear = geo.obstacle_clearance(p, self.size_xy, self.obstacles)
             if (clear <= self.cfg.obstacle_margin).any():

@@ -12,6 +12,7 @@ obstacles:
   - {x: 0.45, y: 0.1, radius: 0.04, height: 0.1}
   - {x: 0.45, y: -0.1, radius: 0.04, height: 0.1}
 obstacle_margin: 0.01
+allow_overhang: ["+x"]   # the footprint may hang over the goal edge only; elsewhere it stays on the table
 goal:
   kind: edge
   edges: ["+x"]

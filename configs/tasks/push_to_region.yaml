@@ -8,6 +8,7 @@ table:
   size: [1.52, 0.80]
 obstacles: []
 obstacle_margin: 0.01
+allow_overhang: []       # the whole footprint stays on the table top
 goal:
   kind: region
   centre: [0.0, 0.0]
