@@ -12,7 +12,7 @@ import torch
 from components import push as push_mod
 from components.config import ConfigError
 from components.evaluation import (
-    Execution, ModelWorld, PushOutcome, check_model_object, evaluate_problem, execute, plan_and_evaluate,
+    ModelWorld, PushOutcome, check_model_object, evaluate_problem, execute, plan_and_evaluate,
 )
 from components.physics import push_physics
 from components.planning import load_task
@@ -170,6 +170,17 @@ def test_plan_command_active_with_a_checkpoint_writes_results(small_checkpoint, 
     df = pd.read_csv(tmp_path / "results.csv")
     assert len(df) == 2 and (df["sampler"] == "active").all() and df["plan_mean_variance"].notna().all()
     assert len(list((tmp_path / "figures").glob("*.png"))) == 2
+
+
+def test_plan_command_samples_from_a_control_list_without_the_training_rows(small_checkpoint, tmp_path, capsys):
+    paths, train = small_checkpoint
+    rc = main(["plan", "--task", "push_to_region", "--model", str(paths["mustard_bottle"]), "--train-data", str(train),
+               "--train-size", "10", "--controls", str(train), "--sampler", "active", "--problems", "1",
+               "--world", "model", "--mode", "first", "--time-limit", "0.5", "--no-figures", "--out", str(tmp_path)])
+    assert rc == 0 and len(pd.read_csv(tmp_path / "results.csv")) == 1
+    rc = main(["plan", "--task", "push_to_region", "--model", str(paths["mustard_bottle"]), "--train-data", str(train),
+               "--controls", str(train), "--sampler", "active", "--problems", "1", "--world", "model"])
+    assert rc == 2 and "no pushes left" in capsys.readouterr().err  # all of its rows are training rows
 
 
 @pytest.mark.parametrize("argv, message", [

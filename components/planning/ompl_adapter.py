@@ -80,7 +80,6 @@ class SSTResult:
     control_indices: list[int] = field(default_factory=list)
     solve_time: float = 0.0
     propagations: int = 0
-    cost: float = math.inf
 
 
 def _pose(s: ob.State) -> Pose:

@@ -24,6 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the model's training pushes (a push dataset); needed by --sampler active")
     p.add_argument("--train-size", type=int, metavar="N", help="use only the first N ok rows of --train-data")
     p.add_argument("--sampler", choices=["active", "uniform"], default="active")
+    p.add_argument("--controls", type=Path, metavar="PARQUET",
+                   help="sample pushes from this dataset's pushes instead of the continuous bounds "
+                        "(the --train-data rows in use are left out when it is the same file)")
     p.add_argument("--problems", type=int, default=10, help="number of seeded problems (default 10)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--closed-loop", action="store_true", help="replan from the measured pose when short of the goal")
@@ -49,6 +52,20 @@ def _train_pushes(args: argparse.Namespace) -> np.ndarray | None:
         if not 0 < args.train_size <= len(u):
             raise ConfigError(f"--train-size {args.train_size}: {args.train_data} has {len(u)} ok pushes")
         u = u[: args.train_size]
+    return u
+
+
+def _control_list(args: argparse.Namespace) -> np.ndarray | None:
+    if args.controls is None:
+        return None
+    try:
+        u, _ = dataset.arrays(dataset.read(args.controls))
+    except dataset.DatasetError as e:
+        raise ConfigError(str(e)) from None
+    if args.train_data is not None and args.controls.resolve() == args.train_data.resolve():
+        u = u[args.train_size:] if args.train_size is not None else u[:0]
+    if not len(u):
+        raise ConfigError(f"--controls {args.controls}: no pushes left to sample from")
     return u
 
 
@@ -85,11 +102,12 @@ def run(args: argparse.Namespace) -> int:
         model, meta = load_checkpoint(args.model)
         check_model_object(task, meta, model)
     train_u = _train_pushes(args)
+    controls = _control_list(args)
     if args.sampler == "active" and train_u is None:
         raise UsageError("--sampler active needs --train-data (the pushes the model was trained on)")
     out = args.out or Path("results") / "plan" / f"{task.name}_{args.sampler}_s{args.seed}"
     records = plan_and_evaluate(
-        task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed,
+        task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed, controls=controls,
         closed_loop=args.closed_loop, world=args.world, figures_dir=None if args.no_figures else out / "figures",
         time_limit=args.time_limit, mode=args.mode, progress=True,
     )
