@@ -194,6 +194,8 @@ class RayRuntime(Runtime):
         address = address or os.environ.get("RAY_ADDRESS") or None
         self._owns = False
         if not ray.is_initialized():
+            if address:
+                _probe(address)
             try:
                 if address:
                     ray.init(address=address, logging_level="WARNING", log_to_driver=False)
@@ -248,6 +250,21 @@ class RayRuntime(Runtime):
         super().shutdown()
         if self._owns and self._ray.is_initialized():
             self._ray.shutdown()
+
+
+def _probe(address: str, timeout: float = 5.0) -> None:
+    """Fail fast on an unreachable 'host:port' (ray.init would retry for minutes)."""
+    import socket
+
+    hostport = address.split("://", 1)[-1]
+    if hostport == "auto" or ":" not in hostport:
+        return
+    host, _, port = hostport.rpartition(":")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except (OSError, ValueError) as e:
+        raise RuntimeConfigError(f"cannot reach a Ray cluster at {address!r}: {e}") from None
 
 
 def make_runtime(backend: str, address: str | None = None, num_cpus: int | None = None) -> Runtime:

@@ -50,6 +50,8 @@ def test_unknown_backend_is_a_clear_error():
         make_runtime("spark")
     with pytest.raises(RuntimeConfigError, match="--address needs"):
         make_runtime("local", address="127.0.0.1:6379")
+    with pytest.raises(RuntimeConfigError, match="cannot reach a Ray cluster"):
+        make_runtime("ray", address="127.0.0.1:1")  # fails fast instead of retrying for minutes
 
 
 @pytest.mark.ray

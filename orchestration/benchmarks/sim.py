@@ -8,7 +8,7 @@ scene measured in the same process.
 - python loop: the same episodes stepped one `mj_step` call per step from Python, the obvious
   implementation, for comparison.
 - two workers: two simulator actors on Ray labelling pushes in shards, as `collect` does
-  (after start-up); speed-up over one core.
+  (after start-up), alternated block by block with one actor doing the same: speed-up.
 - timestep alternative: speed and accuracy (SE(2) difference of the effects) at a larger step.
 """
 
@@ -94,7 +94,9 @@ def _rate(fn, pushes: np.ndarray, starts: np.ndarray) -> tuple[float, list]:
     return len(pushes) / (time.perf_counter() - t), out
 
 
-def two_workers(obj, pushes: np.ndarray, starts: np.ndarray, shard: int = 10) -> float:
+def two_workers(obj, pushes: np.ndarray, starts: np.ndarray, shard: int = 5, rounds: int = 3) -> tuple[float, float]:
+    """(pushes/s with two Ray simulator actors, pushes/s with one), measured alternately on the
+    same pushes in the same Ray session, so both see the same machine load."""
     from orchestration.actors import SimulatorActor
     from orchestration.runtime import make_runtime
 
@@ -102,11 +104,17 @@ def two_workers(obj, pushes: np.ndarray, starts: np.ndarray, shard: int = 10) ->
         actors = [rt.start_actor(SimulatorActor, obj.model_dump(mode="json"), num_cpus=1) for _ in range(2)]
         for a in actors:  # warm up: import, build the model
             rt.call(a, "run_pushes", [0], pushes[:1], starts[:1])
-        chunks = [np.arange(k, min(k + shard, len(pushes))) for k in range(0, len(pushes), shard)]
-        t = time.perf_counter()
-        calls = [rt.submit(actors[i % 2], "run_pushes", c.tolist(), pushes[c], starts[c]) for i, c in enumerate(chunks)]
-        n = sum(len(d.value) for d in rt.as_completed(calls))
-        return n / (time.perf_counter() - t)
+        t_by = {1: 0.0, 2: 0.0}
+        n_by = {1: 0, 2: 0}
+        for block in np.array_split(np.arange(len(pushes)), rounds):
+            for k in (1, 2):
+                chunks = [block[j : j + shard] for j in range(0, len(block), shard)]
+                t = time.perf_counter()
+                calls = [rt.submit(actors[i % k], "run_pushes", c.tolist(), pushes[c], starts[c])
+                         for i, c in enumerate(chunks)]
+                n_by[k] += sum(len(d.value) for d in rt.as_completed(calls))
+                t_by[k] += time.perf_counter() - t
+        return n_by[2] / t_by[2], n_by[1] / t_by[1]
 
 
 def measure(obj_name: str, n: int, alt_timestep: float, with_ray: bool) -> dict:
@@ -145,8 +153,9 @@ def measure(obj_name: str, n: int, alt_timestep: float, with_ray: bool) -> dict:
         "python_loop_pushes_per_s": loop, "one_core_vs_python_loop": one / loop,
     }
     if with_ray:
-        two = two_workers(obj, pushes, starts)
-        out.update({"two_workers_pushes_per_s": two, "two_workers_vs_one_core": two / one})
+        two, one_actor = two_workers(obj, pushes, starts)
+        out.update({"two_workers_pushes_per_s": two, "one_worker_pushes_per_s": one_actor,
+                    "two_workers_vs_one_worker": two / one_actor, "two_workers_vs_one_core": two / one})
     if alt_timestep > 0:
         alt = PushSimulator(obj, sim=SimConfig(timestep=alt_timestep))
         alt.push(starts[0], pushes[0])
@@ -172,7 +181,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"  one core (rollout)     {out['one_core_pushes_per_s']:10.1f} pushes/s  = {out['one_core_vs_limit']:.2f} x limit")
     print(f"  python step loop       {out['python_loop_pushes_per_s']:10.1f} pushes/s  (rollout is {out['one_core_vs_python_loop']:.2f} x)")
     if "two_workers_pushes_per_s" in out:
-        print(f"  two workers (Ray)      {out['two_workers_pushes_per_s']:10.1f} pushes/s  = {out['two_workers_vs_one_core']:.2f} x one core")
+        print(f"  one worker (Ray)       {out['one_worker_pushes_per_s']:10.1f} pushes/s")
+        print(f"  two workers (Ray)      {out['two_workers_pushes_per_s']:10.1f} pushes/s  = {out['two_workers_vs_one_worker']:.2f} x one worker"
+              f" (measured alternately), {out['two_workers_vs_one_core']:.2f} x one core in-process")
     if "alt_timestep" in out:
         a = out["alt_timestep"]
         print(f"  timestep {a['timestep']} s        {a['pushes_per_s']:10.1f} pushes/s  = {a['vs_one_core']:.2f} x; "

@@ -9,7 +9,7 @@ from components.config import apply_overrides, validate
 from components.objects import known_objects, load_object
 from components.scene import TableConfig
 from components.simulation.config import SimConfig
-from orchestration.collection import CollectError, CollectJob, collect
+from orchestration.collection import CollectError, CollectJob, check_output, collect
 from orchestration.runtime import BACKENDS, RuntimeConfigError, make_runtime
 
 DEFAULT_DIR = Path("results/data")
@@ -52,6 +52,7 @@ def build_job(args: argparse.Namespace) -> CollectJob:
 
 def run(args: argparse.Namespace) -> int:
     job = build_job(args)  # every input error is raised here, before any simulation
+    check_output(job)  # an unwritable or mismatching output, before starting Ray
     try:
         runtime = make_runtime(args.backend, args.address)
     except RuntimeConfigError as e:
