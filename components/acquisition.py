@@ -89,9 +89,9 @@ def select(strategy: str, model: nn.Module, x_train: Any, x_pool: Any, batch_siz
     pool = check_inputs(model, x_pool, "x_pool") if strategy != "random" or _has_params(model) else _rows(x_pool)
     if batch_size > len(pool):
         raise ConfigError(f"batch_size {batch_size} is larger than the pool ({len(pool)} pushes)")
+    if _has_params(model):
+        check_inputs(model, x_train, "x_train")
     if strategy == "random":
-        if _has_params(model):
-            check_inputs(model, x_train, "x_train")
         return np.random.default_rng(seed).choice(len(pool), size=batch_size, replace=False).astype(np.int64)
     um = UncertaintyModel(model, x_train, sigma)
     fp = um.factors(pool, "x_pool")

@@ -95,6 +95,30 @@ def _label(labeller: Labeller | PoolLabeller, pool_u: np.ndarray, idx: np.ndarra
     return out
 
 
+def check_arguments(kind: str, strategy: str, config: LearningConfig) -> dict[str, Any]:
+    """The strategy's options; raises for an unknown kind or strategy, or physics with a kernel
+    strategy (the physics model has no parameters, hence no NTK, and learns nothing)."""
+    if kind not in mdl.MODEL_KINDS:
+        raise ConfigError(f"unknown model kind {kind!r}; known kinds: {', '.join(mdl.MODEL_KINDS)}")
+    opts = acq.check_strategy(strategy, config.strategy_options(strategy))
+    if kind == "physics" and strategy != "random":
+        raise ConfigError(
+            f"the physics model has no parameters, so it has no NTK for {strategy!r} to use and learns nothing "
+            "from labels: run it with strategy 'random' (its error is the same every round)"
+        )
+    return opts
+
+
+def check_pool_size(config: LearningConfig, n_pool: int) -> None:
+    """The run labels initial + rounds × batch pool pushes: they must exist."""
+    needed = config.initial_size + config.rounds * config.batch_size
+    if needed > n_pool:
+        raise ConfigError(
+            f"{config.initial_size} initial + {config.rounds} rounds × {config.batch_size} = {needed} pushes, "
+            f"but the pool holds only {n_pool}"
+        )
+
+
 def run(
     pool_u: Any,
     labeller: np.ndarray | Labeller | PoolLabeller,
@@ -123,23 +147,11 @@ def run(
     re-labelled, and the run continues with the next round.
     """
     config = config or LearningConfig()
-    if kind not in mdl.MODEL_KINDS:
-        raise ConfigError(f"unknown model kind {kind!r}; known kinds: {', '.join(mdl.MODEL_KINDS)}")
-    opts = acq.check_strategy(strategy, config.strategy_options(strategy))
-    if kind == "physics" and strategy != "random":
-        raise ConfigError(
-            f"the physics model has no parameters, so it has no NTK for {strategy!r} to use and learns nothing "
-            "from labels: run it with strategy 'random' (its error is the same every round)"
-        )
+    opts = check_arguments(kind, strategy, config)
     pool = mdl.check_pushes(pool_u, "pool pushes")
     test = mdl.check_pushes(test_u, "test pushes")
     test_eff = mdl.check_effects(test_y, len(test), "test effects")
-    needed = config.initial_size + config.rounds * config.batch_size
-    if needed > len(pool):
-        raise ConfigError(
-            f"{config.initial_size} initial + {config.rounds} rounds × {config.batch_size} = {needed} pushes, "
-            f"but the pool holds only {len(pool)}"
-        )
+    check_pool_size(config, len(pool))
     if len(test) == 0:
         raise ConfigError("the test set is empty")
     label_fn = _as_labeller(labeller, len(pool))

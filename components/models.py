@@ -90,7 +90,18 @@ class PushModel(nn.Module):
         return ut.to(self.dtype)
 
     def physics(self, u: torch.Tensor) -> torch.Tensor:
-        return push_physics(u, self.size_xy, c_ratio=self.config.c_ratio)
+        """The analytical prediction; the last few inputs' results are kept, because callers
+        ask for the same pushes repeatedly (features and base in training; prediction, then
+        uncertainty of the same candidates in the planner) and the comparison is far cheaper
+        than the trigonometry."""
+        cache: list[tuple[torch.Tensor, torch.Tensor]] = self.__dict__.setdefault("_phys_cache", [])
+        for key, val in cache:
+            if key.shape == u.shape and key.dtype == u.dtype and torch.equal(key, u):
+                return val
+        val = push_physics(u, self.size_xy, c_ratio=self.config.c_ratio)
+        cache.insert(0, (u.detach().clone(), val))
+        del cache[4:]
+        return val
 
     def features(self, u: Any) -> torch.Tensor:  # pragma: no cover - overridden
         raise NotImplementedError
@@ -235,10 +246,18 @@ def fit(model: nn.Module, u: Any, y: Any, config: TrainingConfig | None = None, 
         raise ValueError("the fused engine needs a push model whose net is Linear/LeakyReLU layers")
     use_fused = fusable and engine in ("auto", "fused")
     model.train()
-    if use_fused:
-        losses, lr = _fit_fused(model, x, b, yt, config, int(seed))
-    else:
-        losses, lr = _fit_autograd(model, x, b, yt, config, int(seed))
+    threads = torch.get_num_threads()
+    # A 10k-parameter net gains nothing from intra-op threads, and on a shared machine their
+    # barriers cost a scheduler slice each time a sibling thread is descheduled (seen: 70×
+    # slower fits under load). One thread for the fit, then the caller's setting again.
+    torch.set_num_threads(1)
+    try:
+        if use_fused:
+            losses, lr = _fit_fused(model, x, b, yt, config, int(seed))
+        else:
+            losses, lr = _fit_autograd(model, x, b, yt, config, int(seed))
+    finally:
+        torch.set_num_threads(threads)
     model.eval()
     return {"loss": losses, "lr": lr, "seconds": time.perf_counter() - t0, "epochs": config.epochs,
             "engine": "fused" if use_fused else "autograd"}
@@ -400,8 +419,8 @@ def predict(model: nn.Module, u: Any, batch: int = 65536) -> torch.Tensor:
 
 def errors(pred: Any, obs: Any, w_o: float = W_ORIENTATION) -> dict[str, float]:
     """Mean SE(2), position (m) and rotation (rad) errors, the paper's reported figures."""
-    p = torch.as_tensor(np.asarray(pred, dtype=np.float64)) if not isinstance(pred, torch.Tensor) else pred.double()
-    o = torch.as_tensor(np.asarray(obs, dtype=np.float64)) if not isinstance(obs, torch.Tensor) else obs.double()
+    p = torch.tensor(np.asarray(pred, dtype=np.float64)) if not isinstance(pred, torch.Tensor) else pred.double()
+    o = torch.tensor(np.asarray(obs, dtype=np.float64)) if not isinstance(obs, torch.Tensor) else obs.double()
     return {
         "se2": float(se2_error(p, o, w_o).mean()),
         "position": float(position_error(p, o).mean()),

@@ -1,0 +1,81 @@
+"""`activepusher bench train`: one fit of the paper's training (Adam 1e-3, mini-batch 20, 1000
+epochs, plateau schedule, SE(2) loss) on 100 pushes, three ways in the same process:
+  baseline  the plain PyTorch loop: TensorDataset + DataLoader(shuffle), model(u) (encoding and
+            physics recomputed each step), autograd, torch.optim.Adam, ReduceLROnPlateau;
+  autograd  `models.fit(engine='autograd')`: features and physics precomputed once, index
+            tensors for minibatches, autograd + torch.optim.Adam;
+  fused     `models.fit` default: hand-written backward and one Adam update on a flat
+            parameter vector.
+Reports seconds and the final training loss of each (the same algorithm, so similar losses)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+from components import push
+from components.models import ModelConfig, TrainingConfig, build_model, fit
+from components.physics import push_physics
+from components.se2 import se2_error
+
+
+def register(targets: argparse._SubParsersAction) -> None:
+    p = targets.add_parser("train", help="1000 epochs on 100 pushes: fused vs autograd vs a DataLoader loop")
+    p.add_argument("--pushes", type=int, default=100)
+    p.add_argument("--epochs", type=int, default=1000)
+    p.add_argument("--model", default="residual", choices=["mlp", "residual"])
+    p.add_argument("--threads", type=int, default=1, help="torch threads (small nets run best on one)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def dataloader_fit(model, u: np.ndarray, y: np.ndarray, cfg: TrainingConfig, seed: int) -> tuple[float, float]:
+    """The obvious implementation, for comparison."""
+    ut, yt = torch.as_tensor(u, dtype=torch.float32), torch.as_tensor(y, dtype=torch.float32)
+    loader = torch.utils.data.DataLoader(torch.utils.data.TensorDataset(ut, yt), batch_size=cfg.batch_size,
+                                         shuffle=True, generator=torch.Generator().manual_seed(seed))
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=cfg.plateau_factor, patience=cfg.plateau_patience)
+    t = time.perf_counter()
+    for _ in range(cfg.epochs):
+        total = 0.0
+        for ub, yb in loader:
+            loss = se2_error(model(ub), yb, cfg.w_o).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(ub)
+        sched.step(total / len(ut))
+    return time.perf_counter() - t, total / len(ut)
+
+
+def run(args: argparse.Namespace) -> int:
+    torch.set_num_threads(args.threads)
+    size = (0.1636, 0.2138)
+    u = push.sample(args.pushes, 0)
+    rng = np.random.default_rng(0)
+    y = push_physics(torch.as_tensor(u), size, c_ratio=0.03).numpy() + rng.normal(0, 0.002, (len(u), 3))
+    cfg = TrainingConfig(epochs=args.epochs)
+    base_s, base_loss = dataloader_fit(build_model(args.model, size, ModelConfig(), seed=0), u, y, cfg, 0)
+    res = {"pushes": args.pushes, "epochs": args.epochs, "model": args.model, "threads": torch.get_num_threads(),
+           "dataloader_s": round(base_s, 3), "dataloader_final_loss": base_loss}
+    for engine in ("autograd", "fused"):
+        h = fit(build_model(args.model, size, ModelConfig(), seed=0), u, y, cfg, seed=0, engine=engine)
+        res[f"{engine}_s"] = round(h["seconds"], 3)
+        res[f"{engine}_final_loss"] = h["loss"][-1]
+        res[f"{engine}_speedup"] = round(base_s / h["seconds"], 1)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        steps = args.epochs * -(-args.pushes // cfg.batch_size)
+        print(f"training {args.model}: {args.pushes} pushes, {args.epochs} epochs, mini-batch {cfg.batch_size} "
+              f"({steps} Adam steps), {res['threads']} thread(s)")
+        print(f"  DataLoader loop (baseline) {base_s:7.2f} s   final loss {base_loss:.5f}")
+        for engine in ("autograd", "fused"):
+            print(f"  fit engine={engine:<9}      {res[engine + '_s']:7.2f} s   final loss {res[engine + '_final_loss']:.5f}"
+                  f"   {res[engine + '_speedup']}× the baseline's speed")
+    return 0

@@ -1,0 +1,134 @@
+"""Acquisition strategies: BAIT really lowers the total posterior variance; every strategy gives
+distinct, reproducible indices; bad input fails before any kernel is computed."""
+
+import numpy as np
+import pytest
+import torch
+
+from components import acquisition as acq
+from components import models as mdl
+from components import push
+from components.config import ConfigError
+from components.push import InvalidPushError
+from components.uncertainty import NoParametersError
+from tests.test_uncertainty import per_sample_gradients
+
+SIGMA = 0.005
+
+
+@pytest.fixture(scope="module")
+def setup():
+    model = mdl.build_model("residual", (0.1, 0.2), mdl.ModelConfig(dtype="float64"), seed=0)
+    return model, push.sample(15, 1), push.sample(120, 2)
+
+
+@pytest.fixture(scope="module")
+def grads(setup):
+    """Explicit per-sample gradients of the training set and the pool, computed once."""
+    model, ut, up = setup
+    return per_sample_gradients(model, torch.as_tensor(ut)), per_sample_gradients(model, torch.as_tensor(up))
+
+
+def total_posterior_variance(gt, gp, sel) -> float:
+    """Brute force: textbook GP on explicit gradients conditioned on train ∪ batch (noise σ), kernel
+    scaled by the training set's mean diagonal as the strategy sees it, summed over train ∪ pool."""
+    gx = torch.cat([gt, gp])
+    k = gx @ gx.T / (gt * gt).sum(1).mean()
+    cond = list(range(len(gt))) + [len(gt) + int(i) for i in sel]
+    k_xc, k_cc = k[:, cond], k[cond][:, cond]
+    a = k_cc + SIGMA**2 * torch.eye(len(cond), dtype=k.dtype)
+    return float(torch.diagonal(k).sum() - torch.trace(k_xc @ torch.linalg.solve(a, k_xc.T)))
+
+
+def test_bait_lowers_total_posterior_variance_more_than_random(setup, grads):
+    model, ut, up = setup
+    bait = total_posterior_variance(*grads, acq.select("bait", model, ut, up, 8))
+    randoms = [total_posterior_variance(*grads, acq.select("random", model, ut, up, 8, seed=s)) for s in range(10)]
+    before = total_posterior_variance(*grads, [])
+    assert bait < min(randoms) < before
+
+
+def test_bait_forward_is_the_exact_greedy_on_the_objective(setup, grads):
+    model, ut, up = setup
+    gt, gp = grads[0], grads[1][:40]
+    chosen: list[int] = []
+    for _ in range(4):
+        rest = [c for c in range(40) if c not in chosen]
+        chosen.append(min(rest, key=lambda c: total_posterior_variance(gt, gp, chosen + [c])))
+    fast = acq.select("bait", model, ut, up[:40], 4, mode="forward")
+    assert fast.tolist() == chosen
+
+
+def test_bald_takes_the_largest_variances_and_batchbald_spreads_out(setup):
+    from components.uncertainty import posterior_variance
+    model, ut, up = setup
+    var = posterior_variance(model, ut, up).numpy()
+    bald = acq.select("bald", model, ut, up, 5)
+    assert set(bald) == set(np.argsort(-var)[:5])
+    bb = acq.select("batchbald", model, ut, up, 5)
+    assert bb[0] == np.argmax(var)
+    # greedy log-det conditions on what it took: a duplicate of the first pick is worth nothing
+    up2 = np.concatenate([up, up[[bb[0]]]])
+    assert len(up2) - 1 not in acq.select("batchbald", model, ut, up2, 5)
+
+
+@pytest.mark.parametrize("strategy", acq.STRATEGIES)
+def test_unique_in_range_and_reproducible(setup, strategy):
+    model, ut, up = setup
+    a = acq.select(strategy, model, ut, up, 10, seed=4)
+    b = acq.select(strategy, model, ut, up, 10, seed=4)
+    assert a.dtype == np.int64 and len(a) == 10 and len(set(a.tolist())) == 10
+    assert a.min() >= 0 and a.max() < len(up)
+    assert np.array_equal(a, b)
+
+
+def test_whole_pool_can_be_taken(setup):
+    model, ut, up = setup
+    for strategy in acq.STRATEGIES:
+        assert sorted(acq.select(strategy, model, ut, up[:6], 6).tolist()) == list(range(6))
+
+
+def test_random_and_badge_depend_on_the_seed(setup):
+    model, ut, up = setup
+    for strategy in ("random", "badge"):
+        picks = {tuple(acq.select(strategy, model, ut, up, 5, seed=s)) for s in range(4)}
+        assert len(picks) > 1
+
+
+def test_coreset_picks_the_point_farthest_from_the_training_set(setup, grads):
+    model, ut, up = setup
+    first = int(acq.select("coreset", model, ut, up, 1)[0])
+    g_t, g_p = grads
+    d = torch.cdist(g_p, g_t).min(1).values
+    assert first == int(torch.argmax(d))
+
+
+def test_bad_input_fails_before_work(setup, monkeypatch):
+    model, ut, up = setup
+    calls = []
+    monkeypatch.setattr(acq, "UncertaintyModel", lambda *a, **k: calls.append(1))
+    with pytest.raises(acq.UnknownStrategyError, match="known strategies: random, bait, bald, batchbald, badge, lcmd, coreset"):
+        acq.select("entropy", model, ut, up, 5)
+    with pytest.raises(ConfigError, match="larger than the pool"):
+        acq.select("bait", model, ut, up[:4], 5)
+    bad = up.copy()
+    bad[7, 1] = np.nan
+    with pytest.raises(InvalidPushError, match="x_pool.*push 7"):
+        acq.select("bait", model, ut, bad, 5)
+    with pytest.raises(InvalidPushError, match="x_train.*shape"):
+        acq.select("bald", model, np.zeros((3, 2)), up, 5)
+    with pytest.raises(ConfigError, match="no option"):
+        acq.select("bait", model, ut, up, 5, sketch=512)
+    with pytest.raises(ConfigError, match="bait mode"):
+        acq.select("bait", model, ut, up, 5, mode="backward")
+    with pytest.raises(ConfigError, match="positive integer"):
+        acq.select("bald", model, ut, up, 0)
+    assert calls == []
+
+
+def test_physics_model_only_allows_random():
+    model = mdl.build_model("physics", (0.1, 0.2))
+    up = push.sample(20, 0)
+    assert len(acq.select("random", model, np.zeros((0, 3)), up, 3)) == 3
+    with pytest.raises(NoParametersError):
+        acq.select("bait", model, push.sample(3, 1), up, 3)
