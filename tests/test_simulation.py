@@ -97,6 +97,10 @@ def test_obstacle_in_the_way_is_hit_and_stops_the_object():
     u = np.array([0, 0.0, 0.2])
     rb, rf = blocked.push(np.zeros(3), u), free.push(np.zeros(3), u)
     assert rb.hit_obstacle and not rf.hit_obstacle
+    assert not rb.pusher_hit_obstacle and not rf.pusher_hit_obstacle
+    behind = PushSimulator(obj, obstacles=[ObstacleConfig(x=0.12, y=0.0, radius=0.02)])  # where the rod starts
+    rp = behind.push(np.zeros(3), u)
+    assert rp.pusher_hit_obstacle and not rp.hit_obstacle
     assert rf.delta[0] == pytest.approx(-0.2, abs=0.005)
     assert rb.delta[0] > -0.1  # the obstacle (surface at x = −0.13) held it back
 

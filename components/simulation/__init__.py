@@ -23,7 +23,8 @@ Public API
 ``PushResult`` fields: u, start_pose, end_pose (at rest, table frame), delta (ΔT in the start
 frame = se2.relative(start, end)), status (one of components.dataset.STATUSES: 'ok',
 'fell_off', 'tipped', 'unstable', 'not_settled'), hit_obstacle (a contact between the object
-and any obstacle at any step), pusher_path (M, 2), object_path (M, 3), tracking_error,
+and any obstacle at any step), pusher_hit_obstacle (the rod, which has no contacts with obstacles and
+passes through them, came within its radius of one), pusher_path (M, 2), object_path (M, 3), tracking_error,
 max_tilt, min_distance, settle_time, steps.
 
 ``SequenceResult`` fields: poses (K+1, 3), statuses (K,), results (the PushResults run),

@@ -52,6 +52,7 @@ class PushResult:
     delta: np.ndarray  # ΔT = se2.relative(start, end), in the start frame
     status: str  # one of components.dataset.STATUSES
     hit_obstacle: bool  # the object touched an obstacle at any step of the episode
+    pusher_hit_obstacle: bool  # the rod's path came within its radius of an obstacle (it passes through them)
     pusher_path: np.ndarray  # (M, 2) rod centre every `path_every` steps
     object_path: np.ndarray  # (M, 3) object pose at the same steps
     tracking_error: float  # max distance of the rod from its reference during the push (m)
@@ -301,12 +302,16 @@ class PushSimulator:
             status = "ok"
         if not finite:
             end = np.full(3, np.nan)
+        pusher_hit = False
+        for ob in self.obstacles:
+            gap = np.hypot(pq[:, 0] - ob.x, pq[:, 1] - ob.y) - (ob.radius + s.pusher_radius)
+            pusher_hit |= bool(np.nanmin(gap) < 0)
         k = s.path_every
         obj_path = np.concatenate([oq[::k, :2], yaw[::k, None]], axis=1)
         return PushResult(
             u=u.copy(), start_pose=start.copy(), end_pose=end,
             delta=se2.relative(start, end) if finite else np.full(3, np.nan),
-            status=status, hit_obstacle=hit, pusher_path=pq[::k].copy(), object_path=obj_path,
+            status=status, hit_obstacle=hit, pusher_hit_obstacle=pusher_hit, pusher_path=pq[::k].copy(), object_path=obj_path,
             tracking_error=tracking, max_tilt=float(np.nanmax(tilt)) if finite else float("nan"),
             min_distance=min_dist, settle_time=settle_steps * s.timestep, steps=len(states),
         )
