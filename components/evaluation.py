@@ -42,7 +42,8 @@ INVALID_STATUSES = ("fell_off", "tipped", "unstable", "rejected")
 class PushOutcome:
     end_pose: np.ndarray
     status: str  # 'ok' or one of INVALID_STATUSES (or 'rejected' for a start the world refuses)
-    hit_obstacle: bool
+    hit_obstacle: bool  # the object touched an obstacle
+    pusher_hit_obstacle: bool = False  # the rod's path crossed an obstacle (recorded, not judged invalid)
 
 
 class World(Protocol):
@@ -66,35 +67,24 @@ class ModelWorld:
 
 
 class SimulatorWorld:
-    """MuJoCo: the task's object on its finite table with its obstacles as real bodies.
-
-    `PushSimulator.push` refuses a start whose footprint is not entirely on the table, but
-    executing a plan must continue from a measured pose whose corner overhangs an edge with the
-    centre of mass still supported (push-to-edge passes through such poses on the way to its
-    goal). Such a start is run through the simulator's episode directly; a start with the centre
-    off the table is 'rejected' (the object would have fallen).
-    """
+    """MuJoCo: the task's object on its finite table with its obstacles as real bodies. A start
+    the simulator refuses (its centre of mass off the table: it would have fallen) is 'rejected'."""
 
     def __init__(self, task: Task, sim_config: Any = None):
         from components.simulation.simulator import PushSimulator, StartPoseError
 
         self._start_error = StartPoseError
-        self.task = task
         self.sim = PushSimulator(task.object, task.cfg.table, list(task.cfg.obstacles), sim_config)
 
     def push(self, pose: np.ndarray, u: np.ndarray) -> PushOutcome:
-        from components import push as push_mod
-
         pose = np.asarray(pose, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
         try:
-            r = self.sim.push(pose, u)
+            r = self.sim.push(pose, np.asarray(u, dtype=np.float64))
         except self._start_error:
-            if not (np.isfinite(pose).all() and geo.centre_on_table(pose, self.task.table_half)):
-                return PushOutcome(end_pose=pose, status="rejected", hit_obstacle=False)
-            r = self.sim._push(pose, push_mod.validate(u)[0])  # overhanging but supported start
+            return PushOutcome(end_pose=pose, status="rejected", hit_obstacle=False)
         return PushOutcome(end_pose=np.asarray(r.end_pose, dtype=np.float64), status=r.status,
-                           hit_obstacle=bool(r.hit_obstacle))
+                           hit_obstacle=bool(r.hit_obstacle),
+                           pusher_hit_obstacle=bool(getattr(r, "pusher_hit_obstacle", False)))
 
 
 def make_world(kind: str | World, task: Task, predictor: Predictor | None = None) -> World:
@@ -122,6 +112,7 @@ class Execution:
     planned: list[np.ndarray] = field(default_factory=list)
     pushes: list[np.ndarray] = field(default_factory=list)
     statuses: list[str] = field(default_factory=list)
+    pusher_hits: int = 0
     reached_at: int | None = None
     invalid_at: int | None = None
     failure: str = ""
@@ -168,6 +159,7 @@ def execute(task: Task, plan: Plan, world: World, log: Execution | None = None, 
         log.executed.append(np.asarray(out.end_pose, dtype=np.float64))
         log.planned.append(plan.states[k + 1])
         log.statuses.append(out.status)
+        log.pusher_hits += int(out.pusher_hit_obstacle)
         reason = _invalid_reason(task, out)
         if reason:
             log.invalid_at, log.failure = log.n_pushes, reason
@@ -247,6 +239,7 @@ def evaluate_problem(
         "plan_goal_distance": first.goal_distance,
         "final_goal_distance": float(task.goal_distance(log.pose)) if np.isfinite(log.pose).all() else math.nan,
         "replans": len(plans) - 1,
+        "pusher_hits": log.pusher_hits,  # pushes whose rod path crossed an obstacle (the planner ignores the rod)
         "propagations": int(sum(pl.propagations for pl in plans)),
         "plan_mean_variance": first.mean_variance,
     }
