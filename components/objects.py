@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -115,6 +115,43 @@ class ObjectConfig(StrictModel):
     rolling_friction: Annotated[float, Field(ge=0, le=1)] = 0.0001
     condim: Literal[1, 3, 4, 6] = 6
     geoms: list[GeomConfig] = Field(default_factory=list)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fit_geometry_to_extents(cls, data: Any) -> Any:
+        """When size_xy / height say otherwise than the primitives (e.g. an override
+        `size_xy=[0.2, 0.3]`), rescale the primitives to the declared box: positions and box
+        half-sizes per axis, radii by the mean scale across their axis. Exact for boxes; for
+        other shapes the extents check below still decides."""
+        if not isinstance(data, dict) or not data.get("geoms") or "size_xy" not in data or "height" not in data:
+            return data
+        try:
+            geoms = [g if isinstance(g, GeomConfig) else GeomConfig.model_validate(g) for g in data["geoms"]]
+            want = np.array([float(data["size_xy"][0]), float(data["size_xy"][1]), float(data["height"])])
+        except Exception:  # noqa: BLE001 - let field validation report it
+            return data
+        boxes = [g.bounds() for g in geoms]
+        lo, hi = np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+        got, centre = hi - lo, (hi + lo) / 2
+        if np.all(np.abs(got - want) <= EXTENT_TOLERANCE / 10) or np.any(want <= 0):
+            return data
+        k = want / got
+        out = []
+        for g in geoms:
+            d = g.model_dump()
+            d["pos"] = tuple((np.asarray(g.pos) - centre) * k) if g.fromto is None else g.pos
+            if g.type == "box":
+                d["half_size"] = tuple(np.asarray(g.half_size) * k)
+            elif g.type == "sphere":
+                d["radius"] = g.radius * float(np.mean(k))
+            else:
+                a, b = np.asarray(g.fromto[:3]), np.asarray(g.fromto[3:])
+                d["fromto"] = tuple(np.concatenate([(a - centre) * k, (b - centre) * k]))
+                axis, _, _ = g.axis_and_length()
+                weights = 1.0 - axis**2
+                d["radius"] = g.radius * float((weights * k).sum() / weights.sum())
+            out.append(d)
+        return {**data, "geoms": out}
 
     @model_validator(mode="after")
     def _geometry_matches_extents(self) -> "ObjectConfig":

@@ -138,13 +138,23 @@ def test_bad_input_is_refused_before_simulating(box_sim):
 
 
 def test_object_geometry_must_match_its_extents():
-    with pytest.raises(ConfigError, match="span"):
-        from components.config import validate
+    from components.config import validate
 
+    with pytest.raises(ConfigError, match="span"):  # a shape that cannot be stretched to the box
+        load_object("banana", ["size_xy=[0.1, 0.1]"])
+    with pytest.raises(ConfigError, match="centred"):
         validate(ObjectConfig, {"name": "x", "size_xy": [0.1, 0.2], "height": 0.05, "mass": 0.1,
-                                "geoms": [{"type": "box", "half_size": [0.05, 0.05, 0.025]}]})
+                                "geoms": [{"type": "box", "pos": [0.01, 0, 0], "half_size": [0.05, 0.1, 0.025]}]})
     lo, hi = load_object("banana").bounds()
     np.testing.assert_allclose(hi - lo, [0.0692, 0.1976, 0.0363], atol=1e-4)
+
+
+def test_a_size_override_resizes_the_simulated_box():
+    big = load_object("cracker_box", ["size_xy=[0.2, 0.3]"])
+    sim = PushSimulator(big)
+    np.testing.assert_allclose(sim.model.geom("object_0").size, [0.1, 0.15, 0.03585])
+    r = sim.push(np.zeros(3), np.array([1, 0.0, 0.1]))  # the rod starts outside the larger +y face
+    assert r.ok and r.delta[1] == pytest.approx(-0.1, abs=0.005)
 
 
 def test_an_overhanging_but_supported_start_is_allowed_and_rests(box_sim):
