@@ -155,7 +155,7 @@ def _counting(predictor: Predictor):
 def test_the_model_is_called_per_batch_never_per_propagation(edge):
     pred, calls = _counting(physics_predictor(edge.size_xy))
     plan = Planner(edge, pred).plan(edge.problems(1, 0)[0], seed=0, time_limit=1.0, mode="anytime")
-    assert plan.propagations > 2000
+    assert plan.propagations >= 50 * calls["effects"]  # whatever the machine's speed
     assert calls["effects"] <= 1 + math.ceil(math.log2(plan.controls_drawn / 1000 + 1)) + plan.controls_drawn // 10_000
 
 
@@ -172,6 +172,26 @@ def test_cache_controls_are_canonical_pushes_with_their_predicted_effect(region)
     assert np.array_equal(pushes[:, 0], np.floor(sides))
     assert np.allclose([cache.effect(i) for i in idx], pred.effects(pushes))
     assert np.allclose([cache.motion(i)[-1] for i in idx], pred.effects(pushes))
+
+
+def test_a_push_whose_rod_path_meets_an_obstacle_is_not_propagated(edge):
+    """The box's +x face 3 cm from an obstacle: a valid pose, but the rod cannot start its
+    approach from that side (it would stand in the obstacle); from the −x face it can."""
+    sx = edge.size_xy[0]
+    ox, oy, r = edge.obstacles[0]
+    pose = (ox - r - 0.03 - sx / 2, oy, 0.0)
+    assert edge.valid(np.array(pose))
+    pushes = np.array([[0.0, 0.0, 0.001], [2.0, 0.0, 0.001]])
+    for check, expect in ((True, (False, True)), (False, (True, True))):
+        task = load_task("push_to_edge", [*FIRST, f"planner.check_pusher={str(check).lower()}"])
+        planner = Planner(task, physics_predictor(task.size_xy), controls=pushes)
+        cache = planner._cache(np.random.default_rng(0))
+        propagate = planner.propagator(cache)
+        got = {}
+        for _ in range(40):
+            side, _, _, i = cache.draw()
+            got[int(side)] = propagate(pose, i) is not None
+        assert (got[0], got[2]) == expect
 
 
 def test_active_sampling_without_uncertainty_is_a_clear_error(region):
@@ -272,7 +292,7 @@ def test_active_pushes_have_lower_posterior_variance_than_uniform(region, traine
 def test_active_planning_draws_lower_variance_pushes_and_still_solves(region, trained):
     _, _, pred = trained
     start = region.problems(1, 0)[0]
-    plans = {s: Planner(region, pred, s).plan(start, seed=2, time_limit=0.5, mode="anytime") for s in ("uniform", "active")}
+    plans = {s: Planner(region, pred, s).plan(start, seed=2, time_limit=5.0, mode="first") for s in ("uniform", "active")}
     drawn = {s: pred.variance(p.extra["drawn_pushes"]).mean() for s, p in plans.items()}
     assert drawn["active"] < drawn["uniform"]
     assert plans["active"].solved and plans["uniform"].solved

@@ -70,10 +70,40 @@ class Planner:
 
     def _cache(self, rng: np.random.Generator) -> ControlCache:
         p = self.task.cfg.planner
+        rod = (p.pusher_radius, p.pusher_clearance) if (p.check_pusher and len(self.task.obstacles)) else None
         return ControlCache(
             self.predictor, rng, self.sampler, batch_size=p.batch_size, candidates=p.candidates,
-            motion_checks=p.motion_checks, controls=self.controls,
+            motion_checks=p.motion_checks, controls=self.controls, size_xy=self.task.size_xy, rod=rod,
         )
+
+    def propagator(self, cache: ControlCache):
+        """propagate(pose, index) → the pose after cached push `index`, or None when the object
+        passes an invalid pose on the way (the end pose is left to the validity checker) or the
+        pusher rod's path comes within the margin of an obstacle."""
+        task, p = self.task, self.task.cfg.planner
+        valid_xy, _ = geo.pose_checks(task.size_xy, task.table_half, task.obstacles,
+                                      task.cfg.obstacle_margin, task.cfg.goal, task.contained)
+        reach = [(float(o[0]), float(o[1]), float(o[2] + task.cfg.obstacle_margin + p.pusher_radius))
+                 for o in task.obstacles]
+        cos, sin, remainder, two_pi = math.cos, math.sin, math.remainder, 2 * math.pi
+
+        def propagate(pose, index):
+            x, y, yaw = pose
+            c, s = cos(yaw), sin(yaw)
+            steps = cache.motion(index)
+            for rx, ry, rt in steps[:-1]:
+                if not valid_xy(x + c * rx - s * ry, y + s * rx + c * ry, yaw + rt):
+                    return None
+            if cache.rod is not None:
+                for px, py in cache.rod_path(index):
+                    wx, wy = x + c * px - s * py, y + s * px + c * py
+                    for ox, oy, r in reach:
+                        if (wx - ox) ** 2 + (wy - oy) ** 2 <= r * r:
+                            return None
+            rx, ry, rt = steps[-1]
+            return x + c * rx - s * ry, y + s * rx + c * ry, remainder(yaw + rt, two_pi)
+
+        return propagate
 
     def plan(self, start, seed: int, time_limit: float | None = None, mode: str | None = None) -> Plan:
         """Plan from `start` (checked first) with the per-problem `seed`."""
@@ -92,20 +122,10 @@ class Planner:
 
         valid_xy, goal_xy = geo.pose_checks(task.size_xy, task.table_half, task.obstacles,
                                             task.cfg.obstacle_margin, task.cfg.goal, task.contained)
-        cos, sin, remainder, two_pi = math.cos, math.sin, math.remainder, 2 * math.pi
+        propagate = self.propagator(cache)
 
         def is_valid(pose):
             return valid_xy(pose[0], pose[1], pose[2])
-
-        def propagate(pose, index):
-            x, y, yaw = pose
-            c, s = cos(yaw), sin(yaw)
-            steps = cache.motion(index)
-            for rx, ry, rt in steps[:-1]:  # the end pose is checked by is_valid
-                if not valid_xy(x + c * rx - s * ry, y + s * rx + c * ry, yaw + rt):
-                    return None
-            rx, ry, rt = steps[-1]
-            return x + c * rx - s * ry, y + s * rx + c * ry, remainder(yaw + rt, two_pi)
 
         def goal_distance(pose):
             return goal_xy(pose[0], pose[1], pose[2])

@@ -39,6 +39,8 @@ class ControlCache:
         motion_checks: int = 6,
         controls: np.ndarray | None = None,
         bounds: push_mod.PushBounds = push_mod.DEFAULT_BOUNDS,
+        size_xy=None,
+        rod: tuple[float, float] | None = None,
     ):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown sampler {strategy!r}; choose one of {', '.join(STRATEGIES)}")
@@ -47,6 +49,10 @@ class ControlCache:
         self.predictor, self.rng, self.strategy = predictor, rng, strategy
         self.batch_size, self.candidates, self.motion_checks = batch_size, candidates, motion_checks
         self.bounds = bounds
+        if rod is not None and size_xy is None:
+            raise ValueError("the pusher rod's path needs the object's size_xy")
+        self.size_xy, self.rod = size_xy, rod  # rod: (radius, clearance of its approach start)
+        self._rod = np.zeros((0, motion_checks + 2, 2))
         self.controls = None if controls is None else push_mod.validate(controls, bounds)
         self._control_var: np.ndarray | None = None
         self._pushes = np.zeros((0, 3))  # canonical pushes handed out by index
@@ -98,7 +104,25 @@ class ControlCache:
         self._pushes = np.concatenate([self._pushes, pushes])
         self._sides = np.concatenate([self._sides, side])
         self._effects = np.concatenate([self._effects, effects])
-        self._motion = np.concatenate([self._motion, geo.motion_steps(effects, self.motion_checks)])
+        motion = geo.motion_steps(effects, self.motion_checks)
+        self._motion = np.concatenate([self._motion, motion])
+        if self.rod is not None:
+            self._rod = np.concatenate([self._rod, self._rod_points(pushes, motion)])
+
+    def _rod_points(self, pushes: np.ndarray, motion: np.ndarray) -> np.ndarray:
+        """Rod centres (N, K + 2, 2) in the push's start frame: where its approach starts
+        (`clearance` off the face), at contact, then riding the contact point as the object
+        moves (sticking contact, the model's assumption) at each checked step."""
+        radius, clearance = self.rod
+        side = pushes[:, 0]
+        normal = np.stack([np.cos(side * np.pi / 2), np.sin(side * np.pi / 2)], axis=1)
+        contact = push_mod.contact_point(pushes, self.size_xy)
+        at_face = contact + normal * radius
+        approach = contact + normal * (radius + clearance)
+        c, s = np.cos(motion[..., 2]), np.sin(motion[..., 2])  # (N, K)
+        px, py = at_face[:, None, 0], at_face[:, None, 1]
+        riding = np.stack([motion[..., 0] + c * px - s * py, motion[..., 1] + s * px + c * py], axis=-1)
+        return np.concatenate([approach[:, None], at_face[:, None], riding], axis=1)
 
     # --- use --------------------------------------------------------------------------------
     def draw(self) -> tuple[float, float, float, int]:
@@ -114,6 +138,10 @@ class ControlCache:
         """Relative poses (K × (x, y, θ)) along the push's predicted motion, the last its ΔT, as
         plain lists: the propagator's scalar arithmetic on them beats numpy for one push."""
         return self._motion[index].tolist()
+
+    def rod_path(self, index: int) -> list[list[float]]:
+        """The rod centres along push `index` (start frame), as plain lists; needs `rod`."""
+        return self._rod[index].tolist()
 
     def push(self, index: int) -> np.ndarray:
         return self._pushes[index]

@@ -80,6 +80,11 @@ class PlannerConfig(StrictModel):
     replan_time: Positive = 1.0  # s per closed-loop replan
     max_pushes: Annotated[int, Field(ge=1)] = 10  # closed-loop budget of pushes in all
     orientation_weight: NonNegative = 0.2  # w_o in the SE(2) metric of SST and of the reported errors
+    # the pusher rod's path (approach start, contact, riding the face) kept clear of obstacles
+    # too; radius and clearance as in the simulator's defaults (SimConfig)
+    check_pusher: bool = True
+    pusher_radius: NonNegative = 0.01
+    pusher_clearance: NonNegative = 0.02
 
     @model_validator(mode="after")
     def _radii(self) -> "PlannerConfig":
