@@ -336,7 +336,10 @@ def make_predictor(task: Task, model: Any, train_u: np.ndarray | None, sampler: 
     check_model_object(task, model=model)
     if sampler == "active" and train_u is None:
         raise ConfigError("active sampling needs the model's training pushes (train_u / --train-data)")
-    return learned_predictor(model, train_u if sampler == "active" else None, task.cfg.planner.sigma)
+    # with the training pushes, uniform plans also get the posterior variance of their pushes (a metric only)
+    has_params = any(True for _ in model.parameters()) if hasattr(model, "parameters") else False
+    use_u = train_u if (sampler == "active" or has_params) else None
+    return learned_predictor(model, use_u, task.cfg.planner.sigma)
 
 
 def problem_seed(seed: int, i: int) -> int:
