@@ -167,7 +167,7 @@ def kernel(fa: Factors, fb: Factors) -> torch.Tensor:
         if ha is None:
             term = da @ db.t()
         else:
-            term = torch.addmm(torch.ones((), dtype=ha.dtype), ha, hb.t())
+            term = torch.mm(ha, hb.t()).add_(1.0)  # (addmm with a broadcast scalar copies slowly)
             term = term.mul_(da) if isinstance(da, float) else term.mul_(da @ db.t())
         out = term if out is None else out.add_(term)
     assert out is not None
@@ -236,7 +236,7 @@ class UncertaintyModel:
         prior = kernel_diag(fq).double().mul_(self.scale)
         return (prior - (v * v).sum(0)).clamp_min_(0.0)
 
-    def variance(self, x_query: Any, chunk: int = 16384) -> torch.Tensor:
+    def variance(self, x_query: Any, chunk: int = 2048) -> torch.Tensor:
         """Posterior variance (N,) of the query inputs, in the model's dtype."""
         xq = check_inputs(self.model, x_query, "x_query")
         out = [self.variance_from_factors(ntk_factors(self.model, xq[i : i + chunk], self.method))

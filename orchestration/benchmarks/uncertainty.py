@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from typing import Any, Callable
 
@@ -32,14 +33,17 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def median_ms(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
-    out = fn()  # warm-up
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return 1000 * float(np.median(times)), out
+def median_ms(fn: Callable[[np.ndarray], Any], queries: list[np.ndarray]) -> tuple[float, float, Any]:
+    """Median wall and CPU (this process) milliseconds of fn over fresh query sets (so nothing
+    is served from the residual model's physics cache), after one warm-up call."""
+    out = fn(queries[0])
+    wall, cpu = [], []
+    for q in queries[1:]:
+        t, c = time.perf_counter(), time.process_time()
+        fn(q)
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return 1000 * float(np.median(wall)), 1000 * float(np.median(cpu)), out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,12 +55,15 @@ def run(args: argparse.Namespace) -> int:
     fast = UncertaintyModel(model, u_train)
     setup_ms = 1000 * (time.perf_counter() - t)
     slow = UncertaintyModel(model, u_train, method="jacobian")
-    fast_ms, v_fast = median_ms(lambda: fast.variance(u_query), args.repeats)
-    slow_ms, v_slow = median_ms(lambda: slow.variance(u_query), args.baseline_repeats)
+    queries = [u_query] + [push.sample(args.candidates, 100 + i) for i in range(args.repeats)]
+    fast_ms, fast_cpu, v_fast = median_ms(fast.variance, queries)
+    slow_ms, slow_cpu, v_slow = median_ms(slow.variance, queries[: args.baseline_repeats + 1])
     res = {
         "candidates": args.candidates, "train": args.train, "model": args.model,
         "parameters": sum(p.numel() for p in model.parameters()), "threads": torch.get_num_threads(),
         "layer_factorized_ms": round(fast_ms, 2), "materialized_jacobian_ms": round(slow_ms, 1),
+        "layer_factorized_cpu_ms": round(fast_cpu, 2), "materialized_jacobian_cpu_ms": round(slow_cpu, 1),
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "speedup": round(slow_ms / fast_ms, 1), "paper_gpu_ms": 8.1, "ratio_to_paper_gpu": round(fast_ms / 8.1, 2),
         "conditioning_setup_ms": round(setup_ms, 2),
         "max_abs_difference": float((v_fast.double() - v_slow.double()).abs().max()),
@@ -67,9 +74,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"posterior variance, {args.candidates} candidates | {args.train} training pushes | "
               f"{args.model} net, {res['parameters']} parameters, {res['threads']} threads")
-        print(f"  layer-factorized NTK   {fast_ms:9.2f} ms (median of {args.repeats})")
-        print(f"  materialized Jacobian  {slow_ms:9.1f} ms (median of {args.baseline_repeats})  → {res['speedup']}× faster")
+        print(f"  layer-factorized NTK   {fast_ms:9.2f} ms wall, {fast_cpu:8.2f} ms CPU (median of {args.repeats})")
+        print(f"  materialized Jacobian  {slow_ms:9.1f} ms wall, {slow_cpu:8.1f} ms CPU (median of {args.baseline_repeats})"
+              f"  → {res['speedup']}× faster (wall)")
         print(f"  paper (RTX 4070 Ti S)  {8.1:9.2f} ms  → ours / paper = {res['ratio_to_paper_gpu']}")
         print(f"  conditioning on the training set (once per model): {setup_ms:.2f} ms")
+        print(f"  machine load average (1 min) {res['load_average_1min']} on {os.cpu_count()} CPUs")
         print(f"  max |difference| {res['max_abs_difference']:.2e} (median variance {res['median_variance']:.2e})")
     return 0

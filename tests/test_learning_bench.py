@@ -1,0 +1,27 @@
+"""The learning benchmarks run at tiny sizes and their fast and baseline paths agree (no timing
+is asserted: speed is what the benchmarks report, not what tests check)."""
+
+import json
+
+from orchestration.cli import main
+
+
+def test_bench_uncertainty_fast_path_agrees_with_the_jacobian(capsys):
+    assert main(["bench", "uncertainty", "--candidates", "200", "--train", "20", "--repeats", "2",
+                 "--baseline-repeats", "1", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["candidates"] == 200 and res["parameters"] == 9827
+    assert res["max_abs_difference"] < 0.05 * res["median_variance"]
+
+
+def test_bench_bait_beats_random_on_its_objective(capsys):
+    assert main(["bench", "bait", "--pool", "150", "--train", "20", "--batch", "5", "--repeats", "1", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["objective_bait_fb"] < res["objective_random_mean5"] < res["objective_before"]
+
+
+def test_bench_train_all_three_loops_learn(capsys):
+    assert main(["bench", "train", "--pushes", "40", "--epochs", "15", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    losses = [res["dataloader_final_loss"], res["autograd_final_loss"], res["fused_final_loss"]]
+    assert max(losses) < 2 * min(losses)
