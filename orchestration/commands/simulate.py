@@ -23,6 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--obstacle", action="append", default=[], metavar="X,Y[,RADIUS]", help="a cylinder obstacle")
     p.add_argument("--figure", type=Path, default=None, help="top-down figure (default results/figures/OBJECT_sim.png)")
     p.add_argument("--video", type=Path, default=None, help="animated GIF of the first push (needs offscreen GL)")
+    p.add_argument("--save-mjcf", type=Path, default=None, help="also write the composed scene as MJCF XML (for the MuJoCo viewer)")
     p.set_defaults(func=run)
 
 
@@ -46,6 +47,12 @@ def run(args: argparse.Namespace) -> int:
     from components.simulation.figures import plot_push, plot_sequence
 
     sim = PushSimulator(obj, obstacles=obstacles)
+    if args.save_mjcf:
+        from components.simulation.scene import build_spec
+
+        args.save_mjcf.parent.mkdir(parents=True, exist_ok=True)
+        args.save_mjcf.write_text(build_spec(obj, sim.table, obstacles, sim.sim).to_xml())
+        print(f"scene MJCF: {args.save_mjcf}")
     seq = sim.execute_sequence(start, pushes)  # validates pushes and start pose first
     print(f"{'#':>2} {'side':>4} {'offset':>7} {'dist':>6} | {'dx':>8} {'dy':>8} {'dθ':>8} | status      obstacle")
     for k, r in enumerate(seq.results):
