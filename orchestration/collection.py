@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import sys
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -208,7 +209,11 @@ def collect(
     chunks = [todo[k : k + job.shard_size] for k in range(0, len(todo), job.shard_size)]
     queue = list(range(len(chunks)))
     restarts_of = {k: 0 for k in queue}
-    n_workers = max(1, min(workers or runtime.num_cpus, len(chunks)))
+    # one CPU per simulator actor: more actors than free CPUs would wait for resources forever
+    free = max(1, runtime.available_cpus)
+    if workers is not None and workers > free:
+        print(f"collect: {workers} workers asked, {free} CPUs free; using {free}", file=sys.stderr)
+    n_workers = max(1, min(workers or free, free, len(chunks)))
     ctor = (job.obj.model_dump(mode="json"), job.table.model_dump(mode="json"), [], job.sim.model_dump(mode="json"))
     actors = [runtime.start_actor(SimulatorActor, *ctor, num_cpus=1) for _ in range(n_workers)]
     mine = list(actors)  # every actor this job started (restarts included), to stop them at the end

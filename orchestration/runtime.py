@@ -94,6 +94,11 @@ class Runtime(ABC):
     def num_cpus(self) -> int:
         """CPUs this runtime can use (the cluster's, for Ray)."""
 
+    @property
+    def available_cpus(self) -> int:
+        """CPUs not held by running actors right now (what new one-CPU actors can get)."""
+        return self.num_cpus
+
     @abstractmethod
     def _create(self, actor: Actor) -> Any: ...
 
@@ -210,6 +215,10 @@ class RayRuntime(Runtime):
     @property
     def num_cpus(self) -> int:
         return int(self._ray.cluster_resources().get("CPU", 1))
+
+    @property
+    def available_cpus(self) -> int:
+        return int(self._ray.available_resources().get("CPU", 0))
 
     def _create(self, actor: Actor) -> Any:
         remote = self._remote_classes.get(actor.cls)
