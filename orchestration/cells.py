@@ -87,7 +87,20 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                                  "planner": pg.planner, "learn_cell": dep}
                             key = f"plan/{task}/{sampler}/{m}/n{n}/rep{rep}"
                             cells.append(Cell(key, "plan", c, (dep,)))
-    return cells
+    return _chain_hashes(cells)
+
+
+def _chain_hashes(cells: list[Cell]) -> list[Cell]:
+    """Put each dependency's config hash into the dependent's config, so changing how a model
+    is learned (or its data collected) also reruns the planning that used it."""
+    hashes: dict[str, str] = {}
+    out = []
+    for c in cells:
+        if c.deps:
+            c = Cell(c.key, c.kind, {**c.config, "upstream": {d: hashes[d] for d in c.deps}}, c.deps)
+        hashes[c.key] = c.config_hash
+        out.append(c)
+    return out
 
 
 def count_by_kind(cells: list[Cell]) -> dict[str, int]:

@@ -36,7 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 from components import dataset as ds
-from components.config import flatten
+from components.config import dump, flatten
 from components.objects import load_object
 from orchestration import tracking as tr
 from orchestration.cells import Cell, count_by_kind, expand
@@ -220,6 +220,9 @@ class Driver:
             self.exp, self.cfg.name, flatten(self.cfg),
             tags={"activepusher.cells": str(len(self.cells)), "activepusher.backend": rt.name})
         self.summary.parent_run_id = self.parent
+        self.dir.mkdir(parents=True, exist_ok=True)
+        (self.dir / "sweep.yaml").write_text(dump(self.cfg))  # the resolved config of the latest start
+        self.tracker.log_artifacts(self.parent, self.dir / "sweep.yaml")
         self._resume_state()
         todo = [k for k in self.order if k not in self.done]
         self.bar = tqdm(total=len(self.cells), initial=len(self.done), desc=f"sweep {self.cfg.name}", unit="cell",
@@ -321,8 +324,7 @@ class Driver:
         d = self._rounds_dir(cell)
         stamp = d / "config_hash"
         if not stamp.is_file() or stamp.read_text() != cell.config_hash:
-            if d.exists():
-                shutil.rmtree(d)
+            shutil.rmtree(self.cell_dir(cell), ignore_errors=True)  # another config's leftovers
             return []
         from orchestration.workers import nominal_size, round_steps
 
@@ -404,6 +406,8 @@ class Driver:
                     try:
                         if cell.kind == "learn":
                             self.partial[cell.key] = self._load_rounds(cell, run_id)
+                        else:  # no files of an earlier attempt or config end up in this run
+                            shutil.rmtree(self.cell_dir(cell), ignore_errors=True)
                         call, actor = pool.submit(cell, self.partial.get(cell.key))
                     except Exception:  # noqa: BLE001 - e.g. bad input found while preparing the cell
                         self.running.pop(cell.key, None)

@@ -67,6 +67,7 @@ def check_recorded_sweep(uri: str, cfg: SweepConfig) -> dict[str, Any]:
             assert r.data.metrics["test_se2"] > 0
     report = {f.path for f in client.list_artifacts(parent.info.run_id, "report")}
     assert "report/REPORT.md" in report
+    assert "sweep.yaml" in {f.path for f in client.list_artifacts(parent.info.run_id)}
     return by_key
 
 

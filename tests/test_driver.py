@@ -80,6 +80,15 @@ def test_resume_after_interrupt_finishes_without_duplicates(tmp_path: Path, data
     statuses = sorted(r.info.status for r in live_runs(client, exp))
     assert statuses.count("KILLED") == 1 and statuses.count("FINISHED") == s.total
 
+    # a changed planning setting reruns only the planning cells; their old runs are superseded
+    cfg2 = _cfg(data_dir, "planning.problems=2")
+    s3 = run_sweep(cfg2, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, report=False)
+    assert (s3.skipped, s3.done, s3.failed) == (4, 2, 0)
+    old = [runs[k] for k in runs if k.startswith("plan/")]
+    assert all(client.get_run(r.info.run_id).data.tags.get(tr.TAG_SUPERSEDED) for r in old)
+    new = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp) if r.info.status == "FINISHED"}
+    assert len(new) == s.total and all(new[k].data.metrics["problems"] == 2 for k in new if k.startswith("plan/"))
+
 
 def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path: Path, data_dir: Path, monkeypatch) -> None:
     from orchestration.planners import PlannerActor

@@ -40,7 +40,10 @@ def test_config_hash_changes_with_the_config_and_only_then() -> None:
     assert a == b
     c = {c.key: c.config_hash for c in expand(load_sweep("smoke", ["learning.training.epochs=31"]))}
     changed = {k for k in a if a[k] != c[k]}
-    assert changed == {k for k in a if k.startswith("learn/")}
+    # the learning cells changed, and so did the planning that uses their models
+    assert changed == {k for k in a if k.startswith(("learn/", "plan/"))}
+    d = {c.key: c.config_hash for c in expand(load_sweep("smoke", ["planning.problems=2"]))}
+    assert {k for k in a if a[k] != d[k]} == {k for k in a if k.startswith("plan/")}
 
 
 def test_planning_reuses_learning_seeds_per_repetition() -> None:

@@ -100,6 +100,17 @@ def test_default_store_is_under_results() -> None:
             os.environ["MLFLOW_TRACKING_URI"] = env
 
 
+def test_ui_command_serves_the_projects_store_on_localhost_only() -> None:
+    from orchestration.commands.ui import command
+
+    cmd = command(None, 5123)
+    assert cmd[cmd.index("--host") + 1] == "127.0.0.1" and cmd[cmd.index("--port") + 1] == "5123"
+    assert cmd[cmd.index("--backend-store-uri") + 1] == tr.Tracker().uri
+    assert cmd[cmd.index("--artifacts-destination") + 1] == str(tr.DEFAULT_ARTIFACTS)
+
+
+@pytest.mark.skipif(not os.environ.get("ACTIVEPUSHER_SLOW_TESTS"),
+                    reason="starts an MLflow server (30-50 s on a loaded 2-core machine); set ACTIVEPUSHER_SLOW_TESTS=1")
 def test_ui_serves_the_store_on_localhost(tmp_path: Path) -> None:
     """`activepusher ui` serves the project's store on 127.0.0.1; the Tracker can use it as a server."""
     import subprocess
