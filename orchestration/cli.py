@@ -9,7 +9,9 @@ import pkgutil
 import sys
 
 from components.config import ConfigError
+from components.dataset import DatasetError
 from components.push import InvalidPushError
+from orchestration.runtime import RuntimeConfigError  # imports Ray only when a backend starts
 
 import orchestration.commands as _commands
 
@@ -39,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, InvalidPushError, UsageError) as e:
+    except (ConfigError, InvalidPushError, DatasetError, UsageError, RuntimeConfigError) as e:
         print(f"activepusher {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
