@@ -264,8 +264,19 @@ class Driver:
             t0 = time.perf_counter()
             restarts = 0
             for _ in range(5):
-                rep = collect(CollectJob(obj=obj, n=n, seed=int(c["seed"]), out=path, sim=sim), rt,
-                              progress=self.progress)
+                job = CollectJob(obj=obj, n=n, seed=int(c["seed"]), out=path, sim=sim)
+                t_c = time.perf_counter()
+
+                def shown(info: dict[str, Any], job: CollectJob = job, t_c: float = t_c) -> None:
+                    # the sweep's one progress line also shows the collection's
+                    if self.bar is not None:
+                        k = min(job.n, info["shards_done"] * job.shard_size)
+                        rate = k / max(time.perf_counter() - t_c, 1e-9)
+                        self.bar.set_postfix_str(f"done {len(self.done)} running {len(self.running)} failed "
+                                                 f"{len(self.failed)} | collecting {obj.name}: {k}/{job.n} new pushes, "
+                                                 f"{rate:.0f}/s")
+
+                rep = collect(job, rt, progress=False, on_shard=shown)
                 restarts += rep.restarts
                 n_ok = rep.statuses.get("ok", 0)
                 if n_ok >= need:

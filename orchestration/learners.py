@@ -6,10 +6,11 @@ because only the driver writes to the tracking store and to results/ — a learn
 node has neither.
 
 Labels come from the pool (the paper's protocol) or, with `labels: simulator`, live from
-simulator actors: each chosen pool push is executed again in MuJoCo from a fresh start pose,
-as a robot would practise it. A simulator actor that dies mid-label is replaced by the driver's
-`SimulatorPool`, and the push is simply re-run: labelling is keyed by pool index, so a label
-is never lost or counted twice.
+simulator actors: each chosen pool push is executed again in MuJoCo (from the start pose
+recorded for it), as a robot would practise it. The driver runs a cell one round per call and
+keeps every finished round, so a simulator (or learner) that dies costs only the round in
+flight: the driver replaces it and the round is redone; rounds already labelled are replayed
+from their records, never labelled again — no label is lost or counted twice.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from __future__ import annotations
 import io
 import os
 import time
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -45,8 +46,8 @@ def payload_from_bytes(blob: bytes) -> dict[str, Any]:
 class LearnerActor:
     """One worker process that runs learning (and physics-baseline) cells one at a time.
 
-    Datasets are passed once per object (`load`) and kept, so consecutive cells on the same
-    object do not ship the pool again.
+    The driver ships an object's arrays with the first cell on that object and the actor
+    keeps them, so later cells on the same object do not ship the pool again.
     """
 
     def __init__(self, torch_threads: int = 1):
@@ -55,14 +56,6 @@ class LearnerActor:
 
     def pid(self) -> int:
         return os.getpid()
-
-    def has(self, obj: str) -> bool:
-        return obj in self._data
-
-    def load(self, obj: str, data: dict[str, Any]) -> bool:
-        """Keep `data` = {size_xy, pool_u, pool_y, test_u, test_y, pool_start} for object `obj`."""
-        self._data[obj] = data
-        return True
 
     def _take(self, cfg: dict[str, Any], data: dict[str, Any] | None) -> dict[str, Any]:
         if data is not None:
