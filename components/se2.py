@@ -94,20 +94,37 @@ def se2_error(pred: Array, obs: Array, w_o: float = W_ORIENTATION) -> Array:
     return position_error(pred, obs) + w_o * rotation_error(pred, obs)
 
 
-def exp_twist(twist: Array, s: Array) -> Array:
-    """SE(2) exponential of a constant body twist (vx, vy, ω) (..., 3) applied for `s` (...).
-
-    Uses sin(φ)/φ and (1 − cos φ)/φ with series for small φ, so it is exact and smooth
-    through pure translation (ω = 0), where the naive formula divides by zero.
-    """
-    lib = _lib(twist)
-    vx, vy, w = twist[..., 0], twist[..., 1], twist[..., 2]
-    phi = w * s
+def _exp_coefficients(lib: Any, phi: Any) -> tuple[Any, Any]:
+    """sin(φ)/φ and (1 − cos φ)/φ, with series for small φ so both are smooth through φ = 0."""
     small = lib.abs(phi) < 1e-4
     phi_safe = lib.where(small, lib.ones_like(phi), phi)
     phi2 = phi * phi
     a = lib.where(small, 1 - phi2 / 6, lib.sin(phi_safe) / phi_safe)
     b = lib.where(small, phi / 2 - phi * phi2 / 24, (1 - lib.cos(phi_safe)) / phi_safe)
+    return a, b
+
+
+def exp_twist(twist: Array, s: Array) -> Array:
+    """SE(2) exponential of a constant body twist (vx, vy, ω) (..., 3) applied for `s` (...).
+
+    Exact and smooth through pure translation (ω = 0), where the naive formula divides by zero.
+    """
+    lib = _lib(twist)
+    vx, vy, w = twist[..., 0], twist[..., 1], twist[..., 2]
+    phi = w * s
+    a, b = _exp_coefficients(lib, phi)
     dx = s * (vx * a - vy * b)
     dy = s * (vx * b + vy * a)
     return _stack(lib, [dx, dy, wrap_angle(phi)])
+
+
+def log_twist(delta: Array) -> Array:
+    """The body twist (vx, vy, ω) whose exponential over unit travel is ΔT (..., 3):
+    the inverse of `exp_twist(·, 1)` for |dθ| < π, so scaling it interpolates a push's motion."""
+    lib = _lib(delta)
+    phi = delta[..., 2]
+    a, b = _exp_coefficients(lib, phi)
+    det = a * a + b * b
+    vx = (a * delta[..., 0] + b * delta[..., 1]) / det
+    vy = (-b * delta[..., 0] + a * delta[..., 1]) / det
+    return _stack(lib, [vx, vy, phi])

@@ -93,3 +93,8 @@ def test_transform_points_matches_compose(a, pts):
     as_poses = np.concatenate([p, np.zeros((len(p), 1))], axis=1)
     expect = se2.compose(np.broadcast_to(a, as_poses.shape), as_poses)[:, :2]
     np.testing.assert_allclose(se2.transform_points(a, p), expect, atol=1e-9)
+
+
+@given(st.tuples(coord, coord, st.floats(-3.1, 3.1)).map(np.array))
+def test_log_twist_inverts_exp_twist(d):
+    np.testing.assert_allclose(se2.exp_twist(se2.log_twist(d), np.array(1.0)), d, atol=1e-9)

@@ -133,27 +133,11 @@ def sample_edge_goal(
     return None
 
 
-def log_effect(delta: np.ndarray) -> np.ndarray:
-    """Body twist (vx, vy, ω) whose exponential over unit time is ΔT (..., 3): the inverse of
-    `components.se2.exp_twist(·, 1)`, so scaling it gives the poses along a push's motion."""
-    delta = np.asarray(delta, dtype=np.float64)
-    phi = delta[..., 2]
-    small = np.abs(phi) < 1e-4
-    phi_safe = np.where(small, 1.0, phi)
-    phi2 = phi * phi
-    a = np.where(small, 1 - phi2 / 6, np.sin(phi_safe) / phi_safe)
-    b = np.where(small, phi / 2 - phi * phi2 / 24, (1 - np.cos(phi_safe)) / phi_safe)
-    det = a * a + b * b
-    vx = (a * delta[..., 0] + b * delta[..., 1]) / det
-    vy = (-b * delta[..., 0] + a * delta[..., 1]) / det
-    return np.stack([vx, vy, phi], axis=-1)
-
-
 def motion_steps(delta: np.ndarray, steps: int) -> np.ndarray:
     """Relative poses (..., steps, 3) along each push's motion at fractions 1/steps … 1 of it
     (the last one is ΔT itself), following the constant-twist motion the model implies."""
     delta = np.asarray(delta, dtype=np.float64)
-    twist = log_effect(delta)
+    twist = se2.log_twist(delta)
     frac = np.arange(1, steps + 1, dtype=np.float64) / steps
     rel = se2.exp_twist(twist[..., None, :], np.broadcast_to(frac, delta.shape[:-1] + (steps,)))
     rel[..., -1, :] = delta
