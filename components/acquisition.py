@@ -36,7 +36,7 @@ from torch import nn
 
 from components.config import ConfigError
 from components.uncertainty import (SIGMA, Factors, NoParametersError, UncertaintyModel, _check_model, check_inputs,
-                                    concat, kernel, kernel_diag)
+                                    concat, kernel, kernel_diag, take)
 
 STRATEGIES = ("random", "bait", "bald", "batchbald", "badge", "lcmd", "coreset")
 OPTIONS: dict[str, dict[str, Any]] = {
@@ -123,23 +123,19 @@ def _blocks(n: int, chunk: int = _CHUNK) -> list[slice]:
     return [slice(i, min(i + chunk, n)) for i in range(0, n, chunk)]
 
 
-def _take(f: Factors, s: Any) -> Factors:
-    return [(d if isinstance(d, float) else d[s], None if h is None else h[s]) for d, h in f]
-
-
 def _whitened_pool(um: UncertaintyModel, fp: Factors) -> torch.Tensor:
     """L⁻¹ s k(T, pool) (n_train, n_pool), computed once per selection (cached on `um`)."""
     v = getattr(um, "_pool_whitened", None)
     if v is None or v[0] is not fp:
-        v = (fp, torch.cat([um.whitened(_take(fp, s)) for s in _blocks(_n(fp))], 1))
+        v = (fp, torch.cat([um.whitened(take(fp, s)) for s in _blocks(_n(fp))], 1))
         um._pool_whitened = v  # type: ignore[attr-defined]
     return v[1]
 
 
 def _column(um: UncertaintyModel, fp: Factors, j: int, posterior: bool) -> torch.Tensor:
     """k(pool, pool_j) (prior or train-posterior), float64 (n_pool,)."""
-    fj = _take(fp, slice(j, j + 1))
-    col = torch.cat([um.prior_kernel(_take(fp, s), fj)[:, 0] for s in _blocks(_n(fp))])
+    fj = take(fp, slice(j, j + 1))
+    col = torch.cat([um.prior_kernel(take(fp, s), fj)[:, 0] for s in _blocks(_n(fp))])
     if posterior:
         vp = _whitened_pool(um, fp)
         col = col - vp.t() @ vp[:, j]
@@ -162,7 +158,7 @@ def _masked_argmax(score: torch.Tensor, taken: torch.Tensor) -> int:
 
 
 def _posterior_diag(um: UncertaintyModel, fp: Factors) -> torch.Tensor:
-    return torch.cat([um.variance_from_factors(_take(fp, s)) for s in _blocks(_n(fp))])
+    return torch.cat([um.variance_from_factors(take(fp, s)) for s in _blocks(_n(fp))])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -196,40 +192,77 @@ def _batchbald(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generat
     return np.array(chosen)
 
 
+def _kernel_matvec(fa: Factors, fb: Factors, e: torch.Tensor) -> torch.Tensor:
+    """k(a, b) @ e without forming k(a, b): per layer Σ_b (δ_a·δ_b)(h_a·h_b + 1) e_b
+    = δ_aᵀ W h_a + δ_a·w with W = Σ_b e_b δ_b h_bᵀ and w = Σ_b e_b δ_b, a matrix of the
+    layer's weight shape. Costs (|a| + |b|)·P multiply-adds as dense matmuls instead of a pass
+    over an |a|×|b| matrix."""
+    out = None
+    for (da, ha), (db, hb) in zip(fa, fb):
+        if hb is None:  # materialized gradients
+            term = da @ (db.t() @ e)
+        elif isinstance(da, float):  # output layer: δ·δ' is the constant da
+            term = da * (ha @ (hb.t() @ e) + e.sum())
+        else:
+            w_mat = db.t() @ (hb * e[:, None])  # (a, b)
+            term = ((da @ w_mat) * ha).sum(1) + da @ (db.t() @ e)
+        out = term if out is None else out + term
+    assert out is not None
+    return out
+
+
 def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, mode: str = "forward_backward",
           oversample: float = 2.0) -> np.ndarray:
     """Minimize Σ_{u ∈ train ∪ pool} k[train ∪ S](u, u) over batches S (see module docstring).
 
-    M = k_T(P, X), X = train ∪ pool, is formed once, row c holding candidate c's posterior
-    covariances (in the model's dtype: the one big object, 4·|P|·|X| bytes in float32). The
-    greedy steps never modify it: the selected points' conditioning is kept as Cholesky columns
-    E (|X| × j), so a step costs one pass M e.
-    score(c) = Σ_u k_S(u, c)² / (k_S(c, c) + σ²), the decrease of the objective if c is added;
-    Σ_u k_S(u, c)² = ‖M_c‖² − 2 (M E)_c·e(c) + e(c)ᵀ (EᵀE) e(c), with e(c) = E at row c.
+    With K = k_T (the train-posterior kernel) and the selected points' conditioning kept as
+    Cholesky columns E (|X| × j), X = train ∪ pool, adding candidate c lowers the objective by
+    score(c) = Σ_u k_S(u, c)² / (k_S(c, c) + σ²), where
+    Σ_u k_S(u, c)² = ‖K(c, X)‖² − 2 (K(P, X) E)_c·e(c) + e(c)ᵀ (EᵀE) e(c), e(c) = E at row c.
+    The one expensive quantity, ‖K(c, X)‖² for every candidate, is streamed over cache-sized
+    tiles of the symmetric pool × pool kernel (computed once, upper triangle only, never
+    stored); K(P, X) e is a matvec in the gradient space (`_kernel_matvec`), so the |P|×|X|
+    matrix is never held in memory.
     """
     n_p = _n(fp)
-    n_t = _n(um.train_factors)
-    fx = concat(um.train_factors, fp)
+    ft = um.train_factors
+    n_t = _n(ft)
+    fx = concat(ft, fp)
     n_x = n_t + n_p
-    s2 = um.sigma**2
-    vp = _whitened_pool(um, fp)
-    vx_m = torch.cat([um.whitened(um.train_factors), vp], 1).to(um.dtype)
-    vp_m = vp.to(um.dtype)
-    m = torch.empty(n_p, n_x, dtype=um.dtype)
-    row_sq = torch.empty(n_p, dtype=torch.float64)
-    for s in _blocks(n_p, 256):  # cache-sized tiles: the elementwise work stays in cache
-        fs = _take(fp, s)
-        for t in _blocks(n_x, 1024):
-            blk = kernel(fs, _take(fx, t)).mul_(um.scale)
-            m[s, t] = blk.sub_(vp_m[:, s].t() @ vx_m[:, t])
-        row_sq[s] = (m[s] * m[s]).sum(1).double()
-    # k_T(c, c) from the float64 posterior, where float32 would lose the digits near σ²
-    var = _posterior_diag(um, fp)
+    s2, scale = um.sigma**2, um.scale
+    vp = _whitened_pool(um, fp)  # float64 (n_t, n_p)
+    vt = um.whitened(ft)
+    vx = torch.cat([vt, vp], 1)
+    vp_m, vt_m = vp.to(um.dtype), vt.to(um.dtype)
+    tiles = _blocks(n_p, 512)
+    row_sq = torch.zeros(n_p, dtype=torch.float64)
+    for s in tiles:
+        blk = kernel(take(fp, s), ft).mul_(scale).sub_(vp_m[:, s].t() @ vt_m)
+        row_sq[s] += (blk * blk).sum(1).double()
+    for a, s in enumerate(tiles):
+        fs = take(fp, s)
+        for t in tiles[a:]:
+            blk = kernel(fs, take(fp, t)).mul_(scale).sub_(vp_m[:, s].t() @ vp_m[:, t])
+            sq = blk * blk
+            row_sq[s] += sq.sum(1).double()
+            if t.start != s.start:
+                row_sq[t] += sq.sum(0).double()
+    var = _posterior_diag(um, fp)  # k_T(c, c) in float64
+
+    def k_post_col(c: int) -> torch.Tensor:  # k_T(X, c), float64
+        fc = take(fp, slice(c, c + 1))
+        return torch.cat([um.prior_kernel(take(fx, s), fc)[:, 0] for s in _blocks(n_x)]) - vx.t() @ vp[:, c]
+
+    def k_post_matvec(e: torch.Tensor) -> torch.Tensor:  # k_T(P, X) e, float64
+        out = torch.cat([_kernel_matvec(take(fp, s), fx, e.to(um.dtype)) for s in _blocks(n_p, 4096)])
+        return out.double() * scale - vp.t() @ (vx @ e)
+
     n_sel = b if mode == "forward" else min(n_p, max(b, int(round(oversample * b))))
     e_cols = torch.zeros(n_x, n_sel, dtype=torch.float64)
-    me = torch.zeros(n_p, n_sel, dtype=torch.float64)  # M E
+    me = torch.zeros(n_p, n_sel, dtype=torch.float64)  # K(P, X) E
     taken = torch.zeros(n_p, dtype=torch.bool)
     chosen: list[int] = []
+    cols: list[torch.Tensor] = []
     for j in range(n_sel):
         ep = e_cols[n_t:, :j]  # e_i(c) for every candidate c
         ete = e_cols[:, :j].t() @ e_cols[:, :j]
@@ -239,27 +272,28 @@ def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, m
         c = _masked_argmax(score, taken)
         taken[c] = True
         chosen.append(c)
-        col = m[c].double() - e_cols[:, :j] @ ep[c]
-        e = col / torch.sqrt(cur_var[c] + s2)
+        kc = k_post_col(c)
+        kc[n_t + c] = var[c]  # the float64 diagonal
+        cols.append(kc)
+        e = (kc - e_cols[:, :j] @ ep[c]) / torch.sqrt(cur_var[c] + s2)
         e_cols[:, j] = e
-        me[:, j] = (m @ e.to(m.dtype)).double()
+        me[:, j] = k_post_matvec(e)
     if mode == "forward" or n_sel == b:
         return np.array(chosen)
     # backward: drop points until b remain, each time the one whose removal costs least.
     # objective(S) = const − tr((K_SS + σ²I)⁻¹ Q_SS), K = k_T, Q = K_SX K_XS (|S|×|S|).
+    k_xs = torch.stack(cols, 1)  # (n_x, |S|)
     sel = torch.tensor(chosen)
-    k_sx = m[sel].double()
-    k_ss = k_sx[:, n_t + sel]
+    k_ss = k_xs[n_t + sel]
     k_ss = 0.5 * (k_ss + k_ss.t())
-    k_ss[range(len(sel)), range(len(sel))] = var[sel]
-    q = k_sx @ k_sx.t()
+    q = k_xs.t() @ k_xs
     keep = list(range(len(chosen)))
     while len(keep) > b:
         best, best_val = keep[-1], -np.inf
         for r in keep:
             rest = [i for i in keep if i != r]
-            a = k_ss[rest][:, rest] + s2 * torch.eye(len(rest), dtype=torch.float64)
-            val = float(torch.trace(torch.linalg.solve(a, q[rest][:, rest])))
+            a_mat = k_ss[rest][:, rest] + s2 * torch.eye(len(rest), dtype=torch.float64)
+            val = float(torch.trace(torch.linalg.solve(a_mat, q[rest][:, rest])))
             if val > best_val:
                 best, best_val = r, val
         keep.remove(best)
@@ -275,7 +309,7 @@ def _sq_dist_to_train(um: UncertaintyModel, fp: Factors) -> tuple[torch.Tensor, 
     dt = _prior_diag(um, um.train_factors)
     best, arg = [], []
     for s in _blocks(_n(fp)):
-        fs = _take(fp, s)
+        fs = take(fp, s)
         d2 = _prior_diag(um, fs)[:, None] + dt[None, :] - 2 * um.prior_kernel(fs, um.train_factors)
         v, i = d2.min(1)
         best.append(v.clamp_min(0.0))

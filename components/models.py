@@ -94,6 +94,8 @@ class PushModel(nn.Module):
         ask for the same pushes repeatedly (features and base in training; prediction, then
         uncertainty of the same candidates in the planner) and the comparison is far cheaper
         than the trigonometry."""
+        if u.requires_grad:  # differentiating w.r.t. the push itself: no sharing of graphs
+            return push_physics(u, self.size_xy, c_ratio=self.config.c_ratio)
         cache: list[tuple[torch.Tensor, torch.Tensor]] = self.__dict__.setdefault("_phys_cache", [])
         for key, val in cache:
             if key.shape == u.shape and key.dtype == u.dtype and torch.equal(key, u):

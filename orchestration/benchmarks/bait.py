@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  random                     {r_s:8.5f} s")
         print(f"  naive greedy (exact objective per candidate, extrapolated) {naive_total:8.1f} s  "
               f"→ {res['speedup_vs_naive']}× slower than forward-backward")
-        print(f"  total posterior variance over train ∪ pool: before {res['objective_before']:.1f}, "
-              f"BAIT-FB {res['objective_bait_fb']:.1f}, BAIT-F {res['objective_bait_forward']:.1f}, "
-              f"random {rand_obj:.1f}")
+        print(f"  total posterior variance over train ∪ pool: before {res['objective_before']:.4f}, "
+              f"BAIT-FB {res['objective_bait_fb']:.4f}, BAIT-F {res['objective_bait_forward']:.4f}, "
+              f"random (mean of 5) {rand_obj:.4f}")
     return 0
