@@ -153,3 +153,57 @@ def test_results_computed_before_a_store_failure_are_kept_and_recorded_on_rerun(
     s2 = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
     assert (s2.done, s2.failed) == (2, 0) and calls == []  # recorded from disk, not planned again
     check_recorded_sweep(uri, cfg)
+
+
+def test_driver_killed_mid_cell_resumes_from_its_last_round(tmp_path: Path, data_dir: Path) -> None:
+    """SIGKILL the `activepusher sweep` process once a learning cell has recorded a round; the same
+    command then finishes the sweep, continuing that cell after its recorded rounds, and the
+    labels equal those of an uninterrupted run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    # enough epochs that a round takes a moment, so the kill lands between rounds 1 and 3
+    sets = ["learning.rounds=3", "planning.enabled=false", "learning.strategies=[bait]", "learning.training.epochs=400"]
+    cfg = _cfg(data_dir, *sets)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    cmd = [sys.executable, "-m", "orchestration.cli", "sweep", "smoke", "--backend", "local", "--tracking-uri", uri,
+           "--results-dir", str(tmp_path), "--no-report", "--set", f"data.dir={data_dir}"]
+    for x in sets:
+        cmd += ["--set", x]
+    rounds = tmp_path / "sweeps" / "smoke" / "learn__cracker_box__residual-bait__seed0" / "rounds"
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (rounds / "round001.json").exists():
+        assert proc.poll() is None, "the sweep ended before it could be killed"
+        assert time.time() < deadline
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done_before = sorted(p.name for p in rounds.glob("round*.json"))
+    assert "round003.json" not in done_before
+
+    assert subprocess.run(cmd, capture_output=True, timeout=300).returncode == 0
+    runs = check_recorded_sweep_without_report(uri, cfg)
+    idx = labelled_indices(tmp_path, cfg)["learn/cracker_box/residual-bait/seed0"]
+    # the uninterrupted reference, in this process
+    ref_dir = tmp_path / "ref"
+    s = run_sweep(cfg, backend="local", tracking_uri=f"sqlite:///{ref_dir / 'mlflow.db'}", results_dir=ref_dir,
+                  progress=False, report=False)
+    assert s.failed == 0
+    assert idx == labelled_indices(ref_dir, cfg)["learn/cracker_box/residual-bait/seed0"]
+    hist = MlflowClient(uri).get_metric_history(runs["learn/cracker_box/residual-bait/seed0"].info.run_id, "test_se2")
+    assert sorted(m.step for m in hist) == cfg.learning.sizes()  # every round logged once to the finished run
+
+
+def check_recorded_sweep_without_report(uri: str, cfg) -> dict:
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name(cfg.name).experiment_id
+    fin = [r for r in live_runs(client, exp) if r.info.status == "FINISHED"]
+    keys = [r.data.tags[tr.TAG_CELL_KEY] for r in fin]
+    from orchestration.cells import expand
+
+    assert sorted(keys) == sorted(c.key for c in expand(cfg))
+    return {r.data.tags[tr.TAG_CELL_KEY]: r for r in fin}

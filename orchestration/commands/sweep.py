@@ -22,6 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tracking-uri", default=None,
                    help="MLflow tracking URI (default: sqlite store under results/; required for multi-node runs: "
                         "a tracking server http://HOST:PORT)")
+    p.add_argument("--results-dir", default=None,
+                   help="where per-cell results and the report go (default: the repository's results/)")
     p.add_argument("--no-report", action="store_true", help="do not write results/reports/SWEEP at the end")
     p.add_argument("--dry-run", action="store_true", help="validate and list the cells, run nothing")
     p.set_defaults(func=run)
@@ -40,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--address (or RAY_ADDRESS) needs --backend ray")
     try:
         summary = run_sweep(cfg, backend=args.backend, address=address, tracking_uri=args.tracking_uri,
-                            report=not args.no_report, dry_run=args.dry_run)
+                            report=not args.no_report, dry_run=args.dry_run, results_dir=args.results_dir)
     except RuntimeConfigError as e:
         raise UsageError(str(e)) from None
     print(summary.describe())
