@@ -77,16 +77,12 @@ def test_unreachable_server_is_a_clear_error_before_work() -> None:
         t.check(timeout_s=2)
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")
 def test_unwritable_store_folder_is_a_clear_error(tmp_path: Path) -> None:
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    try:
-        with pytest.raises(tr.TrackingError, match="not writable"):
-            tr.Tracker(f"sqlite:///{ro / 'sub' / 'mlflow.db'}").check()
-    finally:
-        ro.chmod(0o700)
+    # a regular file where the store's folder should be: no folder can be made there, even as root
+    blocker = tmp_path / "blocker"
+    blocker.write_text("not a folder")
+    with pytest.raises(tr.TrackingError, match="not writable"):
+        tr.Tracker(f"sqlite:///{blocker / 'sub' / 'mlflow.db'}").check()
 
 
 def test_default_store_is_under_results() -> None:
@@ -109,8 +105,6 @@ def test_ui_command_serves_the_projects_store_on_localhost_only() -> None:
     assert cmd[cmd.index("--artifacts-destination") + 1] == str(tr.DEFAULT_ARTIFACTS)
 
 
-@pytest.mark.skipif(not os.environ.get("ACTIVEPUSHER_SLOW_TESTS"),
-                    reason="starts an MLflow server (30-50 s on a loaded 2-core machine); set ACTIVEPUSHER_SLOW_TESTS=1")
 def test_ui_serves_the_store_on_localhost(tmp_path: Path) -> None:
     """`activepusher ui` serves the project's store on 127.0.0.1; the Tracker can use it as a server."""
     import subprocess
