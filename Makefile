@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 run: install
-	$(VENV)/bin/activepusher predict --object cracker_box --push 0,0,0.1 --push 0,0.3,0.2 --push 1,-0.2,0.15
+	$(VENV)/bin/activepusher sweep quick
 
 test: install
 	$(PY) -m pytest

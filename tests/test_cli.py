@@ -34,3 +34,13 @@ def test_bad_input_is_one_clear_line_and_exit_2(capsys):
 def test_config_show_applies_overrides(capsys):
     assert main(["config", "object", "mug", "--set", "mass=0.2"]) == 0
     assert "mass: 0.2" in capsys.readouterr().out
+
+
+def test_config_show_resolves_tasks_and_sweeps(capsys):
+    assert main(["config", "task", "push_to_edge", "--set", "planner.time_limit=1.5"]) == 0
+    assert "time_limit: 1.5" in capsys.readouterr().out
+    assert main(["config", "sweep", "smoke", "--set", "learning.seeds=[3]"]) == 0
+    out = capsys.readouterr().out
+    assert "seeds:\n  - 3" in out
+    assert main(["config", "sweep", "smoke", "--set", "learning.seeds=[]"]) == 2
+    assert "seeds" in capsys.readouterr().err
