@@ -142,11 +142,19 @@ def _jacobian_factors(net: nn.Module, x: torch.Tensor, chunk: int = 2048) -> Fac
     return [(torch.cat(parts) if parts else torch.zeros(0, sum(p.numel() for p in params.values())), None)]
 
 
-def ntk_factors(model: nn.Module, x: torch.Tensor, method: Literal["auto", "layers", "jacobian"] = "auto") -> Factors:
-    """Per-layer kernel factors of inputs x (already checked, model dtype); see the docstring."""
-    net, features = _split(model)
+def network_inputs(model: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """What the parameterized network sees for inputs x (the encoding, plus physics for residual)."""
     with torch.no_grad():
-        z = features(x)
+        return _split(model)[1](x)
+
+
+def ntk_factors(model: nn.Module, x: torch.Tensor, method: Literal["auto", "layers", "jacobian"] = "auto",
+                z: torch.Tensor | None = None) -> Factors:
+    """Per-layer kernel factors of inputs x (already checked, model dtype); see the docstring.
+    `z`: the network inputs of x if already computed (`network_inputs`)."""
+    net = _split(model)[0]
+    if z is None:
+        z = network_inputs(model, x)
     layers = mlp_layers(net)
     if method == "layers" and layers is None:
         raise ValueError("method 'layers' needs a network of Linear/LeakyReLU/ReLU layers")
@@ -239,7 +247,8 @@ class UncertaintyModel:
     def variance(self, x_query: Any, chunk: int = 2048) -> torch.Tensor:
         """Posterior variance (N,) of the query inputs, in the model's dtype."""
         xq = check_inputs(self.model, x_query, "x_query")
-        out = [self.variance_from_factors(ntk_factors(self.model, xq[i : i + chunk], self.method))
+        zq = network_inputs(self.model, xq)  # once for all chunks: the physics is many small ops
+        out = [self.variance_from_factors(ntk_factors(self.model, xq[i : i + chunk], self.method, zq[i : i + chunk]))
                for i in range(0, len(xq), chunk)]
         return (torch.cat(out) if out else torch.zeros(0, dtype=torch.float64)).to(self.dtype)
 
