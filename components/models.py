@@ -105,6 +105,11 @@ class PushModel(nn.Module):
         del cache[4:]
         return val
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled (Ray, deepcopy) without the physics cache: it is only a speed-up."""
+        state = super().__getstate__() if hasattr(super(), "__getstate__") else self.__dict__
+        return {k: v for k, v in dict(state).items() if k != "_phys_cache"}
+
     def features(self, u: Any) -> torch.Tensor:  # pragma: no cover - overridden
         raise NotImplementedError
 
