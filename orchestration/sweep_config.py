@@ -6,24 +6,28 @@ project — that objects, strategies and tasks exist, that every planning data s
 of labelled pushes the learning runs actually reach and fits in the pool — live in
 `check_sweep`, which the driver runs before touching a simulator or the tracking store.
 
-The learning and planning helpers own their configs (`components.learning`,
+The learning and planning modules own their configs (`components.learning`,
 `components.planning`); the sweep carries their overrides as mappings and `check_sweep`
 validates them with those owners' models, so a typo in `learning.training.epochs` fails here.
 """
 
 from __future__ import annotations
 
-import importlib
+import json
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, load, read_yaml
+from components.acquisition import STRATEGIES
+from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, load, validate
+from components.learning import LearningConfig
+from components.models import ModelConfig
+from components.simulation.config import SimConfig
 from components.objects import known_objects
+from components.planning.tasks import TASKS_DIR, TaskConfig, known_tasks, load_task
 
 SWEEPS_DIR = CONFIG_ROOT / "sweeps"
-TASKS_DIR = CONFIG_ROOT / "tasks"
 
 PosInt = Annotated[int, Field(gt=0)]
 NonNegInt = Annotated[int, Field(ge=0)]
@@ -171,31 +175,11 @@ class SweepConfig(StrictModel):
 
 # ---- cross checks against the rest of the project -------------------------------------------
 
-def known_tasks() -> list[str]:
-    return sorted(p.stem for p in TASKS_DIR.glob("*.yaml"))
-
-
 def task_object(task: str) -> str:
-    """The object a planning task pushes (the `object` key of configs/tasks/TASK.yaml)."""
-    path = TASKS_DIR / f"{task}.yaml"
-    if not path.is_file():
+    """The object a planning task pushes; an unknown task lists the known ones."""
+    if task not in known_tasks():
         raise ConfigError(f"unknown task {task!r}; known tasks: {', '.join(known_tasks()) or '(none in configs/tasks)'}")
-    data = read_yaml(path)
-    obj = data.get("object")
-    if isinstance(obj, dict):
-        obj = obj.get("name")
-    if not isinstance(obj, str):
-        raise ConfigError(f"{path}: no 'object' naming the object the task pushes")
-    return obj
-
-
-def known_strategies() -> list[str]:
-    acq = importlib.import_module("components.acquisition")
-    for name in ("STRATEGIES", "KNOWN_STRATEGIES", "strategies"):
-        s = getattr(acq, name, None)
-        if s is not None:
-            return sorted(s() if callable(s) else s)
-    raise ConfigError("components.acquisition lists no strategies (expected STRATEGIES)")
+    return load(TaskConfig, TASKS_DIR / f"{task}.yaml").object
 
 
 def check_sweep(cfg: SweepConfig) -> None:
@@ -205,7 +189,7 @@ def check_sweep(cfg: SweepConfig) -> None:
     for o in cfg.objects:
         if o not in objs:
             problems.append(f"objects: unknown object {o!r}; known objects: {', '.join(objs)}")
-    strategies = known_strategies()
+    strategies = sorted(STRATEGIES)
     for s in cfg.learning.strategies:
         if s not in strategies:
             problems.append(f"learning.strategies: unknown strategy {s!r}; known: {', '.join(strategies)}")
@@ -241,9 +225,6 @@ _GRID_KEYS = {"initial_size": "initial", "rounds": "rounds", "batch_size": "batc
 
 def learning_config_from(c: dict[str, Any]):
     """components.learning.LearningConfig for one learning cell's resolved config."""
-    from components.config import validate
-    from components.learning import LearningConfig
-
     opts = dict(c.get("options") or {})
     clash = sorted(set(opts) & set(_GRID_KEYS))
     if clash:
@@ -263,32 +244,20 @@ def learning_config(cfg: SweepConfig):
 
 
 def model_config(overrides: dict[str, Any]):
-    from components.config import validate
-    from components.models import ModelConfig
-
     return validate(ModelConfig, overrides, source="sweep learning.model")
 
 
 def simulation_config(overrides: dict[str, Any]):
-    from components.config import validate
-    from components.simulation.config import SimConfig
-
     return validate(SimConfig, overrides, source="sweep data.simulation")
 
 
 def planner_overrides(planner: dict[str, Any]) -> list[str]:
     """The sweep's planner settings as task-config overrides (planner.KEY=VALUE)."""
-    import json
-
     return [f"planner.{k}={json.dumps(v)}" for k, v in planner.items()]
 
 
 def load_task_config(task: str, planner: dict[str, Any]):
     """The task (components.planning.tasks.Task) with the sweep's planner settings applied."""
-    from components.planning.tasks import load_task
-
-    if task not in known_tasks():
-        raise ConfigError(f"unknown task {task!r}; known tasks: {', '.join(known_tasks())}")
     return load_task(task, planner_overrides(planner))
 
 
