@@ -172,8 +172,11 @@ def run(
         return records
 
     def meta(r: int) -> dict[str, Any]:
+        ok = np.isfinite(effects).all(1)
+        # the training pushes travel with the checkpoint: active planning conditions on them
         return {"object": object_name, "kind": kind, "size_xy": [float(s) for s in size_xy], "round": r,
-                "strategy": strategy, "seed": int(seed), "n_labelled": int(np.isfinite(effects).all(1).sum()),
+                "strategy": strategy, "seed": int(seed), "n_labelled": int(ok.sum()),
+                "train_pushes": pool[labelled[ok]].tolist(),
                 "model_config": config.model.model_dump(mode="json")}
 
     model: mdl.PushModel | None = None

@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 import torch
 
+from components import dataset
 from components import push as push_mod
 from components.config import ConfigError
 from components.evaluation import (
@@ -200,3 +201,19 @@ def test_plan_command_rejects_a_checkpoint_of_another_object(small_checkpoint, c
     rc = main(["plan", "--task", "push_to_region", "--model", str(paths["banana"]), "--train-data", str(train),
                "--problems", "1", "--world", "model", "--mode", "first"])
     assert rc == 2 and "banana" in capsys.readouterr().err
+
+
+def test_active_plan_uses_the_training_pushes_stored_in_the_checkpoint(small_checkpoint, tmp_path, capsys):
+    from components import models
+
+    paths, train = small_checkpoint
+    model, meta = models.load_checkpoint(paths["mustard_bottle"])
+    rc = main(["plan", "--task", "push_to_region", "--model", str(paths["mustard_bottle"]), "--sampler", "active",
+               "--problems", "1", "--world", "model", "--mode", "first", "--no-figures", "--out", str(tmp_path / "a")])
+    assert rc == 2 and "holds none, so give --train-data" in capsys.readouterr().err
+    u, _ = dataset.arrays(dataset.read(train))
+    with_pushes = models.save_checkpoint(tmp_path / "m.pt", model, {**meta, "train_pushes": u.tolist()})
+    rc = main(["plan", "--task", "push_to_region", "--model", str(with_pushes), "--sampler", "active",
+               "--problems", "1", "--world", "model", "--mode", "first", "--no-figures", "--out", str(tmp_path / "b")])
+    assert rc == 0
+    assert pd.read_csv(tmp_path / "b" / "results.csv")["plan_mean_variance"].notna().all()

@@ -53,6 +53,8 @@ def test_rounds_grow_the_labelled_set_with_distinct_pool_pushes(data, records):
 def test_checkpoint_of_a_round_reproduces_its_test_error(data, records):
     model, meta = mdl.model_from_payload(records[2]["checkpoint"])
     assert meta["object"] == "mug" and meta["kind"] == "residual" and meta["n_labelled"] == 16
+    # the checkpoint carries exactly the pushes it was trained on (for active planning)
+    np.testing.assert_array_equal(np.asarray(meta["train_pushes"]), data[0][records[2]["labelled"]])
     assert mdl.errors(mdl.predict(model, data[2]), data[3])["se2"] == pytest.approx(records[2]["test_se2"])
 
 

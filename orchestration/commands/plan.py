@@ -21,7 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", required=True, metavar="CHECKPOINT",
                    help="a model checkpoint (.pt) trained on the task's object, or 'physics' for the analytical model")
     p.add_argument("--train-data", type=Path, metavar="PARQUET",
-                   help="the model's training pushes (a push dataset); needed by --sampler active")
+                   help="the model's training pushes (a push dataset) for --sampler active; default: the "
+                        "pushes stored in the checkpoint by `activepusher learn` / sweeps")
     p.add_argument("--train-size", type=int, metavar="N", help="use only the first N ok rows of --train-data")
     p.add_argument("--sampler", choices=["active", "uniform"], default="active")
     p.add_argument("--controls", type=Path, metavar="PARQUET",
@@ -102,9 +103,12 @@ def run(args: argparse.Namespace) -> int:
         model, meta = load_checkpoint(args.model)
         check_model_object(task, meta, model)
     train_u = _train_pushes(args)
+    if train_u is None and args.model != "physics" and meta.get("train_pushes"):
+        train_u = np.asarray(meta["train_pushes"], dtype=np.float64).reshape(-1, 3)
     controls = _control_list(args)
     if args.sampler == "active" and train_u is None:
-        raise UsageError("--sampler active needs --train-data (the pushes the model was trained on)")
+        raise UsageError("--sampler active needs the pushes the model was trained on: the checkpoint holds "
+                         "none, so give --train-data")
     out = args.out or Path("results") / "plan" / f"{task.name}_{args.sampler}_s{args.seed}"
     records = plan_and_evaluate(
         task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed, controls=controls,
