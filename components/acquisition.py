@@ -322,31 +322,32 @@ def _sq_dist_to(um: UncertaintyModel, fp: Factors, dp: torch.Tensor, j: int) -> 
 
 
 def _coreset(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -> np.ndarray:
-    dp = _prior_diag(um, fp)
-    mind, _ = _sq_dist_to_train(um, fp)
-    taken = torch.zeros(len(dp), dtype=torch.bool)
-    chosen = []
-    for _ in range(b):
-        j = _masked_argmax(mind, taken)
-        chosen.append(j)
-        taken[j] = True
-        mind = torch.minimum(mind, _sq_dist_to(um, fp, dp, j))
-    return np.array(chosen)
+    return _grow_from_train(um, fp, b, lambda mind, taken: _masked_argmax(mind, taken))
 
 
 def _badge(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -> np.ndarray:
-    dp = _prior_diag(um, fp)
-    mind, _ = _sq_dist_to_train(um, fp)
-    taken = torch.zeros(len(dp), dtype=torch.bool)
-    chosen = []
-    for _ in range(b):
+    def draw(mind: torch.Tensor, taken: torch.Tensor) -> int:
         w = mind.clone()
         w[taken] = 0.0
         total = float(w.sum())
         if total > 0:
-            j = int(rng.choice(len(w), p=(w / total).numpy()))
-        else:  # every remaining point coincides with a centre: any of them
-            j = int(rng.choice(np.flatnonzero(~taken.numpy())))
+            return int(rng.choice(len(w), p=(w / total).numpy()))
+        return int(rng.choice(np.flatnonzero(~taken.numpy())))  # every remaining point is a centre: any
+
+    return _grow_from_train(um, fp, b, draw)
+
+
+def _grow_from_train(um: UncertaintyModel, fp: Factors, b: int,
+                     pick: Callable[[torch.Tensor, torch.Tensor], int]) -> np.ndarray:
+    """Add b pool points one at a time, each picked from the squared kernel distances to the
+    nearest of the training points and the points picked so far (coreset: the farthest;
+    BADGE: k-means++ sampling proportional to that distance)."""
+    dp = _prior_diag(um, fp)
+    mind, _ = _sq_dist_to_train(um, fp)
+    taken = torch.zeros(len(dp), dtype=torch.bool)
+    chosen = []
+    for _ in range(b):
+        j = pick(mind, taken)
         chosen.append(j)
         taken[j] = True
         mind = torch.minimum(mind, _sq_dist_to(um, fp, dp, j))
