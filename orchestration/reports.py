@@ -195,12 +195,15 @@ def plot_learning_curves(summary: pd.DataFrame, baseline: pd.DataFrame, out: Pat
         ax.set(xlabel="labelled pushes", ylabel="test SE(2) error", title=f"{obj}: learning curves (mean ± std)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        p = out / f"learning_curve_{obj}.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save(plt, fig, out / f"learning_curve_{obj}.png"))
     return paths
+
+
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def plot_data_efficiency(eff: pd.DataFrame, out: Path) -> list[Path]:
@@ -220,11 +223,7 @@ def plot_data_efficiency(eff: pd.DataFrame, out: Path) -> list[Path]:
         ax.legend(fontsize=8)
     ax.set(ylabel="% of MLP-random's budget", ylim=(0, 110),
            title="residual-BAIT pushes needed to reach\nMLP-random's final error")
-    fig.tight_layout()
-    p = out / "data_efficiency.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    return [p]
+    return [_save(plt, fig, out / "data_efficiency.png")]
 
 
 def plot_planning(psum: pd.DataFrame, out: Path) -> list[Path]:
@@ -245,11 +244,7 @@ def plot_planning(psum: pd.DataFrame, out: Path) -> list[Path]:
         for ax in axes:
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
-        fig.tight_layout()
-        p = out / f"planning_{task}.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save(plt, fig, out / f"planning_{task}.png"))
     return paths
 
 
