@@ -121,6 +121,22 @@ def load(model_cls: type[M], path: str | Path, overrides: Iterable[str] = ()) ->
     return validate(model_cls, data, source=f"config {path}")
 
 
+def known_names(directory: Path) -> list[str]:
+    """The names of the configs in a folder of NAME.yaml files."""
+    return sorted(p.stem for p in Path(directory).glob("*.yaml"))
+
+
+def load_named(model_cls: type[M], directory: Path, kind: str, name: str, overrides: Iterable[str] = ()) -> M:
+    """Load `directory/NAME.yaml` whose `name` key must equal NAME; an unknown name lists the known ones."""
+    path = Path(directory) / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown {kind} {name!r}; known {kind}s: {', '.join(known_names(directory))}")
+    cfg = load(model_cls, path, overrides)
+    if getattr(cfg, "name", name) != name:
+        raise ConfigError(f"{path}: name {cfg.name!r} does not match the file name {name!r}")  # type: ignore[attr-defined]
+    return cfg
+
+
 def dump(model: BaseModel) -> str:
     """The fully resolved config as YAML (what gets logged to MLflow)."""
     return yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False)

@@ -21,7 +21,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from components.config import CONFIG_ROOT, ConfigError, StrictModel, load
+from components.config import CONFIG_ROOT, StrictModel, known_names, load_named
 
 Positive = Annotated[float, Field(gt=0)]
 Vec3 = tuple[float, float, float]
@@ -213,15 +213,9 @@ OBJECTS_DIR = CONFIG_ROOT / "objects"
 
 
 def known_objects(directory: Path = OBJECTS_DIR) -> list[str]:
-    return sorted(p.stem for p in directory.glob("*.yaml"))
+    return known_names(directory)
 
 
 def load_object(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path = OBJECTS_DIR) -> ObjectConfig:
     """The named object's config; an unknown name lists the known ones."""
-    path = directory / f"{name}.yaml"
-    if not path.is_file():
-        raise ConfigError(f"unknown object {name!r}; known objects: {', '.join(known_objects(directory))}")
-    obj = load(ObjectConfig, path, overrides)
-    if obj.name != name:
-        raise ConfigError(f"{path}: name {obj.name!r} does not match the file name {name!r}")
-    return obj
+    return load_named(ObjectConfig, directory, "object", name, overrides)

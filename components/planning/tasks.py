@@ -19,7 +19,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import Field, model_validator
 
-from components.config import CONFIG_ROOT, ConfigError, StrictModel, load
+from components.config import CONFIG_ROOT, ConfigError, StrictModel, known_names, load_named
 from components.objects import known_objects, load_object
 from components.planning import geometry as geo
 from components.push import DEFAULT_BOUNDS
@@ -111,18 +111,12 @@ class TaskConfig(StrictModel):
 
 
 def known_tasks(directory: Path = TASKS_DIR) -> list[str]:
-    return sorted(p.stem for p in directory.glob("*.yaml"))
+    return known_names(directory)
 
 
 def load_task(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path = TASKS_DIR) -> "Task":
     """The named task, validated and checked for feasibility; an unknown name lists the known ones."""
-    path = directory / f"{name}.yaml"
-    if not path.is_file():
-        raise ConfigError(f"unknown task {name!r}; known tasks: {', '.join(known_tasks(directory))}")
-    cfg = load(TaskConfig, path, overrides)
-    if cfg.name != name:
-        raise ConfigError(f"{path}: name {cfg.name!r} does not match the file name {name!r}")
-    return Task(cfg)
+    return Task(load_named(TaskConfig, directory, "task", name, overrides))
 
 
 class Task:

@@ -31,7 +31,7 @@ from components.config import ConfigError
 from components.objects import ObjectConfig
 from components.scene import ObstacleConfig, TableConfig
 from components.simulation.config import SimConfig
-from components.simulation.scene import SceneIndex, build_model
+from components.simulation.scene import build_model
 
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
@@ -199,9 +199,7 @@ class PushSimulator:
         contact = push_mod.contact_point(np.asarray(u, dtype=np.float64), self.obj.size_xy)
         r = s.pusher_radius
         p0_obj = contact + n_obj * (r + s.clearance)
-        p1_obj = contact + n_obj * (r + s.approach_gap)
         p0 = se2.transform_points(start_pose, p0_obj[None])[0]
-        p1 = se2.transform_points(start_pose, p1_obj[None])[0]
         c, sn = math.cos(start_pose[2]), math.sin(start_pose[2])
         inward = -np.array([c * n_obj[0] - sn * n_obj[1], sn * n_obj[0] + c * n_obj[1]])
         dt = s.timestep
