@@ -87,7 +87,10 @@ def _describe(err: dict[str, Any]) -> str:
         return f"{key}: unknown key (value {err['input']!r})"
     if err["type"] == "missing":
         return f"{key}: required key is missing"
-    return f"{key} = {err['input']!r}: {err['msg']}"
+    msg = err["msg"].removeprefix("Value error, ")
+    if isinstance(err["input"], dict):  # a check across a whole section: its message names the keys
+        return f"{key}: {msg}"
+    return f"{key} = {err['input']!r}: {msg}"
 
 
 def validate(model_cls: type[M], data: dict[str, Any], source: str = "config") -> M:

@@ -68,3 +68,12 @@ def test_missing_required_key_and_missing_file(tmp_path):
         validate(ObjectConfig, {"size_xy": [1, 1], "height": 1, "mass": 1})
     with pytest.raises(ConfigError, match="not found"):
         load(ObjectConfig, tmp_path / "nope.yaml")
+
+
+def test_a_cross_field_check_reports_its_message_not_the_whole_section():
+    from orchestration.sweep_config import load_sweep
+
+    with pytest.raises(ConfigError) as e:
+        load_sweep("quick", ["data.n_pool=50"])
+    msg = str(e.value)
+    assert "data.n_pool is only 50" in msg and "description" not in msg
