@@ -63,8 +63,9 @@ class SweepSummary:
 
     def describe(self) -> str:
         lines = [f"sweep {self.sweep}: {self.total} cells — {self.skipped} already finished, {self.done} run now, "
-                 f"{self.failed} failed; {self.seconds:.0f} s; {self.restarts} worker restarts",
-                 f"MLflow: {self.tracking_uri}  experiment {self.experiment_id}  parent run {self.parent_run_id}"]
+                 f"{self.failed} failed; {self.seconds:.0f} s; {self.restarts} worker restarts"]
+        if self.parent_run_id:  # a dry run records nothing
+            lines.append(f"MLflow: {self.tracking_uri}  experiment {self.experiment_id}  parent run {self.parent_run_id}")
         for key, err in self.failures:
             lines.append(f"  FAILED {key}: {err.strip().splitlines()[-1] if err.strip() else '?'}")
         if self.report_dir:
