@@ -117,12 +117,12 @@ def test_bad_input_fails_before_any_labelling(data):
     assert asked == []
 
 
-def _write_dataset(path, u, y) -> None:
+def _write_dataset(path, u, y, metadata=None) -> None:
     n = len(u)
     df = pd.DataFrame({"push_id": np.arange(n), "side": u[:, 0].astype(np.int8), "offset": u[:, 1],
                        "distance": u[:, 2], "start_x": 0.0, "start_y": 0.0, "start_theta": 0.0,
                        "dx": y[:, 0], "dy": y[:, 1], "dtheta": y[:, 2], "status": "ok"})
-    df.to_parquet(path)
+    ds.write(df, path, {"object": "mug"} if metadata is None else metadata)
     ds.read(path)
 
 
@@ -162,3 +162,18 @@ def test_learn_command_rejects_bad_input_cleanly(tmp_path, capsys):
     assert main(base[:-2] + ["--test", "500", "--strategy", "random", "--rounds", "1"]) == 2
     assert "only 30 pushes are ok" in capsys.readouterr().err
     assert not out.exists()  # nothing was written
+
+
+def test_learn_command_takes_the_object_from_the_dataset_and_checks_it(tmp_path, capsys):
+    u, y = synthetic(30, seed=2)
+    data = tmp_path / "anything.parquet"
+    _write_dataset(data, u, y)
+    base = ["learn", "--data", str(data), "--model", "mlp", "--strategy", "random", "--rounds", "0", "--initial", "8",
+            "--pool", "20", "--test", "5", "--epochs", "5", "--out", str(tmp_path / "out")]
+    assert main(base + ["--object", "banana"]) == 2
+    assert "collected with 'mug'" in capsys.readouterr().err
+    assert main(base) == 0 and "mug: mlp/random" in capsys.readouterr().out
+    bare = tmp_path / "bare.parquet"
+    _write_dataset(bare, u, y, metadata={})
+    assert main(["learn", "--data", str(bare), "--model", "mlp", "--strategy", "random"]) == 2
+    assert "records no object" in capsys.readouterr().err

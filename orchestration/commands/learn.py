@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 from pathlib import Path
 
 import torch
@@ -35,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--pool", type=int, help="pool size: the first N ok pushes (default 9000)")
     p.add_argument("--test", type=int, help="test size: the next N ok pushes (default 1000)")
     p.add_argument("--epochs", type=int, help="training epochs per round (default 1000)")
-    p.add_argument("--object", help=f"object name (default: from the file name <object>_seed<N>.parquet); "
+    p.add_argument("--object", help=f"object name (default: the one recorded in the dataset); "
                    f"one of {', '.join(known_objects())}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any LearningConfig value, e.g. --set training.lr=5e-4 (repeatable)")
@@ -44,12 +43,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _object_name(args: argparse.Namespace) -> str:
-    if args.object:
-        return args.object
-    m = re.match(r"(.+?)_seed\d+$", Path(args.data).stem)
-    if not m:
-        raise ConfigError(f"cannot tell the object from the file name {Path(args.data).name!r}: pass --object")
-    return m.group(1)
+    """The object the dataset was collected with (its metadata); --object must agree with it."""
+    try:
+        recorded = ds.read_metadata(args.data).get("object")
+    except ds.DatasetError as e:
+        raise ConfigError(str(e)) from None
+    if args.object and recorded and args.object != recorded:
+        raise ConfigError(f"--object {args.object!r}, but {args.data} was collected with {recorded!r}")
+    name = args.object or recorded
+    if not name:
+        raise ConfigError(f"{args.data} records no object (not written by `activepusher collect`): pass --object")
+    return name
 
 
 def build_config(args: argparse.Namespace) -> learning.LearningConfig:
