@@ -280,13 +280,16 @@ def plot_problem(task: Task, outcome: ProblemOutcome, path: str | Path, title: s
         for k, s in enumerate(pl.states):
             ax.add_patch(Polygon(geo.footprint(s, task.size_xy), closed=True, fill=False, ec="tab:blue",
                                  lw=0.8, alpha=0.35 + 0.65 * (k == len(pl.states) - 1), ls="-" if i == 0 else "--"))
-        ax.plot(pl.states[:, 0], pl.states[:, 1], ".-", color="tab:blue", lw=0.8, ms=3)
+        ax.plot(pl.states[:, 0], pl.states[:, 1], ".-", color="tab:blue", lw=0.8, ms=3,
+                label=("planned" if i == 0 else "replanned") if i < 2 else None)
     ex = np.array(outcome.execution.executed)
     ex = ex[np.isfinite(ex).all(axis=1)]
     for s in ex:
         ax.add_patch(Polygon(geo.footprint(s, task.size_xy), closed=True, fill=False, ec="tab:orange", lw=1.0))
     if len(ex):
-        ax.plot(ex[:, 0], ex[:, 1], "o-", color="tab:orange", lw=1.0, ms=3)
+        ax.plot(ex[:, 0], ex[:, 1], "o-", color="tab:orange", lw=1.0, ms=3, label="executed (MuJoCo)")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8, loc="upper right")
     r = outcome.record
     verdict = "success" if r["success"] else f"failure: {r['failure']}"
     ax.set_title(title + (" — " if title else "") + f"{verdict}, {r['pushes_used']} pushes, "
