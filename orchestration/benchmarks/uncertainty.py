@@ -23,11 +23,11 @@ from components.uncertainty import UncertaintyModel
 
 def register(targets: argparse._SubParsersAction) -> None:
     p = targets.add_parser("uncertainty", help="NTK posterior variance: layer-factorized vs materialized Jacobian")
-    p.add_argument("--candidates", type=int, default=10_000)
-    p.add_argument("--train", type=int, default=100)
+    p.add_argument("--candidates", type=int, default=10_000, help="query pushes (default 10,000)")
+    p.add_argument("--train", type=int, default=100, help="training pushes (default 100)")
     p.add_argument("--model", default="residual", choices=["mlp", "residual"])
     p.add_argument("--repeats", type=int, default=20, help="timed repeats of the fast path (median reported)")
-    p.add_argument("--baseline-repeats", type=int, default=3)
+    p.add_argument("--baseline-repeats", type=int, default=3, help="timed repeats of the Jacobian baseline")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)

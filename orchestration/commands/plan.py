@@ -42,13 +42,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _ok_pushes(path: Path) -> np.ndarray:
+    """The pushes (N, 3) of a dataset's ok rows; a bad file is a one-line config error."""
+    try:
+        return dataset.arrays(dataset.read(path))[0]
+    except dataset.DatasetError as e:
+        raise ConfigError(str(e)) from None
+
+
 def _train_pushes(args: argparse.Namespace) -> np.ndarray | None:
     if args.train_data is None:
         return None
-    try:
-        u, _ = dataset.arrays(dataset.read(args.train_data))
-    except dataset.DatasetError as e:
-        raise ConfigError(str(e)) from None
+    u = _ok_pushes(args.train_data)
     if args.train_size is not None:
         if not 0 < args.train_size <= len(u):
             raise ConfigError(f"--train-size {args.train_size}: {args.train_data} has {len(u)} ok pushes")
@@ -59,10 +64,7 @@ def _train_pushes(args: argparse.Namespace) -> np.ndarray | None:
 def _control_list(args: argparse.Namespace) -> np.ndarray | None:
     if args.controls is None:
         return None
-    try:
-        u, _ = dataset.arrays(dataset.read(args.controls))
-    except dataset.DatasetError as e:
-        raise ConfigError(str(e)) from None
+    u = _ok_pushes(args.controls)
     if args.train_data is not None and args.controls.resolve() == args.train_data.resolve():
         u = u[args.train_size:] if args.train_size is not None else u[:0]
     if not len(u):
