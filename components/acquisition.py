@@ -36,7 +36,7 @@ from torch import nn
 
 from components.config import ConfigError
 from components.uncertainty import (SIGMA, Factors, NoParametersError, UncertaintyModel, _check_model, check_inputs,
-                                    concat, kernel, kernel_diag, take)
+                                    concat, kernel, kernel_diag, n_rows, take)
 
 STRATEGIES = ("random", "bait", "bald", "batchbald", "badge", "lcmd", "coreset")
 OPTIONS: dict[str, dict[str, Any]] = {
@@ -127,7 +127,7 @@ def _whitened_pool(um: UncertaintyModel, fp: Factors) -> torch.Tensor:
     """L⁻¹ s k(T, pool) (n_train, n_pool), computed once per selection (cached on `um`)."""
     v = getattr(um, "_pool_whitened", None)
     if v is None or v[0] is not fp:
-        v = (fp, torch.cat([um.whitened(take(fp, s)) for s in _blocks(_n(fp))], 1))
+        v = (fp, torch.cat([um.whitened(take(fp, s)) for s in _blocks(n_rows(fp))], 1))
         um._pool_whitened = v  # type: ignore[attr-defined]
     return v[1]
 
@@ -135,20 +135,11 @@ def _whitened_pool(um: UncertaintyModel, fp: Factors) -> torch.Tensor:
 def _column(um: UncertaintyModel, fp: Factors, j: int, posterior: bool) -> torch.Tensor:
     """k(pool, pool_j) (prior or train-posterior), float64 (n_pool,)."""
     fj = take(fp, slice(j, j + 1))
-    col = torch.cat([um.prior_kernel(take(fp, s), fj)[:, 0] for s in _blocks(_n(fp))])
+    col = torch.cat([um.prior_kernel(take(fp, s), fj)[:, 0] for s in _blocks(n_rows(fp))])
     if posterior:
         vp = _whitened_pool(um, fp)
         col = col - vp.t() @ vp[:, j]
     return col
-
-
-def _n(f: Factors) -> int:
-    for d, h in f:
-        if not isinstance(d, float):
-            return len(d)
-        if h is not None:
-            return len(h)
-    raise ValueError("empty factors")
 
 
 def _masked_argmax(score: torch.Tensor, taken: torch.Tensor) -> int:
@@ -158,7 +149,7 @@ def _masked_argmax(score: torch.Tensor, taken: torch.Tensor) -> int:
 
 
 def _posterior_diag(um: UncertaintyModel, fp: Factors) -> torch.Tensor:
-    return torch.cat([um.variance_from_factors(take(fp, s)) for s in _blocks(_n(fp))])
+    return torch.cat([um.variance_from_factors(take(fp, s)) for s in _blocks(n_rows(fp))])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -224,9 +215,9 @@ def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, m
     stored); K(P, X) e is a matvec in the gradient space (`_kernel_matvec`), so the |P|×|X|
     matrix is never held in memory.
     """
-    n_p = _n(fp)
+    n_p = n_rows(fp)
     ft = um.train_factors
-    n_t = _n(ft)
+    n_t = n_rows(ft)
     fx = concat(ft, fp)
     n_x = n_t + n_p
     s2, scale = um.sigma**2, um.scale
@@ -308,7 +299,7 @@ def _sq_dist_to_train(um: UncertaintyModel, fp: Factors) -> tuple[torch.Tensor, 
     """Per pool point: squared kernel distance to the nearest training point, and its index."""
     dt = _prior_diag(um, um.train_factors)
     best, arg = [], []
-    for s in _blocks(_n(fp)):
+    for s in _blocks(n_rows(fp)):
         fs = take(fp, s)
         d2 = _prior_diag(um, fs)[:, None] + dt[None, :] - 2 * um.prior_kernel(fs, um.train_factors)
         v, i = d2.min(1)
@@ -357,7 +348,7 @@ def _grow_from_train(um: UncertaintyModel, fp: Factors, b: int,
 def _lcmd(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -> np.ndarray:
     dp = _prior_diag(um, fp)
     mind, centre = _sq_dist_to_train(um, fp)
-    n_t = _n(um.train_factors)
+    n_t = n_rows(um.train_factors)
     taken = torch.zeros(len(dp), dtype=torch.bool)
     chosen = []
     for k in range(b):

@@ -15,8 +15,15 @@ Two ways to get the kernel, same numbers:
 Push models (components.models.PushModel) are differentiated through their network only: the
 encoding and the physics base have no parameters, so they do not change the gradient.
 
-The kernel products are taken in the model's dtype; the GP algebra (Cholesky, solves) runs in
-float64, because σ² = 2.5e-5 against a unit diagonal leaves float32 too few digits there.
+Precision: the network's forward/backward pass (the factors δ, h) runs in the model's dtype;
+everything after it that enters the posterior variance — the kernel's dot products, their
+sums, the whitening — is accumulated in float64. The variance is a difference of two numbers
+of order one (prior ≈ 1, explained ≈ 1 − 5e-5), so relative errors of the kernel are amplified
+about 10⁴×: float32 kernel products were measured 3.6e-2 (relative, elementwise) from the
+float64 twin model, float32 factors with float64 accumulation 2e-6. Products of two float32
+numbers are exact in float64, so the float32 factors cost nothing in accuracy; only the
+accumulation has to be float64. (`kernel`, used by the acquisition strategies for their pool
+distances and BAIT's tiles, keeps the model's dtype: there it ranks, it does not cancel.)
 
 The physics-only model has no parameters, hence no NTK: it is refused with NoParametersError
 (a ConfigError, so the CLI prints it cleanly) rather than reported as "certain everywhere".
@@ -203,6 +210,132 @@ def concat(fa: Factors, fb: Factors) -> Factors:
             for (da, ha), (db, hb) in zip(fa, fb)]
 
 
+def n_rows(f: Factors) -> int:
+    """How many inputs a factor list describes."""
+    for d, h in f:
+        if not isinstance(d, float):
+            return len(d)
+        if h is not None:
+            return len(h)
+    raise ValueError("empty factors")
+
+
+Blocks = list[tuple[slice | None, slice, float]]  # per layer: columns of δ (None: constant c), of [h, 1]; c
+
+
+def _float64(f: Factors) -> Factors:
+    return [(d if isinstance(d, float) else d.double(), None if h is None else h.double()) for d, h in f]
+
+
+Layers = list[tuple[nn.Linear, float | None]]  # `mlp_layers`: (linear, slope of its activation or None)
+
+
+def packed_layout(layers: Layers) -> tuple[int, Blocks]:
+    """Rows of the packed factor matrix (`packed_factors`) of an MLP: [δ₁; h₁ 1; δ₂; h₂ 1; …; h_L 1]
+    (h_l: layer l's input, δ_l = ∂Σf/∂z_l; the output layer's δ is all ones, so it has no rows and
+    its δ·δ is the constant c = out_features). Returns the height and per layer (δ rows or None,
+    [h, 1] rows, c)."""
+    blocks: Blocks = []
+    w = 0
+    for i, (lin, _) in enumerate(layers):
+        last = i == len(layers) - 1
+        ds = None if last else slice(w, w + lin.out_features)
+        w = w if ds is None else ds.stop
+        hs = slice(w, w + lin.in_features + 1)
+        w = hs.stop
+        blocks.append((ds, hs, float(lin.out_features) if last else 1.0))
+    return w, blocks
+
+
+def augmented_weights(layers: Layers, dtype: torch.dtype) -> list[torch.Tensor]:
+    """[W | b] per layer in `dtype`: applied to [h; 1] it is the layer's pre-activation."""
+    return [torch.cat([lin.weight.detach(), lin.bias.detach()[:, None]], 1).to(dtype) for lin, _ in layers]
+
+
+@torch.no_grad()
+def packed_factors(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """Layer factors of network inputs z (n, d), transposed and stacked into out (W, n) in
+    `packed_layout` order: one forward pass (z_l = [W|b]_l [h_l; 1], written straight into the
+    next block's rows) and one backward pass of δ (δ_l = φ'(z_l) ⊙ W_{l+1}ᵀ δ_{l+1}), every
+    operation writing into its rows of `out` (column-batched: the rows of a block are contiguous,
+    which the GEMMs below want). Computed in out's dtype."""
+    _, blocks = packed_layout(layers)
+    n = z.shape[0]
+    pre: list[torch.Tensor] = []
+    first = blocks[0][1]
+    out[first.start : first.stop - 1] = z.t()
+    for _, hs, _ in blocks:
+        out[hs.stop - 1] = 1.0
+    for i, ((_, hs, _), (_, slope), w) in enumerate(zip(blocks, layers, weights)):
+        zl = w @ out[hs]
+        if slope is not None:
+            nxt = blocks[i + 1][1]
+            out[nxt.start : nxt.stop - 1] = torch.nn.functional.leaky_relu(zl, slope)
+            pre.append(zl)
+    # δ of the last hidden layer: W_Lᵀ 1 (the output's δ is all ones), through φ'
+    g = weights[-1][:, :-1].sum(0)[:, None].expand(-1, n)
+    for i in range(len(layers) - 2, -1, -1):
+        ds = blocks[i][0]
+        assert ds is not None
+        slope = layers[i][1]
+        out[ds] = torch.ops.aten.leaky_relu_backward(g, pre[i], slope, False)
+        if i > 0:
+            g = weights[i][:, :-1].t() @ out[ds]
+    return out
+
+
+def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor,
+                    train: list[tuple[torch.Tensor | None, torch.Tensor]], w_t: torch.Tensor, scale: float,
+                    chunk: int = 2048) -> torch.Tensor:
+    """Posterior variance (N,) in float64 of network inputs z (N, d) of an MLP.
+
+    The same number as `UncertaintyModel.variance_from_factors(f, exact=True)` (the plain
+    formula; tested equal). Fast because, per chunk of queries:
+      * the factors are computed transposed (`packed_factors`) into one reused buffer laid out as
+        the GEMMs want them: each layer's δ and [h; 1] are contiguous row blocks;
+      * each layer's kernel term is two GEMMs, train (n_t × k) @ block (k × chunk) — the
+        orientation MKL runs fastest for these skinny shapes — against the training side's
+        factors, stored contiguous with the output layer's constant folded in (`train`: per layer
+        (δ_T or None, c [h_T, 1])); the ones row folds in the bias term, and the Hadamard product
+        and the sum over layers are one `addcmul_` per layer;
+      * the scale and the whitening are one precomputed matrix w_t = s L⁻¹: V = w_t K_Tq,
+        var = s k(q,q) − ‖V‖²;
+      * the prior diagonal is one GEMM: squared rows summed per block with a 0/1 matrix;
+      * the chunk's (n_t × chunk) intermediates stay in cache.
+    All of it in the weights' dtype, float64 from the factors on: the variance cancels ~4 digits
+    (module docstring), so float32 accumulation is not enough.
+    """
+    height, blocks = packed_layout(layers)
+    dev, dt = w_t.device, weights[0].dtype
+    n, n_t = len(z), w_t.shape[0]
+    seg = torch.zeros(2 * len(blocks), height, dtype=dt, device=dev)
+    for i, (ds, hs, _) in enumerate(blocks):
+        if ds is not None:
+            seg[2 * i, ds] = 1.0
+        seg[2 * i + 1, hs] = 1.0
+    consts = torch.tensor([c for _, _, c in blocks], dtype=dt, device=dev)[:, None]
+    has_d = torch.tensor([ds is not None for ds, _, _ in blocks], device=dev)[:, None]
+    out = torch.empty(n, dtype=dt, device=dev)
+    buf = torch.empty(height, min(chunk, n), dtype=dt, device=dev)
+    k = torch.empty(n_t, min(chunk, n), dtype=dt, device=dev)
+    for i in range(0, n, chunk):
+        zc = z[i : i + chunk].to(dt)
+        nc = len(zc)
+        q = packed_factors(layers, weights, zc, buf[:, :nc])
+        kc = k[:, :nc].zero_()
+        for (ds, hs, _), (dtr, htr) in zip(blocks, train):
+            hh = htr @ q[hs]
+            if ds is None:
+                kc.add_(hh)
+            else:
+                kc.addcmul_(dtr @ q[ds], hh)
+        sums = seg @ (q * q)  # per block ‖δ‖², ‖[h,1]‖²
+        prior = (torch.where(has_d, sums[0::2], consts) * sums[1::2]).sum(0)
+        v = w_t @ kc
+        out[i : i + nc] = prior.mul_(scale).sub_((v * v).sum(0))
+    return out.clamp_min_(0.0)
+
+
 class UncertaintyModel:
     """The GP posterior of a trained model given a fixed training set, precomputed once.
 
@@ -221,15 +354,32 @@ class UncertaintyModel:
         self.model, self.sigma, self.method = model, float(sigma), method
         self.dtype = xt.dtype
         self.train_factors = ntk_factors(model, xt, method)
-        k_tt = kernel(self.train_factors, self.train_factors).double()
+        # the fast path (our MLPs): float64 weights and the training side's packed factors, once
+        layers = mlp_layers(_split(model)[0]) if method in ("auto", "layers") else None
+        packed = None
+        if layers is not None:
+            weights = augmented_weights(layers, torch.float64)
+            zt = network_inputs(model, xt).double()
+            height, blocks = packed_layout(layers)
+            p = packed_factors(layers, weights, zt, torch.empty(height, len(zt), dtype=torch.float64, device=zt.device))
+            packed = [(None if ds is None else p[ds].t().contiguous(), (p[hs] * c).t().contiguous())
+                      for ds, hs, c in blocks]
+            k_tt = sum((1.0 if dtr is None else dtr @ dtr.t()) * (htr @ p[hs]) for (dtr, htr), (_, hs, _) in
+                       zip(packed, blocks))  # the fast path's own K_TT, so both sides agree to float64
+        else:
+            k_tt = kernel(_float64(self.train_factors), _float64(self.train_factors))  # accumulated in float64
+        assert isinstance(k_tt, torch.Tensor)
         mean_diag = float(torch.diagonal(k_tt).mean())
         if not mean_diag > 0:
             raise ValueError("the NTK is zero on the training set (all gradients vanish); cannot scale it")
         self.scale = 1.0 / mean_diag
-        a = self.scale * k_tt + self.sigma**2 * torch.eye(len(xt), dtype=torch.float64)
-        self.chol = torch.linalg.cholesky(a)
-        eye = torch.eye(len(xt), dtype=torch.float64)
+        eye = torch.eye(len(xt), dtype=torch.float64, device=k_tt.device)
+        self.chol = torch.linalg.cholesky(self.scale * k_tt + self.sigma**2 * eye)
         self.chol_inv = torch.linalg.solve_triangular(self.chol, eye, upper=False)
+        self._fast: tuple[Layers, list[torch.Tensor], list[tuple[torch.Tensor | None, torch.Tensor]],
+                          torch.Tensor] | None = None
+        if layers is not None and packed is not None:
+            self._fast = (layers, weights, packed, (self.chol_inv * self.scale).contiguous())
 
     def factors(self, x: Any, name: str = "x_query") -> Factors:
         return ntk_factors(self.model, check_inputs(self.model, x, name), self.method)
@@ -239,17 +389,27 @@ class UncertaintyModel:
         k_tq = kernel(self.train_factors, fq).double().mul_(self.scale)
         return self.chol_inv @ k_tq
 
-    def variance_from_factors(self, fq: Factors) -> torch.Tensor:
-        v = self.whitened(fq)
+    def variance_from_factors(self, fq: Factors, exact: bool = False) -> torch.Tensor:
+        """The plain formula diag(s K_qq) − ‖L⁻¹ s K_Tq‖², float64 GP algebra. With `exact`,
+        the kernel is accumulated in float64 too (the reference); without, in the model's dtype
+        (what the acquisition strategies rank with)."""
+        if exact:
+            fq = _float64(fq)
+            v = self.chol_inv @ kernel(_float64(self.train_factors), fq).mul_(self.scale)
+        else:
+            v = self.whitened(fq)
         prior = kernel_diag(fq).double().mul_(self.scale)
         return (prior - (v * v).sum(0)).clamp_min_(0.0)
 
     def variance(self, x_query: Any, chunk: int = 2048) -> torch.Tensor:
-        """Posterior variance (N,) of the query inputs, in the model's dtype."""
+        """Posterior variance (N,) of the query inputs, in the model's dtype (computed in float64)."""
         xq = check_inputs(self.model, x_query, "x_query")
         zq = network_inputs(self.model, xq)  # once for all chunks: the physics is many small ops
-        out = [self.variance_from_factors(ntk_factors(self.model, xq[i : i + chunk], self.method, zq[i : i + chunk]))
-               for i in range(0, len(xq), chunk)]
+        if self._fast is not None:
+            layers, weights, train, w_t = self._fast
+            return packed_variance(layers, weights, zq, train, w_t, self.scale, chunk).to(self.dtype)
+        out = [self.variance_from_factors(ntk_factors(self.model, xq[i : i + chunk], self.method, zq[i : i + chunk]),
+                                          exact=True) for i in range(0, len(xq), chunk)]
         return (torch.cat(out) if out else torch.zeros(0, dtype=torch.float64)).to(self.dtype)
 
     def prior_kernel(self, fa: Factors, fb: Factors) -> torch.Tensor:
