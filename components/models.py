@@ -334,80 +334,89 @@ def mlp_layers(net: nn.Module) -> list[tuple[nn.Linear, float | None]] | None:
 
 def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Tensor,
                config: TrainingConfig, seed: int) -> tuple[list[float], float]:
+    """The autograd loop's algorithm with every per-step cost that is not arithmetic removed.
+
+    A step of a 10k-parameter net on 20 samples is ~40 tiny kernels, so the time is dispatch
+    overhead per kernel; this loop issues as few as possible and allocates nothing:
+      * each layer's weight and bias are one block [W | b] of one flat parameter vector, and each
+        layer's input carries a ones column, so the forward pre-activation and the backward
+        weight-and-bias gradient are one `mm` each, written into preallocated buffers / the flat
+        gradient (`out=`);
+      * the LeakyReLU derivative is applied by `leaky_relu_backward` from the kept
+        pre-activation (no masks);
+      * the physics base is folded into the targets once (pred − y = net − (y − base)), the data
+        are permuted once per epoch (slices per step, not gathers), and the per-sample losses are
+        written into an epoch buffer and summed once per epoch;
+      * Adam is one fused kernel (`torch._fused_adam_`, torch.optim's own fused Adam) on the flat
+        vectors.
+    Same minibatches (the seeded permutation), same loss and gradient, same Adam and schedule as
+    `_fit_autograd`: tested equal to float rounding.
+    """
     layers = mlp_layers(model.net)
     assert layers is not None
-    dtype = x.dtype
-    # one flat vector for all parameters (and one for their gradients): Adam is 5 tensor ops
-    shapes = []
-    for lin, _ in layers:
-        shapes += [lin.weight.shape, lin.bias.shape]
-    sizes = [int(math.prod(s)) for s in shapes]
-    flat = torch.cat([t.detach().reshape(-1) for lin, _ in layers for t in (lin.weight, lin.bias)]).to(dtype)
+    dtype, dev = x.dtype, x.device
+    shapes = [(lin.out_features, lin.in_features + 1) for lin, _ in layers]
+    sizes = [o * i for o, i in shapes]
+    flat = torch.cat([torch.cat([lin.weight.detach(), lin.bias.detach()[:, None]], 1).reshape(-1)
+                      for lin, _ in layers]).to(dtype)
     grad = torch.zeros_like(flat)
-    views = list(torch.split(flat, sizes))
-    gviews = list(torch.split(grad, sizes))
-    W = [views[2 * i].view(shapes[2 * i]) for i in range(len(layers))]
-    B = [views[2 * i + 1] for i in range(len(layers))]
-    gW = [gviews[2 * i].view(shapes[2 * i]) for i in range(len(layers))]
-    gB = [gviews[2 * i + 1] for i in range(len(layers))]
+    Wa = [v.view(sh) for v, sh in zip(torch.split(flat, sizes), shapes)]  # [W | b] per layer
+    gWa = [v.view(sh) for v, sh in zip(torch.split(grad, sizes), shapes)]
+    W = [w[:, :-1] for w in Wa]  # views: the weights without the bias column
     slopes = [s for _, s in layers]
     m1, m2 = torch.zeros_like(flat), torch.zeros_like(flat)
-    b1, b2, eps = 0.9, 0.999, 1e-8
+    step_t = torch.zeros((), dtype=torch.float32, device=dev)
     wd, w_o = config.weight_decay, config.w_o
     gen = torch.Generator().manual_seed(seed)
     plateau = _Plateau(config.lr, config.plateau_patience, config.plateau_factor)
     n, bs = len(x), min(config.batch_size, len(x))
+    target = yt - b  # pred − y = net(x) − (y − base)
+    # per batch size k (the last batch of an epoch may be smaller): inputs with a ones column
+    def buffers(k: int) -> dict[str, Any]:
+        acts = [torch.ones(k, lin.in_features + 1, dtype=dtype, device=dev) for lin, _ in layers]
+        return {"acts": acts, "pre": [torch.empty(k, lin.out_features, dtype=dtype, device=dev) for lin, _ in layers],
+                "g": torch.empty(k, 3, dtype=dtype, device=dev)}
+    bufs = {k: buffers(k) for k in {bs, n % bs or bs}}
+    r_all = torch.empty(n, dtype=dtype, device=dev)
+    th_all = torch.empty(n, dtype=dtype, device=dev)
     losses: list[float] = []
-    step = 0
+    last = len(layers) - 1
     with torch.no_grad():
         for _ in range(config.epochs):
-            perm = torch.randperm(n, generator=gen)
-            total = torch.zeros((), dtype=dtype)
+            perm = torch.randperm(n, generator=gen).to(dev)
+            xp, tp = x[perm], target[perm]
             lr = plateau.lr
             for start in range(0, n, bs):
-                idx = perm[start : start + bs]
-                h = x[idx]
-                acts, masks = [h], []
+                k = min(bs, n - start)
+                buf = bufs[k]
+                acts, pre, g = buf["acts"], buf["pre"], buf["g"]
+                acts[0][:, :-1] = xp[start : start + k]
                 for i, s in enumerate(slopes):
-                    z = torch.addmm(B[i], h, W[i].t())
+                    torch.mm(acts[i], Wa[i].t(), out=pre[i])
                     if s is not None:
-                        pos = z > 0
-                        h = torch.where(pos, z, z * s)
-                        masks.append(pos)
-                        acts.append(h)
-                    else:
-                        h = z
-                pred = h + b[idx]
+                        torch._C._nn.leaky_relu(pre[i], s, out=acts[i + 1][:, :-1])
                 # SE(2) loss mean(‖Δp‖ + w_o |wrap Δθ|) and its gradient w.r.t. the prediction
-                d = pred - yt[idx]
-                r = torch.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-                dth = torch.remainder(d[:, 2] + math.pi, 2 * math.pi) - math.pi
-                k = len(idx)
-                total += (r.sum() + w_o * dth.abs().sum())
-                inv = torch.where(r > 0, 1.0 / r.clamp_min(1e-30), torch.zeros_like(r)) / k
-                g = torch.stack([d[:, 0] * inv, d[:, 1] * inv, torch.sign(dth) * (w_o / k)], 1)
-                for i in range(len(slopes) - 1, -1, -1):
-                    torch.mm(g.t(), acts[i], out=gW[i])
-                    torch.sum(g, 0, out=gB[i])
+                d = pre[last].sub_(tp[start : start + k])
+                r = torch.hypot(d[:, 0], d[:, 1], out=r_all[start : start + k])
+                dth = torch.remainder(d[:, 2] + math.pi, 2 * math.pi, out=th_all[start : start + k]).sub_(math.pi)
+                inv = torch.where(r > 0, 1.0 / r.clamp_min(1e-30), 0.0).div_(k)
+                torch.mul(d[:, :2], inv[:, None], out=g[:, :2])
+                torch.mul(torch.sign(dth), w_o / k, out=g[:, 2])
+                gi = g
+                for i in range(last, -1, -1):
+                    torch.mm(gi.t(), acts[i], out=gWa[i])
                     if i > 0:
-                        g = torch.mm(g, W[i])
-                        s = slopes[i - 1]
-                        g = torch.where(masks[i - 1], g, g * s)
+                        gi = torch.ops.aten.leaky_relu_backward(gi @ W[i], pre[i - 1], slopes[i - 1], False)
                 if wd:
                     grad.add_(flat, alpha=wd)
-                step += 1
-                m1.mul_(b1).add_(grad, alpha=1 - b1)
-                m2.mul_(b2).addcmul_(grad, grad, value=1 - b2)
-                bc1, bc2 = 1 - b1**step, 1 - b2**step
-                denom = (m2.sqrt() / math.sqrt(bc2)).add_(eps)
-                flat.addcdiv_(m1, denom, value=-lr / bc1)
-            losses.append(float(total) / n)
+                step_t += 1
+                torch._fused_adam_([flat], [grad], [m1], [m2], [], [step_t], lr=lr, beta1=0.9, beta2=0.999,
+                                   weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
+            losses.append(float(r_all.sum() + w_o * th_all.abs().sum()) / n)
             plateau.step(losses[-1])
-        i = 0
-        for lin, _ in layers:
-            lin.weight.copy_(W[i])
-            lin.bias.copy_(B[i])
-            i += 1
+        for (lin, _), wa in zip(layers, Wa):
+            lin.weight.copy_(wa[:, :-1])
+            lin.bias.copy_(wa[:, -1])
     return losses, plateau.lr
 
 

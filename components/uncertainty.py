@@ -68,9 +68,9 @@ def _model_dtype(model: nn.Module) -> torch.dtype:
 def check_inputs(model: nn.Module, x: Any, name: str) -> torch.Tensor:
     """x as a tensor in the model's dtype; canonical pushes for push models, a finite (N, d)
     matrix of the right width otherwise. Raises before any work."""
-    dtype = _model_dtype(model)
+    dtype, device = _model_dtype(model), _params(model)[0].device
     if isinstance(model, PushModel):
-        return torch.as_tensor(check_pushes(x, name), dtype=dtype)
+        return torch.as_tensor(check_pushes(x, name), dtype=dtype, device=device)
     xt = x if isinstance(x, torch.Tensor) else torch.as_tensor(np.asarray(x, dtype=np.float64))
     if xt.ndim != 2:
         raise ValueError(f"{name} must be a matrix (N, d), got shape {tuple(xt.shape)}")
@@ -80,7 +80,7 @@ def check_inputs(model: nn.Module, x: Any, name: str) -> torch.Tensor:
     if not torch.isfinite(xt).all():
         row = int(torch.nonzero(~torch.isfinite(xt).all(1))[0])
         raise ValueError(f"{name}: row {row} contains NaN or infinity")
-    return xt.to(dtype)
+    return xt.to(device=device, dtype=dtype)
 
 
 def _input_width(model: nn.Module) -> int | None:
@@ -287,7 +287,7 @@ def packed_factors(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor,
 def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor,
                     train: list[tuple[torch.Tensor | None, torch.Tensor]], w_t: torch.Tensor, scale: float,
                     chunk: int = 2048) -> torch.Tensor:
-    """Posterior variance (N,) in float64 of network inputs z (N, d) of an MLP.
+    """Posterior variance (N,) of network inputs z (N, d) of an MLP, in the weights' dtype.
 
     The same number as `UncertaintyModel.variance_from_factors(f, exact=True)` (the plain
     formula; tested equal). Fast because, per chunk of queries:
@@ -302,8 +302,8 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
         var = s k(q,q) − ‖V‖²;
       * the prior diagonal is one GEMM: squared rows summed per block with a 0/1 matrix;
       * the chunk's (n_t × chunk) intermediates stay in cache.
-    All of it in the weights' dtype, float64 from the factors on: the variance cancels ~4 digits
-    (module docstring), so float32 accumulation is not enough.
+    All of it in the weights' dtype: float64 for the posterior itself (it cancels ~4 digits, see
+    the module docstring), float32 where only a ranking is needed (`UncertaintyModel(precision=)`).
     """
     height, blocks = packed_layout(layers)
     dev, dt = w_t.device, weights[0].dtype
@@ -336,6 +336,17 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
     return out.clamp_min_(0.0)
 
 
+def variance_flops(layers: Layers, n_train: int) -> dict[str, int]:
+    """Floating-point operations per query of `packed_variance` (multiply-add = 2): the factor
+    pass (forward, and backward for δ), the kernel against the training set (every packed row
+    meets every training point once), the whitening, the prior diagonal."""
+    height, blocks = packed_layout(layers)
+    forward = sum(2 * lin.out_features * (lin.in_features + 1) for lin, _ in layers)
+    backward = sum(2 * lin.out_features * lin.in_features for lin, _ in layers[1:-1])
+    return {"factors": forward + backward, "kernel": 2 * n_train * height, "whitening": 2 * n_train * n_train,
+            "prior": 2 * 2 * len(blocks) * height}
+
+
 class UncertaintyModel:
     """The GP posterior of a trained model given a fixed training set, precomputed once.
 
@@ -344,7 +355,15 @@ class UncertaintyModel:
     """
 
     def __init__(self, model: nn.Module, x_train: Any, sigma: float = SIGMA,
-                 method: Literal["auto", "layers", "jacobian"] = "auto") -> None:
+                 method: Literal["auto", "layers", "jacobian"] = "auto",
+                 precision: Literal["float64", "float32"] = "float64") -> None:
+        """`precision`: what the fast path's query-side arithmetic runs in. float64 (default) is
+        the posterior to ~1e-6 relative; float32 is ~2× faster and off by up to a few percent
+        relative where the variance is small (measured in tests/test_uncertainty.py) — enough to
+        rank candidates (the planner's active sampling), not to report variances. The training
+        side's Cholesky is float64 either way."""
+        if precision not in ("float64", "float32"):
+            raise ValueError(f"precision must be 'float64' or 'float32', got {precision!r}")
         _check_model(model)
         if not (isinstance(sigma, (int, float)) and sigma > 0 and np.isfinite(sigma)):
             raise ValueError(f"sigma must be a positive finite noise level, got {sigma!r}")
@@ -379,7 +398,9 @@ class UncertaintyModel:
         self._fast: tuple[Layers, list[torch.Tensor], list[tuple[torch.Tensor | None, torch.Tensor]],
                           torch.Tensor] | None = None
         if layers is not None and packed is not None:
-            self._fast = (layers, weights, packed, (self.chol_inv * self.scale).contiguous())
+            fd = torch.float64 if precision == "float64" else torch.float32
+            self._fast = (layers, [w.to(fd) for w in weights], [(None if a is None else a.to(fd), b.to(fd)) for a, b in packed],
+                          (self.chol_inv * self.scale).to(fd).contiguous())
 
     def factors(self, x: Any, name: str = "x_query") -> Factors:
         return ntk_factors(self.model, check_inputs(self.model, x, name), self.method)
@@ -402,7 +423,7 @@ class UncertaintyModel:
         return (prior - (v * v).sum(0)).clamp_min_(0.0)
 
     def variance(self, x_query: Any, chunk: int = 2048) -> torch.Tensor:
-        """Posterior variance (N,) of the query inputs, in the model's dtype (computed in float64)."""
+        """Posterior variance (N,) of the query inputs, in the model's dtype (computed in `precision`)."""
         xq = check_inputs(self.model, x_query, "x_query")
         zq = network_inputs(self.model, xq)  # once for all chunks: the physics is many small ops
         if self._fast is not None:

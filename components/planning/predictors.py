@@ -6,6 +6,8 @@ Both are called with thousands of pushes at once (the control cache), never per 
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from typing import Any, Callable
 
 import numpy as np
@@ -50,9 +52,11 @@ class Predictor:
         variance: Callable[[np.ndarray], np.ndarray] | None = None,
         name: str = "model",
         threads: int = MODEL_THREADS,
+        rank: Callable[[np.ndarray], np.ndarray] | None = None,
     ):
         self._effects = effects
         self._variance = variance
+        self._rank = rank  # a cheaper variance that only has to order candidates (active sampling)
         self.name = name
         self.threads = threads
 
@@ -78,6 +82,15 @@ class Predictor:
                      for i in range(0, len(u), VARIANCE_CHUNK)]
         return np.concatenate(parts) if parts else np.zeros(0)
 
+    def rank_variance(self, u: np.ndarray) -> np.ndarray:
+        """Variances good enough to rank candidates by (active sampling picks the lowest of b):
+        the `rank` function if there is one, else the variance itself."""
+        if self._rank is None:
+            return self.variance(u)
+        u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
+        with _threads(self.threads):
+            return np.asarray(self._rank(u), dtype=np.float64).reshape(-1) if len(u) else np.zeros(0)
+
 
 def physics_predictor(size_xy, c_ratio: float = C_RATIO) -> Predictor:
     """The analytical (Lynch) model as a planner model; it has no posterior variance."""
@@ -88,9 +101,44 @@ def physics_predictor(size_xy, c_ratio: float = C_RATIO) -> Predictor:
     return Predictor(effects, None, name="physics")
 
 
+_UNCERTAINTY: "OrderedDict[tuple, Any]" = OrderedDict()  # (weights, training pushes, σ, precision) → model
+_UNCERTAINTY_KEEP = 8
+
+
+def _fingerprint(*arrays: np.ndarray) -> str:
+    h = hashlib.blake2b(digest_size=16)
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(str((a.dtype, a.shape)).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def uncertainty_model(model: Any, train_u: np.ndarray, sigma: float, precision: str = "float64") -> Any:
+    """The GP posterior of `model` given `train_u`, built once per (weights, training set, σ,
+    precision) in this process and reused: a planning worker serves many problems and cells with
+    the same checkpoint, and conditioning (factors, Cholesky) need not be redone for each."""
+    from components.uncertainty import UncertaintyModel
+
+    weights = [p.detach().cpu().numpy() for p in model.parameters()]
+    key = (type(model).__name__, getattr(model, "size_xy", None), _fingerprint(*weights, train_u), float(sigma), precision)
+    um = _UNCERTAINTY.get(key)
+    if um is None:
+        um = UncertaintyModel(model, train_u, sigma, precision=precision)
+        _UNCERTAINTY[key] = um
+        while len(_UNCERTAINTY) > _UNCERTAINTY_KEEP:
+            _UNCERTAINTY.popitem(last=False)
+    else:
+        _UNCERTAINTY.move_to_end(key)
+    return um
+
+
 def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: float = 0.005) -> Predictor:
     """A model from `components.models` as a planner model. With its training pushes, it also
-    gives the NTK posterior variance (the training side is factorized once, reused per batch)."""
+    gives the NTK posterior variance: float64 for what is reported (`variance`), float32 for
+    ranking the active sampler's candidates (`rank_variance`; measured against float64 in
+    tests/test_uncertainty.py). Both conditioned once per model and training set
+    (`uncertainty_model`)."""
     from components import models as models_mod  # the learning package; imported only when used
 
     params = list(model.parameters())
@@ -100,18 +148,19 @@ def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: floa
         out = models_mod.predict(model, torch.as_tensor(u, dtype=dtype))
         return out.detach().cpu().double().numpy()
 
-    variance = None
+    variance = rank = None
     if train_u is not None:
-        from components.uncertainty import UncertaintyModel
-
         if not params:
             raise PlanningModelError(
                 f"a {getattr(model, 'kind', type(model).__name__)} model has no parameters, so no NTK "
                 f"posterior variance: active sampling needs a learned model (mlp or residual)"
             )
-        unc = UncertaintyModel(model, np.asarray(train_u, dtype=np.float64).reshape(-1, 3), sigma)
+        tu = np.asarray(train_u, dtype=np.float64).reshape(-1, 3)
 
         def variance(u: np.ndarray) -> np.ndarray:
-            return unc.variance(u).detach().cpu().double().numpy()
+            return uncertainty_model(model, tu, sigma).variance(u).detach().cpu().double().numpy()
 
-    return Predictor(effects, variance, name=str(getattr(model, "kind", type(model).__name__)))
+        def rank(u: np.ndarray) -> np.ndarray:
+            return uncertainty_model(model, tu, sigma, "float32").variance(u).detach().cpu().double().numpy()
+
+    return Predictor(effects, variance, name=str(getattr(model, "kind", type(model).__name__)), rank=rank)

@@ -7,7 +7,11 @@ calling the network.
 `active`: each push is the lowest-variance of `candidates` uniform ones (the paper's b = 5).
 Either can draw from a predefined list of pushes (e.g. a dataset's pool) instead.
 Batches start small and double up to `batch_size`, so a 1 s replan does not wait on a full
-batch while long runs still amortize the model calls.
+batch while long runs still amortize the model calls. An active batch costs b posterior
+variances per push, so it starts smaller (`FIRST_ACTIVE_BATCH` pushes): easy problems are solved
+within the first few dozen propagations, and the first solution should not wait on thousands of
+candidates' variances. Candidates are ranked with the predictor's `rank_variance` (float32: the
+order of b candidates, not the variance itself, is what matters here).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from components.planning.predictors import Predictor
 Strategy = Literal["uniform", "active"]
 STRATEGIES = ("uniform", "active")
 FIRST_BATCH = 1000
+FIRST_ACTIVE_BATCH = 64
 
 
 class ControlCache:
@@ -78,7 +83,7 @@ class ControlCache:
             if b > 1:
                 if self._control_var is None:
                     t0 = time.perf_counter()
-                    self._control_var = self.predictor.variance(self.controls)
+                    self._control_var = self.predictor.rank_variance(self.controls)
                     self.model_time += time.perf_counter() - t0
                 pick = self._control_var[rows].reshape(n, b).argmin(axis=1)
                 rows = rows.reshape(n, b)[np.arange(n), pick]
@@ -87,7 +92,7 @@ class ControlCache:
         pushes, side = self._uniform(n * b)
         if b > 1:
             t0 = time.perf_counter()
-            var = self.predictor.variance(pushes).reshape(n, b)
+            var = self.predictor.rank_variance(pushes).reshape(n, b)
             self.model_time += time.perf_counter() - t0
             pick = var.argmin(axis=1)
             pushes = pushes.reshape(n, b, 3)[np.arange(n), pick]
@@ -96,7 +101,8 @@ class ControlCache:
 
     def _refill(self) -> None:
         size = len(self._sides)
-        n = min(self.batch_size, max(FIRST_BATCH, size))
+        first = FIRST_ACTIVE_BATCH if self.strategy == "active" and self.controls is None else FIRST_BATCH
+        n = min(self.batch_size, max(first, size))
         pushes, side = self._draw_batch(n)
         t0 = time.perf_counter()
         effects = self.predictor.effects(pushes)

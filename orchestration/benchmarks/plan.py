@@ -5,12 +5,17 @@ Reports propagations per second (SST iterations: one control sampled, propagated
 each) and the median time to the first solution over a fixed, seeded problem set. The model
 is a small residual network fitted for the benchmark to pushes labelled by the analytical
 model (speed does not depend on what the labels are); active sampling pays for the NTK
-posterior variance of b candidates per control, batched.
+posterior variance of b candidates per control, batched. The model's uncertainty is
+conditioned once for the model and its training set and reused for every problem (the same
+`learned_predictor` the planning workers use); the share of planning time spent in model calls
+is reported for both samplers (`model_share`), so the cost of active sampling is visible.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
 
 import numpy as np
@@ -26,6 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="seconds of anytime refinement per problem for the steady-state rate (default 1; 0 skips)")
     p.add_argument("--train-size", type=int, default=50, help="training pushes of the benchmark model")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", help="torch device of the model (default cpu)")
+    p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.set_defaults(func=run)
 
 
@@ -51,14 +58,20 @@ def run(args: argparse.Namespace) -> int:
     if args.problems < 1 or args.train_size < 1 or not args.time_limit > 0:
         raise UsageError("--problems, --train-size and --time-limit must be positive")
     task = load_task(args.task)
+    try:
+        device = torch.device(args.device)
+        torch.empty(0, device=device)
+    except (RuntimeError, AssertionError) as e:
+        raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
     model, train_u = _model(task, args.train_size, args.seed)
+    model = model.to(device)
     predictor = learned_predictor(model, train_u, task.cfg.planner.sigma)
     starts = task.problems(args.problems, args.seed)
     rows = {}
     for sampler in ("uniform", "active"):
         planner = Planner(task, predictor, sampler)
         planner.plan(starts[0], seed=1, time_limit=0.2)  # warm-up: imports, first allocations
-        first, props, solve, solved, var = [], 0, 0.0, 0, []
+        first, props, solve, solved, var, model_s = [], 0, 0.0, 0, [], 0.0
         for i, s in enumerate(starts):
             p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.time_limit, mode="first")
             first.append(p.planning_time if p.solved else float("inf"))
@@ -66,29 +79,41 @@ def run(args: argparse.Namespace) -> int:
             solve += p.planning_time
             solved += p.solved
             var.append(p.mean_variance)
-        any_props, any_time = 0, 0.0
+            model_s += p.model_time
+        any_props, any_time, any_model = 0, 0.0, 0.0
         if args.anytime > 0:
             for i, s in enumerate(starts[:3]):
                 p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.anytime, mode="anytime")
                 any_props += p.propagations
                 any_time += p.planning_time
+                any_model += p.model_time
         rows[sampler] = {
             "props_per_s": props / solve if solve else float("nan"),
             "anytime_props_per_s": any_props / any_time if any_time else float("nan"),
             "median_first": statistics.median(first),
             "solved": solved,
             "plan_variance": float(np.nanmean(var)) if not np.isnan(var).all() else float("nan"),
+            "model_share_first": model_s / solve if solve else float("nan"),
+            "model_share_anytime": any_model / any_time if any_time else float("nan"),
         }
+    u, a = rows["uniform"], rows["active"]
+    ratios = {"props_ratio_first": a["props_per_s"] / u["props_per_s"],
+              "props_ratio_anytime": a["anytime_props_per_s"] / u["anytime_props_per_s"],
+              "first_solution_ratio": a["median_first"] / u["median_first"]}
+    if args.json:
+        print(json.dumps({"task": task.name, "problems": args.problems, "train_size": args.train_size,
+                          "device": str(device), "load_average_1min": round(os.getloadavg()[0], 2),
+                          "samplers": rows, **{k: round(v, 3) for k, v in ratios.items()}}))
+        return 0
     print(f"bench plan: task {task.name}, {args.problems} problems, first-solution budget {args.time_limit} s, "
           f"residual model on {args.train_size} pushes, b = {task.cfg.planner.candidates}, "
           f"batch {task.cfg.planner.batch_size}, model calls on {predictor.threads} torch thread(s)")
     print(f"{'sampler':>8} | {'solved':>6} | {'median t_first [s]':>18} | {'props/s (first)':>15} | "
-          f"{'props/s (anytime)':>17} | {'mean var of plan pushes':>23}")
+          f"{'props/s (anytime)':>17} | {'mean var of plan pushes':>23} | {'model share (anytime)':>21}")
     for name, r in rows.items():
         print(f"{name:>8} | {r['solved']:>3}/{args.problems:<2} | {r['median_first']:>18.4f} | {r['props_per_s']:>15.0f} | "
-              f"{r['anytime_props_per_s']:>17.0f} | {r['plan_variance']:>23.4g}")
-    u, a = rows["uniform"], rows["active"]
-    print(f"active/uniform: propagations/s ×{a['props_per_s'] / u['props_per_s']:.2f} (first), "
-          f"×{a['anytime_props_per_s'] / u['anytime_props_per_s']:.2f} (anytime); "
-          f"median time to first solution ×{a['median_first'] / u['median_first']:.2f}")
+              f"{r['anytime_props_per_s']:>17.0f} | {r['plan_variance']:>23.4g} | {r['model_share_anytime']:>21.1%}")
+    print(f"active/uniform: propagations/s ×{ratios['props_ratio_first']:.2f} (first), "
+          f"×{ratios['props_ratio_anytime']:.2f} (anytime); "
+          f"median time to first solution ×{ratios['first_solution_ratio']:.2f}   (load {os.getloadavg()[0]:.2f})")
     return 0
