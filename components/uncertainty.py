@@ -358,9 +358,10 @@ class UncertaintyModel:
                  method: Literal["auto", "layers", "jacobian"] = "auto",
                  precision: Literal["float64", "float32"] = "float64") -> None:
         """`precision`: what the fast path's query-side arithmetic runs in. float64 (default) is
-        the posterior to ~1e-6 relative; float32 is ~2× faster and off by up to a few percent
-        relative where the variance is small (measured in tests/test_uncertainty.py) — enough to
-        rank candidates (the planner's active sampling), not to report variances. The training
+        the posterior to ~1e-6 relative; float32 is ~2× faster and off by ~0.2% (median) and up to
+        ~6% relative where the variance is small, while the lowest of 5 candidates is the same
+        one 99.6% of the time (measured in tests/test_uncertainty.py) — enough to rank candidates
+        (the planner's active sampling), not to report variances. The training
         side's Cholesky is float64 either way."""
         if precision not in ("float64", "float32"):
             raise ValueError(f"precision must be 'float64' or 'float32', got {precision!r}")

@@ -11,7 +11,16 @@ def test_bench_uncertainty_fast_path_agrees_with_the_jacobian(capsys):
                  "--baseline-repeats", "1", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["candidates"] == 200 and res["parameters"] == 9827
-    assert res["max_abs_difference"] < 0.05 * res["median_variance"]
+    assert res["max_rel_difference_vs_float64"] < 1e-5  # the fast float32 model against its float64 twin
+    assert res["min_variance"] >= 0 and res["max_variance_at_training_points"] < res["median_variance"]
+    # the limit: the method's FLOPs at a matmul rate measured in the same run; no run beats it by much
+    assert res["gflop_per_call"] > 0 and res["matmul_gflops_float64"] > 0
+    assert 0 < res["fraction_of_limit"] < 1.5
+
+
+def test_bench_uncertainty_refuses_a_device_it_does_not_have(capsys):
+    assert main(["bench", "uncertainty", "--device", "nosuchdevice"]) == 2
+    assert "--device" in capsys.readouterr().err
 
 
 def test_bench_bait_beats_random_on_its_objective(capsys):

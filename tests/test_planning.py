@@ -307,3 +307,40 @@ def test_active_sampling_from_a_predefined_control_list_keeps_to_the_list(region
     drawn = cache.drawn_pushes()
     assert (np.abs(drawn[:, None, :] - pool[None]).max(axis=2).min(axis=1) == 0).all()
     assert pred.variance(drawn).mean() < pred.variance(pool).mean()
+
+
+def test_the_uncertainty_model_is_conditioned_once_per_model_and_training_set(region, trained, monkeypatch):
+    """Planning many problems (and cells) with one checkpoint conditions the GP once per precision,
+    not once per problem; another training set is conditioned anew."""
+    from components import uncertainty
+    from components.planning import predictors
+
+    model, u, _ = trained
+    built = []
+    real = uncertainty.UncertaintyModel
+
+    def counting(*a, **k):
+        built.append(k.get("precision", "float64"))
+        return real(*a, **k)
+
+    monkeypatch.setattr(uncertainty, "UncertaintyModel", counting)
+    monkeypatch.setattr(predictors, "_UNCERTAINTY", predictors.OrderedDict())
+    planner = Planner(region, predictors.learned_predictor(model, u), "active")
+    for i, start in enumerate(region.problems(3, 0)):
+        planner.plan(start, seed=i, time_limit=0.3, mode="first")
+    predictors.learned_predictor(model, u.copy()).variance(u[:5])  # a new predictor, same model and data
+    assert sorted(built) == ["float32", "float64"]
+    predictors.learned_predictor(model, u[:-1]).variance(u[:5])
+    assert len(built) == 3
+
+
+def test_active_batches_start_small_and_double(region, trained):
+    from components.planning.sampling import FIRST_ACTIVE_BATCH
+
+    _, _, pred = trained
+    sizes = []
+    counted = Predictor(pred.effects, pred.variance, rank=lambda u: sizes.append(len(u)) or pred.rank_variance(u))
+    cache = ControlCache(counted, np.random.default_rng(0), "active", batch_size=1000, candidates=5)
+    for _ in range(FIRST_ACTIVE_BATCH * 4 + 1):
+        cache.draw()
+    assert sizes[:4] == [5 * FIRST_ACTIVE_BATCH, 5 * FIRST_ACTIVE_BATCH, 10 * FIRST_ACTIVE_BATCH, 20 * FIRST_ACTIVE_BATCH]

@@ -54,13 +54,49 @@ def test_layer_factorized_push_models_match_brute_force_in_float64(kind):
     torch.testing.assert_close(fast, posterior_variance(model, ut, uq, SIGMA, method="jacobian"), rtol=1e-7, atol=1e-12)
 
 
+def twins(kind="residual"):
+    m32 = mdl.build_model(kind, (0.1, 0.2), seed=0)
+    m64 = mdl.build_model(kind, (0.1, 0.2), mdl.ModelConfig(dtype="float64"), seed=0)
+    m64.load_state_dict({k: v.double() for k, v in m32.state_dict().items()})
+    return m32, m64
+
+
 def test_float32_model_is_close_to_its_float64_twin():
-    m32 = mdl.build_model("residual", (0.1, 0.2), seed=0)
-    m64 = mdl.build_model("residual", (0.1, 0.2), mdl.ModelConfig(dtype="float64"), seed=0)
+    m32, m64 = twins()
     ut, uq = push.sample(100, 1), push.sample(500, 2)
     v32, v64 = posterior_variance(m32, ut, uq), posterior_variance(m64, ut, uq)
     assert v32.dtype == torch.float32
     assert float((v32.double() - v64).abs().max()) < 0.05 * float(v64.median())
+    # the kernel is accumulated in float64: elementwise, not just on the scale of the median
+    um64 = UncertaintyModel(m64, ut)
+    plain = um64.variance_from_factors(um64.factors(uq), exact=True)
+    assert float(((v32.double() - plain) / plain).abs().max()) < 1e-5
+
+
+@pytest.mark.parametrize("kind", ["mlp", "residual"])
+def test_packed_fast_path_is_the_plain_formula(kind):
+    _, m64 = twins(kind)
+    ut, uq = push.sample(37, 3), push.sample(301, 4)
+    um = UncertaintyModel(m64, ut)
+    plain = um.variance_from_factors(um.factors(uq), exact=True)
+    for chunk in (64, 4096):  # several chunks, a partial last one, and one chunk for all
+        torch.testing.assert_close(um.variance(uq, chunk=chunk), plain, rtol=1e-9, atol=1e-15)
+    assert float(um.variance(uq).min()) >= 0.0
+
+
+def test_float32_precision_is_measured_against_float64_and_ranks_the_same():
+    """precision='float32' (the planner's candidate ranking): a few percent off where the variance
+    is small, and the lowest of b = 5 candidates is nearly always the same one."""
+    m32, _ = twins()
+    ut, uq = push.sample(50, 1), push.sample(5000, 2)
+    v64 = UncertaintyModel(m32, ut).variance(uq).double()
+    v32 = UncertaintyModel(m32, ut, precision="float32").variance(uq).double()
+    rel = ((v32 - v64) / v64).abs()
+    assert float(rel.median()) < 1e-2 and float(rel.max()) < 0.2  # measured: 1.6e-3, 6e-2
+    same = (v32.view(-1, 5).argmin(1) == v64.view(-1, 5).argmin(1)).double().mean()  # measured: 0.996
+    assert float(same) > 0.97
+    with pytest.raises(ValueError, match="precision"):
+        UncertaintyModel(m32, ut, precision="float16")
 
 
 def test_variance_is_smallest_at_training_points_and_grows_away():

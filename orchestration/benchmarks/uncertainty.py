@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         "speedup_vs_plain": round(plain_ms / fast_ms, 2), "speedup_vs_jacobian": round(jac_ms / fast_ms, 1),
         "gflop_per_call": round(total_flops / 1e9, 3), "flops_per_candidate": flops,
         "matmul_gflops_float64": round(rate64, 1), "matmul_gflops_float32": round(rate32, 1),
-        "limit_ms": round(limit_ms, 2), "fraction_of_limit": round(limit_ms / fast_ms, 2),
+        "limit_ms": round(limit_ms, 2), "fraction_of_limit": round(limit_ms / fast_ms, 4),
         "limit_if_float32_ms": round(limit32_ms, 2),
         "paper_gpu_ms": PAPER_GPU_MS, "ratio_to_paper_gpu": round(fast_ms / PAPER_GPU_MS, 2),
         "conditioning_setup_ms": round(setup_ms, 2),
