@@ -202,6 +202,34 @@ def _kernel_matvec(fa: Factors, fb: Factors, e: torch.Tensor) -> torch.Tensor:
     return out
 
 
+def posterior_row_sq(um: UncertaintyModel, fp: Factors, vp: torch.Tensor, vt: torch.Tensor,
+                     tile: int = 512) -> torch.Tensor:
+    """Σ_{u ∈ train ∪ pool} k_T(c, u)² for every pool point c (float64 (n_p,)), k_T the train-
+    posterior kernel s k − vᵀv (v = L⁻¹ s k(T, ·): vp, vt), streamed over tiles of the symmetric
+    pool × pool kernel (upper triangle only, never stored), kernel products in the model's dtype.
+    This is BAIT's cost: ~|P|²/2 · 2·(463 + 100) FLOPs, GEMM-bound (a packed variant with fused
+    tiles measured no faster, so the plain loop stays). In float32 the tiles' cancellation
+    (s k − vᵀv) leaves some small rows ~10% off a float64 evaluation; the candidates BAIT picks
+    have large rows: picks are tested equal to the float64 twin's and to the exact greedy."""
+    n_p, scale = n_rows(fp), um.scale
+    vp_m, vt_m = vp.to(um.dtype), vt.to(um.dtype)
+    ft = um.train_factors
+    tiles = _blocks(n_p, tile)
+    row_sq = torch.zeros(n_p, dtype=torch.float64, device=vp.device)
+    for s in tiles:
+        blk = kernel(take(fp, s), ft).mul_(scale).sub_(vp_m[:, s].t() @ vt_m)
+        row_sq[s] += (blk * blk).sum(1).double()
+    for a, s in enumerate(tiles):
+        fs = take(fp, s)
+        for t in tiles[a:]:
+            blk = kernel(fs, take(fp, t)).mul_(scale).sub_(vp_m[:, s].t() @ vp_m[:, t])
+            sq = blk * blk
+            row_sq[s] += sq.sum(1).double()
+            if t.start != s.start:
+                row_sq[t] += sq.sum(0).double()
+    return row_sq
+
+
 def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, mode: str = "forward_backward",
           oversample: float = 2.0) -> np.ndarray:
     """Minimize Σ_{u ∈ train ∪ pool} k[train ∪ S](u, u) over batches S (see module docstring).
@@ -224,20 +252,7 @@ def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, m
     vp = _whitened_pool(um, fp)  # float64 (n_t, n_p)
     vt = um.whitened(ft)
     vx = torch.cat([vt, vp], 1)
-    vp_m, vt_m = vp.to(um.dtype), vt.to(um.dtype)
-    tiles = _blocks(n_p, 512)
-    row_sq = torch.zeros(n_p, dtype=torch.float64)
-    for s in tiles:
-        blk = kernel(take(fp, s), ft).mul_(scale).sub_(vp_m[:, s].t() @ vt_m)
-        row_sq[s] += (blk * blk).sum(1).double()
-    for a, s in enumerate(tiles):
-        fs = take(fp, s)
-        for t in tiles[a:]:
-            blk = kernel(fs, take(fp, t)).mul_(scale).sub_(vp_m[:, s].t() @ vp_m[:, t])
-            sq = blk * blk
-            row_sq[s] += sq.sum(1).double()
-            if t.start != s.start:
-                row_sq[t] += sq.sum(0).double()
+    row_sq = posterior_row_sq(um, fp, vp, vt)
     var = _posterior_diag(um, fp)  # k_T(c, c) in float64
 
     def k_post_col(c: int) -> torch.Tensor:  # k_T(X, c), float64
@@ -245,7 +260,7 @@ def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, m
         return torch.cat([um.prior_kernel(take(fx, s), fc)[:, 0] for s in _blocks(n_x)]) - vx.t() @ vp[:, c]
 
     def k_post_matvec(e: torch.Tensor) -> torch.Tensor:  # k_T(P, X) e, float64
-        out = torch.cat([_kernel_matvec(take(fp, s), fx, e.to(um.dtype)) for s in _blocks(n_p, 4096)])
+        out = torch.cat([_kernel_matvec(take(fp, s), fx, e.to(um.dtype)) for s in _blocks(n_p, 16384)])
         return out.double() * scale - vp.t() @ (vx @ e)
 
     n_sel = b if mode == "forward" else min(n_p, max(b, int(round(oversample * b))))

@@ -59,6 +59,36 @@ def test_bait_forward_is_the_exact_greedy_on_the_objective(setup, grads):
     assert fast.tolist() == chosen
 
 
+def test_bait_forward_backward_is_the_exact_greedy_then_the_exact_removal(setup, grads):
+    model, ut, up = setup
+    gt, gp = grads[0], grads[1][:40]
+    gx = torch.cat([gt, gp])
+    k = gx @ gx.T / (gt * gt).sum(1).mean()  # the kernel once; the objective as in total_posterior_variance
+
+    def objective(sel: list[int]) -> float:
+        cond = list(range(len(gt))) + [len(gt) + c for c in sel]
+        a = k[cond][:, cond] + SIGMA**2 * torch.eye(len(cond), dtype=k.dtype)
+        return float(torch.diagonal(k).sum() - torch.trace(k[:, cond] @ torch.linalg.solve(a, k[:, cond].T)))
+
+    chosen: list[int] = []
+    for _ in range(6):  # forward to 2B
+        chosen.append(min((c for c in range(40) if c not in chosen), key=lambda c: objective(chosen + [c])))
+    while len(chosen) > 3:  # backward: drop the point whose removal raises the objective least
+        chosen.remove(min(chosen, key=lambda r: objective([c for c in chosen if c != r])))
+    fast = acq.select("bait", model, ut, up[:40], 3)
+    assert fast.tolist() == chosen
+
+
+def test_bait_picks_of_a_float32_model_are_those_of_its_float64_twin():
+    """BAIT's pool kernel tiles run in the model's dtype: float32 rounding must not change the picks."""
+    m32 = mdl.build_model("residual", (0.1, 0.2), seed=4)
+    m64 = mdl.build_model("residual", (0.1, 0.2), mdl.ModelConfig(dtype="float64"), seed=4)
+    m64.load_state_dict({k: v.double() for k, v in m32.state_dict().items()})
+    ut, up = push.sample(30, 5), push.sample(400, 6)
+    for mode in ("forward_backward", "forward"):
+        assert acq.select("bait", m32, ut, up, 6, mode=mode).tolist() == acq.select("bait", m64, ut, up, 6, mode=mode).tolist()
+
+
 def test_bald_takes_the_largest_variances_and_batchbald_spreads_out(setup):
     from components.uncertainty import posterior_variance
     model, ut, up = setup
