@@ -159,14 +159,14 @@ def _posterior_diag(um: UncertaintyModel, fp: Factors) -> torch.Tensor:
 def _bald(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -> np.ndarray:
     var = _posterior_diag(um, fp)
     # stable sort: ties go to the lower index, so the choice is deterministic
-    return torch.argsort(-var, stable=True)[:b].numpy()
+    return torch.argsort(-var, stable=True)[:b].cpu().numpy()
 
 
 def _batchbald(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -> np.ndarray:
     """Greedy log-det = pivoted Cholesky of the train-posterior kernel with noise σ²."""
     var = _posterior_diag(um, fp)
     n = len(var)
-    taken = torch.zeros(n, dtype=torch.bool)
+    taken = torch.zeros(n, dtype=torch.bool, device=var.device)
     cols: list[torch.Tensor] = []
     chosen = []
     s2 = um.sigma**2
@@ -264,9 +264,9 @@ def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, m
         return out.double() * scale - vp.t() @ (vx @ e)
 
     n_sel = b if mode == "forward" else min(n_p, max(b, int(round(oversample * b))))
-    e_cols = torch.zeros(n_x, n_sel, dtype=torch.float64)
-    me = torch.zeros(n_p, n_sel, dtype=torch.float64)  # K(P, X) E
-    taken = torch.zeros(n_p, dtype=torch.bool)
+    e_cols = torch.zeros(n_x, n_sel, dtype=torch.float64, device=vp.device)
+    me = torch.zeros(n_p, n_sel, dtype=torch.float64, device=vp.device)  # K(P, X) E
+    taken = torch.zeros(n_p, dtype=torch.bool, device=vp.device)
     chosen: list[int] = []
     cols: list[torch.Tensor] = []
     for j in range(n_sel):
@@ -289,7 +289,7 @@ def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, m
     # backward: drop points until b remain, each time the one whose removal costs least.
     # objective(S) = const − tr((K_SS + σ²I)⁻¹ Q_SS), K = k_T, Q = K_SX K_XS (|S|×|S|).
     k_xs = torch.stack(cols, 1)  # (n_x, |S|)
-    sel = torch.tensor(chosen)
+    sel = torch.tensor(chosen, device=k_xs.device)
     k_ss = k_xs[n_t + sel]
     k_ss = 0.5 * (k_ss + k_ss.t())
     q = k_xs.t() @ k_xs
@@ -298,7 +298,7 @@ def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, m
         best, best_val = keep[-1], -np.inf
         for r in keep:
             rest = [i for i in keep if i != r]
-            a_mat = k_ss[rest][:, rest] + s2 * torch.eye(len(rest), dtype=torch.float64)
+            a_mat = k_ss[rest][:, rest] + s2 * torch.eye(len(rest), dtype=torch.float64, device=k_ss.device)
             val = float(torch.trace(torch.linalg.solve(a_mat, q[rest][:, rest])))
             if val > best_val:
                 best, best_val = r, val
@@ -337,8 +337,8 @@ def _badge(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) 
         w[taken] = 0.0
         total = float(w.sum())
         if total > 0:
-            return int(rng.choice(len(w), p=(w / total).numpy()))
-        return int(rng.choice(np.flatnonzero(~taken.numpy())))  # every remaining point is a centre: any
+            return int(rng.choice(len(w), p=(w / total).cpu().numpy()))
+        return int(rng.choice(np.flatnonzero(~taken.cpu().numpy())))  # every remaining point is a centre: any
 
     return _grow_from_train(um, fp, b, draw)
 
@@ -350,7 +350,7 @@ def _grow_from_train(um: UncertaintyModel, fp: Factors, b: int,
     BADGE: k-means++ sampling proportional to that distance)."""
     dp = _prior_diag(um, fp)
     mind, _ = _sq_dist_to_train(um, fp)
-    taken = torch.zeros(len(dp), dtype=torch.bool)
+    taken = torch.zeros(len(dp), dtype=torch.bool, device=dp.device)
     chosen = []
     for _ in range(b):
         j = pick(mind, taken)
@@ -364,16 +364,16 @@ def _lcmd(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -
     dp = _prior_diag(um, fp)
     mind, centre = _sq_dist_to_train(um, fp)
     n_t = n_rows(um.train_factors)
-    taken = torch.zeros(len(dp), dtype=torch.bool)
+    taken = torch.zeros(len(dp), dtype=torch.bool, device=dp.device)
     chosen = []
     for k in range(b):
         d = mind.clone()
         d[taken] = 0.0
-        sizes = torch.zeros(n_t + b, dtype=torch.float64).index_add_(0, centre, d)
+        sizes = torch.zeros(n_t + b, dtype=torch.float64, device=d.device).index_add_(0, centre, d)
         big = int(torch.argmax(sizes))
         in_big = (centre == big) & ~taken
         if not bool(in_big.any()) or float(sizes[big]) <= 0:  # all remaining points sit on centres
-            j = int(np.flatnonzero(~taken.numpy())[0])
+            j = int(np.flatnonzero(~taken.cpu().numpy())[0])
         else:
             j = _masked_argmax(torch.where(in_big, d, -torch.inf), taken)
         chosen.append(j)
