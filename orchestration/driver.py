@@ -41,6 +41,7 @@ from components.objects import load_object
 from orchestration import tracking as tr
 from orchestration.cells import Cell, count_by_kind, expand
 from orchestration.learners import LabellerLostError
+from orchestration.sweep_timing import SweepTiming
 from orchestration.sweep_config import SweepConfig, check_sweep
 
 MAX_WORKER_RESTARTS = 3  # per cell
@@ -60,12 +61,15 @@ class SweepSummary:
     parent_run_id: str = ""
     tracking_uri: str = ""
     report_dir: str | None = None
+    timing: dict[str, float] = field(default_factory=dict)  # `SweepTiming.summary`: where the time went
 
     def describe(self) -> str:
         lines = [f"sweep {self.sweep}: {self.total} cells — {self.skipped} already finished, {self.done} run now, "
                  f"{self.failed} failed; {self.seconds:.0f} s; {self.restarts} worker restarts"]
         if self.parent_run_id:  # a dry run records nothing
             lines.append(f"MLflow: {self.tracking_uri}  experiment {self.experiment_id}  parent run {self.parent_run_id}")
+        if self.timing:
+            lines.append(SweepTiming.describe(self.timing))
         for key, err in self.failures:
             lines.append(f"  FAILED {key}: {err.strip().splitlines()[-1] if err.strip() else '?'}")
         if self.report_dir:
@@ -121,7 +125,8 @@ class Driver:
         self.cfg = cfg
         self.cells = {c.key: c for c in cells}
         self.order = [c.key for c in cells]
-        self.tracker = tracker
+        self.timing = SweepTiming()
+        self.tracker = self.timing.timed(tracker, "mlflow")  # every MLflow call counted in the summary
         self.dir = sweep_dir(cfg, results_dir)
         self.hook = hook
         self.progress = progress
@@ -242,8 +247,10 @@ class Driver:
             self.summary.seconds = time.perf_counter() - t0
             if status == "FINISHED" and self.failed:
                 status = "FAILED"
+            self.summary.timing = self.timing.summary(self.summary.seconds, self.summary.done)
             self.tracker.log(self.parent, [("cells_done", len(self.done), 0), ("cells_failed", len(self.failed), 0),
-                                           ("sweep_seconds", self.summary.seconds, 0)])
+                                           ("sweep_seconds", self.summary.seconds, 0),
+                                           *[(k, v, 0) for k, v in self.summary.timing.items()]])
             self.tracker.client.set_terminated(self.parent, status=status)
         return self.summary
 
@@ -277,7 +284,8 @@ class Driver:
                                                  f"{len(self.failed)} | collecting {obj.name}: {k}/{job.n} new pushes, "
                                                  f"{rate:.0f}/s")
 
-                rep = collect(job, rt, progress=False, on_shard=shown)
+                with self.timing.measure("collection"):
+                    rep = collect(job, rt, progress=False, on_shard=shown)
                 restarts += rep.restarts
                 n_ok = rep.statuses.get("ok", 0)
                 if n_ok >= need:
@@ -362,6 +370,7 @@ class Driver:
         d.mkdir(parents=True, exist_ok=True)
         (d / "config_hash").write_text(cell.config_hash)
         records = self.partial.setdefault(cell.key, [])
+        self.timing.learn_rounds(value["rounds"])
         for rec in value["rounds"]:
             ck = self.cell_dir(cell) / "checkpoints" / f"n{nominal_size(rec)}.pt"
             ck.parent.mkdir(parents=True, exist_ok=True)
@@ -434,7 +443,8 @@ class Driver:
                             self._record_failure(cell, None, "not run: its dependencies did not finish")
                         pending.clear()
                     break
-                done = next(iter(rt.as_completed(list(inflight))))
+                with self.timing.measure("waiting"):
+                    done = next(iter(rt.as_completed(list(inflight))))
                 cell, run_id, actor, attempts = inflight.pop(done.call)
                 lost_sims = done.error is not None and isinstance(done.error, LabellerLostError)
                 if done.actor_died or lost_sims:
@@ -465,7 +475,9 @@ class Driver:
                         inflight[call] = (cell, run_id, actor, attempts)
                         continue
                 pool.free(actor)
-                self.running.pop(cell.key, None)
+                started = self.running.pop(cell.key, None)
+                if done.error is None and cell.kind == "plan" and started is not None:
+                    self.timing.planning_cell(done.value.get("records", []), time.time() - started)
                 if done.error is not None:
                     err = "".join(traceback.format_exception(done.error))
                     self._record_failure(cell, run_id, err)

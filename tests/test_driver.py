@@ -41,6 +41,14 @@ def test_smoke_sweep_local_end_to_end(tmp_path: Path, data_dir: Path) -> None:
     assert r[: cfg.learning.initial] == b[: cfg.learning.initial] and r != b
     assert (tmp_path / "reports" / "smoke" / "REPORT.md").is_file()
     assert (tmp_path / "reports" / "smoke" / "learning_curve_cracker_box.png").is_file()
+    # where the time went: every bucket measured, in the summary line and on the parent run
+    t = s.timing
+    assert t["cells_per_s"] > 0 and t["time_training_s"] > 0 and t["time_acquisition_s"] > 0
+    assert t["time_mlflow_s"] > 0 and t["time_collection_s"] > 0 and t["time_planning_s"] > 0
+    assert t["time_collection_s"] + t["time_mlflow_s"] + t["time_waiting_s"] <= s.seconds + 1e-6
+    assert "cells/s" in s.describe() and "MLflow" in s.describe()
+    parent = MlflowClient(uri).get_run(runs["data/cracker_box"].data.tags["mlflow.parentRunId"])
+    assert parent.data.metrics["cells_per_s"] == pytest.approx(t["cells_per_s"])
 
     # a second run of the finished sweep skips everything and adds no run
     before = len(live_runs(MlflowClient(uri), runs["data/cracker_box"].info.experiment_id))

@@ -1,0 +1,80 @@
+"""Where a sweep's time goes, for its summary line and its MLflow parent run.
+
+Two kinds of seconds, kept apart because they do not add up to each other:
+  driver wall seconds   what the driver process spent its time on: collecting datasets (it waits
+                        on the simulator actors), MLflow calls, waiting for a worker's result, and
+                        the rest — its own scheduling and bookkeeping;
+  worker seconds        summed over the workers, which run in parallel: training (`fit`),
+                        acquisition (choosing the next batch), SST planning, and the remainder of
+                        a planning cell (executing plans in MuJoCo, figures).
+cells/s is cells run now over the driver's wall time.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from contextlib import contextmanager
+from typing import Any, Iterator
+
+DRIVER = ("collection", "mlflow", "waiting")
+WORKER = ("training", "acquisition", "planning", "plan_execution")
+
+
+class SweepTiming:
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = defaultdict(float)
+        self.cells = 0
+
+    @contextmanager
+    def measure(self, bucket: str) -> Iterator[None]:
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[bucket] += time.perf_counter() - t
+
+    def timed(self, obj: Any, bucket: str) -> Any:
+        """`obj` with every method call timed into `bucket` (the tracker: all its MLflow calls)."""
+        return _Timed(obj, self, bucket)
+
+    def learn_rounds(self, rounds: list[dict[str, Any]]) -> None:
+        for r in rounds:
+            self.seconds["training"] += float(r.get("fit_seconds") or 0.0)
+            self.seconds["acquisition"] += float(r.get("select_seconds") or 0.0)
+
+    def planning_cell(self, records: list[dict[str, Any]], in_flight_seconds: float) -> None:
+        """A planning cell's SST time (per problem) and the rest of its time in the worker."""
+        sst = sum(float(r.get("planning_time") or 0.0) for r in records)
+        self.seconds["planning"] += sst
+        self.seconds["plan_execution"] += max(0.0, in_flight_seconds - sst)
+
+    def summary(self, wall: float, cells: int) -> dict[str, float]:
+        out = {f"time_{k}_s": round(self.seconds[k], 3) for k in DRIVER + WORKER}
+        out["time_scheduling_s"] = round(max(0.0, wall - sum(self.seconds[k] for k in DRIVER)), 3)
+        out["cells_per_s"] = round(cells / wall, 4) if wall > 0 else 0.0
+        return out
+
+    @staticmethod
+    def describe(s: dict[str, float]) -> str:
+        return (f"time: {s['cells_per_s']:.3f} cells/s; driver: collection {s['time_collection_s']:.0f} s, "
+                f"MLflow {s['time_mlflow_s']:.1f} s, waiting on workers {s['time_waiting_s']:.0f} s, "
+                f"scheduling {s['time_scheduling_s']:.1f} s; worker-seconds: training {s['time_training_s']:.0f}, "
+                f"acquisition {s['time_acquisition_s']:.0f}, SST planning {s['time_planning_s']:.0f}, "
+                f"plan execution and figures {s['time_plan_execution_s']:.0f}")
+
+
+class _Timed:
+    def __init__(self, obj: Any, timing: SweepTiming, bucket: str) -> None:
+        self._obj, self._timing, self._bucket = obj, timing, bucket
+
+    def __getattr__(self, name: str) -> Any:
+        attr = getattr(self._obj, name)
+        if not callable(attr) or isinstance(attr, type):
+            return attr
+
+        def call(*a: Any, **k: Any) -> Any:
+            with self._timing.measure(self._bucket):
+                return attr(*a, **k)
+
+        return call
