@@ -240,9 +240,9 @@ def fit(model: nn.Module, u: Any, y: Any, config: TrainingConfig | None = None, 
     params = [p for p in model.parameters() if p.requires_grad]
     if not params or len(u64) == 0:
         return {"loss": [], "lr": config.lr, "seconds": 0.0, "epochs": 0, "engine": "none"}
-    dtype = params[0].dtype
-    ut = torch.as_tensor(u64, dtype=dtype)
-    yt = torch.as_tensor(y64, dtype=dtype)
+    dtype, device = params[0].dtype, params[0].device
+    ut = torch.as_tensor(u64, dtype=dtype, device=device)
+    yt = torch.as_tensor(y64, dtype=dtype, device=device)
     if isinstance(model, PushModel):
         with torch.no_grad():
             x, b = model.features(ut), model.base(ut)

@@ -34,3 +34,27 @@ def test_bench_train_all_three_loops_learn(capsys):
     res = json.loads(capsys.readouterr().out)
     losses = [res["dataloader_final_loss"], res["autograd_final_loss"], res["fused_final_loss"]]
     assert max(losses) < 2 * min(losses)
+
+
+def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
+    from pathlib import Path
+
+    lines = []
+    for args in (["uncertainty", "--candidates", "100", "--train", "10", "--repeats", "1", "--baseline-repeats", "1"],
+                 ["bait", "--pool", "60", "--train", "10", "--batch", "3", "--repeats", "1"],
+                 ["train", "--pushes", "20", "--epochs", "3"]):
+        assert main(["bench", *args, "--json"]) == 0
+        lines.append(capsys.readouterr().out.strip())
+    (tmp_path / "b.jsonl").write_text("\n".join(lines) + "\n")
+    readme = Path(__file__).resolve().parents[1] / "README.md"
+    (tmp_path / "README.md").write_text(readme.read_text())
+    assert main(["bench", "readme", "--from", str(tmp_path / "b.jsonl"), "--write", "--readme", str(tmp_path / "README.md")]) == 0
+    new = (tmp_path / "README.md").read_text()
+    old_rows = {ln.split("|")[1].strip(): ln for ln in readme.read_text().splitlines() if ln.startswith("| `activepusher bench")}
+    new_rows = {ln.split("|")[1].strip(): ln for ln in new.splitlines() if ln.startswith("| `activepusher bench")}
+    assert set(new_rows) == set(old_rows)  # same rows, in place
+    assert "100 candidates" in new_rows["`activepusher bench uncertainty`"]
+    assert "from 60" in new_rows["`activepusher bench bait`"] and "on 20 pushes" in new_rows["`activepusher bench train`"]
+    for untouched in ("`activepusher bench sim`", "`activepusher bench plan`"):
+        assert new_rows[untouched] == old_rows[untouched]
+    assert main(["bench", "readme", "--from", str(tmp_path / "missing.jsonl")]) == 2

@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     limit_s = flops / (rate32 * 1e9)
     rng = np.random.default_rng(0)
     rand_obj = float(np.mean([objective(rng.choice(args.pool, args.batch, replace=False)) for _ in range(5)]))
-    res = {
+    res = {"bench": "bait",
         "pool": args.pool, "train": args.train, "batch": args.batch, "model": args.model,
         "threads": torch.get_num_threads(),
         "bait_forward_backward_s": round(fb_s, 3), "bait_forward_s": round(f_s, 3), "random_s": round(r_s, 5),

@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
               "props_ratio_anytime": a["anytime_props_per_s"] / u["anytime_props_per_s"],
               "first_solution_ratio": a["median_first"] / u["median_first"]}
     if args.json:
-        print(json.dumps({"task": task.name, "problems": args.problems, "train_size": args.train_size,
+        print(json.dumps({"bench": "plan", "task": task.name, "problems": args.problems, "train_size": args.train_size,
                           "device": str(device), "load_average_1min": round(os.getloadavg()[0], 2),
                           "samplers": rows, **{k: round(v, 3) for k, v in ratios.items()}}))
         return 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -29,7 +30,8 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.add_argument("--epochs", type=int, default=1000)
     p.add_argument("--model", default="residual", choices=["mlp", "residual"])
     p.add_argument("--threads", type=int, default=1, help="torch threads (small nets run best on one)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--device", default="cpu", help="torch device of the fit engines, e.g. cpu or cuda (default cpu)")
+    p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.set_defaults(func=run)
 
 
@@ -54,6 +56,13 @@ def dataloader_fit(model, u: np.ndarray, y: np.ndarray, cfg: TrainingConfig, see
 
 
 def run(args: argparse.Namespace) -> int:
+    from orchestration.cli import UsageError
+
+    try:
+        device = torch.device(args.device)
+        torch.empty(0, device=device)
+    except (RuntimeError, AssertionError) as e:
+        raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
     torch.set_num_threads(args.threads)
     size = (0.1636, 0.2138)
     u = push.sample(args.pushes, 0)
@@ -61,10 +70,11 @@ def run(args: argparse.Namespace) -> int:
     y = push_physics(torch.as_tensor(u), size, c_ratio=0.03).numpy() + rng.normal(0, 0.002, (len(u), 3))
     cfg = TrainingConfig(epochs=args.epochs)
     base_s, base_loss = dataloader_fit(build_model(args.model, size, ModelConfig(), seed=0), u, y, cfg, 0)
-    res = {"pushes": args.pushes, "epochs": args.epochs, "model": args.model, "threads": torch.get_num_threads(),
-           "dataloader_s": round(base_s, 3), "dataloader_final_loss": base_loss}
+    res = {"bench": "train", "pushes": args.pushes, "epochs": args.epochs, "model": args.model, "threads": torch.get_num_threads(),
+           "dataloader_s": round(base_s, 3), "dataloader_final_loss": base_loss, "device": str(device),
+           "load_average_1min": round(os.getloadavg()[0], 2)}
     for engine in ("autograd", "fused"):
-        h = fit(build_model(args.model, size, ModelConfig(), seed=0), u, y, cfg, seed=0, engine=engine)
+        h = fit(build_model(args.model, size, ModelConfig(), seed=0).to(device), u, y, cfg, seed=0, engine=engine)
         res[f"{engine}_s"] = round(h["seconds"], 3)
         res[f"{engine}_final_loss"] = h["loss"][-1]
         res[f"{engine}_speedup"] = round(base_s / h["seconds"], 1)

@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     rate64, rate32 = matmul_gflops(torch.float64, device), matmul_gflops(torch.float32, device)
     limit_ms = total_flops / (rate64 * 1e9) * 1000
     limit32_ms = total_flops / (rate32 * 1e9) * 1000
-    res = {
+    res = {"bench": "uncertainty",
         "candidates": args.candidates, "train": args.train, "model": args.model, "device": str(device),
         "parameters": sum(p.numel() for p in model.parameters()), "threads": torch.get_num_threads(),
         "fast_ms": round(fast_ms, 2), "plain_float64_ms": round(plain_ms, 2), "materialized_jacobian_ms": round(jac_ms, 1),
