@@ -15,15 +15,19 @@ Two ways to get the kernel, same numbers:
 Push models (components.models.PushModel) are differentiated through their network only: the
 encoding and the physics base have no parameters, so they do not change the gradient.
 
-Precision: the network's forward/backward pass (the factors δ, h) runs in the model's dtype;
-everything after it that enters the posterior variance — the kernel's dot products, their
-sums, the whitening — is accumulated in float64. The variance is a difference of two numbers
-of order one (prior ≈ 1, explained ≈ 1 − 5e-5), so relative errors of the kernel are amplified
-about 10⁴×: float32 kernel products were measured 3.6e-2 (relative, elementwise) from the
-float64 twin model, float32 factors with float64 accumulation 2e-6. Products of two float32
-numbers are exact in float64, so the float32 factors cost nothing in accuracy; only the
-accumulation has to be float64. (`kernel`, used by the acquisition strategies for their pool
-distances and BAIT's tiles, keeps the model's dtype: there it ranks, it does not cancel.)
+The posterior variance (`UncertaintyModel.variance`) of our MLPs goes through one fast
+function, `packed_variance` (its docstring says why it is fast; tested equal to the plain
+formula `variance_from_factors(exact=True)`). What depends only on the training set — the
+training factors, the scale, the Cholesky factor and s L⁻¹ — is computed once per
+UncertaintyModel, which the planner keeps per model and training set.
+
+Precision: the variance is a difference of two numbers of order one (prior ≈ 1, explained ≈
+1 − 5e-5), so relative errors of the kernel are amplified ~10⁴×. Measured against the float64
+twin model (same weights): kernel products accumulated in float32 were 3.6e-2 off (relative,
+elementwise), so `variance` runs the network's pass for the query and training factors and
+everything after it in float64 (7e-7 off; the GP solve is float64 in any case). float32 is
+offered only for ranking candidates (`precision="float32"`, measured in the tests). `kernel`,
+used by the acquisition strategies for pool distances and BAIT's tiles, keeps the model's dtype.
 
 The physics-only model has no parameters, hence no NTK: it is refused with NoParametersError
 (a ConfigError, so the CLI prints it cleanly) rather than reported as "certain everywhere".
