@@ -304,7 +304,7 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
         and the sum over layers are one `addcmul_` per layer;
       * the scale and the whitening are one precomputed matrix w_t = s L⁻¹: V = w_t K_Tq,
         var = s k(q,q) − ‖V‖²;
-      * the prior diagonal is one GEMM: squared rows summed per block with a 0/1 matrix;
+      * the prior diagonal k(q, q) = Σ_l ‖δ_l‖² ‖[h_l, 1]‖² is a column sum per block;
       * the chunk's (n_t × chunk) intermediates stay in cache.
     All of it in the weights' dtype: float64 for the posterior itself (it cancels ~4 digits, see
     the module docstring), float32 where only a ranking is needed (`UncertaintyModel(precision=)`).
@@ -312,13 +312,6 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
     height, blocks = packed_layout(layers)
     dev, dt = w_t.device, weights[0].dtype
     n, n_t = len(z), w_t.shape[0]
-    seg = torch.zeros(2 * len(blocks), height, dtype=dt, device=dev)
-    for i, (ds, hs, _) in enumerate(blocks):
-        if ds is not None:
-            seg[2 * i, ds] = 1.0
-        seg[2 * i + 1, hs] = 1.0
-    consts = torch.tensor([c for _, _, c in blocks], dtype=dt, device=dev)[:, None]
-    has_d = torch.tensor([ds is not None for ds, _, _ in blocks], device=dev)[:, None]
     out = torch.empty(n, dtype=dt, device=dev)
     buf = torch.empty(height, min(chunk, n), dtype=dt, device=dev)
     k = torch.empty(n_t, min(chunk, n), dtype=dt, device=dev)
@@ -333,22 +326,25 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
                 kc.add_(hh)
             else:
                 kc.addcmul_(dtr @ q[ds], hh)
-        sums = seg @ (q * q)  # per block ‖δ‖², ‖[h,1]‖²
-        prior = (torch.where(has_d, sums[0::2], consts) * sums[1::2]).sum(0)
+        sq = q * q
+        prior = sum((c if ds is None else sq[ds].sum(0)) * sq[hs].sum(0) for ds, hs, c in blocks)  # k(q, q)
+        assert isinstance(prior, torch.Tensor)
         v = w_t @ kc
         out[i : i + nc] = prior.mul_(scale).sub_((v * v).sum(0))
     return out.clamp_min_(0.0)
 
 
 def variance_flops(layers: Layers, n_train: int) -> dict[str, int]:
-    """Floating-point operations per query of `packed_variance` (multiply-add = 2): the factor
+    """Floating-point operations per query that this method needs (multiply-add = 2): the factor
     pass (forward, and backward for δ), the kernel against the training set (every packed row
-    meets every training point once), the whitening, the prior diagonal."""
-    height, blocks = packed_layout(layers)
+    meets every training point once), the whitening (a triangular solve: n_train² — our dense
+    GEMM with s L⁻¹ does twice that, which shows in the fraction of the limit), the prior
+    diagonal."""
+    height, _ = packed_layout(layers)
     forward = sum(2 * lin.out_features * (lin.in_features + 1) for lin, _ in layers)
     backward = sum(2 * lin.out_features * lin.in_features for lin, _ in layers[1:-1])
-    return {"factors": forward + backward, "kernel": 2 * n_train * height, "whitening": 2 * n_train * n_train,
-            "prior": 2 * 2 * len(blocks) * height}
+    return {"factors": forward + backward, "kernel": 2 * n_train * height, "whitening": n_train * n_train,
+            "prior": 2 * height}
 
 
 class UncertaintyModel:
