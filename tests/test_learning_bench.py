@@ -34,6 +34,8 @@ def test_bench_train_all_three_loops_learn(capsys):
     res = json.loads(capsys.readouterr().out)
     losses = [res["dataloader_final_loss"], res["autograd_final_loss"], res["fused_final_loss"]]
     assert max(losses) < 2 * min(losses)
+    lo, hi = res["fused_final_loss_range_over_seeds"]
+    assert 0 < lo <= res["fused_final_loss"] <= hi
 
 
 def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
@@ -42,7 +44,7 @@ def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
     lines = []
     for args in (["uncertainty", "--candidates", "100", "--train", "10", "--repeats", "1", "--baseline-repeats", "1"],
                  ["bait", "--pool", "60", "--train", "10", "--batch", "3", "--repeats", "1"],
-                 ["train", "--pushes", "20", "--epochs", "3"]):
+                 ["train", "--pushes", "20", "--epochs", "3", "--noise-seeds", "1"]):
         assert main(["bench", *args, "--json"]) == 0
         lines.append(capsys.readouterr().out.strip())
     (tmp_path / "b.jsonl").write_text("\n".join(lines) + "\n")

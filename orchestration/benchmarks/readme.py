@@ -51,7 +51,8 @@ def row(r: dict[str, Any]) -> str:
     elif name == "train":
         text = (f"1,000 epochs on {r['pushes']} pushes: {r['fused_s']:.2f} s vs {r['dataloader_s']:.1f} s for a plain "
                 f"DataLoader loop ({r['fused_speedup']}×), final loss {r['fused_final_loss']:.5f} vs "
-                f"{r['dataloader_final_loss']:.5f}; {load}")
+                f"{r['dataloader_final_loss']:.5f} (fused over seeds: "
+                f"{r['fused_final_loss_range_over_seeds'][0]:.5f}–{r['fused_final_loss_range_over_seeds'][1]:.5f}); {load}")
     elif name == "plan":
         u, a = r["samplers"]["uniform"], r["samplers"]["active"]
         text = (f"{r['task']}: active sampling ×{r['props_ratio_anytime']:.2f} propagations/s of uniform (anytime), "

@@ -30,6 +30,8 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.add_argument("--epochs", type=int, default=1000)
     p.add_argument("--model", default="residual", choices=["mlp", "residual"])
     p.add_argument("--threads", type=int, default=1, help="torch threads (small nets run best on one)")
+    p.add_argument("--noise-seeds", type=int, default=3,
+                   help="extra fused fits with other seeds: the spread of the final loss, the noise it is judged in")
     p.add_argument("--device", default="cpu", help="torch device of the fit engines, e.g. cpu or cuda (default cpu)")
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.set_defaults(func=run)
@@ -78,6 +80,11 @@ def run(args: argparse.Namespace) -> int:
         res[f"{engine}_s"] = round(h["seconds"], 3)
         res[f"{engine}_final_loss"] = h["loss"][-1]
         res[f"{engine}_speedup"] = round(base_s / h["seconds"], 1)
+    # the noise: final losses of the same fit with other seeds (init and minibatch order)
+    noise = [fit(build_model(args.model, size, ModelConfig(), seed=s).to(device), u, y, cfg, seed=s)["loss"][-1]
+             for s in range(1, 1 + max(0, args.noise_seeds))]
+    losses = noise + [res["fused_final_loss"]]
+    res["fused_final_loss_range_over_seeds"] = [min(losses), max(losses)]
     if args.json:
         print(json.dumps(res))
     else:
@@ -88,4 +95,7 @@ def run(args: argparse.Namespace) -> int:
         for engine in ("autograd", "fused"):
             print(f"  fit engine={engine:<9}      {res[engine + '_s']:7.2f} s   final loss {res[engine + '_final_loss']:.5f}"
                   f"   {res[engine + '_speedup']}× the baseline's speed")
+        lo, hi = res["fused_final_loss_range_over_seeds"]
+        print(f"  final loss of the fused fit over {len(losses)} seeds: {lo:.5f} … {hi:.5f} (the noise)   "
+              f"load {res['load_average_1min']}")
     return 0
