@@ -345,8 +345,10 @@ def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Ten
       * the LeakyReLU derivative is applied by `leaky_relu_backward` from the kept
         pre-activation (no masks);
       * the physics base is folded into the targets once (pred − y = net − (y − base)), the data
-        are permuted once per epoch (slices per step, not gathers), and the per-sample losses are
-        written into an epoch buffer and summed once per epoch;
+        (with their ones column) are permuted and split once per epoch (views per step, no
+        gathers or copies), every buffer and view a step touches is made once, the mean's 1/k is
+        the `alpha` of the weight-gradient GEMMs, and the per-sample losses are written into an
+        epoch buffer and summed once per epoch;
       * Adam is one fused kernel (`torch._fused_adam_`, torch.optim's own fused Adam) on the flat
         vectors.
     Same minibatches (the seeded permutation), same loss and gradient, same Adam and schedule as
@@ -371,40 +373,47 @@ def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Ten
     plateau = _Plateau(config.lr, config.plateau_patience, config.plateau_factor)
     n, bs = len(x), min(config.batch_size, len(x))
     target = yt - b  # pred − y = net(x) − (y − base)
-    # per batch size k (the last batch of an epoch may be smaller): inputs with a ones column
+    x_aug = torch.cat([x, torch.ones(n, 1, dtype=dtype, device=dev)], 1)  # the first layer's [h; 1]
+
+    # per batch size k (the last batch of an epoch may be smaller): preallocated activations (with
+    # their ones column), pre-activations and the loss gradient, and fixed views into them
     def buffers(k: int) -> dict[str, Any]:
-        acts = [torch.ones(k, lin.in_features + 1, dtype=dtype, device=dev) for lin, _ in layers]
-        return {"acts": acts, "pre": [torch.empty(k, lin.out_features, dtype=dtype, device=dev) for lin, _ in layers],
-                "g": torch.empty(k, 3, dtype=dtype, device=dev)}
+        hidden = [torch.ones(k, lin.in_features + 1, dtype=dtype, device=dev) for lin, _ in layers[1:]]
+        pre = [torch.empty(k, lin.out_features, dtype=dtype, device=dev) for lin, _ in layers]
+        g = torch.empty(k, 3, dtype=dtype, device=dev)
+        out = pre[-1]
+        return {"hidden": hidden, "hidden_out": [h[:, :-1] for h in hidden], "pre": pre, "g": g,
+                "d0": out[:, 0], "d1": out[:, 1], "d2": out[:, 2], "d01": out[:, :2], "g01": g[:, :2], "g2": g[:, 2]}
     bufs = {k: buffers(k) for k in {bs, n % bs or bs}}
     r_all = torch.empty(n, dtype=dtype, device=dev)
     th_all = torch.empty(n, dtype=dtype, device=dev)
     losses: list[float] = []
     last = len(layers) - 1
+    two_pi = 2 * math.pi
     with torch.no_grad():
         for _ in range(config.epochs):
             perm = torch.randperm(n, generator=gen).to(dev)
-            xp, tp = x[perm], target[perm]
+            xs, ts = x_aug[perm].split(bs), target[perm].split(bs)
+            rs, ths = r_all.split(bs), th_all.split(bs)
             lr = plateau.lr
-            for start in range(0, n, bs):
-                k = min(bs, n - start)
+            for xb, tb, rb, thb in zip(xs, ts, rs, ths):
+                k = len(xb)
                 buf = bufs[k]
-                acts, pre, g = buf["acts"], buf["pre"], buf["g"]
-                acts[0][:, :-1] = xp[start : start + k]
+                pre, hidden_out, g = buf["pre"], buf["hidden_out"], buf["g"]
+                acts = [xb, *buf["hidden"]]
                 for i, s in enumerate(slopes):
                     torch.mm(acts[i], Wa[i].t(), out=pre[i])
                     if s is not None:
-                        torch._C._nn.leaky_relu(pre[i], s, out=acts[i + 1][:, :-1])
-                # SE(2) loss mean(‖Δp‖ + w_o |wrap Δθ|) and its gradient w.r.t. the prediction
-                d = pre[last].sub_(tp[start : start + k])
-                r = torch.hypot(d[:, 0], d[:, 1], out=r_all[start : start + k])
-                dth = torch.remainder(d[:, 2] + math.pi, 2 * math.pi, out=th_all[start : start + k]).sub_(math.pi)
-                inv = torch.where(r > 0, 1.0 / r.clamp_min(1e-30), 0.0).div_(k)
-                torch.mul(d[:, :2], inv[:, None], out=g[:, :2])
-                torch.mul(torch.sign(dth), w_o / k, out=g[:, 2])
+                        torch._C._nn.leaky_relu(pre[i], s, out=hidden_out[i])
+                # SE(2) loss mean(‖Δp‖ + w_o |wrap Δθ|) and k × its gradient w.r.t. the prediction
+                pre[last].sub_(tb)
+                torch.hypot(buf["d0"], buf["d1"], out=rb)
+                torch.add(buf["d2"], math.pi, out=thb).remainder_(two_pi).sub_(math.pi)  # wrapped Δθ
+                torch.nn.functional.normalize(buf["d01"], dim=1, eps=1e-30, out=buf["g01"])  # Δp/‖Δp‖, 0 at 0
+                torch.sign(thb, out=buf["g2"]).mul_(w_o)
                 gi = g
-                for i in range(last, -1, -1):
-                    torch.mm(gi.t(), acts[i], out=gWa[i])
+                for i in range(last, -1, -1):  # the mean's 1/k enters as alpha of each weight gradient
+                    torch.addmm(gWa[i], gi.t(), acts[i], beta=0, alpha=1.0 / k, out=gWa[i])
                     if i > 0:
                         gi = torch.ops.aten.leaky_relu_backward(gi @ W[i], pre[i - 1], slopes[i - 1], False)
                 if wd:
