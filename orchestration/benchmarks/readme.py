@@ -31,12 +31,16 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _threads(r: dict[str, Any]) -> str:
+    return f"{r['threads']} thread" + ("s" if r["threads"] != 1 else "")
+
+
 def row(r: dict[str, Any]) -> str:
     """One table row, `| command | result |`, from one bench's JSON."""
     name = r["bench"]
     load = f"load {r['load_average_1min']}" if "load_average_1min" in r else ""
     if name == "uncertainty":
-        text = (f"{r['candidates']:,} candidates, {r['train']} training pushes, {r['threads']} threads, {r['device']}: "
+        text = (f"{r['candidates']:,} candidates, {r['train']} training pushes, {_threads(r)}, {r['device']}: "
                 f"{r['fast_ms']:.1f} ms, max relative difference {r['max_rel_difference_vs_float64']:.0e} to the float64 "
                 f"twin; the limit is {r['limit_ms']:.1f} ms ({r['gflop_per_call']} GFLOP at the measured float64 matmul "
                 f"rate {r['matmul_gflops_float64']} GFLOP/s; {r['limit_if_float32_ms']:.1f} ms if all float32), we run at "
@@ -44,7 +48,7 @@ def row(r: dict[str, Any]) -> str:
                 f"Jacobian {r['materialized_jacobian_ms']:.0f} ms; the paper: 8.1 ms on an RTX 4070 Ti Super GPU "
                 f"(no GPU measured here); {load}")
     elif name == "bait":
-        text = (f"batch {r['batch']} from {r['pool']:,}, {r['train']} training, {r['threads']} threads: "
+        text = (f"batch {r['batch']} from {r['pool']:,}, {r['train']} training, {_threads(r)}: "
                 f"{r['bait_forward_backward_s']:.2f} s forward–backward, {r['bait_forward_s']:.2f} s forward only; the limit "
                 f"is {r['limit_s']:.2f} s ({r['gflop_forward_backward']} GFLOP at the measured float32 matmul rate "
                 f"{r['matmul_gflops_float32']} GFLOP/s), we run at {r['fraction_of_limit']:.0%} of it; {load}")
@@ -105,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         results = _run_benches()
     try:
-        rows = [row(r) for r in results if r.get("bench") in BENCHES]
+        last = {r["bench"]: r for r in results if r.get("bench") in BENCHES}  # a bench run twice: its last run
+        rows = [row(last[name]) for name in BENCHES if name in last]
     except (KeyError, ValueError) as e:
         raise UsageError(f"bench JSON without the field {e}: rerun the benches with this version's --json") from None
     if not rows:

@@ -66,7 +66,7 @@ def median_ms(fn: Callable[[np.ndarray], Any], queries: list[np.ndarray], device
     return 1000 * float(np.median(wall)), out
 
 
-def matmul_gflops(dtype: torch.dtype, device: torch.device, n: int = 1024, repeats: int = 5) -> float:
+def matmul_gflops(dtype: torch.dtype, device: torch.device, n: int = 1024, repeats: int = 10) -> float:
     """This machine's dense matmul rate (best of `repeats`, n×n×n), GFLOP/s."""
     a, b = torch.randn(n, n, dtype=dtype, device=device), torch.randn(n, n, dtype=dtype, device=device)
     c = a @ b
