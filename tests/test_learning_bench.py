@@ -60,3 +60,13 @@ def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
     for untouched in ("`activepusher bench sim`", "`activepusher bench plan`"):
         assert new_rows[untouched] == old_rows[untouched]
     assert main(["bench", "readme", "--from", str(tmp_path / "missing.jsonl")]) == 2
+
+
+def test_bench_plan_reports_both_samplers_and_their_ratios(capsys):
+    assert main(["bench", "plan", "--problems", "2", "--time-limit", "1", "--anytime", "0.2", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert set(res["samplers"]) == {"uniform", "active"}
+    u, a = res["samplers"]["uniform"], res["samplers"]["active"]
+    assert res["props_ratio_anytime"] == round(a["anytime_props_per_s"] / u["anytime_props_per_s"], 3)
+    assert a["plan_variance"] < u["plan_variance"]  # active sampling plans with pushes the model is surer of
+    assert 0 <= u["model_share_anytime"] < 1 and 0 < a["model_share_anytime"] < 1

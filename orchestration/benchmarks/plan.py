@@ -67,35 +67,40 @@ def run(args: argparse.Namespace) -> int:
     model = model.to(device)
     predictor = learned_predictor(model, train_u, task.cfg.planner.sigma)
     starts = task.problems(args.problems, args.seed)
-    rows = {}
-    for sampler in ("uniform", "active"):
-        planner = Planner(task, predictor, sampler)
+    samplers = ("uniform", "active")
+    planners = {name: Planner(task, predictor, name) for name in samplers}
+    acc = {name: {"first": [], "props": 0, "solve": 0.0, "solved": 0, "var": [], "model": 0.0,
+                  "any_props": 0, "any_time": 0.0, "any_model": 0.0} for name in samplers}
+    for planner in planners.values():
         planner.plan(starts[0], seed=1, time_limit=0.2)  # warm-up: imports, first allocations
-        first, props, solve, solved, var, model_s = [], 0, 0.0, 0, [], 0.0
-        for i, s in enumerate(starts):
+    # the samplers alternate problem by problem, so a machine whose load drifts slows both alike
+    for i, s in enumerate(starts):
+        for name, planner in planners.items():
             p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.time_limit, mode="first")
-            first.append(p.planning_time if p.solved else float("inf"))
-            props += p.propagations
-            solve += p.planning_time
-            solved += p.solved
-            var.append(p.mean_variance)
-            model_s += p.model_time
-        any_props, any_time, any_model = 0, 0.0, 0.0
-        if args.anytime > 0:
-            for i, s in enumerate(starts[:3]):
+            r = acc[name]
+            r["first"].append(p.planning_time if p.solved else float("inf"))
+            r["props"] += p.propagations
+            r["solve"] += p.planning_time
+            r["solved"] += p.solved
+            r["var"].append(p.mean_variance)
+            r["model"] += p.model_time
+    if args.anytime > 0:
+        for i, s in enumerate(starts[:3]):
+            for name, planner in planners.items():
                 p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.anytime, mode="anytime")
-                any_props += p.propagations
-                any_time += p.planning_time
-                any_model += p.model_time
-        rows[sampler] = {
-            "props_per_s": props / solve if solve else float("nan"),
-            "anytime_props_per_s": any_props / any_time if any_time else float("nan"),
-            "median_first": statistics.median(first),
-            "solved": solved,
-            "plan_variance": float(np.nanmean(var)) if not np.isnan(var).all() else float("nan"),
-            "model_share_first": model_s / solve if solve else float("nan"),
-            "model_share_anytime": any_model / any_time if any_time else float("nan"),
-        }
+                acc[name]["any_props"] += p.propagations
+                acc[name]["any_time"] += p.planning_time
+                acc[name]["any_model"] += p.model_time
+    nan = float("nan")
+    rows = {name: {
+        "props_per_s": r["props"] / r["solve"] if r["solve"] else nan,
+        "anytime_props_per_s": r["any_props"] / r["any_time"] if r["any_time"] else nan,
+        "median_first": statistics.median(r["first"]),
+        "solved": r["solved"],
+        "plan_variance": float(np.nanmean(r["var"])) if not np.isnan(r["var"]).all() else nan,
+        "model_share_first": r["model"] / r["solve"] if r["solve"] else nan,
+        "model_share_anytime": r["any_model"] / r["any_time"] if r["any_time"] else nan,
+    } for name, r in acc.items()}
     u, a = rows["uniform"], rows["active"]
     ratios = {"props_ratio_first": a["props_per_s"] / u["props_per_s"],
               "props_ratio_anytime": a["anytime_props_per_s"] / u["anytime_props_per_s"],
