@@ -52,13 +52,17 @@ def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
     (tmp_path / "README.md").write_text(readme.read_text())
     assert main(["bench", "readme", "--from", str(tmp_path / "b.jsonl"), "--write", "--readme", str(tmp_path / "README.md")]) == 0
     new = (tmp_path / "README.md").read_text()
-    old_rows = {ln.split("|")[1].strip(): ln for ln in readme.read_text().splitlines() if ln.startswith("| `activepusher bench")}
-    new_rows = {ln.split("|")[1].strip(): ln for ln in new.splitlines() if ln.startswith("| `activepusher bench")}
-    assert set(new_rows) == set(old_rows)  # same rows, in place
-    assert "100 candidates" in new_rows["`activepusher bench uncertainty`"]
-    assert "from 60" in new_rows["`activepusher bench bait`"] and "on 20 pushes" in new_rows["`activepusher bench train`"]
-    for untouched in ("`activepusher bench sim`", "`activepusher bench plan`"):
-        assert new_rows[untouched] == old_rows[untouched]
+    mine = tuple(f"| `activepusher bench {b}` |" for b in ("uncertainty", "bait", "train"))
+    old_lines, new_lines = readme.read_text().splitlines(), new.splitlines()
+    assert len(old_lines) == len(new_lines)  # rows replaced in place, nothing added or lost
+    for o, n in zip(old_lines, new_lines):
+        if o.startswith(mine):
+            assert n.startswith(o[: o.index("` |") + 3]) and n != o
+        else:
+            assert n == o  # every other line, other benches' rows included, untouched
+    rows = {ln.split("|")[1].strip(): ln for ln in new_lines if ln.startswith(mine)}
+    assert "100 candidates" in rows["`activepusher bench uncertainty`"]
+    assert "from 60" in rows["`activepusher bench bait`"] and "on 20 pushes" in rows["`activepusher bench train`"]
     assert main(["bench", "readme", "--from", str(tmp_path / "missing.jsonl")]) == 2
 
 
