@@ -1,13 +1,20 @@
 """Object descriptions: the extents the push geometry needs and the physical properties the
 simulator needs, loaded from `configs/objects/NAME.yaml`.
 
-An object's shape is a list of MuJoCo primitives (boxes, capsules, cylinders, spheres) given in
-the object frame, whose origin is the centre of the oriented bounding box (DESIGN.md): z = 0 is
-half way up the object. The config is checked when loaded: the primitives' bounding box must have
-the declared extents and be centred on the origin, so the push geometry (which only knows
-`size_xy`) and the simulated body agree. Mass is spread over the primitives by volume times
-`density_scale`, which is how an off-centre centre of mass (the mustard bottle's cap end) is
-expressed without a separate inertia model.
+An object's shape is either (`geometry: mesh`) the convex collision pieces of a mesh asset under
+`assets/` (the paper's YCB objects, or one made by `activepusher object add`), or
+(`geometry: primitives`) a list of MuJoCo primitives (boxes, capsules, cylinders, spheres).
+Both are expressed in the object frame, whose origin is the centre of the oriented bounding box
+(DESIGN.md): z = 0 is half way up the object. A mesh's own origin is wherever its author put it
+(the authors' YCB meshes: the mesh origin, up to 1.7 cm off the box centre), so the pieces are
+translated by their bounding-box centre; nothing on disk is rewritten.
+
+The config is checked when loaded: the shape's bounding box must have the declared extents
+(`size_xy`, `height`), so the push geometry (which only knows `size_xy`) and the simulated body
+agree; for a mesh a mismatch is an error naming the measured extents. Mass: a mesh's pieces get
+mass in proportion to their volume (uniform density, the centre of mass where the mesh puts it);
+primitives by volume times `density_scale`, which is how the primitive mustard bottle expresses an
+off-centre centre of mass without a separate inertia model.
 
 Pure numpy: no MuJoCo here, so the planner and the learner can read objects without a simulator.
 """
@@ -15,18 +22,48 @@ Pure numpy: no MuJoCo here, so the planner and the learner can read objects with
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
 
-from components.config import CONFIG_ROOT, StrictModel, known_names, load_named
+from components.config import CONFIG_ROOT, REPO_ROOT, StrictModel, known_names, load_named
+from components.meshes import CollisionMesh, MeshError, load_collision_mesh
 
 Positive = Annotated[float, Field(gt=0)]
 Vec3 = tuple[float, float, float]
 
-EXTENT_TOLERANCE = 1e-3  # m: primitives' bounding box vs declared extents / centring
+EXTENT_TOLERANCE = 1e-3  # m: the shape's bounding box vs declared extents / centring
+
+
+def assets_dir() -> Path:
+    """Where mesh assets live: `assets/` in the repository, or $ACTIVEPUSHER_ASSETS_DIR."""
+    return Path(os.environ.get("ACTIVEPUSHER_ASSETS_DIR") or REPO_ROOT / "assets")
+
+
+def objects_dir() -> Path:
+    """Where object configs live: `configs/objects/`, or $ACTIVEPUSHER_OBJECTS_DIR."""
+    return Path(os.environ.get("ACTIVEPUSHER_OBJECTS_DIR") or CONFIG_ROOT / "objects")
+
+
+class MeshConfig(StrictModel):
+    """A mesh asset: a folder (relative to the assets folder, or absolute) holding the convex
+    collision pieces, the visual mesh and the object's MJCF (collision pieces as mesh geoms,
+    the visual mesh in a visual-only group)."""
+
+    folder: str
+    collision: str = "collision_*.stl"  # glob of the convex pieces, in the folder
+    visual: str | None = "visual.obj"  # rendering only (figures, videos)
+    mjcf: str = "object.xml"
+
+    def path(self) -> Path:
+        p = Path(self.folder)
+        return p if p.is_absolute() else assets_dir() / p
+
+    def collision_mesh(self) -> CollisionMesh:
+        return load_collision_mesh(self.path(), self.collision)
 
 
 class GeomConfig(StrictModel):
@@ -100,7 +137,8 @@ class ObjectConfig(StrictModel):
     """One object lying on the table. `size_xy` is the oriented bounding box's footprint,
     whose centre is the object frame (DESIGN.md); `height` its extent along z.
 
-    `geoms` empty means a single box filling the bounding box (handy for tests and new objects).
+    `geometry` picks the simulated shape: `mesh` (the asset `mesh`) or `primitives` (`geoms`;
+    empty means a single box filling the bounding box, handy for tests and new objects).
     Friction: `friction` is the object–table sliding coefficient, `pusher_friction` the
     object–pusher one; `torsional_friction` and `rolling_friction` only act with condim 4 / 6.
     """
@@ -114,6 +152,8 @@ class ObjectConfig(StrictModel):
     torsional_friction: Annotated[float, Field(ge=0, le=1)] = 0.005
     rolling_friction: Annotated[float, Field(ge=0, le=1)] = 0.0001
     condim: Literal[1, 3, 4, 6] = 6
+    geometry: Literal["mesh", "primitives"] = "primitives"
+    mesh: MeshConfig | None = None
     geoms: list[GeomConfig] = Field(default_factory=list)
 
     @model_validator(mode="before")
@@ -154,6 +194,25 @@ class ObjectConfig(StrictModel):
         return {**data, "geoms": out}
 
     @model_validator(mode="after")
+    def _mesh_matches_extents(self) -> "ObjectConfig":
+        if self.geometry != "mesh":
+            return self
+        if self.mesh is None:
+            raise ValueError("geometry: mesh needs a mesh: {folder: ...} section")
+        try:
+            got = self.mesh.collision_mesh().extents
+        except MeshError as e:
+            raise ValueError(str(e)) from None
+        want = np.array([self.size_xy[0], self.size_xy[1], self.height])
+        if np.any(np.abs(got - want) > EXTENT_TOLERANCE):
+            raise ValueError(
+                f"the collision mesh {self.mesh.path()} spans {np.round(got, 4).tolist()} m (x, y, z) but "
+                f"size_xy/height say {want.tolist()} (tolerance {EXTENT_TOLERANCE} m): set them to the mesh's "
+                f"extents, or use geometry: primitives to resize"
+            )
+        return self
+
+    @model_validator(mode="after")
     def _geometry_matches_extents(self) -> "ObjectConfig":
         if not self.geoms:
             return self
@@ -180,20 +239,44 @@ class ObjectConfig(StrictModel):
         hx, hy = self.size_xy[0] / 2, self.size_xy[1] / 2
         return [GeomConfig(type="box", half_size=(hx, hy, self.height / 2))]
 
+    @property
+    def uses_mesh(self) -> bool:
+        return self.geometry == "mesh"
+
+    def mesh_offset(self) -> np.ndarray:
+        """Translation (3,) from the mesh's frame to the object frame: minus its box centre."""
+        return -self.mesh.collision_mesh().centre
+
+    def mesh_pieces(self) -> list[np.ndarray]:
+        """The collision pieces' vertices, each (N, 3), in the object frame (mesh geometry only)."""
+        cm = self.mesh.collision_mesh()
+        return [t.reshape(-1, 3) + self.mesh_offset() for t in cm.triangles]
+
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounding box (lo, hi) of all primitives in the object frame."""
+        """Bounding box (lo, hi) of the simulated shape in the object frame."""
+        if self.uses_mesh:
+            v = np.concatenate(self.mesh_pieces())
+            return v.min(0), v.max(0)
         boxes = [g.bounds() for g in self.shape()]
         return np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
 
     def geom_masses(self) -> np.ndarray:
-        """Mass (kg) of each primitive: volume × density_scale, scaled to total `mass`."""
-        w = np.array([g.volume() * g.density_scale for g in self.shape()])
+        """Mass (kg) of each collision piece (mesh: by volume) or primitive (volume × density_scale),
+        scaled to the total `mass`."""
+        if self.uses_mesh:
+            w = self.mesh.collision_mesh().volumes
+        else:
+            w = np.array([g.volume() * g.density_scale for g in self.shape()])
         return self.mass * w / w.sum()
 
     def com(self) -> np.ndarray:
-        """Centre of mass (3,) in the object frame (primitives weighted by their masses)."""
+        """Centre of mass (3,) in the object frame (pieces weighted by their masses)."""
         m = self.geom_masses()
-        return (m[:, None] * np.array([g.centre() for g in self.shape()])).sum(0) / m.sum()
+        if self.uses_mesh:
+            centres = self.mesh.collision_mesh().centroids + self.mesh_offset()
+        else:
+            centres = np.array([g.centre() for g in self.shape()])
+        return (m[:, None] * centres).sum(0) / m.sum()
 
     def rest_height(self) -> float:
         """z of the object frame when resting on the table top (z = 0): its lowest point lifted to 0."""
@@ -209,13 +292,10 @@ class ObjectConfig(StrictModel):
         return float(math.hypot(self.size_xy[0] / 2, self.size_xy[1] / 2))
 
 
-OBJECTS_DIR = CONFIG_ROOT / "objects"
+def known_objects(directory: Path | None = None) -> list[str]:
+    return known_names(directory or objects_dir())
 
 
-def known_objects(directory: Path = OBJECTS_DIR) -> list[str]:
-    return known_names(directory)
-
-
-def load_object(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path = OBJECTS_DIR) -> ObjectConfig:
+def load_object(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path | None = None) -> ObjectConfig:
     """The named object's config; an unknown name lists the known ones."""
-    return load_named(ObjectConfig, directory, "object", name, overrides)
+    return load_named(ObjectConfig, directory or objects_dir(), "object", name, overrides)

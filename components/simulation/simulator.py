@@ -129,12 +129,13 @@ class PushSimulator:
         table: TableConfig | None = None,
         obstacles: list[ObstacleConfig] | tuple[ObstacleConfig, ...] = (),
         sim: SimConfig | None = None,
+        visual: bool = False,
     ) -> None:
         self.obj = obj
         self.table = table if table is not None else TableConfig()
         self.obstacles = list(obstacles)
         self.sim = sim if sim is not None else SimConfig()
-        self.model, self.index = build_model(self.obj, self.table, self.obstacles, self.sim)
+        self.model, self.index = build_model(self.obj, self.table, self.obstacles, self.sim, visual)
         self.data = mujoco.MjData(self.model)
         self.rest_z = obj.rest_height()
         s = self.sim
@@ -282,7 +283,7 @@ class PushSimulator:
         finite = bool(np.isfinite(states).all())
         yaw, tilt = _yaw_and_tilt(oq[:, 3:7])
         min_dist = float(np.min(sens[:, ix.sensor_mindist])) if finite else float("nan")
-        hit = bool(ix.sensor_obstacle >= 0 and np.nanmax(sens[:, ix.sensor_obstacle]) > 0)
+        hit = bool(ix.sensor_obstacle and np.nanmax(sens[:, list(ix.sensor_obstacle)]) > 0)
         final = oq[-1]
         end = np.array([final[0], final[1], yaw[-1]])
         on_table = bool(self.table.contains(final[:2]))

@@ -1,0 +1,22 @@
+<mujoco model="banana">
+  <!-- banana: written by components.simulation.mjcf from its object config; the simulator resets masses and contacts from the config when it composes a scene -->
+  <compiler meshdir="." texturedir="." />
+  <asset>
+    <mesh name="collision_0" file="textured_coacd_0.stl" />
+    <mesh name="collision_1" file="textured_coacd_1.stl" />
+    <mesh name="collision_2" file="textured_coacd_2.stl" />
+    <mesh name="collision_3" file="textured_coacd_3.stl" />
+    <mesh name="visual" file="textured.obj" />
+    <texture name="visual" type="2d" file="texture_map.png" />
+    <material name="visual" texture="visual" specular="0.1" />
+  </asset>
+  <worldbody>
+    <body name="object">
+      <geom name="object_0" type="mesh" mesh="collision_0" pos="0.00552263 0.00288916 -0.000956621" mass="0.00103855" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_1" type="mesh" mesh="collision_1" pos="0.00552263 0.00288916 -0.000956621" mass="0.0224745" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_2" type="mesh" mesh="collision_2" pos="0.00552263 0.00288916 -0.000956621" mass="0.0179535" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_3" type="mesh" mesh="collision_3" pos="0.00552263 0.00288916 -0.000956621" mass="0.0245334" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_visual" type="mesh" mesh="visual" pos="0.00552263 0.00288916 -0.000956621" material="visual" mass="0" group="2" contype="0" conaffinity="0" />
+    </body>
+  </worldbody>
+</mujoco>

@@ -1,0 +1,24 @@
+<mujoco model="mug">
+  <!-- mug: written by components.simulation.mjcf from its object config; the simulator resets masses and contacts from the config when it composes a scene -->
+  <compiler meshdir="." texturedir="." />
+  <asset>
+    <mesh name="collision_0" file="textured_coacd_0.stl" />
+    <mesh name="collision_1" file="textured_coacd_1.stl" />
+    <mesh name="collision_2" file="textured_coacd_2.stl" />
+    <mesh name="collision_3" file="textured_coacd_3.stl" />
+    <mesh name="collision_4" file="textured_coacd_4.stl" />
+    <mesh name="visual" file="textured.obj" />
+    <texture name="visual" type="2d" file="texture_map.png" />
+    <material name="visual" texture="visual" specular="0.1" />
+  </asset>
+  <worldbody>
+    <body name="object">
+      <geom name="object_0" type="mesh" mesh="collision_0" pos="-0.00143293 0.00547278 -0.013212" mass="0.0300891" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_1" type="mesh" mesh="collision_1" pos="-0.00143293 0.00547278 -0.013212" mass="0.0285583" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_2" type="mesh" mesh="collision_2" pos="-0.00143293 0.00547278 -0.013212" mass="0.0145395" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_3" type="mesh" mesh="collision_3" pos="-0.00143293 0.00547278 -0.013212" mass="0.0281393" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_4" type="mesh" mesh="collision_4" pos="-0.00143293 0.00547278 -0.013212" mass="0.0166737" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_visual" type="mesh" mesh="visual" pos="-0.00143293 0.00547278 -0.013212" material="visual" mass="0" group="2" contype="0" conaffinity="0" />
+    </body>
+  </worldbody>
+</mujoco>

@@ -1,0 +1,94 @@
+"""MJCF files of the assets: an object's MJCF (its convex collision pieces as mesh geoms in the
+object frame, the visual mesh in a visual-only group) written from its config, and the paths of
+the scene's MJCF (table + pusher, obstacle) that `scene.py` composes with MjSpec.
+
+Writing is plain XML (no MuJoCo needed); `scene.py` loads what is written here, so one function
+decides the layout of every object MJCF, the YCB ones and those of `activepusher object add`.
+"""
+
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from components.objects import ObjectConfig, assets_dir
+
+COLLISION_GROUP = 3  # hidden by default in MuJoCo's viewer and renderer
+VISUAL_GROUP = 2  # shown by default
+OBJECT_RGBA = "0.85 0.55 0.2 1"
+
+
+def scene_mjcf() -> Path:
+    """The table, the pusher rod and its servos (numbers set from configs when composed)."""
+    return assets_dir() / "scene" / "table.xml"
+
+
+def obstacle_mjcf() -> Path:
+    """One cylinder obstacle (attached once per obstacle, radius/height/position from configs)."""
+    return assets_dir() / "scene" / "obstacle.xml"
+
+
+def object_mjcf(obj: ObjectConfig) -> Path:
+    return obj.mesh.path() / obj.mesh.mjcf
+
+
+def _fmt(v) -> str:
+    return " ".join(f"{float(x):.6g}" for x in np.atleast_1d(v))
+
+
+def texture_of(obj_file: Path) -> str | None:
+    """The diffuse texture (map_Kd) named by an OBJ's material library, if any."""
+    lib = None
+    for line in obj_file.open(errors="replace"):
+        if line.startswith("mtllib"):
+            lib = obj_file.parent / line.split(None, 1)[1].strip()
+            break
+        if line.startswith(("v ", "f ")):
+            break
+    if lib is None or not lib.is_file():
+        return None
+    m = re.search(r"^\s*map_Kd\s+(\S+)", lib.read_text(errors="replace"), flags=re.M)
+    return m.group(1) if m and (lib.parent / m.group(1)).is_file() else None
+
+
+def object_mjcf_text(obj: ObjectConfig) -> str:
+    """The MJCF of a mesh object: body `object` in the object frame (origin at the box centre:
+    each mesh geom is offset by minus the pieces' bounding-box centre), collision pieces
+    `object_<i>` with masses by volume summing to `mass`, the visual mesh `object_visual`
+    (massless, no contacts). Paths are relative to the file itself."""
+    folder = obj.mesh.path()
+    cm = obj.mesh.collision_mesh()
+    offset = _fmt(obj.mesh_offset())
+    root = ET.Element("mujoco", model=obj.name)
+    root.append(ET.Comment(f" {obj.name}: written by components.simulation.mjcf from its object config; "
+                           "the simulator resets masses and contacts from the config when it composes a scene "))
+    ET.SubElement(root, "compiler", meshdir=".", texturedir=".")
+    asset = ET.SubElement(root, "asset")
+    body_parent = ET.SubElement(root, "worldbody")
+    body = ET.SubElement(body_parent, "body", name="object")
+    masses = obj.geom_masses()
+    for i, (f, m) in enumerate(zip(cm.files, masses)):
+        ET.SubElement(asset, "mesh", name=f"collision_{i}", file=f.relative_to(folder).as_posix())
+        ET.SubElement(body, "geom", name=f"object_{i}", type="mesh", mesh=f"collision_{i}", pos=offset,
+                      mass=f"{m:.6g}", group=str(COLLISION_GROUP), contype="0", conaffinity="0", rgba=OBJECT_RGBA)
+    if obj.mesh.visual and (folder / obj.mesh.visual).is_file():
+        ET.SubElement(asset, "mesh", name="visual", file=obj.mesh.visual)
+        tex = texture_of(folder / obj.mesh.visual)
+        if tex:
+            ET.SubElement(asset, "texture", name="visual", type="2d", file=tex)
+            ET.SubElement(asset, "material", name="visual", texture="visual", specular="0.1")
+        else:
+            ET.SubElement(asset, "material", name="visual", rgba=OBJECT_RGBA)
+        ET.SubElement(body, "geom", name="object_visual", type="mesh", mesh="visual", pos=offset, material="visual",
+                      mass="0", group=str(VISUAL_GROUP), contype="0", conaffinity="0")
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def write_object_mjcf(obj: ObjectConfig) -> Path:
+    path = object_mjcf(obj)
+    path.write_text(object_mjcf_text(obj))
+    return path
