@@ -1,6 +1,7 @@
 """Collision meshes of an object: convex pieces (STL files) read with numpy, their volumes,
-centroids and bounding box, and the translation that puts the object frame where DESIGN.md
-wants it (the centre of the bounding box).
+centroids and bounding box, and the rigid transform that puts them in the object frame DESIGN.md
+wants: resting on the table (the mesh-frame direction `up` turned to +z) with the origin at the
+centre of the bounding box.
 
 Plain numpy on purpose: `load_object` runs in every process that touches an object (planner,
 learner, each simulator actor), and importing trimesh costs ~0.8 s there. Binary STL is what
@@ -53,7 +54,7 @@ def volume_and_centroid(tri: np.ndarray) -> tuple[float, np.ndarray]:
     return abs(vol), centroid
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CollisionMesh:
     """The convex pieces of an object in the mesh's own frame, and the offset to the object frame."""
 
@@ -92,6 +93,68 @@ def _load(files: tuple[Path, ...], stamps: tuple[float, ...]) -> CollisionMesh:
         vols.append(vol)
         cents.append(c)
     return CollisionMesh(files=files, triangles=tuple(tris), volumes=np.array(vols), centroids=np.array(cents))
+
+
+def rotation_to_z(up: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3, 3) taking direction `up` to +z (no turn about z beyond that)."""
+    n = np.asarray(up, dtype=np.float64)
+    n = n / np.linalg.norm(n)
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(n, z)
+    s, c = float(np.linalg.norm(axis)), float(n @ z)
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    k = axis / s
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + s * K + (1 - c) * K @ K
+
+
+def quat_of(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of a rotation matrix (MuJoCo's convention)."""
+    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    if w > 1e-6:
+        return np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])
+    i = int(np.argmax(np.diag(R)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    q = np.zeros(4)
+    q[i + 1] = np.sqrt(max(0.0, 1.0 + R[i, i] - R[j, j] - R[k, k])) / 2
+    q[0] = (R[k, j] - R[j, k]) / (4 * q[i + 1])
+    q[j + 1] = (R[j, i] + R[i, j]) / (4 * q[i + 1])
+    q[k + 1] = (R[k, i] + R[i, k]) / (4 * q[i + 1])
+    return q
+
+
+@dataclass(frozen=True)
+class PlacedMesh:
+    """Collision pieces in the object frame: x' = R x + t, with R turning the resting direction
+    `up` to +z and t putting the bounding-box centre at the origin."""
+
+    R: np.ndarray
+    t: np.ndarray
+    pieces: tuple[np.ndarray, ...]  # vertices (N, 3) per piece, object frame
+    centroids: np.ndarray  # (P, 3), object frame
+    volumes: np.ndarray
+
+    @property
+    def extents(self) -> np.ndarray:
+        v = np.concatenate(self.pieces)
+        return np.ptp(v, axis=0)
+
+
+@functools.lru_cache(maxsize=64)
+def _place(cm: CollisionMesh, up: tuple[float, float, float]) -> PlacedMesh:
+    R = rotation_to_z(np.array(up))
+    rotated = [t.reshape(-1, 3) @ R.T for t in cm.triangles]
+    v = np.concatenate(rotated)
+    t = -(v.min(0) + v.max(0)) / 2
+    return PlacedMesh(R=R, t=t, pieces=tuple(r + t for r in rotated), centroids=cm.centroids @ R.T + t,
+                      volumes=cm.volumes)
+
+
+def place_mesh(cm: CollisionMesh, up: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> PlacedMesh:
+    """The pieces turned to rest on the table (`up`: the mesh-frame direction that points up)
+    and centred on their bounding box (cached)."""
+    return _place(cm, tuple(float(u) for u in up))
 
 
 def load_collision_mesh(folder: Path, pattern: str) -> CollisionMesh:

@@ -30,7 +30,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from components.config import CONFIG_ROOT, REPO_ROOT, StrictModel, known_names, load_named
-from components.meshes import CollisionMesh, MeshError, load_collision_mesh
+from components.meshes import CollisionMesh, MeshError, PlacedMesh, load_collision_mesh, place_mesh
 
 Positive = Annotated[float, Field(gt=0)]
 Vec3 = tuple[float, float, float]
@@ -57,6 +57,9 @@ class MeshConfig(StrictModel):
     collision: str = "collision_*.stl"  # glob of the convex pieces, in the folder
     visual: str | None = "visual.obj"  # rendering only (figures, videos)
     mjcf: str = "object.xml"
+    # the mesh-frame direction that points up when the object rests on the table (a stable pose
+    # of the pieces' hull with their centre of mass, found with trimesh by `object add`)
+    up: Vec3 = (0.0, 0.0, 1.0)
 
     def path(self) -> Path:
         p = Path(self.folder)
@@ -64,6 +67,10 @@ class MeshConfig(StrictModel):
 
     def collision_mesh(self) -> CollisionMesh:
         return load_collision_mesh(self.path(), self.collision)
+
+    def placed(self) -> PlacedMesh:
+        """The pieces in the object frame (resting, centred on their bounding box)."""
+        return place_mesh(self.collision_mesh(), self.up)
 
 
 class GeomConfig(StrictModel):
@@ -200,7 +207,7 @@ class ObjectConfig(StrictModel):
         if self.mesh is None:
             raise ValueError("geometry: mesh needs a mesh: {folder: ...} section")
         try:
-            got = self.mesh.collision_mesh().extents
+            got = self.mesh.placed().extents
         except MeshError as e:
             raise ValueError(str(e)) from None
         want = np.array([self.size_xy[0], self.size_xy[1], self.height])
@@ -243,14 +250,9 @@ class ObjectConfig(StrictModel):
     def uses_mesh(self) -> bool:
         return self.geometry == "mesh"
 
-    def mesh_offset(self) -> np.ndarray:
-        """Translation (3,) from the mesh's frame to the object frame: minus its box centre."""
-        return -self.mesh.collision_mesh().centre
-
     def mesh_pieces(self) -> list[np.ndarray]:
         """The collision pieces' vertices, each (N, 3), in the object frame (mesh geometry only)."""
-        cm = self.mesh.collision_mesh()
-        return [t.reshape(-1, 3) + self.mesh_offset() for t in cm.triangles]
+        return list(self.mesh.placed().pieces)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounding box (lo, hi) of the simulated shape in the object frame."""
@@ -264,7 +266,7 @@ class ObjectConfig(StrictModel):
         """Mass (kg) of each collision piece (mesh: by volume) or primitive (volume × density_scale),
         scaled to the total `mass`."""
         if self.uses_mesh:
-            w = self.mesh.collision_mesh().volumes
+            w = self.mesh.placed().volumes
         else:
             w = np.array([g.volume() * g.density_scale for g in self.shape()])
         return self.mass * w / w.sum()
@@ -273,7 +275,7 @@ class ObjectConfig(StrictModel):
         """Centre of mass (3,) in the object frame (pieces weighted by their masses)."""
         m = self.geom_masses()
         if self.uses_mesh:
-            centres = self.mesh.collision_mesh().centroids + self.mesh_offset()
+            centres = self.mesh.placed().centroids
         else:
             centres = np.array([g.centre() for g in self.shape()])
         return (m[:, None] * centres).sum(0) / m.sum()

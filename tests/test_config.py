@@ -8,11 +8,12 @@ from components.objects import ObjectConfig, known_objects, load_object
 def test_the_four_paper_objects_load_with_their_extents():
     assert known_objects() == ["banana", "cracker_box", "mug", "mustard_bottle"]
     box = load_object("cracker_box")
-    assert box.size_xy == (0.1636, 0.2138) and box.mass == pytest.approx(0.411)
+    # the extents of the YCB collision mesh at rest (the authors' visual-mesh box was 0.1636 x 0.2138)
+    assert box.size_xy == (0.1661, 0.2159) and box.mass == pytest.approx(0.411) and box.geometry == "mesh"
 
 
 def test_overrides_change_values_and_are_typed():
-    box = load_object("cracker_box", ["mass=0.5", "size_xy=[0.2, 0.3]"])
+    box = load_object("cracker_box", ["geometry=primitives", "mass=0.5", "size_xy=[0.2, 0.3]"])
     assert box.mass == 0.5 and box.size_xy == (0.2, 0.3)
 
 
@@ -59,7 +60,7 @@ def test_dump_round_trips_and_hash_tracks_content(tmp_path):
     again = load(ObjectConfig, path)
     assert again == box and config_hash(again) == config_hash(box)
     assert config_hash(load_object("cracker_box", ["mass=0.4"])) != config_hash(box)
-    assert flatten(box)["size_xy"] == [0.1636, 0.2138]
+    assert flatten(box)["size_xy"] == [0.1661, 0.2159]
     assert yaml.safe_load(dump(box))["name"] == "cracker_box"
 
 

@@ -13,7 +13,9 @@ from components.simulation import SKIPPED, PushSimulator, SimConfig, StartPoseEr
 
 @pytest.fixture(scope="module")
 def box_sim():
-    return PushSimulator(load_object("cracker_box"))
+    # the ideal box: these tests check the simulator's mechanics (symmetry, isotropy, outcomes);
+    # the YCB mesh's coarse convex pieces rest on a few uneven points (tests/test_assets.py)
+    return PushSimulator(load_object("cracker_box", ["geometry=primitives"]))
 
 
 def test_centred_push_from_plus_x_moves_box_towards_minus_x_by_the_distance(box_sim):
@@ -68,8 +70,9 @@ def test_each_object_rests_where_placed_with_its_mass(name):
     assert r.min_distance > -sim.sim.max_penetration
 
 
-def test_mustard_bottle_mass_sits_towards_the_cap_end():
-    sim = PushSimulator(load_object("mustard_bottle"))
+def test_primitive_mustard_bottle_mass_sits_towards_the_cap_end():
+    # the primitive model's density_scale; the mesh's uniform density puts it the other way (test_assets)
+    sim = PushSimulator(load_object("mustard_bottle", ["geometry=primitives"]))
     com = sim.model.body_ipos[sim.index.obj_body]
     assert com[1] > 0.01 and abs(com[0]) < 1e-9
     # so a centred push on the +x face turns it: the centre of mass is not on the push line
@@ -145,14 +148,15 @@ def test_object_geometry_must_match_its_extents():
     with pytest.raises(ConfigError, match="centred"):
         validate(ObjectConfig, {"name": "x", "size_xy": [0.1, 0.2], "height": 0.05, "mass": 0.1,
                                 "geoms": [{"type": "box", "pos": [0.01, 0, 0], "half_size": [0.05, 0.1, 0.025]}]})
-    lo, hi = load_object("banana").bounds()
-    np.testing.assert_allclose(hi - lo, [0.0692, 0.1976, 0.0363], atol=1e-4)
+    banana = load_object("banana", ["geometry=primitives"])
+    lo, hi = banana.bounds()
+    np.testing.assert_allclose(hi - lo, [*banana.size_xy, banana.height], atol=1e-4)
 
 
 def test_a_size_override_resizes_the_simulated_box():
-    big = load_object("cracker_box", ["size_xy=[0.2, 0.3]"])
+    big = load_object("cracker_box", ["geometry=primitives", "size_xy=[0.2, 0.3]"])
     sim = PushSimulator(big)
-    np.testing.assert_allclose(sim.model.geom("object_0").size, [0.1, 0.15, 0.03585])
+    np.testing.assert_allclose(sim.model.geom("object_0").size, [0.1, 0.15, big.height / 2])
     r = sim.push(np.zeros(3), np.array([1, 0.0, 0.1]))  # the rod starts outside the larger +y face
     assert r.ok and r.delta[1] == pytest.approx(-0.1, abs=0.005)
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from components.meshes import quat_of
 from components.objects import ObjectConfig, assets_dir
 
 COLLISION_GROUP = 3  # hidden by default in MuJoCo's viewer and renderer
@@ -55,13 +56,16 @@ def texture_of(obj_file: Path) -> str | None:
 
 
 def object_mjcf_text(obj: ObjectConfig) -> str:
-    """The MJCF of a mesh object: body `object` in the object frame (origin at the box centre:
-    each mesh geom is offset by minus the pieces' bounding-box centre), collision pieces
+    """The MJCF of a mesh object: body `object` in the object frame (each mesh geom placed by the
+    transform that rests the mesh on the table with its box centre at the origin), collision pieces
     `object_<i>` with masses by volume summing to `mass`, the visual mesh `object_visual`
     (massless, no contacts). Paths are relative to the file itself."""
     folder = obj.mesh.path()
     cm = obj.mesh.collision_mesh()
-    offset = _fmt(obj.mesh_offset())
+    placed = obj.mesh.placed()
+    frame = {"pos": _fmt(placed.t)}
+    if not np.allclose(placed.R, np.eye(3)):
+        frame["quat"] = _fmt(quat_of(placed.R))
     root = ET.Element("mujoco", model=obj.name)
     root.append(ET.Comment(f" {obj.name}: written by components.simulation.mjcf from its object config; "
                            "the simulator resets masses and contacts from the config when it composes a scene "))
@@ -72,7 +76,7 @@ def object_mjcf_text(obj: ObjectConfig) -> str:
     masses = obj.geom_masses()
     for i, (f, m) in enumerate(zip(cm.files, masses)):
         ET.SubElement(asset, "mesh", name=f"collision_{i}", file=f.relative_to(folder).as_posix())
-        ET.SubElement(body, "geom", name=f"object_{i}", type="mesh", mesh=f"collision_{i}", pos=offset,
+        ET.SubElement(body, "geom", name=f"object_{i}", type="mesh", mesh=f"collision_{i}", **frame,
                       mass=f"{m:.6g}", group=str(COLLISION_GROUP), contype="0", conaffinity="0", rgba=OBJECT_RGBA)
     if obj.mesh.visual and (folder / obj.mesh.visual).is_file():
         ET.SubElement(asset, "mesh", name="visual", file=obj.mesh.visual)
@@ -82,7 +86,7 @@ def object_mjcf_text(obj: ObjectConfig) -> str:
             ET.SubElement(asset, "material", name="visual", texture="visual", specular="0.1")
         else:
             ET.SubElement(asset, "material", name="visual", rgba=OBJECT_RGBA)
-        ET.SubElement(body, "geom", name="object_visual", type="mesh", mesh="visual", pos=offset, material="visual",
+        ET.SubElement(body, "geom", name="object_visual", type="mesh", mesh="visual", **frame, material="visual",
                       mass="0", group=str(VISUAL_GROUP), contype="0", conaffinity="0")
     ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"

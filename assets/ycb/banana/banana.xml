@@ -12,11 +12,11 @@
   </asset>
   <worldbody>
     <body name="object">
-      <geom name="object_0" type="mesh" mesh="collision_0" pos="0.00552263 0.00288916 -0.000956621" mass="0.00103855" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_1" type="mesh" mesh="collision_1" pos="0.00552263 0.00288916 -0.000956621" mass="0.0224745" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_2" type="mesh" mesh="collision_2" pos="0.00552263 0.00288916 -0.000956621" mass="0.0179535" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_3" type="mesh" mesh="collision_3" pos="0.00552263 0.00288916 -0.000956621" mass="0.0245334" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_visual" type="mesh" mesh="visual" pos="0.00552263 0.00288916 -0.000956621" material="visual" mass="0" group="2" contype="0" conaffinity="0" />
+      <geom name="object_0" type="mesh" mesh="collision_0" pos="0.00517606 0.00298955 -0.00155036" quat="0.999228 -0.00600471 -0.0388305 0" mass="0.00103855" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_1" type="mesh" mesh="collision_1" pos="0.00517606 0.00298955 -0.00155036" quat="0.999228 -0.00600471 -0.0388305 0" mass="0.0224745" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_2" type="mesh" mesh="collision_2" pos="0.00517606 0.00298955 -0.00155036" quat="0.999228 -0.00600471 -0.0388305 0" mass="0.0179535" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_3" type="mesh" mesh="collision_3" pos="0.00517606 0.00298955 -0.00155036" quat="0.999228 -0.00600471 -0.0388305 0" mass="0.0245334" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_visual" type="mesh" mesh="visual" pos="0.00517606 0.00298955 -0.00155036" quat="0.999228 -0.00600471 -0.0388305 0" material="visual" mass="0" group="2" contype="0" conaffinity="0" />
     </body>
   </worldbody>
 </mujoco>

@@ -10,9 +10,9 @@
   </asset>
   <worldbody>
     <body name="object">
-      <geom name="object_0" type="mesh" mesh="collision_0" pos="-0.000664726 -0.00114384 -0.0010562" mass="0.26035" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_1" type="mesh" mesh="collision_1" pos="-0.000664726 -0.00114384 -0.0010562" mass="0.15065" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_visual" type="mesh" mesh="visual" pos="-0.000664726 -0.00114384 -0.0010562" material="visual" mass="0" group="2" contype="0" conaffinity="0" />
+      <geom name="object_0" type="mesh" mesh="collision_0" pos="-0.000666295 -0.00115635 -0.00175743" quat="0.999988 -0.00484983 0.000349988 0" mass="0.26035" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_1" type="mesh" mesh="collision_1" pos="-0.000666295 -0.00115635 -0.00175743" quat="0.999988 -0.00484983 0.000349988 0" mass="0.15065" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_visual" type="mesh" mesh="visual" pos="-0.000666295 -0.00115635 -0.00175743" quat="0.999988 -0.00484983 0.000349988 0" material="visual" mass="0" group="2" contype="0" conaffinity="0" />
     </body>
   </worldbody>
 </mujoco>

@@ -13,12 +13,12 @@
   </asset>
   <worldbody>
     <body name="object">
-      <geom name="object_0" type="mesh" mesh="collision_0" pos="-0.00143293 0.00547278 -0.013212" mass="0.0300891" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_1" type="mesh" mesh="collision_1" pos="-0.00143293 0.00547278 -0.013212" mass="0.0285583" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_2" type="mesh" mesh="collision_2" pos="-0.00143293 0.00547278 -0.013212" mass="0.0145395" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_3" type="mesh" mesh="collision_3" pos="-0.00143293 0.00547278 -0.013212" mass="0.0281393" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_4" type="mesh" mesh="collision_4" pos="-0.00143293 0.00547278 -0.013212" mass="0.0166737" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
-      <geom name="object_visual" type="mesh" mesh="visual" pos="-0.00143293 0.00547278 -0.013212" material="visual" mass="0" group="2" contype="0" conaffinity="0" />
+      <geom name="object_0" type="mesh" mesh="collision_0" pos="-0.00244935 0.00511488 -0.0139932" quat="0.999932 -0.00560053 0.010251 0" mass="0.0300891" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_1" type="mesh" mesh="collision_1" pos="-0.00244935 0.00511488 -0.0139932" quat="0.999932 -0.00560053 0.010251 0" mass="0.0285583" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_2" type="mesh" mesh="collision_2" pos="-0.00244935 0.00511488 -0.0139932" quat="0.999932 -0.00560053 0.010251 0" mass="0.0145395" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_3" type="mesh" mesh="collision_3" pos="-0.00244935 0.00511488 -0.0139932" quat="0.999932 -0.00560053 0.010251 0" mass="0.0281393" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_4" type="mesh" mesh="collision_4" pos="-0.00244935 0.00511488 -0.0139932" quat="0.999932 -0.00560053 0.010251 0" mass="0.0166737" group="3" contype="0" conaffinity="0" rgba="0.85 0.55 0.2 1" />
+      <geom name="object_visual" type="mesh" mesh="visual" pos="-0.00244935 0.00511488 -0.0139932" quat="0.999932 -0.00560053 0.010251 0" material="visual" mass="0" group="2" contype="0" conaffinity="0" />
     </body>
   </worldbody>
 </mujoco>
