@@ -29,7 +29,7 @@ RESERVED = {"ycb", "scene"}  # folders under assets/ that are not user objects
 MIN_EXTENT = 0.005  # m: anything thinner is degenerate for pushing
 # CoACD settings: coarse (a push sees the hull of each part), seconds on a small mesh
 COACD = dict(threshold=0.1, max_convex_hull=8, preprocess_mode="off", resolution=1000, mcts_iterations=50,
-             mcts_depth=2, mcts_nodes=10, max_ch_vertex=32, seed=0)
+             mcts_max_depth=2, mcts_nodes=10, decimate=True, max_ch_vertex=32, seed=0)
 
 
 class ObjectImportError(ConfigError):

@@ -8,7 +8,7 @@ import pytest
 from components.objects import load_object
 from components.scene import ObstacleConfig
 from components.simulation import PushSimulator
-from components.simulation.figures import plot_push, plot_sequence, primitive_outline
+from components.simulation.figures import outlines, plot_push, plot_sequence
 from orchestration.cli import main
 from orchestration.collection import CollectJob, collect
 from orchestration.runtime import LocalRuntime
@@ -16,9 +16,10 @@ from orchestration.runtime import LocalRuntime
 
 def test_footprint_outlines_span_the_object_extents():
     for name in ("banana", "mug", "mustard_bottle", "cracker_box"):
-        obj = load_object(name)
-        pts = np.concatenate([primitive_outline(g) for g in obj.shape()])
-        np.testing.assert_allclose(pts.max(0) - pts.min(0), obj.size_xy, atol=2e-3)
+        for geometry in ("mesh", "primitives"):
+            obj = load_object(name, [f"geometry={geometry}"])
+            pts = np.concatenate(outlines(obj))
+            np.testing.assert_allclose(pts.max(0) - pts.min(0), obj.size_xy, atol=2e-3)
 
 
 def test_push_and_sequence_figures_are_written(tmp_path):
@@ -27,7 +28,7 @@ def test_push_and_sequence_figures_are_written(tmp_path):
     sim = PushSimulator(obj, obstacles=obstacles)
     r = sim.push(np.zeros(3), np.array([0, 0.1, 0.1]))
     fig = plot_push(r, obj, sim.table, obstacles)
-    assert len(fig.axes[0].patches) >= 1 + 1 + 2 * len(obj.shape())  # table, obstacle, footprints
+    assert len(fig.axes[0].patches) >= 1 + 1 + 2 * len(outlines(obj))  # table, obstacle, footprints
     fig.savefig(tmp_path / "push.png")
     seq = sim.execute_sequence(np.zeros(3), np.array([[0, 0.0, 0.05], [1, 0.0, 0.05]]))
     plot_sequence(seq, obj, sim.table, obstacles).savefig(tmp_path / "seq.png")

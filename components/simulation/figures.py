@@ -1,5 +1,7 @@
 """Top-down matplotlib figures of a push and of a push sequence: the table, obstacles, the
-object's footprint (the outline of its primitives) before and after, and the rod's path."""
+object's footprint (the outline of each collision piece or primitive seen from above) before and
+after, and the rod's path. (The textured meshes appear in the MuJoCo-rendered video and
+snapshot, `components.simulation.video`.)"""
 
 from __future__ import annotations
 
@@ -46,10 +48,18 @@ def primitive_outline(g: GeomConfig) -> np.ndarray:
     return xy[ConvexHull(xy).vertices]
 
 
+def outlines(obj: ObjectConfig) -> list[np.ndarray]:
+    """The object's shape from above, in the object frame: one convex outline (K, 2) per mesh
+    collision piece (`geometry: mesh`) or per primitive."""
+    if obj.uses_mesh:
+        return [v[:, :2][ConvexHull(v[:, :2]).vertices] for v in obj.mesh_pieces()]
+    return [primitive_outline(g) for g in obj.shape()]
+
+
 def draw_object(ax: Any, obj: ObjectConfig, pose: np.ndarray, **style: Any) -> None:
-    """The object's primitives' outlines at planar pose (x, y, θ), and its frame's x axis."""
-    for g in obj.shape():
-        ax.add_patch(Polygon(se2.transform_points(np.asarray(pose), primitive_outline(g)), closed=True, **style))
+    """The object's outlines at planar pose (x, y, θ), and its frame's x axis."""
+    for ring in outlines(obj):
+        ax.add_patch(Polygon(se2.transform_points(np.asarray(pose), ring), closed=True, **style))
     tip = se2.transform_points(np.asarray(pose), np.array([[obj.size_xy[0] / 2, 0.0]]))[0]
     ax.plot([pose[0], tip[0]], [pose[1], tip[1]], color=style.get("edgecolor", "k"), lw=0.8)
 

@@ -98,7 +98,8 @@ def _main(arg: str) -> None:
 
     job = json.loads(arg)
     sim = PushSimulator(ObjectConfig.model_validate(job["obj"]), TableConfig.model_validate(job["table"]),
-                        [ObstacleConfig.model_validate(o) for o in job["obstacles"]], SimConfig.model_validate(job["sim"]))
+                        [ObstacleConfig.model_validate(o) for o in job["obstacles"]], SimConfig.model_validate(job["sim"]),
+                        visual=True)  # the textured visual mesh of a mesh object
     render_push_video(sim, np.array(job["start"]), np.array(job["u"]), job["path"])
 
 

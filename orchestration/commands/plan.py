@@ -18,6 +18,8 @@ from components.planning.tasks import known_tasks, load_task
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="plan and execute push tasks with SST (uniform or active sampling)")
     p.add_argument("--task", required=True, help=f"one of {', '.join(known_tasks())}")
+    p.add_argument("--object", help="push this object instead of the task's own (e.g. one made by `object add`); "
+                                    "same as --set object=NAME")
     p.add_argument("--model", required=True, metavar="CHECKPOINT",
                    help="a model checkpoint (.pt) trained on the task's object, or 'physics' for the analytical model")
     p.add_argument("--train-data", type=Path, metavar="PARQUET",
@@ -93,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--problems must be at least 1, got {args.problems}")
     if args.time_limit is not None and not args.time_limit > 0:
         raise UsageError(f"--time-limit must be positive, got {args.time_limit}")
-    task = load_task(args.task, args.overrides)
+    task = load_task(args.task, args.overrides + ([f"object={args.object}"] if args.object else []))
     if args.model == "physics" and args.sampler == "active":
         raise UsageError("--sampler active needs a learned model: the analytical model has no posterior variance "
                          "(use --sampler uniform with --model physics)")
