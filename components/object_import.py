@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 import shutil
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -96,7 +97,9 @@ def load_mesh(path: Path):
     if not path.is_file():
         raise ObjectImportError(f"--mesh {path}: no such file")
     try:
-        mesh = trimesh.load(path, force="mesh", process=True)
+        with warnings.catch_warnings(), np.errstate(all="ignore"):  # the error below says what matters
+            warnings.simplefilter("ignore")
+            mesh = trimesh.load(path, force="mesh", process=True)
     except Exception as e:  # noqa: BLE001 - whatever the parser says, it is unreadable
         raise ObjectImportError(f"--mesh {path}: not a readable mesh ({type(e).__name__}: {e})") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) < 4:

@@ -245,3 +245,21 @@ def test_object_add_force_overwrites(user_dirs, tmp_path, capsys):
     assert main(["object", "add", "lblock", "--mesh", str(mesh), "--mass", "0.5"]) == 2
     assert main(["object", "add", "lblock", "--mesh", str(mesh), "--mass", "0.5", "--force"]) == 0
     assert load_object("lblock").mass == 0.5
+
+
+def test_render_shows_the_textured_mesh(tmp_path, capsys):
+    from PIL import Image
+
+    from components.simulation.video import RenderingUnavailable, find_offscreen_gl
+
+    try:
+        find_offscreen_gl()
+    except RenderingUnavailable as e:
+        pytest.skip(str(e))
+    png = tmp_path / "box.png"
+    assert main(["simulate", "--object", "cracker_box", "--push", "1,0.2,0.1", "--render", str(png),
+                 "--figure", str(tmp_path / "fig.png")]) == 0
+    rgb = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    # the Cheez-It box's printed red (the primitive box is a flat orange, green channel ~140)
+    red = (rgb[..., 0] > 150) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)
+    assert red.mean() > 0.01

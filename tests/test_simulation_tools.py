@@ -52,3 +52,5 @@ def test_sim_benchmark_reports_rates_and_ratios(capsys):
     assert out["steps_per_push"] >= 1000 and out["raw_mj_step_per_s"] > 0
     assert out["one_core_vs_limit"] == pytest.approx(out["one_core_pushes_per_s"] / out["limit_pushes_per_s"])
     assert out["alt_timestep"]["timestep"] == 0.004
+    assert out["geometry"] == "mesh" and out["alt_geometry"]["geometry"] == "primitives"
+    assert out["alt_geometry"]["se2_difference_max"] >= out["alt_geometry"]["se2_difference_mean"] >= 0

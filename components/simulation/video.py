@@ -43,11 +43,13 @@ def find_offscreen_gl() -> str:
     raise RenderingUnavailable("offscreen MuJoCo rendering is not available (" + "; ".join(tried) + "); video skipped")
 
 
-def render_push_video(sim, start_pose: np.ndarray, u: np.ndarray, path: str | Path, fps: int = 25,
-                      size: tuple[int, int] = (480, 360)) -> Path:
-    """Replay push u from start_pose in `sim` (a PushSimulator), rendering frames from above at an
-    angle, and save them as an animated GIF. MUJOCO_GL must already name a working backend
-    (see find_offscreen_gl) before mujoco creates its first GL context."""
+def render_push_video(sim, start_pose: np.ndarray, u: np.ndarray, path: str | Path | None, fps: int = 25,
+                      size: tuple[int, int] = (480, 360), snapshot: str | Path | None = None) -> Path | None:
+    """Replay push u from start_pose in `sim` (a PushSimulator built with visual=True, so a mesh
+    object shows its textured visual mesh), rendering frames from above at an angle, and save them
+    as an animated GIF at `path` and/or the last frame (the object at rest) as a PNG `snapshot`.
+    MUJOCO_GL must already name a working backend (see find_offscreen_gl) before mujoco creates
+    its first GL context."""
     from PIL import Image
 
     result = sim.push(start_pose, u)
@@ -69,25 +71,33 @@ def render_push_video(sim, start_pose: np.ndarray, u: np.ndarray, path: str | Pa
             if k % every == 0:
                 renderer.update_scene(d, camera=cam)
                 frames.append(Image.fromarray(renderer.render()))
+    if snapshot is not None:
+        Path(snapshot).parent.mkdir(parents=True, exist_ok=True)
+        frames[-1].save(snapshot)
+    if path is None:
+        return None
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     frames[0].save(out, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
     return out
 
 
-def save_push_video(obj, table, obstacles, sim_config, start_pose, u, path: str | Path) -> tuple[Path, str]:
-    """Render push u as a GIF in a child process with a working MUJOCO_GL (GL is chosen when
-    mujoco is first imported, so this process cannot switch it). Returns (path, backend)."""
+def save_push_video(obj, table, obstacles, sim_config, start_pose, u, path: str | Path | None,
+                    snapshot: str | Path | None = None) -> tuple[Path | None, str]:
+    """Render push u as a GIF (and/or a PNG of its end) in a child process with a working
+    MUJOCO_GL (GL is chosen when mujoco is first imported, so this process cannot switch it).
+    Returns (path, backend)."""
     gl = find_offscreen_gl()
     job = {"obj": obj.model_dump(mode="json"), "table": table.model_dump(mode="json"),
            "obstacles": [o.model_dump(mode="json") for o in obstacles], "sim": sim_config.model_dump(mode="json"),
-           "start": list(map(float, start_pose)), "u": list(map(float, u)), "path": str(path)}
+           "start": list(map(float, start_pose)), "u": list(map(float, u)),
+           "path": None if path is None else str(path), "snapshot": None if snapshot is None else str(snapshot)}
     env = {**os.environ, "MUJOCO_GL": gl, "PYOPENGL_PLATFORM": gl}
     p = subprocess.run([sys.executable, "-m", "components.simulation.video", json.dumps(job)], env=env,
                        capture_output=True, text=True, timeout=600)
     if p.returncode != 0:
         raise RenderingUnavailable(f"rendering with MUJOCO_GL={gl} failed: {(p.stderr.strip().splitlines() or ['?'])[-1]}")
-    return Path(path), gl
+    return (None if path is None else Path(path)), gl
 
 
 def _main(arg: str) -> None:
@@ -100,7 +110,7 @@ def _main(arg: str) -> None:
     sim = PushSimulator(ObjectConfig.model_validate(job["obj"]), TableConfig.model_validate(job["table"]),
                         [ObstacleConfig.model_validate(o) for o in job["obstacles"]], SimConfig.model_validate(job["sim"]),
                         visual=True)  # the textured visual mesh of a mesh object
-    render_push_video(sim, np.array(job["start"]), np.array(job["u"]), job["path"])
+    render_push_video(sim, np.array(job["start"]), np.array(job["u"]), job["path"], snapshot=job["snapshot"])
 
 
 if __name__ == "__main__":

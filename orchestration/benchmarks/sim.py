@@ -10,6 +10,8 @@ scene measured in the same process.
 - two workers: two simulator actors on Ray labelling pushes in shards, as `collect` does
   (after start-up), alternated block by block with one actor doing the same: speed-up.
 - timestep alternative: speed and accuracy (SE(2) difference of the effects) at a larger step.
+- geometry alternative: the same pushes on the object's other shape (YCB mesh vs primitives):
+  pushes/s ratio and the SE(2) difference of the effects.
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.add_argument("--object", default="cracker_box", help=f"one of {', '.join(known_objects())}")
     p.add_argument("--pushes", type=int, default=100, help="pushes per measurement")
     p.add_argument("--alt-timestep", type=float, default=0.005, help="larger timestep to compare (0: skip)")
+    p.add_argument("--geometry", choices=["mesh", "primitives"], default=None,
+                   help="the shape to measure (default: the object config's); the other one is compared")
+    p.add_argument("--no-geometry-compare", action="store_true", help="skip the mesh-vs-primitives comparison")
     p.add_argument("--no-ray", action="store_true", help="skip the two-worker measurement")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
@@ -117,8 +122,18 @@ def two_workers(obj, pushes: np.ndarray, starts: np.ndarray, shard: int = 5, rou
         return n_by[2] / t_by[2], n_by[1] / t_by[1]
 
 
-def measure(obj_name: str, n: int, alt_timestep: float, with_ray: bool) -> dict:
-    obj = load_object(obj_name)
+def _difference(results: list, other: list) -> dict:
+    both = [(a, b) for a, b in zip(results, other) if a.ok and b.ok]
+    diff = [float(se2.se2_error(a.delta, b.delta)) for a, b in both]
+    return {"se2_difference_mean": float(np.mean(diff)) if diff else float("nan"),
+            "se2_difference_median": float(np.median(diff)) if diff else float("nan"),
+            "se2_difference_max": float(np.max(diff)) if diff else float("nan"),
+            "status_changes": int(sum(a.status != b.status for a, b in zip(results, other)))}
+
+
+def measure(obj_name: str, n: int, alt_timestep: float, with_ray: bool, geometry: str | None = None,
+            compare_geometry: bool = True) -> dict:
+    obj = load_object(obj_name, [f"geometry={geometry}"] if geometry else [])
     sim = PushSimulator(obj)
     pushes, starts = _plan(obj, n)
     sim.push(starts[0], pushes[0])  # warm caches
@@ -147,7 +162,7 @@ def measure(obj_name: str, n: int, alt_timestep: float, with_ray: bool) -> dict:
     limit = raw / steps
     loop = n_loop / t_loop
     out = {
-        "object": obj_name, "pushes": n, "timestep": sim.sim.timestep, "steps_per_push": steps,
+        "object": obj_name, "geometry": obj.geometry, "pushes": n, "timestep": sim.sim.timestep, "steps_per_push": steps,
         "raw_mj_step_per_s": raw, "limit_pushes_per_s": limit,
         "one_core_pushes_per_s": one, "one_core_vs_limit": one / limit,
         "python_loop_pushes_per_s": loop, "one_core_vs_python_loop": one / loop,
@@ -160,22 +175,33 @@ def measure(obj_name: str, n: int, alt_timestep: float, with_ray: bool) -> dict:
         alt = PushSimulator(obj, sim=SimConfig(timestep=alt_timestep))
         alt.push(starts[0], pushes[0])
         rate_alt, res_alt = _rate(alt.push, pushes, starts)
-        both = [(a, b) for a, b in zip(results, res_alt) if a.ok and b.ok]
-        diff = [float(se2.se2_error(a.delta, b.delta)) for a, b in both]
-        out["alt_timestep"] = {
-            "timestep": alt_timestep, "pushes_per_s": rate_alt, "vs_one_core": rate_alt / one,
-            "se2_difference_mean": float(np.mean(diff)), "se2_difference_max": float(np.max(diff)),
-            "status_changes": int(sum(a.status != b.status for a, b in zip(results, res_alt))),
-        }
+        out["alt_timestep"] = {"timestep": alt_timestep, "pushes_per_s": rate_alt, "vs_one_core": rate_alt / one,
+                               **_difference(results, res_alt)}
+    if compare_geometry and obj.mesh is not None:
+        other = "primitives" if obj.uses_mesh else "mesh"
+        osim = PushSimulator(load_object(obj_name, [f"geometry={other}"]))
+        osim.push(starts[0], pushes[0])
+        # alternate blocks with the measured shape, so both see the same machine load
+        t_a = t_b = 0.0
+        res_b: list = []
+        for block in np.array_split(np.arange(n), max(1, min(5, n))):
+            t = time.perf_counter()
+            [sim.push(starts[i], pushes[i]) for i in block]
+            t_a += time.perf_counter() - t
+            t = time.perf_counter()
+            res_b += [osim.push(starts[i], pushes[i]) for i in block]
+            t_b += time.perf_counter() - t
+        out["alt_geometry"] = {"geometry": other, "pushes_per_s": n / t_b, "this_pushes_per_s": n / t_a,
+                               "vs_this": t_a / t_b, **_difference(results, res_b)}
     return out
 
 
 def run(args: argparse.Namespace) -> int:
-    out = measure(args.object, args.pushes, args.alt_timestep, not args.no_ray)
+    out = measure(args.object, args.pushes, args.alt_timestep, not args.no_ray, args.geometry, not args.no_geometry_compare)
     if args.json:
         print(json.dumps(out, indent=1))
         return 0
-    print(f"bench sim: {out['object']}, {out['pushes']} pushes, timestep {out['timestep']} s, "
+    print(f"bench sim: {out['object']} ({out['geometry']}), {out['pushes']} pushes, timestep {out['timestep']} s, "
           f"{out['steps_per_push']:.0f} steps/push")
     print(f"  raw mj_step            {out['raw_mj_step_per_s']:10.0f} steps/s  -> limit {out['limit_pushes_per_s']:.1f} pushes/s")
     print(f"  one core (rollout)     {out['one_core_pushes_per_s']:10.1f} pushes/s  = {out['one_core_vs_limit']:.2f} x limit")
@@ -189,4 +215,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"  timestep {a['timestep']} s        {a['pushes_per_s']:10.1f} pushes/s  = {a['vs_one_core']:.2f} x; "
               f"SE(2) difference mean {a['se2_difference_mean']:.4f}, max {a['se2_difference_max']:.4f}, "
               f"status changes {a['status_changes']}")
+    if "alt_geometry" in out:
+        a = out["alt_geometry"]
+        print(f"  geometry {a['geometry']:<10}    {a['pushes_per_s']:10.1f} pushes/s  = {a['vs_this']:.2f} x {out['geometry']} "
+              f"({a['this_pushes_per_s']:.1f}/s, alternated); same pushes: SE(2) difference mean {a['se2_difference_mean']:.4f}, "
+              f"median {a['se2_difference_median']:.4f}, max {a['se2_difference_max']:.4f}, status changes {a['status_changes']}")
     return 0

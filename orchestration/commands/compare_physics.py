@@ -21,6 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", type=Path, action="append", required=True, help="dataset parquet (repeatable)")
     p.add_argument("--c-ratio", type=float, default=C_RATIO, help="frictional moment/force ratio c (m)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--between", action="store_true",
+                   help="also the SE(2) difference between the datasets' effects on the same push ids (e.g. the "
+                        "same pushes collected with geometry mesh and primitives: --set object.geometry=primitives)")
     p.set_defaults(func=run)
 
 
@@ -60,10 +63,36 @@ def compare(path: Path, c_ratio: float = C_RATIO) -> dict:
             "all": stats(np.ones(len(u), bool)), "per_side": sides}
 
 
+def between(a: Path, b: Path) -> dict:
+    """SE(2) difference of two datasets' effects on the push ids both have ok, per side and overall."""
+    try:
+        da, db = dataset.read(a), dataset.read(b)
+    except dataset.DatasetError as e:
+        raise ConfigError(str(e)) from None
+    m = da[da.status == "ok"].merge(db[db.status == "ok"], on="push_id", suffixes=("_a", "_b"))
+    same = (m[["side_a", "offset_a", "distance_a"]].to_numpy() == m[["side_b", "offset_b", "distance_b"]].to_numpy()).all(1)
+    if not len(m) or not same.all():
+        raise ConfigError(f"--between: {a} and {b} do not share pushes (collect both with the same --seed)")
+    ya, yb = m[["dx_a", "dy_a", "dtheta_a"]].to_numpy(), m[["dx_b", "dy_b", "dtheta_b"]].to_numpy()
+    err = se2.se2_error(ya, yb)
+    side = m["side_a"].to_numpy()
+    per = {str(s): float(err[side == s].mean()) for s in range(4) if (side == s).any()}
+    common = set(da.push_id) & set(db.push_id)
+    changed = int((da.set_index("push_id").loc[sorted(common), "status"] != db.set_index("push_id").loc[sorted(common), "status"]).sum())
+    return {"a": str(a), "b": str(b), "n": int(len(m)), "se2_mean": float(err.mean()), "se2_median": float(np.median(err)),
+            "position_mean": float(se2.position_error(ya, yb).mean()), "rotation_mean": float(se2.rotation_error(ya, yb).mean()),
+            "per_side": per, "status_changes": changed}
+
+
 def run(args: argparse.Namespace) -> int:
     results = [compare(p, args.c_ratio) for p in args.data]
+    pair = None
+    if args.between:
+        if len(args.data) != 2:
+            raise ConfigError("--between needs exactly two --data files")
+        pair = between(*args.data)
     if args.json:
-        print(json.dumps(results, indent=1))
+        print(json.dumps(results + ([pair] if pair else []), indent=1))
         return 0
     for r in results:
         st = ", ".join(f"{k} {v}" for k, v in r["statuses"].items())
@@ -72,4 +101,8 @@ def run(args: argparse.Namespace) -> int:
         for side, s in [*r["per_side"].items(), ("all", r["all"])]:
             print(f"  {side:>4} {s['n']:>5} {s['se2_mean']:>9.4f} {s['se2_median']:>8.4f} {s['position_mean']:>8.4f} "
                   f"{s['rotation_mean']:>8.4f} {s['no_motion_se2_mean']:>9.4f}")
+    if pair:
+        sides = ", ".join(f"side {k} {v:.4f}" for k, v in pair["per_side"].items())
+        print(f"between the two on the same {pair['n']} ok pushes: SE(2) difference mean {pair['se2_mean']:.4f}, "
+              f"median {pair['se2_median']:.4f} ({sides}); status changes {pair['status_changes']}")
     return 0

@@ -22,7 +22,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a push (repeat for a sequence, each from the pose the previous one left)")
     p.add_argument("--obstacle", action="append", default=[], metavar="X,Y[,RADIUS]", help="a cylinder obstacle")
     p.add_argument("--figure", type=Path, default=None, help="top-down figure (default results/figures/OBJECT_sim.png)")
-    p.add_argument("--video", type=Path, default=None, help="animated GIF of the first push (needs offscreen GL)")
+    p.add_argument("--video", type=Path, default=None, help="animated GIF of the first push (needs offscreen GL); "
+                   "a mesh object shows its textured visual mesh")
+    p.add_argument("--render", type=Path, default=None,
+                   help="PNG rendered by MuJoCo (textured meshes) of the object at rest after the first push")
     p.add_argument("--save-mjcf", type=Path, default=None, help="also write the composed scene as MJCF XML (for the MuJoCo viewer)")
     p.set_defaults(func=run)
 
@@ -65,12 +68,14 @@ def run(args: argparse.Namespace) -> int:
     fig_path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(fig_path, dpi=120)
     print(f"figure: {fig_path}")
-    if args.video:
+    if args.video or args.render:
         from components.simulation.video import RenderingUnavailable, save_push_video
 
         try:
-            path, gl = save_push_video(obj, sim.table, obstacles, sim.sim, start, pushes[0], args.video)
-            print(f"video: {path} (MUJOCO_GL={gl})")
+            path, gl = save_push_video(obj, sim.table, obstacles, sim.sim, start, pushes[0], args.video, args.render)
+            for what, p in (("video", path), ("render", args.render)):
+                if p:
+                    print(f"{what}: {p} (MUJOCO_GL={gl})")
         except RenderingUnavailable as e:
             print(f"video: {e}")
     return 0
