@@ -124,9 +124,20 @@ def check_inputs(name: str, mass: float, friction: float, force: bool) -> None:
         raise ObjectImportError(f"--mass {mass}: must be positive (kg)")
     if not 0 <= friction <= 2:
         raise ObjectImportError(f"--friction {friction}: must be in [0, 2]")
-    if not force and (name in known_objects() or (assets_dir() / name).exists()):
+    exists = name in known_objects() or (assets_dir() / name).exists()
+    if exists and not force:
         raise ObjectImportError(f"object {name!r} already exists ({objects_dir() / (name + '.yaml')}); "
                                 "pass --force to overwrite it")
+    if exists and name in known_objects():
+        from components.objects import load_object
+
+        try:
+            old = load_object(name)
+        except ConfigError:
+            old = None
+        if old is not None and (old.mesh is None or Path(old.mesh.folder) != Path(name)):
+            raise ObjectImportError(f"object {name!r} is not one made by `object add` (its shape lives elsewhere); "
+                                    "choose another name")
 
 
 def import_object(name: str, mesh_path: Path, mass: float, friction: float = 0.2, flat: bool = False,
@@ -163,14 +174,16 @@ def import_object(name: str, mesh_path: Path, mass: float, friction: float = 0.2
     if not pieces:
         raise ObjectImportError(f"--mesh {mesh_path}: the convex decomposition produced no solid pieces")
 
-    # write: into a fresh folder, replacing an old one only with --force (checked above)
+    # write into a staging folder, check the result as the simulator will read it, then move it
+    # into place (replacing an old one only with --force, checked above)
     folder = assets_dir() / name
-    if folder.exists():
-        shutil.rmtree(folder)
-    folder.mkdir(parents=True)
+    staging = assets_dir() / f".{name}.staging"
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir(parents=True)
     for i, p in enumerate(pieces):
-        p.export(folder / f"collision_{i}.stl")
-    mesh.export(folder / "visual.obj")
+        p.export(staging / f"collision_{i}.stl")
+    mesh.export(staging / "visual.obj")
     allv = np.concatenate([p.vertices for p in pieces])
     ext = np.ptp(allv, axis=0)
     cfg = {
@@ -185,11 +198,18 @@ def import_object(name: str, mesh_path: Path, mass: float, friction: float = 0.2
         "mesh": {"folder": name, "collision": "collision_*.stl", "visual": "visual.obj", "mjcf": "object.xml"},
     }
     from components.config import validate
-
-    obj = validate(ObjectConfig, cfg, f"object {name}")
     from components.simulation.mjcf import write_object_mjcf
 
-    write_object_mjcf(obj)
+    try:
+        staged = validate(ObjectConfig, {**cfg, "mesh": {**cfg["mesh"], "folder": str(staging)}}, f"object {name}")
+        write_object_mjcf(staged)
+    except Exception:
+        shutil.rmtree(staging)
+        raise
+    if folder.exists():
+        shutil.rmtree(folder)
+    staging.rename(folder)
+    obj = validate(ObjectConfig, cfg, f"object {name}")
     config_path = objects_dir() / f"{name}.yaml"
     config_path.parent.mkdir(parents=True, exist_ok=True)
     header = (f"# {name}: added by `activepusher object add` from {Path(mesh_path).name}\n"

@@ -2,8 +2,10 @@
 
 Public API
 ----------
-``PushSimulator(obj, table=None, obstacles=(), sim=None)``
-    One object (``components.objects.ObjectConfig``) on a finite table
+``PushSimulator(obj, table=None, obstacles=(), sim=None, visual=False)``
+    One object (``components.objects.ObjectConfig``: its YCB/user mesh MJCF attached for
+    ``geometry: mesh``, or its primitives; ``visual`` keeps the textured visual mesh, for
+    rendering) on a finite table
     (``components.scene.TableConfig``, default 1.52 m × 0.80 m, table frame: origin at the
     table-top centre, z = 0 on the top surface) with cylinder obstacles
     (``components.scene.ObstacleConfig``) as real bodies and a pusher rod of radius
@@ -34,7 +36,9 @@ properties n_executed, stopped_early, ok, hit_obstacle.
 times, settle thresholds and cap, tip angle, penetration limit, etc. (validated StrictModel).
 
 Figures: ``components.simulation.figures.plot_push`` / ``plot_sequence`` (matplotlib, top-down).
-Video: ``components.simulation.video.render_push_video`` where offscreen GL works.
+Video / textured snapshot: ``components.simulation.video.render_push_video`` where offscreen GL works.
+Scene composition from the MJCF assets: ``components.simulation.scene.build_spec``; object MJCF
+writing: ``components.simulation.mjcf.write_object_mjcf``.
 """
 
 from components.simulation.config import SimConfig
