@@ -68,7 +68,7 @@ def render_push_video(sim, start_pose: np.ndarray, u: np.ndarray, path: str | Pa
         for k in range(len(ctrl)):
             d.ctrl[:] = ctrl[k]
             mujoco.mj_step(m, d)
-            if k % every == 0:
+            if path is not None and k % every == 0 or k == len(ctrl) - 1:  # a snapshot needs only the last
                 renderer.update_scene(d, camera=cam)
                 frames.append(Image.fromarray(renderer.render()))
     if snapshot is not None:
