@@ -38,9 +38,13 @@ Vec3 = tuple[float, float, float]
 EXTENT_TOLERANCE = 1e-3  # m: the shape's bounding box vs declared extents / centring
 
 
+REPO_ASSETS = REPO_ROOT / "assets"  # the scene MJCF and the YCB objects ship here
+
+
 def assets_dir() -> Path:
-    """Where mesh assets live: `assets/` in the repository, or $ACTIVEPUSHER_ASSETS_DIR."""
-    return Path(os.environ.get("ACTIVEPUSHER_ASSETS_DIR") or REPO_ROOT / "assets")
+    """Where `object add` writes object assets and relative mesh folders are looked up first:
+    `assets/` in the repository, or $ACTIVEPUSHER_ASSETS_DIR."""
+    return Path(os.environ.get("ACTIVEPUSHER_ASSETS_DIR") or REPO_ASSETS)
 
 
 def objects_dir() -> Path:
@@ -62,8 +66,14 @@ class MeshConfig(StrictModel):
     up: Vec3 = (0.0, 0.0, 1.0)
 
     def path(self) -> Path:
+        """The folder: absolute as given, else under assets_dir(), else under the repository's assets/."""
         p = Path(self.folder)
-        return p if p.is_absolute() else assets_dir() / p
+        if p.is_absolute():
+            return p
+        for base in (assets_dir(), REPO_ASSETS):
+            if (base / p).is_dir():
+                return base / p
+        return assets_dir() / p
 
     def collision_mesh(self) -> CollisionMesh:
         return load_collision_mesh(self.path(), self.collision)

@@ -148,14 +148,14 @@ def l_prism(arm: float = 0.12, width: float = 0.04, height: float = 0.05):
 @pytest.fixture
 def user_dirs(tmp_path, monkeypatch):
     """`object add` writes into these instead of the repository's assets/ and configs/objects/;
-    the YCB configs are copied so the built-in objects stay known."""
+    the YCB configs are copied so the built-in objects stay known (their meshes are found in the
+    repository's assets/)."""
     import shutil
 
     objects = tmp_path / "objects"
     shutil.copytree(Path(__file__).resolve().parents[1] / "configs" / "objects", objects)
     monkeypatch.setenv("ACTIVEPUSHER_OBJECTS_DIR", str(objects))
     monkeypatch.setenv("ACTIVEPUSHER_ASSETS_DIR", str(tmp_path / "assets"))
-    shutil.copytree(REPO_ASSETS, tmp_path / "assets")
     return tmp_path
 
 

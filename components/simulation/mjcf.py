@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from components.meshes import quat_of
-from components.objects import ObjectConfig, assets_dir
+from components.objects import REPO_ASSETS, ObjectConfig
 
 COLLISION_GROUP = 3  # hidden by default in MuJoCo's viewer and renderer
 VISUAL_GROUP = 2  # shown by default
@@ -24,12 +24,12 @@ OBJECT_RGBA = "0.85 0.55 0.2 1"
 
 def scene_mjcf() -> Path:
     """The table, the pusher rod and its servos (numbers set from configs when composed)."""
-    return assets_dir() / "scene" / "table.xml"
+    return REPO_ASSETS / "scene" / "table.xml"
 
 
 def obstacle_mjcf() -> Path:
     """One cylinder obstacle (attached once per obstacle, radius/height/position from configs)."""
-    return assets_dir() / "scene" / "obstacle.xml"
+    return REPO_ASSETS / "scene" / "obstacle.xml"
 
 
 def object_mjcf(obj: ObjectConfig) -> Path:
