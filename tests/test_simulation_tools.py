@@ -46,6 +46,22 @@ def test_compare_physics_reports_per_side_errors(tmp_path, capsys):
     assert main(["compare-physics", "--data", str(tmp_path / "missing.parquet")]) == 2
 
 
+def test_compare_physics_between_mesh_and_primitive_datasets_of_the_same_pushes(tmp_path, capsys):
+    paths = {}
+    for geometry, seed in (("mesh", 0), ("primitives", 0), ("other", 1)):
+        obj = load_object("cracker_box", [f"geometry={'mesh' if geometry == 'other' else geometry}"])
+        job = CollectJob(obj=obj, n=8, seed=seed, out=tmp_path / f"{geometry}.parquet", shard_size=8)
+        collect(job, LocalRuntime(), progress=False)
+        paths[geometry] = str(job.out)
+    assert main(["compare-physics", "--data", paths["mesh"], "--data", paths["primitives"], "--between", "--json"]) == 0
+    mesh, _, pair = json.loads(capsys.readouterr().out)
+    assert pair["n"] == 8 and len(pair["per_side"]) >= 1
+    # the two shapes do not move identically, but far more alike than no motion at all
+    assert 0 < pair["se2_mean"] < 0.5 * mesh["all"]["no_motion_se2_mean"]
+    assert main(["compare-physics", "--data", paths["mesh"], "--data", paths["other"], "--between"]) == 2
+    assert "do not share pushes" in capsys.readouterr().err
+
+
 def test_sim_benchmark_reports_rates_and_ratios(capsys):
     assert main(["bench", "sim", "--pushes", "2", "--no-ray", "--alt-timestep", "0.004", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
