@@ -68,7 +68,7 @@ def object_mjcf_text(obj: ObjectConfig) -> str:
         frame["quat"] = _fmt(quat_of(placed.R))
     root = ET.Element("mujoco", model=obj.name)
     root.append(ET.Comment(f" {obj.name}: written by components.simulation.mjcf from its object config; "
-                           "the simulator resets masses and contacts from the config when it composes a scene "))
+                           "the simulator resets placement, masses and contacts from the config when it composes a scene "))
     ET.SubElement(root, "compiler", meshdir=".", texturedir=".")
     asset = ET.SubElement(root, "asset")
     body_parent = ET.SubElement(root, "worldbody")

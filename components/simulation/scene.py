@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from components.config import ConfigError
+from components.meshes import quat_of
 from components.objects import GeomConfig, ObjectConfig
 from components.scene import ObstacleConfig, TableConfig
 from components.simulation.config import SimConfig
@@ -85,7 +86,7 @@ def _load(path: Path) -> mujoco.MjSpec:
 
 
 def _attach_mesh_object(world: mujoco.MjsBody, obj: ObjectConfig, visual: bool) -> list[str]:
-    """Attach the object's MJCF at its resting height; masses from the config. Returns the
+    """Attach the object's MJCF at its resting height; placement and masses from the config. Returns the
     collision geoms' names. Without `visual` the visual mesh is dropped before compiling
     (parsing a textured YCB mesh costs ~150 ms; the physics never sees it)."""
     child = _load(object_mjcf(obj))
@@ -104,6 +105,9 @@ def _attach_mesh_object(world: mujoco.MjsBody, obj: ObjectConfig, visual: bool) 
     if set(geoms) - {"object/object_visual"} != set(names):
         raise ConfigError(f"{object_mjcf(obj)} has geoms {sorted(geoms)} but the config's mesh has {len(names)} "
                           "collision pieces: rewrite it with components.simulation.mjcf.write_object_mjcf")
+    placed = obj.mesh.placed()  # the object frame from the config, whatever the file says
+    for g in geoms.values():
+        g.pos, g.quat = placed.t.tolist(), quat_of(placed.R).tolist()
     for name, m in zip(names, obj.geom_masses()):
         geoms[name].mass = float(m)
     return names

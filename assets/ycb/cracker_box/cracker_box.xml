@@ -1,5 +1,5 @@
 <mujoco model="cracker_box">
-  <!-- cracker_box: written by components.simulation.mjcf from its object config; the simulator resets masses and contacts from the config when it composes a scene -->
+  <!-- cracker_box: written by components.simulation.mjcf from its object config; the simulator resets placement, masses and contacts from the config when it composes a scene -->
   <compiler meshdir="." texturedir="." />
   <asset>
     <mesh name="collision_0" file="textured_coacd_0.stl" />
