@@ -6,9 +6,17 @@ valid but short of the goal is replanned from the measured pose within `replan_t
 `max_pushes` pushes in all. Execution stops at the goal (a robot would) or at the first
 invalid push (hit an obstacle, fell off the table, or a push the simulator could not finish).
 
-Per problem: success (the goal reached at some step, never invalid before), invalid,
-path-tracking error (mean SE(2) deviation of executed from planned states over the pushes
-run), planned path length, pushes used, planning time and the planner's status.
+Plans end inside the task's planning target; success is judged with the success goal.
+Per problem: success (the goal reached at some step, never invalid before), invalid, whether
+SST found an exact plan (`plan_solved`; approximate plans never count as solved), the failure
+reason, two path-tracking errors (below), planned path length (SST's metric, see
+`PlannerConfig.metric_rotation_weight`), pushes used, planning time and the planner's status.
+
+Tracking errors, both with the paper's error weight w_o (`components.se2.W_ORIENTATION`):
+- `tracking_error_state`: mean SE(2) deviation of each executed state from the state the plan
+  expected there (ours; it accumulates drift along the path);
+- `tracking_error_push`: mean SE(2) error between each executed push's predicted effect ΔT and
+  its executed effect, both in that push's start frame (the authors' definition).
 
 `plan_and_evaluate` is the plain entry point used by the `plan` command and the sweep driver.
 """
@@ -70,11 +78,12 @@ class SimulatorWorld:
     """MuJoCo: the task's object on its finite table with its obstacles as real bodies. A start
     the simulator refuses (its centre of mass off the table: it would have fallen) is 'rejected'."""
 
-    def __init__(self, task: Task, sim_config: Any = None):
+    def __init__(self, task: Task, sim_config: Any = None, obj: Any = None):
         from components.simulation.simulator import PushSimulator, StartPoseError
 
         self._start_error = StartPoseError
-        self.sim = PushSimulator(task.object, task.cfg.table, list(task.cfg.obstacles), sim_config)
+        self.sim = PushSimulator(obj if obj is not None else task.object, task.cfg.table, list(task.cfg.obstacles),
+                                 sim_config)
 
     def push(self, pose: np.ndarray, u: np.ndarray) -> PushOutcome:
         pose = np.asarray(pose, dtype=np.float64)
@@ -87,11 +96,41 @@ class SimulatorWorld:
                            pusher_hit_obstacle=bool(getattr(r, "pusher_hit_obstacle", False)))
 
 
-def make_world(kind: str | World, task: Task, predictor: Predictor | None = None) -> World:
+@dataclass(frozen=True)
+class Physics:
+    """What a simulated execution runs under: the object's physical config (friction, mass …)
+    and the simulator's (SimConfig). Plans must run under the physics their model's data was
+    collected with: `dataset_physics` reads it from the dataset."""
+
+    obj: Any  # components.objects.ObjectConfig
+    sim: Any  # components.simulation.config.SimConfig
+
+
+def dataset_physics(meta: dict[str, Any], task: Task, source: str = "dataset") -> Physics:
+    """The physics a dataset was collected with (its metadata), checked against the task's
+    object: same name and extents, or a ConfigError. A dataset that records none is refused,
+    since the execution could then only assume it."""
+    from components.objects import ObjectConfig
+    from components.simulation.config import SimConfig
+
+    if "object_config" not in meta or "sim" not in meta:
+        raise ConfigError(f"{source}: its metadata records no object/simulation config, so plans cannot be executed "
+                          "under the physics it was collected with")
+    obj = ObjectConfig.model_validate(meta["object_config"])
+    sim = SimConfig.model_validate(meta["sim"])
+    if obj.name != task.cfg.object or not np.allclose(obj.size_xy, task.size_xy, atol=1e-6):
+        raise ConfigError(f"{source} was collected with object {obj.name!r} of size {tuple(obj.size_xy)}, but task "
+                          f"{task.name!r} pushes {task.cfg.object!r} of size {task.size_xy}")
+    return Physics(obj, sim)
+
+
+def make_world(kind: str | World, task: Task, predictor: Predictor | None = None,
+               physics: Physics | None = None) -> World:
+    """'sim' (MuJoCo under `physics`; None: the object's YAML and SimConfig()) or 'model'."""
     if not isinstance(kind, str):
         return kind
     if kind == "sim":
-        return SimulatorWorld(task)
+        return SimulatorWorld(task, physics.sim, physics.obj) if physics is not None else SimulatorWorld(task)
     if kind == "model":
         if predictor is None:
             raise ConfigError("the 'model' world needs a push model")
@@ -111,6 +150,7 @@ class Execution:
     executed: list[np.ndarray] = field(default_factory=list)
     planned: list[np.ndarray] = field(default_factory=list)
     pushes: list[np.ndarray] = field(default_factory=list)
+    predicted: list[np.ndarray] = field(default_factory=list)  # the plan's ΔT for each executed push
     statuses: list[str] = field(default_factory=list)
     pusher_hits: int = 0
     reached_at: int | None = None
@@ -125,12 +165,23 @@ class Execution:
     def pose(self) -> np.ndarray:
         return self.executed[-1]
 
-    def tracking_error(self, w_o: float) -> float:
+    def tracking_error_state(self, w_o: float = se2.W_ORIENTATION) -> float:
+        """Mean SE(2) deviation of the executed states from the planned ones (ours)."""
         if self.n_pushes == 0:
             return math.nan
         ex, pl = np.array(self.executed[1:]), np.array(self.planned[1:])
         ok = np.isfinite(ex).all(axis=1)
         return float(se2.se2_error(ex[ok], pl[ok], w_o).mean()) if ok.any() else math.nan
+
+    def tracking_error_push(self, w_o: float = se2.W_ORIENTATION) -> float:
+        """Mean SE(2) error between each push's predicted ΔT and its executed ΔT (the executed
+        pose change in the push's start frame): the authors' tracking error."""
+        if self.n_pushes == 0 or len(self.predicted) != self.n_pushes:
+            return math.nan
+        ex = np.array(self.executed)
+        done = se2.relative(ex[:-1], ex[1:])
+        ok = np.isfinite(done).all(axis=1)
+        return float(se2.se2_error(np.array(self.predicted)[ok], done[ok], w_o).mean()) if ok.any() else math.nan
 
 
 def _invalid_reason(task: Task, out: PushOutcome) -> str:
@@ -158,6 +209,7 @@ def execute(task: Task, plan: Plan, world: World, log: Execution | None = None, 
         log.pushes.append(np.asarray(u, dtype=np.float64))
         log.executed.append(np.asarray(out.end_pose, dtype=np.float64))
         log.planned.append(plan.states[k + 1])
+        log.predicted.append(np.asarray(plan.effects[k], dtype=np.float64))
         log.statuses.append(out.status)
         log.pusher_hits += int(out.pusher_hit_obstacle)
         reason = _invalid_reason(task, out)
@@ -187,11 +239,12 @@ def evaluate_problem(
 ) -> ProblemOutcome:
     """Plan from `start`, execute, and replan in closed loop; every call is bounded in time.
 
-    Open loop executes only a plan that reaches the goal (an approximate one is a recorded
-    'plan_failed' with its distance to the goal). Closed loop also executes approximate plans,
-    since each brings the object closer and the next replan starts from where it got to."""
+    The first plan follows the task's plan-failure protocol (`Planner.solve`). Open loop
+    executes only an exact plan (an approximate one is a recorded 'plan_failed' with its
+    distance to the goal). Closed loop also executes approximate plans, since each brings the
+    object closer and the next replan starts from where it got to."""
     p = task.cfg.planner
-    plan = planner.plan(start, seed, time_limit=time_limit, mode=mode)
+    plan = planner.solve(start, seed, time_limit=time_limit, mode=mode)
     plans = [plan]
     log = Execution()
     if not closed_loop:
@@ -229,7 +282,10 @@ def evaluate_problem(
         "success": bool(success),
         "invalid": log.invalid_at is not None,
         "failure": "" if success else log.failure,
-        "tracking_error": log.tracking_error(p.orientation_weight),
+        "plan_solved": bool(first.solved),  # SST's exact status: approximate plans are never solved
+        "plan_attempts": int(first.attempts),
+        "tracking_error_state": log.tracking_error_state(),
+        "tracking_error_push": log.tracking_error_push(),
         "path_length": first.path_length,
         "planned_pushes": first.n_pushes,
         "pushes_used": log.n_pushes,
@@ -237,6 +293,7 @@ def evaluate_problem(
         "first_planning_time": first.planning_time,
         "planner_status": first.status,
         "plan_goal_distance": first.goal_distance,
+        "plan_target_distance": first.target_distance,
         "final_goal_distance": float(task.goal_distance(log.pose)) if np.isfinite(log.pose).all() else math.nan,
         "replans": len(plans) - 1,
         "pusher_hits": log.pusher_hits,  # pushes whose rod path crossed an obstacle (the planner ignores the rod)
@@ -293,7 +350,7 @@ def plot_problem(task: Task, outcome: ProblemOutcome, path: str | Path, title: s
     r = outcome.record
     verdict = "success" if r["success"] else f"failure: {r['failure']}"
     ax.set_title(title + (" — " if title else "") + f"{verdict}, {r['pushes_used']} pushes, "
-                 f"tracking {r['tracking_error']:.3f}", fontsize=9)
+                 f"tracking {r['tracking_error_state']:.3f} (state) {r['tracking_error_push']:.3f} (push)", fontsize=9)
     ax.set_xlim(-hx - 0.12, hx + 0.12)
     ax.set_ylim(-hy - 0.12, hy + 0.12)
     ax.set_aspect("equal")
@@ -364,9 +421,12 @@ def plan_and_evaluate(
     time_limit: float | None = None,
     mode: str | None = None,
     progress: bool = False,
+    physics: Physics | None = None,
 ) -> list[dict]:
     """Plan and execute `problems` (a count of seeded problems, or start poses (N, 3)) and return
-    one record per problem. Everything is checked before the first plan starts."""
+    one record per problem. Everything is checked before the first plan starts. `physics` is
+    what the 'sim' world runs under: pass the one the model's data was collected with
+    (`dataset_physics`)."""
     task = load_task(task) if isinstance(task, str) else task
     if sampler not in ("uniform", "active"):
         raise ConfigError(f"unknown sampler {sampler!r}; choose 'uniform' or 'active'")
@@ -378,7 +438,7 @@ def plan_and_evaluate(
         for s in starts:
             task.check_start(s)
     planner = Planner(task, predictor, sampler, controls=controls)
-    w = make_world(world, task, predictor)
+    w = make_world(world, task, predictor, physics)
     rows = range(len(starts))
     if progress:
         from tqdm import tqdm

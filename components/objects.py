@@ -111,7 +111,7 @@ class ObjectConfig(StrictModel):
     mass: Positive
     friction: Annotated[float, Field(ge=0, le=2)] = 0.2
     pusher_friction: Annotated[float, Field(ge=0, le=2)] = 0.2
-    torsional_friction: Annotated[float, Field(ge=0, le=1)] = 0.005
+    torsional_friction: Annotated[float, Field(ge=0, le=1)] = 0.001  # the authors' scene ("0.2 0.001 0.0001")
     rolling_friction: Annotated[float, Field(ge=0, le=1)] = 0.0001
     condim: Literal[1, 3, 4, 6] = 6
     geoms: list[GeomConfig] = Field(default_factory=list)

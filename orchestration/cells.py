@@ -21,7 +21,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-from orchestration.sweep_config import SweepConfig, task_object
+from orchestration.sweep_config import SweepConfig, load_task_config, task_object
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,8 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                     cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", c, (f"data/{obj}",)))
     pg = cfg.planning
     if pg.enabled:
+        # the plan-failure protocol in force, resolved (the report groups by it)
+        protocol = {t: load_task_config(t, pg.planner).cfg.planner.plan_failures for t in pg.tasks}
         for task in pg.tasks:
             obj = task_object(task)
             for sampler in pg.samplers:
@@ -84,7 +86,10 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                             c = {"task": task, "object": obj, "sampler": sampler, "model": model,
                                  "strategy": strategy, "data_size": n, "repetition": rep, "learn_seed": seed,
                                  "problem_seed": rep, "problems": pg.problems, "closed_loop": pg.closed_loop,
-                                 "planner": pg.planner, "learn_cell": dep}
+                                 "planner": pg.planner, "learn_cell": dep,
+                                 # executions run under the dataset's physics, checked against this
+                                 "simulation": data.simulation,
+                                 "plan_failures": protocol[task]}
                             key = f"plan/{task}/{sampler}/{m}/n{n}/rep{rep}"
                             cells.append(Cell(key, "plan", c, (dep,)))
     return _chain_hashes(cells)

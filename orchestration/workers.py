@@ -170,7 +170,8 @@ class WorkerPool:
             return self.rt.submit(actor, "run_learning", c, data, resume, len(records), sims), actor
         learn = self.d.cells[c["learn_cell"]]
         ckpt, train_u = self.d.learned_model(learn, int(c["data_size"]))
-        return self.rt.submit(actor, "run_plan", c, ckpt, train_u), actor
+        meta = self.d.dataset_meta(learn.config["object"])
+        return self.rt.submit(actor, "run_plan", c, ckpt, train_u, meta), actor
 
     def finish(self, cell: Cell, value: dict[str, Any]) -> dict[str, Any]:
         """A worker's return value → what the driver records (metrics, stepped metrics, files)."""

@@ -22,21 +22,27 @@ from components.planning.predictors import physics_predictor
 from orchestration.cli import main
 
 FIRST = ["planner.mode=first"]  # stop at the first solution: the tests need plans, not refined ones
-RECORD_KEYS = {"success", "invalid", "failure", "tracking_error", "path_length", "pushes_used", "planning_time",
+# the authors' protocol: re-solve until exact (the tight region target is not always met in one call)
+RESOLVE = FIRST + ["planner.plan_failures=resolve", "planner.resolve_attempts=5"]
+RECORD_KEYS = {"success", "invalid", "failure", "tracking_error_state", "tracking_error_push", "plan_solved",
+               "plan_attempts", "plan_target_distance", "path_length", "pushes_used", "planning_time",
                "planner_status", "planned_pushes", "final_goal_distance", "replans", "problem", "sampler"}
 
 
 @pytest.mark.parametrize("name", ["push_to_region", "push_to_edge"])
 def test_with_the_planning_model_as_the_world_the_executed_path_is_the_plan(name):
-    task = load_task(name, FIRST)
+    task = load_task(name, RESOLVE)
     pred = physics_predictor(task.size_xy)
     planner = Planner(task, pred)
     for i, start in enumerate(task.problems(2, 1)):
         out = evaluate_problem(task, planner, ModelWorld(task, pred), start, seed=i)
         plan, log = out.plans[0], out.execution
-        assert out.record["success"] and not out.record["invalid"]
-        assert log.n_pushes == plan.n_pushes and np.allclose(np.array(log.executed), plan.states, atol=1e-9)
-        assert out.record["tracking_error"] < 1e-9
+        assert out.record["success"] and not out.record["invalid"] and out.record["plan_solved"]
+        # the plan ends in the target inside the goal; execution stops once the goal is reached
+        k = log.n_pushes
+        assert 1 <= k <= plan.n_pushes and np.allclose(np.array(log.executed), plan.states[: k + 1], atol=1e-9)
+        assert task.in_goal(log.pose) and task.in_target(plan.states[-1], start)
+        assert out.record["tracking_error_state"] < 1e-9 and out.record["tracking_error_push"] < 1e-9
 
 
 class _ScriptedWorld:
@@ -73,7 +79,19 @@ def test_tracking_error_is_the_mean_se2_deviation_from_the_plan():
     start, step = np.array([-0.35, 0.0, 0.0]), np.array([0.1, 0.0, 0.0])
     drift = np.array([0.1, 0.01, 0.05])  # each executed push drifts by 0.01 m and 0.05 rad more
     log = execute(task, _line_plan(start, step, 2), _ScriptedWorld(drift))
-    assert log.tracking_error(0.2) == pytest.approx(np.mean([0.01 + 0.2 * 0.05, 0.02 + 0.2 * 0.1]))
+    assert log.tracking_error_state(0.2) == pytest.approx(np.mean([0.01 + 0.2 * 0.05, 0.02 + 0.2 * 0.1]))
+
+
+def test_the_authors_tracking_error_compares_each_pushs_predicted_and_executed_effect():
+    task = load_task("push_to_region")
+    start, step = np.array([-0.35, 0.0, 0.0]), np.array([0.1, 0.0, 0.0])
+    drift = np.array([0.1, 0.01, 0.05])  # executed in the table frame; the second push starts turned by 0.05
+    log = execute(task, _line_plan(start, step, 2), _ScriptedWorld(drift))
+    c, s = math.cos(0.05), math.sin(0.05)
+    second = np.array([c * 0.1 + s * 0.01, -s * 0.1 + c * 0.01])  # executed ΔT in the second push's start frame
+    errs = [0.01 + 0.2 * 0.05, math.hypot(second[0] - 0.1, second[1]) + 0.2 * 0.05]
+    assert log.tracking_error_push(0.2) == pytest.approx(np.mean(errs))
+    assert log.tracking_error_push(0.2) < log.tracking_error_state(0.2)  # it does not accumulate drift
 
 
 def test_mujoco_pipeline_runs_on_a_tiny_problem_set(tmp_path):
@@ -84,7 +102,8 @@ def test_mujoco_pipeline_runs_on_a_tiny_problem_set(tmp_path):
         assert RECORD_KEYS <= set(r)
         assert r["planner_status"] == "exact" and 1 <= r["pushes_used"] <= r["planned_pushes"]
         assert r["success"] == (r["final_goal_distance"] == 0.0 and not r["invalid"])
-        assert math.isfinite(r["tracking_error"]) and r["tracking_error"] >= 0
+        assert math.isfinite(r["tracking_error_state"]) and r["tracking_error_state"] >= 0
+        assert math.isfinite(r["tracking_error_push"]) and r["tracking_error_push"] >= 0
         assert (tmp_path / r["figure"].split("/")[-1]).stat().st_size > 5000
 
 
@@ -217,3 +236,87 @@ def test_active_plan_uses_the_training_pushes_stored_in_the_checkpoint(small_che
                "--problems", "1", "--world", "model", "--mode", "first", "--no-figures", "--out", str(tmp_path / "b")])
     assert rc == 0
     assert pd.read_csv(tmp_path / "b" / "results.csv")["plan_mean_variance"].notna().all()
+
+
+# --- targets, exact plans, plan-failure protocols, execution physics (issue 9) ----------------
+
+
+def test_success_is_judged_with_the_goal_not_the_tighter_planning_target():
+    task = load_task("push_to_region")
+    start, step = np.array([-0.3, 0.0, 1.0]), np.array([0.1, 0.0, 0.0])
+    log = execute(task, _line_plan(start, step, 3), _ScriptedWorld(step))
+    end = log.pose  # x = −0.0: inside the 0.1 m goal square, but yaw 1 rad is far outside the target's 0 ± π/12
+    assert log.reached_at == 3 and task.in_goal(end) and not task.in_target(end, start)
+    # the edge goal's corner overhang is configurable (the paper's 0.03 m, the authors' script's 0.025)
+    paper, authors = load_task("push_to_edge"), load_task("push_to_edge", ["goal.overhang=0.025"])
+    hx, sx = paper.table_half[0], paper.size_xy[0]
+    pose = np.array([hx - sx / 2 + 0.027, 0.0, 0.0])  # a corner 0.027 m beyond the +x edge
+    assert not paper.in_goal(pose) and authors.in_goal(pose)
+
+
+def test_a_planning_target_outside_the_goal_is_refused():
+    with pytest.raises(ConfigError, match="planning target .* not inside the goal"):
+        load_task("push_to_region", ["target.centre=[0.2,0.0]"])
+
+
+def _unsolvable(task):
+    """Only straight pushes on the −x face: from STRAY the object moves along y = 0.15 and never
+    enters the goal (|y| ≤ 0.05), so SST can only return an approximate path that gets closer."""
+    straight = np.array([[2.0, 0.0, d] for d in (0.05, 0.1, 0.15)])
+    return Planner(task, physics_predictor(task.size_xy), controls=straight)
+
+
+STRAY = np.array([-0.35, 0.15, 0.0])
+
+
+def test_an_approximate_plan_is_never_solved_and_its_length_never_enters_path_length():
+    from orchestration.planners import plan_metrics
+
+    task = load_task("push_to_region", FIRST)
+    world = ModelWorld(task, physics_predictor(task.size_xy))
+    bad = evaluate_problem(task, _unsolvable(task), world, STRAY, seed=0, time_limit=0.2).record
+    assert bad["planner_status"] == "approximate" and bad["planned_pushes"] > 0 and bad["path_length"] > 0
+    assert not bad["plan_solved"] and bad["failure"] == "plan_failed"
+    planner = Planner(task, physics_predictor(task.size_xy))
+    good = evaluate_problem(task, planner, world, task.problems(1, 1)[0], seed=0).record
+    assert good["plan_solved"]
+    m = plan_metrics([bad, good])
+    assert m["solved_rate"] == 0.5 and m["path_length"] == pytest.approx(good["path_length"])
+    assert m["plan_failure_rate"] == 0.5 and m["execution_failure_rate"] == 0.0
+
+
+def test_the_resolve_protocol_replans_a_bounded_number_of_times():
+    start = STRAY
+    bounded = load_task("push_to_region", FIRST)
+    one = _unsolvable(bounded).solve(start, seed=0, time_limit=0.1)
+    assert one.attempts == 1 and not one.solved
+    resolve = load_task("push_to_region", FIRST + ["planner.plan_failures=resolve", "planner.resolve_attempts=3"])
+    three = _unsolvable(resolve).solve(start, seed=0, time_limit=0.1)
+    assert three.attempts == 3 and not three.solved and three.planning_time >= 3 * 0.1
+    solvable = Planner(resolve, physics_predictor(resolve.size_xy)).solve(resolve.problems(1, 1)[0], seed=0)
+    assert solvable.solved and solvable.attempts <= 3
+
+
+def test_executions_run_under_the_datasets_physics_an_overridden_friction_reaches_them():
+    from components.evaluation import SimulatorWorld, dataset_physics
+    from components.objects import load_object
+    from components.simulation.config import SimConfig
+    from orchestration.planners import check_physics
+
+    task = load_task("push_to_edge", FIRST)
+    sim = SimConfig(settle_max_time=1.0)
+    meta = {"object_config": load_object("cracker_box", ["friction=0.6"]).model_dump(mode="json"),
+            "sim": sim.model_dump(mode="json")}
+    physics = dataset_physics(meta, task)
+    world = SimulatorWorld(task, physics.sim, physics.obj)
+    assert world.sim.obj.friction == 0.6 and world.sim.sim == sim
+    assert 0.6 in world.sim.model.pair_friction[:, 0]  # the compiled MuJoCo scene holds the dataset's friction
+    start, u = np.array([0.1, 0.0, 0.0]), np.array([2.0, 0.3, 0.1])
+    default = SimulatorWorld(task).push(start, u).end_pose
+    assert not np.allclose(world.push(start, u).end_pose, default, atol=1e-4)  # and it changes what happens
+    # the sweep's planners check the dataset's simulator settings against the sweep's before executing
+    assert check_physics({"simulation": {"settle_max_time": 1.0}}, meta, task).obj.friction == 0.6
+    with pytest.raises(ConfigError, match="other simulator settings"):
+        check_physics({"simulation": {}}, meta, task)
+    with pytest.raises(ConfigError, match="records no object/simulation config"):
+        check_physics({"simulation": {}}, {}, task)

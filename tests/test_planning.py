@@ -203,8 +203,10 @@ def test_active_sampling_without_uncertainty_is_a_clear_error(region):
 
 
 def _check_plan_follows_the_model(task, plan, predictor):
-    assert plan.solved and plan.status == "exact" and plan.goal_distance == 0.0
-    assert task.in_goal(plan.states[-1]) and task.valid(plan.states).all()
+    assert plan.solved and plan.status == "exact" and plan.goal_distance == 0.0 and plan.target_distance == 0.0
+    # the plan ends inside the planning target, which lies inside the success goal
+    assert task.in_target(plan.states[-1], plan.start) and task.in_goal(plan.states[-1])
+    assert task.valid(plan.states).all()
     assert np.allclose(plan.effects, predictor.effects(plan.pushes))
     pose = plan.start
     for k, d in enumerate(plan.effects):
@@ -216,11 +218,12 @@ def _check_plan_follows_the_model(task, plan, predictor):
 
 @pytest.mark.parametrize("name", ["push_to_region", "push_to_edge"])
 def test_sst_solves_easy_problems_and_the_plan_follows_the_model(name):
-    task = load_task(name, FIRST)
+    # the authors' protocol (re-solve until exact): the tight region target is not always met in one 3 s call
+    task = load_task(name, FIRST + ["planner.plan_failures=resolve", "planner.resolve_attempts=5"])
     pred = physics_predictor(task.size_xy)
     planner = Planner(task, pred)
     for i, start in enumerate(task.problems(3, 0)):
-        plan = planner.plan(start, seed=i)
+        plan = planner.solve(start, seed=i)
         _check_plan_follows_the_model(task, plan, pred)
         assert plan.path_length > 0 and plan.propagations >= plan.n_pushes
 

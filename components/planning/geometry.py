@@ -9,6 +9,7 @@ generator, the evaluation and the figures all judge a pose the same way.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -131,6 +132,75 @@ def sample_edge_goal(
         pose[axis], pose[1 - axis], pose[2] = sign * depth, along, yaw
         return pose
     return None
+
+
+@dataclass(frozen=True)
+class TargetBox:
+    """A planning target resolved on the table: the centre within ±half of `centre`, the yaw
+    within ±tolerance of a yaw centre chosen per problem from `yaws` (empty: any yaw)."""
+
+    centre: tuple[float, float]
+    half: tuple[float, float]
+    yaws: tuple[float, ...]
+    tolerance: float
+
+
+def target_box(target, table_half) -> TargetBox:
+    """A task's `RegionTarget` or `EdgeTarget` config as a box on this table."""
+    yaws = tuple(float(y) for y in target.yaws)
+    if target.kind == "region":
+        return TargetBox(tuple(map(float, target.centre)), tuple(map(float, target.half_size)), yaws,
+                         float(target.yaw_tolerance))
+    axis, sign = (0 if target.edge[1] == "x" else 1), (1.0 if target.edge[0] == "+" else -1.0)
+    centre, half = [0.0, 0.0], [0.0, 0.0]
+    centre[axis], half[axis] = sign * (table_half[axis] - target.inset), target.half_across
+    centre[1 - axis], half[1 - axis] = target.along_centre, target.half_along
+    return TargetBox((centre[0], centre[1]), (half[0], half[1]), yaws, float(target.yaw_tolerance))
+
+
+def nearest_yaw(box: TargetBox, yaw: float) -> float | None:
+    """The yaw centre of `box` nearest to `yaw` (None: any yaw)."""
+    if not box.yaws:
+        return None
+    return min(box.yaws, key=lambda y: abs(math.remainder(yaw - y, 2 * math.pi)))
+
+
+def target_distance(poses: np.ndarray, box: TargetBox, yaw_centre: float | None) -> np.ndarray:
+    """0 inside the target, else how far outside: metres of position plus radians of yaw
+    beyond the tolerance (SST only needs 0 exactly inside and positive outside)."""
+    poses = np.asarray(poses, dtype=np.float64)
+    ox = np.maximum(np.abs(poses[..., 0] - box.centre[0]) - box.half[0], 0.0)
+    oy = np.maximum(np.abs(poses[..., 1] - box.centre[1]) - box.half[1], 0.0)
+    d = np.sqrt(ox * ox + oy * oy)
+    if yaw_centre is not None:
+        d = d + np.maximum(np.abs(se2.wrap_angle(poses[..., 2] - yaw_centre)) - box.tolerance, 0.0)
+    return d
+
+
+def target_check(box: TargetBox, yaw_centre: float | None):
+    """The scalar `target_distance` for one pose (x, y, θ), in plain Python (the planner's goal test)."""
+    cx, cy = box.centre
+    hx, hy = box.half
+    tol, hypot, rem, two_pi = box.tolerance, math.hypot, math.remainder, 2 * math.pi
+
+    def distance(x: float, y: float, yaw: float) -> float:
+        d = hypot(max(abs(x - cx) - hx, 0.0), max(abs(y - cy) - hy, 0.0))
+        if yaw_centre is not None:
+            d += max(abs(rem(yaw - yaw_centre, two_pi)) - tol, 0.0)
+        return d
+
+    return distance
+
+
+def sample_target(rng: np.random.Generator, box: TargetBox, yaw_centre: float | None) -> np.ndarray:
+    """A pose uniform in the target (any yaw when it has no yaw centre)."""
+    x = rng.uniform(box.centre[0] - box.half[0], box.centre[0] + box.half[0])
+    y = rng.uniform(box.centre[1] - box.half[1], box.centre[1] + box.half[1])
+    if yaw_centre is None:
+        yaw = rng.uniform(-math.pi, math.pi)
+    else:
+        yaw = math.remainder(yaw_centre + rng.uniform(-box.tolerance, box.tolerance), 2 * math.pi)
+    return np.array([x, y, yaw])
 
 
 def motion_steps(delta: np.ndarray, steps: int) -> np.ndarray:

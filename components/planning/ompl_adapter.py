@@ -40,13 +40,13 @@ _INVALID = float("nan")  # x of a propagated state whose motion was found invali
 
 @dataclass(frozen=True)
 class SSTParams:
-    """SST settings (OMPL defaults for the radii) and when to stop."""
+    """SST settings and when to stop; no defaults here: the task's PlannerConfig owns them."""
 
-    selection_radius: float = 0.2
-    pruning_radius: float = 0.1
-    time_limit: float = 3.0
-    first_solution: bool = True
-    orientation_weight: float = 0.2  # weight of the SO(2) part in OMPL's SE(2) metric (the paper's w_o)
+    selection_radius: float
+    pruning_radius: float
+    time_limit: float
+    first_solution: bool
+    rotation_weight: float  # weight of the SO(2) part in OMPL's SE(2) metric
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ def _pose(s: ob.State) -> Pose:
 def solve_sst(problem: SSTProblem, params: SSTParams) -> SSTResult:
     """Run SST once on `problem` within `params.time_limit` seconds; never retries."""
     space = ob.SE2StateSpace()
-    space.setSubspaceWeight(1, params.orientation_weight)
+    space.setSubspaceWeight(1, params.rotation_weight)
     bounds = ob.RealVectorBounds(2)
     for i, (lo, hi) in enumerate(problem.bounds_xy):
         bounds.setLow(i, lo)

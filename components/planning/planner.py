@@ -1,8 +1,11 @@
 """Plan one multi-push problem with SST: wire a task (validity, goal), a push model (through the
 control cache) and a sampler into the OMPL adapter, and return the plan as arrays.
 
-Bounded by construction: one SST call per problem within its time budget; a path that does
-not end in the goal is returned as a failed plan with its distance to the goal, never retried.
+SST plans to the task's planning target (tighter than the success goal; the goal itself when
+the task has none). `plan` is one SST call within its time budget: a path that does not end in
+the target is a failed plan (status 'approximate' or 'none') with its distance to it. `solve`
+applies the task's plan-failure protocol on top: 'bounded' (one call, ours) or 'resolve' (fresh
+seeds until an exact plan, at most `resolve_attempts` calls: the authors' protocol, bounded).
 """
 
 from __future__ import annotations
@@ -24,7 +27,8 @@ from components.push import DEFAULT_BOUNDS, N_SIDES
 @dataclass
 class Plan:
     """A planned push sequence: states (K+1, 3) from the start, pushes (K, 3) canonical, the
-    predicted effects (K, 3). `solved` only when the last state meets the goal."""
+    predicted effects (K, 3). `solved` only for SST's exact solutions, whose last state is in
+    the planning target; `goal_distance` is the last state's distance to the success goal."""
 
     start: np.ndarray
     states: np.ndarray
@@ -36,6 +40,8 @@ class Plan:
     planning_time: float
     propagations: int
     path_length: float
+    target_distance: float = math.nan
+    attempts: int = 1
     controls_drawn: int = 0
     model_time: float = 0.0
     mean_variance: float = math.nan
@@ -46,12 +52,13 @@ class Plan:
         return len(self.pushes)
 
 
-def path_length(states: np.ndarray, w_o: float = se2.W_ORIENTATION) -> float:
-    """Sum of SE(2) distances between consecutive states (SST's path-length objective)."""
+def path_length(states: np.ndarray, rotation_weight: float) -> float:
+    """Sum of SE(2) distances ‖Δp‖ + rotation_weight·|Δθ| between consecutive states: SST's
+    path-length objective when `rotation_weight` is the planner's metric weight."""
     states = np.asarray(states)
     if len(states) < 2:
         return 0.0
-    return float(se2.se2_error(states[1:], states[:-1], w_o).sum())
+    return float(se2.se2_error(states[1:], states[:-1], rotation_weight).sum())
 
 
 class Planner:
@@ -115,13 +122,15 @@ class Planner:
 
         def sample_state():
             if p.goal_bias > 0 and rng.random() < p.goal_bias:
-                g = task.sample_goal(rng)
+                g = task.sample_target(rng, start)
                 if g is not None:
                     return float(g[0]), float(g[1]), float(g[2])
             return rng.uniform(-hx, hx), rng.uniform(-hy, hy), rng.uniform(-math.pi, math.pi)
 
         valid_xy, goal_xy = geo.pose_checks(task.size_xy, task.table_half, task.obstacles,
                                             task.cfg.obstacle_margin, task.cfg.goal, task.contained)
+        if task.target_box is not None:  # plan to the target, not to the success goal
+            goal_xy = geo.target_check(task.target_box, task.target_yaw(start))
         propagate = self.propagator(cache)
 
         def is_valid(pose):
@@ -141,26 +150,44 @@ class Planner:
         params = oa.SSTParams(
             selection_radius=p.selection_radius, pruning_radius=p.pruning_radius,
             time_limit=float(time_limit if time_limit is not None else p.time_limit),
-            first_solution=(mode or p.mode) == "first", orientation_weight=p.orientation_weight,
+            first_solution=(mode or p.mode) == "first", rotation_weight=p.metric_rotation_weight,
         )
         res = oa.solve_sst(problem, params)
         return self._to_plan(start, res, cache)
+
+    def solve(self, start, seed: int, time_limit: float | None = None, mode: str | None = None) -> Plan:
+        """`plan` under the task's plan-failure protocol: 'bounded' returns the one attempt;
+        'resolve' plans again (seeds derived from `seed`) until an exact plan or
+        `resolve_attempts` attempts. The plan returned carries the attempts and their total time."""
+        p = self.task.cfg.planner
+        tries = p.resolve_attempts if p.plan_failures == "resolve" else 1
+        total, propagations = 0.0, 0
+        for k in range(tries):
+            plan = self.plan(start, seed if k == 0 else int(np.random.SeedSequence([seed, k]).generate_state(1)[0]),
+                             time_limit=time_limit, mode=mode)
+            total += plan.planning_time
+            propagations += plan.propagations
+            if plan.solved:
+                break
+        plan.attempts, plan.planning_time, plan.propagations = k + 1, total, propagations
+        return plan
 
     def _to_plan(self, start: np.ndarray, res: oa.SSTResult, cache: ControlCache) -> Plan:
         idx = res.control_indices
         pushes = np.array([cache.push(i) for i in idx]).reshape(-1, 3)
         effects = np.array([cache.effect(i) for i in idx]).reshape(-1, 3)
         states = np.array(res.states).reshape(-1, 3) if res.states else start[None, :].copy()
-        dist = float(self.task.goal_distance(states[-1]))
-        solved = bool(res.exact and dist <= 0.0)
+        to_target = float(self.task.target_distance(states[-1], start))
+        solved = bool(res.exact and to_target <= 0.0)
         mean_var = math.nan
         if self.predictor.has_variance and len(pushes):
             mean_var = float(self.predictor.variance(pushes).mean())
         return Plan(
             start=start, states=states, pushes=pushes, effects=effects, solved=solved,
             status="exact" if solved else ("approximate" if res.states else "none"),
-            goal_distance=dist, planning_time=res.solve_time, propagations=res.propagations,
-            path_length=path_length(states, self.task.cfg.planner.orientation_weight),
+            goal_distance=float(self.task.goal_distance(states[-1])), target_distance=to_target,
+            planning_time=res.solve_time, propagations=res.propagations,
+            path_length=path_length(states, self.task.cfg.planner.metric_rotation_weight),
             controls_drawn=cache.drawn, model_time=cache.model_time, mean_variance=mean_var,
             extra={"ompl_status": res.status, "drawn_pushes": cache.drawn_pushes()},
         )

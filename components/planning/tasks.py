@@ -47,6 +47,35 @@ class EdgeGoal(StrictModel):
     overhang: Positive = 0.03
 
 
+class RegionTarget(StrictModel):
+    """Where SST plans to for a region goal (tighter than the goal, so a plan ends well inside
+    it rather than on its boundary): the centre within ±half_size of `centre` and the yaw
+    within ±yaw_tolerance of the nearest of `yaws` to the start's yaw (empty: any yaw).
+    The authors': the table centre ±0.015 m, yaw 0 ± π/12."""
+
+    kind: Literal["region"] = "region"
+    centre: tuple[float, float] = (0.0, 0.0)
+    half_size: tuple[Positive, Positive] = (0.015, 0.015)
+    yaws: list[float] = Field(default_factory=lambda: [0.0])
+    yaw_tolerance: NonNegative = math.pi / 12
+
+
+class EdgeTarget(StrictModel):
+    """Where SST plans to for an edge goal: the centre `inset` inside `edge` (±half_across
+    across it, ±half_along along it around `along_centre`), the yaw within ±yaw_tolerance of
+    the nearest of `yaws` to the start's yaw. The authors': 0.04 m inside, ±0.015, ±0.3,
+    yaw ±π/2 ± π/12, so the box's long side overhangs the edge by ≈ 0.067 m."""
+
+    kind: Literal["edge"] = "edge"
+    edge: Edge = "+x"
+    inset: float = 0.04
+    half_across: Positive = 0.015
+    half_along: Positive = 0.3
+    along_centre: float = 0.0
+    yaws: list[float] = Field(default_factory=lambda: [math.pi / 2, -math.pi / 2])
+    yaw_tolerance: NonNegative = math.pi / 12
+
+
 class StartRegion(StrictModel):
     """Problem starts are drawn uniformly from this box of poses (rejecting invalid ones and ones in the goal)."""
 
@@ -79,7 +108,17 @@ class PlannerConfig(StrictModel):
     motion_checks: Annotated[int, Field(ge=1)] = 6  # poses checked along each push
     replan_time: Positive = 1.0  # s per closed-loop replan
     max_pushes: Annotated[int, Field(ge=1)] = 10  # closed-loop budget of pushes in all
-    orientation_weight: NonNegative = 0.2  # w_o in the SE(2) metric of SST and of the reported errors
+    # weight of rotation in SST's SE(2) state metric (selection/pruning radii, nearest neighbour,
+    # the path-length objective and the reported path length): OMPL's SE2 default, as the authors
+    # ran it. Not the paper's error weight w_o = 0.2 (components.se2.W_ORIENTATION), which the
+    # training loss and the reported tracking errors use.
+    metric_rotation_weight: NonNegative = 0.5
+    # what a problem does when SST finds no exact plan in its budget: 'bounded' records a plan
+    # failure (ours); 'resolve' plans again with a fresh seed until an exact plan is found, at
+    # most `resolve_attempts` times in all (the authors' protocol, bounded), so success then
+    # measures execution alone
+    plan_failures: Literal["bounded", "resolve"] = "bounded"
+    resolve_attempts: Annotated[int, Field(ge=1)] = 10
     # the pusher rod's path (approach start, contact, riding the face) kept clear of obstacles
     # too; radius and clearance as in the simulator's defaults (SimConfig)
     check_pusher: bool = True
@@ -106,6 +145,8 @@ class TaskConfig(StrictModel):
     # edge the whole footprint must stay on the table top. Push-to-edge allows its goal edge.
     allow_overhang: list[Edge] = Field(default_factory=list)
     goal: Annotated[Union[RegionGoal, EdgeGoal], Field(discriminator="kind")]
+    # what SST plans to; it must lie inside the goal. None: plan straight to the goal
+    target: Annotated[Union[RegionTarget, EdgeTarget], Field(discriminator="kind")] | None = None
     starts: StartRegion
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
 
@@ -132,7 +173,9 @@ class Task:
         self.table_half = (cfg.table.size[0] / 2, cfg.table.size[1] / 2)
         self.obstacles = geo.obstacle_array(cfg.obstacles)
         self.contained = tuple(e for e in geo.EDGE_NAMES if e not in cfg.allow_overhang)
+        self.target_box = geo.target_box(cfg.target, self.table_half) if cfg.target is not None else None
         self._check_goal_feasible()
+        self._check_target_inside_goal()
 
     @property
     def name(self) -> str:
@@ -170,6 +213,29 @@ class Task:
             )
         return geo.sample_edge_goal(rng, self.size_xy, self.table_half, g.edges, g.overhang)
 
+    # --- the planning target ---------------------------------------------------------------
+    def target_yaw(self, start) -> float | None:
+        """The target's yaw centre for a problem from `start` (the nearest of its yaws), or None
+        when any yaw will do (or there is no target)."""
+        if self.target_box is None:
+            return None
+        return geo.nearest_yaw(self.target_box, float(np.asarray(start, dtype=np.float64).reshape(-1)[2]))
+
+    def target_distance(self, poses: np.ndarray, start) -> np.ndarray:
+        """What SST plans to reach, 0 exactly inside: the target for `start`, else the goal."""
+        if self.target_box is None:
+            return self.goal_distance(poses)
+        return geo.target_distance(poses, self.target_box, self.target_yaw(start))
+
+    def in_target(self, poses: np.ndarray, start) -> np.ndarray:
+        return self.target_distance(poses, start) <= 0.0
+
+    def sample_target(self, rng: np.random.Generator, start) -> np.ndarray | None:
+        """A pose to steer toward (goal bias): in the target for `start`, else in the goal."""
+        if self.target_box is None:
+            return self.sample_goal(rng)
+        return geo.sample_target(rng, self.target_box, self.target_yaw(start))
+
     # --- checks before planning ----------------------------------------------------------
     def _check_goal_feasible(self) -> None:
         """Raise unless some valid pose meets the goal (a deterministic search over goal samples)."""
@@ -189,6 +255,24 @@ class Task:
                 f"(size {self.size_xy}) on the {self.cfg.table.size[0]} m × {self.cfg.table.size[1]} m table "
                 f"with these obstacles"
             )
+
+    def _check_target_inside_goal(self) -> None:
+        """Raise unless the target's valid poses all meet the goal and some exist (samples for
+        each of its yaws): a plan that reaches the target must count as a success."""
+        if self.target_box is None:
+            return
+        rng = np.random.default_rng(0)
+        yaws = list(self.target_box.yaws) or [None]
+        poses = np.array([geo.sample_target(rng, self.target_box, y) for y in yaws for _ in range(500)])
+        ok = self.valid(poses)
+        if not ok.any():
+            raise ConfigError(f"task {self.name!r}: no pose in the planning target {self.cfg.target.model_dump()} is "
+                              f"valid for {self.cfg.object} (size {self.size_xy}) on this table")
+        outside = ok & ~self.in_goal(poses)
+        if outside.any():
+            p = poses[np.flatnonzero(outside)[0]]
+            raise ConfigError(f"task {self.name!r}: the planning target {self.cfg.target.model_dump()} is not inside "
+                              f"the goal (e.g. pose {tuple(p.round(4))} is in the target but misses the goal)")
 
     def check_start(self, pose) -> np.ndarray:
         """The start as a float array (3,), or a ConfigError naming why it cannot be planned from."""

@@ -16,7 +16,19 @@ allow_overhang: ["+x"]   # the footprint may hang over the goal edge only; elsew
 goal:
   kind: edge
   edges: ["+x"]
-  overhang: 0.03
+  overhang: 0.03          # corner beyond the edge for success: the paper's 0.03 m (the authors' script used 0.025)
+# what SST plans to (the authors'): the centre 0.04 m inside the goal edge (±0.015 across it,
+# ±0.3 along it), yaw within π/12 of the nearer of ±π/2 to the start's yaw, so the box's long
+# side overhangs ≈ 0.067 m; success is judged by `goal`
+target:
+  kind: edge
+  edge: "+x"
+  inset: 0.04
+  half_across: 0.015
+  half_along: 0.3
+  along_centre: 0.0
+  yaws: [1.5707963267948966, -1.5707963267948966]   # ±π/2
+  yaw_tolerance: 0.2617993877991494                 # π/12
 starts:
   x: [0.1, 0.2]
   y: [-0.1, 0.1]
@@ -32,3 +44,6 @@ planner:
   motion_checks: 6
   replan_time: 1.0
   max_pushes: 10
+  metric_rotation_weight: 0.5   # SST's SE(2) metric (OMPL's default, the authors'); path length uses it too
+  plan_failures: bounded        # or 'resolve': the authors' re-solve until exact, at most resolve_attempts
+  resolve_attempts: 10

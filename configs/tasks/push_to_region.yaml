@@ -13,6 +13,14 @@ goal:
   kind: region
   centre: [0.0, 0.0]
   size: [0.1, 0.1]
+# what SST plans to (the authors'): the centre within ±0.015 m of the table centre, yaw 0 ± π/12,
+# so plans end well inside the goal instead of on its boundary; success is judged by `goal`
+target:
+  kind: region
+  centre: [0.0, 0.0]
+  half_size: [0.015, 0.015]
+  yaws: [0.0]
+  yaw_tolerance: 0.2617993877991494   # π/12
 starts:
   x: [-0.2, 0.2]
   y: [-0.2, 0.2]
@@ -28,3 +36,6 @@ planner:
   motion_checks: 6
   replan_time: 1.0
   max_pushes: 10
+  metric_rotation_weight: 0.5   # SST's SE(2) metric (OMPL's default, the authors'); path length uses it too
+  plan_failures: bounded        # or 'resolve': the authors' re-solve until exact, at most resolve_attempts
+  resolve_attempts: 10

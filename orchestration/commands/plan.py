@@ -78,7 +78,8 @@ def summarize(df: pd.DataFrame) -> dict[str, float]:
         "problems": len(df),
         "success": float(df["success"].mean()) if len(df) else math.nan,
         "invalid": float(df["invalid"].mean()) if len(df) else math.nan,
-        "tracking_error": float(df["tracking_error"].mean()),
+        "tracking_error_state": float(df["tracking_error_state"].mean()),
+        "tracking_error_push": float(df["tracking_error_push"].mean()),
         "path_length": float(df["path_length"].mean()),
         "pushes_used": float(df["pushes_used"].mean()),
         "planning_time": float(df["planning_time"].mean()),
@@ -111,23 +112,30 @@ def run(args: argparse.Namespace) -> int:
     if args.sampler == "active" and train_u is None:
         raise UsageError("--sampler active needs the pushes the model was trained on: the checkpoint holds "
                          "none, so give --train-data")
+    physics = None
+    if args.train_data is not None and args.world == "sim":  # execute under the physics the data was collected with
+        from components.evaluation import dataset_physics
+
+        physics = dataset_physics(dataset.read_metadata(args.train_data), task, source=str(args.train_data))
     out = args.out or Path("results") / "plan" / f"{task.name}_{args.sampler}_s{args.seed}"
     records = plan_and_evaluate(
         task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed, controls=controls,
         closed_loop=args.closed_loop, world=args.world, figures_dir=None if args.no_figures else out / "figures",
-        time_limit=args.time_limit, mode=args.mode, progress=True,
+        time_limit=args.time_limit, mode=args.mode, progress=True, physics=physics,
     )
     df = pd.DataFrame(records)
     out.mkdir(parents=True, exist_ok=True)
     df.to_csv(out / "results.csv", index=False)
-    cols = ["problem", "success", "invalid", "failure", "tracking_error", "path_length", "pushes_used",
+    cols = ["problem", "success", "invalid", "failure", "tracking_error_state", "tracking_error_push", "path_length",
+            "pushes_used",
             "planning_time", "planner_status"]
     with pd.option_context("display.width", 160, "display.max_columns", 20, "display.float_format", "{:.3f}".format):
         print(df[cols].to_string(index=False))
     s = summarize(df)
     loop = "closed loop" if args.closed_loop else "open loop"
     print(f"\n{task.name} | model {args.model} | sampler {args.sampler} | {loop} | world {args.world} | seed {args.seed}")
-    print(f"success {s['success']:.0%}  invalid {s['invalid']:.0%}  tracking error {s['tracking_error']:.3f}  "
+    print(f"success {s['success']:.0%}  invalid {s['invalid']:.0%}  tracking error {s['tracking_error_state']:.3f} (state) "
+          f"{s['tracking_error_push']:.3f} (push)  "
           f"path length {s['path_length']:.3f}  pushes {s['pushes_used']:.1f}  planning time {s['planning_time']:.3f} s")
     print(f"results: {out / 'results.csv'}" + ("" if args.no_figures else f"  figures: {out / 'figures'}"))
     return 0
