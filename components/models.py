@@ -43,6 +43,11 @@ class ModelConfig(StrictModel):
     negative_slope: Annotated[float, Field(ge=0, lt=1)] = 0.01  # LeakyReLU; torch's default
     c_ratio: PosFloat = C_RATIO  # Lynch's frictional moment/force ratio for the physics part
     dtype: Literal["float32", "float64"] = "float32"
+    # how the network sees a push (components.push.encode): 'raw' is the authors' (side/4, offset
+    # fraction, distance in m, plus the raw physics prediction for `residual`); 'onehot' is a
+    # one-hot side with offset and distance scaled to order one (plus the physics prediction
+    # scaled alike). Chosen by measurement: see README, "Model input encoding".
+    encoding: Literal["raw", "onehot"] = "onehot"
 
 
 class TrainingConfig(StrictModel):
@@ -132,17 +137,20 @@ class MLPModel(PushModel):
 
     def __init__(self, size_xy: Any, config: ModelConfig) -> None:
         super().__init__(size_xy, config)
-        self.net = make_mlp(push_mod.INPUT_WIDTH, list(config.hidden), 3, config.negative_slope).to(self.dtype)
+        width = push_mod.INPUT_WIDTH[config.encoding]
+        self.net = make_mlp(width, list(config.hidden), 3, config.negative_slope).to(self.dtype)
 
     def features(self, u: Any) -> torch.Tensor:
-        return push_mod.encode(self._pushes(u))
+        return push_mod.encode(self._pushes(u), self.config.encoding)
 
     def base(self, u: Any) -> torch.Tensor:
         return torch.zeros(len(u), 3, dtype=self.dtype)
 
 
-# The physics prediction enters the network scaled to order one like the encoded push.
-_PHYS_SCALE = (push_mod.DEFAULT_BOUNDS.distance_max, push_mod.DEFAULT_BOUNDS.distance_max, 1.0)
+# With the one-hot encoding the physics prediction enters the network scaled to order one like
+# the encoded push; with the raw encoding it enters raw (metres, radians), as the authors fed it.
+_PHYS_SCALE = {"onehot": (push_mod.DEFAULT_BOUNDS.distance_max, push_mod.DEFAULT_BOUNDS.distance_max, 1.0),
+               "raw": (1.0, 1.0, 1.0)}
 
 
 class ResidualModel(PushModel):
@@ -153,12 +161,14 @@ class ResidualModel(PushModel):
 
     def __init__(self, size_xy: Any, config: ModelConfig) -> None:
         super().__init__(size_xy, config)
-        self.net = make_mlp(push_mod.INPUT_WIDTH + 3, list(config.hidden), 3, config.negative_slope).to(self.dtype)
-        self.register_buffer("_phys_scale", torch.tensor(_PHYS_SCALE, dtype=self.dtype), persistent=False)
+        width = push_mod.INPUT_WIDTH[config.encoding] + 3
+        self.net = make_mlp(width, list(config.hidden), 3, config.negative_slope).to(self.dtype)
+        self.register_buffer("_phys_scale", torch.tensor(_PHYS_SCALE[config.encoding], dtype=self.dtype),
+                             persistent=False)
 
     def features(self, u: Any) -> torch.Tensor:
         u = self._pushes(u)
-        return torch.cat([push_mod.encode(u), self.physics(u) / self._phys_scale], -1)
+        return torch.cat([push_mod.encode(u, self.config.encoding), self.physics(u) / self._phys_scale], -1)
 
     def base(self, u: Any) -> torch.Tensor:
         return self.physics(self._pushes(u))
@@ -474,7 +484,9 @@ def model_from_payload(payload: dict[str, Any]) -> tuple[PushModel, dict[str, An
     if not isinstance(payload, dict) or payload.get("format") != "activepusher-model-1":
         raise ConfigError("not an activepusher model checkpoint")
     meta = payload["meta"]
-    model = build_model(meta["kind"], meta["size_xy"], ModelConfig.model_validate(meta["model_config"]))
+    # checkpoints written before the encoding was configurable used the one-hot encoding
+    model_config = {"encoding": "onehot", **meta["model_config"]}
+    model = build_model(meta["kind"], meta["size_xy"], ModelConfig.model_validate(model_config))
     model.load_state_dict(payload["state_dict"])
     model.eval()
     return model, meta

@@ -124,16 +124,21 @@ def pusher_travel(t: Any, distance: Any, tau: float = PUSH_DURATION) -> Any:
     return distance * (x - lib.sin(2 * math.pi * x) / (2 * math.pi))
 
 
-INPUT_WIDTH = 6  # one-hot side (4), offset, distance
+ENCODINGS = ("raw", "onehot")
+INPUT_WIDTH = {"raw": 3, "onehot": 6}  # raw: side/4, offset, distance; onehot: one-hot side (4), offset, distance
 
 
-def encode(u: Any, bounds: PushBounds = DEFAULT_BOUNDS) -> torch.Tensor:
-    """Model input for pushes: one-hot side, offset scaled to [−1, 1], distance to [0, 1].
-
-    One-hot because the four faces are categories, not an ordered quantity; the scaling keeps
-    every input of order one, which the MLP and the NTK both prefer.
+def encode(u: Any, encoding: str = "onehot", bounds: PushBounds = DEFAULT_BOUNDS) -> torch.Tensor:
+    """Model input for pushes, by `encoding` (`ModelConfig.encoding` chooses):
+    - 'raw' (the authors'): the 3-vector (side/4, offset fraction, distance in m);
+    - 'onehot': one-hot side, offset scaled to [−1, 1], distance to [0, 1] — the faces as
+      categories rather than an ordered quantity, every input of order one.
     """
     ut = u if isinstance(u, torch.Tensor) else torch.as_tensor(np.asarray(u), dtype=torch.float64)
+    if encoding == "raw":
+        return torch.stack([ut[..., 0] / N_SIDES, ut[..., 1], ut[..., 2]], -1)
+    if encoding != "onehot":
+        raise ValueError(f"unknown push encoding {encoding!r}; known: {', '.join(ENCODINGS)}")
     side = ut[..., 0].round().long().clamp(0, N_SIDES - 1)
     onehot = torch.nn.functional.one_hot(side, N_SIDES).to(ut.dtype)
     return torch.cat(

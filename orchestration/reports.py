@@ -5,9 +5,15 @@ regenerated at any time, for any sweep in the store, without re-running anything
 - learning curves per object: mean ± std over seeds of the test SE(2) error against the
   number of labelled pushes, one line per model × strategy, the analytical model as a line;
 - data efficiency: the share of MLP-random's final budget that residual-BAIT needs to reach
-  MLP-random's final error (the paper reports 55 % on average);
-- planning: success rate and tracking error per sampler, model and data size;
-- path-length change of active against uniform sampling (the paper: +9–13 %);
+  MLP-random's final error (the paper reports 55 % on average), read as the paper reads its
+  plots: the first measured size that reaches it; "not reached" is shown as > 100 %, never
+  dropped; the figure interpolated between measured sizes is kept beside it, labelled;
+- planning: success rate, plan failures (no exact plan) apart from execution failures, both
+  tracking errors, per task, loop, plan-failure protocol, sampler, model and data size;
+- path-length change of active against uniform sampling (the paper: +9–13 %); path length is
+  measured in the planner's SE(2) metric (`PlannerConfig.metric_rotation_weight`, default 0.5);
+- the reproduction table: each claim of the paper, its figure, ours, and whether it holds
+  (`orchestration.reproduction`);
 - REPORT.md with the tables. `write_report` returns the files it wrote.
 """
 
@@ -28,7 +34,10 @@ from orchestration import tracking as tr
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 LEARN_METRICS = ("test_se2", "test_position", "test_rotation")
-PLAN_METRICS = ("success_rate", "invalid_rate", "tracking_error", "path_length", "planning_time", "pushes")
+PLAN_METRICS = ("success_rate", "invalid_rate", "solved_rate", "plan_failure_rate", "execution_failure_rate",
+                "tracking_error_state", "tracking_error_push", "path_length", "planning_time", "plan_attempts",
+                "pushes", "replans")
+PLAN_KEYS = ["task", "loop", "protocol", "sampler", "model", "strategy", "data_size", "repetition"]
 
 
 @dataclass
@@ -38,7 +47,7 @@ class SweepRecords:
     sweep: str
     learning: pd.DataFrame  # object, model, strategy, seed, n_labelled, test_se2, test_position, test_rotation
     baseline: pd.DataFrame  # object, test_se2, test_position, test_rotation
-    planning: pd.DataFrame  # task, sampler, model, strategy, data_size, repetition, + PLAN_METRICS
+    planning: pd.DataFrame  # PLAN_KEYS + PLAN_METRICS
     failed: pd.DataFrame  # key, error
     parent_run_id: str | None
 
@@ -84,8 +93,10 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
         elif kind == "baseline":
             base_rows.append({"object": p["object"], **{m: r.data.metrics.get(m, math.nan) for m in LEARN_METRICS}})
         elif kind == "plan":
-            plan_rows.append({"task": p["task"], "sampler": p["sampler"], "model": p["model"],
-                              "strategy": p["strategy"], "data_size": int(p["data_size"]),
+            # runs recorded before the protocol was an option were bounded by construction
+            plan_rows.append({"task": p["task"], "loop": "closed" if p.get("closed_loop") == "True" else "open",
+                              "protocol": p.get("plan_failures", "bounded"), "sampler": p["sampler"],
+                              "model": p["model"], "strategy": p["strategy"], "data_size": int(p["data_size"]),
                               "repetition": int(p["repetition"]),
                               **{m: r.data.metrics.get(m, math.nan) for m in PLAN_METRICS}})
     failed = pd.DataFrame(failed_rows, columns=["key", "error"])
@@ -93,8 +104,7 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
     return SweepRecords(sweep, pd.DataFrame(learn_rows, columns=["object", "model", "strategy", "seed", "n_labelled",
                                                                  *LEARN_METRICS]),
                         pd.DataFrame(base_rows, columns=["object", *LEARN_METRICS]),
-                        pd.DataFrame(plan_rows, columns=["task", "sampler", "model", "strategy", "data_size",
-                                                         "repetition", *PLAN_METRICS]),
+                        pd.DataFrame(plan_rows, columns=[*PLAN_KEYS, *PLAN_METRICS]),
                         failed.drop_duplicates("key", keep="last"), parent_id)
 
 
@@ -128,9 +138,20 @@ def budget_to_reach(ns: np.ndarray, errs: np.ndarray, target: float) -> float:
     return math.nan
 
 
+def first_size_reaching(ns: np.ndarray, errs: np.ndarray, target: float) -> float:
+    """The first measured number of labelled pushes at which a (mean) learning curve is at or
+    below `target` (how the paper reads its plots at 10, 20, …); NaN if it never is."""
+    order = np.argsort(ns)
+    ns, errs = np.asarray(ns, float)[order], np.asarray(errs, float)[order]
+    hit = np.flatnonzero(errs <= target)
+    return float(ns[hit[0]]) if len(hit) else math.nan
+
+
 def data_efficiency(summary: pd.DataFrame, reference: str = "mlp-random", method: str = "residual-bait") -> pd.DataFrame:
     """Per object: the share of `reference`'s final budget that `method` needs to reach
-    `reference`'s final error."""
+    `reference`'s final error: `share` from the first measured size that reaches it
+    (`reached` False and share NaN when none does: report it as > 100 %), and
+    `share_interpolated` between measured sizes beside it."""
     rows = []
     for obj, g in summary.groupby("object"):
         ref = g[g["method"] == reference].sort_values("n_labelled")
@@ -139,29 +160,56 @@ def data_efficiency(summary: pd.DataFrame, reference: str = "mlp-random", method
             continue
         budget = float(ref["n_labelled"].iloc[-1])
         target = float(ref["mean"].iloc[-1])
-        needed = budget_to_reach(m["n_labelled"].to_numpy(), m["mean"].to_numpy(), target)
+        ns, errs = m["n_labelled"].to_numpy(), m["mean"].to_numpy()
+        first = first_size_reaching(ns, errs, target)
+        interp = budget_to_reach(ns, errs, target)
         rows.append({"object": obj, "reference_budget": budget, "reference_final_se2": target,
-                     "pushes_needed": needed, "share": needed / budget if not math.isnan(needed) else math.nan})
-    return pd.DataFrame(rows, columns=["object", "reference_budget", "reference_final_se2", "pushes_needed", "share"])
+                     "reached": not math.isnan(first), "pushes_needed": first, "share": first / budget,
+                     "pushes_needed_interpolated": interp, "share_interpolated": interp / budget})
+    return pd.DataFrame(rows, columns=EFFICIENCY_COLUMNS)
+
+
+EFFICIENCY_COLUMNS = ["object", "reference_budget", "reference_final_se2", "reached", "pushes_needed", "share",
+                      "pushes_needed_interpolated", "share_interpolated"]
+
+
+def share_label(share: float) -> str:
+    """A data-efficiency share for people: a percentage, or '> 100 %' when never reached."""
+    return "> 100 % (not reached)" if math.isnan(share) else f"{100 * share:.0f} %"
+
+
+def mean_share(eff: pd.DataFrame, column: str = "share") -> tuple[float, float, int, int]:
+    """(mean, std, n objects, n not reached) over objects, with 'not reached' counted as 100 %:
+    a lower bound on the true mean whenever any object did not reach it."""
+    vals = eff[column].to_numpy(float)
+    missing = int(np.isnan(vals).sum())
+    vals = np.where(np.isnan(vals), 1.0, vals)
+    if not len(vals):
+        return math.nan, math.nan, 0, 0
+    return float(vals.mean()), float(vals.std(ddof=1)) if len(vals) > 1 else 0.0, len(vals), missing
+
+
+PLAN_GROUP = ["task", "loop", "protocol", "sampler", "method", "data_size"]
 
 
 def planning_summary(planning: pd.DataFrame) -> pd.DataFrame:
-    """Mean ± std over repetitions per task, sampler, model, data size."""
+    """Mean ± std over repetitions per task, loop, protocol, sampler, model, data size."""
     if planning.empty:
-        return pd.DataFrame(columns=["task", "sampler", "method", "data_size", "reps"])
+        return pd.DataFrame(columns=[*PLAN_GROUP, "reps"])
     df = planning.assign(method=planning["model"] + "-" + planning["strategy"])
-    g = df.groupby(["task", "sampler", "method", "data_size"])
-    out = g[list(PLAN_METRICS)].mean().add_suffix("")
-    std = g[["success_rate", "tracking_error"]].std().fillna(0.0).add_suffix("_std")
+    g = df.groupby(PLAN_GROUP)
+    out = g[list(PLAN_METRICS)].mean()
+    std = g[["success_rate", "tracking_error_state", "tracking_error_push"]].std().fillna(0.0).add_suffix("_std")
     reps = g.size().rename("reps")
     return pd.concat([out, std, reps], axis=1).reset_index()
 
 
 def path_length_change(psum: pd.DataFrame) -> pd.DataFrame:
-    """Relative change of mean planned path length, active against uniform sampling."""
+    """Relative change of mean planned path length (exact plans only, in the planner's SE(2)
+    metric), active against uniform sampling."""
+    idx = [c for c in PLAN_GROUP if c != "sampler"]
     if psum.empty or not {"uniform", "active"} <= set(psum["sampler"]):
-        return pd.DataFrame(columns=["task", "method", "data_size", "uniform", "active", "change_pct"])
-    idx = ["task", "method", "data_size"]
+        return pd.DataFrame(columns=[*idx, "uniform", "active", "change_pct"])
     u = psum[psum["sampler"] == "uniform"].set_index(idx)["path_length"]
     a = psum[psum["sampler"] == "active"].set_index(idx)["path_length"]
     df = pd.concat([u.rename("uniform"), a.rename("active")], axis=1).dropna().reset_index()
@@ -207,21 +255,28 @@ def _save(plt, fig, path: Path) -> Path:
 
 
 def plot_data_efficiency(eff: pd.DataFrame, out: Path) -> list[Path]:
+    """Bars: the first measured share per object ('not reached' drawn at 100 %, hatched and
+    labelled > 100 %); dots: the interpolated share."""
     if eff.empty:
         return []
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.5))
     shares = eff["share"].to_numpy(float)
     labels = list(eff["object"])
-    vals = np.nan_to_num(shares * 100, nan=0.0)
-    bars = ax.bar(labels, vals, color="tab:green")
-    for b, s in zip(bars, shares):
-        ax.text(b.get_x() + b.get_width() / 2, b.get_height() + 1, "not reached" if math.isnan(s) else f"{100 * s:.0f}%",
+    vals = np.where(np.isnan(shares), 100.0, shares * 100)
+    bars = ax.bar(labels, vals, color=["lightgray" if math.isnan(v) else "tab:green" for v in shares],
+                  hatch=None, label="first measured size")
+    for b, v in zip(bars, shares):
+        if math.isnan(v):
+            b.set_hatch("//")
+        ax.text(b.get_x() + b.get_width() / 2, b.get_height() + 1, share_label(v).replace(" (not reached)", ""),
                 ha="center", fontsize=8)
-    if np.isfinite(shares).any():
-        ax.axhline(100 * np.nanmean(shares), color="k", ls="--", lw=1, label=f"mean {100 * np.nanmean(shares):.0f}%")
-        ax.legend(fontsize=8)
-    ax.set(ylabel="% of MLP-random's budget", ylim=(0, 110),
+    ax.plot(labels, eff["share_interpolated"].to_numpy(float) * 100, "kD", ms=4, label="interpolated")
+    m, _, _, missing = mean_share(eff)
+    if math.isfinite(m):
+        ax.axhline(100 * m, color="k", ls="--", lw=1, label=f"mean {'≥ ' if missing else ''}{100 * m:.0f}%")
+    ax.legend(fontsize=7)
+    ax.set(ylabel="% of MLP-random's budget", ylim=(0, 120),
            title="residual-BAIT pushes needed to reach\nMLP-random's final error")
     return [_save(plt, fig, out / "data_efficiency.png")]
 
@@ -231,19 +286,21 @@ def plot_planning(psum: pd.DataFrame, out: Path) -> list[Path]:
         return []
     plt = _plt()
     paths = []
+    panels = (("success_rate", "success rate"), ("tracking_error_push", "tracking error (authors': per-push ΔT)"),
+              ("tracking_error_state", "tracking error (ours: state deviation)"))
     for task, g in psum.groupby("task"):
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-        for (sampler, method), gm in g.groupby(["sampler", "method"]):
+        fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+        for (loop, protocol, sampler, method), gm in g.groupby(["loop", "protocol", "sampler", "method"]):
             gm = gm.sort_values("data_size")
             ls = "-" if sampler == "active" else "--"
-            for ax, m in zip(axes, ("success_rate", "tracking_error")):
-                ax.errorbar(gm["data_size"], gm[m], yerr=gm[f"{m}_std"], ls=ls, marker="o", ms=3, capsize=2,
-                            label=f"{method} / {sampler}")
-        axes[0].set(xlabel="training pushes", ylabel="success rate", ylim=(-0.05, 1.05), title=f"{task}: success")
-        axes[1].set(xlabel="training pushes", ylabel="path-tracking SE(2) error", title=f"{task}: tracking error")
-        for ax in axes:
+            for ax, (m, _) in zip(axes, panels):
+                ax.errorbar(gm["data_size"], gm[m], yerr=gm[f"{m}_std"], ls=ls, marker="o" if loop == "open" else "s",
+                            ms=3, capsize=2, label=f"{method} / {sampler} / {loop} / {protocol}")
+        for ax, (m, label) in zip(axes, panels):
+            ax.set(xlabel="training pushes", ylabel=label, title=f"{task}: {label}")
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
+            ax.legend(fontsize=6)
+        axes[0].set_ylim(-0.05, 1.05)
         paths.append(_save(plt, fig, out / f"planning_{task}.png"))
     return paths
 
@@ -277,6 +334,9 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
     eff = data_efficiency(lsum)
     psum = planning_summary(rec.planning)
     plc = path_length_change(psum)
+    from orchestration.reproduction import reproduction_table
+
+    repro = reproduction_table(rec.learning, eff, rec.planning, plc)
     files: list[Path] = []
     files += plot_learning_curves(lsum, rec.baseline, out)
     files += plot_data_efficiency(eff, out)
@@ -284,7 +344,7 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
     for name, df in (("learning_curves.csv", lsum), ("learning_runs.csv", rec.learning),
                      ("physics_baseline.csv", rec.baseline), ("data_efficiency.csv", eff),
                      ("planning.csv", psum), ("planning_runs.csv", rec.planning),
-                     ("path_length_change.csv", plc)):
+                     ("path_length_change.csv", plc), ("reproduction.csv", repro)):
         df.to_csv(out / name, index=False)
         files.append(out / name)
     md = [f"# Sweep `{sweep}`\n",
@@ -292,6 +352,8 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
           f"Finished cells: {len(rec.learning.groupby(['object', 'model', 'strategy', 'seed'])) if not rec.learning.empty else 0} "
           f"learning, {len(rec.baseline)} physics baseline, {len(rec.planning)} planning; "
           f"failed cells: {len(rec.failed)}.\n"]
+    md.append("\n## Reproduction of the paper's claims\n\nComputed from this sweep's records (`activepusher "
+              f"report {sweep}`); n counts what each mean ± std is over.\n\n" + _table(repro))
     md.append("\n## Learning: test SE(2) error (mean ± std over seeds)\n")
     if not lsum.empty:
         wide = lsum.assign(cell=lsum.apply(lambda r: f"{r['mean']:.4f} ± {r['std']:.4f}", axis=1))
@@ -304,12 +366,27 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
         if p.name.startswith("learning_curve_"):
             md.append(f"\n![{p.stem}]({p.name})\n")
     md.append("\n## Data efficiency\n\nShare of MLP-random's final budget that residual-BAIT needs to reach "
-              "MLP-random's final test error (the paper: 55 % on average).\n\n" + _table(eff, ".3f"))
-    if not eff.empty and np.isfinite(eff["share"].to_numpy(float)).any():
-        md.append(f"\nMean share: **{100 * np.nanmean(eff['share'].to_numpy(float)):.0f} %**.\n")
+              "MLP-random's final test error (the paper: 55 % on average): `share` at the first measured size "
+              "that reaches it (as the paper reads its plots), `share_interpolated` between measured sizes.\n\n")
+    if not eff.empty:
+        shown = eff.assign(share=eff["share"].map(share_label),
+                           share_interpolated=eff["share_interpolated"].map(share_label))
+        md.append(_table(shown, ".3f"))
+        m, sd, n, missing = mean_share(eff)
+        mi, _, _, _ = mean_share(eff, "share_interpolated")
+        bound = "≥ " if missing else ""
+        md.append(f"\nMean share (first measured): **{bound}{100 * m:.0f} %** over {n} objects ({missing} not reached, "
+                  f"counted as 100 %); interpolated: {bound}{100 * mi:.0f} %.\n")
+    else:
+        md.append(_table(eff))
     if (out / "data_efficiency.png").exists():
         md.append("\n![data efficiency](data_efficiency.png)\n")
-    md.append("\n## Planning (mean over repetitions)\n\n" + _table(psum, ".3f"))
+    md.append("\n## Planning (mean over repetitions)\n\nSolved = SST's exact status (approximate plans never "
+              "count, nor their lengths); `plan_failure_rate`: no exact plan in the budget; "
+              "`execution_failure_rate`: an exact plan whose execution failed (invalid, short of the goal, push "
+              "budget). Tracking errors: `tracking_error_push` the authors' (each push's predicted vs executed ΔT), "
+              "`tracking_error_state` ours (executed vs planned states). Path length in the planner's SE(2) "
+              "metric (rotation weight `planner.metric_rotation_weight`, default 0.5).\n\n" + _table(psum, ".3f"))
     for p in files:
         if p.name.startswith("planning_") and p.suffix == ".png":
             md.append(f"\n![{p.stem}]({p.name})\n")

@@ -60,6 +60,31 @@ def test_fit_lowers_the_error_and_is_deterministic():
     assert not all(torch.equal(pa, pc) for pa, pc in zip(a.parameters(), c.parameters()))
 
 
+@pytest.mark.parametrize("kind", ["mlp", "residual"])
+def test_both_input_encodings_train_and_round_trip(kind, tmp_path):
+    u, y = synthetic(40)
+    widths = {}
+    for enc in ("raw", "onehot"):
+        m = mdl.build_model(kind, SIZE, mdl.ModelConfig(encoding=enc), seed=0)
+        widths[enc] = m.net[0].in_features
+        before = mdl.errors(mdl.predict(m, u), y)["se2"]
+        h = mdl.fit(m, u, y, mdl.TrainingConfig(epochs=60), seed=3)
+        assert h["loss"][-1] < 0.5 * h["loss"][0] and mdl.errors(mdl.predict(m, u), y)["se2"] < before
+        path = mdl.save_checkpoint(tmp_path / f"{kind}-{enc}.pt", m, {"object": "x"})
+        back, meta = mdl.load_checkpoint(path)
+        assert back.config.encoding == enc and torch.allclose(mdl.predict(back, u), mdl.predict(m, u))
+    extra = 3 if kind == "residual" else 0  # the physics prediction
+    assert widths == {"raw": 3 + extra, "onehot": 6 + extra}
+
+
+def test_a_checkpoint_without_an_encoding_is_the_one_hot_one(tmp_path):
+    m = mdl.build_model("mlp", SIZE, mdl.ModelConfig(encoding="onehot"), seed=0)
+    payload = mdl.checkpoint_payload(m, {"object": "x"})
+    del payload["meta"]["model_config"]["encoding"]  # as written before the encoding was configurable
+    back, _ = mdl.model_from_payload(payload)
+    assert back.config.encoding == "onehot"
+
+
 def test_fused_engine_is_the_autograd_algorithm():
     u, y = synthetic(30)
     cfg = mdl.TrainingConfig(epochs=5, batch_size=7)

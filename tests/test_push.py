@@ -69,6 +69,14 @@ def test_continuous_side_is_floored():
 
 
 def test_encoding_is_one_hot_and_scaled():
-    x = push.encode(np.array([[2, -0.4, 0.3], [0, 0.2, 0.0]]))
-    assert x.shape == (2, push.INPUT_WIDTH)
+    x = push.encode(np.array([[2, -0.4, 0.3], [0, 0.2, 0.0]]), "onehot")
+    assert x.shape == (2, push.INPUT_WIDTH["onehot"])
     np.testing.assert_allclose(x.numpy(), [[0, 0, 1, 0, -1, 1], [1, 0, 0, 0, 0.5, 0]])
+
+
+def test_raw_encoding_is_the_authors_three_vector():
+    x = push.encode(np.array([[2, -0.4, 0.3], [3, 0.2, 0.0]]), "raw")
+    assert x.shape == (2, push.INPUT_WIDTH["raw"])
+    np.testing.assert_allclose(x.numpy(), [[0.5, -0.4, 0.3], [0.75, 0.2, 0.0]])
+    with pytest.raises(ValueError, match="unknown push encoding"):
+        push.encode(np.zeros((1, 3)), "binary")

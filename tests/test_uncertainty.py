@@ -45,9 +45,10 @@ def test_generic_module_matches_brute_force_in_float64():
     torch.testing.assert_close(posterior_variance(net, xt, xq, SIGMA), brute_force(net, xt, xq), rtol=1e-7, atol=1e-12)
 
 
+@pytest.mark.parametrize("encoding", ["raw", "onehot"])
 @pytest.mark.parametrize("kind", ["mlp", "residual"])
-def test_layer_factorized_push_models_match_brute_force_in_float64(kind):
-    model = mdl.build_model(kind, (0.1, 0.2), mdl.ModelConfig(dtype="float64"), seed=1)
+def test_layer_factorized_push_models_match_brute_force_in_float64(kind, encoding):
+    model = mdl.build_model(kind, (0.1, 0.2), mdl.ModelConfig(dtype="float64", encoding=encoding), seed=1)
     ut, uq = push.sample(30, 1), push.sample(40, 2)
     fast = posterior_variance(model, ut, uq, SIGMA, method="layers")
     torch.testing.assert_close(fast, brute_force(model, torch.as_tensor(ut), torch.as_tensor(uq)), rtol=1e-7, atol=1e-12)
