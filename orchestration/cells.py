@@ -8,6 +8,7 @@ the fully resolved config that determines its result (logged as MLflow params an
   baseline/OBJ                                   the analytical model scored on the test set
   learn/OBJ/MODEL-STRATEGY/seedS                 one active-learning run
   plan/TASK/SAMPLER/MODEL-STRATEGY/nN/repR       planning + execution of the task's problems
+  plan/TASK/SAMPLER/MODEL-STRATEGY/nN/closed/repR  the same, closed loop (planning.closed_loop_data_sizes)
 
 Planning repetition r uses the learning run of seed `seeds[r % len(seeds)]` at N labelled
 pushes, and problem seed r, so uniform and active sampling (and the two models) are compared
@@ -74,23 +75,25 @@ def expand(cfg: SweepConfig) -> list[Cell]:
     if pg.enabled:
         # the plan-failure protocol in force, resolved (the report groups by it)
         protocol = {t: load_task_config(t, pg.planner).cfg.planner.plan_failures for t in pg.tasks}
+        runs = [(n, pg.closed_loop, "") for n in pg.data_sizes]
+        runs += [(n, True, "/closed") for n in pg.closed_loop_data_sizes]
         for task in pg.tasks:
             obj = task_object(task)
             for sampler in pg.samplers:
                 for m in pg.models:
                     model, strategy = m.split("-")
-                    for n in pg.data_sizes:
+                    for n, closed, tag in runs:
                         for rep in range(pg.repetitions):
                             seed = lg.seeds[rep % len(lg.seeds)]
                             dep = learn_key(obj, model, strategy, seed)
                             c = {"task": task, "object": obj, "sampler": sampler, "model": model,
                                  "strategy": strategy, "data_size": n, "repetition": rep, "learn_seed": seed,
-                                 "problem_seed": rep, "problems": pg.problems, "closed_loop": pg.closed_loop,
+                                 "problem_seed": rep, "problems": pg.problems, "closed_loop": closed,
                                  "planner": pg.planner, "learn_cell": dep,
                                  # executions run under the dataset's physics, checked against this
                                  "simulation": data.simulation,
                                  "plan_failures": protocol[task]}
-                            key = f"plan/{task}/{sampler}/{m}/n{n}/rep{rep}"
+                            key = f"plan/{task}/{sampler}/{m}/n{n}{tag}/rep{rep}"
                             cells.append(Cell(key, "plan", c, (dep,)))
     return _chain_hashes(cells)
 

@@ -112,6 +112,9 @@ class PlanningGrid(StrictModel):
     problems: PosInt = 100
     repetitions: PosInt = 5
     closed_loop: bool = False
+    # with closed_loop false: also run these data sizes closed loop (replanning), as extra cells
+    # (the paper's closed-loop experiment, e.g. [100]), keyed plan/TASK/SAMPLER/MODEL/nN/closed/repR
+    closed_loop_data_sizes: list[PosInt] = Field(default_factory=list)
     planner: dict[str, Any] = Field(default_factory=dict)  # overrides for the planner config (time limit, radii)
 
     @field_validator("tasks", "samplers", "models", "data_sizes")
@@ -120,6 +123,14 @@ class PlanningGrid(StrictModel):
         if not v:
             raise ValueError(f"planning.{info.field_name} must name at least one (or set planning.enabled: false)")
         return _unique(v, f"planning.{info.field_name}")
+
+    @model_validator(mode="after")
+    def _closed_sizes(self) -> "PlanningGrid":
+        _unique(self.closed_loop_data_sizes, "planning.closed_loop_data_sizes")
+        if self.closed_loop and self.closed_loop_data_sizes:
+            raise ValueError("planning.closed_loop_data_sizes adds closed-loop cells to an open-loop grid; with "
+                             "planning.closed_loop: true every cell is closed loop already — set one of them")
+        return self
 
     @field_validator("models")
     @classmethod
@@ -164,7 +175,7 @@ class SweepConfig(StrictModel):
             raise ValueError(f"learning labels up to {top} pushes ({lg.initial} + {lg.rounds} rounds × {lg.batch}) "
                              f"but data.n_pool is only {self.data.n_pool}")
         if self.planning.enabled:
-            for n in self.planning.data_sizes:
+            for n in [*self.planning.data_sizes, *self.planning.closed_loop_data_sizes]:
                 if n > self.data.n_pool:
                     raise ValueError(f"planning.data_sizes: {n} is larger than the pool (data.n_pool = {self.data.n_pool})")
                 if n not in lg.sizes():

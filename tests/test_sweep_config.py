@@ -10,7 +10,7 @@ from orchestration.cells import expand
 from orchestration.sweep_config import load_sweep
 
 
-@pytest.mark.parametrize("name", ["smoke", "quick", "paper"])
+@pytest.mark.parametrize("name", ["smoke", "quick", "paper", "reproduce"])
 def test_shipped_sweeps_load_and_expand(name: str) -> None:
     cfg = load_sweep(name)
     cells = expand(cfg)
@@ -18,7 +18,8 @@ def test_shipped_sweeps_load_and_expand(name: str) -> None:
     assert len(set(keys)) == len(keys)
     lg, pg = cfg.learning, cfg.planning
     n_learn = len(cfg.objects) * len(lg.models) * len(lg.strategies) * len(lg.seeds)
-    n_plan = len(pg.tasks) * len(pg.samplers) * len(pg.models) * len(pg.data_sizes) * pg.repetitions
+    sizes = len(pg.data_sizes) + len(pg.closed_loop_data_sizes)
+    n_plan = len(pg.tasks) * len(pg.samplers) * len(pg.models) * sizes * pg.repetitions
     kinds = [c.kind for c in cells]
     assert kinds.count("data") == len(cfg.objects)
     assert kinds.count("learn") == n_learn and kinds.count("plan") == n_plan
@@ -32,6 +33,26 @@ def test_paper_sweep_has_the_papers_scale() -> None:
     assert cfg.data.n_pool == 9000 and cfg.data.n_test == 1000
     assert cfg.learning.seeds == [0, 1, 2, 3, 4] and cfg.learning.sizes()[-1] == 100
     assert cfg.planning.problems == 100 and cfg.planning.repetitions == 5
+
+
+def test_reproduce_sweep_has_the_papers_learning_protocol_and_both_loops() -> None:
+    cfg = load_sweep("reproduce")
+    assert cfg.objects == load_sweep("paper").objects and cfg.data.n_pool == 9000 and cfg.data.n_test == 1000
+    lg = cfg.learning
+    assert lg.sizes() == list(range(10, 101, 10)) and lg.seeds == [0, 1, 2, 3, 4]
+    assert lg.training["epochs"] == 1000 and lg.model["encoding"] == "raw"
+    plan = [c for c in expand(cfg) if c.kind == "plan"]
+    closed = [c for c in plan if c.config["closed_loop"]]
+    assert {c.config["data_size"] for c in closed} == {100} and all("/closed/" in c.key for c in closed)
+    assert len(closed) == 2 * 2 * 2 and len(plan) - len(closed) == 2 * 2 * 2 * 3
+    assert all(c.config["problems"] == 100 and c.config["plan_failures"] == "bounded" for c in plan)
+
+
+def test_closed_loop_sizes_only_add_to_an_open_loop_grid() -> None:
+    with pytest.raises(ConfigError, match="closed_loop_data_sizes adds closed-loop cells"):
+        load_sweep("smoke", ["planning.closed_loop=true", "planning.closed_loop_data_sizes=[12]"])
+    with pytest.raises(ConfigError, match="13 is not a number of labelled pushes"):
+        load_sweep("smoke", ["planning.closed_loop_data_sizes=[13]"])
 
 
 def test_config_hash_changes_with_the_config_and_only_then() -> None:
@@ -90,7 +111,7 @@ def test_bad_sweep_through_the_cli_is_one_line_and_exit_2(capsys) -> None:
 
 
 def test_unknown_sweep_name_lists_the_known() -> None:
-    with pytest.raises(ConfigError, match="known sweeps: paper, quick, smoke"):
+    with pytest.raises(ConfigError, match="known sweeps: paper, quick, reproduce, smoke"):
         load_sweep("huge")
 
 

@@ -1,7 +1,9 @@
 # The paper's scale (ICRA 2026, Experiments): 4 objects, pools of 9,000 and test sets of 1,000
 # pushes, MLP / residual x random / BAIT, 5 seeds, 10 initial pushes + 9 rounds of 10, training
 # 1,000 epochs; both planning tasks with 100 problems x 5 repetitions at several data sizes,
-# uniform against active sampling, 3 s per problem, open loop. Meant for a Ray cluster:
+# uniform against active sampling, 3 s per problem, open loop, and closed loop at 100 pushes;
+# the authors' raw input encoding. The authors re-solved failed plans until exact: add
+# --set planning.planner.plan_failures=resolve for that protocol. Meant for a Ray cluster:
 #   activepusher sweep configs/sweeps/paper.yaml --address auto --tracking-uri http://HEAD:5000
 name: paper
 description: the paper's experiments at full scale
@@ -21,6 +23,8 @@ learning:
   labels: pool
   training:
     epochs: 1000
+  model:
+    encoding: raw      # the authors' input (side/4, offset, distance, + raw physics for residual)
 planning:
   enabled: true
   tasks: [push_to_region, push_to_edge]
@@ -30,5 +34,6 @@ planning:
   problems: 100
   repetitions: 5
   closed_loop: false
+  closed_loop_data_sizes: [100]
   planner:
     time_limit: 3.0
