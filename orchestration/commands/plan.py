@@ -4,7 +4,6 @@ MuJoCo (open or closed loop), print the scores and write per-problem results and
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np
@@ -72,20 +71,6 @@ def _control_list(args: argparse.Namespace) -> np.ndarray | None:
     return u
 
 
-def summarize(df: pd.DataFrame) -> dict[str, float]:
-    """The table's summary line: rates and means over problems."""
-    return {
-        "problems": len(df),
-        "success": float(df["success"].mean()) if len(df) else math.nan,
-        "invalid": float(df["invalid"].mean()) if len(df) else math.nan,
-        "tracking_error_state": float(df["tracking_error_state"].mean()),
-        "tracking_error_push": float(df["tracking_error_push"].mean()),
-        "path_length": float(df["path_length"].mean()),
-        "pushes_used": float(df["pushes_used"].mean()),
-        "planning_time": float(df["planning_time"].mean()),
-    }
-
-
 def run(args: argparse.Namespace) -> int:
     from orchestration.cli import UsageError
     from components.evaluation import check_model_object, plan_and_evaluate
@@ -131,11 +116,13 @@ def run(args: argparse.Namespace) -> int:
             "planning_time", "planner_status"]
     with pd.option_context("display.width", 160, "display.max_columns", 20, "display.float_format", "{:.3f}".format):
         print(df[cols].to_string(index=False))
-    s = summarize(df)
+    from orchestration.planners import plan_metrics
+
+    s = plan_metrics(records)  # the sweep's metrics: path length over exact plans only
     loop = "closed loop" if args.closed_loop else "open loop"
     print(f"\n{task.name} | model {args.model} | sampler {args.sampler} | {loop} | world {args.world} | seed {args.seed}")
-    print(f"success {s['success']:.0%}  invalid {s['invalid']:.0%}  tracking error {s['tracking_error_state']:.3f} (state) "
-          f"{s['tracking_error_push']:.3f} (push)  "
-          f"path length {s['path_length']:.3f}  pushes {s['pushes_used']:.1f}  planning time {s['planning_time']:.3f} s")
+    print(f"success {s['success_rate']:.0%}  invalid {s['invalid_rate']:.0%}  solved {s['solved_rate']:.0%}  "
+          f"tracking error {s['tracking_error_state']:.3f} (state) {s['tracking_error_push']:.3f} (push)  "
+          f"path length {s['path_length']:.3f}  pushes {s['pushes']:.1f}  planning time {s['planning_time']:.3f} s")
     print(f"results: {out / 'results.csv'}" + ("" if args.no_figures else f"  figures: {out / 'figures'}"))
     return 0
