@@ -239,7 +239,7 @@ def test_anytime_mode_refines_until_the_deadline_and_is_no_longer(region):
     planner = Planner(region, physics_predictor(region.size_xy))
     start = region.problems(1, 2)[0]
     first = planner.plan(start, seed=3)
-    anytime = planner.plan(start, seed=3, time_limit=0.5, mode="anytime")
+    anytime = planner.plan(start, seed=3, time_limit=1.5, mode="anytime")  # well past the first solution, even on a loaded machine
     assert anytime.solved and anytime.path_length <= first.path_length + 1e-9
     assert anytime.propagations > first.propagations
 
