@@ -223,7 +223,7 @@ def test_sst_solves_easy_problems_and_the_plan_follows_the_model(name):
     pred = physics_predictor(task.size_xy)
     planner = Planner(task, pred)
     for i, start in enumerate(task.problems(3, 0)):
-        plan = planner.solve(start, seed=i)
+        plan = planner.solve(start, seed=i, time_limit=1.0)
         _check_plan_follows_the_model(task, plan, pred)
         assert plan.path_length > 0 and plan.propagations >= plan.n_pushes
 
