@@ -42,6 +42,24 @@ def test_tasks_load_with_the_papers_geometry(region, edge):
     assert np.allclose(edge.obstacles[:, 2], 0.04) and edge.cfg.goal.overhang == 0.03
 
 
+def test_tasks_plan_to_the_authors_targets_and_config_shows_target_and_goal(region, edge, capsys):
+    from orchestration.cli import main
+
+    assert region.target_box.half == (0.015, 0.015) and region.target_box.yaws == (0.0,)
+    assert region.target_box.tolerance == pytest.approx(math.pi / 12)
+    hx = edge.table_half[0]
+    assert edge.target_box.centre == pytest.approx((hx - 0.04, 0.0)) and edge.target_box.half == (0.015, 0.3)
+    assert edge.target_yaw([0.1, 0.0, 1.2]) == pytest.approx(math.pi / 2)
+    assert edge.target_yaw([0.1, 0.0, -2.0]) == pytest.approx(-math.pi / 2)
+    # at the target's centre the box's long side overhangs the edge by ≈ 0.067 m: inside the goal
+    centre = np.array([hx - 0.04, 0.0, math.pi / 2])
+    assert geo.overhang(centre, edge.size_xy, edge.table_half, "+x") == pytest.approx(0.067, abs=1e-3)
+    assert edge.in_target(centre, centre) and edge.in_goal(centre)
+    assert main(["config", "task", "push_to_edge"]) == 0
+    shown = capsys.readouterr().out
+    assert "goal:" in shown and "overhang: 0.03" in shown and "target:" in shown and "inset: 0.04" in shown
+
+
 def test_unknown_task_lists_the_known_ones():
     with pytest.raises(ConfigError, match="known tasks: .*push_to_edge.*push_to_region"):
         load_task("push_to_moon")
