@@ -46,7 +46,7 @@ class ModelConfig(StrictModel):
     # how the network sees a push (components.push.encode): 'raw' is the authors' (side/4, offset
     # fraction, distance in m, plus the raw physics prediction for `residual`); 'onehot' is a
     # one-hot side with offset and distance scaled to order one (plus the physics prediction
-    # scaled alike). Chosen by measurement: see README, "Model input encoding".
+    # scaled alike). Chosen by measurement: README, "Model input encoding" (onehot: 15 % lower error).
     encoding: Literal["raw", "onehot"] = "onehot"
 
 

@@ -8,18 +8,27 @@
 # for both tasks at 100 pushes.
 #
 # Documented overrides against `paper` to fit the hour (estimate below):
-#   - planning.repetitions 1 (paper: 5): each point is 100 problems once, not 5 x 100;
-#   - planner.mode first, time_limit 1.0 s (paper: 3 s of anytime refinement): anytime spends the
-#     whole budget on every problem, first stops at the first exact plan;
+#   - planning.repetitions 1 (paper: 5): each point is 100 problems once, not 5 x 100
+#     (--set planning.repetitions=2 adds ~25 min);
+#   - planner.mode first, time_limit 1.5 s (paper: 3 s of anytime refinement): anytime spends the
+#     whole budget on every problem, first stops at the first exact plan. The authors' tight
+#     region target is often not met this fast (measured: 40 % of region problems solved at 1 s,
+#     2026-12-14): the report counts those as plan failures, apart from execution failures;
 #   - plan-failure protocol 'bounded' (the default; the authors re-solved until exact:
 #     --set planning.planner.plan_failures=resolve reports that protocol under its name).
 #
-# Estimate (per-unit costs measured 2026-12-14 on the development machine under load ~3 on 2 cores,
-# so on the slow side): collection 42,000 pushes at ~30 pushes/s = ~1,400 core-s; learning 80 cells
-# at ~15-25 core-s (10 fits of 1,000 epochs + 9 BAIT selections) = ~1,200-2,000 core-s; open-loop
-# planning 2,400 problems at ~0.85 core-s (0.65 s SST + ~6 pushes executed) = ~2,000 core-s;
-# closed loop 800 problems at ~1.7 core-s (1.4 s planning with replans + ~9 pushes) = ~1,400 core-s.
-# Total ~6,000-6,800 core-s = 50-57 min on 2 cores, plus start-up and logging.
+# Estimate for a quiet 2-core machine from per-unit costs (README "Measured figures" and
+# 2026-12-14 measurements under load 3-8, which were 1.5-3x slower):
+#   collection  42,000 pushes at ~61 pushes/s per core (bench sim)                 ~   700 core-s
+#   learning    80 cells: 10 fits of 1,000 epochs (1.5 s at 100 pushes, bench train:
+#               ~9 s a cell) + 9 BAIT selections from 9,000 (~1 s each, bench bait)
+#               in the 40 BAIT cells                                                ~ 1,100 core-s
+#               (measured under load at pool 2,000: 62 s a cell, fit + selection)
+#   open loop   2,400 problems x (~1.0 s SST: measured 0.46-0.79 s mean at 1 s,
+#               failures use the whole 1.5 s; + ~6 pushes executed)                 ~ 2,700 core-s
+#   closed loop 800 problems x (~1.4 s planning with replans, measured; + ~9 pushes) ~ 1,250 core-s
+#   total ~5,750 core-s = ~48 min on 2 cores, plus start-up, the physics baselines and logging:
+#   about 55 min.
 name: reproduce
 description: the paper's learning protocol in full and both planning tasks, one quiet 2-core machine in ~1 h
 objects: [banana, mug, cracker_box, mustard_bottle]
@@ -52,5 +61,5 @@ planning:
   closed_loop_data_sizes: [100]
   planner:
     mode: first
-    time_limit: 1.0
+    time_limit: 1.5
     replan_time: 1.0
