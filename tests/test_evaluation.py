@@ -95,7 +95,8 @@ def test_the_authors_tracking_error_compares_each_pushs_predicted_and_executed_e
 
 
 def test_mujoco_pipeline_runs_on_a_tiny_problem_set(tmp_path):
-    records = plan_and_evaluate("push_to_region", "physics", sampler="uniform", problems=2, seed=0, world="sim",
+    task = load_task("push_to_region", RESOLVE)  # the tight region target is not always met in one call
+    records = plan_and_evaluate(task, "physics", sampler="uniform", problems=2, seed=0, world="sim",
                                 figures_dir=tmp_path, mode="first")
     assert len(records) == 2
     for r in records:

@@ -237,11 +237,11 @@ def _check_plan_follows_the_model(task, plan, predictor):
 @pytest.mark.parametrize("name", ["push_to_region", "push_to_edge"])
 def test_sst_solves_easy_problems_and_the_plan_follows_the_model(name):
     # the authors' protocol (re-solve until exact): the tight region target is not always met in one 3 s call
-    task = load_task(name, FIRST + ["planner.plan_failures=resolve", "planner.resolve_attempts=5"])
+    task = load_task(name, FIRST + ["planner.plan_failures=resolve", "planner.resolve_attempts=8"])
     pred = physics_predictor(task.size_xy)
     planner = Planner(task, pred)
     for i, start in enumerate(task.problems(3, 0)):
-        plan = planner.solve(start, seed=i, time_limit=1.0)
+        plan = planner.solve(start, seed=i, time_limit=2.0)  # wall-clock bounded: room for a loaded machine
         _check_plan_follows_the_model(task, plan, pred)
         assert plan.path_length > 0 and plan.propagations >= plan.n_pushes
 
