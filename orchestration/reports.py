@@ -30,6 +30,7 @@ import pandas as pd
 
 from components.config import ConfigError
 from orchestration import tracking as tr
+from orchestration.planners import EXECUTION_FAILURES
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -38,6 +39,7 @@ PLAN_METRICS = ("success_rate", "invalid_rate", "solved_rate", "plan_failure_rat
                 "tracking_error_state", "tracking_error_push", "path_length", "planning_time", "plan_attempts",
                 "pushes", "replans")
 PLAN_KEYS = ["task", "loop", "protocol", "sampler", "model", "strategy", "data_size", "repetition"]
+FAILURE_METRICS = tuple(f"failed_{why}_rate" for why in EXECUTION_FAILURES)  # per reason, in planning_runs.csv
 
 
 @dataclass
@@ -98,13 +100,13 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
                               "protocol": p.get("plan_failures", "bounded"), "sampler": p["sampler"],
                               "model": p["model"], "strategy": p["strategy"], "data_size": int(p["data_size"]),
                               "repetition": int(p["repetition"]),
-                              **{m: r.data.metrics.get(m, math.nan) for m in PLAN_METRICS}})
+                              **{m: r.data.metrics.get(m, math.nan) for m in PLAN_METRICS + FAILURE_METRICS}})
     failed = pd.DataFrame(failed_rows, columns=["key", "error"])
     failed = failed[~failed["key"].isin(newest.keys())] if len(failed) else failed
     return SweepRecords(sweep, pd.DataFrame(learn_rows, columns=["object", "model", "strategy", "seed", "n_labelled",
                                                                  *LEARN_METRICS]),
                         pd.DataFrame(base_rows, columns=["object", *LEARN_METRICS]),
-                        pd.DataFrame(plan_rows, columns=[*PLAN_KEYS, *PLAN_METRICS]),
+                        pd.DataFrame(plan_rows, columns=[*PLAN_KEYS, *PLAN_METRICS, *FAILURE_METRICS]),
                         failed.drop_duplicates("key", keep="last"), parent_id)
 
 

@@ -22,7 +22,7 @@ CURVES = {
 }
 PLAN_VALUES = {"invalid_rate": 0.1, "solved_rate": 0.9, "plan_failure_rate": 0.1, "execution_failure_rate": 0.2,
                "tracking_error_state": 0.03, "tracking_error_push": 0.02, "planning_time": 0.3, "plan_attempts": 1.0,
-               "pushes": 3.0, "replans": 0.0}
+               "pushes": 3.0, "replans": 0.0, "failed_short_of_goal_rate": 0.15}
 
 
 def _plan_cell(t, exp, parent, key, params, success, length, **metrics):
@@ -89,6 +89,8 @@ def test_report_from_recorded_sweep(tracker: tr.Tracker, tmp_path: Path) -> None
     assert act["loop"] == "open" and act["protocol"] == "bounded"
     assert act["plan_failure_rate"] == pytest.approx(0.1) and act["execution_failure_rate"] == pytest.approx(0.2)
     assert act["tracking_error_push"] == pytest.approx(0.02) and act["tracking_error_state"] == pytest.approx(0.03)
+    runs = pd.read_csv(out / "planning_runs.csv")
+    assert (runs["failed_short_of_goal_rate"] == 0.15).all() and "failed_push_budget_rate" in runs.columns
     plc = pd.read_csv(out / "path_length_change.csv").iloc[0]
     assert plc["change_pct"] == pytest.approx(10.0)
 
