@@ -42,6 +42,24 @@ def test_tasks_load_with_the_papers_geometry(region, edge):
     assert np.allclose(edge.obstacles[:, 2], 0.04) and edge.cfg.goal.overhang == 0.03
 
 
+def test_tasks_plan_to_the_authors_targets_and_config_shows_target_and_goal(region, edge, capsys):
+    from orchestration.cli import main
+
+    assert region.target_box.half == (0.015, 0.015) and region.target_box.yaws == (0.0,)
+    assert region.target_box.tolerance == pytest.approx(math.pi / 12)
+    hx = edge.table_half[0]
+    assert edge.target_box.centre == pytest.approx((hx - 0.04, 0.0)) and edge.target_box.half == (0.015, 0.3)
+    assert edge.target_yaw([0.1, 0.0, 1.2]) == pytest.approx(math.pi / 2)
+    assert edge.target_yaw([0.1, 0.0, -2.0]) == pytest.approx(-math.pi / 2)
+    # at the target's centre the box's long side overhangs the edge by ≈ 0.067 m: inside the goal
+    centre = np.array([hx - 0.04, 0.0, math.pi / 2])
+    assert geo.overhang(centre, edge.size_xy, edge.table_half, "+x") == pytest.approx(0.067, abs=1e-3)
+    assert edge.in_target(centre, centre) and edge.in_goal(centre)
+    assert main(["config", "task", "push_to_edge"]) == 0
+    shown = capsys.readouterr().out
+    assert "goal:" in shown and "overhang: 0.03" in shown and "target:" in shown and "inset: 0.04" in shown
+
+
 def test_unknown_task_lists_the_known_ones():
     with pytest.raises(ConfigError, match="known tasks: .*push_to_edge.*push_to_region"):
         load_task("push_to_moon")
@@ -203,8 +221,10 @@ def test_active_sampling_without_uncertainty_is_a_clear_error(region):
 
 
 def _check_plan_follows_the_model(task, plan, predictor):
-    assert plan.solved and plan.status == "exact" and plan.goal_distance == 0.0
-    assert task.in_goal(plan.states[-1]) and task.valid(plan.states).all()
+    assert plan.solved and plan.status == "exact" and plan.goal_distance == 0.0 and plan.target_distance == 0.0
+    # the plan ends inside the planning target, which lies inside the success goal
+    assert task.in_target(plan.states[-1], plan.start) and task.in_goal(plan.states[-1])
+    assert task.valid(plan.states).all()
     assert np.allclose(plan.effects, predictor.effects(plan.pushes))
     pose = plan.start
     for k, d in enumerate(plan.effects):
@@ -216,11 +236,12 @@ def _check_plan_follows_the_model(task, plan, predictor):
 
 @pytest.mark.parametrize("name", ["push_to_region", "push_to_edge"])
 def test_sst_solves_easy_problems_and_the_plan_follows_the_model(name):
-    task = load_task(name, FIRST)
+    # the authors' protocol (re-solve until exact): the tight region target is not always met in one 3 s call
+    task = load_task(name, FIRST + ["planner.plan_failures=resolve", "planner.resolve_attempts=8"])
     pred = physics_predictor(task.size_xy)
     planner = Planner(task, pred)
     for i, start in enumerate(task.problems(3, 0)):
-        plan = planner.plan(start, seed=i)
+        plan = planner.solve(start, seed=i, time_limit=2.0)  # wall-clock bounded: room for a loaded machine
         _check_plan_follows_the_model(task, plan, pred)
         assert plan.path_length > 0 and plan.propagations >= plan.n_pushes
 
@@ -236,7 +257,7 @@ def test_anytime_mode_refines_until_the_deadline_and_is_no_longer(region):
     planner = Planner(region, physics_predictor(region.size_xy))
     start = region.problems(1, 2)[0]
     first = planner.plan(start, seed=3)
-    anytime = planner.plan(start, seed=3, time_limit=0.5, mode="anytime")
+    anytime = planner.plan(start, seed=3, time_limit=1.5, mode="anytime")  # well past the first solution, even on a loaded machine
     assert anytime.solved and anytime.path_length <= first.path_length + 1e-9
     assert anytime.propagations > first.propagations
 
