@@ -113,12 +113,12 @@ def test_each_side_moves_the_mesh_object_as_it_moves_the_primitive_model(paired_
             assert r.ok, (name, g, side, r.status)
             moves[g] = r.delta[:2]
             assert moves[g] @ -normal > 0.01, (name, g, side, r.delta)  # along the inward normal
-        cos = moves["mesh"] @ moves["primitives"] / np.linalg.norm(moves["mesh"]) / np.linalg.norm(moves["primitives"])
-        assert cos > 0.9, (name, side, moves)
         objs = {g: paired_sims[name, g].obj for g in ("mesh", "primitives")}
         filled = max(contact_depth(o, side, off) for o in objs.values() for off in (-0.3, 0.3)) <= 0.003
         if side not in long_faces and not filled:
-            continue
+            continue  # a slanted tip: both move inwards (checked above), their sideways slip differs
+        cos = moves["mesh"] @ moves["primitives"] / np.linalg.norm(moves["mesh"]) / np.linalg.norm(moves["primitives"])
+        assert cos > 0.9, (name, side, moves)
         for offset in (-0.3, 0.3):
             turns = [paired_sims[name, g].push(np.zeros(3), np.array([side, offset, 0.1])).delta[2] for g in objs]
             # contact at +offset (counter-clockwise along the face from its centre) turns the

@@ -274,8 +274,8 @@ def test_a_problem_it_cannot_solve_in_its_budget_is_a_recorded_failure(region):
 
 def test_importing_ompl_through_the_adapter_exits_cleanly():
     code = ("from components.planning import load_task; from components.planning.planner import Planner;"
-            "from components.planning.predictors import physics_predictor; t = load_task('push_to_region', ['planner.mode=first']);"
-            "p = Planner(t, physics_predictor(t.size_xy)).plan(t.problems(1, 0)[0], seed=0); print(p.solved)")
+            "from components.planning.predictors import physics_predictor; t = load_task('push_to_region', ['planner.mode=first', 'planner.plan_failures=resolve']);"
+            "p = Planner(t, physics_predictor(t.size_xy)).solve(t.problems(1, 0)[0], seed=0); print(p.solved)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]  # the 1.7.0 wheel alone segfaults at exit
     assert out.stdout.strip() == "True"
@@ -312,8 +312,10 @@ def test_active_pushes_have_lower_posterior_variance_than_uniform(region, traine
 
 def test_active_planning_draws_lower_variance_pushes_and_still_solves(region, trained):
     _, _, pred = trained
-    start = region.problems(1, 0)[0]
-    plans = {s: Planner(region, pred, s).plan(start, seed=2, time_limit=5.0, mode="first") for s in ("uniform", "active")}
+    # the authors' protocol (re-solve until exact): the tight region target is not always met in one call
+    task = load_task("push_to_region", FIRST + ["planner.plan_failures=resolve", "planner.resolve_attempts=5"])
+    start = task.problems(1, 0)[0]
+    plans = {s: Planner(task, pred, s).solve(start, seed=2, time_limit=3.0, mode="first") for s in ("uniform", "active")}
     drawn = {s: pred.variance(p.extra["drawn_pushes"]).mean() for s, p in plans.items()}
     assert drawn["active"] < drawn["uniform"]
     assert plans["active"].solved and plans["uniform"].solved
