@@ -217,7 +217,7 @@ def collect(
     ctor = (job.obj.model_dump(mode="json"), job.table.model_dump(mode="json"), [], job.sim.model_dump(mode="json"))
     actors = [runtime.start_actor(SimulatorActor, *ctor, num_cpus=1) for _ in range(n_workers)]
     mine = list(actors)  # every actor this job started (restarts included), to stop them at the end
-    pids = {a.id: runtime.call(a, "pid") for a in actors}
+    pids = {a.id: runtime.call(a, "pid") for a in actors}  # (all started at once: they load in parallel)
     in_flight: dict[Any, Any] = {}
 
     def submit(actor: Any) -> None:
@@ -244,10 +244,21 @@ def collect(
                 if restarts_of[k] > MAX_RESTARTS_PER_SHARD:
                     raise RuntimeError(f"shard {k} lost its worker {restarts_of[k]} times; giving up") from result.error
                 queue.insert(0, k)  # redo the whole shard: nothing of it was written
-                actor = runtime.restart(actor)
-                mine.append(actor)
-                pids[actor.id] = runtime.call(actor, "pid")
-                bar.set_postfix_str(f"restarted a dead worker ({restarts})")
+                runtime.kill(actor)
+                live = [a for a in mine if a.alive]
+                # replace it only if the cluster still has a CPU for it (a lost node has none: a
+                # replacement would wait for it forever); the live workers take over its shards
+                if not live or len(live) < runtime.num_cpus:
+                    actor = runtime.restart(actor)
+                    mine.append(actor)
+                    pids[actor.id] = actor.pid
+                    bar.set_postfix_str(f"restarted a dead worker ({restarts})")
+                else:
+                    bar.set_postfix_str(f"lost a worker ({restarts}); {len(live)} left")
+                    for a in live:  # a live worker left idle by an earlier loss takes the shard
+                        if queue and not any(c.actor is a for c in in_flight):
+                            submit(a)
+                    continue
             elif result.error is not None:
                 raise result.error
             else:

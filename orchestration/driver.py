@@ -41,6 +41,7 @@ from components.objects import load_object
 from orchestration import tracking as tr
 from orchestration.cells import Cell, count_by_kind, expand
 from orchestration.learners import LabellerLostError
+from orchestration.runtime import NoCapacityError
 from orchestration.sweep_config import SweepConfig, check_sweep
 
 MAX_WORKER_RESTARTS = 3  # per cell
@@ -394,6 +395,7 @@ class Driver:
         pool = WorkerPool(self, rt)
         pending = list(cells)
         inflight: dict[Any, tuple[Cell, str, Any, int]] = {}  # call -> (cell, run id, actor, attempts)
+        retry: dict[str, tuple[str, int]] = {}  # cell key -> (run id, attempts) of a cell whose worker died
         try:
             while pending or inflight:
                 # cells whose dependency failed cannot run: record them as failed, with the reason
@@ -407,26 +409,34 @@ class Driver:
                     if not pool.has_slot(cell):
                         continue
                     pending.remove(cell)
-                    run_id = self._start_run(cell)
-                    stored = self._stored_result(cell)
-                    if stored is not None:  # computed by an earlier driver that could not record it
-                        if cell.kind == "learn":
-                            self._load_rounds(cell, run_id)
-                        self._record_success(cell, run_id, stored)
-                        continue
+                    if cell.key in retry:  # its worker died: redo what was in flight, in the same run
+                        run_id, attempts = retry.pop(cell.key)
+                    else:
+                        run_id, attempts = self._start_run(cell), 0
+                        stored = self._stored_result(cell)
+                        if stored is not None:  # computed by an earlier driver that could not record it
+                            if cell.kind == "learn":
+                                self._load_rounds(cell, run_id)
+                            self._record_success(cell, run_id, stored)
+                            continue
                     self.running[cell.key] = time.time()
                     try:
-                        if cell.kind == "learn":
+                        if cell.kind == "learn" and cell.key not in self.partial:
                             self.partial[cell.key] = self._load_rounds(cell, run_id)
-                        else:  # no files of an earlier attempt or config end up in this run
+                        elif cell.kind != "learn":  # no files of an earlier attempt or config end up in this run
                             shutil.rmtree(self.cell_dir(cell), ignore_errors=True)
                         call, actor = pool.submit(cell, self.partial.get(cell.key))
+                    except NoCapacityError:  # fewer CPUs than workers (a node was lost): wait for a free one
+                        retry[cell.key] = (run_id, attempts)
+                        pending.insert(0, cell)
+                        break
                     except Exception:  # noqa: BLE001 - e.g. bad input found while preparing the cell
                         self.running.pop(cell.key, None)
                         self._record_failure(cell, run_id, traceback.format_exc())
                         continue
-                    inflight[call] = (cell, run_id, actor, 0)
-                    self._event("start", cell, rt, actor)
+                    inflight[call] = (cell, run_id, actor, attempts)
+                    if not attempts:
+                        self._event("start", cell, rt, actor)
                 pool.release_idle(pending)
                 if not inflight:
                     if pending:  # nothing running and nothing can start: a dependency never finished
@@ -448,9 +458,10 @@ class Driver:
                         self.running.pop(cell.key, None)
                         self._record_failure(cell, run_id, f"its worker died {attempts + 1} times: {done.error}")
                         continue
-                    # redo what was in flight: learning resumes after its last recorded round
-                    call, actor = pool.submit(cell, self.partial.get(cell.key))
-                    inflight[call] = (cell, run_id, actor, attempts + 1)
+                    # redo what was in flight (learning resumes after its last recorded round) once a
+                    # slot is free: a lost node leaves fewer CPUs than actors were started for
+                    retry[cell.key] = (run_id, attempts + 1)
+                    pending.insert(0, cell)
                     continue
                 if done.error is None and cell.kind == "learn":
                     try:

@@ -22,15 +22,23 @@ from __future__ import annotations
 
 import itertools
 import os
+import sys
+import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Iterator
 
 BACKENDS = ("local", "ray")
+STALL_NOTICE_S = 60.0  # seconds without any result before the ray runtime says what it waits for
+PLACEMENT_POLL_S = 2.0  # how often a new actor's start checks that the cluster still has a CPU for it
 
 
 class ActorDiedError(RuntimeError):
     """The actor's process ended (killed, crashed, node lost) before the call returned."""
+
+
+class NoCapacityError(ActorDiedError):
+    """A new actor cannot get a CPU: the runtime's own actors hold every CPU the cluster has left."""
 
 
 class RuntimeConfigError(ValueError):
@@ -48,6 +56,7 @@ class Actor:
     num_cpus: float
     handle: Any = field(repr=False, default=None)
     alive: bool = True
+    placed: bool = False  # a call of it has returned: it got its CPU and started
 
 
 @dataclass(eq=False)
@@ -118,14 +127,52 @@ class Runtime(ABC):
         self.actors.append(actor)
         return actor
 
+    def start_running(self, cls: type, *args: Any, num_cpus: float = 1.0, attempts: int = 3, **kwargs: Any) -> Actor:
+        """Start an actor and wait until it runs (it answers `pid()`, stored as `actor.pid`).
+
+        An actor placed on a node that is going away dies before it starts: it is replaced, up
+        to `attempts` times, so a lost node costs a retry instead of the cell it was meant for.
+        An actor that cannot get a CPU because this runtime's own actors hold all the cluster has
+        (fewer CPUs than when they were started: a node was lost) raises NoCapacityError instead
+        of waiting for ever: the caller frees one or waits for one of its calls to finish."""
+        for k in range(attempts):
+            actor = self.start_actor(cls, *args, num_cpus=num_cpus, **kwargs)
+            call = self.submit(actor, "pid")
+            waited = 0.0
+            while True:
+                try:
+                    done = next(iter(self.as_completed([call], timeout=PLACEMENT_POLL_S)))
+                    break
+                except TimeoutError:
+                    waited += PLACEMENT_POLL_S
+                    held = sum(a.num_cpus for a in self.actors if a is not actor and a.alive)
+                    if held + actor.num_cpus > self.num_cpus:
+                        self.kill(actor)
+                        raise NoCapacityError(
+                            f"no CPU for a new {cls.__name__}: this job's {len(self.actors)} actors hold {held:g} "
+                            f"of the cluster's {self.num_cpus} CPUs") from None
+                    if waited % STALL_NOTICE_S < PLACEMENT_POLL_S:
+                        self._stall_notice([call], waited)
+            if done.ok:
+                actor.pid = done.value
+                return actor
+            self.kill(actor)
+            if not done.actor_died or k + 1 == attempts:
+                raise done.error
+            time.sleep(1.0)
+        raise AssertionError("unreachable")
+
+    def _stall_notice(self, calls: list[Call], waited: float) -> None:
+        """Say on stderr what a long wait is waiting for (Ray only)."""
+
     def submit(self, actor: Actor, method: str, *args: Any, tag: Any = None, **kwargs: Any) -> Call:
         call = Call(next(self._ids), actor, method, args, kwargs, tag)
         call.ref = self._submit(call)
         return call
 
-    def call(self, actor: Actor, method: str, *args: Any, **kwargs: Any) -> Any:
-        """Submit one call and wait for its value (raising its error)."""
-        done = next(iter(self.as_completed([self.submit(actor, method, *args, **kwargs)])))
+    def call(self, actor: Actor, method: str, *args: Any, timeout: float | None = None, **kwargs: Any) -> Any:
+        """Submit one call and wait for its value (raising its error; TimeoutError after `timeout` s)."""
+        done = next(iter(self.as_completed([self.submit(actor, method, *args, **kwargs)], timeout=timeout)))
         if done.error is not None:
             raise done.error
         return done.value
@@ -138,9 +185,9 @@ class Runtime(ABC):
             self.actors.remove(actor)
 
     def restart(self, actor: Actor) -> Actor:
-        """Replace an actor (dead or alive) by a fresh one built with the same arguments."""
+        """Replace an actor (dead or alive) by a fresh, running one built with the same arguments."""
         self.kill(actor)
-        return self.start_actor(actor.cls, *actor.args, num_cpus=actor.num_cpus, **actor.kwargs)
+        return self.start_running(actor.cls, *actor.args, num_cpus=actor.num_cpus, **actor.kwargs)
 
     def shutdown(self) -> None:
         for a in list(self.actors):
@@ -205,7 +252,10 @@ class RayRuntime(Runtime):
                 if address:
                     ray.init(address=address, logging_level="WARNING", log_to_driver=False)
                 else:
-                    ray.init(num_cpus=num_cpus or os.cpu_count() or 1, include_dashboard=False,
+                    # "local": a new Ray of our own, whatever an earlier (killed) Ray left in
+                    # RAY_TMPDIR's ray_current_cluster; without it ray.init would try to join that
+                    # stale address and refuse num_cpus
+                    ray.init(address="local", num_cpus=num_cpus or os.cpu_count() or 1, include_dashboard=False,
                              logging_level="WARNING", log_to_driver=False)
             except (ConnectionError, RuntimeError, ValueError) as e:
                 raise RuntimeConfigError(f"could not start or join Ray (address={address!r}): {e}") from e
@@ -232,22 +282,51 @@ class RayRuntime(Runtime):
         return getattr(call.actor.handle, call.method).remote(*call.args, **call.kwargs)
 
     def as_completed(self, calls: Iterable[Call], timeout: float | None = None) -> Iterator[Done]:
+        """As the base class; a result lost with its node counts as a dead actor (the work is redone).
+
+        Waits in slices of `STALL_NOTICE_S`: when nothing completes for that long and the cluster
+        has no free CPU, it says so on stderr (which calls wait, on how many CPUs), instead of
+        waiting silently for resources that may never come."""
         ray = self._ray
         pending = {c.ref: c for c in calls}
+        t_last = time.monotonic()
         while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1, timeout=timeout)
+            left = None if timeout is None else max(0.0, timeout - (time.monotonic() - t_last))
+            slice_s = STALL_NOTICE_S if left is None else min(left, STALL_NOTICE_S)
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=slice_s)
             if not ready:
-                raise TimeoutError(f"no result within {timeout} s ({len(pending)} calls pending)")
+                if left is not None and slice_s >= left:
+                    raise TimeoutError(f"no result within {timeout} s ({len(pending)} calls pending)")
+                self._stall_notice(list(pending.values()), time.monotonic() - t_last)
+                continue
+            t_last = time.monotonic()
             call = pending.pop(ready[0])
             try:
                 value = ray.get(ready[0])
-            except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError) as e:
+            except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError,
+                    ray.exceptions.ObjectLostError) as e:
+                # ObjectLostError: the call finished but its result lived on a node that is gone
                 call.actor.alive = False
                 yield Done(call, error=ActorDiedError(f"actor {call.actor.id} ({call.actor.cls.__name__}) died: {e}"))
             except ray.exceptions.RayTaskError as e:
+                call.actor.placed = True
                 yield Done(call, error=e.as_instanceof_cause())
             else:
+                call.actor.placed = True
                 yield Done(call, value=value)
+
+    def _stall_notice(self, calls: list[Call], waited: float) -> None:
+        unplaced = {c.actor.id for c in calls if not c.actor.placed}
+        if not unplaced:
+            return  # every actor asked is running: a long round is not a stall
+        try:
+            total, free = self.num_cpus, self.available_cpus
+        except Exception:  # noqa: BLE001 - the notice must never break the wait
+            return
+        if free > 0:
+            return
+        print(f"ray: {len(unplaced)} new actor(s) waited {waited:.0f} s for a CPU: the cluster has {total} CPUs, none "
+              "free (a node lost? another job's actors?)", file=sys.stderr, flush=True)
 
     def _kill(self, actor: Actor) -> None:
         try:

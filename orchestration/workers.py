@@ -32,9 +32,7 @@ class WorkerPool:
         cpus = max(1, int(rt.num_cpus))
         live = driver.cfg.learning.labels == "simulator"
         self.n_sims = (res.simulators or max(1, cpus // 4)) if live else 0
-        self.slots = max(1, cpus - self.n_sims)
-        self.caps = {"learner": min(self.slots, res.learners or self.slots),
-                     "planner": min(self.slots, res.planners or self.slots)}
+        self.asked = {"learner": res.learners, "planner": res.planners}
         self.idle: dict[str, list[Any]] = {"learner": [], "planner": []}
         self.busy: dict[Any, str] = {}
         self.loaded: dict[int, set[str]] = {}  # learner actor id -> objects it holds
@@ -42,12 +40,19 @@ class WorkerPool:
         self.on_object: dict[int, str] = {}  # learner actor id -> object of the cell it runs
 
     # ---- slots -----------------------------------------------------------------------------
+    @property
+    def slots(self) -> int:
+        """Worker slots the cluster has now: read live, so a lost node shrinks the pool (actors
+        asked for beyond the CPUs left would wait for them forever) and an added one grows it."""
+        return max(1, int(self.rt.num_cpus) - self.n_sims)
+
     def _count(self, kind: str) -> int:
         return len(self.idle[kind]) + sum(1 for k in self.busy.values() if k == kind)
 
     def has_slot(self, cell: Cell) -> bool:
         kind = KIND_ACTOR[cell.kind]
-        if len(self.busy) >= self.slots:
+        slots = self.slots
+        if len(self.busy) >= slots:
             return False
         if cell.kind == "learn" and cell.config["labels"] == "simulator":
             # the simulators' CPUs are reserved for one object at a time: switch only when idle
@@ -58,17 +63,17 @@ class WorkerPool:
                 self._stop_simulators(o)
         if self.idle[kind]:
             return True
-        return self._count(kind) < self.caps[kind]
+        return self._count(kind) < min(slots, self.asked[kind] or slots)
 
     def _actor(self, kind: str) -> Any:
         if self.idle[kind]:
             return self.idle[kind].pop()
-        other = "planner" if kind == "learner" else "learner"
-        while self._count("learner") + self._count("planner") >= self.slots and self.idle[other]:
-            self._kill(self.idle[other].pop())  # give its CPU to the kind that needs it
+        slots = self.slots
+        for k in (("planner", "learner") if kind == "learner" else ("learner", "planner")):
+            while self._count("learner") + self._count("planner") >= slots and self.idle[k]:
+                self._kill(self.idle[k].pop())  # give its CPU to the cell that needs it (a lost node: fewer CPUs)
         cls = LearnerActor if kind == "learner" else PlannerActor
-        a = self.rt.start_actor(cls, self.threads, num_cpus=1)
-        a.pid = self.rt.call(a, "pid")  # tests kill workers by pid; users see it in the logs
+        a = self.rt.start_running(cls, self.threads, num_cpus=1)  # its pid: tests kill workers by it
         self.loaded[a.id] = set()
         return a
 
@@ -118,9 +123,7 @@ class WorkerPool:
             from orchestration.actors import SimulatorActor
 
             ctor = (load_object(obj).model_dump(mode="json"), None, None, dict(self.d.cfg.data.simulation))
-            self.sims[obj] = [self.rt.start_actor(SimulatorActor, *ctor, num_cpus=1) for _ in range(self.n_sims)]
-            for a in self.sims[obj]:
-                a.pid = self.rt.call(a, "pid")
+            self.sims[obj] = [self.rt.start_running(SimulatorActor, *ctor, num_cpus=1) for _ in range(self.n_sims)]
         return self.sims[obj]
 
     def restart_simulators(self, obj: str) -> None:
@@ -136,9 +139,7 @@ class WorkerPool:
             if alive:
                 fresh.append(a)
             else:
-                b = self.rt.restart(a)
-                b.pid = self.rt.call(b, "pid")
-                fresh.append(b)
+                fresh.append(self.rt.restart(a))
         self.sims[obj] = fresh
 
     def _stop_simulators(self, obj: str) -> None:
