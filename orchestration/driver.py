@@ -131,6 +131,7 @@ class Driver:
         self.superseded: dict[str, list[str]] = {}  # key -> finished runs of an older config, to hide on success
         self.summary = SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
         self._data: dict[str, dict[str, Any]] = {}
+        self._frames: dict[str, tuple[Any, Any]] = {}  # object -> (pool, test) DataFrames, for MLflow inputs
         self.partial: dict[str, list[dict[str, Any]]] = {}  # learning cell -> rounds so far (with checkpoints)
         self.live_labels: dict[str, int] = {}
         self.bar: tqdm | None = None
@@ -173,7 +174,18 @@ class Driver:
 
     def _start_run(self, cell: Cell) -> str:
         params = {"cell.key": cell.key, "cell.kind": cell.kind, **flatten(cell.config)}
-        return self.tracker.start_cell(self.exp, self.parent, cell.key, cell.kind, cell.config_hash, params)
+        return self.tracker.start_cell(self.exp, self.parent, cell.key, cell.kind, cell.config_hash, params,
+                                       sweep=self.cfg.name)
+
+    def _log_inputs(self, cell: Cell, run_id: str) -> None:
+        """The pool and test sets a learning or baseline cell uses, as MLflow dataset inputs."""
+        if cell.kind in ("learn", "baseline"):
+            obj = cell.config["object"]
+            self.object_data(obj)
+            pool, test = self._frames[obj]
+            path = self.cells[f"data/{obj}"].config["path"]
+            stem = Path(path).stem
+            self.tracker.log_datasets(run_id, [(f"{stem}/pool", pool, path, "train"), (f"{stem}/test", test, path, "test")])
 
     def _record_success(self, cell: Cell, run_id: str, result: dict[str, Any]) -> None:
         """Persist to disk first, then log metrics and artifacts, then finish the run."""
@@ -293,6 +305,7 @@ class Driver:
             d = self.cell_dir(cell)
             d.mkdir(parents=True, exist_ok=True)
             shutil.copy2(path, d / path.name)
+            self.tracker.log_datasets(run_id, [(path.stem, ds.read(path), path, "collected")])
             self.running.pop(cell.key, None)
             self._record_success(cell, run_id, {"metrics": metrics, "dataset": str(path)})
         except Exception:  # noqa: BLE001 - a failing cell is recorded and the rest goes on
@@ -308,6 +321,7 @@ class Driver:
                 self._download(self.done[f"data/{obj}"], path.name, path)
             df = ds.read(path)
             pool, test = ds.split_pool_test(df, c["n_pool"], c["n_test"])
+            self._frames[obj] = (pool, test)
             pu, py = ds.arrays(pool)
             tu, ty = ds.arrays(test)
             self._data[obj] = {"object": obj, "size_xy": list(load_object(obj).size_xy), "pool_u": pu, "pool_y": py,
@@ -421,6 +435,8 @@ class Driver:
                             continue
                     self.running[cell.key] = time.time()
                     try:
+                        if not attempts and cell.key not in self.partial:
+                            self._log_inputs(cell, run_id)
                         if cell.kind == "learn" and cell.key not in self.partial:
                             self.partial[cell.key] = self._load_rounds(cell, run_id)
                         elif cell.kind != "learn":  # no files of an earlier attempt or config end up in this run

@@ -22,6 +22,7 @@ import math
 import os
 import subprocess
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -44,6 +45,14 @@ TAG_ERROR = "activepusher.error"
 TAG_SUPERSEDED = "activepusher.superseded"
 TAG_PARENT = "mlflow.parentRunId"
 TAG_RUN_NAME = "mlflow.runName"
+# MLflow's own tags, so its UI shows what a researcher expects: the runs table and charts (not the
+# GenAI view MLflow 3 opens for an untagged experiment), the commit and the command in "Source"
+TAG_EXPERIMENT_KIND = "mlflow.experimentKind"
+EXPERIMENT_KIND = "custom_model_development"
+TAG_SOURCE_COMMIT = "mlflow.source.git.commit"
+TAG_SOURCE_NAME = "mlflow.source.name"
+TAG_SOURCE_TYPE = "mlflow.source.type"
+DATASET_CONTEXT = "mlflow.data.context"
 
 # MLflow's log_batch limits (per call): 1000 metrics, 100 params, 100 tags; param values ≤ 6000 chars.
 _MAX_METRICS, _MAX_PARAMS, _MAX_TAGS, _MAX_PARAM_VALUE = 1000, 100, 100, 6000
@@ -82,6 +91,34 @@ def _git_commit(repo: Path) -> str:
         return sha + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
+
+
+def source_tags(sweep: str) -> dict[str, str]:
+    """MLflow's standard source tags (and ours, which keeps the '-dirty' mark) for a sweep's runs."""
+    commit = git_commit()
+    tags = {TAG_GIT_COMMIT: commit, TAG_SOURCE_NAME: f"activepusher sweep {sweep}".strip(), TAG_SOURCE_TYPE: "JOB"}
+    if commit != "unknown":
+        tags[TAG_SOURCE_COMMIT] = commit.removesuffix("-dirty")
+    return tags
+
+
+_DIGESTS: dict[tuple[str, int, int], str] = {}
+
+
+def file_digest(path: str | Path) -> str:
+    """A short content digest of a file (sha256, 16 hex digits), cached by path, size and mtime."""
+    import hashlib
+
+    p = Path(path)
+    st = p.stat()
+    key = (str(p.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _DIGESTS:
+        h = hashlib.sha256()
+        with p.open("rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        _DIGESTS[key] = h.hexdigest()[:16]
+    return _DIGESTS[key]
 
 
 @dataclass(frozen=True)
@@ -161,11 +198,14 @@ class Tracker:
         if exp is not None:
             if exp.lifecycle_stage == "deleted":
                 self.client.restore_experiment(exp.experiment_id)
+            if exp.tags.get(TAG_EXPERIMENT_KIND) != EXPERIMENT_KIND:  # made by an older version
+                self.client.set_experiment_tag(exp.experiment_id, TAG_EXPERIMENT_KIND, EXPERIMENT_KIND)
             return exp.experiment_id
         location = None
         if self.artifact_root is not None:
             location = (self.artifact_root / name).as_uri()
-        return self.client.create_experiment(name, artifact_location=location)
+        return self.client.create_experiment(name, artifact_location=location,
+                                             tags={TAG_EXPERIMENT_KIND: EXPERIMENT_KIND})
 
     def parent_run(self, experiment_id: str, sweep: str, params: Mapping[str, Any],
                    tags: Mapping[str, str] = ()) -> str:
@@ -178,7 +218,7 @@ class Tracker:
             self.client.update_run(run_id, status="RUNNING")
             self.log(run_id, tags=dict(tags))
             return run_id
-        all_tags = {TAG_ROLE: "sweep", TAG_SWEEP: sweep, TAG_RUN_NAME: sweep, TAG_GIT_COMMIT: git_commit(), **dict(tags)}
+        all_tags = {TAG_ROLE: "sweep", TAG_SWEEP: sweep, TAG_RUN_NAME: sweep, **source_tags(sweep), **dict(tags)}
         run = self.client.create_run(experiment_id, tags=all_tags, run_name=sweep)
         self.log(run.info.run_id, params=params)
         return run.info.run_id
@@ -205,10 +245,10 @@ class Tracker:
         return out
 
     def start_cell(self, experiment_id: str, parent_id: str, key: str, kind: str, config_hash: str,
-                   params: Mapping[str, Any], tags: Mapping[str, str] = ()) -> str:
-        """A new child run for one cell, with its resolved config as params."""
+                   params: Mapping[str, Any], tags: Mapping[str, str] = (), sweep: str = "") -> str:
+        """A new child run for one cell (named by its key), with its resolved config as params."""
         all_tags = {TAG_ROLE: "cell", TAG_PARENT: parent_id, TAG_CELL_KEY: key, TAG_CELL_KIND: kind,
-                    TAG_CONFIG_HASH: config_hash, TAG_GIT_COMMIT: git_commit(), **dict(tags)}
+                    TAG_CONFIG_HASH: config_hash, **source_tags(sweep), **dict(tags)}
         run = self.client.create_run(experiment_id, tags=all_tags, run_name=key)
         self.log(run.info.run_id, params=params)
         return run.info.run_id
@@ -240,6 +280,23 @@ class Tracker:
             self.client.log_batch(run_id, tags=chunk)
         for chunk in _chunks(ms, _MAX_METRICS):
             self.client.log_batch(run_id, metrics=chunk)
+
+    def log_datasets(self, run_id: str, datasets: Iterable[tuple[str, Any, str | Path, str]]) -> None:
+        """Record datasets as the run's MLflow dataset inputs (the UI's Dataset column): each is
+        (name, DataFrame, parquet path, context such as "train"), with the parquet file's digest and
+        path as source, so runs that used the same file show the same dataset."""
+        import mlflow.data
+        from mlflow.entities import DatasetInput, InputTag
+
+        inputs = []
+        for name, frame, path, context in datasets:
+            with warnings.catch_warnings():  # MLflow's hints on ambiguous sources and integer columns
+                warnings.simplefilter("ignore", UserWarning)
+                ds = mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), name=name,
+                                             digest=file_digest(path))
+            inputs.append(DatasetInput(ds._to_mlflow_entity(), tags=[InputTag(DATASET_CONTEXT, context)]))
+        if inputs:
+            self.client.log_inputs(run_id, datasets=inputs)
 
     def log_artifacts(self, run_id: str, local_path: str | Path, artifact_path: str | None = None) -> None:
         p = Path(local_path)

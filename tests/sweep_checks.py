@@ -28,6 +28,8 @@ def check_recorded_sweep(uri: str, cfg: SweepConfig) -> dict[str, Any]:
     client = MlflowClient(uri)
     exp = client.get_experiment_by_name(cfg.name)
     assert exp is not None
+    # MLflow 3 opens an untagged experiment in its GenAI view; tagged, the UI shows runs and charts
+    assert exp.tags[tr.TAG_EXPERIMENT_KIND] == "custom_model_development"
     parents = client.search_runs([exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'sweep'")
     assert len(parents) == 1
     parent = parents[0]
@@ -44,7 +46,20 @@ def check_recorded_sweep(uri: str, cfg: SweepConfig) -> dict[str, Any]:
         assert r.data.tags[tr.TAG_PARENT] == parent.info.run_id
         assert r.data.tags[tr.TAG_CONFIG_HASH] == c.config_hash
         assert r.data.tags[tr.TAG_GIT_COMMIT]
+        assert r.data.tags[tr.TAG_SOURCE_NAME] == f"activepusher sweep {cfg.name}"
+        if r.data.tags[tr.TAG_GIT_COMMIT] != "unknown":
+            assert r.data.tags[tr.TAG_SOURCE_COMMIT] == r.data.tags[tr.TAG_GIT_COMMIT].removesuffix("-dirty")
+        assert r.info.run_name == c.key  # e.g. learn/cracker_box/residual-bait/seed0
         assert r.data.params["cell.key"] == c.key
+        inputs = {(d.dataset.name, d.dataset.digest, next(t.value for t in d.tags if t.key == tr.DATASET_CONTEXT))
+                  for d in r.inputs.dataset_inputs}
+        if c.kind in ("learn", "baseline", "data"):
+            path = Path(c.config["dataset" if c.kind != "data" else "path"])
+            digest = tr.file_digest(path)
+            want = ({(path.stem, digest, "collected")} if c.kind == "data" else
+                    {(f"{path.stem}/pool", digest, "train"), (f"{path.stem}/test", digest, "test")})
+            assert inputs == want, (c.key, inputs)
+            assert all(json.loads(d.dataset.source)["uri"].endswith(path.name) for d in r.inputs.dataset_inputs)
         arts = {f.path for f in client.list_artifacts(r.info.run_id)}
         if c.kind == "data":
             assert Path(c.config["path"]).name in arts

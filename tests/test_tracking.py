@@ -106,7 +106,8 @@ def test_ui_command_serves_the_projects_store_on_localhost_only() -> None:
 
 
 def test_ui_serves_the_store_on_localhost(tmp_path: Path) -> None:
-    """`activepusher ui` serves the project's store on 127.0.0.1; the Tracker can use it as a server."""
+    """`activepusher ui` serves the project's store on 127.0.0.1; the Tracker can use it as a server;
+    SIGTERM to the command stops the whole server (uvicorn, job runner, consumers): the port is free."""
     import subprocess
     import sys
     import time
@@ -119,6 +120,7 @@ def test_ui_serves_the_store_on_localhost(tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "orchestration.cli", "ui", "--port", str(port),
                              "--tracking-uri", store.uri], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
+    stopped = False
     try:
         url = f"http://127.0.0.1:{port}"
         deadline = time.time() + 60
@@ -134,6 +136,51 @@ def test_ui_serves_the_store_on_localhost(tmp_path: Path) -> None:
         remote = tr.Tracker(url)
         remote.check()
         assert remote.client.get_experiment_by_name("served").experiment_id == exp
+        server = _server_group(proc.pid)
+        assert server, "the MLflow server runs in a process group of its own"
+        proc.terminate()  # SIGTERM to `activepusher ui` only, as a service manager would send it
+        assert proc.wait(timeout=30) == 0
+        stopped = True
+        assert _port_is_free(port), f"port {port} still held after `activepusher ui` got SIGTERM"
+        assert not _alive_in_group(server), "server processes left running"
     finally:
-        os.killpg(proc.pid, 15)
-        proc.wait(timeout=30)
+        if not stopped:
+            server = _server_group(proc.pid)
+            for g in {proc.pid, server} - {None}:
+                os.killpg(g, 9)
+            proc.wait(timeout=30)
+
+
+def _processes() -> list[tuple[int, int, int, str]]:
+    """(pid, ppid, pgid, state) of every process, from /proc."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            out.append((int(d.name), int(fields[1]), int(fields[2]), fields[0]))
+    return out
+
+
+def _server_group(ui_pid: int) -> int | None:
+    """The process group of the `mlflow server` that the ui command started (a child of it)."""
+    return next((pgid for pid, ppid, pgid, _ in _processes() if ppid == ui_pid), None)
+
+
+def _alive_in_group(pgid: int) -> list[int]:
+    return [pid for pid, _, g, state in _processes() if g == pgid and state != "Z"]
+
+
+def _port_is_free(port: int) -> bool:
+    import socket
+
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as a server binds: TIME_WAIT is no holder
+        try:
+            s.bind(("127.0.0.1", port))
+            s.listen()
+        except OSError:
+            return False
+    return True

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import subprocess
 import sys
+import time
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,7 +36,47 @@ def run(args: argparse.Namespace) -> int:
     cmd = command(args.tracking_uri, args.port)
     print(f"MLflow UI on http://127.0.0.1:{args.port}  (Ctrl-C to stop)", flush=True)
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
+    return serve(cmd, env)
+
+
+def serve(cmd: list[str], env: dict[str, str]) -> int:
+    """Run the server in its own process group and stop the whole group when we stop.
+
+    `mlflow server` starts uvicorn, a job runner and huey consumers; signalling only its first
+    process (or dying on SIGTERM without passing it on) leaves them holding the port. So SIGTERM
+    and SIGINT to us become SIGTERM to the group, then SIGKILL for whatever is left after 10 s."""
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True)
+
+    def stop(signum: int, frame: object) -> None:
+        raise _Stop(signum)
+
+    old = {s: signal.signal(s, stop) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
-        return subprocess.call(cmd, env=env)
-    except KeyboardInterrupt:
+        return proc.wait()
+    except _Stop:
         return 0
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        stop_group(proc)
+
+
+class _Stop(Exception):
+    """SIGTERM or SIGINT arrived while the server ran."""
+
+
+def stop_group(proc: subprocess.Popen, grace_s: float = 10.0) -> None:
+    """SIGTERM the process group led by `proc`, wait, SIGKILL what is still there."""
+    for sig, wait_s in ((signal.SIGTERM, grace_s), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return  # the group is gone
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:
+            proc.poll()
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.1)
