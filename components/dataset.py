@@ -64,8 +64,17 @@ def read(path: str | Path) -> pd.DataFrame:
     p = Path(path)
     if not p.is_file():
         raise DatasetError(f"dataset not found: {p}")
-    df = pd.read_parquet(p)
+    try:
+        df = pd.read_parquet(p)
+    except (pa.ArrowException, OSError, ValueError) as e:
+        raise _unreadable(p, e) from None
     return check_frame(df, str(p)).sort_values("push_id", ignore_index=True)
+
+
+def _unreadable(p: Path, e: BaseException) -> DatasetError:
+    """One line for a file pyarrow cannot read (corrupt, truncated, not parquet at all)."""
+    why = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    return DatasetError(f"{p} is not a readable parquet dataset (corrupt or truncated?): {why}")
 
 
 def ok_rows(df: pd.DataFrame) -> pd.DataFrame:
@@ -109,5 +118,11 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     p = Path(path)
     if not p.is_file():
         raise DatasetError(f"dataset not found: {p}")
-    raw = (pq.read_schema(p).metadata or {}).get(METADATA_KEY)
-    return json.loads(raw) if raw else {}
+    try:
+        raw = (pq.read_schema(p).metadata or {}).get(METADATA_KEY)
+    except (pa.ArrowException, OSError, ValueError) as e:
+        raise _unreadable(p, e) from None
+    try:
+        return json.loads(raw) if raw else {}
+    except ValueError:
+        raise DatasetError(f"{p}: its activepusher metadata is not valid JSON") from None

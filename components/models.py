@@ -485,4 +485,9 @@ def load_checkpoint(path: str | Path) -> tuple[PushModel, dict[str, Any]]:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"checkpoint not found: {p}")
-    return model_from_payload(torch.load(p, weights_only=True, map_location="cpu"))
+    try:
+        return model_from_payload(torch.load(p, weights_only=True, map_location="cpu"))
+    except Exception as e:  # noqa: BLE001 - junk, truncated or foreign files all get one clear line
+        why = str(e).strip().splitlines()[0][:200] if str(e).strip() else ""
+        raise ConfigError(f"{p} is not an activepusher model checkpoint ({type(e).__name__}"
+                          f"{': ' + why if why else ''})") from None
