@@ -247,6 +247,16 @@ class Driver:
                 if self.cells[key].kind == "data":
                     self._run_data(self.cells[key], rt)
             self._run_workers([self.cells[k] for k in todo if self.cells[k].kind != "data"], rt)
+        except Exception as e:
+            status = "KILLED"
+            if not self.tracker.answers():  # the store went away mid-sweep: say so, keep what is on disk
+                status = "LOST"
+                raise tr.TrackingLostError(
+                    f"the tracking store {self.tracker.uri} stopped answering during the sweep "
+                    f"({type(e).__name__}); {self.summary.done} cells were recorded before. Results computed "
+                    f"since are kept under {self.dir} and are recorded, without computing them again, when the "
+                    "same command runs with the store back") from e
+            raise
         except BaseException:
             status = "KILLED"
             raise
@@ -255,9 +265,10 @@ class Driver:
             self.summary.seconds = time.perf_counter() - t0
             if status == "FINISHED" and self.failed:
                 status = "FAILED"
-            self.tracker.log(self.parent, [("cells_done", len(self.done), 0), ("cells_failed", len(self.failed), 0),
-                                           ("sweep_seconds", self.summary.seconds, 0)])
-            self.tracker.client.set_terminated(self.parent, status=status)
+            if status != "LOST":  # a lost store records nothing; the error raised above says why
+                self.tracker.log(self.parent, [("cells_done", len(self.done), 0), ("cells_failed", len(self.failed), 0),
+                                               ("sweep_seconds", self.summary.seconds, 0)])
+                self.tracker.client.set_terminated(self.parent, status=status)
         return self.summary
 
     # ---- data cells -------------------------------------------------------------------

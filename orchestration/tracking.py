@@ -62,6 +62,10 @@ class TrackingError(ConfigError):
     """The tracking store cannot be used (unreachable, not writable); raised before any work."""
 
 
+class TrackingLostError(RuntimeError):
+    """The tracking store stopped answering mid-sweep (results computed so far stay on disk)."""
+
+
 def default_tracking_uri() -> str:
     return f"sqlite:///{DEFAULT_DB}"
 
@@ -191,6 +195,14 @@ class Tracker:
         except Exception as e:  # noqa: BLE001 - any store failure means "cannot use it"
             raise TrackingError(f"tracking store {self.uri} cannot be used: {type(e).__name__}: {e}") from None
 
+    def answers(self, timeout_s: float = 5.0) -> bool:
+        """Whether the store still answers (a quick check after an error: was it the store?)."""
+        try:
+            self.check(timeout_s)
+        except TrackingError:
+            return False
+        return True
+
     # ---- experiments and runs -------------------------------------------------------------
     def experiment(self, name: str) -> str:
         """The id of the experiment named `name`, created (artifacts under the project's results) if new."""
@@ -294,7 +306,8 @@ class Tracker:
                 warnings.simplefilter("ignore", UserWarning)
                 ds = mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), name=name,
                                              digest=file_digest(path))
-            inputs.append(DatasetInput(ds._to_mlflow_entity(), tags=[InputTag(DATASET_CONTEXT, context)]))
+                entity = ds._to_mlflow_entity()
+            inputs.append(DatasetInput(entity, tags=[InputTag(DATASET_CONTEXT, context)]))
         if inputs:
             self.client.log_inputs(run_id, datasets=inputs)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
 
     from orchestration.cli import UsageError
     from orchestration.runtime import RuntimeConfigError
+    from orchestration.tracking import TrackingLostError
 
     cfg = load_sweep(args.config, args.overrides)
     address = args.address or os.environ.get("RAY_ADDRESS") or None
@@ -45,5 +47,8 @@ def run(args: argparse.Namespace) -> int:
                             report=not args.no_report, dry_run=args.dry_run, results_dir=args.results_dir)
     except RuntimeConfigError as e:
         raise UsageError(str(e)) from None
+    except TrackingLostError as e:
+        print(f"activepusher sweep: {e}", file=sys.stderr)
+        return 1
     print(summary.describe())
     return 0 if summary.failed == 0 else 1
