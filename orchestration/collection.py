@@ -34,7 +34,7 @@ from components.objects import ObjectConfig
 from components.scene import TableConfig
 from components.simulation.config import SimConfig
 from orchestration.actors import SimulatorActor
-from orchestration.runtime import Runtime
+from orchestration.runtime import NoCapacityError, Runtime
 
 MAX_RESTARTS_PER_SHARD = 3
 
@@ -248,8 +248,15 @@ def collect(
                 live = [a for a in mine if a.alive]
                 # replace it only if the cluster still has a CPU for it (a lost node has none: a
                 # replacement would wait for it forever); the live workers take over its shards
+                replaced = None
                 if not live or len(live) < runtime.num_cpus:
-                    actor = runtime.restart(actor)
+                    try:
+                        replaced = runtime.restart(actor)
+                    except NoCapacityError:
+                        if not live:
+                            raise
+                if replaced is not None:
+                    actor = replaced
                     mine.append(actor)
                     pids[actor.id] = actor.pid
                     bar.set_postfix_str(f"restarted a dead worker ({restarts})")
