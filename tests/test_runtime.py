@@ -79,3 +79,32 @@ def test_ray_runtime_results_errors_and_a_killed_actor():
         assert dead.actor_died and isinstance(dead.error, ActorDiedError)
         b2 = rt.restart(b)
         assert rt.call(b2, "add", 1) == 101
+
+
+@pytest.mark.ray
+def test_a_stale_ray_current_cluster_does_not_stop_a_local_ray(monkeypatch):
+    """A Ray killed uncleanly leaves RAY_TMPDIR/ray/ray_current_cluster behind; without an address
+    the runtime still starts its own local Ray (Ray's address="local"), sized as asked."""
+    import shutil
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    import ray
+    from ray import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import the tests
+    tmp = Path(tempfile.mkdtemp(prefix="ap-stale-", dir="/tmp"))  # short: Ray's socket paths have a length limit
+    try:
+        (tmp / "ray").mkdir()
+        (tmp / "ray" / "ray_current_cluster").write_text("127.0.0.1:1")  # a cluster that is long gone
+        monkeypatch.setenv("RAY_TMPDIR", str(tmp))
+        monkeypatch.delenv("RAY_ADDRESS", raising=False)
+        assert not ray.is_initialized()
+        with make_runtime("ray", num_cpus=1) as rt:
+            assert rt.num_cpus == 1
+            a = rt.start_running(Counter, 1, num_cpus=1)
+            assert rt.call(a, "add", 1) == 2
+        assert not ray.is_initialized()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
