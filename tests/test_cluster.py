@@ -7,7 +7,6 @@ process, as the README's cluster recipe says.
   labels equal an in-process run's with the same seeds; the store is read back over HTTP.
 - Node loss: worker nodes are removed mid-collection and mid-learning; the sweep finishes, every
   cell FINISHED exactly once, labels equal an undisturbed run's, every push id exactly once.
-- `ray job submit` runs a sweep on the cluster from the repository as working dir.
 """
 
 from __future__ import annotations
@@ -180,3 +179,4 @@ def test_sweep_survives_losing_worker_nodes_mid_collection_and_mid_learning(clus
     for p in rounds:
         per_cell.setdefault(p.parent.parent.name, []).append(json.loads(p.read_text())["round"])
     assert all(v == list(range(cfg.learning.rounds + 1)) for v in per_cell.values()) and len(per_cell) == 4
+

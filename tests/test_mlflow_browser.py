@@ -97,7 +97,12 @@ def test_compare_two_learning_runs_in_the_mlflow_ui(tmp_path: Path) -> None:
 
         assert _port_is_free(port)
     finally:
-        if ui.poll() is None:
+        if ui.poll() is None:  # a failure above: stop the server's group too, then the command
+            from test_tracking import _server_group
+
+            server = _server_group(ui.pid)
+            if server is not None:
+                os.killpg(server, signal.SIGKILL)
             ui.kill()
             ui.wait(timeout=30)
 
