@@ -267,6 +267,12 @@ def _table(df: pd.DataFrame, floatfmt: str = ".4f") -> str:
     return "\n".join(lines) + "\n"
 
 
+def _figure(title: str, name: str, run_id: str | None) -> str:
+    """A figure in REPORT.md, with the MLflow run (and artifact path) that holds it."""
+    where = f"\n*MLflow run `{run_id}`, artifact `report/{name}`*\n" if run_id else ""
+    return f"\n![{title}]({name})\n{where}"
+
+
 def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = None,
                  log_to_parent: bool = True) -> list[Path]:
     """Write results/reports/SWEEP/ (figures, CSV tables, REPORT.md); log them to the parent run."""
@@ -300,19 +306,20 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
     else:
         md.append(_table(lsum))
     md.append("\nPure-physics baseline:\n\n" + _table(rec.baseline))
+    held = rec.parent_run_id if log_to_parent else None
     for p in files:
         if p.name.startswith("learning_curve_"):
-            md.append(f"\n![{p.stem}]({p.name})\n")
+            md.append(_figure(p.stem, p.name, held))
     md.append("\n## Data efficiency\n\nShare of MLP-random's final budget that residual-BAIT needs to reach "
               "MLP-random's final test error (the paper: 55 % on average).\n\n" + _table(eff, ".3f"))
     if not eff.empty and np.isfinite(eff["share"].to_numpy(float)).any():
         md.append(f"\nMean share: **{100 * np.nanmean(eff['share'].to_numpy(float)):.0f} %**.\n")
     if (out / "data_efficiency.png").exists():
-        md.append("\n![data efficiency](data_efficiency.png)\n")
+        md.append(_figure("data efficiency", "data_efficiency.png", held))
     md.append("\n## Planning (mean over repetitions)\n\n" + _table(psum, ".3f"))
     for p in files:
         if p.name.startswith("planning_") and p.suffix == ".png":
-            md.append(f"\n![{p.stem}]({p.name})\n")
+            md.append(_figure(p.stem, p.name, held))
     md.append("\n## Path length: active against uniform sampling (the paper: +9–13 %)\n\n" + _table(plc, ".3f"))
     if not rec.failed.empty:
         md.append("\n## Failed cells\n\n" + _table(rec.failed))

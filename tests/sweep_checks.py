@@ -82,6 +82,16 @@ def check_recorded_sweep(uri: str, cfg: SweepConfig) -> dict[str, Any]:
             assert r.data.metrics["test_se2"] > 0
     report = {f.path for f in client.list_artifacts(parent.info.run_id, "report")}
     assert "report/REPORT.md" in report
+    # every figure in the report names the MLflow run that holds it, and that run does hold it
+    import re
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        md = Path(client.download_artifacts(parent.info.run_id, "report/REPORT.md", tmp)).read_text()
+    figures = re.findall(r"!\[[^]]*\]\(([^)]+)\)\s*\*MLflow run `([0-9a-f]+)`, artifact `([^`]+)`\*", md)
+    assert figures and len(figures) == md.count("!["), md
+    for name, run_id, artifact in figures:
+        assert run_id == parent.info.run_id and artifact == f"report/{name}" and artifact in report
     assert "sweep.yaml" in {f.path for f in client.list_artifacts(parent.info.run_id)}
     return by_key
 
