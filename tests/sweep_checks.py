@@ -103,3 +103,24 @@ def labelled_indices(results_dir: Path, cfg: SweepConfig) -> dict[str, list[int]
         if c.kind == "learn":
             out[c.key] = json.loads((results_dir / "sweeps" / cfg.name / c.slug / "train_indices.json").read_text())
     return out
+
+
+def reference_learning(cfg: SweepConfig) -> dict[str, list[dict[str, Any]]]:
+    """Every learning cell of the sweep run again in this process, labels from the pool, nothing
+    disturbed: {cell key: its rounds}, what a sweep on any backend must reproduce."""
+    from components import dataset as ds
+    from components import learning
+    from components.objects import load_object
+    from orchestration.sweep_config import learning_config_from
+
+    data = next(c for c in expand(cfg) if c.kind == "data").config
+    pool, test = ds.split_pool_test(ds.read(data["path"]), cfg.data.n_pool, cfg.data.n_test)
+    (pu, py), (tu, ty) = ds.arrays(pool), ds.arrays(test)
+    out = {}
+    for c in expand(cfg):
+        if c.kind == "learn":
+            out[c.key] = learning.run(pu, py, tu, ty, kind=c.config["model"], strategy=c.config["strategy"],
+                                      size_xy=load_object(c.config["object"]).size_xy,
+                                      object_name=c.config["object"], config=learning_config_from(c.config),
+                                      seed=c.config["seed"])
+    return out

@@ -24,14 +24,13 @@ import numpy as np
 import pytest
 
 from components import dataset as ds
-from components import learning
 from components.config import REPO_ROOT
 from components.objects import load_object
 from orchestration.cells import expand
-from orchestration.sweep_config import learning_config_from, load_sweep
+from orchestration.sweep_config import load_sweep
 
 from servers import free_port, mlflow_server
-from sweep_checks import check_recorded_sweep, labelled_indices
+from sweep_checks import check_recorded_sweep, labelled_indices, reference_learning
 
 pytestmark = pytest.mark.ray
 
@@ -59,18 +58,10 @@ def _sweep_cmd(cfg_args: list[str], address: str, uri: str, results: Path) -> li
 
 def _check_labels(results: Path, cfg, runs) -> None:
     """Every learning cell labelled what the same run in this process labels, with the same errors."""
-    data = next(c for c in expand(cfg) if c.kind == "data").config
-    pool, test = ds.split_pool_test(ds.read(data["path"]), cfg.data.n_pool, cfg.data.n_test)
-    (pu, py), (tu, ty) = ds.arrays(pool), ds.arrays(test)
     got = labelled_indices(results, cfg)
-    for c in expand(cfg):
-        if c.kind != "learn":
-            continue
-        ref = learning.run(pu, py, tu, ty, kind=c.config["model"], strategy=c.config["strategy"],
-                           size_xy=load_object("cracker_box").size_xy, object_name="cracker_box",
-                           config=learning_config_from(c.config), seed=c.config["seed"])
-        assert got[c.key] == ref[-1]["labelled"], c.key
-        np.testing.assert_allclose(runs[c.key].data.metrics["final_test_se2"], ref[-1]["test_se2"], rtol=1e-6)
+    for key, ref in reference_learning(cfg).items():
+        assert got[key] == ref[-1]["labelled"], key
+        np.testing.assert_allclose(runs[key].data.metrics["final_test_se2"], ref[-1]["test_se2"], rtol=1e-6)
 
 
 def _check_dataset(cfg) -> None:

@@ -12,15 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from components import dataset as ds
-from components import learning
-from components.objects import load_object
 from orchestration.actors import SimulatorActor
 from orchestration.cells import expand
 from orchestration.driver import run_sweep
-from orchestration.sweep_config import learning_config_from, load_sweep
+from orchestration.sweep_config import load_sweep
 
-from sweep_checks import check_recorded_sweep, labelled_indices
+from sweep_checks import check_recorded_sweep, labelled_indices, reference_learning
 
 pytestmark = pytest.mark.ray
 
@@ -48,16 +45,12 @@ def test_smoke_sweep_on_ray_survives_killed_learner_and_simulator(tmp_path: Path
     runs = check_recorded_sweep(uri, cfg)
 
     # reference: the same runs in this process, labels from the pool, nothing killed
-    data = next(c for c in expand(cfg) if c.kind == "data").config
-    pool, test = ds.split_pool_test(ds.read(data["path"]), cfg.data.n_pool, cfg.data.n_test)
-    (pu, py), (tu, ty) = ds.arrays(pool), ds.arrays(test)
+    refs = reference_learning(cfg)
     got = labelled_indices(tmp_path, cfg)
     for c in expand(cfg):
         if c.kind != "learn":
             continue
-        ref = learning.run(pu, py, tu, ty, kind=c.config["model"], strategy=c.config["strategy"],
-                           size_xy=load_object("cracker_box").size_xy, object_name="cracker_box",
-                           config=learning_config_from(c.config), seed=c.config["seed"])
+        ref = refs[c.key]
         assert got[c.key] == ref[-1]["labelled"], c.key  # same pushes, in the same order, none twice
         r = runs[c.key]
         assert r.data.metrics["labels"] == r.data.metrics["live_labels"] == len(ref[-1]["labelled"])

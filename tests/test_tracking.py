@@ -110,8 +110,8 @@ def test_ui_serves_the_store_on_localhost(tmp_path: Path) -> None:
     SIGTERM to the command stops the whole server (uvicorn, job runner, consumers): the port is free."""
     import subprocess
     import sys
-    import time
-    import urllib.request
+
+    from servers import wait_healthy
 
     store = tr.Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}")
     store.check()
@@ -123,16 +123,7 @@ def test_ui_serves_the_store_on_localhost(tmp_path: Path) -> None:
     stopped = False
     try:
         url = f"http://127.0.0.1:{port}"
-        deadline = time.time() + 60
-        while True:
-            try:
-                with urllib.request.urlopen(url + "/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                if time.time() > deadline or proc.poll() is not None:
-                    raise
-                time.sleep(0.5)
+        wait_healthy(url, proc)
         remote = tr.Tracker(url)
         remote.check()
         assert remote.client.get_experiment_by_name("served").experiment_id == exp
