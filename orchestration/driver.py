@@ -41,6 +41,7 @@ from components.objects import load_object
 from orchestration import tracking as tr
 from orchestration.cells import Cell, count_by_kind, expand
 from orchestration.learners import LabellerLostError
+from orchestration.runtime import NoCapacityError
 from orchestration.sweep_timing import SweepTiming
 from orchestration.sweep_config import SweepConfig, check_sweep
 
@@ -135,6 +136,7 @@ class Driver:
         self.superseded: dict[str, list[str]] = {}  # key -> finished runs of an older config, to hide on success
         self.summary = SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
         self._data: dict[str, dict[str, Any]] = {}
+        self._frames: dict[str, tuple[Any, Any]] = {}  # object -> (pool, test) DataFrames, for MLflow inputs
         self.partial: dict[str, list[dict[str, Any]]] = {}  # learning cell -> rounds so far (with checkpoints)
         self.live_labels: dict[str, int] = {}
         self.bar: tqdm | None = None
@@ -177,7 +179,18 @@ class Driver:
 
     def _start_run(self, cell: Cell) -> str:
         params = {"cell.key": cell.key, "cell.kind": cell.kind, **flatten(cell.config)}
-        return self.tracker.start_cell(self.exp, self.parent, cell.key, cell.kind, cell.config_hash, params)
+        return self.tracker.start_cell(self.exp, self.parent, cell.key, cell.kind, cell.config_hash, params,
+                                       sweep=self.cfg.name)
+
+    def _log_inputs(self, cell: Cell, run_id: str) -> None:
+        """The pool and test sets a learning or baseline cell uses, as MLflow dataset inputs."""
+        if cell.kind in ("learn", "baseline"):
+            obj = cell.config["object"]
+            self.object_data(obj)
+            pool, test = self._frames[obj]
+            path = self.cells[f"data/{obj}"].config["path"]
+            stem = Path(path).stem
+            self.tracker.log_datasets(run_id, [(f"{stem}/pool", pool, path, "train"), (f"{stem}/test", test, path, "test")])
 
     def _record_success(self, cell: Cell, run_id: str, result: dict[str, Any]) -> None:
         """Persist to disk first, then log metrics and artifacts, then finish the run."""
@@ -239,6 +252,16 @@ class Driver:
                 if self.cells[key].kind == "data":
                     self._run_data(self.cells[key], rt)
             self._run_workers([self.cells[k] for k in todo if self.cells[k].kind != "data"], rt)
+        except Exception as e:
+            status = "KILLED"
+            if not self.tracker.answers():  # the store went away mid-sweep: say so, keep what is on disk
+                status = "LOST"
+                raise tr.TrackingLostError(
+                    f"the tracking store {self.tracker.uri} stopped answering during the sweep "
+                    f"({type(e).__name__}); {self.summary.done} cells were recorded before. Results computed "
+                    f"since are kept under {self.dir} and are recorded, without computing them again, when the "
+                    "same command runs with the store back") from e
+            raise
         except BaseException:
             status = "KILLED"
             raise
@@ -248,10 +271,11 @@ class Driver:
             if status == "FINISHED" and self.failed:
                 status = "FAILED"
             self.summary.timing = self.timing.summary(self.summary.seconds, self.summary.done)
-            self.tracker.log(self.parent, [("cells_done", len(self.done), 0), ("cells_failed", len(self.failed), 0),
-                                           ("sweep_seconds", self.summary.seconds, 0),
-                                           *[(k, v, 0) for k, v in self.summary.timing.items()]])
-            self.tracker.client.set_terminated(self.parent, status=status)
+            if status != "LOST":  # a lost store records nothing; the error raised above says why
+                self.tracker.log(self.parent, [("cells_done", len(self.done), 0), ("cells_failed", len(self.failed), 0),
+                                               ("sweep_seconds", self.summary.seconds, 0),
+                                               *[(k, v, 0) for k, v in self.summary.timing.items()]])
+                self.tracker.client.set_terminated(self.parent, status=status)
         return self.summary
 
     # ---- data cells -------------------------------------------------------------------
@@ -300,6 +324,7 @@ class Driver:
             d = self.cell_dir(cell)
             d.mkdir(parents=True, exist_ok=True)
             shutil.copy2(path, d / path.name)
+            self.tracker.log_datasets(run_id, [(path.stem, ds.read(path), path, "collected")])
             self.running.pop(cell.key, None)
             self._record_success(cell, run_id, {"metrics": metrics, "dataset": str(path)})
         except Exception:  # noqa: BLE001 - a failing cell is recorded and the rest goes on
@@ -315,6 +340,7 @@ class Driver:
                 self._download(self.done[f"data/{obj}"], path.name, path)
             df = ds.read(path)
             pool, test = ds.split_pool_test(df, c["n_pool"], c["n_test"])
+            self._frames[obj] = (pool, test)
             pu, py = ds.arrays(pool)
             tu, ty = ds.arrays(test)
             self._data[obj] = {"object": obj, "size_xy": list(load_object(obj).size_xy), "pool_u": pu, "pool_y": py,
@@ -408,6 +434,7 @@ class Driver:
         pool = WorkerPool(self, rt)
         pending = list(cells)
         inflight: dict[Any, tuple[Cell, str, Any, int]] = {}  # call -> (cell, run id, actor, attempts)
+        retry: dict[str, tuple[str, int]] = {}  # cell key -> (run id, attempts) of a cell whose worker died
         try:
             while pending or inflight:
                 # cells whose dependency failed cannot run: record them as failed, with the reason
@@ -421,26 +448,36 @@ class Driver:
                     if not pool.has_slot(cell):
                         continue
                     pending.remove(cell)
-                    run_id = self._start_run(cell)
-                    stored = self._stored_result(cell)
-                    if stored is not None:  # computed by an earlier driver that could not record it
-                        if cell.kind == "learn":
-                            self._load_rounds(cell, run_id)
-                        self._record_success(cell, run_id, stored)
-                        continue
+                    if cell.key in retry:  # its worker died: redo what was in flight, in the same run
+                        run_id, attempts = retry.pop(cell.key)
+                    else:
+                        run_id, attempts = self._start_run(cell), 0
+                        stored = self._stored_result(cell)
+                        if stored is not None:  # computed by an earlier driver that could not record it
+                            if cell.kind == "learn":
+                                self._load_rounds(cell, run_id)
+                            self._record_success(cell, run_id, stored)
+                            continue
                     self.running[cell.key] = time.time()
                     try:
-                        if cell.kind == "learn":
+                        if not attempts and cell.key not in self.partial:
+                            self._log_inputs(cell, run_id)
+                        if cell.kind == "learn" and cell.key not in self.partial:
                             self.partial[cell.key] = self._load_rounds(cell, run_id)
-                        else:  # no files of an earlier attempt or config end up in this run
+                        elif cell.kind != "learn":  # no files of an earlier attempt or config end up in this run
                             shutil.rmtree(self.cell_dir(cell), ignore_errors=True)
                         call, actor = pool.submit(cell, self.partial.get(cell.key))
+                    except NoCapacityError:  # fewer CPUs than workers (a node was lost): wait for a free one
+                        retry[cell.key] = (run_id, attempts)
+                        pending.insert(0, cell)
+                        break
                     except Exception:  # noqa: BLE001 - e.g. bad input found while preparing the cell
                         self.running.pop(cell.key, None)
                         self._record_failure(cell, run_id, traceback.format_exc())
                         continue
-                    inflight[call] = (cell, run_id, actor, 0)
-                    self._event("start", cell, rt, actor)
+                    inflight[call] = (cell, run_id, actor, attempts)
+                    if not attempts:
+                        self._event("start", cell, rt, actor)
                 pool.release_idle(pending)
                 if not inflight:
                     if pending:  # nothing running and nothing can start: a dependency never finished
@@ -463,9 +500,10 @@ class Driver:
                         self.running.pop(cell.key, None)
                         self._record_failure(cell, run_id, f"its worker died {attempts + 1} times: {done.error}")
                         continue
-                    # redo what was in flight: learning resumes after its last recorded round
-                    call, actor = pool.submit(cell, self.partial.get(cell.key))
-                    inflight[call] = (cell, run_id, actor, attempts + 1)
+                    # redo what was in flight (learning resumes after its last recorded round) once a
+                    # slot is free: a lost node leaves fewer CPUs than actors were started for
+                    retry[cell.key] = (run_id, attempts + 1)
+                    pending.insert(0, cell)
                     continue
                 if done.error is None and cell.kind == "learn":
                     try:

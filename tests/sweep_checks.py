@@ -28,6 +28,8 @@ def check_recorded_sweep(uri: str, cfg: SweepConfig) -> dict[str, Any]:
     client = MlflowClient(uri)
     exp = client.get_experiment_by_name(cfg.name)
     assert exp is not None
+    # MLflow 3 opens an untagged experiment in its GenAI view; tagged, the UI shows runs and charts
+    assert exp.tags[tr.TAG_EXPERIMENT_KIND] == "custom_model_development"
     parents = client.search_runs([exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'sweep'")
     assert len(parents) == 1
     parent = parents[0]
@@ -44,7 +46,20 @@ def check_recorded_sweep(uri: str, cfg: SweepConfig) -> dict[str, Any]:
         assert r.data.tags[tr.TAG_PARENT] == parent.info.run_id
         assert r.data.tags[tr.TAG_CONFIG_HASH] == c.config_hash
         assert r.data.tags[tr.TAG_GIT_COMMIT]
+        assert r.data.tags[tr.TAG_SOURCE_NAME] == f"activepusher sweep {cfg.name}"
+        if r.data.tags[tr.TAG_GIT_COMMIT] != "unknown":
+            assert r.data.tags[tr.TAG_SOURCE_COMMIT] == r.data.tags[tr.TAG_GIT_COMMIT].removesuffix("-dirty")
+        assert r.info.run_name == c.key  # e.g. learn/cracker_box/residual-bait/seed0
         assert r.data.params["cell.key"] == c.key
+        inputs = {(d.dataset.name, d.dataset.digest, next(t.value for t in d.tags if t.key == tr.DATASET_CONTEXT))
+                  for d in r.inputs.dataset_inputs}
+        if c.kind in ("learn", "baseline", "data"):
+            path = Path(c.config["dataset" if c.kind != "data" else "path"])
+            digest = tr.file_digest(path)
+            want = ({(path.stem, digest, "collected")} if c.kind == "data" else
+                    {(f"{path.stem}/pool", digest, "train"), (f"{path.stem}/test", digest, "test")})
+            assert inputs == want, (c.key, inputs)
+            assert all(json.loads(d.dataset.source)["uri"].endswith(path.name) for d in r.inputs.dataset_inputs)
         arts = {f.path for f in client.list_artifacts(r.info.run_id)}
         if c.kind == "data":
             assert Path(c.config["path"]).name in arts
@@ -67,6 +82,16 @@ def check_recorded_sweep(uri: str, cfg: SweepConfig) -> dict[str, Any]:
             assert r.data.metrics["test_se2"] > 0
     report = {f.path for f in client.list_artifacts(parent.info.run_id, "report")}
     assert "report/REPORT.md" in report
+    # every figure in the report names the MLflow run that holds it, and that run does hold it
+    import re
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        md = Path(client.download_artifacts(parent.info.run_id, "report/REPORT.md", tmp)).read_text()
+    figures = re.findall(r"!\[[^]]*\]\(([^)]+)\)\s*\*MLflow run `([0-9a-f]+)`, artifact `([^`]+)`\*", md)
+    assert figures and len(figures) == md.count("!["), md
+    for name, run_id, artifact in figures:
+        assert run_id == parent.info.run_id and artifact == f"report/{name}" and artifact in report
     assert "sweep.yaml" in {f.path for f in client.list_artifacts(parent.info.run_id)}
     return by_key
 
@@ -77,4 +102,25 @@ def labelled_indices(results_dir: Path, cfg: SweepConfig) -> dict[str, list[int]
     for c in expand(cfg):
         if c.kind == "learn":
             out[c.key] = json.loads((results_dir / "sweeps" / cfg.name / c.slug / "train_indices.json").read_text())
+    return out
+
+
+def reference_learning(cfg: SweepConfig) -> dict[str, list[dict[str, Any]]]:
+    """Every learning cell of the sweep run again in this process, labels from the pool, nothing
+    disturbed: {cell key: its rounds}, what a sweep on any backend must reproduce."""
+    from components import dataset as ds
+    from components import learning
+    from components.objects import load_object
+    from orchestration.sweep_config import learning_config_from
+
+    data = next(c for c in expand(cfg) if c.kind == "data").config
+    pool, test = ds.split_pool_test(ds.read(data["path"]), cfg.data.n_pool, cfg.data.n_test)
+    (pu, py), (tu, ty) = ds.arrays(pool), ds.arrays(test)
+    out = {}
+    for c in expand(cfg):
+        if c.kind == "learn":
+            out[c.key] = learning.run(pu, py, tu, ty, kind=c.config["model"], strategy=c.config["strategy"],
+                                      size_xy=load_object(c.config["object"]).size_xy,
+                                      object_name=c.config["object"], config=learning_config_from(c.config),
+                                      seed=c.config["seed"])
     return out
