@@ -44,3 +44,14 @@ def test_config_show_resolves_tasks_and_sweeps(capsys):
     assert "seeds:\n  - 3" in out
     assert main(["config", "sweep", "smoke", "--set", "learning.seeds=[]"]) == 2
     assert "seeds" in capsys.readouterr().err
+
+
+def test_sweep_object_flag_runs_the_sweep_on_that_object(capsys, tmp_path):
+    """`sweep --object NAME` is `--set objects=[NAME]`: the cells are that object's, none other's."""
+    code = main(["sweep", "smoke", "--object", "mug", "--set", "planning.enabled=false", "--dry-run",
+                 "--backend", "local", "--results-dir", str(tmp_path), "--tracking-uri",
+                 f"sqlite:///{tmp_path}/mlflow.db"])
+    assert code == 0
+    cells = [line.split()[0] for line in capsys.readouterr().out.splitlines() if line.startswith("  ")]
+    assert cells and all("/mug" in c for c in cells)
+    assert "data/mug" in cells

@@ -12,7 +12,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="run or resume a sweep (configs/sweeps/*.yaml) on Ray or in-process",
                        description="Run a sweep: data collection, active learning, planning and execution, recorded "
                                    "in MLflow. Re-running the same command resumes: finished cells are skipped.")
-    p.add_argument("config", help="a sweep name (smoke, quick, paper) or a path to a sweep YAML")
+    p.add_argument("config", help="a sweep name (smoke, quick, paper, reproduce) or a path to a sweep YAML")
+    p.add_argument("--object", dest="objects", action="append", default=[], metavar="NAME",
+                   help="run the sweep on these objects (repeatable; same as --set objects=[...]), e.g. one "
+                        "added with `activepusher object add`; tasks name their own objects, so add "
+                        "--set planning.enabled=false for an object no task uses")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set learning.seeds=[0,1] (repeatable)")
     p.add_argument("--backend", choices=["ray", "local"], default="ray",
@@ -38,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
     from orchestration.runtime import RuntimeConfigError
     from orchestration.tracking import TrackingLostError
 
-    cfg = load_sweep(args.config, args.overrides)
+    overrides = args.overrides + ([f"objects=[{','.join(args.objects)}]"] if args.objects else [])
+    cfg = load_sweep(args.config, overrides)
     address = args.address or os.environ.get("RAY_ADDRESS") or None
     if address and args.backend != "ray":
         raise UsageError("--address (or RAY_ADDRESS) needs --backend ray")
