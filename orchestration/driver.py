@@ -454,6 +454,7 @@ class Driver:
                         run_id, attempts = self._start_run(cell), 0
                         stored = self._stored_result(cell)
                         if stored is not None:  # computed by an earlier driver that could not record it
+                            self._log_inputs(cell, run_id)
                             if cell.kind == "learn":
                                 self._load_rounds(cell, run_id)
                             self._record_success(cell, run_id, stored)
