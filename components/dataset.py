@@ -27,6 +27,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from components.errors import UserError
+
 PUSH_COLUMNS = ["side", "offset", "distance"]
 START_COLUMNS = ["start_x", "start_y", "start_theta"]
 EFFECT_COLUMNS = ["dx", "dy", "dtheta"]
@@ -37,7 +39,7 @@ METADATA_KEY = b"activepusher"
 FORMAT_VERSION = 1
 
 
-class DatasetError(ValueError):
+class DatasetError(UserError):
     """A dataset that cannot be used as asked; the message names the file and the problem."""
 
 

@@ -16,8 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from components.errors import UserError
 
-class MeshError(ValueError):
+
+class MeshError(UserError):
     """A mesh file that cannot be used; the message names the file and the reason."""
 
 

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from components.errors import UserError
+
 N_SIDES = 4
 PUSH_DURATION = 2.0  # τ, seconds
 
@@ -39,7 +41,7 @@ class PushBounds:
 DEFAULT_BOUNDS = PushBounds()
 
 
-class InvalidPushError(ValueError):
+class InvalidPushError(UserError):
     """A push outside the parameterization; the message names the push and the field."""
 
 

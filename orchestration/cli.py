@@ -8,10 +8,7 @@ import importlib
 import pkgutil
 import sys
 
-from components.config import ConfigError
-from components.dataset import DatasetError
-from components.push import InvalidPushError
-from orchestration.runtime import RuntimeConfigError  # imports Ray only when a backend starts
+from components.errors import UserError
 
 import orchestration.commands as _commands
 
@@ -21,7 +18,7 @@ def command_modules() -> list[str]:
     return sorted(f"{_commands.__name__}.{m.name}" for m in pkgutil.iter_modules(_commands.__path__))
 
 
-class UsageError(ValueError):
+class UsageError(UserError):
     """Bad command-line input detected before any work started."""
 
 
@@ -41,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, InvalidPushError, DatasetError, UsageError, RuntimeConfigError) as e:
+    except UserError as e:
         print(f"activepusher {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

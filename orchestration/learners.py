@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from components.errors import ActivePusherError
+
 
 def _torch_threads(n: int) -> None:
     import torch
@@ -110,7 +112,7 @@ class LearnerActor:
                 "live_statuses": live.statuses if live is not None else {}}
 
 
-class LabellerLostError(RuntimeError):
+class LabellerLostError(ActivePusherError, RuntimeError):
     """A simulator actor died while labelling: the driver restarts the simulators and redoes the cell."""
 
 

@@ -28,12 +28,14 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Iterator
 
+from components.errors import ActivePusherError, UserError
+
 BACKENDS = ("local", "ray")
 STALL_NOTICE_S = 60.0  # seconds without any result before the ray runtime says what it waits for
 PLACEMENT_POLL_S = 2.0  # how often a new actor's start checks that the cluster still has a CPU for it
 
 
-class ActorDiedError(RuntimeError):
+class ActorDiedError(ActivePusherError, RuntimeError):
     """The actor's process ended (killed, crashed, node lost) before the call returned."""
 
 
@@ -41,7 +43,7 @@ class NoCapacityError(ActorDiedError):
     """A new actor cannot get a CPU: the runtime's own actors hold every CPU the cluster has left."""
 
 
-class RuntimeConfigError(ValueError):
+class RuntimeConfigError(UserError):
     """A backend that cannot be started as asked (unknown name, unreachable address)."""
 
 

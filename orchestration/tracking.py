@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from components.config import REPO_ROOT, ConfigError
+from components.errors import ActivePusherError
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
@@ -62,7 +63,7 @@ class TrackingError(ConfigError):
     """The tracking store cannot be used (unreachable, not writable); raised before any work."""
 
 
-class TrackingLostError(RuntimeError):
+class TrackingLostError(ActivePusherError, RuntimeError):
     """The tracking store stopped answering mid-sweep (results computed so far stay on disk)."""
 
 

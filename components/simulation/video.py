@@ -13,6 +13,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from components.errors import ActivePusherError
+
 _PROBE = (
     "import mujoco\n"
     "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"0.1\"/></worldbody></mujoco>')\n"
@@ -21,7 +23,7 @@ _PROBE = (
 )
 
 
-class RenderingUnavailable(RuntimeError):
+class RenderingUnavailable(ActivePusherError, RuntimeError):
     """Offscreen rendering does not work here; the message says what was tried."""
 
 
