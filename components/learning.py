@@ -28,7 +28,16 @@ Labeller = Callable[[np.ndarray], np.ndarray]
 PosInt = Annotated[int, Field(gt=0)]
 
 
-class LearningConfig(StrictModel):
+class AcquisitionOptions(StrictModel):
+    """How a batch is acquired: the GP noise and BAIT's variant. A sweep sets these as
+    `learning.options.*`; `LearningConfig` inherits them, so each is defined once."""
+
+    sigma: Annotated[float, Field(gt=0)] = SIGMA  # σ_d, the GP noise of the NTK posterior
+    bait_mode: Literal["forward_backward", "forward"] = "forward_backward"
+    bait_oversample: Annotated[float, Field(ge=1)] = 2.0
+
+
+class LearningConfig(AcquisitionOptions):
     """Everything numeric about one active-learning run; the defaults are the paper's."""
 
     model: mdl.ModelConfig = Field(default_factory=mdl.ModelConfig)
@@ -38,9 +47,6 @@ class LearningConfig(StrictModel):
     batch_size: PosInt = 10
     n_pool: PosInt = 9000
     n_test: PosInt = 1000
-    sigma: Annotated[float, Field(gt=0)] = SIGMA  # σ_d, the GP noise of the NTK posterior
-    bait_mode: Literal["forward_backward", "forward"] = "forward_backward"
-    bait_oversample: Annotated[float, Field(ge=1)] = 2.0
 
     def strategy_options(self, strategy: str) -> dict[str, Any]:
         return {"mode": self.bait_mode, "oversample": self.bait_oversample} if strategy == "bait" else {}

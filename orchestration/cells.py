@@ -1,8 +1,11 @@
 """A sweep expanded into cells: the units of work the driver schedules, records and resumes.
 
 A cell has a stable key (its identity across reruns: `learn/mug/residual-bait/seed0`), a kind,
-the fully resolved config that determines its result (logged as MLflow params and hashed into
-`config_hash`), and the keys of the cells whose results it needs.
+a typed spec (`DataSpec`, `BaselineSpec`, `LearnSpec`, `PlanSpec`) that nests the owners' fully
+resolved configs — every value, code defaults included, so a changed default reruns the cell on
+resume and shows in MLflow — and the keys of the cells whose results it needs. `Cell.config` is
+the spec as JSON (what crosses to the workers, is hashed into `config_hash`, logged as MLflow
+params and saved in the cell's result.json and next to its checkpoints).
 
   data/OBJ                                       the object's dataset (collected if missing)
   baseline/OBJ                                   the analytical model scored on the test set
@@ -20,16 +23,88 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
-from orchestration.sweep_config import SweepConfig, load_task_config, task_object
+from pydantic import BaseModel, ConfigDict, Field
+
+from components.config import StrictModel
+from components.models import ModelConfig
+from components.learning import LearningConfig
+from components.objects import ObjectConfig, load_object
+from components.planning.tasks import TaskConfig
+from components.simulation.config import SimConfig
+from orchestration.sweep_config import SweepConfig, learning_config, task_config, task_object
+
+
+class DataSpec(StrictModel):
+    """A dataset to collect: the object as configured today and the simulator settings."""
+
+    object: str
+    object_config: ObjectConfig
+    seed: int
+    n: int  # pushes to collect first (pool + test + spare)
+    n_pool: int
+    n_test: int
+    path: str
+    simulation: SimConfig
+
+
+class _OnData(StrictModel):
+    object: str
+    data_seed: int
+    n_pool: int
+    n_test: int
+    dataset: str
+
+
+class BaselineSpec(_OnData):
+    """The analytical model scored on the object's test set."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, populate_by_name=True)
+    model: Literal["physics"] = "physics"
+    physics: ModelConfig = Field(alias="model_config")  # the key workers read
+
+
+class LearnSpec(_OnData):
+    """One active-learning run with its fully resolved LearningConfig."""
+
+    model: str
+    strategy: str
+    seed: int
+    labels: Literal["pool", "simulator"]
+    learning: LearningConfig
+    simulation: SimConfig | None = None  # live labels only: the simulators' settings
+
+
+class PlanSpec(StrictModel):
+    """Planning + execution of a task's problems with one learned model."""
+
+    task: str
+    task_config: TaskConfig  # resolved: the task's YAML with the sweep's planner settings
+    object: str
+    sampler: str
+    model: str
+    strategy: str
+    data_size: int
+    repetition: int
+    learn_seed: int
+    problem_seed: int
+    problems: int
+    closed_loop: bool
+    learn_cell: str
+    simulation: SimConfig  # executions run under the dataset's physics, checked against this
+    plan_failures: str  # task_config.planner.plan_failures, as a top-level param the report groups by
+
+
+def _json(spec: BaseModel) -> dict[str, Any]:
+    return spec.model_dump(mode="json", by_alias=True)
 
 
 @dataclass(frozen=True)
 class Cell:
     key: str
     kind: str  # data | baseline | learn | plan
-    config: dict[str, Any]
+    config: dict[str, Any]  # the spec as JSON (plus `upstream`: the hashes of the cells it needs)
     deps: tuple[str, ...] = field(default=())
 
     @property
@@ -51,30 +126,28 @@ def expand(cfg: SweepConfig) -> list[Cell]:
     """All cells of a sweep, dependencies before dependents."""
     data = cfg.data
     lg = cfg.learning
+    sim = data.simulation
     cells: list[Cell] = []
     for obj in cfg.objects:
-        data_cfg = {"object": obj, "seed": data.seed, "n": data.n_collect, "n_pool": data.n_pool,
-                    "n_test": data.n_test, "path": str(data.path_for(obj)), "simulation": data.simulation}
-        cells.append(Cell(f"data/{obj}", "data", data_cfg))
+        spec = DataSpec(object=obj, object_config=load_object(obj), seed=data.seed, n=data.n_collect,
+                        n_pool=data.n_pool, n_test=data.n_test, path=str(data.path_for(obj)), simulation=sim)
+        cells.append(Cell(f"data/{obj}", "data", _json(spec)))
+    learning = learning_config(cfg)
     for obj in cfg.objects:
-        common = {"object": obj, "data_seed": data.seed, "n_pool": data.n_pool, "n_test": data.n_test,
-                  "dataset": str(data.path_for(obj))}
+        common = dict(object=obj, data_seed=data.seed, n_pool=data.n_pool, n_test=data.n_test,
+                      dataset=str(data.path_for(obj)))
         if lg.physics_baseline:
-            cells.append(Cell(f"baseline/{obj}", "baseline", {**common, "model": "physics",
-                                                                "model_config": lg.model},
+            cells.append(Cell(f"baseline/{obj}", "baseline", _json(BaselineSpec(**common, physics=lg.model)),
                               (f"data/{obj}",)))
         for model in lg.models:
             for strategy in lg.strategies:
                 for seed in lg.seeds:
-                    c = {**common, "model": model, "strategy": strategy, "seed": seed, "initial": lg.initial,
-                         "rounds": lg.rounds, "batch": lg.batch, "labels": lg.labels,
-                         "training": lg.training, "model_config": lg.model, "options": lg.options,
-                         "simulation": data.simulation if lg.labels == "simulator" else {}}
-                    cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", c, (f"data/{obj}",)))
+                    spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
+                                     learning=learning, simulation=sim if lg.labels == "simulator" else None)
+                    cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", _json(spec), (f"data/{obj}",)))
     pg = cfg.planning
     if pg.enabled:
-        # the plan-failure protocol in force, resolved (the report groups by it)
-        protocol = {t: load_task_config(t, pg.planner).cfg.planner.plan_failures for t in pg.tasks}
+        tasks = {t: task_config(cfg, t) for t in pg.tasks}
         runs = [(n, pg.closed_loop, "") for n in pg.data_sizes]
         runs += [(n, True, "/closed") for n in pg.closed_loop_data_sizes]
         for task in pg.tasks:
@@ -86,15 +159,13 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                         for rep in range(pg.repetitions):
                             seed = lg.seeds[rep % len(lg.seeds)]
                             dep = learn_key(obj, model, strategy, seed)
-                            c = {"task": task, "object": obj, "sampler": sampler, "model": model,
-                                 "strategy": strategy, "data_size": n, "repetition": rep, "learn_seed": seed,
-                                 "problem_seed": rep, "problems": pg.problems, "closed_loop": closed,
-                                 "planner": pg.planner, "learn_cell": dep,
-                                 # executions run under the dataset's physics, checked against this
-                                 "simulation": data.simulation,
-                                 "plan_failures": protocol[task]}
+                            spec = PlanSpec(task=task, task_config=tasks[task], object=obj, sampler=sampler,
+                                            model=model, strategy=strategy, data_size=n, repetition=rep,
+                                            learn_seed=seed, problem_seed=rep, problems=pg.problems,
+                                            closed_loop=closed, learn_cell=dep, simulation=sim,
+                                            plan_failures=tasks[task].planner.plan_failures)
                             key = f"plan/{task}/{sampler}/{m}/n{n}{tag}/rep{rep}"
-                            cells.append(Cell(key, "plan", c, (dep,)))
+                            cells.append(Cell(key, "plan", _json(spec), (dep,)))
     return _chain_hashes(cells)
 
 

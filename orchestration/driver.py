@@ -37,7 +37,7 @@ from tqdm import tqdm
 
 from components import dataset as ds
 from components.config import dump, flatten
-from components.objects import load_object
+from components.objects import ObjectConfig, load_object
 from orchestration import tracking as tr
 from orchestration.cells import Cell, count_by_kind, expand
 from orchestration.learners import LabellerLostError
@@ -288,7 +288,7 @@ class Driver:
         run_id = self._start_run(cell)
         self._event("start", cell, rt)
         try:
-            obj = load_object(c["object"])
+            obj = ObjectConfig.model_validate(c["object_config"])  # the object as resolved into the cell
             sim = simulation_config(c["simulation"])
             n = int(c["n"])
             need = c["n_pool"] + c["n_test"]
@@ -380,7 +380,7 @@ class Driver:
         from orchestration.workers import nominal_size, round_steps
 
         records = []
-        for r in range(cell.config["rounds"] + 1):
+        for r in range(cell.config["learning"]["rounds"] + 1):
             f = d / f"round{r:03d}.json"
             if not f.is_file():
                 break
@@ -400,6 +400,9 @@ class Driver:
         d = self._rounds_dir(cell)
         d.mkdir(parents=True, exist_ok=True)
         (d / "config_hash").write_text(cell.config_hash)
+        spec = self.cell_dir(cell) / "checkpoints" / "spec.json"  # the resolved spec beside its checkpoints
+        spec.parent.mkdir(parents=True, exist_ok=True)
+        spec.write_text(json.dumps({"key": cell.key, "config_hash": cell.config_hash, "config": cell.config}, indent=1))
         records = self.partial.setdefault(cell.key, [])
         self.timing.learn_rounds(value["rounds"])
         for rec in value["rounds"]:
@@ -413,8 +416,8 @@ class Driver:
         self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + int(value.get("live_labels", 0))
         if self.bar is not None and records:
             self.bar.set_postfix_str(f"done {len(self.done)} running {len(self.running)} failed {len(self.failed)} "
-                                     f"| {cell.key} round {records[-1]['round']}/{cell.config['rounds']}")
-        return bool(records) and records[-1]["round"] >= cell.config["rounds"]
+                                     f"| {cell.key} round {records[-1]['round']}/{cell.config['learning']['rounds']}")
+        return bool(records) and records[-1]["round"] >= cell.config["learning"]["rounds"]
 
     def _download(self, run_id: str, artifact: str, dest: Path) -> Path:
         tmp = Path(self.tracker.client.download_artifacts(run_id, artifact, str(self.dir / ".download")))

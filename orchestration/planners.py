@@ -38,9 +38,9 @@ class PlannerActor:
         from components.evaluation import check_model_object, plan_and_evaluate
         from components.models import model_from_payload
         from orchestration.learners import payload_from_bytes
-        from orchestration.sweep_config import load_task_config
+        from orchestration.sweep_config import task_from_cell
 
-        task = load_task_config(cfg["task"], cfg.get("planner") or {})
+        task = task_from_cell(cfg)
         model, meta = model_from_payload(payload_from_bytes(checkpoint))
         check_model_object(task, meta, model)
         physics = check_physics(cfg, dataset_meta, task)

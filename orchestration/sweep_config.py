@@ -6,14 +6,14 @@ project — that objects, strategies and tasks exist, that every planning data s
 of labelled pushes the learning runs actually reach and fits in the pool — live in
 `check_sweep`, which the driver runs before touching a simulator or the tracking store.
 
-The learning and planning modules own their configs (`components.learning`,
-`components.planning`); the sweep carries their overrides as mappings and `check_sweep`
-validates them with those owners' models, so a typo in `learning.training.epochs` fails here.
+The sweep is one typed root: it nests the owners' models (`TrainingConfig`, `ModelConfig`,
+`AcquisitionOptions`, `SimConfig`, `PlannerConfig`), validated in one pass, so a typo in
+`learning.training.epochs` fails when the YAML loads. `learning_config` and `task_config`
+compose the fully resolved owner configs a cell runs with (`orchestration.cells`).
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -21,11 +21,11 @@ from pydantic import Field, field_validator, model_validator
 
 from components.acquisition import STRATEGIES
 from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, load, validate
-from components.learning import LearningConfig
-from components.models import ModelConfig
+from components.learning import AcquisitionOptions, LearningConfig
+from components.models import ModelConfig, TrainingConfig
 from components.simulation.config import SimConfig
 from components.objects import known_objects
-from components.planning.tasks import TASKS_DIR, TaskConfig, known_tasks, load_task
+from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
 
 SWEEPS_DIR = CONFIG_ROOT / "sweeps"
 
@@ -52,7 +52,7 @@ class DataConfig(StrictModel):
     spare: Annotated[float, Field(ge=0, le=1)] = 0.05
     seed: NonNegInt = 0
     dir: str = "results/datasets"  # relative to the repository root unless absolute
-    simulation: dict[str, Any] = Field(default_factory=dict)  # overrides for the simulator config
+    simulation: SimConfig = Field(default_factory=SimConfig)  # collection, live labels and plan execution
 
     def path_for(self, obj: str) -> Path:
         d = Path(self.dir)
@@ -76,10 +76,21 @@ class LearningGrid(StrictModel):
     batch: PosInt = 10
     labels: Literal["pool", "simulator"] = "pool"
     physics_baseline: bool = True  # one cell per object scoring the analytical model on the test set
-    training: dict[str, Any] = Field(default_factory=dict)  # overrides of components.models.TrainingConfig
-    model: dict[str, Any] = Field(default_factory=dict)  # overrides of components.models.ModelConfig
-    # the other fields of components.learning.LearningConfig: sigma, bait_mode, bait_oversample
-    options: dict[str, Any] = Field(default_factory=dict)
+    training: TrainingConfig = Field(default_factory=TrainingConfig)
+    model: ModelConfig = Field(default_factory=ModelConfig)
+    options: AcquisitionOptions = Field(default_factory=AcquisitionOptions)  # sigma, bait_mode, bait_oversample
+
+    @field_validator("options", mode="before")
+    @classmethod
+    def _options_not_grid(cls, v: Any) -> Any:
+        """A LearningConfig field the grid sets under another name: say which key to use."""
+        grid = {"initial_size": "learning.initial", "rounds": "learning.rounds", "batch_size": "learning.batch",
+                "n_pool": "data.n_pool", "n_test": "data.n_test", "model": "learning.model",
+                "training": "learning.training"}
+        clash = sorted(set(v) & set(grid)) if isinstance(v, dict) else []
+        if clash:
+            raise ValueError(f"set {', '.join(grid[k] for k in clash)} instead of learning.options.{clash[0]}")
+        return v
 
     @field_validator("models", "strategies")
     @classmethod
@@ -115,7 +126,9 @@ class PlanningGrid(StrictModel):
     # with closed_loop false: also run these data sizes closed loop (replanning), as extra cells
     # (the paper's closed-loop experiment, e.g. [100]), keyed plan/TASK/SAMPLER/MODEL/nN/closed/repR
     closed_loop_data_sizes: list[PosInt] = Field(default_factory=list)
-    planner: dict[str, Any] = Field(default_factory=dict)  # overrides for the planner config (time limit, radii)
+    # the planner settings of every task: the fields set here (YAML or --set) override each task's
+    # `planner:`; the rest stay the task's (`task_config` resolves them per task)
+    planner: PlannerConfig = Field(default_factory=PlannerConfig)
 
     @field_validator("tasks", "samplers", "models", "data_sizes")
     @classmethod
@@ -220,56 +233,55 @@ def check_sweep(cfg: SweepConfig) -> None:
                                 f"(learning.models {cfg.learning.models} × learning.strategies {cfg.learning.strategies})")
     if problems:
         raise ConfigError(f"invalid sweep {cfg.name!r}:\n  " + "\n  ".join(problems))
-    # The owners' schemas validate the overrides the sweep passes through.
-    learning_config(cfg)
-    simulation_config(cfg.data.simulation)
-    if cfg.planning.enabled:
+    if cfg.planning.enabled:  # the tasks with the sweep's planner settings must still be feasible
         for t in cfg.planning.tasks:
-            load_task_config(t, cfg.planning.planner)
+            task_config(cfg, t)
 
 
-# ---- the owners' config models, composed from the sweep's overrides ---------------------------
+# ---- the owners' config models, resolved from the sweep ---------------------------------------
 
-_GRID_KEYS = {"initial_size": "initial", "rounds": "rounds", "batch_size": "batch", "n_pool": "data.n_pool",
-              "n_test": "data.n_test", "model": "model", "training": "training"}
-
-
-def learning_config_from(c: dict[str, Any]):
-    """components.learning.LearningConfig for one learning cell's resolved config."""
-    opts = dict(c.get("options") or {})
-    clash = sorted(set(opts) & set(_GRID_KEYS))
-    if clash:
-        raise ConfigError(f"learning.options: set {', '.join('learning.' + _GRID_KEYS[k] for k in clash)} "
-                          f"instead of learning.options.{clash[0]}")
-    data = {"model": c.get("model_config") or {}, "training": c.get("training") or {},
-            "initial_size": c["initial"], "rounds": c["rounds"], "batch_size": c["batch"],
-            "n_pool": c["n_pool"], "n_test": c["n_test"], **opts}
-    return validate(LearningConfig, data, source="sweep learning (training / model / options)")
-
-
-def learning_config(cfg: SweepConfig):
+def learning_config(cfg: SweepConfig) -> LearningConfig:
+    """The fully resolved `components.learning.LearningConfig` of the sweep's learning cells."""
     lg = cfg.learning
-    return learning_config_from({"options": lg.options, "model_config": lg.model, "training": lg.training,
-                                 "initial": lg.initial, "rounds": lg.rounds, "batch": lg.batch,
-                                 "n_pool": cfg.data.n_pool, "n_test": cfg.data.n_test})
+    return LearningConfig(model=lg.model, training=lg.training, initial_size=lg.initial, rounds=lg.rounds,
+                          batch_size=lg.batch, n_pool=cfg.data.n_pool, n_test=cfg.data.n_test,
+                          **lg.options.model_dump())
 
 
-def model_config(overrides: dict[str, Any]):
-    return validate(ModelConfig, overrides, source="sweep learning.model")
+def planner_settings(planner: PlannerConfig) -> dict[str, Any]:
+    """The planner fields a sweep sets explicitly (in its YAML or with --set)."""
+    return planner.model_dump(mode="json", exclude_unset=True)
 
 
-def simulation_config(overrides: dict[str, Any]):
-    return validate(SimConfig, overrides, source="sweep data.simulation")
+def task_config(cfg: SweepConfig, task: str) -> TaskConfig:
+    """The task's fully resolved config with the sweep's planner settings applied (and checked
+    feasible: `Task` raises ConfigError when it cannot work)."""
+    base = load_task(task).cfg
+    planner = validate(PlannerConfig, {**base.planner.model_dump(mode="json"), **planner_settings(cfg.planning.planner)},
+                       source=f"sweep planning.planner for task {task!r}")
+    resolved = base.model_copy(update={"planner": planner})
+    Task(resolved)
+    return resolved
 
 
-def planner_overrides(planner: dict[str, Any]) -> list[str]:
-    """The sweep's planner settings as task-config overrides (planner.KEY=VALUE)."""
-    return [f"planner.{k}={json.dumps(v)}" for k, v in planner.items()]
+def learning_config_from(c: dict[str, Any]) -> LearningConfig:
+    """The LearningConfig a learning cell's config carries (resolved in `orchestration.cells`)."""
+    return validate(LearningConfig, c["learning"], source="learning cell config")
 
 
-def load_task_config(task: str, planner: dict[str, Any]):
-    """The task (components.planning.tasks.Task) with the sweep's planner settings applied."""
-    return load_task(task, planner_overrides(planner))
+def model_config(resolved: dict[str, Any]) -> ModelConfig:
+    return validate(ModelConfig, resolved, source="cell model_config")
+
+
+def simulation_config(resolved: dict[str, Any] | SimConfig) -> SimConfig:
+    if isinstance(resolved, SimConfig):
+        return resolved
+    return validate(SimConfig, resolved, source="simulation config")
+
+
+def task_from_cell(c: dict[str, Any]) -> Task:
+    """The task a planning cell's config carries (resolved in `orchestration.cells`)."""
+    return Task(validate(TaskConfig, c["task_config"], source=f"planning cell task {c.get('task')!r}"))
 
 
 def sweep_path(name_or_path: str) -> Path:

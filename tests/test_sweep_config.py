@@ -40,7 +40,7 @@ def test_reproduce_sweep_has_the_papers_learning_protocol_and_both_loops() -> No
     assert cfg.objects == load_sweep("paper").objects and cfg.data.n_pool == 9000 and cfg.data.n_test == 1000
     lg = cfg.learning
     assert lg.sizes() == list(range(10, 101, 10)) and lg.seeds == [0, 1, 2, 3, 4]
-    assert lg.training["epochs"] == 1000 and lg.model["encoding"] == "raw"
+    assert lg.training.epochs == 1000 and lg.model.encoding == "raw"
     plan = [c for c in expand(cfg) if c.kind == "plan"]
     closed = [c for c in plan if c.config["closed_loop"]]
     assert {c.config["data_size"] for c in closed} == {100} and all("/closed/" in c.key for c in closed)

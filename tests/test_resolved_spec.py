@@ -1,0 +1,115 @@
+"""Cells are identified by their fully resolved configs: a code default that no YAML mentions
+changes a cell's hash, so a finished cell reruns on resume, and its new value is among that
+cell's MLflow params and in the spec saved beside its checkpoints."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Iterator
+
+import pytest
+from mlflow.tracking import MlflowClient
+
+from components.config import StrictModel, read_yaml
+from components.models import TrainingConfig
+from orchestration import tracking as tr
+from orchestration.cells import expand
+from orchestration.driver import run_sweep
+from orchestration.sweep_config import SWEEPS_DIR, load_sweep
+
+from sweep_checks import live_runs
+
+
+def _all_models(cls: type = StrictModel) -> Iterator[type]:
+    for sub in cls.__subclasses__():
+        yield sub
+        yield from _all_models(sub)
+
+
+def _rebuild_all() -> None:
+    """Pydantic copies a nested model's schema into its parents: rebuild them all."""
+    for m in _all_models():
+        m.model_rebuild(force=True)
+
+
+@pytest.fixture
+def code_default():
+    """Change a pydantic field's default in code (as an edit of the source would), restored after."""
+    changed: list[tuple[Any, str, Any]] = []
+
+    def set_default(model: type, name: str, value: Any) -> None:
+        field = model.model_fields[name]
+        changed.append((model, name, field.default))
+        field.default = value
+        _rebuild_all()
+
+    yield set_default
+    for model, name, old in reversed(changed):
+        model.model_fields[name].default = old
+    _rebuild_all()
+
+
+def test_no_yaml_names_the_learning_rate() -> None:
+    """The premise of the tests below: the default is the code's, not a YAML's."""
+    for p in SWEEPS_DIR.glob("*.yaml"):
+        assert "lr" not in (read_yaml(p).get("learning", {}).get("training") or {}), p
+
+
+def test_a_changed_code_default_changes_the_cells_it_reaches(code_default) -> None:
+    before = {c.key: c for c in expand(load_sweep("smoke"))}
+    code_default(TrainingConfig, "lr", 2e-3)
+    after = {c.key: c for c in expand(load_sweep("smoke"))}
+    changed = {k for k in before if before[k].config_hash != after[k].config_hash}
+    assert changed == {k for k in before if k.startswith(("learn/", "plan/"))}
+    for k, c in after.items():
+        if k.startswith("learn/"):
+            assert c.config["learning"]["training"]["lr"] == 2e-3
+            assert before[k].config["learning"]["training"]["lr"] == 1e-3
+
+
+def test_a_changed_code_default_reruns_finished_cells_and_reaches_mlflow(tmp_path: Path, code_default) -> None:
+    sets = [f"data.dir={tmp_path / 'data'}", "planning.enabled=false", "learning.strategies=[random]"]
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    cfg = load_sweep("smoke", sets)
+    s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, report=False)
+    assert s.failed == 0 and s.done == s.total == 3  # data, baseline, one learning cell
+    key = "learn/cracker_box/residual-random/seed0"
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("smoke").experiment_id
+    first = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp)}
+    assert first[key].data.params["learning.training.lr"] == "0.001"  # a default, logged all the same
+
+    code_default(TrainingConfig, "lr", 2e-3)
+    cfg2 = load_sweep("smoke", sets)
+    s2 = run_sweep(cfg2, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, report=False)
+    assert (s2.skipped, s2.done, s2.failed) == (2, 1, 0)  # only the learning cell reran
+    now = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp) if r.info.status == "FINISHED"}
+    assert now[key].info.run_id != first[key].info.run_id
+    assert now[key].data.params["learning.training.lr"] == "0.002"
+    assert client.get_run(first[key].info.run_id).data.tags.get(tr.TAG_SUPERSEDED) == now[key].info.run_id
+    for k in ("data/cracker_box", "baseline/cracker_box"):
+        assert now[k].info.run_id == first[k].info.run_id
+
+    # the resolved spec is saved with the result and beside the checkpoints
+    cell_dir = tmp_path / "sweeps" / "smoke" / key.replace("/", "__")
+    result = json.loads((cell_dir / "result.json").read_text())
+    spec = json.loads((cell_dir / "checkpoints" / "spec.json").read_text())
+    assert result["config"] == spec["config"] and spec["config"]["learning"]["training"]["lr"] == 2e-3
+    assert spec["config_hash"] == now[key].data.tags[tr.TAG_CONFIG_HASH]
+    assert len(sorted((cell_dir / "checkpoints").glob("n*.pt"))) == len(cfg2.learning.sizes())
+
+
+def test_every_resolved_value_is_a_param_within_mlflows_limits() -> None:
+    """A plan cell nests the whole task (goal, obstacles, planner): long values are cut to
+    MLflow's limit, never dropped, and log_batch gets at most 100 params per call."""
+    from components.config import flatten
+
+    cells = expand(load_sweep("quick"))
+    plan = next(c for c in cells if c.kind == "plan")
+    params = flatten(plan.config)
+    for name in ("task_config.planner.time_limit", "task_config.planner.metric_rotation_weight",
+                 "simulation.timestep", "task_config.goal.kind", "task_config.planner.pusher_radius"):
+        assert name in params, name
+    assert params["task_config.planner.time_limit"] == 1.0  # quick.yaml's setting over the task's 3 s
+    assert tr._param_value("x" * 7000).endswith("...") and len(tr._param_value("x" * 7000)) == 6000
