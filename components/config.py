@@ -160,6 +160,17 @@ def flatten(model: BaseModel | dict[str, Any], prefix: str = "") -> dict[str, An
     return out
 
 
+def differences(a: Any, b: Any, prefix: str = "") -> list[str]:
+    """The dotted keys where two resolved configs (nested mappings, e.g. model_dump(mode="json"))
+    differ, in a's key order (then b's extra keys); a key present in only one counts as differing."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out: list[str] = []
+        for k in list(dict.fromkeys([*a, *b])):
+            out += differences(a.get(k), b.get(k), f"{prefix}{k}.")
+        return out
+    return [] if a == b else [prefix.rstrip(".") or "(value)"]
+
+
 def config_hash(model: BaseModel) -> str:
     """A short stable hash of the resolved config, to recognise a run of the same cell."""
     blob = json.dumps(model.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))

@@ -29,7 +29,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from components.config import CONFIG_ROOT, REPO_ROOT, StrictModel, known_names, load_named
+from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, differences, known_names, load_named
 from components.meshes import CollisionMesh, MeshError, PlacedMesh, load_collision_mesh, place_mesh
 
 Positive = Annotated[float, Field(gt=0)]
@@ -311,3 +311,19 @@ def known_objects(directory: Path | None = None) -> list[str]:
 def load_object(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path | None = None) -> ObjectConfig:
     """The named object's config; an unknown name lists the known ones."""
     return load_named(ObjectConfig, directory or objects_dir(), "object", name, overrides)
+
+
+def check_stored_object(meta: dict[str, Any], obj: ObjectConfig, source: str) -> None:
+    """Refuse a dataset collected with another version of `obj` than today's config.
+
+    Learning reads the object's geometry from its config while execution runs under the object
+    stored in the dataset; one object for both, so a dataset whose stored object differs from
+    today's YAML is refused (ConfigError naming the differing fields), never silently mixed.
+    A dataset that stores no object config (not written by `collect`) cannot be compared."""
+    stored = meta.get("object_config")
+    if stored is None:
+        return
+    diff = differences(obj.model_dump(mode="json"), stored)  # in the config's field order
+    if diff:
+        raise ConfigError(f"{source} was collected with another {obj.name!r} than its config today "
+                          f"(differs in: {', '.join(diff)}); collect the dataset again or restore the object's config")

@@ -23,14 +23,15 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from components.config import StrictModel
+from components.config import ConfigError, StrictModel, differences
 from components.models import ModelConfig
 from components.learning import LearningConfig
-from components.objects import ObjectConfig, load_object
+from components.objects import ObjectConfig, check_stored_object, load_object
 from components.planning.tasks import TaskConfig
 from components.simulation.config import SimConfig
 from orchestration.sweep_config import SweepConfig, learning_config, task_config, task_object
@@ -167,6 +168,26 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                             key = f"plan/{task}/{sampler}/{m}/n{n}{tag}/rep{rep}"
                             cells.append(Cell(key, "plan", _json(spec), (dep,)))
     return _chain_hashes(cells)
+
+
+def check_stored_datasets(cells: list[Cell]) -> None:
+    """Before any work: a dataset already on disk must have been collected with the object and
+    simulator settings its data cell resolves today, else ConfigError naming the differing
+    fields (learning, live labels and execution must all see one object and one physics)."""
+    from components import dataset as ds
+
+    for c in cells:
+        path = c.config.get("path")
+        if c.kind != "data" or not path or not Path(path).is_file():
+            continue
+        meta = ds.read_metadata(path)
+        check_stored_object(meta, ObjectConfig.model_validate(c.config["object_config"]), f"dataset {path}")
+        if "sim" in meta:
+            diff = differences(c.config["simulation"], meta["sim"])
+            if diff:
+                raise ConfigError(f"dataset {path} was collected with other simulator settings than this sweep's "
+                                  f"data.simulation (differs in: {', '.join(f'simulation.{k}' for k in diff)}); "
+                                  "collect it again (another data.dir) or set them back")
 
 
 def _chain_hashes(cells: list[Cell]) -> list[Cell]:

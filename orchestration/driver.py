@@ -36,10 +36,11 @@ import numpy as np
 from tqdm import tqdm
 
 from components import dataset as ds
+from components import paths
 from components.config import dump, flatten
 from components.objects import ObjectConfig, load_object
 from orchestration import tracking as tr
-from orchestration.cells import Cell, count_by_kind, expand
+from orchestration.cells import Cell, check_stored_datasets, count_by_kind, expand
 from orchestration.learners import LabellerLostError
 from orchestration.runtime import NoCapacityError
 from orchestration.sweep_timing import SweepTiming
@@ -84,7 +85,7 @@ Hook = Callable[[str, Cell, Any, Any], None]
 
 
 def sweep_dir(cfg: SweepConfig, results_dir: Path | None = None) -> Path:
-    return (results_dir or tr.RESULTS_DIR) / "sweeps" / cfg.name
+    return paths.sweep_dir(cfg.name, results_dir)
 
 
 def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None,
@@ -94,6 +95,7 @@ def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None
     """Run or resume `cfg`; returns a summary (failed cells are counted, not raised)."""
     check_sweep(cfg)
     cells = expand(cfg)
+    check_stored_datasets(cells)
     tracker = tr.Tracker(tracking_uri or cfg.tracking_uri)
     if dry_run:
         kinds = ", ".join(f"{n} {k}" for k, n in count_by_kind(cells).items())
@@ -114,7 +116,7 @@ def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None
     if report:
         from orchestration.reports import write_report
 
-        out = (Path(results_dir) if results_dir else tr.RESULTS_DIR) / "reports" / cfg.name
+        out = paths.report_dir(cfg.name, results_dir)
         write_report(tracker, cfg.name, out)
         summary.report_dir = str(out)
     return summary

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from components import paths
 from components.config import ConfigError
 from orchestration import tracking as tr
 from orchestration.planners import EXECUTION_FAILURES
@@ -336,7 +337,7 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
                  log_to_parent: bool = True) -> list[Path]:
     """Write results/reports/SWEEP/ (figures, CSV tables, REPORT.md); log them to the parent run."""
     rec = collect(tracker, sweep)
-    out = Path(out_dir) if out_dir is not None else tr.RESULTS_DIR / "reports" / sweep
+    out = Path(out_dir) if out_dir is not None else paths.report_dir(sweep)
     out.mkdir(parents=True, exist_ok=True)
     lsum = learning_summary(rec.learning)
     eff = data_efficiency(lsum)

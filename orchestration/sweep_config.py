@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from components import paths
 from components.acquisition import STRATEGIES
 from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, load, validate
 from components.learning import AcquisitionOptions, LearningConfig
@@ -30,6 +31,7 @@ from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig
 SWEEPS_DIR = CONFIG_ROOT / "sweeps"
 
 PosInt = Annotated[int, Field(gt=0)]
+_LC = LearningConfig.model_fields  # the owner of the learning schedule's and the data sizes' defaults
 NonNegInt = Annotated[int, Field(ge=0)]
 
 
@@ -45,20 +47,17 @@ def _unique(values: list[Any], what: str) -> list[Any]:
 class DataConfig(StrictModel):
     """Per-object datasets: collected by simulator actors if missing, then split pool / test."""
 
-    n_pool: PosInt = 9000
-    n_test: PosInt = 1000
+    n_pool: PosInt = _LC["n_pool"].default
+    n_test: PosInt = _LC["n_test"].default
     # Extra pushes collected beyond pool + test, as a fraction, because pushes that fall off,
     # tip or do not settle are kept but are not usable; collection tops up if still short.
     spare: Annotated[float, Field(ge=0, le=1)] = 0.05
     seed: NonNegInt = 0
-    dir: str = "results/datasets"  # relative to the repository root unless absolute
+    dir: str = str(paths.DATASETS_DIR.relative_to(REPO_ROOT))  # relative to the repository root unless absolute
     simulation: SimConfig = Field(default_factory=SimConfig)  # collection, live labels and plan execution
 
     def path_for(self, obj: str) -> Path:
-        d = Path(self.dir)
-        if not d.is_absolute():
-            d = REPO_ROOT / d
-        return d / f"{obj}-seed{self.seed}.parquet"
+        return paths.dataset_path(obj, self.seed, self.dir)
 
     @property
     def n_collect(self) -> int:
@@ -71,9 +70,10 @@ class LearningGrid(StrictModel):
     models: list[Literal["mlp", "residual"]] = ["mlp", "residual"]
     strategies: list[str] = ["random", "bait"]
     seeds: list[NonNegInt] = [0, 1, 2, 3, 4]
-    initial: PosInt = 10  # pushes labelled before the first round, spread over the 4 sides
-    rounds: NonNegInt = 9  # acquisition rounds after the initial batch
-    batch: PosInt = 10
+    # the schedule's defaults are LearningConfig's (initial_size, rounds, batch_size): one source
+    initial: PosInt = _LC["initial_size"].default  # pushes labelled before the first round, spread over the 4 sides
+    rounds: NonNegInt = _LC["rounds"].default  # acquisition rounds after the initial batch
+    batch: PosInt = _LC["batch_size"].default
     labels: Literal["pool", "simulator"] = "pool"
     physics_baseline: bool = True  # one cell per object scoring the analytical model on the test set
     training: TrainingConfig = Field(default_factory=TrainingConfig)
@@ -257,7 +257,12 @@ def task_config(cfg: SweepConfig, task: str) -> TaskConfig:
     """The task's fully resolved config with the sweep's planner settings applied (and checked
     feasible: `Task` raises ConfigError when it cannot work)."""
     base = load_task(task).cfg
-    planner = validate(PlannerConfig, {**base.planner.model_dump(mode="json"), **planner_settings(cfg.planning.planner)},
+    sweep_set = planner_settings(cfg.planning.planner)
+    # the rod the planner keeps clear of obstacles is the one simulated, unless set on purpose
+    sim = cfg.data.simulation
+    rod = {k: v for k, v in (("pusher_radius", sim.pusher_radius), ("pusher_clearance", sim.clearance))
+           if k not in sweep_set and k not in base.planner.model_fields_set}
+    planner = validate(PlannerConfig, {**base.planner.model_dump(mode="json"), **rod, **sweep_set},
                        source=f"sweep planning.planner for task {task!r}")
     resolved = base.model_copy(update={"planner": planner})
     Task(resolved)

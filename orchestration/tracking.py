@@ -29,12 +29,12 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from components.config import REPO_ROOT, ConfigError
 from components.errors import ActivePusherError
+from components.paths import MLFLOW_ARTIFACTS as DEFAULT_ARTIFACTS  # components.paths owns every results path
+from components.paths import MLFLOW_DB as DEFAULT_DB
+from components.paths import RESULTS_DIR
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
-RESULTS_DIR = REPO_ROOT / "results"
-DEFAULT_DB = RESULTS_DIR / "mlflow.db"
-DEFAULT_ARTIFACTS = RESULTS_DIR / "mlartifacts"
 
 TAG_SWEEP = "activepusher.sweep"
 TAG_ROLE = "activepusher.role"  # "sweep" (parent) or "cell" (child)

@@ -66,13 +66,13 @@ def check_recorded_sweep(uri: str, cfg: SweepConfig) -> dict[str, Any]:
             assert r.data.metrics["pushes_ok"] >= cfg.data.n_pool + cfg.data.n_test
         elif c.kind == "learn":
             assert r.data.params["object"] == c.config["object"] and r.data.params["strategy"] == c.config["strategy"]
-            assert r.data.params["training.epochs"] == str(cfg.learning.training["epochs"])
+            assert r.data.params["learning.training.epochs"] == str(cfg.learning.training.epochs)
             hist = client.get_metric_history(r.info.run_id, "test_se2")
             assert sorted(m.step for m in hist) == cfg.learning.sizes()
             assert all(m.value > 0 for m in hist)
             assert {"checkpoints", "chosen_indices.json", "train_indices.json", "learning_curve.png"} <= arts
             ck = {f.path for f in client.list_artifacts(r.info.run_id, "checkpoints")}
-            assert ck == {f"checkpoints/n{n}.pt" for n in cfg.learning.sizes()}
+            assert ck == {f"checkpoints/n{n}.pt" for n in cfg.learning.sizes()} | {"checkpoints/spec.json"}
         elif c.kind == "plan":
             for m in ("success_rate", "invalid_rate", "planning_time"):
                 assert m in r.data.metrics

@@ -113,3 +113,21 @@ def test_every_resolved_value_is_a_param_within_mlflows_limits() -> None:
         assert name in params, name
     assert params["task_config.planner.time_limit"] == 1.0  # quick.yaml's setting over the task's 3 s
     assert tr._param_value("x" * 7000).endswith("...") and len(tr._param_value("x" * 7000)) == 6000
+
+
+def test_config_cell_shows_the_resolved_spec_and_hash_a_cell_runs_with(capsys) -> None:
+    import yaml
+
+    from orchestration.cli import main
+
+    key = "learn/cracker_box/residual-bait/seed0"
+    assert main(["config", "cell", "smoke", key, "--set", "learning.training.lr=0.002"]) == 0
+    shown = yaml.safe_load(capsys.readouterr().out)
+    cell = {c.key: c for c in expand(load_sweep("smoke", ["learning.training.lr=0.002"]))}[key]
+    assert shown == {"key": key, "kind": "learn", "config_hash": cell.config_hash, "config": cell.config}
+    assert shown["config"]["learning"]["training"]["lr"] == 0.002
+    assert shown["config"]["learning"]["training"]["epochs"] == 30  # smoke.yaml's, beside the code's defaults
+    assert main(["config", "cell", "smoke"]) == 0
+    assert f"{key}  [" in capsys.readouterr().out
+    assert main(["config", "cell", "smoke", "learn/nope"]) == 2
+    assert "no cell 'learn/nope'" in capsys.readouterr().err

@@ -15,6 +15,7 @@ import torch
 
 from components.config import ConfigError
 from components.physics import C_RATIO, push_physics
+from components.uncertainty import SIGMA
 
 VARIANCE_CHUNK = 4096  # query pushes per posterior-variance call: bounds the NTK features' memory
 MODEL_THREADS = 1  # torch threads during planner model calls (see `_threads`)
@@ -133,7 +134,7 @@ def uncertainty_model(model: Any, train_u: np.ndarray, sigma: float, precision: 
     return um
 
 
-def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: float = 0.005) -> Predictor:
+def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: float = SIGMA) -> Predictor:
     """A model from `components.models` as a planner model. With its training pushes, it also
     gives the NTK posterior variance: float64 for what is reported (`variance`), float32 for
     ranking the active sampler's candidates (`rank_variance`; measured against float64 in

@@ -24,6 +24,8 @@ from components.objects import known_objects, load_object
 from components.planning import geometry as geo
 from components.push import DEFAULT_BOUNDS
 from components.scene import ObstacleConfig, TableConfig
+from components.simulation.config import SimConfig
+from components.uncertainty import SIGMA
 
 TASKS_DIR = CONFIG_ROOT / "tasks"
 Positive = Annotated[float, Field(gt=0)]
@@ -104,7 +106,7 @@ class PlannerConfig(StrictModel):
     goal_bias: Annotated[float, Field(ge=0, le=1)] = 0.05
     batch_size: Annotated[int, Field(ge=1)] = 10_000  # controls drawn (and predicted) at once
     candidates: Annotated[int, Field(ge=1)] = 5  # b: candidates per active sample
-    sigma: Positive = 0.005  # noise of the GP posterior used by the active sampler
+    sigma: Positive = SIGMA  # σ_d: noise of the GP posterior used by the active sampler (the learning's default)
     motion_checks: Annotated[int, Field(ge=1)] = 6  # poses checked along each push
     replan_time: Positive = 1.0  # s per closed-loop replan
     max_pushes: Annotated[int, Field(ge=1)] = 10  # closed-loop budget of pushes in all
@@ -120,10 +122,11 @@ class PlannerConfig(StrictModel):
     plan_failures: Literal["bounded", "resolve"] = "bounded"
     resolve_attempts: Annotated[int, Field(ge=1)] = 10
     # the pusher rod's path (approach start, contact, riding the face) kept clear of obstacles
-    # too; radius and clearance as in the simulator's defaults (SimConfig)
+    # too; radius and clearance are the simulator's (SimConfig.pusher_radius / clearance): its
+    # defaults here, and a sweep fills in its data.simulation unless a task or the sweep sets them
     check_pusher: bool = True
-    pusher_radius: NonNegative = 0.01
-    pusher_clearance: NonNegative = 0.02
+    pusher_radius: NonNegative = SimConfig.model_fields["pusher_radius"].default
+    pusher_clearance: NonNegative = SimConfig.model_fields["clearance"].default
 
     @model_validator(mode="after")
     def _radii(self) -> "PlannerConfig":

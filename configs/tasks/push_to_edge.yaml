@@ -33,17 +33,7 @@ starts:
   x: [0.1, 0.2]
   y: [-0.1, 0.1]
   yaw: [-3.141592653589793, 3.141592653589793]
-planner:
-  time_limit: 3.0
-  mode: anytime      # refine for the whole budget, as the paper's SST runs did; 'first' stops at the first solution
-  selection_radius: 0.2
-  pruning_radius: 0.1
-  goal_bias: 0.05
-  batch_size: 10000
-  candidates: 5
-  motion_checks: 6
-  replan_time: 1.0
-  max_pushes: 10
-  metric_rotation_weight: 0.5   # SST's SE(2) metric (OMPL's default, the authors'); path length uses it too
-  plan_failures: bounded        # or 'resolve': the authors' re-solve until exact, at most resolve_attempts
-  resolve_attempts: 10
+# planner: SST and sampler settings are components.planning.tasks.PlannerConfig's defaults (OMPL's
+# radii, the paper's 3 s anytime budget, b = 5 candidates, σ_d, metric rotation weight 0.5, the
+# bounded plan-failure protocol); set any of them here or with --set planner.KEY=VALUE, and see
+# the resolved values with `activepusher config task NAME`.

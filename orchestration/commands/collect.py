@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from components import paths
 from components.config import apply_overrides, validate
 from components.objects import known_objects, load_object
 from components.scene import TableConfig
@@ -12,7 +13,6 @@ from components.simulation.config import SimConfig
 from orchestration.collection import CollectError, CollectJob, check_output, collect
 from orchestration.runtime import BACKENDS, RuntimeConfigError, make_runtime
 
-DEFAULT_DIR = Path("results/data")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,7 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--object", required=True, help=f"one of {', '.join(known_objects())}")
     p.add_argument("--n", type=int, required=True, help="number of pushes (push ids 0..N-1)")
     p.add_argument("--seed", type=int, default=0, help="seed: push i of seed S is always the same push")
-    p.add_argument("--out", type=Path, default=None, help="output parquet (default results/data/OBJECT_seedS.parquet)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output parquet (default results/datasets/OBJECT-seedS.parquet, where a sweep looks)")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local (in-process) or ray")
     p.add_argument("--workers", type=int, default=None, help="simulator actors (default: the CPUs Ray sees; 1 locally)")
     p.add_argument("--address", default=None, help="Ray cluster to join (default: RAY_ADDRESS, else start a local Ray)")
@@ -45,7 +46,7 @@ def build_job(args: argparse.Namespace) -> CollectJob:
     table = validate(TableConfig, apply_overrides({}, groups["table"]), "table settings")
     if args.workers is not None and args.workers <= 0:
         raise CollectError(f"--workers must be positive, got {args.workers}")
-    out = args.out if args.out is not None else DEFAULT_DIR / f"{obj.name}_seed{args.seed}.parquet"
+    out = args.out if args.out is not None else paths.dataset_path(obj.name, args.seed)
     return CollectJob(obj=obj, n=args.n, seed=args.seed, out=out, table=table, sim=sim,
                       margin=args.margin, shard_size=args.shard_size)
 

@@ -17,23 +17,27 @@ import torch
 from components import dataset as ds
 from components import learning
 from components import models as mdl
+from components import paths
 from components.acquisition import STRATEGIES
-from components.config import REPO_ROOT, ConfigError, apply_overrides, config_hash, dump, validate
-from components.objects import known_objects, load_object
+from components.config import ConfigError, apply_overrides, config_hash, dump, validate
+from components.objects import check_stored_object, known_objects, load_object
+
+
+_D = learning.LearningConfig()  # the defaults --help shows are the config's own
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("learn", help="one active-learning run (fit → score → acquire → label) on a dataset")
-    p.add_argument("--data", required=True, help="a push dataset, e.g. results/data/mug_seed0.parquet")
+    p.add_argument("--data", required=True, help="a push dataset, e.g. results/datasets/mug-seed0.parquet")
     p.add_argument("--model", required=True, choices=list(mdl.MODEL_KINDS))
     p.add_argument("--strategy", required=True, help=f"one of {', '.join(STRATEGIES)}")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--rounds", type=int, help="acquisition rounds after the initial batch (default 9)")
-    p.add_argument("--batch", type=int, help="pushes acquired per round (default 10)")
-    p.add_argument("--initial", type=int, help="initial batch, spread over the four faces (default 10)")
-    p.add_argument("--pool", type=int, help="pool size: the first N ok pushes (default 9000)")
-    p.add_argument("--test", type=int, help="test size: the next N ok pushes (default 1000)")
-    p.add_argument("--epochs", type=int, help="training epochs per round (default 1000)")
+    p.add_argument("--rounds", type=int, help=f"acquisition rounds after the initial batch (default {_D.rounds})")
+    p.add_argument("--batch", type=int, help=f"pushes acquired per round (default {_D.batch_size})")
+    p.add_argument("--initial", type=int, help=f"initial batch, spread over the four faces (default {_D.initial_size})")
+    p.add_argument("--pool", type=int, help=f"pool size: the first N ok pushes (default {_D.n_pool})")
+    p.add_argument("--test", type=int, help=f"test size: the next N ok pushes (default {_D.n_test})")
+    p.add_argument("--epochs", type=int, help=f"training epochs per round (default {_D.training.epochs})")
     p.add_argument("--object", help=f"object name (default: the one recorded in the dataset); "
                    f"one of {', '.join(known_objects())}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -71,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     config = build_config(args)
     learning.check_arguments(args.model, args.strategy, config)
     obj = load_object(_object_name(args))
+    check_stored_object(ds.read_metadata(args.data), obj, str(args.data))  # one object for learning and execution
     try:
         df = ds.read(args.data)
         pool_df, test_df = ds.split_pool_test(df, config.n_pool, config.n_test)
@@ -79,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     pool_u, pool_y = ds.arrays(pool_df)
     learning.check_pool_size(config, len(pool_u))
     test_u, test_y = ds.arrays(test_df)
-    out = Path(args.out) if args.out else REPO_ROOT / "results" / "learn" / obj.name / f"{args.model}-{args.strategy}-seed{args.seed}"
+    out = Path(args.out) if args.out else paths.learn_dir(obj.name, args.model, args.strategy, args.seed)
     out.mkdir(parents=True, exist_ok=True)
     ident = {"data": str(Path(args.data).resolve()), "object": obj.name, "model": args.model,
              "strategy": args.strategy, "seed": args.seed, "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}  # more rounds extend a run

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from components import dataset
+from components import dataset, paths
 from components.config import ConfigError
 from components.planning.tasks import known_tasks, load_task
 
@@ -38,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", choices=["first", "anytime"], help="stop at the first solution or refine to the limit")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a task value, e.g. --set planner.candidates=10 (repeatable)")
-    p.add_argument("--out", type=Path, help="output folder (default results/plan/TASK_SAMPLER_sSEED)")
+    p.add_argument("--out", type=Path, help="output folder (default results/plan/TASK-SAMPLER-seedS)")
     p.add_argument("--no-figures", action="store_true", help="skip the per-problem figures")
     p.set_defaults(func=run)
 
@@ -103,8 +103,12 @@ def run(args: argparse.Namespace) -> int:
     if args.train_data is not None and args.world == "sim":  # execute under the physics the data was collected with
         from components.evaluation import dataset_physics
 
-        physics = dataset_physics(dataset.read_metadata(args.train_data), task, source=str(args.train_data))
-    out = args.out or Path("results") / "plan" / f"{task.name}_{args.sampler}_s{args.seed}"
+        from components.objects import check_stored_object
+
+        meta_data = dataset.read_metadata(args.train_data)
+        check_stored_object(meta_data, task.object, str(args.train_data))  # one object for planning and execution
+        physics = dataset_physics(meta_data, task, source=str(args.train_data))
+    out = args.out or paths.plan_dir(task.name, args.sampler, args.seed)
     records = plan_and_evaluate(
         task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed, controls=controls,
         closed_loop=args.closed_loop, world=args.world, figures_dir=None if args.no_figures else out / "figures",

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from components import paths
 from components.config import ConfigError
 from components.objects import known_objects, load_object
 from components.push import InvalidPushError
@@ -21,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--push", action="append", required=True, metavar="SIDE,OFFSET,DISTANCE",
                    help="a push (repeat for a sequence, each from the pose the previous one left)")
     p.add_argument("--obstacle", action="append", default=[], metavar="X,Y[,RADIUS]", help="a cylinder obstacle")
-    p.add_argument("--figure", type=Path, default=None, help="top-down figure (default results/figures/OBJECT_sim.png)")
+    p.add_argument("--figure", type=Path, default=None, help="top-down figure (default results/figures/OBJECT-sim.png)")
     p.add_argument("--video", type=Path, default=None, help="animated GIF of the first push (needs offscreen GL); "
                    "a mesh object shows its textured visual mesh")
     p.add_argument("--render", type=Path, default=None,
@@ -63,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
               f"{r.delta[2]:>8.4f} | {r.status:<11} {'hit' if r.hit_obstacle else '-'}")
     if seq.stopped_early:
         print(f"stopped after push {seq.n_executed - 1}: {seq.statuses[seq.n_executed - 1]}")
-    fig_path = args.figure or Path("results/figures") / f"{obj.name}_sim.png"
+    fig_path = args.figure or paths.figure_path(obj.name)
     fig = plot_push(seq.results[0], obj, sim.table, obstacles) if len(pushes) == 1 else plot_sequence(seq, obj, sim.table, obstacles)
     fig_path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(fig_path, dpi=120)

@@ -1,0 +1,48 @@
+"""Where outputs go by default: every path under `results/`, in one place and one naming style,
+always relative to the repository (never to the current directory, so a command run from a
+subfolder writes where a sweep reads). Explicit paths (--out, --results-dir, data.dir) replace
+these; a relative explicit path is the caller's, as a command-line user expects."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from components.config import REPO_ROOT
+
+RESULTS_DIR = REPO_ROOT / "results"
+MLFLOW_DB = RESULTS_DIR / "mlflow.db"
+MLFLOW_ARTIFACTS = RESULTS_DIR / "mlartifacts"
+DATASETS_DIR = RESULTS_DIR / "datasets"
+
+
+def in_repo(path: str | Path) -> Path:
+    """A config's path (e.g. a sweep's `data.dir`): relative to the repository unless absolute."""
+    p = Path(path)
+    return p if p.is_absolute() else REPO_ROOT / p
+
+
+def dataset_path(obj: str, seed: int, directory: str | Path | None = None) -> Path:
+    """OBJECT-seedS.parquet: what `collect` writes and a sweep collects (push i of seed S is the
+    same push in both, so either resumes or reuses the other's file when its settings match)."""
+    return (in_repo(directory) if directory is not None else DATASETS_DIR) / f"{obj}-seed{seed}.parquet"
+
+
+def learn_dir(obj: str, model: str, strategy: str, seed: int) -> Path:
+    return RESULTS_DIR / "learn" / obj / f"{model}-{strategy}-seed{seed}"
+
+
+def plan_dir(task: str, sampler: str, seed: int) -> Path:
+    return RESULTS_DIR / "plan" / f"{task}-{sampler}-seed{seed}"
+
+
+def figure_path(obj: str) -> Path:
+    return RESULTS_DIR / "figures" / f"{obj}-sim.png"
+
+
+def sweep_dir(sweep: str, results: str | Path | None = None) -> Path:
+    """Per-cell records and checkpoints of a sweep."""
+    return (Path(results) if results is not None else RESULTS_DIR) / "sweeps" / sweep
+
+
+def report_dir(sweep: str, results: str | Path | None = None) -> Path:
+    return (Path(results) if results is not None else RESULTS_DIR) / "reports" / sweep
