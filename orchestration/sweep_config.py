@@ -258,11 +258,13 @@ def task_config(cfg: SweepConfig, task: str) -> TaskConfig:
     feasible: `Task` raises ConfigError when it cannot work)."""
     base = load_task(task).cfg
     sweep_set = planner_settings(cfg.planning.planner)
-    # the rod the planner keeps clear of obstacles is the one simulated, unless set on purpose
+    # unless set on purpose (task YAML or sweep), the rod the planner keeps clear of obstacles is
+    # the one simulated, and the active sampler's σ is the one the models were learned with
     sim = cfg.data.simulation
-    rod = {k: v for k, v in (("pusher_radius", sim.pusher_radius), ("pusher_clearance", sim.clearance))
-           if k not in sweep_set and k not in base.planner.model_fields_set}
-    planner = validate(PlannerConfig, {**base.planner.model_dump(mode="json"), **rod, **sweep_set},
+    shared = {k: v for k, v in (("pusher_radius", sim.pusher_radius), ("pusher_clearance", sim.clearance),
+                                ("sigma", cfg.learning.options.sigma))
+              if k not in sweep_set and k not in base.planner.model_fields_set}
+    planner = validate(PlannerConfig, {**base.planner.model_dump(mode="json"), **shared, **sweep_set},
                        source=f"sweep planning.planner for task {task!r}")
     resolved = base.model_copy(update={"planner": planner})
     Task(resolved)

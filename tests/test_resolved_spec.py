@@ -131,3 +131,22 @@ def test_config_cell_shows_the_resolved_spec_and_hash_a_cell_runs_with(capsys) -
     assert f"{key}  [" in capsys.readouterr().out
     assert main(["config", "cell", "smoke", "learn/nope"]) == 2
     assert "no cell 'learn/nope'" in capsys.readouterr().err
+
+
+def test_values_shared_by_learning_simulation_and_planning_are_set_once() -> None:
+    """The planner's rod is the simulated rod and its σ the learning's, unless set on purpose."""
+    def planners(*sets: str) -> list:
+        return [c.config["task_config"]["planner"] for c in expand(load_sweep("smoke", list(sets))) if c.kind == "plan"]
+
+    for p in planners("data.simulation.pusher_radius=0.012", "data.simulation.clearance=0.03",
+                      "learning.options.sigma=0.002"):
+        assert (p["pusher_radius"], p["pusher_clearance"], p["sigma"]) == (0.012, 0.03, 0.002)
+    for p in planners("data.simulation.pusher_radius=0.012", "planning.planner.pusher_radius=0.015"):
+        assert p["pusher_radius"] == 0.015  # the planner's own setting wins
+    from components.planning.tasks import PlannerConfig
+    from components.simulation.config import SimConfig
+    from components.learning import LearningConfig
+
+    p = PlannerConfig()
+    assert (p.pusher_radius, p.pusher_clearance, p.sigma) == (SimConfig().pusher_radius, SimConfig().clearance,
+                                                             LearningConfig().sigma)

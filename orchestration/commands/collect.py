@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pydantic import Field
+
 from components import paths
-from components.config import apply_overrides, validate
-from components.objects import known_objects, load_object
+from components.config import StrictModel, apply_overrides, read_yaml, validate
+from components.objects import ObjectConfig, known_objects, load_object, objects_dir
 from components.scene import TableConfig
 from components.simulation.config import SimConfig
 from orchestration.collection import CollectError, CollectJob, check_output, collect
@@ -34,20 +36,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+class CollectConfig(StrictModel):
+    """`collect`'s one typed root: the object (its YAML), the simulator and the table, each the
+    owner's model, so `--set object.mass=0.5 sim.timestep=0.001 table.size=[1.2,0.8]` is checked
+    in one pass by the same dotted-override parser as every other command."""
+
+    object: ObjectConfig
+    sim: SimConfig = Field(default_factory=SimConfig)
+    table: TableConfig = Field(default_factory=TableConfig)
+
+
 def build_job(args: argparse.Namespace) -> CollectJob:
-    groups: dict[str, list[str]] = {"object": [], "sim": [], "table": []}
-    for text in args.overrides:
-        head, _, rest = text.partition(".")
-        if head not in groups or not rest:
-            raise CollectError(f"--set {text!r}: the key must start with object., sim. or table.")
-        groups[head].append(rest)
-    obj = load_object(args.object, groups["object"])
-    sim = validate(SimConfig, apply_overrides({}, groups["sim"]), "sim settings")
-    table = validate(TableConfig, apply_overrides({}, groups["table"]), "table settings")
+    name = load_object(args.object).name  # an unknown name lists the known ones
+    data = apply_overrides({"object": read_yaml(objects_dir() / f"{name}.yaml")}, args.overrides)
+    cfg = validate(CollectConfig, data, "collect settings (--set object.KEY / sim.KEY / table.KEY)")
+    if cfg.object.name != name:
+        raise CollectError(f"--set object.name: collect {name!r} under its own name (use `object add` for a new one)")
     if args.workers is not None and args.workers <= 0:
         raise CollectError(f"--workers must be positive, got {args.workers}")
-    out = args.out if args.out is not None else paths.dataset_path(obj.name, args.seed)
-    return CollectJob(obj=obj, n=args.n, seed=args.seed, out=out, table=table, sim=sim,
+    out = args.out if args.out is not None else paths.dataset_path(name, args.seed)
+    return CollectJob(obj=cfg.object, n=args.n, seed=args.seed, out=out, table=cfg.table, sim=cfg.sim,
                       margin=args.margin, shard_size=args.shard_size)
 
 

@@ -34,8 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--closed-loop", action="store_true", help="replan from the measured pose when short of the goal")
     p.add_argument("--world", choices=["sim", "model"], default="sim",
                    help="execute in MuJoCo (default) or with the planning model itself")
-    p.add_argument("--time-limit", type=float, help="planning seconds per problem (default: the task's)")
-    p.add_argument("--mode", choices=["first", "anytime"], help="stop at the first solution or refine to the limit")
+    p.add_argument("--time-limit", type=float, help="planning seconds per problem (default: the task's); same as --set planner.time_limit=S")
+    p.add_argument("--mode", choices=["first", "anytime"], help="stop at the first solution or refine to the limit; same as --set planner.mode=M")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a task value, e.g. --set planner.candidates=10 (repeatable)")
     p.add_argument("--out", type=Path, help="output folder (default results/plan/TASK-SAMPLER-seedS)")
@@ -81,7 +81,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--problems must be at least 1, got {args.problems}")
     if args.time_limit is not None and not args.time_limit > 0:
         raise UsageError(f"--time-limit must be positive, got {args.time_limit}")
-    task = load_task(args.task, args.overrides + ([f"object={args.object}"] if args.object else []))
+    # the task is this command's one typed root: every flag that sets a task value is an override of it
+    flags = [f"object={args.object}"] if args.object else []
+    flags += [f"planner.time_limit={args.time_limit}"] if args.time_limit is not None else []
+    flags += [f"planner.mode={args.mode}"] if args.mode is not None else []
+    task = load_task(args.task, args.overrides + flags)
     if args.model == "physics" and args.sampler == "active":
         raise UsageError("--sampler active needs a learned model: the analytical model has no posterior variance "
                          "(use --sampler uniform with --model physics)")
@@ -112,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     records = plan_and_evaluate(
         task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed, controls=controls,
         closed_loop=args.closed_loop, world=args.world, figures_dir=None if args.no_figures else out / "figures",
-        time_limit=args.time_limit, mode=args.mode, progress=True, physics=physics,
+        progress=True, physics=physics,
     )
     df = pd.DataFrame(records)
     out.mkdir(parents=True, exist_ok=True)
