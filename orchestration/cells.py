@@ -97,6 +97,9 @@ class PlanSpec(StrictModel):
     plan_failures: str  # task_config.planner.plan_failures, as a top-level param the report groups by
 
 
+SPECS: dict[str, type[StrictModel]] = {"data": DataSpec, "baseline": BaselineSpec, "learn": LearnSpec, "plan": PlanSpec}
+
+
 def _json(spec: BaseModel) -> dict[str, Any]:
     return spec.model_dump(mode="json", by_alias=True)
 
@@ -112,6 +115,11 @@ class Cell:
     def config_hash(self) -> str:
         blob = json.dumps(self.config, sort_keys=True, separators=(",", ":"), default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+    @property
+    def spec(self) -> StrictModel:
+        """The typed spec, validated from `config` (the JSON form every process can carry)."""
+        return SPECS[self.kind].model_validate({k: v for k, v in self.config.items() if k != "upstream"})
 
     @property
     def slug(self) -> str:

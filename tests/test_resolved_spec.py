@@ -150,3 +150,14 @@ def test_values_shared_by_learning_simulation_and_planning_are_set_once() -> Non
     p = PlannerConfig()
     assert (p.pusher_radius, p.pusher_clearance, p.sigma) == (SimConfig().pusher_radius, SimConfig().clearance,
                                                              LearningConfig().sigma)
+
+
+def test_a_cells_config_is_its_typed_spec() -> None:
+    from orchestration.cells import SPECS
+
+    for c in expand(load_sweep("quick", ["learning.labels=simulator"])):
+        spec = c.spec
+        assert isinstance(spec, SPECS[c.kind])
+        assert spec.model_dump(mode="json", by_alias=True) == {k: v for k, v in c.config.items() if k != "upstream"}
+    learn = next(c for c in expand(load_sweep("quick")) if c.kind == "learn")
+    assert learn.spec.learning.training.epochs == 500 and learn.spec.simulation is None  # pool labels
