@@ -29,8 +29,8 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from components.config import ConfigError, StrictModel, differences
-from components.models import ModelConfig
 from components.learning import LearningConfig
+from components.models import ModelConfig
 from components.objects import ObjectConfig, check_stored_object, load_object
 from components.planning.tasks import TaskConfig
 from components.simulation.config import SimConfig
@@ -143,8 +143,8 @@ def expand(cfg: SweepConfig) -> list[Cell]:
         cells.append(Cell(f"data/{obj}", "data", _json(spec)))
     learning = learning_config(cfg)
     for obj in cfg.objects:
-        common = dict(object=obj, data_seed=data.seed, n_pool=data.n_pool, n_test=data.n_test,
-                      dataset=str(data.path_for(obj)))
+        common: dict[str, Any] = {"object": obj, "data_seed": data.seed, "n_pool": data.n_pool,
+                                  "n_test": data.n_test, "dataset": str(data.path_for(obj))}
         if lg.physics_baseline:
             cells.append(Cell(f"baseline/{obj}", "baseline", _json(BaselineSpec(**common, physics=lg.model)),
                               (f"data/{obj}",)))

@@ -24,9 +24,9 @@ from components.acquisition import STRATEGIES
 from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, load, validate
 from components.learning import AcquisitionOptions, LearningConfig
 from components.models import ModelConfig, TrainingConfig
-from components.simulation.config import SimConfig
 from components.objects import known_objects
 from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
+from components.simulation.config import SimConfig
 
 SWEEPS_DIR = CONFIG_ROOT / "sweeps"
 

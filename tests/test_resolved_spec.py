@@ -5,8 +5,9 @@ cell's MLflow params and in the spec saved beside its checkpoints."""
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import pytest
 from mlflow.tracking import MlflowClient
@@ -18,7 +19,12 @@ from orchestration.cells import expand
 from orchestration.driver import run_sweep
 from orchestration.sweep_config import SWEEPS_DIR, load_sweep
 
-from sweep_checks import live_runs
+
+def finished_runs(uri: str, sweep: str) -> dict[str, Any]:
+    """{cell key: its finished, not superseded MLflow run}, read through the driver's own Tracker."""
+    t = tr.Tracker(uri)
+    recs = t.cell_runs(t.client.get_experiment_by_name(sweep).experiment_id)
+    return {k: t.client.get_run(r.run_id) for k, rs in recs.items() for r in rs if r.status == "FINISHED"}
 
 
 def _all_models(cls: type = StrictModel) -> Iterator[type]:
@@ -76,15 +82,14 @@ def test_a_changed_code_default_reruns_finished_cells_and_reaches_mlflow(tmp_pat
     assert s.failed == 0 and s.done == s.total == 3  # data, baseline, one learning cell
     key = "learn/cracker_box/residual-random/seed0"
     client = MlflowClient(uri)
-    exp = client.get_experiment_by_name("smoke").experiment_id
-    first = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp)}
+    first = finished_runs(uri, "smoke")
     assert first[key].data.params["learning.training.lr"] == "0.001"  # a default, logged all the same
 
     code_default(TrainingConfig, "lr", 2e-3)
     cfg2 = load_sweep("smoke", sets)
     s2 = run_sweep(cfg2, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, report=False)
     assert (s2.skipped, s2.done, s2.failed) == (2, 1, 0)  # only the learning cell reran
-    now = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp) if r.info.status == "FINISHED"}
+    now = finished_runs(uri, "smoke")
     assert now[key].info.run_id != first[key].info.run_id
     assert now[key].data.params["learning.training.lr"] == "0.002"
     assert client.get_run(first[key].info.run_id).data.tags.get(tr.TAG_SUPERSEDED) == now[key].info.run_id
@@ -143,9 +148,9 @@ def test_values_shared_by_learning_simulation_and_planning_are_set_once() -> Non
         assert (p["pusher_radius"], p["pusher_clearance"], p["sigma"]) == (0.012, 0.03, 0.002)
     for p in planners("data.simulation.pusher_radius=0.012", "planning.planner.pusher_radius=0.015"):
         assert p["pusher_radius"] == 0.015  # the planner's own setting wins
+    from components.learning import LearningConfig
     from components.planning.tasks import PlannerConfig
     from components.simulation.config import SimConfig
-    from components.learning import LearningConfig
 
     p = PlannerConfig()
     assert (p.pusher_radius, p.pusher_clearance, p.sigma) == (SimConfig().pusher_radius, SimConfig().clearance,

@@ -8,18 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pytest
-from mlflow.tracking import MlflowClient
 
 from components import dataset as ds
 from components.objects import load_object
 from components.simulation.config import SimConfig
-from orchestration import tracking as tr
 from orchestration.cli import main
 from orchestration.driver import run_sweep
 from orchestration.sweep_config import load_sweep
-
-from sweep_checks import live_runs
+from orchestration.tracking import Tracker
 
 
 def test_a_simulation_set_reaches_collection_live_labels_and_execution(tmp_path: Path, monkeypatch) -> None:
@@ -64,8 +60,9 @@ def test_a_simulation_set_reaches_collection_live_labels_and_execution(tmp_path:
     # live labels: simulator actors started after collection, and they labelled pushes
     assert len(seen["actor"]) > counts["baseline"]
     assert all(sim == want for sim in seen["actor"]), seen["actor"]
-    runs = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(MlflowClient(uri), MlflowClient(uri).get_experiment_by_name(
-        "smoke").experiment_id)}
+    t = Tracker(uri)
+    recs = t.cell_runs(t.client.get_experiment_by_name("smoke").experiment_id)
+    runs = {k: t.client.get_run(rs[-1].run_id) for k, rs in recs.items()}
     learn = runs["learn/cracker_box/residual-bait/seed0"]
     assert learn.data.metrics["live_labels"] == cfg.learning.sizes()[-1]
     assert learn.data.params["simulation.path_every"] == "5"

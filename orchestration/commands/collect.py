@@ -16,7 +16,6 @@ from orchestration.collection import CollectError, CollectJob, check_output, col
 from orchestration.runtime import BACKENDS, RuntimeConfigError, make_runtime
 
 
-
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("collect", help="simulate N random pushes of an object into a parquet dataset (resumable)")
     p.add_argument("--object", required=True, help=f"one of {', '.join(known_objects())}")

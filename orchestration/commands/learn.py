@@ -15,13 +15,11 @@ from pathlib import Path
 import torch
 
 from components import dataset as ds
-from components import learning
+from components import learning, paths
 from components import models as mdl
-from components import paths
 from components.acquisition import STRATEGIES
 from components.config import ConfigError, apply_overrides, config_hash, dump, validate
 from components.objects import check_stored_object, known_objects, load_object
-
 
 _D = learning.LearningConfig()  # the defaults --help shows are the config's own
 

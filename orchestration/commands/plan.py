@@ -74,8 +74,8 @@ def _control_list(args: argparse.Namespace) -> np.ndarray | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from orchestration.cli import UsageError
     from components.evaluation import check_model_object, plan_and_evaluate
+    from orchestration.cli import UsageError
 
     if args.problems < 1:
         raise UsageError(f"--problems must be at least 1, got {args.problems}")
@@ -106,7 +106,6 @@ def run(args: argparse.Namespace) -> int:
     physics = None
     if args.train_data is not None and args.world == "sim":  # execute under the physics the data was collected with
         from components.evaluation import dataset_physics
-
         from components.objects import check_stored_object
 
         meta_data = dataset.read_metadata(args.train_data)
