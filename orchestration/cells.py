@@ -33,6 +33,7 @@ from components.learning import LearningConfig
 from components.models import ModelConfig
 from components.objects import ObjectConfig, check_stored_object, load_object
 from components.planning.tasks import TaskConfig
+from components.push import PushBounds
 from components.simulation.config import SimConfig
 from orchestration.sweep_config import SweepConfig, learning_config, task_config, task_object
 
@@ -48,6 +49,7 @@ class DataSpec(StrictModel):
     n_test: int
     path: str
     simulation: SimConfig
+    push_bounds: PushBounds
 
 
 class _OnData(StrictModel):
@@ -139,7 +141,8 @@ def expand(cfg: SweepConfig) -> list[Cell]:
     cells: list[Cell] = []
     for obj in cfg.objects:
         spec = DataSpec(object=obj, object_config=load_object(obj), seed=data.seed, n=data.n_collect,
-                        n_pool=data.n_pool, n_test=data.n_test, path=str(data.path_for(obj)), simulation=sim)
+                        n_pool=data.n_pool, n_test=data.n_test, path=str(data.path_for(obj)), simulation=sim,
+                        push_bounds=data.push_bounds)
         cells.append(Cell(f"data/{obj}", "data", _json(spec)))
     learning = learning_config(cfg)
     for obj in cfg.objects:
@@ -179,8 +182,8 @@ def expand(cfg: SweepConfig) -> list[Cell]:
 
 
 def check_stored_datasets(cells: list[Cell]) -> None:
-    """Before any work: a dataset already on disk must have been collected with the object and
-    simulator settings its data cell resolves today, else ConfigError naming the differing
+    """Before any work: a dataset already on disk must have been collected with the object,
+    simulator settings and push bounds its data cell resolves today, else ConfigError naming the differing
     fields (learning, live labels and execution must all see one object and one physics)."""
     from components import dataset as ds
 
@@ -190,12 +193,12 @@ def check_stored_datasets(cells: list[Cell]) -> None:
             continue
         meta = ds.read_metadata(path)
         check_stored_object(meta, ObjectConfig.model_validate(c.config["object_config"]), f"dataset {path}")
-        if "sim" in meta:
-            diff = differences(c.config["simulation"], meta["sim"])
+        for stored, mine in (("sim", "simulation"), ("bounds", "push_bounds")):
+            diff = differences(c.config[mine], meta[stored]) if stored in meta else []
             if diff:
-                raise ConfigError(f"dataset {path} was collected with other simulator settings than this sweep's "
-                                  f"data.simulation (differs in: {', '.join(f'simulation.{k}' for k in diff)}); "
-                                  "collect it again (another data.dir) or set them back")
+                raise ConfigError(f"dataset {path} was collected with other settings than this sweep's data.{mine} "
+                                  f"(differs in: {', '.join(f'{mine}.{k}' for k in diff)}); collect it again "
+                                  "(another data.dir) or set them back")
 
 
 def _chain_hashes(cells: list[Cell]) -> list[Cell]:

@@ -39,6 +39,7 @@ from components import dataset as ds
 from components import paths
 from components.config import dump, flatten
 from components.objects import ObjectConfig, load_object
+from components.push import PushBounds
 from orchestration import tracking as tr
 from orchestration.cells import Cell, check_stored_datasets, count_by_kind, expand
 from orchestration.learners import LabellerLostError
@@ -298,7 +299,8 @@ class Driver:
             t0 = time.perf_counter()
             restarts = 0
             for _ in range(5):
-                job = CollectJob(obj=obj, n=n, seed=int(c["seed"]), out=path, sim=sim)
+                job = CollectJob(obj=obj, n=n, seed=int(c["seed"]), out=path, sim=sim,
+                                 bounds=PushBounds(**c["push_bounds"]))
                 t_c = time.perf_counter()
 
                 def shown(info: dict[str, Any], job: CollectJob = job, t_c: float = t_c) -> None:

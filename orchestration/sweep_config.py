@@ -26,6 +26,7 @@ from components.learning import AcquisitionOptions, LearningConfig
 from components.models import ModelConfig, TrainingConfig
 from components.objects import known_objects
 from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
+from components.push import DEFAULT_BOUNDS, PushBounds
 from components.simulation.config import SimConfig
 
 SWEEPS_DIR = CONFIG_ROOT / "sweeps"
@@ -55,6 +56,7 @@ class DataConfig(StrictModel):
     seed: NonNegInt = 0
     dir: str = str(paths.DATASETS_DIR.relative_to(REPO_ROOT))  # relative to the repository root unless absolute
     simulation: SimConfig = Field(default_factory=SimConfig)  # collection, live labels and plan execution
+    push_bounds: PushBounds = DEFAULT_BOUNDS  # the pushes collected, hence learned from and planned with
 
     def path_for(self, obj: str) -> Path:
         return paths.dataset_path(obj, self.seed, self.dir)
@@ -259,10 +261,11 @@ def task_config(cfg: SweepConfig, task: str) -> TaskConfig:
     base = load_task(task).cfg
     sweep_set = planner_settings(cfg.planning.planner)
     # unless set on purpose (task YAML or sweep), the rod the planner keeps clear of obstacles is
-    # the one simulated, and the active sampler's σ is the one the models were learned with
+    # the one simulated, the active sampler's σ the one the models were learned with and the
+    # pushes it samples those collected
     sim = cfg.data.simulation
     shared = {k: v for k, v in (("pusher_radius", sim.pusher_radius), ("pusher_clearance", sim.clearance),
-                                ("sigma", cfg.learning.options.sigma))
+                                ("sigma", cfg.learning.options.sigma), ("push_bounds", cfg.data.push_bounds))
               if k not in sweep_set and k not in base.planner.model_fields_set}
     planner = validate(PlannerConfig, {**base.planner.model_dump(mode="json"), **shared, **sweep_set},
                        source=f"sweep planning.planner for task {task!r}")

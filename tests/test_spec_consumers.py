@@ -123,3 +123,31 @@ def test_a_sweep_refuses_a_stored_dataset_of_another_object_or_physics(tmp_path:
     err = _one_line(capsys)
     assert str(path) in err and "simulation.timestep" in err, err
     assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / "results").exists()  # no work started
+
+
+def test_push_bounds_set_once_reach_collection_and_the_planner(tmp_path: Path, capsys) -> None:
+    """`data.push_bounds` is what a sweep collects and what its planner samples; `collect` takes
+    them like any other setting and records them in the dataset."""
+    from components.planning.planner import Planner
+    from components.planning.predictors import physics_predictor
+    from components.planning.tasks import Task, TaskConfig
+    from orchestration.cells import expand
+
+    cells = expand(load_sweep("smoke", ["data.push_bounds.distance_max=0.2", "planning.planner.pruning_radius=0.05"]))
+    data = next(c for c in cells if c.kind == "data")
+    assert data.config["push_bounds"] == {"offset_max": 0.4, "distance_max": 0.2}
+    plan = next(c for c in cells if c.kind == "plan")
+    assert plan.config["task_config"]["planner"]["push_bounds"] == data.config["push_bounds"]
+    task = Task(TaskConfig.model_validate(plan.config["task_config"]))
+    cache = Planner(task, physics_predictor(task.size_xy))._cache(np.random.default_rng(0))
+    drawn = np.array([cache.draw()[:3] for _ in range(300)])
+    assert drawn[:, 2].max() <= 0.2 and drawn[:, 2].max() > 0.15 and np.abs(drawn[:, 1]).max() <= 0.4
+
+    out = tmp_path / "b.parquet"
+    assert main(["collect", "--object", "banana", "--n", "4", "--out", str(out), "--quiet",
+                 "--set", "push_bounds.distance_max=0.1"]) == 0
+    assert ds.read_metadata(out)["bounds"] == {"offset_max": 0.4, "distance_max": 0.1}
+    assert ds.read(out)["distance"].max() <= 0.1
+    capsys.readouterr()
+    assert main(["collect", "--object", "banana", "--n", "4", "--out", str(out), "--set", "push_bounds.distance_max=-1"]) == 2
+    assert "distance_max" in capsys.readouterr().err

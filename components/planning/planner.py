@@ -21,7 +21,7 @@ from components.planning import ompl_adapter as oa
 from components.planning.predictors import Predictor
 from components.planning.sampling import ControlCache, Strategy
 from components.planning.tasks import Task
-from components.push import DEFAULT_BOUNDS, N_SIDES
+from components.push import N_SIDES
 
 
 @dataclass
@@ -80,7 +80,8 @@ class Planner:
         rod = (p.pusher_radius, p.pusher_clearance) if (p.check_pusher and len(self.task.obstacles)) else None
         return ControlCache(
             self.predictor, rng, self.sampler, batch_size=p.batch_size, candidates=p.candidates,
-            motion_checks=p.motion_checks, controls=self.controls, size_xy=self.task.size_xy, rod=rod,
+            motion_checks=p.motion_checks, controls=self.controls, bounds=p.push_bounds, size_xy=self.task.size_xy,
+            rod=rod,
         )
 
     def propagator(self, cache: ControlCache):
@@ -132,6 +133,7 @@ class Planner:
         if task.target_box is not None:  # plan to the target, not to the success goal
             goal_xy = geo.target_check(task.target_box, task.target_yaw(start))
         propagate = self.propagator(cache)
+        pb = p.push_bounds
 
         def is_valid(pose):
             return valid_xy(pose[0], pose[1], pose[2])
@@ -141,8 +143,7 @@ class Planner:
 
         problem = oa.SSTProblem(
             bounds_xy=((-hx, hx), (-hy, hy)),
-            control_bounds=((0.0, float(N_SIDES)), (-DEFAULT_BOUNDS.offset_max, DEFAULT_BOUNDS.offset_max),
-                            (0.0, DEFAULT_BOUNDS.distance_max)),
+            control_bounds=((0.0, float(N_SIDES)), (-pb.offset_max, pb.offset_max), (0.0, pb.distance_max)),
             start=(float(start[0]), float(start[1]), float(start[2])),
             is_valid=is_valid, propagate=propagate, sample_control=cache.draw,
             sample_state=sample_state, goal_distance=goal_distance,

@@ -22,7 +22,7 @@ from pydantic import Field, model_validator
 from components.config import CONFIG_ROOT, ConfigError, StrictModel, known_names, load_named
 from components.objects import known_objects, load_object
 from components.planning import geometry as geo
-from components.push import DEFAULT_BOUNDS
+from components.push import DEFAULT_BOUNDS, PushBounds
 from components.scene import ObstacleConfig, TableConfig
 from components.simulation.config import SimConfig
 from components.uncertainty import SIGMA
@@ -127,13 +127,15 @@ class PlannerConfig(StrictModel):
     check_pusher: bool = True
     pusher_radius: NonNegative = SimConfig.model_fields["pusher_radius"].default
     pusher_clearance: NonNegative = SimConfig.model_fields["clearance"].default
+    # the pushes SST samples: those the model was trained on (a sweep fills in its data.push_bounds)
+    push_bounds: PushBounds = DEFAULT_BOUNDS
 
     @model_validator(mode="after")
     def _radii(self) -> "PlannerConfig":
-        if self.pruning_radius >= DEFAULT_BOUNDS.distance_max:
+        if self.pruning_radius >= self.push_bounds.distance_max:
             raise ValueError(
                 f"pruning_radius {self.pruning_radius} must be smaller than a push "
-                f"(≤ {DEFAULT_BOUNDS.distance_max} m), or the tree never grows"
+                f"(≤ {self.push_bounds.distance_max} m), or the tree never grows"
             )
         return self
 

@@ -10,6 +10,7 @@ from pydantic import Field
 from components import paths
 from components.config import StrictModel, apply_overrides, read_yaml, validate
 from components.objects import ObjectConfig, known_objects, load_object, objects_dir
+from components.push import DEFAULT_BOUNDS, PushBounds
 from components.scene import TableConfig
 from components.simulation.config import SimConfig
 from orchestration.collection import CollectError, CollectJob, check_output, collect
@@ -30,19 +31,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--margin", type=float, default=0.1,
                    help="free space (m) between the object's circumcircle and the table edge at the start")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override settings: object.mass=0.5, sim.timestep=0.001, table.size=[1.2,0.8] (repeatable)")
+                   help="override settings: object.mass=0.5, sim.timestep=0.001, table.size=[1.2,0.8], "
+                        "push_bounds.distance_max=0.2 (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 class CollectConfig(StrictModel):
     """`collect`'s one typed root: the object (its YAML), the simulator and the table, each the
-    owner's model, so `--set object.mass=0.5 sim.timestep=0.001 table.size=[1.2,0.8]` is checked
+    owner's model, so `--set object.mass=0.5 sim.timestep=0.001 table.size=[1.2,0.8]
+    push_bounds.distance_max=0.2` is checked
     in one pass by the same dotted-override parser as every other command."""
 
     object: ObjectConfig
     sim: SimConfig = Field(default_factory=SimConfig)
     table: TableConfig = Field(default_factory=TableConfig)
+    push_bounds: PushBounds = DEFAULT_BOUNDS
 
 
 def build_job(args: argparse.Namespace) -> CollectJob:
@@ -54,7 +58,7 @@ def build_job(args: argparse.Namespace) -> CollectJob:
     if args.workers is not None and args.workers <= 0:
         raise CollectError(f"--workers must be positive, got {args.workers}")
     out = args.out if args.out is not None else paths.dataset_path(name, args.seed)
-    return CollectJob(obj=cfg.object, n=args.n, seed=args.seed, out=out, table=cfg.table, sim=cfg.sim,
+    return CollectJob(obj=cfg.object, n=args.n, seed=args.seed, out=out, table=cfg.table, sim=cfg.sim, bounds=cfg.push_bounds,
                       margin=args.margin, shard_size=args.shard_size)
 
 
