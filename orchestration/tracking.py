@@ -29,9 +29,10 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from components.config import REPO_ROOT, ConfigError
 from components.errors import ActivePusherError
-from components.paths import MLFLOW_ARTIFACTS as DEFAULT_ARTIFACTS  # components.paths owns every results path
+# components.paths owns every results path; these names stay importable from here
+from components.paths import MLFLOW_ARTIFACTS as DEFAULT_ARTIFACTS  # noqa: F401
 from components.paths import MLFLOW_DB as DEFAULT_DB
-from components.paths import RESULTS_DIR
+from components.paths import RESULTS_DIR  # noqa: F401
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
