@@ -151,3 +151,20 @@ def test_push_bounds_set_once_reach_collection_and_the_planner(tmp_path: Path, c
     capsys.readouterr()
     assert main(["collect", "--object", "banana", "--n", "4", "--out", str(out), "--set", "push_bounds.distance_max=-1"]) == 2
     assert "distance_max" in capsys.readouterr().err
+
+
+def test_plan_refuses_training_data_whose_stored_object_differs_from_today(tmp_path: Path, capsys) -> None:
+    from components import models
+
+    today = load_object("mustard_bottle")
+    ckpt = models.save_checkpoint(tmp_path / "m.pt", models.build_model("mlp", today.size_xy,
+                                                                       models.ModelConfig(hidden=[8])),
+                                  {"object": today.name})
+    data = _dataset(tmp_path / "d.parquet", {**today.model_dump(mode="json"), "pusher_friction": 0.9},
+                    sim=SimConfig().model_dump(mode="json"))
+    out = tmp_path / "out"
+    assert main(["plan", "--task", "push_to_region", "--model", str(ckpt), "--train-data", str(data),
+                 "--sampler", "uniform", "--problems", "1", "--out", str(out)]) == 2
+    err = _one_line(capsys)
+    assert str(data) in err and "differs in: pusher_friction" in err, err
+    assert not out.exists()
