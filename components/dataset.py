@@ -6,13 +6,16 @@ Columns (SI units, effect in the object's start frame):
   side (int8), offset, distance           the push u
   start_x, start_y, start_theta           object pose on the table before the push
   dx, dy, dtheta                          measured effect ΔT (NaN when the push is not ok)
-  status (str)                            one of STATUSES; only 'ok' rows are used for training
+  status (str)                            one of STATUSES (`components.outcomes.Status`); only 'ok'
+                                          rows are used for training
 Extra columns written by the collector (readers must not rely on them): end_x, end_y, end_theta
 (resting pose after the push), max_tilt, settle_time, tracking_error.
 
-File metadata (parquet schema metadata under the key b"activepusher", JSON; `read_metadata`):
-object name and full object config, seed, scene (table) and physics (sim) parameters, push
-bounds, start-pose sampling, package version, format version.
+File metadata (parquet schema metadata under the key b"activepusher", JSON): a `DatasetMeta`
+(`read_meta`; `read_metadata` gives it as a plain dict): object name and full object config,
+seed, scene (table) and physics (sim) parameters, push bounds, start-pose sampling, package
+version, status counts, and the format version. A file of another format version is refused
+(`DatasetVersionError`) by every reader, rather than read as if it were this one.
 """
 
 from __future__ import annotations
@@ -27,12 +30,15 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pydantic import BaseModel, ConfigDict, ValidationError
+
 from components.errors import UserError
+from components.outcomes import DATASET_STATUSES, Status
 
 PUSH_COLUMNS = ["side", "offset", "distance"]
 START_COLUMNS = ["start_x", "start_y", "start_theta"]
 EFFECT_COLUMNS = ["dx", "dy", "dtheta"]
-STATUSES = ("ok", "fell_off", "tipped", "unstable", "not_settled")
+STATUSES = tuple(s.value for s in DATASET_STATUSES)  # the plain strings stored in the column
 REQUIRED_COLUMNS = ["push_id", *PUSH_COLUMNS, *START_COLUMNS, *EFFECT_COLUMNS, "status"]
 EXTRA_COLUMNS = ["end_x", "end_y", "end_theta", "max_tilt", "settle_time", "tracking_error"]
 METADATA_KEY = b"activepusher"
@@ -41,6 +47,59 @@ FORMAT_VERSION = 1
 
 class DatasetError(UserError):
     """A dataset that cannot be used as asked; the message names the file and the problem."""
+
+
+class DatasetVersionError(DatasetError):
+    """A dataset written in a format version this code does not read."""
+
+
+class DatasetMeta(BaseModel):
+    """What a dataset file records about how it was made (its parquet schema metadata).
+
+    Every field but the version is optional: a file written by `write` without metadata (a
+    shard, a test's file) has only the version. Keys this version does not know are kept as
+    they are (`extra="allow"`), so reading and writing back never drops anything."""
+
+    model_config = ConfigDict(extra="allow")
+
+    format_version: int = FORMAT_VERSION
+    object: str | None = None
+    object_config: dict[str, Any] | None = None  # components.objects.ObjectConfig, as JSON
+    seed: int | None = None
+    table: dict[str, Any] | None = None  # components.scene.TableConfig
+    sim: dict[str, Any] | None = None  # components.simulation.config.SimConfig
+    bounds: dict[str, float] | None = None  # push bounds: offset_max, distance_max
+    start_margin: float | None = None
+    n: int | None = None
+    package_version: str | None = None
+    statuses: dict[str, int] | None = None  # pushes per status
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plain JSON mapping stored in the file (fields never set are left out)."""
+        return self.model_dump(mode="json", exclude_none=True)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, raw: bytes | str, source: str = "dataset") -> DatasetMeta:
+        """Parse and check stored metadata: a format version other than this code's is refused."""
+        try:
+            data = json.loads(raw)
+        except ValueError:
+            raise DatasetError(f"{source}: its activepusher metadata is not valid JSON") from None
+        if not isinstance(data, dict):
+            raise DatasetError(f"{source}: its activepusher metadata is not a JSON object")
+        version = data.get("format_version")
+        if version != FORMAT_VERSION:
+            raise DatasetVersionError(f"{source}: dataset format version {version!r} is not one this version of "
+                                      f"activepusher reads (it reads version {FORMAT_VERSION}); collect it again")
+        try:
+            return cls.model_validate(data)
+        except ValidationError as e:
+            first = e.errors(include_url=False)[0]
+            where = ".".join(str(x) for x in first["loc"])
+            raise DatasetError(f"{source}: its metadata has a bad {where}: {first['msg']}") from None
 
 
 def check_frame(df: pd.DataFrame, source: str = "dataset") -> pd.DataFrame:
@@ -54,7 +113,7 @@ def check_frame(df: pd.DataFrame, source: str = "dataset") -> pd.DataFrame:
     bad_status = set(df["status"].unique()) - set(STATUSES)
     if bad_status:
         raise DatasetError(f"{source}: unknown status values {sorted(bad_status)}; known: {list(STATUSES)}")
-    ok = df[df["status"] == "ok"]
+    ok = df[df["status"] == Status.OK.value]
     vals = ok[PUSH_COLUMNS + EFFECT_COLUMNS].to_numpy(dtype=np.float64)
     if not np.isfinite(vals).all():
         raise DatasetError(f"{source}: rows with status 'ok' contain NaN or infinite values")
@@ -66,6 +125,7 @@ def read(path: str | Path) -> pd.DataFrame:
     p = Path(path)
     if not p.is_file():
         raise DatasetError(f"dataset not found: {p}")
+    read_meta(p)  # another format version is refused before its rows are read as this one's
     try:
         df = pd.read_parquet(p)
     except (pa.ArrowException, OSError, ValueError) as e:
@@ -81,7 +141,7 @@ def _unreadable(p: Path, e: BaseException) -> DatasetError:
 
 def ok_rows(df: pd.DataFrame) -> pd.DataFrame:
     """Rows usable for training and testing (status 'ok'), in push_id order."""
-    return df[df["status"] == "ok"].sort_values("push_id", ignore_index=True)
+    return df[df["status"] == Status.OK.value].sort_values("push_id", ignore_index=True)
 
 
 def arrays(df: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -98,15 +158,18 @@ def split_pool_test(df: pd.DataFrame, n_pool: int, n_test: int) -> tuple[pd.Data
     return ok.iloc[:n_pool].reset_index(drop=True), ok.iloc[n_pool : n_pool + n_test].reset_index(drop=True)
 
 
-def write(df: pd.DataFrame, path: str | Path, metadata: dict[str, Any] | None = None) -> Path:
+def write(df: pd.DataFrame, path: str | Path, metadata: DatasetMeta | dict[str, Any] | None = None) -> Path:
     """Check and write a dataset (sorted by push_id) atomically: a temporary file renamed into
-    place, so a reader or a resumed run never sees half a file. `metadata` is stored as JSON."""
+    place, so a reader or a resumed run never sees half a file. `metadata` is stored as JSON,
+    always with this code's format version."""
     p = Path(path)
     frame = check_frame(df, str(p)).sort_values("push_id", ignore_index=True)
     table = pa.Table.from_pandas(frame, preserve_index=False)
     meta = dict(table.schema.metadata or {})
     meta.pop(b"pandas", None)  # pandas' blob holds nothing we need and varies between versions
-    meta[METADATA_KEY] = json.dumps({"format_version": FORMAT_VERSION, **(metadata or {})}, sort_keys=True).encode()
+    if isinstance(metadata, DatasetMeta):
+        metadata = metadata.to_dict()
+    meta[METADATA_KEY] = json.dumps({**(metadata or {}), "format_version": FORMAT_VERSION}, sort_keys=True).encode()
     table = table.replace_schema_metadata(meta)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")
@@ -115,8 +178,9 @@ def write(df: pd.DataFrame, path: str | Path, metadata: dict[str, Any] | None = 
     return p
 
 
-def read_metadata(path: str | Path) -> dict[str, Any]:
-    """The JSON metadata stored with a dataset file ({} if it has none)."""
+def read_meta(path: str | Path) -> DatasetMeta | None:
+    """The typed metadata stored with a dataset file (None if it has none: a parquet file not
+    written by `write`); DatasetVersionError for another format version."""
     p = Path(path)
     if not p.is_file():
         raise DatasetError(f"dataset not found: {p}")
@@ -124,7 +188,10 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
         raw = (pq.read_schema(p).metadata or {}).get(METADATA_KEY)
     except (pa.ArrowException, OSError, ValueError) as e:
         raise _unreadable(p, e) from None
-    try:
-        return json.loads(raw) if raw else {}
-    except ValueError:
-        raise DatasetError(f"{p}: its activepusher metadata is not valid JSON") from None
+    return DatasetMeta.from_json(raw, str(p)) if raw else None
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    """The metadata stored with a dataset file as a plain mapping ({} if it has none)."""
+    meta = read_meta(path)
+    return meta.to_dict() if meta is not None else {}

@@ -23,39 +23,37 @@ Tracking errors, both with the paper's error weight w_o (`components.se2.W_ORIEN
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-from components import se2
+from components import metrics, se2
 from components.config import ConfigError
+from components.outcomes import INVALID_STATUSES, Failure, PushResult, SequenceResult, Status
 from components.planning import geometry as geo
 from components.planning.planner import Plan, Planner
 from components.planning.predictors import Predictor, learned_predictor, physics_predictor
-from components.planning.tasks import RegionGoal, Task, load_task
+from components.planning.tasks import RegionGoal, StartNotPlannableError, Task, load_task
+from components.records import ProblemRecord
 
-# simulator outcomes that end an execution; 'not_settled' (still creeping at the settling cap)
-# is not one of them: the measured pose is still on the table and the next push starts from it
-INVALID_STATUSES = ("fell_off", "tipped", "unstable", "rejected")
+# `INVALID_STATUSES` (components.outcomes): simulator outcomes that end an execution;
+# 'not_settled' (still creeping at the settling cap) is not one of them: the measured pose is
+# still on the table and the next push starts from it
 
 
 # --------------------------------------------------------------------------------------------
 # worlds: where plans are executed
 
 
-@dataclass
-class PushOutcome:
-    end_pose: np.ndarray
-    status: str  # 'ok' or one of INVALID_STATUSES (or 'rejected' for a start the world refuses)
-    hit_obstacle: bool  # the object touched an obstacle
-    pusher_hit_obstacle: bool = False  # the rod's path crossed an obstacle (recorded, not judged invalid)
-
-
 class World(Protocol):
-    def push(self, pose: np.ndarray, u: np.ndarray) -> PushOutcome: ...
+    """Where a push runs: returns its outcome (`components.outcomes.PushResult`; status 'ok',
+    one of INVALID_STATUSES, or 'rejected' for a start the world refuses)."""
+
+    def push(self, pose: np.ndarray, u: np.ndarray) -> PushResult: ...
 
 
 class ModelWorld:
@@ -66,12 +64,15 @@ class ModelWorld:
     def __init__(self, task: Task, predictor: Predictor, motion_checks: int = 12):
         self.task, self.predictor, self.motion_checks = task, predictor, motion_checks
 
-    def push(self, pose: np.ndarray, u: np.ndarray) -> PushOutcome:
-        delta = self.predictor.effects(np.asarray(u, dtype=np.float64)[None])[0]
-        poses = se2.compose(np.asarray(pose, dtype=np.float64), geo.motion_steps(delta, self.motion_checks))
+    def push(self, pose: np.ndarray, u: np.ndarray) -> PushResult:
+        u = np.asarray(u, dtype=np.float64)
+        pose = np.asarray(pose, dtype=np.float64)
+        delta = self.predictor.effects(u[None])[0]
+        poses = se2.compose(pose, geo.motion_steps(delta, self.motion_checks))
         end = poses[-1]
-        status = "ok" if geo.centre_on_table(end, self.task.table_half) else "fell_off"
-        return PushOutcome(end_pose=end, status=status, hit_obstacle=bool(self.task.collides(poses).any()))
+        status = Status.OK if geo.centre_on_table(end, self.task.table_half) else Status.FELL_OFF
+        return PushResult(u=u, start_pose=pose, end_pose=end, delta=delta, status=status,
+                          hit_obstacle=bool(self.task.collides(poses).any()), object_path=poses)
 
 
 class SimulatorWorld:
@@ -85,15 +86,14 @@ class SimulatorWorld:
         self.sim = PushSimulator(obj if obj is not None else task.object, task.cfg.table, list(task.cfg.obstacles),
                                  sim_config)
 
-    def push(self, pose: np.ndarray, u: np.ndarray) -> PushOutcome:
+    def push(self, pose: np.ndarray, u: np.ndarray) -> PushResult:
         pose = np.asarray(pose, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
         try:
-            r = self.sim.push(pose, np.asarray(u, dtype=np.float64))
+            return self.sim.push(pose, u)
         except self._start_error:
-            return PushOutcome(end_pose=pose, status="rejected", hit_obstacle=False)
-        return PushOutcome(end_pose=np.asarray(r.end_pose, dtype=np.float64), status=r.status,
-                           hit_obstacle=bool(r.hit_obstacle),
-                           pusher_hit_obstacle=bool(getattr(r, "pusher_hit_obstacle", False)))
+            return PushResult(u=u, start_pose=pose, end_pose=pose, delta=np.zeros(3), status=Status.REJECTED,
+                              hit_obstacle=False)
 
 
 @dataclass(frozen=True)
@@ -142,76 +142,32 @@ def make_world(kind: str | World, task: Task, predictor: Predictor | None = None
 # execution
 
 
-@dataclass
-class Execution:
-    """Executed pushes against their plans. `planned[k]` is the state the plan in force
-    expected after executed push k-1 (planned[0] = executed[0] = the start)."""
-
-    executed: list[np.ndarray] = field(default_factory=list)
-    planned: list[np.ndarray] = field(default_factory=list)
-    pushes: list[np.ndarray] = field(default_factory=list)
-    predicted: list[np.ndarray] = field(default_factory=list)  # the plan's ΔT for each executed push
-    statuses: list[str] = field(default_factory=list)
-    pusher_hits: int = 0
-    reached_at: int | None = None
-    invalid_at: int | None = None
-    failure: str = ""
-
-    @property
-    def n_pushes(self) -> int:
-        return len(self.pushes)
-
-    @property
-    def pose(self) -> np.ndarray:
-        return self.executed[-1]
-
-    def tracking_error_state(self, w_o: float = se2.W_ORIENTATION) -> float:
-        """Mean SE(2) deviation of the executed states from the planned ones (ours)."""
-        if self.n_pushes == 0:
-            return math.nan
-        ex, pl = np.array(self.executed[1:]), np.array(self.planned[1:])
-        ok = np.isfinite(ex).all(axis=1)
-        return float(se2.se2_error(ex[ok], pl[ok], w_o).mean()) if ok.any() else math.nan
-
-    def tracking_error_push(self, w_o: float = se2.W_ORIENTATION) -> float:
-        """Mean SE(2) error between each push's predicted ΔT and its executed ΔT (the executed
-        pose change in the push's start frame): the authors' tracking error."""
-        if self.n_pushes == 0 or len(self.predicted) != self.n_pushes:
-            return math.nan
-        ex = np.array(self.executed)
-        done = se2.relative(ex[:-1], ex[1:])
-        ok = np.isfinite(done).all(axis=1)
-        return float(se2.se2_error(np.array(self.predicted)[ok], done[ok], w_o).mean()) if ok.any() else math.nan
-
-
-def _invalid_reason(task: Task, out: PushOutcome) -> str:
+def _invalid_reason(task: Task, out: PushResult) -> Failure:
     if out.hit_obstacle:
-        return "hit_obstacle"
+        return Failure.HIT_OBSTACLE
     if out.status in INVALID_STATUSES:
-        return out.status
+        return Failure(out.status.value)
     if not np.isfinite(out.end_pose).all() or not geo.centre_on_table(out.end_pose, task.table_half):
-        return "fell_off"
+        return Failure.FELL_OFF
     if task.collides(out.end_pose):
-        return "hit_obstacle"
-    return ""
+        return Failure.HIT_OBSTACLE
+    return Failure.NONE
 
 
-def execute(task: Task, plan: Plan, world: World, log: Execution | None = None, max_pushes: int | None = None) -> Execution:
+def execute(task: Task, plan: Plan, world: World, log: SequenceResult | None = None,
+            max_pushes: int | None = None) -> SequenceResult:
     """Run the plan's pushes from the current pose (the plan's start), each from the measured
-    pose, until the goal, an invalid push, the plan's end or `max_pushes`."""
-    log = log if log is not None else Execution()
-    if not log.executed:
-        log.executed.append(np.asarray(plan.start, dtype=np.float64))
-        log.planned.append(np.asarray(plan.start, dtype=np.float64))
+    pose, until the goal, an invalid push, the plan's end or `max_pushes`. The execution is the
+    simulator's sequence record (`components.outcomes.SequenceResult`) with the plans' expected
+    states and ΔT per push; its tracking errors are computed by `components.metrics`."""
+    log = log if log is not None else SequenceResult(start=np.asarray(plan.start, dtype=np.float64))
     pushes = plan.pushes if max_pushes is None else plan.pushes[:max_pushes]
     for k, u in enumerate(pushes):
         out = world.push(log.pose, u)
-        log.pushes.append(np.asarray(u, dtype=np.float64))
-        log.executed.append(np.asarray(out.end_pose, dtype=np.float64))
+        log.results.append(dataclasses.replace(out, u=np.asarray(u, dtype=np.float64),
+                                               end_pose=np.asarray(out.end_pose, dtype=np.float64)))
         log.planned.append(plan.states[k + 1])
         log.predicted.append(np.asarray(plan.effects[k], dtype=np.float64))
-        log.statuses.append(out.status)
-        log.pusher_hits += int(out.pusher_hit_obstacle)
         reason = _invalid_reason(task, out)
         if reason:
             log.invalid_at, log.failure = log.n_pushes, reason
@@ -228,9 +184,9 @@ def execute(task: Task, plan: Plan, world: World, log: Execution | None = None, 
 
 @dataclass
 class ProblemOutcome:
-    record: dict
+    record: ProblemRecord
     plans: list[Plan]
-    execution: Execution
+    execution: SequenceResult
 
 
 def evaluate_problem(
@@ -246,14 +202,12 @@ def evaluate_problem(
     p = task.cfg.planner
     plan = planner.solve(start, seed, time_limit=time_limit, mode=mode)
     plans = [plan]
-    log = Execution()
+    log = SequenceResult(start=np.asarray(start, dtype=np.float64))
     if not closed_loop:
         if plan.solved:
             execute(task, plan, world, log)
         else:
-            log.executed.append(np.asarray(start, dtype=np.float64))
-            log.planned.append(np.asarray(start, dtype=np.float64))
-            log.failure = "plan_failed"
+            log.failure = Failure.PLAN_FAILED
     else:
         while True:
             left = p.max_pushes - log.n_pushes
@@ -262,44 +216,44 @@ def evaluate_problem(
             if log.reached_at is not None or log.invalid_at is not None:
                 break
             if log.n_pushes >= p.max_pushes:
-                log.failure = "push_budget"
+                log.failure = Failure.PUSH_BUDGET
                 break
             if log.n_pushes == before:
-                log.failure = "plan_failed"  # the planner found no push that helps from here
+                log.failure = Failure.PLAN_FAILED  # the planner found no push that helps from here
                 break
             try:
                 plan = planner.plan(log.pose, seed + 7919 * len(plans), time_limit=p.replan_time, mode=mode)
-            except ConfigError:  # the measured pose is valid but not plannable (e.g. within the margin)
-                log.failure = "replan_start_invalid"
+            except StartNotPlannableError:  # the measured pose is valid but not plannable (e.g. within the margin)
+                log.failure = Failure.REPLAN_START_INVALID
                 break
             plans.append(plan)
     if not log.failure and log.reached_at is None:
-        log.failure = "short_of_goal"
+        log.failure = Failure.SHORT_OF_GOAL
     success = log.reached_at is not None
     first = plans[0]
-    record = {
-        "start_x": float(start[0]), "start_y": float(start[1]), "start_theta": float(start[2]),
-        "success": bool(success),
-        "invalid": log.invalid_at is not None,
-        "failure": "" if success else log.failure,
-        "plan_solved": bool(first.solved),  # SST's exact status: approximate plans are never solved
-        "plan_attempts": int(first.attempts),
-        "tracking_error_state": log.tracking_error_state(),
-        "tracking_error_push": log.tracking_error_push(),
-        "path_length": first.path_length,
-        "planned_pushes": first.n_pushes,
-        "pushes_used": log.n_pushes,
-        "planning_time": float(sum(pl.planning_time for pl in plans)),
-        "first_planning_time": first.planning_time,
-        "planner_status": first.status,
-        "plan_goal_distance": first.goal_distance,
-        "plan_target_distance": first.target_distance,
-        "final_goal_distance": float(task.goal_distance(log.pose)) if np.isfinite(log.pose).all() else math.nan,
-        "replans": len(plans) - 1,
-        "pusher_hits": log.pusher_hits,  # pushes whose rod path crossed an obstacle (the planner ignores the rod)
-        "propagations": int(sum(pl.propagations for pl in plans)),
-        "plan_mean_variance": first.mean_variance,
-    }
+    record = ProblemRecord(
+        start_x=float(start[0]), start_y=float(start[1]), start_theta=float(start[2]),
+        success=bool(success),
+        invalid=log.invalid_at is not None,
+        failure=Failure.NONE if success else log.failure,
+        plan_solved=bool(first.solved),  # SST's exact status: approximate plans are never solved
+        plan_attempts=int(first.attempts),
+        tracking_error_state=metrics.tracking_error_state(log),
+        tracking_error_push=metrics.tracking_error_push(log),
+        path_length=first.path_length,
+        planned_pushes=first.n_pushes,
+        pushes_used=log.n_pushes,
+        planning_time=float(sum(pl.planning_time for pl in plans)),
+        first_planning_time=first.planning_time,
+        planner_status=first.status,
+        plan_goal_distance=first.goal_distance,
+        plan_target_distance=first.target_distance,
+        final_goal_distance=float(task.goal_distance(log.pose)) if np.isfinite(log.pose).all() else math.nan,
+        replans=len(plans) - 1,
+        pusher_hits=log.pusher_hits,  # pushes whose rod path crossed an obstacle (the planner ignores the rod)
+        propagations=int(sum(pl.propagations for pl in plans)),
+        plan_mean_variance=first.mean_variance,
+    )
     return ProblemOutcome(record=record, plans=plans, execution=log)
 
 
@@ -348,9 +302,9 @@ def plot_problem(task: Task, outcome: ProblemOutcome, path: str | Path, title: s
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8, loc="upper right")
     r = outcome.record
-    verdict = "success" if r["success"] else f"failure: {r['failure']}"
-    ax.set_title(title + (" — " if title else "") + f"{verdict}, {r['pushes_used']} pushes, "
-                 f"tracking {r['tracking_error_state']:.3f} (state) {r['tracking_error_push']:.3f} (push)", fontsize=9)
+    verdict = "success" if r.success else f"failure: {r.failure}"
+    ax.set_title(title + (" — " if title else "") + f"{verdict}, {r.pushes_used} pushes, "
+                 f"tracking {r.tracking_error_state:.3f} (state) {r.tracking_error_push:.3f} (push)", fontsize=9)
     ax.set_xlim(-hx - 0.12, hx + 0.12)
     ax.set_ylim(-hy - 0.12, hy + 0.12)
     ax.set_aspect("equal")
@@ -422,7 +376,7 @@ def plan_and_evaluate(
     mode: str | None = None,
     progress: bool = False,
     physics: Physics | None = None,
-) -> list[dict]:
+) -> list[ProblemRecord]:
     """Plan and execute `problems` (a count of seeded problems, or start poses (N, 3)) and return
     one record per problem. Everything is checked before the first plan starts. `physics` is
     what the 'sim' world runs under: pass the one the model's data was collected with
@@ -447,11 +401,11 @@ def plan_and_evaluate(
     records = []
     for i in rows:
         out = evaluate_problem(task, planner, w, starts[i], problem_seed(seed, i), closed_loop, time_limit, mode)
-        rec = {"task": task.name, "object": task.cfg.object, "model": predictor.name, "sampler": sampler,
-               "closed_loop": bool(closed_loop), "seed": int(seed), "problem": i, **out.record}
+        rec = dataclasses.replace(out.record, task=task.name, object=task.cfg.object, model=predictor.name,
+                                  sampler=sampler, closed_loop=bool(closed_loop), seed=int(seed), problem=i)
         if figures_dir is not None:
             fig = plot_problem(task, out, Path(figures_dir) / f"{task.name}_{sampler}_{i:03d}.png",
                                title=f"{task.name} #{i} ({sampler})")
-            rec["figure"] = str(fig)
+            rec = rec.with_figure(str(fig))
         records.append(rec)
     return records

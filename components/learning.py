@@ -22,6 +22,7 @@ from pydantic import Field
 from components import acquisition as acq
 from components import models as mdl
 from components.config import ConfigError, StrictModel
+from components.metrics import test_errors
 from components.uncertainty import SIGMA
 
 Labeller = Callable[[np.ndarray], np.ndarray]
@@ -202,15 +203,13 @@ def run(
         labelled = np.concatenate([labelled, chosen])
         effects = np.concatenate([effects, new])
         model, hist = _fit(kind, size_xy, config, seed, r, pool, labelled, effects)
-        errs = mdl.errors(mdl.predict(model, test), test_eff, config.training.w_o)
+        errs = test_errors(mdl.predict(model, test), test_eff, config.training.w_o)
         ok = np.isfinite(effects).all(1)
         rec = {
             "round": r,
             "n_labelled": int(ok.sum()),
             "n_failed": int((~ok).sum()),
-            "test_se2": errs["se2"],
-            "test_position": errs["position"],
-            "test_rotation": errs["rotation"],
+            **errs,  # test_se2, test_position, test_rotation
             "chosen": chosen.tolist(),
             "chosen_effects": new.tolist(),
             "labelled": labelled.tolist(),

@@ -30,7 +30,7 @@ offered only for ranking candidates (`precision="float32"`, measured in the test
 used by the acquisition strategies for pool distances and BAIT's tiles, keeps the model's dtype.
 
 The physics-only model has no parameters, hence no NTK: it is refused with NoParametersError
-(a ConfigError, so the CLI prints it cleanly) rather than reported as "certain everywhere".
+(a UserError, so the CLI prints it cleanly) rather than reported as "certain everywhere".
 """
 
 from __future__ import annotations
@@ -41,14 +41,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from components.config import ConfigError
+from components.errors import UserError
 from components.models import PushModel, check_pushes, mlp_layers
 
 SIGMA = 0.005  # the paper's σ_d
 Factors = list[tuple[Any, torch.Tensor | None]]  # per layer (δ or a constant δ·δ, h) or (G, None)
 
 
-class NoParametersError(ConfigError):
+class NoParametersError(UserError):
     """The model has no trainable parameters (the analytical model): it has no NTK."""
 
 

@@ -29,7 +29,7 @@ from tqdm import tqdm
 
 from components import dataset
 from components import push as push_mod
-from components.config import ConfigError
+from components.errors import UserError
 from components.objects import ObjectConfig
 from components.scene import TableConfig
 from components.simulation.config import SimConfig
@@ -39,7 +39,7 @@ from orchestration.runtime import NoCapacityError, Runtime
 MAX_RESTARTS_PER_SHARD = 3
 
 
-class CollectError(ConfigError):
+class CollectError(UserError):
     """The collect job cannot run as asked (bad size, unwritable output, mismatching file)."""
 
 
@@ -173,8 +173,8 @@ def _done_ids(job: CollectJob) -> tuple[pd.DataFrame | None, list[pd.DataFrame]]
 def _merge(job: CollectJob, final: pd.DataFrame | None, shards: list[pd.DataFrame]) -> pd.DataFrame:
     parts = ([final] if final is not None else []) + shards
     df = pd.concat(parts, ignore_index=True).sort_values("push_id", ignore_index=True)
-    meta = {**identity(job), "n": int(len(df)), "package_version": package_version(),
-            "statuses": {s: int((df["status"] == s).sum()) for s in dataset.STATUSES}}
+    meta = dataset.DatasetMeta(**identity(job), n=int(len(df)), package_version=package_version(),
+                               statuses={s: int((df["status"] == s).sum()) for s in dataset.STATUSES})
     dataset.write(df, job.out, meta)
     return df
 

@@ -377,7 +377,7 @@ class Driver:
         if not stamp.is_file() or stamp.read_text() != cell.config_hash:
             shutil.rmtree(self.cell_dir(cell), ignore_errors=True)  # another config's leftovers
             return []
-        from orchestration.workers import nominal_size, round_steps
+        from components.metrics import labelled_count, round_metrics
 
         records = []
         for r in range(cell.config["rounds"] + 1):
@@ -385,17 +385,17 @@ class Driver:
             if not f.is_file():
                 break
             rec = json.loads(f.read_text())
-            ck = self.cell_dir(cell) / "checkpoints" / f"n{nominal_size(rec)}.pt"
+            ck = self.cell_dir(cell) / "checkpoints" / f"n{labelled_count(rec)}.pt"
             if not ck.is_file():
                 break
             rec["checkpoint"] = ck.read_bytes()
             records.append(rec)
-        self.tracker.log(run_id, [m for rec in records for m in round_steps(rec)])
+        self.tracker.log(run_id, [m for rec in records for m in round_metrics(rec)])
         return records
 
     def _learn_rounds(self, cell: Cell, run_id: str, value: dict[str, Any]) -> bool:
         """Keep the new rounds (disk, then MLflow); True once the cell's last round is in."""
-        from orchestration.workers import nominal_size, round_steps
+        from components.metrics import labelled_count, round_metrics
 
         d = self._rounds_dir(cell)
         d.mkdir(parents=True, exist_ok=True)
@@ -403,13 +403,13 @@ class Driver:
         records = self.partial.setdefault(cell.key, [])
         self.timing.learn_rounds(value["rounds"])
         for rec in value["rounds"]:
-            ck = self.cell_dir(cell) / "checkpoints" / f"n{nominal_size(rec)}.pt"
+            ck = self.cell_dir(cell) / "checkpoints" / f"n{labelled_count(rec)}.pt"
             ck.parent.mkdir(parents=True, exist_ok=True)
             ck.write_bytes(rec["checkpoint"])
             (d / f"round{rec['round']:03d}.json").write_text(
                 json.dumps({k: v for k, v in rec.items() if k != "checkpoint"}, default=_jsonable))
             records.append(rec)
-            self.tracker.log(run_id, round_steps(rec))
+            self.tracker.log(run_id, round_metrics(rec))
         self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + int(value.get("live_labels", 0))
         if self.bar is not None and records:
             self.bar.set_postfix_str(f"done {len(self.done)} running {len(self.running)} failed {len(self.failed)} "

@@ -66,13 +66,13 @@ class LearnerActor:
 
     def run_baseline(self, cfg: dict[str, Any], data: dict[str, Any] | None = None) -> dict[str, Any]:
         """Score the analytical model on the object's test set."""
-        from components.models import build_model, errors, predict
+        from components.metrics import test_errors
+        from components.models import build_model, predict
         from orchestration.sweep_config import model_config
 
         d = self._take(cfg, data)
         model = build_model("physics", d["size_xy"], model_config(cfg.get("model_config") or {}))
-        err = errors(predict(model, d["test_u"]), d["test_y"])
-        return {"metrics": {f"test_{k}": v for k, v in err.items()}}
+        return {"metrics": test_errors(predict(model, d["test_u"]), d["test_y"])}
 
     def run_learning(self, cfg: dict[str, Any], data: dict[str, Any] | None = None,
                      resume: list[dict[str, Any]] | None = None, upto: int | None = None,

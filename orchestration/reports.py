@@ -30,16 +30,11 @@ import pandas as pd
 
 from components.config import ConfigError
 from orchestration import tracking as tr
-from orchestration.planners import EXECUTION_FAILURES
+from components.metrics import FAILURE_METRICS, LEARN_METRICS, PLAN_METRICS  # the names logged, read back
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-LEARN_METRICS = ("test_se2", "test_position", "test_rotation")
-PLAN_METRICS = ("success_rate", "invalid_rate", "solved_rate", "plan_failure_rate", "execution_failure_rate",
-                "tracking_error_state", "tracking_error_push", "path_length", "planning_time", "plan_attempts",
-                "pushes", "replans")
 PLAN_KEYS = ["task", "loop", "protocol", "sampler", "model", "strategy", "data_size", "repetition"]
-FAILURE_METRICS = tuple(f"failed_{why}_rate" for why in EXECUTION_FAILURES)  # per reason, in planning_runs.csv
 
 
 @dataclass

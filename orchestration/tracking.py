@@ -27,8 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from components.config import REPO_ROOT, ConfigError
-from components.errors import ActivePusherError
+from components.config import REPO_ROOT
+from components.errors import ActivePusherError, UserError
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
@@ -59,7 +59,7 @@ DATASET_CONTEXT = "mlflow.data.context"
 _MAX_METRICS, _MAX_PARAMS, _MAX_TAGS, _MAX_PARAM_VALUE = 1000, 100, 100, 6000
 
 
-class TrackingError(ConfigError):
+class TrackingError(UserError):
     """The tracking store cannot be used (unreachable, not writable); raised before any work."""
 
 

@@ -10,7 +10,6 @@ another kind needs its CPU. Learning cells are preferred by the driver (planning
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -18,7 +17,8 @@ import pandas as pd
 
 from orchestration.cells import Cell
 from orchestration.learners import LearnerActor
-from orchestration.planners import PlannerActor, plan_metrics
+from components.metrics import labelled_count, learning_metrics, plan_metrics
+from orchestration.planners import PlannerActor
 
 KIND_ACTOR = {"learn": "learner", "baseline": "learner", "plan": "planner"}
 
@@ -178,44 +178,23 @@ class WorkerPool:
         """A worker's return value → what the driver records (metrics, stepped metrics, files)."""
         if cell.kind == "baseline":
             return {"metrics": value["metrics"], "step": 0}
-        recs = value["records"]
+        recs = value["records"]  # ProblemRecords
         files = dict(value.get("files", {}))
-        files["problems.csv"] = pd.DataFrame(recs).to_csv(index=False).encode()
+        files["problems.csv"] = pd.DataFrame([r.to_dict() for r in recs]).to_csv(index=False).encode()
         return {"metrics": plan_metrics(recs), "step": int(cell.config["data_size"]), "_files": files}
-
-
-def nominal_size(rec: dict[str, Any]) -> int:
-    """Pushes labelled so far, including any that failed: the schedule's size (initial + r·batch)."""
-    return len(rec["labelled"])
-
-
-def round_steps(rec: dict[str, Any]) -> list[tuple[str, float, int]]:
-    """One round's stepped metrics, at step = pushes labelled."""
-    n = nominal_size(rec)
-    out = [(k, float(rec[k]), n) for k in ("test_se2", "test_position", "test_rotation")]
-    for k in ("fit_seconds", "select_seconds", "train_loss", "n_failed"):
-        v = rec.get(k)
-        if v is not None and math.isfinite(float(v)):
-            out.append((k, float(v), n))
-    return out
 
 
 def learn_result(records: list[dict[str, Any]], live_labels: int) -> dict[str, Any]:
     """The finished learning cell: summary metrics and its files (chosen indices, curve)."""
     import json
 
-    chosen = [{"round": r["round"], "n_labelled": nominal_size(r), "pool_indices": [int(x) for x in r["chosen"]]}
+    chosen = [{"round": r["round"], "n_labelled": labelled_count(r), "pool_indices": [int(x) for x in r["chosen"]]}
               for r in records]
     last = records[-1]
     files = {"chosen_indices.json": json.dumps(chosen, indent=1).encode(),
              "train_indices.json": json.dumps([int(x) for x in last["labelled"]]).encode(),
              "learning_curve.png": _curve_png(records)}
-    metrics = {"final_test_se2": float(last["test_se2"]), "final_test_position": float(last["test_position"]),
-               "final_test_rotation": float(last["test_rotation"]), "labels": float(nominal_size(last)),
-               "labels_ok": float(last["n_labelled"]), "live_labels": float(live_labels),
-               "seconds": float(sum(float(r.get("fit_seconds") or 0) + float(r.get("select_seconds") or 0)
-                                    for r in records))}
-    return {"metrics": metrics, "step": nominal_size(last), "_files": files}
+    return {"metrics": learning_metrics(records, live_labels), "step": labelled_count(last), "_files": files}
 
 
 def train_indices_at(train_indices: list[int], n: int) -> np.ndarray:
@@ -234,7 +213,7 @@ def _curve_png(rounds: list[dict[str, Any]]) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = [nominal_size(r) for r in rounds]
+    n = [labelled_count(r) for r in rounds]
     fig, ax = plt.subplots(figsize=(4.5, 3.2))
     ax.plot(n, [r["test_se2"] for r in rounds], "o-", label="SE(2)")
     ax.plot(n, [r["test_position"] for r in rounds], "s--", ms=3, label="position (m)")

@@ -12,9 +12,9 @@ import torch
 from components import dataset
 from components import push as push_mod
 from components.config import ConfigError
-from components.evaluation import (
-    ModelWorld, PushOutcome, check_model_object, evaluate_problem, execute, plan_and_evaluate,
-)
+from components.evaluation import ModelWorld, check_model_object, evaluate_problem, execute, plan_and_evaluate
+from components.metrics import tracking_error_push, tracking_error_state
+from components.outcomes import PushResult
 from components.physics import push_physics
 from components.planning import load_task
 from components.planning.planner import Plan, Planner
@@ -53,7 +53,9 @@ class _ScriptedWorld:
 
     def push(self, pose, u):
         self.n += 1
-        return PushOutcome(np.asarray(pose) + self.step, "ok", self.n == self.hit_at)
+        end = np.asarray(pose) + self.step
+        return PushResult(u=np.asarray(u), start_pose=np.asarray(pose), end_pose=end, delta=np.zeros(3), status="ok",
+                          hit_obstacle=self.n == self.hit_at)
 
 
 def _line_plan(start, step, k):
@@ -79,7 +81,7 @@ def test_tracking_error_is_the_mean_se2_deviation_from_the_plan():
     start, step = np.array([-0.35, 0.0, 0.0]), np.array([0.1, 0.0, 0.0])
     drift = np.array([0.1, 0.01, 0.05])  # each executed push drifts by 0.01 m and 0.05 rad more
     log = execute(task, _line_plan(start, step, 2), _ScriptedWorld(drift))
-    assert log.tracking_error_state(0.2) == pytest.approx(np.mean([0.01 + 0.2 * 0.05, 0.02 + 0.2 * 0.1]))
+    assert tracking_error_state(log, 0.2) == pytest.approx(np.mean([0.01 + 0.2 * 0.05, 0.02 + 0.2 * 0.1]))
 
 
 def test_the_authors_tracking_error_compares_each_pushs_predicted_and_executed_effect():
@@ -90,8 +92,8 @@ def test_the_authors_tracking_error_compares_each_pushs_predicted_and_executed_e
     c, s = math.cos(0.05), math.sin(0.05)
     second = np.array([c * 0.1 + s * 0.01, -s * 0.1 + c * 0.01])  # executed ΔT in the second push's start frame
     errs = [0.01 + 0.2 * 0.05, math.hypot(second[0] - 0.1, second[1]) + 0.2 * 0.05]
-    assert log.tracking_error_push(0.2) == pytest.approx(np.mean(errs))
-    assert log.tracking_error_push(0.2) < log.tracking_error_state(0.2)  # it does not accumulate drift
+    assert tracking_error_push(log, 0.2) == pytest.approx(np.mean(errs))
+    assert tracking_error_push(log, 0.2) < tracking_error_state(log, 0.2)  # it does not accumulate drift
 
 
 def test_mujoco_pipeline_runs_on_a_tiny_problem_set(tmp_path):
@@ -271,7 +273,7 @@ STRAY = np.array([-0.35, 0.15, 0.0])
 
 
 def test_an_approximate_plan_is_never_solved_and_its_length_never_enters_path_length():
-    from orchestration.planners import plan_metrics
+    from components.metrics import plan_metrics
 
     task = load_task("push_to_region", FIRST)
     world = ModelWorld(task, physics_predictor(task.size_xy))

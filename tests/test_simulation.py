@@ -5,6 +5,7 @@ import pytest
 
 from components import se2
 from components.config import ConfigError
+from components.errors import UserError
 from components.objects import ObjectConfig, known_objects, load_object
 from components.push import InvalidPushError
 from components.scene import ObstacleConfig, TableConfig
@@ -137,7 +138,8 @@ def test_bad_input_is_refused_before_simulating(box_sim):
         box_sim.push(np.zeros(3), np.array([0, 0.6, 0.1]))
     with pytest.raises(InvalidPushError, match="side"):
         box_sim.execute_sequence(np.zeros(3), np.array([[0, 0.0, 0.1], [7, 0.0, 0.1]]))
-    assert isinstance(StartPoseError("x"), ConfigError)
+    # a bad start is the user's to fix (one line, exit 2) but not a configuration
+    assert isinstance(StartPoseError("x"), UserError) and not isinstance(StartPoseError("x"), ConfigError)
 
 
 def test_object_geometry_must_match_its_extents():

@@ -13,7 +13,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from components.config import ConfigError
+from components.errors import UserError
 from components.physics import C_RATIO, push_physics
 
 VARIANCE_CHUNK = 4096  # query pushes per posterior-variance call: bounds the NTK features' memory
@@ -39,8 +39,10 @@ class _threads:
             torch.set_num_threads(self.old)
 
 
-class PlanningModelError(ConfigError):
-    """A model that cannot serve the planning asked of it (wrong object, no uncertainty, …)."""
+class PlanningModelError(UserError):
+    """A model that cannot serve the planning asked of it (wrong object, no uncertainty, …): the
+    user picks another model or sampler. Not a ConfigError, so no catch meant for a bad config
+    (or for an unplannable start) swallows it."""
 
 
 class Predictor:

@@ -25,6 +25,13 @@ from components.planning import geometry as geo
 from components.push import DEFAULT_BOUNDS
 from components.scene import ObstacleConfig, TableConfig
 
+
+class StartNotPlannableError(ConfigError):
+    """A start pose the task cannot be planned from (off the table, over a forbidden edge, on an
+    obstacle). A ConfigError when the start comes from a config or a flag; a closed-loop replan
+    catches exactly this one to record `replan_start_invalid`."""
+
+
 TASKS_DIR = CONFIG_ROOT / "tasks"
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
@@ -275,14 +282,14 @@ class Task:
                               f"the goal (e.g. pose {tuple(p.round(4))} is in the target but misses the goal)")
 
     def check_start(self, pose) -> np.ndarray:
-        """The start as a float array (3,), or a ConfigError naming why it cannot be planned from."""
+        """The start as a float array (3,), or a StartNotPlannableError (a ConfigError) naming why it cannot be planned from."""
         p = np.asarray(pose, dtype=np.float64).reshape(-1)
         if p.shape != (3,) or not np.isfinite(p).all():
-            raise ConfigError(f"task {self.name!r}: a start must be three finite numbers (x, y, θ), got {pose!r}")
+            raise StartNotPlannableError(f"task {self.name!r}: a start must be three finite numbers (x, y, θ), got {pose!r}")
         if not geo.centre_on_table(p, self.table_half):
-            raise ConfigError(f"task {self.name!r}: start {tuple(p.round(4))} is off the table (half extents {self.table_half})")
+            raise StartNotPlannableError(f"task {self.name!r}: start {tuple(p.round(4))} is off the table (half extents {self.table_half})")
         if not geo.valid(p, self.size_xy, self.table_half, np.zeros((0, 3)), 0.0, self.contained):
-            raise ConfigError(
+            raise StartNotPlannableError(
                 f"task {self.name!r}: start {tuple(p.round(4))}: the {self.cfg.object} hangs over a table edge "
                 f"(allowed only over {self.cfg.allow_overhang or 'none'})"
             )
@@ -290,7 +297,7 @@ class Task:
             clear = geo.obstacle_clearance(p, self.size_xy, self.obstacles)
             if (clear <= self.cfg.obstacle_margin).any():
                 i = int(np.argmin(clear))
-                raise ConfigError(
+                raise StartNotPlannableError(
                     f"task {self.name!r}: start {tuple(p.round(4))} overlaps obstacle {i} at "
                     f"{tuple(self.obstacles[i, :2])} (clearance {clear[i]:.3f} m, margin {self.cfg.obstacle_margin} m)"
                 )

@@ -14,7 +14,7 @@ Public API
     ``sim.push(start_pose (3,), u (3,)) -> PushResult``
         One push u = (side, offset, distance) with the object at rest at start_pose (x, y, θ).
         Raises ``components.push.InvalidPushError`` for a push out of bounds and
-        ``StartPoseError`` (a ConfigError) for a start pose whose footprint is off the table,
+        ``StartPoseError`` (a UserError) for a start pose whose footprint is off the table,
         both before simulating.
     ``sim.execute_sequence(start_pose, pushes (K, 3)) -> SequenceResult``
         Each push from the measured pose after the previous one; stops at the first push
@@ -23,14 +23,15 @@ Public API
         Put the object at rest at any planar pose (z from its geometry); read its pose back.
 
 ``PushResult`` fields: u, start_pose, end_pose (at rest, table frame), delta (ΔT in the start
-frame = se2.relative(start, end)), status (one of components.dataset.STATUSES: 'ok',
+frame = se2.relative(start, end)), status (a ``components.outcomes.Status``: 'ok',
 'fell_off', 'tipped', 'unstable', 'not_settled'), hit_obstacle (a contact between the object
 and any obstacle at any step), pusher_hit_obstacle (the rod, which has no contacts with obstacles and
 passes through them, came within its radius of one), pusher_path (M, 2), object_path (M, 3), tracking_error,
 max_tilt, min_distance, settle_time, steps.
 
-``SequenceResult`` fields: poses (K+1, 3), statuses (K,), results (the PushResults run),
-properties n_executed, stopped_early, ok, hit_obstacle.
+``SequenceResult`` (``components.outcomes``, shared with the plan execution): start, results (the
+PushResults run), skipped; properties poses (K+1, 3), statuses (K,), n_executed, stopped_early,
+ok, hit_obstacle.
 
 ``SimConfig``: timestep, integrator, cone, pusher servo gains, clearance, approach/push/retreat
 times, settle thresholds and cap, tip angle, penetration limit, etc. (validated StrictModel).
@@ -42,6 +43,7 @@ writing: ``components.simulation.mjcf.write_object_mjcf``.
 """
 
 from components.simulation.config import SimConfig
-from components.simulation.simulator import SKIPPED, PushResult, PushSimulator, SequenceResult, StartPoseError
+from components.outcomes import PushResult, SequenceResult
+from components.simulation.simulator import SKIPPED, PushSimulator, StartPoseError
 
 __all__ = ["PushSimulator", "PushResult", "SequenceResult", "SimConfig", "StartPoseError", "SKIPPED"]

@@ -19,7 +19,6 @@ lags a moving reference by exactly that much, so the rod tracks the commanded pa
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -27,71 +26,21 @@ from mujoco import rollout as mj_rollout
 
 from components import push as push_mod
 from components import se2
-from components.config import ConfigError
+from components.errors import UserError
 from components.objects import ObjectConfig
+from components.outcomes import PushResult, SequenceResult, Status
 from components.scene import ObstacleConfig, TableConfig
 from components.simulation.config import SimConfig
 from components.simulation.scene import build_model
 
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
-SKIPPED = "skipped"  # status of the pushes of a sequence left out after a failed push
+SKIPPED = Status.SKIPPED  # status of the pushes of a sequence left out after a failed push
 
 
-class StartPoseError(ConfigError):
-    """A start pose the object cannot be placed at (off the table, not finite)."""
-
-
-@dataclass
-class PushResult:
-    """The outcome of one push. Poses are (x, y, θ) in the table frame."""
-
-    u: np.ndarray  # (side, offset, distance)
-    start_pose: np.ndarray
-    end_pose: np.ndarray  # measured at rest (NaN if the simulation blew up)
-    delta: np.ndarray  # ΔT = se2.relative(start, end), in the start frame
-    status: str  # one of components.dataset.STATUSES
-    hit_obstacle: bool  # the object touched an obstacle at any step of the episode
-    pusher_hit_obstacle: bool  # the rod's path came within its radius of an obstacle (it passes through them)
-    pusher_path: np.ndarray  # (M, 2) rod centre every `path_every` steps
-    object_path: np.ndarray  # (M, 3) object pose at the same steps
-    tracking_error: float  # max distance of the rod from its reference during the push (m)
-    max_tilt: float  # largest roll/pitch angle seen (rad)
-    min_distance: float  # smallest contact distance seen (negative: penetration, m)
-    settle_time: float  # simulated time spent settling (s)
-    steps: int  # physics steps taken
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-
-@dataclass
-class SequenceResult:
-    """Pushes run one after another, each from the measured pose after the previous one.
-
-    `poses[0]` is the start and `poses[k + 1]` the pose after push k; rows after a failed push
-    are NaN and the pushes never run have status 'skipped'."""
-
-    poses: np.ndarray  # (K + 1, 3)
-    statuses: list[str]  # (K,)
-    results: list[PushResult] = field(default_factory=list)  # the pushes actually run
-
-    @property
-    def n_executed(self) -> int:
-        return len(self.results)
-
-    @property
-    def stopped_early(self) -> bool:
-        return SKIPPED in self.statuses
-
-    @property
-    def ok(self) -> bool:
-        return all(s == "ok" for s in self.statuses)
-
-    @property
-    def hit_obstacle(self) -> bool:
-        return any(r.hit_obstacle for r in self.results)
+class StartPoseError(UserError):
+    """A start pose the object cannot be placed at (off the table, not finite): a bad input the
+    user can fix, not a configuration."""
 
 
 def _yaw_quat(theta: float) -> np.ndarray:
@@ -290,15 +239,15 @@ class PushSimulator:
         on_top = oq[:, 2] >= self.rest_z - s.fall_drop  # free fall after leaving the table is not a blow-up
         too_fast = bool(finite and np.any(np.linalg.norm(ov[on_top], axis=1) > s.max_speed))
         if not finite or min_dist < -s.max_penetration or too_fast:
-            status = "unstable"
+            status = Status.UNSTABLE
         elif not on_table or final[2] < self.rest_z - s.fall_drop:
-            status = "fell_off"
+            status = Status.FELL_OFF
         elif tilt[-1] > s.tip_angle:
-            status = "tipped"
+            status = Status.TIPPED
         elif not settled:
-            status = "not_settled"
+            status = Status.NOT_SETTLED
         else:
-            status = "ok"
+            status = Status.OK
         if not finite:
             end = np.full(3, np.nan)
         pusher_hit = False
@@ -321,18 +270,13 @@ class PushSimulator:
         (the object re-placed at rest there). Stops at the first push that is not ok."""
         us = push_mod.validate(pushes) if len(np.asarray(pushes)) else np.zeros((0, 3))
         start = self.check_start_pose(start_pose)
-        k = len(us)
-        poses = np.full((k + 1, 3), np.nan)
-        poses[0] = start
-        statuses = [SKIPPED] * k
-        results: list[PushResult] = []
+        seq = SequenceResult(start=start)
         pose = start
         for i, u in enumerate(us):
             r = self._push(pose, u)
-            results.append(r)
-            statuses[i] = r.status
-            poses[i + 1] = r.end_pose
+            seq.results.append(r)
             if not r.ok:
+                seq.skipped = len(us) - i - 1
                 break
             pose = r.end_pose
-        return SequenceResult(poses=poses, statuses=statuses, results=results)
+        return seq

@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         closed_loop=args.closed_loop, world=args.world, figures_dir=None if args.no_figures else out / "figures",
         time_limit=args.time_limit, mode=args.mode, progress=True, physics=physics,
     )
-    df = pd.DataFrame(records)
+    df = pd.DataFrame([r.to_dict() for r in records])
     out.mkdir(parents=True, exist_ok=True)
     df.to_csv(out / "results.csv", index=False)
     cols = ["problem", "success", "invalid", "failure", "tracking_error_state", "tracking_error_push", "path_length",
@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
             "planning_time", "planner_status"]
     with pd.option_context("display.width", 160, "display.max_columns", 20, "display.float_format", "{:.3f}".format):
         print(df[cols].to_string(index=False))
-    from orchestration.planners import plan_metrics
+    from components.metrics import plan_metrics
 
     s = plan_metrics(records)  # the sweep's metrics: path length over exact plans only
     loop = "closed loop" if args.closed_loop else "open loop"

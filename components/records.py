@@ -1,0 +1,94 @@
+"""Typed records that cross layers, each serializing itself.
+
+`ProblemRecord` is one planning problem's outcome: built by `components.evaluation`, shipped
+from a planner worker to the driver, written as a row of `problems.csv` and scored by
+`components.metrics.plan_metrics`. It is a frozen dataclass that also reads as a mapping
+(`rec["success"]`, `dict(rec)`), so tables and older callers that index by column name keep
+working while the fields are typed and named in one place; its field order is the column order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from components.outcomes import Failure
+
+
+@dataclass(frozen=True)
+class ProblemRecord(Mapping[str, Any]):
+    """One planning problem: who planned it (filled by `plan_and_evaluate`), where it started,
+    how it ended, and the planner's figures (see `components.evaluation` for their meaning)."""
+
+    # identity of the problem (empty for a bare `evaluate_problem`)
+    task: str = ""
+    object: str = ""
+    model: str = ""
+    sampler: str = ""
+    closed_loop: bool = False
+    seed: int = 0
+    problem: int = 0
+    # the outcome
+    start_x: float = math.nan
+    start_y: float = math.nan
+    start_theta: float = math.nan
+    success: bool = False
+    invalid: bool = False
+    failure: Failure = Failure.NONE
+    plan_solved: bool = False  # SST's exact status: approximate plans are never solved
+    plan_attempts: int = 0
+    tracking_error_state: float = math.nan
+    tracking_error_push: float = math.nan
+    path_length: float = math.nan
+    planned_pushes: int = 0
+    pushes_used: int = 0
+    planning_time: float = 0.0
+    first_planning_time: float = 0.0
+    planner_status: str = ""
+    plan_goal_distance: float = math.nan
+    plan_target_distance: float = math.nan
+    final_goal_distance: float = math.nan
+    replans: int = 0
+    pusher_hits: int = 0  # pushes whose rod path crossed an obstacle (the planner ignores the rod)
+    propagations: int = 0
+    plan_mean_variance: float = math.nan
+    figure: str | None = None  # the problem's figure, when one was drawn
+
+    # ---- a read-only mapping of its columns (figure only when there is one)
+    def _names(self) -> list[str]:
+        return [f.name for f in dataclasses.fields(self) if f.name != "figure" or self.figure is not None]
+
+    def __getitem__(self, key: str) -> Any:
+        if key not in self._names():
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+    # ---- serialization
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values (the failure as its string), in column order: a CSV/parquet row or JSON."""
+        return {k: (str(v) if isinstance(v, Failure) else v) for k, v in ((k, getattr(self, k)) for k in self._names())}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, row: Mapping[str, Any]) -> ProblemRecord:
+        """A record from a row written by `to_dict` (unknown columns are ignored)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        vals = {k: v for k, v in row.items() if k in names}
+        if "failure" in vals:
+            vals["failure"] = Failure(vals["failure"] if isinstance(vals["failure"], str) else "")
+        return cls(**vals)
+
+    def with_figure(self, path: str | None) -> ProblemRecord:
+        return dataclasses.replace(self, figure=path)
