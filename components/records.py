@@ -5,6 +5,9 @@ from a planner worker to the driver, written as a row of `problems.csv` and scor
 `components.metrics.plan_metrics`. It is a frozen dataclass that also reads as a mapping
 (`rec["success"]`, `dict(rec)`), so tables and older callers that index by column name keep
 working while the fields are typed and named in one place; its field order is the column order.
+
+`CellResult` is what a finished sweep cell leaves: its metrics (to MLflow), its files, and its
+`result.json` (to disk first, so nothing computed is lost if the store then fails).
 """
 
 from __future__ import annotations
@@ -92,3 +95,49 @@ class ProblemRecord(Mapping[str, Any]):
 
     def with_figure(self, path: str | None) -> ProblemRecord:
         return dataclasses.replace(self, figure=path)
+
+
+@dataclass
+class CellResult:
+    """What one finished sweep cell leaves behind: summary metrics logged at `step` (for learning
+    and planning cells, the number of labelled pushes), files for its folder and its MLflow
+    artifacts, and any other facts worth keeping (`extra`, e.g. the dataset path of a data cell).
+
+    `to_json` is the cell's `result.json`: written before anything is logged, so a driver that
+    loses its tracking store records the cell later (`from_json`) without computing it again."""
+
+    metrics: dict[str, float]
+    step: int = 0
+    files: dict[str, bytes] = dataclasses.field(default_factory=dict, repr=False)
+    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def mlflow_metrics(self) -> list[tuple[str, float, int]]:
+        """The metrics as (name, value, step), what `Tracker.log` takes."""
+        return [(k, float(v), self.step) for k, v in self.metrics.items()]
+
+    def to_json(self, **identity: Any) -> str:
+        """JSON of `identity` (the cell's key, config hash and config), metrics, step and extras;
+        the files are written beside it, not into it."""
+        return json.dumps({**identity, "metrics": self.metrics, "step": self.step, **self.extra},
+                          default=jsonable, indent=1)
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], identity: tuple[str, ...] = ("key", "config_hash", "config")
+                  ) -> CellResult:
+        """A result read back from `to_json` (the identity keys dropped; files are on disk)."""
+        rest = {k: v for k, v in data.items() if k not in identity and k not in ("metrics", "step")}
+        return cls(metrics=dict(data.get("metrics", {})), step=int(data.get("step", 0)), extra=rest)
+
+
+def jsonable(o: Any) -> Any:
+    """numpy values as plain JSON numbers and lists; anything else as its string (`json.dumps`'s
+    `default=` for records holding arrays)."""
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    return str(o)

@@ -38,6 +38,7 @@ from tqdm import tqdm
 from components import dataset as ds
 from components.config import dump, flatten
 from components.objects import load_object
+from components.records import CellResult, jsonable
 from orchestration import tracking as tr
 from orchestration.cells import Cell, count_by_kind, expand
 from orchestration.learners import LabellerLostError
@@ -164,7 +165,7 @@ class Driver:
                 self.superseded[key] = [r.run_id for r in recs if r.status == "FINISHED"]
         self.summary.skipped = len(self.done)
 
-    def _stored_result(self, cell: Cell) -> dict[str, Any] | None:
+    def _stored_result(self, cell: Cell) -> CellResult | None:
         """The result an earlier driver wrote to disk for this very config, if any."""
         f = self.cell_dir(cell) / "result.json"
         if not f.is_file():
@@ -175,7 +176,7 @@ class Driver:
             return None
         if data.get("config_hash") != cell.config_hash:
             return None
-        return {k: v for k, v in data.items() if k not in ("key", "config_hash", "config")}
+        return CellResult.from_json(data)
 
     def _start_run(self, cell: Cell) -> str:
         params = {"cell.key": cell.key, "cell.kind": cell.kind, **flatten(cell.config)}
@@ -192,19 +193,16 @@ class Driver:
             stem = Path(path).stem
             self.tracker.log_datasets(run_id, [(f"{stem}/pool", pool, path, "train"), (f"{stem}/test", test, path, "test")])
 
-    def _record_success(self, cell: Cell, run_id: str, result: dict[str, Any]) -> None:
+    def _record_success(self, cell: Cell, run_id: str, result: CellResult) -> None:
         """Persist to disk first, then log metrics and artifacts, then finish the run."""
         d = self.cell_dir(cell)
         d.mkdir(parents=True, exist_ok=True)
-        files = result.pop("_files", {})
-        for name, blob in files.items():
+        for name, blob in result.files.items():
             p = d / name
             p.parent.mkdir(parents=True, exist_ok=True)
             p.write_bytes(blob)
-        (d / "result.json").write_text(json.dumps({"key": cell.key, "config_hash": cell.config_hash,
-                                                   "config": cell.config, **result}, default=_jsonable, indent=1))
-        self.tracker.log(run_id, result.get("metrics_steps", []) +
-                         [(k, v, result.get("step", 0)) for k, v in result.get("metrics", {}).items()])
+        (d / "result.json").write_text(result.to_json(key=cell.key, config_hash=cell.config_hash, config=cell.config))
+        self.tracker.log(run_id, result.mlflow_metrics())
         self.tracker.log_artifacts(run_id, d)
         self.tracker.finish(run_id)
         for old in self.superseded.pop(cell.key, []):
@@ -326,7 +324,7 @@ class Driver:
             shutil.copy2(path, d / path.name)
             self.tracker.log_datasets(run_id, [(path.stem, ds.read(path), path, "collected")])
             self.running.pop(cell.key, None)
-            self._record_success(cell, run_id, {"metrics": metrics, "dataset": str(path)})
+            self._record_success(cell, run_id, CellResult(metrics, extra={"dataset": str(path)}))
         except Exception:  # noqa: BLE001 - a failing cell is recorded and the rest goes on
             self.running.pop(cell.key, None)
             self._record_failure(cell, run_id, traceback.format_exc())
@@ -407,7 +405,7 @@ class Driver:
             ck.parent.mkdir(parents=True, exist_ok=True)
             ck.write_bytes(rec["checkpoint"])
             (d / f"round{rec['round']:03d}.json").write_text(
-                json.dumps({k: v for k, v in rec.items() if k != "checkpoint"}, default=_jsonable))
+                json.dumps({k: v for k, v in rec.items() if k != "checkpoint"}, default=jsonable))
             records.append(rec)
             self.tracker.log(run_id, round_metrics(rec))
         self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + int(value.get("live_labels", 0))
@@ -423,15 +421,25 @@ class Driver:
         return dest
 
     # ---- learning, baseline and planning cells ------------------------------------------
+    def _worker_inputs(self, cell: Cell) -> dict[str, Any]:
+        """What a cell's worker needs, read here and handed to the pool (which never reads the driver)."""
+        c = cell.config
+        if cell.kind in ("learn", "baseline"):
+            return {"data": self.object_data(c["object"])}
+        learn = self.cells[c["learn_cell"]]
+        ckpt, train_u = self.learned_model(learn, int(c["data_size"]))
+        return {"checkpoint": ckpt, "train_u": train_u, "dataset_meta": self.dataset_meta(learn.config["object"])}
+
     def _deps_state(self, cell: Cell) -> str:
         if any(d in self.failed for d in cell.deps):
             return "blocked"
         return "ready" if all(d in self.done for d in cell.deps) else "wait"
 
     def _run_workers(self, cells: list[Cell], rt: Any) -> None:
-        from orchestration.workers import WorkerPool
+        from orchestration.workers import WorkerPool, cell_result
 
-        pool = WorkerPool(self, rt)
+        pool = WorkerPool(rt, self.cfg.resources, live_labels=self.cfg.learning.labels == "simulator",
+                          simulation=dict(self.cfg.data.simulation))
         pending = list(cells)
         inflight: dict[Any, tuple[Cell, str, Any, int]] = {}  # call -> (cell, run id, actor, attempts)
         retry: dict[str, tuple[str, int]] = {}  # cell key -> (run id, attempts) of a cell whose worker died
@@ -467,7 +475,7 @@ class Driver:
                             self.partial[cell.key] = self._load_rounds(cell, run_id)
                         elif cell.kind != "learn":  # no files of an earlier attempt or config end up in this run
                             shutil.rmtree(self.cell_dir(cell), ignore_errors=True)
-                        call, actor = pool.submit(cell, self.partial.get(cell.key))
+                        call, actor = pool.submit(cell, self._worker_inputs(cell), self.partial.get(cell.key))
                     except NoCapacityError:  # fewer CPUs than workers (a node was lost): wait for a free one
                         retry[cell.key] = (run_id, attempts)
                         pending.insert(0, cell)
@@ -515,7 +523,7 @@ class Driver:
                         self._record_failure(cell, run_id, traceback.format_exc())
                         continue
                     if not finished:  # next round on the same learner, which keeps the data
-                        call, actor = pool.submit(cell, self.partial[cell.key], actor)
+                        call, actor = pool.submit(cell, self._worker_inputs(cell), self.partial[cell.key], actor)
                         inflight[call] = (cell, run_id, actor, attempts)
                         continue
                 pool.free(actor)
@@ -532,19 +540,9 @@ class Driver:
 
                         result = learn_result(self.partial.pop(cell.key), self.live_labels.pop(cell.key, 0))
                     else:
-                        result = pool.finish(cell, done.value)
+                        result = cell_result(cell, done.value)
                     self._record_success(cell, run_id, result)
                 except Exception:  # noqa: BLE001
                     self._record_failure(cell, run_id, traceback.format_exc())
         finally:
             pool.shutdown()
-
-
-def _jsonable(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    return str(o)

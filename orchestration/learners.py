@@ -76,13 +76,15 @@ class LearnerActor:
 
     def run_learning(self, cfg: dict[str, Any], data: dict[str, Any] | None = None,
                      resume: list[dict[str, Any]] | None = None, upto: int | None = None,
-                     sims: list[Any] | None = None) -> dict[str, Any]:
+                     sims: list[Any] | None = None, backend: str = "local") -> dict[str, Any]:
         """Rounds len(resume) … upto of one active-learning run (`components.learning.run`).
 
         The driver calls this a round at a time with the records it already holds as `resume`:
         each round's record reaches the driver (and disk, and MLflow) as soon as it exists, and a
         learner that dies costs only the round in flight — earlier labels are replayed, never
-        asked for again. Checkpoints travel as bytes (torch.save of the payload).
+        asked for again. Checkpoints travel as bytes (torch.save of the payload). With live
+        labels, `sims` are the simulator `Actor`s the driver's runtime started, called through
+        the `backend` runtime (`orchestration.runtime.attach`).
         """
         from components import learning
         from orchestration.sweep_config import learning_config_from
@@ -97,7 +99,9 @@ class LearnerActor:
         labeller: Any = d["pool_y"]
         live = None
         if cfg.get("labels") == "simulator":
-            live = labeller = SimulatorLabeller(sims or [], d)
+            from orchestration.runtime import attach
+
+            live = labeller = SimulatorLabeller(attach(backend), sims or [], d)
         t0 = time.perf_counter()
         records = learning.run(d["pool_u"], labeller, d["test_u"], d["test_y"], kind=cfg["model"],
                                strategy=cfg["strategy"], size_xy=d["size_xy"], object_name=cfg["object"],
@@ -121,14 +125,16 @@ class SimulatorLabeller:
     simulator actors, from the start pose recorded for it in the dataset, and the measured ΔT
     is returned (NaN when the push did not end well: the learner then does not train on it).
 
-    `sims` are simulator actor handles: Ray actor handles on the ray backend, plain
-    `SimulatorActor` instances on the local one. A batch is spread over them and gathered;
-    `labelled` counts the labels delivered, so the driver can check none was lost or doubled.
+    `sims` are simulator `Actor`s (`orchestration.runtime`), called through the runtime `rt`,
+    never around it: a batch is spread over them and gathered, and a simulator that died comes
+    back as the runtime's dead-actor result, raised as LabellerLostError. `labelled` counts the
+    labels delivered, so the driver can check none was lost or doubled.
     """
 
-    def __init__(self, sims: list[Any], data: dict[str, Any]):
+    def __init__(self, rt: Any, sims: list[Any], data: dict[str, Any]):
         if not sims:
             raise ValueError("live labelling needs at least one simulator actor")
+        self.rt = rt
         self.sims = list(sims)
         self.pool_u, self.pool_start, self.pool_push_id = data["pool_u"], data["pool_start"], data["pool_push_id"]
         self._index = {row.tobytes(): i for i, row in enumerate(np.ascontiguousarray(self.pool_u))}
@@ -141,26 +147,19 @@ class SimulatorLabeller:
         except KeyError:
             raise ValueError("live labelling got a push that is not a pool row") from None
 
-    def _run(self, sim: Any, ids: np.ndarray) -> Any:
-        args = (self.pool_push_id[ids].tolist(), self.pool_u[ids], self.pool_start[ids])
-        fn = sim.run_pushes
-        return fn.remote(*args) if hasattr(fn, "remote") else fn(*args)
-
     def __call__(self, u: np.ndarray) -> np.ndarray:
         idx = self._indices(u)
         parts = [p for p in np.array_split(idx, min(len(self.sims), max(1, len(idx)))) if len(p)]
-        futures = [self._run(self.sims[k % len(self.sims)], p) for k, p in enumerate(parts)]
-        rows: list[dict[str, Any]] = []
-        for f in futures:
-            if isinstance(f, list):
-                rows.extend(f)
-                continue
-            import ray
-
-            try:
-                rows.extend(ray.get(f))
-            except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError) as e:
-                raise LabellerLostError(f"a simulator actor died while labelling: {e}") from None
+        calls = [self.rt.submit(self.sims[k % len(self.sims)], "run_pushes", self.pool_push_id[p].tolist(),
+                                self.pool_u[p], self.pool_start[p], tag=k) for k, p in enumerate(parts)]
+        got: dict[int, list[dict[str, Any]]] = {}
+        for done in self.rt.as_completed(calls):
+            if done.actor_died:
+                raise LabellerLostError(f"a simulator actor died while labelling: {done.error}") from None
+            if done.error is not None:
+                raise done.error
+            got[done.call.tag] = done.value
+        rows = [r for k in range(len(calls)) for r in got[k]]  # in the order asked
         if len(rows) != len(idx):
             raise RuntimeError(f"asked for {len(idx)} labels, got {len(rows)}")
         for r in rows:

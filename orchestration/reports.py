@@ -23,7 +23,6 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -58,44 +57,35 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
         raise ConfigError(f"no sweep {sweep!r} in the tracking store {tracker.uri}; sweeps there: {', '.join(known) or '(none)'}")
     parents = client.search_runs([exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'sweep'")
     parent_id = parents[0].info.run_id if parents else None
-    runs = []
-    token = None
-    while True:
-        page = client.search_runs([exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'cell'",
-                                  max_results=1000, page_token=token, order_by=["attributes.start_time ASC"])
-        runs.extend(page)
-        token = page.token
-        if not token:
-            break
-    newest: dict[str, Any] = {}
+    newest: dict[str, tr.RunRow] = {}
     failed_rows = []
-    for r in runs:
-        if r.data.tags.get(tr.TAG_SUPERSEDED):
+    for r in tracker.runs(exp.experiment_id, f"tags.`{tr.TAG_ROLE}` = 'cell'"):
+        if r.tags.get(tr.TAG_SUPERSEDED):
             continue
-        key = r.data.tags.get(tr.TAG_CELL_KEY)
-        if r.info.status == "FINISHED":
+        key = r.tags.get(tr.TAG_CELL_KEY)
+        if r.status == "FINISHED":
             newest[key] = r
-        elif r.info.status == "FAILED":
-            failed_rows.append({"key": key, "error": r.data.tags.get(tr.TAG_ERROR, "")[-300:]})
+        elif r.status == "FAILED":
+            failed_rows.append({"key": key, "error": r.tags.get(tr.TAG_ERROR, "")[-300:]})
     learn_rows, base_rows, plan_rows = [], [], []
     for key, r in newest.items():
-        kind = r.data.tags.get(tr.TAG_CELL_KIND)
-        p = r.data.params
+        kind = r.tags.get(tr.TAG_CELL_KIND)
+        p = r.params
         if kind == "learn":
-            hist = {m: dict(tracker.metric_history(r.info.run_id, m)) for m in LEARN_METRICS}
+            hist = {m: dict(tracker.metric_history(r.run_id, m)) for m in LEARN_METRICS}
             for n in sorted(hist["test_se2"]):
                 learn_rows.append({"object": p["object"], "model": p["model"], "strategy": p["strategy"],
                                    "seed": int(p["seed"]), "n_labelled": int(n),
                                    **{m: hist[m].get(n, math.nan) for m in LEARN_METRICS}})
         elif kind == "baseline":
-            base_rows.append({"object": p["object"], **{m: r.data.metrics.get(m, math.nan) for m in LEARN_METRICS}})
+            base_rows.append({"object": p["object"], **{m: r.metrics.get(m, math.nan) for m in LEARN_METRICS}})
         elif kind == "plan":
             # runs recorded before the protocol was an option were bounded by construction
             plan_rows.append({"task": p["task"], "loop": "closed" if p.get("closed_loop") == "True" else "open",
                               "protocol": p.get("plan_failures", "bounded"), "sampler": p["sampler"],
                               "model": p["model"], "strategy": p["strategy"], "data_size": int(p["data_size"]),
                               "repetition": int(p["repetition"]),
-                              **{m: r.data.metrics.get(m, math.nan) for m in PLAN_METRICS + FAILURE_METRICS}})
+                              **{m: r.metrics.get(m, math.nan) for m in PLAN_METRICS + FAILURE_METRICS}})
     failed = pd.DataFrame(failed_rows, columns=["key", "error"])
     failed = failed[~failed["key"].isin(newest.keys())] if len(failed) else failed
     return SweepRecords(sweep, pd.DataFrame(learn_rows, columns=["object", "model", "strategy", "seed", "n_labelled",

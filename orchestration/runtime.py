@@ -172,6 +172,12 @@ class Runtime(ABC):
         call.ref = self._submit(call)
         return call
 
+    def put(self, value: Any) -> Any:
+        """`value` in the runtime's object store, for passing to many calls without copying it
+        into each (`ray.put` on Ray, where a reference passed as an argument arrives as the value;
+        the value itself in-process)."""
+        return value
+
     def call(self, actor: Actor, method: str, *args: Any, timeout: float | None = None, **kwargs: Any) -> Any:
         """Submit one call and wait for its value (raising its error; TimeoutError after `timeout` s)."""
         done = next(iter(self.as_completed([self.submit(actor, method, *args, **kwargs)], timeout=timeout)))
@@ -283,6 +289,9 @@ class RayRuntime(Runtime):
     def _submit(self, call: Call) -> Any:
         return getattr(call.actor.handle, call.method).remote(*call.args, **call.kwargs)
 
+    def put(self, value: Any) -> Any:
+        return self._ray.put(value)
+
     def as_completed(self, calls: Iterable[Call], timeout: float | None = None) -> Iterator[Done]:
         """As the base class; a result lost with its node counts as a dead actor (the work is redone).
 
@@ -355,6 +364,21 @@ def _probe(address: str, timeout: float = 5.0) -> None:
             pass
     except (OSError, ValueError) as e:
         raise RuntimeConfigError(f"cannot reach a Ray cluster at {address!r}: {e}") from None
+
+
+def attach(backend: str) -> Runtime:
+    """The runtime a worker uses to call actors that another process (the driver) started and
+    handed to it as `Actor`s: in-process for 'local'; for 'ray' the Ray the worker already runs
+    in (it starts nothing, and shutting it down stops only actors it started itself: none)."""
+    if backend == "local":
+        return LocalRuntime()
+    if backend == "ray":
+        import ray
+
+        if not ray.is_initialized():
+            raise RuntimeError("attach('ray') is for code running inside a Ray worker or driver")
+        return RayRuntime()
+    raise RuntimeConfigError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
 
 
 def make_runtime(backend: str, address: str | None = None, num_cpus: int | None = None) -> Runtime:

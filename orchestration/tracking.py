@@ -7,7 +7,7 @@ Why it looks like this:
   ("database is locked"), and a Ray worker on another node cannot see a local sqlite file
   anyway, so workers return results and the driver logs them.
 - Everything goes through `MlflowClient.log_batch` (about 50x cheaper than one call per
-  metric on sqlite), chunked to MLflow's per-call limits.
+  metric on sqlite), which splits a batch into MLflow's per-call limits itself.
 - The default store is embedded: `sqlite:///<repo>/results/mlflow.db` with artifacts under
   `<repo>/results/mlartifacts/<experiment>`; set explicitly so nothing lands relative to the
   current directory. A tracking server URI (`http://...`) replaces it, and is what
@@ -23,9 +23,11 @@ import os
 import subprocess
 import time
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping
 
 from components.config import REPO_ROOT
 from components.errors import ActivePusherError, UserError
@@ -55,8 +57,8 @@ TAG_SOURCE_NAME = "mlflow.source.name"
 TAG_SOURCE_TYPE = "mlflow.source.type"
 DATASET_CONTEXT = "mlflow.data.context"
 
-# MLflow's log_batch limits (per call): 1000 metrics, 100 params, 100 tags; param values ≤ 6000 chars.
-_MAX_METRICS, _MAX_PARAMS, _MAX_TAGS, _MAX_PARAM_VALUE = 1000, 100, 100, 6000
+# MLflow's limit on a param value (characters); `log_batch` chunks batches to its per-call limits itself
+_MAX_PARAM_VALUE = 6000
 
 
 class TrackingError(UserError):
@@ -136,9 +138,53 @@ class CellRecord:
     start_time: int
 
 
-def _chunks(seq: Sequence[Any], n: int) -> Iterable[Sequence[Any]]:
-    for i in range(0, len(seq), n):
-        yield seq[i : i + n]
+@dataclass(frozen=True)
+class RunRow:
+    """One run as `search_runs` returns it in its DataFrame: its tags, params and latest metric
+    values as plain mappings (columns a run does not have are left out)."""
+
+    run_id: str
+    status: str
+    start_time: int  # ms since the epoch
+    tags: dict[str, str]
+    params: dict[str, str]
+    metrics: dict[str, float]
+
+
+def run_rows(frame: Any) -> Iterator[RunRow]:
+    """The rows of an `mlflow.search_runs` DataFrame (columns run_id, status, start_time, tags.*,
+    params.*, metrics.*) as RunRows, in the frame's order."""
+    import pandas as pd
+
+    groups = {pre: [c for c in frame.columns if c.startswith(pre + ".")] for pre in ("tags", "params", "metrics")}
+
+    def part(row: Any, pre: str) -> dict[str, Any]:
+        return {c[len(pre) + 1:]: row[c] for c in groups[pre] if row[c] is not None and not pd.isna(row[c])}
+
+    for _, row in frame.iterrows():
+        start = row["start_time"]
+        yield RunRow(str(row["run_id"]), str(row["status"]),
+                     int(start.value // 1_000_000) if isinstance(start, pd.Timestamp) else int(start or 0),
+                     part(row, "tags"), part(row, "params"), part(row, "metrics"))
+
+
+@contextmanager
+def _fluent_uri(uri: str) -> Iterator[None]:
+    """MLflow's fluent API pointed at `uri` for the duration, then exactly as it was before
+    (its global URI and the MLFLOW_TRACKING_URI variable it sets along)."""
+    import mlflow
+
+    env = os.environ.get("MLFLOW_TRACKING_URI")
+    before = mlflow.get_tracking_uri() if mlflow.is_tracking_uri_set() else None
+    mlflow.set_tracking_uri(uri)
+    try:
+        yield
+    finally:
+        mlflow.set_tracking_uri(before)
+        if env is None:
+            os.environ.pop("MLFLOW_TRACKING_URI", None)
+        else:
+            os.environ["MLFLOW_TRACKING_URI"] = env
 
 
 class Tracker:
@@ -242,20 +288,23 @@ class Tracker:
         if parent_id:
             filt += f" and tags.`{TAG_PARENT}` = '{parent_id}'"
         out: dict[str, list[CellRecord]] = {}
-        token = None
-        while True:
-            page = self.client.search_runs([experiment_id], filter_string=filt, max_results=1000,
-                                           order_by=["attributes.start_time ASC"], page_token=token)
-            for r in page:
-                key = r.data.tags.get(TAG_CELL_KEY)
-                if key is None or r.data.tags.get(TAG_SUPERSEDED):
-                    continue
-                out.setdefault(key, []).append(CellRecord(
-                    r.info.run_id, r.info.status, r.data.tags.get(TAG_CONFIG_HASH, ""), r.info.start_time))
-            token = page.token
-            if not token:
-                break
+        for r in self.runs(experiment_id, filt):
+            key = r.tags.get(TAG_CELL_KEY)
+            if key is None or r.tags.get(TAG_SUPERSEDED):
+                continue
+            out.setdefault(key, []).append(CellRecord(r.run_id, r.status, r.tags.get(TAG_CONFIG_HASH, ""),
+                                                      r.start_time))
         return out
+
+    def runs(self, experiment_id: str, filter_string: str = "") -> list[RunRow]:
+        """Every run of the experiment matching the filter, oldest first: MLflow's `search_runs`
+        to a DataFrame (it pages through the store itself), read as RunRows."""
+        import mlflow
+
+        with _fluent_uri(self.uri):
+            frame = mlflow.search_runs([experiment_id], filter_string=filter_string,
+                                       order_by=["attributes.start_time ASC"], output_format="pandas")
+        return list(run_rows(frame))
 
     def start_cell(self, experiment_id: str, parent_id: str, key: str, kind: str, config_hash: str,
                    params: Mapping[str, Any], tags: Mapping[str, str] = (), sweep: str = "") -> str:
@@ -287,12 +336,7 @@ class Tracker:
               if v is not None and not (isinstance(v, float) and math.isnan(v))]
         ps = [Param(_clean_key(k), _param_value(v)) for k, v in (params or {}).items()]
         ts = [RunTag(k, str(v)) for k, v in (tags or {}).items()]
-        for chunk in _chunks(ps, _MAX_PARAMS):
-            self.client.log_batch(run_id, params=chunk)
-        for chunk in _chunks(ts, _MAX_TAGS):
-            self.client.log_batch(run_id, tags=chunk)
-        for chunk in _chunks(ms, _MAX_METRICS):
-            self.client.log_batch(run_id, metrics=chunk)
+        self.client.log_batch(run_id, metrics=ms, params=ps, tags=ts)  # chunked to MLflow's limits by MLflow
 
     def log_datasets(self, run_id: str, datasets: Iterable[tuple[str, Any, str | Path, str]]) -> None:
         """Record datasets as the run's MLflow dataset inputs (the UI's Dataset column): each is

@@ -6,6 +6,12 @@ behind idle actors forever, so the pool keeps the number of live actors within t
 CPUs itself: simulators for live labelling are reserved first (learners block on them), the
 remaining slots go to learners and planners, and an idle actor of one kind is released when
 another kind needs its CPU. Learning cells are preferred by the driver (planning needs them).
+
+The pool only runs what it is given: the driver decides which cell runs and hands over its
+inputs (an object's arrays, a checkpoint); the pool returns calls, and the driver reads their
+results. An object's arrays go into the runtime's object store once (`Runtime.put`, `ray.put` on
+Ray) and every learner call gets the reference, instead of the pool tracking which learner holds
+which object. `cell_result` turns a finished worker's value into what the driver records.
 """
 
 from __future__ import annotations
@@ -18,24 +24,28 @@ import pandas as pd
 from orchestration.cells import Cell
 from orchestration.learners import LearnerActor
 from components.metrics import labelled_count, learning_metrics, plan_metrics
+from components.records import CellResult
 from orchestration.planners import PlannerActor
 
 KIND_ACTOR = {"learn": "learner", "baseline": "learner", "plan": "planner"}
 
 
 class WorkerPool:
-    def __init__(self, driver: Any, rt: Any):
-        self.d = driver
+    """Worker actors within the cluster's CPUs. `resources` is the sweep's `resources` section;
+    `live_labels` whether learners label with simulators (whose CPUs are then reserved) and
+    `simulation` the SimConfig values those simulators run with."""
+
+    def __init__(self, rt: Any, resources: Any, live_labels: bool = False, simulation: dict[str, Any] | None = None):
         self.rt = rt
-        res = driver.cfg.resources
+        res = resources
         self.threads = res.torch_threads
         cpus = max(1, int(rt.num_cpus))
-        live = driver.cfg.learning.labels == "simulator"
-        self.n_sims = (res.simulators or max(1, cpus // 4)) if live else 0
+        self.n_sims = (res.simulators or max(1, cpus // 4)) if live_labels else 0
+        self.simulation = dict(simulation or {})
         self.asked = {"learner": res.learners, "planner": res.planners}
         self.idle: dict[str, list[Any]] = {"learner": [], "planner": []}
         self.busy: dict[Any, str] = {}
-        self.loaded: dict[int, set[str]] = {}  # learner actor id -> objects it holds
+        self.data_refs: dict[str, Any] = {}  # object -> its arrays in the runtime's object store
         self.sims: dict[str, list[Any]] = {}  # object -> its simulator actors (live labels, one object at a time)
         self.on_object: dict[int, str] = {}  # learner actor id -> object of the cell it runs
 
@@ -73,12 +83,10 @@ class WorkerPool:
             while self._count("learner") + self._count("planner") >= slots and self.idle[k]:
                 self._kill(self.idle[k].pop())  # give its CPU to the cell that needs it (a lost node: fewer CPUs)
         cls = LearnerActor if kind == "learner" else PlannerActor
-        a = self.rt.start_running(cls, self.threads, num_cpus=1)  # its pid: tests kill workers by it
-        self.loaded[a.id] = set()
-        return a
+        return self.rt.start_running(cls, self.threads, num_cpus=1)  # its pid: tests kill workers by it
 
     def _kill(self, actor: Any) -> None:
-        self.loaded.pop(actor.id, None)
+        self.on_object.pop(actor.id, None)
         self.rt.kill(actor)
 
     def free(self, actor: Any) -> None:
@@ -122,7 +130,7 @@ class WorkerPool:
             from components.objects import load_object
             from orchestration.actors import SimulatorActor
 
-            ctor = (load_object(obj).model_dump(mode="json"), None, None, dict(self.d.cfg.data.simulation))
+            ctor = (load_object(obj).model_dump(mode="json"), None, None, self.simulation)
             self.sims[obj] = [self.rt.start_running(SimulatorActor, *ctor, num_cpus=1) for _ in range(self.n_sims)]
         return self.sims[obj]
 
@@ -147,8 +155,12 @@ class WorkerPool:
             self.rt.kill(a)
 
     # ---- cells ----------------------------------------------------------------------------
-    def submit(self, cell: Cell, records: list[dict[str, Any]] | None = None, actor: Any = None) -> tuple[Any, Any]:
-        """Start a cell (or, for learning, its next round) on a free actor or on `actor`."""
+    def submit(self, cell: Cell, inputs: dict[str, Any], records: list[dict[str, Any]] | None = None,
+               actor: Any = None) -> tuple[Any, Any]:
+        """Start a cell (or, for learning, its next round) on a free actor or on `actor`.
+
+        `inputs` come from the driver: {"data": the object's arrays} for learning and baseline
+        cells, {"checkpoint", "train_u", "dataset_meta"} for planning cells."""
         kind = KIND_ACTOR[cell.kind]
         if actor is None or not actor.alive:
             actor = self._actor(kind)
@@ -156,35 +168,33 @@ class WorkerPool:
         c = cell.config
         if kind == "learner":
             obj = c["object"]
-            data = None
-            if obj not in self.loaded.get(actor.id, set()):  # ship the object's data once per actor
-                data = self.d.object_data(obj)
-                self.loaded.setdefault(actor.id, set()).add(obj)
+            if obj not in self.data_refs:  # into the object store once; every learner reads it from there
+                self.data_refs[obj] = self.rt.put(inputs["data"])
+            data = self.data_refs[obj]
             self.on_object[actor.id] = obj
             if cell.kind == "baseline":
                 return self.rt.submit(actor, "run_baseline", c, data), actor
             records = records or []
-            sims = [a.handle for a in self.simulators(obj)] if c["labels"] == "simulator" else None
+            sims = self.simulators(obj) if c["labels"] == "simulator" else None
             resume = [dict(r, checkpoint=None) for r in records]
             if resume:
                 resume[-1]["checkpoint"] = records[-1]["checkpoint"]
-            return self.rt.submit(actor, "run_learning", c, data, resume, len(records), sims), actor
-        learn = self.d.cells[c["learn_cell"]]
-        ckpt, train_u = self.d.learned_model(learn, int(c["data_size"]))
-        meta = self.d.dataset_meta(learn.config["object"])
-        return self.rt.submit(actor, "run_plan", c, ckpt, train_u, meta), actor
-
-    def finish(self, cell: Cell, value: dict[str, Any]) -> dict[str, Any]:
-        """A worker's return value → what the driver records (metrics, stepped metrics, files)."""
-        if cell.kind == "baseline":
-            return {"metrics": value["metrics"], "step": 0}
-        recs = value["records"]  # ProblemRecords
-        files = dict(value.get("files", {}))
-        files["problems.csv"] = pd.DataFrame([r.to_dict() for r in recs]).to_csv(index=False).encode()
-        return {"metrics": plan_metrics(recs), "step": int(cell.config["data_size"]), "_files": files}
+            return self.rt.submit(actor, "run_learning", c, data, resume, len(records), sims, self.rt.name), actor
+        return self.rt.submit(actor, "run_plan", c, inputs["checkpoint"], inputs["train_u"],
+                              inputs["dataset_meta"]), actor
 
 
-def learn_result(records: list[dict[str, Any]], live_labels: int) -> dict[str, Any]:
+def cell_result(cell: Cell, value: dict[str, Any]) -> CellResult:
+    """A baseline or planning worker's return value → what the driver records (metrics, step, files)."""
+    if cell.kind == "baseline":
+        return CellResult(value["metrics"])
+    recs = value["records"]  # ProblemRecords
+    files = dict(value.get("files", {}))
+    files["problems.csv"] = pd.DataFrame([r.to_dict() for r in recs]).to_csv(index=False).encode()
+    return CellResult(plan_metrics(recs), int(cell.config["data_size"]), files)
+
+
+def learn_result(records: list[dict[str, Any]], live_labels: int) -> CellResult:
     """The finished learning cell: summary metrics and its files (chosen indices, curve)."""
     import json
 
@@ -194,7 +204,7 @@ def learn_result(records: list[dict[str, Any]], live_labels: int) -> dict[str, A
     files = {"chosen_indices.json": json.dumps(chosen, indent=1).encode(),
              "train_indices.json": json.dumps([int(x) for x in last["labelled"]]).encode(),
              "learning_curve.png": _curve_png(records)}
-    return {"metrics": learning_metrics(records, live_labels), "step": labelled_count(last), "_files": files}
+    return CellResult(learning_metrics(records, live_labels), labelled_count(last), files)
 
 
 def train_indices_at(train_indices: list[int], n: int) -> np.ndarray:
