@@ -6,6 +6,7 @@ from a planner worker to the driver, written as a row of `problems.csv` and scor
 (`rec["success"]`, `dict(rec)`), so tables and older callers that index by column name keep
 working while the fields are typed and named in one place; its field order is the column order.
 
+`RoundRecord` is one active-learning round (learner → driver → disk, MLflow and resume);
 `CellResult` is what a finished sweep cell leaves: its metrics (to MLflow), its files, and its
 `result.json` (to disk first, so nothing computed is lost if the store then fails).
 """
@@ -22,8 +23,39 @@ from typing import Any
 from components.outcomes import Failure
 
 
+class _Record(Mapping[str, Any]):
+    """A dataclass record that reads as a read-only mapping of its fields, in field order, and
+    serializes itself. Fields in `_omit_if_none` appear only when set; fields in `_hidden`
+    (bulky payloads such as a checkpoint) never appear in the mapping or its JSON."""
+
+    _omit_if_none: tuple[str, ...] = ()
+    _hidden: tuple[str, ...] = ()
+
+    def _names(self) -> list[str]:
+        return [f.name for f in dataclasses.fields(self)  # type: ignore[arg-type]
+                if f.name not in self._hidden and (f.name not in self._omit_if_none or getattr(self, f.name) is not None)]
+
+    def __getitem__(self, key: str) -> Any:
+        if key not in self._names():
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values (enums as their strings), in field order: a CSV/parquet row or JSON."""
+        return {k: (v.value if isinstance(v, Failure) else v) for k, v in ((k, getattr(self, k)) for k in self._names())}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), default=jsonable)
+
+
 @dataclass(frozen=True)
-class ProblemRecord(Mapping[str, Any]):
+class ProblemRecord(_Record):
     """One planning problem: who planned it (filled by `plan_and_evaluate`), where it started,
     how it ended, and the planner's figures (see `components.evaluation` for their meaning)."""
 
@@ -61,28 +93,7 @@ class ProblemRecord(Mapping[str, Any]):
     plan_mean_variance: float = math.nan
     figure: str | None = None  # the problem's figure, when one was drawn
 
-    # ---- a read-only mapping of its columns (figure only when there is one)
-    def _names(self) -> list[str]:
-        return [f.name for f in dataclasses.fields(self) if f.name != "figure" or self.figure is not None]
-
-    def __getitem__(self, key: str) -> Any:
-        if key not in self._names():
-            raise KeyError(key)
-        return getattr(self, key)
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._names())
-
-    def __len__(self) -> int:
-        return len(self._names())
-
-    # ---- serialization
-    def to_dict(self) -> dict[str, Any]:
-        """Plain values (the failure as its string), in column order: a CSV/parquet row or JSON."""
-        return {k: (str(v) if isinstance(v, Failure) else v) for k, v in ((k, getattr(self, k)) for k in self._names())}
-
-    def to_json(self) -> str:
-        return json.dumps(self.to_dict())
+    _omit_if_none = ("figure",)
 
     @classmethod
     def from_dict(cls, row: Mapping[str, Any]) -> ProblemRecord:
@@ -95,6 +106,45 @@ class ProblemRecord(Mapping[str, Any]):
 
     def with_figure(self, path: str | None) -> ProblemRecord:
         return dataclasses.replace(self, figure=path)
+
+
+@dataclass(frozen=True)
+class RoundRecord(_Record):
+    """One round of an active-learning run (`components.learning.run`'s per-round record) as it
+    travels from a learner to the driver: the round's test errors, the pool indices labelled
+    just before its fit (`chosen`, with their effects), all labelled so far, and the fit's
+    figures. The model checkpoint rides along as bytes (`checkpoint`), kept out of the mapping
+    and of the JSON (`rounds/roundNNN.json`), since it is written to its own file."""
+
+    round: int
+    n_labelled: int  # usable labels so far (failed pushes are recorded but not trained on)
+    n_failed: int
+    test_se2: float
+    test_position: float
+    test_rotation: float
+    chosen: list[int]
+    chosen_effects: list[list[float]]
+    labelled: list[int]
+    train_loss: float | None = None
+    fit_seconds: float = 0.0
+    select_seconds: float = 0.0
+    checkpoint: bytes | None = dataclasses.field(default=None, repr=False, compare=False)
+
+    _hidden = ("checkpoint",)
+
+    @classmethod
+    def from_dict(cls, row: Mapping[str, Any], checkpoint: bytes | None = None) -> RoundRecord:
+        """A round from `learning.run`'s record or from its JSON (its own checkpoint dropped:
+        pass the bytes as `checkpoint`)."""
+        names = {f.name for f in dataclasses.fields(cls)} - {"checkpoint"}
+        return cls(**{k: v for k, v in row.items() if k in names}, checkpoint=checkpoint)
+
+    def with_checkpoint(self, checkpoint: bytes | None) -> RoundRecord:
+        return dataclasses.replace(self, checkpoint=checkpoint)
+
+    def for_learner(self) -> dict[str, Any]:
+        """The plain record `learning.run(resume=…)` replays (checkpoint bytes included, or None)."""
+        return {**self.to_dict(), "checkpoint": self.checkpoint}
 
 
 @dataclass

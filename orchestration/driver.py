@@ -38,7 +38,7 @@ from tqdm import tqdm
 from components import dataset as ds
 from components.config import dump, flatten
 from components.objects import load_object
-from components.records import CellResult, jsonable
+from components.records import CellResult, RoundRecord
 from orchestration import tracking as tr
 from orchestration.cells import Cell, count_by_kind, expand
 from orchestration.learners import LabellerLostError
@@ -138,7 +138,7 @@ class Driver:
         self.summary = SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
         self._data: dict[str, dict[str, Any]] = {}
         self._frames: dict[str, tuple[Any, Any]] = {}  # object -> (pool, test) DataFrames, for MLflow inputs
-        self.partial: dict[str, list[dict[str, Any]]] = {}  # learning cell -> rounds so far (with checkpoints)
+        self.partial: dict[str, list[RoundRecord]] = {}  # learning cell -> rounds so far (with checkpoints)
         self.live_labels: dict[str, int] = {}
         self.bar: tqdm | None = None
         self.running: dict[str, float] = {}
@@ -368,7 +368,7 @@ class Driver:
     def _rounds_dir(self, cell: Cell) -> Path:
         return self.cell_dir(cell) / "rounds"
 
-    def _load_rounds(self, cell: Cell, run_id: str) -> list[dict[str, Any]]:
+    def _load_rounds(self, cell: Cell, run_id: str) -> list[RoundRecord]:
         """Rounds an earlier driver finished for this very config (hash-checked), re-logged to the new run."""
         d = self._rounds_dir(cell)
         stamp = d / "config_hash"
@@ -382,12 +382,11 @@ class Driver:
             f = d / f"round{r:03d}.json"
             if not f.is_file():
                 break
-            rec = json.loads(f.read_text())
+            rec = RoundRecord.from_dict(json.loads(f.read_text()))
             ck = self.cell_dir(cell) / "checkpoints" / f"n{labelled_count(rec)}.pt"
             if not ck.is_file():
                 break
-            rec["checkpoint"] = ck.read_bytes()
-            records.append(rec)
+            records.append(rec.with_checkpoint(ck.read_bytes()))
         self.tracker.log(run_id, [m for rec in records for m in round_metrics(rec)])
         return records
 
@@ -403,9 +402,8 @@ class Driver:
         for rec in value["rounds"]:
             ck = self.cell_dir(cell) / "checkpoints" / f"n{labelled_count(rec)}.pt"
             ck.parent.mkdir(parents=True, exist_ok=True)
-            ck.write_bytes(rec["checkpoint"])
-            (d / f"round{rec['round']:03d}.json").write_text(
-                json.dumps({k: v for k, v in rec.items() if k != "checkpoint"}, default=jsonable))
+            ck.write_bytes(rec.checkpoint)
+            (d / f"round{rec.round:03d}.json").write_text(rec.to_json())
             records.append(rec)
             self.tracker.log(run_id, round_metrics(rec))
         self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + int(value.get("live_labels", 0))

@@ -1,7 +1,7 @@
 """The learner actor: holds one object's pool and test set and runs active-learning cells on
 them by calling `components.learning`. Thin on purpose: all science is in components.
 
-Results go back to the driver as plain data (records per round, checkpoint payloads as bytes),
+Results go back to the driver as plain data (a `RoundRecord` per round, its checkpoint as bytes),
 because only the driver writes to the tracking store and to results/ — a learner on another
 node has neither.
 
@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from components.errors import ActivePusherError
+from components.records import RoundRecord
 
 
 def _torch_threads(n: int) -> None:
@@ -75,7 +76,7 @@ class LearnerActor:
         return {"metrics": test_errors(predict(model, d["test_u"]), d["test_y"])}
 
     def run_learning(self, cfg: dict[str, Any], data: dict[str, Any] | None = None,
-                     resume: list[dict[str, Any]] | None = None, upto: int | None = None,
+                     resume: list[RoundRecord] | None = None, upto: int | None = None,
                      sims: list[Any] | None = None, backend: str = "local") -> dict[str, Any]:
         """Rounds len(resume) … upto of one active-learning run (`components.learning.run`).
 
@@ -93,7 +94,7 @@ class LearnerActor:
         lc = learning_config_from(cfg)
         upto = lc.rounds if upto is None else min(int(upto), lc.rounds)
         lc = lc.model_copy(update={"rounds": upto})
-        prior = [dict(r) for r in resume or []]
+        prior = [r.for_learner() for r in resume or []]  # RoundRecords → the plain records learning.run replays
         if prior and isinstance(prior[-1].get("checkpoint"), (bytes, bytearray)):
             prior[-1]["checkpoint"] = payload_from_bytes(prior[-1]["checkpoint"])
         labeller: Any = d["pool_y"]
@@ -106,11 +107,7 @@ class LearnerActor:
         records = learning.run(d["pool_u"], labeller, d["test_u"], d["test_y"], kind=cfg["model"],
                                strategy=cfg["strategy"], size_xy=d["size_xy"], object_name=cfg["object"],
                                config=lc, seed=int(cfg["seed"]), resume=prior)
-        new = []
-        for rec in records[len(prior):]:
-            out = learning.summary(rec)
-            out["checkpoint"] = payload_bytes(rec["checkpoint"])
-            new.append(out)
+        new = [RoundRecord.from_dict(rec, checkpoint=payload_bytes(rec["checkpoint"])) for rec in records[len(prior):]]
         return {"rounds": new, "seconds": time.perf_counter() - t0,
                 "live_labels": live.labelled if live is not None else 0,
                 "live_statuses": live.statuses if live is not None else {}}

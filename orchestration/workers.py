@@ -24,7 +24,7 @@ import pandas as pd
 from orchestration.cells import Cell
 from orchestration.learners import LearnerActor
 from components.metrics import labelled_count, learning_metrics, plan_metrics
-from components.records import CellResult
+from components.records import CellResult, RoundRecord
 from orchestration.planners import PlannerActor
 
 KIND_ACTOR = {"learn": "learner", "baseline": "learner", "plan": "planner"}
@@ -155,7 +155,7 @@ class WorkerPool:
             self.rt.kill(a)
 
     # ---- cells ----------------------------------------------------------------------------
-    def submit(self, cell: Cell, inputs: dict[str, Any], records: list[dict[str, Any]] | None = None,
+    def submit(self, cell: Cell, inputs: dict[str, Any], records: list[RoundRecord] | None = None,
                actor: Any = None) -> tuple[Any, Any]:
         """Start a cell (or, for learning, its next round) on a free actor or on `actor`.
 
@@ -176,9 +176,8 @@ class WorkerPool:
                 return self.rt.submit(actor, "run_baseline", c, data), actor
             records = records or []
             sims = self.simulators(obj) if c["labels"] == "simulator" else None
-            resume = [dict(r, checkpoint=None) for r in records]
-            if resume:
-                resume[-1]["checkpoint"] = records[-1]["checkpoint"]
+            # the rounds so far, replayed; only the last one's checkpoint travels (the model to continue from)
+            resume = [r.with_checkpoint(None) for r in records[:-1]] + records[-1:]
             return self.rt.submit(actor, "run_learning", c, data, resume, len(records), sims, self.rt.name), actor
         return self.rt.submit(actor, "run_plan", c, inputs["checkpoint"], inputs["train_u"],
                               inputs["dataset_meta"]), actor
@@ -194,7 +193,7 @@ def cell_result(cell: Cell, value: dict[str, Any]) -> CellResult:
     return CellResult(plan_metrics(recs), int(cell.config["data_size"]), files)
 
 
-def learn_result(records: list[dict[str, Any]], live_labels: int) -> CellResult:
+def learn_result(records: list[RoundRecord], live_labels: int) -> CellResult:
     """The finished learning cell: summary metrics and its files (chosen indices, curve)."""
     import json
 

@@ -159,3 +159,61 @@ def test_the_model_world_returns_the_one_push_outcome_type():
     out = ModelWorld(task, physics_predictor(task.size_xy)).push(np.array([-0.3, 0.0, 0.0]), np.array([2.0, 0.0, 0.05]))
     assert isinstance(out, PushResult) and out.status is Status.OK and out.end_pose[0] > -0.3
     assert np.allclose(out.object_path[-1], out.end_pose)
+
+
+# --- rounds and cell results cross the driver as typed records --------------------------------
+
+
+def test_a_learning_round_record_round_trips_without_its_checkpoint():
+    from components.records import RoundRecord
+
+    raw = {"round": 1, "n_labelled": 19, "n_failed": 1, "test_se2": 0.02, "test_position": 0.01, "test_rotation": 0.05,
+           "chosen": [4, 7], "chosen_effects": [[0.1, 0.0, 0.0], [math.nan] * 3], "labelled": list(range(20)),
+           "train_loss": None, "fit_seconds": 0.5, "select_seconds": 0.25, "checkpoint": {"state": "payload"}}
+    rec = RoundRecord.from_dict(raw, checkpoint=b"ckpt")
+    assert "checkpoint" not in rec and "checkpoint" not in json.loads(rec.to_json())
+    assert rec.checkpoint == b"ckpt" and rec["labelled"] == list(range(20)) and rec.get("train_loss") is None
+    back = RoundRecord.from_dict(json.loads(rec.to_json()))
+    assert back.to_json() == rec.to_json() and back.checkpoint is None
+    assert rec.for_learner()["checkpoint"] == b"ckpt" and list(rec.for_learner())[:3] == ["round", "n_labelled", "n_failed"]
+
+
+def test_a_cell_result_is_its_result_json_and_its_mlflow_metrics():
+    from components.records import CellResult
+
+    res = CellResult({"success_rate": 0.5, "pushes": 3.0}, step=40, files={"problems.csv": b"x"})
+    data = json.loads(res.to_json(key="plan/x", config_hash="abc", config={"a": 1}))
+    assert data == {"key": "plan/x", "config_hash": "abc", "config": {"a": 1}, "metrics": res.metrics, "step": 40}
+    back = CellResult.from_json(data)
+    assert back.metrics == res.metrics and back.step == 40 and back.files == {}
+    assert back.mlflow_metrics() == [("success_rate", 0.5, 40), ("pushes", 3.0, 40)]
+    # a data cell's result as earlier drivers wrote it (no step) reads as step 0 with its extras
+    old = CellResult.from_json({"key": "data/mug", "config_hash": "h", "config": {}, "metrics": {"pushes": 5},
+                                "dataset": "d.parquet"})
+    assert old.step == 0 and old.extra == {"dataset": "d.parquet"}
+
+
+# --- the live labeller goes through the Runtime -----------------------------------------------------
+
+
+def test_the_live_labeller_calls_simulators_through_the_runtime():
+    from components.objects import load_object
+    from orchestration.actors import SimulatorActor
+    from orchestration.learners import LabellerLostError, SimulatorLabeller
+    from orchestration.runtime import LocalRuntime
+
+    pool_u = np.array([[0, 0.0, 0.05], [1, 0.1, 0.04], [2, -0.1, 0.03], [3, 0.0, 0.02]])
+    data = {"pool_u": pool_u, "pool_start": np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.5], [-0.1, 0.1, 1.0],
+                                                      [0.0, -0.1, -1.0]]), "pool_push_id": np.arange(4)}
+    obj = load_object("cracker_box").model_dump(mode="json")
+    with LocalRuntime() as rt:
+        sims = [rt.start_actor(SimulatorActor, obj) for _ in range(2)]
+        labeller = SimulatorLabeller(rt, sims, data)
+        got = labeller(pool_u[[2, 0, 3]])  # in the order asked, whichever simulator ran which
+        want = SimulatorActor(obj).run_pushes([2, 0, 3], pool_u[[2, 0, 3]], data["pool_start"][[2, 0, 3]])
+        assert np.allclose(got, [[r["dx"], r["dy"], r["dtheta"]] for r in want], equal_nan=True)
+        assert labeller.labelled == 3 and sum(labeller.statuses.values()) == 3
+        rt.kill(sims[1])  # a simulator lost: the runtime reports it, the labeller raises it as such
+        with pytest.raises(LabellerLostError, match="died while labelling"):
+            labeller(pool_u[[0, 1]])
+        assert labeller.labelled == 3  # nothing counted from the lost batch
