@@ -2,9 +2,11 @@
 
 Open loop: the planned pushes run one after another, each from the object's measured pose
 (MuJoCo with the finite table and the obstacles as real bodies). Closed loop: a plan that ends
-valid but short of the goal is replanned from the measured pose within `replan_time`, up to
-`max_pushes` pushes in all. Execution stops at the goal (a robot would) or at the first
-invalid push (hit an obstacle, fell off the table, or a push the simulator could not finish).
+valid but short of the goal is replanned from the measured pose within `replan_time`. Both loops
+have the same budget of `max_pushes` pushes per problem (the paper's horizon of 10 control
+steps): an open-loop plan longer than that is cut at the budget ('push_budget'), as a closed loop
+stops replanning there. Execution stops at the goal (a robot would) or at the first invalid push
+(hit an obstacle, fell off the table, or a push the simulator could not finish).
 
 Plans end inside the task's planning target; success is judged with the success goal.
 Per problem: success (the goal reached at some step, never invalid before), invalid, whether
@@ -205,7 +207,9 @@ def evaluate_problem(
     log = SequenceResult(start=np.asarray(start, dtype=np.float64))
     if not closed_loop:
         if plan.solved:
-            execute(task, plan, world, log)
+            execute(task, plan, world, log, max_pushes=p.max_pushes)  # the budget of both loops
+            if log.reached_at is None and log.invalid_at is None and log.n_pushes < plan.n_pushes:
+                log.failure = Failure.PUSH_BUDGET  # the plan goes on beyond the budget
         else:
             log.failure = Failure.PLAN_FAILED
     else:

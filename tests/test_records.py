@@ -217,3 +217,31 @@ def test_the_live_labeller_calls_simulators_through_the_runtime():
         with pytest.raises(LabellerLostError, match="died while labelling"):
             labeller(pool_u[[0, 1]])
         assert labeller.labelled == 3  # nothing counted from the lost batch
+
+
+# --- one push budget for both loops ----------------------------------------------------------------
+
+
+class _LongPlanner(_ReplanningPlanner):
+    """An exact plan of `k` small pushes that never reaches the goal."""
+
+    def __init__(self, task, k):
+        super().__init__(task, AssertionError("open loop never replans"))
+        self.k = k
+
+    def solve(self, start, seed, time_limit=None, mode=None):
+        step = np.array([0.02, 0.0, 0.0])
+        return Plan(start=start, states=np.array([start + i * step for i in range(self.k + 1)]),
+                    pushes=np.tile([2.0, 0.0, 0.02], (self.k, 1)), effects=np.tile(step, (self.k, 1)), solved=True,
+                    status="exact", goal_distance=0.1, planning_time=0.0, propagations=self.k, path_length=0.02 * self.k)
+
+
+@pytest.mark.parametrize("closed_loop", [False, True])
+def test_the_push_budget_bounds_open_and_closed_loop_alike(closed_loop):
+    task = load_task("push_to_region", ["planner.mode=first", "planner.max_pushes=3"])
+    start = np.array([-0.5, 0.0, 0.0])
+    out = evaluate_problem(task, _LongPlanner(task, 5), _StepWorld(), start, seed=0, closed_loop=closed_loop)
+    assert out.record.pushes_used == 3 and out.record.failure is Failure.PUSH_BUDGET and out.record.replans == 0
+    # a plan within the budget runs to its end in open loop and is short of the goal there
+    short = evaluate_problem(task, _LongPlanner(task, 2), _StepWorld(), start, seed=0)
+    assert short.record.pushes_used == 2 and short.record.failure is Failure.SHORT_OF_GOAL

@@ -114,7 +114,7 @@ class PlannerConfig(StrictModel):
     sigma: Positive = 0.005  # noise of the GP posterior used by the active sampler
     motion_checks: Annotated[int, Field(ge=1)] = 6  # poses checked along each push
     replan_time: Positive = 1.0  # s per closed-loop replan
-    max_pushes: Annotated[int, Field(ge=1)] = 10  # closed-loop budget of pushes in all
+    max_pushes: Annotated[int, Field(ge=1)] = 10  # budget of pushes per problem, open and closed loop alike
     # weight of rotation in SST's SE(2) state metric (selection/pruning radii, nearest neighbour,
     # the path-length objective and the reported path length): OMPL's SE2 default, as the authors
     # ran it. Not the paper's error weight w_o = 0.2 (components.se2.W_ORIENTATION), which the
