@@ -29,7 +29,6 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
-
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from components.errors import UserError

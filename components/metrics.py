@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -125,5 +126,9 @@ def plan_metrics(problems: Iterable[Mapping[str, Any]]) -> dict[str, float]:
         "replans": mean("replans"),
     }
     for reason in EXECUTION_FAILURES:
-        out[f"failed_{reason}_rate"] = rate(lambda r, why=reason: not r["success"] and r["failure"] == why)
+        out[f"failed_{reason}_rate"] = rate(partial(_failed_because, why=reason))
     return out
+
+
+def _failed_because(r: Mapping[str, Any], why: Failure) -> bool:
+    return not r["success"] and r["failure"] == why

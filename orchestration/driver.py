@@ -38,6 +38,7 @@ from tqdm import tqdm
 from components import dataset as ds
 from components.config import dump, flatten
 from components.objects import load_object
+from components.outcomes import Status
 from components.records import CellResult, RoundRecord
 from orchestration import tracking as tr
 from orchestration.cells import Cell, count_by_kind, expand
@@ -309,7 +310,7 @@ class Driver:
                 with self.timing.measure("collection"):
                     rep = collect(job, rt, progress=False, on_shard=shown)
                 restarts += rep.restarts
-                n_ok = rep.statuses.get("ok", 0)
+                n_ok = rep.statuses.get(Status.OK, 0)
                 if n_ok >= need:
                     break
                 # too many pushes fell off or did not settle: collect more of the same seed

@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from orchestration.cells import Cell
-from orchestration.learners import LearnerActor
 from components.metrics import labelled_count, learning_metrics, plan_metrics
 from components.records import CellResult, RoundRecord
+from orchestration.cells import Cell
+from orchestration.learners import LearnerActor
 from orchestration.planners import PlannerActor
 
 KIND_ACTOR = {"learn": "learner", "baseline": "learner", "plan": "planner"}

@@ -31,7 +31,7 @@ RECORD_KEYS = {"success", "invalid", "failure", "tracking_error_state", "trackin
 
 @pytest.mark.parametrize("name", ["push_to_region", "push_to_edge"])
 def test_with_the_planning_model_as_the_world_the_executed_path_is_the_plan(name):
-    task = load_task(name, RESOLVE)
+    task = load_task(name, RESOLVE + ["planner.max_pushes=50"])  # a budget that never cuts these plans short
     pred = physics_predictor(task.size_xy)
     planner = Planner(task, pred)
     for i, start in enumerate(task.problems(2, 1)):

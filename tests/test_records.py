@@ -16,7 +16,13 @@ from components.config import ConfigError
 from components.errors import UserError
 from components.evaluation import ModelWorld, evaluate_problem
 from components.metrics import FAILURE_METRICS, plan_metrics
-from components.outcomes import EXECUTION_FAILURES, Failure, PushResult, SequenceResult, Status
+from components.outcomes import (
+    EXECUTION_FAILURES,
+    Failure,
+    PushResult,
+    SequenceResult,
+    Status,
+)
 from components.planning import load_task
 from components.planning.planner import Plan
 from components.planning.predictors import PlanningModelError, physics_predictor
