@@ -122,6 +122,7 @@ class WorkerPool:
         self.busy.clear()
         for obj in list(self.sims):
             self._stop_simulators(obj)
+        self.data_refs.clear()  # lets the object store free the arrays
 
     # ---- live-labelling simulators ----------------------------------------------------------
     def simulators(self, obj: str) -> list[Any]:

@@ -1,6 +1,7 @@
 """Records that cross layers: statuses and failure reasons as shared enums that keep their
-strings, one push-outcome type, typed problem records and dataset metadata, the dataset's format
-version checked, and narrow catches (a model error in a closed-loop replan is not an invalid start)."""
+strings, one push-outcome type, typed problem, round and cell records and dataset metadata, the
+dataset's format version checked, narrow catches (a model error in a closed-loop replan is not an
+invalid start), the live labeller through the Runtime, and one push budget for both loops."""
 
 import json
 import math
