@@ -148,7 +148,7 @@ def _invalid_reason(task: Task, out: PushResult) -> Failure:
     if out.hit_obstacle:
         return Failure.HIT_OBSTACLE
     if out.status in INVALID_STATUSES:
-        return Failure(out.status.value)
+        return Failure(str(out.status))  # a Status, or its plain string from a world of ours or yours
     if not np.isfinite(out.end_pose).all() or not geo.centre_on_table(out.end_pose, task.table_half):
         return Failure.FELL_OFF
     if task.collides(out.end_pose):

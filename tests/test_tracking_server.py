@@ -5,6 +5,7 @@ them again; every cell ends FINISHED exactly once."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -49,6 +50,9 @@ def test_server_lost_mid_sweep_then_back(tmp_path: Path, monkeypatch) -> None:
         assert cell not in started, "the stored result is recorded, not computed again"
         runs = check_recorded_sweep(server.url, cfg)  # one FINISHED run per cell, nothing lost
         for k, v in before["metrics"].items():
-            assert runs[cell].data.metrics[k] == pytest.approx(v, nan_ok=True)
+            if math.isnan(v):  # a NaN score (e.g. tracking error when SST found no exact plan in time) is never logged
+                assert k not in runs[cell].data.metrics
+            else:
+                assert runs[cell].data.metrics[k] == pytest.approx(v)
     finally:
         server.stop()
