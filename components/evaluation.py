@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -35,6 +36,7 @@ import numpy as np
 
 from components import metrics, se2
 from components.config import ConfigError
+from components.dataset import DatasetMeta
 from components.outcomes import INVALID_STATUSES, Failure, PushResult, SequenceResult, Status
 from components.planning import geometry as geo
 from components.planning.planner import Plan, Planner
@@ -108,18 +110,19 @@ class Physics:
     sim: Any  # components.simulation.config.SimConfig
 
 
-def dataset_physics(meta: dict[str, Any], task: Task, source: str = "dataset") -> Physics:
-    """The physics a dataset was collected with (its metadata), checked against the task's
-    object: same name and extents, or a ConfigError. A dataset that records none is refused,
-    since the execution could then only assume it."""
+def dataset_physics(meta: DatasetMeta | Mapping[str, Any] | None, task: Task, source: str = "dataset") -> Physics:
+    """The physics a dataset was collected with (its metadata: a `DatasetMeta`, or its plain
+    mapping), checked against the task's object: same name and extents, or a ConfigError. A
+    dataset that records none is refused, since the execution could then only assume it."""
     from components.objects import ObjectConfig
     from components.simulation.config import SimConfig
 
-    if "object_config" not in meta or "sim" not in meta:
+    meta = meta if isinstance(meta, DatasetMeta) else DatasetMeta.model_validate(dict(meta or {}))
+    if meta.object_config is None or meta.sim is None:
         raise ConfigError(f"{source}: its metadata records no object/simulation config, so plans cannot be executed "
                           "under the physics it was collected with")
-    obj = ObjectConfig.model_validate(meta["object_config"])
-    sim = SimConfig.model_validate(meta["sim"])
+    obj = ObjectConfig.model_validate(meta.object_config)
+    sim = SimConfig.model_validate(meta.sim)
     if obj.name != task.cfg.object or not np.allclose(obj.size_xy, task.size_xy, atol=1e-6):
         raise ConfigError(f"{source} was collected with object {obj.name!r} of size {tuple(obj.size_xy)}, but task "
                           f"{task.name!r} pushes {task.cfg.object!r} of size {task.size_xy}")

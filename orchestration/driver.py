@@ -348,10 +348,10 @@ class Driver:
                                "pool_push_id": pool["push_id"].to_numpy(np.int64)}
         return self._data[obj]
 
-    def dataset_meta(self, obj: str) -> dict[str, Any]:
+    def dataset_meta(self, obj: str) -> ds.DatasetMeta | None:
         """The object's dataset metadata (object and simulator config it was collected with)."""
         self.object_data(obj)  # makes sure the file is here
-        return ds.read_metadata(Path(self.cells[f"data/{obj}"].config["path"]))
+        return ds.read_meta(Path(self.cells[f"data/{obj}"].config["path"]))
 
     def learned_model(self, learn: Cell, n: int) -> tuple[bytes, np.ndarray]:
         """A finished learning cell's checkpoint at n labelled pushes and its training pushes."""

@@ -13,10 +13,13 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from components.dataset import DatasetMeta
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -31,7 +34,7 @@ class PlannerActor:
         return os.getpid()
 
     def run_plan(self, cfg: dict[str, Any], checkpoint: bytes, train_u: np.ndarray,
-                 dataset_meta: dict[str, Any] | None = None, figures: int = 4) -> dict[str, Any]:
+                 dataset_meta: DatasetMeta | None = None, figures: int = 4) -> dict[str, Any]:
         """Plan and execute `cfg['problems']` problems; figures for the first `figures` of them.
         Returns {"records": [ProblemRecord …] (typed, figure paths dropped), "files": {name: bytes}}.
         The plans run under the physics the model's dataset was collected with
@@ -61,14 +64,14 @@ class PlannerActor:
         return {"records": [rec.with_figure(None) for rec in records], "files": files}
 
 
-def check_physics(cfg: dict[str, Any], dataset_meta: dict[str, Any] | None, task: Any):
+def check_physics(cfg: dict[str, Any], dataset_meta: DatasetMeta | Mapping[str, Any] | None, task: Any) -> Any:
     """The physics to execute under: the dataset's (object and SimConfig), which must equal the
     sweep's resolved `data.simulation`; a ConfigError when they differ or the dataset has none."""
     from components.config import ConfigError
     from components.evaluation import dataset_physics
     from orchestration.sweep_config import simulation_config
 
-    physics = dataset_physics(dataset_meta or {}, task, source=f"the dataset of {cfg.get('learn_cell', 'this cell')}")
+    physics = dataset_physics(dataset_meta, task, source=f"the dataset of {cfg.get('learn_cell', 'this cell')}")
     want = simulation_config(cfg.get("simulation") or {})
     if physics.sim != want:
         diff = sorted(k for k, v in want.model_dump().items() if physics.sim.model_dump()[k] != v)
