@@ -39,7 +39,9 @@ from components import dataset as ds
 from components import paths
 from components.config import dump, flatten
 from components.objects import ObjectConfig, load_object
+from components.outcomes import Status
 from components.push import PushBounds
+from components.records import CellResult, RoundRecord
 from orchestration import tracking as tr
 from orchestration.cells import Cell, check_stored_datasets, count_by_kind, expand
 from orchestration.learners import LabellerLostError
@@ -140,7 +142,7 @@ class Driver:
         self.summary = SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
         self._data: dict[str, dict[str, Any]] = {}
         self._frames: dict[str, tuple[Any, Any]] = {}  # object -> (pool, test) DataFrames, for MLflow inputs
-        self.partial: dict[str, list[dict[str, Any]]] = {}  # learning cell -> rounds so far (with checkpoints)
+        self.partial: dict[str, list[RoundRecord]] = {}  # learning cell -> rounds so far (with checkpoints)
         self.live_labels: dict[str, int] = {}
         self.bar: tqdm | None = None
         self.running: dict[str, float] = {}
@@ -167,7 +169,7 @@ class Driver:
                 self.superseded[key] = [r.run_id for r in recs if r.status == "FINISHED"]
         self.summary.skipped = len(self.done)
 
-    def _stored_result(self, cell: Cell) -> dict[str, Any] | None:
+    def _stored_result(self, cell: Cell) -> CellResult | None:
         """The result an earlier driver wrote to disk for this very config, if any."""
         f = self.cell_dir(cell) / "result.json"
         if not f.is_file():
@@ -178,7 +180,7 @@ class Driver:
             return None
         if data.get("config_hash") != cell.config_hash:
             return None
-        return {k: v for k, v in data.items() if k not in ("key", "config_hash", "config")}
+        return CellResult.from_json(data)
 
     def _start_run(self, cell: Cell) -> str:
         params = {"cell.key": cell.key, "cell.kind": cell.kind, **flatten(cell.config)}
@@ -195,19 +197,16 @@ class Driver:
             stem = Path(path).stem
             self.tracker.log_datasets(run_id, [(f"{stem}/pool", pool, path, "train"), (f"{stem}/test", test, path, "test")])
 
-    def _record_success(self, cell: Cell, run_id: str, result: dict[str, Any]) -> None:
+    def _record_success(self, cell: Cell, run_id: str, result: CellResult) -> None:
         """Persist to disk first, then log metrics and artifacts, then finish the run."""
         d = self.cell_dir(cell)
         d.mkdir(parents=True, exist_ok=True)
-        files = result.pop("_files", {})
-        for name, blob in files.items():
+        for name, blob in result.files.items():
             p = d / name
             p.parent.mkdir(parents=True, exist_ok=True)
             p.write_bytes(blob)
-        (d / "result.json").write_text(json.dumps({"key": cell.key, "config_hash": cell.config_hash,
-                                                   "config": cell.config, **result}, default=_jsonable, indent=1))
-        self.tracker.log(run_id, result.get("metrics_steps", []) +
-                         [(k, v, result.get("step", 0)) for k, v in result.get("metrics", {}).items()])
+        (d / "result.json").write_text(result.to_json(key=cell.key, config_hash=cell.config_hash, config=cell.config))
+        self.tracker.log(run_id, result.mlflow_metrics())
         self.tracker.log_artifacts(run_id, d)
         self.tracker.finish(run_id)
         for old in self.superseded.pop(cell.key, []):
@@ -315,7 +314,7 @@ class Driver:
                 with self.timing.measure("collection"):
                     rep = collect(job, rt, progress=False, on_shard=shown)
                 restarts += rep.restarts
-                n_ok = rep.statuses.get("ok", 0)
+                n_ok = rep.statuses.get(Status.OK, 0)
                 if n_ok >= need:
                     break
                 # too many pushes fell off or did not settle: collect more of the same seed
@@ -330,7 +329,7 @@ class Driver:
             shutil.copy2(path, d / path.name)
             self.tracker.log_datasets(run_id, [(path.stem, ds.read(path), path, "collected")])
             self.running.pop(cell.key, None)
-            self._record_success(cell, run_id, {"metrics": metrics, "dataset": str(path)})
+            self._record_success(cell, run_id, CellResult(metrics, extra={"dataset": str(path)}))
         except Exception:  # noqa: BLE001 - a failing cell is recorded and the rest goes on
             self.running.pop(cell.key, None)
             self._record_failure(cell, run_id, traceback.format_exc())
@@ -353,10 +352,10 @@ class Driver:
                                "pool_push_id": pool["push_id"].to_numpy(np.int64)}
         return self._data[obj]
 
-    def dataset_meta(self, obj: str) -> dict[str, Any]:
+    def dataset_meta(self, obj: str) -> ds.DatasetMeta | None:
         """The object's dataset metadata (object and simulator config it was collected with)."""
         self.object_data(obj)  # makes sure the file is here
-        return ds.read_metadata(Path(self.cells[f"data/{obj}"].config["path"]))
+        return ds.read_meta(Path(self.cells[f"data/{obj}"].config["path"]))
 
     def learned_model(self, learn: Cell, n: int) -> tuple[bytes, np.ndarray]:
         """A finished learning cell's checkpoint at n labelled pushes and its training pushes."""
@@ -374,32 +373,31 @@ class Driver:
     def _rounds_dir(self, cell: Cell) -> Path:
         return self.cell_dir(cell) / "rounds"
 
-    def _load_rounds(self, cell: Cell, run_id: str) -> list[dict[str, Any]]:
+    def _load_rounds(self, cell: Cell, run_id: str) -> list[RoundRecord]:
         """Rounds an earlier driver finished for this very config (hash-checked), re-logged to the new run."""
         d = self._rounds_dir(cell)
         stamp = d / "config_hash"
         if not stamp.is_file() or stamp.read_text() != cell.config_hash:
             shutil.rmtree(self.cell_dir(cell), ignore_errors=True)  # another config's leftovers
             return []
-        from orchestration.workers import nominal_size, round_steps
+        from components.metrics import labelled_count, round_metrics
 
         records = []
         for r in range(cell.config["learning"]["rounds"] + 1):
             f = d / f"round{r:03d}.json"
             if not f.is_file():
                 break
-            rec = json.loads(f.read_text())
-            ck = self.cell_dir(cell) / "checkpoints" / f"n{nominal_size(rec)}.pt"
+            rec = RoundRecord.from_dict(json.loads(f.read_text()))
+            ck = self.cell_dir(cell) / "checkpoints" / f"n{labelled_count(rec)}.pt"
             if not ck.is_file():
                 break
-            rec["checkpoint"] = ck.read_bytes()
-            records.append(rec)
-        self.tracker.log(run_id, [m for rec in records for m in round_steps(rec)])
+            records.append(rec.with_checkpoint(ck.read_bytes()))
+        self.tracker.log(run_id, [m for rec in records for m in round_metrics(rec)])
         return records
 
     def _learn_rounds(self, cell: Cell, run_id: str, value: dict[str, Any]) -> bool:
         """Keep the new rounds (disk, then MLflow); True once the cell's last round is in."""
-        from orchestration.workers import nominal_size, round_steps
+        from components.metrics import labelled_count, round_metrics
 
         d = self._rounds_dir(cell)
         d.mkdir(parents=True, exist_ok=True)
@@ -410,13 +408,12 @@ class Driver:
         records = self.partial.setdefault(cell.key, [])
         self.timing.learn_rounds(value["rounds"])
         for rec in value["rounds"]:
-            ck = self.cell_dir(cell) / "checkpoints" / f"n{nominal_size(rec)}.pt"
+            ck = self.cell_dir(cell) / "checkpoints" / f"n{labelled_count(rec)}.pt"
             ck.parent.mkdir(parents=True, exist_ok=True)
-            ck.write_bytes(rec["checkpoint"])
-            (d / f"round{rec['round']:03d}.json").write_text(
-                json.dumps({k: v for k, v in rec.items() if k != "checkpoint"}, default=_jsonable))
+            ck.write_bytes(rec.checkpoint)
+            (d / f"round{rec.round:03d}.json").write_text(rec.to_json())
             records.append(rec)
-            self.tracker.log(run_id, round_steps(rec))
+            self.tracker.log(run_id, round_metrics(rec))
         self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + int(value.get("live_labels", 0))
         if self.bar is not None and records:
             self.bar.set_postfix_str(f"done {len(self.done)} running {len(self.running)} failed {len(self.failed)} "
@@ -430,15 +427,25 @@ class Driver:
         return dest
 
     # ---- learning, baseline and planning cells ------------------------------------------
+    def _worker_inputs(self, cell: Cell) -> dict[str, Any]:
+        """What a cell's worker needs, read here and handed to the pool (which never reads the driver)."""
+        c = cell.config
+        if cell.kind in ("learn", "baseline"):
+            return {"data": self.object_data(c["object"])}
+        learn = self.cells[c["learn_cell"]]
+        ckpt, train_u = self.learned_model(learn, int(c["data_size"]))
+        return {"checkpoint": ckpt, "train_u": train_u, "dataset_meta": self.dataset_meta(learn.config["object"])}
+
     def _deps_state(self, cell: Cell) -> str:
         if any(d in self.failed for d in cell.deps):
             return "blocked"
         return "ready" if all(d in self.done for d in cell.deps) else "wait"
 
     def _run_workers(self, cells: list[Cell], rt: Any) -> None:
-        from orchestration.workers import WorkerPool
+        from orchestration.workers import WorkerPool, cell_result
 
-        pool = WorkerPool(self, rt)
+        pool = WorkerPool(rt, self.cfg.resources, live_labels=self.cfg.learning.labels == "simulator",
+                          simulation=dict(self.cfg.data.simulation))
         pending = list(cells)
         inflight: dict[Any, tuple[Cell, str, Any, int]] = {}  # call -> (cell, run id, actor, attempts)
         retry: dict[str, tuple[str, int]] = {}  # cell key -> (run id, attempts) of a cell whose worker died
@@ -474,7 +481,7 @@ class Driver:
                             self.partial[cell.key] = self._load_rounds(cell, run_id)
                         elif cell.kind != "learn":  # no files of an earlier attempt or config end up in this run
                             shutil.rmtree(self.cell_dir(cell), ignore_errors=True)
-                        call, actor = pool.submit(cell, self.partial.get(cell.key))
+                        call, actor = pool.submit(cell, self._worker_inputs(cell), self.partial.get(cell.key))
                     except NoCapacityError:  # fewer CPUs than workers (a node was lost): wait for a free one
                         retry[cell.key] = (run_id, attempts)
                         pending.insert(0, cell)
@@ -522,7 +529,7 @@ class Driver:
                         self._record_failure(cell, run_id, traceback.format_exc())
                         continue
                     if not finished:  # next round on the same learner, which keeps the data
-                        call, actor = pool.submit(cell, self.partial[cell.key], actor)
+                        call, actor = pool.submit(cell, self._worker_inputs(cell), self.partial[cell.key], actor)
                         inflight[call] = (cell, run_id, actor, attempts)
                         continue
                 pool.free(actor)
@@ -539,19 +546,9 @@ class Driver:
 
                         result = learn_result(self.partial.pop(cell.key), self.live_labels.pop(cell.key, 0))
                     else:
-                        result = pool.finish(cell, done.value)
+                        result = cell_result(cell, done.value)
                     self._record_success(cell, run_id, result)
                 except Exception:  # noqa: BLE001
                     self._record_failure(cell, run_id, traceback.format_exc())
         finally:
             pool.shutdown()
-
-
-def _jsonable(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    return str(o)

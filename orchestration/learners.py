@@ -1,7 +1,7 @@
 """The learner actor: holds one object's pool and test set and runs active-learning cells on
 them by calling `components.learning`. Thin on purpose: all science is in components.
 
-Results go back to the driver as plain data (records per round, checkpoint payloads as bytes),
+Results go back to the driver as plain data (a `RoundRecord` per round, its checkpoint as bytes),
 because only the driver writes to the tracking store and to results/ — a learner on another
 node has neither.
 
@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from components.errors import ActivePusherError
+from components.records import RoundRecord
 
 
 def _torch_threads(n: int) -> None:
@@ -66,23 +67,25 @@ class LearnerActor:
 
     def run_baseline(self, cfg: dict[str, Any], data: dict[str, Any] | None = None) -> dict[str, Any]:
         """Score the analytical model on the object's test set."""
-        from components.models import build_model, errors, predict
+        from components.metrics import test_errors
+        from components.models import build_model, predict
         from orchestration.sweep_config import model_config
 
         d = self._take(cfg, data)
         model = build_model("physics", d["size_xy"], model_config(cfg.get("model_config") or {}))
-        err = errors(predict(model, d["test_u"]), d["test_y"])
-        return {"metrics": {f"test_{k}": v for k, v in err.items()}}
+        return {"metrics": test_errors(predict(model, d["test_u"]), d["test_y"])}
 
     def run_learning(self, cfg: dict[str, Any], data: dict[str, Any] | None = None,
-                     resume: list[dict[str, Any]] | None = None, upto: int | None = None,
-                     sims: list[Any] | None = None) -> dict[str, Any]:
+                     resume: list[RoundRecord] | None = None, upto: int | None = None,
+                     sims: list[Any] | None = None, backend: str = "local") -> dict[str, Any]:
         """Rounds len(resume) … upto of one active-learning run (`components.learning.run`).
 
         The driver calls this a round at a time with the records it already holds as `resume`:
         each round's record reaches the driver (and disk, and MLflow) as soon as it exists, and a
         learner that dies costs only the round in flight — earlier labels are replayed, never
-        asked for again. Checkpoints travel as bytes (torch.save of the payload).
+        asked for again. Checkpoints travel as bytes (torch.save of the payload). With live
+        labels, `sims` are the simulator `Actor`s the driver's runtime started, called through
+        the `backend` runtime (`orchestration.runtime.attach`).
         """
         from components import learning
         from orchestration.sweep_config import learning_config_from
@@ -91,22 +94,20 @@ class LearnerActor:
         lc = learning_config_from(cfg)
         upto = lc.rounds if upto is None else min(int(upto), lc.rounds)
         lc = lc.model_copy(update={"rounds": upto})
-        prior = [dict(r) for r in resume or []]
+        prior = [r.for_learner() for r in resume or []]  # RoundRecords → the plain records learning.run replays
         if prior and isinstance(prior[-1].get("checkpoint"), (bytes, bytearray)):
             prior[-1]["checkpoint"] = payload_from_bytes(prior[-1]["checkpoint"])
         labeller: Any = d["pool_y"]
         live = None
         if cfg.get("labels") == "simulator":
-            live = labeller = SimulatorLabeller(sims or [], d)
+            from orchestration.runtime import attach
+
+            live = labeller = SimulatorLabeller(attach(backend), sims or [], d)
         t0 = time.perf_counter()
         records = learning.run(d["pool_u"], labeller, d["test_u"], d["test_y"], kind=cfg["model"],
                                strategy=cfg["strategy"], size_xy=d["size_xy"], object_name=cfg["object"],
                                config=lc, seed=int(cfg["seed"]), resume=prior)
-        new = []
-        for rec in records[len(prior):]:
-            out = learning.summary(rec)
-            out["checkpoint"] = payload_bytes(rec["checkpoint"])
-            new.append(out)
+        new = [RoundRecord.from_dict(rec, checkpoint=payload_bytes(rec["checkpoint"])) for rec in records[len(prior):]]
         return {"rounds": new, "seconds": time.perf_counter() - t0,
                 "live_labels": live.labelled if live is not None else 0,
                 "live_statuses": live.statuses if live is not None else {}}
@@ -121,14 +122,16 @@ class SimulatorLabeller:
     simulator actors, from the start pose recorded for it in the dataset, and the measured ΔT
     is returned (NaN when the push did not end well: the learner then does not train on it).
 
-    `sims` are simulator actor handles: Ray actor handles on the ray backend, plain
-    `SimulatorActor` instances on the local one. A batch is spread over them and gathered;
-    `labelled` counts the labels delivered, so the driver can check none was lost or doubled.
+    `sims` are simulator `Actor`s (`orchestration.runtime`), called through the runtime `rt`,
+    never around it: a batch is spread over them and gathered, and a simulator that died comes
+    back as the runtime's dead-actor result, raised as LabellerLostError. `labelled` counts the
+    labels delivered, so the driver can check none was lost or doubled.
     """
 
-    def __init__(self, sims: list[Any], data: dict[str, Any]):
+    def __init__(self, rt: Any, sims: list[Any], data: dict[str, Any]):
         if not sims:
             raise ValueError("live labelling needs at least one simulator actor")
+        self.rt = rt
         self.sims = list(sims)
         self.pool_u, self.pool_start, self.pool_push_id = data["pool_u"], data["pool_start"], data["pool_push_id"]
         self._index = {row.tobytes(): i for i, row in enumerate(np.ascontiguousarray(self.pool_u))}
@@ -141,26 +144,19 @@ class SimulatorLabeller:
         except KeyError:
             raise ValueError("live labelling got a push that is not a pool row") from None
 
-    def _run(self, sim: Any, ids: np.ndarray) -> Any:
-        args = (self.pool_push_id[ids].tolist(), self.pool_u[ids], self.pool_start[ids])
-        fn = sim.run_pushes
-        return fn.remote(*args) if hasattr(fn, "remote") else fn(*args)
-
     def __call__(self, u: np.ndarray) -> np.ndarray:
         idx = self._indices(u)
         parts = [p for p in np.array_split(idx, min(len(self.sims), max(1, len(idx)))) if len(p)]
-        futures = [self._run(self.sims[k % len(self.sims)], p) for k, p in enumerate(parts)]
-        rows: list[dict[str, Any]] = []
-        for f in futures:
-            if isinstance(f, list):
-                rows.extend(f)
-                continue
-            import ray
-
-            try:
-                rows.extend(ray.get(f))
-            except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError) as e:
-                raise LabellerLostError(f"a simulator actor died while labelling: {e}") from None
+        calls = [self.rt.submit(self.sims[k % len(self.sims)], "run_pushes", self.pool_push_id[p].tolist(),
+                                self.pool_u[p], self.pool_start[p], tag=k) for k, p in enumerate(parts)]
+        got: dict[int, list[dict[str, Any]]] = {}
+        for done in self.rt.as_completed(calls):
+            if done.actor_died:
+                raise LabellerLostError(f"a simulator actor died while labelling: {done.error}") from None
+            if done.error is not None:
+                raise done.error
+            got[done.call.tag] = done.value
+        rows = [r for k in range(len(calls)) for r in got[k]]  # in the order asked
         if len(rows) != len(idx):
             raise RuntimeError(f"asked for {len(idx)} labels, got {len(rows)}")
         for r in rows:
