@@ -79,11 +79,18 @@ def resolve_tracking_uri(uri: str | None = None) -> str:
 _COMMITS: dict[Path, str] = {}
 
 
+COMMIT_ENV = "ACTIVEPUSHER_GIT_COMMIT"  # the commit of a copy without .git (a Ray job's uploaded working dir)
+
+
 def git_commit(repo: Path = REPO_ROOT) -> str:
-    """The checkout's commit (with '-dirty' when tracked files changed); 'unknown' outside git.
-    Read once per process: a sweep's cells all run the code the driver started with."""
+    """The checkout's commit (with '-dirty' when tracked files changed); outside git the value of
+    $ACTIVEPUSHER_GIT_COMMIT (the README's `ray job submit` sets it, since the uploaded working dir
+    has no .git), else 'unknown'. Read once per process: a sweep's cells all run the code the
+    driver started with."""
     if repo not in _COMMITS:
         _COMMITS[repo] = _git_commit(repo)
+        if _COMMITS[repo] == "unknown":
+            _COMMITS[repo] = os.environ.get(COMMIT_ENV, "").strip() or "unknown"
     return _COMMITS[repo]
 
 

@@ -5,6 +5,10 @@ process, as the README's cluster recipe says.
 - The driver joins with `--address`; work lands on every node (Ray's state API); the driver is
   SIGKILLed mid-sweep and the same command resumes and completes (no duplicate finished runs);
   labels equal an in-process run's with the same seeds; the store is read back over HTTP.
+- `ray job submit`: the README's command, as written there (only addresses, paths and the sweep's
+  name replaced), runs the sweep as a Ray job on the cluster: the job succeeds, every cell is
+  recorded once, results land in the given folder, and the runs name the checkout's commit although
+  the uploaded working dir has no .git.
 - Node loss: worker nodes are removed mid-collection and mid-learning; the sweep finishes, every
   cell FINISHED exactly once, labels equal an undisturbed run's, every push id exactly once.
 """
@@ -37,13 +41,21 @@ pytestmark = pytest.mark.ray
 
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
-    """A head with 1 CPU (and the dashboard, for the state API and job submission) and a worker node with 2."""
+    """A head with 1 CPU (and the dashboard, for the state API and job submission) and a worker node with 2.
+
+    Every node gets its own free dashboard-agent port: on one machine they would all take Ray's
+    default 52365, and the head's agent, when it loses that race (or any other Ray on the machine
+    holds the port), runs without its HTTP server, so `ray job submit` answers "No available agent
+    to submit job"."""
     from ray.cluster_utils import Cluster
 
+    dashboard_port = free_port()
     c = Cluster(initialize_head=True, enable_token_auth=False,
                 head_node_args={"num_cpus": 1, "gcs_server_port": free_port(), "include_dashboard": True,
-                                "dashboard_host": "127.0.0.1", "dashboard_port": free_port()})
-    c.add_node(num_cpus=2)
+                                "dashboard_host": "127.0.0.1", "dashboard_port": dashboard_port,
+                                "dashboard_agent_listen_port": free_port()})
+    c.dashboard_url = f"http://127.0.0.1:{dashboard_port}"
+    c.add_node(num_cpus=2, dashboard_agent_listen_port=free_port())
     c.wait_for_nodes()
     try:
         yield c
@@ -131,8 +143,8 @@ def test_sweep_survives_losing_worker_nodes_mid_collection_and_mid_learning(clus
     from orchestration.driver import run_sweep
     from orchestration.learners import LearnerActor
 
-    lose_in_collection = cluster.add_node(num_cpus=2)
-    lose_in_learning = cluster.add_node(num_cpus=1)
+    lose_in_collection = cluster.add_node(num_cpus=2, dashboard_agent_listen_port=free_port())
+    lose_in_learning = cluster.add_node(num_cpus=1, dashboard_agent_listen_port=free_port())
     cluster.wait_for_nodes()
     data_dir = tmp_path / "datasets"
     cfg = load_sweep("smoke", [f"data.dir={data_dir}", "data.n_pool=250", "learning.seeds=[0,1]"])
@@ -171,3 +183,37 @@ def test_sweep_survives_losing_worker_nodes_mid_collection_and_mid_learning(clus
         per_cell.setdefault(p.parent.parent.name, []).append(json.loads(p.read_text())["round"])
     assert all(v == list(range(cfg.learning.rounds + 1)) for v in per_cell.values()) and len(per_cell) == 4
 
+
+
+def readme_job_command() -> str:
+    """The README's `ray job submit` block, joined into one shell line."""
+    text = (REPO_ROOT / "README.md").read_text()
+    blocks = [b.split("```", 1)[0] for b in text.split("```bash\n")[1:]]
+    (block,) = [b for b in blocks if b.lstrip().startswith("ray job submit")]
+    return " ".join(line.rstrip().removesuffix("\\").strip() for line in block.strip().splitlines())
+
+
+def test_the_readme_ray_job_submit_command_runs_the_sweep_as_a_job_on_the_cluster(cluster, tmp_path):
+    from orchestration.tracking import TAG_GIT_COMMIT, git_commit
+
+    results = tmp_path / "results"
+    cfg = load_sweep("smoke", [f"data.dir={results / 'datasets'}"])
+    with mlflow_server(tmp_path / "server") as server:
+        cmd = readme_job_command()
+        for old, new in [("http://127.0.0.1:8265", cluster.dashboard_url), ("http://127.0.0.1:5000", server.url),
+                         ("sweep paper", "sweep smoke"), ('"$PWD/results', f'"{results}'),
+                         # the job runs `python` from the PATH the nodes were started with; a user has
+                         # the project's environment active there, the test names its interpreter
+                         (" python -m ", f" {sys.executable} -m ")]:
+            assert old in cmd, (old, cmd)
+            cmd = cmd.replace(old, new)
+        env = {k: v for k, v in os.environ.items() if k not in ("RAY_ADDRESS", "PYTHONPATH")}
+        out = subprocess.run(["bash", "-c", cmd], cwd=REPO_ROOT, env=env, capture_output=True, text=True, timeout=500)
+        assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]
+        assert "succeeded" in out.stdout + out.stderr
+        runs = check_recorded_sweep(server.url, cfg)  # exactly one FINISHED run per cell, over HTTP
+    commit = git_commit()
+    if commit != "unknown":  # a clean clone names its commit; the job's copy has no .git
+        assert {r.data.tags[TAG_GIT_COMMIT].removesuffix("-dirty") for r in runs.values()} == {commit.removesuffix("-dirty")}
+    assert list((results / "sweeps" / "smoke").glob("learn__*/rounds/round000.json")), "results in --results-dir"
+    assert list((results / "datasets").glob("*.parquet")), "datasets in data.dir"
