@@ -31,8 +31,7 @@ from typing import Any, Iterable, Mapping
 
 from components.config import REPO_ROOT
 from components.errors import ActivePusherError, UserError
-from components.paths import MLFLOW_ARTIFACTS as DEFAULT_ARTIFACTS  # components.paths owns every results path
-from components.paths import MLFLOW_DB as DEFAULT_DB
+from components.paths import MLFLOW_DB as DEFAULT_DB  # components.paths owns every results path
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
