@@ -6,7 +6,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: install run test clean
+.PHONY: install run lint test clean
 
 install: $(VENV)/.installed
 
@@ -20,7 +20,12 @@ $(VENV)/.installed: pyproject.toml
 run: install
 	$(VENV)/bin/activepusher sweep quick
 
-test: install
+# lint and type check first (seconds), then the suite (minutes); settings in pyproject.toml
+lint: install
+	$(PY) -m ruff check .
+	$(PY) -m mypy
+
+test: lint
 	$(PY) -m pytest
 
 clean:
