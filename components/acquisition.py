@@ -28,15 +28,27 @@ only `random` works with it (others raise NoParametersError).
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from components.config import ConfigError
-from components.uncertainty import (SIGMA, Factors, NoParametersError, UncertaintyModel, _check_model, check_inputs,
-                                    concat, kernel, kernel_diag, n_rows, take)
+from components.uncertainty import (
+    SIGMA,
+    Factors,
+    NoParametersError,
+    UncertaintyModel,
+    _check_model,
+    check_inputs,
+    concat,
+    kernel,
+    kernel_diag,
+    n_rows,
+    take,
+)
 
 STRATEGIES = ("random", "bait", "bald", "batchbald", "badge", "lcmd", "coreset")
 OPTIONS: dict[str, dict[str, Any]] = {

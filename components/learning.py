@@ -14,7 +14,8 @@ continues exactly where it stopped.
 from __future__ import annotations
 
 import time
-from typing import Annotated, Any, Callable, Literal
+from collections.abc import Callable
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field

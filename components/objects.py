@@ -99,7 +99,7 @@ class GeomConfig(StrictModel):
     density_scale: Positive = 1.0  # relative density; masses follow volume × density_scale
 
     @model_validator(mode="after")
-    def _fields_for_type(self) -> "GeomConfig":
+    def _fields_for_type(self) -> GeomConfig:
         if self.type == "box" and self.half_size is None:
             raise ValueError("a box needs half_size: [hx, hy, hz]")
         if self.type in ("sphere", "capsule", "cylinder") and self.radius is None:
@@ -211,7 +211,7 @@ class ObjectConfig(StrictModel):
         return {**data, "geoms": out}
 
     @model_validator(mode="after")
-    def _mesh_matches_extents(self) -> "ObjectConfig":
+    def _mesh_matches_extents(self) -> ObjectConfig:
         if self.geometry != "mesh":
             return self
         if self.mesh is None:
@@ -230,7 +230,7 @@ class ObjectConfig(StrictModel):
         return self
 
     @model_validator(mode="after")
-    def _geometry_matches_extents(self) -> "ObjectConfig":
+    def _geometry_matches_extents(self) -> ObjectConfig:
         if not self.geoms:
             return self
         lo, hi = self.bounds()

@@ -93,7 +93,8 @@ def push_physics(u: torch.Tensor, size_xy: Any, c_ratio: float = C_RATIO) -> tor
     if u.shape[-1] != 3:
         raise ValueError(f"pushes must have shape (N, 3) as (side, offset, distance), got {tuple(u.shape)}")
     u64 = u.to(torch.float64)
-    size = torch.as_tensor(size_xy, dtype=torch.float64, device=u.device) if not isinstance(size_xy, torch.Tensor) else size_xy.to(torch.float64)
+    size = (size_xy.to(torch.float64) if isinstance(size_xy, torch.Tensor)
+            else torch.as_tensor(size_xy, dtype=torch.float64, device=u.device))
     twist = unit_twist(u64, size, c_ratio)
     travel = contact_travel(u64, size, c_ratio)
     return exp_twist(twist, travel).to(u.dtype)

@@ -8,9 +8,8 @@ import importlib
 import pkgutil
 import sys
 
-from components.errors import UserError
-
 import orchestration.commands as _commands
+from components.errors import UserError
 
 
 def command_modules() -> list[str]:

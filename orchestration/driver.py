@@ -28,9 +28,10 @@ import json
 import shutil
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -42,8 +43,8 @@ from orchestration import tracking as tr
 from orchestration.cells import Cell, count_by_kind, expand
 from orchestration.learners import LabellerLostError
 from orchestration.runtime import NoCapacityError
-from orchestration.sweep_timing import SweepTiming
 from orchestration.sweep_config import SweepConfig, check_sweep
+from orchestration.sweep_timing import SweepTiming
 
 MAX_WORKER_RESTARTS = 3  # per cell
 

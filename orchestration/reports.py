@@ -83,7 +83,7 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
         elif r.info.status == "FAILED":
             failed_rows.append({"key": key, "error": r.data.tags.get(tr.TAG_ERROR, "")[-300:]})
     learn_rows, base_rows, plan_rows = [], [], []
-    for key, r in newest.items():
+    for r in newest.values():
         kind = r.data.tags.get(tr.TAG_CELL_KIND)
         p = r.data.params
         if kind == "learn":
@@ -298,7 +298,7 @@ def plot_planning(psum: pd.DataFrame, out: Path) -> list[Path]:
             for ax, (m, _) in zip(axes, panels):
                 ax.errorbar(gm["data_size"], gm[m], yerr=gm[f"{m}_std"], ls=ls, marker="o" if loop == "open" else "s",
                             ms=3, capsize=2, label=f"{method} / {sampler} / {loop} / {protocol}")
-        for ax, (m, label) in zip(axes, panels):
+        for ax, (_, label) in zip(axes, panels):
             ax.set(xlabel="training pushes", ylabel=label, title=f"{task}: {label}")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=6)
@@ -357,7 +357,8 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
         files.append(out / name)
     md = [f"# Sweep `{sweep}`\n",
           f"Tracking store: `{tracker.uri}`; parent run `{rec.parent_run_id}`.\n",
-          f"Finished cells: {len(rec.learning.groupby(['object', 'model', 'strategy', 'seed'])) if not rec.learning.empty else 0} "
+          f"Finished cells: "
+          f"{len(rec.learning.groupby(['object', 'model', 'strategy', 'seed'])) if not rec.learning.empty else 0} "
           f"learning, {len(rec.baseline)} physics baseline, {len(rec.planning)} planning; "
           f"failed cells: {len(rec.failed)}.\n"]
     md.append("\n## Reproduction of the paper's claims\n\nComputed from this sweep's records (`activepusher "

@@ -25,8 +25,9 @@ import os
 import sys
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Iterator
+from typing import Any
 
 from components.errors import ActivePusherError, UserError
 
@@ -164,7 +165,7 @@ class Runtime(ABC):
             time.sleep(1.0)
         raise AssertionError("unreachable")
 
-    def _stall_notice(self, calls: list[Call], waited: float) -> None:
+    def _stall_notice(self, calls: list[Call], waited: float) -> None:  # noqa: B027 (a hook, a no-op but on Ray)
         """Say on stderr what a long wait is waiting for (Ray only)."""
 
     def submit(self, actor: Actor, method: str, *args: Any, tag: Any = None, **kwargs: Any) -> Call:
@@ -195,7 +196,7 @@ class Runtime(ABC):
         for a in list(self.actors):
             self.kill(a)
 
-    def __enter__(self) -> "Runtime":
+    def __enter__(self) -> Runtime:
         return self
 
     def __exit__(self, *exc: Any) -> None:

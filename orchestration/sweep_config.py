@@ -23,9 +23,9 @@ from components.acquisition import STRATEGIES
 from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, load, validate
 from components.learning import LearningConfig
 from components.models import ModelConfig
-from components.simulation.config import SimConfig
 from components.objects import known_objects
 from components.planning.tasks import TASKS_DIR, TaskConfig, known_tasks, load_task
+from components.simulation.config import SimConfig
 
 SWEEPS_DIR = CONFIG_ROOT / "sweeps"
 
@@ -125,7 +125,7 @@ class PlanningGrid(StrictModel):
         return _unique(v, f"planning.{info.field_name}")
 
     @model_validator(mode="after")
-    def _closed_sizes(self) -> "PlanningGrid":
+    def _closed_sizes(self) -> PlanningGrid:
         _unique(self.closed_loop_data_sizes, "planning.closed_loop_data_sizes")
         if self.closed_loop and self.closed_loop_data_sizes:
             raise ValueError("planning.closed_loop_data_sizes adds closed-loop cells to an open-loop grid; with "
@@ -168,7 +168,7 @@ class SweepConfig(StrictModel):
         return _unique(v, "objects")
 
     @model_validator(mode="after")
-    def _sizes(self) -> "SweepConfig":
+    def _sizes(self) -> SweepConfig:
         lg = self.learning
         top = lg.sizes()[-1]
         if top > self.data.n_pool:

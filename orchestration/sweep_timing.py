@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any, Iterator
+from typing import Any
 
 DRIVER = ("collection", "mlflow", "waiting")
 WORKER = ("training", "acquisition", "planning", "plan_execution")

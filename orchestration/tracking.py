@@ -23,9 +23,10 @@ import os
 import subprocess
 import time
 import warnings
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 from components.config import REPO_ROOT, ConfigError
 from components.errors import ActivePusherError

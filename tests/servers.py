@@ -8,9 +8,9 @@ import socket
 import subprocess
 import time
 import urllib.request
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 from orchestration.commands.ui import command, stop_group
 
@@ -45,7 +45,7 @@ class MlflowServer:
         self.proc: subprocess.Popen | None = None
         self.log = folder / "mlflow-server.log"
 
-    def start(self) -> "MlflowServer":
+    def start(self) -> MlflowServer:
         self.folder.mkdir(parents=True, exist_ok=True)
         cmd = command(f"sqlite:///{self.folder / 'mlflow.db'}", self.port)
         env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}

@@ -22,15 +22,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from servers import free_port, mlflow_server
+from sweep_checks import check_recorded_sweep, labelled_indices, reference_learning
 
 from components import dataset as ds
 from components.config import REPO_ROOT
 from components.objects import load_object
 from orchestration.cells import expand
 from orchestration.sweep_config import load_sweep
-
-from servers import free_port, mlflow_server
-from sweep_checks import check_recorded_sweep, labelled_indices, reference_learning
 
 pytestmark = pytest.mark.ray
 

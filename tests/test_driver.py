@@ -7,13 +7,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from mlflow.tracking import MlflowClient
+from sweep_checks import check_recorded_sweep, labelled_indices, live_runs
+
 from orchestration import tracking as tr
 from orchestration.driver import run_sweep
 from orchestration.sweep_config import load_sweep
-
-from sweep_checks import check_recorded_sweep, labelled_indices, live_runs
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,12 @@ from components import dataset
 from components import push as push_mod
 from components.config import ConfigError
 from components.evaluation import (
-    ModelWorld, PushOutcome, check_model_object, evaluate_problem, execute, plan_and_evaluate,
+    ModelWorld,
+    PushOutcome,
+    check_model_object,
+    evaluate_problem,
+    execute,
+    plan_and_evaluate,
 )
 from components.physics import push_physics
 from components.planning import load_task

@@ -73,7 +73,7 @@ def test_same_seed_same_run_and_resume_continues_identically(data, records):
 
 
 def test_a_callable_labeller_is_asked_for_exactly_the_chosen_pushes(data):
-    pool_u, pool_y = data[0], data[1]
+    pool_u = data[0]
     asked = []
 
     def live(u: np.ndarray) -> np.ndarray:

@@ -17,11 +17,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from servers import free_port, wait_healthy
 
 from orchestration.driver import run_sweep
 from orchestration.sweep_config import load_sweep
-
-from servers import free_port, wait_healthy
 
 pytestmark = pytest.mark.browser
 

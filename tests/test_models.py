@@ -55,7 +55,7 @@ def test_fit_lowers_the_error_and_is_deterministic():
     mdl.fit(c, u, y, cfg, seed=3)
     assert ha["loss"][-1] < 0.5 * ha["loss"][0]
     assert mdl.errors(mdl.predict(a, u), y)["se2"] < 0.5 * before
-    for pa, pb, pc in zip(a.parameters(), b.parameters(), c.parameters()):
+    for pa, pb in zip(a.parameters(), b.parameters()):
         assert torch.equal(pa, pb)
     assert not all(torch.equal(pa, pc) for pa, pc in zip(a.parameters(), c.parameters()))
 

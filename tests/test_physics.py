@@ -100,7 +100,10 @@ def test_differentiable_in_offset_and_distance():
     push_physics(u, BOX).sum().backward()
     assert torch.isfinite(u.grad).all()
     assert (u.grad[:, 1:].abs() > 0).all()
-    f = lambda x: push_physics(torch.cat([u.detach()[:, :1], x], 1), BOX)
+
+    def f(x):
+        return push_physics(torch.cat([u.detach()[:, :1], x], 1), BOX)
+
     assert torch.autograd.gradcheck(f, (u.detach()[:, 1:].clone().requires_grad_(),))
 
 

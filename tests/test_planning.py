@@ -19,7 +19,6 @@ from components.planning.planner import Planner
 from components.planning.predictors import PlanningModelError, Predictor, physics_predictor
 from components.planning.sampling import ControlCache
 
-
 FIRST = ["planner.mode=first"]  # stop at the first solution: the tests need plans, not refined ones
 
 
@@ -257,7 +256,8 @@ def test_anytime_mode_refines_until_the_deadline_and_is_no_longer(region):
     planner = Planner(region, physics_predictor(region.size_xy))
     start = region.problems(1, 2)[0]
     first = planner.plan(start, seed=3)
-    anytime = planner.plan(start, seed=3, time_limit=1.5, mode="anytime")  # well past the first solution, even on a loaded machine
+    # well past the first solution, even on a loaded machine
+    anytime = planner.plan(start, seed=3, time_limit=1.5, mode="anytime")
     assert anytime.solved and anytime.path_length <= first.path_length + 1e-9
     assert anytime.propagations > first.propagations
 
@@ -274,7 +274,8 @@ def test_a_problem_it_cannot_solve_in_its_budget_is_a_recorded_failure(region):
 
 def test_importing_ompl_through_the_adapter_exits_cleanly():
     code = ("from components.planning import load_task; from components.planning.planner import Planner;"
-            "from components.planning.predictors import physics_predictor; t = load_task('push_to_region', ['planner.mode=first', 'planner.plan_failures=resolve']);"
+            "from components.planning.predictors import physics_predictor;"
+            "t = load_task('push_to_region', ['planner.mode=first', 'planner.plan_failures=resolve']);"
             "p = Planner(t, physics_predictor(t.size_xy)).solve(t.problems(1, 0)[0], seed=0); print(p.solved)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]  # the 1.7.0 wheel alone segfaults at exit

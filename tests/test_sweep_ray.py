@@ -11,13 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sweep_checks import check_recorded_sweep, labelled_indices, reference_learning
 
 from orchestration.actors import SimulatorActor
 from orchestration.cells import expand
 from orchestration.driver import run_sweep
 from orchestration.sweep_config import load_sweep
-
-from sweep_checks import check_recorded_sweep, labelled_indices, reference_learning
 
 pytestmark = pytest.mark.ray
 

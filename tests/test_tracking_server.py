@@ -8,13 +8,12 @@ import json
 from pathlib import Path
 
 import pytest
+from servers import MlflowServer
+from sweep_checks import check_recorded_sweep
 
 from orchestration import tracking as tr
 from orchestration.driver import run_sweep
 from orchestration.sweep_config import load_sweep
-
-from servers import MlflowServer
-from sweep_checks import check_recorded_sweep
 
 
 def test_server_lost_mid_sweep_then_back(tmp_path: Path, monkeypatch) -> None:

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -101,7 +102,7 @@ def physics_predictor(size_xy, c_ratio: float = C_RATIO) -> Predictor:
     return Predictor(effects, None, name="physics")
 
 
-_UNCERTAINTY: "OrderedDict[tuple, Any]" = OrderedDict()  # (weights, training pushes, σ, precision) → model
+_UNCERTAINTY: OrderedDict[tuple, Any] = OrderedDict()  # (weights, training pushes, σ, precision) → model
 _UNCERTAINTY_KEEP = 8
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -84,7 +84,7 @@ class StartRegion(StrictModel):
     yaw: tuple[float, float] = (-math.pi, math.pi)
 
     @model_validator(mode="after")
-    def _ordered(self) -> "StartRegion":
+    def _ordered(self) -> StartRegion:
         for name in ("x", "y", "yaw"):
             lo, hi = getattr(self, name)
             if lo > hi:
@@ -126,7 +126,7 @@ class PlannerConfig(StrictModel):
     pusher_clearance: NonNegative = 0.02
 
     @model_validator(mode="after")
-    def _radii(self) -> "PlannerConfig":
+    def _radii(self) -> PlannerConfig:
         if self.pruning_radius >= DEFAULT_BOUNDS.distance_max:
             raise ValueError(
                 f"pruning_radius {self.pruning_radius} must be smaller than a push "
@@ -144,9 +144,9 @@ class TaskConfig(StrictModel):
     # table edges the footprint may hang over (the centre stays on the table); over every other
     # edge the whole footprint must stay on the table top. Push-to-edge allows its goal edge.
     allow_overhang: list[Edge] = Field(default_factory=list)
-    goal: Annotated[Union[RegionGoal, EdgeGoal], Field(discriminator="kind")]
+    goal: Annotated[RegionGoal | EdgeGoal, Field(discriminator="kind")]
     # what SST plans to; it must lie inside the goal. None: plan straight to the goal
-    target: Annotated[Union[RegionTarget, EdgeTarget], Field(discriminator="kind")] | None = None
+    target: Annotated[RegionTarget | EdgeTarget, Field(discriminator="kind")] | None = None
     starts: StartRegion
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
 
@@ -155,7 +155,7 @@ def known_tasks(directory: Path = TASKS_DIR) -> list[str]:
     return known_names(directory)
 
 
-def load_task(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path = TASKS_DIR) -> "Task":
+def load_task(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path = TASKS_DIR) -> Task:
     """The named task, validated and checked for feasibility; an unknown name lists the known ones."""
     return Task(load_named(TaskConfig, directory, "task", name, overrides))
 

@@ -50,7 +50,7 @@ class SimConfig(StrictModel):
     path_every: Annotated[int, Field(ge=1)] = 10  # keep every k-th step of the pusher/object paths
 
     @model_validator(mode="after")
-    def _durations_fit_timestep(self) -> "SimConfig":
+    def _durations_fit_timestep(self) -> SimConfig:
         for name in ("approach_time", "push_time", "retreat_time", "settle_window", "settle_max_time"):
             if getattr(self, name) < self.timestep:
                 raise ValueError(f"{name} = {getattr(self, name)} s is shorter than one timestep ({self.timestep} s)")

@@ -40,7 +40,7 @@ def find_offscreen_gl() -> str:
             continue
         if p.returncode == 0:
             return gl
-        last = (p.stderr.strip().splitlines() or ["exit code %d" % p.returncode])[-1]
+        last = (p.stderr.strip().splitlines() or [f"exit code {p.returncode}"])[-1]
         tried.append(f"{gl}: {last}")
     raise RenderingUnavailable("offscreen MuJoCo rendering is not available (" + "; ".join(tried) + "); video skipped")
 

@@ -49,11 +49,11 @@ def _model(task, n: int, seed: int):
 
 
 def run(args: argparse.Namespace) -> int:
-    from orchestration.cli import UsageError
     from components.evaluation import problem_seed
     from components.planning.planner import Planner
     from components.planning.predictors import learned_predictor
     from components.planning.tasks import load_task
+    from orchestration.cli import UsageError
 
     if args.problems < 1 or args.train_size < 1 or not args.time_limit > 0:
         raise UsageError("--problems, --train-size and --time-limit must be positive")

@@ -89,7 +89,7 @@ def replace_rows(text: str, rows: list[str]) -> str:
         pattern = re.compile(rf"^\| `activepusher bench {name}` \|.*\|$", re.M)
         if not pattern.search(text):
             raise ValueError(f"README has no row for `activepusher bench {name}`")
-        text = pattern.sub(lambda _: new, text, count=1)
+        text = pattern.sub(lambda _, new=new: new, text, count=1)  # the row verbatim, no escapes
     return text
 
 

@@ -205,10 +205,12 @@ def run(args: argparse.Namespace) -> int:
           f"{out['steps_per_push']:.0f} steps/push")
     print(f"  raw mj_step            {out['raw_mj_step_per_s']:10.0f} steps/s  -> limit {out['limit_pushes_per_s']:.1f} pushes/s")
     print(f"  one core (rollout)     {out['one_core_pushes_per_s']:10.1f} pushes/s  = {out['one_core_vs_limit']:.2f} x limit")
-    print(f"  python step loop       {out['python_loop_pushes_per_s']:10.1f} pushes/s  (rollout is {out['one_core_vs_python_loop']:.2f} x)")
+    print(f"  python step loop       {out['python_loop_pushes_per_s']:10.1f} pushes/s  "
+          f"(rollout is {out['one_core_vs_python_loop']:.2f} x)")
     if "two_workers_pushes_per_s" in out:
         print(f"  one worker (Ray)       {out['one_worker_pushes_per_s']:10.1f} pushes/s")
-        print(f"  two workers (Ray)      {out['two_workers_pushes_per_s']:10.1f} pushes/s  = {out['two_workers_vs_one_worker']:.2f} x one worker"
+        print(f"  two workers (Ray)      {out['two_workers_pushes_per_s']:10.1f} pushes/s  "
+              f"= {out['two_workers_vs_one_worker']:.2f} x one worker"
               f" (measured alternately), {out['two_workers_vs_one_core']:.2f} x one core in-process")
     if "alt_timestep" in out:
         a = out["alt_timestep"]

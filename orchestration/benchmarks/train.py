@@ -72,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
     y = push_physics(torch.as_tensor(u), size, c_ratio=0.03).numpy() + rng.normal(0, 0.002, (len(u), 3))
     cfg = TrainingConfig(epochs=args.epochs)
     base_s, base_loss = dataloader_fit(build_model(args.model, size, ModelConfig(), seed=0), u, y, cfg, 0)
-    res = {"bench": "train", "pushes": args.pushes, "epochs": args.epochs, "model": args.model, "threads": torch.get_num_threads(),
+    res = {"bench": "train", "pushes": args.pushes, "epochs": args.epochs, "model": args.model,
+           "threads": torch.get_num_threads(),
            "dataloader_s": round(base_s, 3), "dataloader_final_loss": base_loss, "device": str(device),
            "load_average_1min": round(os.getloadavg()[0], 2)}
     for engine in ("autograd", "fused"):

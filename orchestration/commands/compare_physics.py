@@ -78,7 +78,8 @@ def between(a: Path, b: Path) -> dict:
     side = m["side_a"].to_numpy()
     per = {str(s): float(err[side == s].mean()) for s in range(4) if (side == s).any()}
     common = set(da.push_id) & set(db.push_id)
-    changed = int((da.set_index("push_id").loc[sorted(common), "status"] != db.set_index("push_id").loc[sorted(common), "status"]).sum())
+    status_a, status_b = (d.set_index("push_id").loc[sorted(common), "status"] for d in (da, db))
+    changed = int((status_a != status_b).sum())
     return {"a": str(a), "b": str(b), "n": int(len(m)), "se2_mean": float(err.mean()), "se2_median": float(np.median(err)),
             "position_mean": float(se2.position_error(ya, yb).mean()), "rotation_mean": float(se2.rotation_error(ya, yb).mean()),
             "per_side": per, "status_changes": changed}

@@ -79,10 +79,12 @@ def run(args: argparse.Namespace) -> int:
     pool_u, pool_y = ds.arrays(pool_df)
     learning.check_pool_size(config, len(pool_u))
     test_u, test_y = ds.arrays(test_df)
-    out = Path(args.out) if args.out else REPO_ROOT / "results" / "learn" / obj.name / f"{args.model}-{args.strategy}-seed{args.seed}"
+    out = (Path(args.out) if args.out
+           else REPO_ROOT / "results" / "learn" / obj.name / f"{args.model}-{args.strategy}-seed{args.seed}")
     out.mkdir(parents=True, exist_ok=True)
     ident = {"data": str(Path(args.data).resolve()), "object": obj.name, "model": args.model,
-             "strategy": args.strategy, "seed": args.seed, "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}  # more rounds extend a run
+             "strategy": args.strategy, "seed": args.seed,
+             "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}  # more rounds extend a run
     resume = _resume(out, ident)
     (out / "config.yaml").write_text(dump(config))
     (out / "run.json").write_text(json.dumps(ident, indent=1))

@@ -74,8 +74,8 @@ def _control_list(args: argparse.Namespace) -> np.ndarray | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from orchestration.cli import UsageError
     from components.evaluation import check_model_object, plan_and_evaluate
+    from orchestration.cli import UsageError
 
     if args.problems < 1:
         raise UsageError(f"--problems must be at least 1, got {args.problems}")

@@ -26,7 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "a mesh object shows its textured visual mesh")
     p.add_argument("--render", type=Path, default=None,
                    help="PNG rendered by MuJoCo (textured meshes) of the object at rest after the first push")
-    p.add_argument("--save-mjcf", type=Path, default=None, help="also write the composed scene as MJCF XML (for the MuJoCo viewer)")
+    p.add_argument("--save-mjcf", type=Path, default=None,
+                   help="also write the composed scene as MJCF XML (for the MuJoCo viewer)")
     p.set_defaults(func=run)
 
 
@@ -64,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
     if seq.stopped_early:
         print(f"stopped after push {seq.n_executed - 1}: {seq.statuses[seq.n_executed - 1]}")
     fig_path = args.figure or Path("results/figures") / f"{obj.name}_sim.png"
-    fig = plot_push(seq.results[0], obj, sim.table, obstacles) if len(pushes) == 1 else plot_sequence(seq, obj, sim.table, obstacles)
+    fig = (plot_push(seq.results[0], obj, sim.table, obstacles) if len(pushes) == 1
+           else plot_sequence(seq, obj, sim.table, obstacles))
     fig_path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(fig_path, dpi=120)
     print(f"figure: {fig_path}")

@@ -35,11 +35,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from orchestration.driver import run_sweep
-    from orchestration.sweep_config import load_sweep
-
     from orchestration.cli import UsageError
+    from orchestration.driver import run_sweep
     from orchestration.runtime import RuntimeConfigError
+    from orchestration.sweep_config import load_sweep
     from orchestration.tracking import TrackingLostError
 
     overrides = args.overrides + ([f"objects=[{','.join(args.objects)}]"] if args.objects else [])
