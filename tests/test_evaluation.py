@@ -13,6 +13,7 @@ from components import dataset
 from components import push as push_mod
 from components.config import ConfigError
 from components.evaluation import (
+    INVALID_STATUSES,
     ModelWorld,
     PushOutcome,
     check_model_object,
@@ -23,7 +24,7 @@ from components.evaluation import (
 from components.physics import push_physics
 from components.planning import load_task
 from components.planning.planner import Plan, Planner
-from components.planning.predictors import physics_predictor
+from components.planning.predictors import Predictor, physics_predictor
 from orchestration.cli import main
 
 FIRST = ["planner.mode=first"]  # stop at the first solution: the tests need plans, not refined ones
@@ -128,13 +129,40 @@ def test_mujoco_runs_pushes_from_an_overhanging_but_supported_pose():
 
 
 def test_closed_loop_replans_within_the_push_budget():
+    """A world whose object slides only half as far as the planning model predicts: every plan
+    ends short of the goal, so closed loop must replan from the measured pose, and it gets there
+    (or spends its whole budget) without ever exceeding it. Deterministic: no MuJoCo, no timing."""
+    task = load_task("push_to_region", ["planner.max_pushes=8", *FIRST])
+    pred = physics_predictor(task.size_xy)
+    short = ModelWorld(task, Predictor(lambda u: 0.5 * pred.effects(u), name="half"))
+    planner = Planner(task, pred)
+    for i, start in enumerate(task.problems(2, 1)):
+        out = evaluate_problem(task, planner, short, start, seed=i, closed_loop=True)
+        r = out.record
+        assert r["replans"] >= 1 and len(out.plans) == r["replans"] + 1, r
+        assert r["pushes_used"] <= 8 and not r["invalid"]
+        assert r["success"] or (r["failure"] == "push_budget" and r["pushes_used"] == 8), r
+        # each replan starts where the executed pushes left the object, not where the last plan ended
+        for plan in out.plans[1:]:
+            assert any(np.allclose(plan.start, p) for p in out.execution.executed[1:])
+            assert not any(np.allclose(plan.start, s) for s in out.plans[0].states[1:])
+        assert r["final_goal_distance"] < task.goal_distance(start)
+        # open loop on the same world stops at the plan's end, short of the goal
+        assert not evaluate_problem(task, planner, short, start, seed=i).record["success"]
+
+
+def test_closed_loop_in_mujoco_stays_within_the_push_budget():
     task = load_task("push_to_edge", ["planner.max_pushes=4", *FIRST])
     records = plan_and_evaluate(task, "physics", problems=2, seed=1, world="sim", closed_loop=True)
     for r in records:
-        assert r["pushes_used"] <= 4
-        if not r["success"]:
-            assert r["failure"] in ("push_budget", "plan_failed", "hit_obstacle", "fell_off", "tipped", "unstable",
-                                    "rejected", "replan_start_invalid")
+        assert r["pushes_used"] <= 4 and r["replans"] <= r["pushes_used"]
+        # a failure is what ended the run: an invalid push is recorded as invalid, a spent budget used it all
+        if r["failure"] == "push_budget":
+            assert r["pushes_used"] == 4 and not r["invalid"]
+        elif r["failure"] in INVALID_STATUSES or r["failure"] == "hit_obstacle":
+            assert r["invalid"] and r["pushes_used"] >= 1
+        else:
+            assert r["success"] or r["failure"] in ("plan_failed", "replan_start_invalid"), r
 
 
 def test_unsolved_plans_are_recorded_not_executed():

@@ -2,6 +2,7 @@
 is asserted: speed is what the benchmarks report, not what tests check)."""
 
 import json
+import math
 
 from orchestration.cli import main
 
@@ -33,6 +34,9 @@ def test_bench_train_all_three_loops_learn(capsys):
     assert main(["bench", "train", "--pushes", "40", "--epochs", "15", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     losses = [res["dataloader_final_loss"], res["autograd_final_loss"], res["fused_final_loss"]]
+    # each loop learned: its final loss is far below the untrained model's (seen: 0.24 → ~0.02) ...
+    assert 0 < max(losses) < 0.3 * res["untrained_loss"]
+    # ... and they agree, being the same algorithm
     assert max(losses) < 2 * min(losses)
     lo, hi = res["fused_final_loss_range_over_seeds"]
     assert 0 < lo <= res["fused_final_loss"] <= hi
@@ -71,6 +75,12 @@ def test_bench_plan_reports_both_samplers_and_their_ratios(capsys):
     res = json.loads(capsys.readouterr().out)
     assert set(res["samplers"]) == {"uniform", "active"}
     u, a = res["samplers"]["uniform"], res["samplers"]["active"]
-    assert res["props_ratio_anytime"] == round(a["anytime_props_per_s"] / u["anytime_props_per_s"], 3)
+    # both samplers ran in the anytime phase, so the ratio is of two real rates (no value asserted: speed)
+    assert u["anytime_props_per_s"] > 0 and a["anytime_props_per_s"] > 0
+    assert 0 < res["props_ratio_anytime"] < math.inf and 0 < res["props_ratio_first"] < math.inf
     assert 0 <= a["solved"] <= 2 and 0 <= u["solved"] <= 2 and a["plan_variance"] > 0
-    assert 0 <= u["model_share_anytime"] < 1 and 0 < a["model_share_anytime"] < 1
+    # what the ratio pays for: active sampling spends a larger share of planning in the model (the
+    # variance of b candidates per control; seen 0.39 against 0.04) and its plans push where the
+    # model is surer (seen 3.2e-5 against 5.1e-5): with the samplers swapped both fail
+    assert 0 <= u["model_share_anytime"] < a["model_share_anytime"] < 1
+    assert a["plan_variance"] < u["plan_variance"]

@@ -6,7 +6,8 @@ epochs, plateau schedule, SE(2) loss) on 100 pushes, three ways in the same proc
             tensors for minibatches, autograd + torch.optim.Adam;
   fused     `models.fit` default: hand-written backward and one Adam update on a flat
             parameter vector.
-Reports seconds and the final training loss of each (the same algorithm, so similar losses)."""
+Reports seconds and the final training loss of each (the same algorithm, so similar losses), and
+the untrained model's loss they all start from."""
 
 from __future__ import annotations
 
@@ -71,10 +72,14 @@ def run(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(0)
     y = push_physics(torch.as_tensor(u), size, c_ratio=0.03).numpy() + rng.normal(0, 0.002, (len(u), 3))
     cfg = TrainingConfig(epochs=args.epochs)
+    with torch.no_grad():  # the loss every loop starts from (seed 0): a loop that learned ends well below it
+        ut, yt = torch.as_tensor(u, dtype=torch.float32), torch.as_tensor(y, dtype=torch.float32)
+        untrained = float(se2_error(build_model(args.model, size, ModelConfig(), seed=0)(ut), yt, cfg.w_o).mean())
     base_s, base_loss = dataloader_fit(build_model(args.model, size, ModelConfig(), seed=0), u, y, cfg, 0)
     res = {"bench": "train", "pushes": args.pushes, "epochs": args.epochs, "model": args.model,
            "threads": torch.get_num_threads(),
            "dataloader_s": round(base_s, 3), "dataloader_final_loss": base_loss, "device": str(device),
+           "untrained_loss": untrained,
            "load_average_1min": round(os.getloadavg()[0], 2)}
     for engine in ("autograd", "fused"):
         h = fit(build_model(args.model, size, ModelConfig(), seed=0).to(device), u, y, cfg, seed=0, engine=engine)
@@ -92,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
         steps = args.epochs * -(-args.pushes // cfg.batch_size)
         print(f"training {args.model}: {args.pushes} pushes, {args.epochs} epochs, mini-batch {cfg.batch_size} "
               f"({steps} Adam steps), {res['threads']} thread(s)")
+        print(f"  untrained model                       loss {untrained:.5f}")
         print(f"  DataLoader loop (baseline) {base_s:7.2f} s   final loss {base_loss:.5f}")
         for engine in ("autograd", "fused"):
             print(f"  fit engine={engine:<9}      {res[engine + '_s']:7.2f} s   final loss {res[engine + '_final_loss']:.5f}"
