@@ -1,5 +1,6 @@
-"""Test helpers: free ports and an `mlflow server` started as a separate process on 127.0.0.1
-(the README's cluster recipe), stopped with its whole process group."""
+"""Test helpers: free ports, an `mlflow server` started as a separate process on 127.0.0.1 (the
+README's cluster recipe), stopped with its whole process group, and what /proc says about the
+processes a server left. Imported only by conftest.py: tests get these as fixtures."""
 
 from __future__ import annotations
 
@@ -68,3 +69,37 @@ def mlflow_server(folder: Path) -> Iterator[MlflowServer]:
         yield server
     finally:
         server.stop()
+
+
+def port_is_free(port: int) -> bool:
+    """Whether a server could bind `port` on 127.0.0.1 now."""
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as a server binds: TIME_WAIT is no holder
+        try:
+            s.bind(("127.0.0.1", port))
+            s.listen()
+        except OSError:
+            return False
+    return True
+
+
+def processes() -> list[tuple[int, int, int, str]]:
+    """(pid, ppid, pgid, state) of every process, from /proc."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            out.append((int(d.name), int(fields[1]), int(fields[2]), fields[0]))
+    return out
+
+
+def server_group(ui_pid: int) -> int | None:
+    """The process group of the `mlflow server` that the ui command started (a child of it)."""
+    return next((pgid for pid, ppid, pgid, _ in processes() if ppid == ui_pid), None)
+
+
+def alive_in_group(pgid: int) -> list[int]:
+    return [pid for pid, _, g, state in processes() if g == pgid and state != "Z"]

@@ -1,5 +1,6 @@
 """Shared checks for the sweep tests: read a sweep back from the MLflow store and assert it is
-complete and consistent (one finished run per cell, params, stepped metrics, artifacts)."""
+complete and consistent (one finished run per cell, params, stepped metrics, artifacts).
+Imported only by conftest.py: tests get these as fixtures."""
 
 from __future__ import annotations
 
@@ -12,10 +13,6 @@ from mlflow.tracking import MlflowClient
 from orchestration import tracking as tr
 from orchestration.cells import expand
 from orchestration.sweep_config import SweepConfig
-
-
-def smoke_overrides(data_dir: Path) -> list[str]:
-    return [f"data.dir={data_dir}"]
 
 
 def live_runs(client: MlflowClient, exp_id: str) -> list[Any]:
@@ -94,6 +91,16 @@ def check_recorded_sweep(uri: str, cfg: SweepConfig) -> dict[str, Any]:
         assert run_id == parent.info.run_id and artifact == f"report/{name}" and artifact in report
     assert "sweep.yaml" in {f.path for f in client.list_artifacts(parent.info.run_id)}
     return by_key
+
+
+def check_recorded_sweep_without_report(uri: str, cfg: SweepConfig) -> dict[str, Any]:
+    """Exactly one finished run per cell (a sweep run with report=False); {cell key: run}."""
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name(cfg.name).experiment_id
+    fin = [r for r in live_runs(client, exp) if r.info.status == "FINISHED"]
+    keys = [r.data.tags[tr.TAG_CELL_KEY] for r in fin]
+    assert sorted(keys) == sorted(c.key for c in expand(cfg))
+    return {r.data.tags[tr.TAG_CELL_KEY]: r for r in fin}
 
 
 def labelled_indices(results_dir: Path, cfg: SweepConfig) -> dict[str, list[int]]:

@@ -11,7 +11,6 @@ from components import push
 from components.config import ConfigError
 from components.push import InvalidPushError
 from components.uncertainty import NoParametersError
-from tests.test_uncertainty import per_sample_gradients
 
 SIGMA = 0.005
 
@@ -23,7 +22,7 @@ def setup():
 
 
 @pytest.fixture(scope="module")
-def grads(setup):
+def grads(setup, per_sample_gradients):
     """Explicit per-sample gradients of the training set and the pool, computed once."""
     model, ut, up = setup
     return per_sample_gradients(model, torch.as_tensor(ut)), per_sample_gradients(model, torch.as_tensor(up))

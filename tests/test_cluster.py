@@ -22,8 +22,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from servers import free_port, mlflow_server
-from sweep_checks import check_recorded_sweep, labelled_indices, reference_learning
 
 from components import dataset as ds
 from components.config import REPO_ROOT
@@ -35,7 +33,7 @@ pytestmark = pytest.mark.ray
 
 
 @pytest.fixture(scope="module")
-def cluster(tmp_path_factory):
+def cluster(tmp_path_factory, free_port):
     """A head with 1 CPU (and the dashboard, for the state API and job submission) and a worker node with 2."""
     from ray.cluster_utils import Cluster
 
@@ -55,12 +53,16 @@ def _sweep_cmd(cfg_args: list[str], address: str, uri: str, results: Path) -> li
             "--results-dir", str(results), *cfg_args]
 
 
-def _check_labels(results: Path, cfg, runs) -> None:
-    """Every learning cell labelled what the same run in this process labels, with the same errors."""
-    got = labelled_indices(results, cfg)
-    for key, ref in reference_learning(cfg).items():
-        assert got[key] == ref[-1]["labelled"], key
-        np.testing.assert_allclose(runs[key].data.metrics["final_test_se2"], ref[-1]["test_se2"], rtol=1e-6)
+@pytest.fixture(scope="module")
+def check_labels(labelled_indices, reference_learning):
+    def check_labels(results: Path, cfg, runs) -> None:
+        """Every learning cell labelled what the same run in this process labels, with the same errors."""
+        got = labelled_indices(results, cfg)
+        for key, ref in reference_learning(cfg).items():
+            assert got[key] == ref[-1]["labelled"], key
+            np.testing.assert_allclose(runs[key].data.metrics["final_test_se2"], ref[-1]["test_se2"], rtol=1e-6)
+
+    return check_labels
 
 
 def _check_dataset(cfg) -> None:
@@ -81,7 +83,8 @@ def _check_dataset(cfg) -> None:
     np.testing.assert_array_equal(df[cols].iloc[:10].to_numpy(), ref[cols].to_numpy())
 
 
-def test_sweep_on_a_two_node_cluster_with_a_tracking_server_survives_a_killed_driver(cluster, tmp_path):
+def test_sweep_on_a_two_node_cluster_with_a_tracking_server_survives_a_killed_driver(
+        cluster, tmp_path, check_recorded_sweep, mlflow_server, check_labels):
     from mlflow.tracking import MlflowClient
     from ray.util.state import list_actors
 
@@ -112,7 +115,7 @@ def test_sweep_on_a_two_node_cluster_with_a_tracking_server_survives_a_killed_dr
         exp = client.get_experiment_by_name("smoke").experiment_id
         killed = client.search_runs([exp], filter_string="attributes.status = 'KILLED'")
         assert killed, "the runs the killed driver left RUNNING are marked KILLED"
-        _check_labels(results, cfg, runs)
+        check_labels(results, cfg, runs)
         _check_dataset(cfg)
     # 3. work landed on every node: the sweep's actors, by node (Ray's state API)
     actors = list_actors(address=cluster.address, limit=10000, detail=True, raise_on_missing_output=False)
@@ -125,7 +128,8 @@ def _ppid(pid: int) -> int:
     return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
 
 
-def test_sweep_survives_losing_worker_nodes_mid_collection_and_mid_learning(cluster, tmp_path):
+def test_sweep_survives_losing_worker_nodes_mid_collection_and_mid_learning(cluster, tmp_path, check_recorded_sweep,
+                                                                            check_labels):
     """Reproduces the reported hang (worker node removed mid-sweep: no progress, nothing said)."""
     from orchestration.driver import run_sweep
     from orchestration.learners import LearnerActor
@@ -162,7 +166,7 @@ def test_sweep_survives_losing_worker_nodes_mid_collection_and_mid_learning(clus
     assert s.failed == 0 and s.done == s.total and s.restarts >= 1, s.failures[0][1]
     assert removed[0] == "in collection" and len(removed) == 2, removed
     runs = check_recorded_sweep(uri, cfg)
-    _check_labels(tmp_path, cfg, runs)
+    check_labels(tmp_path, cfg, runs)
     _check_dataset(cfg)
     rounds = sorted((tmp_path / "sweeps" / "smoke").glob("learn__*/rounds/round*.json"))
     per_cell = {}

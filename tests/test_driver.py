@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 from mlflow.tracking import MlflowClient
-from sweep_checks import check_recorded_sweep, labelled_indices, live_runs
 
 from orchestration import tracking as tr
 from orchestration.driver import run_sweep
@@ -25,7 +24,8 @@ def _cfg(data_dir: Path, *extra: str):
     return load_sweep("smoke", [f"data.dir={data_dir}", *extra])
 
 
-def test_smoke_sweep_local_end_to_end(tmp_path: Path, data_dir: Path) -> None:
+def test_smoke_sweep_local_end_to_end(tmp_path: Path, data_dir: Path, check_recorded_sweep, labelled_indices,
+                                      live_runs) -> None:
     cfg = _cfg(data_dir)
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
@@ -60,7 +60,8 @@ class Interrupt(BaseException):
     """Stands for the driver being killed (Ctrl-C, SIGKILL) mid-sweep."""
 
 
-def test_resume_after_interrupt_finishes_without_duplicates(tmp_path: Path, data_dir: Path) -> None:
+def test_resume_after_interrupt_finishes_without_duplicates(tmp_path: Path, data_dir: Path, check_recorded_sweep,
+                                                            live_runs) -> None:
     cfg = _cfg(data_dir)
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     finished: list[str] = []
@@ -97,7 +98,8 @@ def test_resume_after_interrupt_finishes_without_duplicates(tmp_path: Path, data
     assert len(new) == s.total and all(new[k].data.metrics["problems"] == 2 for k in new if k.startswith("plan/"))
 
 
-def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path: Path, data_dir: Path, monkeypatch) -> None:
+def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path: Path, data_dir: Path, monkeypatch,
+                                                          check_recorded_sweep, live_runs) -> None:
     from orchestration.planners import PlannerActor
 
     real = PlannerActor.run_plan
@@ -135,7 +137,7 @@ def test_unreachable_store_fails_before_any_work(tmp_path: Path, data_dir: Path)
 
 
 def test_results_computed_before_a_store_failure_are_kept_and_recorded_on_rerun(
-        tmp_path: Path, data_dir: Path, monkeypatch) -> None:
+        tmp_path: Path, data_dir: Path, monkeypatch, check_recorded_sweep) -> None:
     from orchestration.planners import PlannerActor
 
     cfg = _cfg(data_dir)
@@ -162,7 +164,9 @@ def test_results_computed_before_a_store_failure_are_kept_and_recorded_on_rerun(
     check_recorded_sweep(uri, cfg)
 
 
-def test_driver_killed_mid_cell_resumes_from_its_last_round(tmp_path: Path, data_dir: Path) -> None:
+def test_driver_killed_mid_cell_resumes_from_its_last_round(tmp_path: Path, data_dir: Path,
+                                                            check_recorded_sweep_without_report,
+                                                            labelled_indices) -> None:
     """SIGKILL the `activepusher sweep` process once a learning cell has recorded a round; the same
     command then finishes the sweep, continuing that cell after its recorded rounds, and the
     labels equal those of an uninterrupted run."""
@@ -203,14 +207,3 @@ def test_driver_killed_mid_cell_resumes_from_its_last_round(tmp_path: Path, data
     assert idx == labelled_indices(ref_dir, cfg)["learn/cracker_box/residual-bait/seed0"]
     hist = MlflowClient(uri).get_metric_history(runs["learn/cracker_box/residual-bait/seed0"].info.run_id, "test_se2")
     assert sorted(m.step for m in hist) == cfg.learning.sizes()  # every round logged once to the finished run
-
-
-def check_recorded_sweep_without_report(uri: str, cfg) -> dict:
-    client = MlflowClient(uri)
-    exp = client.get_experiment_by_name(cfg.name).experiment_id
-    fin = [r for r in live_runs(client, exp) if r.info.status == "FINISHED"]
-    keys = [r.data.tags[tr.TAG_CELL_KEY] for r in fin]
-    from orchestration.cells import expand
-
-    assert sorted(keys) == sorted(c.key for c in expand(cfg))
-    return {r.data.tags[tr.TAG_CELL_KEY]: r for r in fin}

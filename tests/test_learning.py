@@ -12,27 +12,32 @@ from components import learning
 from components import models as mdl
 from components.config import ConfigError
 from orchestration.cli import main
-from tests.test_models import SIZE, synthetic
 
 CFG = learning.LearningConfig(initial_size=8, rounds=2, batch_size=4, training=mdl.TrainingConfig(epochs=25))
 
 
 @pytest.fixture(scope="module")
-def data():
+def data(synthetic):
     u, y = synthetic(110, seed=5)
     return u[:80], y[:80], u[80:], y[80:]
 
 
-def run(data, **kw):
-    pool_u, pool_y, test_u, test_y = data
-    args = dict(kind="residual", strategy="bait", size_xy=SIZE, object_name="mug", config=CFG, seed=0)
-    args.update(kw)
-    labeller = args.pop("labeller", pool_y)
-    return learning.run(pool_u, labeller, test_u, test_y, **args)
+@pytest.fixture(scope="module")
+def run(synthetic):
+    """`run(data, **changes)`: one learning run on the data with the module's defaults."""
+
+    def run(data, **kw):
+        pool_u, pool_y, test_u, test_y = data
+        args = dict(kind="residual", strategy="bait", size_xy=synthetic.size_xy, object_name="mug", config=CFG, seed=0)
+        args.update(kw)
+        labeller = args.pop("labeller", pool_y)
+        return learning.run(pool_u, labeller, test_u, test_y, **args)
+
+    return run
 
 
 @pytest.fixture(scope="module")
-def records(data):
+def records(data, run):
     return run(data)
 
 
@@ -57,7 +62,7 @@ def test_checkpoint_of_a_round_reproduces_its_test_error(data, records):
     assert mdl.errors(mdl.predict(model, data[2]), data[3])["se2"] == pytest.approx(records[2]["test_se2"])
 
 
-def test_same_seed_same_run_and_resume_continues_identically(data, records):
+def test_same_seed_same_run_and_resume_continues_identically(data, records, run):
     calls = []
     again = run(data, on_round=calls.append)
     assert [r["chosen"] for r in again] == [r["chosen"] for r in records]
@@ -72,13 +77,13 @@ def test_same_seed_same_run_and_resume_continues_identically(data, records):
     assert other[1]["chosen"] != records[1]["chosen"]
 
 
-def test_a_callable_labeller_is_asked_for_exactly_the_chosen_pushes(data):
+def test_a_callable_labeller_is_asked_for_exactly_the_chosen_pushes(data, synthetic, run):
     pool_u = data[0]
     asked = []
 
     def live(u: np.ndarray) -> np.ndarray:
         asked.append(u.copy())
-        out = mdl.predict(mdl.build_model("physics", SIZE, mdl.ModelConfig(dtype="float64")), u).numpy()
+        out = mdl.predict(mdl.build_model("physics", synthetic.size_xy, mdl.ModelConfig(dtype="float64")), u).numpy()
         out[0] = np.nan  # the first push of every batch "fell off the table"
         return out
 
@@ -90,14 +95,14 @@ def test_a_callable_labeller_is_asked_for_exactly_the_chosen_pushes(data):
     assert [r["n_labelled"] for r in recs] == [7, 10, 13]
 
 
-def test_physics_model_runs_with_random_and_refuses_kernels(data):
+def test_physics_model_runs_with_random_and_refuses_kernels(data, run):
     recs = run(data, kind="physics", strategy="random")
     assert len({r["test_se2"] for r in recs}) == 1  # nothing to learn
     with pytest.raises(ConfigError, match="physics model has no parameters"):
         run(data, kind="physics", strategy="bait")
 
 
-def test_bad_input_fails_before_any_labelling(data):
+def test_bad_input_fails_before_any_labelling(data, synthetic, run):
     pool_u, pool_y, test_u, test_y = data
     asked = []
     labeller = lambda u: asked.append(u) or np.zeros((len(u), 3))  # noqa: E731
@@ -108,7 +113,7 @@ def test_bad_input_fails_before_any_labelling(data):
     bad = test_y.copy()
     bad[4, 0] = np.inf
     with pytest.raises(ValueError, match="test effects.*row 4"):
-        learning.run(pool_u, labeller, test_u, bad, kind="mlp", strategy="random", size_xy=SIZE, object_name="mug",
+        learning.run(pool_u, labeller, test_u, bad, kind="mlp", strategy="random", size_xy=synthetic.size_xy, object_name="mug",
                      config=CFG)
     bad_y = pool_y.copy()
     bad_y[10, 2] = np.nan
@@ -126,7 +131,7 @@ def _write_dataset(path, u, y, metadata=None) -> None:
     ds.read(path)
 
 
-def test_learn_command_prints_rounds_writes_results_and_resumes(tmp_path, capsys):
+def test_learn_command_prints_rounds_writes_results_and_resumes(tmp_path, capsys, synthetic):
     u, y = synthetic(70, seed=2)
     data = tmp_path / "mug_seed0.parquet"
     _write_dataset(data, u, y)
@@ -147,7 +152,7 @@ def test_learn_command_prints_rounds_writes_results_and_resumes(tmp_path, capsys
     assert [r["n_labelled"] for r in json.loads((out / "rounds.json").read_text())] == [8, 12, 16]
 
 
-def test_learn_command_rejects_bad_input_cleanly(tmp_path, capsys):
+def test_learn_command_rejects_bad_input_cleanly(tmp_path, capsys, synthetic):
     u, y = synthetic(30, seed=2)
     data = tmp_path / "mug_seed0.parquet"
     _write_dataset(data, u, y)
@@ -164,7 +169,7 @@ def test_learn_command_rejects_bad_input_cleanly(tmp_path, capsys):
     assert not out.exists()  # nothing was written
 
 
-def test_learn_command_takes_the_object_from_the_dataset_and_checks_it(tmp_path, capsys):
+def test_learn_command_takes_the_object_from_the_dataset_and_checks_it(tmp_path, capsys, synthetic):
     u, y = synthetic(30, seed=2)
     data = tmp_path / "anything.parquet"
     _write_dataset(data, u, y)

@@ -17,7 +17,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from servers import free_port, wait_healthy
 
 from orchestration.driver import run_sweep
 from orchestration.sweep_config import load_sweep
@@ -39,7 +38,8 @@ def _skip_reason() -> str | None:
 
 
 @pytest.mark.skipif(_skip_reason() is not None, reason=_skip_reason() or "")
-def test_compare_two_learning_runs_in_the_mlflow_ui(tmp_path: Path) -> None:
+def test_compare_two_learning_runs_in_the_mlflow_ui(tmp_path: Path, free_port, port_is_free, server_group,
+                                                    wait_healthy) -> None:
     from playwright.sync_api import expect, sync_playwright
 
     cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}", "planning.enabled=false"])
@@ -92,14 +92,10 @@ def test_compare_two_learning_runs_in_the_mlflow_ui(tmp_path: Path) -> None:
             browser.close()
         ui.send_signal(signal.SIGINT)  # Ctrl-C: the whole server goes, the port is free again
         assert ui.wait(timeout=30) == 0
-        from test_tracking import _port_is_free
-
-        assert _port_is_free(port)
+        assert port_is_free(port)
     finally:
         if ui.poll() is None:  # a failure above: stop the server's group too, then the command
-            from test_tracking import _server_group
-
-            server = _server_group(ui.pid)
+            server = server_group(ui.pid)
             if server is not None:
                 os.killpg(server, signal.SIGKILL)
             ui.kill()

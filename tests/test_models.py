@@ -5,50 +5,40 @@ import pytest
 import torch
 
 from components import models as mdl
-from components import push
 from components.config import ConfigError
 from components.physics import push_physics
 
-SIZE = (0.1, 0.2)
 
-
-def synthetic(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """'Reality' = physics with another friction ratio plus noise: what residual learning corrects."""
-    u = push.sample(n, seed)
-    y = push_physics(torch.as_tensor(u), SIZE, c_ratio=0.03).numpy()
-    return u, y + np.random.default_rng(seed).normal(0, 0.002, y.shape)
-
-
-def test_physics_model_is_the_analytical_model_and_has_no_parameters():
+def test_physics_model_is_the_analytical_model_and_has_no_parameters(synthetic):
     u, _ = synthetic(20)
-    m = mdl.build_model("physics", SIZE)
+    m = mdl.build_model("physics", synthetic.size_xy)
     assert list(m.parameters()) == []
-    torch.testing.assert_close(mdl.predict(m, u), push_physics(torch.as_tensor(u).float(), SIZE))
+    torch.testing.assert_close(mdl.predict(m, u), push_physics(torch.as_tensor(u).float(), synthetic.size_xy))
 
 
-def test_residual_adds_its_network_to_physics():
+def test_residual_adds_its_network_to_physics(synthetic):
     u, _ = synthetic(30)
-    m = mdl.build_model("residual", SIZE, mdl.ModelConfig(dtype="float64"))
+    m = mdl.build_model("residual", synthetic.size_xy, mdl.ModelConfig(dtype="float64"))
     with torch.no_grad():
         m.net[-1].weight.zero_()
         m.net[-1].bias.copy_(torch.tensor([0.01, -0.02, 0.03]))
-    expected = push_physics(torch.as_tensor(u), SIZE) + torch.tensor([0.01, -0.02, 0.03], dtype=torch.float64)
+    expected = push_physics(torch.as_tensor(u), synthetic.size_xy) + torch.tensor([0.01, -0.02, 0.03], dtype=torch.float64)
     torch.testing.assert_close(mdl.predict(m, u), expected)
 
 
-def test_a_push_from_the_plus_x_face_is_learned_to_move_toward_minus_x():
+def test_a_push_from_the_plus_x_face_is_learned_to_move_toward_minus_x(synthetic):
     u, y = synthetic(60)
-    m = mdl.build_model("mlp", SIZE)
+    m = mdl.build_model("mlp", synthetic.size_xy)
     mdl.fit(m, u, y, mdl.TrainingConfig(epochs=150), seed=0)
     probe = np.array([[0, 0.0, 0.2], [2, 0.0, 0.2]])
     pred = mdl.predict(m, probe)
     assert pred[0, 0] < -0.05 and pred[1, 0] > 0.05
 
 
-def test_fit_lowers_the_error_and_is_deterministic():
+def test_fit_lowers_the_error_and_is_deterministic(synthetic):
     u, y = synthetic(40)
     cfg = mdl.TrainingConfig(epochs=60)
-    a, b, c = (mdl.build_model("mlp", SIZE, seed=s) for s in (0, 0, 1))
+    a, b, c = (mdl.build_model("mlp", synthetic.size_xy, seed=s) for s in (0, 0, 1))
     before = mdl.errors(mdl.predict(a, u), y)["se2"]
     ha = mdl.fit(a, u, y, cfg, seed=3)
     mdl.fit(b, u, y, cfg, seed=3)
@@ -61,11 +51,11 @@ def test_fit_lowers_the_error_and_is_deterministic():
 
 
 @pytest.mark.parametrize("kind", ["mlp", "residual"])
-def test_both_input_encodings_train_and_round_trip(kind, tmp_path):
+def test_both_input_encodings_train_and_round_trip(kind, tmp_path, synthetic):
     u, y = synthetic(40)
     widths = {}
     for enc in ("raw", "onehot"):
-        m = mdl.build_model(kind, SIZE, mdl.ModelConfig(encoding=enc), seed=0)
+        m = mdl.build_model(kind, synthetic.size_xy, mdl.ModelConfig(encoding=enc), seed=0)
         widths[enc] = m.net[0].in_features
         before = mdl.errors(mdl.predict(m, u), y)["se2"]
         h = mdl.fit(m, u, y, mdl.TrainingConfig(epochs=60), seed=3)
@@ -77,34 +67,34 @@ def test_both_input_encodings_train_and_round_trip(kind, tmp_path):
     assert widths == {"raw": 3 + extra, "onehot": 6 + extra}
 
 
-def test_a_checkpoint_without_an_encoding_is_the_one_hot_one(tmp_path):
-    m = mdl.build_model("mlp", SIZE, mdl.ModelConfig(encoding="onehot"), seed=0)
+def test_a_checkpoint_without_an_encoding_is_the_one_hot_one(tmp_path, synthetic):
+    m = mdl.build_model("mlp", synthetic.size_xy, mdl.ModelConfig(encoding="onehot"), seed=0)
     payload = mdl.checkpoint_payload(m, {"object": "x"})
     del payload["meta"]["model_config"]["encoding"]  # as written before the encoding was configurable
     back, _ = mdl.model_from_payload(payload)
     assert back.config.encoding == "onehot"
 
 
-def test_fused_engine_is_the_autograd_algorithm():
+def test_fused_engine_is_the_autograd_algorithm(synthetic):
     u, y = synthetic(30)
     cfg = mdl.TrainingConfig(epochs=5, batch_size=7)
     losses = []
     for engine in ("fused", "autograd"):
-        m = mdl.build_model("residual", SIZE, mdl.ModelConfig(dtype="float64"), seed=2)
+        m = mdl.build_model("residual", synthetic.size_xy, mdl.ModelConfig(dtype="float64"), seed=2)
         losses.append(mdl.fit(m, u, y, cfg, seed=1, engine=engine)["loss"])
     np.testing.assert_allclose(losses[0], losses[1], rtol=1e-9)
 
 
-def test_plateau_schedule_halves_the_rate_when_the_loss_stalls():
+def test_plateau_schedule_halves_the_rate_when_the_loss_stalls(synthetic):
     u, y = synthetic(20)
-    m = mdl.build_model("mlp", SIZE)
+    m = mdl.build_model("mlp", synthetic.size_xy)
     h = mdl.fit(m, u, y, mdl.TrainingConfig(epochs=100, lr=1e-7, plateau_patience=5), seed=0)
     # halved while the change exceeds torch's eps (1e-8): 1e-7 → 5e-8 → 2.5e-8 → 1.25e-8
     assert h["lr"] == pytest.approx(1e-7 * 0.5**3)
 
 
 @pytest.mark.parametrize("bad", ["nan_effect", "wrong_width", "bad_side", "row_mismatch"])
-def test_bad_training_data_fails_before_training(bad):
+def test_bad_training_data_fails_before_training(bad, synthetic):
     u, y = synthetic(10)
     if bad == "nan_effect":
         y[3, 1] = np.nan
@@ -114,34 +104,34 @@ def test_bad_training_data_fails_before_training(bad):
         u[0, 0] = 1.5
     else:
         y = y[:-1]
-    m = mdl.build_model("mlp", SIZE)
+    m = mdl.build_model("mlp", synthetic.size_xy)
     before = [p.clone() for p in m.parameters()]
     with pytest.raises(ValueError, match="NaN|shape|side|rows"):
         mdl.fit(m, u, y)
     assert all(torch.equal(a, b) for a, b in zip(before, m.parameters()))
 
 
-def test_unknown_kind_and_bad_extents_are_config_errors():
+def test_unknown_kind_and_bad_extents_are_config_errors(synthetic):
     with pytest.raises(ConfigError, match="known kinds: mlp, residual, physics"):
-        mdl.build_model("gp", SIZE)
+        mdl.build_model("gp", synthetic.size_xy)
     with pytest.raises(ConfigError, match="size_xy"):
         mdl.build_model("mlp", (0.1, -0.2))
 
 
-def test_checkpoint_round_trip_with_weights_only(tmp_path):
+def test_checkpoint_round_trip_with_weights_only(tmp_path, synthetic):
     u, y = synthetic(20)
-    m = mdl.build_model("residual", SIZE)
+    m = mdl.build_model("residual", synthetic.size_xy)
     mdl.fit(m, u, y, mdl.TrainingConfig(epochs=10))
     path = mdl.save_checkpoint(tmp_path / "m.pt", m, {"object": "mug", "n_labelled": 20})
     m2, meta = mdl.load_checkpoint(path)
-    assert meta["object"] == "mug" and meta["kind"] == "residual" and meta["size_xy"] == list(SIZE)
+    assert meta["object"] == "mug" and meta["kind"] == "residual" and meta["size_xy"] == list(synthetic.size_xy)
     assert meta["model_config"]["hidden"] == [32, 64, 64, 32, 32]
     torch.testing.assert_close(mdl.predict(m2, u), mdl.predict(m, u))
     with pytest.raises(ValueError, match="object"):
         mdl.save_checkpoint(tmp_path / "x.pt", m, {})
 
 
-def test_predict_in_batches_equals_one_batch():
+def test_predict_in_batches_equals_one_batch(synthetic):
     u, _ = synthetic(50)
-    m = mdl.build_model("residual", SIZE)
+    m = mdl.build_model("residual", synthetic.size_xy)
     torch.testing.assert_close(mdl.predict(m, u, batch=7), mdl.predict(m, u))

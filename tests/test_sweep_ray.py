@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sweep_checks import check_recorded_sweep, labelled_indices, reference_learning
 
 from orchestration.actors import SimulatorActor
 from orchestration.cells import expand
@@ -21,7 +20,8 @@ from orchestration.sweep_config import load_sweep
 pytestmark = pytest.mark.ray
 
 
-def test_smoke_sweep_on_ray_survives_killed_learner_and_simulator(tmp_path: Path) -> None:
+def test_smoke_sweep_on_ray_survives_killed_learner_and_simulator(tmp_path: Path, check_recorded_sweep,
+                                                                  labelled_indices, reference_learning) -> None:
     cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}", "learning.labels=simulator"])
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     killed: list[str] = []

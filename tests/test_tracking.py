@@ -4,7 +4,6 @@ metrics, params, failure records, resume bookkeeping, and clear errors for unusa
 from __future__ import annotations
 
 import os
-import socket
 from pathlib import Path
 
 import pytest
@@ -65,14 +64,8 @@ def test_failed_cell_keeps_error_and_resume_sees_it(tracker: tr.Tracker) -> None
     assert [x.run_id for x in tracker.cell_runs(exp, parent)["k/a"]] == [b]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def test_unreachable_server_is_a_clear_error_before_work() -> None:
-    t = tr.Tracker(f"http://127.0.0.1:{_free_port()}")
+def test_unreachable_server_is_a_clear_error_before_work(free_port) -> None:
+    t = tr.Tracker(f"http://127.0.0.1:{free_port()}")
     with pytest.raises(tr.TrackingError, match="cannot be reached"):
         t.check(timeout_s=2)
 
@@ -105,18 +98,17 @@ def test_ui_command_serves_the_projects_store_on_localhost_only() -> None:
     assert cmd[cmd.index("--artifacts-destination") + 1] == str(tr.DEFAULT_ARTIFACTS)
 
 
-def test_ui_serves_the_store_on_localhost(tmp_path: Path) -> None:
+def test_ui_serves_the_store_on_localhost(tmp_path: Path, alive_in_group, free_port, port_is_free, server_group,
+                                          wait_healthy) -> None:
     """`activepusher ui` serves the project's store on 127.0.0.1; the Tracker can use it as a server;
     SIGTERM to the command stops the whole server (uvicorn, job runner, consumers): the port is free."""
     import subprocess
     import sys
 
-    from servers import wait_healthy
-
     store = tr.Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}")
     store.check()
     exp = store.experiment("served")
-    port = _free_port()
+    port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "orchestration.cli", "ui", "--port", str(port),
                              "--tracking-uri", store.uri], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
@@ -127,51 +119,16 @@ def test_ui_serves_the_store_on_localhost(tmp_path: Path) -> None:
         remote = tr.Tracker(url)
         remote.check()
         assert remote.client.get_experiment_by_name("served").experiment_id == exp
-        server = _server_group(proc.pid)
+        server = server_group(proc.pid)
         assert server, "the MLflow server runs in a process group of its own"
         proc.terminate()  # SIGTERM to `activepusher ui` only, as a service manager would send it
         assert proc.wait(timeout=30) == 0
         stopped = True
-        assert _port_is_free(port), f"port {port} still held after `activepusher ui` got SIGTERM"
-        assert not _alive_in_group(server), "server processes left running"
+        assert port_is_free(port), f"port {port} still held after `activepusher ui` got SIGTERM"
+        assert not alive_in_group(server), "server processes left running"
     finally:
         if not stopped:
-            server = _server_group(proc.pid)
+            server = server_group(proc.pid)
             for g in {proc.pid, server} - {None}:
                 os.killpg(g, 9)
             proc.wait(timeout=30)
-
-
-def _processes() -> list[tuple[int, int, int, str]]:
-    """(pid, ppid, pgid, state) of every process, from /proc."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            out.append((int(d.name), int(fields[1]), int(fields[2]), fields[0]))
-    return out
-
-
-def _server_group(ui_pid: int) -> int | None:
-    """The process group of the `mlflow server` that the ui command started (a child of it)."""
-    return next((pgid for pid, ppid, pgid, _ in _processes() if ppid == ui_pid), None)
-
-
-def _alive_in_group(pgid: int) -> list[int]:
-    return [pid for pid, _, g, state in _processes() if g == pgid and state != "Z"]
-
-
-def _port_is_free(port: int) -> bool:
-    import socket
-
-    with socket.socket() as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as a server binds: TIME_WAIT is no holder
-        try:
-            s.bind(("127.0.0.1", port))
-            s.listen()
-        except OSError:
-            return False
-    return True

@@ -8,20 +8,19 @@ import json
 from pathlib import Path
 
 import pytest
-from servers import MlflowServer
-from sweep_checks import check_recorded_sweep
 
 from orchestration import tracking as tr
 from orchestration.driver import run_sweep
 from orchestration.sweep_config import load_sweep
 
 
-def test_server_lost_mid_sweep_then_back(tmp_path: Path, monkeypatch) -> None:
+def test_server_lost_mid_sweep_then_back(tmp_path: Path, monkeypatch, check_recorded_sweep,
+                                         mlflow_server_process) -> None:
     # fail fast instead of MLflow's default retries (minutes), so the loss shows within seconds
     monkeypatch.setenv("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "0")
     monkeypatch.setenv("MLFLOW_HTTP_REQUEST_TIMEOUT", "5")
     cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}"])
-    server = MlflowServer(tmp_path / "server").start()
+    server = mlflow_server_process(tmp_path / "server").start()
     lost_at: list[str] = []
 
     def crash_server(event, cell, rt, actor):

@@ -13,24 +13,17 @@ from components.uncertainty import NoParametersError, UncertaintyModel, posterio
 SIGMA = 0.005
 
 
-def per_sample_gradients(model: nn.Module, x) -> torch.Tensor:
-    """Explicit ∇θ Σ_j f_j(x_i), one backward pass per input."""
-    params = [p for p in model.parameters() if p.requires_grad]
-    rows = []
-    for xi in x:
-        model.zero_grad()
-        model(xi[None]).sum().backward()
-        rows.append(torch.cat([p.grad.reshape(-1).clone() for p in params]))
-    return torch.stack(rows)
+@pytest.fixture(scope="session")
+def brute_force(per_sample_gradients):
+    def brute_force(model: nn.Module, x_train, x_query, sigma=SIGMA) -> torch.Tensor:
+        """Textbook GP: scale K so the mean training diagonal is 1; diag(Kqq − Kqt (Ktt + σ²I)⁻¹ Ktq)."""
+        gt, gq = per_sample_gradients(model, x_train), per_sample_gradients(model, x_query)
+        s = 1.0 / (gt * gt).sum(1).mean()
+        k_tt, k_qt, k_qq = s * gt @ gt.T, s * gq @ gt.T, s * (gq * gq).sum(1)
+        a = k_tt + sigma**2 * torch.eye(len(gt), dtype=gt.dtype)
+        return k_qq - (k_qt * torch.linalg.solve(a, k_qt.T).T).sum(1)
 
-
-def brute_force(model: nn.Module, x_train, x_query, sigma=SIGMA) -> torch.Tensor:
-    """Textbook GP: scale K so the mean training diagonal is 1; diag(Kqq − Kqt (Ktt + σ²I)⁻¹ Ktq)."""
-    gt, gq = per_sample_gradients(model, x_train), per_sample_gradients(model, x_query)
-    s = 1.0 / (gt * gt).sum(1).mean()
-    k_tt, k_qt, k_qq = s * gt @ gt.T, s * gq @ gt.T, s * (gq * gq).sum(1)
-    a = k_tt + sigma**2 * torch.eye(len(gt), dtype=gt.dtype)
-    return k_qq - (k_qt * torch.linalg.solve(a, k_qt.T).T).sum(1)
+    return brute_force
 
 
 def small_tanh_net() -> nn.Module:
@@ -38,7 +31,7 @@ def small_tanh_net() -> nn.Module:
     return nn.Sequential(nn.Linear(2, 8), nn.Tanh(), nn.Linear(8, 8), nn.Tanh(), nn.Linear(8, 2)).double()
 
 
-def test_generic_module_matches_brute_force_in_float64():
+def test_generic_module_matches_brute_force_in_float64(brute_force):
     net = small_tanh_net()  # Tanh: not an MLP the layer path knows, so the Jacobian path runs
     rng = np.random.default_rng(0)
     xt, xq = torch.tensor(rng.normal(size=(12, 2))), torch.tensor(rng.normal(size=(25, 2)) * 2)
@@ -47,7 +40,7 @@ def test_generic_module_matches_brute_force_in_float64():
 
 @pytest.mark.parametrize("encoding", ["raw", "onehot"])
 @pytest.mark.parametrize("kind", ["mlp", "residual"])
-def test_layer_factorized_push_models_match_brute_force_in_float64(kind, encoding):
+def test_layer_factorized_push_models_match_brute_force_in_float64(kind, encoding, brute_force):
     model = mdl.build_model(kind, (0.1, 0.2), mdl.ModelConfig(dtype="float64", encoding=encoding), seed=1)
     ut, uq = push.sample(30, 1), push.sample(40, 2)
     fast = posterior_variance(model, ut, uq, SIGMA, method="layers")
