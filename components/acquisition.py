@@ -202,7 +202,7 @@ def _kernel_matvec(fa: Factors, fb: Factors, e: torch.Tensor) -> torch.Tensor:
     over an |a|×|b| matrix."""
     out = None
     for (da, ha), (db, hb) in zip(fa, fb):
-        if hb is None:  # materialized gradients
+        if hb is None or ha is None:  # materialized gradients (both sides or neither)
             term = da @ (db.t() @ e)
         elif isinstance(da, float):  # output layer: δ·δ' is the constant da
             term = da * (ha @ (hb.t() @ e) + e.sum())

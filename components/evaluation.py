@@ -35,6 +35,7 @@ from components.config import ConfigError
 from components.planning import geometry as geo
 from components.planning.planner import Plan, Planner
 from components.planning.predictors import Predictor, learned_predictor, physics_predictor
+from components.planning.sampling import Strategy
 from components.planning.tasks import RegionGoal, Task, load_task
 
 # simulator outcomes that end an execution; 'not_settled' (still creeping at the settling cap)
@@ -411,7 +412,7 @@ def plan_and_evaluate(
     task: Task | str,
     model: Any = "physics",
     train_u: np.ndarray | None = None,
-    sampler: str = "uniform",
+    sampler: Strategy = "uniform",
     problems: int | np.ndarray = 10,
     seed: int = 0,
     closed_loop: bool = False,

@@ -41,6 +41,8 @@ def read_stl(path: str | Path) -> np.ndarray:
         m = trimesh.load(p, file_type="stl", force="mesh")
     except Exception as e:  # noqa: BLE001 - any parser failure is an unreadable mesh
         raise MeshError(f"{p}: not a readable STL ({e})") from None
+    if not isinstance(m, trimesh.Trimesh):
+        raise MeshError(f"{p}: not a readable STL (no triangle mesh in it)")
     return np.asarray(m.triangles, dtype=np.float64)
 
 

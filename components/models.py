@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, cast
 
 import numpy as np
 import torch
@@ -81,6 +81,7 @@ class PushModel(nn.Module):
     """Base of the push models: canonical pushes in, ΔT out; see the module docstring."""
 
     kind: str = ""
+    net: nn.Module  # the parameterized part (set by the learned models)
 
     def __init__(self, size_xy: Any, config: ModelConfig) -> None:
         super().__init__()
@@ -158,6 +159,7 @@ class ResidualModel(PushModel):
     that is added to the physics prediction, so with little data it starts from physics."""
 
     kind = "residual"
+    _phys_scale: torch.Tensor  # a buffer
 
     def __init__(self, size_xy: Any, config: ModelConfig) -> None:
         super().__init__(size_xy, config)
@@ -270,6 +272,7 @@ def fit(model: nn.Module, u: Any, y: Any, config: TrainingConfig | None = None, 
     torch.set_num_threads(1)
     try:
         if use_fused:
+            assert isinstance(model, PushModel) and b is not None  # fusable
             losses, lr = _fit_fused(model, x, b, yt, config, int(seed))
         else:
             losses, lr = _fit_autograd(model, x, b, yt, config, int(seed))
@@ -313,7 +316,7 @@ def _fit_autograd(model: nn.Module, x: torch.Tensor, b: torch.Tensor | None, yt:
         total = torch.zeros((), dtype=yt.dtype)
         for start in range(0, n, bs):
             idx = perm[start : start + bs]
-            pred = model.head(x[idx], b[idx]) if b is not None else model(x[idx])
+            pred = cast(PushModel, model).head(x[idx], b[idx]) if b is not None else model(x[idx])  # b: a push model
             loss = se2_error(pred, yt[idx], config.w_o).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()

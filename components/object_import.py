@@ -16,6 +16,7 @@ import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -186,7 +187,7 @@ def import_object(name: str, mesh_path: Path, mass: float, friction: float = 0.2
     mesh.export(staging / "visual.obj")
     allv = np.concatenate([p.vertices for p in pieces])
     ext = np.ptp(allv, axis=0)
-    cfg = {
+    cfg: dict[str, Any] = {
         "name": name,
         "size_xy": [round(float(ext[0]), 5), round(float(ext[1]), 5)],
         "height": round(float(ext[2]), 5),

@@ -113,6 +113,7 @@ class GeomConfig(StrictModel):
 
     def axis_and_length(self) -> tuple[np.ndarray, float, np.ndarray]:
         """For capsules and cylinders: unit axis, length and centre."""
+        assert self.fromto is not None  # the validator: capsules and cylinders have one
         a, b = np.asarray(self.fromto[:3]), np.asarray(self.fromto[3:])
         length = float(np.linalg.norm(b - a))
         return (b - a) / length, length, (a + b) / 2
@@ -121,6 +122,7 @@ class GeomConfig(StrictModel):
         """Exact axis-aligned bounding box (lo, hi) in the object frame."""
         if self.type == "box":
             c, s = math.cos(self.yaw), math.sin(self.yaw)
+            assert self.half_size is not None  # the validator: boxes have one
             hx, hy, hz = self.half_size
             ex = abs(c) * hx + abs(s) * hy
             ey = abs(s) * hx + abs(c) * hy
@@ -130,6 +132,7 @@ class GeomConfig(StrictModel):
         if self.type == "sphere":
             p = np.asarray(self.pos)
             return p - self.radius, p + self.radius
+        assert self.fromto is not None and self.radius is not None
         a, b = np.asarray(self.fromto[:3]), np.asarray(self.fromto[3:])
         if self.type == "capsule":  # segment ⊕ ball
             return np.minimum(a, b) - self.radius, np.maximum(a, b) + self.radius
@@ -139,10 +142,13 @@ class GeomConfig(StrictModel):
 
     def volume(self) -> float:
         if self.type == "box":
+            assert self.half_size is not None
             return 8.0 * float(np.prod(self.half_size))
         if self.type == "sphere":
+            assert self.radius is not None
             return 4.0 / 3.0 * math.pi * self.radius**3
         _, length, _ = self.axis_and_length()
+        assert self.radius is not None
         cyl = math.pi * self.radius**2 * length
         return cyl + (4.0 / 3.0 * math.pi * self.radius**3 if self.type == "capsule" else 0.0)
 
@@ -200,8 +206,10 @@ class ObjectConfig(StrictModel):
             if g.type == "box":
                 d["half_size"] = tuple(np.asarray(g.half_size) * k)
             elif g.type == "sphere":
+                assert g.radius is not None
                 d["radius"] = g.radius * float(np.mean(k))
             else:
+                assert g.fromto is not None and g.radius is not None
                 a, b = np.asarray(g.fromto[:3]), np.asarray(g.fromto[3:])
                 d["fromto"] = tuple(np.concatenate([(a - centre) * k, (b - centre) * k]))
                 axis, _, _ = g.axis_and_length()
@@ -262,6 +270,7 @@ class ObjectConfig(StrictModel):
 
     def mesh_pieces(self) -> list[np.ndarray]:
         """The collision pieces' vertices, each (N, 3), in the object frame (mesh geometry only)."""
+        assert self.mesh is not None  # the validator: geometry mesh has one
         return list(self.mesh.placed().pieces)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -276,6 +285,7 @@ class ObjectConfig(StrictModel):
         """Mass (kg) of each collision piece (mesh: by volume) or primitive (volume × density_scale),
         scaled to the total `mass`."""
         if self.uses_mesh:
+            assert self.mesh is not None
             w = self.mesh.placed().volumes
         else:
             w = np.array([g.volume() * g.density_scale for g in self.shape()])
@@ -285,6 +295,7 @@ class ObjectConfig(StrictModel):
         """Centre of mass (3,) in the object frame (pieces weighted by their masses)."""
         m = self.geom_masses()
         if self.uses_mesh:
+            assert self.mesh is not None
             centres = self.mesh.placed().centroids
         else:
             centres = np.array([g.centre() for g in self.shape()])

@@ -183,7 +183,7 @@ def kernel(fa: Factors, fb: Factors) -> torch.Tensor:
     """
     out = None
     for (da, ha), (db, hb) in zip(fa, fb):
-        if ha is None:
+        if ha is None or hb is None:  # both or neither: the two sides have one layout
             term = da @ db.t()
         else:
             term = torch.mm(ha, hb.t()).add_(1.0)  # (addmm with a broadcast scalar copies slowly)
@@ -210,7 +210,8 @@ def take(f: Factors, idx: Any) -> Factors:
 
 
 def concat(fa: Factors, fb: Factors) -> Factors:
-    return [(da if isinstance(da, float) else torch.cat([da, db]), None if ha is None else torch.cat([ha, hb]))
+    return [(da if isinstance(da, float) else torch.cat([da, db]),
+             None if ha is None or hb is None else torch.cat([ha, hb]))
             for (da, ha), (db, hb) in zip(fa, fb)]
 
 
@@ -322,7 +323,7 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
         kc = k[:, :nc].zero_()
         for (ds, hs, _), (dtr, htr) in zip(blocks, train):
             hh = htr @ q[hs]
-            if ds is None:
+            if ds is None or dtr is None:  # both or neither (one layout)
                 kc.add_(hh)
             else:
                 kc.addcmul_(dtr @ q[ds], hh)

@@ -149,8 +149,8 @@ def target_box(target, table_half) -> TargetBox:
     """A task's `RegionTarget` or `EdgeTarget` config as a box on this table."""
     yaws = tuple(float(y) for y in target.yaws)
     if target.kind == "region":
-        return TargetBox(tuple(map(float, target.centre)), tuple(map(float, target.half_size)), yaws,
-                         float(target.yaw_tolerance))
+        (cx, cy), (hx, hy) = map(float, target.centre), map(float, target.half_size)
+        return TargetBox((cx, cy), (hx, hy), yaws, float(target.yaw_tolerance))
     axis, sign = (0 if target.edge[1] == "x" else 1), (1.0 if target.edge[0] == "+" else -1.0)
     centre, half = [0.0, 0.0], [0.0, 0.0]
     centre[axis], half[axis] = sign * (table_half[axis] - target.inset), target.half_across

@@ -9,7 +9,7 @@ from __future__ import annotations
 import hashlib
 from collections import OrderedDict
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -115,7 +115,8 @@ def _fingerprint(*arrays: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def uncertainty_model(model: Any, train_u: np.ndarray, sigma: float, precision: str = "float64") -> Any:
+def uncertainty_model(model: Any, train_u: np.ndarray, sigma: float,
+                      precision: Literal["float64", "float32"] = "float64") -> Any:
     """The GP posterior of `model` given `train_u`, built once per (weights, training set, σ,
     precision) in this process and reused: a planning worker serves many problems and cells with
     the same checkpoint, and conditioning (factors, Cholesky) need not be redone for each."""

@@ -119,6 +119,7 @@ class ControlCache:
         """Rod centres (N, K + 2, 2) in the push's start frame: where its approach starts
         (`clearance` off the face), at contact, then riding the contact point as the object
         moves (sticking contact, the model's assumption) at each checked step."""
+        assert self.rod is not None  # called only with a rod
         radius, clearance = self.rod
         side = pushes[:, 0]
         normal = np.stack([np.cos(side * np.pi / 2), np.sin(side * np.pi / 2)], axis=1)

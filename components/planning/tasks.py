@@ -43,7 +43,7 @@ class EdgeGoal(StrictModel):
     """The centre on the table and at least one footprint corner `overhang` beyond one of `edges`."""
 
     kind: Literal["edge"] = "edge"
-    edges: list[Edge] = Field(default_factory=lambda: ["+x"], min_length=1)
+    edges: list[Edge] = Field(default=["+x"], min_length=1)  # pydantic copies the default per instance
     overhang: Positive = 0.03
 
 
@@ -189,7 +189,7 @@ class Task:
         """Whether the footprint touches an obstacle (no margin): what execution counts as a hit."""
         if not len(self.obstacles):
             return np.zeros(np.asarray(poses).shape[:-1], dtype=bool)
-        return (geo.obstacle_clearance(poses, self.size_xy, self.obstacles) < 0).any(axis=-1)
+        return np.asarray((geo.obstacle_clearance(poses, self.size_xy, self.obstacles) < 0).any(axis=-1))
 
     def goal_distance(self, poses: np.ndarray) -> np.ndarray:
         g = self.cfg.goal
@@ -240,8 +240,8 @@ class Task:
     def _check_goal_feasible(self) -> None:
         """Raise unless some valid pose meets the goal (a deterministic search over goal samples)."""
         rng = np.random.default_rng(0)
-        samples = [self.sample_goal(rng) for _ in range(2000)]
-        samples = np.array([s for s in samples if s is not None]).reshape(-1, 3)
+        drawn = [self.sample_goal(rng) for _ in range(2000)]
+        samples = np.array([s for s in drawn if s is not None]).reshape(-1, 3)
         if not len(samples) or not (self.valid(samples) & self.in_goal(samples)).any():
             g = self.cfg.goal
             what = (
@@ -261,8 +261,9 @@ class Task:
         each of its yaws): a plan that reaches the target must count as a success."""
         if self.target_box is None:
             return
+        assert self.cfg.target is not None  # the box is made from it
         rng = np.random.default_rng(0)
-        yaws = list(self.target_box.yaws) or [None]
+        yaws: list[float | None] = list(self.target_box.yaws) or [None]
         poses = np.array([geo.sample_target(rng, self.target_box, y) for y in yaws for _ in range(500)])
         ok = self.valid(poses)
         if not ok.any():

@@ -5,6 +5,7 @@ snapshot, `components.simulation.video`.)"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import matplotlib
@@ -28,12 +29,15 @@ def _ring(centre: np.ndarray, e1: np.ndarray, e2: np.ndarray, r: float, k: int =
 def primitive_outline(g: GeomConfig) -> np.ndarray:
     """The convex outline (K, 2) of one primitive seen from above, in the object frame."""
     if g.type == "box":
+        assert g.half_size is not None  # the config validator: boxes have one
         hx, hy, _ = g.half_size
         c, s = np.cos(g.yaw), np.sin(g.yaw)
         corners = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
         return corners @ np.array([[c, s], [-s, c]]) + np.asarray(g.pos[:2])
     if g.type == "sphere":
+        assert g.radius is not None
         return _ring(np.asarray(g.pos), np.eye(3)[0], np.eye(3)[1], g.radius)[:, :2]
+    assert g.fromto is not None and g.radius is not None
     a, b = np.asarray(g.fromto[:3]), np.asarray(g.fromto[3:])
     if g.type == "capsule":
         pts = np.concatenate([_ring(p, np.eye(3)[0], np.eye(3)[1], g.radius) for p in (a, b)])
@@ -64,7 +68,7 @@ def draw_object(ax: Any, obj: ObjectConfig, pose: np.ndarray, **style: Any) -> N
     ax.plot([pose[0], tip[0]], [pose[1], tip[1]], color=style.get("edgecolor", "k"), lw=0.8)
 
 
-def draw_scene(ax: Any, table: TableConfig, obstacles: list[ObstacleConfig] = ()) -> None:
+def draw_scene(ax: Any, table: TableConfig, obstacles: Sequence[ObstacleConfig] = ()) -> None:
     sx, sy = table.size
     ax.add_patch(Rectangle((-sx / 2, -sy / 2), sx, sy, facecolor="0.93", edgecolor="0.4"))
     for ob in obstacles:
@@ -82,7 +86,7 @@ def _zoom(ax: Any, points: np.ndarray, pad: float = 0.15) -> None:
 
 
 def plot_push(result: Any, obj: ObjectConfig, table: TableConfig | None = None,
-              obstacles: list[ObstacleConfig] = (), rod_radius: float = 0.01, zoom: bool = True) -> plt.Figure:
+              obstacles: Sequence[ObstacleConfig] = (), rod_radius: float = 0.01, zoom: bool = True) -> plt.Figure:
     """A PushResult from above: footprint before (dashed) and after (filled), rod path."""
     table = table or TableConfig()
     fig, ax = plt.subplots(figsize=(7, 5))
@@ -108,7 +112,7 @@ def plot_push(result: Any, obj: ObjectConfig, table: TableConfig | None = None,
 
 
 def plot_sequence(seq: Any, obj: ObjectConfig, table: TableConfig | None = None,
-                  obstacles: list[ObstacleConfig] = (), zoom: bool = False) -> plt.Figure:
+                  obstacles: Sequence[ObstacleConfig] = (), zoom: bool = False) -> plt.Figure:
     """A SequenceResult from above: the footprint at every measured pose and each push's rod path."""
     table = table or TableConfig()
     fig, ax = plt.subplots(figsize=(8, 5))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,6 +34,7 @@ def obstacle_mjcf() -> Path:
 
 
 def object_mjcf(obj: ObjectConfig) -> Path:
+    assert obj.mesh is not None  # a mesh object
     return obj.mesh.path() / obj.mesh.mjcf
 
 
@@ -60,10 +62,11 @@ def object_mjcf_text(obj: ObjectConfig) -> str:
     transform that rests the mesh on the table with its box centre at the origin), collision pieces
     `object_<i>` with masses by volume summing to `mass`, the visual mesh `object_visual`
     (massless, no contacts). Paths are relative to the file itself."""
+    assert obj.mesh is not None  # a mesh object
     folder = obj.mesh.path()
     cm = obj.mesh.collision_mesh()
     placed = obj.mesh.placed()
-    frame = {"pos": _fmt(placed.t)}
+    frame: dict[str, Any] = {"pos": _fmt(placed.t)}  # Any: mypy would match a str dict to SubElement's attrib
     if not np.allclose(placed.R, np.eye(3)):
         frame["quat"] = _fmt(quat_of(placed.R))
     root = ET.Element("mujoco", model=obj.name)

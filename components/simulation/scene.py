@@ -57,6 +57,7 @@ class SceneIndex:
 def _add_object_geom(body: mujoco.MjsBody, g: GeomConfig, name: str, mass: float) -> None:
     geom = body.add_geom(name=name, type=_GEOM_TYPES[g.type])
     if g.type == "box":
+        assert g.half_size is not None  # the config validator: boxes have one
         geom.size = list(g.half_size)
         geom.pos = list(g.pos)
         half = g.yaw / 2
@@ -66,6 +67,7 @@ def _add_object_geom(body: mujoco.MjsBody, g: GeomConfig, name: str, mass: float
         geom.pos = list(g.pos)
     else:
         geom.size = [g.radius, 0.0, 0.0]
+        assert g.fromto is not None
         geom.fromto = list(g.fromto)
     geom.mass = float(mass)
     geom.contype = 0
@@ -105,6 +107,7 @@ def _attach_mesh_object(world: mujoco.MjsBody, obj: ObjectConfig, visual: bool) 
     if set(geoms) - {"object/object_visual"} != set(names):
         raise ConfigError(f"{object_mjcf(obj)} has geoms {sorted(geoms)} but the config's mesh has {len(names)} "
                           "collision pieces: rewrite it with components.simulation.mjcf.write_object_mjcf")
+    assert obj.mesh is not None
     placed = obj.mesh.placed()  # the object frame from the config, whatever the file says
     for g in geoms.values():
         g.pos, g.quat = placed.t.tolist(), quat_of(placed.R).tolist()
