@@ -28,15 +28,27 @@ only `random` works with it (others raise NoParametersError).
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from components.config import ConfigError
-from components.uncertainty import (SIGMA, Factors, NoParametersError, UncertaintyModel, _check_model, check_inputs,
-                                    concat, kernel, kernel_diag, n_rows, take)
+from components.uncertainty import (
+    SIGMA,
+    Factors,
+    NoParametersError,
+    UncertaintyModel,
+    _check_model,
+    check_inputs,
+    concat,
+    kernel,
+    kernel_diag,
+    n_rows,
+    take,
+)
 
 STRATEGIES = ("random", "bait", "bald", "batchbald", "badge", "lcmd", "coreset")
 OPTIONS: dict[str, dict[str, Any]] = {
@@ -190,7 +202,7 @@ def _kernel_matvec(fa: Factors, fb: Factors, e: torch.Tensor) -> torch.Tensor:
     over an |a|×|b| matrix."""
     out = None
     for (da, ha), (db, hb) in zip(fa, fb):
-        if hb is None:  # materialized gradients
+        if hb is None or ha is None:  # materialized gradients (both sides or neither)
             term = da @ (db.t() @ e)
         elif isinstance(da, float):  # output layer: δ·δ' is the constant da
             term = da * (ha @ (hb.t() @ e) + e.sum())

@@ -372,7 +372,7 @@ def plan_and_evaluate(
     task: Task | str,
     model: Any = "physics",
     train_u: np.ndarray | None = None,
-    sampler: str = "uniform",
+    sampler: Strategy = "uniform",
     problems: int | np.ndarray = 10,
     seed: int = 0,
     closed_loop: bool = False,

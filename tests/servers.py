@@ -1,5 +1,6 @@
-"""Test helpers: free ports and an `mlflow server` started as a separate process on 127.0.0.1
-(the README's cluster recipe), stopped with its whole process group."""
+"""Test helpers: free ports, an `mlflow server` started as a separate process on 127.0.0.1 (the
+README's cluster recipe), stopped with its whole process group, and what /proc says about the
+processes a server left. Imported only by conftest.py: tests get these as fixtures."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ import socket
 import subprocess
 import time
 import urllib.request
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 from orchestration.commands.ui import command, stop_group
 
@@ -45,7 +46,7 @@ class MlflowServer:
         self.proc: subprocess.Popen | None = None
         self.log = folder / "mlflow-server.log"
 
-    def start(self) -> "MlflowServer":
+    def start(self) -> MlflowServer:
         self.folder.mkdir(parents=True, exist_ok=True)
         cmd = command(f"sqlite:///{self.folder / 'mlflow.db'}", self.port)
         env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
@@ -68,3 +69,37 @@ def mlflow_server(folder: Path) -> Iterator[MlflowServer]:
         yield server
     finally:
         server.stop()
+
+
+def port_is_free(port: int) -> bool:
+    """Whether a server could bind `port` on 127.0.0.1 now."""
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as a server binds: TIME_WAIT is no holder
+        try:
+            s.bind(("127.0.0.1", port))
+            s.listen()
+        except OSError:
+            return False
+    return True
+
+
+def processes() -> list[tuple[int, int, int, str]]:
+    """(pid, ppid, pgid, state) of every process, from /proc."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            out.append((int(d.name), int(fields[1]), int(fields[2]), fields[0]))
+    return out
+
+
+def server_group(ui_pid: int) -> int | None:
+    """The process group of the `mlflow server` that the ui command started (a child of it)."""
+    return next((pgid for pid, ppid, pgid, _ in processes() if ppid == ui_pid), None)
+
+
+def alive_in_group(pgid: int) -> list[int]:
+    return [pid for pid, _, g, state in processes() if g == pgid and state != "Z"]

@@ -17,12 +17,11 @@ from orchestration.cells import expand
 from orchestration.driver import run_sweep
 from orchestration.sweep_config import load_sweep
 
-from sweep_checks import check_recorded_sweep, labelled_indices, reference_learning
-
 pytestmark = pytest.mark.ray
 
 
-def test_smoke_sweep_on_ray_survives_killed_learner_and_simulator(tmp_path: Path) -> None:
+def test_smoke_sweep_on_ray_survives_killed_learner_and_simulator(tmp_path: Path, check_recorded_sweep,
+                                                                  labelled_indices, reference_learning) -> None:
     cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}", "learning.labels=simulator"])
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     killed: list[str] = []

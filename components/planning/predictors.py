@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -104,7 +105,7 @@ def physics_predictor(size_xy, c_ratio: float = C_RATIO) -> Predictor:
     return Predictor(effects, None, name="physics")
 
 
-_UNCERTAINTY: "OrderedDict[tuple, Any]" = OrderedDict()  # (weights, training pushes, σ, precision) → model
+_UNCERTAINTY: OrderedDict[tuple, Any] = OrderedDict()  # (weights, training pushes, σ, precision) → model
 _UNCERTAINTY_KEEP = 8
 
 
@@ -117,7 +118,8 @@ def _fingerprint(*arrays: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def uncertainty_model(model: Any, train_u: np.ndarray, sigma: float, precision: str = "float64") -> Any:
+def uncertainty_model(model: Any, train_u: np.ndarray, sigma: float,
+                      precision: Literal["float64", "float32"] = "float64") -> Any:
     """The GP posterior of `model` given `train_u`, built once per (weights, training set, σ,
     precision) in this process and reused: a planning worker serves many problems and cells with
     the same checkpoint, and conditioning (factors, Cholesky) need not be redone for each."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -52,7 +52,7 @@ class EdgeGoal(StrictModel):
     """The centre on the table and at least one footprint corner `overhang` beyond one of `edges`."""
 
     kind: Literal["edge"] = "edge"
-    edges: list[Edge] = Field(default_factory=lambda: ["+x"], min_length=1)
+    edges: list[Edge] = Field(default=["+x"], min_length=1)  # pydantic copies the default per instance
     overhang: Positive = 0.03
 
 
@@ -93,7 +93,7 @@ class StartRegion(StrictModel):
     yaw: tuple[float, float] = (-math.pi, math.pi)
 
     @model_validator(mode="after")
-    def _ordered(self) -> "StartRegion":
+    def _ordered(self) -> StartRegion:
         for name in ("x", "y", "yaw"):
             lo, hi = getattr(self, name)
             if lo > hi:
@@ -156,9 +156,9 @@ class TaskConfig(StrictModel):
     # table edges the footprint may hang over (the centre stays on the table); over every other
     # edge the whole footprint must stay on the table top. Push-to-edge allows its goal edge.
     allow_overhang: list[Edge] = Field(default_factory=list)
-    goal: Annotated[Union[RegionGoal, EdgeGoal], Field(discriminator="kind")]
+    goal: Annotated[RegionGoal | EdgeGoal, Field(discriminator="kind")]
     # what SST plans to; it must lie inside the goal. None: plan straight to the goal
-    target: Annotated[Union[RegionTarget, EdgeTarget], Field(discriminator="kind")] | None = None
+    target: Annotated[RegionTarget | EdgeTarget, Field(discriminator="kind")] | None = None
     starts: StartRegion
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
 
@@ -167,7 +167,7 @@ def known_tasks(directory: Path = TASKS_DIR) -> list[str]:
     return known_names(directory)
 
 
-def load_task(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path = TASKS_DIR) -> "Task":
+def load_task(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path = TASKS_DIR) -> Task:
     """The named task, validated and checked for feasibility; an unknown name lists the known ones."""
     return Task(load_named(TaskConfig, directory, "task", name, overrides))
 
@@ -201,7 +201,7 @@ class Task:
         """Whether the footprint touches an obstacle (no margin): what execution counts as a hit."""
         if not len(self.obstacles):
             return np.zeros(np.asarray(poses).shape[:-1], dtype=bool)
-        return (geo.obstacle_clearance(poses, self.size_xy, self.obstacles) < 0).any(axis=-1)
+        return np.asarray((geo.obstacle_clearance(poses, self.size_xy, self.obstacles) < 0).any(axis=-1))
 
     def goal_distance(self, poses: np.ndarray) -> np.ndarray:
         g = self.cfg.goal
@@ -252,8 +252,8 @@ class Task:
     def _check_goal_feasible(self) -> None:
         """Raise unless some valid pose meets the goal (a deterministic search over goal samples)."""
         rng = np.random.default_rng(0)
-        samples = [self.sample_goal(rng) for _ in range(2000)]
-        samples = np.array([s for s in samples if s is not None]).reshape(-1, 3)
+        drawn = [self.sample_goal(rng) for _ in range(2000)]
+        samples = np.array([s for s in drawn if s is not None]).reshape(-1, 3)
         if not len(samples) or not (self.valid(samples) & self.in_goal(samples)).any():
             g = self.cfg.goal
             what = (
@@ -273,8 +273,9 @@ class Task:
         each of its yaws): a plan that reaches the target must count as a success."""
         if self.target_box is None:
             return
+        assert self.cfg.target is not None  # the box is made from it
         rng = np.random.default_rng(0)
-        yaws = list(self.target_box.yaws) or [None]
+        yaws: list[float | None] = list(self.target_box.yaws) or [None]
         poses = np.array([geo.sample_target(rng, self.target_box, y) for y in yaws for _ in range(500)])
         ok = self.valid(poses)
         if not ok.any():

@@ -85,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else paths.learn_dir(obj.name, args.model, args.strategy, args.seed)
     out.mkdir(parents=True, exist_ok=True)
     ident = {"data": str(Path(args.data).resolve()), "object": obj.name, "model": args.model,
-             "strategy": args.strategy, "seed": args.seed, "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}  # more rounds extend a run
+             "strategy": args.strategy, "seed": args.seed,
+             "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}  # more rounds extend a run
     resume = _resume(out, ident)
     (out / "config.yaml").write_text(dump(config))
     (out / "run.json").write_text(json.dumps(ident, indent=1))

@@ -27,7 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "a mesh object shows its textured visual mesh")
     p.add_argument("--render", type=Path, default=None,
                    help="PNG rendered by MuJoCo (textured meshes) of the object at rest after the first push")
-    p.add_argument("--save-mjcf", type=Path, default=None, help="also write the composed scene as MJCF XML (for the MuJoCo viewer)")
+    p.add_argument("--save-mjcf", type=Path, default=None,
+                   help="also write the composed scene as MJCF XML (for the MuJoCo viewer)")
     p.set_defaults(func=run)
 
 
