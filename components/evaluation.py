@@ -41,6 +41,7 @@ from components.outcomes import INVALID_STATUSES, Failure, PushResult, SequenceR
 from components.planning import geometry as geo
 from components.planning.planner import Plan, Planner
 from components.planning.predictors import Predictor, learned_predictor, physics_predictor
+from components.planning.sampling import Strategy
 from components.planning.tasks import RegionGoal, StartNotPlannableError, Task, load_task
 from components.records import ProblemRecord
 

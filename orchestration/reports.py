@@ -29,8 +29,8 @@ import pandas as pd
 
 from components import paths
 from components.config import ConfigError
-from orchestration import tracking as tr
 from components.metrics import FAILURE_METRICS, LEARN_METRICS, PLAN_METRICS  # the names logged, read back
+from orchestration import tracking as tr
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -69,7 +69,7 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
         elif r.status == "FAILED":
             failed_rows.append({"key": key, "error": r.tags.get(tr.TAG_ERROR, "")[-300:]})
     learn_rows, base_rows, plan_rows = [], [], []
-    for key, r in newest.items():
+    for r in newest.values():
         kind = r.tags.get(tr.TAG_CELL_KIND)
         p = r.params
         if kind == "learn":

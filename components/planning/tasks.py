@@ -138,7 +138,7 @@ class PlannerConfig(StrictModel):
     push_bounds: PushBounds = DEFAULT_BOUNDS
 
     @model_validator(mode="after")
-    def _radii(self) -> "PlannerConfig":
+    def _radii(self) -> PlannerConfig:
         if self.pruning_radius >= self.push_bounds.distance_max:
             raise ValueError(
                 f"pruning_radius {self.pruning_radius} must be smaller than a push "
@@ -293,7 +293,8 @@ class Task:
         if p.shape != (3,) or not np.isfinite(p).all():
             raise StartNotPlannableError(f"task {self.name!r}: a start must be three finite numbers (x, y, θ), got {pose!r}")
         if not geo.centre_on_table(p, self.table_half):
-            raise StartNotPlannableError(f"task {self.name!r}: start {tuple(p.round(4))} is off the table (half extents {self.table_half})")
+            raise StartNotPlannableError(
+                f"task {self.name!r}: start {tuple(p.round(4))} is off the table (half extents {self.table_half})")
         if not geo.valid(p, self.size_xy, self.table_half, np.zeros((0, 3)), 0.0, self.contained):
             raise StartNotPlannableError(
                 f"task {self.name!r}: start {tuple(p.round(4))}: the {self.cfg.object} hangs over a table edge "

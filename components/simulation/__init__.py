@@ -42,8 +42,8 @@ Scene composition from the MJCF assets: ``components.simulation.scene.build_spec
 writing: ``components.simulation.mjcf.write_object_mjcf``.
 """
 
-from components.simulation.config import SimConfig
 from components.outcomes import PushResult, SequenceResult
+from components.simulation.config import SimConfig
 from components.simulation.simulator import SKIPPED, PushSimulator, StartPoseError
 
 __all__ = ["PushSimulator", "PushResult", "SequenceResult", "SimConfig", "StartPoseError", "SKIPPED"]

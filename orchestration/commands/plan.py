@@ -34,8 +34,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--closed-loop", action="store_true", help="replan from the measured pose when short of the goal")
     p.add_argument("--world", choices=["sim", "model"], default="sim",
                    help="execute in MuJoCo (default) or with the planning model itself")
-    p.add_argument("--time-limit", type=float, help="planning seconds per problem (default: the task's); same as --set planner.time_limit=S")
-    p.add_argument("--mode", choices=["first", "anytime"], help="stop at the first solution or refine to the limit; same as --set planner.mode=M")
+    p.add_argument("--time-limit", type=float,
+                   help="planning seconds per problem (default: the task's); same as --set planner.time_limit=S")
+    p.add_argument("--mode", choices=["first", "anytime"],
+                   help="stop at the first solution or refine to the limit; same as --set planner.mode=M")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a task value, e.g. --set planner.candidates=10 (repeatable)")
     p.add_argument("--out", type=Path, help="output folder (default results/plan/TASK-SAMPLER-seedS)")

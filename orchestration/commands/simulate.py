@@ -66,7 +66,10 @@ def run(args: argparse.Namespace) -> int:
     if seq.stopped_early:
         print(f"stopped after push {seq.n_executed - 1}: {seq.statuses[seq.n_executed - 1]}")
     fig_path = args.figure or paths.figure_path(obj.name)
-    fig = plot_push(seq.results[0], obj, sim.table, obstacles) if len(pushes) == 1 else plot_sequence(seq, obj, sim.table, obstacles)
+    if len(pushes) == 1:
+        fig = plot_push(seq.results[0], obj, sim.table, obstacles)
+    else:
+        fig = plot_sequence(seq, obj, sim.table, obstacles)
     fig_path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(fig_path, dpi=120)
     print(f"figure: {fig_path}")
