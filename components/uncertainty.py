@@ -256,41 +256,67 @@ def augmented_weights(layers: Layers, dtype: torch.dtype) -> list[torch.Tensor]:
     return [torch.cat([lin.weight.detach(), lin.bias.detach()[:, None]], 1).to(dtype) for lin, _ in layers]
 
 
+class _Workspace:
+    """The buffers one chunk of `packed_variance` writes into, allocated once per call: the
+    packed factors (height × chunk), each layer's pre-activation and backward product, and the
+    (n_train × chunk) kernel, two GEMM outputs and the whitened kernel. Every GEMM and
+    elementwise op of a chunk writes into these (`out=`), so a chunk allocates nothing."""
+
+    def __init__(self, layers: Layers, height: int, n_train: int, chunk: int, dtype: torch.dtype,
+                 device: torch.device) -> None:
+        def mat(rows: int) -> torch.Tensor:
+            return torch.empty(rows, chunk, dtype=dtype, device=device)
+
+        self.q = mat(height)
+        self.pre = [mat(lin.out_features) for lin, _ in layers]
+        self.back = [mat(lin.in_features) for lin, _ in layers]
+        self.k, self.t_h, self.t_d, self.v = mat(n_train), mat(n_train), mat(n_train), mat(n_train)
+
+    def first(self, nc: int) -> _Workspace:
+        """The same buffers cut to the first nc columns (the last, partial chunk)."""
+        w = _Workspace.__new__(_Workspace)
+        for name, val in vars(self).items():
+            setattr(w, name, [b[:, :nc] for b in val] if isinstance(val, list) else val[:, :nc])
+        return w
+
+
 @torch.no_grad()
-def packed_factors(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+def packed_factors(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor, out: torch.Tensor,
+                   work: _Workspace | None = None) -> torch.Tensor:
     """Layer factors of network inputs z (n, d), transposed and stacked into out (W, n) in
     `packed_layout` order: one forward pass (z_l = [W|b]_l [h_l; 1], written straight into the
     next block's rows) and one backward pass of δ (δ_l = φ'(z_l) ⊙ W_{l+1}ᵀ δ_{l+1}), every
     operation writing into its rows of `out` (column-batched: the rows of a block are contiguous,
-    which the GEMMs below want). Computed in out's dtype."""
+    which the GEMMs below want). Computed in out's dtype. `work`: buffers for the intermediates
+    (`packed_variance` passes its own; without, they are allocated)."""
     _, blocks = packed_layout(layers)
     n = z.shape[0]
-    pre: list[torch.Tensor] = []
+    pre: list[Any] = [None] * len(layers) if work is None else work.pre
+    back: list[Any] = [None] * len(layers) if work is None else work.back
     first = blocks[0][1]
     out[first.start : first.stop - 1] = z.t()
     for _, hs, _ in blocks:
         out[hs.stop - 1] = 1.0
     for i, ((_, hs, _), (_, slope), w) in enumerate(zip(blocks, layers, weights)):
-        zl = w @ out[hs]
-        if slope is not None:
-            nxt = blocks[i + 1][1]
-            out[nxt.start : nxt.stop - 1] = torch.nn.functional.leaky_relu(zl, slope)
-            pre.append(zl)
+        if slope is None:  # the output layer: its pre-activation is not a factor
+            break
+        nxt = blocks[i + 1][1]
+        pre[i] = zl = torch.mm(w, out[hs], out=pre[i])
+        torch._C._nn.leaky_relu(zl, slope, out=out[nxt.start : nxt.stop - 1])
     # δ of the last hidden layer: W_Lᵀ 1 (the output's δ is all ones), through φ'
     g = weights[-1][:, :-1].sum(0)[:, None].expand(-1, n)
     for i in range(len(layers) - 2, -1, -1):
         ds = blocks[i][0]
         assert ds is not None
-        slope = layers[i][1]
-        out[ds] = torch.ops.aten.leaky_relu_backward(g, pre[i], slope, False)
+        torch.ops.aten.leaky_relu_backward.grad_input(g, pre[i], layers[i][1], False, grad_input=out[ds])
         if i > 0:
-            g = weights[i][:, :-1].t() @ out[ds]
+            g = torch.mm(weights[i][:, :-1].t(), out[ds], out=back[i])
     return out
 
 
 def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor,
                     train: list[tuple[torch.Tensor | None, torch.Tensor]], w_t: torch.Tensor, scale: float,
-                    chunk: int = 2048) -> torch.Tensor:
+                    chunk: int = 1024) -> torch.Tensor:
     """Posterior variance (N,) of network inputs z (N, d) of an MLP, in the weights' dtype.
 
     The same number as `UncertaintyModel.variance_from_factors(f, exact=True)` (the plain
@@ -298,14 +324,19 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
       * the factors are computed transposed (`packed_factors`) into one reused buffer laid out as
         the GEMMs want them: each layer's δ and [h; 1] are contiguous row blocks;
       * each layer's kernel term is two GEMMs, train (n_t × k) @ block (k × chunk) — the
-        orientation MKL runs fastest for these skinny shapes — against the training side's
-        factors, stored contiguous with the output layer's constant folded in (`train`: per layer
-        (δ_T or None, c [h_T, 1])); the ones row folds in the bias term, and the Hadamard product
-        and the sum over layers are one `addcmul_` per layer;
+        orientation MKL runs fastest for these skinny shapes, at its full matmul rate (measured:
+        the kernel's GEMMs are ~90% of the time of the kernel step) — against the training
+        side's factors, stored contiguous with the output layer's constant folded in (`train`:
+        per layer (δ_T or None, c [h_T, 1])); the ones row folds in the bias term, and the
+        Hadamard product and the sum over layers are one `addcmul_` per layer (the first layer's
+        δ GEMM writes the kernel itself, so there is no zeroing pass);
       * the scale and the whitening are one precomputed matrix w_t = s L⁻¹: V = w_t K_Tq,
         var = s k(q,q) − ‖V‖²;
-      * the prior diagonal k(q, q) = Σ_l ‖δ_l‖² ‖[h_l, 1]‖² is a column sum per block;
-      * the chunk's (n_t × chunk) intermediates stay in cache.
+      * the prior diagonal k(q, q) = Σ_l ‖δ_l‖² ‖[h_l, 1]‖² and ‖V‖² are column dot products
+        (`vecdot`: one read, no squared copy);
+      * every GEMM and elementwise op writes into buffers allocated once per call (`_Workspace`),
+        and the chunk (1,024 columns: its ~6 MB of buffers stay in this machine's 16 MB L3;
+        measured faster than 512 or 2,048) keeps the intermediates in cache.
     All of it in the weights' dtype: float64 for the posterior itself (it cancels ~4 digits, see
     the module docstring), float32 where only a ranking is needed (`UncertaintyModel(precision=)`).
     """
@@ -313,24 +344,31 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
     dev, dt = w_t.device, weights[0].dtype
     n, n_t = len(z), w_t.shape[0]
     out = torch.empty(n, dtype=dt, device=dev)
-    buf = torch.empty(height, min(chunk, n), dtype=dt, device=dev)
-    k = torch.empty(n_t, min(chunk, n), dtype=dt, device=dev)
+    full = _Workspace(layers, height, n_t, min(chunk, n), dt, dev)
     for i in range(0, n, chunk):
         zc = z[i : i + chunk].to(dt)
         nc = len(zc)
-        q = packed_factors(layers, weights, zc, buf[:, :nc])
-        kc = k[:, :nc].zero_()
+        work = full if nc == full.q.shape[1] else full.first(nc)
+        q = packed_factors(layers, weights, zc, work.q, work)
+        kc, t_h, t_d = work.k, work.t_h, work.t_d
+        started = False
         for (ds, hs, _), (dtr, htr) in zip(blocks, train):
-            hh = htr @ q[hs]
+            hh = torch.mm(htr, q[hs], out=t_h)
             if ds is None:
-                kc.add_(hh)
+                kc.add_(hh) if started else kc.copy_(hh)
+            elif not started:
+                torch.mm(dtr, q[ds], out=kc).mul_(hh)
+                started = True
             else:
-                kc.addcmul_(dtr @ q[ds], hh)
-        sq = q * q
-        prior = sum((c if ds is None else sq[ds].sum(0)) * sq[hs].sum(0) for ds, hs, c in blocks)  # k(q, q)
-        assert isinstance(prior, torch.Tensor)
-        v = w_t @ kc
-        out[i : i + nc] = prior.mul_(scale).sub_((v * v).sum(0))
+                kc.addcmul_(torch.mm(dtr, q[ds], out=t_d), hh)
+        prior = None  # k(q, q)
+        for ds, hs, c in blocks:
+            term = torch.linalg.vecdot(q[hs], q[hs], dim=0)
+            term.mul_(c) if ds is None else term.mul_(torch.linalg.vecdot(q[ds], q[ds], dim=0))
+            prior = term if prior is None else prior.add_(term)
+        assert prior is not None
+        v = torch.mm(w_t, kc, out=work.v)
+        out[i : i + nc] = prior.mul_(scale).sub_(torch.linalg.vecdot(v, v, dim=0))
     return out.clamp_min_(0.0)
 
 
@@ -423,7 +461,7 @@ class UncertaintyModel:
         prior = kernel_diag(fq).double().mul_(self.scale)
         return (prior - (v * v).sum(0)).clamp_min_(0.0)
 
-    def variance(self, x_query: Any, chunk: int = 2048) -> torch.Tensor:
+    def variance(self, x_query: Any, chunk: int = 1024) -> torch.Tensor:
         """Posterior variance (N,) of the query inputs, in the model's dtype (computed in `precision`)."""
         xq = check_inputs(self.model, x_query, "x_query")
         zq = network_inputs(self.model, xq)  # once for all chunks: the physics is many small ops
