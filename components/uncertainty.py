@@ -464,7 +464,13 @@ class UncertaintyModel:
     def variance(self, x_query: Any, chunk: int = 1024) -> torch.Tensor:
         """Posterior variance (N,) of the query inputs, in the model's dtype (computed in `precision`)."""
         xq = check_inputs(self.model, x_query, "x_query")
-        zq = network_inputs(self.model, xq)  # once for all chunks: the physics is many small ops
+        return self.variance_of_inputs(xq, network_inputs(self.model, xq), chunk)
+
+    def variance_of_inputs(self, xq: torch.Tensor, zq: torch.Tensor, chunk: int = 1024) -> torch.Tensor:
+        """`variance` of checked queries xq (`check_inputs`) whose network inputs zq
+        (`network_inputs`) the caller has already computed: a caller that also needs the
+        model's prediction for some of them (the planner's active sampler) pays for the encoding
+        and the physics once."""
         if self._fast is not None:
             layers, weights, train, w_t = self._fast
             return packed_variance(layers, weights, zq, train, w_t, self.scale, chunk).to(self.dtype)

@@ -367,3 +367,25 @@ def test_active_batches_start_small_and_double(region, trained):
     for _ in range(FIRST_ACTIVE_BATCH * 4 + 1):
         cache.draw()
     assert sizes[:4] == [5 * FIRST_ACTIVE_BATCH, 5 * FIRST_ACTIVE_BATCH, 10 * FIRST_ACTIVE_BATCH, 20 * FIRST_ACTIVE_BATCH]
+
+
+@pytest.mark.parametrize("kind", ["mlp", "residual"])
+def test_the_fused_active_step_picks_and_predicts_what_rank_and_effects_do(region, kind):
+    """`lowest_variance` in one pass (the learned predictor's `pick`) chooses the same candidate
+    of each group as ranking by `rank_variance`, and its effects are `effects` of those pushes."""
+    from components import models
+    from components.planning.predictors import learned_predictor
+
+    rng = np.random.default_rng(3)
+    u = push_mod.sample(30, rng)
+    y = push_physics(torch.as_tensor(u), region.size_xy).numpy()
+    model = models.build_model(kind, region.size_xy, config=models.ModelConfig(hidden=[16, 16]), seed=0)
+    models.fit(model, u, y, models.TrainingConfig(epochs=50), seed=0)
+    pred = learned_predictor(model, u, sigma=0.005)
+    plain = Predictor(pred.effects, pred.variance, rank=pred.rank_variance)  # no fused pick
+    cand = push_mod.sample(5 * 400, np.random.default_rng(4))
+    rows, eff = pred.lowest_variance(cand, 5)
+    rows_plain, eff_plain = plain.lowest_variance(cand, 5)
+    assert np.array_equal(rows, rows_plain) and len(np.unique(rows // 5)) == 400
+    np.testing.assert_allclose(eff, eff_plain, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(eff, pred.effects(cand[rows]), rtol=1e-5, atol=1e-7)

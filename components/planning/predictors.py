@@ -53,10 +53,12 @@ class Predictor:
         name: str = "model",
         threads: int = MODEL_THREADS,
         rank: Callable[[np.ndarray], np.ndarray] | None = None,
+        pick: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]] | None = None,
     ):
         self._effects = effects
         self._variance = variance
         self._rank = rank  # a cheaper variance that only has to order candidates (active sampling)
+        self._pick = pick  # `lowest_variance` in one pass over the candidates (see there)
         self.name = name
         self.threads = threads
 
@@ -90,6 +92,23 @@ class Predictor:
         u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
         with _threads(self.threads):
             return np.asarray(self._rank(u), dtype=np.float64).reshape(-1) if len(u) else np.zeros(0)
+
+    def lowest_variance(self, u: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
+        """For candidates u (n·b, 3) in n groups of b consecutive rows: the row of each group's
+        lowest `rank_variance` (n,) and the effects of those rows (n, 3) — the active sampler's
+        step. A learned predictor does it in one pass (`pick`): the candidates' encoding and
+        physics, which the variance needs anyway, also give the chosen rows' effects, so the
+        physics (~100 small tensor ops, ~1.5 ms a call whatever the batch) runs once, not twice."""
+        u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
+        if len(u) % b:
+            raise ValueError(f"{len(u)} candidates do not split into groups of {b}")
+        if self._pick is not None and len(u):
+            with _threads(self.threads):
+                rows, eff = self._pick(u, b)
+            return np.asarray(rows, dtype=np.int64), np.asarray(eff, dtype=np.float64).reshape(-1, 3)
+        var = self.rank_variance(u).reshape(-1, b)
+        rows = np.arange(len(var)) * b + var.argmin(axis=1)
+        return rows, self.effects(u[rows])
 
 
 def physics_predictor(size_xy, c_ratio: float = C_RATIO) -> Predictor:
@@ -148,7 +167,7 @@ def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: floa
         out = models_mod.predict(model, torch.as_tensor(u, dtype=dtype))
         return out.detach().cpu().double().numpy()
 
-    variance = rank = None
+    variance = rank = pick = None
     if train_u is not None:
         if not params:
             raise PlanningModelError(
@@ -163,4 +182,16 @@ def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: floa
         def rank(u: np.ndarray) -> np.ndarray:
             return uncertainty_model(model, tu, sigma, "float32").variance(u).detach().cpu().double().numpy()
 
-    return Predictor(effects, variance, name=str(getattr(model, "kind", type(model).__name__)), rank=rank)
+        if isinstance(model, models_mod.PushModel):
+            def pick(u: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
+                from components.uncertainty import check_inputs, network_inputs
+
+                xq = check_inputs(model, u, "candidates")
+                zq = network_inputs(model, xq)  # encoding and physics, once (cached on the model)
+                var = uncertainty_model(model, tu, sigma, "float32").variance_of_inputs(xq, zq)
+                rows = var.view(-1, b).argmin(1) + torch.arange(0, len(var), b, device=var.device)
+                with torch.no_grad():  # the model's own head on the chosen rows: what `effects` computes
+                    eff = model.head(zq[rows], model.base(xq)[rows])
+                return rows.cpu().numpy(), eff.detach().cpu().double().numpy()
+
+    return Predictor(effects, variance, name=str(getattr(model, "kind", type(model).__name__)), rank=rank, pick=pick)

@@ -76,7 +76,8 @@ class ControlCache:
         cont = np.stack([side, off, dist], axis=1)
         return push_mod.from_continuous(cont), side
 
-    def _draw_batch(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+    def _draw_batch(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """n pushes, their continuous sides and, where the draw already predicted them, effects."""
         b = self.candidates if self.strategy == "active" else 1
         if self.controls is not None:
             rows = self.rng.integers(0, len(self.controls), n * b)
@@ -88,25 +89,24 @@ class ControlCache:
                 pick = self._control_var[rows].reshape(n, b).argmin(axis=1)
                 rows = rows.reshape(n, b)[np.arange(n), pick]
             pushes = self.controls[rows]
-            return pushes, pushes[:, 0] + self.rng.uniform(0.0, 1.0, n) * 0.999
+            return pushes, pushes[:, 0] + self.rng.uniform(0.0, 1.0, n) * 0.999, None
         pushes, side = self._uniform(n * b)
-        if b > 1:
+        if b > 1:  # the predictor's one pass: lowest variance of each b and its effect
             t0 = time.perf_counter()
-            var = self.predictor.rank_variance(pushes).reshape(n, b)
+            rows, effects = self.predictor.lowest_variance(pushes, b)
             self.model_time += time.perf_counter() - t0
-            pick = var.argmin(axis=1)
-            pushes = pushes.reshape(n, b, 3)[np.arange(n), pick]
-            side = side.reshape(n, b)[np.arange(n), pick]
-        return pushes, side
+            return pushes[rows], side[rows], effects
+        return pushes, side, None
 
     def _refill(self) -> None:
         size = len(self._sides)
         first = FIRST_ACTIVE_BATCH if self.strategy == "active" and self.controls is None else FIRST_BATCH
         n = min(self.batch_size, max(first, size))
-        pushes, side = self._draw_batch(n)
-        t0 = time.perf_counter()
-        effects = self.predictor.effects(pushes)
-        self.model_time += time.perf_counter() - t0
+        pushes, side, effects = self._draw_batch(n)
+        if effects is None:
+            t0 = time.perf_counter()
+            effects = self.predictor.effects(pushes)
+            self.model_time += time.perf_counter() - t0
         self._pushes = np.concatenate([self._pushes, pushes])
         self._sides = np.concatenate([self._sides, side])
         self._effects = np.concatenate([self._effects, effects])
