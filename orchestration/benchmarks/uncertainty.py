@@ -29,7 +29,7 @@ import torch
 
 from components import push
 from components.models import ModelConfig, build_model, mlp_layers
-from components.uncertainty import UncertaintyModel, variance_flops
+from components.uncertainty import UncertaintyModel, check_inputs, network_inputs, variance_flops
 
 PAPER_GPU_MS = 8.1
 
@@ -106,6 +106,13 @@ def run(args: argparse.Namespace) -> int:
     _sync(device)
     setup_ms = 1000 * (time.perf_counter() - t)
     fast_ms, v_fast = median_ms(fast.variance, queries, device)
+    # of which: the network's inputs (encoding and, for residual, the physics base: ~100 small
+    # tensor ops, no NTK FLOPs, so outside the limit below)
+    def inputs(q: np.ndarray) -> torch.Tensor:
+        model.__dict__.pop("_phys_cache", None)  # as fresh as the timed calls above
+        return network_inputs(model, check_inputs(model, q, "x_query"))
+
+    inputs_ms, _ = median_ms(inputs, queries, device)
     plain_ms, _ = median_ms(lambda q: fast.variance_from_factors(fast.factors(q), exact=True), base_queries, device)
     jac = UncertaintyModel(model, u_train, method="jacobian")
     jac_ms, _ = median_ms(jac.variance, base_queries, device)
@@ -125,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
     res = {"bench": "uncertainty",
         "candidates": args.candidates, "train": args.train, "model": args.model, "device": str(device),
         "parameters": sum(p.numel() for p in model.parameters()), "threads": torch.get_num_threads(),
-        "fast_ms": round(fast_ms, 2), "plain_float64_ms": round(plain_ms, 2), "materialized_jacobian_ms": round(jac_ms, 1),
+        "fast_ms": round(fast_ms, 2), "network_inputs_ms": round(inputs_ms, 2), "plain_float64_ms": round(plain_ms, 2), "materialized_jacobian_ms": round(jac_ms, 1),
         "speedup_vs_plain": round(plain_ms / fast_ms, 2), "speedup_vs_jacobian": round(jac_ms / fast_ms, 1),
         "gflop_per_call": round(total_flops / 1e9, 3), "flops_per_candidate": flops,
         "matmul_gflops_float64": round(rate64, 1), "matmul_gflops_float32": round(rate32, 1),
@@ -144,7 +151,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"posterior variance, {args.candidates} candidates | {args.train} training pushes | {args.model} net, "
           f"{res['parameters']} parameters | {device}, {res['threads']} threads | load {res['load_average_1min']} "
           f"on {res['cpus']} CPUs")
-    print(f"  fast (packed, float64 kernel)  {fast_ms:9.2f} ms   (median of {args.repeats})")
+    print(f"  fast (packed, float64 kernel)  {fast_ms:9.2f} ms   (median of {args.repeats}; of which "
+          f"{inputs_ms:.2f} ms the network's inputs: encoding, physics)")
     print(f"  plain formula, float64         {plain_ms:9.2f} ms   → fast is {res['speedup_vs_plain']}×")
     print(f"  materialized Jacobian          {jac_ms:9.1f} ms   → fast is {res['speedup_vs_jacobian']}×")
     print(f"  limit: {res['gflop_per_call']} GFLOP at this machine's float64 matmul rate {rate64:.1f} GFLOP/s = "
