@@ -28,6 +28,11 @@ elementwise), so `variance` runs the network's pass for the query and training f
 everything after it in float64 (7e-7 off; the GP solve is float64 in any case). float32 is
 offered only for ranking candidates (`precision="float32"`, measured in the tests). `kernel`,
 used by the acquisition strategies for pool distances and BAIT's tiles, keeps the model's dtype.
+A float32 network pass with a float64 kernel after it is accurate enough (rounding the factors
+is the exact posterior of a slightly perturbed gradient, which does not break the cancellation:
+measured 2.0–2.8e-6 off for both nets, 10 and 100 training pushes, against 6–10e-7 for float64),
+but it measured only ~1–2% faster on this CPU (the factor pass is ~25% of the time and the copy
+to float64 eats most of what float32 GEMMs save), so the fast path stays float64 throughout.
 
 The physics-only model has no parameters, hence no NTK: it is refused with NoParametersError
 (a ConfigError, so the CLI prints it cleanly) rather than reported as "certain everywhere".
