@@ -389,3 +389,22 @@ def test_the_fused_active_step_picks_and_predicts_what_rank_and_effects_do(regio
     assert np.array_equal(rows, rows_plain) and len(np.unique(rows // 5)) == 400
     np.testing.assert_allclose(eff, eff_plain, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(eff, pred.effects(cand[rows]), rtol=1e-5, atol=1e-7)
+
+
+def test_active_batches_stop_doubling_at_the_cap(region, trained):
+    """Long runs draw active batches of at most ACTIVE_MAX_BATCH pushes (the unused tail of the
+    last batch is wasted work); uniform batches still grow to batch_size."""
+    from components.planning.sampling import ACTIVE_MAX_BATCH, FIRST_ACTIVE_BATCH
+
+    _, _, pred = trained
+    sizes = []
+    counted = Predictor(pred.effects, pred.variance, rank=lambda u: sizes.append(len(u)) or pred.rank_variance(u))
+    cache = ControlCache(counted, np.random.default_rng(0), "active", batch_size=10_000, candidates=5)
+    doublings = int(np.log2(ACTIVE_MAX_BATCH // FIRST_ACTIVE_BATCH))
+    for _ in range(FIRST_ACTIVE_BATCH * 2**doublings + 2 * ACTIVE_MAX_BATCH + 1):
+        cache.draw()
+    assert max(sizes) == 5 * ACTIVE_MAX_BATCH and sizes[-3:] == [5 * ACTIVE_MAX_BATCH] * 3
+    uniform = ControlCache(pred, np.random.default_rng(0), "uniform", batch_size=10_000)
+    for _ in range(4001):
+        uniform.draw()
+    assert len(uniform._sides) == 8000  # 1000, 1000, 2000, 4000: not capped

@@ -10,8 +10,13 @@ Batches start small and double up to `batch_size`, so a 1 s replan does not wait
 batch while long runs still amortize the model calls. An active batch costs b posterior
 variances per push, so it starts smaller (`FIRST_ACTIVE_BATCH` pushes): easy problems are solved
 within the first few dozen propagations, and the first solution should not wait on thousands of
-candidates' variances. Candidates are ranked with the predictor's `rank_variance` (float32: the
-order of b candidates, not the variance itself, is what matters here).
+candidates' variances. Active batches also stop doubling at `ACTIVE_MAX_BATCH` pushes: the
+pushes of the last batch that the planner does not use before its deadline are wasted, and with
+doubling that was up to half of all candidates' variances (a 1 s anytime plan of ~4,100
+propagations drew a batch of 4,096 pushes to use one); at 1,024 pushes a call's fixed cost is
+~10% of its work. Candidates are ranked with the predictor's `rank_variance` (float32: the
+order of b candidates, not the variance itself, is what matters here), each group's lowest and
+its effect in one pass (`Predictor.lowest_variance`).
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ Strategy = Literal["uniform", "active"]
 STRATEGIES = ("uniform", "active")
 FIRST_BATCH = 1000
 FIRST_ACTIVE_BATCH = 64
+ACTIVE_MAX_BATCH = 1024  # pushes (5,120 candidates at b = 5): see the module docstring
 
 
 class ControlCache:
@@ -100,8 +106,9 @@ class ControlCache:
 
     def _refill(self) -> None:
         size = len(self._sides)
-        first = FIRST_ACTIVE_BATCH if self.strategy == "active" and self.controls is None else FIRST_BATCH
-        n = min(self.batch_size, max(first, size))
+        active = self.strategy == "active" and self.controls is None
+        first = FIRST_ACTIVE_BATCH if active else FIRST_BATCH
+        n = min(self.batch_size, ACTIVE_MAX_BATCH if active else self.batch_size, max(first, size))
         pushes, side, effects = self._draw_batch(n)
         if effects is None:
             t0 = time.perf_counter()
