@@ -361,6 +361,8 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
             hh = torch.mm(htr, q[hs], out=t_h)
             if ds is None:
                 kc.add_(hh) if started else kc.copy_(hh)
+            elif dtr is None:
+                raise AssertionError("a hidden layer's training δ is missing")
             elif not started:
                 torch.mm(dtr, q[ds], out=kc).mul_(hh)
                 started = True

@@ -35,13 +35,19 @@ def _threads(r: dict[str, Any]) -> str:
     return f"{r['threads']} thread" + ("s" if r["threads"] != 1 else "")
 
 
+def _inputs(r: dict[str, Any]) -> str:
+    """The share of the uncertainty time that is the network's inputs (results before it was measured lack it)."""
+    ms = r.get("network_inputs_ms")
+    return "" if ms is None else f" (of which {ms:.1f} ms the network's inputs: encoding, physics)"
+
+
 def row(r: dict[str, Any]) -> str:
     """One table row, `| command | result |`, from one bench's JSON."""
     name = r["bench"]
     load = f"load {r['load_average_1min']}" if "load_average_1min" in r else ""
     if name == "uncertainty":
         text = (f"{r['candidates']:,} candidates, {r['train']} training pushes, {_threads(r)}, {r['device']}: "
-                f"{r['fast_ms']:.1f} ms, max relative difference {r['max_rel_difference_vs_float64']:.0e} to the float64 "
+                f"{r['fast_ms']:.1f} ms{_inputs(r)}, max relative difference {r['max_rel_difference_vs_float64']:.0e} to the float64 "
                 f"twin; the limit is {r['limit_ms']:.1f} ms ({r['gflop_per_call']} GFLOP at the measured float64 matmul "
                 f"rate {r['matmul_gflops_float64']} GFLOP/s; {r['limit_if_float32_ms']:.1f} ms if all float32), we run at "
                 f"{r['fraction_of_limit']:.0%} of it; plain float64 formula {r['plain_float64_ms']:.0f} ms, materialized "
@@ -62,7 +68,8 @@ def row(r: dict[str, Any]) -> str:
         text = (f"{r['task']}: active sampling ×{r['props_ratio_anytime']:.2f} propagations/s of uniform (anytime), "
                 f"time to first solution ×{r['first_solution_ratio']:.2f} ({a['median_first'] * 1000:.0f} vs "
                 f"{u['median_first'] * 1000:.0f} ms median), plan pushes' mean variance {a['plan_variance']:.1e} vs "
-                f"{u['plan_variance']:.1e}; {load}")
+                f"{u['plan_variance']:.1e}; model calls {a['model_share_anytime']:.0%} of active's anytime planning "
+                f"time vs {u['model_share_anytime']:.0%} of uniform's; {load}")
     else:
         raise ValueError(f"not a bench this table has a row for: {name!r}")
     return f"| `activepusher bench {name}` | {text.rstrip('; ')} |"
