@@ -321,7 +321,7 @@ def packed_factors(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor,
 
 def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor,
                     train: list[tuple[torch.Tensor | None, torch.Tensor]], w_t: torch.Tensor, scale: float,
-                    chunk: int = 1024) -> torch.Tensor:
+                    chunk: int | None = None) -> torch.Tensor:
     """Posterior variance (N,) of network inputs z (N, d) of an MLP, in the weights' dtype.
 
     The same number as `UncertaintyModel.variance_from_factors(f, exact=True)` (the plain
@@ -340,14 +340,16 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
       * the prior diagonal k(q, q) = Σ_l ‖δ_l‖² ‖[h_l, 1]‖² and ‖V‖² are column dot products
         (`vecdot`: one read, no squared copy);
       * every GEMM and elementwise op writes into buffers allocated once per call (`_Workspace`),
-        and the chunk (1,024 columns: its ~6 MB of buffers stay in this machine's 16 MB L3;
-        measured faster than 512 or 2,048) keeps the intermediates in cache.
+        and the chunk (default 1,024 columns in float64, 2,048 in float32: its ~6 MB of buffers
+        stay in this machine's 16 MB L3; measured faster than half or twice that) keeps the
+        intermediates in cache.
     All of it in the weights' dtype: float64 for the posterior itself (it cancels ~4 digits, see
     the module docstring), float32 where only a ranking is needed (`UncertaintyModel(precision=)`).
     """
     height, blocks = packed_layout(layers)
     dev, dt = w_t.device, weights[0].dtype
     n, n_t = len(z), w_t.shape[0]
+    chunk = chunk or 8192 // weights[0].element_size()
     out = torch.empty(n, dtype=dt, device=dev)
     full = _Workspace(layers, height, n_t, min(chunk, n), dt, dev)
     for i in range(0, n, chunk):
@@ -468,12 +470,12 @@ class UncertaintyModel:
         prior = kernel_diag(fq).double().mul_(self.scale)
         return (prior - (v * v).sum(0)).clamp_min_(0.0)
 
-    def variance(self, x_query: Any, chunk: int = 1024) -> torch.Tensor:
+    def variance(self, x_query: Any, chunk: int | None = None) -> torch.Tensor:
         """Posterior variance (N,) of the query inputs, in the model's dtype (computed in `precision`)."""
         xq = check_inputs(self.model, x_query, "x_query")
         return self.variance_of_inputs(xq, network_inputs(self.model, xq), chunk)
 
-    def variance_of_inputs(self, xq: torch.Tensor, zq: torch.Tensor, chunk: int = 1024) -> torch.Tensor:
+    def variance_of_inputs(self, xq: torch.Tensor, zq: torch.Tensor, chunk: int | None = None) -> torch.Tensor:
         """`variance` of checked queries xq (`check_inputs`) whose network inputs zq
         (`network_inputs`) the caller has already computed: a caller that also needs the
         model's prediction for some of them (the planner's active sampler) pays for the encoding
@@ -481,8 +483,9 @@ class UncertaintyModel:
         if self._fast is not None:
             layers, weights, train, w_t = self._fast
             return packed_variance(layers, weights, zq, train, w_t, self.scale, chunk).to(self.dtype)
-        out = [self.variance_from_factors(ntk_factors(self.model, xq[i : i + chunk], self.method, zq[i : i + chunk]),
-                                          exact=True) for i in range(0, len(xq), chunk)]
+        c = chunk or 2048
+        out = [self.variance_from_factors(ntk_factors(self.model, xq[i : i + c], self.method, zq[i : i + c]),
+                                          exact=True) for i in range(0, len(xq), c)]
         return (torch.cat(out) if out else torch.zeros(0, dtype=torch.float64)).to(self.dtype)
 
     def prior_kernel(self, fa: Factors, fb: Factors) -> torch.Tensor:
