@@ -72,5 +72,7 @@ def test_bench_plan_reports_both_samplers_and_their_ratios(capsys):
     assert set(res["samplers"]) == {"uniform", "active"}
     u, a = res["samplers"]["uniform"], res["samplers"]["active"]
     assert res["props_ratio_anytime"] == round(a["anytime_props_per_s"] / u["anytime_props_per_s"], 3)
+    assert res["props_ratio_anytime_cpu"] == round(a["anytime_props_per_cpu_s"] / u["anytime_props_per_cpu_s"], 3)
+    assert a["anytime_props_per_cpu_s"] > 0 and u["anytime_props_per_cpu_s"] > 0
     assert 0 <= a["solved"] <= 2 and 0 <= u["solved"] <= 2 and a["plan_variance"] > 0
     assert 0 <= u["model_share_anytime"] < 1 and 0 < a["model_share_anytime"] < 1

@@ -9,6 +9,8 @@ posterior variance of b candidates per control, batched. The model's uncertainty
 conditioned once for the model and its training set and reused for every problem (the same
 `learned_predictor` the planning workers use); the share of planning time spent in model calls
 is reported for both samplers (`model_share`), so the cost of active sampling is visible.
+The anytime rate is also given per CPU-second of the planning thread (`props_ratio_anytime_cpu`):
+on a shared machine wall seconds include the time the process waited for a core.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import argparse
 import json
 import os
 import statistics
+import time
 
 import numpy as np
 import torch
@@ -70,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     samplers = ("uniform", "active")
     planners = {name: Planner(task, predictor, name) for name in samplers}
     acc = {name: {"first": [], "props": 0, "solve": 0.0, "solved": 0, "var": [], "model": 0.0,
-                  "any_props": 0, "any_time": 0.0, "any_model": 0.0} for name in samplers}
+                  "any_props": 0, "any_time": 0.0, "any_model": 0.0, "any_cpu": 0.0} for name in samplers}
     for planner in planners.values():
         planner.plan(starts[0], seed=1, time_limit=0.2)  # warm-up: imports, first allocations
     # the samplers alternate problem by problem, so a machine whose load drifts slows both alike
@@ -87,7 +90,9 @@ def run(args: argparse.Namespace) -> int:
     if args.anytime > 0:
         for i, s in enumerate(starts[:3]):
             for name, planner in planners.items():
+                cpu = time.thread_time()  # this thread's CPU seconds: what a busy machine does not inflate
                 p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.anytime, mode="anytime")
+                acc[name]["any_cpu"] += time.thread_time() - cpu
                 acc[name]["any_props"] += p.propagations
                 acc[name]["any_time"] += p.planning_time
                 acc[name]["any_model"] += p.model_time
@@ -95,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     rows = {name: {
         "props_per_s": r["props"] / r["solve"] if r["solve"] else nan,
         "anytime_props_per_s": r["any_props"] / r["any_time"] if r["any_time"] else nan,
+        "anytime_props_per_cpu_s": r["any_props"] / r["any_cpu"] if r["any_cpu"] else nan,
         "median_first": statistics.median(r["first"]),
         "solved": r["solved"],
         "plan_variance": float(np.nanmean(r["var"])) if not np.isnan(r["var"]).all() else nan,
@@ -104,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
     u, a = rows["uniform"], rows["active"]
     ratios = {"props_ratio_first": a["props_per_s"] / u["props_per_s"],
               "props_ratio_anytime": a["anytime_props_per_s"] / u["anytime_props_per_s"],
+              "props_ratio_anytime_cpu": a["anytime_props_per_cpu_s"] / u["anytime_props_per_cpu_s"],
               "first_solution_ratio": a["median_first"] / u["median_first"]}
     if args.json:
         print(json.dumps({"bench": "plan", "task": task.name, "problems": args.problems, "train_size": args.train_size,
@@ -119,6 +126,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name:>8} | {r['solved']:>3}/{args.problems:<2} | {r['median_first']:>18.4f} | {r['props_per_s']:>15.0f} | "
               f"{r['anytime_props_per_s']:>17.0f} | {r['plan_variance']:>23.4g} | {r['model_share_anytime']:>21.1%}")
     print(f"active/uniform: propagations/s ×{ratios['props_ratio_first']:.2f} (first), "
-          f"×{ratios['props_ratio_anytime']:.2f} (anytime); "
+          f"×{ratios['props_ratio_anytime']:.2f} (anytime; ×{ratios['props_ratio_anytime_cpu']:.2f} per CPU-second); "
           f"median time to first solution ×{ratios['first_solution_ratio']:.2f}   (load {os.getloadavg()[0]:.2f})")
     return 0

@@ -67,7 +67,8 @@ def row(r: dict[str, Any]) -> str:
                 f"{r['fused_final_loss_range_over_seeds'][0]:.5f}–{r['fused_final_loss_range_over_seeds'][1]:.5f}); {load}")
     elif name == "plan":
         u, a = r["samplers"]["uniform"], r["samplers"]["active"]
-        text = (f"{r['task']}: active sampling ×{r['props_ratio_anytime']:.2f} propagations/s of uniform (anytime), "
+        cpu = f" (×{r['props_ratio_anytime_cpu']:.2f} per CPU-second)" if "props_ratio_anytime_cpu" in r else ""
+        text = (f"{r['task']}: active sampling ×{r['props_ratio_anytime']:.2f} propagations/s of uniform (anytime){cpu}, "
                 f"time to first solution ×{r['first_solution_ratio']:.2f} ({a['median_first'] * 1000:.0f} vs "
                 f"{u['median_first'] * 1000:.0f} ms median), plan pushes' mean variance {a['plan_variance']:.1e} vs "
                 f"{u['plan_variance']:.1e}; model calls {a['model_share_anytime']:.0%} of active's anytime planning "
