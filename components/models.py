@@ -30,6 +30,7 @@ from components import push as push_mod
 from components.config import ConfigError, StrictModel
 from components.physics import C_RATIO, push_physics
 from components.se2 import W_ORIENTATION, position_error, rotation_error, se2_error
+from components.threads import torch_threads
 
 MODEL_KINDS = ("mlp", "residual", "physics")
 PosInt = Annotated[int, Field(gt=0)]
@@ -263,18 +264,11 @@ def fit(model: nn.Module, u: Any, y: Any, config: TrainingConfig | None = None, 
         raise ValueError("the fused engine needs a push model whose net is Linear/LeakyReLU layers")
     use_fused = fusable and engine in ("auto", "fused")
     model.train()
-    threads = torch.get_num_threads()
-    # A 10k-parameter net gains nothing from intra-op threads, and on a shared machine their
-    # barriers cost a scheduler slice each time a sibling thread is descheduled (seen: 70×
-    # slower fits under load). One thread for the fit, then the caller's setting again.
-    torch.set_num_threads(1)
-    try:
+    with torch_threads(1):  # one thread for the fit (see `torch_threads`)
         if use_fused:
             losses, lr = _fit_fused(model, x, b, yt, config, int(seed))
         else:
             losses, lr = _fit_autograd(model, x, b, yt, config, int(seed))
-    finally:
-        torch.set_num_threads(threads)
     model.eval()
     return {"loss": losses, "lr": lr, "seconds": time.perf_counter() - t0, "epochs": config.epochs,
             "engine": "fused" if use_fused else "autograd"}

@@ -48,6 +48,7 @@ from torch import nn
 
 from components.config import ConfigError
 from components.models import PushModel, check_pushes, mlp_layers
+from components.threads import torch_threads
 
 SIGMA = 0.005  # the paper's σ_d
 Factors = list[tuple[Any, torch.Tensor | None]]  # per layer (δ or a constant δ·δ, h) or (G, None)
@@ -339,6 +340,11 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
         var = s k(q,q) − ‖V‖²;
       * the prior diagonal k(q, q) = Σ_l ‖δ_l‖² ‖[h_l, 1]‖² and ‖V‖² are column dot products
         (`vecdot`: one read, no squared copy);
+      * on CPU it runs on one intra-op thread (`components.threads.torch_threads`): each of its
+        ~60 small ops per chunk ends in a thread barrier, and on this shared 2-core host a barrier
+        costs a scheduler slice whenever the sibling thread is descheduled — measured 8× slower
+        on 2 threads than on one at load 3.6 (10,000 candidates, median of 12) and 26× at load
+        14.8 (500 candidates); the GEMMs run at this core's full float64 rate on one thread;
       * every GEMM and elementwise op writes into buffers allocated once per call (`_Workspace`),
         and the chunk (default 1,024 columns in float64, 2,048 in float32: its ~6 MB of buffers
         stay in this machine's 16 MB L3; measured faster than half or twice that) keeps the
@@ -352,33 +358,40 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
     chunk = chunk or 8192 // weights[0].element_size()
     out = torch.empty(n, dtype=dt, device=dev)
     full = _Workspace(layers, height, n_t, min(chunk, n), dt, dev)
-    for i in range(0, n, chunk):
-        zc = z[i : i + chunk].to(dt)
-        nc = len(zc)
-        work = full if nc == full.q.shape[1] else full.first(nc)
-        q = packed_factors(layers, weights, zc, work.q, work)
-        kc, t_h, t_d = work.k, work.t_h, work.t_d
-        started = False
-        for (ds, hs, _), (dtr, htr) in zip(blocks, train):
-            hh = torch.mm(htr, q[hs], out=t_h)
-            if ds is None:
-                kc.add_(hh) if started else kc.copy_(hh)
-            elif dtr is None:
-                raise AssertionError("a hidden layer's training δ is missing")
-            elif not started:
-                torch.mm(dtr, q[ds], out=kc).mul_(hh)
-                started = True
-            else:
-                kc.addcmul_(torch.mm(dtr, q[ds], out=t_d), hh)
-        prior = None  # k(q, q)
-        for ds, hs, c in blocks:
-            term = torch.linalg.vecdot(q[hs], q[hs], dim=0)
-            term.mul_(c) if ds is None else term.mul_(torch.linalg.vecdot(q[ds], q[ds], dim=0))
-            prior = term if prior is None else prior.add_(term)
-        assert prior is not None
-        v = torch.mm(w_t, kc, out=work.v)
-        out[i : i + nc] = prior.mul_(scale).sub_(torch.linalg.vecdot(v, v, dim=0))
+    with torch_threads(1 if dev.type == "cpu" else 0):
+        for i in range(0, n, chunk):
+            _packed_chunk(layers, weights, blocks, z[i : i + chunk].to(dt), train, w_t, scale, full, out[i : i + chunk])
     return out.clamp_min_(0.0)
+
+
+def _packed_chunk(layers: Layers, weights: list[torch.Tensor], blocks: Blocks, zc: torch.Tensor,
+                  train: list[tuple[torch.Tensor | None, torch.Tensor]], w_t: torch.Tensor, scale: float,
+                  full: _Workspace, out: torch.Tensor) -> None:
+    """One chunk of `packed_variance`: its posterior variances (unclamped) into out."""
+    nc = len(zc)
+    work = full if nc == full.q.shape[1] else full.first(nc)
+    q = packed_factors(layers, weights, zc, work.q, work)
+    kc, t_h, t_d = work.k, work.t_h, work.t_d
+    started = False
+    for (ds, hs, _), (dtr, htr) in zip(blocks, train):
+        hh = torch.mm(htr, q[hs], out=t_h)
+        if ds is None:
+            kc.add_(hh) if started else kc.copy_(hh)
+        elif dtr is None:
+            raise AssertionError("a hidden layer's training δ is missing")
+        elif not started:
+            torch.mm(dtr, q[ds], out=kc).mul_(hh)
+            started = True
+        else:
+            kc.addcmul_(torch.mm(dtr, q[ds], out=t_d), hh)
+    prior = None  # k(q, q)
+    for ds, hs, c in blocks:
+        term = torch.linalg.vecdot(q[hs], q[hs], dim=0)
+        term.mul_(c) if ds is None else term.mul_(torch.linalg.vecdot(q[ds], q[ds], dim=0))
+        prior = term if prior is None else prior.add_(term)
+    assert prior is not None
+    v = torch.mm(w_t, kc, out=work.v)
+    out.copy_(prior.mul_(scale).sub_(torch.linalg.vecdot(v, v, dim=0)))
 
 
 def variance_flops(layers: Layers, n_train: int) -> dict[str, int]:

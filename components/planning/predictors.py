@@ -15,28 +15,10 @@ import torch
 
 from components.config import ConfigError
 from components.physics import C_RATIO, push_physics
+from components.threads import torch_threads
 
 VARIANCE_CHUNK = 4096  # query pushes per posterior-variance call: bounds the NTK features' memory
-MODEL_THREADS = 1  # torch threads during planner model calls (see `_threads`)
-
-
-class _threads:
-    """Run torch on `n` threads inside the block, then restore. A control batch is a few
-    thousand tiny MLP evaluations: one thread does it in milliseconds, while torch's default
-    pool oversubscribes a shared CPU (planners run several to a machine) and was measured
-    50–100× slower on a busy 2-core host."""
-
-    def __init__(self, n: int):
-        self.n = n
-
-    def __enter__(self):
-        self.old = torch.get_num_threads()
-        if self.n and self.n != self.old:
-            torch.set_num_threads(self.n)
-
-    def __exit__(self, *exc):
-        if torch.get_num_threads() != self.old:
-            torch.set_num_threads(self.old)
+MODEL_THREADS = 1  # torch threads during planner model calls (see `components.models.torch_threads`)
 
 
 class PlanningModelError(ConfigError):
@@ -70,7 +52,7 @@ class Predictor:
         u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
         if not len(u):
             return np.zeros((0, 3))
-        with _threads(self.threads):
+        with torch_threads(self.threads):
             return np.asarray(self._effects(u), dtype=np.float64).reshape(-1, 3)
 
     def variance(self, u: np.ndarray) -> np.ndarray:
@@ -79,7 +61,7 @@ class Predictor:
                 f"{self.name} has no posterior variance: active sampling needs a learned model and its training pushes"
             )
         u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
-        with _threads(self.threads):
+        with torch_threads(self.threads):
             parts = [np.asarray(self._variance(u[i : i + VARIANCE_CHUNK]), dtype=np.float64).reshape(-1)
                      for i in range(0, len(u), VARIANCE_CHUNK)]
         return np.concatenate(parts) if parts else np.zeros(0)
@@ -90,7 +72,7 @@ class Predictor:
         if self._rank is None:
             return self.variance(u)
         u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
-        with _threads(self.threads):
+        with torch_threads(self.threads):
             return np.asarray(self._rank(u), dtype=np.float64).reshape(-1) if len(u) else np.zeros(0)
 
     def lowest_variance(self, u: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
@@ -103,7 +85,7 @@ class Predictor:
         if len(u) % b:
             raise ValueError(f"{len(u)} candidates do not split into groups of {b}")
         if self._pick is not None and len(u):
-            with _threads(self.threads):
+            with torch_threads(self.threads):
                 rows, eff = self._pick(u, b)
             return np.asarray(rows, dtype=np.int64), np.asarray(eff, dtype=np.float64).reshape(-1, 3)
         var = self.rank_variance(u).reshape(-1, b)

@@ -36,11 +36,9 @@ def _threads(r: dict[str, Any]) -> str:
 
 
 def _inputs(r: dict[str, Any]) -> str:
-    """The share of the uncertainty time that is the network's inputs, and the one-thread time
-    (results from before these were measured lack them)."""
-    ms, one = r.get("network_inputs_ms"), r.get("fast_one_thread_ms")
-    out = "" if ms is None else f" (of which {ms:.1f} ms the network's inputs: encoding, physics)"
-    return out + (f", {one:.1f} ms on one thread" if one is not None and r.get("threads", 1) > 1 else "")
+    """The share of the uncertainty time that is the network's inputs (results from before it was measured lack it)."""
+    ms = r.get("network_inputs_ms")
+    return "" if ms is None else f" (of which {ms:.1f} ms the network's inputs: encoding, physics)"
 
 
 def row(r: dict[str, Any]) -> str:

@@ -3,8 +3,9 @@ training pushes with the paper's network, and how far that is from this machine'
 
 In the same process:
   fast       `UncertaintyModel.variance` (what the planner and BAIT use): the packed,
-             column-batched kernel `components.uncertainty.packed_variance`, float64 after the
-             network's own pass;
+             column-batched kernel `components.uncertainty.packed_variance`, float64 throughout,
+             on one intra-op thread on CPU (its docstring says why; the limit below is the
+             machine's, at torch's thread count);
   plain      the readable formula in float64 (factor lists, `kernel`, L⁻¹), the reference the
              fast path is tested against;
   jacobian   per-sample gradients materialized with torch.func, then the same GP algebra;
@@ -113,16 +114,6 @@ def run(args: argparse.Namespace) -> int:
         return network_inputs(model, check_inputs(model, q, "x_query"))
 
     inputs_ms, _ = median_ms(inputs, queries, device)
-    # the same on one thread: on a shared CPU the intra-op threads' barriers (one per op, dozens
-    # per chunk) can cost a scheduler slice each, so this is the load-robust figure
-    one_ms = fast_ms
-    if device.type == "cpu" and torch.get_num_threads() > 1:
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
-            one_ms, _ = median_ms(fast.variance, queries, device)
-        finally:
-            torch.set_num_threads(threads)
     plain_ms, _ = median_ms(lambda q: fast.variance_from_factors(fast.factors(q), exact=True), base_queries, device)
     jac = UncertaintyModel(model, u_train, method="jacobian")
     jac_ms, _ = median_ms(jac.variance, base_queries, device)
@@ -142,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     res = {"bench": "uncertainty",
         "candidates": args.candidates, "train": args.train, "model": args.model, "device": str(device),
         "parameters": sum(p.numel() for p in model.parameters()), "threads": torch.get_num_threads(),
-        "fast_ms": round(fast_ms, 2), "fast_one_thread_ms": round(one_ms, 2), "network_inputs_ms": round(inputs_ms, 2), "plain_float64_ms": round(plain_ms, 2), "materialized_jacobian_ms": round(jac_ms, 1),
+        "fast_ms": round(fast_ms, 2), "network_inputs_ms": round(inputs_ms, 2), "plain_float64_ms": round(plain_ms, 2), "materialized_jacobian_ms": round(jac_ms, 1),
         "speedup_vs_plain": round(plain_ms / fast_ms, 2), "speedup_vs_jacobian": round(jac_ms / fast_ms, 1),
         "gflop_per_call": round(total_flops / 1e9, 3), "flops_per_candidate": flops,
         "matmul_gflops_float64": round(rate64, 1), "matmul_gflops_float32": round(rate32, 1),
@@ -161,10 +152,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"posterior variance, {args.candidates} candidates | {args.train} training pushes | {args.model} net, "
           f"{res['parameters']} parameters | {device}, {res['threads']} threads | load {res['load_average_1min']} "
           f"on {res['cpus']} CPUs")
-    print(f"  fast (packed, float64 kernel)  {fast_ms:9.2f} ms   (median of {args.repeats}; of which "
+    print(f"  fast (packed, float64 kernel, one thread on CPU) {fast_ms:9.2f} ms   (median of {args.repeats}; of which "
           f"{inputs_ms:.2f} ms the network's inputs: encoding, physics)")
-    if res["threads"] > 1:
-        print(f"  the same on one thread           {one_ms:9.2f} ms   (no intra-op barriers: the figure a busy CPU does not distort)")
     print(f"  plain formula, float64         {plain_ms:9.2f} ms   → fast is {res['speedup_vs_plain']}×")
     print(f"  materialized Jacobian          {jac_ms:9.1f} ms   → fast is {res['speedup_vs_jacobian']}×")
     print(f"  limit: {res['gflop_per_call']} GFLOP at this machine's float64 matmul rate {rate64:.1f} GFLOP/s = "
