@@ -484,9 +484,11 @@ class UncertaintyModel:
         return (prior - (v * v).sum(0)).clamp_min_(0.0)
 
     def variance(self, x_query: Any, chunk: int | None = None) -> torch.Tensor:
-        """Posterior variance (N,) of the query inputs, in the model's dtype (computed in `precision`)."""
-        xq = check_inputs(self.model, x_query, "x_query")
-        return self.variance_of_inputs(xq, network_inputs(self.model, xq), chunk)
+        """Posterior variance (N,) of the query inputs, in the model's dtype (computed in `precision`).
+        On CPU on one intra-op thread, the network's inputs included (see `packed_variance`)."""
+        with torch_threads(1 if _params(self.model)[0].device.type == "cpu" else 0):
+            xq = check_inputs(self.model, x_query, "x_query")
+            return self.variance_of_inputs(xq, network_inputs(self.model, xq), chunk)
 
     def variance_of_inputs(self, xq: torch.Tensor, zq: torch.Tensor, chunk: int | None = None) -> torch.Tensor:
         """`variance` of checked queries xq (`check_inputs`) whose network inputs zq
