@@ -30,6 +30,7 @@ import torch
 
 from components import push
 from components.models import ModelConfig, build_model, mlp_layers
+from components.threads import torch_threads
 from components.uncertainty import UncertaintyModel, check_inputs, network_inputs, variance_flops
 
 PAPER_GPU_MS = 8.1
@@ -111,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
     # tensor ops, no NTK FLOPs, so outside the limit below)
     def inputs(q: np.ndarray) -> torch.Tensor:
         model.__dict__.pop("_phys_cache", None)  # as fresh as the timed calls above
-        return network_inputs(model, check_inputs(model, q, "x_query"))
+        with torch_threads(1 if device.type == "cpu" else 0):  # as `variance` runs them
+            return network_inputs(model, check_inputs(model, q, "x_query"))
 
     inputs_ms, _ = median_ms(inputs, queries, device)
     plain_ms, _ = median_ms(lambda q: fast.variance_from_factors(fast.factors(q), exact=True), base_queries, device)
