@@ -28,6 +28,11 @@ elementwise), so `variance` runs the network's pass for the query and training f
 everything after it in float64 (7e-7 off; the GP solve is float64 in any case). float32 is
 offered only for ranking candidates (`precision="float32"`, measured in the tests). `kernel`,
 used by the acquisition strategies for pool distances and BAIT's tiles, keeps the model's dtype.
+A float32 network pass with a float64 kernel after it is accurate enough (rounding the factors
+is the exact posterior of a slightly perturbed gradient, which does not break the cancellation:
+measured 2.0–2.8e-6 off for both nets, 10 and 100 training pushes, against 6–10e-7 for float64),
+but it measured only ~1–2% faster on this CPU (the factor pass is ~25% of the time and the copy
+to float64 eats most of what float32 GEMMs save), so the fast path stays float64 throughout.
 
 The physics-only model has no parameters, hence no NTK: it is refused with NoParametersError
 (a UserError, so the CLI prints it cleanly) rather than reported as "certain everywhere".
@@ -43,6 +48,7 @@ from torch import nn
 
 from components.errors import UserError
 from components.models import PushModel, check_pushes, mlp_layers
+from components.threads import torch_threads
 
 SIGMA = 0.005  # the paper's σ_d
 Factors = list[tuple[Any, torch.Tensor | None]]  # per layer (δ or a constant δ·δ, h) or (G, None)
@@ -257,41 +263,67 @@ def augmented_weights(layers: Layers, dtype: torch.dtype) -> list[torch.Tensor]:
     return [torch.cat([lin.weight.detach(), lin.bias.detach()[:, None]], 1).to(dtype) for lin, _ in layers]
 
 
+class _Workspace:
+    """The buffers one chunk of `packed_variance` writes into, allocated once per call: the
+    packed factors (height × chunk), each layer's pre-activation and backward product, and the
+    (n_train × chunk) kernel, two GEMM outputs and the whitened kernel. Every GEMM and
+    elementwise op of a chunk writes into these (`out=`), so a chunk allocates nothing."""
+
+    def __init__(self, layers: Layers, height: int, n_train: int, chunk: int, dtype: torch.dtype,
+                 device: torch.device) -> None:
+        def mat(rows: int) -> torch.Tensor:
+            return torch.empty(rows, chunk, dtype=dtype, device=device)
+
+        self.q = mat(height)
+        self.pre = [mat(lin.out_features) for lin, _ in layers]
+        self.back = [mat(lin.in_features) for lin, _ in layers]
+        self.k, self.t_h, self.t_d, self.v = mat(n_train), mat(n_train), mat(n_train), mat(n_train)
+
+    def first(self, nc: int) -> _Workspace:
+        """The same buffers cut to the first nc columns (the last, partial chunk)."""
+        w = _Workspace.__new__(_Workspace)
+        for name, val in vars(self).items():
+            setattr(w, name, [b[:, :nc] for b in val] if isinstance(val, list) else val[:, :nc])
+        return w
+
+
 @torch.no_grad()
-def packed_factors(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+def packed_factors(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor, out: torch.Tensor,
+                   work: _Workspace | None = None) -> torch.Tensor:
     """Layer factors of network inputs z (n, d), transposed and stacked into out (W, n) in
     `packed_layout` order: one forward pass (z_l = [W|b]_l [h_l; 1], written straight into the
     next block's rows) and one backward pass of δ (δ_l = φ'(z_l) ⊙ W_{l+1}ᵀ δ_{l+1}), every
     operation writing into its rows of `out` (column-batched: the rows of a block are contiguous,
-    which the GEMMs below want). Computed in out's dtype."""
+    which the GEMMs below want). Computed in out's dtype. `work`: buffers for the intermediates
+    (`packed_variance` passes its own; without, they are allocated)."""
     _, blocks = packed_layout(layers)
     n = z.shape[0]
-    pre: list[torch.Tensor] = []
+    pre: list[Any] = [None] * len(layers) if work is None else work.pre
+    back: list[Any] = [None] * len(layers) if work is None else work.back
     first = blocks[0][1]
     out[first.start : first.stop - 1] = z.t()
     for _, hs, _ in blocks:
         out[hs.stop - 1] = 1.0
     for i, ((_, hs, _), (_, slope), w) in enumerate(zip(blocks, layers, weights)):
-        zl = w @ out[hs]
-        if slope is not None:
-            nxt = blocks[i + 1][1]
-            out[nxt.start : nxt.stop - 1] = torch.nn.functional.leaky_relu(zl, slope)
-            pre.append(zl)
+        if slope is None:  # the output layer: its pre-activation is not a factor
+            break
+        nxt = blocks[i + 1][1]
+        pre[i] = zl = torch.mm(w, out[hs], out=pre[i])
+        torch._C._nn.leaky_relu(zl, slope, out=out[nxt.start : nxt.stop - 1])
     # δ of the last hidden layer: W_Lᵀ 1 (the output's δ is all ones), through φ'
     g = weights[-1][:, :-1].sum(0)[:, None].expand(-1, n)
     for i in range(len(layers) - 2, -1, -1):
         ds = blocks[i][0]
         assert ds is not None
-        slope = layers[i][1]
-        out[ds] = torch.ops.aten.leaky_relu_backward(g, pre[i], slope, False)
+        torch.ops.aten.leaky_relu_backward.grad_input(g, pre[i], layers[i][1], False, grad_input=out[ds])
         if i > 0:
-            g = weights[i][:, :-1].t() @ out[ds]
+            g = torch.mm(weights[i][:, :-1].t(), out[ds], out=back[i])
     return out
 
 
 def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor,
                     train: list[tuple[torch.Tensor | None, torch.Tensor]], w_t: torch.Tensor, scale: float,
-                    chunk: int = 2048) -> torch.Tensor:
+                    chunk: int | None = None) -> torch.Tensor:
     """Posterior variance (N,) of network inputs z (N, d) of an MLP, in the weights' dtype.
 
     The same number as `UncertaintyModel.variance_from_factors(f, exact=True)` (the plain
@@ -299,40 +331,68 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
       * the factors are computed transposed (`packed_factors`) into one reused buffer laid out as
         the GEMMs want them: each layer's δ and [h; 1] are contiguous row blocks;
       * each layer's kernel term is two GEMMs, train (n_t × k) @ block (k × chunk) — the
-        orientation MKL runs fastest for these skinny shapes — against the training side's
-        factors, stored contiguous with the output layer's constant folded in (`train`: per layer
-        (δ_T or None, c [h_T, 1])); the ones row folds in the bias term, and the Hadamard product
-        and the sum over layers are one `addcmul_` per layer;
+        orientation MKL runs fastest for these skinny shapes, at its full matmul rate (measured:
+        the kernel's GEMMs are ~90% of the time of the kernel step) — against the training
+        side's factors, stored contiguous with the output layer's constant folded in (`train`:
+        per layer (δ_T or None, c [h_T, 1])); the ones row folds in the bias term, and the
+        Hadamard product and the sum over layers are one `addcmul_` per layer (the first layer's
+        δ GEMM writes the kernel itself, so there is no zeroing pass);
       * the scale and the whitening are one precomputed matrix w_t = s L⁻¹: V = w_t K_Tq,
         var = s k(q,q) − ‖V‖²;
-      * the prior diagonal k(q, q) = Σ_l ‖δ_l‖² ‖[h_l, 1]‖² is a column sum per block;
-      * the chunk's (n_t × chunk) intermediates stay in cache.
+      * the prior diagonal k(q, q) = Σ_l ‖δ_l‖² ‖[h_l, 1]‖² and ‖V‖² are column dot products
+        (`vecdot`: one read, no squared copy);
+      * on CPU it runs on one intra-op thread (`components.threads.torch_threads`): each of its
+        ~60 small ops per chunk ends in a thread barrier, and on this shared 2-core host a barrier
+        costs a scheduler slice whenever the sibling thread is descheduled — measured 8× slower
+        on 2 threads than on one at load 3.6 (10,000 candidates, median of 12) and 26× at load
+        14.8 (500 candidates); the GEMMs run at this core's full float64 rate on one thread;
+      * every GEMM and elementwise op writes into buffers allocated once per call (`_Workspace`),
+        and the chunk (default 1,024 columns in float64, 2,048 in float32: its ~6 MB of buffers
+        stay in this machine's 16 MB L3; measured faster than half or twice that) keeps the
+        intermediates in cache.
     All of it in the weights' dtype: float64 for the posterior itself (it cancels ~4 digits, see
     the module docstring), float32 where only a ranking is needed (`UncertaintyModel(precision=)`).
     """
     height, blocks = packed_layout(layers)
     dev, dt = w_t.device, weights[0].dtype
     n, n_t = len(z), w_t.shape[0]
+    chunk = chunk or 8192 // weights[0].element_size()
     out = torch.empty(n, dtype=dt, device=dev)
-    buf = torch.empty(height, min(chunk, n), dtype=dt, device=dev)
-    k = torch.empty(n_t, min(chunk, n), dtype=dt, device=dev)
-    for i in range(0, n, chunk):
-        zc = z[i : i + chunk].to(dt)
-        nc = len(zc)
-        q = packed_factors(layers, weights, zc, buf[:, :nc])
-        kc = k[:, :nc].zero_()
-        for (ds, hs, _), (dtr, htr) in zip(blocks, train):
-            hh = htr @ q[hs]
-            if ds is None or dtr is None:  # both or neither (one layout)
-                kc.add_(hh)
-            else:
-                kc.addcmul_(dtr @ q[ds], hh)
-        sq = q * q
-        prior = sum((c if ds is None else sq[ds].sum(0)) * sq[hs].sum(0) for ds, hs, c in blocks)  # k(q, q)
-        assert isinstance(prior, torch.Tensor)
-        v = w_t @ kc
-        out[i : i + nc] = prior.mul_(scale).sub_((v * v).sum(0))
+    full = _Workspace(layers, height, n_t, min(chunk, n), dt, dev)
+    with torch_threads(1 if dev.type == "cpu" else 0):
+        for i in range(0, n, chunk):
+            _packed_chunk(layers, weights, blocks, z[i : i + chunk].to(dt), train, w_t, scale, full, out[i : i + chunk])
     return out.clamp_min_(0.0)
+
+
+def _packed_chunk(layers: Layers, weights: list[torch.Tensor], blocks: Blocks, zc: torch.Tensor,
+                  train: list[tuple[torch.Tensor | None, torch.Tensor]], w_t: torch.Tensor, scale: float,
+                  full: _Workspace, out: torch.Tensor) -> None:
+    """One chunk of `packed_variance`: its posterior variances (unclamped) into out."""
+    nc = len(zc)
+    work = full if nc == full.q.shape[1] else full.first(nc)
+    q = packed_factors(layers, weights, zc, work.q, work)
+    kc, t_h, t_d = work.k, work.t_h, work.t_d
+    started = False
+    for (ds, hs, _), (dtr, htr) in zip(blocks, train):
+        hh = torch.mm(htr, q[hs], out=t_h)
+        if ds is None:
+            kc.add_(hh) if started else kc.copy_(hh)
+        elif dtr is None:
+            raise AssertionError("a hidden layer's training δ is missing")
+        elif not started:
+            torch.mm(dtr, q[ds], out=kc).mul_(hh)
+            started = True
+        else:
+            kc.addcmul_(torch.mm(dtr, q[ds], out=t_d), hh)
+    prior = None  # k(q, q)
+    for ds, hs, c in blocks:
+        term = torch.linalg.vecdot(q[hs], q[hs], dim=0)
+        term.mul_(c) if ds is None else term.mul_(torch.linalg.vecdot(q[ds], q[ds], dim=0))
+        prior = term if prior is None else prior.add_(term)
+    assert prior is not None
+    v = torch.mm(w_t, kc, out=work.v)
+    out.copy_(prior.mul_(scale).sub_(torch.linalg.vecdot(v, v, dim=0)))
 
 
 def variance_flops(layers: Layers, n_train: int) -> dict[str, int]:
@@ -424,15 +484,24 @@ class UncertaintyModel:
         prior = kernel_diag(fq).double().mul_(self.scale)
         return (prior - (v * v).sum(0)).clamp_min_(0.0)
 
-    def variance(self, x_query: Any, chunk: int = 2048) -> torch.Tensor:
-        """Posterior variance (N,) of the query inputs, in the model's dtype (computed in `precision`)."""
-        xq = check_inputs(self.model, x_query, "x_query")
-        zq = network_inputs(self.model, xq)  # once for all chunks: the physics is many small ops
+    def variance(self, x_query: Any, chunk: int | None = None) -> torch.Tensor:
+        """Posterior variance (N,) of the query inputs, in the model's dtype (computed in `precision`).
+        On CPU on one intra-op thread, the network's inputs included (see `packed_variance`)."""
+        with torch_threads(1 if _params(self.model)[0].device.type == "cpu" else 0):
+            xq = check_inputs(self.model, x_query, "x_query")
+            return self.variance_of_inputs(xq, network_inputs(self.model, xq), chunk)
+
+    def variance_of_inputs(self, xq: torch.Tensor, zq: torch.Tensor, chunk: int | None = None) -> torch.Tensor:
+        """`variance` of checked queries xq (`check_inputs`) whose network inputs zq
+        (`network_inputs`) the caller has already computed: a caller that also needs the
+        model's prediction for some of them (the planner's active sampler) pays for the encoding
+        and the physics once."""
         if self._fast is not None:
             layers, weights, train, w_t = self._fast
             return packed_variance(layers, weights, zq, train, w_t, self.scale, chunk).to(self.dtype)
-        out = [self.variance_from_factors(ntk_factors(self.model, xq[i : i + chunk], self.method, zq[i : i + chunk]),
-                                          exact=True) for i in range(0, len(xq), chunk)]
+        c = chunk or 2048
+        out = [self.variance_from_factors(ntk_factors(self.model, xq[i : i + c], self.method, zq[i : i + c]),
+                                          exact=True) for i in range(0, len(xq), c)]
         return (torch.cat(out) if out else torch.zeros(0, dtype=torch.float64)).to(self.dtype)
 
     def prior_kernel(self, fa: Factors, fb: Factors) -> torch.Tensor:

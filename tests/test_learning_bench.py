@@ -78,6 +78,7 @@ def test_bench_plan_reports_both_samplers_and_their_ratios(capsys):
     # both samplers ran in the anytime phase, so the ratio is of two real rates (no value asserted: speed)
     assert u["anytime_props_per_s"] > 0 and a["anytime_props_per_s"] > 0
     assert 0 < res["props_ratio_anytime"] < math.inf and 0 < res["props_ratio_first"] < math.inf
+    assert a["anytime_props_per_cpu_s"] > 0 and u["anytime_props_per_cpu_s"] > 0
     assert 0 <= a["solved"] <= 2 and 0 <= u["solved"] <= 2 and a["plan_variance"] > 0
     # what the ratio pays for: active sampling spends a larger share of planning in the model (the
     # variance of b candidates per control; seen 0.39 against 0.04) and its plans push where the
