@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from components import paths
 from orchestration import tracking as tr
 
 
@@ -82,8 +83,8 @@ def test_default_store_is_under_results() -> None:
     env = os.environ.pop("MLFLOW_TRACKING_URI", None)
     try:
         t = tr.Tracker()
-        assert t.uri == f"sqlite:///{tr.RESULTS_DIR / 'mlflow.db'}"
-        assert t.artifact_root == tr.RESULTS_DIR / "mlartifacts"
+        assert t.uri == f"sqlite:///{paths.MLFLOW_DB}" and paths.MLFLOW_DB.parent == paths.RESULTS_DIR
+        assert t.artifact_root == paths.MLFLOW_ARTIFACTS
     finally:
         if env is not None:
             os.environ["MLFLOW_TRACKING_URI"] = env
@@ -95,7 +96,7 @@ def test_ui_command_serves_the_projects_store_on_localhost_only() -> None:
     cmd = command(None, 5123)
     assert cmd[cmd.index("--host") + 1] == "127.0.0.1" and cmd[cmd.index("--port") + 1] == "5123"
     assert cmd[cmd.index("--backend-store-uri") + 1] == tr.Tracker().uri
-    assert cmd[cmd.index("--artifacts-destination") + 1] == str(tr.DEFAULT_ARTIFACTS)
+    assert cmd[cmd.index("--artifacts-destination") + 1] == str(paths.MLFLOW_ARTIFACTS)
 
 
 def test_ui_serves_the_store_on_localhost(tmp_path: Path, alive_in_group, free_port, port_is_free, server_group,
