@@ -4,7 +4,6 @@ processes a server left. Imported only by conftest.py: tests get these as fixtur
 
 from __future__ import annotations
 
-import os
 import socket
 import subprocess
 import time
@@ -13,7 +12,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from orchestration.commands.ui import command, stop_group
+from orchestration.commands.ui import command, server_env, stop_group
 
 
 def free_port() -> int:
@@ -22,7 +21,7 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def wait_healthy(url: str, proc: subprocess.Popen | None = None, timeout_s: float = 90.0) -> None:
+def wait_healthy(url: str, proc: subprocess.Popen | None = None, timeout_s: float = 180.0) -> None:
     deadline = time.time() + timeout_s
     while True:
         try:
@@ -49,7 +48,7 @@ class MlflowServer:
     def start(self) -> MlflowServer:
         self.folder.mkdir(parents=True, exist_ok=True)
         cmd = command(f"sqlite:///{self.folder / 'mlflow.db'}", self.port)
-        env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
+        env = server_env()
         with self.log.open("ab") as log:
             self.proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         wait_healthy(self.url, self.proc)

@@ -102,7 +102,7 @@ def test_ui_command_serves_the_projects_store_on_localhost_only() -> None:
 def test_ui_serves_the_store_on_localhost(tmp_path: Path, alive_in_group, free_port, port_is_free, server_group,
                                           wait_healthy) -> None:
     """`activepusher ui` serves the project's store on 127.0.0.1; the Tracker can use it as a server;
-    SIGTERM to the command stops the whole server (uvicorn, job runner, consumers): the port is free."""
+    SIGTERM to the command stops the whole server (every process of its group): the port is free."""
     import subprocess
     import sys
 

@@ -35,14 +35,22 @@ def run(args: argparse.Namespace) -> int:
     Tracker(args.tracking_uri).check()
     cmd = command(args.tracking_uri, args.port)
     print(f"MLflow UI on http://127.0.0.1:{args.port}  (Ctrl-C to stop)", flush=True)
-    env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
-    return serve(cmd, env)
+    return serve(cmd, server_env())
+
+
+def server_env() -> dict[str, str]:
+    """The environment of every `mlflow server` we start: no telemetry, and no MLflow job runner.
+
+    The job runner executes MLflow's GenAI jobs (online scoring, trace archival, issue detection),
+    which experiment tracking never uses; it is a job-runner process plus one huey consumer per
+    job type, and with it the server took 60-120 s to answer on a loaded 2-core machine."""
+    return {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
 
 
 def serve(cmd: list[str], env: dict[str, str]) -> int:
     """Run the server in its own process group and stop the whole group when we stop.
 
-    `mlflow server` starts uvicorn, a job runner and huey consumers; signalling only its first
+    `mlflow server` starts uvicorn (and, with job execution on, a job runner and huey consumers); signalling only its first
     process (or dying on SIGTERM without passing it on) leaves them holding the port. So SIGTERM
     and SIGINT to us become SIGTERM to the group, then SIGKILL for whatever is left after 10 s."""
     proc = subprocess.Popen(cmd, env=env, start_new_session=True)
