@@ -212,6 +212,9 @@ def test_the_readme_ray_job_submit_command_runs_the_sweep_as_a_job_on_the_cluste
             assert old in cmd, (old, cmd)
             cmd = cmd.replace(old, new)
         env = {k: v for k, v in os.environ.items() if k not in ("RAY_ADDRESS", "PYTHONPATH")}
+        # the `ray` CLI of the project's environment, as with that environment active (`make test`
+        # runs .venv/bin/python without activating it)
+        env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
         out = subprocess.run(["bash", "-c", cmd], cwd=REPO_ROOT, env=env, capture_output=True, text=True, timeout=500)
         assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]
         assert "succeeded" in out.stdout + out.stderr
