@@ -51,7 +51,11 @@ class MlflowServer:
         env = server_env()
         with self.log.open("ab") as log:
             self.proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-        wait_healthy(self.url, self.proc)
+        try:
+            wait_healthy(self.url, self.proc)
+        except BaseException:  # a server that never answered is still ours to stop
+            self.stop(grace_s=0)
+            raise
         return self
 
     def stop(self, grace_s: float = 10.0) -> None:
