@@ -48,7 +48,10 @@ def test_config_show_resolves_tasks_and_sweeps(capsys):
 
 def test_sweep_object_flag_runs_the_sweep_on_that_object(capsys, tmp_path):
     """`sweep --object NAME` is `--set objects=[NAME]`: the cells are that object's, none other's."""
+    # its own data dir: a dataset of the repository's results/ collected with an older mug would be
+    # refused (rightly), which is not what this test is about
     code = main(["sweep", "smoke", "--object", "mug", "--set", "planning.enabled=false", "--dry-run",
+                 "--set", f"data.dir={tmp_path / 'datasets'}",
                  "--backend", "local", "--results-dir", str(tmp_path), "--tracking-uri",
                  f"sqlite:///{tmp_path}/mlflow.db"])
     assert code == 0

@@ -119,11 +119,13 @@ def test_dry_run_lists_the_cells_and_touches_nothing(tmp_path, capsys) -> None:
     from orchestration.cli import main
 
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    assert main(["sweep", "smoke", "--backend", "local", "--dry-run", "--tracking-uri", uri]) == 0
+    data = tmp_path / "datasets"  # not the repository's results/, whose datasets may be older
+    assert main(["sweep", "smoke", "--backend", "local", "--dry-run", "--tracking-uri", uri,
+                 "--set", f"data.dir={data}"]) == 0
     out = capsys.readouterr().out
     assert "6 cells (1 data, 1 baseline, 2 learn, 2 plan)" in out
     assert "learn/cracker_box/residual-bait/seed0" in out
-    assert not (tmp_path / "mlflow.db").exists()
+    assert not (tmp_path / "mlflow.db").exists() and not data.exists()
 
 
 def test_address_without_ray_backend_is_a_usage_error(capsys) -> None:
