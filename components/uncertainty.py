@@ -421,7 +421,7 @@ class UncertaintyModel:
         """`precision`: what the fast path's query-side arithmetic runs in. float64 (default) is
         the posterior to ~1e-6 relative; float32 is ~2× faster and off by ~0.2% (median) and up to
         ~6% relative where the variance is small, while the lowest of 5 candidates is the same
-        one 99.6% of the time (measured in tests/test_uncertainty.py) — enough to rank candidates
+        one 99.6% of the time (measured in tests/components/test_uncertainty.py) — enough to rank candidates
         (the planner's active sampling), not to report variances. The training
         side's Cholesky is float64 either way."""
         if precision not in ("float64", "float32"):

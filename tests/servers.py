@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from orchestration.commands.ui import command, server_env, stop_group
+from orchestration.cli.commands.ui import command, server_env, stop_group
 
 
 def free_port() -> int:

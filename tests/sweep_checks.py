@@ -10,9 +10,9 @@ from typing import Any
 
 from mlflow.tracking import MlflowClient
 
-from orchestration import tracking as tr
-from orchestration.cells import expand
-from orchestration.sweep_config import SweepConfig
+from orchestration.store import tracking as tr
+from orchestration.sweep.cells import expand
+from orchestration.sweep.config import SweepConfig
 
 
 def live_runs(client: MlflowClient, exp_id: str) -> list[Any]:
@@ -118,7 +118,7 @@ def reference_learning(cfg: SweepConfig) -> dict[str, list[dict[str, Any]]]:
     from components import dataset as ds
     from components import learning
     from components.objects import load_object
-    from orchestration.sweep_config import learning_config_from
+    from orchestration.sweep.config import learning_config_from
 
     data = next(c for c in expand(cfg) if c.kind == "data").config
     pool, test = ds.split_pool_test(ds.read(data["path"]), cfg.data.n_pool, cfg.data.n_test)

@@ -143,7 +143,7 @@ def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: floa
     """A model from `components.models` as a planner model. With its training pushes, it also
     gives the NTK posterior variance: float64 for what is reported (`variance`), float32 for
     ranking the active sampler's candidates (`rank_variance`; measured against float64 in
-    tests/test_uncertainty.py). Both conditioned once per model and training set
+    tests/components/test_uncertainty.py). Both conditioned once per model and training set
     (`uncertainty_model`)."""
     from components import models as models_mod  # the learning package; imported only when used
 

@@ -1,0 +1,1 @@
+"""The `activepusher` command: entry point (main), its errors, subcommands, benchmarks."""

@@ -1,0 +1,131 @@
+"""`activepusher bench plan`: SST speed with uniform against active control sampling, same
+process, same problems, same model.
+
+Reports propagations per second (SST iterations: one control sampled, propagated and checked
+each) and the median time to the first solution over a fixed, seeded problem set. The model
+is a small residual network fitted for the benchmark to pushes labelled by the analytical
+model (speed does not depend on what the labels are); active sampling pays for the NTK
+posterior variance of b candidates per control, batched. The model's uncertainty is
+conditioned once for the model and its training set and reused for every problem (the same
+`learned_predictor` the planning workers use); the share of planning time spent in model calls
+is reported for both samplers (`model_share`), so the cost of active sampling is visible.
+The anytime rate is also given per CPU-second of the planning thread (`props_ratio_anytime_cpu`):
+on a shared machine wall seconds include the time the process waited for a core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+
+import numpy as np
+import torch
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan", help="SST propagations/s and time to first solution, uniform vs active sampling")
+    p.add_argument("--task", default="push_to_region")
+    p.add_argument("--problems", type=int, default=10, help="fixed seeded problems (default 10)")
+    p.add_argument("--time-limit", type=float, default=3.0, help="seconds per problem (default 3)")
+    p.add_argument("--anytime", type=float, default=1.0,
+                   help="seconds of anytime refinement per problem for the steady-state rate (default 1; 0 skips)")
+    p.add_argument("--train-size", type=int, default=50, help="training pushes of the benchmark model")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", help="torch device of the model (default cpu)")
+    p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    p.set_defaults(func=run)
+
+
+def _model(task, n: int, seed: int):
+    from components import models
+    from components import push as push_mod
+    from components.physics import push_physics
+
+    u = push_mod.sample(n, np.random.default_rng(seed))
+    y = push_physics(torch.as_tensor(u), task.size_xy).numpy()
+    model = models.build_model("residual", task.size_xy, seed=seed)
+    models.fit(model, u, y, models.TrainingConfig(epochs=100), seed=seed)
+    return model, u
+
+
+def run(args: argparse.Namespace) -> int:
+    from components.evaluation import problem_seed
+    from components.planning.planner import Planner
+    from components.planning.predictors import learned_predictor
+    from components.planning.tasks import load_task
+    from orchestration.cli.errors import UsageError
+
+    if args.problems < 1 or args.train_size < 1 or not args.time_limit > 0:
+        raise UsageError("--problems, --train-size and --time-limit must be positive")
+    task = load_task(args.task)
+    try:
+        device = torch.device(args.device)
+        torch.empty(0, device=device)
+    except (RuntimeError, AssertionError) as e:
+        raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
+    model, train_u = _model(task, args.train_size, args.seed)
+    model = model.to(device)
+    predictor = learned_predictor(model, train_u, task.cfg.planner.sigma)
+    starts = task.problems(args.problems, args.seed)
+    samplers = ("uniform", "active")
+    planners = {name: Planner(task, predictor, name) for name in samplers}
+    acc = {name: {"first": [], "props": 0, "solve": 0.0, "solved": 0, "var": [], "model": 0.0,
+                  "any_props": 0, "any_time": 0.0, "any_model": 0.0, "any_cpu": 0.0} for name in samplers}
+    for planner in planners.values():
+        planner.plan(starts[0], seed=1, time_limit=0.2)  # warm-up: imports, first allocations
+    # the samplers alternate problem by problem, so a machine whose load drifts slows both alike
+    for i, s in enumerate(starts):
+        for name, planner in planners.items():
+            p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.time_limit, mode="first")
+            r = acc[name]
+            r["first"].append(p.planning_time if p.solved else float("inf"))
+            r["props"] += p.propagations
+            r["solve"] += p.planning_time
+            r["solved"] += p.solved
+            r["var"].append(p.mean_variance)
+            r["model"] += p.model_time
+    if args.anytime > 0:
+        for i, s in enumerate(starts[:3]):
+            for name, planner in planners.items():
+                cpu = time.thread_time()  # this thread's CPU seconds: what a busy machine does not inflate
+                p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.anytime, mode="anytime")
+                acc[name]["any_cpu"] += time.thread_time() - cpu
+                acc[name]["any_props"] += p.propagations
+                acc[name]["any_time"] += p.planning_time
+                acc[name]["any_model"] += p.model_time
+    nan = float("nan")
+    rows = {name: {
+        "props_per_s": r["props"] / r["solve"] if r["solve"] else nan,
+        "anytime_props_per_s": r["any_props"] / r["any_time"] if r["any_time"] else nan,
+        "anytime_props_per_cpu_s": r["any_props"] / r["any_cpu"] if r["any_cpu"] else nan,
+        "median_first": statistics.median(r["first"]),
+        "solved": r["solved"],
+        "plan_variance": float(np.nanmean(r["var"])) if not np.isnan(r["var"]).all() else nan,
+        "model_share_first": r["model"] / r["solve"] if r["solve"] else nan,
+        "model_share_anytime": r["any_model"] / r["any_time"] if r["any_time"] else nan,
+    } for name, r in acc.items()}
+    u, a = rows["uniform"], rows["active"]
+    ratios = {"props_ratio_first": a["props_per_s"] / u["props_per_s"],
+              "props_ratio_anytime": a["anytime_props_per_s"] / u["anytime_props_per_s"],
+              "props_ratio_anytime_cpu": a["anytime_props_per_cpu_s"] / u["anytime_props_per_cpu_s"],
+              "first_solution_ratio": a["median_first"] / u["median_first"]}
+    if args.json:
+        print(json.dumps({"bench": "plan", "task": task.name, "problems": args.problems, "train_size": args.train_size,
+                          "device": str(device), "load_average_1min": round(os.getloadavg()[0], 2),
+                          "samplers": rows, **{k: round(v, 3) for k, v in ratios.items()}}))
+        return 0
+    print(f"bench plan: task {task.name}, {args.problems} problems, first-solution budget {args.time_limit} s, "
+          f"residual model on {args.train_size} pushes, b = {task.cfg.planner.candidates}, "
+          f"batch {task.cfg.planner.batch_size}, model calls on {predictor.threads} torch thread(s)")
+    print(f"{'sampler':>8} | {'solved':>6} | {'median t_first [s]':>18} | {'props/s (first)':>15} | "
+          f"{'props/s (anytime)':>17} | {'mean var of plan pushes':>23} | {'model share (anytime)':>21}")
+    for name, r in rows.items():
+        print(f"{name:>8} | {r['solved']:>3}/{args.problems:<2} | {r['median_first']:>18.4f} | {r['props_per_s']:>15.0f} | "
+              f"{r['anytime_props_per_s']:>17.0f} | {r['plan_variance']:>23.4g} | {r['model_share_anytime']:>21.1%}")
+    print(f"active/uniform: propagations/s ×{ratios['props_ratio_first']:.2f} (first), "
+          f"×{ratios['props_ratio_anytime']:.2f} (anytime; ×{ratios['props_ratio_anytime_cpu']:.2f} per CPU-second); "
+          f"median time to first solution ×{ratios['first_solution_ratio']:.2f}   (load {os.getloadavg()[0]:.2f})")
+    return 0

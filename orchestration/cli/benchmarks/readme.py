@@ -1,0 +1,133 @@
+"""`activepusher bench readme`: the README's measured-figures rows for uncertainty, bait, train and
+plan, regenerated from the benches' `--json` output (so the table says what the benches said).
+
+  activepusher bench readme --run            run the four benches now (in this process), print the rows
+  activepusher bench readme --from FILE      rows from saved `--json` lines (one bench per line)
+  … --write                                  also replace those four rows in README.md
+Other rows of the table (e.g. `bench sim`) are left as they are.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+from components.config import REPO_ROOT
+
+BENCHES = ("uncertainty", "bait", "train", "plan")
+README = REPO_ROOT / "README.md"
+
+
+def register(targets: argparse._SubParsersAction) -> None:
+    p = targets.add_parser("readme", help="regenerate README's measured-figures rows from the benches' --json output")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--run", action="store_true", help="run the uncertainty, bait, train and plan benches now")
+    src.add_argument("--from", dest="from_file", type=Path, help="a file of the benches' --json lines")
+    p.add_argument("--write", action="store_true", help="replace the four rows in README.md")
+    p.add_argument("--readme", type=Path, default=README, help=argparse.SUPPRESS)
+    p.set_defaults(func=run)
+
+
+def _threads(r: dict[str, Any]) -> str:
+    return f"{r['threads']} thread" + ("s" if r["threads"] != 1 else "")
+
+
+def _inputs(r: dict[str, Any]) -> str:
+    """The share of the uncertainty time that is the network's inputs (results from before it was measured lack it)."""
+    ms = r.get("network_inputs_ms")
+    return "" if ms is None else f" (of which {ms:.1f} ms the network's inputs: encoding, physics)"
+
+
+def row(r: dict[str, Any]) -> str:
+    """One table row, `| command | result |`, from one bench's JSON."""
+    name = r["bench"]
+    load = f"load {r['load_average_1min']}" if "load_average_1min" in r else ""
+    if name == "uncertainty":
+        text = (f"{r['candidates']:,} candidates, {r['train']} training pushes, {_threads(r)}, {r['device']}: "
+                f"{r['fast_ms']:.1f} ms{_inputs(r)}, "
+                f"max relative difference {r['max_rel_difference_vs_float64']:.0e} to the float64 "
+                f"twin; the limit is {r['limit_ms']:.1f} ms ({r['gflop_per_call']} GFLOP at the measured float64 matmul "
+                f"rate {r['matmul_gflops_float64']} GFLOP/s; {r['limit_if_float32_ms']:.1f} ms if all float32), we run at "
+                f"{r['fraction_of_limit']:.0%} of it; plain float64 formula {r['plain_float64_ms']:.0f} ms, materialized "
+                f"Jacobian {r['materialized_jacobian_ms']:.0f} ms; the paper: 8.1 ms on an RTX 4070 Ti Super GPU "
+                f"(no GPU measured here); {load}")
+    elif name == "bait":
+        text = (f"batch {r['batch']} from {r['pool']:,}, {r['train']} training, {_threads(r)}: "
+                f"{r['bait_forward_backward_s']:.2f} s forward–backward, {r['bait_forward_s']:.2f} s forward only; the limit "
+                f"is {r['limit_s']:.2f} s ({r['gflop_forward_backward']} GFLOP at the measured float32 matmul rate "
+                f"{r['matmul_gflops_float32']} GFLOP/s), we run at {r['fraction_of_limit']:.0%} of it; {load}")
+    elif name == "train":
+        text = (f"1,000 epochs on {r['pushes']} pushes: {r['fused_s']:.2f} s vs {r['dataloader_s']:.1f} s for a plain "
+                f"DataLoader loop ({r['fused_speedup']}×), final loss {r['fused_final_loss']:.5f} vs "
+                f"{r['dataloader_final_loss']:.5f} (fused over seeds: "
+                f"{r['fused_final_loss_range_over_seeds'][0]:.5f}–{r['fused_final_loss_range_over_seeds'][1]:.5f}); {load}")
+    elif name == "plan":
+        u, a = r["samplers"]["uniform"], r["samplers"]["active"]
+        cpu = f" (×{r['props_ratio_anytime_cpu']:.2f} per CPU-second)" if "props_ratio_anytime_cpu" in r else ""
+        text = (f"{r['task']}: active sampling ×{r['props_ratio_anytime']:.2f} propagations/s of uniform (anytime){cpu}, "
+                f"time to first solution ×{r['first_solution_ratio']:.2f} ({a['median_first'] * 1000:.0f} vs "
+                f"{u['median_first'] * 1000:.0f} ms median), plan pushes' mean variance {a['plan_variance']:.1e} vs "
+                f"{u['plan_variance']:.1e}; model calls {a['model_share_anytime']:.0%} of active's anytime planning "
+                f"time vs {u['model_share_anytime']:.0%} of uniform's; {load}")
+    else:
+        raise ValueError(f"not a bench this table has a row for: {name!r}")
+    return f"| `activepusher bench {name}` | {text.rstrip('; ')} |"
+
+
+def _run_benches() -> list[dict[str, Any]]:
+    from orchestration.cli.main import main
+
+    out = []
+    for name in BENCHES:
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            rc = main(["bench", name, "--json"])
+        if rc != 0:
+            raise RuntimeError(f"bench {name} exited {rc}")
+        out.append(json.loads(buf.getvalue().strip().splitlines()[-1]))
+    return out
+
+
+def replace_rows(text: str, rows: list[str]) -> str:
+    """README text with each `| \\`activepusher bench NAME\\` | … |` row replaced by its new one."""
+    for new in rows:
+        name = re.match(r"\| `activepusher bench (\w+)`", new).group(1)  # type: ignore[union-attr]
+        pattern = re.compile(rf"^\| `activepusher bench {name}` \|.*\|$", re.M)
+        if not pattern.search(text):
+            raise ValueError(f"README has no row for `activepusher bench {name}`")
+        text = pattern.sub(lambda _, new=new: new, text, count=1)  # the row verbatim, no escapes
+    return text
+
+
+def run(args: argparse.Namespace) -> int:
+    from orchestration.cli.errors import UsageError
+
+    if args.from_file is not None:
+        if not args.from_file.is_file():
+            raise UsageError(f"--from {args.from_file}: no such file")
+        results = []
+        for i, line in enumerate(args.from_file.read_text().splitlines(), 1):
+            if line.strip():
+                try:
+                    results.append(json.loads(line))
+                except json.JSONDecodeError:
+                    raise UsageError(f"--from {args.from_file}: line {i} is not JSON") from None
+    else:
+        results = _run_benches()
+    try:
+        last = {r["bench"]: r for r in results if r.get("bench") in BENCHES}  # a bench run twice: its last run
+        rows = [row(last[name]) for name in BENCHES if name in last]
+    except (KeyError, ValueError) as e:
+        raise UsageError(f"bench JSON without the field {e}: rerun the benches with this version's --json") from None
+    if not rows:
+        raise UsageError("no uncertainty, bait, train or plan bench results in the input")
+    print("\n".join(rows))
+    if args.write:
+        args.readme.write_text(replace_rows(args.readme.read_text(), rows))
+        print(f"wrote {len(rows)} rows into {args.readme}")
+    return 0

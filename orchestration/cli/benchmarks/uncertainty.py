@@ -1,0 +1,170 @@
+"""`activepusher bench uncertainty`: NTK posterior variance of 10,000 candidate pushes given 100
+training pushes with the paper's network, and how far that is from this machine's limit.
+
+In the same process:
+  fast       `UncertaintyModel.variance` (what the planner and BAIT use): the packed,
+             column-batched kernel `components.uncertainty.packed_variance`, float64 throughout,
+             on one intra-op thread on CPU (its docstring says why; the limit below is the
+             machine's, at torch's thread count);
+  plain      the readable formula in float64 (factor lists, `kernel`, L⁻¹), the reference the
+             fast path is tested against;
+  jacobian   per-sample gradients materialized with torch.func, then the same GP algebra;
+  limit      the FLOPs the fast path needs (`variance_flops`) at the float64 matmul rate of this
+             machine, measured here with the same threads: the time a perfect implementation of
+             this method would take. Also the float32 rate, to show what lower precision could buy.
+Accuracy: max relative difference, elementwise, against the model's float64 twin (same weights)
+through the plain formula; and the posterior's sanity (non-negative, low at the training points).
+The paper reports 8.1 ms on an RTX 4070 Ti Super GPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+
+from components import push
+from components.models import ModelConfig, build_model, mlp_layers
+from components.threads import torch_threads
+from components.uncertainty import UncertaintyModel, check_inputs, network_inputs, variance_flops
+
+PAPER_GPU_MS = 8.1
+
+
+def register(targets: argparse._SubParsersAction) -> None:
+    p = targets.add_parser("uncertainty", help="NTK posterior variance: fast path vs plain formula, Jacobian and the limit")
+    p.add_argument("--candidates", type=int, default=10_000, help="query pushes (default 10,000)")
+    p.add_argument("--train", type=int, default=100, help="training pushes (default 100)")
+    p.add_argument("--model", default="residual", choices=["mlp", "residual"])
+    p.add_argument("--repeats", type=int, default=20, help="timed repeats of the fast path (median reported)")
+    p.add_argument("--baseline-repeats", type=int, default=3, help="timed repeats of the plain and Jacobian baselines")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda (default cpu)")
+    p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    p.set_defaults(func=run)
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def median_ms(fn: Callable[[np.ndarray], Any], queries: list[np.ndarray], device: torch.device) -> tuple[float, Any]:
+    """Median wall milliseconds of fn over fresh query sets (so nothing is served from the
+    residual model's physics cache), after one warm-up call on queries[0]."""
+    out = fn(queries[0])
+    wall = []
+    for q in queries[1:]:
+        _sync(device)
+        t = time.perf_counter()
+        fn(q)
+        _sync(device)
+        wall.append(time.perf_counter() - t)
+    return 1000 * float(np.median(wall)), out
+
+
+def matmul_gflops(dtype: torch.dtype, device: torch.device, n: int = 1024, repeats: int = 10) -> float:
+    """This machine's dense matmul rate (best of `repeats`, n×n×n), GFLOP/s."""
+    a, b = torch.randn(n, n, dtype=dtype, device=device), torch.randn(n, n, dtype=dtype, device=device)
+    c = a @ b
+    best = float("inf")
+    for _ in range(repeats):
+        _sync(device)
+        t = time.perf_counter()
+        torch.mm(a, b, out=c)
+        _sync(device)
+        best = min(best, time.perf_counter() - t)
+    return 2 * n**3 / best / 1e9
+
+
+def run(args: argparse.Namespace) -> int:
+    from orchestration.cli.errors import UsageError
+
+    if args.candidates < 1 or args.train < 1 or args.repeats < 1 or args.baseline_repeats < 1:
+        raise UsageError("--candidates, --train, --repeats and --baseline-repeats must be positive")
+    try:
+        device = torch.device(args.device)
+        torch.empty(0, device=device)
+    except (RuntimeError, AssertionError) as e:
+        raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    size = (0.1636, 0.2138)
+    model = build_model(args.model, size, ModelConfig(), seed=0).to(device)
+    twin = build_model(args.model, size, ModelConfig(dtype="float64"), seed=0).to(device)
+    twin.load_state_dict({k: v.double() for k, v in model.state_dict().items()})
+    u_train, u_query = push.sample(args.train, 1), push.sample(args.candidates, 2)
+    queries = [u_query] + [push.sample(args.candidates, 100 + i) for i in range(args.repeats)]
+    base_queries = queries[: args.baseline_repeats + 1]
+
+    _sync(device)
+    t = time.perf_counter()
+    fast = UncertaintyModel(model, u_train)
+    _sync(device)
+    setup_ms = 1000 * (time.perf_counter() - t)
+    fast_ms, v_fast = median_ms(fast.variance, queries, device)
+    # of which: the network's inputs (encoding and, for residual, the physics base: ~100 small
+    # tensor ops, no NTK FLOPs, so outside the limit below)
+    def inputs(q: np.ndarray) -> torch.Tensor:
+        model.__dict__.pop("_phys_cache", None)  # as fresh as the timed calls above
+        with torch_threads(1 if device.type == "cpu" else 0):  # as `variance` runs them
+            return network_inputs(model, check_inputs(model, q, "x_query"))
+
+    inputs_ms, _ = median_ms(inputs, queries, device)
+    plain_ms, _ = median_ms(lambda q: fast.variance_from_factors(fast.factors(q), exact=True), base_queries, device)
+    jac = UncertaintyModel(model, u_train, method="jacobian")
+    jac_ms, _ = median_ms(jac.variance, base_queries, device)
+
+    ref_um = UncertaintyModel(twin, u_train)
+    ref = ref_um.variance_from_factors(ref_um.factors(u_query), exact=True)
+    at_train = fast.variance(u_train).double()
+    rel = float(((v_fast.double() - ref).abs() / ref.abs().clamp_min(1e-300)).max())
+
+    layers = mlp_layers(model.net)
+    assert layers is not None
+    flops = variance_flops(layers, args.train)
+    total_flops = sum(flops.values()) * args.candidates
+    rate64, rate32 = matmul_gflops(torch.float64, device), matmul_gflops(torch.float32, device)
+    limit_ms = total_flops / (rate64 * 1e9) * 1000
+    limit32_ms = total_flops / (rate32 * 1e9) * 1000
+    res = {"bench": "uncertainty",
+        "candidates": args.candidates, "train": args.train, "model": args.model, "device": str(device),
+        "parameters": sum(p.numel() for p in model.parameters()), "threads": torch.get_num_threads(),
+        "fast_ms": round(fast_ms, 2), "network_inputs_ms": round(inputs_ms, 2), "plain_float64_ms": round(plain_ms, 2),
+        "materialized_jacobian_ms": round(jac_ms, 1),
+        "speedup_vs_plain": round(plain_ms / fast_ms, 2), "speedup_vs_jacobian": round(jac_ms / fast_ms, 1),
+        "gflop_per_call": round(total_flops / 1e9, 3), "flops_per_candidate": flops,
+        "matmul_gflops_float64": round(rate64, 1), "matmul_gflops_float32": round(rate32, 1),
+        "limit_ms": round(limit_ms, 2), "fraction_of_limit": round(limit_ms / fast_ms, 4),
+        "limit_if_float32_ms": round(limit32_ms, 2),
+        "paper_gpu_ms": PAPER_GPU_MS, "ratio_to_paper_gpu": round(fast_ms / PAPER_GPU_MS, 2),
+        "conditioning_setup_ms": round(setup_ms, 2),
+        "max_rel_difference_vs_float64": rel,
+        "min_variance": float(v_fast.min()), "median_variance": float(v_fast.double().median()),
+        "max_variance_at_training_points": float(at_train.max()),
+        "load_average_1min": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
+    }
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print(f"posterior variance, {args.candidates} candidates | {args.train} training pushes | {args.model} net, "
+          f"{res['parameters']} parameters | {device}, {res['threads']} threads | load {res['load_average_1min']} "
+          f"on {res['cpus']} CPUs")
+    print(f"  fast (packed, float64 kernel, one thread on CPU) {fast_ms:9.2f} ms   (median of {args.repeats}; of which "
+          f"{inputs_ms:.2f} ms the network's inputs: encoding, physics)")
+    print(f"  plain formula, float64         {plain_ms:9.2f} ms   → fast is {res['speedup_vs_plain']}×")
+    print(f"  materialized Jacobian          {jac_ms:9.1f} ms   → fast is {res['speedup_vs_jacobian']}×")
+    print(f"  limit: {res['gflop_per_call']} GFLOP at this machine's float64 matmul rate {rate64:.1f} GFLOP/s = "
+          f"{limit_ms:.2f} ms → we run at {res['fraction_of_limit']:.0%} of the limit "
+          f"(all-float32 limit {limit32_ms:.2f} ms at {rate32:.1f} GFLOP/s)")
+    print(f"  paper (RTX 4070 Ti S GPU)      {PAPER_GPU_MS:9.2f} ms   → ours / paper = {res['ratio_to_paper_gpu']}")
+    print(f"  conditioning on the training set (once per model and training set): {setup_ms:.2f} ms")
+    print(f"  accuracy: max relative difference to the float64 twin {rel:.1e}; min variance {res['min_variance']:.2e} "
+          f"(≥ 0), at training points ≤ {res['max_variance_at_training_points']:.2e} vs median {res['median_variance']:.2e}")
+    return 0

@@ -1,0 +1,76 @@
+"""`activepusher collect`: label pushes of one object in MuJoCo with parallel simulator actors."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pydantic import Field
+
+from components import paths
+from components.config import StrictModel, apply_overrides, read_yaml, validate
+from components.objects import ObjectConfig, known_objects, load_object, objects_dir
+from components.push import DEFAULT_BOUNDS, PushBounds
+from components.scene import TableConfig
+from components.simulation.config import SimConfig
+from orchestration.execution.collection import CollectError, CollectJob, check_output, collect
+from orchestration.execution.runtime import BACKENDS, RuntimeConfigError, make_runtime
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("collect", help="simulate N random pushes of an object into a parquet dataset (resumable)")
+    p.add_argument("--object", required=True, help=f"one of {', '.join(known_objects())}")
+    p.add_argument("--n", type=int, required=True, help="number of pushes (push ids 0..N-1)")
+    p.add_argument("--seed", type=int, default=0, help="seed: push i of seed S is always the same push")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output parquet (default results/datasets/OBJECT-seedS.parquet, where a sweep looks)")
+    p.add_argument("--backend", choices=BACKENDS, default="local", help="local (in-process) or ray")
+    p.add_argument("--workers", type=int, default=None, help="simulator actors (default: the CPUs Ray sees; 1 locally)")
+    p.add_argument("--address", default=None, help="Ray cluster to join (default: RAY_ADDRESS, else start a local Ray)")
+    p.add_argument("--shard-size", type=int, default=50, help="pushes per shard file / per actor call")
+    p.add_argument("--margin", type=float, default=0.1,
+                   help="free space (m) between the object's circumcircle and the table edge at the start")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override settings: object.mass=0.5, sim.timestep=0.001, table.size=[1.2,0.8], "
+                        "push_bounds.distance_max=0.2 (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+class CollectConfig(StrictModel):
+    """`collect`'s one typed root: the object (its YAML), the simulator and the table, each the
+    owner's model, so `--set object.mass=0.5 sim.timestep=0.001 table.size=[1.2,0.8]
+    push_bounds.distance_max=0.2` is checked
+    in one pass by the same dotted-override parser as every other command."""
+
+    object: ObjectConfig
+    sim: SimConfig = Field(default_factory=SimConfig)
+    table: TableConfig = Field(default_factory=TableConfig)
+    push_bounds: PushBounds = DEFAULT_BOUNDS
+
+
+def build_job(args: argparse.Namespace) -> CollectJob:
+    name = load_object(args.object).name  # an unknown name lists the known ones
+    data = apply_overrides({"object": read_yaml(objects_dir() / f"{name}.yaml")}, args.overrides)
+    cfg = validate(CollectConfig, data, "collect settings (--set object.KEY / sim.KEY / table.KEY)")
+    if cfg.object.name != name:
+        raise CollectError(f"--set object.name: collect {name!r} under its own name (use `object add` for a new one)")
+    if args.workers is not None and args.workers <= 0:
+        raise CollectError(f"--workers must be positive, got {args.workers}")
+    out = args.out if args.out is not None else paths.dataset_path(name, args.seed)
+    return CollectJob(obj=cfg.object, n=args.n, seed=args.seed, out=out, table=cfg.table, sim=cfg.sim, bounds=cfg.push_bounds,
+                      margin=args.margin, shard_size=args.shard_size)
+
+
+def run(args: argparse.Namespace) -> int:
+    job = build_job(args)  # every input error is raised here, before any simulation
+    check_output(job)  # an unwritable or mismatching output, before starting Ray
+    try:
+        runtime = make_runtime(args.backend, args.address)
+    except RuntimeConfigError as e:
+        raise CollectError(str(e)) from None
+    with runtime:
+        report = collect(job, runtime, workers=args.workers, progress=not args.quiet)
+    counts = ", ".join(f"{k} {v}" for k, v in report.statuses.items() if v)
+    print(f"{report.path}: {report.n_total} pushes ({report.n_new} new; {counts}); worker restarts: {report.restarts}")
+    return 0

@@ -1,0 +1,1 @@
+"""Where work runs: backends (in-process, Ray), the worker pool, the thin actors."""

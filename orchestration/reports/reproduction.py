@@ -1,0 +1,171 @@
+"""The reproduction table: each claim of the paper, the paper's figure, ours (mean ± std, n), the
+criterion applied, and whether the claim holds — all computed from a sweep's records in the
+store (`orchestration.reports.report.collect`), never typed in.
+
+Claims (ICRA 2026, Experiments):
+1. residual below MLP at low data (test SE(2) error at the smallest labelled size, random data);
+2. BAIT below random (mean test error over the acquisition rounds, per object and model);
+3. residual-BAIT reaches MLP-random's final error with ~55 % of the data (first measured size);
+4. active ≥ regular planning in success (open loop, per plan-failure protocol);
+5. active ≥ regular planning in tracking error (the authors' per-push definition; ours beside it);
+6. active paths +9–13 % longer (exact plans, planner metric);
+7. closed-loop push-to-region reaches 100 % success.
+A claim whose data the sweep did not produce is listed with "no data".
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+COLUMNS = ["claim", "paper", "ours", "n", "criterion", "verdict"]
+NO_DATA = "no data"
+
+
+def _ms(values) -> tuple[float, float, int]:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return math.nan, math.nan, 0
+    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0, len(v)
+
+
+def _fmt(m: float, s: float, digits: int = 4, pct: bool = False) -> str:
+    if math.isnan(m):
+        return "—"
+    if pct:
+        return f"{m:+.1f} ± {s:.1f} %"
+    return f"{m:.{digits}f} ± {s:.{digits}f}"
+
+
+def _verdict(ok: bool | None) -> str:
+    return NO_DATA if ok is None else ("holds" if ok else "does not hold")
+
+
+def residual_below_mlp(learning: pd.DataFrame) -> dict:
+    claim = "residual < MLP at low data (test SE(2) error, fewest labels)"
+    row = {"claim": claim, "paper": "residual clearly lower when data is limited, every object",
+           "criterion": "residual mean < MLP mean in every object, at the smallest size, same strategy"}
+    if learning.empty or not {"mlp", "residual"} <= set(learning["model"]):
+        return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
+    common = set(learning[learning["model"] == "mlp"]["strategy"]) & set(learning[learning["model"] == "residual"]["strategy"])
+    if not common:
+        return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
+    strategy = "random" if "random" in common else sorted(common)[0]
+    df = learning[learning["strategy"] == strategy]
+    n0 = int(df["n_labelled"].min())
+    low = df[df["n_labelled"] == n0]
+    per_obj = low.groupby(["object", "model"])["test_se2"].mean().unstack("model").dropna()
+    res, mlp = _ms(low[low["model"] == "residual"]["test_se2"]), _ms(low[low["model"] == "mlp"]["test_se2"])
+    wins = int((per_obj["residual"] < per_obj["mlp"]).sum())
+    ours = (f"at {n0} pushes ({strategy}): residual {_fmt(*res[:2])} vs MLP {_fmt(*mlp[:2])}; "
+            f"lower in {wins}/{len(per_obj)} objects")
+    return {**row, "ours": ours, "n": res[2] + mlp[2], "verdict": _verdict(len(per_obj) > 0 and wins == len(per_obj))}
+
+
+def bait_below_random(learning: pd.DataFrame) -> dict:
+    row = {"claim": "BAIT < random (test SE(2) error over the rounds)",
+           "paper": "active learning consistently better than random, every object",
+           "criterion": "mean over seeds of (BAIT − random)/random < 0 for every object × model"}
+    if learning.empty or not {"bait", "random"} <= set(learning["strategy"]):
+        return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
+    n0 = int(learning["n_labelled"].min())
+    rounds = learning[learning["n_labelled"] > n0]  # the initial batch is the same for both strategies
+    curve = rounds.groupby(["object", "model", "strategy", "seed"])["test_se2"].mean().unstack("strategy")
+    curve = curve.dropna(subset=["bait", "random"])
+    if curve.empty:
+        return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
+    rel = 100.0 * (curve["bait"] / curve["random"] - 1.0)
+    groups = rel.groupby(["object", "model"]).mean()
+    m, s, n = _ms(rel)
+    wins = int((groups < 0).sum())
+    ours = f"{_fmt(m, s, pct=True)} error change; lower in {wins}/{len(groups)} object × model"
+    return {**row, "ours": ours, "n": n, "verdict": _verdict(len(groups) > 0 and wins == len(groups))}
+
+
+def data_efficiency_claim(eff: pd.DataFrame) -> dict:
+    from orchestration.reports.report import mean_share
+
+    row = {"claim": "residual-BAIT reaches MLP-random's final error with ~55 % of the data",
+           "paper": "55 % on average",
+           "criterion": "every object reaches it and the mean first-measured share ≤ 65 % (55 % + one 10 % step)"}
+    if eff.empty:
+        return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
+    m, s, n, missing = mean_share(eff, "share")
+    mi, si, _, _ = mean_share(eff, "share_interpolated")
+    bound = "≥ " if missing else ""
+    ours = (f"{bound}{100 * m:.0f} ± {100 * s:.0f} % (first measured size; {missing} of {n} objects not reached, "
+            f"counted as 100 %); interpolated: {bound}{100 * mi:.0f} ± {100 * si:.0f} %")
+    return {**row, "ours": ours, "n": n, "verdict": _verdict(missing == 0 and m <= 0.65)}
+
+
+def _paired(planning: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """Open-loop cells with both samplers, paired by task, protocol, method, size and repetition."""
+    df = planning[planning["loop"] == "open"].assign(method=planning["model"] + "-" + planning["strategy"])
+    idx = ["task", "protocol", "method", "data_size", "repetition"]
+    wide = df.pivot_table(index=idx, columns="sampler", values=metric, aggfunc="mean")
+    if not {"uniform", "active"} <= set(wide.columns):
+        return pd.DataFrame(columns=["uniform", "active"])
+    return wide[["uniform", "active"]].dropna().reset_index()
+
+
+def active_vs_regular(planning: pd.DataFrame, metric: str, claim: str, higher_is_better: bool,
+                      protocol: str) -> dict:
+    sign = 1.0 if higher_is_better else -1.0
+    what = "active − uniform" if higher_is_better else "uniform − active"
+    row = {"claim": f"{claim} [{protocol} protocol]",
+           "paper": "active planning consistently better than regular",
+           "criterion": f"mean of ({what}) ≥ 0 over paired open-loop cells (task × model × size × repetition)"}
+    pairs = _paired(planning[planning["protocol"] == protocol], metric) if not planning.empty else pd.DataFrame()
+    if pairs.empty:
+        return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
+    diff = sign * (pairs["active"] - pairs["uniform"])
+    m, s, n = _ms(diff)
+    better = int((diff >= 0).sum())
+    ours = (f"{what}: {_fmt(m, s, 3)}; uniform {pairs['uniform'].mean():.3f}, active {pairs['active'].mean():.3f}; "
+            f"active at least as good in {better}/{n}")
+    return {**row, "ours": ours, "n": n, "verdict": _verdict(m >= 0)}
+
+
+def path_length_claim(plc: pd.DataFrame, protocol: str) -> dict:
+    row = {"claim": f"active paths +9–13 % longer [{protocol} protocol]", "paper": "+9–13 %",
+           "criterion": "mean change over open-loop task × model × size within [+9, +13] % (exact plans, planner metric)"}
+    df = plc[(plc["loop"] == "open") & (plc["protocol"] == protocol)] if not plc.empty else plc
+    if df.empty:
+        return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
+    m, s, n = _ms(df["change_pct"])
+    return {**row, "ours": _fmt(m, s, pct=True), "n": n, "verdict": _verdict(9.0 <= m <= 13.0)}
+
+
+def closed_loop_region(planning: pd.DataFrame) -> dict:
+    row = {"claim": "closed-loop push-to-region reaches 100 % success", "paper": "100 %",
+           "criterion": "mean success ≥ 99.5 % (residual-BAIT, active sampling; else all closed-loop cells)"}
+    df = planning[(planning["loop"] == "closed") & (planning["task"] == "push_to_region")] if not planning.empty \
+        else planning
+    ours_cells = df[(df["model"] == "residual") & (df["strategy"] == "bait") & (df["sampler"] == "active")] \
+        if not df.empty else df
+    if not ours_cells.empty:
+        df = ours_cells
+    if df.empty:
+        return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
+    m, s, n = _ms(df["success_rate"])
+    sizes = ", ".join(str(v) for v in sorted(df["data_size"].unique()))
+    return {**row, "ours": f"{_fmt(m, s, 3)} success (data size {sizes})", "n": n, "verdict": _verdict(m >= 0.995)}
+
+
+def reproduction_table(learning: pd.DataFrame, eff: pd.DataFrame, planning: pd.DataFrame,
+                       plc: pd.DataFrame) -> pd.DataFrame:
+    """One row per claim (see the module docstring); `n` counts what the mean is over."""
+    rows = [residual_below_mlp(learning), bait_below_random(learning), data_efficiency_claim(eff)]
+    protocols = sorted(set(planning["protocol"])) if not planning.empty else ["bounded"]
+    for p in protocols:
+        rows.append(active_vs_regular(planning, "success_rate", "active ≥ regular planning in success", True, p))
+        rows.append(active_vs_regular(planning, "tracking_error_push",
+                                      "active ≥ regular in tracking error (authors' per-push ΔT error)", False, p))
+        rows.append(active_vs_regular(planning, "tracking_error_state",
+                                      "active ≥ regular in tracking error (our state deviation)", False, p))
+        rows.append(path_length_claim(plc, p))
+    rows.append(closed_loop_region(planning))
+    return pd.DataFrame(rows, columns=COLUMNS)

@@ -1,0 +1,1 @@
+"""What is kept: MLflow tracking and the on-disk cell records."""

@@ -1,0 +1,1 @@
+"""The sweep: its typed config, cells and their specs, the driver that runs them, timing."""

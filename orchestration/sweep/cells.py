@@ -1,0 +1,221 @@
+"""A sweep expanded into cells: the units of work the driver schedules, records and resumes.
+
+A cell has a stable key (its identity across reruns: `learn/mug/residual-bait/seed0`), a kind,
+a typed spec (`DataSpec`, `BaselineSpec`, `LearnSpec`, `PlanSpec`) that nests the owners' fully
+resolved configs — every value, code defaults included, so a changed default reruns the cell on
+resume and shows in MLflow — and the keys of the cells whose results it needs. `Cell.config` is
+the spec as JSON (what crosses to the workers, is hashed into `config_hash`, logged as MLflow
+params and saved in the cell's result.json and next to its checkpoints).
+
+  data/OBJ                                       the object's dataset (collected if missing)
+  baseline/OBJ                                   the analytical model scored on the test set
+  learn/OBJ/MODEL-STRATEGY/seedS                 one active-learning run
+  plan/TASK/SAMPLER/MODEL-STRATEGY/nN/repR       planning + execution of the task's problems
+  plan/TASK/SAMPLER/MODEL-STRATEGY/nN/closed/repR  the same, closed loop (planning.closed_loop_data_sizes)
+
+Planning repetition r uses the learning run of seed `seeds[r % len(seeds)]` at N labelled
+pushes, and problem seed r, so uniform and active sampling (and the two models) are compared
+on the same problems.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from components.config import ConfigError, StrictModel, differences
+from components.learning import LearningConfig
+from components.models import ModelConfig
+from components.objects import ObjectConfig, check_stored_object, load_object
+from components.planning.tasks import TaskConfig
+from components.push import PushBounds
+from components.simulation.config import SimConfig
+from orchestration.sweep.config import SweepConfig, learning_config, task_config, task_object
+
+
+class DataSpec(StrictModel):
+    """A dataset to collect: the object as configured today and the simulator settings."""
+
+    object: str
+    object_config: ObjectConfig
+    seed: int
+    n: int  # pushes to collect first (pool + test + spare)
+    n_pool: int
+    n_test: int
+    path: str
+    simulation: SimConfig
+    push_bounds: PushBounds
+
+
+class _OnData(StrictModel):
+    object: str
+    data_seed: int
+    n_pool: int
+    n_test: int
+    dataset: str
+
+
+class BaselineSpec(_OnData):
+    """The analytical model scored on the object's test set."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, populate_by_name=True)
+    model: Literal["physics"] = "physics"
+    physics: ModelConfig = Field(alias="model_config")  # the key workers read
+
+
+class LearnSpec(_OnData):
+    """One active-learning run with its fully resolved LearningConfig."""
+
+    model: str
+    strategy: str
+    seed: int
+    labels: Literal["pool", "simulator"]
+    learning: LearningConfig
+    simulation: SimConfig | None = None  # live labels only: the simulators' settings
+
+
+class PlanSpec(StrictModel):
+    """Planning + execution of a task's problems with one learned model."""
+
+    task: str
+    task_config: TaskConfig  # resolved: the task's YAML with the sweep's planner settings
+    object: str
+    sampler: str
+    model: str
+    strategy: str
+    data_size: int
+    repetition: int
+    learn_seed: int
+    problem_seed: int
+    problems: int
+    closed_loop: bool
+    learn_cell: str
+    simulation: SimConfig  # executions run under the dataset's physics, checked against this
+    plan_failures: str  # task_config.planner.plan_failures, as a top-level param the report groups by
+
+
+SPECS: dict[str, type[StrictModel]] = {"data": DataSpec, "baseline": BaselineSpec, "learn": LearnSpec, "plan": PlanSpec}
+
+
+def _json(spec: BaseModel) -> dict[str, Any]:
+    return spec.model_dump(mode="json", by_alias=True)
+
+
+@dataclass(frozen=True)
+class Cell:
+    key: str
+    kind: str  # data | baseline | learn | plan
+    config: dict[str, Any]  # the spec as JSON (plus `upstream`: the hashes of the cells it needs)
+    deps: tuple[str, ...] = field(default=())
+
+    @property
+    def config_hash(self) -> str:
+        blob = json.dumps(self.config, sort_keys=True, separators=(",", ":"), default=str)
+        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+    @property
+    def spec(self) -> StrictModel:
+        """The typed spec, validated from `config` (the JSON form every process can carry)."""
+        return SPECS[self.kind].model_validate({k: v for k, v in self.config.items() if k != "upstream"})
+
+    @property
+    def slug(self) -> str:
+        """The key as a folder name."""
+        return self.key.replace("/", "__")
+
+
+def learn_key(obj: str, model: str, strategy: str, seed: int) -> str:
+    return f"learn/{obj}/{model}-{strategy}/seed{seed}"
+
+
+def expand(cfg: SweepConfig) -> list[Cell]:
+    """All cells of a sweep, dependencies before dependents."""
+    data = cfg.data
+    lg = cfg.learning
+    sim = data.simulation
+    cells: list[Cell] = []
+    for obj in cfg.objects:
+        spec = DataSpec(object=obj, object_config=load_object(obj), seed=data.seed, n=data.n_collect,
+                        n_pool=data.n_pool, n_test=data.n_test, path=str(data.path_for(obj)), simulation=sim,
+                        push_bounds=data.push_bounds)
+        cells.append(Cell(f"data/{obj}", "data", _json(spec)))
+    learning = learning_config(cfg)
+    for obj in cfg.objects:
+        common: dict[str, Any] = {"object": obj, "data_seed": data.seed, "n_pool": data.n_pool,
+                                  "n_test": data.n_test, "dataset": str(data.path_for(obj))}
+        if lg.physics_baseline:
+            cells.append(Cell(f"baseline/{obj}", "baseline", _json(BaselineSpec(**common, physics=lg.model)),
+                              (f"data/{obj}",)))
+        for model in lg.models:
+            for strategy in lg.strategies:
+                for seed in lg.seeds:
+                    spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
+                                     learning=learning, simulation=sim if lg.labels == "simulator" else None)
+                    cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", _json(spec), (f"data/{obj}",)))
+    pg = cfg.planning
+    if pg.enabled:
+        tasks = {t: task_config(cfg, t) for t in pg.tasks}
+        runs = [(n, pg.closed_loop, "") for n in pg.data_sizes]
+        runs += [(n, True, "/closed") for n in pg.closed_loop_data_sizes]
+        for task in pg.tasks:
+            obj = task_object(task)
+            for sampler in pg.samplers:
+                for m in pg.models:
+                    model, strategy = m.split("-")
+                    for n, closed, tag in runs:
+                        for rep in range(pg.repetitions):
+                            seed = lg.seeds[rep % len(lg.seeds)]
+                            dep = learn_key(obj, model, strategy, seed)
+                            spec = PlanSpec(task=task, task_config=tasks[task], object=obj, sampler=sampler,
+                                            model=model, strategy=strategy, data_size=n, repetition=rep,
+                                            learn_seed=seed, problem_seed=rep, problems=pg.problems,
+                                            closed_loop=closed, learn_cell=dep, simulation=sim,
+                                            plan_failures=tasks[task].planner.plan_failures)
+                            key = f"plan/{task}/{sampler}/{m}/n{n}{tag}/rep{rep}"
+                            cells.append(Cell(key, "plan", _json(spec), (dep,)))
+    return _chain_hashes(cells)
+
+
+def check_stored_datasets(cells: list[Cell]) -> None:
+    """Before any work: a dataset already on disk must have been collected with the object,
+    simulator settings and push bounds its data cell resolves today, else ConfigError naming the differing
+    fields (learning, live labels and execution must all see one object and one physics)."""
+    from components import dataset as ds
+
+    for c in cells:
+        path = c.config.get("path")
+        if c.kind != "data" or not path or not Path(path).is_file():
+            continue
+        meta = ds.read_metadata(path)
+        check_stored_object(meta, ObjectConfig.model_validate(c.config["object_config"]), f"dataset {path}")
+        for stored, mine in (("sim", "simulation"), ("bounds", "push_bounds")):
+            diff = differences(c.config[mine], meta[stored]) if stored in meta else []
+            if diff:
+                raise ConfigError(f"dataset {path} was collected with other settings than this sweep's data.{mine} "
+                                  f"(differs in: {', '.join(f'{mine}.{k}' for k in diff)}); collect it again "
+                                  "(another data.dir) or set them back")
+
+
+def _chain_hashes(cells: list[Cell]) -> list[Cell]:
+    """Put each dependency's config hash into the dependent's config, so changing how a model
+    is learned (or its data collected) also reruns the planning that used it."""
+    hashes: dict[str, str] = {}
+    out = []
+    for c in cells:
+        if c.deps:
+            c = Cell(c.key, c.kind, {**c.config, "upstream": {d: hashes[d] for d in c.deps}}, c.deps)
+        hashes[c.key] = c.config_hash
+        out.append(c)
+    return out
+
+
+def count_by_kind(cells: list[Cell]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for c in cells:
+        out[c.kind] = out.get(c.kind, 0) + 1
+    return out

@@ -1,0 +1,314 @@
+"""The sweep schema (`configs/sweeps/*.yaml`): which objects, models, strategies, seeds,
+rounds and planning grid an experiment covers, validated as a whole before any work starts.
+
+Field checks (types, ranges) are pydantic's; the cross checks that need the rest of the
+project — that objects, strategies and tasks exist, that every planning data size is a number
+of labelled pushes the learning runs actually reach and fits in the pool — live in
+`check_sweep`, which the driver runs before touching a simulator or the tracking store.
+
+The sweep is one typed root: it nests the owners' models (`TrainingConfig`, `ModelConfig`,
+`AcquisitionOptions`, `SimConfig`, `PlannerConfig`), validated in one pass, so a typo in
+`learning.training.epochs` fails when the YAML loads. `learning_config` and `task_config`
+compose the fully resolved owner configs a cell runs with (`orchestration.sweep.cells`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from components import paths
+from components.acquisition import STRATEGIES
+from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, load, validate
+from components.learning import AcquisitionOptions, LearningConfig
+from components.models import ModelConfig, TrainingConfig
+from components.objects import known_objects
+from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
+from components.push import DEFAULT_BOUNDS, PushBounds
+from components.simulation.config import SimConfig
+
+SWEEPS_DIR = CONFIG_ROOT / "sweeps"
+
+PosInt = Annotated[int, Field(gt=0)]
+_LC = LearningConfig.model_fields  # the owner of the learning schedule's and the data sizes' defaults
+NonNegInt = Annotated[int, Field(ge=0)]
+
+
+def _unique(values: list[Any], what: str) -> list[Any]:
+    seen = set()
+    for v in values:
+        if v in seen:
+            raise ValueError(f"{what} lists {v!r} twice")
+        seen.add(v)
+    return values
+
+
+class DataConfig(StrictModel):
+    """Per-object datasets: collected by simulator actors if missing, then split pool / test."""
+
+    n_pool: PosInt = _LC["n_pool"].default
+    n_test: PosInt = _LC["n_test"].default
+    # Extra pushes collected beyond pool + test, as a fraction, because pushes that fall off,
+    # tip or do not settle are kept but are not usable; collection tops up if still short.
+    spare: Annotated[float, Field(ge=0, le=1)] = 0.05
+    seed: NonNegInt = 0
+    dir: str = str(paths.DATASETS_DIR.relative_to(REPO_ROOT))  # relative to the repository root unless absolute
+    simulation: SimConfig = Field(default_factory=SimConfig)  # collection, live labels and plan execution
+    push_bounds: PushBounds = DEFAULT_BOUNDS  # the pushes collected, hence learned from and planned with
+
+    def path_for(self, obj: str) -> Path:
+        return paths.dataset_path(obj, self.seed, self.dir)
+
+    @property
+    def n_collect(self) -> int:
+        return int(round((self.n_pool + self.n_test) * (1 + self.spare)))
+
+
+class LearningGrid(StrictModel):
+    """Active-learning cells: object × model × strategy × seed."""
+
+    models: list[Literal["mlp", "residual"]] = ["mlp", "residual"]
+    strategies: list[str] = ["random", "bait"]
+    seeds: list[NonNegInt] = [0, 1, 2, 3, 4]
+    # the schedule's defaults are LearningConfig's (initial_size, rounds, batch_size): one source
+    initial: PosInt = _LC["initial_size"].default  # pushes labelled before the first round, spread over the 4 sides
+    rounds: NonNegInt = _LC["rounds"].default  # acquisition rounds after the initial batch
+    batch: PosInt = _LC["batch_size"].default
+    labels: Literal["pool", "simulator"] = "pool"
+    physics_baseline: bool = True  # one cell per object scoring the analytical model on the test set
+    training: TrainingConfig = Field(default_factory=TrainingConfig)
+    model: ModelConfig = Field(default_factory=ModelConfig)
+    options: AcquisitionOptions = Field(default_factory=AcquisitionOptions)  # sigma, bait_mode, bait_oversample
+
+    @field_validator("options", mode="before")
+    @classmethod
+    def _options_not_grid(cls, v: Any) -> Any:
+        """A LearningConfig field the grid sets under another name: say which key to use."""
+        grid = {"initial_size": "learning.initial", "rounds": "learning.rounds", "batch_size": "learning.batch",
+                "n_pool": "data.n_pool", "n_test": "data.n_test", "model": "learning.model",
+                "training": "learning.training"}
+        clash = sorted(set(v) & set(grid)) if isinstance(v, dict) else []
+        if clash:
+            raise ValueError(f"set {', '.join(grid[k] for k in clash)} instead of learning.options.{clash[0]}")
+        return v
+
+    @field_validator("models", "strategies")
+    @classmethod
+    def _nonempty_unique(cls, v: list[Any], info) -> list[Any]:
+        if not v:
+            raise ValueError(f"learning.{info.field_name} must name at least one")
+        return _unique(v, f"learning.{info.field_name}")
+
+    @field_validator("seeds")
+    @classmethod
+    def _seeds(cls, v: list[int]) -> list[int]:
+        if not v:
+            raise ValueError("learning.seeds is empty: give at least one seed (the paper uses 0-4)")
+        return _unique(v, "learning.seeds")
+
+    def sizes(self) -> list[int]:
+        """Numbers of labelled pushes after the initial batch and after each round."""
+        return [self.initial + r * self.batch for r in range(self.rounds + 1)]
+
+
+class PlanningGrid(StrictModel):
+    """Planning cells: task × sampler × model × data size × repetition."""
+
+    enabled: bool = True
+    tasks: list[str] = ["push_to_region", "push_to_edge"]
+    samplers: list[Literal["uniform", "active"]] = ["uniform", "active"]
+    # "MODEL-STRATEGY" pairs from the learning grid, e.g. mlp-random, residual-bait.
+    models: list[str] = ["mlp-random", "residual-bait"]
+    data_sizes: list[PosInt] = [10, 50, 100]
+    problems: PosInt = 100
+    repetitions: PosInt = 5
+    closed_loop: bool = False
+    # with closed_loop false: also run these data sizes closed loop (replanning), as extra cells
+    # (the paper's closed-loop experiment, e.g. [100]), keyed plan/TASK/SAMPLER/MODEL/nN/closed/repR
+    closed_loop_data_sizes: list[PosInt] = Field(default_factory=list)
+    # the planner settings of every task: the fields set here (YAML or --set) override each task's
+    # `planner:`; the rest stay the task's (`task_config` resolves them per task)
+    planner: PlannerConfig = Field(default_factory=PlannerConfig)
+
+    @field_validator("tasks", "samplers", "models", "data_sizes")
+    @classmethod
+    def _nonempty_unique(cls, v: list[Any], info) -> list[Any]:
+        if not v:
+            raise ValueError(f"planning.{info.field_name} must name at least one (or set planning.enabled: false)")
+        return _unique(v, f"planning.{info.field_name}")
+
+    @model_validator(mode="after")
+    def _closed_sizes(self) -> PlanningGrid:
+        _unique(self.closed_loop_data_sizes, "planning.closed_loop_data_sizes")
+        if self.closed_loop and self.closed_loop_data_sizes:
+            raise ValueError("planning.closed_loop_data_sizes adds closed-loop cells to an open-loop grid; with "
+                             "planning.closed_loop: true every cell is closed loop already — set one of them")
+        return self
+
+    @field_validator("models")
+    @classmethod
+    def _model_names(cls, v: list[str]) -> list[str]:
+        for m in v:
+            if m.count("-") != 1 or not all(m.split("-")):
+                raise ValueError(f"planning model {m!r} must look like MODEL-STRATEGY, e.g. residual-bait")
+        return v
+
+
+class ResourcesConfig(StrictModel):
+    """How many of each worker run at once. 0 = sized to the cluster by the driver."""
+
+    simulators: NonNegInt = 0
+    learners: NonNegInt = 0
+    planners: NonNegInt = 0
+    torch_threads: PosInt = 1  # per worker: many single-threaded workers beat a few oversubscribed ones
+
+
+class SweepConfig(StrictModel):
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")]
+    description: str = ""
+    objects: list[str]
+    data: DataConfig = Field(default_factory=DataConfig)
+    learning: LearningGrid = Field(default_factory=LearningGrid)
+    planning: PlanningGrid = Field(default_factory=PlanningGrid)
+    resources: ResourcesConfig = Field(default_factory=ResourcesConfig)
+    tracking_uri: str | None = None  # None: the embedded sqlite store under results/
+
+    @field_validator("objects")
+    @classmethod
+    def _objects(cls, v: list[str]) -> list[str]:
+        if not v:
+            raise ValueError("objects must name at least one object")
+        return _unique(v, "objects")
+
+    @model_validator(mode="after")
+    def _sizes(self) -> SweepConfig:
+        lg = self.learning
+        top = lg.sizes()[-1]
+        if top > self.data.n_pool:
+            raise ValueError(f"learning labels up to {top} pushes ({lg.initial} + {lg.rounds} rounds × {lg.batch}) "
+                             f"but data.n_pool is only {self.data.n_pool}")
+        if self.planning.enabled:
+            for n in [*self.planning.data_sizes, *self.planning.closed_loop_data_sizes]:
+                if n > self.data.n_pool:
+                    raise ValueError(f"planning.data_sizes: {n} is larger than the pool (data.n_pool = {self.data.n_pool})")
+                if n not in lg.sizes():
+                    raise ValueError(f"planning.data_sizes: {n} is not a number of labelled pushes the learning runs "
+                                     f"reach; reachable: {lg.sizes()}")
+        return self
+
+
+# ---- cross checks against the rest of the project -------------------------------------------
+
+def task_object(task: str) -> str:
+    """The object a planning task pushes; an unknown task lists the known ones."""
+    if task not in known_tasks():
+        raise ConfigError(f"unknown task {task!r}; known tasks: {', '.join(known_tasks()) or '(none in configs/tasks)'}")
+    return load(TaskConfig, TASKS_DIR / f"{task}.yaml").object
+
+
+def check_sweep(cfg: SweepConfig) -> None:
+    """Everything about a sweep that can be checked without running it; raises ConfigError."""
+    problems: list[str] = []
+    objs = known_objects()
+    for o in cfg.objects:
+        if o not in objs:
+            problems.append(f"objects: unknown object {o!r}; known objects: {', '.join(objs)}")
+    strategies = sorted(STRATEGIES)
+    for s in cfg.learning.strategies:
+        if s not in strategies:
+            problems.append(f"learning.strategies: unknown strategy {s!r}; known: {', '.join(strategies)}")
+    if cfg.planning.enabled:
+        for t in cfg.planning.tasks:
+            try:
+                o = task_object(t)
+            except ConfigError as e:
+                problems.append(f"planning.tasks: {e}")
+                continue
+            if o not in cfg.objects:
+                problems.append(f"planning.tasks: task {t!r} pushes {o!r}, which is not in objects {cfg.objects}")
+        for m in cfg.planning.models:
+            model, strategy = m.split("-")
+            if model not in cfg.learning.models or strategy not in cfg.learning.strategies:
+                problems.append(f"planning.models: {m!r} is not learned by this sweep "
+                                f"(learning.models {cfg.learning.models} × learning.strategies {cfg.learning.strategies})")
+    if problems:
+        raise ConfigError(f"invalid sweep {cfg.name!r}:\n  " + "\n  ".join(problems))
+    if cfg.planning.enabled:  # the tasks with the sweep's planner settings must still be feasible
+        for t in cfg.planning.tasks:
+            task_config(cfg, t)
+
+
+# ---- the owners' config models, resolved from the sweep ---------------------------------------
+
+def learning_config(cfg: SweepConfig) -> LearningConfig:
+    """The fully resolved `components.learning.LearningConfig` of the sweep's learning cells."""
+    lg = cfg.learning
+    return LearningConfig(model=lg.model, training=lg.training, initial_size=lg.initial, rounds=lg.rounds,
+                          batch_size=lg.batch, n_pool=cfg.data.n_pool, n_test=cfg.data.n_test,
+                          **lg.options.model_dump())
+
+
+def planner_settings(planner: PlannerConfig) -> dict[str, Any]:
+    """The planner fields a sweep sets explicitly (in its YAML or with --set)."""
+    return planner.model_dump(mode="json", exclude_unset=True)
+
+
+def task_config(cfg: SweepConfig, task: str) -> TaskConfig:
+    """The task's fully resolved config with the sweep's planner settings applied (and checked
+    feasible: `Task` raises ConfigError when it cannot work)."""
+    base = load_task(task).cfg
+    sweep_set = planner_settings(cfg.planning.planner)
+    # unless set on purpose (task YAML or sweep), the rod the planner keeps clear of obstacles is
+    # the one simulated, the active sampler's σ the one the models were learned with and the
+    # pushes it samples those collected
+    sim = cfg.data.simulation
+    shared = {k: v for k, v in (("pusher_radius", sim.pusher_radius), ("pusher_clearance", sim.clearance),
+                                ("sigma", cfg.learning.options.sigma), ("push_bounds", cfg.data.push_bounds))
+              if k not in sweep_set and k not in base.planner.model_fields_set}
+    planner = validate(PlannerConfig, {**base.planner.model_dump(mode="json"), **shared, **sweep_set},
+                       source=f"sweep planning.planner for task {task!r}")
+    resolved = base.model_copy(update={"planner": planner})
+    Task(resolved)
+    return resolved
+
+
+def learning_config_from(c: dict[str, Any]) -> LearningConfig:
+    """The LearningConfig a learning cell's config carries (resolved in `orchestration.sweep.cells`)."""
+    return validate(LearningConfig, c["learning"], source="learning cell config")
+
+
+def model_config(resolved: dict[str, Any]) -> ModelConfig:
+    return validate(ModelConfig, resolved, source="cell model_config")
+
+
+def simulation_config(resolved: dict[str, Any] | SimConfig) -> SimConfig:
+    if isinstance(resolved, SimConfig):
+        return resolved
+    return validate(SimConfig, resolved, source="simulation config")
+
+
+def task_from_cell(c: dict[str, Any]) -> Task:
+    """The task a planning cell's config carries (resolved in `orchestration.sweep.cells`)."""
+    return Task(validate(TaskConfig, c["task_config"], source=f"planning cell task {c.get('task')!r}"))
+
+
+def sweep_path(name_or_path: str) -> Path:
+    """`quick` → configs/sweeps/quick.yaml; a path is used as given."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        return p
+    return SWEEPS_DIR / f"{name_or_path}.yaml"
+
+
+def load_sweep(name_or_path: str, overrides: list[str] | tuple[str, ...] = (), check: bool = True) -> SweepConfig:
+    """Read, override, validate and cross-check a sweep config."""
+    path = sweep_path(name_or_path)
+    if not path.is_file():
+        known = sorted(p.stem for p in SWEEPS_DIR.glob("*.yaml"))
+        raise ConfigError(f"sweep config not found: {path}; known sweeps: {', '.join(known)}")
+    cfg = load(SweepConfig, path, overrides)
+    if check:
+        check_sweep(cfg)
+    return cfg

@@ -1,0 +1,80 @@
+import pytest
+import yaml
+
+from components.config import ConfigError, apply_overrides, config_hash, dump, flatten, load, validate
+from components.objects import ObjectConfig, known_objects, load_object
+
+
+def test_the_four_paper_objects_load_with_their_extents():
+    assert known_objects() == ["banana", "cracker_box", "mug", "mustard_bottle"]
+    box = load_object("cracker_box")
+    # the extents of the YCB collision mesh at rest (the authors' visual-mesh box was 0.1636 x 0.2138)
+    assert box.size_xy == (0.1661, 0.2159) and box.mass == pytest.approx(0.411) and box.geometry == "mesh"
+
+
+def test_overrides_change_values_and_are_typed():
+    box = load_object("cracker_box", ["geometry=primitives", "mass=0.5", "size_xy=[0.2, 0.3]"])
+    assert box.mass == 0.5 and box.size_xy == (0.2, 0.3)
+
+
+def test_unknown_key_names_the_key_and_lists_allowed_ones():
+    with pytest.raises(ConfigError) as e:
+        load_object("mug", ["colour=red"])
+    msg = str(e.value)
+    assert "colour" in msg and "unknown key" in msg and "allowed keys" in msg and "mass" in msg
+
+
+@pytest.mark.parametrize(
+    "override, words",
+    [
+        ("mass=-1", ["mass", "-1", "greater than 0"]),
+        ("mass=heavy", ["mass", "heavy", "number"]),
+        ("friction=5", ["friction", "5", "less than or equal to 2"]),
+        ("size_xy=[0.1]", ["size_xy"]),
+    ],
+)
+def test_bad_values_name_key_value_and_what_is_allowed(override, words):
+    with pytest.raises(ConfigError) as e:
+        load_object("mug", [override])
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_unknown_object_lists_known_ones():
+    with pytest.raises(ConfigError, match="known objects: banana, cracker_box"):
+        load_object("teapot")
+
+
+def test_malformed_overrides_are_rejected():
+    for bad in ["mass", "=3", "a..b=1"]:
+        with pytest.raises(ConfigError):
+            apply_overrides({}, [bad])
+    with pytest.raises(ConfigError, match="not a section"):
+        apply_overrides({"mass": 1}, ["mass.x=2"])
+
+
+def test_dump_round_trips_and_hash_tracks_content(tmp_path):
+    box = load_object("cracker_box")
+    path = tmp_path / "box.yaml"
+    path.write_text(dump(box))
+    again = load(ObjectConfig, path)
+    assert again == box and config_hash(again) == config_hash(box)
+    assert config_hash(load_object("cracker_box", ["mass=0.4"])) != config_hash(box)
+    assert flatten(box)["size_xy"] == [0.1661, 0.2159]
+    assert yaml.safe_load(dump(box))["name"] == "cracker_box"
+
+
+def test_missing_required_key_and_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="name: required key is missing"):
+        validate(ObjectConfig, {"size_xy": [1, 1], "height": 1, "mass": 1})
+    with pytest.raises(ConfigError, match="not found"):
+        load(ObjectConfig, tmp_path / "nope.yaml")
+
+
+def test_a_cross_field_check_reports_its_message_not_the_whole_section():
+    from orchestration.sweep.config import load_sweep
+
+    with pytest.raises(ConfigError) as e:
+        load_sweep("quick", ["data.n_pool=50"])
+    msg = str(e.value)
+    assert "data.n_pool is only 50" in msg and "description" not in msg

@@ -1,0 +1,72 @@
+"""Figures, the compare-physics report and the simulator benchmark, on tiny inputs."""
+
+import json
+
+import numpy as np
+
+from components.objects import load_object
+from components.scene import ObstacleConfig
+from components.simulation import PushSimulator
+from components.simulation.figures import outlines, plot_push, plot_sequence
+from orchestration.cli.main import main
+from orchestration.execution.collection import CollectJob, collect
+from orchestration.execution.runtime import LocalRuntime
+
+
+def test_footprint_outlines_span_the_object_extents():
+    for name in ("banana", "mug", "mustard_bottle", "cracker_box"):
+        for geometry in ("mesh", "primitives"):
+            obj = load_object(name, [f"geometry={geometry}"])
+            pts = np.concatenate(outlines(obj))
+            np.testing.assert_allclose(pts.max(0) - pts.min(0), obj.size_xy, atol=2e-3)
+
+
+def test_push_and_sequence_figures_are_written(tmp_path):
+    obj = load_object("mug")
+    obstacles = [ObstacleConfig(x=-0.2, y=0.0)]
+    sim = PushSimulator(obj, obstacles=obstacles)
+    r = sim.push(np.zeros(3), np.array([0, 0.1, 0.1]))
+    fig = plot_push(r, obj, sim.table, obstacles)
+    assert len(fig.axes[0].patches) >= 1 + 1 + 2 * len(outlines(obj))  # table, obstacle, footprints
+    fig.savefig(tmp_path / "push.png")
+    seq = sim.execute_sequence(np.zeros(3), np.array([[0, 0.0, 0.05], [1, 0.0, 0.05]]))
+    plot_sequence(seq, obj, sim.table, obstacles).savefig(tmp_path / "seq.png")
+    assert (tmp_path / "push.png").stat().st_size > 1000 and (tmp_path / "seq.png").stat().st_size > 1000
+
+
+def test_compare_physics_reports_per_side_errors(tmp_path, capsys):
+    job = CollectJob(obj=load_object("cracker_box"), n=16, seed=0, out=tmp_path / "d.parquet", shard_size=8)
+    collect(job, LocalRuntime(), progress=False)
+    assert main(["compare-physics", "--data", str(job.out), "--json"]) == 0
+    (res,) = json.loads(capsys.readouterr().out)
+    assert res["object"] == "cracker_box" and res["all"]["n"] == sum(s["n"] for s in res["per_side"].values())
+    # the analytical model explains most of the motion: far better than predicting no motion
+    assert res["all"]["se2_mean"] < 0.7 * res["all"]["no_motion_se2_mean"]
+    assert main(["compare-physics", "--data", str(tmp_path / "missing.parquet")]) == 2
+
+
+def test_compare_physics_between_mesh_and_primitive_datasets_of_the_same_pushes(tmp_path, capsys):
+    paths = {}
+    for geometry, seed in (("mesh", 0), ("primitives", 0), ("other", 1)):
+        obj = load_object("cracker_box", [f"geometry={'mesh' if geometry == 'other' else geometry}"])
+        job = CollectJob(obj=obj, n=8, seed=seed, out=tmp_path / f"{geometry}.parquet", shard_size=8)
+        collect(job, LocalRuntime(), progress=False)
+        paths[geometry] = str(job.out)
+    assert main(["compare-physics", "--data", paths["mesh"], "--data", paths["primitives"], "--between", "--json"]) == 0
+    mesh, _, pair = json.loads(capsys.readouterr().out)
+    assert pair["n"] == 8 and len(pair["per_side"]) >= 1
+    # the two shapes do not move identically, but far more alike than no motion at all
+    assert 0 < pair["se2_mean"] < 0.5 * mesh["all"]["no_motion_se2_mean"]
+    assert main(["compare-physics", "--data", paths["mesh"], "--data", paths["other"], "--between"]) == 2
+    assert "do not share pushes" in capsys.readouterr().err
+
+
+def test_sim_benchmark_reports_rates_and_ratios(capsys):
+    assert main(["bench", "sim", "--pushes", "2", "--no-ray", "--alt-timestep", "0.004", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["steps_per_push"] >= 1000 and out["raw_mj_step_per_s"] > 0
+    # the limit is raw mj_step over the same pushes' steps: the rollout path cannot beat it by much (seen 1.05)
+    assert out["one_core_pushes_per_s"] > 0 and 0 < out["one_core_vs_limit"] < 1.5
+    assert out["alt_timestep"]["timestep"] == 0.004
+    assert out["geometry"] == "mesh" and out["alt_geometry"]["geometry"] == "primitives"
+    assert out["alt_geometry"]["se2_difference_max"] >= out["alt_geometry"]["se2_difference_mean"] >= 0

@@ -1,0 +1,110 @@
+"""Backends: the local runtime runs the actor classes in-process; Ray runs them in processes and
+reports a killed actor as a dead-actor result that the caller can redo."""
+
+import os
+import signal
+import time
+
+import pytest
+
+from orchestration.execution.runtime import ActorDiedError, LocalRuntime, RuntimeConfigError, make_runtime
+
+
+class Counter:
+    def __init__(self, start):
+        self.n = start
+
+    def add(self, k):
+        self.n += k
+        return self.n
+
+    def fail(self):
+        raise ValueError("boom")
+
+    def pid(self):
+        return os.getpid()
+
+    def sleep(self, s):
+        time.sleep(s)
+        return s
+
+
+def test_local_runtime_runs_the_same_classes_in_process():
+    with LocalRuntime() as rt:
+        a = rt.start_actor(Counter, 10)
+        calls = [rt.submit(a, "add", k, tag=k) for k in (1, 2, 3)]
+        done = list(rt.as_completed(calls))
+        assert [d.value for d in done] == [11, 13, 16]  # state is kept between calls
+        assert [d.call.tag for d in done] == [1, 2, 3]
+        bad = next(iter(rt.as_completed([rt.submit(a, "fail")])))
+        assert isinstance(bad.error, ValueError) and not bad.actor_died
+        assert rt.call(a, "pid") == os.getpid()
+        b = rt.restart(a)
+        assert rt.call(b, "add", 0) == 10  # a fresh instance with the same arguments
+        dead = next(iter(rt.as_completed([rt.submit(a, "add", 1)])))
+        assert dead.actor_died
+
+
+def test_unknown_backend_is_a_clear_error():
+    with pytest.raises(RuntimeConfigError, match="unknown backend 'spark'"):
+        make_runtime("spark")
+    with pytest.raises(RuntimeConfigError, match="--address needs"):
+        make_runtime("local", address="127.0.0.1:6379")
+    with pytest.raises(RuntimeConfigError, match="cannot reach a Ray cluster"):
+        make_runtime("ray", address="127.0.0.1:1")  # fails fast instead of retrying for minutes
+
+
+@pytest.mark.ray
+def test_ray_runtime_results_errors_and_a_killed_actor():
+    import sys
+
+    from ray import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import the tests
+    with make_runtime("ray", num_cpus=2) as rt:
+        assert rt.num_cpus == 2
+        a = rt.start_actor(Counter, 0, num_cpus=1)
+        b = rt.start_actor(Counter, 100, num_cpus=1)
+        assert rt.call(a, "add", 5) == 5
+        pid_b = rt.call(b, "pid")
+        assert pid_b != os.getpid()
+        bad = next(iter(rt.as_completed([rt.submit(a, "fail")])))
+        assert isinstance(bad.error, ValueError) and "boom" in str(bad.error)
+        slow = rt.submit(b, "sleep", 30)
+        fast = rt.submit(a, "add", 1)
+        first = next(iter(rt.as_completed([slow, fast])))
+        assert first.call is fast and first.value == 6  # results come as they complete
+        os.kill(pid_b, signal.SIGKILL)
+        dead = next(iter(rt.as_completed([slow], timeout=60)))
+        assert dead.actor_died and isinstance(dead.error, ActorDiedError)
+        b2 = rt.restart(b)
+        assert rt.call(b2, "add", 1) == 101
+
+
+@pytest.mark.ray
+def test_a_stale_ray_current_cluster_does_not_stop_a_local_ray(monkeypatch):
+    """A Ray killed uncleanly leaves RAY_TMPDIR/ray/ray_current_cluster behind; without an address
+    the runtime still starts its own local Ray (Ray's address="local"), sized as asked."""
+    import shutil
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    import ray
+    from ray import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import the tests
+    tmp = Path(tempfile.mkdtemp(prefix="ap-stale-", dir="/tmp"))  # short: Ray's socket paths have a length limit
+    try:
+        (tmp / "ray").mkdir()
+        (tmp / "ray" / "ray_current_cluster").write_text("127.0.0.1:1")  # a cluster that is long gone
+        monkeypatch.setenv("RAY_TMPDIR", str(tmp))
+        monkeypatch.delenv("RAY_ADDRESS", raising=False)
+        assert not ray.is_initialized()
+        with make_runtime("ray", num_cpus=1) as rt:
+            assert rt.num_cpus == 1
+            a = rt.start_running(Counter, 1, num_cpus=1)
+            assert rt.call(a, "add", 1) == 2
+        assert not ray.is_initialized()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

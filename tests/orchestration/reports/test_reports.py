@@ -1,0 +1,175 @@
+"""Reports are computed from what the MLflow store holds: a sweep recorded with known curves
+gives the learning curves, the data-efficiency share, planning tables and path-length change
+that those curves imply, and the files are logged to the sweep's parent run."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from orchestration.reports import report as reports
+from orchestration.store import tracking as tr
+
+NS = [10, 20, 30, 40]
+# per method: error per n, one row per seed
+CURVES = {
+    ("mlp", "random"): [[0.10, 0.08, 0.06, 0.05], [0.12, 0.10, 0.07, 0.05]],
+    ("residual", "bait"): [[0.07, 0.05, 0.04, 0.03], [0.07, 0.05, 0.04, 0.03]],
+}
+PLAN_VALUES = {"invalid_rate": 0.1, "solved_rate": 0.9, "plan_failure_rate": 0.1, "execution_failure_rate": 0.2,
+               "tracking_error_state": 0.03, "tracking_error_push": 0.02, "planning_time": 0.3, "plan_attempts": 1.0,
+               "pushes": 3.0, "replans": 0.0, "failed_short_of_goal_rate": 0.15}
+
+
+def _plan_cell(t, exp, parent, key, params, success, length, **metrics):
+    r = t.start_cell(exp, parent, key, "plan", "h", params)
+    vals = {**PLAN_VALUES, "success_rate": success, "path_length": length, **metrics}
+    t.log(r, [(m, v, params["data_size"]) for m, v in vals.items()])
+    t.finish(r)
+
+
+def _record_sweep(t: tr.Tracker) -> str:
+    exp = t.experiment("rep")
+    parent = t.parent_run(exp, "rep", {})
+    for (model, strategy), seeds in CURVES.items():
+        for seed, errs in enumerate(seeds):
+            key = f"learn/mug/{model}-{strategy}/seed{seed}"
+            r = t.start_cell(exp, parent, key, "learn", "h",
+                             {"object": "mug", "model": model, "strategy": strategy, "seed": seed})
+            t.log(r, [(m, e * s, n) for n, e in zip(NS, errs)
+                      for m, s in (("test_se2", 1.0), ("test_position", 0.8), ("test_rotation", 1.0))])
+            t.finish(r)
+    b = t.start_cell(exp, parent, "baseline/mug", "baseline", "h", {"object": "mug", "model": "physics"})
+    t.log(b, [("test_se2", 0.09, 0), ("test_position", 0.07, 0), ("test_rotation", 0.1, 0)])
+    t.finish(b)
+    for sampler, length, succ in (("uniform", 0.50, 0.4), ("active", 0.55, 0.6)):
+        for rep in range(2):
+            _plan_cell(t, exp, parent, f"plan/push_to_region/{sampler}/residual-bait/n20/rep{rep}",
+                       {"task": "push_to_region", "sampler": sampler, "model": "residual", "strategy": "bait",
+                        "data_size": 20, "repetition": rep, "closed_loop": False, "plan_failures": "bounded"},
+                       succ + 0.1 * rep, length)
+    f = t.start_cell(exp, parent, "learn/mug/mlp-bait/seed0", "learn", "h", {"object": "mug"})
+    t.finish(f, "FAILED", error="RuntimeError: simulated failure")
+    return parent
+
+
+@pytest.fixture()
+def tracker(tmp_path: Path) -> tr.Tracker:
+    return tr.Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}")
+
+
+def test_budget_to_reach_interpolates() -> None:
+    assert reports.budget_to_reach(np.array([10, 20, 30]), np.array([0.1, 0.06, 0.04]), 0.08) == pytest.approx(15.0)
+    assert reports.budget_to_reach(np.array([10, 20]), np.array([0.05, 0.04]), 0.06) == 10.0
+    assert math.isnan(reports.budget_to_reach(np.array([10, 20]), np.array([0.1, 0.09]), 0.05))
+
+
+def test_report_from_recorded_sweep(tracker: tr.Tracker, tmp_path: Path) -> None:
+    parent = _record_sweep(tracker)
+    out = tmp_path / "report"
+    files = reports.write_report(tracker, "rep", out)
+    names = {p.name for p in files}
+    assert {"learning_curve_mug.png", "data_efficiency.png", "planning_push_to_region.png", "REPORT.md"} <= names
+    for p in files:
+        assert p.stat().st_size > 0
+
+    curves = pd.read_csv(out / "learning_curves.csv")
+    mr = curves[(curves.method == "mlp-random") & (curves.n_labelled == 10)].iloc[0]
+    assert mr["mean"] == pytest.approx(0.11) and mr["std"] == pytest.approx(np.std([0.10, 0.12], ddof=1))
+    # MLP-random ends at 0.05 after 40 pushes; residual-BAIT reaches 0.05 at 20 pushes → 50 %
+    eff = pd.read_csv(out / "data_efficiency.csv").iloc[0]
+    assert eff["pushes_needed"] == pytest.approx(20.0) and eff["share"] == pytest.approx(0.5) and eff["reached"]
+    plan = pd.read_csv(out / "planning.csv")
+    act = plan[plan.sampler == "active"].iloc[0]
+    assert act["success_rate"] == pytest.approx(0.65) and act["reps"] == 2
+    assert act["loop"] == "open" and act["protocol"] == "bounded"
+    assert act["plan_failure_rate"] == pytest.approx(0.1) and act["execution_failure_rate"] == pytest.approx(0.2)
+    assert act["tracking_error_push"] == pytest.approx(0.02) and act["tracking_error_state"] == pytest.approx(0.03)
+    runs = pd.read_csv(out / "planning_runs.csv")
+    assert (runs["failed_short_of_goal_rate"] == 0.15).all() and "failed_push_budget_rate" in runs.columns
+    plc = pd.read_csv(out / "path_length_change.csv").iloc[0]
+    assert plc["change_pct"] == pytest.approx(10.0)
+
+    md = (out / "REPORT.md").read_text()
+    assert "learn/mug/mlp-bait/seed0" in md and "simulated failure" in md  # failed cells listed
+    assert "0.0900" in md  # the physics baseline's error
+    assert "![learning_curve_mug](learning_curve_mug.png)" in md
+    logged = {f.path for f in tracker.client.list_artifacts(parent, "report")}
+    assert "report/REPORT.md" in logged and "report/learning_curve_mug.png" in logged
+
+
+def test_report_for_unknown_sweep_names_the_known_ones(tracker: tr.Tracker) -> None:
+    _record_sweep(tracker)
+    with pytest.raises(reports.ConfigError, match="no sweep 'nope'.*rep"):
+        reports.collect(tracker, "nope")
+
+
+# --- data efficiency and the reproduction table on a synthetic store (issue 9) -------------------
+
+N10 = list(range(10, 101, 10))
+MLP_RANDOM = [0.20, 0.17, 0.15, 0.13, 0.11, 0.09, 0.08, 0.07, 0.06, 0.05]  # final error 0.05 at 100 pushes
+CROSSES_AT_60 = [0.12, 0.10, 0.09, 0.07, 0.06, 0.048, 0.045, 0.04, 0.035, 0.03]  # first ≤ 0.05 at 60 (58.3 interpolated)
+NEVER = [0.15, 0.13, 0.12, 0.11, 0.10, 0.09, 0.08, 0.07, 0.065, 0.06]  # never reaches 0.05
+
+
+def _record_paper_like(t: tr.Tracker) -> None:
+    exp = t.experiment("paperlike")
+    parent = t.parent_run(exp, "paperlike", {})
+    curves = {("mlp", "random"): MLP_RANDOM, ("mlp", "bait"): [e * 0.9 for e in MLP_RANDOM],
+              ("residual", "random"): [e * 0.8 for e in MLP_RANDOM]}
+    for obj, res_bait in (("mug", CROSSES_AT_60), ("banana", NEVER)):
+        for (model, strategy), errs in {**curves, ("residual", "bait"): res_bait}.items():
+            for seed in (0, 1):
+                r = t.start_cell(exp, parent, f"learn/{obj}/{model}-{strategy}/seed{seed}", "learn", "h",
+                                 {"object": obj, "model": model, "strategy": strategy, "seed": seed})
+                t.log(r, [(m, e, n) for n, e in zip(N10, errs) for m in ("test_se2", "test_position", "test_rotation")])
+                t.finish(r)
+    for task in ("push_to_region", "push_to_edge"):
+        for sampler, length, succ, push_err in (("uniform", 1.0, 0.5, 0.030), ("active", 1.11, 0.7, 0.020)):
+            for rep in range(3):
+                _plan_cell(t, exp, parent, f"plan/{task}/{sampler}/residual-bait/n100/rep{rep}",
+                           {"task": task, "sampler": sampler, "model": "residual", "strategy": "bait", "data_size": 100,
+                            "repetition": rep, "closed_loop": False, "plan_failures": "bounded"},
+                           succ, length, tracking_error_push=push_err, tracking_error_state=0.05)
+        for rep in range(3):
+            _plan_cell(t, exp, parent, f"plan/{task}/active/residual-bait/n100/closed/rep{rep}",
+                       {"task": task, "sampler": "active", "model": "residual", "strategy": "bait", "data_size": 100,
+                        "repetition": rep, "closed_loop": True, "plan_failures": "bounded"},
+                       1.0 if task == "push_to_region" else 0.8, 1.2)
+
+
+def test_first_size_reaching_reads_the_curve_at_measured_sizes() -> None:
+    ns = np.array(N10)
+    assert reports.first_size_reaching(ns, np.array(CROSSES_AT_60), 0.05) == 60.0
+    assert math.isnan(reports.first_size_reaching(ns, np.array(NEVER), 0.05))
+    assert reports.budget_to_reach(ns, np.array(CROSSES_AT_60), 0.05) == pytest.approx(50 + 10 * 0.01 / 0.012)
+
+
+def test_data_efficiency_and_reproduction_table_from_a_synthetic_store(tracker: tr.Tracker, tmp_path: Path) -> None:
+    _record_paper_like(tracker)
+    out = tmp_path / "report"
+    reports.write_report(tracker, "paperlike", out)
+    eff = pd.read_csv(out / "data_efficiency.csv").set_index("object")
+    assert eff.loc["mug", "share"] == pytest.approx(0.6) and eff.loc["mug", "reached"]
+    assert eff.loc["mug", "share_interpolated"] == pytest.approx((50 + 10 * 0.01 / 0.012) / 100)
+    assert not eff.loc["banana", "reached"] and math.isnan(eff.loc["banana", "share"])  # not dropped: listed
+    md = (out / "REPORT.md").read_text()
+    assert "> 100 % (not reached)" in md and "60 %" in md
+    assert "**≥ 80 %** over 2 objects (1 not reached" in md  # (60 % + 100 %) / 2, a lower bound
+
+    claims = pd.read_csv(out / "reproduction.csv").set_index("claim")
+    verdict = claims["verdict"].to_dict()
+    assert verdict["residual < MLP at low data (test SE(2) error, fewest labels)"] == "holds"
+    assert verdict["BAIT < random (test SE(2) error over the rounds)"] == "does not hold"  # banana's BAIT is worse
+    assert verdict["residual-BAIT reaches MLP-random's final error with ~55 % of the data"] == "does not hold"
+    assert verdict["active ≥ regular planning in success [bounded protocol]"] == "holds"
+    assert verdict["active ≥ regular in tracking error (authors' per-push ΔT error) [bounded protocol]"] == "holds"
+    assert verdict["active paths +9–13 % longer [bounded protocol]"] == "holds"  # +11 %
+    assert verdict["closed-loop push-to-region reaches 100 % success"] == "holds"
+    success = claims.loc["active ≥ regular planning in success [bounded protocol]"]
+    assert success["n"] == 6 and "0.200 ± 0.000" in success["ours"]  # 2 tasks × 3 repetitions, +0.2 each
+    assert "| claim | paper | ours | n | criterion | verdict |" in md

@@ -1,0 +1,209 @@
+"""The sweep driver on the in-process backend: the smoke sweep end to end, read back from a
+real MLflow store; resume after an interruption without duplicate finished runs; a failing
+cell recorded as failed while the others finish; a finished sweep re-run does nothing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from mlflow.tracking import MlflowClient
+
+from orchestration.store import tracking as tr
+from orchestration.sweep.config import load_sweep
+from orchestration.sweep.driver import run_sweep
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory) -> Path:
+    """One dataset for the module: collection is exercised by the first sweep, reused after."""
+    return tmp_path_factory.mktemp("datasets")
+
+
+def _cfg(data_dir: Path, *extra: str):
+    return load_sweep("smoke", [f"data.dir={data_dir}", *extra])
+
+
+def test_smoke_sweep_local_end_to_end(tmp_path: Path, data_dir: Path, check_recorded_sweep, labelled_indices,
+                                      live_runs) -> None:
+    cfg = _cfg(data_dir)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
+    assert s.failed == 0 and s.done == s.total
+    runs = check_recorded_sweep(uri, cfg)
+    # the active-learning cells labelled distinct pool pushes, as many as the schedule says
+    for key, idx in labelled_indices(tmp_path, cfg).items():
+        assert len(idx) == cfg.learning.sizes()[-1] and len(set(idx)) == len(idx), key
+    # BAIT and random chose differently from the same initial batch
+    lab = labelled_indices(tmp_path, cfg)
+    r, b = lab["learn/cracker_box/residual-random/seed0"], lab["learn/cracker_box/residual-bait/seed0"]
+    assert r[: cfg.learning.initial] == b[: cfg.learning.initial] and r != b
+    assert (tmp_path / "reports" / "smoke" / "REPORT.md").is_file()
+    assert (tmp_path / "reports" / "smoke" / "learning_curve_cracker_box.png").is_file()
+    # where the time went: every bucket measured, in the summary line and on the parent run
+    t = s.timing
+    assert t["cells_per_s"] > 0 and t["time_training_s"] > 0 and t["time_acquisition_s"] > 0
+    assert t["time_mlflow_s"] > 0 and t["time_collection_s"] > 0 and t["time_planning_s"] > 0
+    assert t["time_collection_s"] + t["time_mlflow_s"] + t["time_waiting_s"] <= s.seconds + 1e-6
+    assert "cells/s" in s.describe() and "MLflow" in s.describe()
+    parent = MlflowClient(uri).get_run(runs["data/cracker_box"].data.tags["mlflow.parentRunId"])
+    assert parent.data.metrics["cells_per_s"] == pytest.approx(t["cells_per_s"])
+
+    # a second run of the finished sweep skips everything and adds no run
+    before = len(live_runs(MlflowClient(uri), runs["data/cracker_box"].info.experiment_id))
+    s2 = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, report=False)
+    assert (s2.skipped, s2.done, s2.failed) == (s.total, 0, 0)
+    assert len(live_runs(MlflowClient(uri), runs["data/cracker_box"].info.experiment_id)) == before
+
+
+class Interrupt(BaseException):
+    """Stands for the driver being killed (Ctrl-C, SIGKILL) mid-sweep."""
+
+
+def test_resume_after_interrupt_finishes_without_duplicates(tmp_path: Path, data_dir: Path, check_recorded_sweep,
+                                                            live_runs) -> None:
+    cfg = _cfg(data_dir)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    finished: list[str] = []
+
+    def stop_after_three(event, cell, rt, actor):
+        if event == "done":
+            finished.append(cell.key)
+        if event == "start" and len(finished) >= 3:
+            raise Interrupt  # a cell has started (its run is RUNNING) when the driver dies
+
+    with pytest.raises(Interrupt):
+        run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, hook=stop_after_three)
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("smoke").experiment_id
+    first = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp)}
+    assert sorted(k for k, r in first.items() if r.info.status == "FINISHED") == sorted(finished)
+    assert [r.info.status for r in first.values()].count("RUNNING") == 1
+
+    s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
+    assert s.skipped == 3 and s.done == s.total - 3 and s.failed == 0
+    runs = check_recorded_sweep(uri, cfg)
+    for key in finished:  # finished cells were not redone
+        assert runs[key].info.run_id == first[key].info.run_id
+    statuses = sorted(r.info.status for r in live_runs(client, exp))
+    assert statuses.count("KILLED") == 1 and statuses.count("FINISHED") == s.total
+
+    # a changed planning setting reruns only the planning cells; their old runs are superseded
+    cfg2 = _cfg(data_dir, "planning.problems=2")
+    s3 = run_sweep(cfg2, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, report=False)
+    assert (s3.skipped, s3.done, s3.failed) == (4, 2, 0)
+    old = [runs[k] for k in runs if k.startswith("plan/")]
+    assert all(client.get_run(r.info.run_id).data.tags.get(tr.TAG_SUPERSEDED) for r in old)
+    new = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp) if r.info.status == "FINISHED"}
+    assert len(new) == s.total and all(new[k].data.metrics["problems"] == 2 for k in new if k.startswith("plan/"))
+
+
+def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path: Path, data_dir: Path, monkeypatch,
+                                                          check_recorded_sweep, live_runs) -> None:
+    from orchestration.execution.planners import PlannerActor
+
+    real = PlannerActor.run_plan
+
+    def flaky(self, cfg, *a, **k):
+        if cfg["sampler"] == "active":
+            raise RuntimeError("planner crashed on purpose")
+        return real(self, cfg, *a, **k)
+
+    monkeypatch.setattr(PlannerActor, "run_plan", flaky)
+    cfg = _cfg(data_dir)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
+    bad = "plan/push_to_edge/active/residual-bait/n12/rep0"
+    assert s.failed == 1 and [k for k, _ in s.failures] == [bad] and s.done == s.total - 1
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("smoke").experiment_id
+    runs = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp)}
+    assert runs[bad].info.status == "FAILED"
+    assert "planner crashed on purpose" in runs[bad].data.tags[tr.TAG_ERROR]
+    assert sum(r.info.status == "FINISHED" for r in runs.values()) == s.total - 1
+    assert "planner crashed on purpose" in (tmp_path / "reports" / "smoke" / "REPORT.md").read_text()
+
+    monkeypatch.setattr(PlannerActor, "run_plan", real)  # the fault is gone: a rerun redoes only that cell
+    s2 = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
+    assert (s2.skipped, s2.done, s2.failed) == (s.total - 1, 1, 0)
+    check_recorded_sweep(uri, cfg)
+
+
+def test_unreachable_store_fails_before_any_work(tmp_path: Path, data_dir: Path) -> None:
+    cfg = _cfg(tmp_path / "never")
+    with pytest.raises(tr.TrackingError, match="cannot be reached"):
+        run_sweep(cfg, backend="local", tracking_uri="http://127.0.0.1:9", results_dir=tmp_path, progress=False)
+    assert not (tmp_path / "never").exists() and not (tmp_path / "sweeps").exists()
+
+
+def test_results_computed_before_a_store_failure_are_kept_and_recorded_on_rerun(
+        tmp_path: Path, data_dir: Path, monkeypatch, check_recorded_sweep) -> None:
+    from orchestration.execution.planners import PlannerActor
+
+    cfg = _cfg(data_dir)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    real_log = tr.Tracker.log_artifacts
+
+    def store_down_for_plans(self, run_id, path, artifact_path=None):
+        if "plan__" in str(path):
+            raise ConnectionError("tracking store went away")
+        return real_log(self, run_id, path, artifact_path)
+
+    monkeypatch.setattr(tr.Tracker, "log_artifacts", store_down_for_plans)
+    s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, report=False)
+    assert s.failed == 2 and all(k.startswith("plan/") for k, _ in s.failures)
+    kept = sorted((tmp_path / "sweeps" / "smoke").glob("plan__*/problems.csv"))
+    assert len(kept) == 2  # the plans were computed and are on disk
+
+    monkeypatch.setattr(tr.Tracker, "log_artifacts", real_log)
+    calls = []
+    real_plan = PlannerActor.run_plan
+    monkeypatch.setattr(PlannerActor, "run_plan", lambda self, *a, **k: calls.append(1) or real_plan(self, *a, **k))
+    s2 = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
+    assert (s2.done, s2.failed) == (2, 0) and calls == []  # recorded from disk, not planned again
+    check_recorded_sweep(uri, cfg)
+
+
+def test_driver_killed_mid_cell_resumes_from_its_last_round(tmp_path: Path, data_dir: Path,
+                                                            check_recorded_sweep_without_report,
+                                                            labelled_indices) -> None:
+    """SIGKILL the `activepusher sweep` process once a learning cell has recorded a round; the same
+    command then finishes the sweep, continuing that cell after its recorded rounds, and the
+    labels equal those of an uninterrupted run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    # enough epochs that a round takes a moment, so the kill lands between rounds 1 and 3
+    sets = ["learning.rounds=3", "planning.enabled=false", "learning.strategies=[bait]", "learning.training.epochs=400"]
+    cfg = _cfg(data_dir, *sets)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    cmd = [sys.executable, "-m", "orchestration.cli.main", "sweep", "smoke", "--backend", "local", "--tracking-uri", uri,
+           "--results-dir", str(tmp_path), "--no-report", "--set", f"data.dir={data_dir}"]
+    for x in sets:
+        cmd += ["--set", x]
+    rounds = tmp_path / "sweeps" / "smoke" / "learn__cracker_box__residual-bait__seed0" / "rounds"
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (rounds / "round001.json").exists():
+        assert proc.poll() is None, "the sweep ended before it could be killed"
+        assert time.time() < deadline
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done_before = sorted(p.name for p in rounds.glob("round*.json"))
+    assert "round003.json" not in done_before
+
+    assert subprocess.run(cmd, capture_output=True, timeout=300).returncode == 0
+    runs = check_recorded_sweep_without_report(uri, cfg)
+    idx = labelled_indices(tmp_path, cfg)["learn/cracker_box/residual-bait/seed0"]
+    # the uninterrupted reference, in this process
+    ref_dir = tmp_path / "ref"
+    s = run_sweep(cfg, backend="local", tracking_uri=f"sqlite:///{ref_dir / 'mlflow.db'}", results_dir=ref_dir,
+                  progress=False, report=False)
+    assert s.failed == 0
+    assert idx == labelled_indices(ref_dir, cfg)["learn/cracker_box/residual-bait/seed0"]
+    hist = MlflowClient(uri).get_metric_history(runs["learn/cracker_box/residual-bait/seed0"].info.run_id, "test_se2")
+    assert sorted(m.step for m in hist) == cfg.learning.sizes()  # every round logged once to the finished run
