@@ -61,9 +61,9 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
     newest: dict[str, tr.RunRow] = {}
     failed_rows = []
     for r in tracker.runs(exp.experiment_id, f"tags.`{tr.TAG_ROLE}` = 'cell'"):
-        if r.tags.get(tr.TAG_SUPERSEDED):
-            continue
         key = r.tags.get(tr.TAG_CELL_KEY)
+        if key is None or r.tags.get(tr.TAG_SUPERSEDED):
+            continue
         if r.status == "FINISHED":
             newest[key] = r
         elif r.status == "FAILED":

@@ -27,11 +27,14 @@ from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from components.config import REPO_ROOT
 from components.errors import ActivePusherError, UserError
 from components.paths import MLFLOW_DB as DEFAULT_DB  # components.paths owns every results path
+
+if TYPE_CHECKING:
+    from mlflow.tracking import MlflowClient
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
@@ -185,7 +188,7 @@ def _fluent_uri(uri: str) -> Iterator[None]:
     try:
         yield
     finally:
-        mlflow.set_tracking_uri(before)
+        mlflow.set_tracking_uri(before)  # type: ignore[arg-type]  # None: back to unset, which MLflow accepts
         if env is None:
             os.environ.pop("MLFLOW_TRACKING_URI", None)
         else:
@@ -206,11 +209,11 @@ class Tracker:
             db_path = Path(self.uri.removeprefix("sqlite:///"))
             artifact_root = db_path.parent / "mlartifacts"
         self.artifact_root = Path(artifact_root).resolve() if artifact_root is not None else None
-        self._client = None
+        self._client: MlflowClient | None = None
 
     # ---- connection ---------------------------------------------------------------------
     @property
-    def client(self):
+    def client(self) -> MlflowClient:
         if self._client is None:
             from mlflow.tracking import MlflowClient
 
@@ -272,7 +275,7 @@ class Tracker:
                                              tags={TAG_EXPERIMENT_KIND: EXPERIMENT_KIND})
 
     def parent_run(self, experiment_id: str, sweep: str, params: Mapping[str, Any],
-                   tags: Mapping[str, str] = ()) -> str:
+                   tags: Mapping[str, str] | None = None) -> str:
         """The sweep's parent run: the existing one (reopened) on resume, else a new one."""
         runs = self.client.search_runs(
             [experiment_id], filter_string=f"tags.`{TAG_ROLE}` = 'sweep' and tags.`{TAG_SWEEP}` = '{sweep}'",
@@ -280,9 +283,9 @@ class Tracker:
         if runs:
             run_id = runs[0].info.run_id
             self.client.update_run(run_id, status="RUNNING")
-            self.log(run_id, tags=dict(tags))
+            self.log(run_id, tags=dict(tags or {}))
             return run_id
-        all_tags = {TAG_ROLE: "sweep", TAG_SWEEP: sweep, TAG_RUN_NAME: sweep, **source_tags(sweep), **dict(tags)}
+        all_tags = {TAG_ROLE: "sweep", TAG_SWEEP: sweep, TAG_RUN_NAME: sweep, **source_tags(sweep), **dict(tags or {})}
         run = self.client.create_run(experiment_id, tags=all_tags, run_name=sweep)
         self.log(run.info.run_id, params=params)
         return run.info.run_id
@@ -312,10 +315,10 @@ class Tracker:
         return list(run_rows(frame))
 
     def start_cell(self, experiment_id: str, parent_id: str, key: str, kind: str, config_hash: str,
-                   params: Mapping[str, Any], tags: Mapping[str, str] = (), sweep: str = "") -> str:
+                   params: Mapping[str, Any], tags: Mapping[str, str] | None = None, sweep: str = "") -> str:
         """A new child run for one cell (named by its key), with its resolved config as params."""
         all_tags = {TAG_ROLE: "cell", TAG_PARENT: parent_id, TAG_CELL_KEY: key, TAG_CELL_KIND: kind,
-                    TAG_CONFIG_HASH: config_hash, **source_tags(sweep), **dict(tags)}
+                    TAG_CONFIG_HASH: config_hash, **source_tags(sweep), **dict(tags or {})}
         run = self.client.create_run(experiment_id, tags=all_tags, run_name=key)
         self.log(run.info.run_id, params=params)
         return run.info.run_id
@@ -347,14 +350,14 @@ class Tracker:
         """Record datasets as the run's MLflow dataset inputs (the UI's Dataset column): each is
         (name, DataFrame, parquet path, context such as "train"), with the parquet file's digest and
         path as source, so runs that used the same file show the same dataset."""
-        import mlflow.data
+        from mlflow.data.pandas_dataset import from_pandas
         from mlflow.entities import DatasetInput, InputTag
 
         inputs = []
         for name, frame, path, context in datasets:
             with warnings.catch_warnings():  # MLflow's hints on ambiguous sources and integer columns
                 warnings.simplefilter("ignore", UserWarning)
-                ds = mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), name=name,
+                ds = from_pandas(frame, source=str(Path(path).resolve()), name=name,
                                              digest=file_digest(path))
                 entity = ds._to_mlflow_entity()
             inputs.append(DatasetInput(entity, tags=[InputTag(DATASET_CONTEXT, context)]))

@@ -140,10 +140,10 @@ def expand(cfg: SweepConfig) -> list[Cell]:
     sim = data.simulation
     cells: list[Cell] = []
     for obj in cfg.objects:
-        spec = DataSpec(object=obj, object_config=load_object(obj), seed=data.seed, n=data.n_collect,
+        data_spec = DataSpec(object=obj, object_config=load_object(obj), seed=data.seed, n=data.n_collect,
                         n_pool=data.n_pool, n_test=data.n_test, path=str(data.path_for(obj)), simulation=sim,
                         push_bounds=data.push_bounds)
-        cells.append(Cell(f"data/{obj}", "data", _json(spec)))
+        cells.append(Cell(f"data/{obj}", "data", _json(data_spec)))
     learning = learning_config(cfg)
     for obj in cfg.objects:
         common: dict[str, Any] = {"object": obj, "data_seed": data.seed, "n_pool": data.n_pool,
@@ -154,9 +154,9 @@ def expand(cfg: SweepConfig) -> list[Cell]:
         for model in lg.models:
             for strategy in lg.strategies:
                 for seed in lg.seeds:
-                    spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
+                    learn_spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
                                      learning=learning, simulation=sim if lg.labels == "simulator" else None)
-                    cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", _json(spec), (f"data/{obj}",)))
+                    cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", _json(learn_spec), (f"data/{obj}",)))
     pg = cfg.planning
     if pg.enabled:
         tasks = {t: task_config(cfg, t) for t in pg.tasks}
@@ -166,18 +166,18 @@ def expand(cfg: SweepConfig) -> list[Cell]:
             obj = task_object(task)
             for sampler in pg.samplers:
                 for m in pg.models:
-                    model, strategy = m.split("-")
+                    plan_model, plan_strategy = m.split("-")
                     for n, closed, tag in runs:
                         for rep in range(pg.repetitions):
                             seed = lg.seeds[rep % len(lg.seeds)]
-                            dep = learn_key(obj, model, strategy, seed)
-                            spec = PlanSpec(task=task, task_config=tasks[task], object=obj, sampler=sampler,
-                                            model=model, strategy=strategy, data_size=n, repetition=rep,
+                            dep = learn_key(obj, plan_model, plan_strategy, seed)
+                            plan_spec = PlanSpec(task=task, task_config=tasks[task], object=obj, sampler=sampler,
+                                            model=plan_model, strategy=plan_strategy, data_size=n, repetition=rep,
                                             learn_seed=seed, problem_seed=rep, problems=pg.problems,
                                             closed_loop=closed, learn_cell=dep, simulation=sim,
                                             plan_failures=tasks[task].planner.plan_failures)
                             key = f"plan/{task}/{sampler}/{m}/n{n}{tag}/rep{rep}"
-                            cells.append(Cell(key, "plan", _json(spec), (dep,)))
+                            cells.append(Cell(key, "plan", _json(plan_spec), (dep,)))
     return _chain_hashes(cells)
 
 

@@ -14,6 +14,7 @@ import argparse
 import json
 import os
 import time
+from typing import Any
 
 import numpy as np
 import torch
@@ -39,7 +40,8 @@ def register(targets: argparse._SubParsersAction) -> None:
 
 
 def _median_s(fn, repeats: int) -> tuple[float, np.ndarray]:
-    times, out = [], None
+    times: list[float] = []
+    out: Any = None
     for _ in range(repeats):
         t = time.perf_counter()
         out = fn()

@@ -20,6 +20,7 @@ import json
 import os
 import statistics
 import time
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -70,10 +71,11 @@ def run(args: argparse.Namespace) -> int:
     model = model.to(device)
     predictor = learned_predictor(model, train_u, task.cfg.planner.sigma)
     starts = task.problems(args.problems, args.seed)
-    samplers = ("uniform", "active")
+    samplers: tuple[Literal["uniform", "active"], ...] = ("uniform", "active")
     planners = {name: Planner(task, predictor, name) for name in samplers}
-    acc = {name: {"first": [], "props": 0, "solve": 0.0, "solved": 0, "var": [], "model": 0.0,
-                  "any_props": 0, "any_time": 0.0, "any_model": 0.0, "any_cpu": 0.0} for name in samplers}
+    acc: dict[str, dict[str, Any]] = {name: {
+        "first": [], "props": 0, "solve": 0.0, "solved": 0, "var": [], "model": 0.0,
+        "any_props": 0, "any_time": 0.0, "any_model": 0.0, "any_cpu": 0.0} for name in samplers}
     for planner in planners.values():
         planner.plan(starts[0], seed=1, time_limit=0.2)  # warm-up: imports, first allocations
     # the samplers alternate problem by problem, so a machine whose load drifts slows both alike
@@ -122,8 +124,8 @@ def run(args: argparse.Namespace) -> int:
           f"batch {task.cfg.planner.batch_size}, model calls on {predictor.threads} torch thread(s)")
     print(f"{'sampler':>8} | {'solved':>6} | {'median t_first [s]':>18} | {'props/s (first)':>15} | "
           f"{'props/s (anytime)':>17} | {'mean var of plan pushes':>23} | {'model share (anytime)':>21}")
-    for name, r in rows.items():
-        print(f"{name:>8} | {r['solved']:>3}/{args.problems:<2} | {r['median_first']:>18.4f} | {r['props_per_s']:>15.0f} | "
+    for row_name, r in rows.items():
+        print(f"{row_name:>8} | {r['solved']:>3}/{args.problems:<2} | {r['median_first']:>18.4f} | {r['props_per_s']:>15.0f} | "
               f"{r['anytime_props_per_s']:>17.0f} | {r['plan_variance']:>23.4g} | {r['model_share_anytime']:>21.1%}")
     print(f"active/uniform: propagations/s ×{ratios['props_ratio_first']:.2f} (first), "
           f"×{ratios['props_ratio_anytime']:.2f} (anytime; ×{ratios['props_ratio_anytime_cpu']:.2f} per CPU-second); "

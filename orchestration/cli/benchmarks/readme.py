@@ -100,7 +100,10 @@ def replace_rows(text: str, rows: list[str]) -> str:
         pattern = re.compile(rf"^\| `activepusher bench {name}` \|.*\|$", re.M)
         if not pattern.search(text):
             raise ValueError(f"README has no row for `activepusher bench {name}`")
-        text = pattern.sub(lambda _, new=new: new, text, count=1)  # the row verbatim, no escapes
+        def verbatim(_: re.Match[str], row: str = new) -> str:  # the row verbatim, no escapes
+            return row
+
+        text = pattern.sub(verbatim, text, count=1)
     return text
 
 

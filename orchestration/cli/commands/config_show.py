@@ -47,12 +47,12 @@ def _cell(name: str, overrides: list[str], key: str | None) -> str:
                           sort_keys=False)
 
 
-LOADERS = {"object": _object, "task": _task, "sweep": _sweep, "cell": None}
+LOADERS = {"object": _object, "task": _task, "sweep": _sweep}  # and "cell", which shows one cell of a sweep
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("config", help="print a resolved, validated config (object, task or sweep) with --set overrides")
-    p.add_argument("kind", choices=sorted(LOADERS), help="what to show")
+    p.add_argument("kind", choices=sorted([*LOADERS, "cell"]), help="what to show")
     p.add_argument("name", help="its name (configs/<kind>s/NAME.yaml), e.g. mug, push_to_edge, quick; a sweep may be "
                                "a path; for `cell`, the sweep")
     p.add_argument("key", nargs="?", help="`cell` only: the cell's key, e.g. learn/cracker_box/mlp-random/seed0 "

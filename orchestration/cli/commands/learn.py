@@ -120,7 +120,7 @@ def _resume(out: Path, ident: dict) -> list[dict]:
     if old != ident:
         raise ConfigError(f"{out} holds results of a different run ({old}); choose another --out or remove it")
     recs = json.loads(f.read_text())
-    good = []
+    good: list[dict] = []
     for rec in recs:
         ckpt = out / f"round_{rec['round']:02d}.pt"
         if rec["round"] != len(good) or not ckpt.is_file():

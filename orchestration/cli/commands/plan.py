@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -12,6 +13,9 @@ import pandas as pd
 from components import dataset, paths
 from components.config import ConfigError
 from components.planning.tasks import known_tasks, load_task
+
+if TYPE_CHECKING:
+    from components.models import PushModel
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -92,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--sampler active needs a learned model: the analytical model has no posterior variance "
                          "(use --sampler uniform with --model physics)")
     if args.model == "physics":
-        model = "physics"
+        model: PushModel | str = "physics"
     else:
         from components.models import load_checkpoint
 
