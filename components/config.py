@@ -11,7 +11,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -173,7 +173,10 @@ def differences(a: Any, b: Any, prefix: str = "") -> list[str]:
     return [] if a == b else [prefix.rstrip(".") or "(value)"]
 
 
-def config_hash(model: BaseModel) -> str:
-    """A short stable hash of the resolved config, to recognise a run of the same cell."""
-    blob = json.dumps(model.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+def config_hash(config: BaseModel | Mapping[str, Any]) -> str:
+    """A short stable hash of a resolved config (a model, or its JSON form such as a sweep cell's
+    config), to recognise a run of the same config: sha256 of its sorted, compact JSON, 12 hex
+    digits. The one place a config is hashed (`learn`'s run.json, every sweep cell's key)."""
+    data = config.model_dump(mode="json") if isinstance(config, BaseModel) else config
+    blob = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from components.config import REPO_ROOT
+from components.method import Method
 
 RESULTS_DIR = REPO_ROOT / "results"
 MLFLOW_DB = RESULTS_DIR / "mlflow.db"
@@ -28,7 +29,7 @@ def dataset_path(obj: str, seed: int, directory: str | Path | None = None) -> Pa
 
 
 def learn_dir(obj: str, model: str, strategy: str, seed: int) -> Path:
-    return RESULTS_DIR / "learn" / obj / f"{model}-{strategy}-seed{seed}"
+    return RESULTS_DIR / "learn" / obj / f"{Method(model, strategy)}-seed{seed}"
 
 
 def plan_dir(task: str, sampler: str, seed: int) -> Path:

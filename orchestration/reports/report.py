@@ -29,8 +29,10 @@ import pandas as pd
 
 from components import paths
 from components.config import ConfigError
+from components.method import Method
 from components.metrics import FAILURE_METRICS, LEARN_METRICS, PLAN_METRICS  # the names logged, read back
 from orchestration.store import tracking as tr
+from orchestration.store.runs import CellKind, RunStatus
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -64,23 +66,23 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
         key = r.tags.get(tr.TAG_CELL_KEY)
         if key is None or r.tags.get(tr.TAG_SUPERSEDED):
             continue
-        if r.status == "FINISHED":
+        if r.status == RunStatus.FINISHED:
             newest[key] = r
-        elif r.status == "FAILED":
+        elif r.status == RunStatus.FAILED:
             failed_rows.append({"key": key, "error": r.tags.get(tr.TAG_ERROR, "")[-300:]})
     learn_rows, base_rows, plan_rows = [], [], []
     for r in newest.values():
         kind = r.tags.get(tr.TAG_CELL_KIND)
         p = r.params
-        if kind == "learn":
+        if kind == CellKind.LEARN:
             hist = {m: dict(tracker.metric_history(r.run_id, m)) for m in LEARN_METRICS}
             for n in sorted(hist["test_se2"]):
                 learn_rows.append({"object": p["object"], "model": p["model"], "strategy": p["strategy"],
                                    "seed": int(p["seed"]), "n_labelled": int(n),
                                    **{m: hist[m].get(n, math.nan) for m in LEARN_METRICS}})
-        elif kind == "baseline":
+        elif kind == CellKind.BASELINE:
             base_rows.append({"object": p["object"], **{m: r.metrics.get(m, math.nan) for m in LEARN_METRICS}})
-        elif kind == "plan":
+        elif kind == CellKind.PLAN:
             # runs recorded before the protocol was an option were bounded by construction
             plan_rows.append({"task": p["task"], "loop": "closed" if p.get("closed_loop") == "True" else "open",
                               "protocol": p.get("plan_failures", "bounded"), "sampler": p["sampler"],
@@ -98,11 +100,16 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
 
 # ---- analysis ---------------------------------------------------------------------------------
 
+def with_method(runs: pd.DataFrame) -> pd.DataFrame:
+    """`runs` with a `method` column, MODEL-STRATEGY (`components.method`), from its model and strategy."""
+    return runs.assign(method=[str(Method(m, s)) for m, s in zip(runs["model"], runs["strategy"])])
+
+
 def learning_summary(learning: pd.DataFrame) -> pd.DataFrame:
     """Mean and std over seeds of the test SE(2) error per object, model × strategy, n labelled."""
     if learning.empty:
         return pd.DataFrame(columns=["object", "method", "n_labelled", "mean", "std", "seeds"])
-    df = learning.assign(method=learning["model"] + "-" + learning["strategy"])
+    df = with_method(learning)
     g = df.groupby(["object", "method", "n_labelled"])["test_se2"]
     out = g.agg(["mean", "std", "count"]).reset_index().rename(columns={"count": "seeds"})
     out["std"] = out["std"].fillna(0.0)
@@ -184,7 +191,7 @@ def planning_summary(planning: pd.DataFrame) -> pd.DataFrame:
     """Mean ± std over repetitions per task, loop, protocol, sampler, model, data size."""
     if planning.empty:
         return pd.DataFrame(columns=[*PLAN_GROUP, "reps"])
-    df = planning.assign(method=planning["model"] + "-" + planning["strategy"])
+    df = with_method(planning)
     g = df.groupby(PLAN_GROUP)
     out = g[list(PLAN_METRICS)].mean()
     std = g[["success_rate", "tracking_error_state", "tracking_error_push"]].std().fillna(0.0).add_suffix("_std")

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 from components.config import REPO_ROOT
 from components.errors import ActivePusherError, UserError
 from components.paths import MLFLOW_DB as DEFAULT_DB  # components.paths owns every results path
+from orchestration.store.runs import RunStatus
 
 if TYPE_CHECKING:
     from mlflow.tracking import MlflowClient
@@ -141,7 +142,7 @@ class CellRecord:
     """What the store knows about one earlier run of a cell."""
 
     run_id: str
-    status: str  # MLflow run status: RUNNING, FINISHED, FAILED, KILLED, SCHEDULED
+    status: RunStatus
     config_hash: str
     start_time: int
 
@@ -152,7 +153,7 @@ class RunRow:
     values as plain mappings (columns a run does not have are left out)."""
 
     run_id: str
-    status: str
+    status: RunStatus
     start_time: int  # ms since the epoch
     tags: dict[str, str]
     params: dict[str, str]
@@ -171,7 +172,7 @@ def run_rows(frame: Any) -> Iterator[RunRow]:
 
     for _, row in frame.iterrows():
         start = row["start_time"]
-        yield RunRow(str(row["run_id"]), str(row["status"]),
+        yield RunRow(str(row["run_id"]), RunStatus(row["status"]),
                      int(start.value // 1_000_000) if isinstance(start, pd.Timestamp) else int(start or 0),
                      part(row, "tags"), part(row, "params"), part(row, "metrics"))
 
@@ -282,7 +283,7 @@ class Tracker:
             order_by=["attributes.start_time ASC"], max_results=10)
         if runs:
             run_id = runs[0].info.run_id
-            self.client.update_run(run_id, status="RUNNING")
+            self.client.update_run(run_id, status=RunStatus.RUNNING)
             self.log(run_id, tags=dict(tags or {}))
             return run_id
         all_tags = {TAG_ROLE: "sweep", TAG_SWEEP: sweep, TAG_RUN_NAME: sweep, **source_tags(sweep), **dict(tags or {})}
@@ -323,7 +324,7 @@ class Tracker:
         self.log(run.info.run_id, params=params)
         return run.info.run_id
 
-    def finish(self, run_id: str, status: str = "FINISHED", error: str | None = None) -> None:
+    def finish(self, run_id: str, status: RunStatus = RunStatus.FINISHED, error: str | None = None) -> None:
         """Close a run; a failed one keeps the error (last 5000 chars) as a tag for the UI."""
         if error:
             self.log(run_id, tags={TAG_ERROR: error[-5000:]})

@@ -20,21 +20,21 @@ on the same problems.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from components.config import ConfigError, StrictModel, differences
+from components.config import ConfigError, StrictModel, config_hash, differences
 from components.learning import LearningConfig
+from components.method import Method
 from components.models import ModelConfig
 from components.objects import ObjectConfig, check_stored_object, load_object
 from components.planning.tasks import TaskConfig
 from components.push import PushBounds
 from components.simulation.config import SimConfig
+from orchestration.store.runs import CellKind
 from orchestration.sweep.config import SweepConfig, learning_config, task_config, task_object
 
 
@@ -99,7 +99,8 @@ class PlanSpec(StrictModel):
     plan_failures: str  # task_config.planner.plan_failures, as a top-level param the report groups by
 
 
-SPECS: dict[str, type[StrictModel]] = {"data": DataSpec, "baseline": BaselineSpec, "learn": LearnSpec, "plan": PlanSpec}
+SPECS: dict[CellKind, type[StrictModel]] = {CellKind.DATA: DataSpec, CellKind.BASELINE: BaselineSpec,
+                                          CellKind.LEARN: LearnSpec, CellKind.PLAN: PlanSpec}
 
 
 def _json(spec: BaseModel) -> dict[str, Any]:
@@ -109,14 +110,13 @@ def _json(spec: BaseModel) -> dict[str, Any]:
 @dataclass(frozen=True)
 class Cell:
     key: str
-    kind: str  # data | baseline | learn | plan
+    kind: CellKind
     config: dict[str, Any]  # the spec as JSON (plus `upstream`: the hashes of the cells it needs)
     deps: tuple[str, ...] = field(default=())
 
     @property
     def config_hash(self) -> str:
-        blob = json.dumps(self.config, sort_keys=True, separators=(",", ":"), default=str)
-        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+        return config_hash(self.config)
 
     @property
     def spec(self) -> StrictModel:
@@ -130,7 +130,7 @@ class Cell:
 
 
 def learn_key(obj: str, model: str, strategy: str, seed: int) -> str:
-    return f"learn/{obj}/{model}-{strategy}/seed{seed}"
+    return f"{CellKind.LEARN}/{obj}/{Method(model, strategy)}/seed{seed}"
 
 
 def expand(cfg: SweepConfig) -> list[Cell]:
@@ -143,20 +143,20 @@ def expand(cfg: SweepConfig) -> list[Cell]:
         data_spec = DataSpec(object=obj, object_config=load_object(obj), seed=data.seed, n=data.n_collect,
                         n_pool=data.n_pool, n_test=data.n_test, path=str(data.path_for(obj)), simulation=sim,
                         push_bounds=data.push_bounds)
-        cells.append(Cell(f"data/{obj}", "data", _json(data_spec)))
+        cells.append(Cell(f"data/{obj}", CellKind.DATA, _json(data_spec)))
     learning = learning_config(cfg)
     for obj in cfg.objects:
         common: dict[str, Any] = {"object": obj, "data_seed": data.seed, "n_pool": data.n_pool,
                                   "n_test": data.n_test, "dataset": str(data.path_for(obj))}
         if lg.physics_baseline:
-            cells.append(Cell(f"baseline/{obj}", "baseline", _json(BaselineSpec(**common, physics=lg.model)),
+            cells.append(Cell(f"baseline/{obj}", CellKind.BASELINE, _json(BaselineSpec(**common, physics=lg.model)),
                               (f"data/{obj}",)))
         for model in lg.models:
             for strategy in lg.strategies:
                 for seed in lg.seeds:
                     learn_spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
                                      learning=learning, simulation=sim if lg.labels == "simulator" else None)
-                    cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", _json(learn_spec), (f"data/{obj}",)))
+                    cells.append(Cell(learn_key(obj, model, strategy, seed), CellKind.LEARN, _json(learn_spec), (f"data/{obj}",)))
     pg = cfg.planning
     if pg.enabled:
         tasks = {t: task_config(cfg, t) for t in pg.tasks}
@@ -166,18 +166,18 @@ def expand(cfg: SweepConfig) -> list[Cell]:
             obj = task_object(task)
             for sampler in pg.samplers:
                 for m in pg.models:
-                    plan_model, plan_strategy = m.split("-")
+                    method = Method.parse(m)
                     for n, closed, tag in runs:
                         for rep in range(pg.repetitions):
                             seed = lg.seeds[rep % len(lg.seeds)]
-                            dep = learn_key(obj, plan_model, plan_strategy, seed)
+                            dep = learn_key(obj, method.model, method.strategy, seed)
                             plan_spec = PlanSpec(task=task, task_config=tasks[task], object=obj, sampler=sampler,
-                                            model=plan_model, strategy=plan_strategy, data_size=n, repetition=rep,
+                                            model=method.model, strategy=method.strategy, data_size=n, repetition=rep,
                                             learn_seed=seed, problem_seed=rep, problems=pg.problems,
                                             closed_loop=closed, learn_cell=dep, simulation=sim,
                                             plan_failures=tasks[task].planner.plan_failures)
-                            key = f"plan/{task}/{sampler}/{m}/n{n}{tag}/rep{rep}"
-                            cells.append(Cell(key, "plan", _json(plan_spec), (dep,)))
+                            key = f"{CellKind.PLAN}/{task}/{sampler}/{method}/n{n}{tag}/rep{rep}"
+                            cells.append(Cell(key, CellKind.PLAN, _json(plan_spec), (dep,)))
     return _chain_hashes(cells)
 
 
@@ -189,7 +189,7 @@ def check_stored_datasets(cells: list[Cell]) -> None:
 
     for c in cells:
         path = c.config.get("path")
-        if c.kind != "data" or not path or not Path(path).is_file():
+        if c.kind != CellKind.DATA or not path or not Path(path).is_file():
             continue
         meta = ds.read_metadata(path)
         check_stored_object(meta, ObjectConfig.model_validate(c.config["object_config"]), f"dataset {path}")
@@ -214,8 +214,8 @@ def _chain_hashes(cells: list[Cell]) -> list[Cell]:
     return out
 
 
-def count_by_kind(cells: list[Cell]) -> dict[str, int]:
-    out: dict[str, int] = {}
+def count_by_kind(cells: list[Cell]) -> dict[CellKind, int]:
+    out: dict[CellKind, int] = {}
     for c in cells:
         out[c.kind] = out.get(c.kind, 0) + 1
     return out

@@ -23,6 +23,7 @@ from components import paths
 from components.acquisition import STRATEGIES
 from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, load, validate
 from components.learning import AcquisitionOptions, LearningConfig
+from components.method import Method
 from components.models import ModelConfig, TrainingConfig
 from components.objects import known_objects
 from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
@@ -151,8 +152,7 @@ class PlanningGrid(StrictModel):
     @classmethod
     def _model_names(cls, v: list[str]) -> list[str]:
         for m in v:
-            if m.count("-") != 1 or not all(m.split("-")):
-                raise ValueError(f"planning model {m!r} must look like MODEL-STRATEGY, e.g. residual-bait")
+            Method.parse(m)  # ValueError naming the expected shape
         return v
 
 
@@ -229,8 +229,8 @@ def check_sweep(cfg: SweepConfig) -> None:
             if o not in cfg.objects:
                 problems.append(f"planning.tasks: task {t!r} pushes {o!r}, which is not in objects {cfg.objects}")
         for m in cfg.planning.models:
-            model, strategy = m.split("-")
-            if model not in cfg.learning.models or strategy not in cfg.learning.strategies:
+            method = Method.parse(m)
+            if method.model not in cfg.learning.models or method.strategy not in cfg.learning.strategies:
                 problems.append(f"planning.models: {m!r} is not learned by this sweep "
                                 f"(learning.models {cfg.learning.models} × learning.strategies {cfg.learning.strategies})")
     if problems:

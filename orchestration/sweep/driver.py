@@ -46,6 +46,7 @@ from components.records import CellResult, RoundRecord
 from orchestration.execution.learners import LabellerLostError
 from orchestration.execution.runtime import NoCapacityError
 from orchestration.store import tracking as tr
+from orchestration.store.runs import CellKind, RunStatus
 from orchestration.sweep.cells import Cell, check_stored_datasets, count_by_kind, expand
 from orchestration.sweep.config import SweepConfig, check_sweep
 from orchestration.sweep.timing import SweepTiming
@@ -157,17 +158,17 @@ class Driver:
         for key, recs in prior.items():
             cell = self.cells.get(key)
             for r in recs:
-                if r.status == "RUNNING":  # left behind by a driver that was killed
-                    self.tracker.finish(r.run_id, "KILLED", error="the driver stopped before this cell finished")
+                if r.status == RunStatus.RUNNING:  # left behind by a driver that was killed
+                    self.tracker.finish(r.run_id, RunStatus.KILLED, error="the driver stopped before this cell finished")
             if cell is None:
                 continue
-            fin = [r for r in recs if r.status == "FINISHED" and r.config_hash == cell.config_hash]
+            fin = [r for r in recs if r.status == RunStatus.FINISHED and r.config_hash == cell.config_hash]
             if fin:
                 self.done[key] = fin[-1].run_id
                 for extra in fin[:-1]:  # never two finished runs per cell
                     self.tracker.mark_superseded(extra.run_id, fin[-1].run_id)
             else:
-                self.superseded[key] = [r.run_id for r in recs if r.status == "FINISHED"]
+                self.superseded[key] = [r.run_id for r in recs if r.status == RunStatus.FINISHED]
         self.summary.skipped = len(self.done)
 
     def _stored_result(self, cell: Cell) -> CellResult | None:
@@ -190,7 +191,7 @@ class Driver:
 
     def _log_inputs(self, cell: Cell, run_id: str) -> None:
         """The pool and test sets a learning or baseline cell uses, as MLflow dataset inputs."""
-        if cell.kind in ("learn", "baseline"):
+        if cell.kind.on_learner:
             obj = cell.config["object"]
             self.object_data(obj)
             pool, test = self._frames[obj]
@@ -219,7 +220,7 @@ class Driver:
     def _record_failure(self, cell: Cell, run_id: str | None, error: str) -> None:
         if run_id is None:
             run_id = self._start_run(cell)
-        self.tracker.finish(run_id, "FAILED", error=error)
+        self.tracker.finish(run_id, RunStatus.FAILED, error=error)
         self.failed[cell.key] = error
         self.summary.failed += 1
         self.summary.failures.append((cell.key, error))
@@ -249,14 +250,14 @@ class Driver:
         todo = [k for k in self.order if k not in self.done]
         self.bar = tqdm(total=len(self.cells), initial=len(self.done), desc=f"sweep {self.cfg.name}", unit="cell",
                         disable=not self.progress, smoothing=0.05)
-        status = "FINISHED"
+        status: RunStatus | str = RunStatus.FINISHED  # or "LOST": the store went away
         try:
             for key in todo:
-                if self.cells[key].kind == "data":
+                if self.cells[key].kind == CellKind.DATA:
                     self._run_data(self.cells[key], rt)
-            self._run_workers([self.cells[k] for k in todo if self.cells[k].kind != "data"], rt)
+            self._run_workers([self.cells[k] for k in todo if self.cells[k].kind != CellKind.DATA], rt)
         except Exception as e:
-            status = "KILLED"
+            status = RunStatus.KILLED
             if not self.tracker.answers():  # the store went away mid-sweep: say so, keep what is on disk
                 status = "LOST"
                 raise tr.TrackingLostError(
@@ -266,13 +267,13 @@ class Driver:
                     "same command runs with the store back") from e
             raise
         except BaseException:
-            status = "KILLED"
+            status = RunStatus.KILLED
             raise
         finally:
             self.bar.close()
             self.summary.seconds = time.perf_counter() - t0
-            if status == "FINISHED" and self.failed:
-                status = "FAILED"
+            if status == RunStatus.FINISHED and self.failed:
+                status = RunStatus.FAILED
             self.summary.timing = self.timing.summary(self.summary.seconds, self.summary.done)
             if status != "LOST":  # a lost store records nothing; the error raised above says why
                 self.tracker.log(self.parent, [("cells_done", len(self.done), 0), ("cells_failed", len(self.failed), 0),
@@ -431,7 +432,7 @@ class Driver:
     def _worker_inputs(self, cell: Cell) -> dict[str, Any]:
         """What a cell's worker needs, read here and handed to the pool (which never reads the driver)."""
         c = cell.config
-        if cell.kind in ("learn", "baseline"):
+        if cell.kind.on_learner:
             return {"data": self.object_data(c["object"])}
         learn = self.cells[c["learn_cell"]]
         ckpt, train_u = self.learned_model(learn, int(c["data_size"]))
@@ -458,7 +459,7 @@ class Driver:
                     bad = [d for d in cell.deps if d in self.failed]
                     self._record_failure(cell, None, f"not run: the cell it needs failed ({', '.join(bad)})")
                 ready = [c for c in pending if self._deps_state(c) == "ready"]
-                ready.sort(key=lambda c: 0 if c.kind in ("learn", "baseline") else 1)
+                ready.sort(key=lambda c: 0 if c.kind.on_learner else 1)
                 for cell in ready:
                     if not pool.has_slot(cell):
                         continue
@@ -470,7 +471,7 @@ class Driver:
                         stored = self._stored_result(cell)
                         if stored is not None:  # computed by an earlier driver that could not record it
                             self._log_inputs(cell, run_id)
-                            if cell.kind == "learn":
+                            if cell.kind == CellKind.LEARN:
                                 self._load_rounds(cell, run_id)
                             self._record_success(cell, run_id, stored)
                             continue
@@ -478,9 +479,9 @@ class Driver:
                     try:
                         if not attempts and cell.key not in self.partial:
                             self._log_inputs(cell, run_id)
-                        if cell.kind == "learn" and cell.key not in self.partial:
+                        if cell.kind == CellKind.LEARN and cell.key not in self.partial:
                             self.partial[cell.key] = self._load_rounds(cell, run_id)
-                        elif cell.kind != "learn":  # no files of an earlier attempt or config end up in this run
+                        elif cell.kind != CellKind.LEARN:  # no files of an earlier attempt or config end up in this run
                             shutil.rmtree(self.cell_dir(cell), ignore_errors=True)
                         call, actor = pool.submit(cell, self._worker_inputs(cell), self.partial.get(cell.key))
                     except NoCapacityError:  # fewer CPUs than workers (a node was lost): wait for a free one
@@ -521,7 +522,7 @@ class Driver:
                     retry[cell.key] = (run_id, attempts + 1)
                     pending.insert(0, cell)
                     continue
-                if done.error is None and cell.kind == "learn":
+                if done.error is None and cell.kind == CellKind.LEARN:
                     try:
                         finished = self._learn_rounds(cell, run_id, done.value)
                     except Exception:  # noqa: BLE001
@@ -535,14 +536,14 @@ class Driver:
                         continue
                 pool.free(actor)
                 started = self.running.pop(cell.key, None)
-                if done.error is None and cell.kind == "plan" and started is not None:
+                if done.error is None and cell.kind == CellKind.PLAN and started is not None:
                     self.timing.planning_cell(done.value.get("records", []), time.time() - started)
                 if done.error is not None:
                     err = "".join(traceback.format_exception(done.error))
                     self._record_failure(cell, run_id, err)
                     continue
                 try:
-                    if cell.kind == "learn":
+                    if cell.kind == CellKind.LEARN:
                         from orchestration.execution.pool import learn_result
 
                         result = learn_result(self.partial.pop(cell.key), self.live_labels.pop(cell.key, 0))

@@ -78,3 +78,10 @@ def test_a_cross_field_check_reports_its_message_not_the_whole_section():
         load_sweep("quick", ["data.n_pool=50"])
     msg = str(e.value)
     assert "data.n_pool is only 50" in msg and "description" not in msg
+
+
+def test_a_config_and_its_json_form_hash_alike():
+    """One hash for a model and its JSON dump: `learn` hashes the model, a sweep cell its dumped config."""
+    box = load_object("cracker_box")
+    assert config_hash(box) == config_hash(box.model_dump(mode="json"))
+    assert len(config_hash(box)) == 12

@@ -43,7 +43,7 @@ def _cell(name: str, overrides: list[str], key: str | None) -> str:
 
         raise ConfigError(f"sweep {name!r} has no cell {key!r}; run `activepusher config cell {name}` to list them")
     c = found[key]
-    return yaml.safe_dump({"key": c.key, "kind": c.kind, "config_hash": c.config_hash, "config": c.config},
+    return yaml.safe_dump({"key": c.key, "kind": str(c.kind), "config_hash": c.config_hash, "config": c.config},
                           sort_keys=False)
 
 
