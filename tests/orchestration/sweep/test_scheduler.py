@@ -1,0 +1,158 @@
+"""The sweep's scheduler on its own: states, dependencies, retries and what listeners hear,
+with a clock the test moves (no Ray, no MLflow, no sleeping)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from orchestration.sweep.scheduler import CellState, Scheduler, SchedulerError
+
+DEPS = {"data/a": [], "learn/a/1": ["data/a"], "learn/a/2": ["data/a"], "plan/a/1": ["learn/a/1"],
+        "baseline/a": ["data/a"]}
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class Heard:
+    """A listener that keeps what it was told, in order."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[Any, ...]] = []
+
+    def on_start(self, key: str, attempt: int) -> None:
+        self.events.append(("start", key, attempt))
+
+    def on_progress(self, key: str, payload: Any) -> None:
+        self.events.append(("progress", key, payload))
+
+    def on_retry(self, key: str, attempt: int, error: str) -> None:
+        self.events.append(("retry", key, attempt, error))
+
+    def on_done(self, key: str, payload: Any) -> None:
+        self.events.append(("done", key, payload))
+
+    def on_failed(self, key: str, error: str) -> None:
+        self.events.append(("failed", key, error))
+
+
+def make(clock: Clock | None = None) -> tuple[Scheduler, Heard]:
+    heard = Heard()
+    sched = Scheduler(DEPS, priority=lambda k: 1 if k.startswith("plan/") else 0, clock=clock or Clock(),
+                      listeners=[heard])
+    return sched, heard
+
+
+def run(sched: Scheduler, key: str, payload: Any = None) -> None:
+    sched.start(key)
+    sched.finish(key, payload)
+
+
+def test_cells_become_ready_when_what_they_need_is_done():
+    sched, heard = make()
+    assert sched.ready() == ["data/a"]
+    assert sched.state("learn/a/1") == CellState.PENDING
+    run(sched, "data/a", "dataset")
+    assert sched.ready() == ["learn/a/1", "learn/a/2", "baseline/a"]
+    run(sched, "learn/a/1")
+    assert sched.ready() == ["learn/a/2", "baseline/a", "plan/a/1"]  # planning after learning
+    for k in ("learn/a/2", "baseline/a", "plan/a/1"):
+        run(sched, k)
+    assert sched.finished and sched.count(CellState.DONE) == 5
+    assert heard.events[:2] == [("start", "data/a", 0), ("done", "data/a", "dataset")]
+
+
+def test_a_failed_cell_fails_what_needs_it_naming_it():
+    sched, heard = make()
+    run(sched, "data/a")
+    sched.ready()
+    sched.start("learn/a/1")
+    sched.fail("learn/a/1", "boom")
+    assert sched.state("plan/a/1") == CellState.FAILED
+    assert sched.error("plan/a/1") == "not run: the cell it needs failed (learn/a/1)"
+    assert ("failed", "plan/a/1", "not run: the cell it needs failed (learn/a/1)") in heard.events
+    assert sched.ready() == ["learn/a/2", "baseline/a"]  # the others go on
+    with pytest.raises(SchedulerError):
+        sched.finish("learn/a/1")
+
+
+def test_a_failed_dataset_fails_everything_downstream():
+    sched, _ = make()
+    sched.start("data/a")
+    sched.fail("data/a", "collection crashed")
+    assert sched.finished
+    assert sched.keys(CellState.FAILED) == list(DEPS)
+
+
+def test_a_retry_waits_for_its_pause_on_the_clock_and_goes_first():
+    clock = Clock()
+    sched, heard = make(clock)
+    run(sched, "data/a")
+    sched.ready()
+    sched.start("learn/a/2")
+    sched.retry("learn/a/2", "worker died", delay_s=5.0)
+    assert sched.state("learn/a/2") == CellState.RETRY
+    assert sched.ready() == ["learn/a/1", "baseline/a"]
+    assert sched.next_retry_at() == 105.0
+    clock.t = 105.0
+    assert sched.ready() == ["learn/a/2", "learn/a/1", "baseline/a"]
+    sched.start("learn/a/2")
+    assert heard.events[-2:] == [("retry", "learn/a/2", 1, "worker died"), ("start", "learn/a/2", 1)]
+    assert sched.started_at("learn/a/2") == 100.0  # its run started at the first start
+
+
+def test_progress_is_told_while_running_only():
+    sched, heard = make()
+    sched.start("data/a")
+    sched.progress("data/a", [1, 2])
+    assert heard.events[-1] == ("progress", "data/a", [1, 2])
+    sched.finish("data/a")
+    with pytest.raises(SchedulerError):
+        sched.progress("data/a", [3])
+
+
+def test_a_deferred_cell_starts_again_with_the_same_attempt():
+    sched, heard = make()
+    sched.start("data/a")
+    sched.defer("data/a")  # no free worker after all
+    assert sched.ready() == ["data/a"]
+    sched.start("data/a")
+    assert [e for e in heard.events if e[0] == "start"] == [("start", "data/a", 0), ("start", "data/a", 0)]
+
+
+def test_a_listener_that_raises_on_done_leaves_the_cell_running():
+    class Broken:
+        def on_done(self, key: str, payload: Any) -> None:
+            raise OSError("store gone")
+
+    sched, _ = make()
+    sched.subscribe(Broken())
+    sched.start("data/a")
+    with pytest.raises(OSError):
+        sched.finish("data/a")
+    assert sched.state("data/a") == CellState.RUNNING
+    sched.fail("data/a", "store gone")
+    assert sched.finished
+
+
+def test_resumed_cells_are_done_without_being_told_and_unreachable_ones_fail():
+    sched, heard = make()
+    sched.resumed("data/a")
+    sched.resumed("learn/a/1")
+    assert heard.events == []
+    assert sched.ready() == ["learn/a/2", "baseline/a", "plan/a/1"]
+    stuck = sched.fail_unreachable()
+    assert stuck == ["learn/a/2", "plan/a/1", "baseline/a"]
+    assert sched.error("plan/a/1") == "not run: its dependencies did not finish"
+
+
+def test_unknown_dependencies_are_refused():
+    with pytest.raises(SchedulerError, match="unknown"):
+        Scheduler({"plan/x": ["learn/missing"]})
