@@ -7,14 +7,15 @@ Two kinds of seconds, kept apart because they do not add up to each other:
   worker seconds        summed over the workers, which run in parallel: training (`fit`),
                         acquisition (choosing the next batch), SST planning, and the remainder of
                         a planning cell (executing plans in MuJoCo, figures).
-cells/s is cells run now over the driver's wall time.
+cells/s is cells run now over the driver's wall time. Time comes from an injected clock
+(`time.perf_counter` unless told), so the accounting is tested without waiting.
 """
 
 from __future__ import annotations
 
 import time
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -23,17 +24,18 @@ WORKER = ("training", "acquisition", "planning", "plan_execution")
 
 
 class SweepTiming:
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.clock = clock
         self.seconds: dict[str, float] = defaultdict(float)
         self.cells = 0
 
     @contextmanager
     def measure(self, bucket: str) -> Iterator[None]:
-        t = time.perf_counter()
+        t = self.clock()
         try:
             yield
         finally:
-            self.seconds[bucket] += time.perf_counter() - t
+            self.seconds[bucket] += self.clock() - t
 
     def timed(self, obj: Any, bucket: str) -> Any:
         """`obj` with every method call timed into `bucket` (the tracker: all its MLflow calls)."""

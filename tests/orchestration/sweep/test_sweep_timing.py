@@ -1,35 +1,51 @@
 """The sweep's time accounting: buckets add what was measured, the MLflow proxy times every call
-and passes results and attributes through, the scheduling remainder is what is left."""
-
-import time
+and passes results and attributes through, the scheduling remainder is what is left. Time is a
+clock the test moves, so every figure is exact."""
 
 from orchestration.sweep.timing import SweepTiming
 
 
+class Clock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
 class Store:
+    """Stands for the tracker: each call takes 0.25 s on the test's clock."""
+
     uri = "sqlite:///x"
 
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+
     def log(self, n):
-        time.sleep(0.01)
+        self.clock.t += 0.25
         return n * 2
 
 
 def test_timed_proxy_counts_method_calls_and_passes_everything_through():
-    t = SweepTiming()
-    s = t.timed(Store(), "mlflow")
+    clock = Clock()
+    t = SweepTiming(clock)
+    s = t.timed(Store(clock), "mlflow")
     assert s.log(21) == 42 and s.uri == "sqlite:///x"
-    assert 0.009 < t.seconds["mlflow"] < 1.0
+    assert s.log(1) == 2
+    assert t.seconds["mlflow"] == 0.5
 
 
 def test_rounds_planning_and_the_remainder():
-    t = SweepTiming()
+    clock = Clock()
+    t = SweepTiming(clock)
     t.learn_rounds([{"fit_seconds": 1.5, "select_seconds": 0.25}, {"fit_seconds": 2.0, "select_seconds": None}])
     t.planning_cell([{"planning_time": 1.0}, {"planning_time": 2.0}], in_flight_seconds=5.0)
     with t.measure("waiting"):
-        time.sleep(0.01)
+        clock.t += 0.5
     out = t.summary(wall=10.0, cells=4)
     assert out["time_training_s"] == 3.5 and out["time_acquisition_s"] == 0.25
     assert out["time_planning_s"] == 3.0 and out["time_plan_execution_s"] == 2.0
+    assert out["time_waiting_s"] == 0.5
     assert out["cells_per_s"] == 0.4
-    assert 9.9 < out["time_scheduling_s"] < 10.0  # wall minus the driver's measured parts
+    assert out["time_scheduling_s"] == 9.5  # wall minus the driver's measured parts
     assert "0.400 cells/s" in SweepTiming.describe(out)
