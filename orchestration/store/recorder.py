@@ -10,6 +10,7 @@ config are hidden (superseded) once the cell finishes again, so a cell is only e
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -59,6 +60,13 @@ class MlflowRecorder:
             else:
                 self.superseded[key] = [r.run_id for r in recs if r.status == RunStatus.FINISHED]
         return dict(self.done)
+
+    def fetch(self, key: str, artifact: str, dest: Path) -> Path:
+        """An artifact of the cell's finished run (recorded by a driver on another machine) at `dest`."""
+        tmp = Path(self.tracker.client.download_artifacts(self.done[key], artifact, str(self.records.root / ".download")))
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(tmp, dest)
+        return dest
 
     def _open(self, key: str, with_inputs: bool = True) -> str:
         if key not in self.runs:

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 from components.config import REPO_ROOT
 from components.errors import ActivePusherError, UserError
 from components.paths import MLFLOW_DB as DEFAULT_DB  # components.paths owns every results path
+from components.paths import mlflow_artifacts
 from orchestration.store.runs import RunStatus
 
 if TYPE_CHECKING:
@@ -208,7 +209,7 @@ class Tracker:
         self.is_sqlite = self.uri.startswith("sqlite:")
         if artifact_root is None and self.is_sqlite:
             db_path = Path(self.uri.removeprefix("sqlite:///"))
-            artifact_root = db_path.parent / "mlartifacts"
+            artifact_root = mlflow_artifacts(db_path)
         self.artifact_root = Path(artifact_root).resolve() if artifact_root is not None else None
         self._client: MlflowClient | None = None
 

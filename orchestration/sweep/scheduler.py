@@ -103,7 +103,7 @@ class Scheduler:
         return self._cells[key].error
 
     def started_at(self, key: str) -> float | None:
-        """When the cell's current run started (its first start; retries keep it), on the clock."""
+        """When the cell last started (a retry: when it started again), on the clock."""
         return self._cells[key].started_at
 
     def keys(self, *states: CellState) -> list[str]:
@@ -152,8 +152,7 @@ class Scheduler:
     def start(self, key: str) -> None:
         self._promote()
         c = self._move(key, (CellState.READY, CellState.RETRY), CellState.RUNNING)
-        if c.started_at is None:
-            c.started_at = self.clock()
+        c.started_at = self.clock()
         self._tell("on_start", key, c.attempt)
 
     def defer(self, key: str) -> None:
@@ -179,10 +178,12 @@ class Scheduler:
     def finish(self, key: str, payload: Any = None) -> None:
         """Done: the listeners record `payload` first; a listener that raises leaves it running
         (the caller then fails it, or stops)."""
-        if self._cells[key].state != CellState.RUNNING:
-            raise SchedulerError(f"cell {key} is {self._cells[key].state}, not running")
-        self._tell("on_done", key, payload)
-        self._cells[key].state = CellState.DONE
+        c = self._move(key, (CellState.RUNNING,), CellState.DONE)
+        try:
+            self._tell("on_done", key, payload)
+        except BaseException:
+            c.state = CellState.RUNNING
+            raise
 
     def fail(self, key: str, error: str) -> None:
         """Failed (raised, or its worker died too often, or could not be prepared); every cell
@@ -197,9 +198,9 @@ class Scheduler:
                 self.fail(d.key, f"not run: the cell it needs failed ({', '.join(bad)})")
 
     def fail_unreachable(self) -> list[str]:
-        """Nothing runs and nothing can start: the cells still waiting fail (a dependency never
-        finished). Returns their keys."""
-        stuck = self.keys(CellState.PENDING, CellState.READY)
+        """Nothing runs and nothing can start: the cells still waiting (for a dependency, or for a
+        worker that never came) fail. Returns their keys."""
+        stuck = self.keys(CellState.PENDING, CellState.READY, CellState.RETRY)
         for key in stuck:
             if self._cells[key].state != CellState.FAILED:  # not failed along with an earlier one
                 self.fail(key, "not run: its dependencies did not finish")

@@ -167,34 +167,52 @@ def test_results_computed_before_a_store_failure_are_kept_and_recorded_on_rerun(
 def test_driver_killed_mid_cell_resumes_from_its_last_round(tmp_path: Path, data_dir: Path,
                                                             check_recorded_sweep_without_report,
                                                             labelled_indices) -> None:
-    """SIGKILL the `activepusher sweep` process once a learning cell has recorded a round; the same
-    command then finishes the sweep, continuing that cell after its recorded rounds, and the
-    labels equal those of an uninterrupted run."""
+    """SIGKILL the `activepusher sweep` process once a learning cell has recorded a round on disk
+    (and before MLflow has it); the same command then finishes the sweep, continuing that cell
+    after its recorded rounds, and the labels equal those of an uninterrupted run."""
     import os
     import signal
     import subprocess
     import sys
+    import textwrap
     import time
 
-    # enough epochs that a round takes a moment, so the kill lands between rounds 1 and 3
-    sets = ["learning.rounds=3", "planning.enabled=false", "learning.strategies=[bait]", "learning.training.epochs=400"]
+    sets = ["learning.rounds=3", "planning.enabled=false", "learning.strategies=[bait]"]
     cfg = _cfg(data_dir, *sets)
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    cmd = [sys.executable, "-m", "orchestration.cli.main", "sweep", "smoke", "--backend", "local", "--tracking-uri", uri,
-           "--results-dir", str(tmp_path), "--no-report", "--set", f"data.dir={data_dir}"]
+    args = ["sweep", "smoke", "--backend", "local", "--tracking-uri", uri, "--results-dir", str(tmp_path),
+            "--no-report", "--set", f"data.dir={data_dir}"]
     for x in sets:
-        cmd += ["--set", x]
+        args += ["--set", x]
+    cmd = [sys.executable, "-m", "orchestration.cli.main", *args]
     rounds = tmp_path / "sweeps" / "smoke" / "learn__cracker_box__residual-bait__seed0" / "rounds"
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    while not (rounds / "round001.json").exists():
+    # the same command, which stops (waits to be killed) right after round 1 is on disk: the test
+    # kills it in that state, whatever the speed of the machine
+    marker = tmp_path / "round1-recorded"
+    stop_after_round_1 = textwrap.dedent(f"""
+        import sys, time
+        from pathlib import Path
+        from orchestration.cli.main import main
+        from orchestration.store.cell_records import CellRecords
+        write = CellRecords.write_rounds
+        def write_then_wait(self, cell, records):
+            write(self, cell, records)
+            if any(r.round == 1 for r in records):
+                Path({str(marker)!r}).write_text("")
+                time.sleep(600)
+        CellRecords.write_rounds = write_then_wait
+        sys.exit(main(sys.argv[1:]))
+        """)
+    proc = subprocess.Popen([sys.executable, "-c", stop_after_round_1, *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while not marker.exists():
         assert proc.poll() is None, "the sweep ended before it could be killed"
         assert time.time() < deadline
-        time.sleep(0.02)
+        time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    done_before = sorted(p.name for p in rounds.glob("round*.json"))
-    assert "round003.json" not in done_before
+    assert sorted(p.name for p in rounds.glob("round*.json")) == ["round000.json", "round001.json"]
 
     assert subprocess.run(cmd, capture_output=True, timeout=300).returncode == 0
     runs = check_recorded_sweep_without_report(uri, cfg)

@@ -105,7 +105,7 @@ def test_a_retry_waits_for_its_pause_on_the_clock_and_goes_first():
     assert sched.ready() == ["learn/a/2", "learn/a/1", "baseline/a"]
     sched.start("learn/a/2")
     assert heard.events[-2:] == [("retry", "learn/a/2", 1, "worker died"), ("start", "learn/a/2", 1)]
-    assert sched.started_at("learn/a/2") == 100.0  # its run started at the first start
+    assert sched.started_at("learn/a/2") == 105.0  # when it started again
 
 
 def test_progress_is_told_while_running_only():

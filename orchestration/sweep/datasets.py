@@ -1,0 +1,142 @@
+"""The sweep's datasets: collecting an object's (a data cell's work), and reading each one once
+for the cells that need it — the arrays learners get, the frames MLflow records as run inputs,
+the metadata planners check their physics against, a learned model's checkpoint and training
+pushes. A file finished on another machine is fetched from its run's artifacts.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from components import dataset as ds
+from components.objects import ObjectConfig, load_object
+from components.outcomes import Status
+from components.push import PushBounds
+from components.records import CellResult
+from orchestration.store.cell_records import CellRecords
+from orchestration.store.recorder import DatasetInput
+from orchestration.store.runs import CellKind
+from orchestration.sweep.cells import Cell
+from orchestration.sweep.timing import SweepTiming
+
+# fetch(key, artifact, dest): a finished cell's artifact copied to dest (`MlflowRecorder.fetch`)
+Fetch = Callable[[str, str, Path], Path]
+# shown(object, pushes so far, pushes asked, pushes per second): the progress line's collection part
+Shown = Callable[[str, int, int, float], None]
+TOP_UPS = 5  # collections of one dataset (the first and its top-ups) before the data cell fails
+
+
+def collect_dataset(cell: Cell, rt: Any, timing: SweepTiming, shown: Shown | None = None) -> tuple[CellResult, int]:
+    """A data cell's dataset, collected with simulator actors (resuming its own shards) and topped
+    up while too few pushes came out ok; its metrics and the worker restarts it took."""
+    from orchestration.execution.collection import CollectJob, collect
+    from orchestration.sweep.config import simulation_config
+
+    c = cell.config
+    obj = ObjectConfig.model_validate(c["object_config"])  # the object as resolved into the cell
+    sim = simulation_config(c["simulation"])
+    n, need, path = int(c["n"]), c["n_pool"] + c["n_test"], Path(c["path"])
+    t0 = time.perf_counter()
+    restarts = 0
+    for _ in range(TOP_UPS):
+        job = CollectJob(obj=obj, n=n, seed=int(c["seed"]), out=path, sim=sim, bounds=PushBounds(**c["push_bounds"]))
+        t_c = time.perf_counter()
+
+        def on_shard(info: dict[str, Any], job: CollectJob = job, t_c: float = t_c) -> None:
+            if shown is not None:
+                k = min(job.n, info["shards_done"] * job.shard_size)
+                shown(obj.name, k, job.n, k / max(time.perf_counter() - t_c, 1e-9))
+
+        with timing.measure("collection"):
+            rep = collect(job, rt, progress=False, on_shard=on_shard)
+        restarts += rep.restarts
+        n_ok = rep.statuses.get(Status.OK, 0)
+        if n_ok >= need:
+            break
+        # too many pushes fell off or did not settle: collect more of the same seed
+        n = int(np.ceil(n * need / max(n_ok, 1) * 1.05)) + 1
+    else:
+        raise RuntimeError(f"only {n_ok} ok pushes after collecting {n}; need {need}")
+    metrics = {"pushes": rep.n_total, "pushes_ok": n_ok, "collect_seconds": time.perf_counter() - t0,
+               "worker_restarts": restarts, **{f"status_{k}": v for k, v in rep.statuses.items()}}
+    return CellResult(metrics, extra={"dataset": str(path)}), restarts
+
+
+class Datasets:
+    """Each object's dataset, read once, for the sweep's `cells` (a data cell per object)."""
+
+    def __init__(self, cells: Mapping[str, Cell], records: CellRecords, fetch: Fetch):
+        self.cells, self.records, self.fetch = cells, records, fetch
+        self._data: dict[str, dict[str, Any]] = {}
+        self._frames: dict[str, tuple[Any, Any]] = {}  # object -> (pool, test) DataFrames, for MLflow inputs
+
+    def _path(self, obj: str) -> Path:
+        return Path(self.cells[f"{CellKind.DATA}/{obj}"].config["path"])
+
+    def object_data(self, obj: str) -> dict[str, Any]:
+        """The object's pool and test arrays (what learners need)."""
+        if obj not in self._data:
+            c = self.cells[f"{CellKind.DATA}/{obj}"].config
+            path = self._path(obj)
+            if not path.is_file():  # finished elsewhere (another machine): fetch the run's artifact
+                self.fetch(f"{CellKind.DATA}/{obj}", path.name, path)
+            pool, test = ds.split_pool_test(ds.read(path), c["n_pool"], c["n_test"])
+            self._frames[obj] = (pool, test)
+            pu, py = ds.arrays(pool)
+            tu, ty = ds.arrays(test)
+            self._data[obj] = {"object": obj, "size_xy": list(load_object(obj).size_xy), "pool_u": pu, "pool_y": py,
+                               "test_u": tu, "test_y": ty,
+                               "pool_start": pool[ds.START_COLUMNS].to_numpy(np.float64),
+                               "pool_push_id": pool["push_id"].to_numpy(np.int64)}
+        return self._data[obj]
+
+    def dataset_meta(self, obj: str) -> ds.DatasetMeta | None:
+        """The metadata (object and simulator config) the object's dataset was collected with."""
+        self.object_data(obj)  # makes sure the file is here
+        return ds.read_meta(self._path(obj))
+
+    def learned_model(self, learn: Cell, n: int) -> tuple[bytes, np.ndarray]:
+        """A finished learning cell's checkpoint at n labelled pushes and its training pushes."""
+        from orchestration.execution.pool import train_indices_at
+
+        ckpt, idx = self.records.checkpoint(learn, n), self.records.train_indices(learn)
+        for p, art in ((ckpt, f"checkpoints/n{n}.pt"), (idx, "train_indices.json")):
+            if not p.is_file():  # recorded by an earlier driver elsewhere: fetch the run's artifact
+                self.fetch(learn.key, art, p)
+        train = train_indices_at(json.loads(idx.read_text()), n)
+        return ckpt.read_bytes(), self.object_data(learn.config["object"])["pool_u"][train]
+
+    def worker_inputs(self, cell: Cell) -> dict[str, Any]:
+        """What a cell's worker needs, read here and handed to the pool (which never reads the driver)."""
+        c = cell.config
+        if cell.kind.on_learner:
+            return {"data": self.object_data(c["object"])}
+        learn = self.cells[c["learn_cell"]]
+        ckpt, train_u = self.learned_model(learn, int(c["data_size"]))
+        return {"checkpoint": ckpt, "train_u": train_u, "dataset_meta": self.dataset_meta(learn.config["object"])}
+
+    # ---- MLflow dataset inputs (`MlflowRecorder`'s inputs and outputs) ----------------------
+    def inputs(self, key: str) -> list[DatasetInput]:
+        """The pool and test sets a learning or baseline cell uses."""
+        cell = self.cells[key]
+        if not cell.kind.on_learner:
+            return []
+        obj = cell.config["object"]
+        self.object_data(obj)
+        pool, test = self._frames[obj]
+        path = self._path(obj)
+        return [(f"{path.stem}/pool", pool, str(path), "train"), (f"{path.stem}/test", test, str(path), "test")]
+
+    def outputs(self, key: str) -> list[DatasetInput]:
+        """The dataset a data cell collected."""
+        cell = self.cells[key]
+        if cell.kind != CellKind.DATA:
+            return []
+        path = Path(cell.config["path"])
+        return [(path.stem, ds.read(path), path, "collected")]

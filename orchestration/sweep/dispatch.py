@@ -1,0 +1,146 @@
+"""Cells onto workers and replies back: the loop that starts the scheduler's ready cells on the
+worker pool's free slots and tells the scheduler what each worker returned.
+
+A learning cell runs one round per call on the same learner, so each round reaches disk and
+MLflow (the scheduler's `progress`) as soon as it exists and a dead worker costs one round. A
+worker that died (killed, out of memory, a lost node) or a simulator lost while labelling is a
+retry of its cell, in the same run; after MAX_WORKER_RESTARTS the cell fails. A cell whose
+result an earlier driver computed but could not record is recorded without running it again.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections.abc import Callable
+from typing import Any
+
+from components.records import RoundRecord
+from orchestration.execution.learners import LabellerLostError
+from orchestration.execution.runtime import NoCapacityError
+from orchestration.store.cell_records import CellRecords, Rounds
+from orchestration.store.runs import CellKind
+from orchestration.sweep.cells import Cell
+from orchestration.sweep.config import SweepConfig
+from orchestration.sweep.datasets import Datasets
+from orchestration.sweep.scheduler import CellState, Scheduler
+from orchestration.sweep.summary import SweepSummary
+from orchestration.sweep.timing import SweepTiming
+
+MAX_WORKER_RESTARTS = 3  # per cell
+StartHook = Callable[[Cell, Any, Any], None]  # (cell, runtime, actor) once a cell's first worker holds it
+
+
+class Dispatcher:
+    def __init__(self, cfg: SweepConfig, cells: dict[str, Cell], sched: Scheduler, records: CellRecords,
+                 data: Datasets, timing: SweepTiming, summary: SweepSummary, started: StartHook | None = None):
+        self.cfg, self.cells, self.sched, self.records, self.data = cfg, cells, sched, records, data
+        self.timing, self.summary, self.started = timing, summary, started
+        self.partial: dict[str, list[RoundRecord]] = {}  # learning cell -> rounds so far (with checkpoints)
+        self.live_labels: dict[str, int] = {}
+        self.inflight: dict[Any, tuple[str, Any]] = {}  # call -> (cell key, actor)
+
+    def run(self, rt: Any) -> None:
+        from orchestration.execution.pool import WorkerPool
+
+        pool = WorkerPool(rt, self.cfg.resources, live_labels=self.cfg.learning.labels == "simulator",
+                          simulation=dict(self.cfg.data.simulation))
+        try:
+            while True:
+                for key in self.sched.ready():
+                    if pool.has_slot(self.cells[key]) and not self._start(key, pool, rt):
+                        break  # fewer CPUs than workers (a node was lost): wait for a free one
+                pool.release_idle([self.cells[k] for k in self.sched.keys(CellState.PENDING, CellState.READY,
+                                                                         CellState.RETRY)])
+                if not self.inflight:
+                    at = self.sched.next_retry_at()
+                    if at is not None and at > self.sched.clock():  # only retries waiting for their pause
+                        time.sleep(at - self.sched.clock())
+                        continue
+                    self.sched.fail_unreachable()  # nothing runs and nothing can start
+                    return
+                with self.timing.measure("waiting"):
+                    done = next(iter(rt.as_completed(list(self.inflight))))
+                key, actor = self.inflight.pop(done.call)
+                self._returned(self.cells[key], actor, done, pool)
+        finally:
+            pool.shutdown()
+
+    def _start(self, key: str, pool: Any, rt: Any) -> bool:
+        """Start a ready cell on a worker; False when no worker could be had after all."""
+        cell, first = self.cells[key], self.sched.state(key) == CellState.READY and key not in self.partial
+        self.sched.start(key)  # its run opens (or goes on)
+        try:
+            if first:
+                stored = self.records.stored_result(cell)
+                if cell.kind == CellKind.LEARN:
+                    self.partial[key] = self.records.load_rounds(cell, cell.config["learning"]["rounds"])
+                    self.sched.progress(key, Rounds(self.partial[key], replayed=True))
+                elif stored is None:
+                    self.records.clear(cell)  # no files of an earlier attempt or config end up in this run
+                if stored is not None:  # computed by an earlier driver that could not record it
+                    self.partial.pop(key, None)
+                    self.sched.finish(key, stored)
+                    return True
+            call, actor = pool.submit(cell, self.data.worker_inputs(cell), self.partial.get(key))
+        except NoCapacityError:
+            self.sched.defer(key)
+            return False
+        except Exception:  # noqa: BLE001 - e.g. bad input found while preparing the cell
+            self.sched.fail(key, traceback.format_exc())
+            return True
+        self.inflight[call] = (key, actor)
+        if self.started is not None and self.sched.attempt(key) == 0:
+            self.started(cell, rt, actor)
+        return True
+
+    def _returned(self, cell: Cell, actor: Any, done: Any, pool: Any) -> None:
+        key = cell.key
+        lost_sims = done.error is not None and isinstance(done.error, LabellerLostError)
+        if done.actor_died or lost_sims:
+            self.summary.restarts += 1
+            if lost_sims:
+                pool.free(actor)
+                pool.restart_simulators(cell.config["object"])
+            else:
+                pool.replace(actor)
+            if self.sched.attempt(key) + 1 > MAX_WORKER_RESTARTS:
+                self.sched.fail(key, f"its worker died {self.sched.attempt(key) + 1} times: {done.error}")
+            else:  # redone (learning after its last recorded round) once a slot is free
+                self.sched.retry(key, str(done.error))
+            return
+        if done.error is None and cell.kind == CellKind.LEARN:
+            try:
+                finished = self._rounds_in(cell, done.value)
+            except Exception:  # noqa: BLE001
+                pool.free(actor)
+                self.sched.fail(key, traceback.format_exc())
+                return
+            if not finished:  # next round on the same learner, which keeps the data
+                call, actor = pool.submit(cell, self.data.worker_inputs(cell), self.partial[key], actor)
+                self.inflight[call] = (key, actor)
+                return
+        pool.free(actor)
+        started = self.sched.started_at(key)
+        if done.error is None and cell.kind == CellKind.PLAN and started is not None:
+            self.timing.planning_cell(done.value.get("records", []), self.sched.clock() - started)
+        if done.error is not None:
+            self.sched.fail(key, "".join(traceback.format_exception(done.error)))
+            return
+        try:
+            from orchestration.execution.pool import cell_result, learn_result
+
+            result = (learn_result(self.partial.pop(key), self.live_labels.pop(key, 0)) if cell.kind == CellKind.LEARN
+                      else cell_result(cell, done.value))
+            self.sched.finish(key, result)
+        except Exception:  # noqa: BLE001
+            self.sched.fail(key, traceback.format_exc())
+
+    def _rounds_in(self, cell: Cell, value: dict[str, Any]) -> bool:
+        """Keep a learner's new rounds (disk, then MLflow); True once the cell's last round is in."""
+        self.timing.learn_rounds(value["rounds"])
+        records = self.partial.setdefault(cell.key, [])
+        records.extend(value["rounds"])
+        self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + int(value.get("live_labels", 0))
+        self.sched.progress(cell.key, Rounds(list(value["rounds"])))
+        return bool(records) and records[-1]["round"] >= cell.config["learning"]["rounds"]
