@@ -20,287 +20,25 @@ regenerated at any time, for any sweep in the store, without re-running anything
 from __future__ import annotations
 
 import math
-import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from components import paths
-from components.config import ConfigError
-from components.method import Method
-from components.metrics import FAILURE_METRICS, LEARN_METRICS, PLAN_METRICS  # the names logged, read back
+from orchestration.reports.analysis import (
+    data_efficiency,
+    learning_summary,
+    mean_share,
+    path_length_change,
+    planning_summary,
+    share_label,
+)
+from orchestration.reports.figures import plot_data_efficiency, plot_learning_curves, plot_planning
+from orchestration.reports.reproduction import reproduction_table
+from orchestration.reports.runs import collect
 from orchestration.store import tracking as tr
-from orchestration.store.runs import CellKind, RunStatus
 
-os.environ.setdefault("MPLBACKEND", "Agg")
-
-PLAN_KEYS = ["task", "loop", "protocol", "sampler", "model", "strategy", "data_size", "repetition"]
-
-
-@dataclass
-class SweepRecords:
-    """Everything the report needs, as tidy frames."""
-
-    sweep: str
-    learning: pd.DataFrame  # object, model, strategy, seed, n_labelled, test_se2, test_position, test_rotation
-    baseline: pd.DataFrame  # object, test_se2, test_position, test_rotation
-    planning: pd.DataFrame  # PLAN_KEYS + PLAN_METRICS
-    failed: pd.DataFrame  # key, error
-    parent_run_id: str | None
-
-
-def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
-    """Read a sweep's finished child runs (the newest per cell key) from the store."""
-    client = tracker.client
-    exp = client.get_experiment_by_name(sweep)
-    if exp is None:
-        known = [e.name for e in client.search_experiments()]
-        raise ConfigError(f"no sweep {sweep!r} in the tracking store {tracker.uri}; sweeps there: {', '.join(known) or '(none)'}")
-    parents = client.search_runs([exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'sweep'")
-    parent_id = parents[0].info.run_id if parents else None
-    newest: dict[str, tr.RunRow] = {}
-    failed_rows = []
-    for r in tracker.runs(exp.experiment_id, f"tags.`{tr.TAG_ROLE}` = 'cell'"):
-        key = r.tags.get(tr.TAG_CELL_KEY)
-        if key is None or r.tags.get(tr.TAG_SUPERSEDED):
-            continue
-        if r.status == RunStatus.FINISHED:
-            newest[key] = r
-        elif r.status == RunStatus.FAILED:
-            failed_rows.append({"key": key, "error": r.tags.get(tr.TAG_ERROR, "")[-300:]})
-    learn_rows, base_rows, plan_rows = [], [], []
-    for r in newest.values():
-        kind = r.tags.get(tr.TAG_CELL_KIND)
-        p = r.params
-        if kind == CellKind.LEARN:
-            hist = {m: dict(tracker.metric_history(r.run_id, m)) for m in LEARN_METRICS}
-            for n in sorted(hist["test_se2"]):
-                learn_rows.append({"object": p["object"], "model": p["model"], "strategy": p["strategy"],
-                                   "seed": int(p["seed"]), "n_labelled": int(n),
-                                   **{m: hist[m].get(n, math.nan) for m in LEARN_METRICS}})
-        elif kind == CellKind.BASELINE:
-            base_rows.append({"object": p["object"], **{m: r.metrics.get(m, math.nan) for m in LEARN_METRICS}})
-        elif kind == CellKind.PLAN:
-            # runs recorded before the protocol was an option were bounded by construction
-            plan_rows.append({"task": p["task"], "loop": "closed" if p.get("closed_loop") == "True" else "open",
-                              "protocol": p.get("plan_failures", "bounded"), "sampler": p["sampler"],
-                              "model": p["model"], "strategy": p["strategy"], "data_size": int(p["data_size"]),
-                              "repetition": int(p["repetition"]),
-                              **{m: r.metrics.get(m, math.nan) for m in PLAN_METRICS + FAILURE_METRICS}})
-    failed = pd.DataFrame(failed_rows, columns=["key", "error"])
-    failed = failed[~failed["key"].isin(newest.keys())] if len(failed) else failed
-    return SweepRecords(sweep, pd.DataFrame(learn_rows, columns=["object", "model", "strategy", "seed", "n_labelled",
-                                                                 *LEARN_METRICS]),
-                        pd.DataFrame(base_rows, columns=["object", *LEARN_METRICS]),
-                        pd.DataFrame(plan_rows, columns=[*PLAN_KEYS, *PLAN_METRICS, *FAILURE_METRICS]),
-                        failed.drop_duplicates("key", keep="last"), parent_id)
-
-
-# ---- analysis ---------------------------------------------------------------------------------
-
-def with_method(runs: pd.DataFrame) -> pd.DataFrame:
-    """`runs` with a `method` column, MODEL-STRATEGY (`components.method`), from its model and strategy."""
-    return runs.assign(method=[str(Method(m, s)) for m, s in zip(runs["model"], runs["strategy"])])
-
-
-def learning_summary(learning: pd.DataFrame) -> pd.DataFrame:
-    """Mean and std over seeds of the test SE(2) error per object, model × strategy, n labelled."""
-    if learning.empty:
-        return pd.DataFrame(columns=["object", "method", "n_labelled", "mean", "std", "seeds"])
-    df = with_method(learning)
-    g = df.groupby(["object", "method", "n_labelled"])["test_se2"]
-    out = g.agg(["mean", "std", "count"]).reset_index().rename(columns={"count": "seeds"})
-    out["std"] = out["std"].fillna(0.0)
-    return out
-
-
-def budget_to_reach(ns: np.ndarray, errs: np.ndarray, target: float) -> float:
-    """The smallest number of labelled pushes at which a (mean) learning curve reaches `target`,
-    interpolating linearly between measured sizes; NaN if it never does."""
-    order = np.argsort(ns)
-    ns, errs = np.asarray(ns, float)[order], np.asarray(errs, float)[order]
-    if len(ns) == 0:
-        return math.nan
-    if errs[0] <= target:
-        return float(ns[0])
-    for i in range(1, len(ns)):
-        if errs[i] <= target:
-            e0, e1 = errs[i - 1], errs[i]
-            frac = (e0 - target) / (e0 - e1) if e0 != e1 else 1.0
-            return float(ns[i - 1] + frac * (ns[i] - ns[i - 1]))
-    return math.nan
-
-
-def first_size_reaching(ns: np.ndarray, errs: np.ndarray, target: float) -> float:
-    """The first measured number of labelled pushes at which a (mean) learning curve is at or
-    below `target` (how the paper reads its plots at 10, 20, …); NaN if it never is."""
-    order = np.argsort(ns)
-    ns, errs = np.asarray(ns, float)[order], np.asarray(errs, float)[order]
-    hit = np.flatnonzero(errs <= target)
-    return float(ns[hit[0]]) if len(hit) else math.nan
-
-
-def data_efficiency(summary: pd.DataFrame, reference: str = "mlp-random", method: str = "residual-bait") -> pd.DataFrame:
-    """Per object: the share of `reference`'s final budget that `method` needs to reach
-    `reference`'s final error: `share` from the first measured size that reaches it
-    (`reached` False and share NaN when none does: report it as > 100 %), and
-    `share_interpolated` between measured sizes beside it."""
-    rows = []
-    for obj, g in summary.groupby("object"):
-        ref = g[g["method"] == reference].sort_values("n_labelled")
-        m = g[g["method"] == method].sort_values("n_labelled")
-        if ref.empty or m.empty:
-            continue
-        budget = float(ref["n_labelled"].iloc[-1])
-        target = float(ref["mean"].iloc[-1])
-        ns, errs = m["n_labelled"].to_numpy(), m["mean"].to_numpy()
-        first = first_size_reaching(ns, errs, target)
-        interp = budget_to_reach(ns, errs, target)
-        rows.append({"object": obj, "reference_budget": budget, "reference_final_se2": target,
-                     "reached": not math.isnan(first), "pushes_needed": first, "share": first / budget,
-                     "pushes_needed_interpolated": interp, "share_interpolated": interp / budget})
-    return pd.DataFrame(rows, columns=EFFICIENCY_COLUMNS)
-
-
-EFFICIENCY_COLUMNS = ["object", "reference_budget", "reference_final_se2", "reached", "pushes_needed", "share",
-                      "pushes_needed_interpolated", "share_interpolated"]
-
-
-def share_label(share: float) -> str:
-    """A data-efficiency share for people: a percentage, or '> 100 %' when never reached."""
-    return "> 100 % (not reached)" if math.isnan(share) else f"{100 * share:.0f} %"
-
-
-def mean_share(eff: pd.DataFrame, column: str = "share") -> tuple[float, float, int, int]:
-    """(mean, std, n objects, n not reached) over objects, with 'not reached' counted as 100 %:
-    a lower bound on the true mean whenever any object did not reach it."""
-    vals = eff[column].to_numpy(float)
-    missing = int(np.isnan(vals).sum())
-    vals = np.where(np.isnan(vals), 1.0, vals)
-    if not len(vals):
-        return math.nan, math.nan, 0, 0
-    return float(vals.mean()), float(vals.std(ddof=1)) if len(vals) > 1 else 0.0, len(vals), missing
-
-
-PLAN_GROUP = ["task", "loop", "protocol", "sampler", "method", "data_size"]
-
-
-def planning_summary(planning: pd.DataFrame) -> pd.DataFrame:
-    """Mean ± std over repetitions per task, loop, protocol, sampler, model, data size."""
-    if planning.empty:
-        return pd.DataFrame(columns=[*PLAN_GROUP, "reps"])
-    df = with_method(planning)
-    g = df.groupby(PLAN_GROUP)
-    out = g[list(PLAN_METRICS)].mean()
-    std = g[["success_rate", "tracking_error_state", "tracking_error_push"]].std().fillna(0.0).add_suffix("_std")
-    reps = g.size().rename("reps")
-    return pd.concat([out, std, reps], axis=1).reset_index()
-
-
-def path_length_change(psum: pd.DataFrame) -> pd.DataFrame:
-    """Relative change of mean planned path length (exact plans only, in the planner's SE(2)
-    metric), active against uniform sampling."""
-    idx = [c for c in PLAN_GROUP if c != "sampler"]
-    if psum.empty or not {"uniform", "active"} <= set(psum["sampler"]):
-        return pd.DataFrame(columns=[*idx, "uniform", "active", "change_pct"])
-    u = psum[psum["sampler"] == "uniform"].set_index(idx)["path_length"]
-    a = psum[psum["sampler"] == "active"].set_index(idx)["path_length"]
-    df = pd.concat([u.rename("uniform"), a.rename("active")], axis=1).dropna().reset_index()
-    df["change_pct"] = 100.0 * (df["active"] / df["uniform"] - 1.0)
-    return df
-
-
-# ---- figures ------------------------------------------------------------------------------
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_learning_curves(summary: pd.DataFrame, baseline: pd.DataFrame, out: Path) -> list[Path]:
-    plt = _plt()
-    paths = []
-    for obj, g in summary.groupby("object"):
-        fig, ax = plt.subplots(figsize=(5.5, 4))
-        for method, gm in g.groupby("method"):
-            gm = gm.sort_values("n_labelled")
-            ax.plot(gm["n_labelled"], gm["mean"], marker="o", ms=3, label=method)
-            ax.fill_between(gm["n_labelled"], gm["mean"] - gm["std"], gm["mean"] + gm["std"], alpha=0.2)
-        b = baseline[baseline["object"] == obj]
-        if not b.empty:
-            ax.axhline(float(b["test_se2"].iloc[0]), color="k", ls="--", lw=1, label="pure physics")
-        ax.set(xlabel="labelled pushes", ylabel="test SE(2) error", title=f"{obj}: learning curves (mean ± std)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        paths.append(_save(plt, fig, out / f"learning_curve_{obj}.png"))
-    return paths
-
-
-def _save(plt, fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
-
-
-def plot_data_efficiency(eff: pd.DataFrame, out: Path) -> list[Path]:
-    """Bars: the first measured share per object ('not reached' drawn at 100 %, hatched and
-    labelled > 100 %); dots: the interpolated share."""
-    if eff.empty:
-        return []
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(5, 3.5))
-    shares = eff["share"].to_numpy(float)
-    labels = list(eff["object"])
-    vals = np.where(np.isnan(shares), 100.0, shares * 100)
-    bars = ax.bar(labels, vals, color=["lightgray" if math.isnan(v) else "tab:green" for v in shares],
-                  hatch=None, label="first measured size")
-    for b, v in zip(bars, shares):
-        if math.isnan(v):
-            b.set_hatch("//")
-        ax.text(b.get_x() + b.get_width() / 2, b.get_height() + 1, share_label(v).replace(" (not reached)", ""),
-                ha="center", fontsize=8)
-    ax.plot(labels, eff["share_interpolated"].to_numpy(float) * 100, "kD", ms=4, label="interpolated")
-    m, _, _, missing = mean_share(eff)
-    if math.isfinite(m):
-        ax.axhline(100 * m, color="k", ls="--", lw=1, label=f"mean {'≥ ' if missing else ''}{100 * m:.0f}%")
-    ax.legend(fontsize=7)
-    ax.set(ylabel="% of MLP-random's budget", ylim=(0, 120),
-           title="residual-BAIT pushes needed to reach\nMLP-random's final error")
-    return [_save(plt, fig, out / "data_efficiency.png")]
-
-
-def plot_planning(psum: pd.DataFrame, out: Path) -> list[Path]:
-    if psum.empty:
-        return []
-    plt = _plt()
-    paths = []
-    panels = (("success_rate", "success rate"), ("tracking_error_push", "tracking error (authors': per-push ΔT)"),
-              ("tracking_error_state", "tracking error (ours: state deviation)"))
-    for task, g in psum.groupby("task"):
-        fig, axes = plt.subplots(1, 3, figsize=(14, 4))
-        for (loop, protocol, sampler, method), gm in g.groupby(["loop", "protocol", "sampler", "method"]):
-            gm = gm.sort_values("data_size")
-            ls = "-" if sampler == "active" else "--"
-            for ax, (m, _) in zip(axes, panels):
-                ax.errorbar(gm["data_size"], gm[m], yerr=gm[f"{m}_std"], ls=ls, marker="o" if loop == "open" else "s",
-                            ms=3, capsize=2, label=f"{method} / {sampler} / {loop} / {protocol}")
-        for ax, (_, label) in zip(axes, panels):
-            ax.set(xlabel="training pushes", ylabel=label, title=f"{task}: {label}")
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=6)
-        axes[0].set_ylim(-0.05, 1.05)
-        paths.append(_save(plt, fig, out / f"planning_{task}.png"))
-    return paths
-
-
-# ---- report -------------------------------------------------------------------------------
 
 def _table(df: pd.DataFrame, floatfmt: str = ".4f") -> str:
     if df.empty:
@@ -335,8 +73,6 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
     eff = data_efficiency(lsum)
     psum = planning_summary(rec.planning)
     plc = path_length_change(psum)
-    from orchestration.reports.reproduction import reproduction_table
-
     repro = reproduction_table(rec.learning, eff, rec.planning, plc)
     files: list[Path] = []
     files += plot_learning_curves(lsum, rec.baseline, out)

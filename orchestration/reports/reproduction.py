@@ -1,6 +1,6 @@
 """The reproduction table: each claim of the paper, the paper's figure, ours (mean ± std, n), the
 criterion applied, and whether the claim holds — all computed from a sweep's records in the
-store (`orchestration.reports.report.collect`), never typed in.
+store (`orchestration.reports.runs.collect`), never typed in.
 
 Claims (ICRA 2026, Experiments):
 1. residual below MLP at low data (test SE(2) error at the smallest labelled size, random data);
@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 import pandas as pd
+
+from orchestration.reports.analysis import mean_share, with_method
 
 COLUMNS = ["claim", "paper", "ours", "n", "criterion", "verdict"]
 NO_DATA = "no data"
@@ -86,8 +88,6 @@ def bait_below_random(learning: pd.DataFrame) -> dict:
 
 
 def data_efficiency_claim(eff: pd.DataFrame) -> dict:
-    from orchestration.reports.report import mean_share
-
     row = {"claim": "residual-BAIT reaches MLP-random's final error with ~55 % of the data",
            "paper": "55 % on average",
            "criterion": "every object reaches it and the mean first-measured share ≤ 65 % (55 % + one 10 % step)"}
@@ -103,7 +103,7 @@ def data_efficiency_claim(eff: pd.DataFrame) -> dict:
 
 def _paired(planning: pd.DataFrame, metric: str) -> pd.DataFrame:
     """Open-loop cells with both samplers, paired by task, protocol, method, size and repetition."""
-    df = planning[planning["loop"] == "open"].assign(method=planning["model"] + "-" + planning["strategy"])
+    df = with_method(planning[planning["loop"] == "open"])
     idx = ["task", "protocol", "method", "data_size", "repetition"]
     wide = df.pivot_table(index=idx, columns="sampler", values=metric, aggfunc="mean")
     if not {"uniform", "active"} <= set(wide.columns):

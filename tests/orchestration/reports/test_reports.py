@@ -11,6 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from components.config import ConfigError
+from orchestration.reports import analysis, runs
 from orchestration.reports import report as reports
 from orchestration.store import tracking as tr
 
@@ -63,9 +65,9 @@ def tracker(tmp_path: Path) -> tr.Tracker:
 
 
 def test_budget_to_reach_interpolates() -> None:
-    assert reports.budget_to_reach(np.array([10, 20, 30]), np.array([0.1, 0.06, 0.04]), 0.08) == pytest.approx(15.0)
-    assert reports.budget_to_reach(np.array([10, 20]), np.array([0.05, 0.04]), 0.06) == 10.0
-    assert math.isnan(reports.budget_to_reach(np.array([10, 20]), np.array([0.1, 0.09]), 0.05))
+    assert analysis.budget_to_reach(np.array([10, 20, 30]), np.array([0.1, 0.06, 0.04]), 0.08) == pytest.approx(15.0)
+    assert analysis.budget_to_reach(np.array([10, 20]), np.array([0.05, 0.04]), 0.06) == 10.0
+    assert math.isnan(analysis.budget_to_reach(np.array([10, 20]), np.array([0.1, 0.09]), 0.05))
 
 
 def test_report_from_recorded_sweep(tracker: tr.Tracker, tmp_path: Path) -> None:
@@ -89,8 +91,8 @@ def test_report_from_recorded_sweep(tracker: tr.Tracker, tmp_path: Path) -> None
     assert act["loop"] == "open" and act["protocol"] == "bounded"
     assert act["plan_failure_rate"] == pytest.approx(0.1) and act["execution_failure_rate"] == pytest.approx(0.2)
     assert act["tracking_error_push"] == pytest.approx(0.02) and act["tracking_error_state"] == pytest.approx(0.03)
-    runs = pd.read_csv(out / "planning_runs.csv")
-    assert (runs["failed_short_of_goal_rate"] == 0.15).all() and "failed_push_budget_rate" in runs.columns
+    plan_runs = pd.read_csv(out / "planning_runs.csv")
+    assert (plan_runs["failed_short_of_goal_rate"] == 0.15).all() and "failed_push_budget_rate" in plan_runs.columns
     plc = pd.read_csv(out / "path_length_change.csv").iloc[0]
     assert plc["change_pct"] == pytest.approx(10.0)
 
@@ -104,8 +106,8 @@ def test_report_from_recorded_sweep(tracker: tr.Tracker, tmp_path: Path) -> None
 
 def test_report_for_unknown_sweep_names_the_known_ones(tracker: tr.Tracker) -> None:
     _record_sweep(tracker)
-    with pytest.raises(reports.ConfigError, match="no sweep 'nope'.*rep"):
-        reports.collect(tracker, "nope")
+    with pytest.raises(ConfigError, match="no sweep 'nope'.*rep"):
+        runs.collect(tracker, "nope")
 
 
 # --- data efficiency and the reproduction table on a synthetic store (issue 9) -------------------
@@ -144,9 +146,9 @@ def _record_paper_like(t: tr.Tracker) -> None:
 
 def test_first_size_reaching_reads_the_curve_at_measured_sizes() -> None:
     ns = np.array(N10)
-    assert reports.first_size_reaching(ns, np.array(CROSSES_AT_60), 0.05) == 60.0
-    assert math.isnan(reports.first_size_reaching(ns, np.array(NEVER), 0.05))
-    assert reports.budget_to_reach(ns, np.array(CROSSES_AT_60), 0.05) == pytest.approx(50 + 10 * 0.01 / 0.012)
+    assert analysis.first_size_reaching(ns, np.array(CROSSES_AT_60), 0.05) == 60.0
+    assert math.isnan(analysis.first_size_reaching(ns, np.array(NEVER), 0.05))
+    assert analysis.budget_to_reach(ns, np.array(CROSSES_AT_60), 0.05) == pytest.approx(50 + 10 * 0.01 / 0.012)
 
 
 def test_data_efficiency_and_reproduction_table_from_a_synthetic_store(tracker: tr.Tracker, tmp_path: Path) -> None:

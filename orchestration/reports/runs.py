@@ -1,0 +1,77 @@
+"""A sweep's finished runs read back from the MLflow store as tidy frames: the learning curves
+(every stepped metric of every learning run), the physics baselines, the planning cells, and the
+failed cells with their errors. The newest finished run per cell key counts; superseded runs
+(an older config of a cell that finished again) never do."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import pandas as pd
+
+from components.config import ConfigError
+from components.metrics import FAILURE_METRICS, LEARN_METRICS, PLAN_METRICS  # the names logged, read back
+from orchestration.store import tracking as tr
+from orchestration.store.runs import CellKind, RunStatus
+
+PLAN_KEYS = ["task", "loop", "protocol", "sampler", "model", "strategy", "data_size", "repetition"]
+
+
+@dataclass
+class SweepRecords:
+    """Everything the report needs, as tidy frames."""
+
+    sweep: str
+    learning: pd.DataFrame  # object, model, strategy, seed, n_labelled, test_se2, test_position, test_rotation
+    baseline: pd.DataFrame  # object, test_se2, test_position, test_rotation
+    planning: pd.DataFrame  # PLAN_KEYS + PLAN_METRICS
+    failed: pd.DataFrame  # key, error
+    parent_run_id: str | None
+
+
+def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
+    """Read a sweep's finished child runs (the newest per cell key) from the store."""
+    client = tracker.client
+    exp = client.get_experiment_by_name(sweep)
+    if exp is None:
+        known = [e.name for e in client.search_experiments()]
+        raise ConfigError(f"no sweep {sweep!r} in the tracking store {tracker.uri}; sweeps there: {', '.join(known) or '(none)'}")
+    parents = client.search_runs([exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'sweep'")
+    parent_id = parents[0].info.run_id if parents else None
+    newest: dict[str, tr.RunRow] = {}
+    failed_rows = []
+    for r in tracker.runs(exp.experiment_id, f"tags.`{tr.TAG_ROLE}` = 'cell'"):
+        key = r.tags.get(tr.TAG_CELL_KEY)
+        if key is None or r.tags.get(tr.TAG_SUPERSEDED):
+            continue
+        if r.status == RunStatus.FINISHED:
+            newest[key] = r
+        elif r.status == RunStatus.FAILED:
+            failed_rows.append({"key": key, "error": r.tags.get(tr.TAG_ERROR, "")[-300:]})
+    learn_rows, base_rows, plan_rows = [], [], []
+    for r in newest.values():
+        kind = r.tags.get(tr.TAG_CELL_KIND)
+        p = r.params
+        if kind == CellKind.LEARN:
+            hist = {m: dict(tracker.metric_history(r.run_id, m)) for m in LEARN_METRICS}
+            for n in sorted(hist["test_se2"]):
+                learn_rows.append({"object": p["object"], "model": p["model"], "strategy": p["strategy"],
+                                   "seed": int(p["seed"]), "n_labelled": int(n),
+                                   **{m: hist[m].get(n, math.nan) for m in LEARN_METRICS}})
+        elif kind == CellKind.BASELINE:
+            base_rows.append({"object": p["object"], **{m: r.metrics.get(m, math.nan) for m in LEARN_METRICS}})
+        elif kind == CellKind.PLAN:
+            # runs recorded before the protocol was an option were bounded by construction
+            plan_rows.append({"task": p["task"], "loop": "closed" if p.get("closed_loop") == "True" else "open",
+                              "protocol": p.get("plan_failures", "bounded"), "sampler": p["sampler"],
+                              "model": p["model"], "strategy": p["strategy"], "data_size": int(p["data_size"]),
+                              "repetition": int(p["repetition"]),
+                              **{m: r.metrics.get(m, math.nan) for m in PLAN_METRICS + FAILURE_METRICS}})
+    failed = pd.DataFrame(failed_rows, columns=["key", "error"])
+    failed = failed[~failed["key"].isin(newest.keys())] if len(failed) else failed
+    return SweepRecords(sweep, pd.DataFrame(learn_rows, columns=["object", "model", "strategy", "seed", "n_labelled",
+                                                                 *LEARN_METRICS]),
+                        pd.DataFrame(base_rows, columns=["object", *LEARN_METRICS]),
+                        pd.DataFrame(plan_rows, columns=[*PLAN_KEYS, *PLAN_METRICS, *FAILURE_METRICS]),
+                        failed.drop_duplicates("key", keep="last"), parent_id)
