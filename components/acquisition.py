@@ -242,8 +242,8 @@ def posterior_row_sq(um: UncertaintyModel, fp: Factors, vp: torch.Tensor, vt: to
     return row_sq
 
 
-def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, mode: str = "forward_backward",
-          oversample: float = 2.0) -> np.ndarray:
+def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, mode: str = OPTIONS["bait"]["mode"],
+          oversample: float = OPTIONS["bait"]["oversample"]) -> np.ndarray:
     """Minimize Σ_{u ∈ train ∪ pool} k[train ∪ S](u, u) over batches S (see module docstring).
 
     With K = k_T (the train-posterior kernel) and the selected points' conditioning kept as

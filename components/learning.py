@@ -35,8 +35,8 @@ class AcquisitionOptions(StrictModel):
     `learning.options.*`; `LearningConfig` inherits them, so each is defined once."""
 
     sigma: Annotated[float, Field(gt=0)] = SIGMA  # σ_d, the GP noise of the NTK posterior
-    bait_mode: Literal["forward_backward", "forward"] = "forward_backward"
-    bait_oversample: Annotated[float, Field(ge=1)] = 2.0
+    bait_mode: Literal["forward_backward", "forward"] = acq.OPTIONS["bait"]["mode"]  # BAIT's defaults are acquisition's
+    bait_oversample: Annotated[float, Field(ge=1)] = acq.OPTIONS["bait"]["oversample"]
 
 
 class LearningConfig(AcquisitionOptions):

@@ -12,7 +12,14 @@ from components.method import Method
 
 RESULTS_DIR = REPO_ROOT / "results"
 MLFLOW_DB = RESULTS_DIR / "mlflow.db"
-MLFLOW_ARTIFACTS = RESULTS_DIR / "mlartifacts"
+
+
+def mlflow_artifacts(db: Path) -> Path:
+    """Where an embedded (sqlite) MLflow store keeps its artifacts: `mlartifacts/` beside its file."""
+    return db.parent / "mlartifacts"
+
+
+MLFLOW_ARTIFACTS = mlflow_artifacts(MLFLOW_DB)
 DATASETS_DIR = RESULTS_DIR / "datasets"
 
 
