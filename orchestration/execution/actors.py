@@ -1,5 +1,6 @@
 """Actor classes: thin holders of state that call components. They run unchanged in-process
-(`local` backend) or as Ray actors, so they take and return plain picklable data."""
+(`local` backend) or as Ray actors, so they take and return plain picklable data: the typed
+requests and replies of `orchestration.execution.requests`."""
 
 from __future__ import annotations
 
@@ -11,9 +12,17 @@ import numpy as np
 from components.objects import ObjectConfig
 from components.outcomes import Status
 from components.scene import ObstacleConfig, TableConfig
+from orchestration.execution.requests import DatasetRow, PushBatch
 
 
-def push_row(push_id: int, r: Any) -> dict[str, Any]:
+class Worker:
+    """What every actor answers: its process id (the runtime waits for it to see an actor run)."""
+
+    def pid(self) -> int:
+        return os.getpid()
+
+
+def push_row(push_id: int, r: Any) -> DatasetRow:
     """One dataset row (components.dataset columns) from a PushResult; effect NaN unless ok."""
     ok = r.status == Status.OK
     d = r.delta if ok else np.full(3, np.nan)
@@ -26,7 +35,7 @@ def push_row(push_id: int, r: Any) -> dict[str, Any]:
     }
 
 
-class SimulatorActor:
+class SimulatorActor(Worker):
     """Holds one PushSimulator (one MjModel + MjData) and labels pushes with it."""
 
     def __init__(self, obj: dict, table: dict | None = None, obstacles: list[dict] | None = None,
@@ -40,15 +49,6 @@ class SimulatorActor:
             SimConfig.model_validate(sim or {}),
         )
 
-    def pid(self) -> int:
-        return os.getpid()
-
-    def run_pushes(self, push_ids: list[int], pushes: np.ndarray, starts: np.ndarray) -> list[dict[str, Any]]:
-        """Simulate pushes[i] from starts[i]; one dataset row per push id."""
-        return [push_row(i, self.sim.push(s, u)) for i, u, s in zip(push_ids, pushes, starts)]
-
-    def push(self, start_pose: np.ndarray, u: np.ndarray) -> Any:
-        return self.sim.push(start_pose, u)
-
-    def execute_sequence(self, start_pose: np.ndarray, pushes: np.ndarray) -> Any:
-        return self.sim.execute_sequence(start_pose, pushes)
+    def run_pushes(self, batch: PushBatch) -> list[DatasetRow]:
+        """Simulate each push of the batch from its start pose; one dataset row per push id."""
+        return [push_row(i, self.sim.push(s, u)) for i, u, s in zip(batch.push_ids, batch.pushes, batch.starts)]

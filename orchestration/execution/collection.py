@@ -7,8 +7,8 @@ Guarantees, and how:
   interrupted run loses at most the shards in flight; re-running the same command skips the
   push ids already on disk and merges everything into OUT (then removes the shards).
 - A worker that dies mid-shard returns nothing for that shard: the shard is resubmitted to a
-  restarted actor, and a shard is only ever written whole, so every push id appears exactly
-  once (the merge checks it).
+  restarted actor after the pause of the one restart policy (`WorkerPool.fault`), and a shard
+  is only ever written whole, so every push id appears exactly once (the merge checks it).
 - A file or shard folder made with another object, seed or settings is never appended to.
 """
 
@@ -18,6 +18,7 @@ import json
 import math
 import shutil
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -35,9 +36,9 @@ from components.objects import ObjectConfig
 from components.scene import TableConfig
 from components.simulation.config import SimConfig
 from orchestration.execution.actors import SimulatorActor
-from orchestration.execution.runtime import NoCapacityError, Runtime
-
-MAX_RESTARTS_PER_SHARD = 3
+from orchestration.execution.pool import SIMULATOR, WorkerKind, WorkerPool
+from orchestration.execution.requests import DatasetRow, PushBatch
+from orchestration.execution.runtime import Call, NoCapacityError, Runtime
 
 
 class CollectError(UserError):
@@ -209,85 +210,91 @@ def collect(
     (job.shard_dir / "manifest.json").write_text(json.dumps(identity(job), sort_keys=True, indent=1))
     chunks = [todo[k : k + job.shard_size] for k in range(0, len(todo), job.shard_size)]
     queue = list(range(len(chunks)))
-    restarts_of = {k: 0 for k in queue}
+    not_before: dict[int, float] = {}  # shard -> when its retry may start (after a worker death)
     # one CPU per simulator actor: more actors than free CPUs would wait for resources forever
     free = max(1, runtime.available_cpus)
     if workers is not None and workers > free:
         print(f"collect: {workers} workers asked, {free} CPUs free; using {free}", file=sys.stderr)
     n_workers = max(1, min(workers or free, free, len(chunks)))
-    ctor = (job.obj.model_dump(mode="json"), job.table.model_dump(mode="json"), [], job.sim.model_dump(mode="json"))
-    actors = [runtime.start_actor(SimulatorActor, *ctor, num_cpus=1) for _ in range(n_workers)]
-    mine = list(actors)  # every actor this job started (restarts included), to stop them at the end
-    pids = {a.id: runtime.call(a, "pid") for a in actors}  # (all started at once: they load in parallel)
-    in_flight: dict[Any, Any] = {}
-
-    def submit(actor: Any) -> None:
-        k = queue.pop(0)
-        ids = chunks[k]
-        pushes, starts = push_plan(job, ids)
-        call = runtime.submit(actor, "run_pushes", ids.tolist(), pushes, starts, tag=k)
-        in_flight[call] = k
-
+    pool = WorkerPool(runtime)
+    ctor: tuple[Any, ...] = (job.obj.model_dump(mode="json"), job.table.model_dump(mode="json"), [],
+                             job.sim.model_dump(mode="json"))
+    pool.add_kind(WorkerKind(SIMULATOR, SimulatorActor, ctor, limit=n_workers))
+    in_flight: dict[Call[list[DatasetRow]], int] = {}
     bar = tqdm(total=job.n, initial=len(done), unit="push", desc=f"collect {job.obj.name}", disable=not progress,
                smoothing=0.1)
-    restarts = written = n_new = 0
+    written = n_new = 0
+    pids: dict[int, int] = {}
+
+    def submit_ready() -> None:
+        """Give each idle simulator the next shard whose pause (if any) is over."""
+        now = time.monotonic()
+        for actor in list(pool.idle[SIMULATOR]):
+            k = next((k for k in queue if not_before.get(k, 0.0) <= now), None)
+            if k is None:
+                return
+            queue.remove(k)
+            ids = chunks[k]
+            pushes, starts = push_plan(job, ids)
+            in_flight[pool.run(actor, SimulatorActor.run_pushes, PushBatch(ids.tolist(), pushes, starts))] = k
+
     try:
-        for a in actors:
-            if queue:
-                submit(a)
-        while in_flight:
-            result = next(iter(runtime.as_completed(list(in_flight))))
+        for a in pool.start(SIMULATOR, n_workers):  # all at once: they load in parallel
+            pids[a.id] = int(a.pid or 0)
+        while queue or in_flight:
+            submit_ready()
+            if not in_flight:  # every shard left waits for its pause after a worker death
+                time.sleep(max(0.0, min(not_before.get(k, 0.0) for k in queue) - time.monotonic()))
+                continue
+            now = time.monotonic()
+            paused = [not_before[k] - now for k in queue if not_before.get(k, 0.0) > now]
+            try:  # wake up when a paused shard may start on an idle worker
+                result = pool.wait(in_flight, timeout=min(paused) if paused and pool.idle[SIMULATOR] else None)
+            except TimeoutError:
+                continue
             k = in_flight.pop(result.call)
             actor = result.call.actor
             if result.actor_died:
-                restarts_of[k] += 1
-                restarts += 1
-                if restarts_of[k] > MAX_RESTARTS_PER_SHARD:
-                    raise RuntimeError(f"shard {k} lost its worker {restarts_of[k]} times; giving up") from result.error
+                retry = pool.fault(("shard", k), result)
+                if retry is None:
+                    raise RuntimeError(f"shard {k} lost its worker {pool.faults.of(('shard', k))} times; giving up") \
+                        from result.error
                 queue.insert(0, k)  # redo the whole shard: nothing of it was written
-                runtime.kill(actor)
-                live = [a for a in mine if a.alive]
+                not_before[k] = retry.not_before
                 # replace it only if the cluster still has a CPU for it (a lost node has none: a
                 # replacement would wait for it forever); the live workers take over its shards
-                replaced = None
+                live = pool.live(SIMULATOR)
                 if not live or len(live) < runtime.num_cpus:
                     try:
-                        replaced = runtime.restart(actor)
+                        fresh = pool.acquire(SIMULATOR)
+                        pool.release(fresh)
+                        pids[fresh.id] = int(fresh.pid or 0)
+                        bar.set_postfix_str(f"restarted a dead worker ({pool.restarts})")
                     except NoCapacityError:
                         if not live:
                             raise
-                if replaced is not None:
-                    actor = replaced
-                    mine.append(actor)
-                    pids[actor.id] = actor.pid
-                    bar.set_postfix_str(f"restarted a dead worker ({restarts})")
+                        bar.set_postfix_str(f"lost a worker ({pool.restarts}); {len(live)} left")
                 else:
-                    bar.set_postfix_str(f"lost a worker ({restarts}); {len(live)} left")
-                    for a in live:  # a live worker left idle by an earlier loss takes the shard
-                        if queue and not any(c.actor is a for c in in_flight):
-                            submit(a)
-                    continue
-            elif result.error is not None:
-                raise result.error
-            else:
-                rows = pd.DataFrame(result.value)
-                dataset.check_frame(rows, f"shard {k}")
-                ids = chunks[k]
-                dataset.write(rows, job.shard_dir / f"shard-{int(ids[0]):07d}-{int(ids[-1]):07d}.parquet")
-                written += 1
-                n_new += len(rows)
-                bar.update(len(rows))
-                if on_shard is not None:
-                    on_shard({"actor": actor, "actor_pids": dict(pids), "shards_done": written})
-                if max_shards is not None and written >= max_shards:
-                    return _report(job, None, n_new, restarts, written)
-            if queue and actor.alive:
-                submit(actor)
+                    bar.set_postfix_str(f"lost a worker ({pool.restarts}); {len(live)} left")
+                continue
+            if result.error is not None or result.value is None:
+                raise result.error or RuntimeError(f"shard {k} came back empty")
+            rows = pd.DataFrame(result.value)
+            dataset.check_frame(rows, f"shard {k}")
+            ids = chunks[k]
+            dataset.write(rows, job.shard_dir / f"shard-{int(ids[0]):07d}-{int(ids[-1]):07d}.parquet")
+            written += 1
+            n_new += len(rows)
+            bar.update(len(rows))
+            pool.release(actor)
+            if on_shard is not None:
+                on_shard({"actor": actor, "actor_pids": dict(pids), "shards_done": written})
+            if max_shards is not None and written >= max_shards:
+                return _report(job, None, n_new, pool.restarts, written)
     finally:
         bar.close()
-        for a in mine:  # only ours: the runtime may hold other actors (a sweep driver's)
-            runtime.kill(a)
-
+        pool.shutdown()  # only ours: the runtime may hold other actors (a sweep driver's)
+    restarts = pool.restarts
     final, shards = _done_ids(job)
     df = _merge(job, final, shards)
     shutil.rmtree(job.shard_dir)

@@ -16,7 +16,6 @@ from their records, never labelled again — no label is lost or counted twice.
 from __future__ import annotations
 
 import io
-import os
 import time
 from typing import Any
 
@@ -24,6 +23,17 @@ import numpy as np
 
 from components.errors import ActivePusherError
 from components.records import RoundRecord
+from orchestration.execution.actors import SimulatorActor, Worker
+from orchestration.execution.requests import (
+    BaselineReply,
+    BaselineRequest,
+    DatasetRow,
+    LearnReply,
+    LearnRequest,
+    ObjectData,
+    PushBatch,
+)
+from orchestration.execution.runtime import Actor, Runtime
 
 
 def _torch_threads(n: int) -> None:
@@ -46,71 +56,53 @@ def payload_from_bytes(blob: bytes) -> dict[str, Any]:
     return torch.load(io.BytesIO(blob), weights_only=True, map_location="cpu")
 
 
-class LearnerActor:
-    """One worker process that runs learning (and physics-baseline) cells one at a time.
+class LearnerActor(Worker):
+    """One worker process that runs learning (and physics-baseline) cells, a round per call.
 
-    The driver ships an object's arrays with the first cell on that object and the actor
-    keeps them, so later cells on the same object do not ship the pool again.
+    The object's arrays arrive with every call as a reference into the runtime's object store
+    (put there once by the pool), so the actor holds nothing between calls but its torch setup.
     """
 
     def __init__(self, torch_threads: int = 1):
         _torch_threads(torch_threads)
-        self._data: dict[str, dict[str, Any]] = {}
 
-    def pid(self) -> int:
-        return os.getpid()
-
-    def _take(self, cfg: dict[str, Any], data: dict[str, Any] | None) -> dict[str, Any]:
-        if data is not None:
-            self._data[cfg["object"]] = data
-        return self._data[cfg["object"]]
-
-    def run_baseline(self, cfg: dict[str, Any], data: dict[str, Any] | None = None) -> dict[str, Any]:
+    def run_baseline(self, req: BaselineRequest, data: ObjectData) -> BaselineReply:
         """Score the analytical model on the object's test set."""
         from components.metrics import test_errors
         from components.models import build_model, predict
-        from orchestration.sweep.config import model_config
 
-        d = self._take(cfg, data)
-        model = build_model("physics", d["size_xy"], model_config(cfg.get("model_config") or {}))
-        return {"metrics": test_errors(predict(model, d["test_u"]), d["test_y"])}
+        model = build_model("physics", data.size_xy, req.physics)
+        return BaselineReply(test_errors(predict(model, data.test_u), data.test_y))
 
-    def run_learning(self, cfg: dict[str, Any], data: dict[str, Any] | None = None,
-                     resume: list[RoundRecord] | None = None, upto: int | None = None,
-                     sims: list[Any] | None = None, backend: str = "local") -> dict[str, Any]:
-        """Rounds len(resume) … upto of one active-learning run (`components.learning.run`).
+    def run_learning(self, req: LearnRequest, data: ObjectData) -> LearnReply:
+        """Rounds len(req.resume) … req.last_round of one active-learning run (`components.learning.run`).
 
         The driver calls this a round at a time with the records it already holds as `resume`:
         each round's record reaches the driver (and disk, and MLflow) as soon as it exists, and a
         learner that dies costs only the round in flight — earlier labels are replayed, never
         asked for again. Checkpoints travel as bytes (torch.save of the payload). With live
-        labels, `sims` are the simulator `Actor`s the driver's runtime started, called through
-        the `backend` runtime (`orchestration.execution.runtime.attach`).
+        labels, `req.simulators` are the simulator `Actor`s the driver's runtime started, called
+        through the `req.backend` runtime (`orchestration.execution.runtime.attach`).
         """
         from components import learning
-        from orchestration.sweep.config import learning_config_from
 
-        d = self._take(cfg, data)
-        lc = learning_config_from(cfg)
-        upto = lc.rounds if upto is None else min(int(upto), lc.rounds)
-        lc = lc.model_copy(update={"rounds": upto})
-        prior = [r.for_learner() for r in resume or []]  # RoundRecords → the plain records learning.run replays
+        lc = req.learning.model_copy(update={"rounds": req.last_round})
+        prior = [r.for_learner() for r in req.resume]  # RoundRecords → the plain records learning.run replays
         if prior and isinstance(prior[-1].get("checkpoint"), (bytes, bytearray)):
             prior[-1]["checkpoint"] = payload_from_bytes(prior[-1]["checkpoint"])
-        labeller: Any = d["pool_y"]
+        labeller: Any = data.pool_y
         live = None
-        if cfg.get("labels") == "simulator":
+        if req.live:
             from orchestration.execution.runtime import attach
 
-            live = labeller = SimulatorLabeller(attach(backend), sims or [], d)
+            live = labeller = SimulatorLabeller(attach(req.backend), list(req.simulators), data)
         t0 = time.perf_counter()
-        records = learning.run(d["pool_u"], labeller, d["test_u"], d["test_y"], kind=cfg["model"],
-                               strategy=cfg["strategy"], size_xy=d["size_xy"], object_name=cfg["object"],
-                               config=lc, seed=int(cfg["seed"]), resume=prior)
+        records = learning.run(data.pool_u, labeller, data.test_u, data.test_y, kind=req.model,
+                               strategy=req.strategy, size_xy=data.size_xy, object_name=req.object,
+                               config=lc, seed=req.seed, resume=prior)
         new = [RoundRecord.from_dict(rec, checkpoint=payload_bytes(rec["checkpoint"])) for rec in records[len(prior):]]
-        return {"rounds": new, "seconds": time.perf_counter() - t0,
-                "live_labels": live.labelled if live is not None else 0,
-                "live_statuses": live.statuses if live is not None else {}}
+        return LearnReply(new, time.perf_counter() - t0, live.labelled if live is not None else 0,
+                          dict(live.statuses) if live is not None else {})
 
 
 class LabellerLostError(ActivePusherError, RuntimeError):
@@ -128,12 +120,12 @@ class SimulatorLabeller:
     labels delivered, so the driver can check none was lost or doubled.
     """
 
-    def __init__(self, rt: Any, sims: list[Any], data: dict[str, Any]):
+    def __init__(self, rt: Runtime, sims: list[Actor[SimulatorActor]], data: ObjectData):
         if not sims:
             raise ValueError("live labelling needs at least one simulator actor")
         self.rt = rt
         self.sims = list(sims)
-        self.pool_u, self.pool_start, self.pool_push_id = data["pool_u"], data["pool_start"], data["pool_push_id"]
+        self.pool_u, self.pool_start, self.pool_push_id = data.pool_u, data.pool_start, data.pool_push_id
         self._index = {row.tobytes(): i for i, row in enumerate(np.ascontiguousarray(self.pool_u))}
         self.labelled = 0
         self.statuses: dict[str, int] = {}
@@ -147,15 +139,17 @@ class SimulatorLabeller:
     def __call__(self, u: np.ndarray) -> np.ndarray:
         idx = self._indices(u)
         parts = [p for p in np.array_split(idx, min(len(self.sims), max(1, len(idx)))) if len(p)]
-        calls = [self.rt.submit(self.sims[k % len(self.sims)], "run_pushes", self.pool_push_id[p].tolist(),
-                                self.pool_u[p], self.pool_start[p], tag=k) for k, p in enumerate(parts)]
-        got: dict[int, list[dict[str, Any]]] = {}
+        calls = [self.rt.submit(self.sims[k % len(self.sims)], SimulatorActor.run_pushes,
+                                PushBatch(self.pool_push_id[p].tolist(), self.pool_u[p], self.pool_start[p]))
+                 for k, p in enumerate(parts)]
+        part_of = {c.id: k for k, c in enumerate(calls)}
+        got: dict[int, list[DatasetRow]] = {}
         for done in self.rt.as_completed(calls):
             if done.actor_died:
                 raise LabellerLostError(f"a simulator actor died while labelling: {done.error}") from None
-            if done.error is not None:
-                raise done.error
-            got[done.call.tag] = done.value
+            if done.error is not None or done.value is None:
+                raise done.error or RuntimeError("a simulator returned nothing")
+            got[part_of[done.call.id]] = done.value
         rows = [r for k in range(len(calls)) for r in got[k]]  # in the order asked
         if len(rows) != len(idx):
             raise RuntimeError(f"asked for {len(idx)} labels, got {len(rows)}")

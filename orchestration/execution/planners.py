@@ -20,62 +20,58 @@ from typing import Any
 import numpy as np
 
 from components.dataset import DatasetMeta
+from components.simulation.config import SimConfig
+from orchestration.execution.actors import Worker
+from orchestration.execution.requests import PlanReply, PlanRequest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
-class PlannerActor:
+class PlannerActor(Worker):
     def __init__(self, torch_threads: int = 1):
         import torch
 
         torch.set_num_threads(max(1, int(torch_threads)))
 
-    def pid(self) -> int:
-        return os.getpid()
-
-    def run_plan(self, cfg: dict[str, Any], checkpoint: bytes, train_u: np.ndarray,
-                 dataset_meta: DatasetMeta | None = None, figures: int = 4) -> dict[str, Any]:
-        """Plan and execute `cfg['problems']` problems; figures for the first `figures` of them.
-        Returns {"records": [ProblemRecord …] (typed, figure paths dropped), "files": {name: bytes}}.
+    def run_plan(self, req: PlanRequest) -> PlanReply:
+        """Plan and execute `req.problems` problems; figures for the first `req.figures` of them.
         The plans run under the physics the model's dataset was collected with
-        (`dataset_meta`), checked first against the sweep's `data.simulation`."""
+        (`req.dataset_meta`), checked first against the sweep's `data.simulation`."""
         from components.evaluation import check_model_object, plan_and_evaluate
         from components.models import model_from_payload
+        from components.planning.tasks import Task
         from orchestration.execution.learners import payload_from_bytes
-        from orchestration.sweep.config import task_from_cell
 
-        task = task_from_cell(cfg)
-        model, meta = model_from_payload(payload_from_bytes(checkpoint))
+        task = Task(req.task_config)
+        model, meta = model_from_payload(payload_from_bytes(req.checkpoint))
         check_model_object(task, meta, model)
-        physics = check_physics(cfg, dataset_meta, task)
+        physics = check_physics(req.simulation, req.dataset_meta, task, req.learn_cell)
         files: dict[str, bytes] = {}
         with tempfile.TemporaryDirectory() as tmp:
-            n = int(cfg["problems"])
-            k = min(n, figures)
-            starts = task.problems(n, int(cfg["problem_seed"]))
+            k = min(req.problems, req.figures)
+            starts = task.problems(req.problems, req.problem_seed)
             # the first k problems with figures, the rest without (plan_and_evaluate seeds problem i by (seed, i)
             # only through its index, so split runs would reseed: run them all at once, then drop surplus figures)
-            records = plan_and_evaluate(task, model, np.asarray(train_u), cfg["sampler"], starts,
-                                        seed=int(cfg["problem_seed"]), closed_loop=bool(cfg["closed_loop"]),
+            records = plan_and_evaluate(task, model, np.asarray(req.train_u), req.sampler, starts,
+                                        seed=req.problem_seed, closed_loop=req.closed_loop,
                                         world="sim", figures_dir=tmp if k else None, physics=physics)
             for rec in records:
                 if rec.figure and rec.problem < k:
                     files[f"figures/{Path(rec.figure).name}"] = Path(rec.figure).read_bytes()
-        return {"records": [rec.with_figure(None) for rec in records], "files": files}
+        return PlanReply([rec.with_figure(None) for rec in records], files)
 
 
-def check_physics(cfg: dict[str, Any], dataset_meta: DatasetMeta | Mapping[str, Any] | None, task: Any) -> Any:
+def check_physics(want: SimConfig, dataset_meta: DatasetMeta | Mapping[str, Any] | None, task: Any,
+                  learn_cell: str = "this cell") -> Any:
     """The physics to execute under: the dataset's (object and SimConfig), which must equal the
-    sweep's resolved `data.simulation`; a ConfigError when they differ or the dataset has none."""
+    sweep's resolved `data.simulation` (`want`); a ConfigError when they differ or the dataset has none."""
     from components.config import ConfigError
     from components.evaluation import dataset_physics
-    from orchestration.sweep.config import simulation_config
 
-    physics = dataset_physics(dataset_meta, task, source=f"the dataset of {cfg.get('learn_cell', 'this cell')}")
-    want = simulation_config(cfg.get("simulation") or {})
+    physics = dataset_physics(dataset_meta, task, source=f"the dataset of {learn_cell}")
     if physics.sim != want:
         diff = sorted(k for k, v in want.model_dump().items() if physics.sim.model_dump()[k] != v)
-        raise ConfigError(f"the dataset of {cfg.get('learn_cell')} was collected with other simulator settings than "
+        raise ConfigError(f"the dataset of {learn_cell} was collected with other simulator settings than "
                           f"the sweep's data.simulation (differs in: {', '.join(diff)}): executions would run under "
                           "other physics than the model learned")
     return physics

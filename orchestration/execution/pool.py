@@ -1,117 +1,211 @@
-"""The driver's worker actors and their CPU slots: learners, planners and (for live labels)
-simulators, sized so none of them starves the others.
+"""The one worker pool: actors within the cluster's CPUs, and the one restart policy for the
+work they hold. Collection (simulators), learning and baselines (learners), planning (planners)
+and live labelling (simulators reserved for learners) all run through it.
 
 Every worker actor holds one logical CPU. Ray would queue an actor that finds no free CPU
 behind idle actors forever, so the pool keeps the number of live actors within the cluster's
-CPUs itself: simulators for live labelling are reserved first (learners block on them), the
-remaining slots go to learners and planners, and an idle actor of one kind is released when
-another kind needs its CPU. Learning cells are preferred by the driver (planning needs them).
+CPUs itself (read live: a lost node shrinks the pool, an added one grows it): simulators for
+live labelling are reserved first (learners block on them), the remaining slots go to the
+other kinds, and an idle actor of one kind is released when another kind needs its CPU.
 
-The pool only runs what it is given: the driver decides which cell runs and hands over its
-inputs (an object's arrays, a checkpoint); the pool returns calls, and the driver reads their
-results. An object's arrays go into the runtime's object store once (`Runtime.put`, `ray.put` on
-Ray) and every learner call gets the reference, instead of the pool tracking which learner holds
-which object. `cell_result` turns a finished worker's value into what the driver records.
+A worker that dies is forgotten (`lost`), and the work it held is a fault of that unit of work
+under the pool's `RestartPolicy` (`fault`): retried after a pause, failed only after its own
+repeated faults. The pool runs what it is given and decides nothing about cells: the caller
+(collection, the sweep driver) says which work runs next and reads the replies.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import dataclasses
+from collections.abc import Callable, Hashable, Iterable
+from dataclasses import dataclass
+from typing import Any, Concatenate, ParamSpec, TypeVar
 
-import numpy as np
-import pandas as pd
-
-from components.metrics import labelled_count, learning_metrics, plan_metrics
-from components.records import CellResult, RoundRecord
+from components.simulation.config import SimConfig
+from orchestration.execution.actors import SimulatorActor
 from orchestration.execution.learners import LearnerActor
 from orchestration.execution.planners import PlannerActor
-from orchestration.sweep.cells import Cell
+from orchestration.execution.requests import (
+    BaselineReply,
+    BaselineRequest,
+    LearnReply,
+    LearnRequest,
+    ObjectData,
+    PlanReply,
+    PlanRequest,
+    WorkRequest,
+)
+from orchestration.execution.restart import DEFAULT_POLICY, Faults, RestartPolicy, Retry
+from orchestration.execution.runtime import Actor, Call, Done, NoCapacityError, Runtime
 
-KIND_ACTOR = {"learn": "learner", "baseline": "learner", "plan": "planner"}
+T = TypeVar("T")
+R = TypeVar("R")
+P = ParamSpec("P")
+
+LEARNER, PLANNER, SIMULATOR = "learner", "planner", "simulator"
+
+
+@dataclass(frozen=True)
+class WorkerKind:
+    """A kind of worker: its class and constructor arguments, and how many may live at once
+    (0: as many as there are slots)."""
+
+    name: str
+    cls: type
+    args: tuple[Any, ...] = ()
+    limit: int = 0
+
+
+def kind_of(request: WorkRequest | type[WorkRequest]) -> str:
+    """The worker kind that runs a request (learners run baselines too)."""
+    t = request if isinstance(request, type) else type(request)
+    return PLANNER if t is PlanRequest else LEARNER
 
 
 class WorkerPool:
-    """Worker actors within the cluster's CPUs. `resources` is the sweep's `resources` section;
-    `live_labels` whether learners label with simulators (whose CPUs are then reserved) and
-    `simulation` the SimConfig values those simulators run with."""
+    """Worker actors of registered kinds within the cluster's CPUs.
 
-    def __init__(self, rt: Any, resources: Any, live_labels: bool = False, simulation: dict[str, Any] | None = None):
+    `live_simulators` CPUs are reserved for the live-labelling simulators of one object at a
+    time (started with `simulation`); `learners`/`planners` cap those kinds (0: no cap)."""
+
+    def __init__(self, rt: Runtime, policy: RestartPolicy = DEFAULT_POLICY, *, torch_threads: int = 1,
+                 learners: int = 0, planners: int = 0, live_simulators: int = 0,
+                 simulation: SimConfig | None = None):
         self.rt = rt
-        res = resources
-        self.threads = res.torch_threads
-        cpus = max(1, int(rt.num_cpus))
-        self.n_sims = (res.simulators or max(1, cpus // 4)) if live_labels else 0
-        self.simulation = dict(simulation or {})
-        self.asked = {"learner": res.learners, "planner": res.planners}
-        self.idle: dict[str, list[Any]] = {"learner": [], "planner": []}
-        self.busy: dict[Any, str] = {}
+        self.policy = policy
+        self.faults = Faults(policy)
+        self.kinds: dict[str, WorkerKind] = {}
+        self.idle: dict[str, list[Actor[Any]]] = {}
+        self.busy: dict[Actor[Any], str] = {}
+        self.n_sims = live_simulators
+        self.simulation = simulation or SimConfig()
         self.data_refs: dict[str, Any] = {}  # object -> its arrays in the runtime's object store
-        self.sims: dict[str, list[Any]] = {}  # object -> its simulator actors (live labels, one object at a time)
-        self.on_object: dict[int, str] = {}  # learner actor id -> object of the cell it runs
+        self.sims: dict[str, list[Actor[SimulatorActor]]] = {}  # object -> its live-labelling simulators
+        self.on_object: dict[int, str] = {}  # learner actor id -> object of the work it runs
+        self.add_kind(WorkerKind(LEARNER, LearnerActor, (torch_threads,), learners))
+        self.add_kind(WorkerKind(PLANNER, PlannerActor, (torch_threads,), planners))
 
-    # ---- slots -----------------------------------------------------------------------------
+    def add_kind(self, kind: WorkerKind) -> None:
+        self.kinds[kind.name] = kind
+        self.idle.setdefault(kind.name, [])
+
+    # ---- slots (all pure: asking never starts or stops an actor) ---------------------------
     @property
     def slots(self) -> int:
-        """Worker slots the cluster has now: read live, so a lost node shrinks the pool (actors
-        asked for beyond the CPUs left would wait for them forever) and an added one grows it."""
+        """Worker slots the cluster has now, besides the live-labelling simulators' CPUs."""
         return max(1, int(self.rt.num_cpus) - self.n_sims)
 
-    def _count(self, kind: str) -> int:
+    def count(self, kind: str) -> int:
         return len(self.idle[kind]) + sum(1 for k in self.busy.values() if k == kind)
 
-    def has_slot(self, cell: Cell) -> bool:
-        kind = KIND_ACTOR[cell.kind]
+    def live(self, kind: str) -> list[Actor[Any]]:
+        return [a for a in self.idle[kind] if a.alive] + [a for a, k in self.busy.items() if k == kind and a.alive]
+
+    def has_slot(self, kind: str, obj: str = "", live: bool = False) -> bool:
+        """Whether work of `kind` (on object `obj`, with live labels) can start now. With live
+        labels, the simulators serve one object at a time: work on another object waits until no
+        learner uses them (the switch itself happens in `submit`)."""
         slots = self.slots
         if len(self.busy) >= slots:
             return False
-        if cell.kind == "learn" and cell.config["labels"] == "simulator":
-            # the simulators' CPUs are reserved for one object at a time: switch only when idle
-            others = [o for o in self.sims if o != cell.config["object"]]
-            if any(self._learning_on(o) for o in others):
-                return False
-            for o in others:
-                self._stop_simulators(o)
+        if live and any(self._learning_on(o) for o in self.sims if o != obj):
+            return False
         if self.idle[kind]:
             return True
-        return self._count(kind) < min(slots, self.asked[kind] or slots)
+        limit = self.kinds[kind].limit
+        return self.count(kind) < min(slots, limit or slots)
 
-    def _actor(self, kind: str) -> Any:
+    # ---- actors --------------------------------------------------------------------------
+    def acquire(self, kind: str) -> Actor[Any]:
+        """An idle actor of `kind`, or a new running one (idle actors of other kinds are stopped
+        to give it their CPU). NoCapacityError when the cluster has no CPU left for it."""
         if self.idle[kind]:
-            return self.idle[kind].pop()
-        slots = self.slots
-        for k in (("planner", "learner") if kind == "learner" else ("learner", "planner")):
-            while self._count("learner") + self._count("planner") >= slots and self.idle[k]:
-                self._kill(self.idle[k].pop())  # give its CPU to the cell that needs it (a lost node: fewer CPUs)
-        cls = LearnerActor if kind == "learner" else PlannerActor
-        return self.rt.start_running(cls, self.threads, num_cpus=1)  # its pid: tests kill workers by it
+            actor = self.idle[kind].pop()
+        else:
+            total = sum(self.count(k) for k in self.kinds)
+            for other in [k for k in self.kinds if k != kind]:
+                while total >= self.slots and self.idle[other]:
+                    self._kill(self.idle[other].pop())
+                    total -= 1
+            k = self.kinds[kind]
+            actor = self.rt.start_running(k.cls, *k.args, num_cpus=1)
+        self.busy[actor] = kind
+        return actor
 
-    def _kill(self, actor: Any) -> None:
-        self.on_object.pop(actor.id, None)
-        self.rt.kill(actor)
+    def start(self, kind: str, n: int) -> list[Actor[Any]]:
+        """Start `n` actors of `kind` at once (they load in parallel) and wait until they run;
+        they are idle, ready for `acquire`."""
+        k = self.kinds[kind]
+        fresh: list[Actor[Any]] = [self.rt.start_actor(k.cls, *k.args, num_cpus=1) for _ in range(n)]
+        for a in fresh:
+            a.pid = self.rt.call(a, self._pid_method(k.cls))
+            self.idle[kind].append(a)
+        return fresh
 
-    def free(self, actor: Any) -> None:
+    @staticmethod
+    def _pid_method(cls: type) -> Callable[[Any], int]:
+        method = getattr(cls, "pid", None)
+        if method is None:
+            raise TypeError(f"{cls.__name__} has no pid() method")
+        return method
+
+    def run(self, actor: Actor[T], method: Callable[Concatenate[T, P], R], *args: P.args,
+            **kwargs: P.kwargs) -> Call[R]:
+        """Call a method of an actor this pool holds (busy until `release`)."""
+        if actor not in self.busy:
+            for kind, idle in self.idle.items():
+                if actor in idle:
+                    idle.remove(actor)
+                    self.busy[actor] = kind
+                    break
+        return self.rt.submit(actor, method, *args, **kwargs)
+
+    def release(self, actor: Actor[Any]) -> None:
+        """The actor's work is done: it is idle again (or forgotten if it died)."""
         kind = self.busy.pop(actor, None)
         if kind is not None and actor.alive:
             self.idle[kind].append(actor)
 
-    def replace(self, actor: Any) -> None:
-        """A dead actor: forget it; a fresh one is made when a cell needs it."""
+    def lost(self, actor: Actor[Any]) -> None:
+        """A dead (or unwanted) actor: stopped and forgotten; a fresh one is made when needed."""
         self.busy.pop(actor, None)
+        for idle in self.idle.values():
+            if actor in idle:
+                idle.remove(actor)
         self._kill(actor)
 
-    def release_idle(self, pending: list[Cell]) -> None:
-        """Release idle actors of a kind no pending cell needs any more."""
-        needed = {KIND_ACTOR[c.kind] for c in pending}
-        for kind in ("learner", "planner"):
+    def fault(self, key: Hashable, done: Done[Any]) -> Retry | None:
+        """The worker of unit `key` died (`done.actor_died`): forget it and count the fault.
+        The Retry says when to redo the unit; None means the unit had too many faults and fails."""
+        self.lost(done.call.actor)
+        return self.faults.record(key)
+
+    @property
+    def restarts(self) -> int:
+        """Faults recorded so far (each one a redo of a unit of work)."""
+        return self.faults.total
+
+    def wait(self, calls: Iterable[Call[R]], timeout: float | None = None) -> Done[R]:
+        """The first of `calls` to finish (TimeoutError after `timeout` s)."""
+        return next(iter(self.rt.as_completed(list(calls), timeout=timeout)))
+
+    def _kill(self, actor: Actor[Any]) -> None:
+        self.on_object.pop(actor.id, None)
+        self.rt.kill(actor)
+
+    def release_idle(self, needed: Iterable[str], learning_on: Iterable[str] = ()) -> None:
+        """Stop idle actors of kinds no pending work needs, and the live simulators of objects
+        no pending or running learning uses."""
+        needed, learning_on = set(needed), set(learning_on)
+        for kind in self.kinds:
             if kind not in needed:
                 while self.idle[kind]:
                     self._kill(self.idle[kind].pop())
-        learning = {c.config["object"] for c in pending if c.kind == "learn"}
-        for obj in [o for o in self.sims if o not in learning and not self._learning_on(o)]:
+        for obj in [o for o in self.sims if o not in learning_on and not self._learning_on(o)]:
             self._stop_simulators(obj)
 
     def _learning_on(self, obj: str) -> bool:
-        return any(k == "learner" and self.on_object.get(a.id) == obj for a, k in self.busy.items())
+        return any(k == LEARNER and self.on_object.get(a.id) == obj for a, k in self.busy.items())
 
     def shutdown(self) -> None:
         for kind in self.idle:
@@ -125,114 +219,70 @@ class WorkerPool:
         self.data_refs.clear()  # lets the object store free the arrays
 
     # ---- live-labelling simulators ----------------------------------------------------------
-    def simulators(self, obj: str) -> list[Any]:
+    def simulators(self, obj: str) -> list[Actor[SimulatorActor]]:
         """The object's simulator actors for live labels (started on first use)."""
         if obj not in self.sims:
             from components.objects import load_object
-            from orchestration.execution.actors import SimulatorActor
 
-            ctor = (load_object(obj).model_dump(mode="json"), None, None, self.simulation)
+            ctor = (load_object(obj).model_dump(mode="json"), None, None, self.simulation.model_dump(mode="json"))
             self.sims[obj] = [self.rt.start_running(SimulatorActor, *ctor, num_cpus=1) for _ in range(self.n_sims)]
         return self.sims[obj]
 
     def restart_simulators(self, obj: str) -> None:
-        """After a simulator died mid-label: replace the dead ones (a round is then redone)."""
+        """After a simulator died mid-label: replace the dead ones (the round is then redone)."""
         fresh = []
         for a in self.sims.get(obj, []):
             alive = a.alive
             if alive:
                 try:
-                    self.rt.call(a, "pid")
+                    self.rt.call(a, SimulatorActor.pid)
                 except Exception:  # noqa: BLE001 - any failure means it is gone
                     alive = False
-            if alive:
-                fresh.append(a)
-            else:
-                fresh.append(self.rt.restart(a))
+            fresh.append(a if alive else self.rt.restart(a))
         self.sims[obj] = fresh
 
     def _stop_simulators(self, obj: str) -> None:
         for a in self.sims.pop(obj, []):
             self.rt.kill(a)
 
-    # ---- cells ----------------------------------------------------------------------------
-    def submit(self, cell: Cell, inputs: dict[str, Any], records: list[RoundRecord] | None = None,
-               actor: Any = None) -> tuple[Any, Any]:
-        """Start a cell (or, for learning, its next round) on a free actor or on `actor`.
-
-        `inputs` come from the driver: {"data": the object's arrays} for learning and baseline
-        cells, {"checkpoint", "train_u", "dataset_meta"} for planning cells."""
-        kind = KIND_ACTOR[cell.kind]
+    # ---- the sweep's work -------------------------------------------------------------------
+    def submit(self, request: WorkRequest, data: ObjectData | None = None,
+               actor: Actor[Any] | None = None) -> tuple[Call[Any], Actor[Any]]:
+        """Start a request on a free actor of its kind (or on `actor`, which keeps running the
+        same learning cell). Learning and baseline requests need their object's `data`: it goes
+        into the runtime's object store once, and every call gets the reference."""
+        kind = kind_of(request)
+        if isinstance(request, LearnRequest) and request.live:
+            for other in [o for o in self.sims if o != request.object]:
+                self._stop_simulators(other)  # the live simulators move to this object (has_slot said they are free)
         if actor is None or not actor.alive:
-            actor = self._actor(kind)
-        self.busy[actor] = kind
-        c = cell.config
-        if kind == "learner":
-            obj = c["object"]
-            if obj not in self.data_refs:  # into the object store once; every learner reads it from there
-                self.data_refs[obj] = self.rt.put(inputs["data"])
-            data = self.data_refs[obj]
-            self.on_object[actor.id] = obj
-            if cell.kind == "baseline":
-                return self.rt.submit(actor, "run_baseline", c, data), actor
-            records = records or []
-            sims = self.simulators(obj) if c["labels"] == "simulator" else None
-            # the rounds so far, replayed; only the last one's checkpoint travels (the model to continue from)
-            resume = [r.with_checkpoint(None) for r in records[:-1]] + records[-1:]
-            return self.rt.submit(actor, "run_learning", c, data, resume, len(records), sims, self.rt.name), actor
-        return self.rt.submit(actor, "run_plan", c, inputs["checkpoint"], inputs["train_u"],
-                              inputs["dataset_meta"]), actor
+            actor = self.acquire(kind)
+        else:
+            self.busy[actor] = kind
+        try:
+            return self._submit(request, data, actor), actor
+        except BaseException:
+            self.release(actor)  # nothing was sent: the actor is free for the next request
+            raise
+
+    def _submit(self, request: WorkRequest, data: ObjectData | None, actor: Actor[Any]) -> Call[Any]:
+        if isinstance(request, PlanRequest):
+            return self.run(actor, PlannerActor.run_plan, request)
+        if data is None:
+            raise ValueError(f"{type(request).__name__} for {request.object} needs the object's data")
+        if request.object not in self.data_refs:
+            self.data_refs[request.object] = self.rt.put(data)
+        ref = self.data_refs[request.object]
+        self.on_object[actor.id] = request.object
+        if isinstance(request, BaselineRequest):
+            return self.run(actor, LearnerActor.run_baseline, request, ref)
+        # the rounds so far, replayed; only the last one's checkpoint travels (the model to continue from)
+        resume = tuple(r.with_checkpoint(None) for r in request.resume[:-1]) + request.resume[-1:]
+        sims = tuple(self.simulators(request.object)) if request.live else ()
+        request = dataclasses.replace(request, resume=resume, simulators=sims, backend=self.rt.name)
+        return self.run(actor, LearnerActor.run_learning, request, ref)
 
 
-def cell_result(cell: Cell, value: dict[str, Any]) -> CellResult:
-    """A baseline or planning worker's return value → what the driver records (metrics, step, files)."""
-    if cell.kind == "baseline":
-        return CellResult(value["metrics"])
-    recs = value["records"]  # ProblemRecords
-    files = dict(value.get("files", {}))
-    files["problems.csv"] = pd.DataFrame([r.to_dict() for r in recs]).to_csv(index=False).encode()
-    return CellResult(plan_metrics(recs), int(cell.config["data_size"]), files)
+Reply = BaselineReply | LearnReply | PlanReply
 
-
-def learn_result(records: list[RoundRecord], live_labels: int) -> CellResult:
-    """The finished learning cell: summary metrics and its files (chosen indices, curve)."""
-    import json
-
-    chosen = [{"round": r["round"], "n_labelled": labelled_count(r), "pool_indices": [int(x) for x in r["chosen"]]}
-              for r in records]
-    last = records[-1]
-    files = {"chosen_indices.json": json.dumps(chosen, indent=1).encode(),
-             "train_indices.json": json.dumps([int(x) for x in last["labelled"]]).encode(),
-             "learning_curve.png": _curve_png(records)}
-    return CellResult(learning_metrics(records, live_labels), labelled_count(last), files)
-
-
-def train_indices_at(train_indices: list[int], n: int) -> np.ndarray:
-    """The first n labelled pool indices (labelling order), i.e. the training set at size n."""
-    if n > len(train_indices):
-        raise ValueError(f"asked for the training set at {n} pushes, but only {len(train_indices)} were labelled")
-    return np.asarray(train_indices[:n], dtype=np.int64)
-
-
-def _curve_png(rounds: list[dict[str, Any]]) -> bytes:
-    """This cell's test errors against labelled pushes, as a PNG."""
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    n = [labelled_count(r) for r in rounds]
-    fig, ax = plt.subplots(figsize=(4.5, 3.2))
-    ax.plot(n, [r["test_se2"] for r in rounds], "o-", label="SE(2)")
-    ax.plot(n, [r["test_position"] for r in rounds], "s--", ms=3, label="position (m)")
-    ax.plot(n, [r["test_rotation"] for r in rounds], "^--", ms=3, label="rotation (rad)")
-    ax.set(xlabel="labelled pushes", ylabel="test error")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    return buf.getvalue()
+__all__ = ["LEARNER", "PLANNER", "SIMULATOR", "NoCapacityError", "Reply", "WorkerKind", "WorkerPool", "kind_of"]

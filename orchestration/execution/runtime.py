@@ -5,7 +5,7 @@ A small general API, used by data collection and the sweep driver alike:
 
     with make_runtime("ray", address=None) as rt:
         a = rt.start_actor(SimulatorActor, cfg, num_cpus=1)
-        calls = [rt.submit(a, "run_pushes", ids, tag=shard) for ...]
+        calls = [rt.submit(a, SimulatorActor.run_pushes, batch) for batch in ...]
         for done in rt.as_completed(calls):
             if done.actor_died:            # the process is gone: its work must be redone
                 a2 = rt.restart(done.call.actor)
@@ -15,19 +15,27 @@ A small general API, used by data collection and the sweep driver alike:
 
 Why our own layer: Ray's `local_mode` was removed, and tests must run the real actor code
 without a cluster; the same calls then run unchanged on Ray. A dead actor is reported as a
-result (`Done.actor_died`), not an exception, so the caller decides what to redo.
+result (`Done.actor_died`), not an exception, so the caller decides what to redo (with the one
+`orchestration.execution.restart.RestartPolicy`, through `orchestration.execution.pool.WorkerPool`).
+
+Methods are passed by reference (`SimulatorActor.run_pushes`), never by name: `submit` checks
+that the method belongs to the actor's class and binds the arguments to its signature before
+anything is sent, so a renamed method or a changed signature fails at the call site, and mypy
+checks the arguments and the result type (`Call[R]`, `Done[R]`).
 """
 
 from __future__ import annotations
 
+import inspect
 import itertools
+import logging
 import os
 import sys
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Concatenate, Generic, ParamSpec, TypeVar
 
 from components.errors import ActivePusherError, UserError
 
@@ -48,39 +56,46 @@ class RuntimeConfigError(UserError):
     """A backend that cannot be started as asked (unknown name, unreachable address)."""
 
 
+T = TypeVar("T")
+R = TypeVar("R")
+P = ParamSpec("P")
+
+
 @dataclass(eq=False)
-class Actor:
-    """A handle to one actor; `restart` gives a new handle built with the same arguments."""
+class Actor(Generic[T]):
+    """A handle to one actor of class `cls`; `restart` gives a new handle built with the same
+    arguments. `pid` is its process id once it runs (`start_running`): tests kill workers by it."""
 
     id: int
-    cls: type
-    args: tuple
-    kwargs: dict
+    cls: type[T]
+    args: tuple[Any, ...]
+    kwargs: dict[str, Any]
     num_cpus: float
     handle: Any = field(repr=False, default=None)
     alive: bool = True
     placed: bool = False  # a call of it has returned: it got its CPU and started
+    pid: int | None = None
 
 
 @dataclass(eq=False)
-class Call:
-    """One submitted method call; `tag` is whatever the caller wants back with the result."""
+class Call(Generic[R]):
+    """One submitted method call of `actor`, returning an R."""
 
     id: int
-    actor: Actor
-    method: str
-    args: tuple
-    kwargs: dict
-    tag: Any = None
+    actor: Actor[Any]
+    method: Callable[..., R]
+    args: tuple[Any, ...]
+    kwargs: dict[str, Any]
+    name: str  # the method's attribute name on the class (what Ray's handle is called with)
     ref: Any = field(repr=False, default=None)
 
 
 @dataclass(eq=False)
-class Done:
+class Done(Generic[R]):
     """A finished call: `value` on success, otherwise `error` (ActorDiedError if the actor died)."""
 
-    call: Call
-    value: Any = None
+    call: Call[R]
+    value: R | None = None
     error: BaseException | None = None
 
     @property
@@ -112,35 +127,48 @@ class Runtime(ABC):
         return self.num_cpus
 
     @abstractmethod
-    def _create(self, actor: Actor) -> Any: ...
+    def _create(self, actor: Actor[Any]) -> Any: ...
 
     @abstractmethod
-    def _submit(self, call: Call) -> Any: ...
+    def _submit(self, call: Call[Any]) -> Any: ...
 
     @abstractmethod
-    def as_completed(self, calls: Iterable[Call], timeout: float | None = None) -> Iterator[Done]:
+    def as_completed(self, calls: Iterable[Call[R]], timeout: float | None = None) -> Iterator[Done[R]]:
         """Yield a Done for each call, in completion order."""
 
     @abstractmethod
-    def _kill(self, actor: Actor) -> None: ...
+    def _kill(self, actor: Actor[Any]) -> None: ...
 
-    def start_actor(self, cls: type, *args: Any, num_cpus: float = 1.0, **kwargs: Any) -> Actor:
-        actor = Actor(next(self._ids), cls, args, kwargs, num_cpus)
+    def start_actor(self, cls: type[T], *args: Any, num_cpus: float = 1.0, **kwargs: Any) -> Actor[T]:
+        try:
+            inspect.signature(cls).bind(*args, **kwargs)
+        except TypeError as e:
+            raise TypeError(f"{cls.__name__}{inspect.signature(cls)} cannot take these arguments: {e}") from None
+        actor: Actor[T] = Actor(next(self._ids), cls, args, kwargs, num_cpus)
         actor.handle = self._create(actor)
         self.actors.append(actor)
         return actor
 
-    def start_running(self, cls: type, *args: Any, num_cpus: float = 1.0, attempts: int = 3, **kwargs: Any) -> Actor:
+    def start_running(self, cls: type[T], *args: Any, num_cpus: float = 1.0, attempts: int | None = None,
+                      **kwargs: Any) -> Actor[T]:
         """Start an actor and wait until it runs (it answers `pid()`, stored as `actor.pid`).
+        The class must have a `pid()` method (`orchestration.execution.actors.Worker` gives one).
 
         An actor placed on a node that is going away dies before it starts: it is replaced, up
         to `attempts` times, so a lost node costs a retry instead of the cell it was meant for.
         An actor that cannot get a CPU because this runtime's own actors hold all the cluster has
         (fewer CPUs than when they were started: a node was lost) raises NoCapacityError instead
-        of waiting for ever: the caller frees one or waits for one of its calls to finish."""
+        of waiting for ever: the caller frees one or waits for one of its calls to finish.
+        `attempts` defaults to the one restart policy's (`restart.RestartPolicy.max_faults`)."""
+        from orchestration.execution.restart import DEFAULT_POLICY
+
+        attempts = DEFAULT_POLICY.max_faults if attempts is None else attempts
+        pid_method: Callable[[Any], int] | None = getattr(cls, "pid", None)
+        if pid_method is None or not callable(pid_method):
+            raise TypeError(f"{cls.__name__} has no pid() method: start_running needs it to see the actor run")
         for k in range(attempts):
             actor = self.start_actor(cls, *args, num_cpus=num_cpus, **kwargs)
-            call = self.submit(actor, "pid")
+            call = self.submit(actor, pid_method)
             waited = 0.0
             while True:
                 try:
@@ -156,20 +184,29 @@ class Runtime(ABC):
                             f"of the cluster's {self.num_cpus} CPUs") from None
                     if waited % STALL_NOTICE_S < PLACEMENT_POLL_S:
                         self._stall_notice([call], waited)
-            if done.ok:
+            if done.error is None:
                 actor.pid = done.value
                 return actor
             self.kill(actor)
             if not done.actor_died or k + 1 == attempts:
                 raise done.error
-            time.sleep(1.0)
+            time.sleep(DEFAULT_POLICY.delay(k + 1))
         raise AssertionError("unreachable")
 
-    def _stall_notice(self, calls: list[Call], waited: float) -> None:  # noqa: B027 (a hook, a no-op but on Ray)
+    def _stall_notice(self, calls: list[Call[Any]], waited: float) -> None:  # noqa: B027 (a hook, a no-op but on Ray)
         """Say on stderr what a long wait is waiting for (Ray only)."""
 
-    def submit(self, actor: Actor, method: str, *args: Any, tag: Any = None, **kwargs: Any) -> Call:
-        call = Call(next(self._ids), actor, method, args, kwargs, tag)
+    def submit(self, actor: Actor[T], method: Callable[Concatenate[T, P], R], *args: P.args,
+               **kwargs: P.kwargs) -> Call[R]:
+        """Call `method` (a function of the actor's class, e.g. `LearnerActor.run_learning`) on
+        `actor` with these arguments; TypeError at once if it is not the class's method or the
+        arguments do not fit its signature."""
+        name = _method_name(actor.cls, method)
+        try:
+            inspect.signature(method).bind(None, *args, **kwargs)
+        except TypeError as e:
+            raise TypeError(f"{actor.cls.__name__}.{name}{inspect.signature(method)}: {e}") from None
+        call: Call[R] = Call(next(self._ids), actor, method, args, kwargs, name)
         call.ref = self._submit(call)
         return call
 
@@ -179,21 +216,21 @@ class Runtime(ABC):
         the value itself in-process)."""
         return value
 
-    def call(self, actor: Actor, method: str, *args: Any, timeout: float | None = None, **kwargs: Any) -> Any:
-        """Submit one call and wait for its value (raising its error; TimeoutError after `timeout` s)."""
-        done = next(iter(self.as_completed([self.submit(actor, method, *args, **kwargs)], timeout=timeout)))
+    def call(self, actor: Actor[T], method: Callable[Concatenate[T, P], R], *args: P.args, **kwargs: P.kwargs) -> R:
+        """Submit one call and wait for its value (raising its error)."""
+        done = next(iter(self.as_completed([self.submit(actor, method, *args, **kwargs)])))
         if done.error is not None:
             raise done.error
-        return done.value
+        return done.value  # type: ignore[return-value]  # no error: the method's value
 
-    def kill(self, actor: Actor) -> None:
+    def kill(self, actor: Actor[Any]) -> None:
         if actor.alive:
             actor.alive = False
             self._kill(actor)
         if actor in self.actors:
             self.actors.remove(actor)
 
-    def restart(self, actor: Actor) -> Actor:
+    def restart(self, actor: Actor[T]) -> Actor[T]:
         """Replace an actor (dead or alive) by a fresh, running one built with the same arguments."""
         self.kill(actor)
         return self.start_running(actor.cls, *actor.args, num_cpus=actor.num_cpus, **actor.kwargs)
@@ -209,6 +246,18 @@ class Runtime(ABC):
         self.shutdown()
 
 
+def _method_name(cls: type, method: Callable[..., Any]) -> str:
+    """The attribute name under which `method` is a method of `cls` (TypeError if it is not one);
+    by identity, so a method replaced on the class (a test's monkeypatch) is found as well."""
+    name = getattr(method, "__name__", None)
+    if name is not None and getattr(cls, name, None) is method:
+        return str(name)
+    for attr in dir(cls):
+        if getattr(cls, attr, None) is method:
+            return attr
+    raise TypeError(f"{getattr(method, '__qualname__', method)!r} is not a method of {cls.__name__}")
+
+
 class LocalRuntime(Runtime):
     """In-process: actors are plain instances; a call runs when its result is asked for, in
     submission order. Exceptions come back as `Done.error`, exactly as on Ray."""
@@ -219,25 +268,26 @@ class LocalRuntime(Runtime):
     def num_cpus(self) -> int:
         return 1
 
-    def _create(self, actor: Actor) -> Any:
+    def _create(self, actor: Actor[Any]) -> Any:
         return actor.cls(*actor.args, **actor.kwargs)
 
-    def _submit(self, call: Call) -> Any:
+    def _submit(self, call: Call[Any]) -> Any:
         return None
 
-    def as_completed(self, calls: Iterable[Call], timeout: float | None = None) -> Iterator[Done]:
+    def as_completed(self, calls: Iterable[Call[R]], timeout: float | None = None) -> Iterator[Done[R]]:
         for call in list(calls):
             if not call.actor.alive:
                 yield Done(call, error=ActorDiedError(f"actor {call.actor.id} was killed"))
                 continue
             try:
-                value = getattr(call.actor.handle, call.method)(*call.args, **call.kwargs)
+                # looked up on the instance at call time, like Ray does (a patched method is seen)
+                value = getattr(call.actor.handle, call.name)(*call.args, **call.kwargs)
             except Exception as e:  # noqa: BLE001 - handed to the caller, like Ray does
                 yield Done(call, error=e)
             else:
                 yield Done(call, value=value)
 
-    def _kill(self, actor: Actor) -> None:
+    def _kill(self, actor: Actor[Any]) -> None:
         actor.handle = None
 
 
@@ -259,13 +309,13 @@ class RayRuntime(Runtime):
                 _probe(address)
             try:
                 if address:
-                    ray.init(address=address, logging_level="WARNING", log_to_driver=False)
+                    ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
                 else:
                     # "local": a new Ray of our own, whatever an earlier (killed) Ray left in
                     # RAY_TMPDIR's ray_current_cluster; without it ray.init would try to join that
                     # stale address and refuse num_cpus
                     ray.init(address="local", num_cpus=num_cpus or os.cpu_count() or 1, include_dashboard=False,
-                             logging_level="WARNING", log_to_driver=False)
+                             logging_level=logging.WARNING, log_to_driver=False)
             except (ConnectionError, RuntimeError, ValueError) as e:
                 raise RuntimeConfigError(f"could not start or join Ray (address={address!r}): {e}") from e
             self._owns = True
@@ -279,7 +329,7 @@ class RayRuntime(Runtime):
     def available_cpus(self) -> int:
         return int(self._ray.available_resources().get("CPU", 0))
 
-    def _create(self, actor: Actor) -> Any:
+    def _create(self, actor: Actor[Any]) -> Any:
         remote = self._remote_classes.get(actor.cls)
         if remote is None:
             remote = self._remote_classes[actor.cls] = self._ray.remote(actor.cls)
@@ -287,13 +337,13 @@ class RayRuntime(Runtime):
             *actor.args, **actor.kwargs
         )
 
-    def _submit(self, call: Call) -> Any:
-        return getattr(call.actor.handle, call.method).remote(*call.args, **call.kwargs)
+    def _submit(self, call: Call[Any]) -> Any:
+        return getattr(call.actor.handle, call.name).remote(*call.args, **call.kwargs)
 
     def put(self, value: Any) -> Any:
         return self._ray.put(value)
 
-    def as_completed(self, calls: Iterable[Call], timeout: float | None = None) -> Iterator[Done]:
+    def as_completed(self, calls: Iterable[Call[R]], timeout: float | None = None) -> Iterator[Done[R]]:
         """As the base class; a result lost with its node counts as a dead actor (the work is redone).
 
         Waits in slices of `STALL_NOTICE_S`: when nothing completes for that long and the cluster
@@ -327,7 +377,7 @@ class RayRuntime(Runtime):
                 call.actor.placed = True
                 yield Done(call, value=value)
 
-    def _stall_notice(self, calls: list[Call], waited: float) -> None:
+    def _stall_notice(self, calls: list[Call[Any]], waited: float) -> None:
         unplaced = {c.actor.id for c in calls if not c.actor.placed}
         if not unplaced:
             return  # every actor asked is running: a long round is not a stall
@@ -340,7 +390,7 @@ class RayRuntime(Runtime):
         print(f"ray: {len(unplaced)} new actor(s) waited {waited:.0f} s for a CPU: the cluster has {total} CPUs, none "
               "free (a node lost? another job's actors?)", file=sys.stderr, flush=True)
 
-    def _kill(self, actor: Actor) -> None:
+    def _kill(self, actor: Actor[Any]) -> None:
         try:
             self._ray.kill(actor.handle, no_restart=True)
         except Exception:  # noqa: BLE001 - already gone is fine

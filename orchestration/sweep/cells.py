@@ -32,6 +32,7 @@ from components.config import ConfigError, StrictModel, differences
 from components.learning import LearningConfig
 from components.models import ModelConfig
 from components.objects import ObjectConfig, check_stored_object, load_object
+from components.planning.sampling import Strategy
 from components.planning.tasks import TaskConfig
 from components.push import PushBounds
 from components.simulation.config import SimConfig
@@ -85,7 +86,7 @@ class PlanSpec(StrictModel):
     task: str
     task_config: TaskConfig  # resolved: the task's YAML with the sweep's planner settings
     object: str
-    sampler: str
+    sampler: Strategy
     model: str
     strategy: str
     data_size: int

@@ -44,13 +44,15 @@ from components.outcomes import Status
 from components.push import PushBounds
 from components.records import CellResult, RoundRecord
 from orchestration.execution.learners import LabellerLostError
+from orchestration.execution.pool import LEARNER, PLANNER
+from orchestration.execution.requests import BaselineReply, LearnReply, ObjectData, PlanReply, WorkRequest
+from orchestration.execution.restart import Retry
 from orchestration.execution.runtime import NoCapacityError
 from orchestration.store import tracking as tr
-from orchestration.sweep.cells import Cell, check_stored_datasets, count_by_kind, expand
+from orchestration.sweep.cells import BaselineSpec, Cell, LearnSpec, check_stored_datasets, count_by_kind, expand
 from orchestration.sweep.config import SweepConfig, check_sweep
 from orchestration.sweep.timing import SweepTiming
-
-MAX_WORKER_RESTARTS = 3  # per cell
+from orchestration.sweep.work import baseline_request, learn_request, plan_request, spec_of
 
 
 @dataclass
@@ -141,7 +143,7 @@ class Driver:
         self.failed: dict[str, str] = {}  # key -> error
         self.superseded: dict[str, list[str]] = {}  # key -> finished runs of an older config, to hide on success
         self.summary = SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
-        self._data: dict[str, dict[str, Any]] = {}
+        self._data: dict[str, ObjectData] = {}
         self._frames: dict[str, tuple[Any, Any]] = {}  # object -> (pool, test) DataFrames, for MLflow inputs
         self.partial: dict[str, list[RoundRecord]] = {}  # learning cell -> rounds so far (with checkpoints)
         self.live_labels: dict[str, int] = {}
@@ -335,7 +337,7 @@ class Driver:
             self.running.pop(cell.key, None)
             self._record_failure(cell, run_id, traceback.format_exc())
 
-    def object_data(self, obj: str) -> dict[str, Any]:
+    def object_data(self, obj: str) -> ObjectData:
         """The object's pool and test arrays (what learners need), read once."""
         if obj not in self._data:
             c = self.cells[f"data/{obj}"].config
@@ -347,10 +349,10 @@ class Driver:
             self._frames[obj] = (pool, test)
             pu, py = ds.arrays(pool)
             tu, ty = ds.arrays(test)
-            self._data[obj] = {"object": obj, "size_xy": list(load_object(obj).size_xy), "pool_u": pu, "pool_y": py,
-                               "test_u": tu, "test_y": ty,
-                               "pool_start": pool[ds.START_COLUMNS].to_numpy(np.float64),
-                               "pool_push_id": pool["push_id"].to_numpy(np.int64)}
+            sx, sy = load_object(obj).size_xy
+            self._data[obj] = ObjectData(object=obj, size_xy=(float(sx), float(sy)), pool_u=pu, pool_y=py,
+                                         test_u=tu, test_y=ty, pool_start=pool[ds.START_COLUMNS].to_numpy(np.float64),
+                                         pool_push_id=pool["push_id"].to_numpy(np.int64))
         return self._data[obj]
 
     def dataset_meta(self, obj: str) -> ds.DatasetMeta | None:
@@ -365,10 +367,10 @@ class Driver:
         for p, art in ((ckpt, f"checkpoints/n{n}.pt"), (idx, "train_indices.json")):
             if not p.is_file():  # recorded by an earlier driver elsewhere: fetch the run's artifact
                 self._download(self.done[learn.key], art, p)
-        from orchestration.execution.pool import train_indices_at
+        from orchestration.execution.results import train_indices_at
 
         train = train_indices_at(json.loads(idx.read_text()), n)
-        return ckpt.read_bytes(), self.object_data(learn.config["object"])["pool_u"][train]
+        return ckpt.read_bytes(), self.object_data(learn.config["object"]).pool_u[train]
 
     # ---- learning rounds: on disk as they arrive, so a killed driver resumes mid-cell --------
     def _rounds_dir(self, cell: Cell) -> Path:
@@ -396,7 +398,7 @@ class Driver:
         self.tracker.log(run_id, [m for rec in records for m in round_metrics(rec)])
         return records
 
-    def _learn_rounds(self, cell: Cell, run_id: str, value: dict[str, Any]) -> bool:
+    def _learn_rounds(self, cell: Cell, run_id: str, value: LearnReply) -> bool:
         """Keep the new rounds (disk, then MLflow); True once the cell's last round is in."""
         from components.metrics import labelled_count, round_metrics
 
@@ -407,15 +409,15 @@ class Driver:
         spec.parent.mkdir(parents=True, exist_ok=True)
         spec.write_text(json.dumps({"key": cell.key, "config_hash": cell.config_hash, "config": cell.config}, indent=1))
         records = self.partial.setdefault(cell.key, [])
-        self.timing.learn_rounds(value["rounds"])
-        for rec in value["rounds"]:
+        self.timing.learn_rounds(value.rounds)
+        for rec in value.rounds:
             ck = self.cell_dir(cell) / "checkpoints" / f"n{labelled_count(rec)}.pt"
             ck.parent.mkdir(parents=True, exist_ok=True)
             ck.write_bytes(rec.checkpoint)
             (d / f"round{rec.round:03d}.json").write_text(rec.to_json())
             records.append(rec)
             self.tracker.log(run_id, round_metrics(rec))
-        self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + int(value.get("live_labels", 0))
+        self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + value.live_labels
         if self.bar is not None and records:
             self.bar.set_postfix_str(f"done {len(self.done)} running {len(self.running)} failed {len(self.failed)} "
                                      f"| {cell.key} round {records[-1]['round']}/{cell.config['learning']['rounds']}")
@@ -428,14 +430,17 @@ class Driver:
         return dest
 
     # ---- learning, baseline and planning cells ------------------------------------------
-    def _worker_inputs(self, cell: Cell) -> dict[str, Any]:
-        """What a cell's worker needs, read here and handed to the pool (which never reads the driver)."""
-        c = cell.config
-        if cell.kind in ("learn", "baseline"):
-            return {"data": self.object_data(c["object"])}
-        learn = self.cells[c["learn_cell"]]
-        ckpt, train_u = self.learned_model(learn, int(c["data_size"]))
-        return {"checkpoint": ckpt, "train_u": train_u, "dataset_meta": self.dataset_meta(learn.config["object"])}
+    def _request(self, cell: Cell) -> tuple[WorkRequest, ObjectData | None]:
+        """The typed request for a cell's worker, built from its spec, and the object data it
+        needs (read here and handed to the pool, which never reads the driver)."""
+        spec = spec_of(cell)
+        if isinstance(spec, BaselineSpec):
+            return baseline_request(spec), self.object_data(spec.object)
+        if isinstance(spec, LearnSpec):
+            return learn_request(spec, self.partial.get(cell.key)), self.object_data(spec.object)
+        learn = self.cells[spec.learn_cell]
+        ckpt, train_u = self.learned_model(learn, spec.data_size)
+        return plan_request(spec, ckpt, train_u, self.dataset_meta(learn.config["object"])), None
 
     def _deps_state(self, cell: Cell) -> str:
         if any(d in self.failed for d in cell.deps):
@@ -443,13 +448,21 @@ class Driver:
         return "ready" if all(d in self.done for d in cell.deps) else "wait"
 
     def _run_workers(self, cells: list[Cell], rt: Any) -> None:
-        from orchestration.execution.pool import WorkerPool, cell_result
+        from orchestration.execution.pool import WorkerPool
+        from orchestration.execution.results import baseline_result, learn_result, plan_result
 
-        pool = WorkerPool(rt, self.cfg.resources, live_labels=self.cfg.learning.labels == "simulator",
-                          simulation=dict(self.cfg.data.simulation))
+        res = self.cfg.resources
+        live = self.cfg.learning.labels == "simulator"
+        n_sims = (res.simulators or max(1, int(rt.num_cpus) // 4)) if live else 0
+        pool = WorkerPool(rt, torch_threads=res.torch_threads, learners=res.learners, planners=res.planners,
+                          live_simulators=n_sims, simulation=self.cfg.data.simulation)
+
+        def kind(c: Cell) -> str:
+            return PLANNER if c.kind == "plan" else LEARNER
+
         pending = list(cells)
-        inflight: dict[Any, tuple[Cell, str, Any, int]] = {}  # call -> (cell, run id, actor, attempts)
-        retry: dict[str, tuple[str, int]] = {}  # cell key -> (run id, attempts) of a cell whose worker died
+        inflight: dict[Any, tuple[Cell, str, Any]] = {}  # call -> (cell, run id, actor)
+        retry: dict[str, tuple[str, Retry]] = {}  # cell key -> (run id, when) of a cell whose worker died
         try:
             while pending or inflight:
                 # cells whose dependency failed cannot run: record them as failed, with the reason
@@ -457,16 +470,19 @@ class Driver:
                     pending.remove(cell)
                     bad = [d for d in cell.deps if d in self.failed]
                     self._record_failure(cell, None, f"not run: the cell it needs failed ({', '.join(bad)})")
-                ready = [c for c in pending if self._deps_state(c) == "ready"]
+                now = time.monotonic()
+                ready = [c for c in pending if self._deps_state(c) == "ready"
+                         and (c.key not in retry or retry[c.key][1].not_before <= now)]
                 ready.sort(key=lambda c: 0 if c.kind in ("learn", "baseline") else 1)
                 for cell in ready:
-                    if not pool.has_slot(cell):
+                    if not pool.has_slot(kind(cell), cell.config["object"], live and cell.kind == "learn"):
                         continue
                     pending.remove(cell)
-                    if cell.key in retry:  # its worker died: redo what was in flight, in the same run
-                        run_id, attempts = retry.pop(cell.key)
+                    redo = cell.key in retry
+                    if redo:  # its worker died: redo what was in flight, in the same run
+                        run_id, _ = retry.pop(cell.key)
                     else:
-                        run_id, attempts = self._start_run(cell), 0
+                        run_id = self._start_run(cell)
                         stored = self._stored_result(cell)
                         if stored is not None:  # computed by an earlier driver that could not record it
                             self._log_inputs(cell, run_id)
@@ -476,78 +492,87 @@ class Driver:
                             continue
                     self.running[cell.key] = time.time()
                     try:
-                        if not attempts and cell.key not in self.partial:
+                        if not redo and cell.key not in self.partial:
                             self._log_inputs(cell, run_id)
                         if cell.kind == "learn" and cell.key not in self.partial:
                             self.partial[cell.key] = self._load_rounds(cell, run_id)
                         elif cell.kind != "learn":  # no files of an earlier attempt or config end up in this run
                             shutil.rmtree(self.cell_dir(cell), ignore_errors=True)
-                        call, actor = pool.submit(cell, self._worker_inputs(cell), self.partial.get(cell.key))
+                        call, actor = pool.submit(*self._request(cell))
                     except NoCapacityError:  # fewer CPUs than workers (a node was lost): wait for a free one
-                        retry[cell.key] = (run_id, attempts)
+                        retry[cell.key] = (run_id, Retry(cell.key, pool.faults.of(cell.key), 0.0, 0.0))
                         pending.insert(0, cell)
                         break
                     except Exception:  # noqa: BLE001 - e.g. bad input found while preparing the cell
                         self.running.pop(cell.key, None)
                         self._record_failure(cell, run_id, traceback.format_exc())
                         continue
-                    inflight[call] = (cell, run_id, actor, attempts)
-                    if not attempts:
+                    inflight[call] = (cell, run_id, actor)
+                    if not redo:
                         self._event("start", cell, rt, actor)
-                pool.release_idle(pending)
+                pool.release_idle({kind(c) for c in pending},
+                                  {c.config["object"] for c in pending if c.kind == "learn"})
                 if not inflight:
+                    waiting = [r.not_before for _, r in retry.values() if r.not_before > time.monotonic()]
+                    if pending and waiting:  # only retries waiting for their pause: wait for the first
+                        time.sleep(max(0.0, min(waiting) - time.monotonic()))
+                        continue
                     if pending:  # nothing running and nothing can start: a dependency never finished
                         for cell in pending:
                             self._record_failure(cell, None, "not run: its dependencies did not finish")
                         pending.clear()
                     break
                 with self.timing.measure("waiting"):
-                    done = next(iter(rt.as_completed(list(inflight))))
-                cell, run_id, actor, attempts = inflight.pop(done.call)
+                    done = pool.wait(inflight)
+                cell, run_id, actor = inflight.pop(done.call)
                 lost_sims = done.error is not None and isinstance(done.error, LabellerLostError)
                 if done.actor_died or lost_sims:
                     self.summary.restarts += 1
                     if lost_sims:
-                        pool.free(actor)
+                        pool.release(actor)
                         pool.restart_simulators(cell.config["object"])
+                        again = pool.faults.record(cell.key)
                     else:
-                        pool.replace(actor)
-                    if attempts + 1 > MAX_WORKER_RESTARTS:
+                        again = pool.fault(cell.key, done)
+                    if again is None:
                         self.running.pop(cell.key, None)
-                        self._record_failure(cell, run_id, f"its worker died {attempts + 1} times: {done.error}")
+                        self._record_failure(cell, run_id, f"its worker died {pool.faults.of(cell.key)} times: "
+                                                           f"{done.error}")
                         continue
                     # redo what was in flight (learning resumes after its last recorded round) once a
                     # slot is free: a lost node leaves fewer CPUs than actors were started for
-                    retry[cell.key] = (run_id, attempts + 1)
+                    retry[cell.key] = (run_id, again)
                     pending.insert(0, cell)
                     continue
-                if done.error is None and cell.kind == "learn":
+                if done.error is None and isinstance(done.value, LearnReply):
                     try:
                         finished = self._learn_rounds(cell, run_id, done.value)
                     except Exception:  # noqa: BLE001
-                        pool.free(actor)
+                        pool.release(actor)
                         self.running.pop(cell.key, None)
                         self._record_failure(cell, run_id, traceback.format_exc())
                         continue
-                    if not finished:  # next round on the same learner, which keeps the data
-                        call, actor = pool.submit(cell, self._worker_inputs(cell), self.partial[cell.key], actor)
-                        inflight[call] = (cell, run_id, actor, attempts)
+                    if not finished:  # next round on the same learner
+                        call, actor = pool.submit(*self._request(cell), actor=actor)
+                        inflight[call] = (cell, run_id, actor)
                         continue
-                pool.free(actor)
+                pool.release(actor)
                 started = self.running.pop(cell.key, None)
-                if done.error is None and cell.kind == "plan" and started is not None:
-                    self.timing.planning_cell(done.value.get("records", []), time.time() - started)
+                if isinstance(done.value, PlanReply) and started is not None:
+                    self.timing.planning_cell(done.value.records, time.time() - started)
                 if done.error is not None:
                     err = "".join(traceback.format_exception(done.error))
                     self._record_failure(cell, run_id, err)
                     continue
                 try:
                     if cell.kind == "learn":
-                        from orchestration.execution.pool import learn_result
-
                         result = learn_result(self.partial.pop(cell.key), self.live_labels.pop(cell.key, 0))
+                    elif isinstance(done.value, PlanReply):
+                        result = plan_result(done.value, int(cell.config["data_size"]))
+                    elif isinstance(done.value, BaselineReply):
+                        result = baseline_result(done.value)
                     else:
-                        result = cell_result(cell, done.value)
+                        raise TypeError(f"{cell.key}: unexpected reply {type(done.value).__name__}")
                     self._record_success(cell, run_id, result)
                 except Exception:  # noqa: BLE001
                     self._record_failure(cell, run_id, traceback.format_exc())

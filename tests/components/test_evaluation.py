@@ -345,8 +345,8 @@ def test_executions_run_under_the_datasets_physics_an_overridden_friction_reache
     default = SimulatorWorld(task).push(start, u).end_pose
     assert not np.allclose(world.push(start, u).end_pose, default, atol=1e-4)  # and it changes what happens
     # the sweep's planners check the dataset's simulator settings against the sweep's before executing
-    assert check_physics({"simulation": {"settle_max_time": 1.0}}, meta, task).obj.friction == 0.6
+    assert check_physics(SimConfig(settle_max_time=1.0), meta, task).obj.friction == 0.6
     with pytest.raises(ConfigError, match="other simulator settings"):
-        check_physics({"simulation": {}}, meta, task)
+        check_physics(SimConfig(), meta, task)
     with pytest.raises(ConfigError, match="records no object/simulation config"):
-        check_physics({"simulation": {}}, {}, task)
+        check_physics(SimConfig(), {}, task)

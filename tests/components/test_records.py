@@ -207,17 +207,20 @@ def test_the_live_labeller_calls_simulators_through_the_runtime():
     from components.objects import load_object
     from orchestration.execution.actors import SimulatorActor
     from orchestration.execution.learners import LabellerLostError, SimulatorLabeller
+    from orchestration.execution.requests import ObjectData, PushBatch
     from orchestration.execution.runtime import LocalRuntime
 
     pool_u = np.array([[0, 0.0, 0.05], [1, 0.1, 0.04], [2, -0.1, 0.03], [3, 0.0, 0.02]])
-    data = {"pool_u": pool_u, "pool_start": np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.5], [-0.1, 0.1, 1.0],
-                                                      [0.0, -0.1, -1.0]]), "pool_push_id": np.arange(4)}
+    data = ObjectData(object="cracker_box", size_xy=(0.2, 0.1), pool_u=pool_u, pool_y=np.zeros((4, 3)),
+                      test_u=pool_u, test_y=np.zeros((4, 3)),
+                      pool_start=np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.5], [-0.1, 0.1, 1.0], [0.0, -0.1, -1.0]]),
+                      pool_push_id=np.arange(4))
     obj = load_object("cracker_box").model_dump(mode="json")
     with LocalRuntime() as rt:
         sims = [rt.start_actor(SimulatorActor, obj) for _ in range(2)]
         labeller = SimulatorLabeller(rt, sims, data)
         got = labeller(pool_u[[2, 0, 3]])  # in the order asked, whichever simulator ran which
-        want = SimulatorActor(obj).run_pushes([2, 0, 3], pool_u[[2, 0, 3]], data["pool_start"][[2, 0, 3]])
+        want = SimulatorActor(obj).run_pushes(PushBatch([2, 0, 3], pool_u[[2, 0, 3]], data.pool_start[[2, 0, 3]]))
         assert np.allclose(got, [[r["dx"], r["dy"], r["dtheta"]] for r in want], equal_nan=True)
         assert labeller.labelled == 3 and sum(labeller.statuses.values()) == 3
         rt.kill(sims[1])  # a simulator lost: the runtime reports it, the labeller raises it as such

@@ -103,21 +103,22 @@ def two_workers(obj, pushes: np.ndarray, starts: np.ndarray, shard: int = 5, rou
     """(pushes/s with two Ray simulator actors, pushes/s with one), measured alternately on the
     same pushes in the same Ray session, so both see the same machine load."""
     from orchestration.execution.actors import SimulatorActor
+    from orchestration.execution.requests import PushBatch
     from orchestration.execution.runtime import make_runtime
 
     with make_runtime("ray", num_cpus=2) as rt:
         actors = [rt.start_actor(SimulatorActor, obj.model_dump(mode="json"), num_cpus=1) for _ in range(2)]
         for a in actors:  # warm up: import, build the model
-            rt.call(a, "run_pushes", [0], pushes[:1], starts[:1])
+            rt.call(a, SimulatorActor.run_pushes, PushBatch([0], pushes[:1], starts[:1]))
         t_by = {1: 0.0, 2: 0.0}
         n_by = {1: 0, 2: 0}
         for block in np.array_split(np.arange(len(pushes)), rounds):
             for k in (1, 2):
                 chunks = [block[j : j + shard] for j in range(0, len(block), shard)]
                 t = time.perf_counter()
-                calls = [rt.submit(actors[i % k], "run_pushes", c.tolist(), pushes[c], starts[c])
+                calls = [rt.submit(actors[i % k], SimulatorActor.run_pushes, PushBatch(c.tolist(), pushes[c], starts[c]))
                          for i, c in enumerate(chunks)]
-                n_by[k] += sum(len(d.value) for d in rt.as_completed(calls))
+                n_by[k] += sum(len(d.value or ()) for d in rt.as_completed(calls))
                 t_by[k] += time.perf_counter() - t
         return n_by[2] / t_by[2], n_by[1] / t_by[1]
 

@@ -32,17 +32,38 @@ class Counter:
 def test_local_runtime_runs_the_same_classes_in_process():
     with LocalRuntime() as rt:
         a = rt.start_actor(Counter, 10)
-        calls = [rt.submit(a, "add", k, tag=k) for k in (1, 2, 3)]
+        calls = [rt.submit(a, Counter.add, k) for k in (1, 2, 3)]
         done = list(rt.as_completed(calls))
         assert [d.value for d in done] == [11, 13, 16]  # state is kept between calls
-        assert [d.call.tag for d in done] == [1, 2, 3]
-        bad = next(iter(rt.as_completed([rt.submit(a, "fail")])))
+        assert [d.call for d in done] == calls
+        bad = next(iter(rt.as_completed([rt.submit(a, Counter.fail)])))
         assert isinstance(bad.error, ValueError) and not bad.actor_died
-        assert rt.call(a, "pid") == os.getpid()
+        assert rt.call(a, Counter.pid) == os.getpid()
         b = rt.restart(a)
-        assert rt.call(b, "add", 0) == 10  # a fresh instance with the same arguments
-        dead = next(iter(rt.as_completed([rt.submit(a, "add", 1)])))
+        assert rt.call(b, Counter.add, 0) == 10  # a fresh instance with the same arguments
+        dead = next(iter(rt.as_completed([rt.submit(a, Counter.add, 1)])))
         assert dead.actor_died
+
+
+class Other:
+    def add(self, k):
+        return k
+
+
+def test_methods_are_called_by_reference_and_checked_before_anything_is_sent():
+    """A method of another class, a missing argument or an unknown keyword fail at the call
+    site with the method's signature, before the actor sees anything; so does a bad constructor."""
+    with LocalRuntime() as rt:
+        a = rt.start_actor(Counter, 0)
+        with pytest.raises(TypeError, match="not a method of Counter"):
+            rt.submit(a, Other.add, 1)
+        with pytest.raises(TypeError, match=r"Counter.add\(self, k\)"):
+            rt.submit(a, Counter.add)
+        with pytest.raises(TypeError, match="unexpected keyword"):
+            rt.submit(a, Counter.add, 1, j=2)
+        with pytest.raises(TypeError, match="cannot take these arguments"):
+            rt.start_actor(Counter, 1, 2)
+        assert rt.call(a, Counter.add, 2) == 2  # nothing of the refused calls reached it
 
 
 def test_unknown_backend_is_a_clear_error():
@@ -65,20 +86,20 @@ def test_ray_runtime_results_errors_and_a_killed_actor():
         assert rt.num_cpus == 2
         a = rt.start_actor(Counter, 0, num_cpus=1)
         b = rt.start_actor(Counter, 100, num_cpus=1)
-        assert rt.call(a, "add", 5) == 5
-        pid_b = rt.call(b, "pid")
+        assert rt.call(a, Counter.add, 5) == 5
+        pid_b = rt.call(b, Counter.pid)
         assert pid_b != os.getpid()
-        bad = next(iter(rt.as_completed([rt.submit(a, "fail")])))
+        bad = next(iter(rt.as_completed([rt.submit(a, Counter.fail)])))
         assert isinstance(bad.error, ValueError) and "boom" in str(bad.error)
-        slow = rt.submit(b, "sleep", 30)
-        fast = rt.submit(a, "add", 1)
+        slow = rt.submit(b, Counter.sleep, 30)
+        fast = rt.submit(a, Counter.add, 1)
         first = next(iter(rt.as_completed([slow, fast])))
         assert first.call is fast and first.value == 6  # results come as they complete
         os.kill(pid_b, signal.SIGKILL)
         dead = next(iter(rt.as_completed([slow], timeout=60)))
         assert dead.actor_died and isinstance(dead.error, ActorDiedError)
         b2 = rt.restart(b)
-        assert rt.call(b2, "add", 1) == 101
+        assert rt.call(b2, Counter.add, 1) == 101
 
 
 @pytest.mark.ray
@@ -104,7 +125,7 @@ def test_a_stale_ray_current_cluster_does_not_stop_a_local_ray(monkeypatch):
         with make_runtime("ray", num_cpus=1) as rt:
             assert rt.num_cpus == 1
             a = rt.start_running(Counter, 1, num_cpus=1)
-            assert rt.call(a, "add", 1) == 2
+            assert rt.call(a, Counter.add, 1) == 2
         assert not ray.is_initialized()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -104,17 +104,17 @@ def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path: Path, data_d
 
     real = PlannerActor.run_plan
 
-    def flaky(self, cfg, *a, **k):
-        if cfg["sampler"] == "active":
+    def flaky(self, req):
+        if req.sampler == "active":
             raise RuntimeError("planner crashed on purpose")
-        return real(self, cfg, *a, **k)
+        return real(self, req)
 
     monkeypatch.setattr(PlannerActor, "run_plan", flaky)
     cfg = _cfg(data_dir)
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
     bad = "plan/push_to_edge/active/residual-bait/n12/rep0"
-    assert s.failed == 1 and [k for k, _ in s.failures] == [bad] and s.done == s.total - 1
+    assert s.failed == 1 and [k for k, _ in s.failures] == [bad] and s.done == s.total - 1, s.failures
     client = MlflowClient(uri)
     exp = client.get_experiment_by_name("smoke").experiment_id
     runs = {r.data.tags[tr.TAG_CELL_KEY]: r for r in live_runs(client, exp)}
@@ -158,7 +158,7 @@ def test_results_computed_before_a_store_failure_are_kept_and_recorded_on_rerun(
     monkeypatch.setattr(tr.Tracker, "log_artifacts", real_log)
     calls = []
     real_plan = PlannerActor.run_plan
-    monkeypatch.setattr(PlannerActor, "run_plan", lambda self, *a, **k: calls.append(1) or real_plan(self, *a, **k))
+    monkeypatch.setattr(PlannerActor, "run_plan", lambda self, req: calls.append(1) or real_plan(self, req))
     s2 = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False)
     assert (s2.done, s2.failed) == (2, 0) and calls == []  # recorded from disk, not planned again
     check_recorded_sweep(uri, cfg)

@@ -1,0 +1,131 @@
+"""What crosses between the driver and its worker actors: one typed request per kind of work
+and one typed reply, plain picklable data (dataclasses of numpy arrays, the owners' pydantic
+configs and `components.records` records), so they travel unchanged in-process and over Ray.
+
+The sweep builds each request from its cell's typed spec (`orchestration.sweep.cells`); the
+actors read attributes, never string keys, so a renamed field fails where it is read, and mypy
+sees every use. An object's arrays (`ObjectData`) travel beside a request as its own argument,
+not inside it: Ray resolves an object-store reference only when it is a call's argument, and
+the pool puts each object's arrays there once for all its learners.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from components.dataset import DatasetMeta
+from components.learning import LearningConfig
+from components.models import ModelConfig
+from components.planning.sampling import Strategy
+from components.planning.tasks import TaskConfig
+from components.records import ProblemRecord, RoundRecord
+from components.simulation.config import SimConfig
+
+if TYPE_CHECKING:
+    from orchestration.execution.runtime import Actor
+
+DatasetRow = dict[str, Any]  # one row of a dataset (`components.dataset` columns), as a simulator returns it
+
+
+@dataclass(frozen=True)
+class ObjectData:
+    """One object's pool and test sets as arrays (what learners and live labelling need)."""
+
+    object: str
+    size_xy: tuple[float, float]
+    pool_u: np.ndarray  # (N, 3) pushes
+    pool_y: np.ndarray  # (N, 3) their effects
+    test_u: np.ndarray
+    test_y: np.ndarray
+    pool_start: np.ndarray  # (N, 3) start pose of each pool push, for relabelling it live
+    pool_push_id: np.ndarray  # (N,) its push id in the dataset
+
+
+@dataclass(frozen=True)
+class PushBatch:
+    """Pushes to simulate, each from its own start pose, labelled by push id."""
+
+    push_ids: list[int]
+    pushes: np.ndarray  # (K, 3)
+    starts: np.ndarray  # (K, 3)
+
+    def __len__(self) -> int:
+        return len(self.push_ids)
+
+
+@dataclass(frozen=True)
+class BaselineRequest:
+    """Score the analytical model on an object's test set."""
+
+    object: str
+    physics: ModelConfig
+
+
+@dataclass(frozen=True)
+class BaselineReply:
+    metrics: dict[str, float]
+
+
+@dataclass(frozen=True)
+class LearnRequest:
+    """The next round of one active-learning run: `resume` holds the rounds already recorded
+    (only the last with its checkpoint, the model to continue from); the learner runs rounds
+    len(resume) … `upto` (one round per call by default, so a death costs one round).
+    With `live`, labels come from `simulators` (actors of the driver's runtime, called through
+    the `backend` runtime the learner attaches to)."""
+
+    object: str
+    model: str
+    strategy: str
+    seed: int
+    learning: LearningConfig
+    live: bool = False
+    resume: tuple[RoundRecord, ...] = ()
+    simulators: tuple[Actor[Any], ...] = ()
+    backend: str = "local"
+    upto: int | None = None
+
+    @property
+    def last_round(self) -> int:
+        """The last round this call runs."""
+        upto = len(self.resume) if self.upto is None else self.upto
+        return min(upto, self.learning.rounds)
+
+
+@dataclass(frozen=True)
+class LearnReply:
+    rounds: list[RoundRecord]  # the new rounds, each with its checkpoint as bytes
+    seconds: float
+    live_labels: int = 0  # labels the simulators delivered in this call
+    live_statuses: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """Plan and execute `problems` problems of a task with one learned model (its checkpoint
+    and training pushes), under the physics its dataset was collected with (`dataset_meta`),
+    which must equal `simulation`."""
+
+    task_config: TaskConfig
+    sampler: Strategy  # uniform | active
+    problems: int
+    problem_seed: int
+    closed_loop: bool
+    learn_cell: str  # where the model comes from, for messages
+    simulation: SimConfig
+    checkpoint: bytes = field(repr=False)
+    train_u: np.ndarray = field(repr=False)
+    dataset_meta: DatasetMeta | None = None
+    figures: int = 4  # figures for the first `figures` problems
+
+
+@dataclass(frozen=True)
+class PlanReply:
+    records: list[ProblemRecord]  # figure paths dropped: the figures are in `files`
+    files: dict[str, bytes] = field(default_factory=dict)
+
+
+WorkRequest = BaselineRequest | LearnRequest | PlanRequest

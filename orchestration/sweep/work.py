@@ -1,0 +1,35 @@
+"""A cell's typed spec → the execution layer's typed request for its worker
+(`orchestration.execution.requests`): the one place where cell fields meet worker fields."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from components.dataset import DatasetMeta
+from components.records import RoundRecord
+from orchestration.execution.requests import BaselineRequest, LearnRequest, PlanRequest
+from orchestration.sweep.cells import BaselineSpec, Cell, LearnSpec, PlanSpec
+
+
+def baseline_request(spec: BaselineSpec) -> BaselineRequest:
+    return BaselineRequest(object=spec.object, physics=spec.physics)
+
+
+def learn_request(spec: LearnSpec, resume: list[RoundRecord] | None = None) -> LearnRequest:
+    """The next round of a learning cell, after the rounds in `resume`."""
+    return LearnRequest(object=spec.object, model=spec.model, strategy=spec.strategy, seed=spec.seed,
+                        learning=spec.learning, live=spec.labels == "simulator", resume=tuple(resume or ()))
+
+
+def plan_request(spec: PlanSpec, checkpoint: bytes, train_u: np.ndarray,
+                 dataset_meta: DatasetMeta | None) -> PlanRequest:
+    return PlanRequest(task_config=spec.task_config, sampler=spec.sampler, problems=spec.problems,
+                       problem_seed=spec.problem_seed, closed_loop=spec.closed_loop, learn_cell=spec.learn_cell,
+                       simulation=spec.simulation, checkpoint=checkpoint, train_u=train_u, dataset_meta=dataset_meta)
+
+
+def spec_of(cell: Cell) -> BaselineSpec | LearnSpec | PlanSpec:
+    spec = cell.spec
+    if not isinstance(spec, (BaselineSpec, LearnSpec, PlanSpec)):
+        raise TypeError(f"{cell.key}: a {cell.kind} cell has no worker request")
+    return spec

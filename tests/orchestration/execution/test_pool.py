@@ -1,0 +1,108 @@
+"""The one worker pool and its one restart policy, on the in-process backend with the real actor
+classes: asking for a slot changes nothing; a dead worker's unit of work is retried after a
+growing pause and fails only after its own faults; requests are typed and reach the actors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from components.learning import LearningConfig
+from components.models import ModelConfig
+from components.objects import load_object
+from orchestration.execution.actors import SimulatorActor
+from orchestration.execution.learners import LearnerActor
+from orchestration.execution.pool import LEARNER, PLANNER, SIMULATOR, WorkerKind, WorkerPool, kind_of
+from orchestration.execution.requests import (
+    BaselineReply,
+    BaselineRequest,
+    LearnRequest,
+    ObjectData,
+    PlanRequest,
+    PushBatch,
+)
+from orchestration.execution.restart import Faults, RestartPolicy
+from orchestration.execution.runtime import LocalRuntime
+
+
+class TwoCpus(LocalRuntime):
+    """In-process, but sized like a two-CPU machine (the pool's slot arithmetic)."""
+
+    @property
+    def num_cpus(self) -> int:
+        return 2
+
+
+def test_the_restart_policy_backs_off_and_counts_each_unit_on_its_own():
+    p = RestartPolicy(max_faults=3, backoff_s=2.0, max_backoff_s=5.0)
+    assert [p.delay(k) for k in (1, 2, 3, 4)] == [2.0, 4.0, 5.0, 5.0]
+    clock = iter([10.0, 11.0, 12.0, 13.0, 14.0]).__next__
+    f = Faults(p, clock=clock)
+    first = f.record("a")
+    assert first is not None and (first.faults, first.delay_s, first.not_before) == (1, 2.0, 12.0)
+    assert f.record("b") is not None  # another unit's faults never count against "a"
+    assert f.record("a") is not None and f.record("a") is not None
+    assert f.record("a") is None  # the fourth fault of its own: "a" fails
+    assert (f.of("a"), f.of("b"), f.total) == (4, 1, 5)
+
+
+def test_has_slot_starts_and_stops_nothing(monkeypatch):
+    """Asking whether live-labelling work on another object could start used to stop the first
+    object's simulators as a side effect; now only `submit` moves them."""
+    with TwoCpus() as rt:
+        pool = WorkerPool(rt, live_simulators=1)
+        sims = pool.simulators("cracker_box")
+        started = list(rt.actors)
+        assert pool.has_slot(LEARNER, "mug", live=True)  # free: no learner uses the box's simulators
+        assert pool.has_slot(PLANNER)
+        assert pool.sims["cracker_box"] == sims and all(a.alive for a in sims) and rt.actors == started
+        pool.shutdown()
+        assert not rt.actors
+
+
+def test_a_dead_worker_is_a_fault_of_its_work_and_is_replaced_within_the_slots():
+    with TwoCpus() as rt:
+        pool = WorkerPool(rt, RestartPolicy(max_faults=1, backoff_s=0.0))
+        box = load_object("cracker_box")
+        pool.add_kind(WorkerKind(SIMULATOR, SimulatorActor, (box.model_dump(mode="json"),), limit=2))
+        a, b = pool.start(SIMULATOR, 2)
+        assert a.pid is not None and pool.count(SIMULATOR) == 2 and pool.has_slot(SIMULATOR)  # two idle
+        batch = PushBatch([7], np.array([[0, 0.0, 0.05]]), np.zeros((1, 3)))
+        call = pool.run(a, SimulatorActor.run_pushes, batch)
+        assert pool.busy == {a: SIMULATOR} and pool.has_slot(SIMULATOR)
+        assert pool.acquire(SIMULATOR) is b and not pool.has_slot(SIMULATOR)  # both CPUs busy
+        pool.release(b)
+        rt.kill(a)  # killed from outside while the call was in flight
+        done = pool.wait([call])
+        assert done.actor_died
+        retry = pool.fault("shard 0", done)
+        assert retry is not None and retry.faults == 1 and pool.count(SIMULATOR) == 1
+        fresh = pool.acquire(SIMULATOR)  # a replacement within the two slots
+        rows = rt.call(fresh, SimulatorActor.run_pushes, batch)
+        assert [r["push_id"] for r in rows] == [7]
+        pool.release(fresh)
+        assert pool.restarts == 1
+        call = pool.run(b, SimulatorActor.run_pushes, batch)
+        rt.kill(b)
+        assert pool.fault("shard 0", pool.wait([call])) is None  # its second fault: the unit fails
+        pool.shutdown()
+
+
+def test_typed_requests_reach_the_learner():
+    rng = np.random.default_rng(0)
+    u = np.column_stack([rng.integers(0, 4, 30), rng.uniform(-0.4, 0.4, 30), rng.uniform(0, 0.3, 30)])
+    data = ObjectData(object="cracker_box", size_xy=(0.16, 0.21), pool_u=u, pool_y=np.zeros((30, 3)), test_u=u,
+                      test_y=np.zeros((30, 3)), pool_start=np.zeros((30, 3)), pool_push_id=np.arange(30))
+    assert kind_of(BaselineRequest) == kind_of(LearnRequest) == LEARNER and kind_of(PlanRequest) == PLANNER
+    with TwoCpus() as rt:
+        pool = WorkerPool(rt)
+        call, actor = pool.submit(BaselineRequest(object="cracker_box", physics=ModelConfig()), data)
+        reply = pool.wait([call]).value
+        assert isinstance(reply, BaselineReply) and reply.metrics["test_se2"] > 0
+        assert actor.cls is LearnerActor and pool.busy[actor] == LEARNER
+        pool.release(actor)
+        with pytest.raises(ValueError, match="needs the object's data"):
+            pool.submit(LearnRequest(object="cracker_box", model="residual", strategy="random", seed=0,
+                                     learning=LearningConfig()))
+        assert not pool.busy  # a refused request leaves its actor free
+        pool.shutdown()
