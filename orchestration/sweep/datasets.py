@@ -18,12 +18,14 @@ from components import dataset as ds
 from components.objects import ObjectConfig, load_object
 from components.outcomes import Status
 from components.push import PushBounds
-from components.records import CellResult
+from components.records import CellResult, RoundRecord
+from orchestration.execution.requests import ObjectData, WorkRequest
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.recorder import DatasetInput
 from orchestration.store.runs import CellKind
-from orchestration.sweep.cells import Cell
+from orchestration.sweep.cells import BaselineSpec, Cell, LearnSpec
 from orchestration.sweep.timing import SweepTiming
+from orchestration.sweep.work import baseline_request, learn_request, plan_request, spec_of
 
 # fetch(key, artifact, dest): a finished cell's artifact copied to dest (`MlflowRecorder.fetch`)
 Fetch = Callable[[str, str, Path], Path]
@@ -73,13 +75,13 @@ class Datasets:
 
     def __init__(self, cells: Mapping[str, Cell], records: CellRecords, fetch: Fetch):
         self.cells, self.records, self.fetch = cells, records, fetch
-        self._data: dict[str, dict[str, Any]] = {}
+        self._data: dict[str, ObjectData] = {}
         self._frames: dict[str, tuple[Any, Any]] = {}  # object -> (pool, test) DataFrames, for MLflow inputs
 
     def _path(self, obj: str) -> Path:
         return Path(self.cells[f"{CellKind.DATA}/{obj}"].config["path"])
 
-    def object_data(self, obj: str) -> dict[str, Any]:
+    def object_data(self, obj: str) -> ObjectData:
         """The object's pool and test arrays (what learners need)."""
         if obj not in self._data:
             c = self.cells[f"{CellKind.DATA}/{obj}"].config
@@ -90,10 +92,10 @@ class Datasets:
             self._frames[obj] = (pool, test)
             pu, py = ds.arrays(pool)
             tu, ty = ds.arrays(test)
-            self._data[obj] = {"object": obj, "size_xy": list(load_object(obj).size_xy), "pool_u": pu, "pool_y": py,
-                               "test_u": tu, "test_y": ty,
-                               "pool_start": pool[ds.START_COLUMNS].to_numpy(np.float64),
-                               "pool_push_id": pool["push_id"].to_numpy(np.int64)}
+            sx, sy = load_object(obj).size_xy
+            self._data[obj] = ObjectData(object=obj, size_xy=(float(sx), float(sy)), pool_u=pu, pool_y=py,
+                                         test_u=tu, test_y=ty, pool_start=pool[ds.START_COLUMNS].to_numpy(np.float64),
+                                         pool_push_id=pool["push_id"].to_numpy(np.int64))
         return self._data[obj]
 
     def dataset_meta(self, obj: str) -> ds.DatasetMeta | None:
@@ -103,23 +105,27 @@ class Datasets:
 
     def learned_model(self, learn: Cell, n: int) -> tuple[bytes, np.ndarray]:
         """A finished learning cell's checkpoint at n labelled pushes and its training pushes."""
-        from orchestration.execution.pool import train_indices_at
+        from orchestration.execution.results import train_indices_at
 
         ckpt, idx = self.records.checkpoint(learn, n), self.records.train_indices(learn)
         for p, art in ((ckpt, f"checkpoints/n{n}.pt"), (idx, "train_indices.json")):
             if not p.is_file():  # recorded by an earlier driver elsewhere: fetch the run's artifact
                 self.fetch(learn.key, art, p)
         train = train_indices_at(json.loads(idx.read_text()), n)
-        return ckpt.read_bytes(), self.object_data(learn.config["object"])["pool_u"][train]
+        return ckpt.read_bytes(), self.object_data(learn.config["object"]).pool_u[train]
 
-    def worker_inputs(self, cell: Cell) -> dict[str, Any]:
-        """What a cell's worker needs, read here and handed to the pool (which never reads the driver)."""
-        c = cell.config
-        if cell.kind.on_learner:
-            return {"data": self.object_data(c["object"])}
-        learn = self.cells[c["learn_cell"]]
-        ckpt, train_u = self.learned_model(learn, int(c["data_size"]))
-        return {"checkpoint": ckpt, "train_u": train_u, "dataset_meta": self.dataset_meta(learn.config["object"])}
+    def request(self, cell: Cell, resume: list[RoundRecord] | None = None) -> tuple[WorkRequest, ObjectData | None]:
+        """The typed request for a cell's worker, built from its spec (`work`), and the object data
+        it needs: read here and handed to the pool, which never reads the driver. `resume`: a
+        learning cell's rounds so far."""
+        spec = spec_of(cell)
+        if isinstance(spec, BaselineSpec):
+            return baseline_request(spec), self.object_data(spec.object)
+        if isinstance(spec, LearnSpec):
+            return learn_request(spec, resume), self.object_data(spec.object)
+        learn = self.cells[spec.learn_cell]
+        ckpt, train_u = self.learned_model(learn, spec.data_size)
+        return plan_request(spec, ckpt, train_u, self.dataset_meta(learn.config["object"])), None
 
     # ---- MLflow dataset inputs (`MlflowRecorder`'s inputs and outputs) ----------------------
     def inputs(self, key: str) -> list[DatasetInput]:

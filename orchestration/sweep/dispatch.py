@@ -4,8 +4,9 @@ worker pool's free slots and tells the scheduler what each worker returned.
 A learning cell runs one round per call on the same learner, so each round reaches disk and
 MLflow (the scheduler's `progress`) as soon as it exists and a dead worker costs one round. A
 worker that died (killed, out of memory, a lost node) or a simulator lost while labelling is a
-retry of its cell, in the same run; after MAX_WORKER_RESTARTS the cell fails. A cell whose
-result an earlier driver computed but could not record is recorded without running it again.
+retry of its cell, in the same run, after the pause the pool's one restart policy gives; after
+too many faults of its own the cell fails. A cell whose result an earlier driver computed but
+could not record is recorded without running it again.
 """
 
 from __future__ import annotations
@@ -17,6 +18,9 @@ from typing import Any
 
 from components.records import RoundRecord
 from orchestration.execution.learners import LabellerLostError
+from orchestration.execution.pool import LEARNER, PLANNER, WorkerPool
+from orchestration.execution.requests import BaselineReply, LearnReply, PlanReply
+from orchestration.execution.results import baseline_result, learn_result, plan_result
 from orchestration.execution.runtime import NoCapacityError
 from orchestration.store.cell_records import CellRecords, Rounds
 from orchestration.store.runs import CellKind
@@ -27,7 +31,6 @@ from orchestration.sweep.scheduler import CellState, Scheduler
 from orchestration.sweep.summary import SweepSummary
 from orchestration.sweep.timing import SweepTiming
 
-MAX_WORKER_RESTARTS = 3  # per cell
 StartHook = Callable[[Cell, Any, Any], None]  # (cell, runtime, actor) once a cell's first worker holds it
 
 
@@ -39,19 +42,26 @@ class Dispatcher:
         self.partial: dict[str, list[RoundRecord]] = {}  # learning cell -> rounds so far (with checkpoints)
         self.live_labels: dict[str, int] = {}
         self.inflight: dict[Any, tuple[str, Any]] = {}  # call -> (cell key, actor)
+        self.live = False  # labels from simulators (set from the config when the pool starts)
+
+    def _has_slot(self, pool: WorkerPool, cell: Cell) -> bool:
+        return pool.has_slot(PLANNER if cell.kind == CellKind.PLAN else LEARNER, cell.config["object"],
+                             self.live and cell.kind == CellKind.LEARN)
 
     def run(self, rt: Any) -> None:
-        from orchestration.execution.pool import WorkerPool
-
-        pool = WorkerPool(rt, self.cfg.resources, live_labels=self.cfg.learning.labels == "simulator",
-                          simulation=dict(self.cfg.data.simulation))
+        res = self.cfg.resources
+        self.live = self.cfg.learning.labels == "simulator"
+        n_sims = (res.simulators or max(1, int(rt.num_cpus) // 4)) if self.live else 0
+        pool = WorkerPool(rt, torch_threads=res.torch_threads, learners=res.learners, planners=res.planners,
+                          live_simulators=n_sims, simulation=self.cfg.data.simulation)
         try:
             while True:
                 for key in self.sched.ready():
-                    if pool.has_slot(self.cells[key]) and not self._start(key, pool, rt):
+                    if self._has_slot(pool, self.cells[key]) and not self._start(key, pool, rt):
                         break  # fewer CPUs than workers (a node was lost): wait for a free one
-                pool.release_idle([self.cells[k] for k in self.sched.keys(CellState.PENDING, CellState.READY,
-                                                                         CellState.RETRY)])
+                waiting = [self.cells[k] for k in self.sched.keys(CellState.PENDING, CellState.READY, CellState.RETRY)]
+                pool.release_idle({PLANNER if c.kind == CellKind.PLAN else LEARNER for c in waiting},
+                                  {c.config["object"] for c in waiting if c.kind == CellKind.LEARN})
                 if not self.inflight:
                     at = self.sched.next_retry_at()
                     if at is not None and at > self.sched.clock():  # only retries waiting for their pause
@@ -60,13 +70,13 @@ class Dispatcher:
                     self.sched.fail_unreachable()  # nothing runs and nothing can start
                     return
                 with self.timing.measure("waiting"):
-                    done = next(iter(rt.as_completed(list(self.inflight))))
+                    done = pool.wait(self.inflight)
                 key, actor = self.inflight.pop(done.call)
                 self._returned(self.cells[key], actor, done, pool)
         finally:
             pool.shutdown()
 
-    def _start(self, key: str, pool: Any, rt: Any) -> bool:
+    def _start(self, key: str, pool: WorkerPool, rt: Any) -> bool:
         """Start a ready cell on a worker; False when no worker could be had after all."""
         cell, first = self.cells[key], self.sched.state(key) == CellState.READY and key not in self.partial
         self.sched.start(key)  # its run opens (or goes on)
@@ -82,7 +92,7 @@ class Dispatcher:
                     self.partial.pop(key, None)
                     self.sched.finish(key, stored)
                     return True
-            call, actor = pool.submit(cell, self.data.worker_inputs(cell), self.partial.get(key))
+            call, actor = pool.submit(*self.data.request(cell, self.partial.get(key)))
         except NoCapacityError:
             self.sched.defer(key)
             return False
@@ -94,53 +104,58 @@ class Dispatcher:
             self.started(cell, rt, actor)
         return True
 
-    def _returned(self, cell: Cell, actor: Any, done: Any, pool: Any) -> None:
+    def _returned(self, cell: Cell, actor: Any, done: Any, pool: WorkerPool) -> None:
         key = cell.key
         lost_sims = done.error is not None and isinstance(done.error, LabellerLostError)
         if done.actor_died or lost_sims:
             self.summary.restarts += 1
             if lost_sims:
-                pool.free(actor)
+                pool.release(actor)
                 pool.restart_simulators(cell.config["object"])
+                again = pool.faults.record(key)
             else:
-                pool.replace(actor)
-            if self.sched.attempt(key) + 1 > MAX_WORKER_RESTARTS:
-                self.sched.fail(key, f"its worker died {self.sched.attempt(key) + 1} times: {done.error}")
-            else:  # redone (learning after its last recorded round) once a slot is free
-                self.sched.retry(key, str(done.error))
+                again = pool.fault(key, done)
+            if again is None:
+                self.sched.fail(key, f"its worker died {pool.faults.of(key)} times: {done.error}")
+            else:  # redone (learning after its last recorded round) after the policy's pause
+                self.sched.retry(key, str(done.error), delay_s=max(0.0, again.not_before - self.sched.clock()))
             return
-        if done.error is None and cell.kind == CellKind.LEARN:
+        if done.error is None and isinstance(done.value, LearnReply):
             try:
                 finished = self._rounds_in(cell, done.value)
             except Exception:  # noqa: BLE001
-                pool.free(actor)
+                pool.release(actor)
                 self.sched.fail(key, traceback.format_exc())
                 return
-            if not finished:  # next round on the same learner, which keeps the data
-                call, actor = pool.submit(cell, self.data.worker_inputs(cell), self.partial[key], actor)
+            if not finished:  # next round on the same learner
+                call, actor = pool.submit(*self.data.request(cell, self.partial[key]), actor=actor)
                 self.inflight[call] = (key, actor)
                 return
-        pool.free(actor)
+        pool.release(actor)
         started = self.sched.started_at(key)
-        if done.error is None and cell.kind == CellKind.PLAN and started is not None:
-            self.timing.planning_cell(done.value.get("records", []), self.sched.clock() - started)
+        if isinstance(done.value, PlanReply) and started is not None:
+            self.timing.planning_cell(done.value.records, self.sched.clock() - started)
         if done.error is not None:
             self.sched.fail(key, "".join(traceback.format_exception(done.error)))
             return
         try:
-            from orchestration.execution.pool import cell_result, learn_result
-
-            result = (learn_result(self.partial.pop(key), self.live_labels.pop(key, 0)) if cell.kind == CellKind.LEARN
-                      else cell_result(cell, done.value))
+            if cell.kind == CellKind.LEARN:
+                result = learn_result(self.partial.pop(key), self.live_labels.pop(key, 0))
+            elif isinstance(done.value, PlanReply):
+                result = plan_result(done.value, int(cell.config["data_size"]))
+            elif isinstance(done.value, BaselineReply):
+                result = baseline_result(done.value)
+            else:
+                raise TypeError(f"{key}: unexpected reply {type(done.value).__name__}")
             self.sched.finish(key, result)
         except Exception:  # noqa: BLE001
             self.sched.fail(key, traceback.format_exc())
 
-    def _rounds_in(self, cell: Cell, value: dict[str, Any]) -> bool:
+    def _rounds_in(self, cell: Cell, value: LearnReply) -> bool:
         """Keep a learner's new rounds (disk, then MLflow); True once the cell's last round is in."""
-        self.timing.learn_rounds(value["rounds"])
+        self.timing.learn_rounds(value.rounds)
         records = self.partial.setdefault(cell.key, [])
-        records.extend(value["rounds"])
-        self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + int(value.get("live_labels", 0))
-        self.sched.progress(cell.key, Rounds(list(value["rounds"])))
+        records.extend(value.rounds)
+        self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + value.live_labels
+        self.sched.progress(cell.key, Rounds(list(value.rounds)))
         return bool(records) and records[-1]["round"] >= cell.config["learning"]["rounds"]

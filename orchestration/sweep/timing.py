@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from typing import Any
 
@@ -41,12 +41,12 @@ class SweepTiming:
         """`obj` with every method call timed into `bucket` (the tracker: all its MLflow calls)."""
         return _Timed(obj, self, bucket)
 
-    def learn_rounds(self, rounds: list[dict[str, Any]]) -> None:
+    def learn_rounds(self, rounds: Sequence[Mapping[str, Any]]) -> None:
         for r in rounds:
             self.seconds["training"] += float(r.get("fit_seconds") or 0.0)
             self.seconds["acquisition"] += float(r.get("select_seconds") or 0.0)
 
-    def planning_cell(self, records: list[dict[str, Any]], in_flight_seconds: float) -> None:
+    def planning_cell(self, records: Sequence[Mapping[str, Any]], in_flight_seconds: float) -> None:
         """A planning cell's SST time (per problem) and the rest of its time in the worker."""
         sst = sum(float(r.get("planning_time") or 0.0) for r in records)
         self.seconds["planning"] += sst
