@@ -23,11 +23,12 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, PrivateAttr, model_validator
 
 from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, differences, known_names, load_named
 from components.meshes import CollisionMesh, MeshError, PlacedMesh, load_collision_mesh, place_mesh
@@ -52,6 +53,10 @@ def objects_dir() -> Path:
     return Path(os.environ.get("ACTIVEPUSHER_OBJECTS_DIR") or CONFIG_ROOT / "objects")
 
 
+class ObjectResized(UserWarning):
+    """An override of size_xy/height scaled an object's primitives (`load_object` says so)."""
+
+
 class MeshConfig(StrictModel):
     """A mesh asset: a folder (relative to the assets folder, or absolute) holding the convex
     collision pieces, the visual mesh and the object's MJCF (collision pieces as mesh geoms,
@@ -64,6 +69,9 @@ class MeshConfig(StrictModel):
     # the mesh-frame direction that points up when the object rests on the table (a stable pose
     # of the pieces' hull with their centre of mass, found with trimesh by `object add`)
     up: Vec3 = (0.0, 0.0, 1.0)
+    # the placed pieces, read once per config: both extents checks, bounds, masses and the centre
+    # of mass need them (keyed by what they are read from, so a changed copy reads its own)
+    _placed: tuple[tuple[str, str, tuple[float, ...]], PlacedMesh] | None = PrivateAttr(default=None)
 
     def path(self) -> Path:
         """The folder: absolute as given, else under assets_dir(), else under the repository's assets/."""
@@ -79,8 +87,12 @@ class MeshConfig(StrictModel):
         return load_collision_mesh(self.path(), self.collision)
 
     def placed(self) -> PlacedMesh:
-        """The pieces in the object frame (resting, centred on their bounding box)."""
-        return place_mesh(self.collision_mesh(), self.up)
+        """The pieces in the object frame (resting, centred on their bounding box); found once per
+        config (and the files read once per process until one changes, `components.meshes`)."""
+        key = (str(self.path()), self.collision, tuple(float(u) for u in self.up))
+        if self._placed is None or self._placed[0] != key:
+            self._placed = (key, place_mesh(self.collision_mesh(), self.up))
+        return self._placed[1]
 
 
 class GeomConfig(StrictModel):
@@ -185,7 +197,14 @@ class ObjectConfig(StrictModel):
         """When size_xy / height say otherwise than the primitives (e.g. an override
         `size_xy=[0.2, 0.3]`), rescale the primitives to the declared box: positions and box
         half-sizes per axis, radii by the mean scale across their axis. Exact for boxes; for
-        other shapes the extents check below still decides."""
+        other shapes the extents check below still decides.
+
+        Only a disagreement the extents check would refuse (beyond EXTENT_TOLERANCE) is rescaled,
+        so a validated config validates to itself: a capsule or cylinder rescaled once is within
+        tolerance, not exact, and used to be rescaled again on every validation (a worker
+        validating a cell's object simulated a slightly other shape than the cell recorded).
+        The shipped YAMLs keep their primitives at the authors' sizes, declared to be resized to
+        the mesh's extents; an override is said (`load_object` warns with the scale)."""
         if not isinstance(data, dict) or not data.get("geoms") or "size_xy" not in data or "height" not in data:
             return data
         try:
@@ -196,7 +215,7 @@ class ObjectConfig(StrictModel):
         boxes = [g.bounds() for g in geoms]
         lo, hi = np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
         got, centre = hi - lo, (hi + lo) / 2
-        if np.all(np.abs(got - want) <= EXTENT_TOLERANCE / 10) or np.any(want <= 0):
+        if np.all(np.abs(got - want) <= EXTENT_TOLERANCE) or np.any(want <= 0):
             return data
         k = want / got
         out = []
@@ -320,8 +339,22 @@ def known_objects(directory: Path | None = None) -> list[str]:
 
 
 def load_object(name: str, overrides: list[str] | tuple[str, ...] = (), directory: Path | None = None) -> ObjectConfig:
-    """The named object's config; an unknown name lists the known ones."""
-    return load_named(ObjectConfig, directory or objects_dir(), "object", name, overrides)
+    """The named object's config; an unknown name lists the known ones.
+
+    An override of size_xy/height on an object simulated with primitives scales them to the new
+    box (a larger box is a fair experiment, so it is not refused) and says so with an
+    `ObjectResized` warning naming the scale per axis: the simulated shape is then not the one its
+    YAML describes, and only approximately so for capsules and cylinders. (An object simulated
+    with its mesh refuses a size its mesh does not have.)"""
+    obj = load_named(ObjectConfig, directory or objects_dir(), "object", name, overrides)
+    if overrides and obj.geoms:
+        base = load_named(ObjectConfig, directory or objects_dir(), "object", name)
+        was, now = np.array([*base.size_xy, base.height]), np.array([*obj.size_xy, obj.height])
+        if np.any(np.abs(now - was) > EXTENT_TOLERANCE):
+            warnings.warn(ObjectResized(
+                f"object {name}: size_xy/height set to {now.round(4).tolist()} (its config: {was.round(4).tolist()}): "
+                f"its primitives are scaled by {(now / was).round(3).tolist()} (x, y, z) to fit"), stacklevel=2)
+    return obj
 
 
 def check_stored_object(meta: dict[str, Any], obj: ObjectConfig, source: str) -> None:

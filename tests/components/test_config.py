@@ -1,8 +1,9 @@
+import numpy as np
 import pytest
 import yaml
 
 from components.config import ConfigError, apply_overrides, config_hash, dump, flatten, load, validate
-from components.objects import ObjectConfig, known_objects, load_object
+from components.objects import ObjectConfig, ObjectResized, known_objects, load_object
 
 
 def test_the_four_paper_objects_load_with_their_extents():
@@ -85,3 +86,19 @@ def test_a_config_and_its_json_form_hash_alike():
     box = load_object("cracker_box")
     assert config_hash(box) == config_hash(box.model_dump(mode="json"))
     assert len(config_hash(box)) == 12
+
+
+@pytest.mark.parametrize("name", known_objects())
+def test_a_validated_object_validates_to_itself(name: str):
+    """A cell carries its object as JSON and a worker validates it again: it must get the same
+    object (primitives rescaled once to the mesh's extents are not rescaled again)."""
+    obj = load_object(name)
+    again = ObjectConfig.model_validate(obj.model_dump(mode="json"))
+    assert again.model_dump(mode="json") == obj.model_dump(mode="json")
+
+
+def test_a_size_override_says_it_scales_the_primitives():
+    with pytest.warns(ObjectResized, match=r"scaled by \[1\.204, 1\.39, 1\.0\]"):
+        box = load_object("cracker_box", ["geometry=primitives", "size_xy=[0.2, 0.3]"])
+    lo, hi = box.bounds()
+    np.testing.assert_allclose((hi - lo)[:2], [0.2, 0.3])
