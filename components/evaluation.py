@@ -41,7 +41,7 @@ from components.outcomes import INVALID_STATUSES, Failure, PushResult, SequenceR
 from components.planning import geometry as geo
 from components.planning.planner import Plan, Planner
 from components.planning.predictors import Predictor, learned_predictor, physics_predictor
-from components.planning.sampling import Strategy
+from components.planning.sampling import SAMPLERS, Sampler
 from components.planning.tasks import RegionGoal, StartNotPlannableError, Task, load_task
 from components.records import ProblemRecord
 
@@ -373,7 +373,7 @@ def plan_and_evaluate(
     task: Task | str,
     model: Any = "physics",
     train_u: np.ndarray | None = None,
-    sampler: Strategy = "uniform",
+    sampler: Sampler = "uniform",
     problems: int | np.ndarray = 10,
     seed: int = 0,
     closed_loop: bool = False,
@@ -390,7 +390,7 @@ def plan_and_evaluate(
     what the 'sim' world runs under: pass the one the model's data was collected with
     (`dataset_physics`)."""
     task = load_task(task) if isinstance(task, str) else task
-    if sampler not in ("uniform", "active"):
+    if sampler not in SAMPLERS:
         raise ConfigError(f"unknown sampler {sampler!r}; choose 'uniform' or 'active'")
     predictor = make_predictor(task, model, train_u, sampler)
     if isinstance(problems, (int, np.integer)):

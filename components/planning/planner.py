@@ -19,7 +19,7 @@ from components import se2
 from components.planning import geometry as geo
 from components.planning import ompl_adapter as oa
 from components.planning.predictors import Predictor
-from components.planning.sampling import ControlCache, Strategy
+from components.planning.sampling import ControlCache, Sampler
 from components.planning.tasks import Task
 from components.push import N_SIDES
 
@@ -68,7 +68,7 @@ class Planner:
         self,
         task: Task,
         predictor: Predictor,
-        sampler: Strategy = "uniform",
+        sampler: Sampler = "uniform",
         controls: np.ndarray | None = None,
     ):
         self.task, self.predictor, self.sampler, self.controls = task, predictor, sampler, controls

@@ -22,7 +22,7 @@ its effect in one pass (`Predictor.lowest_variance`).
 from __future__ import annotations
 
 import time
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -30,8 +30,8 @@ from components import push as push_mod
 from components.planning import geometry as geo
 from components.planning.predictors import Predictor
 
-Strategy = Literal["uniform", "active"]
-STRATEGIES = ("uniform", "active")
+Sampler = Literal["uniform", "active"]  # how SST draws pushes (not an acquisition strategy)
+SAMPLERS: tuple[Sampler, ...] = get_args(Sampler)
 FIRST_BATCH = 1000
 FIRST_ACTIVE_BATCH = 64
 ACTIVE_MAX_BATCH = 1024  # pushes (5,120 candidates at b = 5): see the module docstring
@@ -44,7 +44,7 @@ class ControlCache:
         self,
         predictor: Predictor,
         rng: np.random.Generator,
-        strategy: Strategy = "uniform",
+        strategy: Sampler = "uniform",
         batch_size: int = 10_000,
         candidates: int = 5,
         motion_checks: int = 6,
@@ -53,8 +53,8 @@ class ControlCache:
         size_xy=None,
         rod: tuple[float, float] | None = None,
     ):
-        if strategy not in STRATEGIES:
-            raise ValueError(f"unknown sampler {strategy!r}; choose one of {', '.join(STRATEGIES)}")
+        if strategy not in SAMPLERS:
+            raise ValueError(f"unknown sampler {strategy!r}; choose one of {', '.join(SAMPLERS)}")
         if strategy == "active" and not predictor.has_variance:
             predictor.variance(np.zeros((0, 3)))  # raises the clear PlanningModelError
         self.predictor, self.rng, self.strategy = predictor, rng, strategy

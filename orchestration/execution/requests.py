@@ -19,7 +19,7 @@ import numpy as np
 from components.dataset import DatasetMeta
 from components.learning import LearningConfig
 from components.models import ModelConfig
-from components.planning.sampling import Strategy
+from components.planning.sampling import Sampler
 from components.planning.tasks import TaskConfig
 from components.records import ProblemRecord, RoundRecord
 from components.simulation.config import SimConfig
@@ -110,7 +110,7 @@ class PlanRequest:
     which must equal `simulation`."""
 
     task_config: TaskConfig
-    sampler: Strategy  # uniform | active
+    sampler: Sampler  # uniform | active
     problems: int
     problem_seed: int
     closed_loop: bool

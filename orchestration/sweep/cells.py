@@ -31,7 +31,7 @@ from components.learning import LearningConfig
 from components.method import Method
 from components.models import ModelConfig
 from components.objects import ObjectConfig, check_stored_object, load_object
-from components.planning.sampling import Strategy
+from components.planning.sampling import Sampler
 from components.planning.tasks import TaskConfig
 from components.push import PushBounds
 from components.simulation.config import SimConfig
@@ -86,7 +86,7 @@ class PlanSpec(StrictModel):
     task: str
     task_config: TaskConfig  # resolved: the task's YAML with the sweep's planner settings
     object: str
-    sampler: Strategy
+    sampler: Sampler
     model: str
     strategy: str
     data_size: int

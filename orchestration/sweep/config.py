@@ -26,6 +26,7 @@ from components.learning import AcquisitionOptions, LearningConfig
 from components.method import Method
 from components.models import ModelConfig, TrainingConfig
 from components.objects import known_objects
+from components.planning.sampling import SAMPLERS, Sampler
 from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
 from components.push import DEFAULT_BOUNDS, PushBounds
 from components.simulation.config import SimConfig
@@ -119,7 +120,7 @@ class PlanningGrid(StrictModel):
 
     enabled: bool = True
     tasks: list[str] = ["push_to_region", "push_to_edge"]
-    samplers: list[Literal["uniform", "active"]] = ["uniform", "active"]
+    samplers: list[Sampler] = list(SAMPLERS)
     # "MODEL-STRATEGY" pairs from the learning grid, e.g. mlp-random, residual-bait.
     models: list[str] = ["mlp-random", "residual-bait"]
     data_sizes: list[PosInt] = [10, 50, 100]

@@ -20,7 +20,7 @@ import json
 import os
 import statistics
 import time
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import torch
@@ -56,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from components.evaluation import problem_seed
     from components.planning.planner import Planner
     from components.planning.predictors import learned_predictor
+    from components.planning.sampling import SAMPLERS
     from components.planning.tasks import load_task
     from orchestration.cli.errors import UsageError
 
@@ -71,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     model = model.to(device)
     predictor = learned_predictor(model, train_u, task.cfg.planner.sigma)
     starts = task.problems(args.problems, args.seed)
-    samplers: tuple[Literal["uniform", "active"], ...] = ("uniform", "active")
+    samplers = SAMPLERS
     planners = {name: Planner(task, predictor, name) for name in samplers}
     acc: dict[str, dict[str, Any]] = {name: {
         "first": [], "props": 0, "solve": 0.0, "solved": 0, "var": [], "model": 0.0,
