@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from components import dataset
 from components.objects import ObjectConfig
 from components.outcomes import Status
 from components.scene import ObstacleConfig, TableConfig
@@ -23,16 +24,13 @@ class Worker:
 
 
 def push_row(push_id: int, r: Any) -> DatasetRow:
-    """One dataset row (components.dataset columns) from a PushResult; effect NaN unless ok."""
+    """One dataset row from a PushResult, keyed by `components.dataset`'s columns (required, then
+    extra, in order); effect NaN unless ok."""
     ok = r.status == Status.OK
     d = r.delta if ok else np.full(3, np.nan)
-    return {
-        "push_id": int(push_id), "side": int(r.u[0]), "offset": float(r.u[1]), "distance": float(r.u[2]),
-        "start_x": float(r.start_pose[0]), "start_y": float(r.start_pose[1]), "start_theta": float(r.start_pose[2]),
-        "dx": float(d[0]), "dy": float(d[1]), "dtheta": float(d[2]), "status": str(r.status),
-        "end_x": float(r.end_pose[0]), "end_y": float(r.end_pose[1]), "end_theta": float(r.end_pose[2]),
-        "max_tilt": float(r.max_tilt), "settle_time": float(r.settle_time), "tracking_error": float(r.tracking_error),
-    }
+    values = [int(push_id), int(r.u[0]), float(r.u[1]), float(r.u[2]), *map(float, r.start_pose), *map(float, d),
+              str(r.status), *map(float, r.end_pose), float(r.max_tilt), float(r.settle_time), float(r.tracking_error)]
+    return dict(zip([*dataset.REQUIRED_COLUMNS, *dataset.EXTRA_COLUMNS], values, strict=True))
 
 
 class SimulatorActor(Worker):
