@@ -186,7 +186,7 @@ def test_object_add_makes_an_object_that_collects_learns_and_plans(user_dirs, tm
                  "--out", str(out)]) == 0
     assert "lblock: residual/bait" in capsys.readouterr().out
     plan_out = tmp_path / "plan"
-    assert main(["plan", "--task", "push_to_region", "--object", "lblock", "--model", str(out / "round_01.pt"),
+    assert main(["plan", "--task", "push_to_region", "--object", "lblock", "--model", str(out / "checkpoints" / "n12.pt"),
                  "--sampler", "active", "--problems", "1", "--seed", "0", "--time-limit", "0.5", "--mode", "first",
                  "--set", "planner.batch_size=500", "--out", str(plan_out), "--no-figures"]) == 0
     import pandas as pd

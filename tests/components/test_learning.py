@@ -141,15 +141,21 @@ def test_learn_command_prints_rounds_writes_results_and_resumes(tmp_path, capsys
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "mug: mlp/bait" in text and "results in" in text
-    rounds = json.loads((out / "rounds.json").read_text())
-    assert [r["n_labelled"] for r in rounds] == [8, 12]
-    model, meta = mdl.load_checkpoint(out / "round_01.pt")
+    def rounds() -> list[dict]:  # the sweep's layout: rounds/roundNNN.json, checkpoints/nN.pt
+        return [json.loads(f.read_text()) for f in sorted((out / "rounds").glob("round*.json"))]
+
+    assert [r["n_labelled"] for r in rounds()] == [8, 12]
+    assert json.loads((out / "result.json").read_text())["step"] == 12
+    model, meta = mdl.load_checkpoint(out / "checkpoints" / "n12.pt")
     assert meta["object"] == "mug" and meta["n_labelled"] == 12
     # one more round: the first two are taken from disk, not recomputed
     assert main([a if a != "1" else "2" for a in args]) == 0
     text = capsys.readouterr().out
     assert text.count("(resumed)") >= 2
-    assert [r["n_labelled"] for r in json.loads((out / "rounds.json").read_text())] == [8, 12, 16]
+    assert [r["n_labelled"] for r in rounds()] == [8, 12, 16]
+    # another run into the same folder is refused, naming it
+    assert main([a if a != "bait" else "random" for a in args]) == 2
+    assert "holds results of a different run" in capsys.readouterr().err
 
 
 def test_learn_command_rejects_bad_input_cleanly(tmp_path, capsys, synthetic):

@@ -1,25 +1,34 @@
 """`activepusher learn`: one active-learning run on a collected dataset, in this process.
 
-Prints a row per round as it finishes and writes, under --out, `rounds.json` (every round's
-figures and choices), `config.yaml` (the resolved LearningConfig) and `round_NN.pt` checkpoints
-(loadable with components.models.load_checkpoint). Re-running with the same arguments and
---out resumes after the last round found there.
+Prints a row per round as it finishes and writes, under --out, the same records a sweep writes
+for a learning cell (`orchestration.store.cell_records`): `rounds/roundNNN.json` (every round's
+figures and choices), `checkpoints/nN.pt` (the model after N labelled pushes, loadable with
+components.models.load_checkpoint), `checkpoints/spec.json` (the run and its resolved
+LearningConfig) and, once done, `result.json`, `chosen_indices.json`, `train_indices.json` and
+`learning_curve.png`. Re-running with the same arguments and --out resumes after the last
+round found there; more --rounds extend the run.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
-
-import torch
+from typing import Any
 
 from components import dataset as ds
 from components import learning, paths
 from components import models as mdl
 from components.acquisition import STRATEGIES
-from components.config import ConfigError, apply_overrides, config_hash, dump, validate
+from components.config import ConfigError, apply_overrides, config_hash, validate
 from components.objects import check_stored_object, known_objects, load_object
+from components.records import RoundRecord
+from orchestration.execution.learners import payload_bytes, payload_from_bytes
+from orchestration.execution.results import learn_result
+from orchestration.store.cell_records import CellRecords
+from orchestration.store.runs import CellKind
+from orchestration.sweep.cells import learn_key
 
 _D = learning.LearningConfig()  # the defaults --help shows are the config's own
 
@@ -83,54 +92,61 @@ def run(args: argparse.Namespace) -> int:
     learning.check_pool_size(config, len(pool_u))
     test_u, test_y = ds.arrays(test_df)
     out = Path(args.out) if args.out else paths.learn_dir(obj.name, args.model, args.strategy, args.seed)
-    out.mkdir(parents=True, exist_ok=True)
     ident = {"data": str(Path(args.data).resolve()), "object": obj.name, "model": args.model,
-             "strategy": args.strategy, "seed": args.seed,
-             "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}  # more rounds extend a run
-    resume = _resume(out, ident)
-    (out / "config.yaml").write_text(dump(config))
-    (out / "run.json").write_text(json.dumps(ident, indent=1))
+             "strategy": args.strategy, "seed": args.seed}
+    # the run's identity: more rounds extend a run, anything else is another run
+    run = LearnRun(learn_key(obj.name, args.model, args.strategy, args.seed),
+                   {**ident, "learning": config.model_dump(mode="json")},
+                   config_hash({**ident, "learning": config.model_copy(update={"rounds": 0}).model_dump(mode="json")}))
+    records = CellRecords(out, {run.key: run})
+    resume = _resume(records, run, config.rounds)
+    out.mkdir(parents=True, exist_ok=True)
 
     print(f"{obj.name}: {args.model}/{args.strategy} seed {args.seed}, pool {len(pool_u)}, test {len(test_u)}, "
           f"{config.initial_size} + {config.rounds} × {config.batch_size} pushes, {config.training.epochs} epochs")
     print(f"{'round':>5} {'labelled':>8} {'SE2':>9} {'pos[m]':>9} {'rot[rad]':>9} {'fit[s]':>7} {'select[s]':>9}")
     for rec in resume:
         _print_row(rec, resumed=True)
-
-    summaries = [learning.summary(r) for r in resume]
+    done = list(resume)
 
     def on_round(rec: dict) -> None:
-        mdl.write_payload(out / f"round_{rec['round']:02d}.pt", rec["checkpoint"])
-        summaries.append(learning.summary(rec))
-        (out / "rounds.json").write_text(json.dumps(summaries, indent=1))
+        done.append(RoundRecord.from_dict(rec, checkpoint=payload_bytes(rec["checkpoint"])))
+        records.write_rounds(run, done[-1:])
         _print_row(rec)
 
+    # the rounds so far, replayed; only the last one's checkpoint is the model to continue from
+    prior = [r.for_learner() for r in [r.with_checkpoint(None) for r in resume[:-1]] + resume[-1:]]
+    if prior and prior[-1]["checkpoint"] is not None:
+        prior[-1]["checkpoint"] = payload_from_bytes(prior[-1]["checkpoint"])
     learning.run(pool_u, pool_y, test_u, test_y, kind=args.model, strategy=args.strategy, size_xy=obj.size_xy,
-                 object_name=obj.name, config=config, seed=args.seed, on_round=on_round, resume=resume)
+                 object_name=obj.name, config=config, seed=args.seed, on_round=on_round, resume=prior)
+    records.write_result(run, learn_result(done, 0))
     print(f"results in {out}")
     return 0
 
 
-def _resume(out: Path, ident: dict) -> list[dict]:
+@dataclass(frozen=True)
+class LearnRun:
+    """One `learn` run as the store's cell records see it (`RecordedCell`): its folder is --out."""
+
+    key: str
+    config: dict[str, Any]
+    config_hash: str
+    kind: str = CellKind.LEARN
+    slug: str = ""  # the records' root is the run's own folder
+
+
+def _resume(records: CellRecords, run: LearnRun, rounds: int) -> list[RoundRecord]:
     """The rounds an earlier run of the same run in this --out finished (with checkpoints)."""
-    f = out / "rounds.json"
-    if not f.is_file():
+    stamp = records.dir(run) / "rounds" / "config_hash"
+    if not stamp.is_file():
         return []
-    old = json.loads((out / "run.json").read_text()) if (out / "run.json").is_file() else None
-    if old != ident:
-        raise ConfigError(f"{out} holds results of a different run ({old}); choose another --out or remove it")
-    recs = json.loads(f.read_text())
-    good: list[dict] = []
-    for rec in recs:
-        ckpt = out / f"round_{rec['round']:02d}.pt"
-        if rec["round"] != len(good) or not ckpt.is_file():
-            break
-        rec["checkpoint"] = torch.load(ckpt, weights_only=True)
-        good.append(rec)
-    return good
+    if stamp.read_text() != run.config_hash:
+        raise ConfigError(f"{records.dir(run)} holds results of a different run; choose another --out or remove it")
+    return records.load_rounds(run, rounds)
 
 
-def _print_row(rec: dict, resumed: bool = False) -> None:
+def _print_row(rec: Mapping[str, Any], resumed: bool = False) -> None:
     tag = "  (resumed)" if resumed else ""
     print(f"{rec['round']:>5} {rec['n_labelled']:>8} {rec['test_se2']:>9.5f} {rec['test_position']:>9.5f} "
           f"{rec['test_rotation']:>9.5f} {rec['fit_seconds']:>7.2f} {rec['select_seconds']:>9.2f}{tag}", flush=True)

@@ -103,7 +103,7 @@ def test_learn_refuses_a_dataset_whose_stored_object_differs_from_today(tmp_path
 
     same = _dataset(tmp_path / "same.parquet", today)  # the same object as today: learned as before
     assert main([*args[:2], str(same), *args[3:]]) == 0
-    assert (out / "round_00.pt").is_file()
+    assert (out / "checkpoints" / "n4.pt").is_file()
 
 
 def test_a_sweep_refuses_a_stored_dataset_of_another_object_or_physics(tmp_path: Path, capsys) -> None:
