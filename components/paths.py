@@ -13,6 +13,8 @@ RESULTS_DIR = REPO_ROOT / "results"
 MLFLOW_DB = RESULTS_DIR / "mlflow.db"
 MLFLOW_ARTIFACTS = RESULTS_DIR / "mlartifacts"
 DATASETS_DIR = RESULTS_DIR / "datasets"
+ROBOT_DIR = RESULTS_DIR / "robot"  # the robot server's token and label store, the learners' label journals
+ROBOT_TOKEN = ROBOT_DIR / "token"
 
 
 def in_repo(path: str | Path) -> Path:

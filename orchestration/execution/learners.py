@@ -5,7 +5,8 @@ Results go back to the driver as plain data (a `RoundRecord` per round, its chec
 because only the driver writes to the tracking store and to results/ — a learner on another
 node has neither.
 
-Labels come from the pool (the paper's protocol) or, with `labels: simulator`, live from
+Labels come from the pool (the paper's protocol), from a robot server with `labels: remote`
+(`orchestration.execution.remote_labeller`) or, with `labels: simulator`, live from
 simulator actors: each chosen pool push is executed again in MuJoCo (from the start pose
 recorded for it), as a robot would practise it. The driver runs a cell one round per call and
 keeps every finished round, so a simulator (or learner) that dies costs only the round in
@@ -103,6 +104,10 @@ class LearnerActor:
             from orchestration.execution.runtime import attach
 
             live = labeller = SimulatorLabeller(attach(backend), sims or [], d)
+        elif cfg.get("labels") == "remote":  # from a robot server (orchestration.execution.remote_labeller)
+            from orchestration.execution.remote_labeller import for_cell
+
+            live = labeller = for_cell(cfg, d)
         t0 = time.perf_counter()
         records = learning.run(d["pool_u"], labeller, d["test_u"], d["test_y"], kind=cfg["model"],
                                strategy=cfg["strategy"], size_xy=d["size_xy"], object_name=cfg["object"],

@@ -35,6 +35,7 @@ from components.objects import ObjectConfig, check_stored_object, load_object
 from components.planning.tasks import TaskConfig
 from components.push import PushBounds
 from components.simulation.config import SimConfig
+from orchestration.execution.remote_labeller import RemoteLabelsConfig
 from orchestration.sweep.config import SweepConfig, learning_config, task_config, task_object
 
 
@@ -74,9 +75,11 @@ class LearnSpec(_OnData):
     model: str
     strategy: str
     seed: int
-    labels: Literal["pool", "simulator"]
+    labels: Literal["pool", "simulator", "remote"]
     learning: LearningConfig
     simulation: SimConfig | None = None  # live labels only: the simulators' settings
+    # labels: remote only (absent otherwise, so other cells' hashes do not change): the robot server
+    remote: RemoteLabelsConfig | None = Field(default=None, exclude_if=lambda v: v is None)
 
 
 class PlanSpec(StrictModel):
@@ -155,7 +158,8 @@ def expand(cfg: SweepConfig) -> list[Cell]:
             for strategy in lg.strategies:
                 for seed in lg.seeds:
                     spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
-                                     learning=learning, simulation=sim if lg.labels == "simulator" else None)
+                                     learning=learning, simulation=sim if lg.labels == "simulator" else None,
+                                     remote=lg.remote if lg.labels == "remote" else None)
                     cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", _json(spec), (f"data/{obj}",)))
     pg = cfg.planning
     if pg.enabled:

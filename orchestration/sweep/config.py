@@ -28,6 +28,7 @@ from components.objects import known_objects
 from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
 from components.push import DEFAULT_BOUNDS, PushBounds
 from components.simulation.config import SimConfig
+from orchestration.execution.remote_labeller import RemoteLabelsConfig, check_config
 
 SWEEPS_DIR = CONFIG_ROOT / "sweeps"
 
@@ -76,7 +77,8 @@ class LearningGrid(StrictModel):
     initial: PosInt = _LC["initial_size"].default  # pushes labelled before the first round, spread over the 4 sides
     rounds: NonNegInt = _LC["rounds"].default  # acquisition rounds after the initial batch
     batch: PosInt = _LC["batch_size"].default
-    labels: Literal["pool", "simulator"] = "pool"
+    labels: Literal["pool", "simulator", "remote"] = "pool"
+    remote: RemoteLabelsConfig = Field(default_factory=RemoteLabelsConfig)  # the robot server, with labels: remote
     physics_baseline: bool = True  # one cell per object scoring the analytical model on the test set
     training: TrainingConfig = Field(default_factory=TrainingConfig)
     model: ModelConfig = Field(default_factory=ModelConfig)
@@ -235,6 +237,8 @@ def check_sweep(cfg: SweepConfig) -> None:
                                 f"(learning.models {cfg.learning.models} × learning.strategies {cfg.learning.strategies})")
     if problems:
         raise ConfigError(f"invalid sweep {cfg.name!r}:\n  " + "\n  ".join(problems))
+    if cfg.learning.labels == "remote":
+        check_config(cfg.learning.remote)
     if cfg.planning.enabled:  # the tasks with the sweep's planner settings must still be feasible
         for t in cfg.planning.tasks:
             task_config(cfg, t)

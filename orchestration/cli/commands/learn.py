@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -20,6 +21,9 @@ from components import models as mdl
 from components.acquisition import STRATEGIES
 from components.config import ConfigError, apply_overrides, config_hash, dump, validate
 from components.objects import check_stored_object, known_objects, load_object
+
+if TYPE_CHECKING:
+    from orchestration.execution.remote_labeller import RemoteLabelsConfig
 
 _D = learning.LearningConfig()  # the defaults --help shows are the config's own
 
@@ -40,6 +44,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"one of {', '.join(known_objects())}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any LearningConfig value, e.g. --set training.lr=5e-4 (repeatable)")
+    p.add_argument("--labels", choices=["pool", "remote"], default="pool",
+                   help="pool: the dataset's effects (the paper's protocol); remote: pushed live by a robot server "
+                        "(`activepusher robot serve`), see --robot")
+    p.add_argument("--robot", metavar="URL", help="the robot server, with --labels remote (default http://127.0.0.1:8765)")
+    p.add_argument("--token-file", help="the robot server's token, with --labels remote (default results/robot/token)")
     p.add_argument("--out", help="results folder (default results/learn/<object>/<model>-<strategy>-seed<S>)")
     p.set_defaults(func=run)
 
@@ -72,6 +81,7 @@ def build_config(args: argparse.Namespace) -> learning.LearningConfig:
 def run(args: argparse.Namespace) -> int:
     config = build_config(args)
     learning.check_arguments(args.model, args.strategy, config)
+    remote = _remote_config(args)
     obj = load_object(_object_name(args))
     check_stored_object(ds.read_metadata(args.data), obj, str(args.data))  # one object for learning and execution
     try:
@@ -87,6 +97,8 @@ def run(args: argparse.Namespace) -> int:
     ident = {"data": str(Path(args.data).resolve()), "object": obj.name, "model": args.model,
              "strategy": args.strategy, "seed": args.seed,
              "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}  # more rounds extend a run
+    if remote is not None:  # a run labelled by a robot is another run than the pool-labelled one
+        ident["labels"] = "remote"
     resume = _resume(out, ident)
     (out / "config.yaml").write_text(dump(config))
     (out / "run.json").write_text(json.dumps(ident, indent=1))
@@ -105,10 +117,31 @@ def run(args: argparse.Namespace) -> int:
         (out / "rounds.json").write_text(json.dumps(summaries, indent=1))
         _print_row(rec)
 
-    learning.run(pool_u, pool_y, test_u, test_y, kind=args.model, strategy=args.strategy, size_xy=obj.size_xy,
+    labeller: Any = pool_y
+    if remote is not None:
+        from orchestration.execution.remote_labeller import for_learn
+
+        labeller = for_learn(remote, ident, pool_df, obj.name, obj.size_xy, obj.friction, out)
+    learning.run(pool_u, labeller, test_u, test_y, kind=args.model, strategy=args.strategy, size_xy=obj.size_xy,
                  object_name=obj.name, config=config, seed=args.seed, on_round=on_round, resume=resume)
     print(f"results in {out}")
     return 0
+
+
+def _remote_config(args: argparse.Namespace) -> RemoteLabelsConfig | None:
+    """With --labels remote: --robot / --token-file as a RemoteLabelsConfig, its token file
+    checked before any work."""
+    from orchestration.execution.remote_labeller import RemoteLabelsConfig, check_config
+
+    if args.labels != "remote":
+        if args.robot or args.token_file:
+            raise ConfigError("--robot and --token-file go with --labels remote")
+        return None
+    given = {k: v for k, v in (("url", args.robot), ("token_file", args.token_file and str(Path(args.token_file).resolve())))
+             if v}
+    config = validate(RemoteLabelsConfig, given, source="--robot/--token-file")
+    check_config(config)
+    return config
 
 
 def _resume(out: Path, ident: dict) -> list[dict]:

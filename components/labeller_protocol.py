@@ -1,0 +1,238 @@
+"""The labeller protocol: how a learner asks a robot (or a simulator standing in for one) to
+execute pushes and tell it what they did, as the project's own pydantic models.
+
+Why HTTP + JSON: a request is a batch of pushes answered once they are executed, a plain
+request/reply that needs no broker or streaming; FastAPI, uvicorn and requests already come with
+MLflow, so neither side installs anything; and a robot-side implementer in any language can read
+and test it with curl. (ZeroMQ would add pyzmq and its own framing for no gain here.)
+
+The wire, version `PROTOCOL` (the README's "Your robot" documents it for implementers):
+
+    GET  /v1/info    → ServerInfo                    what the server executes, its push bounds
+    POST /v1/label   LabelRequest → LabelReply        execute (or replay) a batch of pushes
+    POST /v1/reset   ResetRequest → ResetReply        put the object back (executors that can)
+    any error        → ErrorReply, HTTP 4xx / 5xx     401 no or wrong token, 400 a malformed
+                                                      request, 409 a push id reused for another
+                                                      push, 501 reset unsupported, 503 busy
+
+Every request carries `Authorization: Bearer TOKEN`. A label is keyed by (run, push_id,
+attempt): the server stores it before it answers, so asking again with the same key returns the
+stored label (`replayed`) and never pushes twice; a learner that refuses a reply asks again with
+the next attempt number. Poses are planar (x, y, θ) in metres and radians in the robot's table
+frame; only their relative motion (the effect ΔT in the start frame) is learned from.
+
+This module imports neither ray nor mlflow, nor any web framework: the models are plain
+pydantic, usable from a notebook or a robot-side script.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import secrets
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from components.config import ConfigError, StrictModel
+
+PROTOCOL = "activepusher-labeller/1"
+AUTH_SCHEME = "Bearer"
+
+# label statuses the protocol itself defines; an executor may report any other failure name
+# (the simulator's: fell_off, tipped, unstable, not_settled)
+OK = "ok"
+OUT_OF_BOUNDS = "out_of_bounds"  # refused by the server, never executed: asking again cannot help
+INVALID_MEASUREMENT = "invalid_measurement"  # the executor measured no finite pose: worth asking again
+FAILED = "failed"  # the executor could not execute or measure the push (its reason says why)
+REFUSED = "refused"  # the learner refused every reply it got for the push (recorded learner-side)
+
+RunName = Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9_.:/=+-]+$")]
+StatusName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[a-z][a-z0-9_]*$")]
+
+
+class Pose(StrictModel):
+    """A planar pose (x, y, θ) in the table frame. Not-finite values parse (a learner must be
+    able to read a bad reply in order to refuse it with its reason) but never pass `finite`."""
+
+    x: float
+    y: float
+    theta: float
+
+    @classmethod
+    def of(cls, p: Sequence[float] | np.ndarray) -> Pose:
+        a = np.asarray(p, dtype=np.float64).reshape(-1)
+        if a.shape != (3,):
+            raise ValueError(f"a pose is three numbers (x, y, θ), got {a.tolist()}")
+        return cls(x=float(a[0]), y=float(a[1]), theta=float(a[2]))
+
+    def array(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.theta], dtype=np.float64)
+
+    @property
+    def finite(self) -> bool:
+        return all(math.isfinite(v) for v in (self.x, self.y, self.theta))
+
+
+class PushBoundsInfo(StrictModel):
+    """The push parameter limits a server enforces (`components.push.PushBounds`)."""
+
+    offset_max: float
+    distance_max: float
+
+
+class ServerInfo(StrictModel):
+    protocol: str = PROTOCOL
+    executor: str  # what executes pushes: "sim" or the user's module:Class
+    object: str | None = None  # the object it pushes, when the server was told
+    push_bounds: PushBoundsInfo
+    can_reset: bool  # whether POST /v1/reset works
+
+
+class PushOrder(StrictModel):
+    """One push to execute. `start` is where the dataset recorded the object before this push:
+    a simulator replays the push from there; a robot pushes the object as it lies and may ignore
+    it. Bounds are checked by the server against its configured bounds, not here, so a push out
+    of them is answered `out_of_bounds` with the reason instead of failing the whole batch."""
+
+    push_id: Annotated[int, Field(ge=0)]
+    attempt: Annotated[int, Field(ge=0)] = 0
+    side: int
+    offset: float
+    distance: float
+    start: Pose | None = None
+
+    def u(self) -> np.ndarray:
+        return np.array([self.side, self.offset, self.distance], dtype=np.float64)
+
+
+class LabelRequest(StrictModel):
+    """A batch of pushes of one learning run (`run` names it; labels are stored per run)."""
+
+    run: RunName
+    pushes: Annotated[list[PushOrder], Field(min_length=1, max_length=1000)]
+
+    @field_validator("pushes")
+    @classmethod
+    def _unique_keys(cls, v: list[PushOrder]) -> list[PushOrder]:
+        keys = [(p.push_id, p.attempt) for p in v]
+        if len(set(keys)) != len(keys):
+            raise ValueError("a batch lists the same (push_id, attempt) twice")
+        return v
+
+
+class PushLabel(StrictModel):
+    """What one push did: status `ok` with both poses measured, or a failure with its reason
+    (poses where they were measured). `replayed`: answered from the server's store."""
+
+    push_id: int
+    attempt: int = 0
+    status: StatusName
+    start: Pose | None = None
+    end: Pose | None = None
+    reason: str = ""
+    replayed: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return self.status == OK
+
+
+class LabelReply(StrictModel):
+    labels: list[PushLabel]  # one per push asked, in the order asked
+
+
+class ResetRequest(StrictModel):
+    """Put the object at `pose` (None: the executor's home pose)."""
+
+    pose: Pose | None = None
+
+
+class ResetReply(StrictModel):
+    pose: Pose  # where the object was measured after the reset
+
+
+class ErrorReply(StrictModel):
+    error: str  # a short code: unauthorized, bad_request, conflict, not_supported, busy, internal
+    message: str  # one line saying what is wrong
+
+
+# ---- what an executor sees and returns -------------------------------------------------------
+
+class PushCommand(StrictModel):
+    """The push an executor is asked to execute, already checked against the server's bounds."""
+
+    push_id: int
+    side: int
+    offset: float
+    distance: float
+    start_hint: Pose | None = None  # PushOrder.start
+
+    def u(self) -> np.ndarray:
+        return np.array([self.side, self.offset, self.distance], dtype=np.float64)
+
+
+class Measurement(StrictModel):
+    """An executor's answer: the object's pose measured before the push and after it came to
+    rest, and how the push ended (`ok`, or a failure name such as `fell_off`, with a reason)."""
+
+    start: Pose | None
+    end: Pose | None
+    status: StatusName = OK
+    reason: str = ""
+
+    @classmethod
+    def coerce(cls, value: Any) -> Measurement:
+        """An executor may return a Measurement, or a (start, end) pair of three numbers each."""
+        if isinstance(value, Measurement):
+            return value
+        if isinstance(value, tuple | list) and len(value) == 2:
+            return cls(start=Pose.of(value[0]), end=Pose.of(value[1]))
+        raise TypeError(f"an executor's push must return a Measurement or a (start, end) pair of poses, "
+                        f"got {type(value).__name__}")
+
+
+class PushFailed(Exception):  # noqa: N818 - raised by user executors, named for what happened
+    """Raised by an executor whose push could not be executed or measured (the arm faulted,
+    the camera lost the object): the push is labelled `status` with `reason` and not retried."""
+
+    def __init__(self, reason: str, status: str = FAILED) -> None:
+        super().__init__(reason)
+        self.status = status
+        self.reason = reason
+
+
+class TryAgain(Exception):  # noqa: N818 - raised by user executors, named for what they want
+    """Raised by an executor before it touched the object (the camera had no fix yet, the arm
+    was not ready): the server waits and calls it again, up to its retry limit."""
+
+
+# ---- the shared token ------------------------------------------------------------------------
+
+def read_token(path: str | Path) -> str:
+    """The token in `path` (its first line, stripped); ConfigError naming the file otherwise."""
+    p = Path(path)
+    try:
+        token = p.read_text().strip().splitlines()[0].strip() if p.stat().st_size else ""
+    except OSError as e:
+        raise ConfigError(f"token file {p}: cannot read it ({e.strerror or e})") from None
+    if len(token) < 16:
+        raise ConfigError(f"token file {p}: holds no token of at least 16 characters")
+    return token
+
+
+def ensure_token(path: str | Path) -> tuple[str, bool]:
+    """The token in `path`, creating a random one there (mode 0600) if the file does not exist;
+    returns (token, created)."""
+    p = Path(path)
+    if p.exists():
+        return read_token(p), False
+    p.parent.mkdir(parents=True, exist_ok=True)
+    token = secrets.token_urlsafe(32)
+    fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(token + "\n")
+    return token, True

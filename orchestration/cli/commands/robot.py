@@ -1,0 +1,86 @@
+"""`activepusher robot serve`: serve the labeller protocol beside a robot (or the simulator).
+
+The server runs in the foreground until Ctrl-C / SIGTERM; it prints one line saying where it
+listens, which executor pushes and where its token and label store are. Every input is checked
+before it binds: the executor loads, the token file reads (or is created), the store opens.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from components import paths
+from components.config import ConfigError, apply_overrides
+from components.labeller_protocol import ensure_token
+from components.push import DEFAULT_BOUNDS, PushBounds
+
+DEFAULT_PORT = 8765
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("robot", help="serve the labeller protocol beside a robot (or the simulator standing in)")
+    rsub = p.add_subparsers(dest="robot_command", metavar="ACTION", required=True)
+    s = rsub.add_parser("serve", help="label pushes for remote learners (`learning.labels=remote`)",
+                        description="Serve the labeller protocol over HTTP: learners send batches of pushes, the "
+                                    "executor pushes, the server stores every label before answering.")
+    s.add_argument("--executor", required=True, metavar="sim|module:Class",
+                   help="'sim' (the MuJoCo simulator of labels=simulator) or your class with push(command)")
+    s.add_argument("--object", help="the object pushed (required with --executor sim; reported to learners, "
+                                    "who refuse a server pushing another object)")
+    s.add_argument("--option", dest="options", action="append", default=[], metavar="KEY=VALUE",
+                   help="passed to the executor's constructor (repeatable); sim: pace=SECONDS, simulation.KEY=VALUE")
+    s.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1: this machine only; give the robot's LAN address "
+                        "on purpose to serve learners elsewhere)")
+    s.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT}; 0: any free one)")
+    s.add_argument("--token-file", default=str(paths.ROBOT_TOKEN),
+                   help="file holding the shared token; created with a random one if missing "
+                        f"(default {paths.ROBOT_TOKEN.relative_to(paths.REPO_ROOT)})")
+    s.add_argument("--store", default=str(paths.ROBOT_DIR / "labels.sqlite"),
+                   help="the label store (sqlite); keep it across restarts so retried pushes are not pushed again")
+    s.add_argument("--offset-max", type=float, default=DEFAULT_BOUNDS.offset_max,
+                   help=f"pushes with |offset| above this are refused (default {DEFAULT_BOUNDS.offset_max})")
+    s.add_argument("--distance-max", type=float, default=DEFAULT_BOUNDS.distance_max,
+                   help=f"pushes longer than this (m) are refused (default {DEFAULT_BOUNDS.distance_max})")
+    s.add_argument("--retries", type=int, default=2, help="times an executor's TryAgain is retried (default 2)")
+    s.add_argument("--verbose", action="store_true", help="log every push to stderr")
+    s.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from orchestration.robot.executors import describe, load_executor
+    from orchestration.robot.server import RobotService, bind, build_app, is_loopback, serve
+    from orchestration.robot.store import LabelStore
+
+    if not 0 <= args.port <= 65535:
+        raise ConfigError(f"--port {args.port}: must be in 0..65535")
+    if args.retries < 0:
+        raise ConfigError(f"--retries {args.retries}: must be ≥ 0")
+    try:
+        bounds = PushBounds(offset_max=args.offset_max, distance_max=args.distance_max)
+    except ValueError as e:
+        raise ConfigError(f"push bounds: {e}") from None
+    options = apply_overrides({}, args.options)
+    executor = load_executor(args.executor, options, args.object)
+    token, created = ensure_token(args.token_file)
+    store = LabelStore(args.store)
+    service = RobotService(executor, store, bounds, describe(args.executor), args.object, retries=args.retries)
+    sock = bind(args.host, args.port)
+    host, port = sock.getsockname()[:2]
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, stream=sys.stderr,
+                        format="robot server: %(message)s")
+    if not is_loopback(args.host):
+        print(f"robot server: listening beyond this machine on {host}:{port}; only clients with the token are "
+              "served, and HTTP is not encrypted: keep it on a network you trust", file=sys.stderr, flush=True)
+    counts = store.counts()
+    print(f"robot server on http://{host}:{port} (executor {service.info.executor}, object {args.object or '-'}, "
+          f"bounds offset ±{bounds.offset_max} distance ≤ {bounds.distance_max} m); "
+          f"token {'created in' if created else 'from'} {args.token_file}; store {args.store} "
+          f"({counts['labels']} labels); Ctrl-C to stop", flush=True)
+    try:
+        serve(build_app(service, token), sock)
+    finally:
+        store.close()
+    return 0

@@ -1,0 +1,368 @@
+"""Labels from a robot: the learner's side of the labeller protocol (`learning.labels=remote`).
+
+`RemoteLabeller` is a labeller for `components.learning.run` (pushes (B, 3) → effects (B, 3)):
+each pool push is sent to a robot server (`activepusher robot serve`) with its push id and the
+start pose the dataset recorded, and the server's measured start and end poses become ΔT.
+
+What it guarantees:
+* every label is appended to a journal (JSON lines, flushed and fsynced) as it arrives, and a
+  push already in the journal is never asked again — so a learner that crashes and resumes loses
+  no label and asks for nothing twice; the server's own store does the same on its side
+  (a retried request is answered from it, not pushed again);
+* a server that cannot be reached (down, restarting, the network gone) is waited for with one
+  line on stderr and retried with exponential backoff; the learner resumes when it answers;
+* an `ok` reply whose poses are not finite, or whose displacement is beyond what the push could
+  cause (`components.label_checks`), is refused with its reason, and the push is asked again with
+  the next attempt number, up to `attempts`; then it is recorded as failed (not trained on), as
+  is a push the robot reports failed (fell off, tipped, out of its bounds);
+* a wrong or missing token, or a server pushing another object, stops the run with one line.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, Annotated, Any
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from components import paths
+from components.config import ConfigError, StrictModel
+from components.errors import ActivePusherError, UserError
+from components.label_checks import effect, label_problem
+from components.labeller_protocol import (
+    AUTH_SCHEME,
+    INVALID_MEASUREMENT,
+    OK,
+    PROTOCOL,
+    REFUSED,
+    LabelReply,
+    LabelRequest,
+    Pose,
+    PushLabel,
+    PushOrder,
+    ResetRequest,
+    ServerInfo,
+    read_token,
+)
+from components.outcomes import INVALID_STATUSES
+from components.simulation.config import SimConfig
+
+Positive = Annotated[float, Field(gt=0)]
+PosInt = Annotated[int, Field(gt=0)]
+RETRY_STATUSES = (INVALID_MEASUREMENT,)  # server-side statuses worth asking again (the robot may measure anew)
+
+
+class RemoteLabelsConfig(StrictModel):
+    """How a learner reaches a robot server and judges its replies (`learning.remote.*`)."""
+
+    url: str = "http://127.0.0.1:8765"
+    token_file: str = str(paths.ROBOT_TOKEN.relative_to(paths.REPO_ROOT))  # relative to the repository unless absolute
+    pushes_per_request: PosInt = 10  # a request's batch; its labels are journalled as its reply arrives
+    attempts: PosInt = 3  # asks per push before a refused reply makes it a failed label
+    request_timeout: Positive = 600.0  # s: a batch on a robot takes its pushes' time
+    backoff_initial: Positive = 0.5  # s before the first retry of an unreachable server, doubling …
+    backoff_max: Positive = 30.0  # … up to this
+    tolerance: Annotated[float, Field(ge=0)] = 0.01  # m: measurement noise allowed beyond the displacement bound
+    pusher_radius: Positive = SimConfig.model_fields["pusher_radius"].default  # m: the rod's, for that bound
+    journal_dir: str = str((paths.ROBOT_DIR / "journal").relative_to(paths.REPO_ROOT))  # sweeps' label journals
+
+    @field_validator("url")
+    @classmethod
+    def _url(cls, v: str) -> str:
+        if not v.startswith(("http://", "https://")) or len(v.split("://", 1)[1].strip("/")) == 0:
+            raise ValueError(f"must be an http:// or https:// address such as http://127.0.0.1:8765, got {v!r}")
+        return v.rstrip("/")
+
+
+class LabellerAuthError(UserError):
+    """The robot server refused our token (or we have none it accepts)."""
+
+
+class LabellerMismatchError(UserError):
+    """The robot server speaks another protocol version or pushes another object."""
+
+
+class LabellerProtocolError(ActivePusherError):
+    """The robot server answered something the protocol does not allow."""
+
+
+def token_for(config: RemoteLabelsConfig) -> str:
+    """The token the config names (ConfigError, one line, if it cannot be read): checked before any work."""
+    return read_token(paths.in_repo(config.token_file))
+
+
+def run_name(identity: dict[str, Any], prefix: str) -> str:
+    """The name a learning run's labels are stored under on the server: its prefix and a digest of
+    everything that decides which pushes it asks for (so a changed run does not reuse them)."""
+    digest = hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()[:12]
+    return f"{prefix}/{digest}"
+
+
+class RobotClient:
+    """HTTP to one robot server, with the token, and waiting out a server that is away."""
+
+    def __init__(self, config: RemoteLabelsConfig, token: str, out: IO[str] | None = None,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        import requests
+
+        self.config = config
+        self.url = config.url
+        self.out = out or sys.stderr
+        self.sleep = sleep
+        self.session = requests.Session()
+        self.session.headers["Authorization"] = f"{AUTH_SCHEME} {token}"
+        self.waits = 0  # outages waited out (a test reads it)
+
+    def info(self) -> ServerInfo:
+        return ServerInfo.model_validate(self._request("GET", "/v1/info"))
+
+    def label(self, req: LabelRequest) -> LabelReply:
+        return LabelReply.model_validate(self._request("POST", "/v1/label", req.model_dump(mode="json")))
+
+    def reset(self, pose: Pose | None = None) -> Pose:
+        return Pose.model_validate(self._request("POST", "/v1/reset", ResetRequest(pose=pose).model_dump(mode="json"))["pose"])
+
+    def close(self) -> None:
+        self.session.close()
+
+    def _request(self, method: str, path: str, body: dict[str, Any] | None = None) -> dict[str, Any]:
+        import requests
+
+        delay = self.config.backoff_initial
+        away_since: float | None = None
+        while True:
+            why = ""
+            try:
+                r = self.session.request(method, self.url + path, json=body, timeout=self.config.request_timeout)
+            except requests.ConnectionError as e:
+                why = f"cannot connect ({_short(e)})"
+            except requests.Timeout:
+                why = f"no answer within {self.config.request_timeout:g} s"
+            else:
+                if r.status_code < 400:
+                    if away_since is not None:
+                        print(f"robot labeller at {self.url}: back after {time.monotonic() - away_since:.1f} s; "
+                              "resuming", file=self.out, flush=True)
+                    return _json(r)
+                message = _error_message(r)
+                if r.status_code == 401:
+                    raise LabellerAuthError(f"robot labeller at {self.url} refused the token: {message}")
+                if r.status_code < 500 or r.status_code == 501:
+                    raise LabellerProtocolError(f"robot labeller at {self.url}{path}: HTTP {r.status_code}: {message}")
+                why = f"HTTP {r.status_code}: {message}"
+            if away_since is None:
+                away_since = time.monotonic()
+                self.waits += 1
+                print(f"robot labeller at {self.url} unreachable: {why}; waiting (retrying with backoff up to "
+                      f"{self.config.backoff_max:g} s)", file=self.out, flush=True)
+            self.sleep(delay)
+            delay = min(delay * 2, self.config.backoff_max)
+
+
+def _short(e: Exception) -> str:
+    text = str(e)
+    for marker in ("Connection refused", "Name or service not known", "Network is unreachable",
+                   "Connection reset", "Remote end closed connection"):
+        if marker in text:
+            return marker
+    return type(e).__name__
+
+
+def _json(r: Any) -> dict[str, Any]:
+    try:
+        value = r.json()
+    except ValueError:
+        raise LabellerProtocolError(f"robot labeller answered HTTP {r.status_code} with no JSON") from None
+    if not isinstance(value, dict):
+        raise LabellerProtocolError(f"robot labeller answered a {type(value).__name__}, not a JSON object")
+    return value
+
+
+def _error_message(r: Any) -> str:
+    try:
+        return str(r.json().get("message", r.text))[:300]
+    except ValueError:
+        return r.text[:300]
+
+
+class LabelJournal:
+    """Every label reply this learner received for one run, one JSON line each, in arrival order.
+
+    An entry's `verdict` is `accepted` (trained on), `refused` (asked again) or `failed` (recorded,
+    not trained on); a push is settled by its first accepted or failed entry. A line cut short by
+    a crash is the last one and is ignored (its push is asked again and answered from the
+    server's store)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.final: dict[int, dict[str, Any]] = {}
+        self.tries: dict[int, int] = {}
+        if self.path.is_file():
+            for line in self.path.read_text().splitlines():
+                try:
+                    entry = json.loads(line)
+                except ValueError:
+                    continue
+                self._note(entry)
+
+    def _note(self, entry: dict[str, Any]) -> None:
+        pid = int(entry["push_id"])
+        self.tries[pid] = max(self.tries.get(pid, 0), int(entry["attempt"]) + 1)
+        if entry["verdict"] != "refused":
+            self.final.setdefault(pid, entry)
+
+    def append(self, entry: dict[str, Any]) -> None:
+        with self.path.open("a") as f:
+            f.write(json.dumps(entry) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        self._note(entry)
+
+
+class RemoteLabeller:
+    """Labels pool pushes on a robot server; see the module. `data` holds the pool's pushes,
+    recorded start poses and push ids (`pool_u`, `pool_start`, `pool_push_id`); `labelled` and
+    `statuses` count the labels delivered, as `SimulatorLabeller`'s do."""
+
+    def __init__(self, client: RobotClient, config: RemoteLabelsConfig, run: str, data: dict[str, Any],
+                 size_xy: Any, friction: float, object_name: str, journal: LabelJournal,
+                 out: IO[str] | None = None) -> None:
+        self.client = client
+        self.config = config
+        self.run = run
+        self.pool_u = np.asarray(data["pool_u"], dtype=np.float64)
+        self.pool_start = np.asarray(data["pool_start"], dtype=np.float64)
+        self.pool_push_id = np.asarray(data["pool_push_id"], dtype=np.int64)
+        self._index = {row.tobytes(): i for i, row in enumerate(np.ascontiguousarray(self.pool_u))}
+        self.size_xy = [float(s) for s in size_xy]
+        self.friction = float(friction)
+        self.object_name = object_name
+        self.journal = journal
+        self.out = out or sys.stderr
+        self.info: ServerInfo | None = None
+        self.labelled = 0
+        self.statuses: dict[str, int] = {}
+
+    def check_server(self) -> ServerInfo:
+        """The server's info (waiting for it if it is away); a protocol or object mismatch is an error."""
+        if self.info is None:
+            info = self.client.info()
+            if info.protocol != PROTOCOL:
+                raise LabellerMismatchError(f"robot labeller at {self.client.url} speaks {info.protocol!r}; "
+                                            f"this learner speaks {PROTOCOL!r}")
+            if info.object is not None and info.object != self.object_name:
+                raise LabellerMismatchError(f"robot labeller at {self.client.url} pushes {info.object!r}; "
+                                            f"this run learns {self.object_name!r}")
+            self.info = info
+        return self.info
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        try:
+            idx = np.array([self._index[row.tobytes()] for row in np.ascontiguousarray(u, dtype=np.float64)])
+        except KeyError:
+            raise ValueError("remote labelling got a push that is not a pool row") from None
+        ids = [int(self.pool_push_id[i]) for i in idx]
+        row_of = dict(zip(ids, idx))
+        pending = [p for p in ids if p not in self.journal.final]
+        if pending:
+            self.check_server()
+        while pending:
+            chunk = pending[: self.config.pushes_per_request]
+            orders = [self._order(p, int(row_of[p])) for p in chunk]
+            reply = self.client.label(LabelRequest(run=self.run, pushes=orders))
+            got = {(lab.push_id, lab.attempt): lab for lab in reply.labels}
+            if len(reply.labels) != len(orders) or set(got) != {(o.push_id, o.attempt) for o in orders}:
+                raise LabellerProtocolError(f"robot labeller answered {sorted(got)} for the pushes "
+                                            f"{[(o.push_id, o.attempt) for o in orders]}")
+            for o in orders:
+                self._judge(o, got[(o.push_id, o.attempt)])
+            pending = [p for p in pending if p not in self.journal.final]
+        out = np.full((len(ids), 3), np.nan)
+        for k, p in enumerate(ids):
+            entry = self.journal.final[p]
+            if entry["verdict"] == "accepted":
+                out[k] = effect(np.asarray(entry["start"]), np.asarray(entry["end"]))
+            self.statuses[entry["status"]] = self.statuses.get(entry["status"], 0) + 1
+        self.labelled += len(ids)
+        return out
+
+    def _order(self, push_id: int, row: int) -> PushOrder:
+        s, o, d = self.pool_u[row]
+        return PushOrder(push_id=push_id, attempt=self.journal.tries.get(push_id, 0), side=int(s), offset=float(o),
+                         distance=float(d), start=Pose.of(self.pool_start[row]))
+
+    def _judge(self, order: PushOrder, label: PushLabel) -> None:
+        """Accept, refuse (ask again) or fail one label, and journal the verdict."""
+        problem = None
+        if label.status == OK:
+            problem = label_problem(order.u(), _arr(label.start), _arr(label.end), self.size_xy, self.friction,
+                                    self.config.pusher_radius, self.config.tolerance)
+        elif label.status in RETRY_STATUSES:
+            problem = f"{label.status}: {label.reason}"
+        verdict, status, reason = "failed", label.status, label.reason
+        if label.status == OK and problem is None:
+            verdict = "accepted"
+        elif problem is not None:
+            last = order.attempt + 1 >= self.config.attempts
+            verdict, status, reason = ("failed", REFUSED, problem) if last else ("refused", label.status, problem)
+            print(f"robot labeller: push {order.push_id} refused (attempt {order.attempt + 1}/{self.config.attempts}): "
+                  f"{problem}; {'recorded as failed' if last else 'asking again'}", file=self.out, flush=True)
+        self.journal.append({"push_id": order.push_id, "attempt": order.attempt, "verdict": verdict, "status": status,
+                             "start": _list(label.start), "end": _list(label.end), "reason": reason,
+                             "u": order.u().tolist(), "replayed": label.replayed})
+        if verdict == "failed" and status in INVALID_STATUSES and self.check_server().can_reset:
+            self.client.reset(None)  # the object left the table or tipped: have it put back before the next push
+
+
+def _arr(p: Pose | None) -> np.ndarray | None:
+    return None if p is None else p.array()
+
+
+def _list(p: Pose | None) -> list[float | None] | None:
+    return None if p is None else [v if math.isfinite(v) else None for v in p.array().tolist()]
+
+
+def open_labeller(config: RemoteLabelsConfig, run: str, data: dict[str, Any], size_xy: Any, friction: float,
+                  object_name: str, journal_path: str | Path, out: IO[str] | None = None) -> RemoteLabeller:
+    """A RemoteLabeller with its client (the token read now) and its journal."""
+    client = RobotClient(config, token_for(config), out=out)
+    return RemoteLabeller(client, config, run, data, size_xy, friction, object_name, LabelJournal(journal_path), out)
+
+
+def for_cell(cfg: dict[str, Any], data: dict[str, Any]) -> RemoteLabeller:
+    """The labeller of a sweep's learning cell with `labels: remote` (its config: `cfg["remote"]`)."""
+    from components.objects import load_object
+
+    config = RemoteLabelsConfig.model_validate(cfg["remote"])
+    identity = {k: v for k, v in cfg.items() if k != "remote"}  # how the robot is reached changes no label
+    run = run_name(identity, f"{cfg['object']}/{cfg['model']}-{cfg['strategy']}/seed{cfg['seed']}")
+    journal = paths.in_repo(config.journal_dir) / (run.replace("/", "__") + ".jsonl")
+    return open_labeller(config, run, data, data["size_xy"], load_object(cfg["object"]).friction, cfg["object"], journal)
+
+
+def check_config(config: RemoteLabelsConfig) -> None:
+    """Before any work: the token file reads (the server may still be away: that is waited for)."""
+    try:
+        token_for(config)
+    except ConfigError as e:
+        raise ConfigError(f"learning.remote.token_file: {e}") from None
+
+
+def for_learn(config: RemoteLabelsConfig, ident: dict[str, Any], pool: Any, object_name: str, size_xy: Any,
+              friction: float, out_dir: Path) -> RemoteLabeller:
+    """The labeller of `activepusher learn --labels remote`: journal in the run's folder."""
+    from components import dataset as ds
+
+    data = {"pool_u": ds.arrays(pool)[0], "pool_start": pool[ds.START_COLUMNS].to_numpy(np.float64),
+            "pool_push_id": pool["push_id"].to_numpy(np.int64)}
+    run = run_name(ident, f"learn/{object_name}/{ident['model']}-{ident['strategy']}/seed{ident['seed']}")
+    return open_labeller(config, run, data, size_xy, friction, object_name, out_dir / "labels.jsonl")
