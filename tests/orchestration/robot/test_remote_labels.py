@@ -1,0 +1,357 @@
+"""Labels from a robot, end to end with real processes on 127.0.0.1: `activepusher robot serve`
+in one process, `activepusher learn --labels remote` (or a sweep) in another.
+
+- remote labels from the simulator executor equal `labels=simulator` ones, seed for seed;
+- the server SIGKILLed mid-round and restarted: the learner waits (saying so), resumes and
+  ends with the same labels, each push labelled once on both sides;
+- a reply that is not a finite pose, or moves the object further than the push could, is refused
+  with its reason and asked again;
+- no token or a wrong one is refused; a push outside the server's bounds never reaches the executor.
+Tiny configs (a 60-push dataset, 4 + 2 × 4 labels, 5 epochs) keep each test to seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import requests
+
+from components.config import REPO_ROOT
+
+ENV = {**os.environ, "PYTHONPATH": str(REPO_ROOT), "MLFLOW_DISABLE_TELEMETRY": "true"}
+CLI = [sys.executable, "-m", "orchestration.cli.main"]
+LEARN = ["--model", "mlp", "--strategy", "bait", "--seed", "3", "--rounds", "2", "--batch", "4", "--initial", "4",
+         "--pool", "40", "--test", "15", "--epochs", "5"]
+
+
+class RobotServer:
+    """`activepusher robot serve` as its own process; `kill()` stands for a crash, `start()` again
+    (same port, token and store) for the robot coming back."""
+
+    def __init__(self, folder: Path, *args: str, cwd: Path | None = None) -> None:
+        self.folder, self.args, self.cwd = folder, list(args), cwd
+        self.token_file = folder / "token"
+        self.store = folder / "labels.sqlite"
+        self.port = 0
+        self.proc: subprocess.Popen | None = None
+        self.url = ""
+
+    def start(self) -> RobotServer:
+        cmd = [*CLI, "robot", "serve", *self.args, "--port", str(self.port), "--token-file", str(self.token_file),
+               "--store", str(self.store)]
+        self.proc = subprocess.Popen(cmd, env=ENV, cwd=self.cwd, stdout=subprocess.PIPE,
+                                     stderr=(self.folder / "server.err").open("ab"), text=True)
+        line = self.proc.stdout.readline() if self.proc.stdout else ""
+        if "robot server on http://" not in line:
+            self.stop()
+            raise RuntimeError(f"the robot server did not start: {line!r} {(self.folder / 'server.err').read_text()}")
+        self.url = line.split(" ")[3]
+        self.port = int(self.url.rsplit(":", 1)[1])
+        return self
+
+    def kill(self) -> None:
+        if self.proc is not None:
+            self.proc.send_signal(signal.SIGKILL)
+            self.proc.wait(timeout=30)
+            self.proc = None
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+        self.proc = None
+
+    def token(self) -> str:
+        return self.token_file.read_text().strip()
+
+    def rows(self, table: str) -> list[tuple]:
+        with sqlite3.connect(self.store) as db:
+            return db.execute(f"SELECT run, push_id, attempt FROM {table}").fetchall()
+
+
+@pytest.fixture
+def robot(tmp_path: Path):
+    """`robot(*args)` starts a server (stopped after the test)."""
+    started: list[RobotServer] = []
+
+    def make(*args: str, cwd: Path | None = None) -> RobotServer:
+        folder = tmp_path / f"robot{len(started)}"
+        folder.mkdir()
+        s = RobotServer(folder, *args, cwd=cwd)
+        started.append(s)
+        return s.start()
+
+    yield make
+    for s in started:
+        s.stop()
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("data") / "cracker_box.parquet"
+    subprocess.run([*CLI, "collect", "--object", "cracker_box", "--n", "60", "--seed", "0", "--out", str(path),
+                    "--backend", "local"], env=ENV, check=True, capture_output=True, timeout=300)
+    return path
+
+
+def learn(dataset: Path, out: Path, server: RobotServer, *extra: str, wait: bool = True, token_file: Path | None = None):
+    cmd = [*CLI, "learn", "--data", str(dataset), *LEARN, "--labels", "remote", "--robot", server.url,
+           "--token-file", str(token_file or server.token_file), "--out", str(out), *extra]
+    err = (out.parent / f"{out.name}.err").open("w")
+    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=err, text=True)
+    if wait:
+        proc.wait(timeout=300)
+    return proc
+
+
+def simulator_reference(dataset: Path) -> list[dict]:
+    """The same run in this process with `labels=simulator`'s labeller: simulator actors on the
+    local runtime, each pool push replayed from its recorded start."""
+    from components import dataset as ds
+    from components import learning
+    from components.objects import load_object
+    from orchestration.execution.actors import SimulatorActor
+    from orchestration.execution.learners import SimulatorLabeller
+    from orchestration.execution.runtime import LocalRuntime
+
+    df = ds.read(dataset)
+    pool, test = ds.split_pool_test(df, 40, 15)
+    (pu, _), (tu, ty) = ds.arrays(pool), ds.arrays(test)
+    obj = load_object("cracker_box")
+    rt = LocalRuntime()
+    sim = rt.start_actor(SimulatorActor, obj.model_dump(mode="json"), None, None, None)
+    data = {"pool_u": pu, "pool_start": pool[ds.START_COLUMNS].to_numpy(np.float64),
+            "pool_push_id": pool["push_id"].to_numpy(np.int64)}
+    config = learning.LearningConfig(initial_size=4, rounds=2, batch_size=4, n_pool=40, n_test=15,
+                                     training={"epochs": 5})
+    return learning.run(pu, SimulatorLabeller(rt, [sim], data), tu, ty, kind="mlp", strategy="bait",
+                        size_xy=obj.size_xy, object_name="cracker_box", config=config, seed=3)
+
+
+def rounds(out: Path) -> list[dict]:
+    return json.loads((out / "rounds.json").read_text())
+
+
+def journal(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / "labels.jsonl").read_text().splitlines()]
+
+
+def assert_same_labels(got: list[dict], ref: list[dict]) -> None:
+    assert [r["chosen"] for r in got] == [r["chosen"] for r in ref]
+    for g, r in zip(got, ref):
+        np.testing.assert_array_equal(np.array(g["chosen_effects"], float), np.array(r["chosen_effects"], float))
+        assert g["test_se2"] == pytest.approx(r["test_se2"], rel=1e-9)
+
+
+def test_remote_labels_from_the_sim_executor_equal_simulator_labels(dataset: Path, tmp_path: Path, robot) -> None:
+    server = robot("--executor", "sim", "--object", "cracker_box")
+    proc = learn(dataset, tmp_path / "learn", server)
+    assert proc.returncode == 0, (tmp_path / "learn.err").read_text()
+    assert_same_labels(rounds(tmp_path / "learn"), simulator_reference(dataset))
+    entries = journal(tmp_path / "learn")
+    assert len(entries) == 12 and all(e["verdict"] == "accepted" for e in entries)
+    labels, executions = server.rows("labels"), server.rows("executions")
+    assert len(labels) == len(set(labels)) == len(executions) == 12  # each push executed once
+
+    # the same command again: every round is on disk, nothing is asked of the robot
+    again = learn(dataset, tmp_path / "learn", server)
+    assert again.returncode == 0 and len(server.rows("executions")) == 12
+
+
+def test_server_killed_mid_round_and_restarted_labels_each_push_once(dataset: Path, tmp_path: Path, robot) -> None:
+    server = robot("--executor", "sim", "--object", "cracker_box", "--option", "pace=0.4")
+    out = tmp_path / "learn"
+    proc = learn(dataset, out, server, wait=False)
+    try:
+        deadline = time.monotonic() + 120
+        while len(server.rows("labels")) < 6:  # round 1 (pushes 5-8) is half labelled
+            assert proc.poll() is None and time.monotonic() < deadline, (tmp_path / "learn.err").read_text()
+            time.sleep(0.05)
+        server.kill()
+        err = tmp_path / "learn.err"
+        while "unreachable" not in err.read_text():
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        server.start()
+        proc.wait(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    text = (tmp_path / "learn.err").read_text()
+    assert proc.returncode == 0, text
+    waits = [line for line in text.splitlines() if "unreachable" in line]
+    assert len(waits) == 1 and "waiting" in waits[0] and "back after" in text
+    assert_same_labels(rounds(out), simulator_reference(dataset))
+    entries = journal(out)
+    assert sorted(e["push_id"] for e in entries) == sorted({e["push_id"] for e in entries})  # one label per push
+    assert len(entries) == 12
+    labels = server.rows("labels")
+    assert len(labels) == len(set(labels)) == 12
+    # the push being executed when the server died had no label: it ran again, once
+    assert 12 <= len(server.rows("executions")) <= 13
+
+
+BAD_EXECUTOR = '''
+from components.labeller_protocol import Measurement, Pose
+
+class Liar:
+    """Per push: first a pose that is not finite, then a jump of 2 m, then a plausible 1 cm."""
+
+    def __init__(self):
+        self.calls = {}
+
+    def push(self, command):
+        n = self.calls.get(command.push_id, 0)
+        self.calls[command.push_id] = n + 1
+        start = command.start_hint
+        end = [(float("nan"), start.y, start.theta), (start.x + 2.0, start.y, start.theta),
+               (start.x + 0.01, start.y, start.theta)][min(n, 2)]
+        return Measurement(start=start, end=Pose.of(end))
+'''
+
+
+def test_bad_replies_are_refused_with_their_reason_and_asked_again(dataset: Path, tmp_path: Path, robot) -> None:
+    (tmp_path / "liar.py").write_text(BAD_EXECUTOR)
+    server = robot("--executor", "liar:Liar", "--object", "cracker_box", cwd=tmp_path)
+    proc = learn(dataset, tmp_path / "learn", server)
+    text = (tmp_path / "learn.err").read_text()
+    assert proc.returncode == 0, text
+    entries = journal(tmp_path / "learn")
+    by_push: dict[int, list[dict]] = {}
+    for e in entries:
+        by_push.setdefault(e["push_id"], []).append(e)
+    assert len(by_push) == 12
+    for pid, es in by_push.items():
+        assert [(e["attempt"], e["verdict"]) for e in es] == [(0, "refused"), (1, "refused"), (2, "accepted")], pid
+        assert "invalid_measurement" in es[0]["reason"] and "not finite" not in es[2]["reason"]
+        assert "the object moved 2.000 m, more than the" in es[1]["reason"]
+    assert text.count("refused (attempt 1/3)") == 12 and text.count("refused (attempt 2/3)") == 12
+    for r in rounds(tmp_path / "learn"):  # what was trained on is the plausible label
+        np.testing.assert_allclose(np.linalg.norm(np.array(r["chosen_effects"])[:, :2], axis=1), 0.01, atol=1e-9)
+
+
+def test_pushes_refused_after_every_attempt_are_recorded_as_failed(dataset: Path, tmp_path: Path, robot) -> None:
+    """A robot that only ever jumps the object: every push ends `refused`, not trained on."""
+    (tmp_path / "liar.py").write_text(BAD_EXECUTOR.replace("[min(n, 2)]", "[1]"))
+    server = robot("--executor", "liar:Liar", "--object", "cracker_box", cwd=tmp_path)
+    proc = learn(dataset, tmp_path / "learn", server, "--rounds", "0")
+    assert proc.returncode == 0, (tmp_path / "learn.err").read_text()
+    finals = [e for e in journal(tmp_path / "learn") if e["verdict"] != "refused"]
+    assert len(finals) == 4 and {(e["verdict"], e["status"], e["attempt"]) for e in finals} == {("failed", "refused", 2)}
+    r = rounds(tmp_path / "learn")[0]
+    assert r["n_failed"] == 4 and r["n_labelled"] == 0
+
+
+def test_no_token_or_a_wrong_one_is_refused(dataset: Path, tmp_path: Path, robot) -> None:
+    server = robot("--executor", "sim", "--object", "cracker_box")
+    body = {"run": "t", "pushes": [{"push_id": 0, "side": 0, "offset": 0.0, "distance": 0.05}]}
+    for headers in ({}, {"Authorization": "Bearer " + "x" * 43}, {"Authorization": server.token()}):
+        r = requests.post(server.url + "/v1/label", json=body, headers=headers, timeout=30)
+        assert r.status_code == 401 and r.json()["error"] == "unauthorized"
+    assert server.rows("executions") == []
+    ok = requests.get(server.url + "/v1/info", headers={"Authorization": f"Bearer {server.token()}"}, timeout=30)
+    assert ok.status_code == 200 and ok.json()["object"] == "cracker_box"
+
+    wrong = tmp_path / "wrong-token"
+    wrong.write_text("y" * 43 + "\n")
+    proc = learn(dataset, tmp_path / "learn", server, token_file=wrong)
+    lines = (tmp_path / "learn.err").read_text().strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "refused the token" in lines[0]
+    assert server.rows("executions") == []
+
+
+def test_a_push_outside_the_bounds_never_reaches_the_executor(tmp_path: Path, robot) -> None:
+    (tmp_path / "recorder.py").write_text('''
+import json
+
+class Recorder:
+    def __init__(self, log):
+        self.log = log
+
+    def push(self, command):
+        with open(self.log, "a") as f:
+            f.write(command.model_dump_json() + "\\n")
+        return (0.0, 0.0, 0.0), (command.distance, 0.0, 0.0)
+''')
+    log = tmp_path / "executed.jsonl"
+    server = robot("--executor", "recorder:Recorder", "--option", f"log={log}", "--distance-max", "0.1", cwd=tmp_path)
+    pushes = [(0, 0.0, 0.05), (0, 0.0, 0.2), (1, 0.45, 0.05), (5, 0.0, 0.05), (2, float("nan"), 0.05), (3, 0.1, -0.01)]
+    body = {"run": "bounds", "pushes": [{"push_id": i, "side": s, "offset": o, "distance": d}
+                                        for i, (s, o, d) in enumerate(pushes)]}
+    r = requests.post(server.url + "/v1/label", data=json.dumps(body),  # NaN as JavaScript writes it
+                      headers={"Authorization": f"Bearer {server.token()}", "Content-Type": "application/json"},
+                      timeout=30)
+    assert r.status_code == 200, r.text
+    statuses = [lab["status"] for lab in r.json()["labels"]]
+    assert statuses == ["ok"] + ["out_of_bounds"] * 5
+    assert "distance must be in [0, 0.1] m" in r.json()["labels"][1]["reason"]
+    executed = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [(e["push_id"], e["distance"]) for e in executed] == [(0, 0.05)]
+
+
+def test_bad_server_inputs_are_one_line_and_exit_2(tmp_path: Path, capsys) -> None:
+    from orchestration.cli.main import main
+
+    cases = [(["--executor", "sim"], "--executor sim needs --object"),
+             (["--executor", "nosuchmodule:Robot"], "cannot import 'nosuchmodule'"),
+             (["--executor", "robot"], "must be 'sim' or 'module:Class'"),
+             (["--executor", "sim", "--object", "cracker_box", "--distance-max", "-1"], "push bounds"),
+             (["--executor", "sim", "--object", "cracker_box", "--option", "colour=red"], "takes the options")]
+    for args, message in cases:
+        rc = main(["robot", "serve", *args, "--token-file", str(tmp_path / "t"), "--port", "0",
+                   "--store", str(tmp_path / "s.sqlite")])
+        err = capsys.readouterr().err
+        assert rc == 2 and message in err and len(err.strip().splitlines()) == 1, (args, err)
+        assert not (tmp_path / "t").exists()  # refused before the token file was written
+
+
+def test_learn_with_an_unreadable_token_file_stops_before_any_work(dataset: Path, tmp_path: Path, capsys) -> None:
+    from orchestration.cli.main import main
+
+    out = tmp_path / "learn"
+    rc = main(["learn", "--data", str(dataset), *LEARN, "--labels", "remote", "--token-file", str(tmp_path / "missing"),
+               "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "token file" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_a_sweep_labels_through_the_robot_server(tmp_path: Path, robot, reference_learning, labelled_indices) -> None:
+    """The smoke sweep's learning cells with `learning.labels=remote` against the sim executor:
+    the labels, choices and errors of the pool-labelled reference (which the simulator reproduces
+    exactly: the dataset was collected by it from the same starts)."""
+    from orchestration.sweep.cells import expand
+    from orchestration.sweep.config import load_sweep
+    from orchestration.sweep.driver import run_sweep
+
+    server = robot("--executor", "sim", "--object", "cracker_box")
+    cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}", "planning.enabled=false",
+                               "learning.physics_baseline=false", "learning.labels=remote",
+                               f"learning.remote.url={server.url}", f"learning.remote.token_file={server.token_file}",
+                               f"learning.remote.journal_dir={tmp_path / 'journal'}"])
+    s = run_sweep(cfg, backend="local", tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}", results_dir=tmp_path,
+                  progress=False)
+    assert s.failed == 0 and s.done == s.total
+    refs, got = reference_learning(cfg), labelled_indices(tmp_path, cfg)
+    learn_cells = [c for c in expand(cfg) if c.kind == "learn"]
+    for c in learn_cells:
+        assert got[c.key] == refs[c.key][-1]["labelled"], c.key
+    runs = {r[0] for r in server.rows("labels")}
+    assert len(runs) == len(learn_cells)  # each cell labels under its own run name
+    labels = server.rows("labels")
+    assert len(labels) == len(set(labels)) == len(server.rows("executions")) == sum(
+        len(refs[c.key][-1]["labelled"]) for c in learn_cells)
+    assert len(list((tmp_path / "journal").glob("*.jsonl"))) == len(learn_cells)
