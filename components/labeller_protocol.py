@@ -32,11 +32,13 @@ import os
 import secrets
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, NamedTuple
 
 import numpy as np
 from pydantic import Field, field_validator
 
+from components import push as push_mod
+from components import se2
 from components.config import ConfigError, StrictModel
 
 PROTOCOL = "activepusher-labeller/1"
@@ -173,6 +175,32 @@ class PushCommand(StrictModel):
 
     def u(self) -> np.ndarray:
         return np.array([self.side, self.offset, self.distance], dtype=np.float64)
+
+    def rod_path(self, start_pose: Sequence[float] | np.ndarray, size_xy: Sequence[float], pusher_radius: float,
+                 clearance: float) -> RodPath:
+        """Where a rod of `pusher_radius` goes for this push on an object measured at `start_pose`
+        (table frame): it starts `clearance` outside the face, touches it at the contact point and
+        ends `distance` past it, moving along the face's inward normal (the simulator's geometry,
+        `components.push`)."""
+        u = self.u()
+        size = np.asarray(size_xy, dtype=np.float64)
+        inward = push_mod.push_direction(np.asarray(u[0]))
+        touch = push_mod.contact_point(u, size) - inward * pusher_radius  # rod centre at first contact
+        pts = np.stack([touch - inward * clearance, touch, touch + inward * u[2]])
+        pose = np.asarray(start_pose, dtype=np.float64)
+        table = se2.transform_points(pose, pts)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return RodPath(start=table[0], contact=table[1], end=table[2],
+                       direction=np.array([c * inward[0] - s * inward[1], s * inward[0] + c * inward[1]]))
+
+
+class RodPath(NamedTuple):
+    """A push's rod-centre waypoints (x, y) in the table frame and its unit push direction."""
+
+    start: np.ndarray
+    contact: np.ndarray
+    end: np.ndarray
+    direction: np.ndarray
 
 
 class Measurement(StrictModel):

@@ -62,3 +62,18 @@ def test_protocol_models() -> None:
         LabelRequest(run="r", pushes=[{"push_id": 1, "side": 0, "offset": 0, "distance": 0.1}] * 2)
     with pytest.raises(ValueError):
         LabelRequest(run="no spaces", pushes=[{"push_id": 1, "side": 0, "offset": 0, "distance": 0.1}])
+
+
+def test_a_commands_rod_path_is_the_simulators() -> None:
+    from components.labeller_protocol import PushCommand
+
+    obj, cfg = load_object("cracker_box"), SimConfig()
+    sim = PushSimulator(obj)
+    start = np.array([0.1, -0.05, 0.7])
+    for side, offset, distance in [(0, 0.3, 0.2), (1, -0.4, 0.05), (2, 0.0, 0.3), (3, 0.25, 0.1)]:
+        cmd = PushCommand(push_id=0, side=side, offset=offset, distance=distance)
+        path = cmd.rod_path(start, obj.size_xy, cfg.pusher_radius, cfg.clearance)
+        p0, ref, _ = sim.reference_path(start, cmd.u())
+        np.testing.assert_allclose(path.start, p0, atol=1e-12)
+        np.testing.assert_allclose(path.end, ref[sim.n_approach + sim.n_push - 1], atol=1e-9)
+        np.testing.assert_allclose(np.linalg.norm(path.end - path.contact), distance, atol=1e-12)

@@ -355,3 +355,37 @@ def test_a_sweep_labels_through_the_robot_server(tmp_path: Path, robot, referenc
     assert len(labels) == len(set(labels)) == len(server.rows("executions")) == sum(
         len(refs[c.key][-1]["labelled"]) for c in learn_cells)
     assert len(list((tmp_path / "journal").glob("*.jsonl"))) == len(learn_cells)
+
+
+def test_the_server_retries_an_executor_not_ready_and_survives_one_that_fails(tmp_path: Path, robot) -> None:
+    (tmp_path / "flaky.py").write_text('''
+from components.labeller_protocol import PushFailed, TryAgain
+
+class Flaky:
+    def __init__(self):
+        self.calls = 0
+
+    def push(self, command):
+        self.calls += 1
+        if command.push_id == 0 and self.calls == 1:
+            raise TryAgain("no camera fix yet")
+        if command.push_id == 1:
+            raise PushFailed("the object slipped out of view", status="lost_track")
+        if command.push_id == 2:
+            raise RuntimeError("arm fault 42")
+        return (0.0, 0.0, 0.0), (0.01, 0.0, 0.0)
+''')
+    server = robot("--executor", "flaky:Flaky", cwd=tmp_path)
+    body = {"run": "flaky", "pushes": [{"push_id": i, "side": 0, "offset": 0.0, "distance": 0.05} for i in range(4)]}
+    auth = {"Authorization": f"Bearer {server.token()}"}
+    labels = requests.post(server.url + "/v1/label", json=body, headers=auth, timeout=60).json()["labels"]
+    assert [(lab["status"], lab["replayed"]) for lab in labels] == [("ok", False), ("lost_track", False),
+                                                                     ("failed", False), ("ok", False)]
+    assert labels[1]["reason"] == "the object slipped out of view" and "RuntimeError: arm fault 42" in labels[2]["reason"]
+    assert len(server.rows("executions")) == 4  # one per push (TryAgain retried inside it)
+    again = requests.post(server.url + "/v1/label", json=body, headers=auth, timeout=60).json()["labels"]
+    assert [lab["replayed"] for lab in again] == [True] * 4 and len(server.rows("executions")) == 4
+    assert requests.post(server.url + "/v1/reset", json={}, headers=auth, timeout=60).status_code == 501
+    body["pushes"][0]["distance"] = 0.06  # push 0 of this run was another push
+    conflict = requests.post(server.url + "/v1/label", json=body, headers=auth, timeout=60)
+    assert conflict.status_code == 409 and "was labelled as" in conflict.json()["message"]
