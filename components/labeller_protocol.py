@@ -13,7 +13,7 @@ The wire, version `PROTOCOL` (the README's "Your robot" documents it for impleme
     POST /v1/reset   ResetRequest → ResetReply        put the object back (executors that can)
     any error        → ErrorReply, HTTP 4xx / 5xx     401 no or wrong token, 400 a malformed
                                                       request, 409 a push id reused for another
-                                                      push, 501 reset unsupported, 503 busy
+                                                      push, 501 reset unsupported
 
 Every request carries `Authorization: Bearer TOKEN`. A label is keyed by (run, push_id,
 attempt): the server stores it before it answers, so asking again with the same key returns the
@@ -158,7 +158,7 @@ class ResetReply(StrictModel):
 
 
 class ErrorReply(StrictModel):
-    error: str  # a short code: unauthorized, bad_request, conflict, not_supported, busy, internal
+    error: str  # a short code: unauthorized, bad_request, conflict, not_supported
     message: str  # one line saying what is wrong
 
 

@@ -89,7 +89,8 @@ class RobotService:
             self.store.started(run, order)
             label = self._execute(order)
         self.store.put(run, order, label)
-        log.info("run %s push %d attempt %d: %s %s", run, order.push_id, order.attempt, label.status, label.reason)
+        log.info("%s push %d %s (attempt %d): %s%s", run, order.push_id, tuple(round(v, 4) for v in order.u().tolist()),
+                 order.attempt, label.status, f" ({label.reason})" if label.reason else "")
         return label
 
     def _execute(self, order: PushOrder) -> PushLabel:

@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--distance-max", type=float, default=DEFAULT_BOUNDS.distance_max,
                    help=f"pushes longer than this (m) are refused (default {DEFAULT_BOUNDS.distance_max})")
     s.add_argument("--retries", type=int, default=2, help="times an executor's TryAgain is retried (default 2)")
-    s.add_argument("--verbose", action="store_true", help="log every push to stderr")
+    s.add_argument("--quiet", action="store_true", help="do not print a line per push on stderr")
     s.set_defaults(func=run)
 
 
@@ -69,8 +69,11 @@ def run(args: argparse.Namespace) -> int:
     service = RobotService(executor, store, bounds, describe(args.executor), args.object, retries=args.retries)
     sock = bind(args.host, args.port)
     host, port = sock.getsockname()[:2]
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, stream=sys.stderr,
-                        format="robot server: %(message)s")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("robot server: %(message)s"))
+    log = logging.getLogger("activepusher.robot")
+    log.addHandler(handler)
+    log.setLevel(logging.WARNING if args.quiet else logging.INFO)
     if not is_loopback(args.host):
         print(f"robot server: listening beyond this machine on {host}:{port}; only clients with the token are "
               "served, and HTTP is not encrypted: keep it on a network you trust", file=sys.stderr, flush=True)

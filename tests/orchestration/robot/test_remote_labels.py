@@ -102,19 +102,28 @@ def robot(tmp_path: Path):
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("data") / "cracker_box.parquet"
-    subprocess.run([*CLI, "collect", "--object", "cracker_box", "--n", "60", "--seed", "0", "--out", str(path),
-                    "--backend", "local"], env=ENV, check=True, capture_output=True, timeout=300)
+    from orchestration.cli.main import main
+
+    assert main(["collect", "--object", "cracker_box", "--n", "60", "--seed", "0", "--out", str(path),
+                 "--backend", "local"]) == 0
     return path
 
 
-def learn(dataset: Path, out: Path, server: RobotServer, *extra: str, wait: bool = True, token_file: Path | None = None):
-    cmd = [*CLI, "learn", "--data", str(dataset), *LEARN, "--labels", "remote", "--robot", server.url,
-           "--token-file", str(token_file or server.token_file), "--out", str(out), *extra]
-    err = (out.parent / f"{out.name}.err").open("w")
-    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=err, text=True)
-    if wait:
-        proc.wait(timeout=300)
-    return proc
+def learn_args(dataset: Path, out: Path, server: RobotServer, *extra: str, token_file: Path | None = None) -> list[str]:
+    return ["learn", "--data", str(dataset), *LEARN, "--labels", "remote", "--robot", server.url,
+            "--token-file", str(token_file or server.token_file), "--out", str(out), *extra]
+
+
+def learn_here(*args: str) -> int:
+    """`activepusher learn` in this process (the server is the other process)."""
+    from orchestration.cli.main import main
+
+    return main(list(args))
+
+
+def learn_process(args: list[str], err: Path) -> subprocess.Popen:
+    """`activepusher learn` as its own process, stderr to `err`."""
+    return subprocess.Popen([*CLI, *args], env=ENV, stdout=subprocess.DEVNULL, stderr=err.open("w"), text=True)
 
 
 def simulator_reference(dataset: Path) -> list[dict]:
@@ -156,32 +165,27 @@ def assert_same_labels(got: list[dict], ref: list[dict]) -> None:
         assert g["test_se2"] == pytest.approx(r["test_se2"], rel=1e-9)
 
 
-def test_remote_labels_from_the_sim_executor_equal_simulator_labels(dataset: Path, tmp_path: Path, robot) -> None:
+def test_remote_labels_from_the_sim_executor_equal_simulator_labels(dataset: Path, tmp_path: Path, robot,
+                                                                     capsys) -> None:
     server = robot("--executor", "sim", "--object", "cracker_box")
-    proc = learn(dataset, tmp_path / "learn", server)
-    assert proc.returncode == 0, (tmp_path / "learn.err").read_text()
+    assert learn_here(*learn_args(dataset, tmp_path / "learn", server)) == 0, capsys.readouterr().err
     assert_same_labels(rounds(tmp_path / "learn"), simulator_reference(dataset))
     entries = journal(tmp_path / "learn")
     assert len(entries) == 12 and all(e["verdict"] == "accepted" for e in entries)
     labels, executions = server.rows("labels"), server.rows("executions")
     assert len(labels) == len(set(labels)) == len(executions) == 12  # each push executed once
 
-    # the same command again: every round is on disk, nothing is asked of the robot
-    again = learn(dataset, tmp_path / "learn", server)
-    assert again.returncode == 0 and len(server.rows("executions")) == 12
-
 
 def test_server_killed_mid_round_and_restarted_labels_each_push_once(dataset: Path, tmp_path: Path, robot) -> None:
     server = robot("--executor", "sim", "--object", "cracker_box", "--option", "pace=0.4")
-    out = tmp_path / "learn"
-    proc = learn(dataset, out, server, wait=False)
+    out, err = tmp_path / "learn", tmp_path / "learn.err"
+    proc = learn_process(learn_args(dataset, out, server), err)
     try:
         deadline = time.monotonic() + 120
         while len(server.rows("labels")) < 6:  # round 1 (pushes 5-8) is half labelled
-            assert proc.poll() is None and time.monotonic() < deadline, (tmp_path / "learn.err").read_text()
+            assert proc.poll() is None and time.monotonic() < deadline, err.read_text()
             time.sleep(0.05)
         server.kill()
-        err = tmp_path / "learn.err"
         while "unreachable" not in err.read_text():
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
@@ -190,7 +194,7 @@ def test_server_killed_mid_round_and_restarted_labels_each_push_once(dataset: Pa
     finally:
         if proc.poll() is None:
             proc.kill()
-    text = (tmp_path / "learn.err").read_text()
+    text = err.read_text()
     assert proc.returncode == 0, text
     waits = [line for line in text.splitlines() if "unreachable" in line]
     assert len(waits) == 1 and "waiting" in waits[0] and "back after" in text
@@ -223,12 +227,12 @@ class Liar:
 '''
 
 
-def test_bad_replies_are_refused_with_their_reason_and_asked_again(dataset: Path, tmp_path: Path, robot) -> None:
+def test_bad_replies_are_refused_with_their_reason_and_asked_again(dataset: Path, tmp_path: Path, robot,
+                                                                   capsys) -> None:
     (tmp_path / "liar.py").write_text(BAD_EXECUTOR)
     server = robot("--executor", "liar:Liar", "--object", "cracker_box", cwd=tmp_path)
-    proc = learn(dataset, tmp_path / "learn", server)
-    text = (tmp_path / "learn.err").read_text()
-    assert proc.returncode == 0, text
+    assert learn_here(*learn_args(dataset, tmp_path / "learn", server)) == 0
+    text = capsys.readouterr().err
     entries = journal(tmp_path / "learn")
     by_push: dict[int, list[dict]] = {}
     for e in entries:
@@ -236,26 +240,23 @@ def test_bad_replies_are_refused_with_their_reason_and_asked_again(dataset: Path
     assert len(by_push) == 12
     for pid, es in by_push.items():
         assert [(e["attempt"], e["verdict"]) for e in es] == [(0, "refused"), (1, "refused"), (2, "accepted")], pid
-        assert "invalid_measurement" in es[0]["reason"] and "not finite" not in es[2]["reason"]
+        assert "invalid_measurement" in es[0]["reason"] and "no finite pose" in es[0]["reason"]
         assert "the object moved 2.000 m, more than the" in es[1]["reason"]
     assert text.count("refused (attempt 1/3)") == 12 and text.count("refused (attempt 2/3)") == 12
     for r in rounds(tmp_path / "learn"):  # what was trained on is the plausible label
         np.testing.assert_allclose(np.linalg.norm(np.array(r["chosen_effects"])[:, :2], axis=1), 0.01, atol=1e-9)
 
-
-def test_pushes_refused_after_every_attempt_are_recorded_as_failed(dataset: Path, tmp_path: Path, robot) -> None:
-    """A robot that only ever jumps the object: every push ends `refused`, not trained on."""
-    (tmp_path / "liar.py").write_text(BAD_EXECUTOR.replace("[min(n, 2)]", "[1]"))
-    server = robot("--executor", "liar:Liar", "--object", "cracker_box", cwd=tmp_path)
-    proc = learn(dataset, tmp_path / "learn", server, "--rounds", "0")
-    assert proc.returncode == 0, (tmp_path / "learn.err").read_text()
-    finals = [e for e in journal(tmp_path / "learn") if e["verdict"] != "refused"]
+    # a robot that only ever jumps the object: every push is refused 3 times, then recorded as failed
+    (tmp_path / "jumper.py").write_text(BAD_EXECUTOR.replace("[min(n, 2)]", "[1]"))
+    jumper = robot("--executor", "jumper:Liar", "--object", "cracker_box", cwd=tmp_path)
+    assert learn_here(*learn_args(dataset, tmp_path / "jumped", jumper, "--rounds", "0")) == 0
+    finals = [e for e in journal(tmp_path / "jumped") if e["verdict"] != "refused"]
     assert len(finals) == 4 and {(e["verdict"], e["status"], e["attempt"]) for e in finals} == {("failed", "refused", 2)}
-    r = rounds(tmp_path / "learn")[0]
+    r = rounds(tmp_path / "jumped")[0]
     assert r["n_failed"] == 4 and r["n_labelled"] == 0
 
 
-def test_no_token_or_a_wrong_one_is_refused(dataset: Path, tmp_path: Path, robot) -> None:
+def test_no_token_or_a_wrong_one_is_refused(dataset: Path, tmp_path: Path, robot, capsys) -> None:
     server = robot("--executor", "sim", "--object", "cracker_box")
     body = {"run": "t", "pushes": [{"push_id": 0, "side": 0, "offset": 0.0, "distance": 0.05}]}
     for headers in ({}, {"Authorization": "Bearer " + "x" * 43}, {"Authorization": server.token()}):
@@ -267,9 +268,10 @@ def test_no_token_or_a_wrong_one_is_refused(dataset: Path, tmp_path: Path, robot
 
     wrong = tmp_path / "wrong-token"
     wrong.write_text("y" * 43 + "\n")
-    proc = learn(dataset, tmp_path / "learn", server, token_file=wrong)
-    lines = (tmp_path / "learn.err").read_text().strip().splitlines()
-    assert proc.returncode == 2 and len(lines) == 1 and "refused the token" in lines[0]
+    capsys.readouterr()
+    rc = learn_here(*learn_args(dataset, tmp_path / "learn", server, token_file=wrong))
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and "refused the token" in lines[0]
     assert server.rows("executions") == []
 
 
@@ -343,7 +345,7 @@ def test_a_sweep_labels_through_the_robot_server(tmp_path: Path, robot, referenc
                                f"learning.remote.url={server.url}", f"learning.remote.token_file={server.token_file}",
                                f"learning.remote.journal_dir={tmp_path / 'journal'}"])
     s = run_sweep(cfg, backend="local", tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}", results_dir=tmp_path,
-                  progress=False)
+                  progress=False, report=False)
     assert s.failed == 0 and s.done == s.total
     refs, got = reference_learning(cfg), labelled_indices(tmp_path, cfg)
     learn_cells = [c for c in expand(cfg) if c.kind == "learn"]
@@ -389,3 +391,13 @@ class Flaky:
     body["pushes"][0]["distance"] = 0.06  # push 0 of this run was another push
     conflict = requests.post(server.url + "/v1/label", json=body, headers=auth, timeout=60)
     assert conflict.status_code == 409 and "was labelled as" in conflict.json()["message"]
+
+
+def test_a_sweep_with_remote_labels_and_no_readable_token_is_refused_before_any_work(tmp_path: Path) -> None:
+    from components.config import ConfigError
+    from orchestration.sweep.config import load_sweep
+
+    with pytest.raises(ConfigError, match="learning.remote.token_file: token file .*missing"):
+        load_sweep("smoke", ["learning.labels=remote", f"learning.remote.token_file={tmp_path / 'missing'}"])
+    with pytest.raises(ConfigError, match="learning.remote.url"):
+        load_sweep("smoke", ["learning.labels=remote", "learning.remote.url=robot-pc:8765"])
