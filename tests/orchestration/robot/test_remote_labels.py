@@ -176,34 +176,44 @@ def test_remote_labels_from_the_sim_executor_equal_simulator_labels(dataset: Pat
     assert len(labels) == len(set(labels)) == len(executions) == 12  # each push executed once
 
 
-def test_server_killed_mid_round_and_restarted_labels_each_push_once(dataset: Path, tmp_path: Path, robot) -> None:
+def wait_for(what, proc: subprocess.Popen, err: Path, deadline: float) -> None:
+    while not what():
+        assert proc.poll() is None and time.monotonic() < deadline, err.read_text()
+        time.sleep(0.05)
+
+
+def test_server_then_learner_killed_mid_round_each_push_labelled_once(dataset: Path, tmp_path: Path, robot) -> None:
+    """SIGKILL the server halfway through round 1 and restart it; then SIGKILL the learner halfway
+    through round 2 and run the same command again: the labels of an undisturbed run, one label per
+    push on both sides, and no push executed twice but the one the server died during."""
     server = robot("--executor", "sim", "--object", "cracker_box", "--option", "pace=0.4")
     out, err = tmp_path / "learn", tmp_path / "learn.err"
-    proc = learn_process(learn_args(dataset, out, server), err)
+    args = learn_args(dataset, out, server)
+    proc = learn_process(args, err)
+    deadline = time.monotonic() + 180
     try:
-        deadline = time.monotonic() + 120
-        while len(server.rows("labels")) < 6:  # round 1 (pushes 5-8) is half labelled
-            assert proc.poll() is None and time.monotonic() < deadline, err.read_text()
-            time.sleep(0.05)
+        wait_for(lambda: len(server.rows("labels")) >= 6, proc, err, deadline)  # round 1 (labels 5-8) half done
         server.kill()
-        while "unreachable" not in err.read_text():
-            assert proc.poll() is None and time.monotonic() < deadline
-            time.sleep(0.1)
+        wait_for(lambda: "unreachable" in err.read_text(), proc, err, deadline)
         server.start()
-        proc.wait(timeout=300)
+        wait_for(lambda: len(server.rows("labels")) >= 10, proc, err, deadline)  # round 2 half done
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
     text = err.read_text()
-    assert proc.returncode == 0, text
     waits = [line for line in text.splitlines() if "unreachable" in line]
     assert len(waits) == 1 and "waiting" in waits[0] and "back after" in text
+    assert len(rounds(out)) == 2  # rounds 0 and 1 finished before the learner died
+
+    assert learn_here(*args) == 0
     assert_same_labels(rounds(out), simulator_reference(dataset))
     entries = journal(out)
-    assert sorted(e["push_id"] for e in entries) == sorted({e["push_id"] for e in entries})  # one label per push
-    assert len(entries) == 12
+    assert len(entries) == len({e["push_id"] for e in entries}) == 12  # one label per push
     labels = server.rows("labels")
     assert len(labels) == len(set(labels)) == 12
+    assert any(e["replayed"] for e in entries)  # labelled before the learner died, answered from the store
     # the push being executed when the server died had no label: it ran again, once
     assert 12 <= len(server.rows("executions")) <= 13
 
