@@ -262,6 +262,12 @@ class RemoteLabeller:
             if info.object is not None and info.object != self.object_name:
                 raise LabellerMismatchError(f"robot labeller at {self.client.url} pushes {info.object!r}; "
                                             f"this run learns {self.object_name!r}")
+            b = info.push_bounds
+            outside = int(((np.abs(self.pool_u[:, 1]) > b.offset_max) | (self.pool_u[:, 2] > b.distance_max)).sum())
+            if outside:
+                print(f"robot labeller at {self.client.url}: {outside} of the {len(self.pool_u)} pool pushes lie outside "
+                      f"its bounds (offset ±{b.offset_max}, distance ≤ {b.distance_max} m); chosen ones are recorded as "
+                      "failed, never pushed", file=self.out, flush=True)
             self.info = info
         return self.info
 

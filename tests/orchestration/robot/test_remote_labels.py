@@ -285,7 +285,7 @@ def test_no_token_or_a_wrong_one_is_refused(dataset: Path, tmp_path: Path, robot
     assert server.rows("executions") == []
 
 
-def test_a_push_outside_the_bounds_never_reaches_the_executor(tmp_path: Path, robot) -> None:
+def test_a_push_outside_the_bounds_never_reaches_the_executor(dataset: Path, tmp_path: Path, robot, capsys) -> None:
     (tmp_path / "recorder.py").write_text('''
 import json
 
@@ -312,6 +312,16 @@ class Recorder:
     assert "distance must be in [0, 0.1] m" in r.json()["labels"][1]["reason"]
     executed = [json.loads(line) for line in log.read_text().splitlines()]
     assert [(e["push_id"], e["distance"]) for e in executed] == [(0, 0.05)]
+
+    # a learner whose pool reaches beyond a server's bounds: told so, and those pushes fail unpushed
+    narrow = robot("--executor", "sim", "--object", "cracker_box", "--distance-max", "0.1")
+    capsys.readouterr()
+    assert learn_here(*learn_args(dataset, tmp_path / "learn", narrow)) == 0
+    assert "pool pushes lie outside its bounds (offset ±0.4, distance ≤ 0.1 m)" in capsys.readouterr().err
+    entries = journal(tmp_path / "learn")
+    far = [e for e in entries if e["u"][2] > 0.1]
+    assert far and all(e["verdict"] == "failed" and e["status"] == "out_of_bounds" for e in far)
+    assert len(narrow.rows("executions")) == len(entries) - len(far)
 
 
 def test_bad_server_inputs_are_one_line_and_exit_2(tmp_path: Path, capsys) -> None:
