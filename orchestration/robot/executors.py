@@ -69,10 +69,6 @@ class SimExecutor:
         return Pose.of(target)
 
 
-def describe(spec: str) -> str:
-    return SIM if spec == SIM else spec
-
-
 def load_executor(spec: str, options: dict[str, Any], object_name: str | None) -> Any:
     """The executor `spec` names ('sim' or 'module:Class'), built with `options`; ConfigError
     (one line) for anything that cannot be one."""

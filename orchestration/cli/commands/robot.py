@@ -39,7 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="file holding the shared token; created with a random one if missing "
                         f"(default {paths.ROBOT_TOKEN.relative_to(paths.REPO_ROOT)})")
     s.add_argument("--store", default=str(paths.ROBOT_DIR / "labels.sqlite"),
-                   help="the label store (sqlite); keep it across restarts so retried pushes are not pushed again")
+                   help="the label store (sqlite); keep it across restarts so retried pushes are not pushed again "
+                        f"(default {(paths.ROBOT_DIR / 'labels.sqlite').relative_to(paths.REPO_ROOT)})")
     s.add_argument("--offset-max", type=float, default=DEFAULT_BOUNDS.offset_max,
                    help=f"pushes with |offset| above this are refused (default {DEFAULT_BOUNDS.offset_max})")
     s.add_argument("--distance-max", type=float, default=DEFAULT_BOUNDS.distance_max,
@@ -50,7 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from orchestration.robot.executors import describe, load_executor
+    from orchestration.robot.executors import load_executor
     from orchestration.robot.server import RobotService, bind, build_app, is_loopback, serve
     from orchestration.robot.store import LabelStore
 
@@ -66,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     executor = load_executor(args.executor, options, args.object)
     token, created = ensure_token(args.token_file)
     store = LabelStore(args.store)
-    service = RobotService(executor, store, bounds, describe(args.executor), args.object, retries=args.retries)
+    service = RobotService(executor, store, bounds, args.executor, args.object, retries=args.retries)
     sock = bind(args.host, args.port)
     host, port = sock.getsockname()[:2]
     handler = logging.StreamHandler(sys.stderr)
