@@ -21,6 +21,8 @@ def mlflow_artifacts(db: Path) -> Path:
 
 MLFLOW_ARTIFACTS = mlflow_artifacts(MLFLOW_DB)
 DATASETS_DIR = RESULTS_DIR / "datasets"
+ROBOT_DIR = RESULTS_DIR / "robot"  # the robot server's token and label store, the learners' label journals
+ROBOT_TOKEN = ROBOT_DIR / "token"
 
 
 def in_repo(path: str | Path) -> Path:

@@ -87,6 +87,9 @@ class LearnRequest:
     simulators: tuple[Actor[Any], ...] = ()
     backend: str = "local"
     upto: int | None = None
+    # labels: remote: the cell's config (its `remote` section: the robot server), from which the learner
+    # opens its robot labeller (`remote_labeller.for_cell`); None otherwise
+    remote_cell: dict[str, Any] | None = None
 
     @property
     def last_round(self) -> int:

@@ -122,7 +122,7 @@ class Datasets:
         if isinstance(spec, BaselineSpec):
             return baseline_request(spec), self.object_data(spec.object)
         if isinstance(spec, LearnSpec):
-            return learn_request(spec, resume), self.object_data(spec.object)
+            return learn_request(spec, resume, cell.config), self.object_data(spec.object)
         learn = self.cells[spec.learn_cell]
         ckpt, train_u = self.learned_model(learn, spec.data_size)
         return plan_request(spec, ckpt, train_u, self.dataset_meta(learn.config["object"])), None

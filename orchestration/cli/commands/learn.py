@@ -15,7 +15,7 @@ import argparse
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from components import dataset as ds
 from components import learning, paths
@@ -29,6 +29,9 @@ from orchestration.execution.results import learn_result
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.runs import CellKind
 from orchestration.sweep.cells import learn_key
+
+if TYPE_CHECKING:
+    from orchestration.execution.remote_labeller import RemoteLabelsConfig
 
 _D = learning.LearningConfig()  # the defaults --help shows are the config's own
 
@@ -49,6 +52,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"one of {', '.join(known_objects())}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any LearningConfig value, e.g. --set training.lr=5e-4 (repeatable)")
+    p.add_argument("--labels", choices=["pool", "remote"], default="pool",
+                   help="pool: the dataset's effects (the paper's protocol); remote: pushed live by a robot server "
+                        "(`activepusher robot serve`), see --robot")
+    p.add_argument("--robot", metavar="URL", help="the robot server, with --labels remote (default http://127.0.0.1:8765)")
+    p.add_argument("--token-file", help="the robot server's token, with --labels remote (default results/robot/token)")
     p.add_argument("--out", help="results folder (default results/learn/<object>/<model>-<strategy>-seed<S>)")
     p.set_defaults(func=run)
 
@@ -81,6 +89,7 @@ def build_config(args: argparse.Namespace) -> learning.LearningConfig:
 def run(args: argparse.Namespace) -> int:
     config = build_config(args)
     learning.check_arguments(args.model, args.strategy, config)
+    remote = _remote_config(args)
     obj = load_object(_object_name(args))
     check_stored_object(ds.read_metadata(args.data), obj, str(args.data))  # one object for learning and execution
     try:
@@ -94,6 +103,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else paths.learn_dir(obj.name, args.model, args.strategy, args.seed)
     ident = {"data": str(Path(args.data).resolve()), "object": obj.name, "model": args.model,
              "strategy": args.strategy, "seed": args.seed}
+    if remote is not None:  # a run labelled by a robot is another run than the pool-labelled one
+        ident["labels"] = "remote"
     # the run's identity: more rounds extend a run, anything else is another run
     run = LearnRun(learn_key(obj.name, args.model, args.strategy, args.seed),
                    {**ident, "learning": config.model_dump(mode="json")},
@@ -114,15 +125,38 @@ def run(args: argparse.Namespace) -> int:
         records.write_rounds(run, done[-1:])
         _print_row(rec)
 
+    labeller: Any = pool_y
+    if remote is not None:
+        from orchestration.execution.remote_labeller import for_learn
+
+        # the robot server knows the run by this identity (the schedule's hash without its rounds)
+        robot_run = {**ident, "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}
+        labeller = for_learn(remote, robot_run, pool_df, obj.name, obj.size_xy, obj.friction, out)
     # the rounds so far, replayed; only the last one's checkpoint is the model to continue from
     prior = [r.for_learner() for r in [r.with_checkpoint(None) for r in resume[:-1]] + resume[-1:]]
     if prior and prior[-1]["checkpoint"] is not None:
         prior[-1]["checkpoint"] = payload_from_bytes(prior[-1]["checkpoint"])
-    learning.run(pool_u, pool_y, test_u, test_y, kind=args.model, strategy=args.strategy, size_xy=obj.size_xy,
+    learning.run(pool_u, labeller, test_u, test_y, kind=args.model, strategy=args.strategy, size_xy=obj.size_xy,
                  object_name=obj.name, config=config, seed=args.seed, on_round=on_round, resume=prior)
     records.write_result(run, learn_result(done, 0))
     print(f"results in {out}")
     return 0
+
+
+def _remote_config(args: argparse.Namespace) -> RemoteLabelsConfig | None:
+    """With --labels remote: --robot / --token-file as a RemoteLabelsConfig, its token file
+    checked before any work."""
+    from orchestration.execution.remote_labeller import RemoteLabelsConfig, check_config
+
+    if args.labels != "remote":
+        if args.robot or args.token_file:
+            raise ConfigError("--robot and --token-file go with --labels remote")
+        return None
+    given = {k: v for k, v in (("url", args.robot), ("token_file", args.token_file and str(Path(args.token_file).resolve())))
+             if v}
+    config = validate(RemoteLabelsConfig, given, source="--robot/--token-file")
+    check_config(config)
+    return config
 
 
 @dataclass(frozen=True)
