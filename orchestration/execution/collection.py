@@ -38,7 +38,7 @@ from components.simulation.config import SimConfig
 from orchestration.execution.actors import SimulatorActor
 from orchestration.execution.pool import SIMULATOR, WorkerKind, WorkerPool
 from orchestration.execution.requests import DatasetRow, PushBatch
-from orchestration.execution.runtime import Call, NoCapacityError, Runtime
+from orchestration.execution.runtime import Actor, ActorDiedError, Call, NoCapacityError, Runtime
 
 
 class CollectError(UserError):
@@ -238,6 +238,39 @@ def collect(
             pushes, starts = push_plan(job, ids)
             in_flight[pool.run(actor, SimulatorActor.run_pushes, PushBatch(ids.tolist(), pushes, starts))] = k
 
+    def shard_fault(k: int, error: BaseException | None, actor: Actor[Any] | None) -> None:
+        """Shard k's worker died (or a replacement could not start): redo the whole shard (nothing
+        of it was written) after the policy's pause, on a fresh worker if the cluster still has a
+        CPU for one (a lost node has none: a replacement would wait for it forever; the live
+        workers take over its shards)."""
+        retry = pool.fault(("shard", k), error, actor, what=f"shard {k} of {job.obj.name}")
+        if retry is None:
+            raise RuntimeError(f"shard {k} lost its worker {pool.faults.of(('shard', k))} times; giving up") \
+                from error
+        if k not in queue:
+            queue.insert(0, k)
+        not_before[k] = retry.not_before
+        live = pool.live(SIMULATOR)
+        if live and len(live) >= runtime.num_cpus:
+            bar.set_postfix_str(f"lost a worker ({pool.restarts}); {len(live)} left")
+            return
+        if not live:  # no worker left to take the shard: wait out the pause before starting one
+            time.sleep(max(0.0, retry.not_before - time.monotonic()))
+        try:
+            fresh = pool.acquire(SIMULATOR)
+        except NoCapacityError:
+            if not live:
+                raise
+            bar.set_postfix_str(f"lost a worker ({pool.restarts}); {len(live)} left")
+        except ActorDiedError as e:  # the replacement died as it started (the pressure goes on)
+            if live:
+                return
+            shard_fault(k, e, None)
+        else:
+            pool.release(fresh)
+            pids[fresh.id] = int(fresh.pid or 0)
+            bar.set_postfix_str(f"restarted a dead worker ({pool.restarts})")
+
     try:
         for a in pool.start(SIMULATOR, n_workers):  # all at once: they load in parallel
             pids[a.id] = int(a.pid or 0)
@@ -255,27 +288,7 @@ def collect(
             k = in_flight.pop(result.call)
             actor = result.call.actor
             if result.actor_died:
-                retry = pool.fault(("shard", k), result)
-                if retry is None:
-                    raise RuntimeError(f"shard {k} lost its worker {pool.faults.of(('shard', k))} times; giving up") \
-                        from result.error
-                queue.insert(0, k)  # redo the whole shard: nothing of it was written
-                not_before[k] = retry.not_before
-                # replace it only if the cluster still has a CPU for it (a lost node has none: a
-                # replacement would wait for it forever); the live workers take over its shards
-                live = pool.live(SIMULATOR)
-                if not live or len(live) < runtime.num_cpus:
-                    try:
-                        fresh = pool.acquire(SIMULATOR)
-                        pool.release(fresh)
-                        pids[fresh.id] = int(fresh.pid or 0)
-                        bar.set_postfix_str(f"restarted a dead worker ({pool.restarts})")
-                    except NoCapacityError:
-                        if not live:
-                            raise
-                        bar.set_postfix_str(f"lost a worker ({pool.restarts}); {len(live)} left")
-                else:
-                    bar.set_postfix_str(f"lost a worker ({pool.restarts}); {len(live)} left")
+                shard_fault(k, result.error, actor)
                 continue
             if result.error is not None or result.value is None:
                 raise result.error or RuntimeError(f"shard {k} came back empty")

@@ -17,6 +17,7 @@ repeated faults. The pool runs what it is given and decides nothing about cells:
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass
 from typing import Any, Concatenate, ParamSpec, TypeVar
@@ -35,8 +36,15 @@ from orchestration.execution.requests import (
     PlanRequest,
     WorkRequest,
 )
-from orchestration.execution.restart import DEFAULT_POLICY, Faults, RestartPolicy, Retry
+from orchestration.execution.restart import DEFAULT_POLICY, Cause, Faults, RestartPolicy, Retry
 from orchestration.execution.runtime import Actor, Call, Done, NoCapacityError, Runtime
+
+
+def _say(line: str) -> None:
+    """A fault line on stderr, above any progress bar."""
+    from tqdm import tqdm
+
+    tqdm.write(line, file=sys.stderr)
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -70,9 +78,10 @@ class WorkerPool:
 
     def __init__(self, rt: Runtime, policy: RestartPolicy = DEFAULT_POLICY, *, torch_threads: int = 1,
                  learners: int = 0, planners: int = 0, live_simulators: int = 0,
-                 simulation: SimConfig | None = None):
+                 simulation: SimConfig | None = None, notify: Callable[[str], None] = _say):
         self.rt = rt
         self.policy = policy
+        self.notify = notify  # where the one line per fault goes
         self.faults = Faults(policy)
         self.kinds: dict[str, WorkerKind] = {}
         self.idle: dict[str, list[Actor[Any]]] = {}
@@ -137,10 +146,19 @@ class WorkerPool:
         they are idle, ready for `acquire`."""
         k = self.kinds[kind]
         fresh: list[Actor[Any]] = [self.rt.start_actor(k.cls, *k.args, num_cpus=1) for _ in range(n)]
-        for a in fresh:
-            a.pid = self.rt.call(a, self._pid_method(k.cls))
-            self.idle[kind].append(a)
-        return fresh
+        calls = {self.rt.submit(a, self._pid_method(k.cls)): a for a in fresh}
+        errors = []
+        for done in self.rt.as_completed(list(calls)):
+            a = calls[done.call]
+            if done.error is None:
+                a.pid = done.value
+                self.idle[kind].append(a)
+            else:  # died as it started (memory pressure, a lost node): the others do the work
+                errors.append(done.error)
+                self.rt.kill(a)
+        if not self.idle[kind] and errors:
+            raise errors[0]
+        return [a for a in fresh if a.alive]
 
     @staticmethod
     def _pid_method(cls: type) -> Callable[[Any], int]:
@@ -174,11 +192,20 @@ class WorkerPool:
                 idle.remove(actor)
         self._kill(actor)
 
-    def fault(self, key: Hashable, done: Done[Any]) -> Retry | None:
-        """The worker of unit `key` died (`done.actor_died`): forget it and count the fault.
-        The Retry says when to redo the unit; None means the unit had too many faults and fails."""
-        self.lost(done.call.actor)
-        return self.faults.record(key)
+    def fault(self, key: Hashable, error: BaseException | None, actor: Actor[Any] | None = None,
+              what: str = "") -> Retry | None:
+        """The worker of unit `key` (`what`, for the message) died with `error`: forget `actor`
+        and count the fault under the policy, saying in one line what happened. The Retry says
+        when to redo the unit; None means the unit had too many faults of its own and fails."""
+        if actor is not None:
+            self.lost(actor)
+        retry = self.faults.record(key, error)
+        name = what or str(key)
+        if retry is None:
+            self.notify(f"{Cause.of(error).describe()}: {name} fails after {self.faults.of(key)} faults of its own")
+        else:
+            self.notify(retry.describe(name))
+        return retry
 
     @property
     def restarts(self) -> int:
@@ -220,17 +247,21 @@ class WorkerPool:
 
     # ---- live-labelling simulators ----------------------------------------------------------
     def simulators(self, obj: str) -> list[Actor[SimulatorActor]]:
-        """The object's simulator actors for live labels (started on first use)."""
-        if obj not in self.sims:
+        """The object's simulator actors for live labels: started on first use, topped up to
+        `live_simulators` after losses (ActorDiedError if one cannot start: a fault of the work)."""
+        sims = self.sims.setdefault(obj, [])
+        if len(sims) < self.n_sims:
             from components.objects import load_object
 
             ctor = (load_object(obj).model_dump(mode="json"), None, None, self.simulation.model_dump(mode="json"))
-            self.sims[obj] = [self.rt.start_running(SimulatorActor, *ctor, num_cpus=1) for _ in range(self.n_sims)]
-        return self.sims[obj]
+            while len(sims) < self.n_sims:
+                sims.append(self.rt.start_running(SimulatorActor, *ctor, num_cpus=1))
+        return list(sims)
 
     def restart_simulators(self, obj: str) -> None:
-        """After a simulator died mid-label: replace the dead ones (the round is then redone)."""
-        fresh = []
+        """After a simulator died mid-label: forget the dead ones; the next `simulators(obj)`
+        (the round redone) starts their replacements."""
+        kept = []
         for a in self.sims.get(obj, []):
             alive = a.alive
             if alive:
@@ -238,8 +269,11 @@ class WorkerPool:
                     self.rt.call(a, SimulatorActor.pid)
                 except Exception:  # noqa: BLE001 - any failure means it is gone
                     alive = False
-            fresh.append(a if alive else self.rt.restart(a))
-        self.sims[obj] = fresh
+            if alive:
+                kept.append(a)
+            else:
+                self.rt.kill(a)
+        self.sims[obj] = kept
 
     def _stop_simulators(self, obj: str) -> None:
         for a in self.sims.pop(obj, []):

@@ -12,6 +12,8 @@ unit's result (a FAILED cell), never retried.
 
 from __future__ import annotations
 
+import os
+import re
 import time
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
@@ -23,11 +25,15 @@ class RestartPolicy:
 
     max_faults: int = 3  # the unit fails at its (max_faults + 1)-th fault
     backoff_s: float = 1.0  # pause before the first retry; doubled for each further fault of the unit
-    max_backoff_s: float = 30.0
+    max_backoff_s: float = 120.0
+    # a worker killed for the node's memory: the pressure (often another program's) lasts longer
+    # than a crash, so the first retry waits this long (doubled after, like backoff_s)
+    memory_backoff_s: float = 30.0
 
-    def delay(self, faults: int) -> float:
+    def delay(self, faults: int, memory: bool = False) -> float:
         """Seconds to wait before retrying a unit that has had `faults` (≥ 1) faults."""
-        return min(self.max_backoff_s, self.backoff_s * 2.0 ** max(0, faults - 1))
+        base = self.memory_backoff_s if memory else self.backoff_s
+        return min(self.max_backoff_s, base * 2.0 ** max(0, faults - 1))
 
     def gives_up(self, faults: int) -> bool:
         return faults > self.max_faults
@@ -36,14 +42,69 @@ class RestartPolicy:
 DEFAULT_POLICY = RestartPolicy()
 
 
+_RAY_MEMORY = re.compile(r"Memory on the node \(IP: ([^,]+), ID: [^)]*\) was ([\d.]+)GB used / ([\d.]+)GB limit \(([\d.]+)\)")
+
+
+@dataclass(frozen=True)
+class Cause:
+    """What killed a worker, as far as the error says: Ray's memory monitor (with the node's
+    memory then) or anything else (a kill, the kernel's OOM killer, a lost node)."""
+
+    memory: bool
+    used_gb: float = 0.0
+    limit_gb: float = 0.0
+    node_ip: str = ""
+
+    @classmethod
+    def of(cls, error: BaseException | str | None) -> Cause:
+        m = _RAY_MEMORY.search(str(error or ""))
+        if m is None:
+            return cls(memory="NODE_OUT_OF_MEMORY" in str(error or "") or "OutOfMemoryError" in str(error or ""))
+        return cls(True, float(m.group(2)), float(m.group(3)), m.group(1))
+
+    def describe(self) -> str:
+        if not self.memory:
+            return "worker died (killed, crashed or its node lost)"
+        if not self.limit_gb:
+            return "worker killed by Ray for the node's memory"
+        other = _other_processes_gb(self.used_gb)
+        held = f" (other processes {other:.1f} GB)" if other is not None else ""
+        return f"node memory at {100 * self.used_gb / self.limit_gb:.0f} %{held}: worker killed by Ray"
+
+
+def _other_processes_gb(used_gb: float) -> float | None:
+    """Of the node's used memory, what processes outside this one's tree (the driver, the Ray it
+    started and its workers) hold: the program that pressed on the memory. None when the node is
+    another machine's or psutil cannot tell."""
+    try:
+        import psutil
+
+        me = psutil.Process(os.getpid())
+        ours = me.memory_info().rss
+        for child in me.children(recursive=True):
+            try:
+                ours += child.memory_info().rss
+            except psutil.Error:
+                continue
+    except Exception:  # noqa: BLE001 - a message detail must never break the retry
+        return None
+    return max(0.0, used_gb - ours / 1e9)
+
+
 @dataclass(frozen=True)
 class Retry:
-    """A decision to redo a unit: its fault count so far and when it may start again."""
+    """A decision to redo a unit: its fault count so far, when it may start again, and why."""
 
     key: Hashable
     faults: int
     delay_s: float
     not_before: float  # on `Faults.clock`
+    cause: Cause = Cause(memory=False)
+
+    def describe(self, what: str = "") -> str:
+        """One line for the user: what happened and what is done about it."""
+        unit = f" {what}" if what else ""
+        return f"{self.cause.describe()}: retrying{unit} in {self.delay_s:.0f} s (fault {self.faults})"
 
 
 @dataclass
@@ -55,12 +116,14 @@ class Faults:
     clock: Callable[[], float] = time.monotonic
     counts: dict[Hashable, int] = field(default_factory=dict)
 
-    def record(self, key: Hashable) -> Retry | None:
+    def record(self, key: Hashable, error: BaseException | str | None = None) -> Retry | None:
+        """Count a fault of `key` (its worker died with `error`)."""
         n = self.counts[key] = self.counts.get(key, 0) + 1
         if self.policy.gives_up(n):
             return None
-        delay = self.policy.delay(n)
-        return Retry(key, n, delay, self.clock() + delay)
+        cause = Cause.of(error)
+        delay = self.policy.delay(n, cause.memory)
+        return Retry(key, n, delay, self.clock() + delay, cause)
 
     def of(self, key: Hashable) -> int:
         return self.counts.get(key, 0)

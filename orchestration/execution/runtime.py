@@ -366,8 +366,10 @@ class RayRuntime(Runtime):
             try:
                 value = ray.get(ready[0])
             except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError,
-                    ray.exceptions.ObjectLostError) as e:
-                # ObjectLostError: the call finished but its result lived on a node that is gone
+                    ray.exceptions.ObjectLostError, ray.exceptions.OutOfMemoryError,
+                    ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError) as e:
+                # ObjectLostError: the call finished but its result lived on a node that is gone;
+                # OutOfMemoryError: Ray's memory monitor killed the worker (the machine's fault, not the work's)
                 call.actor.alive = False
                 yield Done(call, error=ActorDiedError(f"actor {call.actor.id} ({call.actor.cls.__name__}) died: {e}"))
             except ray.exceptions.RayTaskError as e:

@@ -47,7 +47,7 @@ from orchestration.execution.learners import LabellerLostError
 from orchestration.execution.pool import LEARNER, PLANNER
 from orchestration.execution.requests import BaselineReply, LearnReply, ObjectData, PlanReply, WorkRequest
 from orchestration.execution.restart import Retry
-from orchestration.execution.runtime import NoCapacityError
+from orchestration.execution.runtime import ActorDiedError, NoCapacityError
 from orchestration.store import tracking as tr
 from orchestration.sweep.cells import BaselineSpec, Cell, LearnSpec, check_stored_datasets, count_by_kind, expand
 from orchestration.sweep.config import SweepConfig, check_sweep
@@ -503,6 +503,16 @@ class Driver:
                         retry[cell.key] = (run_id, Retry(cell.key, pool.faults.of(cell.key), 0.0, 0.0))
                         pending.insert(0, cell)
                         break
+                    except ActorDiedError as e:  # its worker died as it started: a fault of the cell
+                        self.summary.restarts += 1
+                        again = pool.fault(cell.key, e, what=cell.key)
+                        if again is None:
+                            self.running.pop(cell.key, None)
+                            self._record_failure(cell, run_id, f"its worker died {pool.faults.of(cell.key)} times: {e}")
+                        else:
+                            retry[cell.key] = (run_id, again)
+                            pending.insert(0, cell)
+                        continue
                     except Exception:  # noqa: BLE001 - e.g. bad input found while preparing the cell
                         self.running.pop(cell.key, None)
                         self._record_failure(cell, run_id, traceback.format_exc())
@@ -531,9 +541,9 @@ class Driver:
                     if lost_sims:
                         pool.release(actor)
                         pool.restart_simulators(cell.config["object"])
-                        again = pool.faults.record(cell.key)
+                        again = pool.fault(cell.key, done.error, what=f"{cell.key} (a simulator labelling for it)")
                     else:
-                        again = pool.fault(cell.key, done)
+                        again = pool.fault(cell.key, done.error, actor, what=cell.key)
                     if again is None:
                         self.running.pop(cell.key, None)
                         self._record_failure(cell, run_id, f"its worker died {pool.faults.of(cell.key)} times: "

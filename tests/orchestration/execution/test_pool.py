@@ -75,7 +75,7 @@ def test_a_dead_worker_is_a_fault_of_its_work_and_is_replaced_within_the_slots()
         rt.kill(a)  # killed from outside while the call was in flight
         done = pool.wait([call])
         assert done.actor_died
-        retry = pool.fault("shard 0", done)
+        retry = pool.fault("shard 0", done.error, a)
         assert retry is not None and retry.faults == 1 and pool.count(SIMULATOR) == 1
         fresh = pool.acquire(SIMULATOR)  # a replacement within the two slots
         rows = rt.call(fresh, SimulatorActor.run_pushes, batch)
@@ -84,7 +84,7 @@ def test_a_dead_worker_is_a_fault_of_its_work_and_is_replaced_within_the_slots()
         assert pool.restarts == 1
         call = pool.run(b, SimulatorActor.run_pushes, batch)
         rt.kill(b)
-        assert pool.fault("shard 0", pool.wait([call])) is None  # its second fault: the unit fails
+        assert pool.fault("shard 0", pool.wait([call]).error, b) is None  # its second fault: the unit fails
         pool.shutdown()
 
 
@@ -106,3 +106,23 @@ def test_typed_requests_reach_the_learner():
                                      learning=LearningConfig()))
         assert not pool.busy  # a refused request leaves its actor free
         pool.shutdown()
+
+
+RAY_OOM = ("actor 3 (LearnerActor) died: The actor is dead because its worker process has died. Worker exit type: "
+           "NODE_OUT_OF_MEMORY Worker exit detail: Task was killed due to the node running out of memory. Memory on "
+           "the node (IP: 127.0.0.1, ID: 5f2a) was 22.90GB used / 24.10GB limit (0.950207), which exceeds the memory "
+           "usage threshold of 0.95. Ray killed this worker (ID: 9c1) because it was the most recently scheduled task")
+
+
+def test_a_memory_kill_is_said_in_one_line_and_waits_longer_than_a_crash():
+    lines: list[str] = []
+    with TwoCpus() as rt:
+        pool = WorkerPool(rt, RestartPolicy(backoff_s=1.0, memory_backoff_s=30.0), notify=lines.append)
+        oom = pool.fault("learn/mug", RuntimeError(RAY_OOM), what="learn/mug")
+        crash = pool.fault("learn/box", RuntimeError("actor 4 died: SIGKILL"), what="learn/box")
+    assert oom is not None and oom.delay_s == 30.0 and oom.cause.memory and oom.cause.used_gb == 22.9
+    assert crash is not None and crash.delay_s == 1.0 and not crash.cause.memory
+    assert len(lines) == 2 and all("\n" not in ln for ln in lines)
+    assert lines[0].startswith("node memory at 95 % (other processes ") and lines[0].endswith(
+        "GB): worker killed by Ray: retrying learn/mug in 30 s (fault 1)")
+    assert lines[1] == "worker died (killed, crashed or its node lost): retrying learn/box in 1 s (fault 1)"

@@ -1,0 +1,105 @@
+"""Memory pressure from another program is the machine's fault, not the cell's: under a lowered
+`RAY_memory_usage_threshold`, a helper process takes a few GB while the smoke sweep learns, Ray's
+memory monitor kills our worker (it cannot kill the helper), the helper then frees its memory, and
+the sweep retries after the pause, says in one line what happened, and finishes with every cell
+FINISHED exactly once.
+
+The helper holds memory only until a worker of ours died (or 60 s at most), and is always
+stopped; the threshold leaves the sweep's own growth and other programs' a few GB of headroom.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from orchestration.sweep.config import load_sweep
+from orchestration.sweep.driver import run_sweep
+
+pytestmark = pytest.mark.ray
+
+GB = 1e9
+HEADROOM_GB = 4.0  # between the memory used when the sweep starts and Ray's kill threshold
+OVERSHOOT_GB = 1.5  # how far the helper takes the node above the threshold
+MAX_HOLD_GB = 6.0
+MAX_HOLD_S = 60.0
+
+HOLDER = """
+import sys, time
+import numpy as np
+block = np.ones(int(float(sys.argv[1]) / 8))  # every page touched: resident, not just reserved
+print("held", flush=True)
+deadline = time.monotonic() + float(sys.argv[2])
+while time.monotonic() < deadline:
+    time.sleep(0.1)
+"""
+
+
+def _used_bytes() -> tuple[float, float]:
+    import psutil
+
+    vm = psutil.virtual_memory()
+    return float(vm.total - vm.available), float(vm.total)
+
+
+def test_a_worker_killed_for_memory_is_retried_and_the_sweep_finishes(tmp_path: Path, monkeypatch, capsys,
+                                                                     check_recorded_sweep_without_report) -> None:
+    import psutil
+
+    used, total = _used_bytes()
+    threshold = min(0.99, (used + HEADROOM_GB * GB) / total)
+    monkeypatch.setenv("RAY_memory_usage_threshold", f"{threshold:.4f}")  # read by the raylet Ray starts
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}"])
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    helper: list[subprocess.Popen[str]] = []
+    watched: set[int] = set()
+    killed: list[int] = []
+
+    def free_when_a_worker_died() -> None:
+        proc = helper[0]
+        deadline = time.monotonic() + MAX_HOLD_S
+        while time.monotonic() < deadline and proc.poll() is None:
+            gone = [p for p in list(watched) if not psutil.pid_exists(p)]
+            if gone:
+                killed.extend(gone)
+                break
+            time.sleep(0.1)
+        proc.kill()  # frees its memory at once
+        proc.wait()
+
+    def press_memory(event, cell, rt, actor) -> None:
+        if event != "start" or cell.kind != "learn":
+            return
+        watched.update(a.pid for a in rt.actors if a.pid)
+        if helper:
+            return
+        now, _ = _used_bytes()
+        hold = min(MAX_HOLD_GB * GB, threshold * total - now + OVERSHOOT_GB * GB)
+        helper.append(subprocess.Popen([sys.executable, "-c", HOLDER, str(max(hold, 0.5 * GB)), str(MAX_HOLD_S)],
+                                       stdout=subprocess.PIPE, text=True))
+        assert helper[0].stdout is not None and helper[0].stdout.readline().strip() == "held"
+        threading.Thread(target=free_when_a_worker_died, daemon=True).start()
+
+    try:
+        s = run_sweep(cfg, backend="ray", num_cpus=2, tracking_uri=uri, results_dir=tmp_path, progress=False,
+                      report=False, hook=press_memory)
+    finally:
+        for p in helper:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    err = capsys.readouterr().err
+    assert helper and killed, "the memory monitor killed none of our workers"
+    assert s.failed == 0 and s.done == s.total, s.failures
+    assert s.restarts >= 1
+    lines = [ln for ln in err.splitlines() if "worker killed by Ray" in ln and "retrying" in ln]
+    assert lines and "node memory at" in lines[0] and "other processes" in lines[0], err[-3000:]
+    check_recorded_sweep_without_report(uri, cfg)  # every cell FINISHED exactly once
+    assert os.environ.get("RAY_memory_usage_threshold") == f"{threshold:.4f}"
