@@ -20,8 +20,9 @@ from components.records import RoundRecord
 from orchestration.execution.learners import LabellerLostError
 from orchestration.execution.pool import LEARNER, PLANNER, WorkerPool
 from orchestration.execution.requests import BaselineReply, LearnReply, PlanReply
+from orchestration.execution.restart import Retry
 from orchestration.execution.results import baseline_result, learn_result, plan_result
-from orchestration.execution.runtime import NoCapacityError
+from orchestration.execution.runtime import ActorDiedError, NoCapacityError
 from orchestration.store.cell_records import CellRecords, Rounds
 from orchestration.store.runs import CellKind
 from orchestration.sweep.cells import Cell
@@ -52,7 +53,7 @@ class Dispatcher:
         res = self.cfg.resources
         self.live = self.cfg.learning.labels == "simulator"
         n_sims = (res.simulators or max(1, int(rt.num_cpus) // 4)) if self.live else 0
-        pool = WorkerPool(rt, torch_threads=res.torch_threads, learners=res.learners, planners=res.planners,
+        pool = self.pool = WorkerPool(rt, torch_threads=res.torch_threads, learners=res.learners, planners=res.planners,
                           live_simulators=n_sims, simulation=self.cfg.data.simulation)
         try:
             while True:
@@ -96,6 +97,9 @@ class Dispatcher:
         except NoCapacityError:
             self.sched.defer(key)
             return False
+        except ActorDiedError as e:  # its worker died as it started: a fault of the cell
+            self._fault(key, pool.fault(key, e, what=key), e)
+            return True
         except Exception:  # noqa: BLE001 - e.g. bad input found while preparing the cell
             self.sched.fail(key, traceback.format_exc())
             return True
@@ -108,17 +112,13 @@ class Dispatcher:
         key = cell.key
         lost_sims = done.error is not None and isinstance(done.error, LabellerLostError)
         if done.actor_died or lost_sims:
-            self.summary.restarts += 1
             if lost_sims:
                 pool.release(actor)
                 pool.restart_simulators(cell.config["object"])
-                again = pool.faults.record(key)
+                again = pool.fault(key, done.error, what=f"{key} (a simulator labelling for it)")
             else:
-                again = pool.fault(key, done)
-            if again is None:
-                self.sched.fail(key, f"its worker died {pool.faults.of(key)} times: {done.error}")
-            else:  # redone (learning after its last recorded round) after the policy's pause
-                self.sched.retry(key, str(done.error), delay_s=max(0.0, again.not_before - self.sched.clock()))
+                again = pool.fault(key, done.error, actor, what=key)
+            self._fault(key, again, done.error)
             return
         if done.error is None and isinstance(done.value, LearnReply):
             try:
@@ -150,6 +150,15 @@ class Dispatcher:
             self.sched.finish(key, result)
         except Exception:  # noqa: BLE001
             self.sched.fail(key, traceback.format_exc())
+
+    def _fault(self, key: str, again: Retry | None, error: BaseException | None) -> None:
+        """A worker of the cell died: redo it (learning after its last recorded round) after the
+        restart policy's pause, or fail it after too many faults of its own."""
+        self.summary.restarts += 1
+        if again is None:
+            self.sched.fail(key, f"its worker died {self.pool.faults.of(key)} times: {error}")
+        else:
+            self.sched.retry(key, str(error), delay_s=max(0.0, again.not_before - self.sched.clock()))
 
     def _rounds_in(self, cell: Cell, value: LearnReply) -> bool:
         """Keep a learner's new rounds (disk, then MLflow); True once the cell's last round is in."""
