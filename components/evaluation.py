@@ -1,18 +1,25 @@
 """Executing plans and scoring them the way the paper does.
 
-Open loop: the planned pushes run one after another, each from the object's measured pose
-(MuJoCo with the finite table and the obstacles as real bodies). Closed loop: a plan that ends
-valid but short of the goal is replanned from the measured pose within `replan_time`. Both loops
-have the same budget of `max_pushes` pushes per problem (the paper's horizon of 10 control
-steps): an open-loop plan longer than that is cut at the budget ('push_budget'), as a closed loop
-stops replanning there. Execution stops at the goal (a robot would) or at the first invalid push
-(hit an obstacle, fell off the table, or a push the simulator could not finish).
+Open loop: the planned pushes run one after another, each from the object's measured pose, in
+the task's world (`planner.execution`): MuJoCo with the finite table and the obstacles as real
+bodies ('simulate', ours), or the pool's recorded effects composed from the start ('lookup',
+`LookupWorld`, the authors' scoring). The whole plan runs (the paper's open loop; SST's
+`planner.horizon` bounds its length) unless `planner.open_loop_pushes` cuts it
+('push_budget'). Closed loop is the paper's text: after every push that leaves the object valid
+and outside the goal, the planner replans from the measured pose within `replan_time` (at most
+the pushes left deep); a collision, falling off the table or needing more than `max_pushes`
+pushes is irrecoverable. Execution stops at the goal (a robot would) or at the first invalid
+push: hit an obstacle, fell off the table, or a push the simulator could not finish — judged
+along the push, or on its end pose only (`planner.validity`: 'swept' / 'end_state').
 
-Plans end inside the task's planning target; success is judged with the success goal.
+Plans end inside the task's planning target; success is judged with the success goal. A start
+already inside the goal (kept when `planner.redraw_starts_in_goal` is off, as the authors did)
+is a success at step 0, with no plan.
 Per problem: success (the goal reached at some step, never invalid before), invalid, whether
 SST found an exact plan (`plan_solved`; approximate plans never count as solved), the failure
-reason, two path-tracking errors (below), planned path length (SST's metric, see
-`PlannerConfig.metric_rotation_weight`), pushes used, planning time and the planner's status.
+reason, two path-tracking errors (below), the planned path's length both in SST's metric
+(`path_length`, see `PlannerConfig.metric_rotation_weight`) and in pushes (`planned_pushes`),
+pushes used, planning time and the planner's status.
 
 Tracking errors, both with the paper's error weight w_o (`components.se2.W_ORIENTATION`):
 - `tracking_error_state`: mean SE(2) deviation of each executed state from the state the plan
@@ -101,6 +108,44 @@ class SimulatorWorld:
                               hit_obstacle=False)
 
 
+class LookupWorld:
+    """The authors' scoring: a push is one of the pool's recorded pushes, and its effect is the
+    one recorded for it, composed onto the current pose (T ∘ ΔT) wherever the object is. No path
+    is known, so validity is judged on the end pose (centre on the table, footprint clear of
+    the obstacles). A push that is not in the pool is a ValueError: plan with the pool's pushes
+    (`planner.controls: pool`)."""
+
+    def __init__(self, task: Task, pushes: np.ndarray, effects: np.ndarray):
+        pushes, effects = np.asarray(pushes, dtype=np.float64), np.asarray(effects, dtype=np.float64)
+        if pushes.shape != effects.shape or pushes.ndim != 2 or pushes.shape[1] != 3:
+            raise ConfigError(f"a lookup world needs pushes and effects of one shape (N, 3), got {pushes.shape} "
+                              f"and {effects.shape}")
+        self.task = task
+        self._effect = {tuple(u): e for u, e in zip(pushes.tolist(), effects)}
+
+    def push(self, pose: np.ndarray, u: np.ndarray) -> PushResult:
+        u = np.asarray(u, dtype=np.float64)
+        pose = np.asarray(pose, dtype=np.float64)
+        delta = self._effect.get(tuple(u.tolist()))
+        if delta is None:
+            raise ValueError(f"push {tuple(u)} is not one of the pool's recorded pushes")
+        end = se2.compose(pose, delta)
+        status = Status.OK if geo.centre_on_table(end, self.task.table_half) else Status.FELL_OFF
+        return PushResult(u=u, start_pose=pose, end_pose=end, delta=np.array(delta), status=status,
+                          hit_obstacle=bool(self.task.collides(end)))
+
+
+def untrained_pool(pool_u: np.ndarray, pool_y: np.ndarray, train_u: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The pool's pushes and recorded effects without any push the model was trained on (by value,
+    so it holds whatever indexing the caller used): the authors' planning controls."""
+    pool_u, pool_y = np.asarray(pool_u, dtype=np.float64), np.asarray(pool_y, dtype=np.float64)
+    if train_u is None or not len(train_u):
+        return pool_u, pool_y
+    trained = {tuple(u) for u in np.asarray(train_u, dtype=np.float64).reshape(-1, 3).tolist()}
+    keep = np.array([tuple(u) not in trained for u in pool_u.tolist()], dtype=bool)
+    return pool_u[keep], pool_y[keep]
+
+
 @dataclass(frozen=True)
 class Physics:
     """What a simulated execution runs under: the object's physical config (friction, mass …)
@@ -149,7 +194,7 @@ def make_world(kind: str | World, task: Task, predictor: Predictor | None = None
 
 
 def _invalid_reason(task: Task, out: PushResult) -> Failure:
-    if out.hit_obstacle:
+    if out.hit_obstacle and task.cfg.planner.validity == "swept":  # a contact on the way
         return Failure.HIT_OBSTACLE
     if out.status in INVALID_STATUSES:
         return Failure(str(out.status))  # a Status, or its plain string from a world of ours or yours
@@ -167,21 +212,30 @@ def execute(task: Task, plan: Plan, world: World, log: SequenceResult | None = N
     simulator's sequence record (`components.outcomes.SequenceResult`) with the plans' expected
     states and ΔT per push; its tracking errors are computed by `components.metrics`."""
     log = log if log is not None else SequenceResult(start=np.asarray(plan.start, dtype=np.float64))
-    pushes = plan.pushes if max_pushes is None else plan.pushes[:max_pushes]
-    for k, u in enumerate(pushes):
-        out = world.push(log.pose, u)
-        log.results.append(dataclasses.replace(out, u=np.asarray(u, dtype=np.float64),
-                                               end_pose=np.asarray(out.end_pose, dtype=np.float64)))
-        log.planned.append(plan.states[k + 1])
-        log.predicted.append(np.asarray(plan.effects[k], dtype=np.float64))
-        reason = _invalid_reason(task, out)
-        if reason:
-            log.invalid_at, log.failure = log.n_pushes, reason
-            return log
-        if task.in_goal(log.pose):
-            log.reached_at = log.n_pushes
-            return log
+    n = plan.n_pushes if max_pushes is None else min(plan.n_pushes, max_pushes)
+    for k in range(n):
+        if not _step(task, plan, k, world, log):
+            break
     return log
+
+
+def _step(task: Task, plan: Plan, k: int, world: World, log: SequenceResult) -> bool:
+    """Run push k of `plan` from the measured pose; False once the execution has ended (the
+    goal reached or the push invalid, both recorded in `log`)."""
+    u = plan.pushes[k]
+    out = world.push(log.pose, u)
+    log.results.append(dataclasses.replace(out, u=np.asarray(u, dtype=np.float64),
+                                           end_pose=np.asarray(out.end_pose, dtype=np.float64)))
+    log.planned.append(plan.states[k + 1])
+    log.predicted.append(np.asarray(plan.effects[k], dtype=np.float64))
+    reason = _invalid_reason(task, out)
+    if reason:
+        log.invalid_at, log.failure = log.n_pushes, reason
+        return False
+    if task.in_goal(log.pose):
+        log.reached_at = log.n_pushes
+        return False
+    return True
 
 
 # --------------------------------------------------------------------------------------------
@@ -199,42 +253,35 @@ def evaluate_problem(
     task: Task, planner: Planner, world: World, start: np.ndarray, seed: int, closed_loop: bool = False,
     time_limit: float | None = None, mode: str | None = None,
 ) -> ProblemOutcome:
-    """Plan from `start`, execute, and replan in closed loop; every call is bounded in time.
+    """Plan from `start`, execute, and in closed loop replan after every push; every call is
+    bounded in time.
 
     The first plan follows the task's plan-failure protocol (`Planner.solve`). Open loop
     executes only an exact plan (an approximate one is a recorded 'plan_failed' with its
-    distance to the goal). Closed loop also executes approximate plans, since each brings the
-    object closer and the next replan starts from where it got to."""
+    distance to the goal). Closed loop executes the plan in force one push at a time and
+    replans from the measured pose after each push that leaves the object valid and outside the
+    goal (within `replan_time`, at most the pushes left deep); an exact replan replaces the plan
+    in force, an approximate one only when the plan in force has no pushes left. Needing more
+    than `max_pushes` pushes is the irrecoverable 'push_budget'."""
     p = task.cfg.planner
-    plan = planner.solve(start, seed, time_limit=time_limit, mode=mode)
-    plans = [plan]
     log = SequenceResult(start=np.asarray(start, dtype=np.float64))
-    if not closed_loop:
-        if plan.solved:
-            execute(task, plan, world, log, max_pushes=p.max_pushes)  # the budget of both loops
-            if log.reached_at is None and log.invalid_at is None and log.n_pushes < plan.n_pushes:
-                log.failure = Failure.PUSH_BUDGET  # the plan goes on beyond the budget
-        else:
-            log.failure = Failure.PLAN_FAILED
+    if task.in_goal(start):  # kept by the authors' protocol: done before any push
+        log.reached_at = 0
+        plan = planner.empty_plan(start)
+        plans = [plan]
     else:
-        while True:
-            left = p.max_pushes - log.n_pushes
-            before = log.n_pushes
-            execute(task, plan, world, log, max_pushes=left)
-            if log.reached_at is not None or log.invalid_at is not None:
-                break
-            if log.n_pushes >= p.max_pushes:
-                log.failure = Failure.PUSH_BUDGET
-                break
-            if log.n_pushes == before:
-                log.failure = Failure.PLAN_FAILED  # the planner found no push that helps from here
-                break
-            try:
-                plan = planner.plan(log.pose, seed + 7919 * len(plans), time_limit=p.replan_time, mode=mode)
-            except StartNotPlannableError:  # the measured pose is valid but not plannable (e.g. within the margin)
-                log.failure = Failure.REPLAN_START_INVALID
-                break
-            plans.append(plan)
+        horizon = p.horizon if not closed_loop else _capped(p.horizon, p.max_pushes)
+        plan = planner.solve(start, seed, time_limit=time_limit, mode=mode, horizon=horizon)
+        plans = [plan]
+        if not closed_loop:
+            if plan.solved:
+                execute(task, plan, world, log, max_pushes=p.open_loop_pushes)
+                if log.reached_at is None and log.invalid_at is None and log.n_pushes < plan.n_pushes:
+                    log.failure = Failure.PUSH_BUDGET  # the plan goes on beyond the open-loop budget
+            else:
+                log.failure = Failure.PLAN_FAILED
+        else:
+            _closed_loop(task, planner, world, plan, plans, log, seed, mode)
     if not log.failure and log.reached_at is None:
         log.failure = Failure.SHORT_OF_GOAL
     success = log.reached_at is not None
@@ -246,6 +293,7 @@ def evaluate_problem(
         failure=Failure.NONE if success else log.failure,
         plan_solved=bool(first.solved),  # SST's exact status: approximate plans are never solved
         plan_attempts=int(first.attempts),
+        plan_capped=bool(first.capped),
         tracking_error_state=metrics.tracking_error_state(log),
         tracking_error_push=metrics.tracking_error_push(log),
         path_length=first.path_length,
@@ -263,6 +311,38 @@ def evaluate_problem(
         plan_mean_variance=first.mean_variance,
     )
     return ProblemOutcome(record=record, plans=plans, execution=log)
+
+
+def _capped(horizon: int | None, budget: int) -> int:
+    """A closed loop's planning horizon: the task's, never beyond the pushes the budget leaves."""
+    return budget if horizon is None else min(horizon, budget)
+
+
+def _closed_loop(task: Task, planner: Planner, world: World, plan: Plan, plans: list[Plan], log: SequenceResult,
+                 seed: int, mode: str | None) -> None:
+    """The paper's closed loop from the first plan (see `evaluate_problem`); fills `log`."""
+    p = task.cfg.planner
+    k = 0  # the next push of the plan in force
+    while True:
+        if k >= plan.n_pushes:  # the planner found no push that helps from here
+            log.failure = Failure.PLAN_FAILED
+            return
+        if not _step(task, plan, k, world, log):
+            return  # the goal, or an irrecoverable invalid push
+        k += 1
+        left = p.max_pushes - log.n_pushes
+        if left <= 0:  # the next push would be one more than the budget
+            log.failure = Failure.PUSH_BUDGET
+            return
+        try:
+            new = planner.plan(log.pose, seed + 7919 * len(plans), time_limit=p.replan_time, mode=mode,
+                               horizon=_capped(p.horizon, left))
+        except StartNotPlannableError:  # the measured pose is valid but not plannable (e.g. within the margin)
+            log.failure = Failure.REPLAN_START_INVALID
+            return
+        plans.append(new)
+        if new.solved or (k >= plan.n_pushes and new.n_pushes):
+            plan, k = new, 0
 
 
 # --------------------------------------------------------------------------------------------
@@ -384,14 +464,27 @@ def plan_and_evaluate(
     mode: str | None = None,
     progress: bool = False,
     physics: Physics | None = None,
+    pool: tuple[np.ndarray, np.ndarray] | None = None,
+    plan_seed: int | None = None,
 ) -> list[ProblemRecord]:
     """Plan and execute `problems` (a count of seeded problems, or start poses (N, 3)) and return
     one record per problem. Everything is checked before the first plan starts. `physics` is
     what the 'sim' world runs under: pass the one the model's data was collected with
-    (`dataset_physics`)."""
+    (`dataset_physics`). `pool` (pushes, recorded effects) is the dataset's pool: with
+    `planner.controls` 'pool' SST plans with its pushes not in `train_u`, and with
+    `planner.execution` 'lookup' the plans are scored on their recorded effects (the `world`
+    argument is then not used). `plan_seed` seeds SST (default `seed`, which draws the starts)."""
     task = load_task(task) if isinstance(task, str) else task
+    p = task.cfg.planner
     if sampler not in ("uniform", "active"):
         raise ConfigError(f"unknown sampler {sampler!r}; choose 'uniform' or 'active'")
+    if p.controls == "pool":
+        if pool is None:
+            raise ConfigError("planner.controls = pool needs the dataset's pool (its pushes and recorded effects)")
+        if controls is not None:
+            raise ConfigError("planner.controls = pool plans with the pool's pushes: pass no other controls")
+        pool = untrained_pool(*pool, train_u)
+        controls = pool[0]
     predictor = make_predictor(task, model, train_u, sampler)
     if isinstance(problems, (int, np.integer)):
         starts = task.problems(int(problems), seed)
@@ -400,7 +493,9 @@ def plan_and_evaluate(
         for s in starts:
             task.check_start(s)
     planner = Planner(task, predictor, sampler, controls=controls)
-    w = make_world(world, task, predictor, physics)
+    w = LookupWorld(task, *pool) if (p.execution == "lookup" and pool is not None) \
+        else make_world(world, task, predictor, physics)
+    sst_seed = seed if plan_seed is None else int(plan_seed)
     rows = range(len(starts))
     if progress:
         from tqdm import tqdm
@@ -408,9 +503,10 @@ def plan_and_evaluate(
         rows = tqdm(rows, desc=f"{task.name} {sampler}", unit="problem")
     records = []
     for i in rows:
-        out = evaluate_problem(task, planner, w, starts[i], problem_seed(seed, i), closed_loop, time_limit, mode)
+        out = evaluate_problem(task, planner, w, starts[i], problem_seed(sst_seed, i), closed_loop, time_limit, mode)
         rec = dataclasses.replace(out.record, task=task.name, object=task.cfg.object, model=predictor.name,
-                                  sampler=sampler, closed_loop=bool(closed_loop), seed=int(seed), problem=i)
+                                  sampler=sampler, protocol=p.protocol, closed_loop=bool(closed_loop), seed=int(seed),
+                                  problem=i)
         if figures_dir is not None:
             fig = plot_problem(task, out, Path(figures_dir) / f"{task.name}_{sampler}_{i:03d}.png",
                                title=f"{task.name} #{i} ({sampler})")

@@ -4,7 +4,8 @@
   errors as `test_se2`, `test_position`, `test_rotation`), one round's stepped metrics
   (`round_metrics`) and a finished run's summary (`learning_metrics`);
 - planning: an execution's two tracking errors (`tracking_error_state`, `tracking_error_push`)
-  and one planning cell's scores over its problems (`plan_metrics`).
+  and one planning cell's scores over its problems (`plan_metrics`), path length both in the
+  planner's SE(2) metric (`path_length`) and in pushes (`planned_pushes`).
 The names of the metrics (`LEARN_METRICS`, `PLAN_METRICS`, `FAILURE_METRICS`) are the MLflow
 metric names and the report's column names, so the report reads back exactly what was logged.
 """
@@ -65,8 +66,8 @@ def learning_metrics(rounds: Sequence[Mapping[str, Any]], live_labels: int) -> d
 # ---- planning -------------------------------------------------------------------------------
 
 PLAN_METRICS = ("success_rate", "invalid_rate", "solved_rate", "plan_failure_rate", "execution_failure_rate",
-                "tracking_error_state", "tracking_error_push", "path_length", "planning_time", "plan_attempts",
-                "pushes", "replans")
+                "tracking_error_state", "tracking_error_push", "path_length", "planned_pushes", "planning_time",
+                "plan_attempts", "plan_capped_rate", "pushes", "replans")
 FAILURE_METRICS = tuple(f"failed_{why}_rate" for why in EXECUTION_FAILURES)  # per reason
 
 
@@ -119,9 +120,11 @@ def plan_metrics(problems: Iterable[Mapping[str, Any]]) -> dict[str, float]:
         "execution_failure_rate": rate(lambda r: not r["success"] and r["failure"] != Failure.PLAN_FAILED),
         "tracking_error_state": mean("tracking_error_state"),
         "tracking_error_push": mean("tracking_error_push"),
-        "path_length": mean("path_length", solved),
+        "path_length": mean("path_length", solved),  # SE(2), the planner's metric
+        "planned_pushes": mean("planned_pushes", solved),  # the same plans' length in pushes (the authors')
         "planning_time": mean("planning_time"),
         "plan_attempts": mean("plan_attempts"),
+        "plan_capped_rate": rate(lambda r: bool(r.get("plan_capped"))),
         "pushes": mean("pushes_used"),
         "replans": mean("replans"),
     }

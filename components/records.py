@@ -64,6 +64,7 @@ class ProblemRecord(_Record):
     object: str = ""
     model: str = ""
     sampler: str = ""
+    protocol: str = ""  # the planning protocol it ran under (`components.planning.protocol`)
     closed_loop: bool = False
     seed: int = 0
     problem: int = 0
@@ -76,6 +77,7 @@ class ProblemRecord(_Record):
     failure: Failure = Failure.NONE
     plan_solved: bool = False  # SST's exact status: approximate plans are never solved
     plan_attempts: int = 0
+    plan_capped: bool = False  # re-solving reached its safety cap (`resolve_attempts`) without an exact plan
     tracking_error_state: float = math.nan
     tracking_error_push: float = math.nan
     path_length: float = math.nan

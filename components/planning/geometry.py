@@ -165,6 +165,25 @@ def nearest_yaw(box: TargetBox, yaw: float) -> float | None:
     return min(box.yaws, key=lambda y: abs(math.remainder(yaw - y, 2 * math.pi)))
 
 
+def signed_angle_difference(a: float, b: float) -> float:
+    """a − b wrapped to [−π, π) by (a − b + π) mod 2π − π: the difference the authors' edge
+    script ranks the target yaws by (see `authors_yaw`)."""
+    return (a - b + math.pi) % (2 * math.pi) - math.pi
+
+
+def authors_yaw(box: TargetBox, yaw: float) -> float | None:
+    """The yaw centre the authors' push-to-edge script chooses: the one with the smallest
+    *signed* difference `yaw − centre` (not the smallest absolute one). For the edge target's
+    ±π/2 that is the nearer one for starts in [−π, −π/2) ∪ [0, π/2) and the farther one for
+    starts in [−π/2, 0) ∪ [π/2, π). Ties (impossible for ±π/2) go to the first of `yaws`."""
+    if not box.yaws:
+        return None
+    return min(box.yaws, key=lambda y: signed_angle_difference(yaw, y))
+
+
+YAW_RULES = {"nearer": nearest_yaw, "authors": authors_yaw}
+
+
 def target_distance(poses: np.ndarray, box: TargetBox, yaw_centre: float | None) -> np.ndarray:
     """0 inside the target, else how far outside: metres of position plus radians of yaw
     beyond the tolerance (SST only needs 0 exactly inside and positive outside)."""

@@ -13,6 +13,10 @@ Why the details below:
   the goal bias). With one push per edge (control duration 1) nothing else in SST is random.
 - SST ignores "stop at the first exact solution"; a cost threshold no path can miss
   (first-solution mode) or none can meet (anytime mode) decides when it stops.
+- The planning horizon: SST propagates only from states already in its tree, and a propagated
+  state is copied into the tree value for value, so a node's depth (pushes from the start) is
+  kept by its pose; a propagation from a node at the horizon returns an invalid state, so SST
+  discards it and no path grows longer than the horizon.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ class SSTParams:
     time_limit: float
     first_solution: bool
     rotation_weight: float  # weight of the SO(2) part in OMPL's SE(2) metric
+    horizon: int | None  # no tree node is extended deeper than this many pushes (None: unbounded)
 
 
 @dataclass(frozen=True)
@@ -142,6 +147,8 @@ def solve_sst(problem: SSTProblem, params: SSTParams) -> SSTResult:
 
     ss = oc.SimpleSetup(cspace)
     counter = [0]
+    horizon = params.horizon
+    depth: dict[Pose, int] = {problem.start: 0}  # pushes from the start, per tree state (see the docstring)
 
     def _valid(s) -> bool:
         x = s.getX()
@@ -149,7 +156,14 @@ def solve_sst(problem: SSTProblem, params: SSTParams) -> SSTResult:
 
     def _propagate(start, control, duration, result) -> None:
         counter[0] += 1
-        end = problem.propagate(_pose(start), int(control[3]))
+        here = _pose(start)
+        if horizon is None:
+            end = problem.propagate(here, int(control[3]))
+        else:
+            d = depth.get(here, 0) + 1
+            end = problem.propagate(here, int(control[3])) if d <= horizon else None
+            if end is not None and d < depth.get(end, d + 1):
+                depth[end] = d
         if end is None:
             result.setX(_INVALID)
             result.setY(0.0)

@@ -5,13 +5,16 @@ SST plans to the task's planning target (tighter than the success goal; the goal
 the task has none). `plan` is one SST call within its time budget: a path that does not end in
 the target is a failed plan (status 'approximate' or 'none') with its distance to it. `solve`
 applies the task's plan-failure protocol on top: 'bounded' (one call, ours) or 'resolve' (fresh
-seeds until an exact plan, at most `resolve_attempts` calls: the authors' protocol, bounded).
+seeds until an exact plan, at most `resolve_attempts` calls: the authors' protocol, with a cap
+as a safety net; a plan that reached it is `capped`). SST never plans deeper than
+`planner.horizon` pushes.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -42,6 +45,7 @@ class Plan:
     path_length: float
     target_distance: float = math.nan
     attempts: int = 1
+    capped: bool = False  # re-solving stopped at `resolve_attempts` without an exact plan
     controls_drawn: int = 0
     model_time: float = 0.0
     mean_variance: float = math.nan
@@ -77,7 +81,8 @@ class Planner:
 
     def _cache(self, rng: np.random.Generator) -> ControlCache:
         p = self.task.cfg.planner
-        rod = (p.pusher_radius, p.pusher_clearance) if (p.check_pusher and len(self.task.obstacles)) else None
+        rod = (p.pusher_radius, p.pusher_clearance) if (p.check_pusher and p.validity == "swept"
+                                                         and len(self.task.obstacles)) else None
         return ControlCache(
             self.predictor, rng, self.sampler, batch_size=p.batch_size, candidates=p.candidates,
             motion_checks=p.motion_checks, controls=self.controls, bounds=p.push_bounds, size_xy=self.task.size_xy,
@@ -87,8 +92,17 @@ class Planner:
     def propagator(self, cache: ControlCache):
         """propagate(pose, index) → the pose after cached push `index`, or None when the object
         passes an invalid pose on the way (the end pose is left to the validity checker) or the
-        pusher rod's path comes within the margin of an obstacle."""
+        pusher rod's path comes within the margin of an obstacle; with `planner.validity`
+        'end_state', only the end pose counts."""
         task, p = self.task, self.task.cfg.planner
+        if p.validity == "end_state":  # only the end pose, which the validity checker judges
+            def propagate_end(pose, index):
+                x, y, yaw = pose
+                c, s = math.cos(yaw), math.sin(yaw)
+                rx, ry, rt = cache.motion(index)[-1]
+                return x + c * rx - s * ry, y + s * rx + c * ry, math.remainder(yaw + rt, 2 * math.pi)
+
+            return propagate_end
         valid_xy, _ = geo.pose_checks(task.size_xy, task.table_half, task.obstacles,
                                       task.cfg.obstacle_margin, task.cfg.goal, task.contained)
         reach = [(float(o[0]), float(o[1]), float(o[2] + task.cfg.obstacle_margin + p.pusher_radius))
@@ -113,8 +127,10 @@ class Planner:
 
         return propagate
 
-    def plan(self, start, seed: int, time_limit: float | None = None, mode: str | None = None) -> Plan:
-        """Plan from `start` (checked first) with the per-problem `seed`."""
+    def plan(self, start, seed: int, time_limit: float | None = None, mode: str | None = None,
+             horizon: int | None | Literal["task"] = "task") -> Plan:
+        """Plan from `start` (checked first) with the per-problem `seed`, at most `horizon`
+        pushes deep ('task': the task's `planner.horizon`; a closed loop passes what is left)."""
         task, p = self.task, self.task.cfg.planner
         start = task.check_start(start)
         rng = np.random.default_rng(seed)
@@ -152,11 +168,20 @@ class Planner:
             selection_radius=p.selection_radius, pruning_radius=p.pruning_radius,
             time_limit=float(time_limit if time_limit is not None else p.time_limit),
             first_solution=(mode or p.mode) == "first", rotation_weight=p.metric_rotation_weight,
+            horizon=p.horizon if horizon == "task" else horizon,
         )
         res = oa.solve_sst(problem, params)
         return self._to_plan(start, res, cache)
 
-    def solve(self, start, seed: int, time_limit: float | None = None, mode: str | None = None) -> Plan:
+    def empty_plan(self, start) -> Plan:
+        """The plan of a problem that starts in the goal: no pushes, nothing to plan."""
+        start = np.asarray(start, dtype=np.float64).reshape(3)
+        return Plan(start=start, states=start[None, :].copy(), pushes=np.zeros((0, 3)), effects=np.zeros((0, 3)),
+                    solved=True, status="exact", goal_distance=float(self.task.goal_distance(start)),
+                    planning_time=0.0, propagations=0, path_length=0.0, target_distance=math.nan, attempts=0)
+
+    def solve(self, start, seed: int, time_limit: float | None = None, mode: str | None = None,
+              horizon: int | None | Literal["task"] = "task") -> Plan:
         """`plan` under the task's plan-failure protocol: 'bounded' returns the one attempt;
         'resolve' plans again (seeds derived from `seed`) until an exact plan or
         `resolve_attempts` attempts. The plan returned carries the attempts and their total time."""
@@ -165,12 +190,13 @@ class Planner:
         total, propagations = 0.0, 0
         for k in range(tries):
             plan = self.plan(start, seed if k == 0 else int(np.random.SeedSequence([seed, k]).generate_state(1)[0]),
-                             time_limit=time_limit, mode=mode)
+                             time_limit=time_limit, mode=mode, horizon=horizon)
             total += plan.planning_time
             propagations += plan.propagations
             if plan.solved:
                 break
         plan.attempts, plan.planning_time, plan.propagations = k + 1, total, propagations
+        plan.capped = p.plan_failures == "resolve" and not plan.solved  # the safety net, not the protocol, ended it
         return plan
 
     def _to_plan(self, start: np.ndarray, res: oa.SSTResult, cache: ControlCache) -> Plan:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -22,6 +22,7 @@ from pydantic import Field, model_validator
 from components.config import CONFIG_ROOT, ConfigError, StrictModel, known_names, load_named
 from components.objects import known_objects, load_object
 from components.planning import geometry as geo
+from components.planning.protocol import PAPER_HORIZON, ProtocolName, protocol_settings
 from components.push import DEFAULT_BOUNDS, PushBounds
 from components.scene import ObstacleConfig, TableConfig
 from components.simulation.config import SimConfig
@@ -115,8 +116,15 @@ class PlannerConfig(StrictModel):
     candidates: Annotated[int, Field(ge=1)] = 5  # b: candidates per active sample
     sigma: Positive = SIGMA  # σ_d: noise of the GP posterior used by the active sampler (the learning's default)
     motion_checks: Annotated[int, Field(ge=1)] = 6  # poses checked along each push
-    replan_time: Positive = 1.0  # s per closed-loop replan
-    max_pushes: Annotated[int, Field(ge=1)] = 10  # budget of pushes per problem, open and closed loop alike
+    replan_time: Positive = 1.0  # s per closed-loop replan (the paper: within 1 s)
+    # closed loop: more than this many pushes is an irrecoverable failure (the paper's horizon)
+    max_pushes: Annotated[int, Field(ge=1)] = PAPER_HORIZON
+    # open loop: the pushes of a plan executed at most (None: the whole plan, the paper's and the
+    # authors' open loop; a number cuts longer plans there, recorded as 'push_budget')
+    open_loop_pushes: Annotated[int, Field(ge=1)] | None = None
+    # SST never extends a tree node deeper than this many pushes (None: unbounded, the authors'),
+    # so no plan exceeds the budget it is executed under; closed-loop replans get what is left
+    horizon: Annotated[int, Field(ge=1)] | None = PAPER_HORIZON
     # weight of rotation in SST's SE(2) state metric (selection/pruning radii, nearest neighbour,
     # the path-length objective and the reported path length): OMPL's SE2 default, as the authors
     # ran it. Not the paper's error weight w_o = 0.2 (components.se2.W_ORIENTATION), which the
@@ -127,7 +135,31 @@ class PlannerConfig(StrictModel):
     # most `resolve_attempts` times in all (the authors' protocol, bounded), so success then
     # measures execution alone
     plan_failures: Literal["bounded", "resolve"] = "bounded"
+    # the cap on 'resolve' attempts: a safety net the authors' loop does not have (it re-solves
+    # until exact); problems that reach it are counted (`plan_capped`, `plan_capped_rate`)
     resolve_attempts: Annotated[int, Field(ge=1)] = 10
+    # --- the planning protocol (`components.planning.protocol`: the presets that set these) ---
+    # the named preset these fields were filled from (fields set explicitly win over it)
+    protocol: ProtocolName = "simulation"
+    # SST's pushes: 'random' uniform over the push bounds; 'pool' the dataset's pool pushes not in
+    # the model's training set (the authors' `predef_controls=1`), handed in by the caller
+    controls: Literal["random", "pool"] = "random"
+    # where plans run: 'simulate' in MuJoCo; 'lookup' composes each pool push's recorded effect
+    # from the start (the authors' scoring; needs controls 'pool')
+    execution: Literal["simulate", "lookup"] = "simulate"
+    # which poses make a push invalid: 'swept' the object's poses along the push and the rod's
+    # path (planning) and any contact with an obstacle on the way (execution); 'end_state' only
+    # the pose each push ends in (the authors' scoring), in planning and execution alike
+    validity: Literal["swept", "end_state"] = "swept"
+    # which of the target's yaw centres a problem plans to: 'nearer' to the start's yaw, or
+    # 'authors' (their push-to-edge script's signed rule, `geometry.authors_yaw`)
+    target_yaw: Literal["nearer", "authors"] = "nearer"
+    # starts drawn inside the goal: redrawn (ours) or kept, a success at step 0 (the authors')
+    redraw_starts_in_goal: bool = True
+    # planning repetition r of a sweep: 'independent' the model of learning seed r on problem
+    # set r; 'authors' the first seed's model on the first problem set every time, only SST's
+    # seed varying (the authors' n_reps)
+    repetition_seeds: Literal["independent", "authors"] = "independent"
     # the pusher rod's path (approach start, contact, riding the face) kept clear of obstacles
     # too; radius and clearance are the simulator's (SimConfig.pusher_radius / clearance): its
     # defaults here, and a sweep fills in its data.simulation unless a task or the sweep sets them
@@ -136,6 +168,21 @@ class PlannerConfig(StrictModel):
     pusher_clearance: NonNegative = SimConfig.model_fields["clearance"].default
     # the pushes SST samples: those the model was trained on (a sweep fills in its data.push_bounds)
     push_bounds: PushBounds = DEFAULT_BOUNDS
+
+    @model_validator(mode="before")
+    @classmethod
+    def _preset(cls, data: Any) -> Any:
+        """Fill the protocol's fields from its preset where not given explicitly."""
+        if isinstance(data, dict) and data.get("protocol") is not None:
+            return {**protocol_settings(data["protocol"]), **data}
+        return data
+
+    @model_validator(mode="after")
+    def _lookup_needs_pool(self) -> PlannerConfig:
+        if self.execution == "lookup" and self.controls != "pool":
+            raise ValueError("planner.execution = lookup composes the pool's recorded effects, so it needs "
+                             f"planner.controls = pool (got {self.controls!r})")
+        return self
 
     @model_validator(mode="after")
     def _radii(self) -> PlannerConfig:
@@ -227,11 +274,13 @@ class Task:
 
     # --- the planning target ---------------------------------------------------------------
     def target_yaw(self, start) -> float | None:
-        """The target's yaw centre for a problem from `start` (the nearest of its yaws), or None
-        when any yaw will do (or there is no target)."""
+        """The target's yaw centre for a problem from `start` (by `planner.target_yaw`: the
+        nearest of its yaws, or the authors' signed rule), or None when any yaw will do (or
+        there is no target)."""
         if self.target_box is None:
             return None
-        return geo.nearest_yaw(self.target_box, float(np.asarray(start, dtype=np.float64).reshape(-1)[2]))
+        rule = geo.YAW_RULES[self.cfg.planner.target_yaw]
+        return rule(self.target_box, float(np.asarray(start, dtype=np.float64).reshape(-1)[2]))
 
     def target_distance(self, poses: np.ndarray, start) -> np.ndarray:
         """What SST plans to reach, 0 exactly inside: the target for `start`, else the goal."""
@@ -311,7 +360,8 @@ class Task:
         return p
 
     def problems(self, n: int, seed: int) -> np.ndarray:
-        """n seeded start poses (n, 3): uniform over `starts`, valid, and not already in the goal."""
+        """n seeded start poses (n, 3): uniform over `starts` and valid; one already in the goal
+        is redrawn unless `planner.redraw_starts_in_goal` is off (the authors kept them)."""
         if n < 0:
             raise ConfigError(f"number of problems must be ≥ 0, got {n}")
         rng = np.random.default_rng(seed)
@@ -322,10 +372,13 @@ class Task:
                 break
             m = max(4 * (n - len(out)), 16)
             cand = np.stack([rng.uniform(*s.x, m), rng.uniform(*s.y, m), rng.uniform(*s.yaw, m)], axis=1)
-            keep = self.valid(cand) & ~self.in_goal(cand)
+            keep = self.valid(cand)
+            if self.cfg.planner.redraw_starts_in_goal:
+                keep &= ~self.in_goal(cand)
             out.extend(cand[keep])
         if len(out) < n:
             raise ConfigError(
-                f"task {self.name!r}: could not draw {n} valid starts outside the goal from starts {s.model_dump()}"
+                f"task {self.name!r}: could not draw {n} valid starts"
+                f"{' outside the goal' if self.cfg.planner.redraw_starts_in_goal else ''} from starts {s.model_dump()}"
             )
         return np.array(out[:n]).reshape(n, 3)

@@ -34,11 +34,14 @@ class PlannerActor:
         return os.getpid()
 
     def run_plan(self, cfg: dict[str, Any], checkpoint: bytes, train_u: np.ndarray,
-                 dataset_meta: DatasetMeta | None = None, figures: int = 4) -> dict[str, Any]:
+                 dataset_meta: DatasetMeta | None = None, figures: int = 4,
+                 pool: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
         """Plan and execute `cfg['problems']` problems; figures for the first `figures` of them.
         Returns {"records": [ProblemRecord …] (typed, figure paths dropped), "files": {name: bytes}}.
         The plans run under the physics the model's dataset was collected with
-        (`dataset_meta`), checked first against the sweep's `data.simulation`."""
+        (`dataset_meta`), checked first against the sweep's `data.simulation`. `pool` (the
+        dataset's pool pushes and recorded effects) serves `planner.controls: pool` and
+        `planner.execution: lookup` (the authors' protocol)."""
         from components.evaluation import check_model_object, plan_and_evaluate
         from components.models import model_from_payload
         from orchestration.execution.learners import payload_from_bytes
@@ -57,7 +60,8 @@ class PlannerActor:
             # only through its index, so split runs would reseed: run them all at once, then drop surplus figures)
             records = plan_and_evaluate(task, model, np.asarray(train_u), cfg["sampler"], starts,
                                         seed=int(cfg["problem_seed"]), closed_loop=bool(cfg["closed_loop"]),
-                                        world="sim", figures_dir=tmp if k else None, physics=physics)
+                                        world="sim", figures_dir=tmp if k else None, physics=physics, pool=pool,
+                                        plan_seed=int(cfg.get("plan_seed", cfg["problem_seed"])))
             for rec in records:
                 if rec.figure and rec.problem < k:
                     files[f"figures/{Path(rec.figure).name}"] = Path(rec.figure).read_bytes()

@@ -161,7 +161,8 @@ class WorkerPool:
         """Start a cell (or, for learning, its next round) on a free actor or on `actor`.
 
         `inputs` come from the driver: {"data": the object's arrays} for learning and baseline
-        cells, {"checkpoint", "train_u", "dataset_meta"} for planning cells."""
+        cells, {"checkpoint", "train_u", "dataset_meta"} for planning cells (and "pool", the pool's
+        pushes and effects, for those that plan with the pool's pushes)."""
         kind = KIND_ACTOR[cell.kind]
         if actor is None or not actor.alive:
             actor = self._actor(kind)
@@ -181,7 +182,7 @@ class WorkerPool:
             resume = [r.with_checkpoint(None) for r in records[:-1]] + records[-1:]
             return self.rt.submit(actor, "run_learning", c, data, resume, len(records), sims, self.rt.name), actor
         return self.rt.submit(actor, "run_plan", c, inputs["checkpoint"], inputs["train_u"],
-                              inputs["dataset_meta"]), actor
+                              inputs["dataset_meta"], pool=inputs.get("pool")), actor
 
 
 def cell_result(cell: Cell, value: dict[str, Any]) -> CellResult:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +31,7 @@ import pandas as pd
 from components import paths
 from components.config import ConfigError
 from components.metrics import FAILURE_METRICS, LEARN_METRICS, PLAN_METRICS  # the names logged, read back
+from components.planning.protocol import PRESETS
 from orchestration.store import tracking as tr
 
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -47,6 +49,16 @@ class SweepRecords:
     planning: pd.DataFrame  # PLAN_KEYS + PLAN_METRICS
     failed: pd.DataFrame  # key, error
     parent_run_id: str | None
+
+
+def protocol_label(params: Mapping[str, str]) -> str:
+    """The planning protocol a cell ran under, as its report rows name it: the preset's name
+    (`components.planning.protocol`), with the plan-failure protocol added when it is not the
+    preset's own (e.g. 'simulation+resolve'). Runs recorded before protocols existed ran the
+    simulation protocol, with the plan-failure protocol they record."""
+    name = params.get("protocol") or "simulation"
+    failures = params.get("plan_failures") or PRESETS.get(name, {}).get("plan_failures", "bounded")
+    return name if failures == PRESETS.get(name, {}).get("plan_failures") else f"{name}+{failures}"
 
 
 def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
@@ -81,9 +93,8 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
         elif kind == "baseline":
             base_rows.append({"object": p["object"], **{m: r.metrics.get(m, math.nan) for m in LEARN_METRICS}})
         elif kind == "plan":
-            # runs recorded before the protocol was an option were bounded by construction
             plan_rows.append({"task": p["task"], "loop": "closed" if p.get("closed_loop") == "True" else "open",
-                              "protocol": p.get("plan_failures", "bounded"), "sampler": p["sampler"],
+                              "protocol": protocol_label(p), "sampler": p["sampler"],
                               "model": p["model"], "strategy": p["strategy"], "data_size": int(p["data_size"]),
                               "repetition": int(p["repetition"]),
                               **{m: r.metrics.get(m, math.nan) for m in PLAN_METRICS + FAILURE_METRICS}})
@@ -192,17 +203,29 @@ def planning_summary(planning: pd.DataFrame) -> pd.DataFrame:
     return pd.concat([out, std, reps], axis=1).reset_index()
 
 
+# path length two ways: `length` names the measure in the path-length table
+PATH_LENGTHS = {"se2": "path_length", "pushes": "planned_pushes"}
+
+
 def path_length_change(psum: pd.DataFrame) -> pd.DataFrame:
-    """Relative change of mean planned path length (exact plans only, in the planner's SE(2)
-    metric), active against uniform sampling."""
+    """Relative change of mean planned path length (exact plans only), active against uniform
+    sampling, measured two ways (`length`): 'se2' in the planner's SE(2) metric and 'pushes' in
+    the number of planned pushes (what the authors' code counts)."""
     idx = [c for c in PLAN_GROUP if c != "sampler"]
+    cols = [*idx, "length", "uniform", "active", "change_pct"]
     if psum.empty or not {"uniform", "active"} <= set(psum["sampler"]):
-        return pd.DataFrame(columns=[*idx, "uniform", "active", "change_pct"])
-    u = psum[psum["sampler"] == "uniform"].set_index(idx)["path_length"]
-    a = psum[psum["sampler"] == "active"].set_index(idx)["path_length"]
-    df = pd.concat([u.rename("uniform"), a.rename("active")], axis=1).dropna().reset_index()
-    df["change_pct"] = 100.0 * (df["active"] / df["uniform"] - 1.0)
-    return df
+        return pd.DataFrame(columns=cols)
+    parts = []
+    for length, metric in PATH_LENGTHS.items():
+        if metric not in psum:
+            continue
+        u = psum[psum["sampler"] == "uniform"].set_index(idx)[metric]
+        a = psum[psum["sampler"] == "active"].set_index(idx)[metric]
+        df = pd.concat([u.rename("uniform"), a.rename("active")], axis=1).dropna().reset_index()
+        parts.append(df.assign(length=length))
+    df = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
+    df["change_pct"] = 100.0 * (df["active"].astype(float) / df["uniform"].astype(float) - 1.0)
+    return df[cols]
 
 
 # ---- figures ------------------------------------------------------------------------------

@@ -1,14 +1,18 @@
-"""The reproduction table: each claim of the paper, the paper's figure, ours (mean ± std, n), the
-criterion applied, and whether the claim holds — all computed from a sweep's records in the
-store (`orchestration.reports.report.collect`), never typed in.
+"""The reproduction table: each claim of the paper, the paper's figure, the criterion applied,
+and for each planning protocol (`components.planning.protocol`: the authors', as their scripts
+ran it, and ours, `simulation`) our figure (mean ± std), what it is over (n) and whether the
+claim holds — all computed from a sweep's records in the store
+(`orchestration.reports.report.collect`), never typed in. The learning claims do not depend on
+the planning protocol: both columns show the same learning runs.
 
 Claims (ICRA 2026, Experiments):
 1. residual below MLP at low data (test SE(2) error at the smallest labelled size, random data);
 2. BAIT below random (mean test error over the acquisition rounds, per object and model);
 3. residual-BAIT reaches MLP-random's final error with ~55 % of the data (first measured size);
-4. active ≥ regular planning in success (open loop, per plan-failure protocol);
+4. active ≥ regular planning in success (open loop);
 5. active ≥ regular planning in tracking error (the authors' per-push definition; ours beside it);
-6. active paths +9–13 % longer (exact plans, planner metric);
+6. active paths +9–13 % longer (exact plans), checked on both lengths: the SE(2) length in the
+   planner's metric, and the number of planned pushes (what the authors' code counts);
 7. closed-loop push-to-region reaches 100 % success.
 A claim whose data the sweep did not produce is listed with "no data".
 """
@@ -20,8 +24,15 @@ import math
 import numpy as np
 import pandas as pd
 
-COLUMNS = ["claim", "paper", "ours", "n", "criterion", "verdict"]
 NO_DATA = "no data"
+PROTOCOL_COLUMNS = ("authors", "simulation")  # always shown, in this order; other labels after them
+LENGTHS = {"se2": "SE(2) length, planner metric", "pushes": "number of planned pushes"}
+
+
+def columns(protocols: list[str]) -> list[str]:
+    """The table's columns: the claim, the paper's figure, the criterion, then ours, n and the
+    verdict per protocol."""
+    return ["claim", "paper", "criterion", *[f"{k}_{p}" for p in protocols for k in ("ours", "n", "verdict")]]
 
 
 def _ms(values) -> tuple[float, float, int]:
@@ -115,7 +126,7 @@ def active_vs_regular(planning: pd.DataFrame, metric: str, claim: str, higher_is
                       protocol: str) -> dict:
     sign = 1.0 if higher_is_better else -1.0
     what = "active − uniform" if higher_is_better else "uniform − active"
-    row = {"claim": f"{claim} [{protocol} protocol]",
+    row = {"claim": claim,
            "paper": "active planning consistently better than regular",
            "criterion": f"mean of ({what}) ≥ 0 over paired open-loop cells (task × model × size × repetition)"}
     pairs = _paired(planning[planning["protocol"] == protocol], metric) if not planning.empty else pd.DataFrame()
@@ -129,21 +140,23 @@ def active_vs_regular(planning: pd.DataFrame, metric: str, claim: str, higher_is
     return {**row, "ours": ours, "n": n, "verdict": _verdict(m >= 0)}
 
 
-def path_length_claim(plc: pd.DataFrame, protocol: str) -> dict:
-    row = {"claim": f"active paths +9–13 % longer [{protocol} protocol]", "paper": "+9–13 %",
-           "criterion": "mean change over open-loop task × model × size within [+9, +13] % (exact plans, planner metric)"}
-    df = plc[(plc["loop"] == "open") & (plc["protocol"] == protocol)] if not plc.empty else plc
+def path_length_claim(plc: pd.DataFrame, protocol: str, length: str) -> dict:
+    row = {"claim": f"active paths +9–13 % longer ({LENGTHS[length]})", "paper": "+9–13 % in average path length",
+           "criterion": f"mean change over open-loop task × model × size within [+9, +13] % (exact plans, "
+                        f"{LENGTHS[length]})"}
+    df = plc[(plc["loop"] == "open") & (plc["protocol"] == protocol) & (plc["length"] == length)] \
+        if not plc.empty else plc
     if df.empty:
         return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
     m, s, n = _ms(df["change_pct"])
     return {**row, "ours": _fmt(m, s, pct=True), "n": n, "verdict": _verdict(9.0 <= m <= 13.0)}
 
 
-def closed_loop_region(planning: pd.DataFrame) -> dict:
+def closed_loop_region(planning: pd.DataFrame, protocol: str) -> dict:
     row = {"claim": "closed-loop push-to-region reaches 100 % success", "paper": "100 %",
            "criterion": "mean success ≥ 99.5 % (residual-BAIT, active sampling; else all closed-loop cells)"}
-    df = planning[(planning["loop"] == "closed") & (planning["task"] == "push_to_region")] if not planning.empty \
-        else planning
+    df = planning[(planning["loop"] == "closed") & (planning["task"] == "push_to_region")
+                  & (planning["protocol"] == protocol)] if not planning.empty else planning
     ours_cells = df[(df["model"] == "residual") & (df["strategy"] == "bait") & (df["sampler"] == "active")] \
         if not df.empty else df
     if not ours_cells.empty:
@@ -157,15 +170,26 @@ def closed_loop_region(planning: pd.DataFrame) -> dict:
 
 def reproduction_table(learning: pd.DataFrame, eff: pd.DataFrame, planning: pd.DataFrame,
                        plc: pd.DataFrame) -> pd.DataFrame:
-    """One row per claim (see the module docstring); `n` counts what the mean is over."""
-    rows = [residual_below_mlp(learning), bait_below_random(learning), data_efficiency_claim(eff)]
-    protocols = sorted(set(planning["protocol"])) if not planning.empty else ["bounded"]
-    for p in protocols:
-        rows.append(active_vs_regular(planning, "success_rate", "active ≥ regular planning in success", True, p))
-        rows.append(active_vs_regular(planning, "tracking_error_push",
-                                      "active ≥ regular in tracking error (authors' per-push ΔT error)", False, p))
-        rows.append(active_vs_regular(planning, "tracking_error_state",
-                                      "active ≥ regular in tracking error (our state deviation)", False, p))
-        rows.append(path_length_claim(plc, p))
-    rows.append(closed_loop_region(planning))
-    return pd.DataFrame(rows, columns=COLUMNS)
+    """One row per claim (see the module docstring), one ours / n / verdict column triple per
+    protocol: the authors' and ours always, any other protocol label the sweep recorded after
+    them; `n` counts what the mean is over."""
+    seen = sorted(set(planning["protocol"])) if not planning.empty else []
+    protocols = [*PROTOCOL_COLUMNS, *[p for p in seen if p not in PROTOCOL_COLUMNS]]
+    learning_rows = [residual_below_mlp(learning), bait_below_random(learning), data_efficiency_claim(eff)]
+    per_protocol = {p: [
+        active_vs_regular(planning, "success_rate", "active ≥ regular planning in success", True, p),
+        active_vs_regular(planning, "tracking_error_push",
+                          "active ≥ regular in tracking error (authors' per-push ΔT error)", False, p),
+        active_vs_regular(planning, "tracking_error_state",
+                          "active ≥ regular in tracking error (our state deviation)", False, p),
+        *[path_length_claim(plc, p, length) for length in LENGTHS],
+        closed_loop_region(planning, p),
+    ] for p in protocols}
+    rows = []
+    for i, base in enumerate(learning_rows + per_protocol[protocols[0]]):
+        row = {k: base[k] for k in ("claim", "paper", "criterion")}
+        for p in protocols:
+            r = base if i < len(learning_rows) else per_protocol[p][i - len(learning_rows)]
+            row.update({f"ours_{p}": r["ours"], f"n_{p}": r["n"], f"verdict_{p}": r["verdict"]})
+        rows.append(row)
+    return pd.DataFrame(rows, columns=columns(protocols))

@@ -12,10 +12,13 @@ params and saved in the cell's result.json and next to its checkpoints).
   learn/OBJ/MODEL-STRATEGY/seedS                 one active-learning run
   plan/TASK/SAMPLER/MODEL-STRATEGY/nN/repR       planning + execution of the task's problems
   plan/TASK/SAMPLER/MODEL-STRATEGY/nN/closed/repR  the same, closed loop (planning.closed_loop_data_sizes)
+  plan/TASK/SAMPLER/MODEL-STRATEGY/nN[/closed]/authors/repR  the same under the authors' protocol
 
 Planning repetition r uses the learning run of seed `seeds[r % len(seeds)]` at N labelled
-pushes, and problem seed r, so uniform and active sampling (and the two models) are compared
-on the same problems.
+pushes, problem seed r and SST seed r (`repetition_seeds: independent`); under
+`repetition_seeds: authors` every repetition uses the first seed's model and problem set 0,
+only SST's seed r varying. Uniform and active sampling, the two models and the two protocols
+are compared on the same problems.
 """
 
 from __future__ import annotations
@@ -94,12 +97,14 @@ class PlanSpec(StrictModel):
     data_size: int
     repetition: int
     learn_seed: int
-    problem_seed: int
+    problem_seed: int  # draws the starts
+    plan_seed: int  # seeds SST
     problems: int
     closed_loop: bool
     learn_cell: str
     simulation: SimConfig  # executions run under the dataset's physics, checked against this
     plan_failures: str  # task_config.planner.plan_failures, as a top-level param the report groups by
+    protocol: str = "simulation"  # task_config.planner.protocol, likewise
 
 
 SPECS: dict[str, type[StrictModel]] = {"data": DataSpec, "baseline": BaselineSpec, "learn": LearnSpec, "plan": PlanSpec}
@@ -163,25 +168,29 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                     cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", _json(spec), (f"data/{obj}",)))
     pg = cfg.planning
     if pg.enabled:
-        tasks = {t: task_config(cfg, t) for t in pg.tasks}
         runs = [(n, pg.closed_loop, "") for n in pg.data_sizes]
         runs += [(n, True, "/closed") for n in pg.closed_loop_data_sizes]
-        for task in pg.tasks:
-            obj = task_object(task)
-            for sampler in pg.samplers:
-                for m in pg.models:
-                    model, strategy = m.split("-")
-                    for n, closed, tag in runs:
-                        for rep in range(pg.repetitions):
-                            seed = lg.seeds[rep % len(lg.seeds)]
-                            dep = learn_key(obj, model, strategy, seed)
-                            spec = PlanSpec(task=task, task_config=tasks[task], object=obj, sampler=sampler,
-                                            model=model, strategy=strategy, data_size=n, repetition=rep,
-                                            learn_seed=seed, problem_seed=rep, problems=pg.problems,
-                                            closed_loop=closed, learn_cell=dep, simulation=sim,
-                                            plan_failures=tasks[task].planner.plan_failures)
-                            key = f"plan/{task}/{sampler}/{m}/n{n}{tag}/rep{rep}"
-                            cells.append(Cell(key, "plan", _json(spec), (dep,)))
+        for protocol in pg.protocols:
+            ptag = "" if protocol == "simulation" else f"/{protocol}"
+            tasks = {t: task_config(cfg, t, protocol) for t in pg.tasks}
+            for task in pg.tasks:
+                obj = task_object(task)
+                authors = tasks[task].planner.repetition_seeds == "authors"
+                for sampler in pg.samplers:
+                    for m in pg.models:
+                        model, strategy = m.split("-")
+                        for n, closed, tag in runs:
+                            for rep in range(pg.repetitions):
+                                seed = lg.seeds[0 if authors else rep % len(lg.seeds)]
+                                dep = learn_key(obj, model, strategy, seed)
+                                spec = PlanSpec(task=task, task_config=tasks[task], object=obj, sampler=sampler,
+                                                model=model, strategy=strategy, data_size=n, repetition=rep,
+                                                learn_seed=seed, problem_seed=0 if authors else rep, plan_seed=rep,
+                                                problems=pg.problems, closed_loop=closed, learn_cell=dep,
+                                                simulation=sim, plan_failures=tasks[task].planner.plan_failures,
+                                                protocol=protocol)
+                                key = f"plan/{task}/{sampler}/{m}/n{n}{tag}{ptag}/rep{rep}"
+                                cells.append(Cell(key, "plan", _json(spec), (dep,)))
     return _chain_hashes(cells)
 
 

@@ -25,6 +25,7 @@ from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, 
 from components.learning import AcquisitionOptions, LearningConfig
 from components.models import ModelConfig, TrainingConfig
 from components.objects import known_objects
+from components.planning.protocol import PROTOCOLS, protocol_settings
 from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
 from components.push import DEFAULT_BOUNDS, PushBounds
 from components.simulation.config import SimConfig
@@ -130,9 +131,25 @@ class PlanningGrid(StrictModel):
     # with closed_loop false: also run these data sizes closed loop (replanning), as extra cells
     # (the paper's closed-loop experiment, e.g. [100]), keyed plan/TASK/SAMPLER/MODEL/nN/closed/repR
     closed_loop_data_sizes: list[PosInt] = Field(default_factory=list)
+    # the planning protocol(s) the cells run under (`components.planning.protocol`): 'simulation'
+    # (ours, the default), 'authors' (as the authors' scripts ran it) or 'both', paired on the
+    # same problems and models; a protocol's preset sits under the fields set in `planner`
+    protocol: Literal["simulation", "authors", "both"] = "simulation"
     # the planner settings of every task: the fields set here (YAML or --set) override each task's
     # `planner:`; the rest stay the task's (`task_config` resolves them per task)
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
+
+    @property
+    def protocols(self) -> list[str]:
+        """The protocols the planning cells run under, in order."""
+        return list(PROTOCOLS) if self.protocol == "both" else [self.protocol]
+
+    @model_validator(mode="after")
+    def _protocol_here(self) -> PlanningGrid:
+        if "protocol" in self.planner.model_fields_set:
+            raise ValueError("set the planning protocol with planning.protocol (simulation | authors | both), "
+                             "not planning.planner.protocol")
+        return self
 
     @field_validator("tasks", "samplers", "models", "data_sizes")
     @classmethod
@@ -241,7 +258,8 @@ def check_sweep(cfg: SweepConfig) -> None:
         check_config(cfg.learning.remote)
     if cfg.planning.enabled:  # the tasks with the sweep's planner settings must still be feasible
         for t in cfg.planning.tasks:
-            task_config(cfg, t)
+            for protocol in cfg.planning.protocols:
+                task_config(cfg, t, protocol)
 
 
 # ---- the owners' config models, resolved from the sweep ---------------------------------------
@@ -259,11 +277,13 @@ def planner_settings(planner: PlannerConfig) -> dict[str, Any]:
     return planner.model_dump(mode="json", exclude_unset=True)
 
 
-def task_config(cfg: SweepConfig, task: str) -> TaskConfig:
-    """The task's fully resolved config with the sweep's planner settings applied (and checked
-    feasible: `Task` raises ConfigError when it cannot work)."""
+def task_config(cfg: SweepConfig, task: str, protocol: str | None = None) -> TaskConfig:
+    """The task's fully resolved config under `protocol` (default: the sweep's first) with the
+    sweep's planner settings applied over the protocol's preset (and checked feasible: `Task`
+    raises ConfigError when it cannot work)."""
     base = load_task(task).cfg
-    sweep_set = planner_settings(cfg.planning.planner)
+    preset = protocol_settings(protocol or cfg.planning.protocols[0])
+    sweep_set = {**preset, **planner_settings(cfg.planning.planner)}
     # unless set on purpose (task YAML or sweep), the rod the planner keeps clear of obstacles is
     # the one simulated, the active sampler's σ the one the models were learned with and the
     # pushes it samples those collected

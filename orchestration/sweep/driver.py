@@ -435,7 +435,12 @@ class Driver:
             return {"data": self.object_data(c["object"])}
         learn = self.cells[c["learn_cell"]]
         ckpt, train_u = self.learned_model(learn, int(c["data_size"]))
-        return {"checkpoint": ckpt, "train_u": train_u, "dataset_meta": self.dataset_meta(learn.config["object"])}
+        inputs: dict[str, Any] = {"checkpoint": ckpt, "train_u": train_u,
+                                  "dataset_meta": self.dataset_meta(learn.config["object"])}
+        if c["task_config"]["planner"]["controls"] == "pool":  # the authors' protocol plans with the pool's pushes
+            data = self.object_data(learn.config["object"])
+            inputs["pool"] = (data["pool_u"], data["pool_y"])
+        return inputs
 
     def _deps_state(self, cell: Cell) -> str:
         if any(d in self.failed for d in cell.deps):

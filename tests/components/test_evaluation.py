@@ -350,3 +350,97 @@ def test_executions_run_under_the_datasets_physics_an_overridden_friction_reache
         check_physics({"simulation": {}}, meta, task)
     with pytest.raises(ConfigError, match="records no object/simulation config"):
         check_physics({"simulation": {}}, {}, task)
+
+
+# --- the authors' protocol: pool controls and lookup execution (issue 17) -----------------------
+
+
+def _pool(task, n=400, seed=0):
+    """A synthetic pool: pushes and 'recorded' effects that are the physics' plus a fixed bias, so
+    the lookup world is told apart from the planning model."""
+    u = push_mod.sample(n, np.random.default_rng(seed))
+    y = push_physics(torch.as_tensor(u), task.size_xy).numpy() + np.array([0.003, -0.002, 0.01])
+    return u, y
+
+
+def test_lookup_execution_equals_composing_the_recorded_effects_by_hand():
+    from components import se2
+    from components.evaluation import LookupWorld
+
+    task = load_task("push_to_region", ["planner.protocol=authors", *FIRST, "planner.resolve_attempts=3"])
+    u, y = _pool(task)
+    records = plan_and_evaluate(task, "physics", train_u=u[:50], problems=2, seed=3, pool=(u, y))
+    world = LookupWorld(task, u, y)
+    pred = physics_predictor(task.size_xy)
+    planner = Planner(task, pred, controls=u[50:])
+    for i, start in enumerate(task.problems(2, 3)):
+        out = evaluate_problem(task, planner, world, start, seed=i)
+        pose = np.asarray(start, dtype=np.float64)
+        rows = {tuple(r): k for k, r in enumerate(u.tolist())}
+        for r in out.execution.results:  # each push's recorded effect composed by hand from the start
+            pose = se2.compose(pose, y[rows[tuple(r.u.tolist())]])
+            assert np.allclose(r.end_pose, pose, atol=1e-12)
+        assert np.allclose(out.execution.pose, pose)
+    assert all(r["protocol"] == "authors" for r in records)
+
+
+def test_pool_controls_never_hold_a_training_push():
+    from components.evaluation import untrained_pool
+
+    task = load_task("push_to_region", ["planner.protocol=authors", *FIRST, "planner.resolve_attempts=2"])
+    u, y = _pool(task)
+    train = u[::3]
+    left_u, left_y = untrained_pool(u, y, train)
+    trained = {tuple(r) for r in train.tolist()}
+    assert len(left_u) == len(u) - len(train) and not any(tuple(r) in trained for r in left_u.tolist())
+    assert np.array_equal(left_y, y[[k for k in range(len(u)) if k % 3]])
+    # the planner only ever draws, and executes, the pool pushes left
+    pred = physics_predictor(task.size_xy)
+    planner = Planner(task, pred, controls=left_u)
+    plan = planner.plan(task.problems(1, 0)[0], seed=0, time_limit=0.3)
+    drawn = plan.extra["drawn_pushes"]
+    assert len(drawn) and not any(tuple(r) in trained for r in drawn.tolist())
+    records = plan_and_evaluate(task, "physics", train_u=train, problems=1, seed=0, pool=(u, y))
+    assert records[0]["protocol"] == "authors"
+    with pytest.raises(ConfigError, match="needs the dataset's pool"):
+        plan_and_evaluate(task, "physics", train_u=train, problems=1, seed=0)
+
+
+def test_a_closed_loop_run_that_reaches_the_horizon_is_an_irrecoverable_failure():
+    """A world where pushes barely move the object: the closed loop replans after every push and
+    stops at the budget, with 'push_budget', never an 11th push."""
+    task = load_task("push_to_region", FIRST + ["planner.replan_time=0.2", "planner.time_limit=0.5"])
+    pred = physics_predictor(task.size_xy)
+    stuck = ModelWorld(task, Predictor(lambda x: 0.01 * pred.effects(x), name="stuck"))
+    out = evaluate_problem(task, Planner(task, pred), stuck, np.array([0.2, 0.2, 0.0]), seed=0, closed_loop=True)
+    r = out.record
+    assert not r["success"] and r["failure"] == "push_budget" and not r["invalid"]
+    assert r["pushes_used"] == task.cfg.planner.max_pushes == 10
+    assert r["replans"] == 9  # after every push but the last
+    assert all(p.n_pushes <= 10 - k for k, p in enumerate(out.plans))  # each replan within what is left
+
+
+def test_a_start_inside_the_goal_is_a_success_at_step_zero():
+    task = load_task("push_to_region", ["planner.redraw_starts_in_goal=false", *FIRST])
+    pred = physics_predictor(task.size_xy)
+    out = evaluate_problem(task, Planner(task, pred), ModelWorld(task, pred), np.array([0.01, -0.01, 2.0]), seed=0)
+    r = out.record
+    assert r["success"] and r["pushes_used"] == 0 and r["planned_pushes"] == 0 and r["plan_solved"]
+
+
+def test_end_state_validity_ignores_a_contact_on_the_way():
+    swept = load_task("push_to_edge", FIRST)
+    end = load_task("push_to_edge", [*FIRST, "planner.validity=end_state"])
+    start = np.array([0.15, 0.0, 0.0])
+    plan = Plan(start=start, states=np.array([start, start + [0.01, 0, 0]]), pushes=np.array([[2.0, 0.0, 0.01]]),
+                effects=np.zeros((1, 3)), solved=True, status="exact", goal_distance=1.0, planning_time=0.0,
+                propagations=0, path_length=0.01)
+    grazing = _ScriptedWorld([0.01, 0.0, 0.0], hit_at=1)  # touched an obstacle, ends clear of it
+    assert execute(swept, plan, grazing).failure == "hit_obstacle"
+    assert execute(end, plan, _ScriptedWorld([0.01, 0.0, 0.0], hit_at=1)).invalid_at is None
+
+
+def test_plan_command_refuses_lookup_execution_without_pool_controls(capsys):
+    rc = main(["plan", "--task", "push_to_region", "--model", "physics", "--set", "planner.execution=lookup"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "planner.controls = pool" in err and "Traceback" not in err

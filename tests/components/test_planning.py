@@ -313,8 +313,9 @@ def test_active_pushes_have_lower_posterior_variance_than_uniform(region, traine
 
 def test_active_planning_draws_lower_variance_pushes_and_still_solves(region, trained):
     _, _, pred = trained
-    # the authors' protocol (re-solve until exact): the tight region target is not always met in one call
-    task = load_task("push_to_region", FIRST + ["planner.plan_failures=resolve", "planner.resolve_attempts=5"])
+    # the authors' re-solve until exact, with no horizon (theirs): this weak model's plans run to ~11 pushes
+    task = load_task("push_to_region", FIRST + ["planner.plan_failures=resolve", "planner.resolve_attempts=5",
+                                                "planner.horizon=null"])
     start = task.problems(1, 0)[0]
     plans = {s: Planner(task, pred, s).solve(start, seed=2, time_limit=3.0, mode="first") for s in ("uniform", "active")}
     drawn = {s: pred.variance(p.extra["drawn_pushes"]).mean() for s, p in plans.items()}
@@ -409,3 +410,68 @@ def test_active_batches_stop_doubling_at_the_cap(region, trained):
     for _ in range(4001):
         uniform.draw()
     assert len(uniform._sides) == 8000  # 1000, 1000, 2000, 4000: not capped
+
+
+# --- the planning protocols (issue 17) ---------------------------------------------------------
+
+
+def test_the_simulation_preset_is_the_planner_configs_defaults_and_authors_sets_theirs():
+    from components.planning.protocol import PRESETS
+    from components.planning.tasks import PlannerConfig
+
+    defaults = PlannerConfig()
+    assert defaults.protocol == "simulation"
+    assert {k: getattr(defaults, k) for k in PRESETS["simulation"]} == PRESETS["simulation"]
+    authors = PlannerConfig.model_validate({"protocol": "authors"})
+    assert (authors.controls, authors.execution, authors.validity, authors.plan_failures, authors.target_yaw,
+            authors.horizon, authors.redraw_starts_in_goal, authors.repetition_seeds) == \
+        ("pool", "lookup", "end_state", "resolve", "authors", None, False, "authors")
+    # a field set explicitly wins over the preset
+    assert PlannerConfig.model_validate({"protocol": "authors", "horizon": 7}).horizon == 7
+
+
+def test_lookup_execution_without_pool_controls_is_refused_in_one_line():
+    with pytest.raises(ConfigError) as e:
+        load_task("push_to_region", ["planner.execution=lookup"])
+    problems = [line for line in str(e.value).splitlines() if "planner" in line]
+    assert len(problems) == 1 and "planner.execution = lookup" in problems[0] and "planner.controls = pool" in problems[0]
+
+
+def test_the_authors_edge_yaw_rule_at_the_quadrant_boundaries(edge):
+    """Their script ranks ±π/2 by the signed difference (yaw − goal + π) mod 2π − π and takes the
+    smallest: the nearer goal in [−π, −π/2) ∪ [0, π/2), the farther one in [−π/2, 0) ∪ [π/2, π)."""
+    box, pi, h = edge.target_box, math.pi, math.pi / 2
+    expected = {-pi: -h, -h: h, 0.0: h, h: -h, pi: -h}  # the boundaries themselves
+    for yaw, want in expected.items():
+        assert geo.authors_yaw(box, yaw) == want, yaw
+    eps = 1e-6
+    for yaw, want in ((-pi + eps, -h), (-h - eps, -h), (-h + eps, h), (-eps, h), (eps, h), (h - eps, h),
+                      (h + eps, -h), (pi - eps, -h)):
+        assert geo.authors_yaw(box, yaw) == want, yaw
+        far = abs(math.remainder(yaw - want, 2 * pi)) > abs(math.remainder(yaw + want, 2 * pi))
+        assert far == ((-h <= yaw < 0) or (h <= yaw < pi)), yaw  # farther exactly in those quadrants
+        assert geo.nearest_yaw(box, yaw) == (-want if far else want)
+    authors = load_task("push_to_edge", ["planner.target_yaw=authors"])
+    assert authors.target_yaw([0.15, 0.0, -0.3]) == h and edge.target_yaw([0.15, 0.0, -0.3]) == -h
+
+
+def test_starts_inside_the_goal_are_kept_only_when_asked(region):
+    kept = load_task("push_to_region", ["planner.redraw_starts_in_goal=false", "starts.x=[-0.04,0.04]",
+                                        "starts.y=[-0.04,0.04]"])
+    assert kept.in_goal(kept.problems(20, 0)).all()
+    with pytest.raises(ConfigError, match="outside the goal"):
+        load_task("push_to_region", ["starts.x=[-0.04,0.04]", "starts.y=[-0.04,0.04]"]).problems(5, 0)
+
+
+def test_sst_never_plans_deeper_than_the_horizon(region):
+    """Pushes of at most 2 cm: the goal is ~12 pushes away, so a 3-push horizon leaves only
+    approximate plans of ≤ 3 pushes, and without one the plans run longer."""
+    short = np.array([[s, o, 0.02] for s in range(4) for o in (-0.2, 0.0, 0.2)])
+    lengths = {}
+    for h in ("3", "null"):
+        task = load_task("push_to_region", [*FIRST, f"planner.horizon={h}", "planner.pruning_radius=0.005",
+                                            "planner.selection_radius=0.01"])
+        plan = Planner(task, physics_predictor(task.size_xy), controls=short).plan(
+            np.array([0.0, 0.25, 0.0]), seed=0, time_limit=0.5)
+        lengths[h] = plan.n_pushes
+    assert 1 <= lengths["3"] <= 3 and lengths["null"] > 3

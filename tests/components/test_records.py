@@ -60,15 +60,18 @@ def test_a_problem_record_serializes_to_plain_columns_and_back():
                         tracking_error_state=0.25)
     row = rec.to_dict()
     assert row["failure"] == "hit_obstacle" and type(row["failure"]) is str and "figure" not in row
-    assert list(row)[:7] == ["task", "object", "model", "sampler", "closed_loop", "seed", "problem"]
+    assert list(row)[:8] == ["task", "object", "model", "sampler", "protocol", "closed_loop", "seed", "problem"]
     assert rec["pushes_used"] == 2 and dict(rec) == {k: getattr(rec, k) for k in row}  # it reads as a mapping
     assert ProblemRecord.from_dict(json.loads(rec.to_json())).to_json() == rec.to_json()  # (NaN ≠ NaN, so by text)
     back = ProblemRecord.from_dict(pd.read_csv(pd.io.common.StringIO(pd.DataFrame([row]).to_csv(index=False)))
                                    .fillna({"failure": ""}).iloc[0].to_dict())
     assert back.failure is Failure.HIT_OBSTACLE and back.pushes_used == 2
     assert "figure" in rec.with_figure("f.png").to_dict()
-    m = plan_metrics([rec, ProblemRecord(success=True, plan_solved=True, path_length=1.0)])
+    m = plan_metrics([rec, ProblemRecord(success=True, plan_solved=True, path_length=1.0, planned_pushes=4)])
     assert m["failed_hit_obstacle_rate"] == 0.5 and m["success_rate"] == 0.5 and m["path_length"] == 1.0
+    assert m["planned_pushes"] == 4.0  # the same exact plans' length in pushes
+    capped = ProblemRecord(plan_capped=True, failure=Failure.PLAN_FAILED)
+    assert plan_metrics([capped, rec])["plan_capped_rate"] == 0.5
 
 
 def test_a_sequence_pads_the_pushes_never_run():
@@ -126,14 +129,14 @@ class _ReplanningPlanner:
     def __init__(self, task, error):
         self.task, self.error, self.replans = task, error, 0
 
-    def solve(self, start, seed, time_limit=None, mode=None):
+    def solve(self, start, seed, time_limit=None, mode=None, horizon="task"):
         step = np.array([0.02, 0.0, 0.0])
         states = np.array([start + i * step for i in range(3)])
         return Plan(start=start, states=states, pushes=np.tile([2.0, 0.0, 0.02], (2, 1)), effects=np.tile(step, (2, 1)),
                     solved=True, status="exact", goal_distance=0.1, planning_time=0.0, propagations=2,
                     path_length=0.04)
 
-    def plan(self, start, seed, time_limit=None, mode=None):
+    def plan(self, start, seed, time_limit=None, mode=None, horizon="task"):
         self.replans += 1
         raise self.error
 
@@ -158,7 +161,8 @@ def test_a_model_error_in_a_replan_is_raised_not_recorded_as_an_invalid_start():
     bad_start = _ReplanningPlanner(task, StartNotPlannableError("start overlaps obstacle 0"))
     out = evaluate_problem(task, bad_start, _StepWorld(), start, seed=0, closed_loop=True)
     assert bad_start.replans == 1 and out.record.failure is Failure.REPLAN_START_INVALID
-    assert out.record.pushes_used == 2 and not out.record.success and not math.isnan(out.record.final_goal_distance)
+    # the closed loop replans after every push: the first replan follows the first push
+    assert out.record.pushes_used == 1 and not out.record.success and not math.isnan(out.record.final_goal_distance)
 
 
 def test_the_model_world_returns_the_one_push_outcome_type():
@@ -230,25 +234,36 @@ def test_the_live_labeller_calls_simulators_through_the_runtime():
 
 
 class _LongPlanner(_ReplanningPlanner):
-    """An exact plan of `k` small pushes that never reaches the goal."""
+    """An exact plan of `k` small pushes that never reaches the goal; its replans find nothing
+    (so a closed loop goes on with the plan in force)."""
 
     def __init__(self, task, k):
-        super().__init__(task, AssertionError("open loop never replans"))
+        super().__init__(task, AssertionError("unused"))
         self.k = k
 
-    def solve(self, start, seed, time_limit=None, mode=None):
+    def plan(self, start, seed, time_limit=None, mode=None, horizon="task"):
+        self.replans += 1
+        return Plan(start=start, states=np.asarray(start)[None], pushes=np.zeros((0, 3)), effects=np.zeros((0, 3)),
+                    solved=False, status="none", goal_distance=0.1, planning_time=0.0, propagations=0,
+                    path_length=0.0)
+
+    def solve(self, start, seed, time_limit=None, mode=None, horizon="task"):
         step = np.array([0.02, 0.0, 0.0])
         return Plan(start=start, states=np.array([start + i * step for i in range(self.k + 1)]),
                     pushes=np.tile([2.0, 0.0, 0.02], (self.k, 1)), effects=np.tile(step, (self.k, 1)), solved=True,
                     status="exact", goal_distance=0.1, planning_time=0.0, propagations=self.k, path_length=0.02 * self.k)
 
 
-@pytest.mark.parametrize("closed_loop", [False, True])
-def test_the_push_budget_bounds_open_and_closed_loop_alike(closed_loop):
-    task = load_task("push_to_region", ["planner.mode=first", "planner.max_pushes=3"])
+def test_the_push_budgets_of_open_and_closed_loop():
+    """Open loop runs the whole plan (the paper's) unless `open_loop_pushes` cuts it; closed
+    loop needs more than `max_pushes` pushes: irrecoverable, replanning after every push."""
     start = np.array([-0.5, 0.0, 0.0])
-    out = evaluate_problem(task, _LongPlanner(task, 5), _StepWorld(), start, seed=0, closed_loop=closed_loop)
+    whole = load_task("push_to_region", ["planner.mode=first", "planner.max_pushes=3"])
+    out = evaluate_problem(whole, _LongPlanner(whole, 5), _StepWorld(), start, seed=0)
+    assert out.record.pushes_used == 5 and out.record.failure is Failure.SHORT_OF_GOAL and out.record.replans == 0
+    cut = load_task("push_to_region", ["planner.mode=first", "planner.open_loop_pushes=3"])
+    out = evaluate_problem(cut, _LongPlanner(cut, 5), _StepWorld(), start, seed=0)
     assert out.record.pushes_used == 3 and out.record.failure is Failure.PUSH_BUDGET and out.record.replans == 0
-    # a plan within the budget runs to its end in open loop and is short of the goal there
-    short = evaluate_problem(task, _LongPlanner(task, 2), _StepWorld(), start, seed=0)
-    assert short.record.pushes_used == 2 and short.record.failure is Failure.SHORT_OF_GOAL
+    closed = evaluate_problem(whole, _LongPlanner(whole, 5), _StepWorld(), start, seed=0, closed_loop=True)
+    r = closed.record
+    assert r.pushes_used == 3 and r.failure is Failure.PUSH_BUDGET and r.replans == 2 and not r.invalid

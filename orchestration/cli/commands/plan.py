@@ -101,7 +101,17 @@ def run(args: argparse.Namespace) -> int:
     train_u = _train_pushes(args)
     if train_u is None and args.model != "physics" and meta.get("train_pushes"):
         train_u = np.asarray(meta["train_pushes"], dtype=np.float64).reshape(-1, 3)
-    controls = _control_list(args)
+    pool = None
+    if task.cfg.planner.controls == "pool":  # the authors' protocol: the --controls dataset is the pool
+        if args.controls is None:
+            raise UsageError("planner.controls = pool plans with a pool's pushes: give the pool dataset as --controls")
+        try:
+            pool = dataset.arrays(dataset.read(args.controls))
+        except dataset.DatasetError as e:
+            raise ConfigError(str(e)) from None
+        controls = None  # plan_and_evaluate leaves out the training pushes
+    else:
+        controls = _control_list(args)
     if args.sampler == "active" and train_u is None:
         raise UsageError("--sampler active needs the pushes the model was trained on: the checkpoint holds "
                          "none, so give --train-data")
@@ -117,13 +127,13 @@ def run(args: argparse.Namespace) -> int:
     records = plan_and_evaluate(
         task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed, controls=controls,
         closed_loop=args.closed_loop, world=args.world, figures_dir=None if args.no_figures else out / "figures",
-        progress=True, physics=physics,
+        progress=True, physics=physics, pool=pool,
     )
     df = pd.DataFrame([r.to_dict() for r in records])
     out.mkdir(parents=True, exist_ok=True)
     df.to_csv(out / "results.csv", index=False)
     cols = ["problem", "success", "invalid", "failure", "tracking_error_state", "tracking_error_push", "path_length",
-            "pushes_used",
+            "planned_pushes", "pushes_used",
             "planning_time", "planner_status"]
     with pd.option_context("display.width", 160, "display.max_columns", 20, "display.float_format", "{:.3f}".format):
         print(df[cols].to_string(index=False))
@@ -131,9 +141,12 @@ def run(args: argparse.Namespace) -> int:
 
     s = plan_metrics(records)  # the sweep's metrics: path length over exact plans only
     loop = "closed loop" if args.closed_loop else "open loop"
-    print(f"\n{task.name} | model {args.model} | sampler {args.sampler} | {loop} | world {args.world} | seed {args.seed}")
+    world = "lookup" if task.cfg.planner.execution == "lookup" else args.world
+    print(f"\n{task.name} | protocol {task.cfg.planner.protocol} | model {args.model} | sampler {args.sampler} | "
+          f"{loop} | world {world} | seed {args.seed}")
     print(f"success {s['success_rate']:.0%}  invalid {s['invalid_rate']:.0%}  solved {s['solved_rate']:.0%}  "
           f"tracking error {s['tracking_error_state']:.3f} (state) {s['tracking_error_push']:.3f} (push)  "
-          f"path length {s['path_length']:.3f}  pushes {s['pushes']:.1f}  planning time {s['planning_time']:.3f} s")
+          f"path length {s['path_length']:.3f} (SE(2)) {s['planned_pushes']:.1f} (planned pushes)  "
+          f"pushes {s['pushes']:.1f}  planning time {s['planning_time']:.3f} s")
     print(f"results: {out / 'results.csv'}" + ("" if args.no_figures else f"  figures: {out / 'figures'}"))
     return 0

@@ -86,12 +86,12 @@ def test_report_from_recorded_sweep(tracker: tr.Tracker, tmp_path: Path) -> None
     plan = pd.read_csv(out / "planning.csv")
     act = plan[plan.sampler == "active"].iloc[0]
     assert act["success_rate"] == pytest.approx(0.65) and act["reps"] == 2
-    assert act["loop"] == "open" and act["protocol"] == "bounded"
+    assert act["loop"] == "open" and act["protocol"] == "simulation"  # recorded before protocols: ours, bounded
     assert act["plan_failure_rate"] == pytest.approx(0.1) and act["execution_failure_rate"] == pytest.approx(0.2)
     assert act["tracking_error_push"] == pytest.approx(0.02) and act["tracking_error_state"] == pytest.approx(0.03)
     runs = pd.read_csv(out / "planning_runs.csv")
     assert (runs["failed_short_of_goal_rate"] == 0.15).all() and "failed_push_budget_rate" in runs.columns
-    plc = pd.read_csv(out / "path_length_change.csv").iloc[0]
+    plc = pd.read_csv(out / "path_length_change.csv").set_index("length").loc["se2"]
     assert plc["change_pct"] == pytest.approx(10.0)
 
     md = (out / "REPORT.md").read_text()
@@ -128,18 +128,28 @@ def _record_paper_like(t: tr.Tracker) -> None:
                                  {"object": obj, "model": model, "strategy": strategy, "seed": seed})
                 t.log(r, [(m, e, n) for n, e in zip(N10, errs) for m in ("test_se2", "test_position", "test_rotation")])
                 t.finish(r)
-    for task in ("push_to_region", "push_to_edge"):
-        for sampler, length, succ, push_err in (("uniform", 1.0, 0.5, 0.030), ("active", 1.11, 0.7, 0.020)):
+    # ours (simulation): active better, SE(2) paths +11 %, pushes +25 %; the authors': active worse in
+    # success, SE(2) paths +2 %, pushes +10 %, closed-loop region 90 %
+    protocols = {"simulation": ({"uniform": (1.0, 4.0, 0.5), "active": (1.11, 5.0, 0.7)}, 1.0),
+                 "authors": ({"uniform": (1.0, 10.0, 0.6), "active": (1.02, 11.0, 0.5)}, 0.9)}
+    for protocol, (cells, closed_success) in protocols.items():
+        tag, failures = ("", "bounded") if protocol == "simulation" else ("/authors", "resolve")
+        for task in ("push_to_region", "push_to_edge"):
+            for sampler, push_err in (("uniform", 0.030), ("active", 0.020)):
+                length, pushes, succ = cells[sampler]
+                for rep in range(3):
+                    _plan_cell(t, exp, parent, f"plan/{task}/{sampler}/residual-bait/n100{tag}/rep{rep}",
+                               {"task": task, "sampler": sampler, "model": "residual", "strategy": "bait",
+                                "data_size": 100, "repetition": rep, "closed_loop": False, "plan_failures": failures,
+                                "protocol": protocol},
+                               succ, length, tracking_error_push=push_err, tracking_error_state=0.05,
+                               planned_pushes=pushes)
             for rep in range(3):
-                _plan_cell(t, exp, parent, f"plan/{task}/{sampler}/residual-bait/n100/rep{rep}",
-                           {"task": task, "sampler": sampler, "model": "residual", "strategy": "bait", "data_size": 100,
-                            "repetition": rep, "closed_loop": False, "plan_failures": "bounded"},
-                           succ, length, tracking_error_push=push_err, tracking_error_state=0.05)
-        for rep in range(3):
-            _plan_cell(t, exp, parent, f"plan/{task}/active/residual-bait/n100/closed/rep{rep}",
-                       {"task": task, "sampler": "active", "model": "residual", "strategy": "bait", "data_size": 100,
-                        "repetition": rep, "closed_loop": True, "plan_failures": "bounded"},
-                       1.0 if task == "push_to_region" else 0.8, 1.2)
+                _plan_cell(t, exp, parent, f"plan/{task}/active/residual-bait/n100/closed{tag}/rep{rep}",
+                           {"task": task, "sampler": "active", "model": "residual", "strategy": "bait",
+                            "data_size": 100, "repetition": rep, "closed_loop": True, "plan_failures": failures,
+                            "protocol": protocol},
+                           closed_success if task == "push_to_region" else 0.8, 1.2)
 
 
 def test_first_size_reaching_reads_the_curve_at_measured_sizes() -> None:
@@ -162,14 +172,25 @@ def test_data_efficiency_and_reproduction_table_from_a_synthetic_store(tracker: 
     assert "**≥ 80 %** over 2 objects (1 not reached" in md  # (60 % + 100 %) / 2, a lower bound
 
     claims = pd.read_csv(out / "reproduction.csv").set_index("claim")
-    verdict = claims["verdict"].to_dict()
-    assert verdict["residual < MLP at low data (test SE(2) error, fewest labels)"] == "holds"
-    assert verdict["BAIT < random (test SE(2) error over the rounds)"] == "does not hold"  # banana's BAIT is worse
-    assert verdict["residual-BAIT reaches MLP-random's final error with ~55 % of the data"] == "does not hold"
-    assert verdict["active ≥ regular planning in success [bounded protocol]"] == "holds"
-    assert verdict["active ≥ regular in tracking error (authors' per-push ΔT error) [bounded protocol]"] == "holds"
-    assert verdict["active paths +9–13 % longer [bounded protocol]"] == "holds"  # +11 %
-    assert verdict["closed-loop push-to-region reaches 100 % success"] == "holds"
-    success = claims.loc["active ≥ regular planning in success [bounded protocol]"]
-    assert success["n"] == 6 and "0.200 ± 0.000" in success["ours"]  # 2 tasks × 3 repetitions, +0.2 each
-    assert "| claim | paper | ours | n | criterion | verdict |" in md
+    ours, authors = claims["verdict_simulation"].to_dict(), claims["verdict_authors"].to_dict()
+    for learning_claim, want in (("residual < MLP at low data (test SE(2) error, fewest labels)", "holds"),
+                                 ("BAIT < random (test SE(2) error over the rounds)", "does not hold"),  # banana's
+                                 ("residual-BAIT reaches MLP-random's final error with ~55 % of the data",
+                                  "does not hold")):
+        assert ours[learning_claim] == authors[learning_claim] == want  # one learning, both columns
+    success = "active ≥ regular planning in success"
+    assert ours[success] == "holds" and authors[success] == "does not hold"
+    assert ours["active ≥ regular in tracking error (authors' per-push ΔT error)"] == "holds"
+    se2_len = "active paths +9–13 % longer (SE(2) length, planner metric)"
+    push_len = "active paths +9–13 % longer (number of planned pushes)"
+    assert ours[se2_len] == "holds" and ours[push_len] == "does not hold"  # +11 % / +25 %
+    assert authors[se2_len] == "does not hold" and authors[push_len] == "holds"  # +2 % / +10 %
+    closed = "closed-loop push-to-region reaches 100 % success"
+    assert ours[closed] == "holds" and authors[closed] == "does not hold"
+    row = claims.loc[success]
+    assert row["n_simulation"] == 6 and "0.200 ± 0.000" in row["ours_simulation"]  # 2 tasks × 3 repetitions, +0.2
+    assert "-0.100 ± 0.000" in row["ours_authors"]
+    assert ("| claim | paper | criterion | ours_authors | n_authors | verdict_authors | ours_simulation | "
+            "n_simulation | verdict_simulation |") in md
+    plc = pd.read_csv(out / "path_length_change.csv")
+    assert set(plc["length"]) == {"se2", "pushes"} and set(plc["protocol"]) == {"simulation", "authors"}

@@ -74,7 +74,34 @@ def test_planning_reuses_learning_seeds_per_repetition() -> None:
     assert all(c.deps[0].endswith(f"seed{c.config['learn_seed']}") for c in plan)
 
 
+def test_both_protocols_expand_paired_cells_with_the_authors_repetitions() -> None:
+    """`planning.protocol: both`: every simulation cell has an authors' twin on the same task,
+    sampler, model and size; the authors' repetitions reuse the first seed's model and problem
+    set 0, only SST's seed varying; ours pair repetition r with seed r."""
+    cfg = load_sweep("smoke", ["learning.seeds=[3,4]", "planning.repetitions=2", "planning.protocol=both"])
+    plan = [c for c in expand(cfg) if c.kind == "plan"]
+    ours = {c.key for c in plan if c.config["protocol"] == "simulation"}
+    theirs = {c.key for c in plan if c.config["protocol"] == "authors"}
+    assert ours and {k.replace("/authors/", "/") for k in theirs} == ours and all("/authors/" in k for k in theirs)
+    for c in plan:
+        p = c.config["task_config"]["planner"]
+        assert p["protocol"] == c.config["protocol"]
+        if c.config["protocol"] == "authors":
+            assert (p["controls"], p["execution"], p["horizon"]) == ("pool", "lookup", None)
+            assert (c.config["learn_seed"], c.config["problem_seed"], c.config["plan_seed"]) == \
+                (3, 0, c.config["repetition"])
+        else:
+            assert (p["controls"], p["execution"], p["horizon"]) == ("random", "simulate", 10)
+            assert c.config["learn_seed"] == (3, 4)[c.config["repetition"]] and \
+                c.config["problem_seed"] == c.config["plan_seed"] == c.config["repetition"]
+    # an explicit planner setting wins over both presets
+    cfg = load_sweep("smoke", ["planning.protocol=both", "planning.planner.horizon=5"])
+    assert {c.config["task_config"]["planner"]["horizon"] for c in expand(cfg) if c.kind == "plan"} == {5}
+
+
 @pytest.mark.parametrize("override, message", [
+    ("planning.planner.execution=lookup", "needs planner.controls = pool"),
+    ("planning.planner.protocol=authors", "set the planning protocol with planning.protocol"),
     ("objects=[cracker_box,teapot]", "unknown object 'teapot'; known objects: banana, cracker_box"),
     ("learning.strategies=[random,oracle]", "unknown strategy 'oracle'; known: "),
     ("planning.tasks=[push_to_moon]", "unknown task 'push_to_moon'; known tasks: push_to_edge, push_to_region"),
