@@ -19,7 +19,10 @@ class SimConfig(StrictModel):
     """Everything numeric about a simulated push. Durations are converted to integer step
     counts (`steps(...)`), never handled with float `//` and `%`."""
 
-    timestep: Annotated[float, Field(gt=0, le=0.01)] = 0.002
+    # the authors' scene steps at 0.005 s; against 0.002 s on the same 1,000 pushes of each object
+    # the effects differ by 0.0018-0.0066 SE(2) on average (no status changed), 4.5-9x below the
+    # best learned models' final test error (docs/reproduction/timestep.md), at ~1.9x the pushes/s
+    timestep: Annotated[float, Field(gt=0, le=0.01)] = 0.005
     integrator: Literal["implicitfast", "implicit", "Euler", "RK4"] = "implicitfast"
     cone: Literal["elliptic", "pyramidal"] = "elliptic"  # pyramidal over-rotates (~75% on one push)
     solver_iterations: Annotated[int, Field(ge=1)] = 50

@@ -9,7 +9,7 @@ scene measured in the same process.
   implementation, for comparison.
 - two workers: two simulator actors on Ray labelling pushes in shards, as `collect` does
   (after start-up), alternated block by block with one actor doing the same: speed-up.
-- timestep alternative: speed and accuracy (SE(2) difference of the effects) at a larger step.
+- timestep alternative: speed and accuracy (SE(2) difference of the effects) at another step.
 - geometry alternative: the same pushes on the object's other shape (YCB mesh vs primitives):
   pushes/s ratio and the SE(2) difference of the effects.
 """
@@ -34,7 +34,8 @@ def register(targets: argparse._SubParsersAction) -> None:
     p = targets.add_parser("sim", help="simulated pushes/s: one core, two workers, vs the raw mj_step limit")
     p.add_argument("--object", default="cracker_box", help=f"one of {', '.join(known_objects())}")
     p.add_argument("--pushes", type=int, default=100, help="pushes per measurement")
-    p.add_argument("--alt-timestep", type=float, default=0.005, help="larger timestep to compare (0: skip)")
+    p.add_argument("--alt-timestep", type=float, default=0.002,
+                   help="another timestep to compare (default 0.002 s, the default before 0.005 s; 0: skip)")
     p.add_argument("--geometry", choices=["mesh", "primitives"], default=None,
                    help="the shape to measure (default: the object config's); the other one is compared")
     p.add_argument("--no-geometry-compare", action="store_true", help="skip the mesh-vs-primitives comparison")
