@@ -361,24 +361,25 @@ class Task:
 
     def problems(self, n: int, seed: int) -> np.ndarray:
         """n seeded start poses (n, 3): uniform over `starts` and valid; one already in the goal
-        is redrawn unless `planner.redraw_starts_in_goal` is off (the authors kept them)."""
+        is redrawn unless `planner.redraw_starts_in_goal` is off (the authors kept them).
+        Problem i is drawn from its own stream (seed, i), so it is the same whatever n is, and
+        the same under both protocols unless its first valid draw lies in the goal."""
         if n < 0:
             raise ConfigError(f"number of problems must be ≥ 0, got {n}")
-        rng = np.random.default_rng(seed)
         s = self.cfg.starts
-        out: list[np.ndarray] = []
-        for _ in range(200):
-            if len(out) >= n:
-                break
-            m = max(4 * (n - len(out)), 16)
-            cand = np.stack([rng.uniform(*s.x, m), rng.uniform(*s.y, m), rng.uniform(*s.yaw, m)], axis=1)
-            keep = self.valid(cand)
-            if self.cfg.planner.redraw_starts_in_goal:
-                keep &= ~self.in_goal(cand)
-            out.extend(cand[keep])
-        if len(out) < n:
-            raise ConfigError(
-                f"task {self.name!r}: could not draw {n} valid starts"
-                f"{' outside the goal' if self.cfg.planner.redraw_starts_in_goal else ''} from starts {s.model_dump()}"
-            )
-        return np.array(out[:n]).reshape(n, 3)
+        redraw = self.cfg.planner.redraw_starts_in_goal
+        out = np.zeros((n, 3))
+        for i in range(n):
+            rng = np.random.default_rng([int(seed), i])
+            for _ in range(50):
+                cand = np.stack([rng.uniform(*s.x, 16), rng.uniform(*s.y, 16), rng.uniform(*s.yaw, 16)], axis=1)
+                keep = self.valid(cand)
+                if redraw:
+                    keep &= ~self.in_goal(cand)
+                if keep.any():
+                    out[i] = cand[np.flatnonzero(keep)[0]]
+                    break
+            else:
+                raise ConfigError(f"task {self.name!r}: could not draw {n} valid starts"
+                                  f"{' outside the goal' if redraw else ''} from starts {s.model_dump()}")
+        return out

@@ -1,36 +1,31 @@
-# The measured reproduction of the paper on one quiet 2-core machine in about an hour
-# (`activepusher sweep reproduce`, then `activepusher report reproduce`).
+# The measured reproduction of the paper on one 2-core machine (`activepusher sweep reproduce`,
+# then `activepusher report reproduce`): the paper's learning protocol in full, and its planning
+# experiment under both planning protocols, paired on the same problems and models
+# (`planning.protocol: both`; components/planning/protocol.py): the authors' (pool controls,
+# scored by composing the pool's recorded effects, re-solved until exact, no horizon) and ours
+# (`simulation`: continuous controls executed in MuJoCo, one SST call, 10-push horizon).
 #
 # The paper's learning protocol in full: 4 objects, pool 9,000 + test 1,000 pushes,
 # mlp / residual x random / BAIT, 5 seeds, 10 initial + 9 rounds of 10, 1,000 epochs, the
-# authors' raw input encoding. Both planning tasks with 100 problems per point at 10 / 50 / 100
-# pushes, uniform vs active sampling, MLP-random and residual-BAIT, open loop; plus closed loop
-# for both tasks at 100 pushes.
+# authors' raw input encoding. Both planning tasks at 10 / 50 / 100 pushes, uniform vs active
+# sampling, MLP-random and residual-BAIT, open loop; plus closed loop for both tasks at 100 pushes;
+# the paper's planning budget: 3 s of anytime SST per problem, replans within 1 s.
 #
-# Documented overrides against `paper` to fit the hour (estimate below):
-#   - planning.repetitions 1 (paper: 5): each point is 100 problems once, not 5 x 100
-#     (--set planning.repetitions=2 adds ~25 min);
-#   - planner.mode first, time_limit 1.5 s (paper: 3 s of anytime refinement): anytime spends the
-#     whole budget on every problem, first stops at the first exact plan. The authors' tight
-#     region target is often not met this fast (measured: 40 % of region problems solved at 1 s,
-#     2026-12-14): the report counts those as plan failures, apart from execution failures;
-#   - plan-failure protocol 'bounded' (the default; the authors re-solved until exact:
-#     --set planning.planner.plan_failures=resolve reports that protocol under its name).
-#
-# Estimate for a quiet 2-core machine from per-unit costs (README "Measured figures" and
-# 2026-12-14 measurements under load 3-8, which were 1.5-3x slower):
-#   collection  42,000 pushes at ~61 pushes/s per core (bench sim)                 ~   700 core-s
-#   learning    80 cells: 10 fits of 1,000 epochs (1.5 s at 100 pushes, bench train:
-#               ~9 s a cell) + 9 BAIT selections from 9,000 (~1 s each, bench bait)
-#               in the 40 BAIT cells                                                ~ 1,100 core-s
-#               (measured under load at pool 2,000: 62 s a cell, fit + selection)
-#   open loop   2,400 problems x (~1.0 s SST: measured 0.46-0.79 s mean at 1 s,
-#               failures use the whole 1.5 s; + ~6 pushes executed)                 ~ 2,700 core-s
-#   closed loop 800 problems x (~1.4 s planning with replans, measured; + ~9 pushes) ~ 1,250 core-s
-#   total ~5,750 core-s = ~48 min on 2 cores, plus start-up, the physics baselines and logging:
-#   about 55 min.
+# Documented cuts against `paper`, to fit about 1.5 h on 2 cores with both protocols:
+#   - planning.problems 25 (paper: 100) and planning.repetitions 1 (paper: 5): each point is 25
+#     problems once, the same 25 under both protocols (but for the region starts the authors keep
+#     inside the goal); --set planning.problems=100 is the paper's count (~4x the planning time);
+#   - the authors' re-solve is capped at planner.resolve_attempts = 10 calls (they had no cap);
+#     the report counts the problems that reached it (plan_capped_rate).
+# Both protocols at 100 problems do not fit: measured per-problem costs (a reduced run of this
+# sweep, 2026-12-17, load 6-8 on the 2 cores, 1 s budget): SST 0.7-1.0 s per open-loop problem
+# under ours (+ ~0.3 s in MuJoCo), 0.5-2.0 s under the authors' (1.0-2.3 attempts), 2-4.3 s per
+# closed-loop problem under either (2-7 replans). Estimated from them at 3 s anytime and 1 s
+# replans: open loop ~3.3 s (ours) and ~4.5 s (the authors') per problem, closed loop ~8 s each:
+# at 25 problems ~7,900 core-s of planning (~66 min on 2 cores) plus collection and learning
+# (~30 min at 0.005 s) — an estimate, not yet measured on the full sweep.
 name: reproduce
-description: the paper's learning protocol in full and both planning tasks, one quiet 2-core machine in ~1 h
+description: the paper's learning protocol in full and its planning experiment under both protocols, paired, one 2-core machine in ~1.5 h
 objects: [banana, mug, cracker_box, mustard_bottle]
 data:
   n_pool: 9000
@@ -51,15 +46,16 @@ learning:
     encoding: raw      # the authors' input (side/4, offset, distance, + raw physics for residual)
 planning:
   enabled: true
+  protocol: both
   tasks: [push_to_region, push_to_edge]
   samplers: [uniform, active]
   models: [mlp-random, residual-bait]
   data_sizes: [10, 50, 100]
-  problems: 100
+  problems: 25
   repetitions: 1
   closed_loop: false
   closed_loop_data_sizes: [100]
   planner:
-    mode: first
-    time_limit: 1.5
+    mode: anytime
+    time_limit: 3.0
     replan_time: 1.0

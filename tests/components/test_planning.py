@@ -475,3 +475,12 @@ def test_sst_never_plans_deeper_than_the_horizon(region):
             np.array([0.0, 0.25, 0.0]), seed=0, time_limit=0.5)
         lengths[h] = plan.n_pushes
     assert 1 <= lengths["3"] <= 3 and lengths["null"] > 3
+
+
+def test_problems_are_the_same_under_both_protocols_but_for_starts_in_the_goal(region):
+    kept = load_task("push_to_region", ["planner.protocol=authors"])
+    ours, theirs = region.problems(60, 0), kept.problems(60, 0)
+    differ = np.abs(ours - theirs).sum(axis=1) > 0
+    assert differ.any() and np.array_equal(differ, kept.in_goal(theirs))  # exactly the authors' in-goal starts
+    assert not region.in_goal(ours).any()
+    assert np.array_equal(region.problems(7, 0), ours[:7])  # problem i does not depend on how many are drawn

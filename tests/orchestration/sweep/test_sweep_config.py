@@ -19,7 +19,7 @@ def test_shipped_sweeps_load_and_expand(name: str) -> None:
     lg, pg = cfg.learning, cfg.planning
     n_learn = len(cfg.objects) * len(lg.models) * len(lg.strategies) * len(lg.seeds)
     sizes = len(pg.data_sizes) + len(pg.closed_loop_data_sizes)
-    n_plan = len(pg.tasks) * len(pg.samplers) * len(pg.models) * sizes * pg.repetitions
+    n_plan = len(pg.tasks) * len(pg.samplers) * len(pg.models) * sizes * pg.repetitions * len(pg.protocols)
     kinds = [c.kind for c in cells]
     assert kinds.count("data") == len(cfg.objects)
     assert kinds.count("learn") == n_learn and kinds.count("plan") == n_plan
@@ -44,8 +44,11 @@ def test_reproduce_sweep_has_the_papers_learning_protocol_and_both_loops() -> No
     plan = [c for c in expand(cfg) if c.kind == "plan"]
     closed = [c for c in plan if c.config["closed_loop"]]
     assert {c.config["data_size"] for c in closed} == {100} and all("/closed/" in c.key for c in closed)
-    assert len(closed) == 2 * 2 * 2 and len(plan) - len(closed) == 2 * 2 * 2 * 3
-    assert all(c.config["problems"] == 100 and c.config["plan_failures"] == "bounded" for c in plan)
+    assert len(closed) == 2 * 2 * 2 * 2 and len(plan) - len(closed) == 2 * 2 * 2 * 3 * 2  # × both protocols
+    assert {c.config["protocol"] for c in plan} == {"simulation", "authors"}
+    assert all(c.config["plan_failures"] == ("bounded" if c.config["protocol"] == "simulation" else "resolve")
+               for c in plan)
+    assert all(c.config["task_config"]["planner"]["time_limit"] == 3.0 for c in plan)  # the paper's budget
 
 
 def test_closed_loop_sizes_only_add_to_an_open_loop_grid() -> None:
