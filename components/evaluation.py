@@ -313,6 +313,23 @@ def evaluate_problem(
     return ProblemOutcome(record=record, plans=plans, execution=log)
 
 
+def rescore(task: Task, outcome: ProblemOutcome, world: World) -> ProblemRecord:
+    """The problem's record with its first plan, if exact, also run open loop in `world` (the
+    same pushes, the same open-loop budget): whether it succeeds there and why not."""
+    plan = outcome.plans[0]
+    if not plan.solved:
+        return outcome.record
+    log = SequenceResult(start=np.asarray(plan.start, dtype=np.float64))
+    if task.in_goal(plan.start):
+        log.reached_at = 0
+    else:
+        execute(task, plan, world, log, max_pushes=task.cfg.planner.open_loop_pushes)
+    ok = log.reached_at is not None
+    failure = "" if ok else str(log.failure or (Failure.PUSH_BUDGET if log.n_pushes < plan.n_pushes
+                                                else Failure.SHORT_OF_GOAL))
+    return dataclasses.replace(outcome.record, rescored_success=ok, rescored_failure=failure)
+
+
 def _capped(horizon: int | None, budget: int) -> int:
     """A closed loop's planning horizon: the task's, never beyond the pushes the budget leaves."""
     return budget if horizon is None else min(horizon, budget)
@@ -386,7 +403,8 @@ def plot_problem(task: Task, outcome: ProblemOutcome, path: str | Path, title: s
     for s in ex:
         ax.add_patch(Polygon(geo.footprint(s, task.size_xy), closed=True, fill=False, ec="tab:orange", lw=1.0))
     if len(ex):
-        ax.plot(ex[:, 0], ex[:, 1], "o-", color="tab:orange", lw=1.0, ms=3, label="executed (MuJoCo)")
+        where = "recorded effects" if task.cfg.planner.execution == "lookup" else "MuJoCo"
+        ax.plot(ex[:, 0], ex[:, 1], "o-", color="tab:orange", lw=1.0, ms=3, label=f"executed ({where})")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8, loc="upper right")
     r = outcome.record
@@ -495,6 +513,11 @@ def plan_and_evaluate(
     planner = Planner(task, predictor, sampler, controls=controls)
     w = LookupWorld(task, *pool) if (p.execution == "lookup" and pool is not None) \
         else make_world(world, task, predictor, physics)
+    other: World | None = None  # the world the same plans are also scored in (`planner.rescore`)
+    if p.rescore == "lookup" and pool is not None:
+        other = LookupWorld(task, *pool)
+    elif p.rescore == "simulate":
+        other = make_world("sim", task, predictor, physics)
     sst_seed = seed if plan_seed is None else int(plan_seed)
     rows = range(len(starts))
     if progress:
@@ -504,6 +527,8 @@ def plan_and_evaluate(
     records = []
     for i in rows:
         out = evaluate_problem(task, planner, w, starts[i], problem_seed(sst_seed, i), closed_loop, time_limit, mode)
+        if other is not None:
+            out.record = rescore(task, out, other)
         rec = dataclasses.replace(out.record, task=task.name, object=task.cfg.object, model=predictor.name,
                                   sampler=sampler, protocol=p.protocol, closed_loop=bool(closed_loop), seed=int(seed),
                                   problem=i)

@@ -67,7 +67,7 @@ def learning_metrics(rounds: Sequence[Mapping[str, Any]], live_labels: int) -> d
 
 PLAN_METRICS = ("success_rate", "invalid_rate", "solved_rate", "plan_failure_rate", "execution_failure_rate",
                 "tracking_error_state", "tracking_error_push", "path_length", "planned_pushes", "planning_time",
-                "plan_attempts", "plan_capped_rate", "pushes", "replans")
+                "plan_attempts", "plan_capped_rate", "pushes", "replans", "rescored_success_rate")
 FAILURE_METRICS = tuple(f"failed_{why}_rate" for why in EXECUTION_FAILURES)  # per reason
 
 
@@ -127,6 +127,8 @@ def plan_metrics(problems: Iterable[Mapping[str, Any]]) -> dict[str, float]:
         "plan_capped_rate": rate(lambda r: bool(r.get("plan_capped"))),
         "pushes": mean("pushes_used"),
         "replans": mean("replans"),
+        # the same exact first plans scored in the other world (`planner.rescore`), over those rescored
+        "rescored_success_rate": mean("rescored_success"),
     }
     for reason in EXECUTION_FAILURES:
         out[f"failed_{reason}_rate"] = rate(partial(_failed_because, why=reason))

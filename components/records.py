@@ -93,6 +93,9 @@ class ProblemRecord(_Record):
     pusher_hits: int = 0  # pushes whose rod path crossed an obstacle (the planner ignores the rod)
     propagations: int = 0
     plan_mean_variance: float = math.nan
+    # the same first plan run open loop in the other world (`planner.rescore`); None: not rescored
+    rescored_success: bool | None = None
+    rescored_failure: str = ""
     figure: str | None = None  # the problem's figure, when one was drawn
 
     _omit_if_none = ("figure",)

@@ -18,7 +18,9 @@ plan (`resolve`; our cap `resolve_attempts` is a safety net, and the problems th
 counted). No planning horizon and no open-loop budget. The edge target yaw follows their
 signed-difference rule (`geometry.authors_yaw`); starts inside the goal are kept (a success
 at step 0); every repetition uses the first learning seed's model on the same starts, only
-SST's seed varying. Their simulator stepped at 0.005 s (our `SimConfig.timestep`).
+SST's seed varying. Their simulator stepped at 0.005 s (our `SimConfig.timestep`). Ours
+beside theirs, not part of it: each exact first plan is also run in MuJoCo (`rescore:
+simulate`), so the same plans are scored both ways, problem by problem.
 
 Closed loop is the paper's text under both: after every push that leaves the object valid and
 outside the goal, replan from the measured pose within `replan_time`; more than `max_pushes`
@@ -37,10 +39,10 @@ PAPER_HORIZON = 10  # the paper's closed-loop horizon of 10 pushes
 PRESETS: dict[str, dict[str, Any]] = {
     "simulation": {"controls": "random", "execution": "simulate", "validity": "swept", "plan_failures": "bounded",
                    "target_yaw": "nearer", "redraw_starts_in_goal": True, "horizon": PAPER_HORIZON,
-                   "open_loop_pushes": None, "repetition_seeds": "independent"},
+                   "open_loop_pushes": None, "repetition_seeds": "independent", "rescore": "none"},
     "authors": {"controls": "pool", "execution": "lookup", "validity": "end_state", "plan_failures": "resolve",
                 "target_yaw": "authors", "redraw_starts_in_goal": False, "horizon": None,
-                "open_loop_pushes": None, "repetition_seeds": "authors"},
+                "open_loop_pushes": None, "repetition_seeds": "authors", "rescore": "simulate"},
 }
 PROTOCOL_FIELDS: tuple[str, ...] = tuple(PRESETS["simulation"])
 

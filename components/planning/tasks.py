@@ -160,6 +160,10 @@ class PlannerConfig(StrictModel):
     # set r; 'authors' the first seed's model on the first problem set every time, only SST's
     # seed varying (the authors' n_reps)
     repetition_seeds: Literal["independent", "authors"] = "independent"
+    # a diagnostic, not part of either protocol: each problem's first plan, if exact, is also run
+    # open loop in this other world ('simulate': MuJoCo; 'lookup': the pool's recorded effects),
+    # so the same plans are scored both ways, problem by problem (`rescored_success`)
+    rescore: Literal["none", "simulate", "lookup"] = "none"
     # the pusher rod's path (approach start, contact, riding the face) kept clear of obstacles
     # too; radius and clearance are the simulator's (SimConfig.pusher_radius / clearance): its
     # defaults here, and a sweep fills in its data.simulation unless a task or the sweep sets them
@@ -179,9 +183,10 @@ class PlannerConfig(StrictModel):
 
     @model_validator(mode="after")
     def _lookup_needs_pool(self) -> PlannerConfig:
-        if self.execution == "lookup" and self.controls != "pool":
-            raise ValueError("planner.execution = lookup composes the pool's recorded effects, so it needs "
-                             f"planner.controls = pool (got {self.controls!r})")
+        for name in ("execution", "rescore"):
+            if getattr(self, name) == "lookup" and self.controls != "pool":
+                raise ValueError(f"planner.{name} = lookup composes the pool's recorded effects, so it needs "
+                                 f"planner.controls = pool (got {self.controls!r})")
         return self
 
     @model_validator(mode="after")

@@ -444,3 +444,19 @@ def test_plan_command_refuses_lookup_execution_without_pool_controls(capsys):
     rc = main(["plan", "--task", "push_to_region", "--model", "physics", "--set", "planner.execution=lookup"])
     err = capsys.readouterr().err
     assert rc == 2 and "planner.controls = pool" in err and "Traceback" not in err
+
+
+def test_the_same_plans_are_rescored_in_the_other_world_problem_by_problem():
+    base = ["planner.protocol=authors", *FIRST, "planner.resolve_attempts=3"]
+    same = load_task("push_to_region", [*base, "planner.rescore=lookup"])  # the same world twice: must agree
+    u, y = _pool(same)
+    for r in plan_and_evaluate(same, "physics", train_u=u[:50], problems=3, seed=3, pool=(u, y)):
+        assert (r["rescored_success"] is None) == (not r["plan_solved"])
+        if r["plan_solved"]:
+            assert r["rescored_success"] == r["success"] and (r["rescored_failure"] == "") == r["success"]
+    mujoco = load_task("push_to_region", base)  # the authors' preset rescores in MuJoCo
+    assert mujoco.cfg.planner.rescore == "simulate"
+    recs = plan_and_evaluate(mujoco, "physics", train_u=u[:50], problems=2, seed=3, pool=(u, y))
+    assert any(r["rescored_success"] is not None for r in recs)
+    with pytest.raises(ConfigError, match="planner.rescore = lookup"):
+        load_task("push_to_region", ["planner.rescore=lookup"])
