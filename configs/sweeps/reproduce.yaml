@@ -12,18 +12,19 @@
 # the paper's planning budget: 3 s of anytime SST per problem, replans within 1 s.
 #
 # Documented cuts against `paper`, to fit about 1.5 h on 2 cores with both protocols:
-#   - planning.problems 25 (paper: 100) and planning.repetitions 1 (paper: 5): each point is 25
-#     problems once, the same 25 under both protocols (but for the region starts the authors keep
-#     inside the goal); --set planning.problems=100 is the paper's count (~4x the planning time);
+#   - planning.problems 20 (paper: 100) and planning.repetitions 1 (paper: 5): each point is 20
+#     problems once, the same 20 under both protocols (but for the region starts the authors keep
+#     inside the goal); --set planning.problems=100 is the paper's count (~5x the planning time);
 #   - the authors' re-solve is capped at planner.resolve_attempts = 10 calls (they had no cap);
 #     the report counts the problems that reached it (plan_capped_rate).
-# Both protocols at 100 problems do not fit: measured per-problem costs (a reduced run of this
-# sweep, 2026-12-17, load 6-8 on the 2 cores, 1 s budget): SST 0.7-1.0 s per open-loop problem
-# under ours (+ ~0.3 s in MuJoCo), 0.5-2.0 s under the authors' (1.0-2.3 attempts), 2-4.3 s per
-# closed-loop problem under either (2-7 replans). Estimated from them at 3 s anytime and 1 s
-# replans: open loop ~3.3 s (ours) and ~4.5 s (the authors') per problem, closed loop ~8 s each:
-# at 25 problems ~7,900 core-s of planning (~66 min on 2 cores) plus collection and learning
-# (~30 min at 0.005 s) — an estimate, not yet measured on the full sweep.
+# Both protocols at 100 problems do not fit. Per-problem costs measured on a reduced run of this
+# sweep (README "Running both protocols", 2026-12-17, load 4-13 on the 2 cores, 1 s first-solution
+# budget, 0.5 s replans): SST 1.0 s per open-loop problem under ours (+ ~0.3 s in MuJoCo),
+# 2.3-3.1 s under the authors' (2.3-3.0 attempts), 3.2-6.2 s per closed-loop problem under either
+# (4-7 replans). Estimated from them at 3 s anytime and 1 s replans: open loop ~3.3 s (ours) and
+# ~6 s (the authors', ~2 attempts) per problem, closed loop ~8 s each: at 20 problems ~7,000
+# core-s of planning (~60 min on 2 cores) plus collection and learning (~30 min at 0.005 s) —
+# an estimate, not yet measured on the full sweep.
 name: reproduce
 description: the paper's learning protocol in full and its planning experiment under both protocols, paired, one 2-core machine in ~1.5 h
 objects: [banana, mug, cracker_box, mustard_bottle]
@@ -51,7 +52,7 @@ planning:
   samplers: [uniform, active]
   models: [mlp-random, residual-bait]
   data_sizes: [10, 50, 100]
-  problems: 25
+  problems: 20
   repetitions: 1
   closed_loop: false
   closed_loop_data_sizes: [100]
