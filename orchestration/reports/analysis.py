@@ -114,14 +114,26 @@ def planning_summary(planning: pd.DataFrame) -> pd.DataFrame:
     return pd.concat([out, std, reps], axis=1).reset_index()
 
 
+# path length two ways: `length` names the measure in the path-length table
+PATH_LENGTHS = {"se2": "path_length", "pushes": "planned_pushes"}
+
+
 def path_length_change(psum: pd.DataFrame) -> pd.DataFrame:
-    """Relative change of mean planned path length (exact plans only, in the planner's SE(2)
-    metric), active against uniform sampling."""
+    """Relative change of mean planned path length (exact plans only), active against uniform
+    sampling, measured two ways (`length`): 'se2' in the planner's SE(2) metric and 'pushes' in
+    the number of planned pushes (what the authors' code counts)."""
     idx = [c for c in PLAN_GROUP if c != "sampler"]
+    cols = [*idx, "length", "uniform", "active", "change_pct"]
     if psum.empty or not {"uniform", "active"} <= set(psum["sampler"]):
-        return pd.DataFrame(columns=[*idx, "uniform", "active", "change_pct"])
-    u = psum[psum["sampler"] == "uniform"].set_index(idx)["path_length"]
-    a = psum[psum["sampler"] == "active"].set_index(idx)["path_length"]
-    df = pd.concat([u.rename("uniform"), a.rename("active")], axis=1).dropna().reset_index()
-    df["change_pct"] = 100.0 * (df["active"] / df["uniform"] - 1.0)
-    return df
+        return pd.DataFrame(columns=cols)
+    parts = []
+    for length, metric in PATH_LENGTHS.items():
+        if metric not in psum:
+            continue
+        u = psum[psum["sampler"] == "uniform"].set_index(idx)[metric]
+        a = psum[psum["sampler"] == "active"].set_index(idx)[metric]
+        df = pd.concat([u.rename("uniform"), a.rename("active")], axis=1).dropna().reset_index()
+        parts.append(df.assign(length=length))
+    df = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
+    df["change_pct"] = 100.0 * (df["active"].astype(float) / df["uniform"].astype(float) - 1.0)
+    return df[cols]

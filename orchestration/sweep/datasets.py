@@ -125,7 +125,11 @@ class Datasets:
             return learn_request(spec, resume, cell.config), self.object_data(spec.object)
         learn = self.cells[spec.learn_cell]
         ckpt, train_u = self.learned_model(learn, spec.data_size)
-        return plan_request(spec, ckpt, train_u, self.dataset_meta(learn.config["object"])), None
+        pool = None
+        if spec.task_config.planner.controls == "pool":  # the authors' protocol plans with the pool's pushes
+            data = self.object_data(learn.config["object"])
+            pool = (data.pool_u, data.pool_y)
+        return plan_request(spec, ckpt, train_u, self.dataset_meta(learn.config["object"]), pool), None
 
     # ---- MLflow dataset inputs (`MlflowRecorder`'s inputs and outputs) ----------------------
     def inputs(self, key: str) -> list[DatasetInput]:

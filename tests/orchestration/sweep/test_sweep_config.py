@@ -19,7 +19,7 @@ def test_shipped_sweeps_load_and_expand(name: str) -> None:
     lg, pg = cfg.learning, cfg.planning
     n_learn = len(cfg.objects) * len(lg.models) * len(lg.strategies) * len(lg.seeds)
     sizes = len(pg.data_sizes) + len(pg.closed_loop_data_sizes)
-    n_plan = len(pg.tasks) * len(pg.samplers) * len(pg.models) * sizes * pg.repetitions
+    n_plan = len(pg.tasks) * len(pg.samplers) * len(pg.models) * sizes * pg.repetitions * len(pg.protocols)
     kinds = [c.kind for c in cells]
     assert kinds.count("data") == len(cfg.objects)
     assert kinds.count("learn") == n_learn and kinds.count("plan") == n_plan
@@ -44,8 +44,11 @@ def test_reproduce_sweep_has_the_papers_learning_protocol_and_both_loops() -> No
     plan = [c for c in expand(cfg) if c.kind == "plan"]
     closed = [c for c in plan if c.config["closed_loop"]]
     assert {c.config["data_size"] for c in closed} == {100} and all("/closed/" in c.key for c in closed)
-    assert len(closed) == 2 * 2 * 2 and len(plan) - len(closed) == 2 * 2 * 2 * 3
-    assert all(c.config["problems"] == 100 and c.config["plan_failures"] == "bounded" for c in plan)
+    assert len(closed) == 2 * 2 * 2 * 2 and len(plan) - len(closed) == 2 * 2 * 2 * 3 * 2  # × both protocols
+    assert {c.config["protocol"] for c in plan} == {"simulation", "authors"}
+    assert all(c.config["plan_failures"] == ("bounded" if c.config["protocol"] == "simulation" else "resolve")
+               for c in plan)
+    assert all(c.config["task_config"]["planner"]["time_limit"] == 3.0 for c in plan)  # the paper's budget
 
 
 def test_closed_loop_sizes_only_add_to_an_open_loop_grid() -> None:
@@ -74,7 +77,34 @@ def test_planning_reuses_learning_seeds_per_repetition() -> None:
     assert all(c.deps[0].endswith(f"seed{c.config['learn_seed']}") for c in plan)
 
 
+def test_both_protocols_expand_paired_cells_with_the_authors_repetitions() -> None:
+    """`planning.protocol: both`: every simulation cell has an authors' twin on the same task,
+    sampler, model and size; the authors' repetitions reuse the first seed's model and problem
+    set 0, only SST's seed varying; ours pair repetition r with seed r."""
+    cfg = load_sweep("smoke", ["learning.seeds=[3,4]", "planning.repetitions=2", "planning.protocol=both"])
+    plan = [c for c in expand(cfg) if c.kind == "plan"]
+    ours = {c.key for c in plan if c.config["protocol"] == "simulation"}
+    theirs = {c.key for c in plan if c.config["protocol"] == "authors"}
+    assert ours and {k.replace("/authors/", "/") for k in theirs} == ours and all("/authors/" in k for k in theirs)
+    for c in plan:
+        p = c.config["task_config"]["planner"]
+        assert p["protocol"] == c.config["protocol"]
+        if c.config["protocol"] == "authors":
+            assert (p["controls"], p["execution"], p["horizon"]) == ("pool", "lookup", None)
+            assert (c.config["learn_seed"], c.config["problem_seed"], c.config["plan_seed"]) == \
+                (3, 0, c.config["repetition"])
+        else:
+            assert (p["controls"], p["execution"], p["horizon"]) == ("random", "simulate", 10)
+            assert c.config["learn_seed"] == (3, 4)[c.config["repetition"]] and \
+                c.config["problem_seed"] == c.config["plan_seed"] == c.config["repetition"]
+    # an explicit planner setting wins over both presets
+    cfg = load_sweep("smoke", ["planning.protocol=both", "planning.planner.horizon=5"])
+    assert {c.config["task_config"]["planner"]["horizon"] for c in expand(cfg) if c.kind == "plan"} == {5}
+
+
 @pytest.mark.parametrize("override, message", [
+    ("planning.planner.execution=lookup", "needs planner.controls = pool"),
+    ("planning.planner.protocol=authors", "set the planning protocol with planning.protocol"),
     ("objects=[cracker_box,teapot]", "unknown object 'teapot'; known objects: banana, cracker_box"),
     ("learning.strategies=[random,oracle]", "unknown strategy 'oracle'; known: "),
     ("planning.tasks=[push_to_moon]", "unknown task 'push_to_moon'; known tasks: push_to_edge, push_to_region"),
