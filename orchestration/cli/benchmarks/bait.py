@@ -3,10 +3,16 @@ paper's network), forward–backward (default) and forward only, against random 
 against the plain way of evaluating BAIT's greedy step (recompute the exact objective
 Σ_u k[T ∪ S ∪ {c}](u, u) for every candidate c) timed on a small subset and extrapolated.
 
-The limit: BAIT needs every pool × (train ∪ pool) posterior-kernel entry once (the row norms,
-symmetric: |P|²/2 + |P||T| entries at 2·(packed factor width + |T|) FLOPs each) plus, per greedy
-step, one kernel matvec in gradient space (2·(|P| + |X|)·parameters); at this machine's float32
-matmul rate (measured here) that is the fastest any implementation of this algorithm could run."""
+The limit is a roofline per phase (`_limits.roofline`): each phase's FLOPs at this machine's
+float32 GEMM rate and its compulsory bytes at its memory bandwidth (both measured here, on the
+selection's thread count), the larger of the two, summed over the phases (`bait_phases`): the
+pool's factor pass, its whitening against the training set, the row norms (every pool ×
+(train ∪ pool) posterior-kernel entry once, symmetric: |P|²/2 + |P||T| entries at 2·(packed
+factor width + |T|) FLOPs each) and the greedy steps (per step one kernel column and one kernel
+matvec in gradient space, 2·(|P| + |X|)·parameters, each a pass over the pool's factors, which
+do not fit in cache). On one thread the selection is also timed in CPU seconds against rates
+timed alike (`fraction_of_limit_cpu`: what waiting for a core on a shared machine does not
+inflate)."""
 
 from __future__ import annotations
 
@@ -21,8 +27,8 @@ import torch
 from components import push
 from components.acquisition import select
 from components.models import ModelConfig, build_model, mlp_layers
-from components.uncertainty import UncertaintyModel, packed_layout
-from orchestration.cli.benchmarks.uncertainty import matmul_gflops
+from components.uncertainty import UncertaintyModel, packed_layout, variance_flops
+from orchestration.cli.benchmarks._limits import Phase, Rates, add_object_arg, object_size, roofline
 
 
 def register(targets: argparse._SubParsersAction) -> None:
@@ -31,6 +37,7 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.add_argument("--train", type=int, default=100)
     p.add_argument("--batch", type=int, default=10)
     p.add_argument("--model", default="residual", choices=["mlp", "residual"])
+    add_object_arg(p)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda (default cpu)")
@@ -38,12 +45,17 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _median_s(fn, repeats: int) -> tuple[float, np.ndarray]:
-    times, out = [], None
+def _median_s(fn, repeats: int, cpu: list[float] | None = None) -> tuple[float, np.ndarray]:
+    """Median wall seconds of fn and its last result; the median of this thread's CPU seconds
+    appended to `cpu` if given."""
+    times, thread, out = [], [], None
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         out = fn()
         times.append(time.perf_counter() - t)
+        thread.append(time.thread_time() - c)
+    if cpu is not None:
+        cpu.append(float(np.median(thread)))
     return float(np.median(times)), out
 
 
@@ -57,15 +69,22 @@ def naive_step_seconds(model, u_train: np.ndarray, u_pool: np.ndarray, n_candida
     return (time.perf_counter() - t) / n_candidates
 
 
-def bait_flops(model, n_train: int, n_pool: int, n_select: int) -> float:
-    """FLOPs of the row norms (symmetric pool tiles + the train block) and the greedy matvecs."""
+def bait_phases(model, n_train: int, n_pool: int, n_select: int) -> list[Phase]:
+    """The selection's roofline phases (see the module docstring); float32 factors and kernel
+    tiles, float64 whitened vectors and greedy state."""
     layers = mlp_layers(model.net)
     assert layers is not None
     height, _ = packed_layout(layers)
-    per_entry = 2 * (height + n_train)
-    entries = n_pool * (n_pool + 1) / 2 + n_pool * n_train
+    f = variance_flops(layers, n_train)
     params = sum(p.numel() for p in model.parameters())
-    return entries * per_entry + n_select * 2 * (2 * n_pool + n_train) * params
+    n_x, d_in = n_train + n_pool, layers[0][0].in_features
+    entries = n_pool * (n_pool + 1) / 2 + n_pool * n_train
+    per_step_flops = 2 * (n_pool + n_x) * params + 2 * n_x * (height + n_train)
+    per_step_bytes = 4 * height * (n_pool + 2 * n_x) + 8 * n_x * (n_train + 2 * n_select)
+    return [Phase("factors", f["factors"] * n_x, 4 * n_x * (d_in + height)),
+            Phase("whitening", (f["kernel"] + f["whitening"]) * n_pool, 4 * n_x * height + 8 * 2 * n_train * n_pool),
+            Phase("row_norms", entries * 2 * (height + n_train), 4 * n_pool * height + 8 * n_train * n_x),
+            Phase("greedy", n_select * per_step_flops, n_select * per_step_bytes)]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -78,9 +97,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
     if args.threads:
         torch.set_num_threads(args.threads)
-    model = build_model(args.model, (0.1636, 0.2138), ModelConfig(), seed=0).to(device)
+    model = build_model(args.model, object_size(args.object), ModelConfig(), seed=0).to(device)
     u_train, u_pool = push.sample(args.train, 1), push.sample(args.pool, 2)
-    fb_s, idx = _median_s(lambda: select("bait", model, u_train, u_pool, args.batch), args.repeats)
+    fb_cpu: list[float] = []
+    fb_s, idx = _median_s(lambda: select("bait", model, u_train, u_pool, args.batch), args.repeats, fb_cpu)
     f_s, idx_f = _median_s(lambda: select("bait", model, u_train, u_pool, args.batch, mode="forward"), args.repeats)
     r_s, _ = _median_s(lambda: select("random", model, u_train, u_pool, args.batch), args.repeats)
     per_cand = naive_step_seconds(model, u_train, u_pool)
@@ -95,10 +115,14 @@ def run(args: argparse.Namespace) -> int:
         a = um.prior_kernel(fs, fs) + um.sigma**2 * torch.eye(k_as.shape[1], dtype=torch.float64, device=k_as.device)
         from components.uncertainty import kernel_diag
         return float(kernel_diag(fa).double().sum() * um.scale - torch.trace(k_as @ torch.linalg.solve(a, k_as.t())))
-    n_sel = int(round(2.0 * args.batch))
-    flops = bait_flops(model, args.train, args.pool, n_sel)
-    rate32 = matmul_gflops(torch.float32, device)
-    limit_s = flops / (rate32 * 1e9)
+    n_sel = min(args.pool, int(round(2.0 * args.batch)))
+    phases = bait_phases(model, args.train, args.pool, n_sel)
+    flops = sum(ph.flops for ph in phases)
+    rates = Rates.measure(torch.float32, device)
+    roof = roofline(phases, rates)
+    limit_s = roof["limit_s"]
+    one_thread = device.type == "cpu" and torch.get_num_threads() == 1
+    cpu_limit_s = roofline(phases, Rates.measure(torch.float32, device, time.thread_time))["limit_s"] if one_thread else None
     rng = np.random.default_rng(0)
     rand_obj = float(np.mean([objective(rng.choice(args.pool, args.batch, replace=False)) for _ in range(5)]))
     res = {"bench": "bait",
@@ -106,8 +130,13 @@ def run(args: argparse.Namespace) -> int:
         "threads": torch.get_num_threads(),
         "bait_forward_backward_s": round(fb_s, 3), "bait_forward_s": round(f_s, 3), "random_s": round(r_s, 5),
         "naive_greedy_estimate_s": round(naive_total, 1), "speedup_vs_naive": round(naive_total / fb_s, 1),
-        "gflop_forward_backward": round(flops / 1e9, 2), "matmul_gflops_float32": round(rate32, 1),
+        "gflop_forward_backward": round(flops / 1e9, 2), "matmul_gflops_float32": round(rates.gflops, 1),
+        "memory_gbps": round(rates.gbps, 1), "limit_phases": roof["phases"],
         "limit_s": round(limit_s, 3), "fraction_of_limit": round(limit_s / fb_s, 4), "device": str(device),
+        **({} if cpu_limit_s is None else {
+            "bait_forward_backward_cpu_s": round(fb_cpu[0], 3), "limit_cpu_s": round(cpu_limit_s, 3),
+            "fraction_of_limit_cpu": round(cpu_limit_s / fb_cpu[0], 4)}),
+        "picks_forward_backward": [int(i) for i in idx],
         "load_average_1min": round(os.getloadavg()[0], 2),
         "objective_before": objective(np.zeros(0, dtype=np.int64)),
         "objective_bait_fb": objective(idx), "objective_bait_forward": objective(idx_f),
@@ -121,9 +150,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"  forward-backward (2B → B)  {fb_s:8.3f} s")
         print(f"  forward only               {f_s:8.3f} s")
         print(f"  random                     {r_s:8.5f} s")
-        print(f"  limit: {res['gflop_forward_backward']} GFLOP at this machine's float32 matmul rate {rate32:.1f} GFLOP/s "
+        print(f"  limit (roofline): {res['gflop_forward_backward']} GFLOP at this machine's float32 GEMM rate "
+              f"{rates.gflops:.1f} GFLOP/s, bytes at its memory bandwidth {rates.gbps:.1f} GB/s, per phase the larger "
               f"= {limit_s:.3f} s → forward-backward runs at {res['fraction_of_limit']:.0%} of the limit "
               f"(load {res['load_average_1min']} on {os.cpu_count()} CPUs)")
+        for name, ph in roof["phases"].items():
+            print(f"    {name:<10} {ph['gflop']:8.3f} GFLOP {ph['compute_ms']:8.1f} ms | {ph['mbytes']:8.1f} MB "
+                  f"{ph['memory_ms']:8.1f} ms | {ph['bound']}-bound")
+        if cpu_limit_s is not None:
+            print(f"  in this thread's CPU time (what waiting for a core does not inflate): {fb_cpu[0]:.3f} s against "
+                  f"a limit of {cpu_limit_s:.3f} s → {res['fraction_of_limit_cpu']:.0%}")
         print(f"  naive greedy (exact objective per candidate, extrapolated) {naive_total:8.1f} s  "
               f"→ {res['speedup_vs_naive']}× slower than forward-backward")
         print(f"  total posterior variance over train ∪ pool: before {res['objective_before']:.4f}, "

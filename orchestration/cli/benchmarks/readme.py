@@ -43,6 +43,23 @@ def _inputs(r: dict[str, Any]) -> str:
     return "" if ms is None else f" (of which {ms:.1f} ms the network's inputs: encoding, physics)"
 
 
+def _roofline(r: dict[str, Any], dtype: str) -> str:
+    """How the limit was counted (results from before the roofline lack the bandwidth)."""
+    gflop = r.get("gflop_per_call", r.get("gflop_forward_backward"))
+    rate = f"{gflop} GFLOP at the measured {dtype} matmul rate {r['matmul_gflops_' + dtype]} GFLOP/s"
+    if "memory_gbps" not in r:
+        return rate
+    return f"roofline per phase: {rate}, bytes at the measured {r['memory_gbps']} GB/s, the larger"
+
+
+def _cpu(r: dict[str, Any], key: str, to_ms: float) -> str:
+    """The fraction in thread CPU time, where the bench measured it (one thread)."""
+    if key not in r:
+        return ""
+    return (f" ({r[key] * to_ms:.1f} ms of CPU time against a limit of "
+            f"{r.get('limit_cpu_ms', r.get('limit_cpu_s', 0) * 1000):.1f} ms timed alike: {r['fraction_of_limit_cpu']:.0%})")
+
+
 def row(r: dict[str, Any]) -> str:
     """One table row, `| command | result |`, from one bench's JSON."""
     name = r["bench"]
@@ -51,16 +68,16 @@ def row(r: dict[str, Any]) -> str:
         text = (f"{r['candidates']:,} candidates, {r['train']} training pushes, {_threads(r)}, {r['device']}: "
                 f"{r['fast_ms']:.1f} ms{_inputs(r)}, "
                 f"max relative difference {r['max_rel_difference_vs_float64']:.0e} to the float64 "
-                f"twin; the limit is {r['limit_ms']:.1f} ms ({r['gflop_per_call']} GFLOP at the measured float64 matmul "
-                f"rate {r['matmul_gflops_float64']} GFLOP/s; {r['limit_if_float32_ms']:.1f} ms if all float32), we run at "
-                f"{r['fraction_of_limit']:.0%} of it; plain float64 formula {r['plain_float64_ms']:.0f} ms, materialized "
+                f"twin; the limit is {r['limit_ms']:.1f} ms ({_roofline(r, 'float64')}; {r['limit_if_float32_ms']:.1f} ms if "
+                f"all float32), we run at {r['fraction_of_limit']:.0%} of it{_cpu(r, 'fast_cpu_ms', 1)}; "
+                f"plain float64 formula {r['plain_float64_ms']:.0f} ms, materialized "
                 f"Jacobian {r['materialized_jacobian_ms']:.0f} ms; the paper: 8.1 ms on an RTX 4070 Ti Super GPU "
                 f"(no GPU measured here); {load}")
     elif name == "bait":
         text = (f"batch {r['batch']} from {r['pool']:,}, {r['train']} training, {_threads(r)}: "
                 f"{r['bait_forward_backward_s']:.2f} s forward–backward, {r['bait_forward_s']:.2f} s forward only; the limit "
-                f"is {r['limit_s']:.2f} s ({r['gflop_forward_backward']} GFLOP at the measured float32 matmul rate "
-                f"{r['matmul_gflops_float32']} GFLOP/s), we run at {r['fraction_of_limit']:.0%} of it; {load}")
+                f"is {r['limit_s']:.2f} s ({_roofline(r, 'float32')}), we run at {r['fraction_of_limit']:.0%} of it"
+                f"{_cpu(r, 'bait_forward_backward_cpu_s', 1000)}; {load}")
     elif name == "train":
         text = (f"1,000 epochs on {r['pushes']} pushes: {r['fused_s']:.2f} s vs {r['dataloader_s']:.1f} s for a plain "
                 f"DataLoader loop ({r['fused_speedup']}×), final loss {r['fused_final_loss']:.5f} vs "

@@ -23,6 +23,7 @@ from components import push
 from components.models import ModelConfig, TrainingConfig, build_model, fit
 from components.physics import push_physics
 from components.se2 import se2_error
+from orchestration.cli.benchmarks._limits import add_object_arg, object_size
 
 
 def register(targets: argparse._SubParsersAction) -> None:
@@ -30,6 +31,7 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.add_argument("--pushes", type=int, default=100)
     p.add_argument("--epochs", type=int, default=1000)
     p.add_argument("--model", default="residual", choices=["mlp", "residual"])
+    add_object_arg(p)
     p.add_argument("--threads", type=int, default=1, help="torch threads (small nets run best on one)")
     p.add_argument("--noise-seeds", type=int, default=3,
                    help="extra fused fits with other seeds: the spread of the final loss, the noise it is judged in")
@@ -67,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     except (RuntimeError, AssertionError) as e:
         raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
     torch.set_num_threads(args.threads)
-    size = (0.1636, 0.2138)
+    size = object_size(args.object)
     u = push.sample(args.pushes, 0)
     rng = np.random.default_rng(0)
     y = push_physics(torch.as_tensor(u), size, c_ratio=0.03).numpy() + rng.normal(0, 0.002, (len(u), 3))

@@ -9,9 +9,12 @@ In the same process:
   plain      the readable formula in float64 (factor lists, `kernel`, L⁻¹), the reference the
              fast path is tested against;
   jacobian   per-sample gradients materialized with torch.func, then the same GP algebra;
-  limit      the FLOPs the fast path needs (`variance_flops`) at the float64 matmul rate of this
-             machine, measured here with the same threads: the time a perfect implementation of
-             this method would take. Also the float32 rate, to show what lower precision could buy.
+  limit      a roofline per phase of the method (`_limits.roofline`): each phase's FLOPs
+             (`variance_flops`) at this machine's float64 GEMM rate and its compulsory bytes at
+             its memory bandwidth, the larger of the two, summed; both rates measured here on the
+             kernel's own thread count (one on CPU). `machine_limit_ms` is the same at torch's
+             thread count (every core, where the machine is not shared), and the float32 GEMM
+             rate shows what lower precision could buy.
 Accuracy: max relative difference, elementwise, against the model's float64 twin (same weights)
 through the plain formula; and the posterior's sanity (non-negative, low at the training points).
 The paper reports 8.1 ms on an RTX 4070 Ti Super GPU.
@@ -32,7 +35,16 @@ import torch
 from components import push
 from components.models import ModelConfig, build_model, mlp_layers
 from components.threads import torch_threads
-from components.uncertainty import UncertaintyModel, check_inputs, network_inputs, variance_flops
+from components.uncertainty import Layers, UncertaintyModel, check_inputs, network_inputs, packed_layout, variance_flops
+from orchestration.cli.benchmarks._limits import (
+    Phase,
+    Rates,
+    add_object_arg,
+    matmul_gflops,
+    object_size,
+    roofline,
+    sync,
+)
 
 PAPER_GPU_MS = 8.1
 
@@ -42,6 +54,7 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.add_argument("--candidates", type=int, default=10_000, help="query pushes (default 10,000)")
     p.add_argument("--train", type=int, default=100, help="training pushes (default 100)")
     p.add_argument("--model", default="residual", choices=["mlp", "residual"])
+    add_object_arg(p)
     p.add_argument("--repeats", type=int, default=20, help="timed repeats of the fast path (median reported)")
     p.add_argument("--baseline-repeats", type=int, default=3, help="timed repeats of the plain and Jacobian baselines")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
@@ -50,37 +63,42 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
-def median_ms(fn: Callable[[np.ndarray], Any], queries: list[np.ndarray], device: torch.device) -> tuple[float, Any]:
+def median_ms(fn: Callable[[np.ndarray], Any], queries: list[np.ndarray], device: torch.device,
+              best: list[float] | None = None, cpu: list[float] | None = None) -> tuple[float, Any]:
     """Median wall milliseconds of fn over fresh query sets (so nothing is served from the
-    residual model's physics cache), after one warm-up call on queries[0]."""
+    residual model's physics cache), after one warm-up call on queries[0]; the fastest call's
+    milliseconds appended to `best` if given (on a busy machine the least disturbed call), and
+    the median of this thread's CPU milliseconds to `cpu` (what waiting for a core does not inflate)."""
     out = fn(queries[0])
-    wall = []
+    wall, thread = [], []
     for q in queries[1:]:
-        _sync(device)
-        t = time.perf_counter()
+        sync(device)
+        t, c = time.perf_counter(), time.thread_time()
         fn(q)
-        _sync(device)
+        sync(device)
         wall.append(time.perf_counter() - t)
+        thread.append(time.thread_time() - c)
+    if cpu is not None:
+        cpu.append(1000 * float(np.median(thread)))
+    if best is not None:
+        best.append(1000 * min(wall))
     return 1000 * float(np.median(wall)), out
 
 
-def matmul_gflops(dtype: torch.dtype, device: torch.device, n: int = 1024, repeats: int = 10) -> float:
-    """This machine's dense matmul rate (best of `repeats`, n×n×n), GFLOP/s."""
-    a, b = torch.randn(n, n, dtype=dtype, device=device), torch.randn(n, n, dtype=dtype, device=device)
-    c = a @ b
-    best = float("inf")
-    for _ in range(repeats):
-        _sync(device)
-        t = time.perf_counter()
-        torch.mm(a, b, out=c)
-        _sync(device)
-        best = min(best, time.perf_counter() - t)
-    return 2 * n**3 / best / 1e9
+def variance_phases(layers: Layers, n_train: int, n: int) -> list[Phase]:
+    """The posterior variance of n queries as roofline phases (`variance_flops` per query;
+    float64 bytes): each phase reads its operands once and writes its result once — the
+    factor pass reads the network inputs and writes the packed factors, the kernel reads them
+    and the training side's and writes K_Tq, the whitening reads K_Tq and L⁻¹ and writes V, the
+    prior diagonal and ‖V‖² read the factors and V and write the variances."""
+    height, _ = packed_layout(layers)
+    f = variance_flops(layers, n_train)
+    b = 8
+    d_in = layers[0][0].in_features
+    return [Phase("factors", f["factors"] * n, b * n * (d_in + height)),
+            Phase("kernel", f["kernel"] * n, b * (n * height + n_train * height + n_train * n)),
+            Phase("whitening", f["whitening"] * n, b * (2 * n_train * n + n_train * n_train)),
+            Phase("prior", f["prior"] * n, b * (n * height + n_train * n + n))]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -95,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
     if args.threads:
         torch.set_num_threads(args.threads)
-    size = (0.1636, 0.2138)
+    size = object_size(args.object)
     model = build_model(args.model, size, ModelConfig(), seed=0).to(device)
     twin = build_model(args.model, size, ModelConfig(dtype="float64"), seed=0).to(device)
     twin.load_state_dict({k: v.double() for k, v in model.state_dict().items()})
@@ -103,12 +121,14 @@ def run(args: argparse.Namespace) -> int:
     queries = [u_query] + [push.sample(args.candidates, 100 + i) for i in range(args.repeats)]
     base_queries = queries[: args.baseline_repeats + 1]
 
-    _sync(device)
+    sync(device)
     t = time.perf_counter()
     fast = UncertaintyModel(model, u_train)
-    _sync(device)
+    sync(device)
     setup_ms = 1000 * (time.perf_counter() - t)
-    fast_ms, v_fast = median_ms(fast.variance, queries, device)
+    fast_best: list[float] = []
+    fast_cpu: list[float] = []
+    fast_ms, v_fast = median_ms(fast.variance, queries, device, fast_best, fast_cpu)
     # of which: the network's inputs (encoding and, for residual, the physics base: ~100 small
     # tensor ops, no NTK FLOPs, so outside the limit below)
     def inputs(q: np.ndarray) -> torch.Tensor:
@@ -130,18 +150,33 @@ def run(args: argparse.Namespace) -> int:
     assert layers is not None
     flops = variance_flops(layers, args.train)
     total_flops = sum(flops.values()) * args.candidates
-    rate64, rate32 = matmul_gflops(torch.float64, device), matmul_gflops(torch.float32, device)
-    limit_ms = total_flops / (rate64 * 1e9) * 1000
-    limit32_ms = total_flops / (rate32 * 1e9) * 1000
+    phases = variance_phases(layers, args.train, args.candidates)
+    kernel_threads = 1 if device.type == "cpu" else torch.get_num_threads()
+    with torch_threads(kernel_threads if device.type == "cpu" else 0):
+        rates = Rates.measure(torch.float64, device)
+        rate32 = matmul_gflops(torch.float32, device)
+        cpu_rates = Rates.measure(torch.float64, device, time.thread_time) if kernel_threads == 1 else None
+    roof = roofline(phases, rates)
+    limit_ms = 1000 * roof["limit_s"]
+    limit32_ms = 1000 * roofline(phases, Rates(rate32, rates.gbps, rates.threads))["limit_s"]  # float64 bytes still
+    machine = roofline(phases, Rates.measure(torch.float64, device)) if torch.get_num_threads() != kernel_threads else roof
     res = {"bench": "uncertainty",
         "candidates": args.candidates, "train": args.train, "model": args.model, "device": str(device),
         "parameters": sum(p.numel() for p in model.parameters()), "threads": torch.get_num_threads(),
+        "kernel_threads": kernel_threads,
         "fast_ms": round(fast_ms, 2), "network_inputs_ms": round(inputs_ms, 2), "plain_float64_ms": round(plain_ms, 2),
         "materialized_jacobian_ms": round(jac_ms, 1),
         "speedup_vs_plain": round(plain_ms / fast_ms, 2), "speedup_vs_jacobian": round(jac_ms / fast_ms, 1),
         "gflop_per_call": round(total_flops / 1e9, 3), "flops_per_candidate": flops,
-        "matmul_gflops_float64": round(rate64, 1), "matmul_gflops_float32": round(rate32, 1),
+        "matmul_gflops_float64": round(rates.gflops, 1), "matmul_gflops_float32": round(rate32, 1),
+        "memory_gbps": round(rates.gbps, 1), "limit_phases": roof["phases"],
         "limit_ms": round(limit_ms, 2), "fraction_of_limit": round(limit_ms / fast_ms, 4),
+        "fast_best_ms": round(fast_best[0], 2), "fraction_of_limit_best": round(limit_ms / fast_best[0], 4),
+        **({} if cpu_rates is None else {
+            "fast_cpu_ms": round(fast_cpu[0], 2), "limit_cpu_ms": round(1000 * roofline(phases, cpu_rates)["limit_s"], 2),
+            "fraction_of_limit_cpu": round(1000 * roofline(phases, cpu_rates)["limit_s"] / fast_cpu[0], 4)}),
+        "machine_limit_ms": round(1000 * machine["limit_s"], 2), "machine_threads": torch.get_num_threads(),
+        "fraction_of_machine_limit": round(1000 * machine["limit_s"] / fast_ms, 4),
         "limit_if_float32_ms": round(limit32_ms, 2),
         "paper_gpu_ms": PAPER_GPU_MS, "ratio_to_paper_gpu": round(fast_ms / PAPER_GPU_MS, 2),
         "conditioning_setup_ms": round(setup_ms, 2),
@@ -160,9 +195,20 @@ def run(args: argparse.Namespace) -> int:
           f"{inputs_ms:.2f} ms the network's inputs: encoding, physics)")
     print(f"  plain formula, float64         {plain_ms:9.2f} ms   → fast is {res['speedup_vs_plain']}×")
     print(f"  materialized Jacobian          {jac_ms:9.1f} ms   → fast is {res['speedup_vs_jacobian']}×")
-    print(f"  limit: {res['gflop_per_call']} GFLOP at this machine's float64 matmul rate {rate64:.1f} GFLOP/s = "
-          f"{limit_ms:.2f} ms → we run at {res['fraction_of_limit']:.0%} of the limit "
-          f"(all-float32 limit {limit32_ms:.2f} ms at {rate32:.1f} GFLOP/s)")
+    print(f"  limit (roofline on {kernel_threads} thread(s)): {res['gflop_per_call']} GFLOP at this machine's float64 "
+          f"GEMM rate {rates.gflops:.1f} GFLOP/s, bytes at its memory bandwidth {rates.gbps:.1f} GB/s, per phase the "
+          f"larger = {limit_ms:.2f} ms → we run at {res['fraction_of_limit']:.0%} of the limit "
+          f"(fastest call {res['fast_best_ms']:.2f} ms: {res['fraction_of_limit_best']:.0%})")
+    for name, ph in roof["phases"].items():
+        print(f"    {name:<10} {ph['gflop']:8.4f} GFLOP {ph['compute_ms']:8.2f} ms | {ph['mbytes']:8.1f} MB "
+              f"{ph['memory_ms']:8.2f} ms | {ph['bound']}-bound")
+    if cpu_rates is not None:
+        print(f"  in this thread's CPU time (what waiting for a core does not inflate): {res['fast_cpu_ms']:.2f} ms "
+              f"against a limit of {res['limit_cpu_ms']:.2f} ms → {res['fraction_of_limit_cpu']:.0%}")
+    if res["machine_threads"] != kernel_threads:
+        print(f"  on every core ({res['machine_threads']} threads): limit {res['machine_limit_ms']:.2f} ms → "
+              f"{res['fraction_of_machine_limit']:.0%}")
+    print(f"  all-float32 GEMMs: limit {limit32_ms:.2f} ms at {rate32:.1f} GFLOP/s")
     print(f"  paper (RTX 4070 Ti S GPU)      {PAPER_GPU_MS:9.2f} ms   → ours / paper = {res['ratio_to_paper_gpu']}")
     print(f"  conditioning on the training set (once per model and training set): {setup_ms:.2f} ms")
     print(f"  accuracy: max relative difference to the float64 twin {rel:.1e}; min variance {res['min_variance']:.2e} "

@@ -18,6 +18,24 @@ def test_bench_uncertainty_fast_path_agrees_with_the_jacobian(capsys):
     # the limit: the method's FLOPs at a matmul rate measured in the same run; no run beats it by much
     assert res["gflop_per_call"] > 0 and res["matmul_gflops_float64"] > 0
     assert 0 < res["fraction_of_limit"] < 1.5
+    # a roofline: every phase's FLOPs and bytes, each phase bound by the larger of its two times
+    phases = res["limit_phases"]
+    assert set(phases) == {"factors", "kernel", "whitening", "prior"} and res["memory_gbps"] > 0
+    assert all(p["bound"] == ("compute" if p["compute_ms"] >= p["memory_ms"] else "memory") for p in phases.values())
+    assert math.isclose(sum(max(p["compute_ms"], p["memory_ms"]) for p in phases.values()), res["limit_ms"], abs_tol=0.05)
+
+
+def test_the_roofline_takes_the_larger_time_per_phase():
+    from orchestration.cli.benchmarks._limits import Phase, Rates, roofline
+
+    roof = roofline([Phase("gemm", 2e9, 1e6), Phase("stream", 1e6, 4e9)], Rates(gflops=1.0, gbps=2.0, threads=1))
+    assert roof["phases"]["gemm"]["bound"] == "compute" and roof["phases"]["stream"]["bound"] == "memory"
+    assert math.isclose(roof["limit_s"], 2.0 + 2.0)
+
+
+def test_the_learning_benches_size_the_network_for_the_object_config(capsys):
+    assert main(["bench", "bait", "--object", "no_such_object", "--json"]) == 2
+    assert "--object" in capsys.readouterr().err
 
 
 def test_bench_uncertainty_refuses_a_device_it_does_not_have(capsys):
@@ -29,6 +47,7 @@ def test_bench_bait_beats_random_on_its_objective(capsys):
     assert main(["bench", "bait", "--pool", "150", "--train", "20", "--batch", "5", "--repeats", "1", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["objective_bait_fb"] < res["objective_random_mean5"] < res["objective_before"]
+    assert set(res["limit_phases"]) == {"factors", "whitening", "row_norms", "greedy"} and 0 < res["fraction_of_limit"]
 
 
 def test_bench_train_all_three_loops_learn(capsys):

@@ -1,0 +1,119 @@
+"""What the learning benchmarks share: the object they size the network for, and the roofline
+limit they report their time against.
+
+The limit of a computation on this machine is a roofline per phase: a phase needs its FLOPs
+at the machine's dense matmul (GEMM) rate, and it needs its compulsory bytes (each operand read
+once from memory, each result written once) at the machine's memory bandwidth; it cannot take
+less than the larger of the two. The computation's limit is the sum over its phases. Both rates
+are measured in the same process as the timed code, with the same torch thread count, so the
+fraction (limit ÷ our time) holds on any machine. The rates are the best of several tries, so on
+a busy machine the limit errs low and the fraction errs low (never flattering). On a shared
+machine wall time includes the slices the process waited for a core: a one-thread computation
+can also be timed, with its rates, in the thread's CPU seconds (`clock=time.thread_time`), which
+that waiting does not inflate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+from components.objects import known_objects, load_object
+
+BENCH_OBJECT = "cracker_box"  # the object the learning benches size their network for
+
+
+def add_object_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--object", default=BENCH_OBJECT,
+                   help=f"the object whose size_xy the network is built for (default {BENCH_OBJECT}; "
+                        f"one of {', '.join(known_objects())})")
+
+
+def object_size(name: str) -> tuple[float, float]:
+    """The object config's footprint `size_xy` (an unknown name is a clear UsageError)."""
+    from components.config import ConfigError
+    from orchestration.cli.errors import UsageError
+
+    try:
+        size = load_object(name).size_xy
+    except ConfigError as e:
+        raise UsageError(f"--object: {e}") from None
+    return float(size[0]), float(size[1])
+
+
+def sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+Clock = Callable[[], float]
+
+
+def _best_seconds(fn: Callable[[], Any], device: torch.device, repeats: int, clock: Clock = time.perf_counter) -> float:
+    fn()
+    best = float("inf")
+    for _ in range(repeats):
+        sync(device)
+        t = clock()
+        fn()
+        sync(device)
+        best = min(best, clock() - t)
+    return max(best, 1e-9)
+
+
+def matmul_gflops(dtype: torch.dtype, device: torch.device, n: int = 1024, repeats: int = 10,
+                  clock: Clock = time.perf_counter) -> float:
+    """This machine's dense matmul rate (best of `repeats`, n×n×n), GFLOP/s."""
+    a, b = torch.randn(n, n, dtype=dtype, device=device), torch.randn(n, n, dtype=dtype, device=device)
+    c = torch.empty(n, n, dtype=dtype, device=device)
+    return 2 * n**3 / _best_seconds(lambda: torch.mm(a, b, out=c), device, repeats, clock) / 1e9
+
+
+def memory_gbps(device: torch.device, mbytes: int = 128, repeats: int = 10, clock: Clock = time.perf_counter) -> float:
+    """This machine's memory bandwidth (best of `repeats`): a copy of `mbytes` MB (far larger than
+    any cache) reads and writes every byte once, GB/s."""
+    n = mbytes * 2**20 // 4
+    src, dst = torch.ones(n, dtype=torch.float32, device=device), torch.empty(n, dtype=torch.float32, device=device)
+    return 2 * 4 * n / _best_seconds(lambda: dst.copy_(src), device, repeats, clock) / 1e9
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of a computation: its FLOPs and its compulsory bytes."""
+
+    name: str
+    flops: float
+    bytes: float
+
+
+@dataclass(frozen=True)
+class Rates:
+    """The machine's rates, measured here: GEMM GFLOP/s in the computation's dtype, memory GB/s."""
+
+    gflops: float
+    gbps: float
+    threads: int
+
+    @classmethod
+    def measure(cls, dtype: torch.dtype, device: torch.device, clock: Clock = time.perf_counter) -> Rates:
+        return cls(matmul_gflops(dtype, device, clock=clock), memory_gbps(device, clock=clock), torch.get_num_threads())
+
+
+def roofline(phases: list[Phase], rates: Rates) -> dict[str, Any]:
+    """The limit in seconds (Σ over phases of max(FLOPs / GEMM rate, bytes / bandwidth)) and,
+    per phase, both times and which one bounds it."""
+    per: dict[str, Any] = {}
+    total = 0.0
+    for ph in phases:
+        compute, memory = ph.flops / (rates.gflops * 1e9), ph.bytes / (rates.gbps * 1e9)
+        per[ph.name] = {"gflop": round(ph.flops / 1e9, 4), "mbytes": round(ph.bytes / 1e6, 2),
+                        "compute_ms": round(1000 * compute, 3), "memory_ms": round(1000 * memory, 3),
+                        "bound": "compute" if compute >= memory else "memory"}
+        total += max(compute, memory)
+    return {"limit_s": total, "phases": per, "gemm_gflops": round(rates.gflops, 1),
+            "memory_gbps": round(rates.gbps, 1), "rate_threads": rates.threads}
