@@ -36,17 +36,24 @@ import torch
 from torch import nn
 
 from components.config import ConfigError
+from components.models import mlp_layers
+from components.threads import torch_threads
 from components.uncertainty import (
     SIGMA,
     Factors,
     NoParametersError,
     UncertaintyModel,
     _check_model,
+    _split,
+    augmented_weights,
     check_inputs,
     concat,
     kernel,
     kernel_diag,
     n_rows,
+    network_inputs,
+    packed_factors,
+    packed_layout,
     take,
 )
 
@@ -110,7 +117,9 @@ def select(strategy: str, model: nn.Module, x_train: Any, x_pool: Any, batch_siz
     fn: Callable[..., np.ndarray] = {
         "bald": _bald, "batchbald": _batchbald, "bait": _bait, "badge": _badge, "lcmd": _lcmd, "coreset": _coreset,
     }[strategy]
-    idx = fn(um, fp, batch_size, np.random.default_rng(seed), **opts)
+    # BAIT's fast kernel operations start from the network's inputs (`PackedPoolKernel`)
+    extra = {"inputs": (pool, check_inputs(model, x_train, "x_train"))} if strategy == "bait" else {}
+    idx = fn(um, fp, batch_size, np.random.default_rng(seed), **opts, **extra)
     idx = np.asarray(idx, dtype=np.int64)
     assert len(np.unique(idx)) == batch_size, "a strategy returned repeated indices"
     return idx
@@ -242,8 +251,83 @@ def posterior_row_sq(um: UncertaintyModel, fp: Factors, vp: torch.Tensor, vt: to
     return row_sq
 
 
+class PackedPoolKernel:
+    """BAIT's row norms on an MLP (`posterior_row_sq`: the same numbers to float rounding, tested
+    equal) from the packed, transposed factors of the pool and the training set
+    (`components.uncertainty.packed_factors`, in the model's dtype: each layer's δ and [h; 1] are
+    contiguous row blocks and the ones row folds the bias term in).
+
+    Fast because each tile of the posterior kernel s k − vᵀv is built in one buffer with no
+    temporaries: it starts as the GEMM −v_sᵀ v_t, each hidden layer adds (δ_sᵀ δ_t) ⊙
+    ([h;1]_sᵀ [h;1]_t) (two GEMMs into reused buffers, one `addcmul_`), the output layer is
+    accumulated by its own GEMM (`addmm_`); the left side's rows carry the scale s (its δ rows,
+    and the output layer's [h; 1] rows as s·c), so there is no `+ 1` and no scaling pass; the
+    row and column sums of squares are `vecdot`s (no squared copy). About 7 passes over a tile
+    instead of ~20 and no allocation per tile: measured ~7–10% faster on the bench's 9,000 pool
+    (the rest is the GEMMs, which run near this core's GEMM rate at these shapes).
+
+    The greedy step's kernel column and matvec stay the plain ones: packed versions (one GEMM
+    for a column, two per layer for a matvec) measured 1.3× faster for the matvec but round
+    differently in float32, and on the bench's pool that changed picks between near-tied
+    candidates (there the float32 picks already differ from the float64 twin's: the tie is below
+    float32's resolution), so they were not kept."""
+
+    def __init__(self, um: UncertaintyModel, x_pool: torch.Tensor, x_train: torch.Tensor) -> None:
+        """`x_pool`, `x_train`: the checked pushes (`check_inputs`)."""
+        layers = mlp_layers(_split(um.model)[0])
+        assert layers is not None
+        self.height, self.blocks = packed_layout(layers)
+        self.scale, dt = um.scale, um.dtype
+        weights = augmented_weights(layers, dt)
+        z_pool, z_train = network_inputs(um.model, x_pool), network_inputs(um.model, x_train)
+        dev = z_pool.device
+        self.q = packed_factors(layers, weights, z_pool.to(dt), torch.empty(self.height, len(z_pool), dtype=dt, device=dev))
+        self.qt = packed_factors(layers, weights, z_train.to(dt),
+                                 torch.empty(self.height, len(z_train), dtype=dt, device=dev))
+        # the left side of the row norms' tiles, scaled, as rows (a tile's operand is a row block)
+        ql = self.q.clone()
+        for ds, hs, c in self.blocks:
+            if ds is None:
+                ql[hs] *= c * self.scale
+            else:
+                ql[ds] *= self.scale
+        self.ql = ql.t().contiguous()
+
+    def row_sq(self, vp: torch.Tensor, vt: torch.Tensor, tile: int = 512) -> torch.Tensor:
+        """`posterior_row_sq`: Σ_{u ∈ train ∪ pool} k_T(c, u)² per pool point, float64 (n_p,)."""
+        q, qt, ql, dt = self.q, self.qt, self.ql, self.q.dtype
+        n_p, n_t = q.shape[1], qt.shape[1]
+        nvp, vp_m, vt_m = -vp.t().to(dt).contiguous(), vp.to(dt), vt.to(dt)
+        row_sq = torch.zeros(n_p, dtype=torch.float64, device=q.device)
+        tiles = _blocks(n_p, tile)
+        buf = [torch.empty(tile, max(tile, n_t), dtype=dt, device=q.device) for _ in range(3)]
+
+        def posterior_tile(s: slice, right: torch.Tensor, v_right: torch.Tensor) -> torch.Tensor:
+            """s k(pool_s, right) − v_sᵀ v_right, in the first buffer."""
+            blk, t_d, t_h = (b[: s.stop - s.start, : right.shape[1]] for b in buf)
+            torch.mm(nvp[s], v_right, out=blk)
+            for ds, hs, _ in self.blocks:
+                if ds is None:
+                    blk.addmm_(ql[s, hs], right[hs])
+                else:
+                    blk.addcmul_(torch.mm(ql[s, ds], right[ds], out=t_d), torch.mm(ql[s, hs], right[hs], out=t_h))
+            return blk
+
+        with torch_threads(1 if q.device.type == "cpu" else 0):
+            for s in tiles:
+                blk = posterior_tile(s, qt, vt_m)
+                row_sq[s] += torch.linalg.vecdot(blk, blk, dim=1).double()
+            for a, s in enumerate(tiles):
+                for t in tiles[a:]:
+                    blk = posterior_tile(s, q[:, t], vp_m[:, t])
+                    row_sq[s] += torch.linalg.vecdot(blk, blk, dim=1).double()
+                    if t.start != s.start:
+                        row_sq[t] += torch.linalg.vecdot(blk, blk, dim=0).double()
+        return row_sq
+
+
 def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, mode: str = "forward_backward",
-          oversample: float = 2.0) -> np.ndarray:
+          oversample: float = 2.0, inputs: tuple[torch.Tensor, torch.Tensor] | None = None) -> np.ndarray:
     """Minimize Σ_{u ∈ train ∪ pool} k[train ∪ S](u, u) over batches S (see module docstring).
 
     With K = k_T (the train-posterior kernel) and the selected points' conditioning kept as
@@ -253,7 +337,8 @@ def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, m
     The one expensive quantity, ‖K(c, X)‖² for every candidate, is streamed over cache-sized
     tiles of the symmetric pool × pool kernel (computed once, upper triangle only, never
     stored); K(P, X) e is a matvec in the gradient space (`_kernel_matvec`), so the |P|×|X|
-    matrix is never held in memory.
+    matrix is never held in memory. `inputs`: the checked pool and training pushes, for the
+    fast row norms of an MLP (`PackedPoolKernel`); without, the plain `posterior_row_sq`.
     """
     n_p = n_rows(fp)
     ft = um.train_factors
@@ -264,8 +349,11 @@ def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, m
     vp = _whitened_pool(um, fp)  # float64 (n_t, n_p)
     vt = um.whitened(ft)
     vx = torch.cat([vt, vp], 1)
-    row_sq = posterior_row_sq(um, fp, vp, vt)
     var = _posterior_diag(um, fp)  # k_T(c, c) in float64
+    if inputs is not None and mlp_layers(_split(um.model)[0]) is not None:
+        row_sq = PackedPoolKernel(um, *inputs).row_sq(vp, vt)
+    else:
+        row_sq = posterior_row_sq(um, fp, vp, vt)
 
     def k_post_col(c: int) -> torch.Tensor:  # k_T(X, c), float64
         fc = take(fp, slice(c, c + 1))

@@ -161,3 +161,31 @@ def test_physics_model_only_allows_random():
     assert len(acq.select("random", model, np.zeros((0, 3)), up, 3)) == 3
     with pytest.raises(NoParametersError):
         acq.select("bait", model, push.sample(3, 1), up, 3)
+
+
+def test_packed_row_norms_are_the_plain_row_norms():
+    """The fast kernel (`PackedPoolKernel.row_sq`) against the readable `posterior_row_sq`, in float64
+    (so only rounding separates them) and in the float32 the selection runs in."""
+    from components.uncertainty import UncertaintyModel, check_inputs
+
+    for dtype, rtol in (("float64", 1e-10), ("float32", 5e-2)):
+        m = mdl.build_model("residual", (0.1, 0.2), mdl.ModelConfig(dtype=dtype), seed=3)
+        ut, up = push.sample(25, 7), push.sample(700, 8)
+        um = UncertaintyModel(m, ut, SIGMA)
+        fp = um.factors(up, "x_pool")
+        vp, vt = acq._whitened_pool(um, fp), um.whitened(um.train_factors)
+        plain = acq.posterior_row_sq(um, fp, vp, vt, tile=128)
+        fast = acq.PackedPoolKernel(um, check_inputs(m, up, "p"), check_inputs(m, ut, "t")).row_sq(vp, vt, tile=96)
+        np.testing.assert_allclose(fast.numpy(), plain.numpy(), rtol=rtol)
+
+
+def test_bait_picks_are_those_of_the_plain_path():
+    """The fast row norms do not change BAIT's picks: the same batch as the plain `posterior_row_sq`
+    path (select without the pushes), on a float32 model and a pool of several tiles."""
+    m = mdl.build_model("residual", (0.1636, 0.2138), seed=0)
+    ut, up = push.sample(40, 1), push.sample(1500, 2)
+    for mode in ("forward_backward", "forward"):
+        fast = acq.select("bait", m, ut, up, 8, mode=mode)
+        um = acq.UncertaintyModel(m, ut, SIGMA)
+        plain = acq._bait(um, um.factors(up, "x_pool"), 8, np.random.default_rng(0), mode=mode)
+        assert fast.tolist() == plain.tolist()
