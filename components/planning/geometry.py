@@ -225,6 +225,10 @@ def pose_checks(size_xy, table_half, obstacles: np.ndarray, margin: float, goal,
     cos, sin, hypot = math.cos, math.sin, math.hypot
     inside = [(0 if e[1] == "x" else 1, 1.0 if e[0] == "+" else -1.0) for e in contained]
     sx, sy = float(size_xy[0]), float(size_xy[1])
+    # the edges as four flags, so a check is a few comparisons (the planner calls this ~6 times a
+    # propagation, along the motion); ±1.0 · x is exact, so this is `sign * pos + half > lim`
+    px, mx, py, my = ("+x" in contained), ("-x" in contained), ("+y" in contained), ("-y" in contained)
+    any_x, any_y = px or mx, py or my
 
     def is_valid(x: float, y: float, yaw: float) -> bool:
         if abs(x) > hx or abs(y) > hy:
@@ -232,10 +236,13 @@ def pose_checks(size_xy, table_half, obstacles: np.ndarray, margin: float, goal,
         c, s = cos(yaw), sin(yaw)
         if inside:
             ac, as_ = abs(c), abs(s)
-            half = ((sx * ac + sy * as_) / 2, (sx * as_ + sy * ac) / 2)
-            pos, lim = (x, y), (hx, hy)
-            for a, sign in inside:
-                if sign * pos[a] + half[a] > lim[a]:
+            if any_x:
+                half_x = (sx * ac + sy * as_) / 2
+                if (px and x + half_x > hx) or (mx and -x + half_x > hx):
+                    return False
+            if any_y:
+                half_y = (sx * as_ + sy * ac) / 2
+                if (py and y + half_y > hy) or (my and -y + half_y > hy):
                     return False
         if obs:
             for ox, oy, reach in obs:

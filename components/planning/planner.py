@@ -121,12 +121,19 @@ class Planner:
         cache = self._cache(rng)
         hx, hy = task.table_half
 
+        wx, wy, pi = hx - -hx, hy - -hy, math.pi
+        random = rng.random
+
         def sample_state():
-            if p.goal_bias > 0 and rng.random() < p.goal_bias:
+            if p.goal_bias > 0 and random() < p.goal_bias:
                 g = task.sample_target(rng, start)
                 if g is not None:
                     return float(g[0]), float(g[1]), float(g[2])
-            return rng.uniform(-hx, hx), rng.uniform(-hy, hy), rng.uniform(-math.pi, math.pi)
+            # = rng.uniform(-hx, hx), rng.uniform(-hy, hy), rng.uniform(-π, π), bit for bit (numpy
+            # draws low + (high − low)·u from the same stream), at a fifth of the cost: numpy's
+            # scalar `uniform` was the largest Python cost of a propagation
+            ux, uy, ut = random(3).tolist()
+            return -hx + wx * ux, -hy + wy * uy, -pi + (pi - -pi) * ut
 
         valid_xy, goal_xy = geo.pose_checks(task.size_xy, task.table_half, task.obstacles,
                                             task.cfg.obstacle_margin, task.cfg.goal, task.contained)

@@ -70,6 +70,11 @@ class ControlCache:
         self._sides = np.zeros(0)  # their continuous side in [0, 4)
         self._effects = np.zeros((0, 3))
         self._motion = np.zeros((0, motion_checks, 3))  # per index: K relative poses (x, y, θ)
+        # the same as plain Python values, for the planner's per-propagation calls (numpy's
+        # scalar indexing and `tolist` per call cost more than the arithmetic they feed)
+        self._controls: list[tuple[float, float, float, int]] = []
+        self._motion_lists: list[list[list[float]]] = []
+        self._rod_lists: list[list[list[float]]] = []
         self._next = 0  # index of the next push to hand out
         self.model_time = 0.0  # seconds spent in model calls (effects and variance)
 
@@ -119,8 +124,14 @@ class ControlCache:
         self._effects = np.concatenate([self._effects, effects])
         motion = geo.motion_steps(effects, self.motion_checks)
         self._motion = np.concatenate([self._motion, motion])
+        start = len(self._controls)
+        self._controls.extend(zip(side.tolist(), pushes[:, 1].tolist(), pushes[:, 2].tolist(),
+                                  range(start, start + len(pushes))))
+        self._motion_lists.extend(motion.tolist())
         if self.rod is not None:
-            self._rod = np.concatenate([self._rod, self._rod_points(pushes, motion)])
+            rod = self._rod_points(pushes, motion)
+            self._rod = np.concatenate([self._rod, rod])
+            self._rod_lists.extend(rod.tolist())
 
     def _rod_points(self, pushes: np.ndarray, motion: np.ndarray) -> np.ndarray:
         """Rod centres (N, K + 2, 2) in the push's start frame: where its approach starts
@@ -141,21 +152,20 @@ class ControlCache:
     # --- use --------------------------------------------------------------------------------
     def draw(self) -> tuple[float, float, float, int]:
         """The next push as a planner control (side continuous, offset, distance, cache index)."""
-        if self._next >= len(self._sides):
+        if self._next >= len(self._controls):
             self._refill()
         i = self._next
         self._next += 1
-        p = self._pushes[i]
-        return float(self._sides[i]), float(p[1]), float(p[2]), i
+        return self._controls[i]
 
     def motion(self, index: int) -> list[list[float]]:
         """Relative poses (K × (x, y, θ)) along the push's predicted motion, the last its ΔT, as
         plain lists: the propagator's scalar arithmetic on them beats numpy for one push."""
-        return self._motion[index].tolist()
+        return self._motion_lists[index]
 
     def rod_path(self, index: int) -> list[list[float]]:
         """The rod centres along push `index` (start frame), as plain lists; needs `rod`."""
-        return self._rod[index].tolist()
+        return self._rod_lists[index]
 
     def push(self, index: int) -> np.ndarray:
         return self._pushes[index]

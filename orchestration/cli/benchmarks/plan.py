@@ -11,15 +11,26 @@ conditioned once for the model and its training set and reused for every problem
 is reported for both samplers (`model_share`), so the cost of active sampling is visible.
 The anytime rate is also given per CPU-second of the planning thread (`props_ratio_anytime_cpu`):
 on a shared machine wall seconds include the time the process waited for a core.
+
+The floor: the same OMPL SST on the same problems (the uniform planner's anytime searches, run
+again with every callback's returns recorded) with callbacks that only return those recorded
+values in order (`floor_run`): the search depends on nothing else, so it grows the same tree.
+Its propagations/s is what OMPL and the Python callbacks' crossing cost on their own; `fraction_of_floor` is uniform's anytime
+propagations/s over the floor's (1 would mean our per-propagation work — control draw, pose composition,
+validity along the motion, goal test — costs nothing), in wall and in CPU seconds.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+import itertools
 import json
 import os
 import statistics
 import time
+from typing import Any
 
 import numpy as np
 import torch
@@ -49,6 +60,67 @@ def _model(task, n: int, seed: int):
     model = models.build_model("residual", task.size_xy, seed=seed)
     models.fit(model, u, y, models.TrainingConfig(epochs=100), seed=seed)
     return model, u
+
+
+_CALLBACKS = ("is_valid", "propagate", "sample_control", "sample_state", "goal_distance")
+
+
+@contextlib.contextmanager
+def recorded_problems(out: list[tuple[Any, Any, dict[str, list]]]):
+    """Inside the block, every SST problem the planner solves records what each of its callbacks
+    returned, in call order: (problem, params, {callback: returns}) per problem, appended to
+    `out`. The planner
+    builds its problem inside `Planner.plan`, so the adapter's entry point is wrapped for the block."""
+    from components.planning import ompl_adapter as oa
+
+    real = oa.solve_sst
+
+    def recording(problem, params):
+        rec: dict[str, list] = {name: [] for name in _CALLBACKS}
+        out.append((problem, params, rec))
+
+        def wrap(name):
+            fn, log = getattr(problem, name), rec[name].append
+
+            def call(*a):
+                r = fn(*a)
+                log(r)
+                return r
+            return call
+        return real(dataclasses.replace(problem, **{name: wrap(name) for name in _CALLBACKS}), params)
+
+    oa.solve_sst = recording
+    try:
+        yield
+    finally:
+        oa.solve_sst = real
+
+
+def floor_run(problem, rec: dict[str, list], params) -> tuple[int, float, float, Any]:
+    """The same SST on the same problem with callbacks that only return, in order, what the real
+    callbacks returned (`recorded_problems`): OMPL's search depends on nothing else, so it grows
+    the same tree, with none of our per-propagation work. Returns the recorded propagations and
+    the wall and CPU seconds the replay took to reach the end of them (then it idles to the
+    time limit on the last values), and the replay's SSTResult."""
+    from components.planning import ompl_adapter as oa
+
+    done: list[tuple[float, float]] = []
+
+    def then_repeat(name):
+        last = rec[name][-1] if rec[name] else None
+        if name == "propagate":
+            done.append((time.perf_counter(), time.thread_time()))
+        while True:
+            yield last
+
+    its = {name: itertools.chain(rec[name], then_repeat(name)) for name in _CALLBACKS}
+    nv, pr, sc, ss, gd = (its[n].__next__ for n in _CALLBACKS)
+    replay = dataclasses.replace(problem, is_valid=lambda pose: nv(), propagate=lambda pose, i: pr(),
+                                 sample_control=sc, sample_state=ss, goal_distance=lambda pose: gd())
+    t, c = time.perf_counter(), time.thread_time()
+    res = oa.solve_sst(replay, params)
+    end_t, end_c = done[0] if done else (time.perf_counter(), time.thread_time())
+    return len(rec["propagate"]), end_t - t, end_c - c, res
 
 
 def run(args: argparse.Namespace) -> int:
@@ -96,6 +168,16 @@ def run(args: argparse.Namespace) -> int:
                 acc[name]["any_props"] += p.propagations
                 acc[name]["any_time"] += p.planning_time
                 acc[name]["any_model"] += p.model_time
+        # the floor: the uniform planner's anytime searches again, recorded, then replayed
+        records: list[tuple[Any, Any, dict[str, list]]] = []
+        with recorded_problems(records):
+            for i, s in enumerate(starts[:3]):
+                planners["uniform"].plan(s, problem_seed(args.seed, i), time_limit=args.anytime, mode="anytime")
+        f_props, f_wall, f_cpu = 0, 0.0, 0.0
+        for problem, params, rec in records:
+            n, w, c, _ = floor_run(problem, rec, params)
+            f_props, f_wall, f_cpu = f_props + n, f_wall + w, f_cpu + c
+        floor_wall, floor_cpu = f_props / f_wall, f_props / f_cpu
     nan = float("nan")
     rows = {name: {
         "props_per_s": r["props"] / r["solve"] if r["solve"] else nan,
@@ -112,6 +194,11 @@ def run(args: argparse.Namespace) -> int:
               "props_ratio_anytime": a["anytime_props_per_s"] / u["anytime_props_per_s"],
               "props_ratio_anytime_cpu": a["anytime_props_per_cpu_s"] / u["anytime_props_per_cpu_s"],
               "first_solution_ratio": a["median_first"] / u["median_first"]}
+    if args.anytime > 0:
+        ratios["floor_props_per_s"] = floor_wall
+        ratios["floor_props_per_cpu_s"] = floor_cpu
+        ratios["fraction_of_floor"] = u["anytime_props_per_s"] / floor_wall
+        ratios["fraction_of_floor_cpu"] = u["anytime_props_per_cpu_s"] / floor_cpu
     if args.json:
         print(json.dumps({"bench": "plan", "task": task.name, "problems": args.problems, "train_size": args.train_size,
                           "device": str(device), "load_average_1min": round(os.getloadavg()[0], 2),
@@ -128,4 +215,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"active/uniform: propagations/s ×{ratios['props_ratio_first']:.2f} (first), "
           f"×{ratios['props_ratio_anytime']:.2f} (anytime; ×{ratios['props_ratio_anytime_cpu']:.2f} per CPU-second); "
           f"median time to first solution ×{ratios['first_solution_ratio']:.2f}   (load {os.getloadavg()[0]:.2f})")
+    if "fraction_of_floor" in ratios:
+        print(f"floor (the same SST, callbacks that only return precomputed values): {ratios['floor_props_per_s']:.0f} "
+              f"propagations/s → uniform runs at {ratios['fraction_of_floor']:.0%} of it "
+              f"({ratios['fraction_of_floor_cpu']:.0%} per CPU-second)")
     return 0

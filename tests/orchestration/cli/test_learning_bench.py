@@ -98,6 +98,8 @@ def test_bench_plan_reports_both_samplers_and_their_ratios(capsys):
     assert u["anytime_props_per_s"] > 0 and a["anytime_props_per_s"] > 0
     assert 0 < res["props_ratio_anytime"] < math.inf and 0 < res["props_ratio_first"] < math.inf
     assert a["anytime_props_per_cpu_s"] > 0 and u["anytime_props_per_cpu_s"] > 0
+    # the floor (the same searches replayed with callbacks that only return recorded values) ran
+    assert res["floor_props_per_s"] > 0 and res["fraction_of_floor"] > 0 and res["fraction_of_floor_cpu"] > 0
     assert 0 <= a["solved"] <= 2 and 0 <= u["solved"] <= 2 and a["plan_variance"] > 0
     # what the ratio pays for: active sampling spends a larger share of planning in the model (the
     # variance of b candidates per control; seen 0.39 against 0.04) and its plans push where the
