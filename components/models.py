@@ -436,6 +436,171 @@ def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Ten
     return losses, plateau.lr
 
 
+def fit_seeds(models: list[PushModel], data: list[tuple[Any, Any]], seeds: list[int],
+              config: TrainingConfig | None = None) -> list[dict[str, Any]]:
+    """Train several models of one architecture at once, each on its own data with its own seed,
+    as one batched network: model s ends as `fit(models[s], *data[s], config, seeds[s])` would
+    leave it, bit for bit on this machine's CPU (tested), and gets the same history.
+
+    For the learning cells of one (object, model, strategy) that stand at the same round: their
+    networks have one shape and their training sets one size, so every step of all of them is one
+    batched GEMM per layer and direction (`bmm`) instead of one small GEMM per seed. A step of a
+    10k-parameter net on 20 samples is dispatch overhead, not arithmetic (`_fit_fused`), so S
+    seeds cost about one step's overhead instead of S. Each seed keeps its own minibatch order
+    (its own seeded permutation), its own initial weights, its own plateau schedule (Adam runs
+    once per group of seeds at the same learning rate, on their own moments) and its own loss.
+    Needs `fit`'s fused engine (push models of Linear/LeakyReLU layers) and equal training-set
+    sizes; a ValueError otherwise, before any training.
+    """
+    config = config or TrainingConfig()
+    if not (len(models) == len(data) == len(seeds)) or not models:
+        raise ValueError(f"fit_seeds needs one data set and one seed per model, got {len(models)} models, "
+                         f"{len(data)} data sets, {len(seeds)} seeds")
+    layer_lists = [mlp_layers(m.net) if isinstance(m, PushModel) else None for m in models]
+    if any(ls is None for ls in layer_lists):
+        raise ValueError("fit_seeds needs push models whose nets are Linear/LeakyReLU layers (fit's fused engine)")
+    lists = cast(list[list[tuple[nn.Linear, float | None]]], layer_lists)
+    shape = [(lin.out_features, lin.in_features, slope) for lin, slope in lists[0]]
+    if any([(lin.out_features, lin.in_features, slope) for lin, slope in ls] != shape for ls in lists):
+        raise ValueError("fit_seeds needs models of one architecture (the same layers and activations)")
+    checked = []
+    for u, y in data:
+        u64 = check_pushes(u)
+        checked.append((u64, check_effects(y, len(u64))))
+    sizes = {len(u64) for u64, _ in checked}
+    if len(sizes) != 1 or 0 in sizes:
+        raise ValueError(f"fit_seeds needs non-empty training sets of one size, got sizes {sorted(sizes)}")
+    params = [p for p in models[0].parameters() if p.requires_grad]
+    dtype, dev = params[0].dtype, params[0].device
+    if any(p.dtype != dtype or p.device != dev for m in models for p in m.parameters()):
+        raise ValueError("fit_seeds needs models of one dtype on one device")
+    t0 = time.perf_counter()
+    xs, targets = [], []
+    with torch.no_grad():
+        for m, (u64, y64) in zip(models, checked):
+            ut = torch.as_tensor(u64, dtype=dtype, device=dev)
+            xs.append(m.features(ut))
+            targets.append(torch.as_tensor(y64, dtype=dtype, device=dev) - m.base(ut))  # pred − y = net − (y − base)
+    for m in models:
+        m.train()
+    with torch_threads(1):
+        losses, lrs = _fit_fused_seeds(lists, torch.stack(xs), torch.stack(targets), config, [int(s) for s in seeds])
+    for m in models:
+        m.eval()
+    seconds = time.perf_counter() - t0
+    return [{"loss": loss, "lr": lr, "seconds": seconds, "epochs": config.epochs, "engine": "fused-seeds",
+             "seeds_fitted_together": len(models)} for loss, lr in zip(losses, lrs)]
+
+
+def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x: torch.Tensor, target: torch.Tensor,
+                     config: TrainingConfig, seeds: list[int]) -> tuple[list[list[float]], list[float]]:
+    """`_fit_fused` for S networks at once: x (S, n, d) features, target (S, n, 3) = y − base.
+    The same operations as `_fit_fused` with a leading seed dimension (mm → bmm, addmm → baddbmm),
+    each seed's parameters one flat row laid out as `_fit_fused`'s vector (each layer's [W | b]
+    of all seeds a strided (S, out, in + 1) view), so Adam runs on the same vectors, and every
+    seed's block of every buffer starts 64-byte aligned as a tensor of its own does (`per_seed`).
+    MKL rounds the small GEMMs of the 3-wide output layer differently at other alignments, and
+    bmm writes a padded output through a contiguous temporary (unaligned seed blocks), so that
+    layer's forward and weight gradient run per seed (2(S − 1) more small calls a step; the
+    hidden layers' blocks are multiples of 16 values, aligned either way). So each seed's
+    arithmetic is its single fit's, bit for bit (tested). Loss sums and the plateau schedule are
+    per seed, in the same order as `_fit_fused`."""
+    n_seeds, n = x.shape[0], x.shape[1]
+    dtype, dev = x.dtype, x.device
+    layers0 = layer_lists[0]
+    slopes = [s for _, s in layers0]
+    shapes = [(lin.out_features, lin.in_features + 1) for lin, _ in layers0]
+    sizes = [o * i for o, i in shapes]
+    def per_seed(*tail: int) -> torch.Tensor:
+        """An (S, *tail) buffer whose seed blocks each start 64-byte aligned, as a tensor of its
+        own does: MKL's GEMMs round some of these small shapes differently at other alignments."""
+        m = math.prod(tail)
+        return torch.zeros(n_seeds, -(-m // 16) * 16, dtype=dtype, device=dev)[:, :m].view(n_seeds, *tail)
+
+    # each seed's parameters one flat row, laid out as `_fit_fused` lays out its vector
+    flat, grad, m1, m2 = (per_seed(sum(sizes)) for _ in range(4))
+    for row, ls in zip(flat, layer_lists):
+        row.copy_(torch.cat([torch.cat([lin.weight.detach(), lin.bias.detach()[:, None]], 1).reshape(-1) for lin, _ in ls]))
+    Wa = [v.view(n_seeds, *sh) for v, sh in zip(torch.split(flat, sizes, dim=1), shapes)]  # (S, out, in + 1)
+    gWa = [v.view(n_seeds, *sh) for v, sh in zip(torch.split(grad, sizes, dim=1), shapes)]
+    W = [w[:, :, :-1] for w in Wa]
+    step_t = torch.zeros((), dtype=torch.float32, device=dev)
+    wd, w_o = config.weight_decay, config.w_o
+    gens = [torch.Generator().manual_seed(s) for s in seeds]
+    plateaus = [_Plateau(config.lr, config.plateau_patience, config.plateau_factor) for _ in seeds]
+    bs = min(config.batch_size, n)
+    x_aug = torch.cat([x, torch.ones(n_seeds, n, 1, dtype=dtype, device=dev)], 2)
+    xs_buf, ts_buf = per_seed(*x_aug.shape[1:]), per_seed(*target.shape[1:])
+
+    def buffers(k: int) -> dict[str, Any]:
+        hidden = [per_seed(k, lin.in_features + 1).fill_(1.0) for lin, _ in layers0[1:]]
+        pre = [per_seed(k, lin.out_features) for lin, _ in layers0]
+        g = per_seed(k, 3)
+        out = pre[-1]
+        return {"hidden": hidden, "hidden_out": [h[:, :, :-1] for h in hidden], "pre": pre, "g": g,
+                "d0": out[:, :, 0], "d1": out[:, :, 1], "d2": out[:, :, 2], "d01": out[:, :, :2],
+                "g01": g[:, :, :2], "g2": g[:, :, 2]}
+    bufs = {k: buffers(k) for k in {bs, n % bs or bs}}
+    r_all, th_all = per_seed(n), per_seed(n)
+    losses: list[list[float]] = [[] for _ in seeds]
+    last = len(layers0) - 1
+    two_pi = 2 * math.pi
+    with torch.no_grad():
+        for _ in range(config.epochs):
+            for s, gen in enumerate(gens):  # each seed's own minibatch order
+                perm = torch.randperm(n, generator=gen).to(dev)
+                torch.index_select(x_aug[s], 0, perm, out=xs_buf[s])
+                torch.index_select(target[s], 0, perm, out=ts_buf[s])
+            xs, ts = xs_buf.split(bs, dim=1), ts_buf.split(bs, dim=1)
+            rs, ths = r_all.split(bs, dim=1), th_all.split(bs, dim=1)
+            # Adam once per group of seeds at one learning rate (all of them until schedules part)
+            groups: dict[float, list[int]] = {}
+            for s, pl in enumerate(plateaus):
+                groups.setdefault(pl.lr, []).append(s)
+            for xb, tb, rb, thb in zip(xs, ts, rs, ths):
+                k = xb.shape[1]
+                buf = bufs[k]
+                pre, hidden_out, g = buf["pre"], buf["hidden_out"], buf["g"]
+                acts = [xb, *buf["hidden"]]
+                for i, sl in enumerate(slopes):
+                    if i == last:  # the 3-wide output layer per seed (see the docstring)
+                        for s in range(n_seeds):
+                            torch.mm(acts[i][s], Wa[i][s].t(), out=pre[i][s])
+                    else:
+                        torch.bmm(acts[i], Wa[i].transpose(1, 2), out=pre[i])
+                    if sl is not None:
+                        torch._C._nn.leaky_relu(pre[i], sl, out=hidden_out[i])
+                pre[last].sub_(tb)
+                torch.hypot(buf["d0"], buf["d1"], out=rb)
+                torch.add(buf["d2"], math.pi, out=thb).remainder_(two_pi).sub_(math.pi)
+                torch.nn.functional.normalize(buf["d01"], dim=2, eps=1e-30, out=buf["g01"])
+                torch.sign(thb, out=buf["g2"]).mul_(w_o)
+                gi = g
+                for i in range(last, -1, -1):
+                    if i == last:
+                        for s in range(n_seeds):
+                            torch.addmm(gWa[i][s], gi[s].t(), acts[i][s], beta=0, alpha=1.0 / k, out=gWa[i][s])
+                    else:
+                        torch.baddbmm(gWa[i], gi.transpose(1, 2), acts[i], beta=0, alpha=1.0 / k, out=gWa[i])
+                    if i > 0:
+                        gi = torch.ops.aten.leaky_relu_backward(torch.bmm(gi, W[i]), pre[i - 1], slopes[i - 1], False)
+                if wd:
+                    grad.add_(flat, alpha=wd)
+                step_t += 1
+                for lr, members in groups.items():  # per seed's flat vector, as `_fit_fused` (same rounding)
+                    torch._fused_adam_([flat[s] for s in members], [grad[s] for s in members], [m1[s] for s in members],
+                                       [m2[s] for s in members], [], [step_t] * len(members), lr=lr, beta1=0.9,
+                                       beta2=0.999, weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
+            for s, pl in enumerate(plateaus):
+                losses[s].append(float(r_all[s].sum() + w_o * th_all[s].abs().sum()) / n)
+                pl.step(losses[s][-1])
+        for s, ls in enumerate(layer_lists):
+            for (lin, _), wa in zip(ls, Wa):
+                lin.weight.copy_(wa[s, :, :-1])
+                lin.bias.copy_(wa[s, :, -1])
+    return losses, [pl.lr for pl in plateaus]
+
+
 @torch.no_grad()
 def predict(model: nn.Module, u: Any, batch: int = 65536) -> torch.Tensor:
     """ΔT (N, 3) for canonical pushes u, without gradients, in batches (any N)."""

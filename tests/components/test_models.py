@@ -135,3 +135,40 @@ def test_predict_in_batches_equals_one_batch(synthetic):
     u, _ = synthetic(50)
     m = mdl.build_model("residual", synthetic.size_xy)
     torch.testing.assert_close(mdl.predict(m, u, batch=7), mdl.predict(m, u))
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_seeds_fitted_together_end_as_each_fitted_alone(synthetic, dtype):
+    """`fit_seeds`: one batched network over the seeds, each seed with its own data, init and
+    minibatch order, ends with exactly the weights and losses of its own `fit` (the same
+    operations on the same layout, so the same rounding); a partial last minibatch, and a
+    learning rate high enough and a patience short enough that the seeds' plateau schedules
+    part, so Adam also runs per group of seeds."""
+    cfg = mdl.TrainingConfig(epochs=12, batch_size=7, plateau_patience=0, lr=0.05)
+    data = [synthetic(30, seed=i) for i in range(3)]
+    seeds = [5, 1, 9]
+
+    def fresh(s):
+        return mdl.build_model("residual", synthetic.size_xy, mdl.ModelConfig(dtype=dtype), seed=s)
+
+    alone = [fresh(s) for s in seeds]
+    hist_alone = [mdl.fit(m, u, y, cfg, seed=s) for m, (u, y), s in zip(alone, data, seeds)]
+    together = [fresh(s) for s in seeds]
+    hist = mdl.fit_seeds(together, data, seeds, cfg)
+    assert len({h["lr"] for h in hist_alone}) > 1  # the schedules parted
+    for a, t, ha, ht in zip(alone, together, hist_alone, hist):
+        assert ht["loss"] == ha["loss"] and ht["lr"] == ha["lr"]
+        for pa, pt in zip(a.parameters(), t.parameters()):
+            assert torch.equal(pt, pa)
+
+
+def test_fit_seeds_refuses_what_it_cannot_batch(synthetic):
+    u, y = synthetic(20)
+    m = [mdl.build_model("residual", synthetic.size_xy, seed=s) for s in range(2)]
+    with pytest.raises(ValueError, match="one size"):
+        mdl.fit_seeds(m, [(u, y), (u[:10], y[:10])], [0, 1])
+    with pytest.raises(ValueError, match="one data set and one seed per model"):
+        mdl.fit_seeds(m, [(u, y)], [0, 1])
+    other = mdl.build_model("residual", synthetic.size_xy, mdl.ModelConfig(hidden=[8]), seed=0)
+    with pytest.raises(ValueError, match="one architecture"):
+        mdl.fit_seeds([m[0], other], [(u, y), (u, y)], [0, 1])

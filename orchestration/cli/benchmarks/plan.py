@@ -197,8 +197,8 @@ def run(args: argparse.Namespace) -> int:
     if args.anytime > 0:
         ratios["floor_props_per_s"] = floor_wall
         ratios["floor_props_per_cpu_s"] = floor_cpu
-        ratios["fraction_of_floor"] = u["anytime_props_per_s"] / floor_wall
-        ratios["fraction_of_floor_cpu"] = u["anytime_props_per_cpu_s"] / floor_cpu
+        ratios["fraction_of_floor"] = float(u["anytime_props_per_s"]) / floor_wall  # type: ignore[arg-type]
+        ratios["fraction_of_floor_cpu"] = float(u["anytime_props_per_cpu_s"]) / floor_cpu  # type: ignore[arg-type]
     if args.json:
         print(json.dumps({"bench": "plan", "task": task.name, "problems": args.problems, "train_size": args.train_size,
                           "device": str(device), "load_average_1min": round(os.getloadavg()[0], 2),

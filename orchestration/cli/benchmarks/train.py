@@ -7,7 +7,12 @@ epochs, plateau schedule, SE(2) loss) on 100 pushes, three ways in the same proc
   fused     `models.fit` default: hand-written backward and one Adam update on a flat
             parameter vector.
 Reports seconds and the final training loss of each (the same algorithm, so similar losses), and
-the untrained model's loss they all start from."""
+the untrained model's loss they all start from.
+Then training fused across seeds: `--seeds` fits (each its own seed, init and data set of the
+same size, as the learning cells of one (object, model, strategy) at one round have) one by one
+with `models.fit`, against `models.fit_seeds` training them as one batched network, in the same
+process: the seconds of both, the speedup, and the largest difference between a seed's weights
+fitted together and alone (float rounding)."""
 
 from __future__ import annotations
 
@@ -20,7 +25,7 @@ import numpy as np
 import torch
 
 from components import push
-from components.models import ModelConfig, TrainingConfig, build_model, fit
+from components.models import ModelConfig, TrainingConfig, build_model, fit, fit_seeds
 from components.physics import push_physics
 from components.se2 import se2_error
 from orchestration.cli.benchmarks._limits import add_object_arg, object_size
@@ -35,6 +40,8 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, default=1, help="torch threads (small nets run best on one)")
     p.add_argument("--noise-seeds", type=int, default=3,
                    help="extra fused fits with other seeds: the spread of the final loss, the noise it is judged in")
+    p.add_argument("--seeds", type=int, default=5,
+                   help="seeds fitted one by one and then together as one batched network (default 5; 0 skips)")
     p.add_argument("--device", default="cpu", help="torch device of the fit engines, e.g. cpu or cuda (default cpu)")
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.set_defaults(func=run)
@@ -58,6 +65,35 @@ def dataloader_fit(model, u: np.ndarray, y: np.ndarray, cfg: TrainingConfig, see
             total += loss.item() * len(ub)
         sched.step(total / len(ut))
     return time.perf_counter() - t, total / len(ut)
+
+
+def seeds_fused(args: argparse.Namespace, size: tuple[float, float], cfg: TrainingConfig,
+                device: torch.device) -> dict:
+    """`--seeds` fits one by one (`fit`) against the same fits together (`fit_seeds`)."""
+    data = []
+    for s in range(args.seeds):
+        u = push.sample(args.pushes, 1000 + s)
+        y = push_physics(torch.as_tensor(u), size, c_ratio=0.03).numpy()
+        data.append((u, y + np.random.default_rng(1000 + s).normal(0, 0.002, y.shape)))
+    seeds = list(range(args.seeds))
+
+    def fresh() -> list:
+        return [build_model(args.model, size, ModelConfig(), seed=s).to(device) for s in seeds]
+
+    alone = fresh()
+    t = time.perf_counter()
+    for m, (u, y), s in zip(alone, data, seeds):
+        fit(m, u, y, cfg, seed=s)
+    one_by_one = time.perf_counter() - t
+    together = fresh()
+    t = time.perf_counter()
+    fit_seeds(together, data, seeds, cfg)
+    fused = time.perf_counter() - t
+    diff = max(float((pa - pt).abs().max()) for a, b in zip(alone, together)
+               for pa, pt in zip(a.parameters(), b.parameters()))
+    return {"seeds": args.seeds, "seeds_one_by_one_s": round(one_by_one, 3), "seeds_fused_s": round(fused, 3),
+            "seeds_speedup": round(one_by_one / fused, 2), "seeds_max_weight_difference": diff,
+            "seeds_load_average_1min": round(os.getloadavg()[0], 2)}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
              for s in range(1, 1 + max(0, args.noise_seeds))]
     losses = noise + [res["fused_final_loss"]]
     res["fused_final_loss_range_over_seeds"] = [min(losses), max(losses)]
+    if args.seeds > 0:
+        res.update(seeds_fused(args, size, cfg, device))
     if args.json:
         print(json.dumps(res))
     else:
@@ -107,4 +145,8 @@ def run(args: argparse.Namespace) -> int:
         lo, hi = res["fused_final_loss_range_over_seeds"]
         print(f"  final loss of the fused fit over {len(losses)} seeds: {lo:.5f} … {hi:.5f} (the noise)   "
               f"load {res['load_average_1min']}")
+        if args.seeds > 0:
+            print(f"  {args.seeds} seeds, each its own data: one by one {res['seeds_one_by_one_s']:7.2f} s, together as one "
+                  f"batched network {res['seeds_fused_s']:7.2f} s → {res['seeds_speedup']}×; largest weight difference "
+                  f"{res['seeds_max_weight_difference']:.1e} (float rounding)   load {res['seeds_load_average_1min']}")
     return 0

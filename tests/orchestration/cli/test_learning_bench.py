@@ -60,6 +60,8 @@ def test_bench_train_all_three_loops_learn(capsys):
     assert max(losses) < 2 * min(losses)
     lo, hi = res["fused_final_loss_range_over_seeds"]
     assert 0 < lo <= res["fused_final_loss"] <= hi
+    # the seeds fitted together as one batched network end where each fitted alone does
+    assert res["seeds"] == 5 and res["seeds_max_weight_difference"] == 0.0 and res["seeds_fused_s"] > 0
 
 
 def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
