@@ -89,7 +89,7 @@ def seeds_fused(args: argparse.Namespace, size: tuple[float, float], cfg: Traini
     t = time.perf_counter()
     fit_seeds(together, data, seeds, cfg)
     fused = time.perf_counter() - t
-    diff = max(float((pa - pt).abs().max()) for a, b in zip(alone, together)
+    diff = max(float((pa - pt).detach().abs().max()) for a, b in zip(alone, together)
                for pa, pt in zip(a.parameters(), b.parameters()))
     return {"seeds": args.seeds, "seeds_one_by_one_s": round(one_by_one, 3), "seeds_fused_s": round(fused, 3),
             "seeds_speedup": round(one_by_one / fused, 2), "seeds_max_weight_difference": diff,
