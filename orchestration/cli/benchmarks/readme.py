@@ -60,6 +60,15 @@ def _cpu(r: dict[str, Any], key: str, to_ms: float) -> str:
             f"{r.get('limit_cpu_ms', r.get('limit_cpu_s', 0) * 1000):.1f} ms timed alike: {r['fraction_of_limit_cpu']:.0%})")
 
 
+def _floor(r: dict[str, Any]) -> str:
+    """Uniform's rate against the floor (the same searches replayed with callbacks that only return
+    recorded values), where the bench measured it."""
+    if "fraction_of_floor" not in r:
+        return ""
+    return (f"; uniform runs at {r['fraction_of_floor']:.0%} of the floor's {r['floor_props_per_s']:.0f} "
+            f"propagations/s ({r['fraction_of_floor_cpu']:.0%} per CPU-second)")
+
+
 def row(r: dict[str, Any]) -> str:
     """One table row, `| command | result |`, from one bench's JSON."""
     name = r["bench"]
@@ -90,7 +99,7 @@ def row(r: dict[str, Any]) -> str:
                 f"time to first solution ×{r['first_solution_ratio']:.2f} ({a['median_first'] * 1000:.0f} vs "
                 f"{u['median_first'] * 1000:.0f} ms median), plan pushes' mean variance {a['plan_variance']:.1e} vs "
                 f"{u['plan_variance']:.1e}; model calls {a['model_share_anytime']:.0%} of active's anytime planning "
-                f"time vs {u['model_share_anytime']:.0%} of uniform's; {load}")
+                f"time vs {u['model_share_anytime']:.0%} of uniform's{_floor(r)}; {load}")
     else:
         raise ValueError(f"not a bench this table has a row for: {name!r}")
     return f"| `activepusher bench {name}` | {text.rstrip('; ')} |"
