@@ -262,8 +262,8 @@ class PackedPoolKernel:
     ([h;1]_sᵀ [h;1]_t) (two GEMMs into reused buffers, one `addcmul_`), the output layer is
     accumulated by its own GEMM (`addmm_`); the left side's rows carry the scale s (its δ rows,
     and the output layer's [h; 1] rows as s·c), so there is no `+ 1` and no scaling pass; the
-    row and column sums of squares are `vecdot`s (no squared copy). About 7 passes over a tile
-    instead of ~20 and no allocation per tile: measured ~7–10% faster on the bench's 9,000 pool
+    row and column sums of squares are `vecdot`s. About 7 passes over a tile instead of ~20 and
+    no allocation per tile other than vecdot's product: measured ~7–10% faster on the bench's 9,000 pool
     (the rest is the GEMMs, which run near this core's GEMM rate at these shapes).
 
     The greedy step's kernel column and matvec stay the plain ones: packed versions (one GEMM

@@ -340,7 +340,9 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
       * the scale and the whitening are one precomputed matrix w_t = s L⁻¹: V = w_t K_Tq,
         var = s k(q,q) − ‖V‖²;
       * the prior diagonal k(q, q) = Σ_l ‖δ_l‖² ‖[h_l, 1]‖² and ‖V‖² are column dot products
-        (`vecdot`: one read, no squared copy);
+        (`vecdot`; it forms the product and sums it, ~10% of the time in float32 — measured the
+        fastest of vecdot, mul-and-sum and the squared `vector_norm`, which is 14× slower along
+        dim 0);
       * on CPU it runs on one intra-op thread (`components.threads.torch_threads`): each of its
         ~60 small ops per chunk ends in a thread barrier, and on this shared 2-core host a barrier
         costs a scheduler slice whenever the sibling thread is descheduled — measured 8× slower
