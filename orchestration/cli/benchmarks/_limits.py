@@ -6,8 +6,9 @@ at the machine's dense matmul (GEMM) rate, and it needs its compulsory bytes (ea
 once from memory, each result written once) at the machine's memory bandwidth; it cannot take
 less than the larger of the two. The computation's limit is the sum over its phases. Both rates
 are measured in the same process as the timed code, with the same torch thread count, so the
-fraction (limit ÷ our time) holds on any machine. The rates are the best of several tries, so on
-a busy machine the limit errs low and the fraction errs low (never flattering). On a shared
+fraction (limit ÷ our time) holds on any machine. A rate measured in a busy moment is too low
+and makes the limit too long, which flatters the fraction; so the rates are the best of several
+tries, and of a measurement before and one after the timed code (`Rates.best`). On a shared
 machine wall time includes the slices the process waited for a core: a one-thread computation
 can also be timed, with its rates, in the thread's CPU seconds (`clock=time.thread_time`), which
 that waiting does not inflate.
@@ -102,6 +103,13 @@ class Rates:
     @classmethod
     def measure(cls, dtype: torch.dtype, device: torch.device, clock: Clock = time.perf_counter) -> Rates:
         return cls(matmul_gflops(dtype, device, clock=clock), memory_gbps(device, clock=clock), torch.get_num_threads())
+
+    def best(self, other: Rates | None) -> Rates:
+        """The faster of two measurements of each rate (e.g. before and after the timed code: a
+        busy machine's load drifts, and a rate measured in a busy moment would flatter us)."""
+        if other is None:
+            return self
+        return Rates(max(self.gflops, other.gflops), max(self.gbps, other.gbps), self.threads)
 
 
 def roofline(phases: list[Phase], rates: Rates) -> dict[str, Any]:

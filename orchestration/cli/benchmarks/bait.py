@@ -99,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     model = build_model(args.model, object_size(args.object), ModelConfig(), seed=0).to(device)
     u_train, u_pool = push.sample(args.train, 1), push.sample(args.pool, 2)
+    one_thread = device.type == "cpu" and torch.get_num_threads() == 1
+    early = Rates.measure(torch.float32, device)  # the rates before the timing, too (`Rates.best`)
+    early_cpu = Rates.measure(torch.float32, device, time.thread_time) if one_thread else None
     fb_cpu: list[float] = []
     fb_s, idx = _median_s(lambda: select("bait", model, u_train, u_pool, args.batch), args.repeats, fb_cpu)
     f_s, idx_f = _median_s(lambda: select("bait", model, u_train, u_pool, args.batch, mode="forward"), args.repeats)
@@ -118,11 +121,11 @@ def run(args: argparse.Namespace) -> int:
     n_sel = min(args.pool, int(round(2.0 * args.batch)))
     phases = bait_phases(model, args.train, args.pool, n_sel)
     flops = sum(ph.flops for ph in phases)
-    rates = Rates.measure(torch.float32, device)
+    rates = Rates.measure(torch.float32, device).best(early)
     roof = roofline(phases, rates)
     limit_s = roof["limit_s"]
-    one_thread = device.type == "cpu" and torch.get_num_threads() == 1
-    cpu_limit_s = roofline(phases, Rates.measure(torch.float32, device, time.thread_time))["limit_s"] if one_thread else None
+    cpu_limit_s = (roofline(phases, Rates.measure(torch.float32, device, time.thread_time).best(early_cpu))["limit_s"]
+                   if one_thread else None)
     rng = np.random.default_rng(0)
     rand_obj = float(np.mean([objective(rng.choice(args.pool, args.batch, replace=False)) for _ in range(5)]))
     res = {"bench": "bait",

@@ -121,6 +121,10 @@ def run(args: argparse.Namespace) -> int:
     queries = [u_query] + [push.sample(args.candidates, 100 + i) for i in range(args.repeats)]
     base_queries = queries[: args.baseline_repeats + 1]
 
+    kernel_threads = 1 if device.type == "cpu" else torch.get_num_threads()
+    with torch_threads(kernel_threads if device.type == "cpu" else 0):  # the rates before the timing, too
+        early = Rates.measure(torch.float64, device)
+        early_cpu = Rates.measure(torch.float64, device, time.thread_time) if kernel_threads == 1 else None
     sync(device)
     t = time.perf_counter()
     fast = UncertaintyModel(model, u_train)
@@ -151,11 +155,10 @@ def run(args: argparse.Namespace) -> int:
     flops = variance_flops(layers, args.train)
     total_flops = sum(flops.values()) * args.candidates
     phases = variance_phases(layers, args.train, args.candidates)
-    kernel_threads = 1 if device.type == "cpu" else torch.get_num_threads()
     with torch_threads(kernel_threads if device.type == "cpu" else 0):
-        rates = Rates.measure(torch.float64, device)
+        rates = Rates.measure(torch.float64, device).best(early)
         rate32 = matmul_gflops(torch.float32, device)
-        cpu_rates = Rates.measure(torch.float64, device, time.thread_time) if kernel_threads == 1 else None
+        cpu_rates = Rates.measure(torch.float64, device, time.thread_time).best(early_cpu) if kernel_threads == 1 else None
     roof = roofline(phases, rates)
     limit_ms = 1000 * roof["limit_s"]
     limit32_ms = 1000 * roofline(phases, Rates(rate32, rates.gbps, rates.threads))["limit_s"]  # float64 bytes still
