@@ -11,7 +11,8 @@ and makes the limit too long, which flatters the fraction; so the rates are the 
 tries, and of a measurement before and one after the timed code (`Rates.best`). On a shared
 machine wall time includes the slices the process waited for a core: a one-thread computation
 can also be timed, with its rates, in the thread's CPU seconds (`clock=time.thread_time`), which
-that waiting does not inflate.
+that waiting does not inflate, and call by call against a rate measured just before each call
+(`paired_fraction`), which the load's drift does not skew.
 """
 
 from __future__ import annotations
@@ -125,3 +126,18 @@ def roofline(phases: list[Phase], rates: Rates) -> dict[str, Any]:
         total += max(compute, memory)
     return {"limit_s": total, "phases": per, "gemm_gflops": round(rates.gflops, 1),
             "memory_gbps": round(rates.gbps, 1), "rate_threads": rates.threads}
+
+
+def paired_fraction(calls: list[Callable[[], Any]], phases: list[Phase], dtype: torch.dtype, device: torch.device,
+                    gbps: float) -> float:
+    """Median over `calls` of limit ÷ time, each call timed in this thread's CPU seconds right
+    after a GEMM-rate measurement timed alike, so each call is judged against the machine as it
+    was at that moment (on a shared machine the rate drifts within seconds; one thread only).
+    The bandwidth is the best measured (`gbps`), the memory-bound phases being small here."""
+    fractions = []
+    for call in calls:
+        rate = matmul_gflops(dtype, device, repeats=2, clock=time.thread_time)
+        c = time.thread_time()
+        call()
+        fractions.append(roofline(phases, Rates(rate, gbps, 1))["limit_s"] / max(time.thread_time() - c, 1e-9))
+    return float(sorted(fractions)[len(fractions) // 2])

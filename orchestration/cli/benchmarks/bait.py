@@ -12,7 +12,8 @@ factor width + |T|) FLOPs each) and the greedy steps (per step one kernel column
 matvec in gradient space, 2·(|P| + |X|)·parameters, each a pass over the pool's factors, which
 do not fit in cache). On one thread the selection is also timed in CPU seconds against rates
 timed alike (`fraction_of_limit_cpu`: what waiting for a core on a shared machine does not
-inflate)."""
+inflate), and call by call against a GEMM rate measured just before each call
+(`fraction_of_limit_paired`)."""
 
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ from components import push
 from components.acquisition import select
 from components.models import ModelConfig, build_model, mlp_layers
 from components.uncertainty import UncertaintyModel, packed_layout, variance_flops
-from orchestration.cli.benchmarks._limits import Phase, Rates, add_object_arg, object_size, roofline
+from orchestration.cli.benchmarks._limits import Phase, Rates, add_object_arg, object_size, paired_fraction, roofline
 
 
 def register(targets: argparse._SubParsersAction) -> None:
@@ -124,8 +125,10 @@ def run(args: argparse.Namespace) -> int:
     rates = Rates.measure(torch.float32, device).best(early)
     roof = roofline(phases, rates)
     limit_s = roof["limit_s"]
-    cpu_limit_s = (roofline(phases, Rates.measure(torch.float32, device, time.thread_time).best(early_cpu))["limit_s"]
-                   if one_thread else None)
+    cpu_rates = Rates.measure(torch.float32, device, time.thread_time).best(early_cpu) if one_thread else None
+    cpu_limit_s = roofline(phases, cpu_rates)["limit_s"] if cpu_rates is not None else None
+    paired = (paired_fraction([lambda: select("bait", model, u_train, u_pool, args.batch)] * args.repeats, phases,
+                              torch.float32, device, cpu_rates.gbps) if cpu_rates is not None else 0.0)
     rng = np.random.default_rng(0)
     rand_obj = float(np.mean([objective(rng.choice(args.pool, args.batch, replace=False)) for _ in range(5)]))
     res = {"bench": "bait",
@@ -138,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
         "limit_s": round(limit_s, 3), "fraction_of_limit": round(limit_s / fb_s, 4), "device": str(device),
         **({} if cpu_limit_s is None else {
             "bait_forward_backward_cpu_s": round(fb_cpu[0], 3), "limit_cpu_s": round(cpu_limit_s, 3),
-            "fraction_of_limit_cpu": round(cpu_limit_s / fb_cpu[0], 4)}),
+            "fraction_of_limit_cpu": round(cpu_limit_s / fb_cpu[0], 4), "fraction_of_limit_paired": round(paired, 4)}),
         "picks_forward_backward": [int(i) for i in idx],
         "load_average_1min": round(os.getloadavg()[0], 2),
         "objective_before": objective(np.zeros(0, dtype=np.int64)),
@@ -162,7 +165,8 @@ def run(args: argparse.Namespace) -> int:
                   f"{ph['memory_ms']:8.1f} ms | {ph['bound']}-bound")
         if cpu_limit_s is not None:
             print(f"  in this thread's CPU time (what waiting for a core does not inflate): {fb_cpu[0]:.3f} s against "
-                  f"a limit of {cpu_limit_s:.3f} s → {res['fraction_of_limit_cpu']:.0%}")
+                  f"a limit of {cpu_limit_s:.3f} s → {res['fraction_of_limit_cpu']:.0%}; call by call against the rate "
+                  f"just before each: {res['fraction_of_limit_paired']:.0%}")
         print(f"  naive greedy (exact objective per candidate, extrapolated) {naive_total:8.1f} s  "
               f"→ {res['speedup_vs_naive']}× slower than forward-backward")
         print(f"  total posterior variance over train ∪ pool: before {res['objective_before']:.4f}, "

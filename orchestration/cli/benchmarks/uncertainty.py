@@ -42,6 +42,7 @@ from orchestration.cli.benchmarks._limits import (
     add_object_arg,
     matmul_gflops,
     object_size,
+    paired_fraction,
     roofline,
     sync,
 )
@@ -159,6 +160,11 @@ def run(args: argparse.Namespace) -> int:
         rates = Rates.measure(torch.float64, device).best(early)
         rate32 = matmul_gflops(torch.float32, device)
         cpu_rates = Rates.measure(torch.float64, device, time.thread_time).best(early_cpu) if kernel_threads == 1 else None
+        paired = 0.0
+        if cpu_rates is not None:
+            qs = queries[1 : 1 + min(args.repeats, 8)]
+            paired = paired_fraction([lambda q=q: fast.variance(q) for q in qs], phases, torch.float64, device,
+                                     cpu_rates.gbps)
     roof = roofline(phases, rates)
     limit_ms = 1000 * roof["limit_s"]
     limit32_ms = 1000 * roofline(phases, Rates(rate32, rates.gbps, rates.threads))["limit_s"]  # float64 bytes still
@@ -177,7 +183,8 @@ def run(args: argparse.Namespace) -> int:
         "fast_best_ms": round(fast_best[0], 2), "fraction_of_limit_best": round(limit_ms / fast_best[0], 4),
         **({} if cpu_rates is None else {
             "fast_cpu_ms": round(fast_cpu[0], 2), "limit_cpu_ms": round(1000 * roofline(phases, cpu_rates)["limit_s"], 2),
-            "fraction_of_limit_cpu": round(1000 * roofline(phases, cpu_rates)["limit_s"] / fast_cpu[0], 4)}),
+            "fraction_of_limit_cpu": round(1000 * roofline(phases, cpu_rates)["limit_s"] / fast_cpu[0], 4),
+            "fraction_of_limit_paired": round(paired, 4)}),
         "machine_limit_ms": round(1000 * machine["limit_s"], 2), "machine_threads": torch.get_num_threads(),
         "fraction_of_machine_limit": round(1000 * machine["limit_s"] / fast_ms, 4),
         "limit_if_float32_ms": round(limit32_ms, 2),
@@ -207,7 +214,8 @@ def run(args: argparse.Namespace) -> int:
               f"{ph['memory_ms']:8.2f} ms | {ph['bound']}-bound")
     if cpu_rates is not None:
         print(f"  in this thread's CPU time (what waiting for a core does not inflate): {res['fast_cpu_ms']:.2f} ms "
-              f"against a limit of {res['limit_cpu_ms']:.2f} ms → {res['fraction_of_limit_cpu']:.0%}")
+              f"against a limit of {res['limit_cpu_ms']:.2f} ms → {res['fraction_of_limit_cpu']:.0%}; call by call against "
+              f"the rate just before each: {res['fraction_of_limit_paired']:.0%}")
     if res["machine_threads"] != kernel_threads:
         print(f"  on every core ({res['machine_threads']} threads): limit {res['machine_limit_ms']:.2f} ms → "
               f"{res['fraction_of_machine_limit']:.0%}")

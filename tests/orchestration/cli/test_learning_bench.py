@@ -108,3 +108,23 @@ def test_bench_plan_reports_both_samplers_and_their_ratios(capsys):
     # model is surer (seen 3.2e-5 against 5.1e-5): with the samplers swapped both fail
     assert 0 <= u["model_share_anytime"] < a["model_share_anytime"] < 1
     assert a["plan_variance"] < u["plan_variance"]
+
+
+def test_on_one_thread_the_benches_also_give_cpu_and_paired_fractions(capsys):
+    """On one thread the kernel and the rates are also timed in thread CPU seconds, and call by
+    call against a GEMM rate measured just before each call."""
+    import torch
+
+    old = torch.get_num_threads()
+    try:
+        assert main(["bench", "uncertainty", "--candidates", "300", "--train", "20", "--repeats", "2",
+                     "--baseline-repeats", "1", "--threads", "1", "--json"]) == 0
+        unc = json.loads(capsys.readouterr().out)
+        assert main(["bench", "bait", "--pool", "150", "--train", "20", "--batch", "5", "--repeats", "1",
+                     "--threads", "1", "--json"]) == 0
+        bait = json.loads(capsys.readouterr().out)
+    finally:
+        torch.set_num_threads(old)
+    for res in (unc, bait):
+        assert res["fraction_of_limit_cpu"] > 0 and res["fraction_of_limit_paired"] > 0
+    assert unc["kernel_threads"] == 1 and unc["limit_cpu_ms"] > 0 and bait["limit_cpu_s"] > 0
