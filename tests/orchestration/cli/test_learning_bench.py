@@ -18,6 +18,24 @@ def test_bench_uncertainty_fast_path_agrees_with_the_jacobian(capsys):
     # the limit: the method's FLOPs at a matmul rate measured in the same run; no run beats it by much
     assert res["gflop_per_call"] > 0 and res["matmul_gflops_float64"] > 0
     assert 0 < res["fraction_of_limit"] < 1.5
+    # a roofline: every phase's FLOPs and bytes, each phase bound by the larger of its two times
+    phases = res["limit_phases"]
+    assert set(phases) == {"factors", "kernel", "whitening", "prior"} and res["memory_gbps"] > 0
+    assert all(p["bound"] == ("compute" if p["compute_ms"] >= p["memory_ms"] else "memory") for p in phases.values())
+    assert math.isclose(sum(max(p["compute_ms"], p["memory_ms"]) for p in phases.values()), res["limit_ms"], abs_tol=0.05)
+
+
+def test_the_roofline_takes_the_larger_time_per_phase():
+    from orchestration.cli.benchmarks._limits import Phase, Rates, roofline
+
+    roof = roofline([Phase("gemm", 2e9, 1e6), Phase("stream", 1e6, 4e9)], Rates(gflops=1.0, gbps=2.0, threads=1))
+    assert roof["phases"]["gemm"]["bound"] == "compute" and roof["phases"]["stream"]["bound"] == "memory"
+    assert math.isclose(roof["limit_s"], 2.0 + 2.0)
+
+
+def test_the_learning_benches_size_the_network_for_the_object_config(capsys):
+    assert main(["bench", "bait", "--object", "no_such_object", "--json"]) == 2
+    assert "--object" in capsys.readouterr().err
 
 
 def test_bench_uncertainty_refuses_a_device_it_does_not_have(capsys):
@@ -29,6 +47,7 @@ def test_bench_bait_beats_random_on_its_objective(capsys):
     assert main(["bench", "bait", "--pool", "150", "--train", "20", "--batch", "5", "--repeats", "1", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["objective_bait_fb"] < res["objective_random_mean5"] < res["objective_before"]
+    assert set(res["limit_phases"]) == {"factors", "whitening", "row_norms", "greedy"} and 0 < res["fraction_of_limit"]
 
 
 def test_bench_train_all_three_loops_learn(capsys):
@@ -41,6 +60,8 @@ def test_bench_train_all_three_loops_learn(capsys):
     assert max(losses) < 2 * min(losses)
     lo, hi = res["fused_final_loss_range_over_seeds"]
     assert 0 < lo <= res["fused_final_loss"] <= hi
+    # the seeds fitted together as one batched network end where each fitted alone does
+    assert res["seeds"] == 5 and res["seeds_max_weight_difference"] == 0.0 and res["seeds_fused_s"] > 0
 
 
 def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
@@ -79,9 +100,31 @@ def test_bench_plan_reports_both_samplers_and_their_ratios(capsys):
     assert u["anytime_props_per_s"] > 0 and a["anytime_props_per_s"] > 0
     assert 0 < res["props_ratio_anytime"] < math.inf and 0 < res["props_ratio_first"] < math.inf
     assert a["anytime_props_per_cpu_s"] > 0 and u["anytime_props_per_cpu_s"] > 0
+    # the floor (the same searches replayed with callbacks that only return recorded values) ran
+    assert res["floor_props_per_s"] > 0 and res["fraction_of_floor"] > 0 and res["fraction_of_floor_cpu"] > 0
     assert 0 <= a["solved"] <= 2 and 0 <= u["solved"] <= 2 and a["plan_variance"] > 0
     # what the ratio pays for: active sampling spends a larger share of planning in the model (the
     # variance of b candidates per control; seen 0.39 against 0.04) and its plans push where the
     # model is surer (seen 3.2e-5 against 5.1e-5): with the samplers swapped both fail
     assert 0 <= u["model_share_anytime"] < a["model_share_anytime"] < 1
     assert a["plan_variance"] < u["plan_variance"]
+
+
+def test_on_one_thread_the_benches_also_give_cpu_and_paired_fractions(capsys):
+    """On one thread the kernel and the rates are also timed in thread CPU seconds, and call by
+    call against a GEMM rate measured just before each call."""
+    import torch
+
+    old = torch.get_num_threads()
+    try:
+        assert main(["bench", "uncertainty", "--candidates", "300", "--train", "20", "--repeats", "2",
+                     "--baseline-repeats", "1", "--threads", "1", "--json"]) == 0
+        unc = json.loads(capsys.readouterr().out)
+        assert main(["bench", "bait", "--pool", "150", "--train", "20", "--batch", "5", "--repeats", "1",
+                     "--threads", "1", "--json"]) == 0
+        bait = json.loads(capsys.readouterr().out)
+    finally:
+        torch.set_num_threads(old)
+    for res in (unc, bait):
+        assert res["fraction_of_limit_cpu"] > 0 and res["fraction_of_limit_paired"] > 0
+    assert unc["kernel_threads"] == 1 and unc["limit_cpu_ms"] > 0 and bait["limit_cpu_s"] > 0
