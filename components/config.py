@@ -13,10 +13,10 @@ import hashlib
 import json
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar, cast
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError
 from pydantic_core import ErrorDetails
 
 from components.errors import UserError
@@ -32,9 +32,11 @@ class ConfigError(UserError):
 
 
 class StrictModel(BaseModel):
-    """Base for every config schema: unknown keys are errors, values are validated on assignment."""
+    """Base for every config schema: unknown keys are errors, values are validated on assignment,
+    and a float must be a finite number (NaN or infinity is never a sensible setting, and NaN
+    slips through every `gt`/`le` bound)."""
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, allow_inf_nan=False)
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
@@ -85,26 +87,49 @@ def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str,
     return out
 
 
-def _describe(err: ErrorDetails) -> str:
+def plain(value: Any) -> Any:
+    """A value as a message shows it: numpy scalars and arrays as Python numbers and lists, so a
+    message reads `1`, never `np.int64(1)`."""
+    tolist = getattr(value, "tolist", None)
+    return tolist() if callable(tolist) and type(value).__module__ == "numpy" else value
+
+
+def describe_error(err: ErrorDetails) -> str:
+    """One pydantic error as `key = value: what is allowed`."""
     key = ".".join(str(p) for p in err["loc"]) or "(top level)"
     if err["type"] == "extra_forbidden":
-        return f"{key}: unknown key (value {err['input']!r})"
+        return f"{key}: unknown key (value {plain(err['input'])!r})"
     if err["type"] == "missing":
         return f"{key}: required key is missing"
     msg = err["msg"].removeprefix("Value error, ")
     if isinstance(err["input"], dict):  # a check across a whole section: its message names the keys
         return f"{key}: {msg}"
-    return f"{key} = {err['input']!r}: {msg}"
+    return f"{key} = {plain(err['input'])!r}: {msg}"
 
 
 def validate(model_cls: type[M], data: dict[str, Any], source: str = "config") -> M:
-    """Build `model_cls` from `data`, turning pydantic's errors into one readable ConfigError."""
+    """Build `model_cls` from `data`, turning pydantic's errors into one readable ConfigError
+    (one line: the errors joined with '; ')."""
     try:
         return model_cls.model_validate(data)
     except ValidationError as e:
-        lines = [_describe(err) for err in e.errors(include_url=False)]
+        lines = [describe_error(err) for err in e.errors(include_url=False)]
         allowed = _allowed_keys_hint(model_cls, e)
-        raise ConfigError(f"invalid {source}:\n  " + "\n  ".join(lines) + allowed) from None
+        raise ConfigError(f"invalid {source}: " + "; ".join(lines) + allowed) from None
+
+
+def check_value(model_cls: type[BaseModel], field: str, value: Any, label: str | None = None) -> Any:
+    """`value` checked (and converted) by the constraint of `model_cls.field`, the one place that
+    owns it, so a command-line flag that sets a config value obeys the same range as the config;
+    a ConfigError says `LABEL = value: what is allowed` (LABEL defaults to the field's name)."""
+    info = model_cls.model_fields[field]
+    field_type = cast(Any, Annotated[info.annotation, info])  # the field's type with its constraints
+    adapter: TypeAdapter[Any] = TypeAdapter(field_type, config=ConfigDict(allow_inf_nan=False))
+    try:
+        return adapter.validate_python(value)
+    except ValidationError as e:
+        err = e.errors(include_url=False)[0]
+        raise ConfigError(describe_error({**err, "loc": (label or field,)})) from None
 
 
 def _allowed_keys_hint(model_cls: type[BaseModel], e: ValidationError) -> str:
@@ -118,7 +143,7 @@ def _allowed_keys_hint(model_cls: type[BaseModel], e: ValidationError) -> str:
             node = field.annotation if field is not None else None
         if isinstance(node, type) and issubclass(node, BaseModel):
             where = ".".join(str(p) for p in err["loc"][:-1]) or "the top level"
-            hints.append(f"\n  allowed keys in {where}: {', '.join(sorted(node.model_fields))}")
+            hints.append(f"; allowed keys in {where}: {', '.join(sorted(node.model_fields))}")
     return "".join(dict.fromkeys(hints))
 
 

@@ -33,6 +33,8 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from components.errors import UserError
 from components.outcomes import DATASET_STATUSES, Status
+from components.paths import PathError, require_file
+from components.push import N_SIDES
 
 PUSH_COLUMNS = ["side", "offset", "distance"]
 START_COLUMNS = ["start_x", "start_y", "start_theta"]
@@ -42,6 +44,9 @@ REQUIRED_COLUMNS = ["push_id", *PUSH_COLUMNS, *START_COLUMNS, *EFFECT_COLUMNS, "
 EXTRA_COLUMNS = ["end_x", "end_y", "end_theta", "max_tilt", "settle_time", "tracking_error"]
 METADATA_KEY = b"activepusher"
 FORMAT_VERSION = 1
+
+
+NUMERIC_COLUMNS = ["push_id", *PUSH_COLUMNS, *START_COLUMNS, *EFFECT_COLUMNS]
 
 
 class DatasetError(UserError):
@@ -106,12 +111,25 @@ def check_frame(df: pd.DataFrame, source: str = "dataset") -> pd.DataFrame:
     missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
     if missing:
         raise DatasetError(f"{source}: missing columns {missing}")
+    for c in NUMERIC_COLUMNS:  # a column stored as text would be read as numbers only by luck
+        if not (pd.api.types.is_numeric_dtype(df[c]) and not pd.api.types.is_bool_dtype(df[c])):
+            raise DatasetError(f"{source}: column {c!r} holds {df[c].dtype} values, not numbers")
+    if not pd.api.types.is_integer_dtype(df["push_id"]):
+        raise DatasetError(f"{source}: column 'push_id' holds {df['push_id'].dtype} values, not whole numbers")
+    if not pd.api.types.is_string_dtype(df["status"]):
+        raise DatasetError(f"{source}: column 'status' must hold text (one of {', '.join(STATUSES)})")
     if df["push_id"].duplicated().any():
         dup = df.loc[df["push_id"].duplicated(), "push_id"].iloc[0]
         raise DatasetError(f"{source}: push_id {dup} appears more than once")
     bad_status = set(df["status"].unique()) - set(STATUSES)
     if bad_status:
         raise DatasetError(f"{source}: unknown status values {sorted(bad_status)}; known: {list(STATUSES)}")
+    side = df["side"].to_numpy(dtype=np.float64)
+    bad_side = ~np.isin(side, np.arange(N_SIDES))
+    if bad_side.any():
+        i = int(np.flatnonzero(bad_side)[0])
+        raise DatasetError(f"{source}: push_id {int(df['push_id'].iloc[i])} has side {side[i]:g}; "
+                           f"side must be one of {', '.join(map(str, range(N_SIDES)))}")
     ok = df[df["status"] == Status.OK.value]
     vals = ok[PUSH_COLUMNS + EFFECT_COLUMNS].to_numpy(dtype=np.float64)
     if not np.isfinite(vals).all():
@@ -121,15 +139,20 @@ def check_frame(df: pd.DataFrame, source: str = "dataset") -> pd.DataFrame:
 
 def read(path: str | Path) -> pd.DataFrame:
     """Read and check a dataset file, sorted by push_id."""
-    p = Path(path)
-    if not p.is_file():
-        raise DatasetError(f"dataset not found: {p}")
+    p = _dataset_file(path)
     read_meta(p)  # another format version is refused before its rows are read as this one's
     try:
         df = pd.read_parquet(p)
     except (pa.ArrowException, OSError, ValueError) as e:
         raise _unreadable(p, e) from None
     return check_frame(df, str(p)).sort_values("push_id", ignore_index=True)
+
+
+def _dataset_file(path: str | Path) -> Path:
+    try:
+        return require_file(path, "dataset")
+    except PathError as e:
+        raise DatasetError(str(e)) from None
 
 
 def _unreadable(p: Path, e: BaseException) -> DatasetError:
@@ -180,9 +203,7 @@ def write(df: pd.DataFrame, path: str | Path, metadata: DatasetMeta | dict[str, 
 def read_meta(path: str | Path) -> DatasetMeta | None:
     """The typed metadata stored with a dataset file (None if it has none: a parquet file not
     written by `write`); DatasetVersionError for another format version."""
-    p = Path(path)
-    if not p.is_file():
-        raise DatasetError(f"dataset not found: {p}")
+    p = _dataset_file(path)
     try:
         raw = (pq.read_schema(p).metadata or {}).get(METADATA_KEY)
     except (pa.ArrowException, OSError, ValueError) as e:

@@ -127,6 +127,24 @@ def check_pool_size(config: LearningConfig, n_pool: int) -> None:
         )
 
 
+def check_run(pool_u: Any, test_u: Any, test_y: Any, *, kind: str, strategy: str, size_xy: Any,
+              config: LearningConfig, seed: int) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray]:
+    """Every check `run` makes before its first fit: (strategy options, pool pushes, test pushes,
+    test effects) or a ConfigError. A caller that writes files for a run calls it first, so a
+    refused run leaves nothing behind."""
+    opts = check_arguments(kind, strategy, config)
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed must be a whole number ≥ 0, got {seed}")
+    pool = mdl.check_pushes(pool_u, "pool pushes")
+    test = mdl.check_pushes(test_u, "test pushes")
+    test_eff = mdl.check_effects(test_y, len(test), "test effects")
+    check_pool_size(config, len(pool))
+    if len(test) == 0:
+        raise ConfigError("the test set is empty")
+    mdl.build_model(kind, size_xy, config.model)  # bad size_xy fails here, before any labelling
+    return opts, pool, test, test_eff
+
+
 def run(
     pool_u: Any,
     labeller: np.ndarray | Labeller | PoolLabeller,
@@ -155,15 +173,9 @@ def run(
     re-labelled, and the run continues with the next round.
     """
     config = config or LearningConfig()
-    opts = check_arguments(kind, strategy, config)
-    pool = mdl.check_pushes(pool_u, "pool pushes")
-    test = mdl.check_pushes(test_u, "test pushes")
-    test_eff = mdl.check_effects(test_y, len(test), "test effects")
-    check_pool_size(config, len(pool))
-    if len(test) == 0:
-        raise ConfigError("the test set is empty")
+    opts, pool, test, test_eff = check_run(pool_u, test_u, test_y, kind=kind, strategy=strategy, size_xy=size_xy,
+                                           config=config, seed=seed)
     label_fn = _as_labeller(labeller, len(pool))
-    mdl.build_model(kind, size_xy, config.model)  # bad size_xy fails here, before any labelling
 
     records: list[dict[str, Any]] = []
     labelled = np.zeros(0, dtype=np.int64)

@@ -17,6 +17,7 @@ forward(u) = base(u) + net(features(u)). Training precomputes features and base 
 from __future__ import annotations
 
 import math
+import re
 import time
 from pathlib import Path
 from typing import Annotated, Any, Literal, cast
@@ -28,6 +29,7 @@ from torch import nn
 
 from components import push as push_mod
 from components.config import ConfigError, StrictModel
+from components.paths import PathError, require_file
 from components.physics import C_RATIO, push_physics
 from components.se2 import W_ORIENTATION, position_error, rotation_error, se2_error
 from components.threads import torch_threads
@@ -507,14 +509,21 @@ def model_from_payload(payload: dict[str, Any]) -> tuple[PushModel, dict[str, An
     return model, meta
 
 
+_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")  # terminal colour codes some libraries put in their messages
+
+
 def load_checkpoint(path: str | Path) -> tuple[PushModel, dict[str, Any]]:
     """(model in eval mode, meta) from a checkpoint file, loaded with weights_only=True."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"checkpoint not found: {p}")
+    try:
+        p = require_file(path, "checkpoint")
+    except PathError as e:
+        raise ConfigError(str(e)) from None
     try:
         return model_from_payload(torch.load(p, weights_only=True, map_location="cpu"))
     except Exception as e:  # noqa: BLE001 - junk, truncated or foreign files all get one clear line
-        why = str(e).strip().splitlines()[0][:200] if str(e).strip() else ""
+        why = _ANSI.sub("", str(e)).strip()
+        if why.startswith("Weights only load failed"):  # torch then advises weights_only=False: unsafe here
+            why = "it holds objects other than tensors and plain values, which are never loaded, for safety"
+        why = why.splitlines()[0][:200] if why else ""
         raise ConfigError(f"{p} is not an activepusher model checkpoint ({type(e).__name__}"
                           f"{': ' + why if why else ''})") from None

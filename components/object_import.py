@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from components.config import ConfigError
+from components.config import ConfigError, check_value
 from components.meshes import rotation_to_z
 from components.objects import ObjectConfig, assets_dir, known_objects, objects_dir
+from components.paths import PathError, require_file
 from components.scene import TableConfig
 
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,39}$")
@@ -95,8 +96,10 @@ def load_mesh(path: Path):
     """The mesh at `path` as one trimesh.Trimesh, or ObjectImportError saying why not."""
     import trimesh
 
-    if not path.is_file():
-        raise ObjectImportError(f"--mesh {path}: no such file")
+    try:
+        require_file(path, "--mesh")
+    except PathError as e:
+        raise ObjectImportError(str(e)) from None
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):  # the error below says what matters
             warnings.simplefilter("ignore")
@@ -121,10 +124,11 @@ def check_inputs(name: str, mass: float, friction: float, force: bool) -> None:
     if not NAME_RE.match(name) or name in RESERVED:
         raise ObjectImportError(f"object name {name!r}: use lower-case letters, digits and _ (starting with a "
                                 f"letter, at most 40), not {', '.join(sorted(RESERVED))}")
-    if not mass > 0:
-        raise ObjectImportError(f"--mass {mass}: must be positive (kg)")
-    if not 0 <= friction <= 2:
-        raise ObjectImportError(f"--friction {friction}: must be in [0, 2]")
+    for field, value in (("mass", mass), ("friction", friction)):  # ObjectConfig owns their ranges
+        try:
+            check_value(ObjectConfig, field, value, label=f"--{field}")
+        except ConfigError as e:
+            raise ObjectImportError(str(e)) from None
     exists = name in known_objects() or (assets_dir() / name).exists()
     if exists and not force:
         raise ObjectImportError(f"object {name!r} already exists ({objects_dir() / (name + '.yaml')}); "

@@ -5,9 +5,11 @@ these; a relative explicit path is the caller's, as a command-line user expects.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from components.config import REPO_ROOT
+from components.errors import UserError
 from components.method import Method
 
 RESULTS_DIR = REPO_ROOT / "results"
@@ -56,3 +58,47 @@ def sweep_dir(sweep: str, results: str | Path | None = None) -> Path:
 
 def report_dir(sweep: str, results: str | Path | None = None) -> Path:
     return (Path(results) if results is not None else RESULTS_DIR) / "reports" / sweep
+
+
+class PathError(UserError):
+    """A path given for input or output that cannot be used as asked; nothing has been written."""
+
+
+def require_file(path: str | Path, what: str) -> Path:
+    """`path` as an existing file, or a PathError that says `WHAT not found: PATH` or that it is a
+    folder (a folder given where a file is read is a different mistake from a typo)."""
+    p = Path(path)
+    if p.is_dir():
+        raise PathError(f"{what} {p} is a folder, not a file")
+    if not p.is_file():
+        raise PathError(f"{what} not found: {p}")
+    return p
+
+
+def _writable(p: Path) -> bool:
+    return os.access(p, os.W_OK | os.X_OK if p.is_dir() else os.W_OK,
+                     effective_ids=os.access in os.supports_effective_ids)
+
+
+def check_output(path: str | Path, what: str, folder: bool = True, writable: bool = True) -> Path:
+    """Refuse, before any work, an output that could not be written, naming it (`what` is how
+    the user gave it, e.g. '--out'): a file where a folder is wanted or the reverse, a file among
+    its parents, or (with `writable`) a place the user may not write to. Creates nothing."""
+    p = Path(path)
+    name = f"{what} {p}" if what else str(p)
+    if p.exists():
+        if folder and not p.is_dir():
+            raise PathError(f"{name} is a file, not a folder")
+        if not folder and p.is_dir():
+            raise PathError(f"{name} is a folder, not a file")
+        if writable and (not _writable(p) or (not folder and not _writable(p.parent))):
+            raise PathError(f"{name} is not writable")
+        return p
+    parent = p.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise PathError(f"{name}: {parent} is a file, so {p} cannot be created")
+    if writable and not _writable(parent):
+        raise PathError(f"{name}: {parent} is not writable")
+    return p

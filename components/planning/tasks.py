@@ -163,6 +163,9 @@ class TaskConfig(StrictModel):
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
 
 
+_START_CHUNK = 1 << 16  # start candidates drawn at once by `Task.problems` (1.5 MB)
+
+
 def known_tasks(directory: Path = TASKS_DIR) -> list[str]:
     return known_names(directory)
 
@@ -285,7 +288,7 @@ class Task:
         if outside.any():
             p = poses[np.flatnonzero(outside)[0]]
             raise ConfigError(f"task {self.name!r}: the planning target {self.cfg.target.model_dump()} is not inside "
-                              f"the goal (e.g. pose {tuple(p.round(4))} is in the target but misses the goal)")
+                              f"the goal (e.g. pose {tuple(p.round(4).tolist())} is in the target but misses the goal)")
 
     def check_start(self, pose) -> np.ndarray:
         """The start as a float array (3,), or a StartNotPlannableError (a ConfigError) naming why it cannot be planned from."""
@@ -294,10 +297,10 @@ class Task:
             raise StartNotPlannableError(f"task {self.name!r}: a start must be three finite numbers (x, y, θ), got {pose!r}")
         if not geo.centre_on_table(p, self.table_half):
             raise StartNotPlannableError(
-                f"task {self.name!r}: start {tuple(p.round(4))} is off the table (half extents {self.table_half})")
+                f"task {self.name!r}: start {tuple(p.round(4).tolist())} is off the table (half extents {self.table_half})")
         if not geo.valid(p, self.size_xy, self.table_half, np.zeros((0, 3)), 0.0, self.contained):
             raise StartNotPlannableError(
-                f"task {self.name!r}: start {tuple(p.round(4))}: the {self.cfg.object} hangs over a table edge "
+                f"task {self.name!r}: start {tuple(p.round(4).tolist())}: the {self.cfg.object} hangs over a table edge "
                 f"(allowed only over {self.cfg.allow_overhang or 'none'})"
             )
         if len(self.obstacles):
@@ -305,8 +308,8 @@ class Task:
             if (clear <= self.cfg.obstacle_margin).any():
                 i = int(np.argmin(clear))
                 raise StartNotPlannableError(
-                    f"task {self.name!r}: start {tuple(p.round(4))} overlaps obstacle {i} at "
-                    f"{tuple(self.obstacles[i, :2])} (clearance {clear[i]:.3f} m, margin {self.cfg.obstacle_margin} m)"
+                    f"task {self.name!r}: start {tuple(p.round(4).tolist())} overlaps obstacle {i} at "
+                    f"{tuple(self.obstacles[i, :2].tolist())} (clearance {clear[i]:.3f} m, margin {self.cfg.obstacle_margin} m)"
                 )
         return p
 
@@ -316,16 +319,19 @@ class Task:
             raise ConfigError(f"number of problems must be ≥ 0, got {n}")
         rng = np.random.default_rng(seed)
         s = self.cfg.starts
-        out: list[np.ndarray] = []
-        for _ in range(200):
-            if len(out) >= n:
-                break
-            m = max(4 * (n - len(out)), 16)
+        out: list[np.ndarray] = [np.zeros((0, 3))]
+        found = drawn = 0
+        budget = 200 * max(4 * n, 16)  # candidates drawn before giving up: 200 rounds of 4× what is missing
+        while found < n and drawn < budget:
+            # candidates in rounds of 4× what is missing, at most _START_CHUNK at a time, so memory stays
+            # bounded whatever n is (the same draws as one round for up to _START_CHUNK / 4 problems)
+            m = min(max(4 * (n - found), 16), _START_CHUNK)
             cand = np.stack([rng.uniform(*s.x, m), rng.uniform(*s.y, m), rng.uniform(*s.yaw, m)], axis=1)
-            keep = self.valid(cand) & ~self.in_goal(cand)
-            out.extend(cand[keep])
-        if len(out) < n:
+            keep = cand[self.valid(cand) & ~self.in_goal(cand)]
+            out.append(keep)
+            found, drawn = found + len(keep), drawn + m
+        if found < n:
             raise ConfigError(
                 f"task {self.name!r}: could not draw {n} valid starts outside the goal from starts {s.model_dump()}"
             )
-        return np.array(out[:n]).reshape(n, 3)
+        return np.concatenate(out)[:n].reshape(n, 3)

@@ -10,6 +10,7 @@ import sys
 
 import orchestration.cli.commands as _commands
 from components.errors import UserError
+from orchestration.cli.options import OneLineParser, parse_args
 
 
 def command_modules() -> list[str]:
@@ -18,7 +19,7 @@ def command_modules() -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="activepusher",
         description="Learn push skills actively and plan with them (ActivePusher, ICRA 2026).",
     )
@@ -30,7 +31,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
+    if isinstance(args, int):  # --help, or a bad flag already reported on one line
+        return args
     try:
         return int(args.func(args) or 0)
     except UserError as e:

@@ -84,6 +84,8 @@ class CollectReport:
 def start_region(obj: ObjectConfig, table: TableConfig, margin: float) -> tuple[float, float]:
     """Half-extents (hx, hy) of the box of start positions: the object's circumcircle plus
     `margin` stays on the table at any yaw."""
+    if not (math.isfinite(margin) and margin >= 0):
+        raise CollectError(f"--margin {margin}: the free space around the start must be a distance ≥ 0 m")
     r = obj.circumradius() + margin
     hx, hy = table.size[0] / 2 - r, table.size[1] / 2 - r
     if hx <= 0 or hy <= 0:

@@ -61,6 +61,18 @@ class DataConfig(StrictModel):
     simulation: SimConfig = Field(default_factory=SimConfig)  # collection, live labels and plan execution
     push_bounds: PushBounds = DEFAULT_BOUNDS  # the pushes collected, hence learned from and planned with
 
+    @field_validator("dir")
+    @classmethod
+    def _dir_is_a_folder(cls, v: str) -> str:
+        """A file where the datasets' folder belongs is refused when the config is read (so
+        --dry-run says so), not after every cell has failed on it. A read-only folder is fine:
+        its datasets may all be there already."""
+        try:
+            paths.check_output(paths.in_repo(v), "", writable=False)
+        except paths.PathError as e:
+            raise ValueError(str(e)) from None
+        return v
+
     def path_for(self, obj: str) -> Path:
         return paths.dataset_path(obj, self.seed, self.dir)
 

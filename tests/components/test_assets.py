@@ -212,14 +212,16 @@ def _bad_meshes(tmp_path: Path) -> dict[str, Path]:
 
 
 @pytest.mark.parametrize("case, extra, words", [
-    ("missing", [], "no such file"),
+    ("missing", [], "--mesh not found"),
     ("garbage", [], "--mesh"),
     ("open", [], "not watertight"),
     ("flat", [], "--mesh"),
     ("thin", [], "degenerate"),
     ("huge", [], "too large for the"),
-    ("good", ["--mass", "0"], "--mass 0.0: must be positive"),
-    ("good", ["--mass", "-1"], "must be positive"),
+    ("good", ["--mass", "0"], "--mass = 0.0: Input should be greater than 0"),
+    ("good", ["--mass", "-1"], "greater than 0"),
+    ("good", ["--mass", "inf"], "--mass = inf: Input should be a finite number"),
+    ("good", ["--friction", "nan"], "--friction = nan: Input should be a finite number"),
     ("exists", [], "already exists"),
 ])
 def test_object_add_bad_input_is_one_line_exit_2_and_writes_nothing(user_dirs, tmp_path, capsys, case, extra, words):

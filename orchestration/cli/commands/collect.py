@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import os
 from pathlib import Path
 
 from pydantic import Field
 
-from components import paths
+from components import budget, dataset, paths
 from components.config import StrictModel, apply_overrides, read_yaml, validate
 from components.objects import ObjectConfig, known_objects, load_object, objects_dir
 from components.push import DEFAULT_BOUNDS, PushBounds
 from components.scene import TableConfig
 from components.simulation.config import SimConfig
+from orchestration.cli import options
 from orchestration.execution.collection import CollectError, CollectJob, check_output, collect
 from orchestration.execution.runtime import BACKENDS, RuntimeConfigError, make_runtime
 
@@ -20,14 +23,19 @@ from orchestration.execution.runtime import BACKENDS, RuntimeConfigError, make_r
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("collect", help="simulate N random pushes of an object into a parquet dataset (resumable)")
     p.add_argument("--object", required=True, help=f"one of {', '.join(known_objects())}")
-    p.add_argument("--n", type=int, required=True, help="number of pushes (push ids 0..N-1)")
-    p.add_argument("--seed", type=int, default=0, help="seed: push i of seed S is always the same push")
+    p.add_argument("--n", type=options.count("--n"), required=True,
+                   help="number of pushes (push ids 0..N-1); a number that would take more than a week, or more "
+                        "disk than is free, is refused up front with the estimate")
+    p.add_argument("--allow-long", action="store_true",
+                   help="collect even when the estimate says it takes more than a week")
+    p.add_argument("--seed", type=options.seed(), default=0, help="seed: push i of seed S is always the same push")
     p.add_argument("--out", type=Path, default=None,
                    help="output parquet (default results/datasets/OBJECT-seedS.parquet, where a sweep looks)")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local (in-process) or ray")
-    p.add_argument("--workers", type=int, default=None, help="simulator actors (default: the CPUs Ray sees; 1 locally)")
+    p.add_argument("--workers", type=options.count("--workers"), default=None,
+                   help="simulator actors (default: the CPUs Ray sees; 1 locally)")
     p.add_argument("--address", default=None, help="Ray cluster to join (default: RAY_ADDRESS, else start a local Ray)")
-    p.add_argument("--shard-size", type=int, default=50, help="pushes per shard file / per actor call")
+    p.add_argument("--shard-size", type=options.count("--shard-size"), default=50, help="pushes per shard file / per actor call")
     p.add_argument("--margin", type=float, default=0.1,
                    help="free space (m) between the object's circumcircle and the table edge at the start")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -55,15 +63,30 @@ def build_job(args: argparse.Namespace) -> CollectJob:
     cfg = validate(CollectConfig, data, "collect settings (--set object.KEY / sim.KEY / table.KEY)")
     if cfg.object.name != name:
         raise CollectError(f"--set object.name: collect {name!r} under its own name (use `object add` for a new one)")
-    if args.workers is not None and args.workers <= 0:
-        raise CollectError(f"--workers must be positive, got {args.workers}")
     out = args.out if args.out is not None else paths.dataset_path(name, args.seed)
     return CollectJob(obj=cfg.object, n=args.n, seed=args.seed, out=out, table=cfg.table, sim=cfg.sim, bounds=cfg.push_bounds,
                       margin=args.margin, shard_size=args.shard_size)
 
 
+def _estimate(args: argparse.Namespace, job: CollectJob) -> budget.Estimate:
+    """The least this collection takes: the pushes not yet in --out, on the workers it will have
+    (its CPUs for a local Ray; unknown for a cluster without --workers, so no time bound then)."""
+    try:
+        have = (dataset.read_metadata(job.out).get("n") or 0) if job.out.is_file() else 0
+    except dataset.DatasetError:
+        have = 0  # check_output says what is wrong with the file
+    if args.backend == "local":  # one process runs every push in turn, whatever --workers says
+        workers: int | None = 1
+    else:
+        workers = args.workers or (None if args.address else os.cpu_count() or 1)
+    est = budget.collect_estimate(f"--n {args.n}", max(0, job.n - have), workers or 1, job.sim.timestep)
+    return est if workers else dataclasses.replace(est, seconds=0.0)
+
+
 def run(args: argparse.Namespace) -> int:
     job = build_job(args)  # every input error is raised here, before any simulation
+    paths.check_output(job.out, "--out", folder=False)
+    budget.check(_estimate(args, job), out=job.out, allow_long=args.allow_long)  # before anything is written
     check_output(job)  # an unwritable or mismatching output, before starting Ray
     try:
         runtime = make_runtime(args.backend, args.address)

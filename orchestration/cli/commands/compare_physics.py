@@ -11,15 +11,18 @@ import numpy as np
 import torch
 
 from components import dataset, se2
-from components.config import ConfigError
+from components.config import ConfigError, validate
+from components.models import ModelConfig
 from components.objects import ObjectConfig, load_object
 from components.physics import C_RATIO, push_physics
+from orchestration.cli import options
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare-physics", help="SE(2) error of the analytical push model on a simulated dataset")
     p.add_argument("--data", type=Path, action="append", required=True, help="dataset parquet (repeatable)")
-    p.add_argument("--c-ratio", type=float, default=C_RATIO, help="frictional moment/force ratio c (m)")
+    p.add_argument("--c-ratio", type=options.config_value(ModelConfig, "c_ratio", "--c-ratio"), default=C_RATIO,
+                   help=f"frictional moment/force ratio c (m, default {C_RATIO})")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--between", action="store_true",
                    help="also the SE(2) difference between the datasets' effects on the same push ids (e.g. the "
@@ -30,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _object_of(path: Path) -> ObjectConfig:
     meta = dataset.read_metadata(path)
     if "object_config" in meta:
-        return ObjectConfig.model_validate(meta["object_config"])
+        return validate(ObjectConfig, meta["object_config"], f"object stored in {path}")
     if "object" in meta:
         return load_object(meta["object"])
     raise ConfigError(f"{path}: no object recorded in its metadata")

@@ -12,7 +12,7 @@ round found there; more --rounds extend the run.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -23,7 +23,9 @@ from components import models as mdl
 from components.acquisition import STRATEGIES
 from components.config import ConfigError, apply_overrides, config_hash, validate
 from components.objects import check_stored_object, known_objects, load_object
+from components.push import InvalidPushError
 from components.records import RoundRecord
+from orchestration.cli import options
 from orchestration.execution.learners import payload_bytes, payload_from_bytes
 from orchestration.execution.results import learn_result
 from orchestration.store.cell_records import CellRecords
@@ -41,13 +43,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, help="a push dataset, e.g. results/datasets/mug-seed0.parquet")
     p.add_argument("--model", required=True, choices=list(mdl.MODEL_KINDS))
     p.add_argument("--strategy", required=True, help=f"one of {', '.join(STRATEGIES)}")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--rounds", type=int, help=f"acquisition rounds after the initial batch (default {_D.rounds})")
-    p.add_argument("--batch", type=int, help=f"pushes acquired per round (default {_D.batch_size})")
-    p.add_argument("--initial", type=int, help=f"initial batch, spread over the four faces (default {_D.initial_size})")
-    p.add_argument("--pool", type=int, help=f"pool size: the first N ok pushes (default {_D.n_pool})")
-    p.add_argument("--test", type=int, help=f"test size: the next N ok pushes (default {_D.n_test})")
-    p.add_argument("--epochs", type=int, help=f"training epochs per round (default {_D.training.epochs})")
+    p.add_argument("--seed", type=options.seed(), default=0)
+    p.add_argument("--rounds", type=_field("rounds", "--rounds"),
+                   help=f"acquisition rounds after the initial batch (default {_D.rounds})")
+    p.add_argument("--batch", type=_field("batch_size", "--batch"),
+                   help=f"pushes acquired per round (default {_D.batch_size})")
+    p.add_argument("--initial", type=_field("initial_size", "--initial"),
+                   help=f"initial batch, spread over the four faces (default {_D.initial_size})")
+    p.add_argument("--pool", type=_field("n_pool", "--pool"),
+                   help=f"pool size: the first N ok pushes (default {_D.n_pool})")
+    p.add_argument("--test", type=_field("n_test", "--test"),
+                   help=f"test size: the next N ok pushes (default {_D.n_test})")
+    p.add_argument("--epochs", type=options.config_value(mdl.TrainingConfig, "epochs", "--epochs"),
+                   help=f"training epochs per round (default {_D.training.epochs})")
     p.add_argument("--object", help=f"object name (default: the one recorded in the dataset); "
                    f"one of {', '.join(known_objects())}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -59,6 +67,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--token-file", help="the robot server's token, with --labels remote (default results/robot/token)")
     p.add_argument("--out", help="results folder (default results/learn/<object>/<model>-<strategy>-seed<S>)")
     p.set_defaults(func=run)
+
+
+def _field(name: str, flag: str) -> Callable[[str], Any]:
+    return options.config_value(learning.LearningConfig, name, flag)
 
 
 def _object_name(args: argparse.Namespace) -> str:
@@ -92,15 +104,20 @@ def run(args: argparse.Namespace) -> int:
     remote = _remote_config(args)
     obj = load_object(_object_name(args))
     check_stored_object(ds.read_metadata(args.data), obj, str(args.data))  # one object for learning and execution
+    df = ds.read(args.data)
     try:
-        df = ds.read(args.data)
         pool_df, test_df = ds.split_pool_test(df, config.n_pool, config.n_test)
     except ds.DatasetError as e:  # a clean one-line error, like every other bad input
-        raise ConfigError(f"{e} (see --pool/--test)") from None
+        raise ConfigError(f"{args.data}: {e} (see --pool/--test)") from None
     pool_u, pool_y = ds.arrays(pool_df)
-    learning.check_pool_size(config, len(pool_u))
     test_u, test_y = ds.arrays(test_df)
+    try:
+        learning.check_run(pool_u, test_u, test_y, kind=args.model, strategy=args.strategy, size_xy=obj.size_xy,
+                           config=config, seed=args.seed)
+    except InvalidPushError as e:  # the pushes of a file outside the bounds: name the file
+        raise ConfigError(f"{args.data}: {e}") from None
     out = Path(args.out) if args.out else paths.learn_dir(obj.name, args.model, args.strategy, args.seed)
+    paths.check_output(out, "--out")  # before the first file is written
     ident = {"data": str(Path(args.data).resolve()), "object": obj.name, "model": args.model,
              "strategy": args.strategy, "seed": args.seed}
     if remote is not None:  # a run labelled by a robot is another run than the pool-labelled one

@@ -10,9 +10,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from components import dataset, paths
+from components import budget, dataset, paths
 from components.config import ConfigError
-from components.planning.tasks import known_tasks, load_task
+from components.planning.tasks import PlannerConfig, known_tasks, load_task
+from orchestration.cli import options
 
 if TYPE_CHECKING:
     from components.models import PushModel
@@ -28,17 +29,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-data", type=Path, metavar="PARQUET",
                    help="the model's training pushes (a push dataset) for --sampler active; default: the "
                         "pushes stored in the checkpoint by `activepusher learn` / sweeps")
-    p.add_argument("--train-size", type=int, metavar="N", help="use only the first N ok rows of --train-data")
+    p.add_argument("--train-size", type=options.count("--train-size"), metavar="N",
+                   help="use only the first N ok rows of --train-data")
     p.add_argument("--sampler", choices=["active", "uniform"], default="active")
     p.add_argument("--controls", type=Path, metavar="PARQUET",
                    help="sample pushes from this dataset's pushes instead of the continuous bounds "
                         "(the --train-data rows in use are left out when it is the same file)")
-    p.add_argument("--problems", type=int, default=10, help="number of seeded problems (default 10)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--problems", type=options.count("--problems"), default=10,
+                   help="number of seeded problems (default 10); a count that would take more than a week "
+                        "(or more memory than is free) is refused up front with the estimate")
+    p.add_argument("--allow-long", action="store_true",
+                   help="run even when the estimate says it takes more than a week")
+    p.add_argument("--seed", type=options.seed(), default=0)
     p.add_argument("--closed-loop", action="store_true", help="replan from the measured pose when short of the goal")
     p.add_argument("--world", choices=["sim", "model"], default="sim",
                    help="execute in MuJoCo (default) or with the planning model itself")
-    p.add_argument("--time-limit", type=float,
+    p.add_argument("--time-limit", type=options.config_value(PlannerConfig, "time_limit", "--time-limit"),
                    help="planning seconds per problem (default: the task's); same as --set planner.time_limit=S")
     p.add_argument("--mode", choices=["first", "anytime"],
                    help="stop at the first solution or refine to the limit; same as --set planner.mode=M")
@@ -83,15 +89,15 @@ def run(args: argparse.Namespace) -> int:
     from components.evaluation import check_model_object, plan_and_evaluate
     from orchestration.cli.errors import UsageError
 
-    if args.problems < 1:
-        raise UsageError(f"--problems must be at least 1, got {args.problems}")
-    if args.time_limit is not None and not args.time_limit > 0:
-        raise UsageError(f"--time-limit must be positive, got {args.time_limit}")
     # the task is this command's one typed root: every flag that sets a task value is an override of it
     flags = [f"object={args.object}"] if args.object else []
     flags += [f"planner.time_limit={args.time_limit}"] if args.time_limit is not None else []
     flags += [f"planner.mode={args.mode}"] if args.mode is not None else []
     task = load_task(args.task, args.overrides + flags)
+    out = args.out or paths.plan_dir(task.name, args.sampler, args.seed)
+    paths.check_output(out, "--out")  # before any planning
+    budget.check(budget.plan_estimate(f"--problems {args.problems}", args.problems, task.cfg.planner.time_limit,
+                                      task.cfg.planner.mode), allow_long=args.allow_long)
     if args.model == "physics" and args.sampler == "active":
         raise UsageError("--sampler active needs a learned model: the analytical model has no posterior variance "
                          "(use --sampler uniform with --model physics)")
@@ -117,7 +123,6 @@ def run(args: argparse.Namespace) -> int:
         meta_data = dataset.read_metadata(args.train_data)
         check_stored_object(meta_data, task.object, str(args.train_data))  # one object for planning and execution
         physics = dataset_physics(meta_data, task, source=str(args.train_data))
-    out = args.out or paths.plan_dir(task.name, args.sampler, args.seed)
     records = plan_and_evaluate(
         task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed, controls=controls,
         closed_loop=args.closed_loop, world=args.world, figures_dir=None if args.no_figures else out / "figures",

@@ -7,8 +7,10 @@ import argparse
 import torch
 
 from components import push as push_mod
+from components.models import ModelConfig
 from components.objects import known_objects, load_object
-from components.physics import push_physics
+from components.physics import C_RATIO, push_physics
+from orchestration.cli import options
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--object", required=True, help=f"one of {', '.join(known_objects())}")
     p.add_argument("--push", action="append", required=True, metavar="SIDE,OFFSET,DISTANCE",
                    help="a push, e.g. 0,0.2,0.1 (repeatable)")
-    p.add_argument("--c-ratio", type=float, default=0.0187, help="frictional moment/force ratio c (m)")
+    p.add_argument("--c-ratio", type=options.config_value(ModelConfig, "c_ratio", "--c-ratio"), default=C_RATIO,
+                   help=f"frictional moment/force ratio c (m, default {C_RATIO})")
     p.set_defaults(func=run)
 
 

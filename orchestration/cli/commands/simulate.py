@@ -48,6 +48,11 @@ def run(args: argparse.Namespace) -> int:
     pushes = np.array([_numbers(t, "--push", (3,), InvalidPushError) for t in args.push])
     obstacles = [ObstacleConfig(**dict(zip(("x", "y", "radius"), _numbers(t, "--obstacle", (2, 3), ConfigError))))
                  for t in args.obstacle]
+    fig_path = args.figure or paths.figure_path(obj.name)
+    for flag, target in (("--figure", fig_path), ("--video", args.video), ("--render", args.render),
+                         ("--save-mjcf", args.save_mjcf)):
+        if target is not None:
+            paths.check_output(target, flag, folder=False)  # before any simulation
     from components.simulation import PushSimulator
     from components.simulation.figures import plot_push, plot_sequence
 
@@ -65,7 +70,6 @@ def run(args: argparse.Namespace) -> int:
               f"{r.delta[2]:>8.4f} | {r.status:<11} {'hit' if r.hit_obstacle else '-'}")
     if seq.stopped_early:
         print(f"stopped after push {seq.n_executed - 1}: {seq.statuses[seq.n_executed - 1]}")
-    fig_path = args.figure or paths.figure_path(obj.name)
     if len(pushes) == 1:
         fig = plot_push(seq.results[0], obj, sim.table, obstacles)
     else:

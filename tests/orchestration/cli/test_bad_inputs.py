@@ -1,0 +1,201 @@
+"""Bad input and absurd requests, one row each: the real command, in this process, must exit 2
+with one line on stderr that names the flag or file at fault, print no traceback, and write
+nothing (the listing of every folder it could write to is the same before and after). Every
+row is refused while the arguments and files are checked, before any simulation or training,
+so the table runs in seconds."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import torch
+
+from components.config import REPO_ROOT
+from orchestration.cli.main import main
+
+LEARN = ["--model", "mlp", "--strategy", "random", "--pool", "40", "--test", "10", "--initial", "8",
+         "--rounds", "1", "--batch", "5", "--epochs", "1"]
+PLAN = ["plan", "--task", "push_to_edge", "--model", "physics", "--sampler", "uniform"]
+
+
+def _dataset(path: Path, n: int = 60, **change: object) -> Path:
+    """A push dataset as parquet, with `change` applied: side=(row, value) puts a value in one
+    row's side; offset="text" stores the offsets as text."""
+    rng = np.random.default_rng(0)
+    df = pd.DataFrame({"push_id": np.arange(n), "side": rng.integers(0, 4, n).astype(np.float64),
+                       "offset": rng.uniform(-0.4, 0.4, n), "distance": rng.uniform(0, 0.3, n),
+                       "start_x": 0.0, "start_y": 0.0, "start_theta": 0.0,
+                       "dx": rng.normal(0, 0.01, n), "dy": rng.normal(0, 0.01, n), "dtheta": rng.normal(0, 0.01, n),
+                       "status": "ok"})
+    if "side" in change:
+        row, value = change["side"]  # type: ignore[misc]
+        df.loc[row, "side"] = value
+    if change.get("offset") == "text":
+        df["offset"] = df["offset"].map(lambda v: f"{v:.6f}")
+    if change.get("status") == "int":
+        df["status"] = 1
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    meta = {b"activepusher": json.dumps({"format_version": 1, "object": "cracker_box"}).encode()}
+    pq.write_table(table.replace_schema_metadata(meta), path)
+    return path
+
+
+class _Pickled:
+    """Not a tensor nor a plain value: torch refuses it with weights_only=True."""
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> Path:
+    import trimesh
+
+    d = tmp_path_factory.mktemp("inputs")
+    _dataset(d / "good.parquet")
+    _dataset(d / "text.parquet", offset="text")
+    _dataset(d / "side35.parquet", side=(3, 3.5))
+    _dataset(d / "side9.parquet", side=(3, 9))
+    _dataset(d / "intstatus.parquet", status="int")
+    torch.save({"format": "activepusher-model-1", "meta": _Pickled()}, d / "pickled.pt")
+    (d / "plain.txt").write_text("a file where a folder is wanted\n")
+    (d / "folder").mkdir()
+    trimesh.creation.box([0.1, 0.08, 0.05]).export(d / "box.stl")
+    return d
+
+
+# (id, argv with {d} = the input files, {w} = the working folder outputs would go to, words the line names)
+ROWS = [
+    # 5: tracebacks, or work done before refusing
+    ("learn-seed", ["learn", "--data", "{d}/good.parquet", *LEARN, "--seed", "-1", "--out", "{w}/l"], ["--seed -1"]),
+    ("plan-seed", [*PLAN, "--seed", "-1", "--out", "{w}/p"], ["--seed -1"]),
+    ("learn-text-column", ["learn", "--data", "{d}/text.parquet", *LEARN, "--out", "{w}/l"],
+     ["text.parquet", "'offset'", "not numbers"]),
+    ("compare-text-column", ["compare-physics", "--data", "{d}/text.parquet"], ["text.parquet", "'offset'"]),
+    ("learn-int-status", ["learn", "--data", "{d}/intstatus.parquet", *LEARN, "--out", "{w}/l"],
+     ["intstatus.parquet", "'status'"]),
+    ("learn-out-under-a-file", ["learn", "--data", "{d}/good.parquet", *LEARN, "--out", "{d}/plain.txt/l"],
+     ["--out", "plain.txt"]),
+    ("learn-out-read-only", ["learn", "--data", "{d}/good.parquet", *LEARN, "--out", "{w}/ro/l"], ["--out", "not writable"]),
+    ("plan-out-is-a-file", [*PLAN, "--problems", "1", "--out", "{d}/plain.txt"], ["--out", "is a file"]),
+    ("plan-out-read-only", [*PLAN, "--problems", "1", "--out", "{w}/ro/p"], ["--out", "not writable"]),
+    ("simulate-figure-under-a-file", ["simulate", "--object", "cracker_box", "--push", "0,0,0.1",
+                                      "--figure", "{d}/plain.txt/f.png"], ["--figure", "plain.txt"]),
+    ("simulate-figure-read-only", ["simulate", "--object", "cracker_box", "--push", "0,0,0.1",
+                                   "--figure", "{w}/ro/f.png"], ["--figure", "not writable"]),
+    ("learn-side-3.5", ["learn", "--data", "{d}/side35.parquet", *LEARN, "--out", "{w}/l"],
+     ["side35.parquet", "side 3.5", "0, 1, 2, 3"]),
+    ("learn-side-9", ["learn", "--data", "{d}/side9.parquet", *LEARN, "--out", "{w}/l"], ["side9.parquet", "side 9"]),
+    # 6: nonsense that used to be accepted
+    ("object-mass-inf", ["object", "add", "newbox", "--mesh", "{d}/box.stl", "--mass", "inf"], ["--mass", "finite"]),
+    ("object-force-mass-inf", ["object", "add", "mybox", "--mesh", "{d}/box.stl", "--mass", "inf", "--force"],
+     ["--mass", "finite"]),
+    ("object-force-friction-nan", ["object", "add", "mybox", "--mesh", "{d}/box.stl", "--friction", "nan", "--force"],
+     ["--friction", "finite"]),
+    ("predict-c-ratio-nan", ["predict", "--object", "cracker_box", "--push", "0,0,0.1", "--c-ratio", "nan"],
+     ["--c-ratio", "finite"]),
+    ("predict-c-ratio-negative", ["predict", "--object", "cracker_box", "--push", "0,0,0.1", "--c-ratio", "-1"],
+     ["--c-ratio", "greater than 0"]),
+    ("compare-c-ratio-nan", ["compare-physics", "--data", "{d}/good.parquet", "--c-ratio", "nan"], ["--c-ratio"]),
+    ("collect-margin", ["collect", "--object", "cracker_box", "--n", "5", "--margin", "-1", "--out", "{w}/c.parquet"],
+     ["--margin"]),
+    ("sweep-data-dir-is-a-file", ["sweep", "smoke", "--backend", "local", "--dry-run", "--set", "data.dir={d}/plain.txt",
+                                  "--results-dir", "{w}/res"], ["data.dir", "plain.txt", "not a folder"]),
+    # 7: smaller
+    ("learn-data-is-a-folder", ["learn", "--data", "{d}/folder", *LEARN, "--out", "{w}/l"], ["folder", "is a folder"]),
+    ("object-mesh-is-a-folder", ["object", "add", "newbox", "--mesh", "{d}/folder"], ["--mesh", "is a folder"]),
+    ("plan-model-is-a-folder", ["plan", "--task", "push_to_edge", "--model", "{d}/folder", "--sampler", "uniform",
+                                "--out", "{w}/p"], ["checkpoint", "is a folder"]),
+    ("plan-pickled-checkpoint", ["plan", "--task", "push_to_edge", "--model", "{d}/pickled.pt", "--sampler", "uniform",
+                                 "--out", "{w}/p"], ["pickled.pt", "not an activepusher model checkpoint"]),
+    ("learn-batch-0", ["learn", "--data", "{d}/good.parquet", *LEARN, "--batch", "0", "--out", "{w}/l"], ["--batch"]),
+    ("learn-config-errors", ["learn", "--data", "{d}/good.parquet", *LEARN, "--set", "training.colour=1",
+                             "--set", "training.lr=-1", "--out", "{w}/l"], ["training.colour", "training.lr"]),
+    ("collect-timestep-nan", ["collect", "--object", "cracker_box", "--n", "5", "--set", "sim.timestep=nan",
+                              "--out", "{w}/c.parquet"], ["sim.timestep", "finite number"]),
+    ("plan-time-limit-nan", [*PLAN, "--time-limit", "nan", "--out", "{w}/p"], ["--time-limit", "finite"]),
+    ("collect-workers-0", ["collect", "--object", "cracker_box", "--n", "5", "--workers", "0", "--out", "{w}/c.parquet"],
+     ["--workers 0"]),
+    # 2: absurd sizes, refused up front with the estimate
+    ("collect-a-billion", ["collect", "--object", "cracker_box", "--n", "1000000000", "--out", "{w}/c.parquet"],
+     ["--n 1000000000", "days", "GB of disk", "free"]),
+    ("collect-a-hundred-million", ["collect", "--object", "cracker_box", "--n", "100000000", "--out", "{w}/c.parquet"],
+     ["--n 100000000", "days", "--allow-long"]),
+    ("plan-a-billion", [*PLAN, "--problems", "1000000000", "--out", "{w}/p"], ["--problems 1000000000", "memory", "years"]),
+    ("plan-a-million-anytime", [*PLAN, "--problems", "1000000", "--out", "{w}/p"], ["--problems 1000000", "--allow-long"]),
+]
+
+
+def _listing(*roots: Path) -> dict[str, tuple[int, int]]:
+    """Every file and folder under the roots, with its size and modification time."""
+    out = {}
+    for root in roots:
+        for p in [root, *root.rglob("*")]:
+            st = p.stat()
+            out[str(p)] = (st.st_size if p.is_file() else -1, st.st_mtime_ns)
+    return out
+
+
+@pytest.fixture
+def workdir(tmp_path, monkeypatch) -> Path:
+    """Outputs land here, and so would any object `object add` wrote (a copy of the YCB configs
+    and one object made by `object add` that a bad --force must leave alone)."""
+    import shutil
+
+    objects, assets = tmp_path / "objects", tmp_path / "assets"
+    shutil.copytree(REPO_ROOT / "configs" / "objects", objects)
+    (objects / "mybox.yaml").write_text("name: mybox\nsize_xy: [0.1, 0.08]\nheight: 0.05\nmass: 0.2\n"
+                                        "geometry: mesh\nmesh: {folder: mybox}\n")
+    (assets / "mybox").mkdir(parents=True)
+    (assets / "mybox" / "visual.obj").write_text("# the good object's mesh\n")
+    (tmp_path / "ro").mkdir()
+    (tmp_path / "ro").chmod(0o555)
+    monkeypatch.setenv("ACTIVEPUSHER_OBJECTS_DIR", str(objects))
+    monkeypatch.setenv("ACTIVEPUSHER_ASSETS_DIR", str(assets))
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+@pytest.mark.parametrize("argv, words", [pytest.param(a, w, id=i) for i, a, w in ROWS])
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(files, workdir, capsys, argv, words) -> None:
+    if "{w}/ro/" in " ".join(argv) and os.geteuid() == 0:
+        pytest.skip("root may write into a read-only folder")
+    argv = [a.format(d=files, w=workdir) for a in argv]
+    before = _listing(files, workdir)
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    err = err.strip()
+    assert rc == 2, (out, err)
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert err.startswith(f"activepusher {argv[0]}: error: "), err
+    for w in words:
+        assert w in err, (w, err)
+    assert "\x1b" not in err and "weights_only" not in err and "np.int64" not in err and "np.float64" not in err, err
+    assert _listing(files, workdir) == before
+
+
+def test_allow_long_lifts_the_time_bound_only() -> None:
+    from components import budget
+
+    week = budget.LONG_RUN_SECONDS
+    with pytest.raises(budget.TooLargeError, match="--allow-long"):
+        budget.check(budget.Estimate("--n 9", seconds=2 * week, basis="b"))
+    budget.check(budget.Estimate("--n 9", seconds=2 * week, basis="b"), allow_long=True)
+    with pytest.raises(budget.TooLargeError, match="memory"):
+        budget.check(budget.Estimate("--n 9", memory_bytes=1e18), allow_long=True)
+    with pytest.raises(budget.TooLargeError, match="disk"):
+        budget.check(budget.Estimate("--n 9", disk_bytes=1e18), out=".", allow_long=True)
+
+
+def test_a_collection_estimate_scales_with_workers_and_timestep() -> None:
+    from components import budget
+
+    one = budget.collect_estimate("--n", 1000, workers=1)
+    assert one.seconds == pytest.approx(1000 * budget.PUSH_SECONDS)
+    assert budget.collect_estimate("--n", 1000, workers=4).seconds == pytest.approx(one.seconds / 4)
+    assert budget.collect_estimate("--n", 1000, workers=1, timestep=0.001).seconds == pytest.approx(2 * one.seconds)
+    assert one.disk_bytes == pytest.approx(1000 * budget.PUSH_ROW_BYTES * budget.COLLECT_DISK_COPIES)
