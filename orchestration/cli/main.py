@@ -36,8 +36,9 @@ def main(argv: list[str] | None = None) -> int:
         return args
     try:
         return int(args.func(args) or 0)
-    except UserError as e:
-        print(f"activepusher {args.command}: error: {e}", file=sys.stderr)
+    except UserError as e:  # one line, whatever a library put in the message
+        line = " ".join(part.strip() for part in str(e).splitlines() if part.strip())
+        print(f"activepusher {args.command}: error: {line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"activepusher {args.command}: interrupted; finished work is kept on disk", file=sys.stderr)

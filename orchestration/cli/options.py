@@ -76,7 +76,12 @@ def seed(flag: str = "--seed") -> Callable[[str], int]:
 
 def count(flag: str, low: int = 1) -> Callable[[str], int]:
     """A number of things (problems, workers, pushes per shard): a whole number ≥ `low`."""
-    return _integer(flag, low, None, f"at least {low}")
+    return _integer(flag, low, None, "positive" if low == 1 else f"at least {low}")
+
+
+def port(flag: str = "--port") -> Callable[[str], int]:
+    """A TCP port to listen on: 1..65535."""
+    return _integer(flag, 1, 65535, "a TCP port in [1, 65535]")
 
 
 def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace | int:

@@ -249,7 +249,7 @@ def check_sweep(cfg: SweepConfig) -> None:
                 problems.append(f"planning.models: {m!r} is not learned by this sweep "
                                 f"(learning.models {cfg.learning.models} × learning.strategies {cfg.learning.strategies})")
     if problems:
-        raise ConfigError(f"invalid sweep {cfg.name!r}:\n  " + "\n  ".join(problems))
+        raise ConfigError(f"invalid sweep {cfg.name!r}: " + "; ".join(problems))
     if cfg.learning.labels == "remote":
         check_config(cfg.learning.remote)
     if cfg.planning.enabled:  # the tasks with the sweep's planner settings must still be feasible

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from components import paths
-from components.config import ConfigError
+from components.config import ConfigError, validate
 from components.objects import known_objects, load_object
 from components.push import InvalidPushError
 from components.scene import ObstacleConfig
@@ -46,8 +46,8 @@ def run(args: argparse.Namespace) -> int:
     obj = load_object(args.object)
     start = np.array(_numbers(args.start, "--start", (3,), ConfigError))
     pushes = np.array([_numbers(t, "--push", (3,), InvalidPushError) for t in args.push])
-    obstacles = [ObstacleConfig(**dict(zip(("x", "y", "radius"), _numbers(t, "--obstacle", (2, 3), ConfigError))))
-                 for t in args.obstacle]
+    obstacles = [validate(ObstacleConfig, dict(zip(("x", "y", "radius"), _numbers(t, "--obstacle", (2, 3), ConfigError))),
+                          f"--obstacle {t}") for t in args.obstacle]
     fig_path = args.figure or paths.figure_path(obj.name)
     for flag, target in (("--figure", fig_path), ("--video", args.video), ("--render", args.render),
                          ("--save-mjcf", args.save_mjcf)):

@@ -9,10 +9,12 @@ import subprocess
 import sys
 import time
 
+from orchestration.cli import options
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("ui", help="serve the MLflow UI for the project's store on http://127.0.0.1:PORT")
-    p.add_argument("--port", type=int, default=5000)
+    p.add_argument("--port", type=options.port(), default=5000)
     p.add_argument("--tracking-uri", default=None, help="store to show (default: the project's sqlite store under results/)")
     p.set_defaults(func=run)
 

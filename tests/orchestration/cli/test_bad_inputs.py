@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -120,6 +122,10 @@ ROWS = [
     ("plan-time-limit-nan", [*PLAN, "--time-limit", "nan", "--out", "{w}/p"], ["--time-limit", "finite"]),
     ("collect-workers-0", ["collect", "--object", "cracker_box", "--n", "5", "--workers", "0", "--out", "{w}/c.parquet"],
      ["--workers 0"]),
+    ("simulate-obstacle-nan", ["simulate", "--object", "cracker_box", "--push", "0,0,0.1", "--obstacle", "0.3,0,nan",
+                               "--figure", "{w}/f.png"], ["--obstacle 0.3,0,nan", "radius", "finite"]),
+    ("ui-port", ["ui", "--port", "99999999"], ["--port 99999999", "65535"]),
+    ("missing-flag", ["learn", "--model", "mlp"], ["--data", "--strategy"]),
     # 2: absurd sizes, refused up front with the estimate
     ("collect-a-billion", ["collect", "--object", "cracker_box", "--n", "1000000000", "--out", "{w}/c.parquet"],
      ["--n 1000000000", "days", "GB of disk", "free"]),
@@ -140,10 +146,19 @@ def _listing(*roots: Path) -> dict[str, tuple[int, int]]:
     return out
 
 
+def _read_only(folder: Path) -> bool:
+    """Make `folder` unwritable, for root too (chmod does not stop root; the immutable attribute
+    does); False where neither works."""
+    folder.chmod(0o555)
+    if os.geteuid() != 0:
+        return True
+    return subprocess.run(["chattr", "+i", str(folder)], capture_output=True).returncode == 0
+
+
 @pytest.fixture
-def workdir(tmp_path, monkeypatch) -> Path:
+def workdir(tmp_path, monkeypatch) -> Iterator[Path]:
     """Outputs land here, and so would any object `object add` wrote (a copy of the YCB configs
-    and one object made by `object add` that a bad --force must leave alone)."""
+    and one object made by `object add` that a bad --force must leave alone); `ro/` is read-only."""
     import shutil
 
     objects, assets = tmp_path / "objects", tmp_path / "assets"
@@ -153,17 +168,21 @@ def workdir(tmp_path, monkeypatch) -> Path:
     (assets / "mybox").mkdir(parents=True)
     (assets / "mybox" / "visual.obj").write_text("# the good object's mesh\n")
     (tmp_path / "ro").mkdir()
-    (tmp_path / "ro").chmod(0o555)
+    read_only = _read_only(tmp_path / "ro")
     monkeypatch.setenv("ACTIVEPUSHER_OBJECTS_DIR", str(objects))
     monkeypatch.setenv("ACTIVEPUSHER_ASSETS_DIR", str(assets))
     monkeypatch.chdir(tmp_path)
-    return tmp_path
+    try:
+        yield tmp_path
+    finally:
+        if read_only and os.geteuid() == 0:
+            subprocess.run(["chattr", "-i", str(tmp_path / "ro")], check=True)
 
 
 @pytest.mark.parametrize("argv, words", [pytest.param(a, w, id=i) for i, a, w in ROWS])
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(files, workdir, capsys, argv, words) -> None:
-    if "{w}/ro/" in " ".join(argv) and os.geteuid() == 0:
-        pytest.skip("root may write into a read-only folder")
+    if "{w}/ro/" in " ".join(argv) and os.access(workdir / "ro", os.W_OK):
+        pytest.skip("no way to make a folder read-only for this user here")
     argv = [a.format(d=files, w=workdir) for a in argv]
     before = _listing(files, workdir)
     rc = main(argv)
