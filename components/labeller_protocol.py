@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Annotated, Any, NamedTuple
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import ConfigDict, Field, field_validator
 
 from components import push as push_mod
 from components import se2
@@ -56,9 +56,16 @@ RunName = Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0
 StatusName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[a-z][a-z0-9_]*$")]
 
 
+# Wire models carry readings and requests, not settings: a NaN in them must parse so that it is
+# answered with its reason (e.g. `out_of_bounds`), unlike a config's (StrictModel refuses NaN).
+READINGS = ConfigDict(**{**StrictModel.model_config, "allow_inf_nan": True})
+
+
 class Pose(StrictModel):
     """A planar pose (x, y, θ) in the table frame. Not-finite values parse (a learner must be
     able to read a bad reply in order to refuse it with its reason) but never pass `finite`."""
+
+    model_config = READINGS
 
     x: float
     y: float
@@ -99,6 +106,8 @@ class PushOrder(StrictModel):
     a simulator replays the push from there; a robot pushes the object as it lies and may ignore
     it. Bounds are checked by the server against its configured bounds, not here, so a push out
     of them is answered `out_of_bounds` with the reason instead of failing the whole batch."""
+
+    model_config = READINGS
 
     push_id: Annotated[int, Field(ge=0)]
     attempt: Annotated[int, Field(ge=0)] = 0
