@@ -4,8 +4,13 @@ learn actively, plan and execute the tasks, record everything in MLflow, write t
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from orchestration.sweep.config import SweepConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -31,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="where per-cell results and the report go (default: the repository's results/)")
     p.add_argument("--no-report", action="store_true", help="do not write results/reports/SWEEP at the end")
     p.add_argument("--dry-run", action="store_true", help="validate and list the cells, run nothing")
+    p.add_argument("--allow-long", action="store_true",
+                   help="run even when the datasets to collect are estimated to take more than a week "
+                        "(datasets that need more disk than is free are refused regardless)")
     p.set_defaults(func=run)
 
 
@@ -46,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     address = args.address or os.environ.get("RAY_ADDRESS") or None
     if address and args.backend != "ray":
         raise UsageError("--address (or RAY_ADDRESS) needs --backend ray")
+    _check_collection_size(cfg, args.backend, address, args.allow_long)  # before any work, --dry-run too
     try:
         summary = run_sweep(cfg, backend=args.backend, address=address, tracking_uri=args.tracking_uri,
                             report=not args.no_report, dry_run=args.dry_run, results_dir=args.results_dir)
@@ -56,3 +65,26 @@ def run(args: argparse.Namespace) -> int:
         return 1
     print(summary.describe())
     return 0 if summary.failed == 0 else 1
+
+
+def _check_collection_size(cfg: SweepConfig, backend: str, address: str | None, allow_long: bool) -> None:
+    """Refuse up front a sweep whose missing datasets could not be collected in any sensible time
+    or disk (e.g. --set data.n_pool=1000000000), with the estimate: the same bound as `collect --n`."""
+    from components import budget, dataset
+
+    missing = 0
+    for obj in cfg.objects:
+        path = cfg.data.path_for(obj)
+        try:
+            have = (dataset.read_metadata(path).get("n") or 0) if path.is_file() else 0
+        except dataset.DatasetError:
+            have = 0  # the sweep says what is wrong with the file
+        missing += max(0, cfg.data.n_collect - have)
+    if not missing:
+        return
+    workers = 1 if backend == "local" else None if address else os.cpu_count() or 1  # a cluster's size is unknown here
+    est = budget.collect_estimate(f"data.n_pool + data.n_test = {cfg.data.n_pool + cfg.data.n_test} pushes for "
+                                  f"{len(cfg.objects)} object{'s' if len(cfg.objects) > 1 else ''}", missing,
+                                  workers or 1, cfg.data.simulation.timestep)
+    budget.check(est if workers else dataclasses.replace(est, seconds=0.0), out=cfg.data.path_for(cfg.objects[0]),
+                 allow_long=allow_long)

@@ -131,6 +131,9 @@ ROWS = [
      ["--n 1000000000", "days", "GB of disk", "free"]),
     ("collect-a-hundred-million", ["collect", "--object", "cracker_box", "--n", "100000000", "--out", "{w}/c.parquet"],
      ["--n 100000000", "days", "--allow-long"]),
+    ("sweep-a-billion-pushes", ["sweep", "smoke", "--backend", "local", "--dry-run", "--set", "data.n_pool=1000000000",
+                                "--set", "data.dir={w}/data", "--results-dir", "{w}/res"],
+                               ["data.n_pool + data.n_test", "GB of disk", "days"]),
     ("plan-a-billion", [*PLAN, "--problems", "1000000000", "--out", "{w}/p"], ["--problems 1000000000", "memory", "years"]),
     ("plan-a-million-anytime", [*PLAN, "--problems", "1000000", "--out", "{w}/p"], ["--problems 1000000", "--allow-long"]),
 ]
