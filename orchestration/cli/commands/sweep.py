@@ -55,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
     if address and args.backend != "ray":
         raise UsageError("--address (or RAY_ADDRESS) needs --backend ray")
     _check_collection_size(cfg, args.backend, address, args.allow_long)  # before any work, --dry-run too
+    _check_planning_size(cfg, args.allow_long)
     try:
         summary = run_sweep(cfg, backend=args.backend, address=address, tracking_uri=args.tracking_uri,
                             report=not args.no_report, dry_run=args.dry_run, results_dir=args.results_dir)
@@ -88,3 +89,18 @@ def _check_collection_size(cfg: SweepConfig, backend: str, address: str | None, 
                                   workers or 1, cfg.data.simulation.timestep)
     budget.check(est if workers else dataclasses.replace(est, seconds=0.0), out=cfg.data.path_for(cfg.objects[0]),
                  allow_long=allow_long)
+
+
+def _check_planning_size(cfg: SweepConfig, allow_long: bool) -> None:
+    """Refuse up front a plan cell that could not finish (e.g. --set planning.problems=1000000000):
+    each cell plans its problems one after another in one worker, the same bound as `plan --problems`."""
+    from components import budget
+    from orchestration.sweep.config import task_config
+
+    if not cfg.planning.enabled:
+        return
+    n = cfg.planning.problems
+    for task in cfg.planning.tasks:
+        planner = task_config(cfg, task).planner
+        budget.check(budget.plan_estimate(f"planning.problems {n} (task {task}, per plan cell)", n, planner.time_limit,
+                                          planner.mode), allow_long=allow_long)

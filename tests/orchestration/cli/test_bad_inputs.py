@@ -134,6 +134,9 @@ ROWS = [
     ("sweep-a-billion-pushes", ["sweep", "smoke", "--backend", "local", "--dry-run", "--set", "data.n_pool=1000000000",
                                 "--set", "data.dir={w}/data", "--results-dir", "{w}/res"],
                                ["data.n_pool + data.n_test", "GB of disk", "days"]),
+    ("sweep-a-billion-problems", ["sweep", "smoke", "--backend", "local", "--dry-run", "--set",
+                                  "planning.problems=1000000000", "--set", "data.dir={w}/data", "--results-dir", "{w}/res"],
+     ["planning.problems 1000000000", "memory"]),
     ("plan-a-billion", [*PLAN, "--problems", "1000000000", "--out", "{w}/p"], ["--problems 1000000000", "memory", "years"]),
     ("plan-a-million-anytime", [*PLAN, "--problems", "1000000", "--out", "{w}/p"], ["--problems 1000000", "--allow-long"]),
 ]
