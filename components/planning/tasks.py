@@ -215,6 +215,8 @@ class TaskConfig(StrictModel):
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
 
 
+
+
 def known_tasks(directory: Path = TASKS_DIR) -> list[str]:
     return known_names(directory)
 
@@ -339,7 +341,7 @@ class Task:
         if outside.any():
             p = poses[np.flatnonzero(outside)[0]]
             raise ConfigError(f"task {self.name!r}: the planning target {self.cfg.target.model_dump()} is not inside "
-                              f"the goal (e.g. pose {tuple(p.round(4))} is in the target but misses the goal)")
+                              f"the goal (e.g. pose {tuple(p.round(4).tolist())} is in the target but misses the goal)")
 
     def check_start(self, pose) -> np.ndarray:
         """The start as a float array (3,), or a StartNotPlannableError (a ConfigError) naming why it cannot be planned from."""
@@ -348,10 +350,10 @@ class Task:
             raise StartNotPlannableError(f"task {self.name!r}: a start must be three finite numbers (x, y, θ), got {pose!r}")
         if not geo.centre_on_table(p, self.table_half):
             raise StartNotPlannableError(
-                f"task {self.name!r}: start {tuple(p.round(4))} is off the table (half extents {self.table_half})")
+                f"task {self.name!r}: start {tuple(p.round(4).tolist())} is off the table (half extents {self.table_half})")
         if not geo.valid(p, self.size_xy, self.table_half, np.zeros((0, 3)), 0.0, self.contained):
             raise StartNotPlannableError(
-                f"task {self.name!r}: start {tuple(p.round(4))}: the {self.cfg.object} hangs over a table edge "
+                f"task {self.name!r}: start {tuple(p.round(4).tolist())}: the {self.cfg.object} hangs over a table edge "
                 f"(allowed only over {self.cfg.allow_overhang or 'none'})"
             )
         if len(self.obstacles):
@@ -359,8 +361,8 @@ class Task:
             if (clear <= self.cfg.obstacle_margin).any():
                 i = int(np.argmin(clear))
                 raise StartNotPlannableError(
-                    f"task {self.name!r}: start {tuple(p.round(4))} overlaps obstacle {i} at "
-                    f"{tuple(self.obstacles[i, :2])} (clearance {clear[i]:.3f} m, margin {self.cfg.obstacle_margin} m)"
+                    f"task {self.name!r}: start {tuple(p.round(4).tolist())} overlaps obstacle {i} at "
+                    f"{tuple(self.obstacles[i, :2].tolist())} (clearance {clear[i]:.3f} m, margin {self.cfg.obstacle_margin} m)"
                 )
         return p
 

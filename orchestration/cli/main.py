@@ -10,6 +10,7 @@ import sys
 
 import orchestration.cli.commands as _commands
 from components.errors import UserError
+from orchestration.cli.options import OneLineParser, parse_args
 
 
 def command_modules() -> list[str]:
@@ -18,7 +19,7 @@ def command_modules() -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="activepusher",
         description="Learn push skills actively and plan with them (ActivePusher, ICRA 2026).",
     )
@@ -30,11 +31,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
+    if isinstance(args, int):  # --help, or a bad flag already reported on one line
+        return args
     try:
         return int(args.func(args) or 0)
-    except UserError as e:
-        print(f"activepusher {args.command}: error: {e}", file=sys.stderr)
+    except UserError as e:  # one line, whatever a library put in the message
+        line = " ".join(part.strip() for part in str(e).splitlines() if part.strip())
+        print(f"activepusher {args.command}: error: {line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"activepusher {args.command}: interrupted; finished work is kept on disk", file=sys.stderr)
