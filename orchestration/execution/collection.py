@@ -10,16 +10,23 @@ Guarantees, and how:
   restarted actor after the pause of the one restart policy (`WorkerPool.fault`), and a shard
   is only ever written whole, so every push id appears exactly once (the merge checks it).
 - A file or shard folder made with another object, seed or settings is never appended to.
+- Bounded memory whatever N is: the ids still to do are made a shard at a time (block k holds
+  those in [k·S, (k+1)·S)), and the merge streams the final file and the shards into OUT in id
+  order, a row group at a time.
+- One writer per output (`orchestration.store.lock`): a second collection into OUT while one runs
+  is refused before it writes anything; a stale shard (its ids already in OUT or another shard)
+  is dropped, so it never blocks a later resume or extension.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -27,6 +34,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from components import dataset
@@ -166,19 +175,119 @@ def check_output(job: CollectJob) -> None:
         _mismatch(json.loads(manifest.read_text()), want, job.shard_dir)
 
 
-def _done_ids(job: CollectJob) -> tuple[pd.DataFrame | None, list[pd.DataFrame]]:
-    final = dataset.read(job.out) if job.out.is_file() else None
-    shards = [pd.read_parquet(p) for p in sorted(job.shard_dir.glob("shard-*.parquet"))] if job.shard_dir.is_dir() else []
-    return final, shards
+ROW_GROUP = 65_536  # rows per row group of a merged dataset: the most rows the merge holds at once
 
 
-def _merge(job: CollectJob, final: pd.DataFrame | None, shards: list[pd.DataFrame]) -> pd.DataFrame:
-    parts = ([final] if final is not None else []) + shards
-    df = pd.concat(parts, ignore_index=True).sort_values("push_id", ignore_index=True)
-    meta = dataset.DatasetMeta(**identity(job), n=int(len(df)), package_version=package_version(),
-                               statuses={s: int((df["status"] == s).sum()) for s in dataset.STATUSES})
-    dataset.write(df, job.out, meta)
-    return df
+@dataclass
+class _Part:
+    """One file of collected rows (the final dataset or a shard): its path and the ids it holds."""
+
+    path: Path
+    ids: np.ndarray  # sorted push ids
+    statuses: dict[str, int]
+
+
+def _read_part(path: Path) -> _Part:
+    t = pq.read_table(path, columns=["push_id", "status"])
+    ids = t.column("push_id").to_numpy()
+    order = np.argsort(ids, kind="stable")
+    status = t.column("status").to_numpy(zero_copy_only=False)
+    return _Part(path, ids[order], {s: int((status == s).sum()) for s in dataset.STATUSES})
+
+
+def _parts(job: CollectJob) -> list[_Part]:
+    """The final dataset (if any) and every shard, each push id in exactly one of them.
+
+    A shard whose ids another file already holds is stale (left by a run killed between its merge
+    and its cleanup, or by a second writer before one-writer locks): push i of one job is the
+    same push whatever run made it, so the copy is dropped; a shard that holds some new ids is
+    rewritten with only those. A shard that cannot be read is set aside (renamed, not deleted) and
+    its pushes simulated again. So a stale shard never blocks a resume or an extension."""
+    parts = [_read_part(job.out)] if job.out.is_file() else []
+    seen = parts[0].ids if parts else np.empty(0, dtype=np.int64)
+    shards = sorted(job.shard_dir.glob("shard-*.parquet")) if job.shard_dir.is_dir() else []
+    for path in shards:
+        try:
+            part = _read_part(path)
+        except Exception:  # noqa: BLE001 - truncated or not parquet: set it aside, redo its pushes
+            path.rename(path.with_name(f".{path.name}.unreadable"))
+            print(f"collect: {path} is not a readable shard; its pushes are simulated again", file=sys.stderr)
+            continue
+        dup = np.isin(part.ids, seen)
+        if dup.all():
+            path.unlink()
+            continue
+        if dup.any():
+            rows = pd.read_parquet(path)
+            dataset.write(rows[~rows["push_id"].isin(part.ids[dup])], path)
+            part = _read_part(path)
+        parts.append(part)
+        seen = np.union1d(seen, part.ids)
+    return parts
+
+
+def _todo_blocks(job: CollectJob, done: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
+    """The push ids still to simulate, block k holding those in [k·S, (k+1)·S) (S the shard size),
+    made one at a time: memory stays bounded whatever N is, and shards of one shard size never
+    interleave, so the merge can stream them in order."""
+    size = job.shard_size
+    for k in range(-(-job.n // size)):
+        lo, hi = k * size, min((k + 1) * size, job.n)
+        a, b = np.searchsorted(done, [lo, hi])
+        ids = np.arange(lo, hi, dtype=np.int64)
+        if b > a:
+            ids = np.setdiff1d(ids, done[a:b], assume_unique=True)
+        if len(ids):
+            yield k, ids
+
+
+def _merge(job: CollectJob, parts: list[_Part]) -> tuple[int, dict[str, int]]:
+    """Write every part into OUT (sorted by push id, atomically), in bounded memory: the parts are
+    streamed in id order, ROW_GROUP rows at a time. Parts whose id ranges interleave (shards of
+    another shard size) are merged in memory instead. Returns (rows, status counts)."""
+    parts = sorted((p for p in parts if len(p.ids)), key=lambda p: int(p.ids[0]))
+    n = sum(len(p.ids) for p in parts)
+    statuses = {s: sum(p.statuses.get(s, 0) for p in parts) for s in dataset.STATUSES}
+    meta = dataset.DatasetMeta(**identity(job), n=n, package_version=package_version(), statuses=statuses)
+    interleaved = any(int(a.ids[-1]) >= int(b.ids[0]) for a, b in zip(parts, parts[1:]))
+    if interleaved:
+        df = pd.concat([pd.read_parquet(p.path) for p in parts], ignore_index=True)
+        dataset.write(df, job.out, meta)
+        return n, statuses
+    tmp = job.out.with_name(f".{job.out.name}.tmp{os.getpid()}")
+    writer: pq.ParquetWriter | None = None
+    buffer: list[pa.Table] = []
+    held = 0
+
+    def flush() -> None:
+        nonlocal writer, buffer, held
+        if not buffer:
+            return
+        table = pa.concat_tables(buffer)
+        if writer is None:
+            schema = table.schema.with_metadata({dataset.METADATA_KEY: json.dumps(
+                {**meta.to_dict(), "format_version": dataset.FORMAT_VERSION}, sort_keys=True).encode()})
+            writer = pq.ParquetWriter(tmp, schema)
+        writer.write_table(table.cast(writer.schema), row_group_size=ROW_GROUP)
+        buffer, held = [], 0
+
+    try:
+        for part in parts:
+            for batch in pq.ParquetFile(part.path).iter_batches(batch_size=ROW_GROUP):
+                table = pa.Table.from_batches([batch]).replace_schema_metadata(None)
+                while len(table):
+                    take = min(len(table), ROW_GROUP - held)
+                    buffer.append(table.slice(0, take))
+                    held += take
+                    table = table.slice(take)
+                    if held == ROW_GROUP:
+                        flush()
+        flush()
+    finally:
+        if writer is not None:
+            writer.close()
+    os.replace(tmp, job.out)
+    return n, statuses
 
 
 def collect(
@@ -191,64 +300,90 @@ def collect(
 ) -> CollectReport:
     """Run (or resume) the job on `runtime` with `workers` simulator actors.
 
-    `on_shard(info)` is called after each shard is written (info: actor, actor_pids, shards_done);
-    `max_shards` stops after that many new shards without merging (an interrupted run, for tests).
+    One writer per output: a second collection into the same OUT while this one runs is refused
+    (`orchestration.store.lock`) before it writes anything. `on_shard(info)` is called after each
+    shard is written (info: actor, actor_pids, shards_done); `max_shards` stops after that many new
+    shards without merging (an interrupted run, for tests).
     """
+    from orchestration.store.lock import output_lock
+
     check_output(job)
-    final, shards = _done_ids(job)
-    done: set[int] = set()
-    for part in ([final] if final is not None else []) + shards:
-        done.update(int(i) for i in part["push_id"])
-    todo = np.array([i for i in range(job.n) if i not in done], dtype=np.int64)
-    if len(todo) == 0:
-        df = _merge(job, final, shards) if shards else (final if final is not None else None)
-        if shards:
-            shutil.rmtree(job.shard_dir)
-        return _report(job, df, 0, 0, 0)
+    with output_lock(job.out, f"the dataset {job.out}"):
+        return _collect(job, runtime, workers, progress, on_shard, max_shards)
+
+
+def _collect(job: CollectJob, runtime: Runtime, workers: int | None, progress: bool,
+             on_shard: Callable[[dict[str, Any]], None] | None, max_shards: int | None) -> CollectReport:
+    parts = _parts(job)
+    done = np.unique(np.concatenate([p.ids for p in parts])) if parts else np.empty(0, dtype=np.int64)
+    n_done = int(np.searchsorted(done, job.n))  # of the ids this job asks for
+    n_todo = job.n - n_done
+    if n_todo == 0:
+        if any(p.path != job.out for p in parts):
+            n_total, statuses = _merge(job, parts)
+        else:
+            n_total = sum(len(p.ids) for p in parts)
+            statuses = parts[0].statuses if parts else {}
+        shutil.rmtree(job.shard_dir, ignore_errors=True)  # merged, stale or set aside: nothing left to keep
+        return CollectReport(job.out, n_total, 0, statuses, 0, 0)
 
     job.shard_dir.mkdir(parents=True, exist_ok=True)
     (job.shard_dir / "manifest.json").write_text(json.dumps(identity(job), sort_keys=True, indent=1))
-    chunks = [todo[k : k + job.shard_size] for k in range(0, len(todo), job.shard_size)]
-    queue = list(range(len(chunks)))
+    blocks = _todo_blocks(job, done)
+    retries: list[tuple[int, np.ndarray]] = []  # shards whose worker died, redone first
     not_before: dict[int, float] = {}  # shard -> when its retry may start (after a worker death)
     # one CPU per simulator actor: more actors than free CPUs would wait for resources forever
     free = max(1, runtime.available_cpus)
     if workers is not None and workers > free:
         print(f"collect: {workers} workers asked, {free} CPUs free; using {free}", file=sys.stderr)
-    n_workers = max(1, min(workers or free, free, len(chunks)))
+    n_workers = max(1, min(workers or free, free, -(-n_todo // job.shard_size)))
     pool = WorkerPool(runtime)
     ctor: tuple[Any, ...] = (job.obj.model_dump(mode="json"), job.table.model_dump(mode="json"), [],
                              job.sim.model_dump(mode="json"))
     pool.add_kind(WorkerKind(SIMULATOR, SimulatorActor, ctor, limit=n_workers))
-    in_flight: dict[Call[list[DatasetRow]], int] = {}
-    bar = tqdm(total=job.n, initial=len(done), unit="push", desc=f"collect {job.obj.name}", disable=not progress,
+    in_flight: dict[Call[list[DatasetRow]], tuple[int, np.ndarray]] = {}
+    bar = tqdm(total=job.n, initial=n_done, unit="push", desc=f"collect {job.obj.name}", disable=not progress,
                smoothing=0.1)
     written = n_new = 0
     pids: dict[int, int] = {}
+    exhausted = False
+
+    def next_shard(now: float) -> tuple[int, np.ndarray] | None:
+        nonlocal exhausted
+        for r in retries:
+            if not_before.get(r[0], 0.0) <= now:
+                retries.remove(r)
+                return r
+        if not exhausted:
+            nxt = next(blocks, None)
+            if nxt is not None:
+                return nxt
+            exhausted = True
+        return None
 
     def submit_ready() -> None:
         """Give each idle simulator the next shard whose pause (if any) is over."""
         now = time.monotonic()
         for actor in list(pool.idle[SIMULATOR]):
-            k = next((k for k in queue if not_before.get(k, 0.0) <= now), None)
-            if k is None:
+            shard = next_shard(now)
+            if shard is None:
                 return
-            queue.remove(k)
-            ids = chunks[k]
-            pushes, starts = push_plan(job, ids)
-            in_flight[pool.run(actor, SimulatorActor.run_pushes, PushBatch(ids.tolist(), pushes, starts))] = k
+            pushes, starts = push_plan(job, shard[1])
+            batch = PushBatch(shard[1].tolist(), pushes, starts)
+            in_flight[pool.run(actor, SimulatorActor.run_pushes, batch)] = shard
 
-    def shard_fault(k: int, error: BaseException | None, actor: Actor[Any] | None) -> None:
-        """Shard k's worker died (or a replacement could not start): redo the whole shard (nothing
-        of it was written) after the policy's pause, on a fresh worker if the cluster still has a
-        CPU for one (a lost node has none: a replacement would wait for it forever; the live
-        workers take over its shards)."""
+    def shard_fault(shard: tuple[int, np.ndarray], error: BaseException | None, actor: Actor[Any] | None) -> None:
+        """The shard's worker died (or a replacement could not start): redo the whole shard
+        (nothing of it was written) after the policy's pause, on a fresh worker if the cluster
+        still has a CPU for one (a lost node has none: a replacement would wait for it forever;
+        the live workers take over its shards)."""
+        k = shard[0]
         retry = pool.fault(("shard", k), error, actor, what=f"shard {k} of {job.obj.name}")
         if retry is None:
             raise RuntimeError(f"shard {k} lost its worker {pool.faults.of(('shard', k))} times; giving up") \
                 from error
-        if k not in queue:
-            queue.insert(0, k)
+        if all(r[0] != k for r in retries):
+            retries.insert(0, shard)
         not_before[k] = retry.not_before
         live = pool.live(SIMULATOR)
         if live and len(live) >= runtime.num_cpus:
@@ -265,7 +400,7 @@ def collect(
         except ActorDiedError as e:  # the replacement died as it started (the pressure goes on)
             if live:
                 return
-            shard_fault(k, e, None)
+            shard_fault(shard, e, None)
         else:
             pool.release(fresh)
             pids[fresh.id] = int(fresh.pid or 0)
@@ -274,27 +409,30 @@ def collect(
     try:
         for a in pool.start(SIMULATOR, n_workers):  # all at once: they load in parallel
             pids[a.id] = int(a.pid or 0)
-        while queue or in_flight:
+        while True:
             submit_ready()
-            if not in_flight:  # every shard left waits for its pause after a worker death
-                time.sleep(max(0.0, min(not_before.get(k, 0.0) for k in queue) - time.monotonic()))
+            if not in_flight:
+                if not retries:
+                    break
+                # every shard left waits for its pause after a worker death
+                time.sleep(max(0.0, min(not_before.get(k, 0.0) for k, _ in retries) - time.monotonic()))
                 continue
             now = time.monotonic()
-            paused = [not_before[k] - now for k in queue if not_before.get(k, 0.0) > now]
+            paused = [not_before[k] - now for k, _ in retries if not_before.get(k, 0.0) > now]
             try:  # wake up when a paused shard may start on an idle worker
                 result = pool.wait(in_flight, timeout=min(paused) if paused and pool.idle[SIMULATOR] else None)
             except TimeoutError:
                 continue
-            k = in_flight.pop(result.call)
+            shard = in_flight.pop(result.call)
+            k, ids = shard
             actor = result.call.actor
             if result.actor_died:
-                shard_fault(k, result.error, actor)
+                shard_fault(shard, result.error, actor)
                 continue
             if result.error is not None or result.value is None:
                 raise result.error or RuntimeError(f"shard {k} came back empty")
             rows = pd.DataFrame(result.value)
             dataset.check_frame(rows, f"shard {k}")
-            ids = chunks[k]
             dataset.write(rows, job.shard_dir / f"shard-{int(ids[0]):07d}-{int(ids[-1]):07d}.parquet")
             written += 1
             n_new += len(rows)
@@ -303,17 +441,10 @@ def collect(
             if on_shard is not None:
                 on_shard({"actor": actor, "actor_pids": dict(pids), "shards_done": written})
             if max_shards is not None and written >= max_shards:
-                return _report(job, None, n_new, pool.restarts, written)
+                return CollectReport(job.out, 0, n_new, {}, pool.restarts, written)
     finally:
         bar.close()
         pool.shutdown()  # only ours: the runtime may hold other actors (a sweep driver's)
-    restarts = pool.restarts
-    final, shards = _done_ids(job)
-    df = _merge(job, final, shards)
+    n_total, statuses = _merge(job, _parts(job))
     shutil.rmtree(job.shard_dir)
-    return _report(job, df, n_new, restarts, written)
-
-
-def _report(job: CollectJob, df: pd.DataFrame | None, n_new: int, restarts: int, written: int) -> CollectReport:
-    statuses = {s: int((df["status"] == s).sum()) for s in dataset.STATUSES} if df is not None else {}
-    return CollectReport(job.out, int(len(df)) if df is not None else 0, n_new, statuses, restarts, written)
+    return CollectReport(job.out, n_total, n_new, statuses, pool.restarts, written)
