@@ -34,6 +34,7 @@ import sys
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from typing import Any, Concatenate, Generic, ParamSpec, TypeVar
 
@@ -309,13 +310,17 @@ class RayRuntime(Runtime):
                 _probe(address)
             try:
                 if address:
-                    ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
+                    # a cluster whose nodes are on 127.0.0.1 (the tests', or `ray start --head
+                    # --node-ip-address 127.0.0.1`) is joined as such; any other keeps Ray's behaviour
+                    with loopback_node() if _loopback_cluster(address) else nullcontext():
+                        ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
                 else:
                     # "local": a new Ray of our own, whatever an earlier (killed) Ray left in
                     # RAY_TMPDIR's ray_current_cluster; without it ray.init would try to join that
                     # stale address and refuse num_cpus
-                    ray.init(address="local", num_cpus=num_cpus or os.cpu_count() or 1, include_dashboard=False,
-                             logging_level=logging.WARNING, log_to_driver=False)
+                    with loopback_node():
+                        ray.init(address="local", num_cpus=num_cpus or os.cpu_count() or 1,
+                                 include_dashboard=False, logging_level=logging.WARNING, log_to_driver=False)
             except (ConnectionError, RuntimeError, ValueError) as e:
                 raise RuntimeConfigError(f"could not start or join Ray (address={address!r}): {e}") from e
             self._owns = True
@@ -402,6 +407,77 @@ class RayRuntime(Runtime):
         super().shutdown()
         if self._owns and self._ray.is_initialized():
             self._ray.shutdown()
+
+
+LOCAL_ONLY_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # Ray's switch for a machine-local Ray (its macOS default)
+
+
+@contextmanager
+def loopback_node() -> Iterator[None]:
+    """While Ray starts a node of its own: give it the address 127.0.0.1, so every process it
+    starts (gcs_server, raylet, workers, the driver's core worker, dashboard agent, monitor,
+    runtime-env agent) binds its ports to loopback only.
+
+    `ray.init(_node_ip_address="127.0.0.1")` alone does not do it: Ray turns a loopback address
+    into the machine's network address unless clusters are switched off, which is what Ray does on
+    macOS and Windows (the `RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0` setting, read when Ray is
+    imported, hence also set on Ray's constant for a process that imported Ray already). The
+    processes Ray starts inherit the setting; it is put back afterwards, so a later join of a
+    cluster in this process keeps Ray's behaviour. A head for real multi-machine use is started
+    with `ray start --head --node-ip-address=LAN_IP` instead (README)."""
+    from ray._private import ray_constants
+
+    saved_env, saved = os.environ.get(LOCAL_ONLY_ENV), ray_constants.ENABLE_RAY_CLUSTER
+    os.environ[LOCAL_ONLY_ENV] = "0"
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = saved
+        if saved_env is None:
+            os.environ.pop(LOCAL_ONLY_ENV, None)
+        else:
+            os.environ[LOCAL_ONLY_ENV] = saved_env
+
+
+def _loopback_cluster(address: str, timeout: float = 2.0) -> bool:
+    """Whether `address` ('host:port' or 'auto') is a cluster that listens on loopback only: its
+    host is a loopback address and its port does not answer on this machine's network address.
+    Ray would turn the loopback host into that network address when joining, and find nothing."""
+    import ipaddress
+    import socket
+
+    if "://" in address:  # ray:// (Ray client) and the like: Ray's own behaviour
+        return False
+    hostport = address
+    if hostport == "auto":
+        try:
+            from ray._private.utils import read_ray_address
+
+            hostport = read_ray_address() or ""
+        except Exception:  # noqa: BLE001 - no file: Ray's own resolution decides
+            return False
+    host, _, port = hostport.rpartition(":")
+    try:
+        loopback = host == "localhost" or ipaddress.ip_address(host.strip("[]")).is_loopback
+        port_n = int(port)
+    except ValueError:
+        return False
+    if not loopback:
+        return False
+    try:
+        from ray._private.services import node_ip_address_from_perspective
+
+        lan = node_ip_address_from_perspective()
+    except Exception:  # noqa: BLE001 - no network address: only loopback exists
+        return True
+    if ipaddress.ip_address(lan).is_loopback:
+        return True
+    try:
+        with socket.create_connection((lan, port_n), timeout=timeout):
+            return False  # it answers on the network too: a head started Ray's default way
+    except OSError:
+        return True
 
 
 def _probe(address: str, timeout: float = 5.0) -> None:

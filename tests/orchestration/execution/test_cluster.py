@@ -23,6 +23,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -35,25 +36,46 @@ from orchestration.sweep.config import load_sweep
 
 pytestmark = pytest.mark.ray
 
+# a node's address given directly (Cluster's node arguments are not resolved the way ray.init's
+# are): every server of the node binds to it
+LOOPBACK = {"node_ip_address": "127.0.0.1"}
+
+
+def _start_cluster(free_port, node: dict) -> Any:
+    from ray.cluster_utils import Cluster
+
+    dashboard_port = free_port()
+    c = Cluster(initialize_head=True, enable_token_auth=False,
+                head_node_args={**node, "num_cpus": 1, "gcs_server_port": free_port(), "include_dashboard": True,
+                                "dashboard_host": "127.0.0.1", "dashboard_port": dashboard_port,
+                                "dashboard_agent_listen_port": free_port()})
+    c.dashboard_url = f"http://127.0.0.1:{dashboard_port}"
+    c.add_node(**node, num_cpus=2, dashboard_agent_listen_port=free_port())
+    c.wait_for_nodes()
+    return c
+
+
+@pytest.fixture
+def default_cluster(free_port):
+    """The same two nodes on Ray's default address (the machine's): Ray 2.61's job submission does
+    not complete on a cluster whose nodes are on 127.0.0.1 (a `print` job waited 150 s and more)."""
+    c = _start_cluster(free_port, {})
+    try:
+        yield c
+    finally:
+        c.shutdown()
+
 
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory, free_port):
-    """A head with 1 CPU (and the dashboard, for the state API and job submission) and a worker node with 2.
+    """A head with 1 CPU (and the dashboard, for the state API and job submission) and a worker node with 2,
+    every node on 127.0.0.1 (`LOOPBACK`: all their ports bind to loopback only).
 
     Every node gets its own free dashboard-agent port: on one machine they would all take Ray's
     default 52365, and the head's agent, when it loses that race (or any other Ray on the machine
     holds the port), runs without its HTTP server, so `ray job submit` answers "No available agent
     to submit job"."""
-    from ray.cluster_utils import Cluster
-
-    dashboard_port = free_port()
-    c = Cluster(initialize_head=True, enable_token_auth=False,
-                head_node_args={"num_cpus": 1, "gcs_server_port": free_port(), "include_dashboard": True,
-                                "dashboard_host": "127.0.0.1", "dashboard_port": dashboard_port,
-                                "dashboard_agent_listen_port": free_port()})
-    c.dashboard_url = f"http://127.0.0.1:{dashboard_port}"
-    c.add_node(num_cpus=2, dashboard_agent_listen_port=free_port())
-    c.wait_for_nodes()
+    c = _start_cluster(free_port, LOOPBACK)
     try:
         yield c
     finally:
@@ -130,10 +152,32 @@ def test_sweep_on_a_two_node_cluster_with_a_tracking_server_survives_a_killed_dr
         check_labels(results, cfg, runs)
         _check_dataset(cfg)
     # 3. work landed on every node: the sweep's actors, by node (Ray's state API)
-    actors = list_actors(address=cluster.address, limit=10000, detail=True, raise_on_missing_output=False)
+    # (by the dashboard's URL: given the GCS address 127.0.0.1, Ray's state client would look for it
+    # on the machine's network address, where a loopback-only cluster does not listen)
+    actors = list_actors(address=cluster.dashboard_url, limit=10000, detail=True, raise_on_missing_output=False)
     nodes = {a.node_id for a in actors if a.class_name in ("SimulatorActor", "LearnerActor", "PlannerActor")}
     all_nodes = {cluster.head_node.node_id, *(n.node_id for n in cluster.worker_nodes)}
     assert nodes == all_nodes, (nodes, all_nodes)
+
+
+def test_the_test_cluster_listens_on_loopback_only(cluster):
+    import ipaddress
+
+    import psutil
+
+    procs = [info.process.pid for node in [cluster.head_node, *cluster.worker_nodes]
+             for infos in node.all_processes.values() for info in infos]
+    tree = {p for pid in procs if psutil.pid_exists(pid)
+            for p in [pid, *(c.pid for c in psutil.Process(pid).children(recursive=True))]}
+    socks = {(c.laddr.ip, c.laddr.port) for c in psutil.net_connections(kind="inet")
+             if c.pid in tree and c.status == psutil.CONN_LISTEN}
+    assert len(socks) > 5  # gcs_server, raylets, agents, the dashboard…
+
+    def loopback(ip: str) -> bool:
+        a = ipaddress.ip_address(ip)
+        return (getattr(a, "ipv4_mapped", None) or a).is_loopback
+
+    assert not [s for s in socks if not loopback(s[0])], socks
 
 
 def _ppid(pid: int) -> int:
@@ -146,8 +190,8 @@ def test_sweep_survives_losing_worker_nodes_mid_collection_and_mid_learning(clus
     from orchestration.execution.learners import LearnerActor
     from orchestration.sweep.driver import run_sweep
 
-    lose_in_collection = cluster.add_node(num_cpus=2, dashboard_agent_listen_port=free_port())
-    lose_in_learning = cluster.add_node(num_cpus=1, dashboard_agent_listen_port=free_port())
+    lose_in_collection = cluster.add_node(**LOOPBACK, num_cpus=2, dashboard_agent_listen_port=free_port())
+    lose_in_learning = cluster.add_node(**LOOPBACK, num_cpus=1, dashboard_agent_listen_port=free_port())
     cluster.wait_for_nodes()
     data_dir = tmp_path / "datasets"
     cfg = load_sweep("smoke", [f"data.dir={data_dir}", "data.n_pool=250", "learning.seeds=[0,1]"])
@@ -196,8 +240,9 @@ def readme_job_command() -> str:
     return " ".join(line.rstrip().removesuffix("\\").strip() for line in block.strip().splitlines())
 
 
-def test_the_readme_ray_job_submit_command_runs_the_sweep_as_a_job_on_the_cluster(cluster, tmp_path, mlflow_server,
-                                                                                  check_recorded_sweep):
+def test_the_readme_ray_job_submit_command_runs_the_sweep_as_a_job_on_the_cluster(default_cluster, tmp_path,
+                                                                                  mlflow_server, check_recorded_sweep):
+    cluster = default_cluster
     from orchestration.store.tracking import TAG_GIT_COMMIT, git_commit
 
     results = tmp_path / "results"
