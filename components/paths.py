@@ -8,11 +8,21 @@ from __future__ import annotations
 from pathlib import Path
 
 from components.config import REPO_ROOT
+from components.method import Method
 
 RESULTS_DIR = REPO_ROOT / "results"
 MLFLOW_DB = RESULTS_DIR / "mlflow.db"
-MLFLOW_ARTIFACTS = RESULTS_DIR / "mlartifacts"
+
+
+def mlflow_artifacts(db: Path) -> Path:
+    """Where an embedded (sqlite) MLflow store keeps its artifacts: `mlartifacts/` beside its file."""
+    return db.parent / "mlartifacts"
+
+
+MLFLOW_ARTIFACTS = mlflow_artifacts(MLFLOW_DB)
 DATASETS_DIR = RESULTS_DIR / "datasets"
+ROBOT_DIR = RESULTS_DIR / "robot"  # the robot server's token and label store, the learners' label journals
+ROBOT_TOKEN = ROBOT_DIR / "token"
 
 
 def in_repo(path: str | Path) -> Path:
@@ -28,7 +38,7 @@ def dataset_path(obj: str, seed: int, directory: str | Path | None = None) -> Pa
 
 
 def learn_dir(obj: str, model: str, strategy: str, seed: int) -> Path:
-    return RESULTS_DIR / "learn" / obj / f"{model}-{strategy}-seed{seed}"
+    return RESULTS_DIR / "learn" / obj / f"{Method(model, strategy)}-seed{seed}"
 
 
 def plan_dir(task: str, sampler: str, seed: int) -> Path:

@@ -5,7 +5,8 @@ Results go back to the driver as plain data (a `RoundRecord` per round, its chec
 because only the driver writes to the tracking store and to results/ — a learner on another
 node has neither.
 
-Labels come from the pool (the paper's protocol) or, with `labels: simulator`, live from
+Labels come from the pool (the paper's protocol), from a robot server with `labels: remote`
+(`orchestration.execution.remote_labeller`) or, with `labels: simulator`, live from
 simulator actors: each chosen pool push is executed again in MuJoCo (from the start pose
 recorded for it), as a robot would practise it. The driver runs a cell one round per call and
 keeps every finished round, so a simulator (or learner) that dies costs only the round in
@@ -15,6 +16,7 @@ from their records, never labelled again — no label is lost or counted twice.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import time
 from typing import Any
@@ -91,11 +93,16 @@ class LearnerActor(Worker):
         if prior and isinstance(prior[-1].get("checkpoint"), (bytes, bytearray)):
             prior[-1]["checkpoint"] = payload_from_bytes(prior[-1]["checkpoint"])
         labeller: Any = data.pool_y
-        live = None
+        live: Any = None  # a labeller that counts what it labelled (simulators or a robot)
         if req.live:
             from orchestration.execution.runtime import attach
 
             live = labeller = SimulatorLabeller(attach(req.backend), list(req.simulators), data)
+        elif req.remote_cell is not None:  # from a robot server (orchestration.execution.remote_labeller)
+            from orchestration.execution.remote_labeller import for_cell
+
+            arrays = {f.name: getattr(data, f.name) for f in dataclasses.fields(data)}
+            live = labeller = for_cell(req.remote_cell, arrays)
         t0 = time.perf_counter()
         records = learning.run(data.pool_u, labeller, data.test_u, data.test_y, kind=req.model,
                                strategy=req.strategy, size_xy=data.size_xy, object_name=req.object,

@@ -19,7 +19,7 @@ import numpy as np
 from components.dataset import DatasetMeta
 from components.learning import LearningConfig
 from components.models import ModelConfig
-from components.planning.sampling import Strategy
+from components.planning.sampling import Sampler
 from components.planning.tasks import TaskConfig
 from components.records import ProblemRecord, RoundRecord
 from components.simulation.config import SimConfig
@@ -87,6 +87,9 @@ class LearnRequest:
     simulators: tuple[Actor[Any], ...] = ()
     backend: str = "local"
     upto: int | None = None
+    # labels: remote: the cell's config (its `remote` section: the robot server), from which the learner
+    # opens its robot labeller (`remote_labeller.for_cell`); None otherwise
+    remote_cell: dict[str, Any] | None = None
 
     @property
     def last_round(self) -> int:
@@ -110,7 +113,7 @@ class PlanRequest:
     which must equal `simulation`."""
 
     task_config: TaskConfig
-    sampler: Strategy  # uniform | active
+    sampler: Sampler  # uniform | active
     problems: int
     problem_seed: int
     closed_loop: bool

@@ -27,11 +27,16 @@ from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from components.config import REPO_ROOT
 from components.errors import ActivePusherError, UserError
 from components.paths import MLFLOW_DB as DEFAULT_DB  # components.paths owns every results path
+from components.paths import mlflow_artifacts
+from orchestration.store.runs import RunStatus
+
+if TYPE_CHECKING:
+    from mlflow.tracking import MlflowClient
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
@@ -138,7 +143,7 @@ class CellRecord:
     """What the store knows about one earlier run of a cell."""
 
     run_id: str
-    status: str  # MLflow run status: RUNNING, FINISHED, FAILED, KILLED, SCHEDULED
+    status: RunStatus
     config_hash: str
     start_time: int
 
@@ -149,7 +154,7 @@ class RunRow:
     values as plain mappings (columns a run does not have are left out)."""
 
     run_id: str
-    status: str
+    status: RunStatus
     start_time: int  # ms since the epoch
     tags: dict[str, str]
     params: dict[str, str]
@@ -168,7 +173,7 @@ def run_rows(frame: Any) -> Iterator[RunRow]:
 
     for _, row in frame.iterrows():
         start = row["start_time"]
-        yield RunRow(str(row["run_id"]), str(row["status"]),
+        yield RunRow(str(row["run_id"]), RunStatus(row["status"]),
                      int(start.value // 1_000_000) if isinstance(start, pd.Timestamp) else int(start or 0),
                      part(row, "tags"), part(row, "params"), part(row, "metrics"))
 
@@ -185,7 +190,7 @@ def _fluent_uri(uri: str) -> Iterator[None]:
     try:
         yield
     finally:
-        mlflow.set_tracking_uri(before)
+        mlflow.set_tracking_uri(before)  # type: ignore[arg-type]  # None: back to unset, which MLflow accepts
         if env is None:
             os.environ.pop("MLFLOW_TRACKING_URI", None)
         else:
@@ -204,13 +209,13 @@ class Tracker:
         self.is_sqlite = self.uri.startswith("sqlite:")
         if artifact_root is None and self.is_sqlite:
             db_path = Path(self.uri.removeprefix("sqlite:///"))
-            artifact_root = db_path.parent / "mlartifacts"
+            artifact_root = mlflow_artifacts(db_path)
         self.artifact_root = Path(artifact_root).resolve() if artifact_root is not None else None
-        self._client = None
+        self._client: MlflowClient | None = None
 
     # ---- connection ---------------------------------------------------------------------
     @property
-    def client(self):
+    def client(self) -> MlflowClient:
         if self._client is None:
             from mlflow.tracking import MlflowClient
 
@@ -272,17 +277,17 @@ class Tracker:
                                              tags={TAG_EXPERIMENT_KIND: EXPERIMENT_KIND})
 
     def parent_run(self, experiment_id: str, sweep: str, params: Mapping[str, Any],
-                   tags: Mapping[str, str] = ()) -> str:
+                   tags: Mapping[str, str] | None = None) -> str:
         """The sweep's parent run: the existing one (reopened) on resume, else a new one."""
         runs = self.client.search_runs(
             [experiment_id], filter_string=f"tags.`{TAG_ROLE}` = 'sweep' and tags.`{TAG_SWEEP}` = '{sweep}'",
             order_by=["attributes.start_time ASC"], max_results=10)
         if runs:
             run_id = runs[0].info.run_id
-            self.client.update_run(run_id, status="RUNNING")
-            self.log(run_id, tags=dict(tags))
+            self.client.update_run(run_id, status=RunStatus.RUNNING)
+            self.log(run_id, tags=dict(tags or {}))
             return run_id
-        all_tags = {TAG_ROLE: "sweep", TAG_SWEEP: sweep, TAG_RUN_NAME: sweep, **source_tags(sweep), **dict(tags)}
+        all_tags = {TAG_ROLE: "sweep", TAG_SWEEP: sweep, TAG_RUN_NAME: sweep, **source_tags(sweep), **dict(tags or {})}
         run = self.client.create_run(experiment_id, tags=all_tags, run_name=sweep)
         self.log(run.info.run_id, params=params)
         return run.info.run_id
@@ -312,15 +317,15 @@ class Tracker:
         return list(run_rows(frame))
 
     def start_cell(self, experiment_id: str, parent_id: str, key: str, kind: str, config_hash: str,
-                   params: Mapping[str, Any], tags: Mapping[str, str] = (), sweep: str = "") -> str:
+                   params: Mapping[str, Any], tags: Mapping[str, str] | None = None, sweep: str = "") -> str:
         """A new child run for one cell (named by its key), with its resolved config as params."""
         all_tags = {TAG_ROLE: "cell", TAG_PARENT: parent_id, TAG_CELL_KEY: key, TAG_CELL_KIND: kind,
-                    TAG_CONFIG_HASH: config_hash, **source_tags(sweep), **dict(tags)}
+                    TAG_CONFIG_HASH: config_hash, **source_tags(sweep), **dict(tags or {})}
         run = self.client.create_run(experiment_id, tags=all_tags, run_name=key)
         self.log(run.info.run_id, params=params)
         return run.info.run_id
 
-    def finish(self, run_id: str, status: str = "FINISHED", error: str | None = None) -> None:
+    def finish(self, run_id: str, status: RunStatus = RunStatus.FINISHED, error: str | None = None) -> None:
         """Close a run; a failed one keeps the error (last 5000 chars) as a tag for the UI."""
         if error:
             self.log(run_id, tags={TAG_ERROR: error[-5000:]})
@@ -347,14 +352,14 @@ class Tracker:
         """Record datasets as the run's MLflow dataset inputs (the UI's Dataset column): each is
         (name, DataFrame, parquet path, context such as "train"), with the parquet file's digest and
         path as source, so runs that used the same file show the same dataset."""
-        import mlflow.data
+        from mlflow.data.pandas_dataset import from_pandas
         from mlflow.entities import DatasetInput, InputTag
 
         inputs = []
         for name, frame, path, context in datasets:
             with warnings.catch_warnings():  # MLflow's hints on ambiguous sources and integer columns
                 warnings.simplefilter("ignore", UserWarning)
-                ds = mlflow.data.from_pandas(frame, source=str(Path(path).resolve()), name=name,
+                ds = from_pandas(frame, source=str(Path(path).resolve()), name=name,
                                              digest=file_digest(path))
                 entity = ds._to_mlflow_entity()
             inputs.append(DatasetInput(entity, tags=[InputTag(DATASET_CONTEXT, context)]))

@@ -20,22 +20,23 @@ on the same problems.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from components.config import ConfigError, StrictModel, differences
+from components.config import ConfigError, StrictModel, config_hash, differences
 from components.learning import LearningConfig
+from components.method import Method
 from components.models import ModelConfig
 from components.objects import ObjectConfig, check_stored_object, load_object
-from components.planning.sampling import Strategy
+from components.planning.sampling import Sampler
 from components.planning.tasks import TaskConfig
 from components.push import PushBounds
 from components.simulation.config import SimConfig
+from orchestration.execution.remote_labeller import RemoteLabelsConfig
+from orchestration.store.runs import CellKind
 from orchestration.sweep.config import SweepConfig, learning_config, task_config, task_object
 
 
@@ -75,9 +76,11 @@ class LearnSpec(_OnData):
     model: str
     strategy: str
     seed: int
-    labels: Literal["pool", "simulator"]
+    labels: Literal["pool", "simulator", "remote"]
     learning: LearningConfig
     simulation: SimConfig | None = None  # live labels only: the simulators' settings
+    # labels: remote only (absent otherwise, so other cells' hashes do not change): the robot server
+    remote: RemoteLabelsConfig | None = Field(default=None, exclude_if=lambda v: v is None)
 
 
 class PlanSpec(StrictModel):
@@ -86,7 +89,7 @@ class PlanSpec(StrictModel):
     task: str
     task_config: TaskConfig  # resolved: the task's YAML with the sweep's planner settings
     object: str
-    sampler: Strategy
+    sampler: Sampler
     model: str
     strategy: str
     data_size: int
@@ -100,7 +103,8 @@ class PlanSpec(StrictModel):
     plan_failures: str  # task_config.planner.plan_failures, as a top-level param the report groups by
 
 
-SPECS: dict[str, type[StrictModel]] = {"data": DataSpec, "baseline": BaselineSpec, "learn": LearnSpec, "plan": PlanSpec}
+SPECS: dict[CellKind, type[StrictModel]] = {CellKind.DATA: DataSpec, CellKind.BASELINE: BaselineSpec,
+                                          CellKind.LEARN: LearnSpec, CellKind.PLAN: PlanSpec}
 
 
 def _json(spec: BaseModel) -> dict[str, Any]:
@@ -110,14 +114,13 @@ def _json(spec: BaseModel) -> dict[str, Any]:
 @dataclass(frozen=True)
 class Cell:
     key: str
-    kind: str  # data | baseline | learn | plan
+    kind: CellKind
     config: dict[str, Any]  # the spec as JSON (plus `upstream`: the hashes of the cells it needs)
     deps: tuple[str, ...] = field(default=())
 
     @property
     def config_hash(self) -> str:
-        blob = json.dumps(self.config, sort_keys=True, separators=(",", ":"), default=str)
-        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+        return config_hash(self.config)
 
     @property
     def spec(self) -> StrictModel:
@@ -131,7 +134,7 @@ class Cell:
 
 
 def learn_key(obj: str, model: str, strategy: str, seed: int) -> str:
-    return f"learn/{obj}/{model}-{strategy}/seed{seed}"
+    return f"{CellKind.LEARN}/{obj}/{Method(model, strategy)}/seed{seed}"
 
 
 def expand(cfg: SweepConfig) -> list[Cell]:
@@ -141,23 +144,25 @@ def expand(cfg: SweepConfig) -> list[Cell]:
     sim = data.simulation
     cells: list[Cell] = []
     for obj in cfg.objects:
-        spec = DataSpec(object=obj, object_config=load_object(obj), seed=data.seed, n=data.n_collect,
+        data_spec = DataSpec(object=obj, object_config=load_object(obj), seed=data.seed, n=data.n_collect,
                         n_pool=data.n_pool, n_test=data.n_test, path=str(data.path_for(obj)), simulation=sim,
                         push_bounds=data.push_bounds)
-        cells.append(Cell(f"data/{obj}", "data", _json(spec)))
+        cells.append(Cell(f"data/{obj}", CellKind.DATA, _json(data_spec)))
     learning = learning_config(cfg)
     for obj in cfg.objects:
         common: dict[str, Any] = {"object": obj, "data_seed": data.seed, "n_pool": data.n_pool,
                                   "n_test": data.n_test, "dataset": str(data.path_for(obj))}
         if lg.physics_baseline:
-            cells.append(Cell(f"baseline/{obj}", "baseline", _json(BaselineSpec(**common, physics=lg.model)),
+            cells.append(Cell(f"baseline/{obj}", CellKind.BASELINE, _json(BaselineSpec(**common, physics=lg.model)),
                               (f"data/{obj}",)))
         for model in lg.models:
             for strategy in lg.strategies:
                 for seed in lg.seeds:
-                    spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
-                                     learning=learning, simulation=sim if lg.labels == "simulator" else None)
-                    cells.append(Cell(learn_key(obj, model, strategy, seed), "learn", _json(spec), (f"data/{obj}",)))
+                    learn_spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
+                                           learning=learning, simulation=sim if lg.labels == "simulator" else None,
+                                           remote=lg.remote if lg.labels == "remote" else None)
+                    cells.append(Cell(learn_key(obj, model, strategy, seed), CellKind.LEARN, _json(learn_spec),
+                                      (f"data/{obj}",)))
     pg = cfg.planning
     if pg.enabled:
         tasks = {t: task_config(cfg, t) for t in pg.tasks}
@@ -167,18 +172,18 @@ def expand(cfg: SweepConfig) -> list[Cell]:
             obj = task_object(task)
             for sampler in pg.samplers:
                 for m in pg.models:
-                    model, strategy = m.split("-")
+                    method = Method.parse(m)
                     for n, closed, tag in runs:
                         for rep in range(pg.repetitions):
                             seed = lg.seeds[rep % len(lg.seeds)]
-                            dep = learn_key(obj, model, strategy, seed)
-                            spec = PlanSpec(task=task, task_config=tasks[task], object=obj, sampler=sampler,
-                                            model=model, strategy=strategy, data_size=n, repetition=rep,
+                            dep = learn_key(obj, method.model, method.strategy, seed)
+                            plan_spec = PlanSpec(task=task, task_config=tasks[task], object=obj, sampler=sampler,
+                                            model=method.model, strategy=method.strategy, data_size=n, repetition=rep,
                                             learn_seed=seed, problem_seed=rep, problems=pg.problems,
                                             closed_loop=closed, learn_cell=dep, simulation=sim,
                                             plan_failures=tasks[task].planner.plan_failures)
-                            key = f"plan/{task}/{sampler}/{m}/n{n}{tag}/rep{rep}"
-                            cells.append(Cell(key, "plan", _json(spec), (dep,)))
+                            key = f"{CellKind.PLAN}/{task}/{sampler}/{method}/n{n}{tag}/rep{rep}"
+                            cells.append(Cell(key, CellKind.PLAN, _json(plan_spec), (dep,)))
     return _chain_hashes(cells)
 
 
@@ -190,7 +195,7 @@ def check_stored_datasets(cells: list[Cell]) -> None:
 
     for c in cells:
         path = c.config.get("path")
-        if c.kind != "data" or not path or not Path(path).is_file():
+        if c.kind != CellKind.DATA or not path or not Path(path).is_file():
             continue
         meta = ds.read_metadata(path)
         check_stored_object(meta, ObjectConfig.model_validate(c.config["object_config"]), f"dataset {path}")
@@ -215,8 +220,8 @@ def _chain_hashes(cells: list[Cell]) -> list[Cell]:
     return out
 
 
-def count_by_kind(cells: list[Cell]) -> dict[str, int]:
-    out: dict[str, int] = {}
+def count_by_kind(cells: list[Cell]) -> dict[CellKind, int]:
+    out: dict[CellKind, int] = {}
     for c in cells:
         out[c.kind] = out.get(c.kind, 0) + 1
     return out

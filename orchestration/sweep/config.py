@@ -23,11 +23,14 @@ from components import paths
 from components.acquisition import STRATEGIES
 from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, load, validate
 from components.learning import AcquisitionOptions, LearningConfig
+from components.method import Method
 from components.models import ModelConfig, TrainingConfig
 from components.objects import known_objects
+from components.planning.sampling import SAMPLERS, Sampler
 from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
 from components.push import DEFAULT_BOUNDS, PushBounds
 from components.simulation.config import SimConfig
+from orchestration.execution.remote_labeller import RemoteLabelsConfig, check_config
 
 SWEEPS_DIR = CONFIG_ROOT / "sweeps"
 
@@ -76,7 +79,8 @@ class LearningGrid(StrictModel):
     initial: PosInt = _LC["initial_size"].default  # pushes labelled before the first round, spread over the 4 sides
     rounds: NonNegInt = _LC["rounds"].default  # acquisition rounds after the initial batch
     batch: PosInt = _LC["batch_size"].default
-    labels: Literal["pool", "simulator"] = "pool"
+    labels: Literal["pool", "simulator", "remote"] = "pool"
+    remote: RemoteLabelsConfig = Field(default_factory=RemoteLabelsConfig)  # the robot server, with labels: remote
     physics_baseline: bool = True  # one cell per object scoring the analytical model on the test set
     training: TrainingConfig = Field(default_factory=TrainingConfig)
     model: ModelConfig = Field(default_factory=ModelConfig)
@@ -118,7 +122,7 @@ class PlanningGrid(StrictModel):
 
     enabled: bool = True
     tasks: list[str] = ["push_to_region", "push_to_edge"]
-    samplers: list[Literal["uniform", "active"]] = ["uniform", "active"]
+    samplers: list[Sampler] = list(SAMPLERS)
     # "MODEL-STRATEGY" pairs from the learning grid, e.g. mlp-random, residual-bait.
     models: list[str] = ["mlp-random", "residual-bait"]
     data_sizes: list[PosInt] = [10, 50, 100]
@@ -151,8 +155,7 @@ class PlanningGrid(StrictModel):
     @classmethod
     def _model_names(cls, v: list[str]) -> list[str]:
         for m in v:
-            if m.count("-") != 1 or not all(m.split("-")):
-                raise ValueError(f"planning model {m!r} must look like MODEL-STRATEGY, e.g. residual-bait")
+            Method.parse(m)  # ValueError naming the expected shape
         return v
 
 
@@ -229,12 +232,14 @@ def check_sweep(cfg: SweepConfig) -> None:
             if o not in cfg.objects:
                 problems.append(f"planning.tasks: task {t!r} pushes {o!r}, which is not in objects {cfg.objects}")
         for m in cfg.planning.models:
-            model, strategy = m.split("-")
-            if model not in cfg.learning.models or strategy not in cfg.learning.strategies:
+            method = Method.parse(m)
+            if method.model not in cfg.learning.models or method.strategy not in cfg.learning.strategies:
                 problems.append(f"planning.models: {m!r} is not learned by this sweep "
                                 f"(learning.models {cfg.learning.models} × learning.strategies {cfg.learning.strategies})")
     if problems:
         raise ConfigError(f"invalid sweep {cfg.name!r}:\n  " + "\n  ".join(problems))
+    if cfg.learning.labels == "remote":
+        check_config(cfg.learning.remote)
     if cfg.planning.enabled:  # the tasks with the sweep's planner settings must still be feasible
         for t in cfg.planning.tasks:
             task_config(cfg, t)

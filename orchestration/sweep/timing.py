@@ -7,14 +7,15 @@ Two kinds of seconds, kept apart because they do not add up to each other:
   worker seconds        summed over the workers, which run in parallel: training (`fit`),
                         acquisition (choosing the next batch), SST planning, and the remainder of
                         a planning cell (executing plans in MuJoCo, figures).
-cells/s is cells run now over the driver's wall time.
+cells/s is cells run now over the driver's wall time. Time comes from an injected clock
+(`time.perf_counter` unless told), so the accounting is tested without waiting.
 """
 
 from __future__ import annotations
 
 import time
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from typing import Any
 
@@ -23,28 +24,29 @@ WORKER = ("training", "acquisition", "planning", "plan_execution")
 
 
 class SweepTiming:
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.clock = clock
         self.seconds: dict[str, float] = defaultdict(float)
         self.cells = 0
 
     @contextmanager
     def measure(self, bucket: str) -> Iterator[None]:
-        t = time.perf_counter()
+        t = self.clock()
         try:
             yield
         finally:
-            self.seconds[bucket] += time.perf_counter() - t
+            self.seconds[bucket] += self.clock() - t
 
     def timed(self, obj: Any, bucket: str) -> Any:
         """`obj` with every method call timed into `bucket` (the tracker: all its MLflow calls)."""
         return _Timed(obj, self, bucket)
 
-    def learn_rounds(self, rounds: list[dict[str, Any]]) -> None:
+    def learn_rounds(self, rounds: Sequence[Mapping[str, Any]]) -> None:
         for r in rounds:
             self.seconds["training"] += float(r.get("fit_seconds") or 0.0)
             self.seconds["acquisition"] += float(r.get("select_seconds") or 0.0)
 
-    def planning_cell(self, records: list[dict[str, Any]], in_flight_seconds: float) -> None:
+    def planning_cell(self, records: Sequence[Mapping[str, Any]], in_flight_seconds: float) -> None:
         """A planning cell's SST time (per problem) and the rest of its time in the worker."""
         sst = sum(float(r.get("planning_time") or 0.0) for r in records)
         self.seconds["planning"] += sst

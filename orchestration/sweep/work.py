@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from components.dataset import DatasetMeta
@@ -15,10 +17,13 @@ def baseline_request(spec: BaselineSpec) -> BaselineRequest:
     return BaselineRequest(object=spec.object, physics=spec.physics)
 
 
-def learn_request(spec: LearnSpec, resume: list[RoundRecord] | None = None) -> LearnRequest:
-    """The next round of a learning cell, after the rounds in `resume`."""
+def learn_request(spec: LearnSpec, resume: list[RoundRecord] | None = None,
+                  cell_config: dict[str, Any] | None = None) -> LearnRequest:
+    """The next round of a learning cell, after the rounds in `resume`; `cell_config` (the cell's
+    config) goes along with `labels: remote`, whose labeller it identifies the run by."""
     return LearnRequest(object=spec.object, model=spec.model, strategy=spec.strategy, seed=spec.seed,
-                        learning=spec.learning, live=spec.labels == "simulator", resume=tuple(resume or ()))
+                        learning=spec.learning, live=spec.labels == "simulator", resume=tuple(resume or ()),
+                        remote_cell=cell_config if spec.labels == "remote" else None)
 
 
 def plan_request(spec: PlanSpec, checkpoint: bytes, train_u: np.ndarray,
