@@ -13,8 +13,8 @@ Guarantees, and how:
 - Bounded memory whatever N is: the ids still to do are made a shard at a time (block k holds
   those in [k·S, (k+1)·S)), and the merge streams the final file and the shards into OUT in id
   order, a row group at a time.
-- One writer per output (`orchestration.store.lock`): a second collection into OUT while one runs
-  is refused before it writes anything; a stale shard (its ids already in OUT or another shard)
+- One writer per output (`orchestration.store.lock`, taken by the callers): a second collection
+  into OUT while one runs is refused before it writes anything; a stale shard (its ids already in OUT or another shard)
   is dropped, so it never blocks a later resume or extension.
 """
 
@@ -300,20 +300,12 @@ def collect(
 ) -> CollectReport:
     """Run (or resume) the job on `runtime` with `workers` simulator actors.
 
-    One writer per output: a second collection into the same OUT while this one runs is refused
-    (`orchestration.store.lock`) before it writes anything. `on_shard(info)` is called after each
-    shard is written (info: actor, actor_pids, shards_done); `max_shards` stops after that many new
-    shards without merging (an interrupted run, for tests).
+    One writer per output: the callers (the `collect` command, the sweep's data cells) hold OUT's
+    lock (`orchestration.store.lock.output_lock`) around this call. `on_shard(info)` is called after
+    each shard is written (info: actor, actor_pids, shards_done); `max_shards` stops after that many
+    new shards without merging (an interrupted run, for tests).
     """
-    from orchestration.store.lock import output_lock
-
     check_output(job)
-    with output_lock(job.out, f"the dataset {job.out}"):
-        return _collect(job, runtime, workers, progress, on_shard, max_shards)
-
-
-def _collect(job: CollectJob, runtime: Runtime, workers: int | None, progress: bool,
-             on_shard: Callable[[dict[str, Any]], None] | None, max_shards: int | None) -> CollectReport:
     parts = _parts(job)
     done = np.unique(np.concatenate([p.ids for p in parts])) if parts else np.empty(0, dtype=np.int64)
     n_done = int(np.searchsorted(done, job.n))  # of the ids this job asks for

@@ -21,6 +21,7 @@ from components.push import PushBounds
 from components.records import CellResult, RoundRecord
 from orchestration.execution.requests import ObjectData, WorkRequest
 from orchestration.store.cell_records import CellRecords
+from orchestration.store.lock import output_lock
 from orchestration.store.recorder import DatasetInput
 from orchestration.store.runs import CellKind
 from orchestration.sweep.cells import BaselineSpec, Cell, LearnSpec
@@ -55,7 +56,7 @@ def collect_dataset(cell: Cell, rt: Any, timing: SweepTiming, shown: Shown | Non
                 k = min(job.n, info["shards_done"] * job.shard_size)
                 shown(obj.name, k, job.n, k / max(time.perf_counter() - t_c, 1e-9))
 
-        with timing.measure("collection"):
+        with timing.measure("collection"), output_lock(path, f"the dataset {path}"):  # one writer per output
             rep = collect(job, rt, progress=False, on_shard=on_shard)
         restarts += rep.restarts
         n_ok = rep.statuses.get(Status.OK, 0)

@@ -15,6 +15,7 @@ from components.scene import TableConfig
 from components.simulation.config import SimConfig
 from orchestration.execution.collection import CollectError, CollectJob, check_output, collect
 from orchestration.execution.runtime import BACKENDS, RuntimeConfigError, make_runtime
+from orchestration.store.lock import output_lock
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -65,12 +66,13 @@ def build_job(args: argparse.Namespace) -> CollectJob:
 def run(args: argparse.Namespace) -> int:
     job = build_job(args)  # every input error is raised here, before any simulation
     check_output(job)  # an unwritable or mismatching output, before starting Ray
-    try:
-        runtime = make_runtime(args.backend, args.address)
-    except RuntimeConfigError as e:
-        raise CollectError(str(e)) from None
-    with runtime:
-        report = collect(job, runtime, workers=args.workers, progress=not args.quiet)
+    with output_lock(job.out, f"the dataset {job.out}"):  # one writer per output, before starting Ray
+        try:
+            runtime = make_runtime(args.backend, args.address)
+        except RuntimeConfigError as e:
+            raise CollectError(str(e)) from None
+        with runtime:
+            report = collect(job, runtime, workers=args.workers, progress=not args.quiet)
     counts = ", ".join(f"{k} {v}" for k, v in report.statuses.items() if v)
     print(f"{report.path}: {report.n_total} pushes ({report.n_new} new; {counts}); worker restarts: {report.restarts}")
     return 0

@@ -100,8 +100,8 @@ def test_a_second_collect_on_the_same_output_is_refused_and_a_killed_one_leaves_
         err = capsys.readouterr().err.strip()
         assert code == 2 and len(err.splitlines()) == 1 and f"pid {running.pid}" in err and str(out) in err, err
         assert not out.exists() and not out.with_name(out.name + ".shards").exists()  # nothing written
-        with pytest.raises(OutputLockedError):
-            collect(job(tmp_path, n=3), LocalRuntime(), progress=False)
+        with pytest.raises(OutputLockedError, match="is being written by pid"), output_lock(out, "the dataset"):
+            pass  # what the sweep's data cells take around their collection
     finally:
         running.send_signal(signal.SIGKILL)  # killed, not stopped: the kernel drops its lock
         running.wait()
