@@ -36,7 +36,9 @@ class PlannerActor(Worker):
     def run_plan(self, req: PlanRequest) -> PlanReply:
         """Plan and execute `req.problems` problems; figures for the first `req.figures` of them.
         The plans run under the physics the model's dataset was collected with
-        (`req.dataset_meta`), checked first against the sweep's `data.simulation`."""
+        (`req.dataset_meta`), checked first against the sweep's `data.simulation`. `req.pool` (the
+        dataset's pool pushes and recorded effects) serves `planner.controls: pool` and
+        `planner.execution: lookup` (the authors' protocol)."""
         from components.evaluation import check_model_object, plan_and_evaluate
         from components.models import model_from_payload
         from components.planning.tasks import Task
@@ -54,7 +56,8 @@ class PlannerActor(Worker):
             # only through its index, so split runs would reseed: run them all at once, then drop surplus figures)
             records = plan_and_evaluate(task, model, np.asarray(req.train_u), req.sampler, starts,
                                         seed=req.problem_seed, closed_loop=req.closed_loop,
-                                        world="sim", figures_dir=tmp if k else None, physics=physics)
+                                        world="sim", figures_dir=tmp if k else None, physics=physics,
+                                        pool=req.pool, plan_seed=req.plan_seed)
             for rec in records:
                 if rec.figure and rec.problem < k:
                     files[f"figures/{Path(rec.figure).name}"] = Path(rec.figure).read_bytes()

@@ -123,6 +123,9 @@ class PlanRequest:
     train_u: np.ndarray = field(repr=False)
     dataset_meta: DatasetMeta | None = None
     figures: int = 4  # figures for the first `figures` problems
+    plan_seed: int | None = None  # seeds SST (default: problem_seed)
+    # the dataset's pool (pushes, recorded effects) for `planner.controls: pool` / `execution: lookup`
+    pool: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)

@@ -6,12 +6,14 @@ failed cells with their errors. The newest finished run per cell key counts; sup
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import pandas as pd
 
 from components.config import ConfigError
 from components.metrics import FAILURE_METRICS, LEARN_METRICS, PLAN_METRICS  # the names logged, read back
+from components.planning.protocol import PRESETS
 from orchestration.store import tracking as tr
 from orchestration.store.runs import CellKind, RunStatus
 
@@ -28,6 +30,16 @@ class SweepRecords:
     planning: pd.DataFrame  # PLAN_KEYS + PLAN_METRICS
     failed: pd.DataFrame  # key, error
     parent_run_id: str | None
+
+
+def protocol_label(params: Mapping[str, str]) -> str:
+    """The planning protocol a cell ran under, as its report rows name it: the preset's name
+    (`components.planning.protocol`), with the plan-failure protocol added when it is not the
+    preset's own (e.g. 'simulation+resolve'). Runs recorded before protocols existed ran the
+    simulation protocol, with the plan-failure protocol they record."""
+    name = params.get("protocol") or "simulation"
+    failures = params.get("plan_failures") or PRESETS.get(name, {}).get("plan_failures", "bounded")
+    return name if failures == PRESETS.get(name, {}).get("plan_failures") else f"{name}+{failures}"
 
 
 def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
@@ -62,9 +74,8 @@ def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
         elif kind == CellKind.BASELINE:
             base_rows.append({"object": p["object"], **{m: r.metrics.get(m, math.nan) for m in LEARN_METRICS}})
         elif kind == CellKind.PLAN:
-            # runs recorded before the protocol was an option were bounded by construction
             plan_rows.append({"task": p["task"], "loop": "closed" if p.get("closed_loop") == "True" else "open",
-                              "protocol": p.get("plan_failures", "bounded"), "sampler": p["sampler"],
+                              "protocol": protocol_label(p), "sampler": p["sampler"],
                               "model": p["model"], "strategy": p["strategy"], "data_size": int(p["data_size"]),
                               "repetition": int(p["repetition"]),
                               **{m: r.metrics.get(m, math.nan) for m in PLAN_METRICS + FAILURE_METRICS}})

@@ -26,11 +26,14 @@ def learn_request(spec: LearnSpec, resume: list[RoundRecord] | None = None,
                         remote_cell=cell_config if spec.labels == "remote" else None)
 
 
-def plan_request(spec: PlanSpec, checkpoint: bytes, train_u: np.ndarray,
-                 dataset_meta: DatasetMeta | None) -> PlanRequest:
+def plan_request(spec: PlanSpec, checkpoint: bytes, train_u: np.ndarray, dataset_meta: DatasetMeta | None,
+                 pool: tuple[np.ndarray, np.ndarray] | None = None) -> PlanRequest:
+    """`pool`: the dataset's pool pushes and recorded effects, which the authors' protocol plans
+    with (`planner.controls: pool`) and scores by (`planner.execution: lookup`)."""
     return PlanRequest(task_config=spec.task_config, sampler=spec.sampler, problems=spec.problems,
                        problem_seed=spec.problem_seed, closed_loop=spec.closed_loop, learn_cell=spec.learn_cell,
-                       simulation=spec.simulation, checkpoint=checkpoint, train_u=train_u, dataset_meta=dataset_meta)
+                       simulation=spec.simulation, checkpoint=checkpoint, train_u=train_u, dataset_meta=dataset_meta,
+                       plan_seed=spec.plan_seed, pool=pool)
 
 
 def spec_of(cell: Cell) -> BaselineSpec | LearnSpec | PlanSpec:
