@@ -18,6 +18,9 @@ values in order (`floor_run`): the search depends on nothing else, so it grows t
 Its propagations/s is what OMPL and the Python callbacks' crossing cost on their own; `fraction_of_floor` is uniform's anytime
 propagations/s over the floor's (1 would mean our per-propagation work — control draw, pose composition,
 validity along the motion, goal test — costs nothing), in wall and in CPU seconds.
+The bench plans without a horizon (`planner.horizon: null`): a propagation the horizon cuts off
+has no callback to record and replay, so with it the floor would count fewer propagations than
+the planner it is compared with.
 """
 
 from __future__ import annotations
@@ -133,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.problems < 1 or args.train_size < 1 or not args.time_limit > 0:
         raise UsageError("--problems, --train-size and --time-limit must be positive")
-    task = load_task(args.task)
+    task = load_task(args.task, ["planner.horizon=null"])  # see the docstring: the floor replays every propagation
     try:
         device = torch.device(args.device)
         torch.empty(0, device=device)

@@ -71,7 +71,7 @@ def test_compare_two_learning_runs_in_the_mlflow_ui(tmp_path: Path, free_port, p
                 row.get_by_role("checkbox").first.check()
             page.get_by_role("button", name="Compare").first.click()
             page.wait_for_url("**/compare-runs**")
-            expect(page.get_by_text("Comparing 2 Runs")).to_be_visible()
+            expect(page.get_by_text("Comparing 2 Runs")).to_be_visible(timeout=30_000)  # a loaded machine renders slowly
             page.get_by_role("link", name="test_se2", exact=True).first.click()  # the metric over rounds
             page.wait_for_url("**/metric?**")
             assert json.loads(_query(page.url, "metric")) == "test_se2"

@@ -11,7 +11,7 @@ from orchestration.cli.benchmarks import plan as bench_plan
 
 
 def test_the_floor_replays_the_same_search():
-    task = load_task("push_to_region", ["planner.mode=first"])
+    task = load_task("push_to_region", ["planner.mode=first", "planner.horizon=null"])  # as bench plan runs it
     planner = Planner(task, physics_predictor(task.size_xy))
     records: list = []
     with bench_plan.recorded_problems(records):

@@ -7,6 +7,7 @@ import numpy as np
 from components.objects import load_object
 from components.scene import ObstacleConfig
 from components.simulation import PushSimulator
+from components.simulation.config import SimConfig
 from components.simulation.figures import outlines, plot_push, plot_sequence
 from orchestration.cli.main import main
 from orchestration.execution.collection import CollectJob, collect
@@ -64,7 +65,8 @@ def test_compare_physics_between_mesh_and_primitive_datasets_of_the_same_pushes(
 def test_sim_benchmark_reports_rates_and_ratios(capsys):
     assert main(["bench", "sim", "--pushes", "2", "--no-ray", "--alt-timestep", "0.004", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["steps_per_push"] >= 1000 and out["raw_mj_step_per_s"] > 0
+    sim = SimConfig()
+    assert out["steps_per_push"] >= sim.steps(sim.push_time) and out["raw_mj_step_per_s"] > 0  # at least the push itself
     # the limit is raw mj_step over the same pushes' steps: the rollout path cannot beat it by much (seen 1.05)
     assert out["one_core_pushes_per_s"] > 0 and 0 < out["one_core_vs_limit"] < 1.5
     assert out["alt_timestep"]["timestep"] == 0.004
