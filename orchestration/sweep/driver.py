@@ -1,11 +1,10 @@
 """The sweep driver: wires the scheduler, the worker pool and the store to run or resume a sweep.
 
-Everything is checked before any work (config, stored datasets, the tracking store); resume comes
-from the store (a cell with a FINISHED run of its config is done). Datasets are collected first,
-then the other cells share the pool's CPU slots (`dispatch`). What the work yields is told to the
-scheduler, whose listeners keep it: on disk first (`CellRecords`), then in MLflow
-(`MlflowRecorder`), the summary, the progress line and the tests' hook.
-"""
+Everything is checked before any work (config, stored datasets, the tracking store), then the sweep
+directory's one-writer lock is taken; resume comes from the store (a cell with a FINISHED run of its
+config is done). Datasets are collected first, then the other cells share the pool's CPU slots
+(`dispatch`). The work's results go to the scheduler, whose listeners keep them: on disk first
+(`CellRecords`), then MLflow (`MlflowRecorder`), the summary, the progress line, the tests' hook."""
 
 from __future__ import annotations
 
@@ -19,6 +18,7 @@ from components import paths
 from components.config import dump, flatten
 from orchestration.store import tracking as tr
 from orchestration.store.cell_records import CellRecords
+from orchestration.store.lock import output_lock
 from orchestration.store.recorder import MlflowRecorder
 from orchestration.store.runs import CellKind, RunStatus
 from orchestration.sweep.cells import Cell, check_stored_datasets, count_by_kind, expand
@@ -30,8 +30,7 @@ from orchestration.sweep.scheduler import CellState, Scheduler
 from orchestration.sweep.summary import SweepSummary
 from orchestration.sweep.timing import SweepTiming
 
-# Tests interrupt a sweep or kill a worker at a precise moment: (event, cell, runtime, actor) with
-# events "start" (the actor holds the cell), "done" and "failed"
+# tests act at a precise moment: (event "start" (the actor holds the cell)|"done"|"failed", cell, runtime, actor)
 Hook = Callable[[str, Cell, Any, Any], None]
 
 
@@ -52,13 +51,14 @@ def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None
         for c in cells:
             print(f"  {c.key}  [{c.config_hash}]")
         return SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
-    tracker.check()
-    if backend == "ray" and address and tracker.is_sqlite:
-        print(f"note: joining the Ray cluster at {address} with the embedded store {tracker.uri}: only this "
-              "driver writes to it, so it works, but the results stay on this machine; pass --tracking-uri "
-              "http://HOST:PORT (an `mlflow server`) to share them with the cluster", flush=True)
-    with make_runtime(backend, address=address, num_cpus=num_cpus) as rt:
-        summary = Driver(cfg, cells, tracker, Path(results_dir) if results_dir else None, hook, progress).run(rt)
+    with output_lock(paths.sweep_dir(cfg.name, results_dir), f"sweep {cfg.name}"):  # one writer, input checked
+        tracker.check()
+        if backend == "ray" and address and tracker.is_sqlite:
+            print(f"note: joining the Ray cluster at {address} with the embedded store {tracker.uri}: only this "
+                  "driver writes to it, so it works, but the results stay on this machine; pass --tracking-uri "
+                  "http://HOST:PORT (an `mlflow server`) to share them with the cluster", flush=True)
+        with make_runtime(backend, address=address, num_cpus=num_cpus) as rt:
+            summary = Driver(cfg, cells, tracker, Path(results_dir) if results_dir else None, hook, progress).run(rt)
     if report:
         from orchestration.reports.report import write_report
 

@@ -237,7 +237,7 @@ def test_plan_command_samples_from_a_control_list_without_the_training_rows(smal
     (["--task", "push_to_moon", "--model", "physics"], "unknown task"),
     (["--task", "push_to_region", "--model", "physics", "--sampler", "active"], "needs a learned model"),
     (["--task", "push_to_region", "--model", "/nonexistent.pt", "--sampler", "uniform"], "checkpoint not found"),
-    (["--task", "push_to_region", "--model", "physics", "--sampler", "uniform", "--problems", "0"], "at least 1"),
+    (["--task", "push_to_region", "--model", "physics", "--sampler", "uniform", "--problems", "0"], "--problems 0: must be"),
 ])
 def test_plan_command_bad_input_is_one_line_and_exit_2(argv, message, capsys):
     assert main(["plan", *argv]) == 2

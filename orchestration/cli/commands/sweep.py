@@ -43,12 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from contextlib import nullcontext
 
-    from components.paths import sweep_dir
     from orchestration.cli.errors import UsageError
     from orchestration.execution.runtime import RuntimeConfigError
-    from orchestration.store.lock import output_lock
     from orchestration.store.tracking import TrackingLostError
     from orchestration.sweep.config import load_sweep
     from orchestration.sweep.driver import run_sweep
@@ -60,12 +57,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--address (or RAY_ADDRESS) needs --backend ray")
     _check_collection_size(cfg, args.backend, address, args.allow_long)  # before any work, --dry-run too
     _check_planning_size(cfg, args.allow_long)
-    # one writer per sweep directory: a second run of the same sweep is refused while one runs
-    writing = nullcontext() if args.dry_run else output_lock(sweep_dir(cfg.name, args.results_dir), f"sweep {cfg.name}")
-    try:
-        with writing:
-            summary = run_sweep(cfg, backend=args.backend, address=address, tracking_uri=args.tracking_uri,
-                                report=not args.no_report, dry_run=args.dry_run, results_dir=args.results_dir)
+    try:  # run_sweep takes the sweep directory's one-writer lock once the input is checked
+        summary = run_sweep(cfg, backend=args.backend, address=address, tracking_uri=args.tracking_uri,
+                            report=not args.no_report, dry_run=args.dry_run, results_dir=args.results_dir)
     except RuntimeConfigError as e:
         raise UsageError(str(e)) from None
     except TrackingLostError as e:
