@@ -1,8 +1,10 @@
 """One writer per output: a dataset being collected, a sweep's results directory.
 
 A second run on the same output while one runs would simulate (or learn) everything again and
-then trip over the first one's files. So each writer holds an exclusive lock on a small file next
-to its output (`.NAME.lock`), taken before it writes anything; a second writer is refused in one
+then trip over the first one's files. So each writer holds an exclusive lock on a small file named
+for its output's resolved path, in the system's temporary directory (so taking it writes nothing
+into the user's results: a run refused afterwards for another reason leaves no trace there),
+taken before it writes anything; a second writer is refused in one
 line naming the running one (its pid, command and start time, which the holder writes into the
 lock file). The lock is the kernel's (`fcntl.flock`): it ends with the process that holds it, so a
 killed run never leaves it stuck; the file left behind is only a name, the next writer takes it.
@@ -11,8 +13,10 @@ killed run never leaves it stuck; the file left behind is only a name, the next 
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import os
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -26,8 +30,10 @@ class OutputLockedError(UserError):
 
 
 def lock_path(output: str | Path) -> Path:
-    p = Path(output)
-    return p.with_name(f".{p.name}.lock")
+    """The lock file of `output`: one per resolved path, the same for every process on this machine."""
+    resolved = Path(output).resolve()
+    digest = hashlib.sha256(str(resolved).encode()).hexdigest()[:16]
+    return Path(tempfile.gettempdir()) / f"activepusher-{resolved.name}-{digest}.lock"
 
 
 @contextmanager
@@ -35,8 +41,7 @@ def output_lock(output: str | Path, what: str) -> Iterator[Path]:
     """Hold the one-writer lock of `output` (a file or a directory; `what` names it in messages)
     while the block runs; OutputLockedError at once if another process holds it."""
     path = lock_path(output)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

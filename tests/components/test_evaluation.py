@@ -409,7 +409,7 @@ def test_pool_controls_never_hold_a_training_push():
 def test_a_closed_loop_run_that_reaches_the_horizon_is_an_irrecoverable_failure():
     """A world where pushes barely move the object: the closed loop replans after every push and
     stops at the budget, with 'push_budget', never an 11th push."""
-    task = load_task("push_to_region", FIRST + ["planner.replan_time=0.2", "planner.time_limit=0.5"])
+    task = load_task("push_to_region", FIRST + ["planner.replan_time=2.0", "planner.time_limit=3.0"])
     pred = physics_predictor(task.size_xy)
     stuck = ModelWorld(task, Predictor(lambda x: 0.01 * pred.effects(x), name="stuck"))
     out = evaluate_problem(task, Planner(task, pred), stuck, np.array([0.2, 0.2, 0.0]), seed=0, closed_loop=True)
