@@ -1,5 +1,5 @@
-"""What the learning benchmarks share: the object they size the network for, and the roofline
-limit they report their time against.
+"""What the benchmarks share: the device check, the object the learning benches size the network
+for, and the roofline limit they report their time against.
 
 The limit of a computation on this machine is a roofline per phase: a phase needs its FLOPs
 at the machine's dense matmul (GEMM) rate, and it needs its compulsory bytes (each operand read
@@ -34,6 +34,19 @@ def add_object_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--object", default=BENCH_OBJECT,
                    help=f"the object whose size_xy the network is built for (default {BENCH_OBJECT}; "
                         f"one of {', '.join(known_objects())})")
+
+
+def usable_device(name: str) -> torch.device:
+    """The torch device `--device` names, tried once, so a device this machine lacks (cuda without a
+    GPU) is one clear UsageError before any work."""
+    from orchestration.cli.errors import UsageError
+
+    try:
+        device = torch.device(name)
+        torch.empty(0, device=device)
+    except (RuntimeError, AssertionError) as e:
+        raise UsageError(f"--device {name!r} is not usable here: {str(e).splitlines()[0]}") from None
+    return device
 
 
 def object_size(name: str) -> tuple[float, float]:

@@ -30,7 +30,15 @@ from components import push
 from components.acquisition import select
 from components.models import ModelConfig, build_model, mlp_layers
 from components.uncertainty import UncertaintyModel, packed_layout, variance_flops
-from orchestration.cli.benchmarks._limits import Phase, Rates, add_object_arg, object_size, paired_fraction, roofline
+from orchestration.cli.benchmarks._limits import (
+    Phase,
+    Rates,
+    add_object_arg,
+    object_size,
+    paired_fraction,
+    roofline,
+    usable_device,
+)
 
 
 def register(targets: argparse._SubParsersAction) -> None:
@@ -92,13 +100,8 @@ def bait_phases(model, n_train: int, n_pool: int, n_select: int) -> list[Phase]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from orchestration.cli.errors import UsageError
 
-    try:
-        device = torch.device(args.device)
-        torch.empty(0, device=device)
-    except (RuntimeError, AssertionError) as e:
-        raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
+    device = usable_device(args.device)
     if args.threads:
         torch.set_num_threads(args.threads)
     model = build_model(args.model, object_size(args.object), ModelConfig(), seed=0).to(device)

@@ -38,6 +38,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from orchestration.cli.benchmarks._limits import usable_device
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="SST propagations/s and time to first solution, uniform vs active sampling")
@@ -137,11 +139,7 @@ def run(args: argparse.Namespace) -> int:
     if args.problems < 1 or args.train_size < 1 or not args.time_limit > 0:
         raise UsageError("--problems, --train-size and --time-limit must be positive")
     task = load_task(args.task, ["planner.horizon=null"])  # see the docstring: the floor replays every propagation
-    try:
-        device = torch.device(args.device)
-        torch.empty(0, device=device)
-    except (RuntimeError, AssertionError) as e:
-        raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
+    device = usable_device(args.device)
     model, train_u = _model(task, args.train_size, args.seed)
     model = model.to(device)
     predictor = learned_predictor(model, train_u, task.cfg.planner.sigma)

@@ -28,7 +28,7 @@ from components import push
 from components.models import ModelConfig, TrainingConfig, build_model, fit, fit_seeds
 from components.physics import push_physics
 from components.se2 import se2_error
-from orchestration.cli.benchmarks._limits import add_object_arg, object_size
+from orchestration.cli.benchmarks._limits import add_object_arg, object_size, usable_device
 
 
 def register(targets: argparse._SubParsersAction) -> None:
@@ -97,13 +97,8 @@ def seeds_fused(args: argparse.Namespace, size: tuple[float, float], cfg: Traini
 
 
 def run(args: argparse.Namespace) -> int:
-    from orchestration.cli.errors import UsageError
 
-    try:
-        device = torch.device(args.device)
-        torch.empty(0, device=device)
-    except (RuntimeError, AssertionError) as e:
-        raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
+    device = usable_device(args.device)
     torch.set_num_threads(args.threads)
     size = object_size(args.object)
     u = push.sample(args.pushes, 0)

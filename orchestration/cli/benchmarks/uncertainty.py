@@ -46,6 +46,7 @@ from orchestration.cli.benchmarks._limits import (
     paired_fraction,
     roofline,
     sync,
+    usable_device,
 )
 
 PAPER_GPU_MS = 8.1
@@ -108,11 +109,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.candidates < 1 or args.train < 1 or args.repeats < 1 or args.baseline_repeats < 1:
         raise UsageError("--candidates, --train, --repeats and --baseline-repeats must be positive")
-    try:
-        device = torch.device(args.device)
-        torch.empty(0, device=device)
-    except (RuntimeError, AssertionError) as e:
-        raise UsageError(f"--device {args.device!r} is not usable here: {str(e).splitlines()[0]}") from None
+    device = usable_device(args.device)
     if args.threads:
         torch.set_num_threads(args.threads)
     size = object_size(args.object)
