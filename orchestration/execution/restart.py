@@ -29,6 +29,10 @@ class RestartPolicy:
     # a worker killed for the node's memory: the pressure (often another program's) lasts longer
     # than a crash, so the first retry waits this long (doubled after, like backoff_s)
     memory_backoff_s: float = 30.0
+    # ready work that finds no CPU while none of its own work runs waits this long for one before
+    # it fails: a lost node's CPUs stay counted until Ray notices the node gone (and its actors'
+    # deaths), and a node that joins brings new ones
+    capacity_wait_s: float = 300.0
 
     def delay(self, faults: int, memory: bool = False) -> float:
         """Seconds to wait before retrying a unit that has had `faults` (≥ 1) faults."""

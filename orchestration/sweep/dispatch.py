@@ -20,7 +20,7 @@ from components.records import RoundRecord
 from orchestration.execution.learners import LabellerLostError
 from orchestration.execution.pool import LEARNER, PLANNER, WorkerPool
 from orchestration.execution.requests import BaselineReply, LearnReply, PlanReply
-from orchestration.execution.restart import Retry
+from orchestration.execution.restart import DEFAULT_POLICY, Retry
 from orchestration.execution.results import baseline_result, learn_result, plan_result
 from orchestration.execution.runtime import ActorDiedError, NoCapacityError
 from orchestration.store.cell_records import CellRecords, Rounds
@@ -31,6 +31,8 @@ from orchestration.sweep.datasets import Datasets
 from orchestration.sweep.scheduler import CellState, Scheduler
 from orchestration.sweep.summary import SweepSummary
 from orchestration.sweep.timing import SweepTiming
+
+CPU_POLL_S = 2.0  # how often ready cells that found no CPU look again
 
 StartHook = Callable[[Cell, Any, Any], None]  # (cell, runtime, actor) once a cell's first worker holds it
 
@@ -44,6 +46,8 @@ class Dispatcher:
         self.live_labels: dict[str, int] = {}
         self.inflight: dict[Any, tuple[str, Any]] = {}  # call -> (cell key, actor)
         self.live = False  # labels from simulators (set from the config when the pool starts)
+        self.starved_since: float | None = None  # since when ready cells found no CPU with none of ours running
+        self.no_cpu = "no worker could start for it"  # why, once `_wait_for_cpu` has looked
 
     def _has_slot(self, pool: WorkerPool, cell: Cell) -> bool:
         return pool.has_slot(PLANNER if cell.kind == CellKind.PLAN else LEARNER, cell.config["object"],
@@ -53,8 +57,8 @@ class Dispatcher:
         res = self.cfg.resources
         self.live = self.cfg.learning.labels == "simulator"
         n_sims = (res.simulators or max(1, int(rt.num_cpus) // 4)) if self.live else 0
-        pool = self.pool = WorkerPool(rt, torch_threads=res.torch_threads, learners=res.learners, planners=res.planners,
-                          live_simulators=n_sims, simulation=self.cfg.data.simulation)
+        pool = self.pool = WorkerPool(rt, DEFAULT_POLICY, torch_threads=res.torch_threads, learners=res.learners,
+                                      planners=res.planners, live_simulators=n_sims, simulation=self.cfg.data.simulation)
         try:
             while True:
                 for key in self.sched.ready():
@@ -68,7 +72,9 @@ class Dispatcher:
                     if at is not None and at > self.sched.clock():  # only retries waiting for their pause
                         time.sleep(at - self.sched.clock())
                         continue
-                    self.sched.fail_unreachable()  # nothing runs and nothing can start
+                    if self.sched.keys(CellState.READY, CellState.RETRY) and self._wait_for_cpu(pool, rt):
+                        continue
+                    self.sched.fail_unreachable(self.no_cpu)  # nothing runs and nothing can start
                     return
                 with self.timing.measure("waiting"):
                     done = pool.wait(self.inflight)
@@ -104,8 +110,29 @@ class Dispatcher:
             self.sched.fail(key, traceback.format_exc())
             return True
         self.inflight[call] = (key, actor)
+        self.starved_since = None
         if self.started is not None and self.sched.attempt(key) == 0:
             self.started(cell, rt, actor)
+        return True
+
+    def _wait_for_cpu(self, pool: WorkerPool, rt: Any) -> bool:
+        """Cells are ready, none of ours runs, and none could start: the cluster counts no CPU for
+        a worker now. After a node is lost Ray counts its CPUs, and our actors on it stay alive to
+        us, until it notices the node gone; a node may also join. So wait for a CPU, up to the
+        restart policy's `capacity_wait_s` (saying so once), our idle actors stopped to free what
+        they hold (they start again when needed). False once that time is up: the cells fail."""
+        now = self.sched.clock()
+        limit = pool.policy.capacity_wait_s
+        held = sum(a.num_cpus for a in rt.actors if a.alive)
+        cpus = f"the cluster has {rt.num_cpus} CPUs, this sweep's actors hold {held:g}"
+        self.no_cpu = f"no CPU for a worker within {limit:.0f} s ({cpus})"
+        if self.starved_since is None:
+            self.starved_since = now
+            pool.notify(f"no CPU for a worker ({cpus}): waiting up to {limit:.0f} s for one")
+        if now - self.starved_since >= limit:
+            return False
+        pool.release_idle(needed=())
+        time.sleep(CPU_POLL_S)
         return True
 
     def _returned(self, cell: Cell, actor: Any, done: Any, pool: WorkerPool) -> None:

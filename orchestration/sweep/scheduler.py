@@ -197,12 +197,14 @@ class Scheduler:
                 bad = [k for k in d.deps if self._cells[k].state == CellState.FAILED]
                 self.fail(d.key, f"not run: the cell it needs failed ({', '.join(bad)})")
 
-    def fail_unreachable(self) -> list[str]:
-        """Nothing runs and nothing can start: the cells still waiting (for a dependency, or for a
-        worker that never came) fail. Returns their keys."""
+    def fail_unreachable(self, no_worker: str = "no worker could start for it") -> list[str]:
+        """Nothing runs and nothing can start: the cells still waiting fail, a ready one with
+        `no_worker` (why it found no worker), one waiting for a dependency saying so. Returns their keys."""
         stuck = self.keys(CellState.PENDING, CellState.READY, CellState.RETRY)
         for key in stuck:
-            if self._cells[key].state != CellState.FAILED:  # not failed along with an earlier one
-                self.fail(key, "not run: its dependencies did not finish")
+            c = self._cells[key]
+            if c.state != CellState.FAILED:  # not failed along with an earlier one
+                self.fail(key, "not run: " + ("its dependencies did not finish" if c.state == CellState.PENDING
+                                              else no_worker))
         return stuck
 

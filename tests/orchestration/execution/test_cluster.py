@@ -219,7 +219,7 @@ def test_sweep_survives_losing_worker_nodes_mid_collection_and_mid_learning(clus
     s = run_sweep(cfg, backend="ray", address=cluster.address, tracking_uri=uri, results_dir=tmp_path,
                   progress=False, hook=remove_when_learning)
     watcher.join(timeout=5)
-    assert s.failed == 0 and s.done == s.total and s.restarts >= 1, s.failures[0][1]
+    assert s.failed == 0 and s.done == s.total and s.restarts >= 1, s.describe()
     assert removed[0] == "in collection" and len(removed) == 2, removed
     runs = check_recorded_sweep(uri, cfg)
     check_labels(tmp_path, cfg, runs)

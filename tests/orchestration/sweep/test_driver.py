@@ -225,3 +225,54 @@ def test_driver_killed_mid_cell_resumes_from_its_last_round(tmp_path: Path, data
     assert idx == labelled_indices(ref_dir, cfg)["learn/cracker_box/residual-bait/seed0"]
     hist = MlflowClient(uri).get_metric_history(runs["learn/cracker_box/residual-bait/seed0"].info.run_id, "test_se2")
     assert sorted(m.step for m in hist) == cfg.learning.sizes()  # every round logged once to the finished run
+
+
+def _no_cpu_yet(n: float):
+    """`LocalRuntime.start_running` as on a cluster that still counts a lost node's CPUs: the first
+    `n` starts find no CPU (NoCapacityError, as Ray's runtime raises it), the later ones run."""
+    from orchestration.execution.runtime import LocalRuntime, NoCapacityError
+
+    real, calls = LocalRuntime.start_running, [0]
+
+    def start_running(rt, cls, *args, **kwargs):
+        calls[0] += 1
+        if calls[0] <= n:
+            raise NoCapacityError(f"no CPU for a new {cls.__name__}")
+        return real(rt, cls, *args, **kwargs)
+
+    return start_running
+
+
+def test_ready_cells_that_find_no_cpu_wait_for_one_instead_of_failing(tmp_path: Path, data_dir: Path, monkeypatch,
+                                                                      capsys) -> None:
+    """The cluster test's flake: after a node loss, the only ready cell found no CPU while none of
+    the sweep's work ran, and the driver failed it (and its plans) at once."""
+    from orchestration.execution.runtime import LocalRuntime
+    from orchestration.sweep import dispatch
+
+    monkeypatch.setattr(dispatch, "CPU_POLL_S", 0.01)
+    monkeypatch.setattr(LocalRuntime, "start_running", _no_cpu_yet(3))
+    cfg = _cfg(data_dir, "learning.seeds=[0]", "learning.strategies=[bait]")
+    s = run_sweep(cfg, backend="local", tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}", results_dir=tmp_path,
+                  progress=False, report=False)
+    assert s.failed == 0 and s.done == s.total, s.describe()
+    assert capsys.readouterr().err.count("no CPU for a worker") == 1  # said once, not per look
+
+
+def test_ready_cells_fail_naming_the_missing_cpu_once_the_wait_is_over(tmp_path: Path, data_dir: Path,
+                                                                       monkeypatch) -> None:
+    from orchestration.execution.restart import RestartPolicy
+    from orchestration.execution.runtime import LocalRuntime
+    from orchestration.sweep import dispatch
+
+    monkeypatch.setattr(dispatch, "CPU_POLL_S", 0.01)
+    monkeypatch.setattr(dispatch, "DEFAULT_POLICY", RestartPolicy(capacity_wait_s=0.2))
+    monkeypatch.setattr(LocalRuntime, "start_running", _no_cpu_yet(float("inf")))
+    cfg = _cfg(data_dir, "learning.seeds=[0]", "learning.strategies=[bait]")
+    s = run_sweep(cfg, backend="local", tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}", results_dir=tmp_path,
+                  progress=False, report=False)
+    errors = dict(s.failures)
+    assert s.done == 1 and s.failed == s.total - 1, s.describe()  # the dataset; nothing else could start
+    learn = "learn/cracker_box/residual-bait/seed0"
+    assert errors[learn].startswith("not run: no CPU for a worker within 0 s (the cluster has 1 CPUs"), errors
+    assert all(f"the cell it needs failed ({learn})" in e for k, e in errors.items() if k.startswith("plan/"))

@@ -142,15 +142,18 @@ def test_a_listener_that_raises_on_done_leaves_the_cell_running():
     assert sched.finished
 
 
-def test_resumed_cells_are_done_without_being_told_and_unreachable_ones_fail():
+def test_resumed_cells_are_done_without_being_told_and_unreachable_ones_fail_saying_why():
     sched, heard = make()
     sched.resumed("data/a")
     sched.resumed("learn/a/1")
     assert heard.events == []
     assert sched.ready() == ["learn/a/2", "baseline/a", "plan/a/1"]
-    stuck = sched.fail_unreachable()
-    assert stuck == ["learn/a/2", "plan/a/1", "baseline/a"]
-    assert sched.error("plan/a/1") == "not run: its dependencies did not finish"
+    sched.start("learn/a/2")
+    sched.fail("learn/a/2", "raised")
+    stuck = sched.fail_unreachable("no CPU for it")
+    assert stuck == ["plan/a/1", "baseline/a"]
+    assert sched.error("plan/a/1") == "not run: no CPU for it"  # ready: the worker never came
+    assert sched.error("learn/a/2") == "raised"
 
 
 def test_unknown_dependencies_are_refused():
