@@ -161,3 +161,17 @@ def alive_in_group() -> Callable[[int], list[int]]:
     from servers import alive_in_group
 
     return alive_in_group
+
+
+@pytest.fixture(scope="session")
+def listening() -> Callable[[int], set[tuple[str, int, str]]]:
+    from servers import listening
+
+    return listening
+
+
+@pytest.fixture(scope="session")
+def is_loopback() -> Callable[[str], bool]:
+    from servers import is_loopback
+
+    return is_loopback

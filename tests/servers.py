@@ -106,3 +106,31 @@ def server_group(ui_pid: int) -> int | None:
 
 def alive_in_group(pgid: int) -> list[int]:
     return [pid for pid, _, g, state in processes() if g == pgid and state != "Z"]
+
+
+def listening(root: int) -> set[tuple[str, int, str]]:
+    """(address, port, process name) of every listening TCP socket of `root`'s process tree."""
+    import psutil
+
+    try:
+        top = psutil.Process(root)
+        tree = {p.pid: p for p in [top, *top.children(recursive=True)]}
+    except psutil.NoSuchProcess:
+        return set()
+    out = set()
+    for c in psutil.net_connections(kind="inet"):
+        if c.pid in tree and c.status == psutil.CONN_LISTEN:
+            try:
+                name = tree[c.pid].name()
+            except psutil.NoSuchProcess:
+                name = "?"
+            out.add((c.laddr.ip, c.laddr.port, name))
+    return out
+
+
+def is_loopback(ip: str) -> bool:
+    import ipaddress
+
+    addr = ipaddress.ip_address(ip)
+    mapped = getattr(addr, "ipv4_mapped", None)  # ::ffff:127.0.0.1
+    return (mapped or addr).is_loopback

@@ -160,9 +160,7 @@ def test_sweep_on_a_two_node_cluster_with_a_tracking_server_survives_a_killed_dr
     assert nodes == all_nodes, (nodes, all_nodes)
 
 
-def test_the_test_cluster_listens_on_loopback_only(cluster):
-    import ipaddress
-
+def test_the_test_cluster_listens_on_loopback_only(cluster, is_loopback):
     import psutil
 
     procs = [info.process.pid for node in [cluster.head_node, *cluster.worker_nodes]
@@ -172,12 +170,7 @@ def test_the_test_cluster_listens_on_loopback_only(cluster):
     socks = {(c.laddr.ip, c.laddr.port) for c in psutil.net_connections(kind="inet")
              if c.pid in tree and c.status == psutil.CONN_LISTEN}
     assert len(socks) > 5  # gcs_server, raylets, agents, the dashboard…
-
-    def loopback(ip: str) -> bool:
-        a = ipaddress.ip_address(ip)
-        return (getattr(a, "ipv4_mapped", None) or a).is_loopback
-
-    assert not [s for s in socks if not loopback(s[0])], socks
+    assert not [s for s in socks if not is_loopback(s[0])], socks
 
 
 def _ppid(pid: int) -> int:

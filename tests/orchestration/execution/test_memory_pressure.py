@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from orchestration.execution.restart import RestartPolicy
+from orchestration.sweep import dispatch
 from orchestration.sweep.config import load_sweep
 from orchestration.sweep.driver import run_sweep
 
@@ -56,6 +58,9 @@ def test_a_worker_killed_for_memory_is_retried_and_the_sweep_finishes(tmp_path: 
     threshold = min(0.99, (used + HEADROOM_GB * GB) / total)
     monkeypatch.setenv("RAY_memory_usage_threshold", f"{threshold:.4f}")  # read by the raylet Ray starts
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    # the policy's memory pause, shortened: the helper frees its memory at once (the default 30 s,
+    # for pressure that lasts, is test_pool's)
+    monkeypatch.setattr(dispatch, "DEFAULT_POLICY", RestartPolicy(memory_backoff_s=3.0))
     cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}"])
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     helper: list[subprocess.Popen[str]] = []
@@ -101,5 +106,6 @@ def test_a_worker_killed_for_memory_is_retried_and_the_sweep_finishes(tmp_path: 
     assert s.restarts >= 1
     lines = [ln for ln in err.splitlines() if "worker killed by Ray" in ln and "retrying" in ln]
     assert lines and "node memory at" in lines[0] and "other processes" in lines[0], err[-3000:]
+    assert "retrying" in lines[0] and " in 3 s (fault 1)" in lines[0], lines[0]  # the memory pause
     check_recorded_sweep_without_report(uri, cfg)  # every cell FINISHED exactly once
     assert os.environ.get("RAY_memory_usage_threshold") == f"{threshold:.4f}"
