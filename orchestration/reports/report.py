@@ -63,6 +63,28 @@ def _figure(title: str, name: str, run_id: str | None) -> str:
     return f"\n![{title}]({name})\n{where}"
 
 
+README_TABLE_START = "<!-- reproduction table: `activepusher report {sweep} --readme` writes it from the sweep's records -->"
+README_TABLE_END = "<!-- end of the reproduction table -->"
+
+
+def check_readme_markers(readme: str, sweep: str) -> None:
+    """ValueError, naming the marker, when `readme` lacks the sweep's reproduction-table markers:
+    the table is never appended somewhere else."""
+    start, end = README_TABLE_START.format(sweep=sweep), README_TABLE_END
+    if start not in readme or end not in readme.split(start, 1)[1]:
+        raise ValueError(f"README has no line {start!r} followed by {end!r}")
+
+
+def with_reproduction_table(readme: str, sweep: str, report_dir: Path) -> str:
+    """`readme` with the text between its reproduction-table markers replaced by the table of the
+    report in `report_dir` (its reproduction.csv, as REPORT.md shows it)."""
+    check_readme_markers(readme, sweep)
+    start, end = README_TABLE_START.format(sweep=sweep), README_TABLE_END
+    table = pd.read_csv(report_dir / "reproduction.csv", dtype=str, keep_default_na=False)
+    head, rest = readme.split(start, 1)
+    return f"{head}{start}\n{_table(table)}{end}{rest.split(end, 1)[1]}"
+
+
 def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = None,
                  log_to_parent: bool = True) -> list[Path]:
     """Write results/reports/SWEEP/ (figures, CSV tables, REPORT.md); log them to the parent run."""

@@ -11,16 +11,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tracking-uri", default=None, help="MLflow tracking URI (default: the project's store under results/)")
     p.add_argument("--out", default=None, help="output folder (default results/reports/SWEEP)")
     p.add_argument("--no-log", action="store_true", help="do not log the files to the sweep's parent run")
+    p.add_argument("--readme", action="store_true",
+                   help="also replace README.md's reproduction table (between its markers) with this report's")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from orchestration.reports.report import write_report
+    from components.config import REPO_ROOT
+    from orchestration.cli.errors import UsageError
+    from orchestration.reports.report import check_readme_markers, with_reproduction_table, write_report
     from orchestration.store.tracking import Tracker
 
+    readme = REPO_ROOT / "README.md"
+    if args.readme:  # checked before any work: a README without the markers is refused at once
+        try:
+            check_readme_markers(readme.read_text(), args.sweep)
+        except (OSError, ValueError) as e:
+            raise UsageError(f"--readme: {e}") from None
     tracker = Tracker(args.tracking_uri)
     tracker.check()
     files = write_report(tracker, args.sweep, args.out, log_to_parent=not args.no_log)
     report = next(f for f in files if f.name == "REPORT.md")
     print(f"wrote {len(files)} files to {report.parent}  (open {report})")
+    if args.readme:
+        readme.write_text(with_reproduction_table(readme.read_text(), args.sweep, report.parent))
+        print(f"wrote the reproduction table into {readme}")
     return 0

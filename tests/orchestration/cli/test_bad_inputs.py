@@ -84,6 +84,8 @@ ROWS = [
      ["--out", "plain.txt"]),
     ("learn-out-read-only", ["learn", "--data", "{d}/good.parquet", *LEARN, "--out", "{w}/ro/l"], ["--out", "not writable"]),
     ("plan-out-is-a-file", [*PLAN, "--problems", "1", "--out", "{d}/plain.txt"], ["--out", "is a file"]),
+    ("report-readme-without-its-markers", ["report", "smoke", "--readme", "--tracking-uri", "sqlite:///{w}/mlflow.db"],
+     ["--readme", "reproduction table: `activepusher report smoke --readme`"]),
     ("plan-out-read-only", [*PLAN, "--problems", "1", "--out", "{w}/ro/p"], ["--out", "not writable"]),
     ("simulate-figure-under-a-file", ["simulate", "--object", "cracker_box", "--push", "0,0,0.1",
                                       "--figure", "{d}/plain.txt/f.png"], ["--figure", "plain.txt"]),

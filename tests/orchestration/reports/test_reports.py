@@ -196,3 +196,21 @@ def test_data_efficiency_and_reproduction_table_from_a_synthetic_store(tracker: 
             "n_simulation | verdict_simulation |") in md
     plc = pd.read_csv(out / "path_length_change.csv")
     assert set(plc["length"]) == {"se2", "pushes"} and set(plc["protocol"]) == {"simulation", "authors"}
+
+
+def test_the_readme_table_is_replaced_between_its_markers_and_nowhere_else(tracker: tr.Tracker, tmp_path: Path) -> None:
+    _record_sweep(tracker)
+    out = tmp_path / "rep"
+    reports.write_report(tracker, "rep", out)
+    start, end = reports.README_TABLE_START.format(sweep="rep"), reports.README_TABLE_END
+    readme = f"# intro\n\n{start}\n| old | table |\n{end}\n\n## after\n"
+    new = reports.with_reproduction_table(readme, "rep", out)
+    assert new.startswith(f"# intro\n\n{start}\n| claim |") and new.endswith(f"{end}\n\n## after\n")
+    assert "| old | table |" not in new and new.count(start) == new.count(end) == 1
+    table = new.split(start)[1].split(end)[0]
+    assert table.strip() in (out / "REPORT.md").read_text()  # the report's own table, as REPORT.md shows it
+    assert reports.with_reproduction_table(new, "rep", out) == new  # regenerating changes nothing
+    with pytest.raises(ValueError, match="activepusher report other --readme"):
+        reports.with_reproduction_table(readme, "other", out)
+    with pytest.raises(ValueError, match="end of the reproduction table"):
+        reports.with_reproduction_table(f"{start}\n| old |\n", "rep", out)
