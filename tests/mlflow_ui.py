@@ -6,7 +6,7 @@ The browser test runs these steps on the smoke sweep's store. Run as a script on
 take the README's screenshot (the reproduction's MLP-random against residual-BAIT):
 
     python tests/mlflow_ui.py --tracking-uri sqlite:///results/mlflow.db --experiment reproduce \\
-        --runs learn/mug/mlp-random/seed0 learn/mug/residual-bait/seed0 --out docs/mlflow-compare.png
+        --runs learn/banana/mlp-random/seed0 learn/banana/residual-bait/seed0 --out docs/mlflow-compare.png
 """
 
 from __future__ import annotations
@@ -60,9 +60,9 @@ def screenshot(page: Any, out: Path) -> None:
     close = page.get_by_role("button", name="Close")
     if close.count():  # MLflow's assistant side panel: not part of the comparison
         close.first.click()
-    for width in (1401, 1400):  # a resize re-lays the chart out over the freed width
-        page.set_viewport_size({"width": width, "height": 600})
-        page.wait_for_timeout(1000)
+    for width in (1599, 1600):  # a resize re-lays the chart out over the freed width
+        page.set_viewport_size({"width": width, "height": 620})
+        page.wait_for_timeout(2500)  # a loaded machine lays the chart out slowly
     page.screenshot(path=str(out))
     from PIL import Image
 
@@ -96,7 +96,9 @@ def main() -> int:
     if CHROMIUM is None:
         print("no chromium installed (Debian: apt-get install chromium)", file=sys.stderr)
         return 2
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    # run as a script, tests/ comes first on the path, and its orchestration/ is not the package
+    here = Path(__file__).resolve().parent
+    sys.path[:] = [str(here.parent), *(p for p in sys.path if Path(p or ".").resolve() != here), str(here)]
     from playwright.sync_api import sync_playwright
     from servers import wait_healthy
 
