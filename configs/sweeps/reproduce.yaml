@@ -17,14 +17,11 @@
 #     inside the goal); --set planning.problems=100 is the paper's count (~5x the planning time);
 #   - the authors' re-solve is capped at planner.resolve_attempts = 10 calls (they had no cap);
 #     the report counts the problems that reached it (plan_capped_rate).
-# Both protocols at 100 problems do not fit. Per-problem costs measured on a reduced run of this
-# sweep (README "Running both protocols", 2026-12-17, load 4-13 on the 2 cores, 1 s first-solution
-# budget, 0.5 s replans): SST 1.0 s per open-loop problem under ours (+ ~0.3 s in MuJoCo),
-# 2.3-3.1 s under the authors' (2.3-3.0 attempts), 3.2-6.2 s per closed-loop problem under either
-# (4-7 replans). Estimated from them at 3 s anytime and 1 s replans: open loop ~3.3 s (ours) and
-# ~6 s (the authors', ~2 attempts) per problem, closed loop ~8 s each: at 20 problems ~7,000
-# core-s of planning (~60 min on 2 cores) plus collection and learning (~30 min at 0.005 s) —
-# an estimate, not yet measured on the full sweep.
+# Both protocols at 100 problems do not fit. Measured on the full sweep (2026-12-17, commit bd4cf33,
+# the 2 cores quiet while it planned): 152 cells in 5,022 s; worker-seconds: training 1,618,
+# acquisition 913, SST planning 5,868, plan execution 432; driver: collection 460 s. SST took
+# 3.0 s per open-loop problem under ours and 3.0-5.9 s under the authors' (1.0-1.95 calls; none
+# reached the cap). At 100 problems planning alone would take ~5x its ~50 min.
 name: reproduce
 description: the paper's learning protocol in full and its planning experiment under both protocols, paired, one 2-core machine in ~1.5 h
 objects: [banana, mug, cracker_box, mustard_bottle]
