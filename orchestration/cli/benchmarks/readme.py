@@ -13,6 +13,7 @@ import argparse
 import contextlib
 import io
 import json
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -96,8 +97,9 @@ def row(r: dict[str, Any]) -> str:
         u, a = r["samplers"]["uniform"], r["samplers"]["active"]
         cpu = f" (×{r['props_ratio_anytime_cpu']:.2f} per CPU-second)" if "props_ratio_anytime_cpu" in r else ""
         text = (f"{r['task']}: active sampling ×{r['props_ratio_anytime']:.2f} propagations/s of uniform (anytime){cpu}, "
-                f"time to first solution ×{r['first_solution_ratio']:.2f} ({a['median_first'] * 1000:.0f} vs "
-                f"{u['median_first'] * 1000:.0f} ms median), plan pushes' mean variance {a['plan_variance']:.1e} vs "
+                f"time to first solution ×{r['first_solution_ratio']:.2f} ({_ms(a['median_first'])} vs "
+                f"{_ms(u['median_first'])} median; solved {a['solved']} vs {u['solved']} of {r['problems']} within "
+                f"the budget), plan pushes' mean variance {a['plan_variance']:.1e} vs "
                 f"{u['plan_variance']:.1e}; model calls {a['model_share_anytime']:.0%} of active's anytime planning "
                 f"time vs {u['model_share_anytime']:.0%} of uniform's{_floor(r)}; {load}")
     else:
@@ -117,6 +119,11 @@ def _run_benches() -> list[dict[str, Any]]:
             raise RuntimeError(f"bench {name} exited {rc}")
         out.append(json.loads(buf.getvalue().strip().splitlines()[-1]))
     return out
+
+
+def _ms(seconds: float) -> str:
+    """A median time to first solution; unsolved problems count as never, so it may be none."""
+    return f"{seconds * 1000:.0f} ms" if math.isfinite(seconds) else "none: most unsolved"
 
 
 def replace_rows(text: str, rows: list[str]) -> str:
