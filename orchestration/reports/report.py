@@ -67,19 +67,19 @@ README_TABLE_START = "<!-- reproduction table: `activepusher report {sweep} --re
 README_TABLE_END = "<!-- end of the reproduction table -->"
 
 
-def check_readme_markers(readme: str, sweep: str) -> None:
-    """ValueError, naming the marker, when `readme` lacks the sweep's reproduction-table markers:
+def check_readme_markers(readme: str, sweep: str) -> tuple[str, str]:
+    """The sweep's reproduction-table markers; ValueError, naming them, when `readme` lacks them:
     the table is never appended somewhere else."""
     start, end = README_TABLE_START.format(sweep=sweep), README_TABLE_END
     if start not in readme or end not in readme.split(start, 1)[1]:
         raise ValueError(f"README has no line {start!r} followed by {end!r}")
+    return start, end
 
 
 def with_reproduction_table(readme: str, sweep: str, report_dir: Path) -> str:
     """`readme` with the text between its reproduction-table markers replaced by the table of the
     report in `report_dir` (its reproduction.csv, as REPORT.md shows it)."""
-    check_readme_markers(readme, sweep)
-    start, end = README_TABLE_START.format(sweep=sweep), README_TABLE_END
+    start, end = check_readme_markers(readme, sweep)
     table = pd.read_csv(report_dir / "reproduction.csv", dtype=str, keep_default_na=False)
     head, rest = readme.split(start, 1)
     return f"{head}{start}\n{_table(table)}{end}{rest.split(end, 1)[1]}"

@@ -141,6 +141,13 @@ def roofline(phases: list[Phase], rates: Rates) -> dict[str, Any]:
             "memory_gbps": round(rates.gbps, 1), "rate_threads": rates.threads}
 
 
+def phase_lines(roof: dict[str, Any], gflop_digits: int = 4, ms_digits: int = 2) -> list[str]:
+    """`roofline`'s phases, one printed line each: FLOPs and their time, bytes and theirs, the bound."""
+    g, m = gflop_digits, ms_digits
+    return [f"    {name:<10} {ph['gflop']:8.{g}f} GFLOP {ph['compute_ms']:8.{m}f} ms | {ph['mbytes']:8.1f} MB "
+            f"{ph['memory_ms']:8.{m}f} ms | {ph['bound']}-bound" for name, ph in roof["phases"].items()]
+
+
 def paired_fraction(calls: list[Callable[[], Any]], phases: list[Phase], dtype: torch.dtype, device: torch.device,
                     gbps: float) -> float:
     """Median over `calls` of limit ÷ time, each call timed in this thread's CPU seconds right

@@ -36,6 +36,7 @@ from orchestration.cli.benchmarks._limits import (
     add_object_arg,
     object_size,
     paired_fraction,
+    phase_lines,
     roofline,
     usable_device,
 )
@@ -166,9 +167,7 @@ def run(args: argparse.Namespace) -> int:
               f"{rates.gflops:.1f} GFLOP/s, bytes at its memory bandwidth {rates.gbps:.1f} GB/s, per phase the larger "
               f"= {limit_s:.3f} s → forward-backward runs at {res['fraction_of_limit']:.0%} of the limit "
               f"(load {res['load_average_1min']} on {os.cpu_count()} CPUs)")
-        for name, ph in roof["phases"].items():
-            print(f"    {name:<10} {ph['gflop']:8.3f} GFLOP {ph['compute_ms']:8.1f} ms | {ph['mbytes']:8.1f} MB "
-                  f"{ph['memory_ms']:8.1f} ms | {ph['bound']}-bound")
+        print("\n".join(phase_lines(roof, gflop_digits=3, ms_digits=1)))
         if cpu_limit_s is not None:
             print(f"  in this thread's CPU time (what waiting for a core does not inflate): {fb_cpu[0]:.3f} s against "
                   f"a limit of {cpu_limit_s:.3f} s → {res['fraction_of_limit_cpu']:.0%}; call by call against the rate "

@@ -44,6 +44,7 @@ from orchestration.cli.benchmarks._limits import (
     matmul_gflops,
     object_size,
     paired_fraction,
+    phase_lines,
     roofline,
     sync,
     usable_device,
@@ -207,9 +208,7 @@ def run(args: argparse.Namespace) -> int:
           f"GEMM rate {rates.gflops:.1f} GFLOP/s, bytes at its memory bandwidth {rates.gbps:.1f} GB/s, per phase the "
           f"larger = {limit_ms:.2f} ms → we run at {res['fraction_of_limit']:.0%} of the limit "
           f"(fastest call {res['fast_best_ms']:.2f} ms: {res['fraction_of_limit_best']:.0%})")
-    for name, ph in roof["phases"].items():
-        print(f"    {name:<10} {ph['gflop']:8.4f} GFLOP {ph['compute_ms']:8.2f} ms | {ph['mbytes']:8.1f} MB "
-              f"{ph['memory_ms']:8.2f} ms | {ph['bound']}-bound")
+    print("\n".join(phase_lines(roof)))
     if cpu_rates is not None:
         print(f"  in this thread's CPU time (what waiting for a core does not inflate): {res['fast_cpu_ms']:.2f} ms "
               f"against a limit of {res['limit_cpu_ms']:.2f} ms → {res['fraction_of_limit_cpu']:.0%}; call by call against "
