@@ -14,7 +14,7 @@ continues exactly where it stopped.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -133,8 +133,7 @@ def check_run(pool_u: Any, test_u: Any, test_y: Any, *, kind: str, strategy: str
     test effects) or a ConfigError. A caller that writes files for a run calls it first, so a
     refused run leaves nothing behind."""
     opts = check_arguments(kind, strategy, config)
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ConfigError(f"seed must be a whole number ≥ 0, got {seed}")
+    _check_seed(seed)
     pool = mdl.check_pushes(pool_u, "pool pushes")
     test = mdl.check_pushes(test_u, "test pushes")
     test_eff = mdl.check_effects(test_y, len(test), "test effects")
@@ -172,58 +171,153 @@ def run(
     reported; checkpoints optional). Their choices and labels are replayed, nothing is
     re-labelled, and the run continues with the next round.
     """
+    each = None if on_round is None else (lambda _i, rec: on_round(rec))
+    return run_seeds(pool_u, labeller, test_u, test_y, kind=kind, strategy=strategy, size_xy=size_xy,
+                     object_name=object_name, config=config, seeds=[seed], resumes=[resume or []], on_round=each)[0]
+
+
+def run_seeds(
+    pool_u: Any,
+    labeller: np.ndarray | Labeller | PoolLabeller,
+    test_u: Any,
+    test_y: Any,
+    *,
+    kind: str,
+    strategy: str,
+    size_xy: Any,
+    object_name: str,
+    seeds: Sequence[int],
+    config: LearningConfig | None = None,
+    resumes: Sequence[list[dict[str, Any]]] | None = None,
+    last_rounds: Sequence[int] | None = None,
+    on_round: Callable[[int, dict[str, Any]], None] | None = None,
+) -> list[list[dict[str, Any]]]:
+    """Runs that differ only in their seed, in lockstep; returns each seed's records, as `run`
+    returns them for that seed alone.
+
+    Why: a round's fit of a 10k-parameter net on 10–100 pushes is dispatch overhead, not
+    arithmetic, so the seeds' fits cost about one when done as one batched network. Each round,
+    every run chooses and labels its own batch with its own model, then the runs whose training
+    sets have one size are fitted together (`models.fit_seeds`, which ends bit for bit as each
+    seed's own `fit`); a run whose failed labels left it a different size is fitted alone. The
+    records are `run`'s for each seed, except `fit_seconds`, each run's share of its group's fit
+    (so summing them counts the worker's time once) beside `fitted_together`, the group's size.
+
+    `resumes[i]`: seed i's records so far (see `run`); `last_rounds[i]`: the last round seed i
+    runs in this call (default: the config's last); `on_round(i, record)` as each round of seed
+    i finishes.
+    """
     config = config or LearningConfig()
+    if not seeds:
+        raise ConfigError("run_seeds needs at least one seed")
     opts, pool, test, test_eff = check_run(pool_u, test_u, test_y, kind=kind, strategy=strategy, size_xy=size_xy,
-                                           config=config, seed=seed)
+                                           config=config, seed=seeds[0])
+    for s in seeds:
+        _check_seed(s)
+    resumes = list(resumes) if resumes is not None else [[] for _ in seeds]
+    last = list(last_rounds) if last_rounds is not None else [config.rounds] * len(seeds)
+    if not len(resumes) == len(last) == len(seeds):
+        raise ConfigError(f"run_seeds needs one resume and one last round per seed: {len(seeds)} seeds, "
+                          f"{len(resumes)} resumes, {len(last)} last rounds")
     label_fn = _as_labeller(labeller, len(pool))
+    runs = [_Run(pool, kind, strategy, size_xy, object_name, config, int(s), resume) for s, resume in zip(seeds, resumes)]
+    while True:
+        due = [i for i, r in enumerate(runs) if r.next_round <= min(last[i], config.rounds)]
+        if not due:
+            return [r.records for r in runs]
+        selected = [runs[i].choose_and_label(opts, label_fn) for i in due]
+        fitted = _fit_together([runs[i] for i in due])
+        for i, (chosen, new, select_seconds), (model, hist) in zip(due, selected, fitted):
+            rec = runs[i].record(model, hist, chosen, new, select_seconds, test, test_eff)
+            if on_round is not None:
+                on_round(i, rec)
 
-    records: list[dict[str, Any]] = []
-    labelled = np.zeros(0, dtype=np.int64)
-    effects = np.zeros((0, 3))
-    last_payload: dict[str, Any] | None = None
-    for rec in resume or []:
-        if rec["round"] != len(records):
-            raise ConfigError(f"resume records must be rounds 0, 1, …; got round {rec['round']} at position {len(records)}")
-        labelled = np.concatenate([labelled, np.asarray(rec["chosen"], dtype=np.int64)])
-        effects = np.concatenate([effects, np.asarray(rec["chosen_effects"], dtype=np.float64).reshape(-1, 3)])
-        last_payload = rec.get("checkpoint")
-        records.append(rec)
-    if records and records[-1]["round"] >= config.rounds:
-        return records
 
-    def meta(r: int) -> dict[str, Any]:
-        ok = np.isfinite(effects).all(1)
-        # the training pushes travel with the checkpoint: active planning conditions on them
-        return {"object": object_name, "kind": kind, "size_xy": [float(s) for s in size_xy], "round": r,
-                "strategy": strategy, "seed": int(seed), "n_labelled": int(ok.sum()),
-                "train_pushes": pool[labelled[ok]].tolist(),
-                "model_config": config.model.model_dump(mode="json")}
+def _check_seed(seed: Any) -> None:
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed must be a whole number ≥ 0, got {seed}")
 
-    model: mdl.PushModel | None = None
-    if records:  # the model that made the last reported round, to choose the next batch
-        if last_payload is not None:
-            model, _ = mdl.model_from_payload(last_payload)
-        else:
-            model = _fit(kind, size_xy, config, seed, records[-1]["round"], pool, labelled, effects)[0]
 
-    for r in range(len(records), config.rounds + 1):
-        t0 = time.perf_counter()
+class _Run:
+    """One run between rounds: its records, the pool pushes labelled so far with their effects,
+    and the model of its last round (the one that chooses the next batch)."""
+
+    def __init__(self, pool: np.ndarray, kind: str, strategy: str, size_xy: Any, object_name: str,
+                 config: LearningConfig, seed: int, resume: list[dict[str, Any]]) -> None:
+        self.pool, self.kind, self.strategy, self.size_xy, self.object_name = pool, kind, strategy, size_xy, object_name
+        self.config, self.seed = config, seed
+        self.records: list[dict[str, Any]] = []
+        self.labelled = np.zeros(0, dtype=np.int64)
+        self.effects = np.zeros((0, 3))
+        last_payload: dict[str, Any] | None = None
+        for rec in resume:
+            if rec["round"] != len(self.records):
+                raise ConfigError(f"resume records must be rounds 0, 1, …; got round {rec['round']} "
+                                  f"at position {len(self.records)}")
+            self.labelled = np.concatenate([self.labelled, np.asarray(rec["chosen"], dtype=np.int64)])
+            self.effects = np.concatenate([self.effects, np.asarray(rec["chosen_effects"], dtype=np.float64).reshape(-1, 3)])
+            last_payload = rec.get("checkpoint")
+            self.records.append(rec)
+        self.model: mdl.PushModel | None = None
+        if self.records and self.next_round <= config.rounds:  # the model that made the last reported round
+            if last_payload is not None:
+                self.model, _ = mdl.model_from_payload(last_payload)
+            else:
+                self.model = self.fit_alone(self.records[-1]["round"])[0]
+
+    @property
+    def next_round(self) -> int:
+        return len(self.records)
+
+    @property
+    def usable(self) -> np.ndarray:
+        """Which labels are trained on: the finite ones (a failed push is recorded, not learned)."""
+        return np.asarray(np.isfinite(self.effects).all(1))
+
+    def choose_and_label(self, opts: dict[str, Any],
+                         label_fn: Labeller | PoolLabeller) -> tuple[np.ndarray, np.ndarray, float]:
+        """The next round's batch (the initial one, or acquired by the last model), labelled and
+        added to the training set; returns (chosen, their effects, seconds choosing)."""
+        t0, r = time.perf_counter(), self.next_round
         if r == 0:
-            chosen = initial_batch(pool, config.initial_size, seed)
+            chosen = initial_batch(self.pool, self.config.initial_size, self.seed)
         else:
-            assert model is not None
-            rest = np.setdiff1d(np.arange(len(pool)), labelled)
-            ok = np.isfinite(effects).all(1)
-            pick = acq.select(strategy, model, pool[labelled[ok]], pool[rest], config.batch_size,
-                              sigma=config.sigma, seed=derived_seed(seed, r, "select"), **opts)
+            assert self.model is not None
+            rest = np.setdiff1d(np.arange(len(self.pool)), self.labelled)
+            pick = acq.select(self.strategy, self.model, self.pool[self.labelled[self.usable]], self.pool[rest],
+                              self.config.batch_size, sigma=self.config.sigma,
+                              seed=derived_seed(self.seed, r, "select"), **opts)
             chosen = rest[pick]
         select_seconds = time.perf_counter() - t0
-        new = _label(label_fn, pool, chosen)
-        labelled = np.concatenate([labelled, chosen])
-        effects = np.concatenate([effects, new])
-        model, hist = _fit(kind, size_xy, config, seed, r, pool, labelled, effects)
-        errs = test_errors(mdl.predict(model, test), test_eff, config.training.w_o)
-        ok = np.isfinite(effects).all(1)
+        new = _label(label_fn, self.pool, chosen)
+        self.labelled = np.concatenate([self.labelled, chosen])
+        self.effects = np.concatenate([self.effects, new])
+        return chosen, new, select_seconds
+
+    def fresh_model(self, r: int) -> mdl.PushModel:
+        return mdl.build_model(self.kind, self.size_xy, self.config.model, seed=derived_seed(self.seed, r, "init"))
+
+    def training_set(self) -> tuple[np.ndarray, np.ndarray]:
+        ok = self.usable
+        return self.pool[self.labelled[ok]], self.effects[ok]
+
+    def fit_alone(self, r: int) -> tuple[mdl.PushModel, dict[str, Any]]:
+        """A fresh model of round r trained on the usable labels so far."""
+        model = self.fresh_model(r)
+        hist = mdl.fit(model, *self.training_set(), self.config.training, seed=derived_seed(self.seed, r, "train"))
+        return model, hist
+
+    def record(self, model: mdl.PushModel, hist: dict[str, Any], chosen: np.ndarray, new: np.ndarray,
+               select_seconds: float, test: np.ndarray, test_eff: np.ndarray) -> dict[str, Any]:
+        """This round's record, with `model` (fitted on the labels so far) as the run's model now."""
+        r, ok = self.next_round, self.usable
+        self.model = model
+        errs = test_errors(mdl.predict(model, test), test_eff, self.config.training.w_o)
+        # the training pushes travel with the checkpoint: active planning conditions on them
+        meta = {"object": self.object_name, "kind": self.kind, "size_xy": [float(s) for s in self.size_xy],
+                "round": r, "strategy": self.strategy,
+                "seed": self.seed, "n_labelled": int(ok.sum()), "train_pushes": self.pool[self.labelled[ok]].tolist(),
+                "model_config": self.config.model.model_dump(mode="json")}
         rec = {
             "round": r,
             "n_labelled": int(ok.sum()),
@@ -231,25 +325,37 @@ def run(
             **errs,  # test_se2, test_position, test_rotation
             "chosen": chosen.tolist(),
             "chosen_effects": new.tolist(),
-            "labelled": labelled.tolist(),
+            "labelled": self.labelled.tolist(),
             "train_loss": hist["loss"][-1] if hist["loss"] else None,
             "fit_seconds": hist["seconds"],
+            "fitted_together": hist.get("seeds_fitted_together", 1),
             "select_seconds": select_seconds,
-            "checkpoint": mdl.checkpoint_payload(model, meta(r)),
+            "checkpoint": mdl.checkpoint_payload(model, meta),
         }
-        records.append(rec)
-        if on_round is not None:
-            on_round(rec)
-    return records
+        self.records.append(rec)
+        return rec
 
 
-def _fit(kind: str, size_xy: Any, config: LearningConfig, seed: int, r: int, pool: np.ndarray,
-         labelled: np.ndarray, effects: np.ndarray) -> tuple[mdl.PushModel, dict[str, Any]]:
-    """A fresh model of round r trained on the usable labels so far."""
-    model = mdl.build_model(kind, size_xy, config.model, seed=derived_seed(seed, r, "init"))
-    ok = np.isfinite(effects).all(1)
-    hist = mdl.fit(model, pool[labelled[ok]], effects[ok], config.training, seed=derived_seed(seed, r, "train"))
-    return model, hist
+def _fit_together(runs: list[_Run]) -> list[tuple[mdl.PushModel, dict[str, Any]]]:
+    """Each run's fresh model of its next round, fitted on its labels so far: runs whose training
+    sets have one size as one batched network (`models.fit_seeds`), the others alone. Returns
+    (model, history) per run, in order; a history's `seconds` is the run's share of its group's."""
+    out: list[tuple[mdl.PushModel, dict[str, Any]] | None] = [None] * len(runs)
+    groups: dict[int, list[int]] = {}
+    for i, r in enumerate(runs):
+        groups.setdefault(len(r.training_set()[0]), []).append(i)
+    for members in groups.values():
+        models = [runs[i].fresh_model(runs[i].next_round) for i in members]
+        if len(members) == 1 or not mdl.has_fused_engine(models[0]) or len(runs[members[0]].training_set()[0]) == 0:
+            for i in members:
+                out[i] = runs[i].fit_alone(runs[i].next_round)
+            continue
+        hists = mdl.fit_seeds(models, [runs[i].training_set() for i in members],
+                              [derived_seed(runs[i].seed, runs[i].next_round, "train") for i in members],
+                              runs[members[0]].config.training)
+        for i, model, hist in zip(members, models, hists):
+            out[i] = (model, {**hist, "seconds": hist["seconds"] / len(members)})
+    return [o for o in out if o is not None]
 
 
 def summary(record: dict[str, Any]) -> dict[str, Any]:

@@ -263,7 +263,7 @@ def fit(model: nn.Module, u: Any, y: Any, config: TrainingConfig | None = None, 
             x, b = model.features(ut), model.base(ut)
     else:
         x, b = ut, None
-    fusable = isinstance(model, PushModel) and mlp_layers(model.net) is not None
+    fusable = has_fused_engine(model)
     if engine == "fused" and not fusable:
         raise ValueError("the fused engine needs a push model whose net is Linear/LeakyReLU layers")
     use_fused = fusable and engine in ("auto", "fused")
@@ -323,6 +323,13 @@ def _fit_autograd(model: nn.Module, x: torch.Tensor, b: torch.Tensor | None, yt:
         for g in opt.param_groups:
             g["lr"] = lr
     return losses, plateau.lr
+
+
+def has_fused_engine(model: nn.Module) -> bool:
+    """Whether `fit` trains `model` with its fused engine, and so `fit_seeds` can batch it: a
+    push model whose net is Linear/LeakyReLU layers (not the parameter-free physics model)."""
+    net = getattr(model, "net", None)
+    return isinstance(model, PushModel) and net is not None and mlp_layers(net) is not None
 
 
 def mlp_layers(net: nn.Module) -> list[tuple[nn.Linear, float | None]] | None:
@@ -458,10 +465,9 @@ def fit_seeds(models: list[PushModel], data: list[tuple[Any, Any]], seeds: list[
     if not (len(models) == len(data) == len(seeds)) or not models:
         raise ValueError(f"fit_seeds needs one data set and one seed per model, got {len(models)} models, "
                          f"{len(data)} data sets, {len(seeds)} seeds")
-    layer_lists = [mlp_layers(m.net) if isinstance(m, PushModel) else None for m in models]
-    if any(ls is None for ls in layer_lists):
+    if not all(has_fused_engine(m) for m in models):
         raise ValueError("fit_seeds needs push models whose nets are Linear/LeakyReLU layers (fit's fused engine)")
-    lists = cast(list[list[tuple[nn.Linear, float | None]]], layer_lists)
+    lists = cast(list[list[tuple[nn.Linear, float | None]]], [mlp_layers(m.net) for m in models])
     shape = [(lin.out_features, lin.in_features, slope) for lin, slope in lists[0]]
     if any([(lin.out_features, lin.in_features, slope) for lin, slope in ls] != shape for ls in lists):
         raise ValueError("fit_seeds needs models of one architecture (the same layers and activations)")
@@ -497,16 +503,17 @@ def fit_seeds(models: list[PushModel], data: list[tuple[Any, Any]], seeds: list[
 def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x: torch.Tensor, target: torch.Tensor,
                      config: TrainingConfig, seeds: list[int]) -> tuple[list[list[float]], list[float]]:
     """`_fit_fused` for S networks at once: x (S, n, d) features, target (S, n, 3) = y − base.
-    The same operations as `_fit_fused` with a leading seed dimension (mm → bmm, addmm → baddbmm),
-    each seed's parameters one flat row laid out as `_fit_fused`'s vector (each layer's [W | b]
-    of all seeds a strided (S, out, in + 1) view), so Adam runs on the same vectors, and every
-    seed's block of every buffer starts 64-byte aligned as a tensor of its own does (`per_seed`).
-    MKL rounds the small GEMMs of the 3-wide output layer differently at other alignments, and
-    bmm writes a padded output through a contiguous temporary (unaligned seed blocks), so that
-    layer's forward and weight gradient run per seed (2(S − 1) more small calls a step; the
-    hidden layers' blocks are multiples of 16 values, aligned either way). So each seed's
-    arithmetic is its single fit's, bit for bit (tested). Loss sums and the plateau schedule are
-    per seed, in the same order as `_fit_fused`."""
+    The same operations as `_fit_fused` with a leading seed dimension, each seed's parameters one
+    flat row laid out as `_fit_fused`'s vector (each layer's [W | b] of all seeds a strided
+    (S, out, in + 1) view), so Adam runs on the same vectors, and every seed's block of every
+    buffer starts 64-byte aligned as a tensor of its own does (`per_seed`). A layer's forward
+    GEMM and its backward product gi @ W are one bmm for all seeds where a probe on the very
+    buffers shows bmm rounding as the per-seed GEMMs do (`batched_where_equal`; here all but the
+    3-wide output layer and minibatches of 1 and 4), else one GEMM per seed. Every weight
+    gradient runs as one addmm per seed: baddbmm is that same loop inside, on slices it makes
+    each call (most of its time), so the views are made once instead. So each seed's arithmetic
+    is its single fit's, bit for bit, on any machine (tested). Loss sums and the plateau schedule
+    are per seed, in the same order as `_fit_fused`."""
     n_seeds, n = x.shape[0], x.shape[1]
     dtype, dev = x.dtype, x.device
     layers0 = layer_lists[0]
@@ -539,37 +546,89 @@ def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x:
         pre = [per_seed(k, lin.out_features) for lin, _ in layers0]
         g = per_seed(k, 3)
         out = pre[-1]
+        # the backward pass's buffers: gi @ W[i], and the gradient w.r.t. each layer's output
+        # (the loss gradient g for the last), so that each layer's weight gradient runs per seed,
+        # as baddbmm does inside, on views made once instead of the slices it makes each call
+        back = {i: per_seed(k, layers0[i][0].in_features) for i in range(1, last + 1)}
+        gout = {**{i: per_seed(k, layers0[i][0].out_features) for i in range(last)}, last: g}
         return {"hidden": hidden, "hidden_out": [h[:, :, :-1] for h in hidden], "pre": pre, "g": g,
                 "d0": out[:, :, 0], "d1": out[:, :, 1], "d2": out[:, :, 2], "d01": out[:, :, :2],
-                "g01": g[:, :, :2], "g2": g[:, :, 2]}
+                "g01": g[:, :, :2], "g2": g[:, :, 2], "back": back, "gout": gout}
+    last = len(layers0) - 1
     bufs = {k: buffers(k) for k in {bs, n % bs or bs}}
     r_all, th_all = per_seed(n), per_seed(n)
     losses: list[list[float]] = [[] for _ in seeds]
-    last = len(layers0) - 1
     two_pi = 2 * math.pi
+    def per_seed_views(xb: torch.Tensor) -> list[list[tuple[torch.Tensor, ...]]]:
+        """For each layer, each seed's operands of a minibatch, made once (a view costs as much
+        Python time as the tiny GEMM it feeds): input, weights transposed, pre-activation, weight
+        gradient, output gradient transposed, output gradient, weights without bias, gi @ W."""
+        buf = bufs[xb.shape[1]]
+        acts, gout, back = [xb, *buf["hidden"]], buf["gout"], buf["back"]
+        return [[(acts[i][s], Wa[i][s].t(), buf["pre"][i][s], gWa[i][s], gout[i][s].t(), gout[i][s], W[i][s],
+                  back[i][s] if i > 0 else None) for s in range(n_seeds)] for i in range(last + 1)]
+
+    def batched_where_equal(xb: torch.Tensor, views: list[list[tuple[torch.Tensor, ...]]]) -> list[tuple[bool, bool]]:
+        """Per layer, whether its forward GEMM and its gi @ W may run as one bmm for all seeds:
+        where this machine's bmm rounds exactly as the per-seed GEMMs do, on these very buffers.
+        The kernel a GEMM takes depends on shapes, strides and alignment, never on the values,
+        so one probe with random inputs decides it (MKL's batched kernels round some small
+        shapes, e.g. minibatches of 1 and 4 here, otherwise). The buffers probed are overwritten
+        before they are read in training (the hidden ones' ones column is restored)."""
+        buf = bufs[xb.shape[1]]
+        probe = torch.Generator(device=dev).manual_seed(0)
+        acts, out = [xb, *buf["hidden"]], []
+        for i in range(last + 1):
+            for t in (acts[i], buf["gout"][i]):
+                t.copy_(torch.rand(t.shape, generator=probe, dtype=dtype, device=dev))
+            one_by_one = []
+            for a_s, w_t, out_s, _, _, g_s, w_s, back_s in views[i]:
+                torch.mm(a_s, w_t, out=out_s)
+                one_by_one.append(out_s.clone())
+                if i > 0:
+                    torch.mm(g_s, w_s, out=back_s)
+                    one_by_one.append(back_s.clone())
+            torch.bmm(acts[i], Wa[i].transpose(1, 2), out=buf["pre"][i])
+            fwd = all(torch.equal(buf["pre"][i][s], one_by_one[s * (1 + (i > 0))]) for s in range(n_seeds))
+            bwd = False
+            if i > 0:
+                torch.bmm(buf["gout"][i], W[i], out=buf["back"][i])
+                bwd = all(torch.equal(buf["back"][i][s], one_by_one[2 * s + 1]) for s in range(n_seeds))
+            out.append((fwd, bwd))
+        for h in buf["hidden"]:
+            h.fill_(1.0)
+        xb.zero_()
+        return out
+
+    # the minibatches: fixed views into the seeds' permuted copies, remade in place each epoch
+    batches = []
+    for xb, tb, rb, thb in zip(xs_buf.split(bs, dim=1), ts_buf.split(bs, dim=1), r_all.split(bs, dim=1),
+                               th_all.split(bs, dim=1)):
+        views = per_seed_views(xb)
+        batches.append((xb, tb, rb, thb, views, batched_where_equal(xb, views)))
     with torch.no_grad():
         for _ in range(config.epochs):
             for s, gen in enumerate(gens):  # each seed's own minibatch order
                 perm = torch.randperm(n, generator=gen).to(dev)
                 torch.index_select(x_aug[s], 0, perm, out=xs_buf[s])
                 torch.index_select(target[s], 0, perm, out=ts_buf[s])
-            xs, ts = xs_buf.split(bs, dim=1), ts_buf.split(bs, dim=1)
-            rs, ths = r_all.split(bs, dim=1), th_all.split(bs, dim=1)
             # Adam once per group of seeds at one learning rate (all of them until schedules part)
             groups: dict[float, list[int]] = {}
             for s, pl in enumerate(plateaus):
                 groups.setdefault(pl.lr, []).append(s)
-            for xb, tb, rb, thb in zip(xs, ts, rs, ths):
+            adam = [(lr, [flat[s] for s in ms], [grad[s] for s in ms], [m1[s] for s in ms], [m2[s] for s in ms],
+                     [step_t] * len(ms)) for lr, ms in groups.items()]  # per seed's flat vector, as `_fit_fused`
+            for xb, tb, rb, thb, views, batched in batches:
                 k = xb.shape[1]
                 buf = bufs[k]
-                pre, hidden_out, g = buf["pre"], buf["hidden_out"], buf["g"]
+                pre, hidden_out = buf["pre"], buf["hidden_out"]
                 acts = [xb, *buf["hidden"]]
                 for i, sl in enumerate(slopes):
-                    if i == last:  # the 3-wide output layer per seed (see the docstring)
-                        for s in range(n_seeds):
-                            torch.mm(acts[i][s], Wa[i][s].t(), out=pre[i][s])
-                    else:
+                    if batched[i][0]:
                         torch.bmm(acts[i], Wa[i].transpose(1, 2), out=pre[i])
+                    else:
+                        for a_s, w_t, out_s, *_ in views[i]:  # each seed's GEMM, as its own fit makes it
+                            torch.mm(a_s, w_t, out=out_s)
                     if sl is not None:
                         torch._C._nn.leaky_relu(pre[i], sl, out=hidden_out[i])
                 pre[last].sub_(tb)
@@ -577,22 +636,22 @@ def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x:
                 torch.add(buf["d2"], math.pi, out=thb).remainder_(two_pi).sub_(math.pi)
                 torch.nn.functional.normalize(buf["d01"], dim=2, eps=1e-30, out=buf["g01"])
                 torch.sign(thb, out=buf["g2"]).mul_(w_o)
-                gi = g
-                for i in range(last, -1, -1):
-                    if i == last:
-                        for s in range(n_seeds):
-                            torch.addmm(gWa[i][s], gi[s].t(), acts[i][s], beta=0, alpha=1.0 / k, out=gWa[i][s])
-                    else:
-                        torch.baddbmm(gWa[i], gi.transpose(1, 2), acts[i], beta=0, alpha=1.0 / k, out=gWa[i])
+                for i in range(last, -1, -1):  # buf["gout"][last] is g, the loss gradient
+                    for a_s, _, _, gw_s, g_t, g_s, w_s, back_s in views[i]:
+                        torch.addmm(gw_s, g_t, a_s, beta=0, alpha=1.0 / k, out=gw_s)
+                        if i > 0 and not batched[i][1]:
+                            torch.mm(g_s, w_s, out=back_s)
                     if i > 0:
-                        gi = torch.ops.aten.leaky_relu_backward(torch.bmm(gi, W[i]), pre[i - 1], slopes[i - 1], False)
+                        if batched[i][1]:
+                            torch.bmm(buf["gout"][i], W[i], out=buf["back"][i])
+                        torch.ops.aten.leaky_relu_backward.grad_input(buf["back"][i], pre[i - 1], slopes[i - 1],
+                                                                      False, grad_input=buf["gout"][i - 1])
                 if wd:
                     grad.add_(flat, alpha=wd)
                 step_t += 1
-                for lr, members in groups.items():  # per seed's flat vector, as `_fit_fused` (same rounding)
-                    torch._fused_adam_([flat[s] for s in members], [grad[s] for s in members], [m1[s] for s in members],
-                                       [m2[s] for s in members], [], [step_t] * len(members), lr=lr, beta1=0.9,
-                                       beta2=0.999, weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
+                for lr, ps, gs, m1s, m2s, steps in adam:  # same rounding as `_fit_fused`
+                    torch._fused_adam_(ps, gs, m1s, m2s, [], steps, lr=lr, beta1=0.9, beta2=0.999,
+                                       weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
             for s, pl in enumerate(plateaus):
                 losses[s].append(float(r_all[s].sum() + w_o * th_all[s].abs().sum()) / n)
                 pl.step(losses[s][-1])

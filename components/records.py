@@ -131,7 +131,8 @@ class RoundRecord(_Record):
     chosen_effects: list[list[float]]
     labelled: list[int]
     train_loss: float | None = None
-    fit_seconds: float = 0.0
+    fit_seconds: float = 0.0  # this run's share of its fit (`learning.run_seeds` fits seeds together)
+    fitted_together: int = 1  # runs fitted as one batched network with it, itself included
     select_seconds: float = 0.0
     checkpoint: bytes | None = dataclasses.field(default=None, repr=False, compare=False)
 

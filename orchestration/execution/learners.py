@@ -30,6 +30,8 @@ from orchestration.execution.requests import (
     BaselineReply,
     BaselineRequest,
     DatasetRow,
+    LearnGroupReply,
+    LearnGroupRequest,
     LearnReply,
     LearnRequest,
     ObjectData,
@@ -86,12 +88,6 @@ class LearnerActor(Worker):
         labels, `req.simulators` are the simulator `Actor`s the driver's runtime started, called
         through the `req.backend` runtime (`orchestration.execution.runtime.attach`).
         """
-        from components import learning
-
-        lc = req.learning.model_copy(update={"rounds": req.last_round})
-        prior = [r.for_learner() for r in req.resume]  # RoundRecords → the plain records learning.run replays
-        if prior and isinstance(prior[-1].get("checkpoint"), (bytes, bytearray)):
-            prior[-1]["checkpoint"] = payload_from_bytes(prior[-1]["checkpoint"])
         labeller: Any = data.pool_y
         live: Any = None  # a labeller that counts what it labelled (simulators or a robot)
         if req.live:
@@ -103,13 +99,38 @@ class LearnerActor(Worker):
 
             arrays = {f.name: getattr(data, f.name) for f in dataclasses.fields(data)}
             live = labeller = for_cell(req.remote_cell, arrays)
-        t0 = time.perf_counter()
-        records = learning.run(data.pool_u, labeller, data.test_u, data.test_y, kind=req.model,
-                               strategy=req.strategy, size_xy=data.size_xy, object_name=req.object,
-                               config=lc, seed=req.seed, resume=prior)
-        new = [RoundRecord.from_dict(rec, checkpoint=payload_bytes(rec["checkpoint"])) for rec in records[len(prior):]]
-        return LearnReply(new, time.perf_counter() - t0, live.labelled if live is not None else 0,
-                          dict(live.statuses) if live is not None else {})
+        (reply,) = _run_seeds((req,), labeller, data)
+        if live is None:
+            return reply
+        return dataclasses.replace(reply, live_labels=live.labelled, live_statuses=dict(live.statuses))
+
+    def run_learning_group(self, req: LearnGroupRequest, data: ObjectData) -> LearnGroupReply:
+        """The next round of each of the group's runs, labelled from the pool and fitted
+        together (`components.learning.run_seeds`): per run, what `run_learning` would return."""
+        return LearnGroupReply(_run_seeds(req.members, data.pool_y, data))
+
+
+def _run_seeds(reqs: tuple[LearnRequest, ...], labeller: Any, data: ObjectData) -> tuple[LearnReply, ...]:
+    """Each request's next rounds after its `resume` (`LearnRequest.last_round`), as replies whose
+    rounds carry their checkpoints as bytes. The requests share object, model, strategy and config."""
+    from components import learning
+
+    first = reqs[0]
+    priors = []
+    for req in reqs:
+        prior = [r.for_learner() for r in req.resume]  # RoundRecords → the plain records learning replays
+        if prior and isinstance(prior[-1].get("checkpoint"), (bytes, bytearray)):
+            prior[-1]["checkpoint"] = payload_from_bytes(prior[-1]["checkpoint"])
+        priors.append(prior)
+    t0 = time.perf_counter()
+    runs = learning.run_seeds(data.pool_u, labeller, data.test_u, data.test_y, kind=first.model,
+                              strategy=first.strategy, size_xy=data.size_xy, object_name=first.object,
+                              config=first.learning, seeds=[r.seed for r in reqs], resumes=priors,
+                              last_rounds=[r.last_round for r in reqs])
+    seconds = (time.perf_counter() - t0) / len(reqs)  # each run's share of the call
+    return tuple(LearnReply([RoundRecord.from_dict(rec, checkpoint=payload_bytes(rec["checkpoint"]))
+                             for rec in records[len(prior):]], seconds)
+                 for records, prior in zip(runs, priors))
 
 
 class LabellerLostError(ActivePusherError, RuntimeError):

@@ -29,6 +29,8 @@ from orchestration.execution.planners import PlannerActor
 from orchestration.execution.requests import (
     BaselineReply,
     BaselineRequest,
+    LearnGroupReply,
+    LearnGroupRequest,
     LearnReply,
     LearnRequest,
     ObjectData,
@@ -286,7 +288,7 @@ class WorkerPool:
         same learning cell). Learning and baseline requests need their object's `data`: it goes
         into the runtime's object store once, and every call gets the reference."""
         kind = kind_of(request)
-        if isinstance(request, LearnRequest) and request.live:
+        if isinstance(request, LearnRequest) and request.live:  # (a group is never live)
             for other in [o for o in self.sims if o != request.object]:
                 self._stop_simulators(other)  # the live simulators move to this object (has_slot said they are free)
         if actor is None or not actor.alive:
@@ -310,13 +312,19 @@ class WorkerPool:
         self.on_object[actor.id] = request.object
         if isinstance(request, BaselineRequest):
             return self.run(actor, LearnerActor.run_baseline, request, ref)
-        # the rounds so far, replayed; only the last one's checkpoint travels (the model to continue from)
+        if isinstance(request, LearnGroupRequest):
+            group = LearnGroupRequest(tuple(self._learn_request(m) for m in request.members))
+            return self.run(actor, LearnerActor.run_learning_group, group, ref)
+        return self.run(actor, LearnerActor.run_learning, self._learn_request(request), ref)
+
+    def _learn_request(self, request: LearnRequest) -> LearnRequest:
+        """The request as it travels: the rounds so far are replayed, and only the last one's
+        checkpoint goes along (the model to continue from); live labels get the object's simulators."""
         resume = tuple(r.with_checkpoint(None) for r in request.resume[:-1]) + request.resume[-1:]
         sims = tuple(self.simulators(request.object)) if request.live else ()
-        request = dataclasses.replace(request, resume=resume, simulators=sims, backend=self.rt.name)
-        return self.run(actor, LearnerActor.run_learning, request, ref)
+        return dataclasses.replace(request, resume=resume, simulators=sims, backend=self.rt.name)
 
 
-Reply = BaselineReply | LearnReply | PlanReply
+Reply = BaselineReply | LearnReply | LearnGroupReply | PlanReply
 
 __all__ = ["LEARNER", "PLANNER", "SIMULATOR", "NoCapacityError", "Reply", "WorkerKind", "WorkerPool", "kind_of"]

@@ -107,6 +107,36 @@ class LearnReply:
 
 
 @dataclass(frozen=True)
+class LearnGroupRequest:
+    """The next round of learning runs that differ only in their seed, run in lockstep on one
+    learner so that their fits are one batched network (`components.learning.run_seeds`). Only
+    runs labelled from the pool group: nothing of theirs can fail alone but the worker itself,
+    while a simulator or robot labelling for one run is that run's own fault."""
+
+    members: tuple[LearnRequest, ...]
+
+    def __post_init__(self) -> None:
+        if not self.members:
+            raise ValueError("a learning group needs at least one run")
+        first = self.members[0]
+        for m in self.members:
+            if m.live or m.remote_cell is not None:
+                raise ValueError(f"{m.object} seed {m.seed}: only runs labelled from the pool learn as a group")
+            if (m.object, m.model, m.strategy, m.learning) != (first.object, first.model, first.strategy, first.learning):
+                raise ValueError(f"a learning group's runs differ only in their seed; seed {m.seed} differs from "
+                                 f"seed {first.seed} in more")
+
+    @property
+    def object(self) -> str:
+        return self.members[0].object
+
+
+@dataclass(frozen=True)
+class LearnGroupReply:
+    members: tuple[LearnReply, ...]  # one per run of the request, in its order
+
+
+@dataclass(frozen=True)
 class PlanRequest:
     """Plan and execute `problems` problems of a task with one learned model (its checkpoint
     and training pushes), under the physics its dataset was collected with (`dataset_meta`),
@@ -134,4 +164,4 @@ class PlanReply:
     files: dict[str, bytes] = field(default_factory=dict)
 
 
-WorkRequest = BaselineRequest | LearnRequest | PlanRequest
+WorkRequest = BaselineRequest | LearnRequest | LearnGroupRequest | PlanRequest

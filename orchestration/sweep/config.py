@@ -195,6 +195,10 @@ class ResourcesConfig(StrictModel):
     learners: NonNegInt = 0
     planners: NonNegInt = 0
     torch_threads: PosInt = 1  # per worker: many single-threaded workers beat a few oversubscribed ones
+    # learning cells of one (object, model, strategy) labelled from the pool run on one learner in
+    # lockstep, their fits one batched network (the same numbers, a fraction of the time): at most
+    # this many seeds a group; 1 runs every seed on its own learner, 0 groups all ready seeds
+    seeds_per_fit: NonNegInt = 0
 
 
 class SweepConfig(StrictModel):

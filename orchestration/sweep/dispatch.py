@@ -2,7 +2,11 @@
 worker pool's free slots and tells the scheduler what each worker returned.
 
 A learning cell runs one round per call on the same learner, so each round reaches disk and
-MLflow (the scheduler's `progress`) as soon as it exists and a dead worker costs one round. A
+MLflow (the scheduler's `progress`) as soon as it exists and a dead worker costs one round.
+Ready learning cells that differ only in their seed and are labelled from the pool start as one
+group on one learner (at most `resources.seeds_per_fit`), which fits their rounds as one batched
+network: the same records, a fraction of the worker's time. Each cell of a group is still its
+own cell to the scheduler and the store; a group's worker that dies is a fault of each of them. A
 worker that died (killed, out of memory, a lost node) or a simulator lost while labelling is a
 retry of its cell, in the same run, after the pause the pool's one restart policy gives; after
 too many faults of its own the cell fails. A cell whose result an earlier driver computed but
@@ -16,10 +20,19 @@ import traceback
 from collections.abc import Callable
 from typing import Any
 
+from components.config import config_hash
 from components.records import RoundRecord
 from orchestration.execution.learners import LabellerLostError
 from orchestration.execution.pool import LEARNER, PLANNER, WorkerPool
-from orchestration.execution.requests import BaselineReply, LearnReply, PlanReply
+from orchestration.execution.requests import (
+    BaselineReply,
+    LearnGroupReply,
+    LearnGroupRequest,
+    LearnReply,
+    ObjectData,
+    PlanReply,
+    WorkRequest,
+)
 from orchestration.execution.restart import DEFAULT_POLICY, Retry
 from orchestration.execution.results import baseline_result, learn_result, plan_result
 from orchestration.execution.runtime import ActorDiedError, NoCapacityError
@@ -44,7 +57,8 @@ class Dispatcher:
         self.timing, self.summary, self.started = timing, summary, started
         self.partial: dict[str, list[RoundRecord]] = {}  # learning cell -> rounds so far (with checkpoints)
         self.live_labels: dict[str, int] = {}
-        self.inflight: dict[Any, tuple[str, Any]] = {}  # call -> (cell key, actor)
+        self.inflight: dict[Any, tuple[tuple[str, ...], Any]] = {}  # call -> (its cells' keys, actor)
+        self._fuse: dict[str, str | None] = {}  # cell key -> what its learning group shares (`_fuse_key`)
         self.live = False  # labels from simulators (set from the config when the pool starts)
         self.starved_since: float | None = None  # since when ready cells found no CPU with none of ours running
         self.no_cpu = "no worker could start for it"  # why, once `_wait_for_cpu` has looked
@@ -62,7 +76,9 @@ class Dispatcher:
         try:
             while True:
                 for key in self.sched.ready():
-                    if self._has_slot(pool, self.cells[key]) and not self._start(key, pool, rt):
+                    if self.sched.state(key) == CellState.RUNNING:
+                        continue  # it started with its group in this pass
+                    if self._has_slot(pool, self.cells[key]) and not self._start(self._group_of(key), pool, rt):
                         break  # fewer CPUs than workers (a node was lost): wait for a free one
                 waiting = [self.cells[k] for k in self.sched.keys(CellState.PENDING, CellState.READY, CellState.RETRY)]
                 pool.release_idle({PLANNER if c.kind == CellKind.PLAN else LEARNER for c in waiting},
@@ -78,41 +94,83 @@ class Dispatcher:
                     return
                 with self.timing.measure("waiting"):
                     done = pool.wait(self.inflight)
-                key, actor = self.inflight.pop(done.call)
-                self._returned(self.cells[key], actor, done, pool)
+                keys, actor = self.inflight.pop(done.call)
+                self._returned([self.cells[k] for k in keys], actor, done, pool)
         finally:
             pool.shutdown()
 
-    def _start(self, key: str, pool: WorkerPool, rt: Any) -> bool:
-        """Start a ready cell on a worker; False when no worker could be had after all."""
-        cell, first = self.cells[key], self.sched.state(key) == CellState.READY and key not in self.partial
-        self.sched.start(key)  # its run opens (or goes on)
+    def _fuse_key(self, key: str) -> str | None:
+        """What the learning cells that may run as one group share (their config but the seed),
+        or None for a cell that runs alone: not learning, labelled live (a simulator or robot
+        labelling for one cell is that cell's own fault), or the parameter-free physics model."""
+        if key not in self._fuse:
+            cell = self.cells[key]
+            alone = (cell.kind != CellKind.LEARN or cell.config["labels"] != "pool" or cell.config["model"] == "physics"
+                     or self.cfg.resources.seeds_per_fit == 1)
+            self._fuse[key] = None if alone else config_hash({k: v for k, v in cell.config.items() if k != "seed"})
+        return self._fuse[key]
+
+    def _group_of(self, key: str) -> list[str]:
+        """`key` and the ready cells that learn as one group with it (up to `seeds_per_fit`)."""
+        fuse = self._fuse_key(key)
+        if fuse is None:
+            return [key]
+        limit = self.cfg.resources.seeds_per_fit or len(self.cells)
+        mates = [k for k in self.sched.ready()
+                 if k != key and self.sched.state(k) != CellState.RUNNING and self._fuse_key(k) == fuse]
+        return [key, *mates][:limit]
+
+    def _request(self, keys: list[str]) -> tuple[WorkRequest, ObjectData | None]:
+        if len(keys) == 1:
+            return self.data.request(self.cells[keys[0]], self.partial.get(keys[0]))
+        members = [self.data.request(self.cells[k], self.partial[k]) for k in keys]
+        return LearnGroupRequest(tuple(req for req, _ in members)), members[0][1]  # type: ignore[misc]
+
+    def _start(self, keys: list[str], pool: WorkerPool, rt: Any) -> bool:
+        """Start ready cells (one, or a learning group) on one worker; False when no worker could
+        be had after all."""
+        run = []
+        for key in keys:
+            cell, first = self.cells[key], self.sched.state(key) == CellState.READY and key not in self.partial
+            self.sched.start(key)  # its run opens (or goes on)
+            try:
+                if first:
+                    stored = self.records.stored_result(cell)
+                    if cell.kind == CellKind.LEARN:
+                        self.partial[key] = self.records.load_rounds(cell, cell.config["learning"]["rounds"])
+                        self.sched.progress(key, Rounds(self.partial[key], replayed=True))
+                    elif stored is None:
+                        self.records.clear(cell)  # no files of an earlier attempt or config end up in this run
+                    if stored is not None:  # computed by an earlier driver that could not record it
+                        self.partial.pop(key, None)
+                        self.sched.finish(key, stored)
+                        continue
+            except Exception:  # noqa: BLE001 - e.g. bad input found while preparing the cell
+                self.sched.fail(key, traceback.format_exc())
+                continue
+            run.append(key)
+        if not run:
+            return True
         try:
-            if first:
-                stored = self.records.stored_result(cell)
-                if cell.kind == CellKind.LEARN:
-                    self.partial[key] = self.records.load_rounds(cell, cell.config["learning"]["rounds"])
-                    self.sched.progress(key, Rounds(self.partial[key], replayed=True))
-                elif stored is None:
-                    self.records.clear(cell)  # no files of an earlier attempt or config end up in this run
-                if stored is not None:  # computed by an earlier driver that could not record it
-                    self.partial.pop(key, None)
-                    self.sched.finish(key, stored)
-                    return True
-            call, actor = pool.submit(*self.data.request(cell, self.partial.get(key)))
+            call, actor = pool.submit(*self._request(run))
         except NoCapacityError:
-            self.sched.defer(key)
+            for key in run:
+                self.sched.defer(key)
             return False
-        except ActorDiedError as e:  # its worker died as it started: a fault of the cell
-            self._fault(key, pool.fault(key, e, what=key), e)
+        except ActorDiedError as e:  # its worker died as it started: a fault of each of its cells
+            for key in run:
+                self._fault(key, pool.fault(key, e, what=key), e)
             return True
         except Exception:  # noqa: BLE001 - e.g. bad input found while preparing the cell
-            self.sched.fail(key, traceback.format_exc())
+            error = traceback.format_exc()
+            for key in run:
+                self.sched.fail(key, error)
             return True
-        self.inflight[call] = (key, actor)
+        self.inflight[call] = (tuple(run), actor)
         self.starved_since = None
-        if self.started is not None and self.sched.attempt(key) == 0:
-            self.started(cell, rt, actor)
+        for key in run:
+            if self.started is not None and self.sched.attempt(key) == 0:
+                self.started(self.cells[key], rt, actor)
         return True
 
     def _wait_for_cpu(self, pool: WorkerPool, rt: Any) -> bool:
@@ -135,45 +193,62 @@ class Dispatcher:
         time.sleep(CPU_POLL_S)
         return True
 
-    def _returned(self, cell: Cell, actor: Any, done: Any, pool: WorkerPool) -> None:
-        key = cell.key
+    def _returned(self, cells: list[Cell], actor: Any, done: Any, pool: WorkerPool) -> None:
+        keys = [c.key for c in cells]
         lost_sims = done.error is not None and isinstance(done.error, LabellerLostError)
         if done.actor_died or lost_sims:
-            if lost_sims:
+            if lost_sims:  # only a cell labelled live, so never a group
                 pool.release(actor)
-                pool.restart_simulators(cell.config["object"])
-                again = pool.fault(key, done.error, what=f"{key} (a simulator labelling for it)")
-            else:
-                again = pool.fault(key, done.error, actor, what=key)
-            self._fault(key, again, done.error)
+                pool.restart_simulators(cells[0].config["object"])
+                self._fault(keys[0], pool.fault(keys[0], done.error, what=f"{keys[0]} (a simulator labelling for it)"),
+                            done.error)
+                return
+            for i, key in enumerate(keys):  # the worker is forgotten once; each cell it held counts a fault
+                self._fault(key, pool.fault(key, done.error, actor if i == 0 else None, what=key), done.error)
             return
-        if done.error is None and isinstance(done.value, LearnReply):
-            try:
-                finished = self._rounds_in(cell, done.value)
-            except Exception:  # noqa: BLE001
+        if done.error is None and isinstance(done.value, (LearnReply, LearnGroupReply)):
+            replies = done.value.members if isinstance(done.value, LearnGroupReply) else (done.value,)
+            going = []
+            for cell, reply in zip(cells, replies):
+                try:
+                    finished = self._rounds_in(cell, reply)
+                except Exception:  # noqa: BLE001
+                    self.sched.fail(cell.key, traceback.format_exc())
+                    continue
+                if finished:
+                    self._finish(cell, None)
+                else:
+                    going.append(cell.key)
+            if going:  # their next round on the same learner
+                call, actor = pool.submit(*self._request(going), actor=actor)
+                self.inflight[call] = (tuple(going), actor)
+            else:
                 pool.release(actor)
-                self.sched.fail(key, traceback.format_exc())
-                return
-            if not finished:  # next round on the same learner
-                call, actor = pool.submit(*self.data.request(cell, self.partial[key]), actor=actor)
-                self.inflight[call] = (key, actor)
-                return
+            return
         pool.release(actor)
-        started = self.sched.started_at(key)
+        if done.error is not None:  # the work raised: each of its cells fails with the error
+            error = "".join(traceback.format_exception(done.error))
+            for key in keys:
+                self.sched.fail(key, error)
+            return
+        (cell,) = cells  # only learning runs in groups
+        started = self.sched.started_at(cell.key)
         if isinstance(done.value, PlanReply) and started is not None:
             self.timing.planning_cell(done.value.records, self.sched.clock() - started)
-        if done.error is not None:
-            self.sched.fail(key, "".join(traceback.format_exception(done.error)))
-            return
+        self._finish(cell, done.value)
+
+    def _finish(self, cell: Cell, value: Any) -> None:
+        """A cell's work is in (a learning cell's rounds in `partial`): its result to the scheduler."""
+        key = cell.key
         try:
             if cell.kind == CellKind.LEARN:
                 result = learn_result(self.partial.pop(key), self.live_labels.pop(key, 0))
-            elif isinstance(done.value, PlanReply):
-                result = plan_result(done.value, int(cell.config["data_size"]))
-            elif isinstance(done.value, BaselineReply):
-                result = baseline_result(done.value)
+            elif isinstance(value, PlanReply):
+                result = plan_result(value, int(cell.config["data_size"]))
+            elif isinstance(value, BaselineReply):
+                result = baseline_result(value)
             else:
-                raise TypeError(f"{key}: unexpected reply {type(done.value).__name__}")
+                raise TypeError(f"{key}: unexpected reply {type(value).__name__}")
             self.sched.finish(key, result)
         except Exception:  # noqa: BLE001
             self.sched.fail(key, traceback.format_exc())

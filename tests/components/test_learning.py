@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 
 from components import dataset as ds
 from components import learning
@@ -93,6 +94,60 @@ def test_a_callable_labeller_is_asked_for_exactly_the_chosen_pushes(data, synthe
         np.testing.assert_array_equal(u, pool_u[r["chosen"]])
     assert [r["n_failed"] for r in recs] == [1, 2, 3]
     assert [r["n_labelled"] for r in recs] == [7, 10, 13]
+
+
+def _same_run(a: list, b: list) -> None:
+    """Two runs' records are the same run: choices, labels, errors, losses and final weights bit
+    for bit (the seconds, and how many seeds were fitted together, aside)."""
+    timing = {"fit_seconds", "select_seconds", "fitted_together", "checkpoint"}
+    def plain(records: list) -> str:  # as JSON, where a failed push's NaN equals itself
+        return json.dumps([{k: v for k, v in r.items() if k not in timing} for r in records])
+
+    assert plain(a) == plain(b)
+    for ra, rb in zip(a, b):
+        sa, sb = ra["checkpoint"]["state_dict"], rb["checkpoint"]["state_dict"]
+        assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def test_seeds_in_lockstep_are_each_seeds_own_run(data, synthetic, run):
+    """`run_seeds` fits the seeds as one batched network each round, and every seed's records
+    are its own `run`'s, bit for bit: here with one seed resumed from a later round than the
+    others, and one whose failed labels leave it a training set of another size (fitted alone)."""
+    pool_u, pool_y, test_u, test_y = data
+    bad = pool_u[learning.initial_batch(pool_u, CFG.initial_size, 2)[0]]  # seed 2's first push fails
+
+    def labels(u: np.ndarray) -> np.ndarray:
+        idx = [int(np.flatnonzero((pool_u == row).all(1))[0]) for row in u]
+        return np.where((u == bad).all(1, keepdims=True), np.nan, pool_y[idx])
+
+    seeds = [0, 1, 2, 3]
+    alone = [run(data, seed=s, labeller=labels) for s in seeds]
+    assert [r["n_labelled"] for r in alone[2]] == [7, 11, 15]  # the odd size out
+    resumes = [[], [learning.summary(r) for r in alone[1][:2]], [], []]
+    rounds_seen: list[tuple[int, int]] = []
+    together = learning.run_seeds(pool_u, labels, test_u, test_y, kind="residual", strategy="bait",
+                                  size_xy=synthetic.size_xy, object_name="mug", config=CFG, seeds=seeds,
+                                  resumes=resumes, on_round=lambda i, rec: rounds_seen.append((i, rec["round"])))
+    for s, mine, theirs in zip(seeds, together, alone):
+        _same_run(mine[len(resumes[s]):], theirs[len(resumes[s]):])
+    assert sorted(rounds_seen) == [(0, 0), (0, 1), (0, 2), (1, 2), (2, 0), (2, 1), (2, 2), (3, 0), (3, 1), (3, 2)]
+    # seeds 0 and 3 fitted together every round; seed 1 did its round 2 as they did round 0, on
+    # another training-set size, and seed 2's failed push kept it a size of its own: both alone
+    assert [r["fitted_together"] for r in together[0]] == [2, 2, 2]
+    assert together[1][2]["fitted_together"] == 1
+    assert [r["fitted_together"] for r in together[2]] == [1, 1, 1]
+    assert [r["fitted_together"] for r in alone[0]] == [1, 1, 1]
+
+
+def test_seeds_in_lockstep_stop_at_their_own_last_round(data, synthetic, records):
+    pool_u, pool_y, test_u, test_y = data
+    got = learning.run_seeds(pool_u, pool_y, test_u, test_y, kind="residual", strategy="bait", size_xy=synthetic.size_xy,
+                             object_name="mug", config=CFG, seeds=[0, 0], last_rounds=[0, 1])
+    assert [len(g) for g in got] == [1, 2]
+    _same_run(got[1], records[:2])
+    with pytest.raises(ConfigError, match="one resume and one last round per seed"):
+        learning.run_seeds(pool_u, pool_y, test_u, test_y, kind="residual", strategy="bait", size_xy=synthetic.size_xy,
+                           object_name="mug", config=CFG, seeds=[0, 1], last_rounds=[1])
 
 
 def test_physics_model_runs_with_random_and_refuses_kernels(data, run):

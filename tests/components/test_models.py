@@ -137,15 +137,16 @@ def test_predict_in_batches_equals_one_batch(synthetic):
     torch.testing.assert_close(mdl.predict(m, u, batch=7), mdl.predict(m, u))
 
 
-@pytest.mark.parametrize("dtype", ["float32", "float64"])
-def test_seeds_fitted_together_end_as_each_fitted_alone(synthetic, dtype):
+@pytest.mark.parametrize(("dtype", "n"), [("float32", 30), ("float64", 30), ("float32", 25), ("float32", 22)])
+def test_seeds_fitted_together_end_as_each_fitted_alone(synthetic, dtype, n):
     """`fit_seeds`: one batched network over the seeds, each seed with its own data, init and
     minibatch order, ends with exactly the weights and losses of its own `fit` (the same
-    operations on the same layout, so the same rounding); a partial last minibatch, and a
-    learning rate high enough and a patience short enough that the seeds' plateau schedules
-    part, so Adam also runs per group of seeds."""
+    operations on the same layout, so the same rounding); a partial last minibatch (of 2, 4 and
+    1: MKL's batched GEMMs round the last two otherwise on our development machine, where they
+    run per seed), and a learning rate high enough and a patience short enough that the seeds'
+    plateau schedules part, so Adam also runs per group of seeds."""
     cfg = mdl.TrainingConfig(epochs=12, batch_size=7, plateau_patience=0, lr=0.05)
-    data = [synthetic(30, seed=i) for i in range(3)]
+    data = [synthetic(n, seed=i) for i in range(3)]
     seeds = [5, 1, 9]
 
     def fresh(s):
@@ -155,7 +156,8 @@ def test_seeds_fitted_together_end_as_each_fitted_alone(synthetic, dtype):
     hist_alone = [mdl.fit(m, u, y, cfg, seed=s) for m, (u, y), s in zip(alone, data, seeds)]
     together = [fresh(s) for s in seeds]
     hist = mdl.fit_seeds(together, data, seeds, cfg)
-    assert len({h["lr"] for h in hist_alone}) > 1  # the schedules parted
+    if n == 30:
+        assert len({h["lr"] for h in hist_alone}) > 1  # the schedules parted
     for a, t, ha, ht in zip(alone, together, hist_alone, hist):
         assert ht["loss"] == ha["loss"] and ht["lr"] == ha["lr"]
         for pa, pt in zip(a.parameters(), t.parameters()):

@@ -4,6 +4,7 @@ cell recorded as failed while the others finish; a finished sweep re-run does no
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -225,6 +226,51 @@ def test_driver_killed_mid_cell_resumes_from_its_last_round(tmp_path: Path, data
     assert idx == labelled_indices(ref_dir, cfg)["learn/cracker_box/residual-bait/seed0"]
     hist = MlflowClient(uri).get_metric_history(runs["learn/cracker_box/residual-bait/seed0"].info.run_id, "test_se2")
     assert sorted(m.step for m in hist) == cfg.learning.sizes()  # every round logged once to the finished run
+
+
+def _rounds_on_disk(results: Path, cfg, key: str) -> list[dict]:
+    from orchestration.sweep.cells import expand
+
+    cell = next(c for c in expand(cfg) if c.key == key)
+    return [json.loads(p.read_text()) for p in sorted((results / "sweeps" / cfg.name / cell.slug / "rounds").glob("round*.json"))]
+
+
+def test_seeds_learn_as_one_group_and_its_lost_worker_is_a_fault_of_each(tmp_path: Path, data_dir: Path,
+                                                                         reference_learning) -> None:
+    """Learning cells that differ only in their seed run as one group on one learner, each round's
+    fits one batched network: every cell's rounds are still its own run's (`learning.run` in this
+    process) bit for bit, and each says how many were fitted together. The learner killed as the
+    group starts costs each of its three cells one fault, and the group is redone."""
+    cfg = _cfg(data_dir, "learning.seeds=[0,1,2]", "learning.strategies=[bait]", "planning.enabled=false")
+    killed: list[str] = []
+
+    def kill_the_first_learner(event, cell, rt, actor):
+        if event == "start" and cell.kind == "learn" and not killed:
+            rt.kill(actor)
+            killed.append(cell.key)
+
+    s = run_sweep(cfg, backend="local", tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}", results_dir=tmp_path,
+                  progress=False, report=False, hook=kill_the_first_learner)
+    assert s.failed == 0 and s.done == s.total and s.restarts == 3 and killed, s.describe()
+    refs = reference_learning(cfg)
+    for key, ref in refs.items():
+        got = _rounds_on_disk(tmp_path, cfg, key)
+        assert [r["labelled"] for r in got] == [r["labelled"] for r in ref], key
+        assert [r["train_loss"] for r in got] == [r["train_loss"] for r in ref], key  # fits run on one thread
+        # the test error is a prediction on this process's torch threads, the learner's on one
+        assert [r["test_se2"] for r in got] == pytest.approx([r["test_se2"] for r in ref], rel=1e-6), key
+        assert [r["fitted_together"] for r in got] == [3] * len(ref), key
+
+
+def test_seeds_per_fit_caps_a_learning_group(tmp_path: Path, data_dir: Path) -> None:
+    cfg = _cfg(data_dir, "learning.seeds=[0,1,2]", "learning.strategies=[bait]", "planning.enabled=false",
+               "resources.seeds_per_fit=2")
+    s = run_sweep(cfg, backend="local", tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}", results_dir=tmp_path,
+                  progress=False, report=False)
+    assert s.failed == 0, s.describe()
+    sizes = [_rounds_on_disk(tmp_path, cfg, f"learn/cracker_box/residual-bait/seed{i}")[-1]["fitted_together"]
+             for i in range(3)]
+    assert sorted(sizes) == [1, 2, 2]
 
 
 def _no_cpu_yet(n: float):
