@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -56,11 +57,12 @@ def run(args: argparse.Namespace) -> int:
             cfg = base.model_copy(update={"resources": base.resources.model_copy(update={"seeds_per_fit": per_fit})})
             out = Path(tmp) / arm
             print(f"{cfg.name}'s learning cells, {'each seed alone' if per_fit == 1 else 'seeds fitted together'} "
-                  f"(resources.seeds_per_fit={per_fit}) …", flush=True)
+                  f"(resources.seeds_per_fit={per_fit}) …", file=sys.stderr, flush=True)
             s = run_sweep(cfg, backend=args.backend, num_cpus=args.num_cpus, tracking_uri=f"sqlite:///{out / 'mlflow.db'}",
                           results_dir=out, report=False, progress=not args.json)
             if s.failed:
-                print(f"error: {s.failed} cells failed in the {arm} run: {s.failures[0][1].splitlines()[-1]}")
+                print(f"error: {s.failed} cells failed in the {arm} run: {s.failures[0][1].splitlines()[-1]}",
+                      file=sys.stderr)
                 return 1
             t = s.timing
             res[f"{arm}_training_s"] = t["time_training_s"]
