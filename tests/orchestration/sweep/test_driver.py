@@ -273,6 +273,16 @@ def test_seeds_per_fit_caps_a_learning_group(tmp_path: Path, data_dir: Path) -> 
     assert sorted(sizes) == [1, 2, 2]
 
 
+def test_bench_learning_runs_the_learning_cells_alone_and_grouped_to_the_same_rounds(data_dir: Path, capsys) -> None:
+    from orchestration.cli.main import main
+
+    assert main(["bench", "learning", "smoke", "--backend", "local", "--json", "--set", f"data.dir={data_dir}",
+                 "--set", "learning.seeds=[0,1]"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert (res["cells"], res["rounds"], res["rounds_identical"]) == (4, 12, 12)
+    assert res["alone_training_s"] > 0 and res["grouped_training_s"] > 0 and res["training_ratio"] > 0
+
+
 def _no_cpu_yet(n: float):
     """`LocalRuntime.start_running` as on a cluster that still counts a lost node's CPUs: the first
     `n` starts find no CPU (NoCapacityError, as Ray's runtime raises it), the later ones run."""
