@@ -559,7 +559,7 @@ def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x:
     r_all, th_all = per_seed(n), per_seed(n)
     losses: list[list[float]] = [[] for _ in seeds]
     two_pi = 2 * math.pi
-    def per_seed_views(xb: torch.Tensor) -> list[list[tuple[torch.Tensor, ...]]]:
+    def per_seed_views(xb: torch.Tensor) -> list[list[tuple[Any, ...]]]:
         """For each layer, each seed's operands of a minibatch, made once (a view costs as much
         Python time as the tiny GEMM it feeds): input, weights transposed, pre-activation, weight
         gradient, output gradient transposed, output gradient, weights without bias, gi @ W."""
@@ -568,7 +568,7 @@ def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x:
         return [[(acts[i][s], Wa[i][s].t(), buf["pre"][i][s], gWa[i][s], gout[i][s].t(), gout[i][s], W[i][s],
                   back[i][s] if i > 0 else None) for s in range(n_seeds)] for i in range(last + 1)]
 
-    def batched_where_equal(xb: torch.Tensor, views: list[list[tuple[torch.Tensor, ...]]]) -> list[tuple[bool, bool]]:
+    def batched_where_equal(xb: torch.Tensor, views: list[list[tuple[Any, ...]]]) -> list[tuple[bool, bool]]:
         """Per layer, whether its forward GEMM and its gi @ W may run as one bmm for all seeds:
         where this machine's bmm rounds exactly as the per-seed GEMMs do, on these very buffers.
         The kernel a GEMM takes depends on shapes, strides and alignment, never on the values,

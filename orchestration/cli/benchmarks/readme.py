@@ -24,6 +24,16 @@ BENCHES = ("uncertainty", "bait", "train", "plan")
 README = REPO_ROOT / "README.md"
 
 
+def _seeds_together(r: dict) -> str:
+    """The seeds fitted as one batched network against one by one, where the bench ran them."""
+    if not r.get("seeds"):
+        return ""
+    diff = r["seeds_max_weight_difference"]
+    same = "the same weights" if diff == 0 else f"weights within {diff:.0e}"
+    return (f"; {r['seeds']} seeds as one batched network {r['seeds_fused_s']:.2f} s vs {r['seeds_one_by_one_s']:.2f} s "
+            f"one by one ({r['seeds_speedup']}×, {same})")
+
+
 def register(targets: argparse._SubParsersAction) -> None:
     p = targets.add_parser("readme", help="regenerate README's measured-figures rows from the benches' --json output")
     src = p.add_mutually_exclusive_group(required=True)
@@ -91,8 +101,9 @@ def row(r: dict[str, Any]) -> str:
     elif name == "train":
         text = (f"1,000 epochs on {r['pushes']} pushes: {r['fused_s']:.2f} s vs {r['dataloader_s']:.1f} s for a plain "
                 f"DataLoader loop ({r['fused_speedup']}×), final loss {r['fused_final_loss']:.5f} vs "
-                f"{r['dataloader_final_loss']:.5f} (fused over seeds: "
-                f"{r['fused_final_loss_range_over_seeds'][0]:.5f}–{r['fused_final_loss_range_over_seeds'][1]:.5f}); {load}")
+                f"{r['dataloader_final_loss']:.5f} (fused, over seeds: "
+                f"{r['fused_final_loss_range_over_seeds'][0]:.5f}–{r['fused_final_loss_range_over_seeds'][1]:.5f})"
+                f"{_seeds_together(r)}; {load}")
     elif name == "plan":
         u, a = r["samplers"]["uniform"], r["samplers"]["active"]
         cpu = f" (×{r['props_ratio_anytime_cpu']:.2f} per CPU-second)" if "props_ratio_anytime_cpu" in r else ""
