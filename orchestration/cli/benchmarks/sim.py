@@ -20,6 +20,7 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -100,9 +101,15 @@ def _rate(fn, pushes: np.ndarray, starts: np.ndarray) -> tuple[float, list]:
     return len(pushes) / (time.perf_counter() - t), out
 
 
-def two_workers(obj, pushes: np.ndarray, starts: np.ndarray, shard: int = 5, rounds: int = 3) -> tuple[float, float]:
+def two_workers(obj, pushes: np.ndarray, starts: np.ndarray, shard: int = 2, rounds: int = 3) -> tuple[float, float]:
     """(pushes/s with two Ray simulator actors, pushes/s with one), measured alternately on the
-    same pushes in the same Ray session, so both see the same machine load."""
+    same pushes in the same Ray session, so both see the same machine load. Shards go to
+    whichever actor is idle, as `collect` hands them out: dealt round-robin instead, the actor
+    dealt the costlier shards (a push that slides takes ~2.5× the steps of one that rests) or one
+    shard more finishes last, and the other waits for it. Shards of 2 pushes: at the end of each
+    block one worker idles for at most the other's last shard (`collect`'s shards of 50 pushes
+    over thousands have the same tail, relatively far smaller), and a call costs ~1 ms of a
+    push's ~20."""
     from orchestration.execution.actors import SimulatorActor
     from orchestration.execution.requests import PushBatch
     from orchestration.execution.runtime import make_runtime
@@ -117,11 +124,31 @@ def two_workers(obj, pushes: np.ndarray, starts: np.ndarray, shard: int = 5, rou
             for k in (1, 2):
                 chunks = [block[j : j + shard] for j in range(0, len(block), shard)]
                 t = time.perf_counter()
-                calls = [rt.submit(actors[i % k], SimulatorActor.run_pushes, PushBatch(c.tolist(), pushes[c], starts[c]))
-                         for i, c in enumerate(chunks)]
-                n_by[k] += sum(len(d.value or ()) for d in rt.as_completed(calls))
+                n_by[k] += _to_idle_actors(rt, actors[:k], chunks, pushes, starts)
                 t_by[k] += time.perf_counter() - t
         return n_by[2] / t_by[2], n_by[1] / t_by[1]
+
+
+def _to_idle_actors(rt: Any, actors: list[Any], chunks: list[np.ndarray], pushes: np.ndarray,
+                    starts: np.ndarray) -> int:
+    """Run the chunks of pushes on the actors, each chunk on the first actor to be idle; the pushes
+    simulated."""
+    from orchestration.execution.actors import SimulatorActor
+    from orchestration.execution.requests import PushBatch
+
+    todo, on, done_pushes = list(reversed(chunks)), {}, 0  # on: call -> the actor it runs on
+    for actor in actors:
+        if todo:
+            c = todo.pop()
+            on[rt.submit(actor, SimulatorActor.run_pushes, PushBatch(c.tolist(), pushes[c], starts[c]))] = actor
+    while on:
+        done = next(iter(rt.as_completed(list(on))))
+        done_pushes += len(done.value or ())
+        actor = on.pop(done.call)
+        if todo:
+            c = todo.pop()
+            on[rt.submit(actor, SimulatorActor.run_pushes, PushBatch(c.tolist(), pushes[c], starts[c]))] = actor
+    return done_pushes
 
 
 def _difference(results: list, other: list) -> dict:
