@@ -72,3 +72,28 @@ def test_sim_benchmark_reports_rates_and_ratios(capsys):
     assert out["alt_timestep"]["timestep"] == 0.004
     assert out["geometry"] == "mesh" and out["alt_geometry"]["geometry"] == "primitives"
     assert out["alt_geometry"]["se2_difference_max"] >= out["alt_geometry"]["se2_difference_mean"] >= 0
+
+
+def test_the_two_worker_bench_gives_each_shard_to_an_idle_worker(monkeypatch):
+    """`bench sim`'s two-worker measurement hands shards out as `collect` does: each to the worker
+    that finished first, every push once (here in process, where calls run as they are asked for)."""
+    from orchestration.cli.benchmarks.sim import _plan, _to_idle_actors
+    from orchestration.execution.actors import SimulatorActor
+
+    obj = load_object("cracker_box")
+    pushes, starts = _plan(obj, 5)
+    ran: list[tuple[int, list[int]]] = []
+    real = SimulatorActor.run_pushes
+
+    def run_pushes(self, batch):
+        ran.append((id(self), batch.push_ids))
+        return real(self, batch)
+
+    monkeypatch.setattr(SimulatorActor, "run_pushes", run_pushes)
+    with LocalRuntime() as rt:
+        actors = [rt.start_actor(SimulatorActor, obj.model_dump(mode="json")) for _ in range(2)]
+        chunks = [np.array([0, 1]), np.array([2]), np.array([3, 4])]
+        assert _to_idle_actors(rt, actors, chunks, pushes, starts) == 5
+    assert sorted(i for _, ids in ran for i in ids) == [0, 1, 2, 3, 4]
+    # the first two shards went one to each worker; the third to the one whose shard finished first
+    assert [ids for _, ids in ran] == [[0, 1], [2], [3, 4]] and ran[2][0] == ran[0][0] != ran[1][0]
