@@ -321,6 +321,11 @@ def packed_factors(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor,
     return out
 
 
+def default_chunk(dtype: torch.dtype) -> int:
+    """`packed_variance`'s queries per chunk: 1,024 in float64, 2,048 in float32 (see there)."""
+    return 8192 // torch.empty(0, dtype=dtype).element_size()
+
+
 def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor,
                     train: list[tuple[torch.Tensor | None, torch.Tensor]], w_t: torch.Tensor, scale: float,
                     chunk: int | None = None) -> torch.Tensor:
@@ -358,7 +363,7 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
     height, blocks = packed_layout(layers)
     dev, dt = w_t.device, weights[0].dtype
     n, n_t = len(z), w_t.shape[0]
-    chunk = chunk or 8192 // weights[0].element_size()
+    chunk = chunk or default_chunk(dt)
     out = torch.empty(n, dtype=dt, device=dev)
     full = _Workspace(layers, height, n_t, min(chunk, n), dt, dev)
     with torch_threads(1 if dev.type == "cpu" else 0):

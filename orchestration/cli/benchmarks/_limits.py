@@ -126,6 +126,29 @@ class Rates:
         return Rates(max(self.gflops, other.gflops), max(self.gbps, other.gbps), self.threads)
 
 
+def shaped_gemm_gflops(shapes: list[tuple[int, int, int]], dtype: torch.dtype, device: torch.device,
+                       repeats: int = 5) -> float:
+    """The matmul rate of a computation's own products, GFLOP/s: each (m, k, n) shape once per
+    round, into a preallocated output, best round of `repeats`. `matmul_gflops` measures square
+    products, which MKL runs faster than the skinny ones of our layers (an inner dimension of
+    tens): the ratio of the two bounds the fraction of the roofline a computation made of these
+    products can reach, with all else it does free."""
+    ops = [(torch.randn(m, k, dtype=dtype, device=device), torch.randn(k, n, dtype=dtype, device=device),
+            torch.empty(m, n, dtype=dtype, device=device)) for m, k, n in shapes]
+    flops = sum(2 * m * k * n for m, k, n in shapes)
+
+    def round_() -> None:
+        for a, b, c in ops:
+            torch.mm(a, b, out=c)
+
+    return flops / _best_seconds(round_, device, repeats) / 1e9
+
+
+def shapes_line(what: str, rate: float, rates: Rates) -> str:
+    return (f"  {what}: this machine's GEMM at their own shapes {rate:.1f} GFLOP/s = {rate / rates.gflops:.0%} of the "
+            f"square-product rate the limit assumes: with all else free, at most ~{rate / rates.gflops:.0%} of the limit")
+
+
 def roofline(phases: list[Phase], rates: Rates) -> dict[str, Any]:
     """The limit in seconds (Σ over phases of max(FLOPs / GEMM rate, bytes / bandwidth)) and,
     per phase, both times and which one bounds it."""

@@ -38,6 +38,8 @@ from orchestration.cli.benchmarks._limits import (
     paired_fraction,
     phase_lines,
     roofline,
+    shaped_gemm_gflops,
+    shapes_line,
     usable_device,
 )
 
@@ -80,6 +82,16 @@ def naive_step_seconds(model, u_train: np.ndarray, u_pool: np.ndarray, n_candida
     for c in range(n_candidates):
         UncertaintyModel(model, np.concatenate([u_train, u_pool[c : c + 1]])).variance(x_all).sum()
     return (time.perf_counter() - t) / n_candidates
+
+
+def row_norm_gemms(model, n_train: int, tile: int = 512) -> list[tuple[int, int, int]]:
+    """The (m, k, n) products of one pool × pool tile of the row norms (`PackedPoolKernel.row_sq`):
+    −v_sᵀ v_t, then per layer its δ and [h; 1] row blocks."""
+    layers = mlp_layers(model.net)
+    assert layers is not None
+    _, blocks = packed_layout(layers)
+    return [(tile, n_train, tile)] + [(tile, sl.stop - sl.start, tile) for ds, hs, _ in blocks for sl in (ds, hs)
+                                      if sl is not None]
 
 
 def bait_phases(model, n_train: int, n_pool: int, n_select: int) -> list[Phase]:
@@ -130,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
     phases = bait_phases(model, args.train, args.pool, n_sel)
     flops = sum(ph.flops for ph in phases)
     rates = Rates.measure(torch.float32, device).best(early)
+    tile_rate = shaped_gemm_gflops(row_norm_gemms(model, args.train), torch.float32, device)
     roof = roofline(phases, rates)
     limit_s = roof["limit_s"]
     cpu_rates = Rates.measure(torch.float32, device, time.thread_time).best(early_cpu) if one_thread else None
@@ -146,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
         "gflop_forward_backward": round(flops / 1e9, 2), "matmul_gflops_float32": round(rates.gflops, 1),
         "memory_gbps": round(rates.gbps, 1), "limit_phases": roof["phases"],
         "limit_s": round(limit_s, 3), "fraction_of_limit": round(limit_s / fb_s, 4), "device": str(device),
+        "row_norm_tile_gflops_float32": round(tile_rate, 1), "row_norm_tile_rate_fraction": round(tile_rate / rates.gflops, 3),
         **({} if cpu_limit_s is None else {
             "bait_forward_backward_cpu_s": round(fb_cpu[0], 3), "limit_cpu_s": round(cpu_limit_s, 3),
             "fraction_of_limit_cpu": round(cpu_limit_s / fb_cpu[0], 4), "fraction_of_limit_paired": round(paired, 4)}),
@@ -168,6 +182,7 @@ def run(args: argparse.Namespace) -> int:
               f"= {limit_s:.3f} s → forward-backward runs at {res['fraction_of_limit']:.0%} of the limit "
               f"(load {res['load_average_1min']} on {os.cpu_count()} CPUs)")
         print("\n".join(phase_lines(roof, gflop_digits=3, ms_digits=1)))
+        print(shapes_line("the row norms' products (a 512 × 512 tile, per layer)", tile_rate, rates))
         if cpu_limit_s is not None:
             print(f"  in this thread's CPU time (what waiting for a core does not inflate): {fb_cpu[0]:.3f} s against "
                   f"a limit of {cpu_limit_s:.3f} s → {res['fraction_of_limit_cpu']:.0%}; call by call against the rate "

@@ -36,7 +36,15 @@ import torch
 from components import push
 from components.models import ModelConfig, build_model, mlp_layers
 from components.threads import torch_threads
-from components.uncertainty import Layers, UncertaintyModel, check_inputs, network_inputs, packed_layout, variance_flops
+from components.uncertainty import (
+    Layers,
+    UncertaintyModel,
+    check_inputs,
+    default_chunk,
+    network_inputs,
+    packed_layout,
+    variance_flops,
+)
 from orchestration.cli.benchmarks._limits import (
     Phase,
     Rates,
@@ -46,6 +54,8 @@ from orchestration.cli.benchmarks._limits import (
     paired_fraction,
     phase_lines,
     roofline,
+    shaped_gemm_gflops,
+    shapes_line,
     sync,
     usable_device,
 )
@@ -103,6 +113,14 @@ def variance_phases(layers: Layers, n_train: int, n: int) -> list[Phase]:
             Phase("kernel", f["kernel"] * n, b * (n * height + n_train * height + n_train * n)),
             Phase("whitening", f["whitening"] * n, b * (2 * n_train * n + n_train * n_train)),
             Phase("prior", f["prior"] * n, b * (n * height + n_train * n + n))]
+
+
+def kernel_gemms(layers: Layers, n_train: int) -> list[tuple[int, int, int]]:
+    """The (m, k, n) products of one chunk of the kernel phase (`packed_variance`): per layer the
+    training side's δ and [h; 1] rows against the chunk's."""
+    _, blocks = packed_layout(layers)
+    chunk = default_chunk(torch.float64)
+    return [(n_train, sl.stop - sl.start, chunk) for ds, hs, _ in blocks for sl in (ds, hs) if sl is not None]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -164,6 +182,7 @@ def run(args: argparse.Namespace) -> int:
             qs = queries[1 : 1 + min(args.repeats, 8)]
             paired = paired_fraction([functools.partial(fast.variance, q) for q in qs], phases, torch.float64, device,
                                      cpu_rates.gbps)
+        kernel_rate = shaped_gemm_gflops(kernel_gemms(layers, args.train), torch.float64, device)
     roof = roofline(phases, rates)
     limit_ms = 1000 * roof["limit_s"]
     limit32_ms = 1000 * roofline(phases, Rates(rate32, rates.gbps, rates.threads))["limit_s"]  # float64 bytes still
@@ -186,7 +205,8 @@ def run(args: argparse.Namespace) -> int:
             "fraction_of_limit_paired": round(paired, 4)}),
         "machine_limit_ms": round(1000 * machine["limit_s"], 2), "machine_threads": torch.get_num_threads(),
         "fraction_of_machine_limit": round(1000 * machine["limit_s"] / fast_ms, 4),
-        "limit_if_float32_ms": round(limit32_ms, 2),
+        "limit_if_float32_ms": round(limit32_ms, 2), "kernel_shapes_gflops_float64": round(kernel_rate, 1),
+        "kernel_shapes_rate_fraction": round(kernel_rate / rates.gflops, 3),
         "paper_gpu_ms": PAPER_GPU_MS, "ratio_to_paper_gpu": round(fast_ms / PAPER_GPU_MS, 2),
         "conditioning_setup_ms": round(setup_ms, 2),
         "max_rel_difference_vs_float64": rel,
@@ -209,6 +229,7 @@ def run(args: argparse.Namespace) -> int:
           f"larger = {limit_ms:.2f} ms → we run at {res['fraction_of_limit']:.0%} of the limit "
           f"(fastest call {res['fast_best_ms']:.2f} ms: {res['fraction_of_limit_best']:.0%})")
     print("\n".join(phase_lines(roof)))
+    print(shapes_line("the kernel phase's products (train × layer width × chunk)", kernel_rate, rates))
     if cpu_rates is not None:
         print(f"  in this thread's CPU time (what waiting for a core does not inflate): {res['fast_cpu_ms']:.2f} ms "
               f"against a limit of {res['limit_cpu_ms']:.2f} ms → {res['fraction_of_limit_cpu']:.0%}; call by call against "

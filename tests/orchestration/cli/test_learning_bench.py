@@ -4,6 +4,8 @@ is asserted: speed is what the benchmarks report, not what tests check)."""
 import json
 import math
 
+import pytest
+
 from components.config import REPO_ROOT
 from orchestration.cli.main import main
 
@@ -23,6 +25,10 @@ def test_bench_uncertainty_fast_path_agrees_with_the_jacobian(capsys):
     assert set(phases) == {"factors", "kernel", "whitening", "prior"} and res["memory_gbps"] > 0
     assert all(p["bound"] == ("compute" if p["compute_ms"] >= p["memory_ms"] else "memory") for p in phases.values())
     assert math.isclose(sum(max(p["compute_ms"], p["memory_ms"]) for p in phases.values()), res["limit_ms"], abs_tol=0.05)
+    # the kernel's own product shapes, timed: a rate, and its ratio to the square-product rate the limit assumes
+    assert res["kernel_shapes_gflops_float64"] > 0
+    assert res["kernel_shapes_rate_fraction"] == pytest.approx(res["kernel_shapes_gflops_float64"] / res["matmul_gflops_float64"],
+                                                               rel=0.02)
 
 
 def test_the_roofline_takes_the_larger_time_per_phase():
@@ -48,6 +54,7 @@ def test_bench_bait_beats_random_on_its_objective(capsys):
     res = json.loads(capsys.readouterr().out)
     assert res["objective_bait_fb"] < res["objective_random_mean5"] < res["objective_before"]
     assert set(res["limit_phases"]) == {"factors", "whitening", "row_norms", "greedy"} and 0 < res["fraction_of_limit"]
+    assert res["row_norm_tile_gflops_float32"] > 0 and res["row_norm_tile_rate_fraction"] > 0
 
 
 def test_bench_train_all_three_loops_learn(capsys):
