@@ -11,7 +11,9 @@ simulator actors: each chosen pool push is executed again in MuJoCo (from the st
 recorded for it), as a robot would practise it. The driver runs a cell one round per call and
 keeps every finished round, so a simulator (or learner) that dies costs only the round in
 flight: the driver replaces it and the round is redone; rounds already labelled are replayed
-from their records, never labelled again — no label is lost or counted twice.
+from their records, never labelled again — no label is lost or counted twice. Pool-labelled cells
+that differ only in their seed come as one group (`run_learning_group`): each of its runs goes one
+round per call too, their fits one batched network (`components.learning.run_seeds`).
 """
 
 from __future__ import annotations
