@@ -187,7 +187,10 @@ def test_sweep_survives_losing_worker_nodes_mid_collection_and_mid_learning(clus
     lose_in_learning = cluster.add_node(**LOOPBACK, num_cpus=1, dashboard_agent_listen_port=free_port())
     cluster.wait_for_nodes()
     data_dir = tmp_path / "datasets"
-    cfg = load_sweep("smoke", [f"data.dir={data_dir}", "data.n_pool=250", "learning.seeds=[0,1]"])
+    # each seed on its own learner, as many learners as learning cells: one of them lands on the node
+    # to lose (seeds fitted together as a group would need fewer, and might all land elsewhere)
+    cfg = load_sweep("smoke", [f"data.dir={data_dir}", "data.n_pool=250", "learning.seeds=[0,1]",
+                               "resources.seeds_per_fit=1"])
     shards = data_dir / f"{Path(cfg.data.path_for('cracker_box')).name}.shards"
     removed: list[str] = []
 
