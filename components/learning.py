@@ -340,22 +340,22 @@ def _fit_together(runs: list[_Run]) -> list[tuple[mdl.PushModel, dict[str, Any]]
     """Each run's fresh model of its next round, fitted on its labels so far: runs whose training
     sets have one size as one batched network (`models.fit_seeds`), the others alone. Returns
     (model, history) per run, in order; a history's `seconds` is the run's share of its group's."""
-    out: list[tuple[mdl.PushModel, dict[str, Any]] | None] = [None] * len(runs)
+    out: dict[int, tuple[mdl.PushModel, dict[str, Any]]] = {}
     groups: dict[int, list[int]] = {}
-    for i, r in enumerate(runs):
-        groups.setdefault(len(r.training_set()[0]), []).append(i)
-    for members in groups.values():
+    data = [r.training_set() for r in runs]
+    for i, (u, _) in enumerate(data):
+        groups.setdefault(len(u), []).append(i)
+    training = runs[0].config.training
+    for size, members in groups.items():
         models = [runs[i].fresh_model(runs[i].next_round) for i in members]
-        if len(members) == 1 or not mdl.has_fused_engine(models[0]) or len(runs[members[0]].training_set()[0]) == 0:
-            for i in members:
-                out[i] = runs[i].fit_alone(runs[i].next_round)
-            continue
-        hists = mdl.fit_seeds(models, [runs[i].training_set() for i in members],
-                              [derived_seed(runs[i].seed, runs[i].next_round, "train") for i in members],
-                              runs[members[0]].config.training)
-        for i, model, hist in zip(members, models, hists):
-            out[i] = (model, {**hist, "seconds": hist["seconds"] / len(members)})
-    return [o for o in out if o is not None]
+        seeds = [derived_seed(runs[i].seed, runs[i].next_round, "train") for i in members]
+        if len(members) > 1 and size > 0 and mdl.has_fused_engine(models[0]):
+            hists = [{**h, "seconds": h["seconds"] / len(members)}
+                     for h in mdl.fit_seeds(models, [data[i] for i in members], seeds, training)]
+        else:
+            hists = [mdl.fit(m, *data[i], training, seed=s) for m, i, s in zip(models, members, seeds)]
+        out.update({i: (m, h) for i, m, h in zip(members, models, hists)})
+    return [out[i] for i in range(len(runs))]
 
 
 def summary(record: dict[str, Any]) -> dict[str, Any]:

@@ -581,19 +581,17 @@ def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x:
         for i in range(last + 1):
             for t in (acts[i], buf["gout"][i]):
                 t.copy_(torch.rand(t.shape, generator=probe, dtype=dtype, device=dev))
-            one_by_one = []
+            fwd_ref, bwd_ref = [], []  # each seed's products as its own GEMMs make them
             for a_s, w_t, out_s, _, _, g_s, w_s, back_s in views[i]:
-                torch.mm(a_s, w_t, out=out_s)
-                one_by_one.append(out_s.clone())
+                fwd_ref.append(torch.mm(a_s, w_t, out=out_s).clone())
                 if i > 0:
-                    torch.mm(g_s, w_s, out=back_s)
-                    one_by_one.append(back_s.clone())
+                    bwd_ref.append(torch.mm(g_s, w_s, out=back_s).clone())
             torch.bmm(acts[i], Wa[i].transpose(1, 2), out=buf["pre"][i])
-            fwd = all(torch.equal(buf["pre"][i][s], one_by_one[s * (1 + (i > 0))]) for s in range(n_seeds))
+            fwd = all(torch.equal(got, ref) for got, ref in zip(buf["pre"][i], fwd_ref))
             bwd = False
             if i > 0:
                 torch.bmm(buf["gout"][i], W[i], out=buf["back"][i])
-                bwd = all(torch.equal(buf["back"][i][s], one_by_one[2 * s + 1]) for s in range(n_seeds))
+                bwd = all(torch.equal(got, ref) for got, ref in zip(buf["back"][i], bwd_ref))
             out.append((fwd, bwd))
         for h in buf["hidden"]:
             h.fill_(1.0)

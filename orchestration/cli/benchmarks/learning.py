@@ -19,6 +19,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from components import paths
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.runs import CellKind
 from orchestration.sweep.cells import Cell, expand
@@ -39,7 +40,7 @@ def register(targets: argparse._SubParsersAction) -> None:
 
 
 def _rounds(results: Path, cfg: SweepConfig, cells: list[Cell]) -> dict[str, list[dict[str, Any]]]:
-    records = CellRecords(results / "sweeps" / cfg.name, {c.key: c for c in cells})
+    records = CellRecords(paths.sweep_dir(cfg.name, results), {c.key: c for c in cells})
     return {c.key: [r.to_dict() for r in records.load_rounds(c, cfg.learning.rounds)] for c in cells}
 
 

@@ -136,19 +136,20 @@ def _to_idle_actors(rt: Any, actors: list[Any], chunks: list[np.ndarray], pushes
     from orchestration.execution.actors import SimulatorActor
     from orchestration.execution.requests import PushBatch
 
-    todo, on, done_pushes = list(reversed(chunks)), {}, 0  # on: call -> the actor it runs on
-    for actor in actors:
+    todo, on, simulated = list(reversed(chunks)), {}, 0  # on: call -> the actor it runs on
+
+    def give(actor: Any) -> None:
         if todo:
             c = todo.pop()
             on[rt.submit(actor, SimulatorActor.run_pushes, PushBatch(c.tolist(), pushes[c], starts[c]))] = actor
+
+    for actor in actors:
+        give(actor)
     while on:
         done = next(iter(rt.as_completed(list(on))))
-        done_pushes += len(done.value or ())
-        actor = on.pop(done.call)
-        if todo:
-            c = todo.pop()
-            on[rt.submit(actor, SimulatorActor.run_pushes, PushBatch(c.tolist(), pushes[c], starts[c]))] = actor
-    return done_pushes
+        simulated += len(done.value or ())
+        give(on.pop(done.call))
+    return simulated
 
 
 def _difference(results: list, other: list) -> dict:
