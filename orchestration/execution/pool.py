@@ -6,7 +6,8 @@ Every worker actor holds one logical CPU. Ray would queue an actor that finds no
 behind idle actors forever, so the pool keeps the number of live actors within the cluster's
 CPUs itself (read live: a lost node shrinks the pool, an added one grows it): simulators for
 live labelling are reserved first (learners block on them), the remaining slots go to the
-other kinds, and an idle actor of one kind is released when another kind needs its CPU.
+other kinds, and an idle actor of one kind is released when another kind needs its CPU. The
+actors the ready work will take are launched together (`prestart`), so they load in parallel.
 
 A worker that dies is forgotten (`lost`), and the work it held is a fault of that unit of work
 under the pool's `RestartPolicy` (`fault`): retried after a pause, failed only after its own
@@ -39,7 +40,7 @@ from orchestration.execution.requests import (
     WorkRequest,
 )
 from orchestration.execution.restart import DEFAULT_POLICY, Cause, Faults, RestartPolicy, Retry
-from orchestration.execution.runtime import Actor, Call, Done, NoCapacityError, Runtime
+from orchestration.execution.runtime import Actor, Call, Done, Launch, NoCapacityError, Runtime
 
 
 def _say(line: str) -> None:
@@ -88,6 +89,7 @@ class WorkerPool:
         self.kinds: dict[str, WorkerKind] = {}
         self.idle: dict[str, list[Actor[Any]]] = {}
         self.busy: dict[Actor[Any], str] = {}
+        self.starting: dict[str, list[Launch[Any]]] = {}  # kind -> launched ahead (`prestart`), not yet taken
         self.n_sims = live_simulators
         self.simulation = simulation or SimConfig()
         self.data_refs: dict[str, Any] = {}  # object -> its arrays in the runtime's object store
@@ -99,6 +101,7 @@ class WorkerPool:
     def add_kind(self, kind: WorkerKind) -> None:
         self.kinds[kind.name] = kind
         self.idle.setdefault(kind.name, [])
+        self.starting.setdefault(kind.name, [])
 
     # ---- slots (all pure: asking never starts or stops an actor) ---------------------------
     @property
@@ -107,7 +110,11 @@ class WorkerPool:
         return max(1, int(self.rt.num_cpus) - self.n_sims)
 
     def count(self, kind: str) -> int:
-        return len(self.idle[kind]) + sum(1 for k in self.busy.values() if k == kind)
+        return len(self.idle[kind]) + len(self.starting[kind]) + sum(1 for k in self.busy.values() if k == kind)
+
+    def total(self) -> int:
+        """Worker actors held now, of every kind (busy, idle and starting), besides live simulators."""
+        return sum(self.count(k) for k in self.kinds)
 
     def live(self, kind: str) -> list[Actor[Any]]:
         return [a for a in self.idle[kind] if a.alive] + [a for a, k in self.busy.items() if k == kind and a.alive]
@@ -121,7 +128,7 @@ class WorkerPool:
             return False
         if live and any(self._learning_on(o) for o in self.sims if o != obj):
             return False
-        if self.idle[kind]:
+        if self.idle[kind] or self.starting[kind]:
             return True
         limit = self.kinds[kind].limit
         return self.count(kind) < min(slots, limit or slots)
@@ -132,8 +139,10 @@ class WorkerPool:
         to give it their CPU). NoCapacityError when the cluster has no CPU left for it."""
         if self.idle[kind]:
             actor = self.idle[kind].pop()
+        elif self.starting[kind]:
+            actor = self.rt.running(self.starting[kind].pop(0))
         else:
-            total = sum(self.count(k) for k in self.kinds)
+            total = self.total()
             for other in [k for k in self.kinds if k != kind]:
                 while total >= self.slots and self.idle[other]:
                     self._kill(self.idle[other].pop())
@@ -143,12 +152,32 @@ class WorkerPool:
         self.busy[actor] = kind
         return actor
 
+    def prestart(self, wanted: dict[str, int]) -> None:
+        """Launch at once the actors that work of these kinds (kind -> units of work ready now)
+        will take, within the free slots and each kind's cap; idle and starting ones count. They
+        load in parallel (a worker's imports take seconds), where `acquire` alone would start them
+        one after another while the replies of the running work wait. Launches only when that
+        makes at least two load together: one actor is no faster started ahead."""
+        free = self.slots - self.total()
+        plan: dict[str, int] = {}
+        for kind, n in wanted.items():
+            cap = self.kinds[kind].limit or self.slots
+            new = max(0, min(n - len(self.idle[kind]) - len(self.starting[kind]), free, cap - self.count(kind)))
+            if new:
+                plan[kind], free = new, free - new
+        if sum(plan.values()) + sum(map(len, self.starting.values())) < 2:
+            return
+        for kind, n in plan.items():
+            k = self.kinds[kind]
+            self.starting[kind].extend(self.rt.launch(k.cls, *k.args, num_cpus=1) for _ in range(n))
+
     def start(self, kind: str, n: int) -> list[Actor[Any]]:
         """Start `n` actors of `kind` at once (they load in parallel) and wait until they run;
         they are idle, ready for `acquire`."""
         k = self.kinds[kind]
-        fresh: list[Actor[Any]] = [self.rt.start_actor(k.cls, *k.args, num_cpus=1) for _ in range(n)]
-        calls = {self.rt.submit(a, self._pid_method(k.cls)): a for a in fresh}
+        launches: list[Launch[Any]] = [self.rt.launch(k.cls, *k.args, num_cpus=1) for _ in range(n)]
+        fresh: list[Actor[Any]] = [la.actor for la in launches]
+        calls = {la.call: la.actor for la in launches}
         errors = []
         for done in self.rt.as_completed(list(calls)):
             a = calls[done.call]
@@ -161,13 +190,6 @@ class WorkerPool:
         if not self.idle[kind] and errors:
             raise errors[0]
         return [a for a in fresh if a.alive]
-
-    @staticmethod
-    def _pid_method(cls: type) -> Callable[[Any], int]:
-        method = getattr(cls, "pid", None)
-        if method is None:
-            raise TypeError(f"{cls.__name__} has no pid() method")
-        return method
 
     def run(self, actor: Actor[T], method: Callable[Concatenate[T, P], R], *args: P.args,
             **kwargs: P.kwargs) -> Call[R]:
@@ -230,6 +252,8 @@ class WorkerPool:
             if kind not in needed:
                 while self.idle[kind]:
                     self._kill(self.idle[kind].pop())
+                while self.starting[kind]:
+                    self._kill(self.starting[kind].pop().actor)
         for obj in [o for o in self.sims if o not in learning_on and not self._learning_on(o)]:
             self._stop_simulators(obj)
 
@@ -240,6 +264,8 @@ class WorkerPool:
         for kind in self.idle:
             while self.idle[kind]:
                 self._kill(self.idle[kind].pop())
+            while self.starting[kind]:
+                self._kill(self.starting[kind].pop().actor)
         for a in list(self.busy):
             self._kill(a)
         self.busy.clear()

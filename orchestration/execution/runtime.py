@@ -108,6 +108,14 @@ class Done(Generic[R]):
         return isinstance(self.error, ActorDiedError)
 
 
+@dataclass(eq=False)
+class Launch(Generic[T]):
+    """An actor started and asked for its pid (`Runtime.launch`), not yet known to run."""
+
+    actor: Actor[T]
+    call: Call[int]
+
+
 class Runtime(ABC):
     """Start actors, call their methods, collect results as they complete."""
 
@@ -150,10 +158,19 @@ class Runtime(ABC):
         self.actors.append(actor)
         return actor
 
-    def start_running(self, cls: type[T], *args: Any, num_cpus: float = 1.0, attempts: int | None = None,
-                      **kwargs: Any) -> Actor[T]:
-        """Start an actor and wait until it runs (it answers `pid()`, stored as `actor.pid`).
-        The class must have a `pid()` method (`orchestration.execution.actors.Worker` gives one).
+    def launch(self, cls: type[T], *args: Any, num_cpus: float = 1.0, **kwargs: Any) -> Launch[T]:
+        """Start an actor and ask it for its pid, without waiting: actors launched one after
+        another load at the same time (a worker's imports take seconds), and `running` then waits
+        for each. The class must have a `pid()` method (`orchestration.execution.actors.Worker`
+        gives one)."""
+        pid_method: Callable[[Any], int] | None = getattr(cls, "pid", None)
+        if pid_method is None or not callable(pid_method):
+            raise TypeError(f"{cls.__name__} has no pid() method: starting it needs it to see the actor run")
+        actor = self.start_actor(cls, *args, num_cpus=num_cpus, **kwargs)
+        return Launch(actor, self.submit(actor, pid_method))
+
+    def running(self, launch: Launch[T], attempts: int | None = None) -> Actor[T]:
+        """Wait until a launched actor runs (it answers `pid()`, stored as `actor.pid`).
 
         An actor placed on a node that is going away dies before it starts: it is replaced, up
         to `attempts` times, so a lost node costs a retry instead of the cell it was meant for.
@@ -164,12 +181,8 @@ class Runtime(ABC):
         from orchestration.execution.restart import DEFAULT_POLICY
 
         attempts = DEFAULT_POLICY.max_faults if attempts is None else attempts
-        pid_method: Callable[[Any], int] | None = getattr(cls, "pid", None)
-        if pid_method is None or not callable(pid_method):
-            raise TypeError(f"{cls.__name__} has no pid() method: start_running needs it to see the actor run")
         for k in range(attempts):
-            actor = self.start_actor(cls, *args, num_cpus=num_cpus, **kwargs)
-            call = self.submit(actor, pid_method)
+            actor, call = launch.actor, launch.call
             waited = 0.0
             while True:
                 try:
@@ -181,8 +194,8 @@ class Runtime(ABC):
                     if held + actor.num_cpus > self.num_cpus:
                         self.kill(actor)
                         raise NoCapacityError(
-                            f"no CPU for a new {cls.__name__}: this job's {len(self.actors)} actors hold {held:g} "
-                            f"of the cluster's {self.num_cpus} CPUs") from None
+                            f"no CPU for a new {actor.cls.__name__}: this job's {len(self.actors)} actors hold "
+                            f"{held:g} of the cluster's {self.num_cpus} CPUs") from None
                     if waited % STALL_NOTICE_S < PLACEMENT_POLL_S:
                         self._stall_notice([call], waited)
             if done.error is None:
@@ -192,7 +205,13 @@ class Runtime(ABC):
             if not done.actor_died or k + 1 == attempts:
                 raise done.error
             time.sleep(DEFAULT_POLICY.delay(k + 1))
+            launch = self.launch(actor.cls, *actor.args, num_cpus=actor.num_cpus, **actor.kwargs)
         raise AssertionError("unreachable")
+
+    def start_running(self, cls: type[T], *args: Any, num_cpus: float = 1.0, attempts: int | None = None,
+                      **kwargs: Any) -> Actor[T]:
+        """Start an actor and wait until it runs (`launch`, then `running`)."""
+        return self.running(self.launch(cls, *args, num_cpus=num_cpus, **kwargs), attempts)
 
     def _stall_notice(self, calls: list[Call[Any]], waited: float) -> None:  # noqa: B027 (a hook, a no-op but on Ray)
         """Say on stderr what a long wait is waiting for (Ray only)."""

@@ -63,9 +63,13 @@ class Dispatcher:
         self.starved_since: float | None = None  # since when ready cells found no CPU with none of ours running
         self.no_cpu = "no worker could start for it"  # why, once `_wait_for_cpu` has looked
 
+    @staticmethod
+    def _kind(cell: Cell) -> str:
+        """The worker kind a cell runs on (learners run baselines too)."""
+        return PLANNER if cell.kind == CellKind.PLAN else LEARNER
+
     def _has_slot(self, pool: WorkerPool, cell: Cell) -> bool:
-        return pool.has_slot(PLANNER if cell.kind == CellKind.PLAN else LEARNER, cell.config["object"],
-                             self.live and cell.kind == CellKind.LEARN)
+        return pool.has_slot(self._kind(cell), cell.config["object"], self.live and cell.kind == CellKind.LEARN)
 
     def run(self, rt: Any) -> None:
         res = self.cfg.resources
@@ -75,13 +79,14 @@ class Dispatcher:
                                       planners=res.planners, live_simulators=n_sims, simulation=self.cfg.data.simulation)
         try:
             while True:
+                pool.prestart(self._wanted())
                 for key in self.sched.ready():
                     if self.sched.state(key) == CellState.RUNNING:
                         continue  # it started with its group in this pass
                     if self._has_slot(pool, self.cells[key]) and not self._start(self._group_of(key), pool, rt):
                         break  # fewer CPUs than workers (a node was lost): wait for a free one
                 waiting = [self.cells[k] for k in self.sched.keys(CellState.PENDING, CellState.READY, CellState.RETRY)]
-                pool.release_idle({PLANNER if c.kind == CellKind.PLAN else LEARNER for c in waiting},
+                pool.release_idle({self._kind(c) for c in waiting},
                                   {c.config["object"] for c in waiting if c.kind == CellKind.LEARN})
                 if not self.inflight:
                     at = self.sched.next_retry_at()
@@ -98,6 +103,17 @@ class Dispatcher:
                 self._returned([self.cells[k] for k in keys], actor, done, pool)
         finally:
             pool.shutdown()
+
+    def _wanted(self) -> dict[str, int]:
+        """Workers the ready cells would take now, by kind (a learning group takes one)."""
+        wanted = {LEARNER: 0, PLANNER: 0}
+        taken: set[str] = set()
+        for key in self.sched.ready():
+            if key in taken or self.sched.state(key) == CellState.RUNNING:
+                continue
+            taken.update(self._group_of(key))
+            wanted[self._kind(self.cells[key])] += 1
+        return wanted
 
     def _fuse_key(self, key: str) -> str | None:
         """What the learning cells that may run as one group share (their config but the seed),

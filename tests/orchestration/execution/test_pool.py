@@ -4,6 +4,8 @@ growing pause and fails only after its own faults; requests are typed and reach 
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -86,6 +88,27 @@ def test_a_dead_worker_is_a_fault_of_its_work_and_is_replaced_within_the_slots()
         rt.kill(b)
         assert pool.fault("shard 0", pool.wait([call]).error, b) is None  # its second fault: the unit fails
         pool.shutdown()
+
+
+def test_the_workers_of_the_ready_work_are_launched_together_within_the_free_slots():
+    """On Ray a worker's start takes seconds (its imports): the workers ready work will take are
+    launched before any is waited for, so they load in parallel, and `acquire` then waits for one."""
+    with TwoCpus() as rt:
+        pool = WorkerPool(rt)
+        pool.prestart({LEARNER: 1})
+        assert not rt.actors  # one alone loads no faster ahead: `acquire` starts it, as before
+        pool.prestart({LEARNER: 1, PLANNER: 5})  # two free slots: one of each
+        assert (pool.count(LEARNER), pool.count(PLANNER), len(rt.actors)) == (1, 1, 2)
+        assert all(a.pid is None for a in rt.actors)  # launched, not yet waited for
+        assert pool.has_slot(PLANNER) and pool.has_slot(LEARNER)
+        pool.prestart({LEARNER: 2, PLANNER: 2})  # no slot left
+        assert len(rt.actors) == 2
+        learner = pool.acquire(LEARNER)
+        assert learner.cls is LearnerActor and learner.pid == os.getpid() and pool.busy == {learner: LEARNER}
+        pool.release_idle(needed={LEARNER})  # no work needs the planner any more: stopped before it ran
+        assert pool.count(PLANNER) == 0 and rt.actors == [learner]
+        pool.shutdown()
+        assert not rt.actors
 
 
 def test_typed_requests_reach_the_learner():
