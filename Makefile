@@ -25,8 +25,12 @@ lint: install
 	$(PY) -m ruff check .
 	$(PY) -m mypy
 
+# two pytest workers (pytest-xdist); the tests that start Ray run one after another on one of
+# them (tests/conftest.py). TEST_WORKERS=0 runs everything in this one process.
+TEST_WORKERS ?= 2
+
 test: lint
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 clean:
 	rm -rf $(VENV) results/*

@@ -175,3 +175,12 @@ def is_loopback() -> Callable[[str], bool]:
     from servers import is_loopback
 
     return is_loopback
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """With two pytest workers (`make test` runs `pytest -n 2 --dist loadgroup`), the tests that
+    start Ray (marked `ray`) run one after another on one worker: each sizes its Ray to the
+    machine's CPUs, and two at once would each find the other's actors holding them."""
+    for item in items:
+        if item.get_closest_marker("ray"):
+            item.add_marker(pytest.mark.xdist_group("ray"))
