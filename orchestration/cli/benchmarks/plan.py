@@ -197,6 +197,12 @@ def run(args: argparse.Namespace) -> int:
               "props_ratio_anytime": a["anytime_props_per_s"] / u["anytime_props_per_s"],
               "props_ratio_anytime_cpu": a["anytime_props_per_cpu_s"] / u["anytime_props_per_cpu_s"],
               "first_solution_ratio": a["median_first"] / u["median_first"]}
+    # the same on the problems both samplers solved: the speed of a search that succeeds, apart
+    # from how many searches succeed within the budget (the median above is inf when most fail)
+    both = [(x, y) for x, y in zip(acc["active"]["first"], acc["uniform"]["first"]) if x < float("inf") > y]
+    ratios["both_solved"] = len(both)
+    ratios["first_solution_ratio_both_solved"] = (statistics.median(x for x, _ in both)
+                                                  / statistics.median(y for _, y in both)) if both else float("nan")
     if args.anytime > 0:
         ratios["floor_props_per_s"] = floor_wall
         ratios["floor_props_per_cpu_s"] = floor_cpu
@@ -217,7 +223,9 @@ def run(args: argparse.Namespace) -> int:
               f"{r['anytime_props_per_s']:>17.0f} | {r['plan_variance']:>23.4g} | {r['model_share_anytime']:>21.1%}")
     print(f"active/uniform: propagations/s ×{ratios['props_ratio_first']:.2f} (first), "
           f"×{ratios['props_ratio_anytime']:.2f} (anytime; ×{ratios['props_ratio_anytime_cpu']:.2f} per CPU-second); "
-          f"median time to first solution ×{ratios['first_solution_ratio']:.2f}   (load {os.getloadavg()[0]:.2f})")
+          f"median time to first solution ×{ratios['first_solution_ratio']:.2f} "
+          f"(×{ratios['first_solution_ratio_both_solved']:.2f} on the {ratios['both_solved']} problems both solved)"
+          f"   (load {os.getloadavg()[0]:.2f})")
     if "fraction_of_floor" in ratios:
         print(f"floor (the same SST, callbacks that only return precomputed values): {ratios['floor_props_per_s']:.0f} "
               f"propagations/s → uniform runs at {ratios['fraction_of_floor']:.0%} of it "

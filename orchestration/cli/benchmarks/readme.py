@@ -44,6 +44,13 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _both_solved(r: dict[str, Any]) -> str:
+    """Time to first solution on the problems both samplers solved (results from before it was measured lack it)."""
+    if "first_solution_ratio_both_solved" not in r:
+        return ""
+    return f"; ×{r['first_solution_ratio_both_solved']:.2f} on the {r['both_solved']} problems both solved"
+
+
 def _threads(r: dict[str, Any]) -> str:
     return f"{r['threads']} thread" + ("s" if r["threads"] != 1 else "")
 
@@ -110,7 +117,7 @@ def row(r: dict[str, Any]) -> str:
         text = (f"{r['task']}: active sampling ×{r['props_ratio_anytime']:.2f} propagations/s of uniform (anytime){cpu}, "
                 f"time to first solution ×{r['first_solution_ratio']:.2f} ({_ms(a['median_first'])} vs "
                 f"{_ms(u['median_first'])} median; solved {a['solved']} vs {u['solved']} of {r['problems']} within "
-                f"the budget), plan pushes' mean variance {a['plan_variance']:.1e} vs "
+                f"the budget{_both_solved(r)}), plan pushes' mean variance {a['plan_variance']:.1e} vs "
                 f"{u['plan_variance']:.1e}; model calls {a['model_share_anytime']:.0%} of active's anytime planning "
                 f"time vs {u['model_share_anytime']:.0%} of uniform's{_floor(r)}; {load}")
     else:

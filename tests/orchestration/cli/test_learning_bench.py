@@ -110,6 +110,10 @@ def test_bench_plan_reports_both_samplers_and_their_ratios(capsys):
     # the floor (the same searches replayed with callbacks that only return recorded values) ran
     assert res["floor_props_per_s"] > 0 and res["fraction_of_floor"] > 0 and res["fraction_of_floor_cpu"] > 0
     assert 0 <= a["solved"] <= 2 and 0 <= u["solved"] <= 2 and a["plan_variance"] > 0
+    # the first-solution ratio on the problems both solved: at most as many as either solved, and a
+    # real ratio exactly when there is one
+    assert 0 <= res["both_solved"] <= min(a["solved"], u["solved"])
+    assert (0 < res["first_solution_ratio_both_solved"] < math.inf) == (res["both_solved"] > 0)
     # what the ratio pays for: active sampling spends a larger share of planning in the model (the
     # variance of b candidates per control; seen 0.39 against 0.04) and its plans push where the
     # model is surer (seen 3.2e-5 against 5.1e-5): with the samplers swapped both fail
