@@ -135,17 +135,18 @@ class WorkerPool:
 
     # ---- actors --------------------------------------------------------------------------
     def acquire(self, kind: str) -> Actor[Any]:
-        """An idle actor of `kind`, or a new running one (idle actors of other kinds are stopped
-        to give it their CPU). NoCapacityError when the cluster has no CPU left for it."""
+        """An idle actor of `kind`, one launched ahead (`prestart`) once it runs, or a new running
+        one (idle or starting actors of other kinds are stopped to give it their CPU).
+        NoCapacityError when the cluster has no CPU left for it."""
         if self.idle[kind]:
             actor = self.idle[kind].pop()
         elif self.starting[kind]:
             actor = self.rt.running(self.starting[kind].pop(0))
         else:
             total = self.total()
-            for other in [k for k in self.kinds if k != kind]:
-                while total >= self.slots and self.idle[other]:
-                    self._kill(self.idle[other].pop())
+            for other in [k for k in self.kinds if k != kind]:  # idle ones first, then ones still starting
+                while total >= self.slots and (self.idle[other] or self.starting[other]):
+                    self._kill(self.idle[other].pop() if self.idle[other] else self.starting[other].pop().actor)
                     total -= 1
             k = self.kinds[kind]
             actor = self.rt.start_running(k.cls, *k.args, num_cpus=1)

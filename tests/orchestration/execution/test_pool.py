@@ -108,6 +108,12 @@ def test_the_workers_of_the_ready_work_are_launched_together_within_the_free_slo
         pool.release_idle(needed={LEARNER})  # no work needs the planner any more: stopped before it ran
         assert pool.count(PLANNER) == 0 and rt.actors == [learner]
         pool.shutdown()
+        pool.prestart({LEARNER: 1, PLANNER: 1})
+        planner = pool.starting[PLANNER][0].actor
+        first = pool.acquire(LEARNER)
+        second = pool.acquire(LEARNER)  # the slots are full: the planner still starting gives its CPU
+        assert not planner.alive and pool.count(PLANNER) == 0 and pool.busy == {first: LEARNER, second: LEARNER}
+        pool.shutdown()
         assert not rt.actors
 
 
