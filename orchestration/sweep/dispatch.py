@@ -79,7 +79,7 @@ class Dispatcher:
                                       planners=res.planners, live_simulators=n_sims, simulation=self.cfg.data.simulation)
         try:
             while True:
-                pool.prestart(self._wanted())
+                pool.prestart(self._wanted(pool))
                 for key in self.sched.ready():
                     if self.sched.state(key) == CellState.RUNNING:
                         continue  # it started with its group in this pass
@@ -104,14 +104,15 @@ class Dispatcher:
         finally:
             pool.shutdown()
 
-    def _wanted(self) -> dict[str, int]:
-        """Workers the ready cells would take now, by kind (a learning group takes one)."""
+    def _wanted(self, pool: WorkerPool) -> dict[str, int]:
+        """Workers the ready cells that may start now would take, by kind (a learning group takes
+        one; a cell waiting for the live simulators another object's learner uses takes none)."""
         wanted = {LEARNER: 0, PLANNER: 0}
         taken: set[str] = set()
         for key in self.sched.ready():
-            if key in taken or self.sched.state(key) == CellState.RUNNING:
+            if key in taken or self.sched.state(key) == CellState.RUNNING or not self._has_slot(pool, self.cells[key]):
                 continue
-            taken.update(self._group_of(key))
+            taken.update(self._group_of(key, taken))
             wanted[self._kind(self.cells[key])] += 1
         return wanted
 
@@ -126,14 +127,15 @@ class Dispatcher:
             self._fuse[key] = None if alone else config_hash({k: v for k, v in cell.config.items() if k != "seed"})
         return self._fuse[key]
 
-    def _group_of(self, key: str) -> list[str]:
-        """`key` and the ready cells that learn as one group with it (up to `seeds_per_fit`)."""
+    def _group_of(self, key: str, exclude: set[str] | frozenset[str] = frozenset()) -> list[str]:
+        """`key` and the ready cells that learn as one group with it (up to `seeds_per_fit`),
+        none of `exclude` (cells already in another group)."""
         fuse = self._fuse_key(key)
         if fuse is None:
             return [key]
         limit = self.cfg.resources.seeds_per_fit or len(self.cells)
-        mates = [k for k in self.sched.ready()
-                 if k != key and self.sched.state(k) != CellState.RUNNING and self._fuse_key(k) == fuse]
+        mates = [k for k in self.sched.ready() if k != key and k not in exclude
+                 and self.sched.state(k) != CellState.RUNNING and self._fuse_key(k) == fuse]
         return [key, *mates][:limit]
 
     def _request(self, keys: list[str]) -> tuple[WorkRequest, ObjectData | None]:

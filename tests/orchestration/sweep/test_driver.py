@@ -262,15 +262,22 @@ def test_seeds_learn_as_one_group_and_its_lost_worker_is_a_fault_of_each(tmp_pat
         assert [r["fitted_together"] for r in got] == [3] * len(ref), key
 
 
-def test_seeds_per_fit_caps_a_learning_group(tmp_path: Path, data_dir: Path) -> None:
-    cfg = _cfg(data_dir, "learning.seeds=[0,1,2]", "learning.strategies=[bait]", "planning.enabled=false",
+def test_seeds_per_fit_caps_a_learning_group(tmp_path: Path, data_dir: Path, monkeypatch) -> None:
+    from orchestration.execution.pool import LEARNER, WorkerPool
+
+    cfg = _cfg(data_dir, "learning.seeds=[0,1,2,3,4]", "learning.strategies=[bait]", "planning.enabled=false",
                "resources.seeds_per_fit=2")
+    wanted: list[dict[str, int]] = []
+    real = WorkerPool.prestart
+    monkeypatch.setattr(WorkerPool, "prestart", lambda pool, w: (wanted.append(dict(w)), real(pool, w))[1])
     s = run_sweep(cfg, backend="local", tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}", results_dir=tmp_path,
                   progress=False, report=False)
     assert s.failed == 0, s.describe()
     sizes = [_rounds_on_disk(tmp_path, cfg, f"learn/cracker_box/residual-bait/seed{i}")[-1]["fitted_together"]
-             for i in range(3)]
-    assert sorted(sizes) == [1, 2, 2]
+             for i in range(5)]
+    assert sorted(sizes) == [1, 2, 2, 2, 2]
+    # the workers asked for ahead: the physics baseline's and one per group of two of the five seeds
+    assert max(w[LEARNER] for w in wanted) == 1 + 3
 
 
 def test_bench_learning_runs_the_learning_cells_alone_and_grouped_to_the_same_rounds(data_dir: Path, capsys) -> None:
