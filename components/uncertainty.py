@@ -258,6 +258,13 @@ def packed_layout(layers: Layers) -> tuple[int, Blocks]:
     return w, blocks
 
 
+def block_rows(layers: Layers) -> list[int]:
+    """The rows of each block of the packed factors, in order (each layer's δ, then its [h, 1]):
+    the inner dimension of every kernel product against them."""
+    _, blocks = packed_layout(layers)
+    return [sl.stop - sl.start for ds, hs, _ in blocks for sl in (ds, hs) if sl is not None]
+
+
 def augmented_weights(layers: Layers, dtype: torch.dtype) -> list[torch.Tensor]:
     """[W | b] per layer in `dtype`: applied to [h; 1] it is the layer's pre-activation."""
     return [torch.cat([lin.weight.detach(), lin.bias.detach()[:, None]], 1).to(dtype) for lin, _ in layers]

@@ -177,7 +177,6 @@ class WorkerPool:
         they are idle, ready for `acquire`."""
         k = self.kinds[kind]
         launches: list[Launch[Any]] = [self.rt.launch(k.cls, *k.args, num_cpus=1) for _ in range(n)]
-        fresh: list[Actor[Any]] = [la.actor for la in launches]
         calls = {la.call: la.actor for la in launches}
         errors = []
         for done in self.rt.as_completed(list(calls)):
@@ -190,7 +189,7 @@ class WorkerPool:
                 self.rt.kill(a)
         if not self.idle[kind] and errors:
             raise errors[0]
-        return [a for a in fresh if a.alive]
+        return [a for a in calls.values() if a.alive]
 
     def run(self, actor: Actor[T], method: Callable[Concatenate[T, P], R], *args: P.args,
             **kwargs: P.kwargs) -> Call[R]:

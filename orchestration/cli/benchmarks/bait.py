@@ -29,7 +29,7 @@ import torch
 from components import push
 from components.acquisition import select
 from components.models import ModelConfig, build_model, mlp_layers
-from components.uncertainty import UncertaintyModel, packed_layout, variance_flops
+from components.uncertainty import UncertaintyModel, block_rows, packed_layout, variance_flops
 from orchestration.cli.benchmarks._limits import (
     Phase,
     Rates,
@@ -89,9 +89,7 @@ def row_norm_gemms(model, n_train: int, tile: int = 512) -> list[tuple[int, int,
     −v_sᵀ v_t, then per layer its δ and [h; 1] row blocks."""
     layers = mlp_layers(model.net)
     assert layers is not None
-    _, blocks = packed_layout(layers)
-    return [(tile, n_train, tile)] + [(tile, sl.stop - sl.start, tile) for ds, hs, _ in blocks for sl in (ds, hs)
-                                      if sl is not None]
+    return [(tile, n_train, tile)] + [(tile, k, tile) for k in block_rows(layers)]
 
 
 def bait_phases(model, n_train: int, n_pool: int, n_select: int) -> list[Phase]:

@@ -30,6 +30,7 @@ import contextlib
 import dataclasses
 import itertools
 import json
+import math
 import os
 import statistics
 import time
@@ -199,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
               "first_solution_ratio": a["median_first"] / u["median_first"]}
     # the same on the problems both samplers solved: the speed of a search that succeeds, apart
     # from how many searches succeed within the budget (the median above is inf when most fail)
-    both = [(x, y) for x, y in zip(acc["active"]["first"], acc["uniform"]["first"]) if x < float("inf") > y]
+    both = [(x, y) for x, y in zip(acc["active"]["first"], acc["uniform"]["first"]) if math.isfinite(x + y)]
     ratios["both_solved"] = len(both)
     ratios["first_solution_ratio_both_solved"] = (statistics.median(x for x, _ in both)
                                                   / statistics.median(y for _, y in both)) if both else float("nan")

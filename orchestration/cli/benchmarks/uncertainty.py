@@ -39,6 +39,7 @@ from components.threads import torch_threads
 from components.uncertainty import (
     Layers,
     UncertaintyModel,
+    block_rows,
     check_inputs,
     default_chunk,
     network_inputs,
@@ -118,9 +119,8 @@ def variance_phases(layers: Layers, n_train: int, n: int) -> list[Phase]:
 def kernel_gemms(layers: Layers, n_train: int) -> list[tuple[int, int, int]]:
     """The (m, k, n) products of one chunk of the kernel phase (`packed_variance`): per layer the
     training side's δ and [h; 1] rows against the chunk's."""
-    _, blocks = packed_layout(layers)
     chunk = default_chunk(torch.float64)
-    return [(n_train, sl.stop - sl.start, chunk) for ds, hs, _ in blocks for sl in (ds, hs) if sl is not None]
+    return [(n_train, k, chunk) for k in block_rows(layers)]
 
 
 def run(args: argparse.Namespace) -> int:
