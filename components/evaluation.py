@@ -5,12 +5,18 @@ the task's world (`planner.execution`): MuJoCo with the finite table and the obs
 bodies ('simulate', ours), or the pool's recorded effects composed from the start ('lookup',
 `LookupWorld`, the authors' scoring). The whole plan runs (the paper's open loop; SST's
 `planner.horizon` bounds its length) unless `planner.open_loop_pushes` cuts it
-('push_budget'). Closed loop is the paper's text: after every push that leaves the object valid
-and outside the goal, the planner replans from the measured pose within `replan_time` (at most
-the pushes left deep); a collision, falling off the table or needing more than `max_pushes`
-pushes is irrecoverable. Execution stops at the goal (a robot would) or at the first invalid
-push: hit an obstacle, fell off the table, or a push the simulator could not finish — judged
-along the push, or on its end pose only (`planner.validity`: 'swept' / 'end_state').
+('push_budget'). Closed loop is one executor with two policies (`planner.closed_loop_policy`):
+'every_push', the paper's text (ours): after every push that leaves the object valid and
+outside the goal, the planner replans from the measured pose within `replan_time` (at most the
+pushes left deep); a collision, falling off the table or needing more than `max_pushes` pushes
+is irrecoverable. 'authors_once', the authors' script: the whole first plan runs, and a plan
+that ended valid and short of the goal is replanned once from its final pose and that plan
+runs. Execution stops at the first invalid push: hit an obstacle, fell off the table, or a push
+the simulator could not finish — judged along the push, or on its end pose only
+(`planner.validity`: 'swept' / 'end_state') — and at the goal (a robot would) unless
+`planner.stop_at_goal` is off (the authors' scoring runs the whole plan). A measured pose is
+judged by the one rule replanning starts share (`Task.refusal`): whatever execution accepted,
+a replan may start from.
 
 Plans end inside the task's planning target; success is judged with the success goal. A start
 already inside the goal (kept when `planner.redraw_starts_in_goal` is off, as the authors did)
@@ -19,7 +25,8 @@ Per problem: success (the goal reached at some step, never invalid before), inva
 SST found an exact plan (`plan_solved`; approximate plans never count as solved), the failure
 reason, two path-tracking errors (below), the planned path's length both in SST's metric
 (`path_length`, see `PlannerConfig.metric_rotation_weight`) and in pushes (`planned_pushes`),
-pushes used, planning time and the planner's status.
+pushes used, planning time and the planner's status; whether the start already met the goal
+(`start_in_goal`).
 
 Tracking errors, both with the paper's error weight w_o (`components.se2.W_ORIENTATION`):
 - `tracking_error_state`: mean SE(2) deviation of each executed state from the state the plan
@@ -198,19 +205,17 @@ def _invalid_reason(task: Task, out: PushResult) -> Failure:
         return Failure.HIT_OBSTACLE
     if out.status in INVALID_STATUSES:
         return Failure(str(out.status))  # a Status, or its plain string from a world of ours or yours
-    if not np.isfinite(out.end_pose).all() or not geo.centre_on_table(out.end_pose, task.table_half):
-        return Failure.FELL_OFF
-    if task.collides(out.end_pose):
-        return Failure.HIT_OBSTACLE
-    return Failure.NONE
+    return task.refusal(out.end_pose)  # the one rule for a pose, which replanning starts share
 
 
 def execute(task: Task, plan: Plan, world: World, log: SequenceResult | None = None,
             max_pushes: int | None = None) -> SequenceResult:
     """Run the plan's pushes from the current pose (the plan's start), each from the measured
-    pose, until the goal, an invalid push, the plan's end or `max_pushes`. The execution is the
-    simulator's sequence record (`components.outcomes.SequenceResult`) with the plans' expected
-    states and ΔT per push; its tracking errors are computed by `components.metrics`."""
+    pose, until an invalid push, the plan's end or `max_pushes`, and the goal unless
+    `planner.stop_at_goal` is off (the authors' scoring runs the whole plan; success stays the
+    first push that reached the goal). The execution is the simulator's sequence record
+    (`components.outcomes.SequenceResult`) with the plans' expected states and ΔT per push; its
+    tracking errors are computed by `components.metrics`."""
     log = log if log is not None else SequenceResult(start=np.asarray(plan.start, dtype=np.float64))
     n = plan.n_pushes if max_pushes is None else min(plan.n_pushes, max_pushes)
     for k in range(n):
@@ -221,7 +226,7 @@ def execute(task: Task, plan: Plan, world: World, log: SequenceResult | None = N
 
 def _step(task: Task, plan: Plan, k: int, world: World, log: SequenceResult) -> bool:
     """Run push k of `plan` from the measured pose; False once the execution has ended (the
-    goal reached or the push invalid, both recorded in `log`)."""
+    push invalid, or the goal reached under `planner.stop_at_goal`; both recorded in `log`)."""
     u = plan.pushes[k]
     out = world.push(log.pose, u)
     log.results.append(dataclasses.replace(out, u=np.asarray(u, dtype=np.float64),
@@ -232,10 +237,21 @@ def _step(task: Task, plan: Plan, k: int, world: World, log: SequenceResult) -> 
     if reason:
         log.invalid_at, log.failure = log.n_pushes, reason
         return False
-    if task.in_goal(log.pose):
+    if log.reached_at is None and task.in_goal(log.pose):
         log.reached_at = log.n_pushes
-        return False
-    return True
+    return log.reached_at is None or not task.cfg.planner.stop_at_goal
+
+
+def _run_plan(task: Task, plan: Plan, world: World, log: SequenceResult) -> None:
+    """Open loop: an exact plan's pushes run (within `planner.open_loop_pushes`); an
+    approximate one is a plan failure, never executed."""
+    if not plan.solved:
+        log.failure = Failure.PLAN_FAILED
+        return
+    before = log.n_pushes
+    execute(task, plan, world, log, max_pushes=task.cfg.planner.open_loop_pushes)
+    if log.reached_at is None and log.invalid_at is None and log.n_pushes - before < plan.n_pushes:
+        log.failure = Failure.PUSH_BUDGET  # the plan goes on beyond the open-loop budget
 
 
 # --------------------------------------------------------------------------------------------
@@ -253,41 +269,44 @@ def evaluate_problem(
     task: Task, planner: Planner, world: World, start: np.ndarray, seed: int, closed_loop: bool = False,
     time_limit: float | None = None, mode: str | None = None,
 ) -> ProblemOutcome:
-    """Plan from `start`, execute, and in closed loop replan after every push; every call is
-    bounded in time.
+    """Plan from `start`, execute, and in closed loop replan by the task's
+    `planner.closed_loop_policy`; every call is bounded in time.
 
     The first plan follows the task's plan-failure protocol (`Planner.solve`). Open loop
     executes only an exact plan (an approximate one is a recorded 'plan_failed' with its
-    distance to the goal). Closed loop executes the plan in force one push at a time and
-    replans from the measured pose after each push that leaves the object valid and outside the
-    goal (within `replan_time`, at most the pushes left deep); an exact replan replaces the plan
-    in force, an approximate one only when the plan in force has no pushes left. Needing more
-    than `max_pushes` pushes is the irrecoverable 'push_budget'."""
+    distance to the goal). Closed loop is one executor with two policies: 'every_push' (the
+    paper's, ours) executes the plan in force one push at a time and replans from the measured
+    pose after each push that leaves the object valid and outside the goal (within
+    `replan_time`, at most the pushes left deep); an exact replan replaces the plan in force, an
+    approximate one only when the plan in force has no pushes left; needing more than
+    `max_pushes` pushes is the irrecoverable 'push_budget'. 'authors_once' (their script) runs
+    the first plan open loop, and only if it ended valid and short of the goal replans once from
+    the final pose (`replan_time`, the plan-failure protocol, `replan_obstacle_margin`) and
+    runs that plan open loop too."""
     p = task.cfg.planner
     log = SequenceResult(start=np.asarray(start, dtype=np.float64))
-    if task.in_goal(start):  # kept by the authors' protocol: done before any push
+    in_goal = bool(task.in_goal(start))
+    if in_goal:  # kept by the authors' protocol: done before any push
         log.reached_at = 0
-        plan = planner.empty_plan(start)
-        plans = [plan]
+        plans = [planner.empty_plan(start)]
     else:
-        horizon = p.horizon if not closed_loop else _capped(p.horizon, p.max_pushes)
+        every_push = closed_loop and p.closed_loop_policy == "every_push"
+        horizon = _capped(p.horizon, p.max_pushes) if every_push else p.horizon
         plan = planner.solve(start, seed, time_limit=time_limit, mode=mode, horizon=horizon)
         plans = [plan]
-        if not closed_loop:
-            if plan.solved:
-                execute(task, plan, world, log, max_pushes=p.open_loop_pushes)
-                if log.reached_at is None and log.invalid_at is None and log.n_pushes < plan.n_pushes:
-                    log.failure = Failure.PUSH_BUDGET  # the plan goes on beyond the open-loop budget
-            else:
-                log.failure = Failure.PLAN_FAILED
-        else:
+        if every_push:
             _closed_loop(task, planner, world, plan, plans, log, seed, mode)
+        else:
+            _run_plan(task, plan, world, log)
+            if closed_loop and plan.solved and log.reached_at is None and not log.failure:  # valid, short of the goal
+                _replan_once(task, planner, world, plans, log, seed, mode)
     if not log.failure and log.reached_at is None:
         log.failure = Failure.SHORT_OF_GOAL
     success = log.reached_at is not None
     first = plans[0]
     record = ProblemRecord(
         start_x=float(start[0]), start_y=float(start[1]), start_theta=float(start[2]),
+        start_in_goal=in_goal,
         success=bool(success),
         invalid=log.invalid_at is not None,
         failure=Failure.NONE if success else log.failure,
@@ -323,16 +342,36 @@ def rescore(task: Task, outcome: ProblemOutcome, world: World) -> ProblemRecord:
     if task.in_goal(plan.start):
         log.reached_at = 0
     else:
-        execute(task, plan, world, log, max_pushes=task.cfg.planner.open_loop_pushes)
+        _run_plan(task, plan, world, log)
     ok = log.reached_at is not None
-    failure = "" if ok else str(log.failure or (Failure.PUSH_BUDGET if log.n_pushes < plan.n_pushes
-                                                else Failure.SHORT_OF_GOAL))
+    failure = "" if ok else str(log.failure or Failure.SHORT_OF_GOAL)
     return dataclasses.replace(outcome.record, rescored_success=ok, rescored_failure=failure)
 
 
 def _capped(horizon: int | None, budget: int) -> int:
     """A closed loop's planning horizon: the task's, never beyond the pushes the budget leaves."""
     return budget if horizon is None else min(horizon, budget)
+
+
+def _replan_seed(seed: int, plans: list[Plan]) -> int:
+    """The SST seed of a problem's next replan (distinct per replan, fixed by the problem's seed)."""
+    return seed + 7919 * len(plans)
+
+
+def _replan_once(task: Task, planner: Planner, world: World, plans: list[Plan], log: SequenceResult, seed: int,
+                 mode: str | None) -> None:
+    """The authors' closed loop after its first plan ran valid and short of the goal: one plan
+    from the final pose under the plan-failure protocol (they re-solved until exact), with the
+    obstacles at `replan_obstacle_margin`, run open loop; fills `log`."""
+    p = task.cfg.planner
+    try:
+        new = planner.solve(log.pose, _replan_seed(seed, plans), time_limit=p.replan_time, mode=mode,
+                            obstacle_margin=p.replan_obstacle_margin)
+    except StartNotPlannableError:  # cannot happen for a pose execution accepted (`Task.refusal`)
+        log.failure = Failure.REPLAN_START_INVALID
+        return
+    plans.append(new)
+    _run_plan(task, new, world, log)
 
 
 def _closed_loop(task: Task, planner: Planner, world: World, plan: Plan, plans: list[Plan], log: SequenceResult,
@@ -344,7 +383,7 @@ def _closed_loop(task: Task, planner: Planner, world: World, plan: Plan, plans: 
         if k >= plan.n_pushes:  # the planner found no push that helps from here
             log.failure = Failure.PLAN_FAILED
             return
-        if not _step(task, plan, k, world, log):
+        if not _step(task, plan, k, world, log) or log.reached_at is not None:
             return  # the goal, or an irrecoverable invalid push
         k += 1
         left = p.max_pushes - log.n_pushes
@@ -352,9 +391,9 @@ def _closed_loop(task: Task, planner: Planner, world: World, plan: Plan, plans: 
             log.failure = Failure.PUSH_BUDGET
             return
         try:
-            new = planner.plan(log.pose, seed + 7919 * len(plans), time_limit=p.replan_time, mode=mode,
-                               horizon=_capped(p.horizon, left))
-        except StartNotPlannableError:  # the measured pose is valid but not plannable (e.g. within the margin)
+            new = planner.plan(log.pose, _replan_seed(seed, plans), time_limit=p.replan_time, mode=mode,
+                               horizon=_capped(p.horizon, left), obstacle_margin=p.replan_obstacle_margin)
+        except StartNotPlannableError:  # cannot happen for a pose execution accepted (`Task.refusal`)
             log.failure = Failure.REPLAN_START_INVALID
             return
         plans.append(new)
@@ -381,7 +420,7 @@ def plot_problem(task: Task, outcome: ProblemOutcome, path: str | Path, title: s
         ax.add_patch(Circle((o[0], o[1]), o[2], color="dimgray"))
         if task.cfg.obstacle_margin > 0:
             ax.add_patch(Circle((o[0], o[1]), o[2] + task.cfg.obstacle_margin, fill=False, ls=":", color="dimgray"))
-    g = task.cfg.goal
+    g = task.goal
     if isinstance(g, RegionGoal):
         ax.add_patch(Rectangle((g.centre[0] - g.size[0] / 2, g.centre[1] - g.size[1] / 2), g.size[0], g.size[1],
                                facecolor="#b8e6b8", edgecolor="green", alpha=0.7))
@@ -484,6 +523,9 @@ def plan_and_evaluate(
     physics: Physics | None = None,
     pool: tuple[np.ndarray, np.ndarray] | None = None,
     plan_seed: int | None = None,
+    data_size: int | None = None,
+    model_seed: int = 0,
+    repetition: int = 0,
 ) -> list[ProblemRecord]:
     """Plan and execute `problems` (a count of seeded problems, or start poses (N, 3)) and return
     one record per problem. Everything is checked before the first plan starts. `physics` is
@@ -491,7 +533,9 @@ def plan_and_evaluate(
     (`dataset_physics`). `pool` (pushes, recorded effects) is the dataset's pool: with
     `planner.controls` 'pool' SST plans with its pushes not in `train_u`, and with
     `planner.execution` 'lookup' the plans are scored on their recorded effects (the `world`
-    argument is then not used). `plan_seed` seeds SST (default `seed`, which draws the starts)."""
+    argument is then not used). `plan_seed` seeds SST (default `seed`, which draws the starts).
+    `data_size` (default: the training pushes given), `model_seed` and `repetition` go into
+    every record, so rows of other cells pair with them."""
     task = load_task(task) if isinstance(task, str) else task
     p = task.cfg.planner
     if sampler not in SAMPLERS:
@@ -519,6 +563,7 @@ def plan_and_evaluate(
     elif p.rescore == "simulate":
         other = make_world("sim", task, predictor, physics)
     sst_seed = seed if plan_seed is None else int(plan_seed)
+    size = data_size if data_size is not None else (len(train_u) if train_u is not None else 0)
     rows = range(len(starts))
     if progress:
         from tqdm import tqdm
@@ -531,7 +576,8 @@ def plan_and_evaluate(
             out.record = rescore(task, out, other)
         rec = dataclasses.replace(out.record, task=task.name, object=task.cfg.object, model=predictor.name,
                                   sampler=sampler, protocol=p.protocol, closed_loop=bool(closed_loop), seed=int(seed),
-                                  problem=i)
+                                  problem=i, repetition=int(repetition), data_size=int(size), model_seed=int(model_seed),
+                                  closed_loop_policy=p.closed_loop_policy if closed_loop else "")
         if figures_dir is not None:
             fig = plot_problem(task, out, Path(figures_dir) / f"{task.name}_{sampler}_{i:03d}.png",
                                title=f"{task.name} #{i} ({sampler})")

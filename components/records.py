@@ -66,12 +66,19 @@ class ProblemRecord(_Record):
     sampler: str = ""
     protocol: str = ""  # the planning protocol it ran under (`components.planning.protocol`)
     closed_loop: bool = False
-    seed: int = 0
+    seed: int = 0  # the seed its start was drawn with
     problem: int = 0
+    # with `problem`, task, protocol, model, sampler and closed-loop policy: the row's identity, on
+    # which the samplers (and models) pair, problem by problem
+    repetition: int = 0  # the planning repetition (0-based)
+    data_size: int = 0  # labelled pushes the model was trained on
+    model_seed: int = 0  # the learning seed of the model
+    closed_loop_policy: str = ""  # '' open loop; 'every_push' (ours) or 'authors_once' (theirs)
     # the outcome
     start_x: float = math.nan
     start_y: float = math.nan
     start_theta: float = math.nan
+    start_in_goal: bool = False  # the start already meets the success goal: a success with no push
     success: bool = False
     invalid: bool = False
     failure: Failure = Failure.NONE

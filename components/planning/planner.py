@@ -89,12 +89,14 @@ class Planner:
             rod=rod,
         )
 
-    def propagator(self, cache: ControlCache):
+    def propagator(self, cache: ControlCache, margins: tuple[float, tuple[str, ...]] | None = None):
         """propagate(pose, index) → the pose after cached push `index`, or None when the object
         passes an invalid pose on the way (the end pose is left to the validity checker) or the
         pusher rod's path comes within the margin of an obstacle; with `planner.validity`
-        'end_state', only the end pose counts."""
+        'end_state', only the end pose counts. `margins`: the obstacle margin and contained edges
+        of this problem (`Task.planning_margins`; default the task's)."""
         task, p = self.task, self.task.cfg.planner
+        margin, contained = margins if margins is not None else (task.cfg.obstacle_margin, task.contained)
         if p.validity == "end_state":  # only the end pose, which the validity checker judges
             def propagate_end(pose, index):
                 x, y, yaw = pose
@@ -103,9 +105,8 @@ class Planner:
                 return x + c * rx - s * ry, y + s * rx + c * ry, math.remainder(yaw + rt, 2 * math.pi)
 
             return propagate_end
-        valid_xy, _ = geo.pose_checks(task.size_xy, task.table_half, task.obstacles,
-                                      task.cfg.obstacle_margin, task.cfg.goal, task.contained)
-        reach = [(float(o[0]), float(o[1]), float(o[2] + task.cfg.obstacle_margin + p.pusher_radius))
+        valid_xy, _ = geo.pose_checks(task.size_xy, task.table_half, task.obstacles, margin, task.goal, contained)
+        reach = [(float(o[0]), float(o[1]), float(o[2] + margin + p.pusher_radius))
                  for o in task.obstacles]
         cos, sin, remainder, two_pi = math.cos, math.sin, math.remainder, 2 * math.pi
 
@@ -128,11 +129,14 @@ class Planner:
         return propagate
 
     def plan(self, start, seed: int, time_limit: float | None = None, mode: str | None = None,
-             horizon: int | None | Literal["task"] = "task") -> Plan:
-        """Plan from `start` (checked first) with the per-problem `seed`, at most `horizon`
-        pushes deep ('task': the task's `planner.horizon`; a closed loop passes what is left)."""
+             horizon: int | None | Literal["task"] = "task", obstacle_margin: float | None = None) -> Plan:
+        """Plan from `start` (checked first: any pose execution accepts) with the per-problem
+        `seed`, at most `horizon` pushes deep ('task': the task's `planner.horizon`; a closed loop
+        passes what is left), keeping `obstacle_margin` from obstacles (None: the task's), relaxed
+        where the start lies within it (`Task.planning_margins`)."""
         task, p = self.task, self.task.cfg.planner
         start = task.check_start(start)
+        margins = task.planning_margins(start, obstacle_margin)
         rng = np.random.default_rng(seed)
         cache = self._cache(rng)
         hx, hy = task.table_half
@@ -151,11 +155,11 @@ class Planner:
             ux, uy, ut = random(3).tolist()
             return -hx + wx * ux, -hy + wy * uy, -pi + (pi - -pi) * ut
 
-        valid_xy, goal_xy = geo.pose_checks(task.size_xy, task.table_half, task.obstacles,
-                                            task.cfg.obstacle_margin, task.cfg.goal, task.contained)
+        valid_xy, goal_xy = geo.pose_checks(task.size_xy, task.table_half, task.obstacles, margins[0], task.goal,
+                                            margins[1])
         if task.target_box is not None:  # plan to the target, not to the success goal
             goal_xy = geo.target_check(task.target_box, task.target_yaw(start))
-        propagate = self.propagator(cache)
+        propagate = self.propagator(cache, margins)
         pb = p.push_bounds
 
         def is_valid(pose):
@@ -188,7 +192,7 @@ class Planner:
                     planning_time=0.0, propagations=0, path_length=0.0, target_distance=math.nan, attempts=0)
 
     def solve(self, start, seed: int, time_limit: float | None = None, mode: str | None = None,
-              horizon: int | None | Literal["task"] = "task") -> Plan:
+              horizon: int | None | Literal["task"] = "task", obstacle_margin: float | None = None) -> Plan:
         """`plan` under the task's plan-failure protocol: 'bounded' returns the one attempt;
         'resolve' plans again (seeds derived from `seed`) until an exact plan or
         `resolve_attempts` attempts. The plan returned carries the attempts and their total time."""
@@ -197,7 +201,7 @@ class Planner:
         total, propagations = 0.0, 0
         for k in range(tries):
             plan = self.plan(start, seed if k == 0 else int(np.random.SeedSequence([seed, k]).generate_state(1)[0]),
-                             time_limit=time_limit, mode=mode, horizon=horizon)
+                             time_limit=time_limit, mode=mode, horizon=horizon, obstacle_margin=obstacle_margin)
             total += plan.planning_time
             propagations += plan.propagations
             if plan.solved:

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
 
 from components.config import CONFIG_ROOT, ConfigError, StrictModel, known_names, load_named
 from components.objects import known_objects, load_object
+from components.outcomes import Failure
 from components.planning import geometry as geo
 from components.planning.protocol import PAPER_HORIZON, ProtocolName, protocol_settings
 from components.push import DEFAULT_BOUNDS, PushBounds
@@ -160,6 +161,22 @@ class PlannerConfig(StrictModel):
     # set r; 'authors' the first seed's model on the first problem set every time, only SST's
     # seed varying (the authors' n_reps)
     repetition_seeds: Literal["independent", "authors"] = "independent"
+    # how a closed loop replans (`components.evaluation`): 'every_push' after every push that
+    # leaves the object valid outside the goal, within `replan_time`, at most `max_pushes` in all
+    # (the paper's text, ours); 'authors_once' runs the whole first plan, then replans once from
+    # the final pose of a plan that ended valid and short of the goal, under the plan-failure
+    # protocol, and runs that (the authors' `run_plans_closed_loop.py`, `max_retries=1`)
+    closed_loop_policy: Literal["every_push", "authors_once"] = "every_push"
+    # the obstacle margin of a closed-loop replan (None: the task's `obstacle_margin`); the
+    # authors replanned with the obstacles at their true radius (0.04 m), no margin
+    replan_obstacle_margin: NonNegative | None = None
+    # executing a plan stops once the goal is reached (ours, as a robot would); False runs the
+    # whole plan (the authors' scoring: success is the goal reached at some push before any
+    # invalid one, and the tracking errors average over all planned pushes)
+    stop_at_goal: bool = True
+    # the edge goal's overhang for success under this protocol (None: the task's goal.overhang,
+    # the paper's 0.03 m); the authors' `is_edge_success` used 0.025
+    goal_overhang: Positive | None = None
     # a diagnostic, not part of either protocol: each problem's first plan, if exact, is also run
     # open loop in this other world ('simulate': MuJoCo; 'lookup': the pool's recorded effects),
     # so the same plans are scored both ways, problem by problem (`rescored_success`)
@@ -172,6 +189,11 @@ class PlannerConfig(StrictModel):
     pusher_clearance: NonNegative = SimConfig.model_fields["clearance"].default
     # the pushes SST samples: those the model was trained on (a sweep fills in its data.push_bounds)
     push_bounds: PushBounds = DEFAULT_BOUNDS
+
+    # fields added after sweeps had recorded results: at their default, which is what ran before
+    # they existed, they leave a sweep cell's hash as it was (`orchestration.sweep.cells`)
+    ADDED_FIELDS: ClassVar[tuple[str, ...]] = ("closed_loop_policy", "replan_obstacle_margin", "stop_at_goal",
+                                               "goal_overhang")
 
     @model_validator(mode="before")
     @classmethod
@@ -234,6 +256,10 @@ class Task:
         if cfg.object not in known_objects():
             raise ConfigError(f"task {cfg.name!r}: unknown object {cfg.object!r}; known objects: {', '.join(known_objects())}")
         self.cfg = cfg
+        # the success goal under the planner's protocol (the authors' edge threshold is theirs)
+        over = cfg.planner.goal_overhang
+        self.goal: RegionGoal | EdgeGoal = (cfg.goal.model_copy(update={"overhang": over})
+                                            if isinstance(cfg.goal, EdgeGoal) and over is not None else cfg.goal)
         self.object = load_object(cfg.object)
         self.size_xy = tuple(float(v) for v in self.object.size_xy)
         self.table_half = (cfg.table.size[0] / 2, cfg.table.size[1] / 2)
@@ -258,7 +284,7 @@ class Task:
         return np.asarray((geo.obstacle_clearance(poses, self.size_xy, self.obstacles) < 0).any(axis=-1))
 
     def goal_distance(self, poses: np.ndarray) -> np.ndarray:
-        g = self.cfg.goal
+        g = self.goal
         if isinstance(g, RegionGoal):
             return geo.region_distance(poses, g.centre, g.size)
         return geo.edge_distance(poses, self.size_xy, self.table_half, g.edges, g.overhang)
@@ -268,7 +294,7 @@ class Task:
 
     def sample_goal(self, rng: np.random.Generator) -> np.ndarray | None:
         """A pose in the goal (possibly invalid: the planner only steers toward it)."""
-        g = self.cfg.goal
+        g = self.goal
         if isinstance(g, RegionGoal):
             return np.array(
                 [
@@ -311,7 +337,7 @@ class Task:
         drawn = [self.sample_goal(rng) for _ in range(2000)]
         samples = np.array([s for s in drawn if s is not None]).reshape(-1, 3)
         if not len(samples) or not (self.valid(samples) & self.in_goal(samples)).any():
-            g = self.cfg.goal
+            g = self.goal
             what = (
                 f"a {g.size[0]} m × {g.size[1]} m region at {tuple(g.centre)}"
                 if isinstance(g, RegionGoal)
@@ -343,28 +369,52 @@ class Task:
             raise ConfigError(f"task {self.name!r}: the planning target {self.cfg.target.model_dump()} is not inside "
                               f"the goal (e.g. pose {tuple(p.round(4).tolist())} is in the target but misses the goal)")
 
+    def refusal(self, pose) -> Failure:
+        """Why execution refuses a measured pose (`Failure.NONE` when it accepts it): the centre
+        off the table ('fell_off') or the footprint overlapping an obstacle ('hit_obstacle').
+        The one validity rule for a pose: the executor judges every measured pose by it and the
+        planner plans from any pose it accepts (`check_start`), so a pose a closed loop reached
+        validly is always a replanning start. A footprint hanging over an edge with its centre on
+        the table is supported (the simulator agrees), and a clearance below the planner's margin
+        is no contact; both stay planning preferences for the poses a plan passes through."""
+        p = np.asarray(pose, dtype=np.float64).reshape(-1)
+        if not np.isfinite(p).all() or not geo.centre_on_table(p, self.table_half):
+            return Failure.FELL_OFF
+        if self.collides(p):
+            return Failure.HIT_OBSTACLE
+        return Failure.NONE
+
     def check_start(self, pose) -> np.ndarray:
-        """The start as a float array (3,), or a StartNotPlannableError (a ConfigError) naming why it cannot be planned from."""
+        """The start as a float array (3,), or a StartNotPlannableError (a ConfigError) naming why
+        it cannot be planned from: exactly the poses execution refuses (`refusal`)."""
         p = np.asarray(pose, dtype=np.float64).reshape(-1)
         if p.shape != (3,) or not np.isfinite(p).all():
             raise StartNotPlannableError(f"task {self.name!r}: a start must be three finite numbers (x, y, θ), got {pose!r}")
-        if not geo.centre_on_table(p, self.table_half):
+        why = self.refusal(p)
+        if why == Failure.FELL_OFF:
             raise StartNotPlannableError(
                 f"task {self.name!r}: start {tuple(p.round(4).tolist())} is off the table (half extents {self.table_half})")
-        if not geo.valid(p, self.size_xy, self.table_half, np.zeros((0, 3)), 0.0, self.contained):
-            raise StartNotPlannableError(
-                f"task {self.name!r}: start {tuple(p.round(4).tolist())}: the {self.cfg.object} hangs over a table edge "
-                f"(allowed only over {self.cfg.allow_overhang or 'none'})"
-            )
-        if len(self.obstacles):
+        if why == Failure.HIT_OBSTACLE:
             clear = geo.obstacle_clearance(p, self.size_xy, self.obstacles)
-            if (clear <= self.cfg.obstacle_margin).any():
-                i = int(np.argmin(clear))
-                raise StartNotPlannableError(
-                    f"task {self.name!r}: start {tuple(p.round(4).tolist())} overlaps obstacle {i} at "
-                    f"{tuple(self.obstacles[i, :2].tolist())} (clearance {clear[i]:.3f} m, margin {self.cfg.obstacle_margin} m)"
-                )
+            i = int(np.argmin(clear))
+            raise StartNotPlannableError(
+                f"task {self.name!r}: start {tuple(p.round(4).tolist())} overlaps obstacle {i} at "
+                f"{tuple(self.obstacles[i, :2].tolist())} (clearance {clear[i]:.3f} m)")
         return p
+
+    def planning_margins(self, start, obstacle_margin: float | None = None) -> tuple[float, tuple[str, ...]]:
+        """The obstacle margin and the edges the footprint must stay inside for the poses a plan
+        from `start` passes through: the task's (`obstacle_margin`, or the one given), relaxed
+        where the start itself lies within them — a start nearer an obstacle than the margin
+        plans with none (the execution's rule: no contact), a start hanging over an edge may keep
+        hanging over it — so every start execution accepts is a valid state for SST."""
+        p = np.asarray(start, dtype=np.float64).reshape(3)
+        margin = self.cfg.obstacle_margin if obstacle_margin is None else float(obstacle_margin)
+        if len(self.obstacles) and (geo.obstacle_clearance(p, self.size_xy, self.obstacles) <= margin).any():
+            margin = 0.0
+        inside = tuple(e for e in self.contained
+                       if geo.valid(p, self.size_xy, self.table_half, np.zeros((0, 3)), 0.0, (e,)))
+        return margin, inside
 
     def problems(self, n: int, seed: int) -> np.ndarray:
         """n seeded start poses (n, 3): uniform over `starts` and valid; one already in the goal

@@ -129,14 +129,14 @@ class _ReplanningPlanner:
     def __init__(self, task, error):
         self.task, self.error, self.replans = task, error, 0
 
-    def solve(self, start, seed, time_limit=None, mode=None, horizon="task"):
+    def solve(self, start, seed, time_limit=None, mode=None, horizon="task", obstacle_margin=None):
         step = np.array([0.02, 0.0, 0.0])
         states = np.array([start + i * step for i in range(3)])
         return Plan(start=start, states=states, pushes=np.tile([2.0, 0.0, 0.02], (2, 1)), effects=np.tile(step, (2, 1)),
                     solved=True, status="exact", goal_distance=0.1, planning_time=0.0, propagations=2,
                     path_length=0.04)
 
-    def plan(self, start, seed, time_limit=None, mode=None, horizon="task"):
+    def plan(self, start, seed, time_limit=None, mode=None, horizon="task", obstacle_margin=None):
         self.replans += 1
         raise self.error
 
@@ -244,13 +244,13 @@ class _LongPlanner(_ReplanningPlanner):
         super().__init__(task, AssertionError("unused"))
         self.k = k
 
-    def plan(self, start, seed, time_limit=None, mode=None, horizon="task"):
+    def plan(self, start, seed, time_limit=None, mode=None, horizon="task", obstacle_margin=None):
         self.replans += 1
         return Plan(start=start, states=np.asarray(start)[None], pushes=np.zeros((0, 3)), effects=np.zeros((0, 3)),
                     solved=False, status="none", goal_distance=0.1, planning_time=0.0, propagations=0,
                     path_length=0.0)
 
-    def solve(self, start, seed, time_limit=None, mode=None, horizon="task"):
+    def solve(self, start, seed, time_limit=None, mode=None, horizon="task", obstacle_margin=None):
         step = np.array([0.02, 0.0, 0.0])
         return Plan(start=start, states=np.array([start + i * step for i in range(self.k + 1)]),
                     pushes=np.tile([2.0, 0.0, 0.02], (self.k, 1)), effects=np.tile(step, (self.k, 1)), solved=True,
