@@ -41,6 +41,20 @@ PROBLEM_FLOOR_SECONDS = PUSH_SECONDS
 # One problem's result held in memory until the results table is written: its ProblemRecord, its
 # dict and its row in the table (tracemalloc over 20 000 records and their DataFrame: 2.7 kB).
 PROBLEM_BYTES = 2700.0
+# One Adam step of the fused fit (the paper's network, mini-batch 20): 0.44 ms on one core
+# (`bench train`: 2.22 s for 1,000 epochs of 5 steps; 0.5-0.7 ms measured again under load),
+# taken at a quarter of that for a faster core or a GPU, where the step is launch-bound.
+TRAIN_STEP_SECONDS = 1e-4
+# One planner call, set-up to result, even one that stops at once: 4.3 ms at the least (20 calls of
+# `Planner.plan(time_limit=0.001)` on push_to_region, uniform, physics model), rounded down.
+PLAN_CALL_SECONDS = 1e-3
+# A start pose or a push as the benches hold them: 3 float64.
+POSE_BYTES = 24.0
+# One simulated push's result, held until a bench compares them (tracemalloc over 20: 3.6 kB).
+PUSH_RESULT_BYTES = 3500.0
+# A rate no one device exceeds at the precisions used here (float32/float64 dense matmul: an
+# H100's is ~6.7e13 FLOP/s in float32), so FLOPs ÷ this is a floor on any device's time.
+FLOPS_CEILING = 1e15
 
 
 class TooLargeError(UserError):
@@ -92,9 +106,18 @@ def available_memory() -> float:
     return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
 
 
-def check(estimate: Estimate, *, out: str | Path | None = None, allow_long: bool = False) -> None:
+def combine(what: str, *parts: Estimate) -> Estimate:
+    """One request made of several parts done one after another (a bench's measurements): their
+    times, disk and memory added (memory too: a bench holds each part's inputs to the end)."""
+    return Estimate(what, seconds=sum(p.seconds for p in parts), disk_bytes=sum(p.disk_bytes for p in parts),
+                    memory_bytes=sum(p.memory_bytes for p in parts),
+                    basis="; ".join(p.basis for p in parts if p.basis and p.seconds))
+
+
+def check(estimate: Estimate, *, out: str | Path | None = None, allow_long: bool | None = False) -> None:
     """Refuse `estimate` (TooLargeError, one line with the whole estimate) when it needs more disk
-    than is free at `out`, more memory than is available, or more than a week without `allow_long`."""
+    than is free at `out`, more memory than is available, or more than a week without `allow_long`
+    (None: the command has no --allow-long to offer)."""
     e = estimate
     over: list[str] = []
     figures = [f"at least {duration(e.seconds)} ({e.basis})"] if e.seconds else []
@@ -112,15 +135,20 @@ def check(estimate: Estimate, *, out: str | Path | None = None, allow_long: bool
     if long and not allow_long:
         over.append(f"more than {duration(LONG_RUN_SECONDS)}")
     if over:
-        hint = "; ask for fewer" + (", or pass --allow-long to run it anyway" if long and len(over) == 1 and not
-                                    allow_long else "")
+        hint = "; ask for fewer" + (", or pass --allow-long to run it anyway" if long and len(over) == 1 and
+                                    allow_long is False else "")
         raise TooLargeError(f"{e.what} is refused: it needs {' and '.join(over)}: estimated {', '.join(figures)}{hint}")
+
+
+def push_seconds(timestep: float = PUSH_TIMESTEP) -> float:
+    """The least one simulated push takes on one core at `timestep` (the steps scale as 1/timestep)."""
+    return PUSH_SECONDS * PUSH_TIMESTEP / timestep
 
 
 def collect_estimate(what: str, n_new: int, workers: int, timestep: float = PUSH_TIMESTEP) -> Estimate:
     """Collecting `n_new` pushes on `workers` simulators at `timestep` (time, disk; memory is the
     collector's own business: it streams shards)."""
-    per_push = PUSH_SECONDS * PUSH_TIMESTEP / timestep
+    per_push = push_seconds(timestep)
     workers = max(1, workers)
     return Estimate(what, seconds=n_new * per_push / workers, disk_bytes=n_new * PUSH_ROW_BYTES * COLLECT_DISK_COPIES,
                     basis=f"{per_push:.2g} s per push on {workers} worker{'s' if workers > 1 else ''}")
@@ -131,3 +159,54 @@ def plan_estimate(what: str, problems: int, time_limit: float, mode: str) -> Est
     per = time_limit if mode == "anytime" else PROBLEM_FLOOR_SECONDS
     basis = f"{per:g} s per problem" + (" planning to the limit" if mode == "anytime" else " at the least")
     return Estimate(what, seconds=problems * per, memory_bytes=problems * PROBLEM_BYTES, basis=basis)
+
+
+def simulate_estimate(what: str, pushes: int, passes: float, timestep: float = PUSH_TIMESTEP,
+                      kept: int = 0) -> Estimate:
+    """Simulating `pushes` pushes `passes` times over on one core, holding the results of `kept`
+    of the passes (and the pushes and their start poses) in memory."""
+    per_push = push_seconds(timestep)
+    return Estimate(what, seconds=pushes * passes * per_push,
+                    memory_bytes=pushes * (2 * POSE_BYTES + kept * PUSH_RESULT_BYTES),
+                    basis=f"{passes:g} passes at {per_push:.2g} s per push")
+
+
+def training_steps(n: float, epochs: float, batch_size: int) -> float:
+    """Adam steps of one fit: `epochs` passes over `n` pushes in mini-batches of `batch_size`."""
+    return epochs * -(-n // batch_size)
+
+
+def train_estimate(what: str, fits: float, n: float, epochs: float, batch_size: int) -> Estimate:
+    """`fits` fits of `epochs` epochs on `n` pushes each, one after another."""
+    steps = fits * training_steps(n, epochs, batch_size)
+    return Estimate(what, seconds=steps * TRAIN_STEP_SECONDS, memory_bytes=n * POSE_BYTES * 2,
+                    basis=f"{steps:.3g} Adam steps at {TRAIN_STEP_SECONDS * 1e3:g} ms")
+
+
+def learning_estimate(what: str, runs: int, initial: int, rounds: int, batch: int, epochs: int,
+                      train_batch: int, workers: int = 1) -> Estimate:
+    """`runs` active-learning runs on `workers` learners: a fit after the initial batch and after
+    each of `rounds` rounds of `batch` labels, each of `epochs` epochs over what is labelled then.
+    A lower bound: the sum over rounds is taken without the mini-batches' rounding up, and the
+    acquisition's own time is left out."""
+    # Σ_{r=0..R} (initial + r·batch) / train_batch, in closed form: rounds may be absurd
+    pushes = (rounds + 1) * initial + batch * rounds * (rounds + 1) / 2
+    steps = runs * epochs * pushes / train_batch
+    workers = max(1, workers)
+    return Estimate(what, seconds=steps * TRAIN_STEP_SECONDS / workers,
+                    basis=f"{steps:.3g} Adam steps at {TRAIN_STEP_SECONDS * 1e3:g} ms on {workers} "
+                          f"learner{'s' if workers > 1 else ''}")
+
+
+def planner_calls_estimate(what: str, calls: int, seconds_each: float = 0.0) -> Estimate:
+    """`calls` planner calls one after another, each at least PLAN_CALL_SECONDS or `seconds_each`
+    (an anytime search plans for its whole limit)."""
+    per = max(PLAN_CALL_SECONDS, seconds_each)
+    return Estimate(what, seconds=calls * per, memory_bytes=calls * POSE_BYTES,
+                    basis=f"{calls:,} planner calls at {per:g} s")
+
+
+def compute_estimate(what: str, flops: float, memory_bytes: float) -> Estimate:
+    """A computation of `flops` floating-point operations holding `memory_bytes` at its peak."""
+    return Estimate(what, seconds=flops / FLOPS_CEILING, memory_bytes=memory_bytes,
+                    basis=f"{flops:.3g} FLOP at {FLOPS_CEILING:.0e} FLOP/s, above any one device")

@@ -82,10 +82,15 @@ def _writable(p: Path) -> bool:
 
 def check_output(path: str | Path, what: str, folder: bool = True, writable: bool = True) -> Path:
     """Refuse, before any work, an output that could not be written, naming it (`what` is how
-    the user gave it, e.g. '--out'): a file where a folder is wanted or the reverse, a file among
-    its parents, or (with `writable`) a place the user may not write to. Creates nothing."""
+    the user gave it, e.g. '--out'): an empty path, a file where a folder is wanted or the reverse
+    (a path as typed that ends in `/` names a folder), a file among its parents, or (with
+    `writable`) a place the user may not write to. Creates nothing."""
+    if not str(path).strip():
+        raise PathError(f"{what or 'the output'} is empty: give a path")
     p = Path(path)
     name = f"{what} {p}" if what else str(p)
+    if not folder and str(path).endswith(("/", os.sep)):
+        raise PathError(f"{name}/ ends in /, so it names a folder, but this output is one file: give the file's path")
     if p.exists():
         if folder and not p.is_dir():
             raise PathError(f"{name} is a file, not a folder")

@@ -9,8 +9,9 @@ import pkgutil
 import sys
 
 import orchestration.cli.commands as _commands
+from components.config import clip
 from components.errors import UserError
-from orchestration.cli.options import OneLineParser, parse_args
+from orchestration.cli.options import MAX_ERROR_CHARS, OneLineParser, parse_args
 
 
 def command_modules() -> list[str]:
@@ -37,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except UserError as e:  # one line, whatever a library put in the message
-        line = " ".join(part.strip() for part in str(e).splitlines() if part.strip())
+        line = clip(" ".join(part.strip() for part in str(e).splitlines() if part.strip()), MAX_ERROR_CHARS)
         print(f"activepusher {args.command}: error: {line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

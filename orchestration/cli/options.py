@@ -11,15 +11,19 @@ check here runs while the arguments are parsed, so a bad value is refused before
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, NoReturn
 
 from pydantic import BaseModel
 
-from components.config import ConfigError, check_value
+from components import paths
+from components.config import SEED_MAX, ConfigError, brief, check_value, clip
+from components.paths import PathError
 
-SEED_MAX = 2**32 - 1  # numpy, torch and OMPL all take a seed this large; a negative one none of them
+MAX_ERROR_CHARS = 2000  # an error line a person reads: whatever a library put in a message is cut there
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -30,6 +34,7 @@ class OneLineParser(argparse.ArgumentParser):
         flag, sep, rest = message.partition(": ")
         if sep and flag.startswith("argument ") and rest.startswith(flag.removeprefix("argument ").split("/")[0]):
             message = rest  # the parse function already named the flag
+        message = clip(" ".join(message.split()), MAX_ERROR_CHARS)  # argparse quotes the argument whole
         self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
 
@@ -56,14 +61,26 @@ def config_value(model_cls: type[BaseModel], field: str, flag: str) -> Callable[
     return parse
 
 
+def _whole(text: str) -> int | None:
+    """A whole number as typed, `1000000` or `1e6`; None where the text is not one."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return int(value) if math.isfinite(value) and value.is_integer() else None
+
+
 def _integer(flag: str, low: int, high: int | None, what: str) -> Callable[[str], int]:
     def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r}: expected a whole number ({what})") from None
+        value = _whole(text)
+        if value is None:
+            raise argparse.ArgumentTypeError(f"{flag} {brief(text)}: expected a whole number ({what})")
         if value < low or (high is not None and value > high):
-            raise argparse.ArgumentTypeError(f"{flag} {value}: must be {what}")
+            raise argparse.ArgumentTypeError(f"{flag} {clip(text)}: must be {what}")
         return value
 
     return parse
@@ -82,6 +99,57 @@ def count(flag: str, low: int = 1) -> Callable[[str], int]:
 def port(flag: str = "--port") -> Callable[[str], int]:
     """A TCP port to listen on: 1..65535."""
     return _integer(flag, 1, 65535, "a TCP port in [1, 65535]")
+
+
+def number(flag: str, low: float | None = None, high: float | None = None) -> Callable[[str], float]:
+    """A plain real-valued flag no config field owns: a finite number in [low, high] (NaN and
+    infinity are never a sensible setting, and NaN passes every comparison)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} {brief(text)}: expected a number") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{flag} {clip(text)}: must be a finite number")
+        if (low is not None and value < low) or (high is not None and value > high):
+            bounds = f"in [{low:g}, {high:g}]" if low is not None and high is not None else \
+                f"at least {low:g}" if low is not None else f"at most {high:g}"
+            raise argparse.ArgumentTypeError(f"{flag} {clip(text)}: must be {bounds}")
+        return value
+
+    return parse
+
+
+def zero_or(parse: Callable[[str], Any]) -> Callable[[str], Any]:
+    """A flag where 0 turns something off and any other value is checked by `parse`."""
+
+    def parse_or_zero(text: str) -> Any:
+        return 0 if _number(text) == 0 else parse(text)
+
+    parse_or_zero.__name__ = getattr(parse, "__name__", "value")
+    return parse_or_zero
+
+
+def _path_check(check: Callable[[str], Path]) -> Callable[[str], Path]:
+    def parse(text: str) -> Path:
+        try:
+            return check(text)
+        except PathError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+    return parse
+
+
+def output(flag: str, folder: bool = False) -> Callable[[str], Path]:
+    """An output path, refused while the arguments are parsed (`paths.check_output`, the one output
+    check) when it cannot be written as asked: a file (`folder` False) or a folder."""
+    return _path_check(lambda text: paths.check_output(text, flag, folder=folder))
+
+
+def input_file(flag: str) -> Callable[[str], Path]:
+    """An input file that must exist (not a folder), checked while the arguments are parsed."""
+    return _path_check(lambda text: paths.require_file(text, flag))
 
 
 def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace | int:
