@@ -278,10 +278,11 @@ class Task:
         return geo.valid(poses, self.size_xy, self.table_half, self.obstacles, self.cfg.obstacle_margin, self.contained)
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
-        """Whether the footprint touches an obstacle (no margin): what execution counts as a hit."""
+        """Whether the footprint touches an obstacle (no margin): what execution counts as a hit,
+        and the planner's validity with a margin of 0 (`pose_checks`: a clearance ≤ the margin)."""
         if not len(self.obstacles):
             return np.zeros(np.asarray(poses).shape[:-1], dtype=bool)
-        return np.asarray((geo.obstacle_clearance(poses, self.size_xy, self.obstacles) < 0).any(axis=-1))
+        return np.asarray((geo.obstacle_clearance(poses, self.size_xy, self.obstacles) <= 0).any(axis=-1))
 
     def goal_distance(self, poses: np.ndarray) -> np.ndarray:
         g = self.goal

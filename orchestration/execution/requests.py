@@ -156,6 +156,10 @@ class PlanRequest:
     plan_seed: int | None = None  # seeds SST (default: problem_seed)
     # the dataset's pool (pushes, recorded effects) for `planner.controls: pool` / `execution: lookup`
     pool: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    # who the records are of, so rows of other cells pair with them (`ProblemRecord`)
+    data_size: int = 0
+    model_seed: int = 0
+    repetition: int = 0
 
 
 @dataclass(frozen=True)

@@ -15,10 +15,12 @@ params and saved in the cell's result.json and next to its checkpoints).
   plan/TASK/SAMPLER/MODEL-STRATEGY/nN[/closed]/authors/repR  the same under the authors' protocol
 
 Planning repetition r uses the learning run of seed `seeds[r % len(seeds)]` at N labelled
-pushes, problem seed r and SST seed r (`repetition_seeds: independent`); under
-`repetition_seeds: authors` every repetition uses the first seed's model and problem set 0,
-only SST's seed r varying. Uniform and active sampling, the two models and the two protocols
-are compared on the same problems.
+pushes, problem seed r and SST seed r (`planner.repetition_seeds: independent`, ours; set it
+under the authors' protocol to plan with every seed's model); under `repetition_seeds:
+authors` every repetition uses the first seed's model and problem set 0, only SST's seed r
+varying. Uniform and active sampling, the two models and the two protocols are compared on the
+same problems. `learning.methods`, `planning.combinations` and the closed_loop_* options leave
+cells out of the grid; the cells they keep have the keys and hashes they have without them.
 """
 
 from __future__ import annotations
@@ -34,8 +36,9 @@ from components.learning import LearningConfig
 from components.method import Method
 from components.models import ModelConfig
 from components.objects import ObjectConfig, check_stored_object, load_object
+from components.planning.protocol import protocol_settings
 from components.planning.sampling import Sampler
-from components.planning.tasks import TaskConfig
+from components.planning.tasks import PlannerConfig, TaskConfig
 from components.push import PushBounds
 from components.simulation.config import SimConfig
 from orchestration.execution.remote_labeller import RemoteLabelsConfig
@@ -125,7 +128,7 @@ class Cell:
 
     @property
     def config_hash(self) -> str:
-        return config_hash(self.config)
+        return config_hash(_hashed(self.config))
 
     @property
     def spec(self) -> StrictModel:
@@ -136,6 +139,24 @@ class Cell:
     def slug(self) -> str:
         """The key as a folder name."""
         return self.key.replace("/", "__")
+
+
+def _hashed(config: dict[str, Any]) -> dict[str, Any]:
+    """A cell's config as its hash sees it: every value, but the planner fields added after
+    sweeps had recorded results (`PlannerConfig.ADDED_FIELDS`) where they hold their default and
+    the protocol's preset keeps it — what those results ran with — so adding a field reruns only
+    the cells whose behaviour it changes."""
+    planner = config.get("task_config", {}).get("planner")
+    if not isinstance(planner, dict):
+        return config
+    preset = protocol_settings(planner.get("protocol", "simulation"))
+    fields = PlannerConfig.model_fields
+
+    def unchanged(k: str, v: Any) -> bool:
+        return k in PlannerConfig.ADDED_FIELDS and v == fields[k].default and preset.get(k, v) == v
+
+    kept = {k: v for k, v in planner.items() if not unchanged(k, v)}
+    return {**config, "task_config": {**config["task_config"], "planner": kept}}
 
 
 def learn_key(obj: str, model: str, strategy: str, seed: int) -> str:
@@ -161,7 +182,7 @@ def expand(cfg: SweepConfig) -> list[Cell]:
             cells.append(Cell(f"baseline/{obj}", CellKind.BASELINE, _json(BaselineSpec(**common, physics=lg.model)),
                               (f"data/{obj}",)))
         for model in lg.models:
-            for strategy in lg.strategies:
+            for strategy in (s for s in lg.strategies if lg.learns(model, s)):
                 for seed in lg.seeds:
                     learn_spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
                                            learning=learning, simulation=sim if lg.labels == "simulator" else None,
@@ -170,9 +191,10 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                                       (f"data/{obj}",)))
     pg = cfg.planning
     if pg.enabled:
-        runs = [(n, pg.closed_loop, "") for n in pg.data_sizes]
-        runs += [(n, True, "/closed") for n in pg.closed_loop_data_sizes]
-        for protocol in pg.protocols:
+        # (data size, closed loop, key tag, one of closed_loop_data_sizes' cells)
+        runs = [(n, pg.closed_loop, "", False) for n in pg.data_sizes]
+        runs += [(n, True, "/closed", True) for n in pg.closed_loop_data_sizes]
+        for protocol in pg.all_protocols:
             ptag = "" if protocol == "simulation" else f"/{protocol}"
             tasks = {t: task_config(cfg, t, protocol) for t in pg.tasks}
             for task in pg.tasks:
@@ -181,7 +203,10 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                 for sampler in pg.samplers:
                     for m in pg.models:
                         method = Method.parse(m)
-                        for n, closed, tag in runs:
+                        for n, closed, tag, extra in runs:
+                            if protocol not in (pg.closed_protocols if extra else pg.protocols) \
+                                    or not pg.plans(m, sampler, extra):
+                                continue
                             for rep in range(pg.repetitions):
                                 seed = lg.seeds[0 if authors else rep % len(lg.seeds)]
                                 dep = learn_key(obj, method.model, method.strategy, seed)

@@ -94,6 +94,9 @@ class LearningGrid(StrictModel):
     batch: PosInt = _LC["batch_size"].default
     labels: Literal["pool", "simulator", "remote"] = "pool"
     remote: RemoteLabelsConfig = Field(default_factory=RemoteLabelsConfig)  # the robot server, with labels: remote
+    # only these MODEL-STRATEGY runs of models × strategies (None: all), e.g. the ones a planning
+    # sweep plans with: [mlp-random, residual-bait]
+    methods: list[str] | None = None
     physics_baseline: bool = True  # one cell per object scoring the analytical model on the test set
     training: TrainingConfig = Field(default_factory=TrainingConfig)
     model: ModelConfig = Field(default_factory=ModelConfig)
@@ -125,6 +128,23 @@ class LearningGrid(StrictModel):
             raise ValueError("learning.seeds is empty: give at least one seed (the paper uses 0-4)")
         return _unique(v, "learning.seeds")
 
+    @model_validator(mode="after")
+    def _methods_in_grid(self) -> LearningGrid:
+        if self.methods is not None:
+            if not self.methods:
+                raise ValueError("learning.methods is empty: name at least one MODEL-STRATEGY (or leave it out)")
+            _unique(self.methods, "learning.methods")
+            for m in self.methods:
+                method = Method.parse(m)
+                if method.model not in self.models or method.strategy not in self.strategies:
+                    raise ValueError(f"learning.methods: {m!r} is not in learning.models {self.models} × "
+                                     f"learning.strategies {self.strategies}")
+        return self
+
+    def learns(self, model: str, strategy: str) -> bool:
+        """Whether the grid runs this model with this strategy."""
+        return self.methods is None or str(Method(model, strategy)) in self.methods
+
     def sizes(self) -> list[int]:
         """Numbers of labelled pushes after the initial batch and after each round."""
         return [self.initial + r * self.batch for r in range(self.rounds + 1)]
@@ -149,14 +169,66 @@ class PlanningGrid(StrictModel):
     # (ours, the default), 'authors' (as the authors' scripts ran it) or 'both', paired on the
     # same problems and models; a protocol's preset sits under the fields set in `planner`
     protocol: Literal["simulation", "authors", "both"] = "simulation"
+    # only these MODEL-STRATEGY/SAMPLER pairs of models × samplers (None: every model with every
+    # sampler), e.g. the paper's three curves: [residual-bait/uniform, residual-bait/active,
+    # mlp-random/uniform]; uniform and active pair on the same problems wherever both are listed
+    combinations: list[str] | None = None
+    # the protocol(s) and pairs of the closed-loop cells that closed_loop_data_sizes adds (None:
+    # planning.protocol and planning.combinations), e.g. closed loop under both protocols beside
+    # an open-loop grid under the authors' only
+    closed_loop_protocol: Literal["simulation", "authors", "both"] | None = None
+    closed_loop_combinations: list[str] | None = None
     # the planner settings of every task: the fields set here (YAML or --set) override each task's
-    # `planner:`; the rest stay the task's (`task_config` resolves them per task)
+    # `planner:`; the rest stay the task's (`task_config` resolves them per task). Which learned
+    # model each repetition plans with is `planner.repetition_seeds`: 'independent' (ours, and
+    # e.g. `--set planning.planner.repetition_seeds=independent` under the authors' protocol)
+    # plans repetition r with learning seed r's model on problem set r, so a claim covers every
+    # seed's model; 'authors' plans every repetition with the first seed's model on problem set 0,
+    # only SST's seed varying (the authors' repetitions)
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
 
     @property
     def protocols(self) -> list[str]:
-        """The protocols the planning cells run under, in order."""
-        return list(PROTOCOLS) if self.protocol == "both" else [self.protocol]
+        """The protocols the open-loop cells run under, in order."""
+        return _protocols(self.protocol)
+
+    @property
+    def closed_protocols(self) -> list[str]:
+        """The protocols the cells of closed_loop_data_sizes run under, in order."""
+        return _protocols(self.closed_loop_protocol or self.protocol)
+
+    @property
+    def all_protocols(self) -> list[str]:
+        """Every protocol some planning cell runs under, in order."""
+        used = set(self.protocols) | (set(self.closed_protocols) if self.closed_loop_data_sizes else set())
+        return [p for p in PROTOCOLS if p in used]
+
+    def plans(self, model: str, sampler: str, closed_extra: bool = False) -> bool:
+        """Whether the grid plans with this MODEL-STRATEGY and sampler (in the cells that
+        closed_loop_data_sizes adds, with `closed_extra`)."""
+        chosen = self.closed_loop_combinations if closed_extra and self.closed_loop_combinations is not None \
+            else self.combinations
+        return chosen is None or f"{model}/{sampler}" in chosen
+
+    @model_validator(mode="after")
+    def _combinations_in_grid(self) -> PlanningGrid:
+        for name in ("combinations", "closed_loop_combinations"):
+            chosen = getattr(self, name)
+            if chosen is None:
+                continue
+            if not chosen:
+                raise ValueError(f"planning.{name} is empty: name at least one MODEL-STRATEGY/SAMPLER (or leave it out)")
+            _unique(chosen, f"planning.{name}")
+            for c in chosen:
+                model, _, sampler = c.partition("/")
+                if model not in self.models or sampler not in self.samplers:
+                    raise ValueError(f"planning.{name}: {c!r} is not a MODEL-STRATEGY/SAMPLER of planning.models "
+                                     f"{self.models} × planning.samplers {self.samplers}")
+        if (self.closed_loop_protocol is not None or self.closed_loop_combinations is not None) \
+                and not self.closed_loop_data_sizes:
+            raise ValueError("planning.closed_loop_protocol and closed_loop_combinations choose the cells of "
+                             "planning.closed_loop_data_sizes, which is empty")
+        return self
 
     @model_validator(mode="after")
     def _protocol_here(self) -> PlanningGrid:
@@ -235,6 +307,10 @@ class SweepConfig(StrictModel):
         return self
 
 
+def _protocols(choice: str) -> list[str]:
+    return list(PROTOCOLS) if choice == "both" else [choice]
+
+
 # ---- cross checks against the rest of the project -------------------------------------------
 
 def task_object(task: str) -> str:
@@ -266,16 +342,18 @@ def check_sweep(cfg: SweepConfig) -> None:
                 problems.append(f"planning.tasks: task {t!r} pushes {o!r}, which is not in objects {cfg.objects}")
         for m in cfg.planning.models:
             method = Method.parse(m)
-            if method.model not in cfg.learning.models or method.strategy not in cfg.learning.strategies:
+            if method.model not in cfg.learning.models or method.strategy not in cfg.learning.strategies \
+                    or not cfg.learning.learns(method.model, method.strategy):
                 problems.append(f"planning.models: {m!r} is not learned by this sweep "
-                                f"(learning.models {cfg.learning.models} × learning.strategies {cfg.learning.strategies})")
+                                f"(learning.models {cfg.learning.models} × learning.strategies {cfg.learning.strategies}"
+                                f"{f', learning.methods {cfg.learning.methods}' if cfg.learning.methods else ''})")
     if problems:
         raise ConfigError(f"invalid sweep {cfg.name!r}: " + "; ".join(problems))
     if cfg.learning.labels == "remote":
         check_config(cfg.learning.remote)
     if cfg.planning.enabled:  # the tasks with the sweep's planner settings must still be feasible
         for t in cfg.planning.tasks:
-            for protocol in cfg.planning.protocols:
+            for protocol in cfg.planning.all_protocols:
                 task_config(cfg, t, protocol)
 
 

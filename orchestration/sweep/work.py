@@ -33,7 +33,8 @@ def plan_request(spec: PlanSpec, checkpoint: bytes, train_u: np.ndarray, dataset
     return PlanRequest(task_config=spec.task_config, sampler=spec.sampler, problems=spec.problems,
                        problem_seed=spec.problem_seed, closed_loop=spec.closed_loop, learn_cell=spec.learn_cell,
                        simulation=spec.simulation, checkpoint=checkpoint, train_u=train_u, dataset_meta=dataset_meta,
-                       plan_seed=spec.plan_seed, pool=pool)
+                       plan_seed=spec.plan_seed, pool=pool, data_size=spec.data_size, model_seed=spec.learn_seed,
+                       repetition=spec.repetition)
 
 
 def spec_of(cell: Cell) -> BaselineSpec | LearnSpec | PlanSpec:
