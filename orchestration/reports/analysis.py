@@ -1,7 +1,8 @@
 """The analyses of a sweep's records: learning curves summarised over seeds, data efficiency
 (the share of a reference method's budget another needs to reach its final error), planning
-summarised over repetitions, and the path-length change of active against uniform sampling.
-Pure functions of frames (`orchestration.reports.runs`), shared by the report and the
+summarised over repetitions, the path-length change of active against uniform sampling, and the
+planning curves the figures draw (per configuration, with 95 % bands over problems). Pure
+functions of frames (`orchestration.reports.runs`), shared by the report, the figures and the
 reproduction table."""
 
 from __future__ import annotations
@@ -10,9 +11,11 @@ import math
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 from components.method import Method
 from components.metrics import PLAN_METRICS
+from orchestration.reports import paired
 
 
 def with_method(runs: pd.DataFrame) -> pd.DataFrame:
@@ -137,3 +140,60 @@ def path_length_change(psum: pd.DataFrame) -> pd.DataFrame:
     df = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
     df["change_pct"] = 100.0 * (df["active"].astype(float) / df["uniform"].astype(float) - 1.0)
     return df[cols]
+
+
+# ---- planning curves, as the figures draw them ---------------------------------------------
+
+CURVE_COLUMNS = ["task", "protocol", "loop", "config", "data_size", "mean", "lo", "hi", "n"]
+LOOPS = {"": "open loop", "every_push": "closed loop (replans after every push)",
+         "authors_once": "closed loop (authors': replans once)"}
+SOLVED_ONLY = ("path_length", "planned_pushes")  # lengths of exact plans only, as `plan_metrics` counts them
+
+
+def loop_label(policy: str) -> str:
+    return LOOPS.get(policy, f"closed loop ({policy})")
+
+
+def planning_curves(problems: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """Per task, protocol, loop, configuration (MODEL-STRATEGY/sampler) and data size: `metric`'s
+    mean over problems (all seeds and repetitions) with its 95 % band: Wilson's interval for
+    success, Student's t for the rest (lengths over exact plans only)."""
+    if problems.empty or metric not in problems:
+        return pd.DataFrame(columns=CURVE_COLUMNS)
+    df = paired.normalised(problems)
+    policy = df["closed_loop_policy"] if "closed_loop_policy" in df else \
+        df["closed_loop"].map(lambda c: "every_push" if c else "")
+    df = df.assign(loop=policy.map(loop_label), config=df["model"] + "/" + df["sampler"])
+    if metric in SOLVED_ONLY:
+        df = df[df["plan_solved"]]
+    rows = []
+    for (task, protocol, loop, config, size), g in df.groupby(["task", "protocol", "loop", "config", "data_size"]):
+        v = g[metric].astype(float).to_numpy()
+        v = v[np.isfinite(v)]
+        if not len(v):
+            continue
+        m = float(v.mean())
+        if metric == "success":
+            lo, hi = paired.wilson(float(v.sum()), len(v))
+        elif len(v) > 1:
+            half = float(stats.t.ppf(0.5 + paired.CONFIDENCE / 2, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
+            lo, hi = m - half, m + half
+        else:
+            lo = hi = m
+        rows.append({"task": task, "protocol": protocol, "loop": loop, "config": config, "data_size": int(size),
+                     "mean": m, "lo": lo, "hi": hi, "n": len(v)})
+    return pd.DataFrame(rows, columns=CURVE_COLUMNS)
+
+
+def cell_curves(psum: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """The same curves from the planning cells' summaries (`planning_summary`), for sweeps
+    recorded without per-problem records: the band is ± one std over repetitions where the
+    summary has one."""
+    col = {"success": "success_rate"}.get(metric, metric)
+    if psum.empty or col not in psum:
+        return pd.DataFrame(columns=CURVE_COLUMNS)
+    std = psum[f"{col}_std"] if f"{col}_std" in psum else 0.0
+    df = psum.assign(loop=psum["loop"].map({"open": loop_label(""), "closed": "closed loop"}),
+                     config=psum["method"] + "/" + psum["sampler"], mean=psum[col],
+                     lo=psum[col] - std, hi=psum[col] + std, n=psum["reps"])
+    return df[np.isfinite(df["mean"].astype(float))][CURVE_COLUMNS].reset_index(drop=True)

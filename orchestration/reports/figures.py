@@ -1,5 +1,6 @@
 """The report's figures (PNG, matplotlib's Agg backend): learning curves per object, data
-efficiency per object, planning figures per task."""
+efficiency per object, a planning figure per metric (a panel per task × protocol × loop, a line
+per configuration with its band), and the paper's closed-loop figure beside HACMan."""
 
 from __future__ import annotations
 
@@ -43,8 +44,9 @@ def plot_learning_curves(summary: pd.DataFrame, baseline: pd.DataFrame, out: Pat
     return paths
 
 
-def _save(plt, fig, path: Path) -> Path:
-    fig.tight_layout()
+def _save(plt, fig, path: Path, tight: bool = True) -> Path:
+    if tight:
+        fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
@@ -77,25 +79,122 @@ def plot_data_efficiency(eff: pd.DataFrame, out: Path) -> list[Path]:
     return [_save(plt, fig, out / "data_efficiency.png")]
 
 
-def plot_planning(psum: pd.DataFrame, out: Path) -> list[Path]:
-    if psum.empty:
+# the paper's three configurations keep their colours in every figure; others take the rest
+CONFIG_COLOURS = {"mlp-random/uniform": "tab:blue", "residual-bait/uniform": "tab:orange",
+                  "residual-bait/active": "tab:green"}
+SPARE_COLOURS = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:red", "tab:gray")
+HACMAN_COLOUR = "black"
+DODGE = 0.015  # configurations drawn this fraction of x apart
+PLANNING_FIGURES = {"success": "success rate", "path_length": "path length, SE(2) (exact plans)",
+                    "planned_pushes": "planned pushes (exact plans)",
+                    "tracking_error_push": "tracking error, authors' per-push ΔT",
+                    "tracking_error_state": "tracking error, our state deviation"}
+
+
+def config_colours(configs) -> dict[str, str]:
+    """A distinct colour per configuration: the paper's three fixed, any other from the spares."""
+    spare = iter(SPARE_COLOURS)
+    return {c: CONFIG_COLOURS.get(c) or next(spare, "tab:gray") for c in sorted(set(configs), key=_config_order)}
+
+
+def _config_order(config: str) -> tuple[int, str]:
+    order = list(CONFIG_COLOURS)
+    return (order.index(config), config) if config in order else (len(order), config)
+
+
+def _panels(curves: pd.DataFrame) -> list[tuple[str, str]]:
+    """(protocol, loop) columns: per protocol the open loop first, then its closed loops."""
+    keys = curves[["protocol", "loop"]].drop_duplicates()
+    return sorted(map(tuple, keys.to_numpy()), key=lambda k: (k[0], not str(k[1]).startswith("open"), k[1]))
+
+
+def _band(ax, x, mean, lo, hi, colour: str, marker: str = "o", dodge: float = 0.0) -> None:
+    """A line with its band, and error bars, so that a configuration measured at one size still
+    shows its interval; `dodge` shifts it by that fraction of x, so that lines measured at the
+    same sizes do not hide each other's bars."""
+    x, m, lo, hi = (np.asarray(v, dtype=float) for v in (x, mean, lo, hi))
+    x = x * (1.0 + dodge)
+    ax.fill_between(x, lo, hi, color=colour, alpha=0.18, lw=0)
+    ax.errorbar(x, m, yerr=[np.clip(m - lo, 0, None), np.clip(hi - m, 0, None)], color=colour, marker=marker, ms=4,
+                capsize=2, lw=1.6)
+
+
+def plot_planning(curves: pd.DataFrame, metric: str, out: Path, band: str = "95 % CI over problems") -> list[Path]:
+    """One figure for `metric` (`analysis.planning_curves`): a panel per task × protocol × loop,
+    a line per configuration with its band, the legend above the panels, outside the data."""
+    if curves.empty:
         return []
     plt = _plt()
-    paths = []
-    panels = (("success_rate", "success rate"), ("tracking_error_push", "tracking error (authors': per-push ΔT)"),
-              ("tracking_error_state", "tracking error (ours: state deviation)"))
-    for task, g in psum.groupby("task"):
-        fig, axes = plt.subplots(1, 3, figsize=(14, 4))
-        for (loop, protocol, sampler, method), gm in g.groupby(["loop", "protocol", "sampler", "method"]):
-            gm = gm.sort_values("data_size")
-            ls = "-" if sampler == "active" else "--"
-            for ax, (m, _) in zip(axes, panels):
-                ax.errorbar(gm["data_size"], gm[m], yerr=gm[f"{m}_std"], ls=ls, marker="o" if loop == "open" else "s",
-                            ms=3, capsize=2, label=f"{method} / {sampler} / {loop} / {protocol}")
-        for ax, (_, label) in zip(axes, panels):
-            ax.set(xlabel="training pushes", ylabel=label, title=f"{task}: {label}")
+    tasks, panels = sorted(curves["task"].unique()), _panels(curves)
+    colours = config_colours(curves["config"])
+    fig, axes = plt.subplots(len(tasks), len(panels), figsize=(3.4 * len(panels) + 0.6, 2.8 * len(tasks) + 0.8),
+                             squeeze=False, sharex=True, sharey="row" if metric == "success" else False,
+                             layout="constrained")
+    for i, task in enumerate(tasks):
+        for j, (protocol, loop) in enumerate(panels):
+            ax = axes[i][j]
+            g = curves[(curves["task"] == task) & (curves["protocol"] == protocol) & (curves["loop"] == loop)]
+            for k, (config, colour) in enumerate(colours.items()):
+                c = g[g["config"] == config].sort_values("data_size")
+                if c.empty:
+                    continue
+                _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], colour, dodge=DODGE * (k - (len(colours) - 1) / 2))
+            ax.set_title(f"{task} · {protocol}\n{loop}", fontsize=8)
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=6)
-        axes[0].set_ylim(-0.05, 1.05)
-        paths.append(_save(plt, fig, out / f"planning_{task}.png"))
-    return paths
+            if i == len(tasks) - 1:
+                ax.set_xlabel("labelled pushes")
+            if j == 0:
+                ax.set_ylabel(PLANNING_FIGURES.get(metric, metric), fontsize=8)
+            if metric == "success":
+                ax.set_ylim(-0.03, 1.03)
+    handles = [plt.Line2D([], [], color=c, marker="o", lw=1.6) for c in colours.values()]
+    fig.legend(handles, list(colours), loc="outside upper center", ncol=len(colours), fontsize=8,
+               title=f"{PLANNING_FIGURES.get(metric, metric)}: mean, band {band}", title_fontsize=8)
+    return [_save(plt, fig, out / f"planning_{metric}.png", tight=False)]
+
+
+def plot_closed_loop(curves: pd.DataFrame, hacman: pd.DataFrame | None, out: Path) -> list[Path]:
+    """The paper's closed-loop figure: success against data on a log axis, per task (columns)
+    and protocol (rows): ActivePusher's closed-loop configurations against labelled pushes
+    (`analysis.planning_curves` of success, closed loops only), HACMan against environment
+    interactions (`hacman.pooled`), each with its 95 % band; "no HACMan curves" when absent."""
+    closed = curves[~curves["loop"].str.startswith("open")] if not curves.empty else curves
+    if closed.empty:
+        return []
+    plt = _plt()
+    tasks = sorted(set(closed["task"]) | (set(hacman["task"]) if hacman is not None else set()))
+    rows = sorted(closed[["protocol", "loop"]].drop_duplicates().itertuples(index=False, name=None))
+    colours = config_colours(closed["config"])
+    fig, axes = plt.subplots(len(rows), len(tasks), figsize=(4.2 * len(tasks) + 0.6, 3.0 * len(rows) + 0.8),
+                             squeeze=False, sharey=True, layout="constrained")
+    for i, (protocol, loop) in enumerate(rows):
+        for j, task in enumerate(tasks):
+            ax = axes[i][j]
+            g = closed[(closed["task"] == task) & (closed["protocol"] == protocol) & (closed["loop"] == loop)]
+            for k, (config, colour) in enumerate(colours.items()):
+                c = g[g["config"] == config].sort_values("data_size")
+                if c.empty:
+                    continue
+                _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], colour, dodge=DODGE * (k - (len(colours) - 1) / 2))
+            h = hacman[hacman["task"] == task] if hacman is not None else None
+            if h is not None and not h.empty:
+                h = h.sort_values("interactions")
+                _band(ax, h["interactions"], h["rate"], h["lo"], h["hi"], HACMAN_COLOUR, marker="s")
+            else:
+                ax.text(0.97, 0.05, "no HACMan curves", transform=ax.transAxes, ha="right", fontsize=8, color="0.4")
+            ax.set_xscale("log")
+            ax.set_ylim(-0.03, 1.03)
+            ax.grid(alpha=0.3, which="both")
+            ax.set_title(f"{task} · {protocol}\n{loop}", fontsize=8)
+            if i == len(rows) - 1:
+                ax.set_xlabel("labelled pushes (ActivePusher) / interactions (HACMan)", fontsize=8)
+            if j == 0:
+                ax.set_ylabel("closed-loop success", fontsize=8)
+    handles = [plt.Line2D([], [], color=c, marker="o", lw=1.6) for c in colours.values()]
+    labels = [f"ActivePusher {c}" for c in colours]
+    if hacman is not None and not hacman.empty:
+        handles.append(plt.Line2D([], [], color=HACMAN_COLOUR, marker="s", lw=1.4))
+        labels.append("HACMan (seeds pooled)")
+    fig.legend(handles, labels, loc="outside upper center", ncol=len(labels), fontsize=8,
+               title="closed-loop success: mean, band 95 % CI over problems", title_fontsize=8)
+    return [_save(plt, fig, out / "closed_loop.png", tight=False)]

@@ -12,8 +12,15 @@ regenerated at any time, for any sweep in the store, without re-running anything
   tracking errors, per task, loop, plan-failure protocol, sampler, model and data size;
 - path-length change of active against uniform sampling (the paper: +9–13 %); path length is
   measured in the planner's SE(2) metric (`PlannerConfig.metric_rotation_weight`, default 0.5);
-- the reproduction table: each claim of the paper, its figure, ours, and whether it holds
-  (`orchestration.reports.reproduction`);
+- the per-problem table (`planning_problems.csv`: every planning run's problems, one row each)
+  and the paired statistics computed from it alone (`paired_claims.csv`,
+  `orchestration.reports.paired`), pooled and broken down by task, data size, model seed and
+  model;
+- planning figures per metric (success, both path lengths, both tracking errors): a panel per
+  task × protocol × loop, the paper's three configurations as lines with 95 % bands over
+  problems; the paper's closed-loop figure beside HACMan's curves (`hacman_curves.csv`);
+- the reproduction table: each claim of the paper, its figure, ours, whether it holds, and the
+  interval verdicts (`orchestration.reports.reproduction`);
 - REPORT.md with the tables. `write_report` returns the files it wrote.
 """
 
@@ -26,15 +33,24 @@ import numpy as np
 import pandas as pd
 
 from components import paths
+from orchestration.reports import hacman, paired
 from orchestration.reports.analysis import (
+    cell_curves,
     data_efficiency,
     learning_summary,
     mean_share,
     path_length_change,
+    planning_curves,
     planning_summary,
     share_label,
 )
-from orchestration.reports.figures import plot_data_efficiency, plot_learning_curves, plot_planning
+from orchestration.reports.figures import (
+    PLANNING_FIGURES,
+    plot_closed_loop,
+    plot_data_efficiency,
+    plot_learning_curves,
+    plot_planning,
+)
 from orchestration.reports.reproduction import reproduction_table
 from orchestration.reports.runs import collect
 from orchestration.store import tracking as tr
@@ -63,6 +79,22 @@ def _figure(title: str, name: str, run_id: str | None) -> str:
     return f"\n![{title}]({name})\n{where}"
 
 
+def _paired_section(problems: pd.DataFrame, claims: pd.DataFrame) -> str:
+    """REPORT.md's paired statistics: how to redo them, then each claim pooled and broken down."""
+    head = "\n## Paired statistics, per problem\n\n"
+    if problems.empty or claims.empty:
+        return head + f"_{paired.NO_PAIRING}_: this sweep's planning runs recorded no problems that pair " \
+                      "(task, protocol, model, model seed, data size, closed-loop policy, problem, repetition).\n"
+    goal = problems[paired.normalised(problems)["start_in_goal"]] if "start_in_goal" in problems else problems[:0]
+    text = (head + f"From `{PROBLEMS_FILE}` alone ({len(problems)} problems; {len(goal)} start in the goal and are "
+            "left out of the success verdicts, counted beside them): `paired.planning_claims(pd.read_csv("
+            f"'{PROBLEMS_FILE}'))` gives this table again (`{CLAIMS_FILE}`; bootstrap seed "
+            f"{paired.BOOTSTRAP_SEED}). Success: active − uniform; lengths and tracking errors: relative change "
+            "of active against uniform in %; `n_for_2pts`: the problems a ±2-point interval would need.\n\n")
+    shown = claims[["protocol", "claim", "scope", "estimate", "lo", "hi", "n", "n_for_2pts", "verdict", "detail"]]
+    return text + _table(shown, ".3g")
+
+
 README_TABLE_START = "<!-- reproduction table: `activepusher report {sweep} --readme` writes it from the sweep's records -->"
 README_TABLE_END = "<!-- end of the reproduction table -->"
 
@@ -85,25 +117,52 @@ def with_reproduction_table(readme: str, sweep: str, report_dir: Path) -> str:
     return f"{head}{start}\n{_table(table)}{end}{rest.split(end, 1)[1]}"
 
 
+PROBLEMS_FILE = "planning_problems.csv"
+CLAIMS_FILE = "paired_claims.csv"
+
+
+def planning_figures(problems: pd.DataFrame, psum: pd.DataFrame, curves: pd.DataFrame | None, out: Path
+                     ) -> list[Path]:
+    """The planning figures: from the per-problem table (bands over problems) when the sweep
+    recorded one, else from the cells' summaries (bands ± std over repetitions)."""
+    per_problem = not problems.empty and set(paired.RECORD_COLUMNS) <= set(problems.columns)
+    files: list[Path] = []
+    for metric in PLANNING_FIGURES:
+        if per_problem:
+            files += plot_planning(planning_curves(problems, metric), metric, out)
+        else:
+            files += plot_planning(cell_curves(psum, metric), metric, out, band="± std over repetitions")
+    success = planning_curves(problems, "success") if per_problem else cell_curves(psum, "success")
+    files += plot_closed_loop(success, hacman.pooled(curves) if curves is not None else None, out)
+    return files
+
+
 def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = None,
-                 log_to_parent: bool = True) -> list[Path]:
-    """Write results/reports/SWEEP/ (figures, CSV tables, REPORT.md); log them to the parent run."""
-    rec = collect(tracker, sweep)
+                 log_to_parent: bool = True, hacman_curves: str | Path | None = None) -> list[Path]:
+    """Write results/reports/SWEEP/ (figures, CSV tables, REPORT.md); log them to the parent run.
+    `hacman_curves`: the RL baseline's curves (default: `hacman_curves.csv` in the output
+    folder, where the reproduction keeps it; the HACMan rows say "no HACMan curves" without)."""
     out = Path(out_dir) if out_dir is not None else paths.report_dir(sweep)
+    curves = hacman.read_curves(Path(hacman_curves) if hacman_curves is not None else out / hacman.CURVES_FILE)
+    rec = collect(tracker, sweep)
     out.mkdir(parents=True, exist_ok=True)
     lsum = learning_summary(rec.learning)
     eff = data_efficiency(lsum)
     psum = planning_summary(rec.planning)
     plc = path_length_change(psum)
-    repro = reproduction_table(rec.learning, eff, rec.planning, plc)
+    claims = paired.planning_claims(rec.problems)
+    repro = reproduction_table(rec.learning, eff, rec.planning, plc, rec.problems, curves, claims)
     files: list[Path] = []
     files += plot_learning_curves(lsum, rec.baseline, out)
     files += plot_data_efficiency(eff, out)
-    files += plot_planning(psum, out)
-    for name, df in (("learning_curves.csv", lsum), ("learning_runs.csv", rec.learning),
-                     ("physics_baseline.csv", rec.baseline), ("data_efficiency.csv", eff),
-                     ("planning.csv", psum), ("planning_runs.csv", rec.planning),
-                     ("path_length_change.csv", plc), ("reproduction.csv", repro)):
+    files += planning_figures(rec.problems, psum, curves, out)
+    tables = [("learning_curves.csv", lsum), ("learning_runs.csv", rec.learning),
+              ("physics_baseline.csv", rec.baseline), ("data_efficiency.csv", eff),
+              ("planning.csv", psum), ("planning_runs.csv", rec.planning),
+              ("path_length_change.csv", plc), ("reproduction.csv", repro)]
+    if not rec.problems.empty:
+        tables += [(PROBLEMS_FILE, rec.problems), (CLAIMS_FILE, claims)]
+    for name, df in tables:
         df.to_csv(out / name, index=False)
         files.append(out / name)
     md = [f"# Sweep `{sweep}`\n",
@@ -152,6 +211,11 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
         if p.name.startswith("planning_") and p.suffix == ".png":
             md.append(_figure(p.stem, p.name, held))
     md.append("\n## Path length: active against uniform sampling (the paper: +9–13 %)\n\n" + _table(plc, ".3f"))
+    md.append(_paired_section(rec.problems, claims))
+    md.append("\n## Closed loop beside HACMan\n\n" + ("" if curves is not None else
+              f"_{hacman.NO_CURVES}_ (no `{hacman.CURVES_FILE}` beside this report).\n"))
+    if (out / "closed_loop.png").exists():
+        md.append(_figure("closed-loop success against data (log axis)", "closed_loop.png", held))
     if not rec.failed.empty:
         md.append("\n## Failed cells\n\n" + _table(rec.failed))
     report = out / "REPORT.md"

@@ -14,7 +14,16 @@ Claims (ICRA 2026, Experiments):
 6. active paths +9–13 % longer (exact plans), checked on both lengths: the SE(2) length in the
    planner's metric, and the number of planned pushes (what the authors' code counts);
 7. closed-loop push-to-region reaches 100 % success.
+8. (the RL baseline, `orchestration.reports.hacman`) on push-to-region HACMan reaches
+   ActivePusher's closed-loop success only with ≥ 10× more interactions; on push-to-edge it
+   stays below ActivePusher.
 A claim whose data the sweep did not produce is listed with "no data".
+
+Beside each protocol's mean-based verdict stand the interval columns (`ci_`, from the
+per-problem table: `orchestration.reports.paired`): the statistic with its 95 % interval and
+method, the pairs it is over (`ci_n`), how many a ±2-point interval would need (`n_for_2pts`),
+and the three-valued verdict (`ci_verdict`); a sweep recorded before per-problem records says
+"no per-problem pairing" there, and the HACMan rows say "no HACMan curves" without its curves.
 """
 
 from __future__ import annotations
@@ -24,6 +33,7 @@ import math
 import numpy as np
 import pandas as pd
 
+from orchestration.reports import hacman, paired
 from orchestration.reports.analysis import mean_share, with_method
 
 NO_DATA = "no data"
@@ -31,10 +41,15 @@ PROTOCOL_COLUMNS = ("authors", "simulation")  # always shown, in this order; oth
 LENGTHS = {"se2": "SE(2) length, planner metric", "pushes": "number of planned pushes"}
 
 
+CI_FIELDS = ("ci", "ci_n", "n_for_2pts", "ci_verdict")
+NOT_APPLICABLE = {"ci": "—", "ci_n": "", "n_for_2pts": "", "ci_verdict": "—"}
+
+
 def columns(protocols: list[str]) -> list[str]:
     """The table's columns: the claim, the paper's figure, the criterion, then ours, n and the
-    verdict per protocol."""
-    return ["claim", "paper", "criterion", *[f"{k}_{p}" for p in protocols for k in ("ours", "n", "verdict")]]
+    verdict per protocol, each followed by its interval columns (`CI_FIELDS`)."""
+    return ["claim", "paper", "criterion",
+            *[f"{k}_{p}" for p in protocols for k in ("ours", "n", "verdict", *CI_FIELDS)]]
 
 
 def _ms(values) -> tuple[float, float, int]:
@@ -168,14 +183,77 @@ def closed_loop_region(planning: pd.DataFrame, protocol: str) -> dict:
     return {**row, "ours": f"{_fmt(m, s, 3)} success (data size {sizes})", "n": n, "verdict": _verdict(m >= 0.995)}
 
 
+def hacman_claim(task: str) -> dict:
+    """The RL baseline's claim on `task`: no mean-based verdict, only the interval's."""
+    if task == "push_to_region":
+        row = {"claim": "region: HACMan reaches ActivePusher's success only with ≥ 10× more interactions",
+               "paper": "HACMan can also reach 100 % but requires orders of magnitude more data",
+               "criterion": "CI: every HACMan evaluation up to 10× ActivePusher's pushes has HACMan − ActivePusher "
+                            "< 0 (supported); one > 0 with fewer than 10× contradicts"}
+    else:
+        row = {"claim": "edge: HACMan stays below ActivePusher",
+               "paper": "HACMan struggles with distribution shift (obstacles placed differently)",
+               "criterion": "CI: every HACMan evaluation has HACMan − ActivePusher < 0 (supported); one > 0 "
+                            "contradicts"}
+    return {**row, "ours": "—", "n": "", "verdict": "—"}
+
+
+# the interval each planning row reads (`paired.CLAIMS`), how its estimate is shown, its rule
+CI_ROWS = {
+    "success": ("{:+.3f} [{:+.3f}, {:+.3f}] (active − uniform, open loop)", 1.0,
+                "Newcombe's paired interval of active − uniform > 0, starts in the goal left out"),
+    "tracking:tracking_error_push": ("{:+.1f} % [{:+.1f}, {:+.1f}] % (active vs uniform)", 1.0,
+                                     "paired bootstrap of the relative change < 0"),
+    "tracking:tracking_error_state": ("{:+.1f} % [{:+.1f}, {:+.1f}] % (active vs uniform)", 1.0,
+                                      "paired bootstrap of the relative change < 0"),
+    "length:path_length": ("{:+.1f} % [{:+.1f}, {:+.1f}] % (both solved)", 1.0,
+                           "paired bootstrap interval inside [+9, +13] %; excluding 0 only: longer, band unresolved"),
+    "length:planned_pushes": ("{:+.1f} % [{:+.1f}, {:+.1f}] % (both solved)", 1.0,
+                              "paired bootstrap interval inside [+9, +13] %; excluding 0 only: longer, band "
+                              "unresolved"),
+    "closed_loop_region": ("{:.1f} % [{:.1f}, {:.1f}] %", 100.0,
+                           "exact interval ≥ 96.4 % (what the paper's 100 of 100 supports), starts in the goal "
+                           "left out"),
+}
+HACMAN_FORMAT = "{:+.3f} [{:+.3f}, {:+.3f}] (HACMan − ActivePusher)"
+
+
+def ci_cells(r: paired.Result, shown: str, scale: float, why: str = "") -> dict:
+    """The interval columns of one row from its `paired.Result`."""
+    if math.isnan(r.estimate):
+        return {"ci": r.detail, "ci_n": r.n, "n_for_2pts": r.n_for_2pts, "ci_verdict": r.verdict}
+    text = f"{shown.format(scale * r.estimate, scale * r.lo, scale * r.hi)}; {r.detail}; {r.method}"
+    if why:
+        text += f"; breakdown: {why}"
+    return {"ci": text, "ci_n": r.n, "n_for_2pts": r.n_for_2pts, "ci_verdict": r.verdict}
+
+
+def _ci_for(claims: pd.DataFrame, protocol: str, key: str) -> dict:
+    shown, scale, _ = CI_ROWS[key]
+    if claims.empty:
+        return {"ci": paired.NO_PAIRING, "ci_n": 0, "n_for_2pts": 0, "ci_verdict": paired.NO_PAIRING}
+    row = claims[(claims["protocol"] == protocol) & (claims["key"] == key) & (claims["scope"] == "all")]
+    if row.empty:
+        return {"ci": paired.NO_PAIRS, "ci_n": 0, "n_for_2pts": 0, "ci_verdict": NO_DATA}
+    r = paired.Result(**{k: row.iloc[0][k] for k in paired.Result.__dataclass_fields__})
+    why = paired.carried_by(claims, protocol, key) if r.verdict != paired.SUPPORTED else ""
+    return ci_cells(r, shown, scale, why)
+
+
 def reproduction_table(learning: pd.DataFrame, eff: pd.DataFrame, planning: pd.DataFrame,
-                       plc: pd.DataFrame) -> pd.DataFrame:
-    """One row per claim (see the module docstring), one ours / n / verdict column triple per
-    protocol: the authors' and ours always, any other protocol label the sweep recorded after
-    them; `n` counts what the mean is over."""
+                       plc: pd.DataFrame, problems: pd.DataFrame | None = None,
+                       curves: pd.DataFrame | None = None, claims: pd.DataFrame | None = None) -> pd.DataFrame:
+    """One row per claim (see the module docstring), per protocol the columns ours / n / verdict
+    and the interval columns: the authors' and ours always, any other protocol label the sweep
+    recorded after them; `n` counts what the mean is over. `problems`: the per-problem table
+    (the intervals come from `paired.planning_claims` of it, or `claims` when already computed);
+    `curves`: HACMan's (`hacman.read_curves`), None when there are none."""
+    problems = pd.DataFrame() if problems is None else problems
+    claims = paired.planning_claims(problems) if claims is None else claims
     seen = sorted(set(planning["protocol"])) if not planning.empty else []
     protocols = [*PROTOCOL_COLUMNS, *[p for p in seen if p not in PROTOCOL_COLUMNS]]
     learning_rows = [residual_below_mlp(learning), bait_below_random(learning), data_efficiency_claim(eff)]
+    keys = list(CI_ROWS)
     per_protocol = {p: [
         active_vs_regular(planning, "success_rate", "active ≥ regular planning in success", True, p),
         active_vs_regular(planning, "tracking_error_push",
@@ -185,11 +263,27 @@ def reproduction_table(learning: pd.DataFrame, eff: pd.DataFrame, planning: pd.D
         *[path_length_claim(plc, p, length) for length in LENGTHS],
         closed_loop_region(planning, p),
     ] for p in protocols}
+    by_protocol = {p: problems[problems["protocol"] == p] if "protocol" in problems else problems
+                   for p in protocols}
     rows = []
     for i, base in enumerate(learning_rows + per_protocol[protocols[0]]):
+        planning_row = i >= len(learning_rows)
+        criterion = base["criterion"]
+        if planning_row:
+            criterion += f" | CI: {CI_ROWS[keys[i - len(learning_rows)]][2]}"
+        row = {"claim": base["claim"], "paper": base["paper"], "criterion": criterion}
+        for p in protocols:
+            r = per_protocol[p][i - len(learning_rows)] if planning_row else base
+            ci = _ci_for(claims, p, keys[i - len(learning_rows)]) if planning_row else NOT_APPLICABLE
+            row.update({f"ours_{p}": r["ours"], f"n_{p}": r["n"], f"verdict_{p}": r["verdict"],
+                        **{f"{k}_{p}": ci[k] for k in CI_FIELDS}})
+        rows.append(row)
+    for task in hacman.TASK_CLAIMS:
+        base = hacman_claim(task)
         row = {k: base[k] for k in ("claim", "paper", "criterion")}
         for p in protocols:
-            r = base if i < len(learning_rows) else per_protocol[p][i - len(learning_rows)]
-            row.update({f"ours_{p}": r["ours"], f"n_{p}": r["n"], f"verdict_{p}": r["verdict"]})
+            ci = ci_cells(hacman.claim(curves, by_protocol[p], task), HACMAN_FORMAT, 1.0)
+            row.update({f"ours_{p}": base["ours"], f"n_{p}": base["n"], f"verdict_{p}": base["verdict"],
+                        **{f"{k}_{p}": ci[k] for k in CI_FIELDS}})
         rows.append(row)
     return pd.DataFrame(rows, columns=columns(protocols))

@@ -75,7 +75,8 @@ def test_report_from_recorded_sweep(tracker: tr.Tracker, tmp_path: Path) -> None
     out = tmp_path / "report"
     files = reports.write_report(tracker, "rep", out)
     names = {p.name for p in files}
-    assert {"learning_curve_mug.png", "data_efficiency.png", "planning_push_to_region.png", "REPORT.md"} <= names
+    assert {"learning_curve_mug.png", "data_efficiency.png", "planning_success.png", "REPORT.md"} <= names
+    assert "planning_problems.csv" not in names  # recorded without per-problem records: nothing to pair
     for p in files:
         assert p.stat().st_size > 0
 
@@ -192,8 +193,13 @@ def test_data_efficiency_and_reproduction_table_from_a_synthetic_store(tracker: 
     row = claims.loc[success]
     assert row["n_simulation"] == 6 and "0.200 ± 0.000" in row["ours_simulation"]  # 2 tasks × 3 repetitions, +0.2
     assert "-0.100 ± 0.000" in row["ours_authors"]
-    assert ("| claim | paper | criterion | ours_authors | n_authors | verdict_authors | ours_simulation | "
-            "n_simulation | verdict_simulation |") in md
+    assert ("| claim | paper | criterion | ours_authors | n_authors | verdict_authors | ci_authors | ci_n_authors | "
+            "n_for_2pts_authors | ci_verdict_authors | ours_simulation | n_simulation | verdict_simulation | "
+            "ci_simulation |") in md
+    # recorded without per-problem records: the interval columns say so, the HACMan rows lack curves
+    assert (claims.loc[success, ["ci_authors", "ci_verdict_simulation"]] == "no per-problem pairing").all()
+    assert claims.loc["edge: HACMan stays below ActivePusher", "ci_verdict_authors"] == "no HACMan curves"
+    assert "no per-problem pairing" in md and "planning_success.png" in md
     plc = pd.read_csv(out / "path_length_change.csv")
     assert set(plc["length"]) == {"se2", "pushes"} and set(plc["protocol"]) == {"simulation", "authors"}
 
