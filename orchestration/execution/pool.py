@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import time
 from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass
 from typing import Any, Concatenate, ParamSpec, TypeVar
 
 from components.simulation.config import SimConfig
+from orchestration.execution import restart
 from orchestration.execution.actors import SimulatorActor
 from orchestration.execution.learners import LearnerActor
 from orchestration.execution.planners import PlannerActor
@@ -39,8 +41,8 @@ from orchestration.execution.requests import (
     PlanRequest,
     WorkRequest,
 )
-from orchestration.execution.restart import DEFAULT_POLICY, Cause, Faults, RestartPolicy, Retry
-from orchestration.execution.runtime import Actor, Call, Done, Launch, NoCapacityError, Runtime
+from orchestration.execution.restart import Cause, Faults, RestartPolicy, Retry
+from orchestration.execution.runtime import Actor, ActorDiedError, Call, Done, Launch, NoCapacityError, Runtime
 
 
 def _say(line: str) -> None:
@@ -79,13 +81,13 @@ class WorkerPool:
     `live_simulators` CPUs are reserved for the live-labelling simulators of one object at a
     time (started with `simulation`); `learners`/`planners` cap those kinds (0: no cap)."""
 
-    def __init__(self, rt: Runtime, policy: RestartPolicy = DEFAULT_POLICY, *, torch_threads: int = 1,
+    def __init__(self, rt: Runtime, policy: RestartPolicy | None = None, *, torch_threads: int = 1,
                  learners: int = 0, planners: int = 0, live_simulators: int = 0,
                  simulation: SimConfig | None = None, notify: Callable[[str], None] = _say):
         self.rt = rt
-        self.policy = policy
+        self.policy = policy or restart.DEFAULT_POLICY  # read when the pool is made: the one default
         self.notify = notify  # where the one line per fault goes
-        self.faults = Faults(policy)
+        self.faults = Faults(self.policy)
         self.kinds: dict[str, WorkerKind] = {}
         self.idle: dict[str, list[Actor[Any]]] = {}
         self.busy: dict[Actor[Any], str] = {}
@@ -141,7 +143,7 @@ class WorkerPool:
         if self.idle[kind]:
             actor = self.idle[kind].pop()
         elif self.starting[kind]:
-            actor = self.rt.running(self.starting[kind].pop(0))
+            actor = self.rt.running(self.starting[kind].pop(0), policy=self.policy)
         else:
             total = self.total()
             for other in [k for k in self.kinds if k != kind]:  # idle ones first, then ones still starting
@@ -149,7 +151,7 @@ class WorkerPool:
                     self._kill(self.idle[other].pop() if self.idle[other] else self.starting[other].pop().actor)
                     total -= 1
             k = self.kinds[kind]
-            actor = self.rt.start_running(k.cls, *k.args, num_cpus=1)
+            actor = self.rt.start_running(k.cls, *k.args, num_cpus=1, policy=self.policy)
         self.busy[actor] = kind
         return actor
 
@@ -174,22 +176,31 @@ class WorkerPool:
 
     def start(self, kind: str, n: int) -> list[Actor[Any]]:
         """Start `n` actors of `kind` at once (they load in parallel) and wait until they run;
-        they are idle, ready for `acquire`."""
+        they are idle, ready for `acquire`. Those that die as they start leave the work to the
+        others; when every one died (memory another program holds as we start, a lost node), the
+        start is a fault under the policy: tried again after its pause (the memory one when Ray
+        killed them for memory), said in one line, ActorDiedError after too many."""
         k = self.kinds[kind]
-        launches: list[Launch[Any]] = [self.rt.launch(k.cls, *k.args, num_cpus=1) for _ in range(n)]
-        calls = {la.call: la.actor for la in launches}
-        errors = []
-        for done in self.rt.as_completed(list(calls)):
-            a = calls[done.call]
-            if done.error is None:
-                a.pid = done.value
-                self.idle[kind].append(a)
-            else:  # died as it started (memory pressure, a lost node): the others do the work
-                errors.append(done.error)
-                self.rt.kill(a)
-        if not self.idle[kind] and errors:
-            raise errors[0]
-        return [a for a in calls.values() if a.alive]
+        while True:
+            launches: list[Launch[Any]] = [self.rt.launch(k.cls, *k.args, num_cpus=1) for _ in range(n)]
+            calls = {la.call: la.actor for la in launches}
+            errors = []
+            for done in self.rt.as_completed(list(calls)):
+                a = calls[done.call]
+                if done.error is None:
+                    a.pid = done.value
+                    self.idle[kind].append(a)
+                else:  # died as it started: the others do the work
+                    errors.append(done.error)
+                    self.rt.kill(a)
+            if self.idle[kind] or not errors:
+                return [a for a in calls.values() if a.alive]
+            if not all(isinstance(e, ActorDiedError) for e in errors):
+                raise errors[0]  # the class itself fails to start (its own error): no retry mends that
+            retry = self.fault((kind, "start"), errors[0], what=f"the start of {n} {kind}{'s' * (n > 1)}")
+            if retry is None:
+                raise errors[0]
+            time.sleep(max(0.0, retry.not_before - self.faults.clock()))
 
     def run(self, actor: Actor[T], method: Callable[Concatenate[T, P], R], *args: P.args,
             **kwargs: P.kwargs) -> Call[R]:
@@ -283,7 +294,7 @@ class WorkerPool:
 
             ctor = (load_object(obj).model_dump(mode="json"), None, None, self.simulation.model_dump(mode="json"))
             while len(sims) < self.n_sims:
-                sims.append(self.rt.start_running(SimulatorActor, *ctor, num_cpus=1))
+                sims.append(self.rt.start_running(SimulatorActor, *ctor, num_cpus=1, policy=self.policy))
         return list(sims)
 
     def restart_simulators(self, obj: str) -> None:

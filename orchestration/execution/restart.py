@@ -47,32 +47,49 @@ DEFAULT_POLICY = RestartPolicy()
 
 
 _RAY_MEMORY = re.compile(r"Memory on the node \(IP: ([^,]+), ID: [^)]*\) was ([\d.]+)GB used / ([\d.]+)GB limit \(([\d.]+)\)")
+# the threshold Ray killed at, as a fraction ("threshold of 0.95") or a percentage ("(17.7% of ...B limit)")
+_RAY_THRESHOLD = re.compile(r"threshold of (?:([\d.]+)\b(?!B)|\d+B \(([\d.]+)% of)")
 
 
 @dataclass(frozen=True)
 class Cause:
     """What killed a worker, as far as the error says: Ray's memory monitor (with the node's
-    memory then) or anything else (a kill, the kernel's OOM killer, a lost node)."""
+    memory then) or anything else (a kill, the kernel's OOM killer, a lost node).
+
+    `describe` is the one line said for it everywhere (the fault line, a retried or failed cell,
+    its MLflow error tag): Ray's own text is a paragraph of advice and object-store counters."""
 
     memory: bool
     used_gb: float = 0.0
     limit_gb: float = 0.0
     node_ip: str = ""
+    threshold: float = 0.0  # the fraction of the node's memory Ray kills above (0: not said)
 
     @classmethod
     def of(cls, error: BaseException | str | None) -> Cause:
-        m = _RAY_MEMORY.search(str(error or ""))
+        """The cause an error carries (`runtime.ActorDiedError.cause`), else read from its text."""
+        carried = getattr(error, "cause", None)
+        if isinstance(carried, Cause):
+            return carried
+        text = str(error or "")
+        m = _RAY_MEMORY.search(text)
         if m is None:
-            return cls(memory="NODE_OUT_OF_MEMORY" in str(error or "") or "OutOfMemoryError" in str(error or ""))
-        return cls(True, float(m.group(2)), float(m.group(3)), m.group(1))
+            return cls(memory="NODE_OUT_OF_MEMORY" in text or "OutOfMemoryError" in text
+                       or "running low on memory" in text)
+        t = _RAY_THRESHOLD.search(text)
+        threshold = 0.0 if t is None else float(t.group(1)) if t.group(1) else float(t.group(2)) / 100
+        return cls(True, float(m.group(2)), float(m.group(3)), m.group(1), threshold)
 
     def describe(self) -> str:
         if not self.memory:
             return "worker died (killed, crashed or its node lost)"
         if not self.limit_gb:
             return "worker killed by Ray for the node's memory"
+        said = [f"Ray kills above {100 * self.threshold:.0f} %"] if self.threshold else []
         other = _other_processes_gb(self.used_gb)
-        held = f" (other processes {other:.1f} GB)" if other is not None else ""
+        if other is not None:
+            said.append(f"other processes {other:.1f} GB")
+        held = f" ({'; '.join(said)})" if said else ""
         return f"node memory at {100 * self.used_gb / self.limit_gb:.0f} %{held}: worker killed by Ray"
 
 
@@ -92,7 +109,7 @@ def _other_processes_gb(used_gb: float) -> float | None:
                 continue
     except Exception:  # noqa: BLE001 - a message detail must never break the retry
         return None
-    return max(0.0, used_gb - ours / 1e9)
+    return max(0.0, used_gb - ours / 2**30)  # Ray's "GB" are 2**30 bytes
 
 
 @dataclass(frozen=True)

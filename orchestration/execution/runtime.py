@@ -39,6 +39,8 @@ from dataclasses import dataclass, field
 from typing import Any, Concatenate, Generic, ParamSpec, TypeVar
 
 from components.errors import ActivePusherError, UserError
+from orchestration.execution import restart
+from orchestration.execution.restart import Cause, RestartPolicy
 
 BACKENDS = ("local", "ray")
 STALL_NOTICE_S = 60.0  # seconds without any result before the ray runtime says what it waits for
@@ -46,7 +48,12 @@ PLACEMENT_POLL_S = 2.0  # how often a new actor's start checks that the cluster 
 
 
 class ActorDiedError(ActivePusherError, RuntimeError):
-    """The actor's process ended (killed, crashed, node lost) before the call returned."""
+    """The actor's process ended (killed, crashed, node lost) before the call returned. Its message
+    is one line; `cause` is what killed it, read from Ray's report (a paragraph) when it came in."""
+
+    def __init__(self, message: str, cause: Cause | None = None) -> None:
+        super().__init__(message)
+        self.cause = cause
 
 
 class NoCapacityError(ActorDiedError):
@@ -169,18 +176,21 @@ class Runtime(ABC):
         actor = self.start_actor(cls, *args, num_cpus=num_cpus, **kwargs)
         return Launch(actor, self.submit(actor, pid_method))
 
-    def running(self, launch: Launch[T], attempts: int | None = None) -> Actor[T]:
+    def running(self, launch: Launch[T], attempts: int | None = None,
+                policy: RestartPolicy | None = None) -> Actor[T]:
         """Wait until a launched actor runs (it answers `pid()`, stored as `actor.pid`).
 
         An actor placed on a node that is going away dies before it starts: it is replaced, up
         to `attempts` times, so a lost node costs a retry instead of the cell it was meant for.
+        An actor killed for the node's memory as it starts raises ActorDiedError at once: that
+        pressure lasts, and the caller pauses the unit of work it was for (`WorkerPool.fault`)
+        without holding up the rest, as for a worker killed mid-run.
         An actor that cannot get a CPU because this runtime's own actors hold all the cluster has
         (fewer CPUs than when they were started: a node was lost) raises NoCapacityError instead
         of waiting for ever: the caller frees one or waits for one of its calls to finish.
-        `attempts` defaults to the one restart policy's (`restart.RestartPolicy.max_faults`)."""
-        from orchestration.execution.restart import DEFAULT_POLICY
-
-        attempts = DEFAULT_POLICY.max_faults if attempts is None else attempts
+        `policy` is the caller's restart policy (the pool's); `attempts` defaults to its `max_faults`."""
+        policy = policy or restart.DEFAULT_POLICY  # read now: the one default, as the pool's
+        attempts = policy.max_faults if attempts is None else attempts
         for k in range(attempts):
             actor, call = launch.actor, launch.call
             waited = 0.0
@@ -202,16 +212,16 @@ class Runtime(ABC):
                 actor.pid = done.value
                 return actor
             self.kill(actor)
-            if not done.actor_died or k + 1 == attempts:
+            if not done.actor_died or k + 1 == attempts or Cause.of(done.error).memory:
                 raise done.error
-            time.sleep(DEFAULT_POLICY.delay(k + 1))
+            time.sleep(policy.delay(k + 1))
             launch = self.launch(actor.cls, *actor.args, num_cpus=actor.num_cpus, **actor.kwargs)
         raise AssertionError("unreachable")
 
     def start_running(self, cls: type[T], *args: Any, num_cpus: float = 1.0, attempts: int | None = None,
-                      **kwargs: Any) -> Actor[T]:
+                      policy: RestartPolicy | None = None, **kwargs: Any) -> Actor[T]:
         """Start an actor and wait until it runs (`launch`, then `running`)."""
-        return self.running(self.launch(cls, *args, num_cpus=num_cpus, **kwargs), attempts)
+        return self.running(self.launch(cls, *args, num_cpus=num_cpus, **kwargs), attempts, policy)
 
     def _stall_notice(self, calls: list[Call[Any]], waited: float) -> None:  # noqa: B027 (a hook, a no-op but on Ray)
         """Say on stderr what a long wait is waiting for (Ray only)."""
@@ -395,7 +405,9 @@ class RayRuntime(Runtime):
                 # ObjectLostError: the call finished but its result lived on a node that is gone;
                 # OutOfMemoryError: Ray's memory monitor killed the worker (the machine's fault, not the work's)
                 call.actor.alive = False
-                yield Done(call, error=ActorDiedError(f"actor {call.actor.id} ({call.actor.cls.__name__}) died: {e}"))
+                cause = Cause.of(e)  # Ray's paragraph, said in one line from here on
+                yield Done(call, error=ActorDiedError(
+                    f"actor {call.actor.id} ({call.actor.cls.__name__}) died: {cause.describe()}", cause))
             except ray.exceptions.RayTaskError as e:
                 call.actor.placed = True
                 yield Done(call, error=e.as_instanceof_cause())

@@ -33,7 +33,7 @@ from orchestration.execution.requests import (
     PlanReply,
     WorkRequest,
 )
-from orchestration.execution.restart import DEFAULT_POLICY, Retry
+from orchestration.execution.restart import Retry
 from orchestration.execution.results import baseline_result, learn_result, plan_result
 from orchestration.execution.runtime import ActorDiedError, NoCapacityError
 from orchestration.store.cell_records import CellRecords, Rounds
@@ -75,7 +75,7 @@ class Dispatcher:
         res = self.cfg.resources
         self.live = self.cfg.learning.labels == "simulator"
         n_sims = (res.simulators or max(1, int(rt.num_cpus) // 4)) if self.live else 0
-        pool = self.pool = WorkerPool(rt, DEFAULT_POLICY, torch_threads=res.torch_threads, learners=res.learners,
+        pool = self.pool = WorkerPool(rt, torch_threads=res.torch_threads, learners=res.learners,
                                       planners=res.planners, live_simulators=n_sims, simulation=self.cfg.data.simulation)
         try:
             while True:

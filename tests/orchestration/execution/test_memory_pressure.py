@@ -1,8 +1,8 @@
 """Memory pressure from another program is the machine's fault, not the cell's: under a lowered
-`RAY_memory_usage_threshold`, a helper process takes a few GB while the smoke sweep learns, Ray's
-memory monitor kills our worker (it cannot kill the helper), the helper then frees its memory, and
-the sweep retries after the pause, says in one line what happened, and finishes with every cell
-FINISHED exactly once.
+`RAY_memory_usage_threshold`, a helper process takes a few GB while the smoke sweep learns (or as
+it starts its workers), Ray's memory monitor kills our worker (it cannot kill the helper), the
+helper then frees its memory, and the sweep retries after the pause, says in one line what
+happened, and finishes with every cell FINISHED exactly once.
 
 The helper holds memory only until a worker of ours died (or 60 s at most), and is always
 stopped; the threshold leaves the sweep's own growth and other programs' a few GB of headroom.
@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from orchestration.execution import restart
 from orchestration.execution.restart import RestartPolicy
-from orchestration.sweep import dispatch
 from orchestration.sweep.config import load_sweep
 from orchestration.sweep.driver import run_sweep
 
@@ -60,7 +60,7 @@ def test_a_worker_killed_for_memory_is_retried_and_the_sweep_finishes(tmp_path: 
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     # the policy's memory pause, shortened: the helper frees its memory at once (the default 30 s,
     # for pressure that lasts, is test_pool's)
-    monkeypatch.setattr(dispatch, "DEFAULT_POLICY", RestartPolicy(memory_backoff_s=3.0))
+    monkeypatch.setattr(restart, "DEFAULT_POLICY", RestartPolicy(memory_backoff_s=3.0))
     cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}"])
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     helper: list[subprocess.Popen[str]] = []
@@ -109,3 +109,76 @@ def test_a_worker_killed_for_memory_is_retried_and_the_sweep_finishes(tmp_path: 
     assert "retrying" in lines[0] and " in 3 s (fault 1)" in lines[0], lines[0]  # the memory pause
     check_recorded_sweep_without_report(uri, cfg)  # every cell FINISHED exactly once
     assert os.environ.get("RAY_memory_usage_threshold") == f"{threshold:.4f}"
+
+
+START_HEADROOM_GB = 2.5  # the start-up case: the sweep has loaded nothing yet when the helper presses
+
+
+class _SaidKill:
+    """stderr as the sweep writes it, calling `then()` once the sweep has said that Ray killed one
+    of its workers for memory: the moment the other program goes away."""
+
+    def __init__(self, stream, then) -> None:
+        self.stream, self.then, self.said = stream, then, 0
+
+    def write(self, text: str) -> int:
+        n = self.stream.write(text)
+        if "worker killed by Ray" in text:
+            self.said += 1
+            self.then()
+        return n
+
+    def __getattr__(self, name: str):
+        return getattr(self.stream, name)
+
+
+def test_workers_killed_for_memory_as_they_start_are_retried_and_the_sweep_finishes(
+        tmp_path: Path, monkeypatch, capsys, check_recorded_sweep_without_report) -> None:
+    """Another program holds memory as the sweep starts its first simulators, and again as it
+    starts its learners: Ray kills each before its first reply. Today's failure was every cell
+    failed in a second with Ray's paragraph; each start must instead be a fault retried after the
+    memory pause, said in one line."""
+    used, total = _used_bytes()
+    threshold = min(0.99, (used + START_HEADROOM_GB * GB) / total)
+    monkeypatch.setenv("RAY_memory_usage_threshold", f"{threshold:.4f}")
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.setattr(restart, "DEFAULT_POLICY", RestartPolicy(memory_backoff_s=2.0))
+    cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}"])
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    helpers: list[subprocess.Popen[str]] = []
+
+    def free() -> None:
+        for p in helpers:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+    def press(event, cell, rt, actor) -> None:
+        # before the first simulator starts, and as the learners start once the dataset is in
+        if (event, cell.kind) not in (("start", "data"), ("done", "data")):
+            return
+        now, _ = _used_bytes()
+        hold = min(MAX_HOLD_GB * GB, threshold * total - now + OVERSHOOT_GB * GB)
+        proc = subprocess.Popen([sys.executable, "-c", HOLDER, str(max(hold, 0.5 * GB)), str(MAX_HOLD_S)],
+                                stdout=subprocess.PIPE, text=True)
+        helpers.append(proc)
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+
+    said = _SaidKill(sys.stderr, free)
+    monkeypatch.setattr(sys, "stderr", said)
+    try:
+        s = run_sweep(cfg, backend="ray", num_cpus=2, tracking_uri=uri, results_dir=tmp_path, progress=False,
+                      report=False, hook=press)
+    finally:
+        free()
+    monkeypatch.undo()
+    err = capsys.readouterr().err
+    assert len(helpers) == 2 and said.said >= 2, (s.describe(), err[-3000:])
+    assert s.failed == 0 and s.done == s.total, s.describe()
+    kills = [ln for ln in err.splitlines() if "worker killed by Ray" in ln]
+    starts = [ln for ln in kills if "retrying the start of 2 simulators in 2 s (fault 1)" in ln]
+    assert starts and starts[0].startswith("node memory at ") and "Ray kills above" in starts[0], kills
+    cells = [ln for ln in kills if ln.split("retrying ")[-1].startswith(("learn/", "baseline/"))]
+    assert cells, kills  # a learner killed before its first reply: its cell is retried, not failed
+    assert "Refer to the documentation" not in err and "Object store memory usage" not in err, err[-3000:]
+    check_recorded_sweep_without_report(uri, cfg)  # every cell FINISHED exactly once

@@ -152,6 +152,6 @@ def test_a_memory_kill_is_said_in_one_line_and_waits_longer_than_a_crash():
     assert oom is not None and oom.delay_s == 30.0 and oom.cause.memory and oom.cause.used_gb == 22.9
     assert crash is not None and crash.delay_s == 1.0 and not crash.cause.memory
     assert len(lines) == 2 and all("\n" not in ln for ln in lines)
-    assert lines[0].startswith("node memory at 95 % (other processes ") and lines[0].endswith(
+    assert lines[0].startswith("node memory at 95 % (Ray kills above 95 %; other processes ") and lines[0].endswith(
         "GB): worker killed by Ray: retrying learn/mug in 30 s (fault 1)")
     assert lines[1] == "worker died (killed, crashed or its node lost): retrying learn/box in 1 s (fault 1)"

@@ -324,12 +324,12 @@ def test_ready_cells_that_find_no_cpu_wait_for_one_instead_of_failing(tmp_path: 
 
 def test_ready_cells_fail_naming_the_missing_cpu_once_the_wait_is_over(tmp_path: Path, data_dir: Path,
                                                                        monkeypatch) -> None:
-    from orchestration.execution.restart import RestartPolicy
+    from orchestration.execution import restart
     from orchestration.execution.runtime import LocalRuntime
     from orchestration.sweep import dispatch
 
     monkeypatch.setattr(dispatch, "CPU_POLL_S", 0.01)
-    monkeypatch.setattr(dispatch, "DEFAULT_POLICY", RestartPolicy(capacity_wait_s=0.2))
+    monkeypatch.setattr(restart, "DEFAULT_POLICY", restart.RestartPolicy(capacity_wait_s=0.2))
     monkeypatch.setattr(LocalRuntime, "start_running", _no_cpu_yet(float("inf")))
     cfg = _cfg(data_dir, "learning.seeds=[0]", "learning.strategies=[bait]")
     s = run_sweep(cfg, backend="local", tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}", results_dir=tmp_path,
