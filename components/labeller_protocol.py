@@ -37,8 +37,8 @@ from typing import Annotated, Any, NamedTuple
 import numpy as np
 from pydantic import ConfigDict, Field, field_validator
 
+from components import paths, se2
 from components import push as push_mod
-from components import se2
 from components.config import ConfigError, StrictModel
 
 PROTOCOL = "activepusher-labeller/1"
@@ -53,6 +53,10 @@ FAILED = "failed"  # the executor could not execute or measure the push (its rea
 REFUSED = "refused"  # the learner refused every reply it got for the push (recorded learner-side)
 
 RunName = Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9_.:/=+-]+$")]
+# ids and attempts are stored as SQLite integers (signed 64-bit): bounded here, a larger one is a
+# malformed request (400), never an overflow deep in the store
+MAX_ID = 2**63 - 1
+PushId = Annotated[int, Field(ge=0, le=MAX_ID)]
 StatusName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[a-z][a-z0-9_]*$")]
 
 
@@ -89,8 +93,8 @@ class Pose(StrictModel):
 class PushBoundsInfo(StrictModel):
     """The push parameter limits a server enforces (`components.push.PushBounds`)."""
 
-    offset_max: float
-    distance_max: float
+    offset_max: Annotated[float, Field(ge=0)]
+    distance_max: Annotated[float, Field(gt=0)]
 
 
 class ServerInfo(StrictModel):
@@ -109,8 +113,8 @@ class PushOrder(StrictModel):
 
     model_config = READINGS
 
-    push_id: Annotated[int, Field(ge=0)]
-    attempt: Annotated[int, Field(ge=0)] = 0
+    push_id: PushId
+    attempt: PushId = 0
     side: int
     offset: float
     distance: float
@@ -139,8 +143,8 @@ class PushLabel(StrictModel):
     """What one push did: status `ok` with both poses measured, or a failure with its reason
     (poses where they were measured). `replayed`: answered from the server's store."""
 
-    push_id: int
-    attempt: int = 0
+    push_id: PushId
+    attempt: PushId = 0
     status: StatusName
     start: Pose | None = None
     end: Pose | None = None
@@ -167,8 +171,20 @@ class ResetReply(StrictModel):
 
 
 class ErrorReply(StrictModel):
-    error: str  # a short code: unauthorized, bad_request, conflict, not_supported
+    error: str  # a short code: one of ERROR_CODES
     message: str  # one line saying what is wrong
+
+
+# ErrorReply.error: what went wrong, and whether a learner should ask again
+UNAUTHORIZED = "unauthorized"  # 401: no token, or not the server's
+BAD_REQUEST = "bad_request"  # 400: not a request of this protocol (parse error, a field out of its range)
+NOT_FOUND = "not_found"  # 404 / 405: no such route or method
+CONFLICT = "conflict"  # 409: a push id of a run asked again as another push
+EXECUTOR_FAILED = "executor_failed"  # 502: the executor raised outside a push (its reset): asking again cannot help
+NOT_SUPPORTED = "not_supported"  # 501: the executor has no reset
+SHUTTING_DOWN = "shutting_down"  # 503: the server is stopping; the labels it finished are stored, ask again later
+INTERNAL = "internal"  # 500: the server's own fault
+ERROR_CODES = (UNAUTHORIZED, BAD_REQUEST, NOT_FOUND, CONFLICT, EXECUTOR_FAILED, NOT_SUPPORTED, SHUTTING_DOWN, INTERNAL)
 
 
 # ---- what an executor sees and returns -------------------------------------------------------
@@ -249,24 +265,52 @@ class TryAgain(Exception):  # noqa: N818 - raised by user executors, named for w
 
 # ---- the shared token ------------------------------------------------------------------------
 
+TOKEN_MIN = 16  # characters: a token is a password to the robot, not a label
+
+
 def read_token(path: str | Path) -> str:
-    """The token in `path` (its first line, stripped); ConfigError naming the file otherwise."""
+    """The token in `path` (its first line, stripped); ConfigError naming the file otherwise.
+
+    A token file that other users may read is refused, not warned about: the token is the only
+    thing that lets a process move the robot, a warning scrolls past in a log, and the fix is one
+    `chmod 600` (ssh refuses a private key on the same grounds)."""
     p = Path(path)
     try:
-        token = p.read_text().strip().splitlines()[0].strip() if p.stat().st_size else ""
+        st = p.stat()
+        raw = p.read_bytes()
     except OSError as e:
         raise ConfigError(f"token file {p}: cannot read it ({e.strerror or e})") from None
-    if len(token) < 16:
-        raise ConfigError(f"token file {p}: holds no token of at least 16 characters")
+    if os.name == "posix" and st.st_mode & 0o077:
+        raise ConfigError(f"token file {p}: other users may read it (mode {st.st_mode & 0o777:o}); "
+                          f"run `chmod 600 {p}` and start again")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"token file {p}: is not UTF-8 text (not a token file?)") from None
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    token = lines[0] if lines else ""
+    if len(token) < TOKEN_MIN or not all("!" <= c <= "~" for c in token):
+        raise ConfigError(f"token file {p}: holds no token (its first line must be at least {TOKEN_MIN} "
+                          "visible ASCII characters, no spaces)")
     return token
+
+
+def check_token_file(path: str | Path) -> None:
+    """Before anything is written: the token file reads, or it can be created where it is named."""
+    p = Path(path)
+    if p.exists() or p.is_symlink():
+        read_token(p)
+    else:
+        paths.check_output(p, "token file", folder=False)
 
 
 def ensure_token(path: str | Path) -> tuple[str, bool]:
     """The token in `path`, creating a random one there (mode 0600) if the file does not exist;
     returns (token, created)."""
     p = Path(path)
-    if p.exists():
+    if p.exists() or p.is_symlink():
         return read_token(p), False
+    check_token_file(p)
     p.parent.mkdir(parents=True, exist_ok=True)
     token = secrets.token_urlsafe(32)
     fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)

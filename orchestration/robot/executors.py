@@ -12,15 +12,19 @@ the pose measured there. `activepusher robot serve --executor module:Class` load
 from __future__ import annotations
 
 import importlib
+import importlib.machinery
+import importlib.util
 import inspect
 import os
 import sys
 import time
-from typing import Any
+from types import ModuleType
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import Field
 
-from components.config import ConfigError, validate
+from components.config import ConfigError, StrictModel, validate
 from components.labeller_protocol import OK, Measurement, Pose, PushCommand
 from components.objects import load_object
 from components.outcomes import Status
@@ -69,26 +73,32 @@ class SimExecutor:
         return Pose.of(target)
 
 
+class SimOptions(StrictModel):
+    """`--option`s of `--executor sim` (StrictModel: a pace of NaN or text is refused)."""
+
+    pace: Annotated[float, Field(ge=0, le=3600)] = 0.0  # s of wall time per push
+    simulation: dict[str, Any] = Field(default_factory=dict)  # SimConfig keys, checked by SimExecutor
+
+
 def load_executor(spec: str, options: dict[str, Any], object_name: str | None) -> Any:
     """The executor `spec` names ('sim' or 'module:Class'), built with `options`; ConfigError
     (one line) for anything that cannot be one."""
     if spec == SIM:
         if not object_name:
             raise ConfigError("--executor sim needs --object NAME (the object the simulator pushes)")
-        unknown = set(options) - {"pace", "simulation"}
+        unknown = set(options) - set(SimOptions.model_fields)
         if unknown:
             raise ConfigError(f"--executor sim takes the options pace=SECONDS and simulation.KEY=VALUE; "
                               f"got {', '.join(sorted(unknown))}")
-        return SimExecutor(object_name, options.get("simulation"), float(options.get("pace", 0.0)))
+        sim = validate(SimOptions, options, source="--option")
+        return SimExecutor(object_name, sim.simulation, sim.pace)
     module_name, sep, cls_name = spec.partition(":")
     if not sep or not module_name or not cls_name:
         raise ConfigError(f"--executor {spec!r} must be 'sim' or 'module:Class' (e.g. my_robot:UR10Pusher)")
-    if os.getcwd() not in sys.path:
-        sys.path.insert(0, os.getcwd())  # a module beside where the server is started
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as e:
-        raise ConfigError(f"--executor {spec!r}: cannot import {module_name!r}: {e}") from None
+    if not all(part.isidentifier() for part in module_name.split(".")) or not cls_name.isidentifier():
+        raise ConfigError(f"--executor {spec!r}: {module_name!r}:{cls_name!r} is not a module and class name "
+                          "(absolute, dotted: my_robot:Pusher, lab.robots:Pusher)")
+    module = _import(spec, module_name)
     cls = getattr(module, cls_name, None)
     if cls is None or not inspect.isclass(cls):
         raise ConfigError(f"--executor {spec!r}: {module_name!r} has no class {cls_name!r}")
@@ -96,8 +106,50 @@ def load_executor(spec: str, options: dict[str, Any], object_name: str | None) -
         raise ConfigError(f"--executor {spec!r}: {cls_name} has no push(command) method")
     try:
         return cls(**options)
-    except TypeError as e:
-        raise ConfigError(f"--executor {spec!r}: {cls_name}(**{options}) failed: {e}") from None
+    except (Exception, SystemExit) as e:  # noqa: BLE001 - the user's constructor: any failure is theirs to fix
+        raise ConfigError(f"--executor {spec!r}: {cls_name}(**{options}) raised {_why(e)}") from None
+
+
+def _import(spec: str, module_name: str) -> ModuleType:
+    """The user's module, from the folder the server was started in if it is there, else as
+    installed. The folder is never put first on sys.path: a stray `uvicorn.py` beside the user's
+    file must not replace the server's own. It is appended (after everything installed), so the
+    module's own imports of files beside it still work."""
+    top = module_name.split(".")[0]
+    here = os.getcwd()
+    found = importlib.machinery.PathFinder.find_spec(top, [here])
+    try:
+        if found is not None and found.loader is not None:
+            loaded = sys.modules.get(top)
+            if loaded is not None and getattr(loaded, "__file__", None) != found.origin:
+                raise ConfigError(f"--executor {spec!r}: {found.origin} has the name of a module the server itself "
+                                  f"uses ({top!r}); rename the file")
+            if loaded is None:
+                module = importlib.util.module_from_spec(found)
+                sys.modules[top] = module
+                try:
+                    found.loader.exec_module(module)
+                except BaseException:
+                    del sys.modules[top]
+                    raise
+        if here not in sys.path:
+            sys.path.append(here)
+        return importlib.import_module(module_name)
+    except ConfigError:
+        raise
+    except ModuleNotFoundError as e:
+        if e.name and module_name.startswith(e.name):
+            raise ConfigError(f"--executor {spec!r}: cannot import {module_name!r}: no module {e.name!r} in {here} "
+                              "nor installed") from None
+        raise ConfigError(f"--executor {spec!r}: importing {module_name!r} raised {_why(e)}") from None
+    except SyntaxError as e:
+        raise ConfigError(f"--executor {spec!r}: {e.filename}, line {e.lineno}: SyntaxError: {e.msg}") from None
+    except (Exception, SystemExit) as e:  # noqa: BLE001 - the user's module: any failure is theirs to fix
+        raise ConfigError(f"--executor {spec!r}: importing {module_name!r} raised {_why(e)}") from None
+
+
+def _why(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
 
 
 def can_reset(executor: Any) -> bool:

@@ -7,30 +7,53 @@ What it guarantees, whatever the executor:
 * a label is in the store before it is answered, so a retried request is answered from the store
   and the object is not pushed twice; an executor's `TryAgain` is retried after a pause, up to a
   limit; an executor's crash becomes a `failed` label with its reason, never a dead server;
-* an executor's measurement that is not a finite pose is answered `invalid_measurement`.
+* an executor's measurement that is not a finite pose is answered `invalid_measurement`;
+* one thread calls the executor, for every request (one robot, one object); on SIGTERM or SIGINT
+  the push in progress finishes and is stored, the rest of its batch is answered `shutting_down`
+  (the learner asks again once the server is back: the stored labels are replayed), and the
+  process exits with no executor call left running;
+* every error reply, the framework's own (404, 405, a body that does not parse) included, is an
+  `ErrorReply`, and an executor's failure outside a push (its `reset`) is `executor_failed`, which
+  a learner does not ask again.
 """
 
 from __future__ import annotations
 
+import asyncio
+import errno
 import hmac
 import logging
+import queue
+import signal
 import socket
 import threading
-import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from types import FrameType
 from typing import Any
 
+import uvicorn  # imported before any user module is loaded (orchestration.robot.executors)
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from components import push as push_mod
 from components.errors import UserError
 from components.labeller_protocol import (
     AUTH_SCHEME,
+    BAD_REQUEST,
+    CONFLICT,
+    EXECUTOR_FAILED,
     FAILED,
+    INTERNAL,
     INVALID_MEASUREMENT,
+    NOT_FOUND,
+    NOT_SUPPORTED,
     OK,
     OUT_OF_BOUNDS,
+    SHUTTING_DOWN,
+    UNAUTHORIZED,
     ErrorReply,
     LabelReply,
     LabelRequest,
@@ -51,10 +74,49 @@ from orchestration.robot.store import LabelStore, PushConflictError
 
 log = logging.getLogger("activepusher.robot")
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+ROUTES = "GET /v1/info, POST /v1/label, POST /v1/reset"
 
 
 def _error(status: int, code: str, message: str) -> JSONResponse:
     return JSONResponse(ErrorReply(error=code, message=message).model_dump(), status_code=status)
+
+
+class ServerStopping(Exception):  # noqa: N818 - a state, not a fault
+    """The server was told to stop: the batch's remaining pushes are not executed."""
+
+
+class ExecutorFailed(Exception):  # noqa: N818 - wraps the user's exception
+    """The executor raised outside a push (its reset)."""
+
+
+class _ExecutorThread:
+    """The one thread that calls the executor. A daemon, so that a second Ctrl-C can end the
+    process even while a push hangs; a first one lets the push in progress finish (`close`)."""
+
+    def __init__(self) -> None:
+        self._jobs: queue.SimpleQueue[tuple[Future[Any], Callable[..., Any], tuple[Any, ...]] | None] = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name="robot-executor", daemon=True)
+        self._thread.start()
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
+        fut: Future[Any] = Future()
+        self._jobs.put((fut, fn, args))
+        return fut
+
+    def _run(self) -> None:
+        while (job := self._jobs.get()) is not None:
+            fut, fn, args = job
+            if not fut.set_running_or_notify_cancel():
+                continue
+            try:
+                fut.set_result(fn(*args))
+            except BaseException as e:  # noqa: BLE001 - handed to the request that asked
+                fut.set_exception(e)
+
+    def close(self) -> None:
+        """Wait for the job in progress (later ones see the service stopping and return at once)."""
+        self._jobs.put(None)
+        self._thread.join()
 
 
 class RobotService:
@@ -67,13 +129,31 @@ class RobotService:
         self.bounds = bounds
         self.retries = retries
         self.retry_pause = retry_pause
-        self.lock = threading.Lock()  # one push at a time: one robot, one object
+        self.stopping = threading.Event()
+        self.thread = _ExecutorThread()
         self.info = ServerInfo(executor=executor_name, object=object_name, can_reset=can_reset(executor),
                                push_bounds=PushBoundsInfo(offset_max=bounds.offset_max, distance_max=bounds.distance_max))
 
+    def stop(self) -> None:
+        """No executor call starts from now on; the one in progress finishes."""
+        self.stopping.set()
+
+    def close(self) -> None:
+        self.stop()
+        self.thread.close()
+
+    async def run(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """`fn(*args)` on the executor thread, awaited without holding the event loop."""
+        return await asyncio.wrap_future(self.thread.submit(fn, *args))
+
     def label(self, req: LabelRequest) -> LabelReply:
-        with self.lock:
-            return LabelReply(labels=[self._one(req.run, order) for order in req.pushes])
+        labels: list[PushLabel] = []
+        for order in req.pushes:
+            if self.stopping.is_set():
+                raise ServerStopping(f"the server is stopping: {len(labels)} of the batch's {len(req.pushes)} pushes "
+                                     "were labelled and stored; ask again once it is back")
+            labels.append(self._one(req.run, order))
+        return LabelReply(labels=labels)
 
     def _one(self, run: str, order: PushOrder) -> PushLabel:
         stored = self.store.get(run, order)
@@ -101,11 +181,13 @@ class RobotService:
             try:
                 m = Measurement.coerce(self.executor.push(cmd))
             except TryAgain as e:
-                if k < self.retries:
-                    time.sleep(self.retry_pause * 2**k)
-                    continue
-                return PushLabel(**base, status=FAILED, reason=f"the executor was not ready after "
-                                 f"{self.retries + 1} tries: {e}")
+                if k == self.retries:
+                    return PushLabel(**base, status=FAILED, reason=f"the executor was not ready after "
+                                     f"{self.retries + 1} tries: {e}")
+                if self.stopping.wait(self.retry_pause * 2**k):  # nothing moved: no label, asked again later
+                    raise ServerStopping("the server is stopping; its executor was not ready for push "
+                                         f"{order.push_id}: ask again once it is back") from None
+                continue
             except PushFailed as e:
                 return PushLabel(**base, status=e.status, reason=e.reason)
             except Exception as e:  # noqa: BLE001 - a faulty executor fails its push, not the server
@@ -120,13 +202,20 @@ class RobotService:
         raise AssertionError("unreachable")
 
     def reset(self, req: ResetRequest) -> ResetReply:
-        with self.lock:
+        if self.stopping.is_set():
+            raise ServerStopping("the server is stopping; ask again once it is back")
+        try:
             pose = self.executor.reset(req.pose)
-        return ResetReply(pose=pose if isinstance(pose, Pose) else Pose.of(pose))
+            return ResetReply(pose=pose if isinstance(pose, Pose) else Pose.of(pose))
+        except UserError:
+            raise
+        except Exception as e:  # noqa: BLE001 - the user's reset: its failure is the reply, not a dead server
+            log.exception("the executor's reset raised")
+            raise ExecutorFailed(f"the executor's reset raised {type(e).__name__}: {e}") from None
 
 
 def build_app(service: RobotService, token: str) -> FastAPI:
-    """The HTTP face of `service`: token check, routes, and errors as `ErrorReply`."""
+    """The HTTP face of `service`: token check, routes, and every error as an `ErrorReply`."""
     app = FastAPI(title="ActivePusher robot labeller", version=service.info.protocol, docs_url=None, redoc_url=None,
                   openapi_url=None)
     expected = f"{AUTH_SCHEME} {token}".encode()
@@ -136,59 +225,112 @@ def build_app(service: RobotService, token: str) -> FastAPI:
         got = request.headers.get("authorization", "").encode()
         if not hmac.compare_digest(got, expected):
             why = "no token presented" if not got else "wrong token"
-            return _error(401, "unauthorized", f"{why}: send 'Authorization: {AUTH_SCHEME} TOKEN' with the server's token")
+            return _error(401, UNAUTHORIZED, f"{why}: send 'Authorization: {AUTH_SCHEME} TOKEN' with the server's token")
         return await call_next(request)
 
     @app.exception_handler(RequestValidationError)
     async def _bad_request(request: Request, exc: RequestValidationError) -> JSONResponse:
         first = exc.errors()[0] if exc.errors() else {}
         where = ".".join(str(p) for p in first.get("loc", ()))
-        return _error(400, "bad_request", f"{where}: {first.get('msg', 'invalid request')}")
+        return _error(400, BAD_REQUEST, f"{where}: {first.get('msg', 'invalid request')}")
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code in (404, 405):
+            return _error(exc.status_code, NOT_FOUND, f"{request.method} {request.url.path}: "
+                          f"{'no such route' if exc.status_code == 404 else 'method not allowed'}; this server answers "
+                          f"{ROUTES}")
+        return _error(exc.status_code, BAD_REQUEST, str(exc.detail))
+
+    async def answer(fn: Callable[..., Any], req: Any) -> Any:
+        try:
+            return await service.run(fn, req)
+        except ServerStopping as e:
+            return _error(503, SHUTTING_DOWN, str(e))
+        except PushConflictError as e:
+            return _error(409, CONFLICT, str(e))
+        except ExecutorFailed as e:
+            return _error(502, EXECUTOR_FAILED, str(e))
+        except UserError as e:
+            return _error(400, BAD_REQUEST, str(e))
+        except Exception as e:  # noqa: BLE001 - the server's own fault: still a protocol reply
+            log.exception("internal error")
+            return _error(500, INTERNAL, f"the robot server failed: {type(e).__name__}: {e}")
 
     @app.get("/v1/info")
-    def info() -> ServerInfo:
+    async def info() -> ServerInfo:
         return service.info
 
     @app.post("/v1/label")
-    def label(req: LabelRequest) -> Any:
-        try:
-            return service.label(req)
-        except PushConflictError as e:
-            return _error(409, "conflict", str(e))
+    async def label(req: LabelRequest) -> Any:
+        return await answer(service.label, req)
 
     @app.post("/v1/reset")
-    def reset(req: ResetRequest) -> Any:
+    async def reset(req: ResetRequest) -> Any:
         if not service.info.can_reset:
-            return _error(501, "not_supported", f"the executor {service.info.executor} cannot reset the object "
-                                                "(it defines no reset(pose) method)")
-        try:
-            return service.reset(req)
-        except UserError as e:
-            return _error(400, "bad_request", str(e))
+            return _error(501, NOT_SUPPORTED, f"the executor {service.info.executor} cannot reset the object "
+                                              "(it defines no reset(pose) method)")
+        return await answer(service.reset, req)
 
     return app
 
 
 def bind(host: str, port: int) -> socket.socket:
-    """A listening socket (port 0: a free one); SO_REUSEADDR so a restarted server gets its port back."""
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_STREAM)
+    """A listening socket (port 0: a free one), checked before anything else is made: an address
+    that does not resolve, is not this machine's, or a port in use is one line naming the flag.
+    SO_REUSEADDR so a restarted server gets its port back."""
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM,
+                                                             flags=socket.AI_PASSIVE)[0]
+    except (socket.gaierror, UnicodeError) as e:
+        raise UserError(f"--host {host}: cannot resolve it ({getattr(e, 'strerror', None) or e})") from None
+    sock = socket.socket(family, kind, proto)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
-        sock.bind((host, port))
+        sock.bind(address)
+        sock.listen(64)
     except OSError as e:
         sock.close()
-        raise UserError(f"cannot listen on {host}:{port}: {e.strerror or e}") from None
-    sock.listen(64)
+        if e.errno == errno.EADDRINUSE:
+            raise UserError(f"--port {port}: already in use on {host} (another server? pick another --port, "
+                            "or 0 for any free one)") from None
+        if e.errno == errno.EADDRNOTAVAIL:
+            raise UserError(f"--host {host}: not an address of this machine ({e.strerror})") from None
+        raise UserError(f"--host {host} --port {port}: cannot listen there ({e.strerror or e})") from None
     return sock
 
 
-def serve(app: FastAPI, sock: socket.socket) -> None:
-    """Serve until SIGINT/SIGTERM (uvicorn's handlers: in-flight requests finish first)."""
-    import uvicorn
+def serve(app: FastAPI, sock: socket.socket, service: RobotService, on_stop: Callable[[str], None]) -> str:
+    """Serve until SIGINT or SIGTERM; returns the signal's name once every request is answered
+    and the executor thread is idle. A first signal stops new pushes (the one in progress
+    finishes); a second returns at once (the process then ends as if killed: a push in progress
+    has no label and is executed again when asked). HTTP runs on its own (daemon) thread so that
+    the signals stay this (the main) thread's: no handler of uvicorn's, no signal re-raised into
+    the rest of the process after it returns, no request task cancelled under a reply."""
+    config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="off",
+                            timeout_graceful_shutdown=None)
+    server = uvicorn.Server(config)
+    http = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="robot-http", daemon=True)
+    got: list[str] = []
 
-    config = uvicorn.Config(app, log_level="warning", access_log=False, timeout_graceful_shutdown=5)
-    uvicorn.Server(config).run(sockets=[sock])
+    def on_signal(sig: int, frame: FrameType | None) -> None:
+        got.append(signal.Signals(sig).name)
+        if len(got) == 1:
+            service.stop()
+            on_stop(got[0])
+        server.should_exit = True
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        http.start()
+        while http.is_alive() and len(got) < 2:
+            http.join(0.2)
+        if len(got) < 2:
+            service.close()
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return got[0] if got else "the server ended"
 
 
 def is_loopback(host: str) -> bool:

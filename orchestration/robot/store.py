@@ -7,16 +7,23 @@ keyed by (run, push_id, attempt) and remember the push they answer, so a push id
 different push is refused rather than answered with another push's label. `executions` records
 each call to the executor as it starts: a push the server was killed during has a start without a
 label, and is executed again when asked (its first execution produced no label).
+
+The file is created mode 0600 (the labels are the robot's measurements, nobody else's business),
+and `check_store` refuses, before anything is written, a path that is not a label store: a
+folder, a file that is not SQLite, or another program's database (an MLflow store, say), which
+opening it would otherwise silently add tables to.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import threading
 import time
 from pathlib import Path
 
+from components import paths
 from components.errors import ActivePusherError
 from components.labeller_protocol import PushLabel, PushOrder
 
@@ -28,6 +35,39 @@ CREATE TABLE IF NOT EXISTS labels (
 CREATE TABLE IF NOT EXISTS executions (
     run TEXT NOT NULL, push_id INTEGER NOT NULL, attempt INTEGER NOT NULL, started_at REAL NOT NULL);
 """
+
+
+TABLES = {"labels", "executions"}
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def check_store(path: str | Path, what: str = "--store") -> None:
+    """Refuse (PathError, one line naming `what` and the file) a store that cannot be opened as a
+    label store; writes nothing."""
+    p = Path(path)
+    paths.check_output(p, what, folder=False)
+    if not p.exists() or p.stat().st_size == 0:  # new (or empty: SQLite's own new-file state)
+        return
+    try:
+        with p.open("rb") as f:
+            header = f.read(len(SQLITE_HEADER))
+    except OSError as e:
+        raise paths.PathError(f"{what} {p}: cannot read it ({e.strerror or e})") from None
+    if header != SQLITE_HEADER:
+        raise paths.PathError(f"{what} {p} is not an SQLite file, so not a robot label store")
+    try:
+        db = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        finally:
+            db.close()
+    except sqlite3.Error as e:
+        raise paths.PathError(f"{what} {p}: cannot read it as SQLite ({e})") from None
+    other = sorted(tables - TABLES)
+    if other:
+        shown = ", ".join(other[:5]) + (", ..." if len(other) > 5 else "")
+        raise paths.PathError(f"{what} {p} is another program's database (tables {shown}), not a robot label store; "
+                              "name a new file")
 
 
 class PushConflictError(ActivePusherError):
@@ -43,6 +83,10 @@ class LabelStore:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))  # before SQLite makes it 0644
+        except FileExistsError:
+            pass
         self._lock = threading.Lock()
         self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
         self._db.execute("PRAGMA synchronous=FULL")

@@ -1,20 +1,28 @@
 """`activepusher robot serve`: serve the labeller protocol beside a robot (or the simulator).
 
-The server runs in the foreground until Ctrl-C / SIGTERM; it prints one line saying where it
-listens, which executor pushes and where its token and label store are. Every input is checked
-before it binds: the executor loads, the token file reads (or is created), the store opens.
+The server runs in the foreground until Ctrl-C / SIGTERM (the push in progress finishes first);
+it prints one line saying where it listens, which executor pushes and where its token and label
+store are. Every input is checked before a file is written: first the address binds (a port in
+use is the likeliest mistake), then the token file reads or can be made, the store is a label
+store that no other server holds, and the executor loads; only then are the token file and the
+store created.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import socket
 import sys
+from typing import TYPE_CHECKING
 
 from components import paths
 from components.config import ConfigError, apply_overrides
-from components.labeller_protocol import ensure_token
+from components.labeller_protocol import check_token_file, ensure_token
 from components.push import DEFAULT_BOUNDS, PushBounds
+
+if TYPE_CHECKING:
+    from orchestration.robot.server import RobotService
 
 DEFAULT_PORT = 8765
 
@@ -52,8 +60,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from orchestration.robot.executors import load_executor
-    from orchestration.robot.server import RobotService, bind, build_app, is_loopback, serve
-    from orchestration.robot.store import LabelStore
+    from orchestration.robot.server import RobotService, bind
+    from orchestration.robot.store import LabelStore, check_store
+    from orchestration.store.lock import output_lock
 
     if not 0 <= args.port <= 65535:
         raise ConfigError(f"--port {args.port}: must be in 0..65535")
@@ -64,12 +73,29 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise ConfigError(f"push bounds: {e}") from None
     options = apply_overrides({}, args.options)
-    executor = load_executor(args.executor, options, args.object)
-    token, created = ensure_token(args.token_file)
-    store = LabelStore(args.store)
-    service = RobotService(executor, store, bounds, args.executor, args.object, retries=args.retries)
     sock = bind(args.host, args.port)
+    try:
+        check_token_file(args.token_file)
+        check_store(args.store)
+        with output_lock(args.store, f"--store {args.store}"):  # one server per store: no push executed twice
+            executor = load_executor(args.executor, options, args.object)
+            token, created = ensure_token(args.token_file)
+            store = LabelStore(args.store)
+            try:
+                service = RobotService(executor, store, bounds, args.executor, args.object, retries=args.retries)
+                return _serve(args, sock, service, token, created)
+            finally:
+                store.close()
+    finally:
+        sock.close()
+
+
+def _serve(args: argparse.Namespace, sock: socket.socket, service: RobotService, token: str, created: bool) -> int:
+    """Announce, serve until a signal, say how it stopped."""
+    from orchestration.robot.server import build_app, is_loopback, serve
+
     host, port = sock.getsockname()[:2]
+    url_host = f"[{host}]" if ":" in host else host
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("robot server: %(message)s"))
     log = logging.getLogger("activepusher.robot")
@@ -78,13 +104,17 @@ def run(args: argparse.Namespace) -> int:
     if not is_loopback(args.host):
         print(f"robot server: listening beyond this machine on {host}:{port}; only clients with the token are "
               "served, and HTTP is not encrypted: keep it on a network you trust", file=sys.stderr, flush=True)
-    counts = store.counts()
-    print(f"robot server on http://{host}:{port} (executor {service.info.executor}, object {args.object or '-'}, "
-          f"bounds offset ±{bounds.offset_max} distance ≤ {bounds.distance_max} m); "
+    counts = service.store.counts()
+    print(f"robot server on http://{url_host}:{port} (executor {service.info.executor}, object {args.object or '-'}, "
+          f"bounds offset ±{service.bounds.offset_max} distance ≤ {service.bounds.distance_max} m); "
           f"token {'created in' if created else 'from'} {args.token_file}; store {args.store} "
-          f"({counts['labels']} labels); Ctrl-C to stop", flush=True)
-    try:
-        serve(build_app(service, token), sock)
-    finally:
-        store.close()
+          f"({counts['labels']} labels); Ctrl-C or SIGTERM to stop", flush=True)
+
+    def on_stop(sig: str) -> None:
+        print(f"robot server: {sig}: stopping after the push in progress (again to stop at once)", file=sys.stderr,
+              flush=True)
+
+    why = serve(build_app(service, token), sock, service, on_stop)
+    print(f"robot server: stopped ({why}); {service.store.counts()['labels']} labels in {args.store}",
+          file=sys.stderr, flush=True)
     return 0

@@ -13,103 +13,21 @@ Tiny configs (a 60-push dataset, 4 + 2 × 4 labels, 5 epochs) keep each test to 
 from __future__ import annotations
 
 import json
-import os
 import signal
-import sqlite3
 import subprocess
-import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 import requests
 
-from components.config import REPO_ROOT
-
-ENV = {**os.environ, "PYTHONPATH": str(REPO_ROOT), "MLFLOW_DISABLE_TELEMETRY": "true"}
-CLI = [sys.executable, "-m", "orchestration.cli.main"]
 LEARN = ["--model", "mlp", "--strategy", "bait", "--seed", "3", "--rounds", "2", "--batch", "4", "--initial", "4",
          "--pool", "40", "--test", "15", "--epochs", "5"]
 
 
-class RobotServer:
-    """`activepusher robot serve` as its own process; `kill()` stands for a crash, `start()` again
-    (same port, token and store) for the robot coming back."""
-
-    def __init__(self, folder: Path, *args: str, cwd: Path | None = None) -> None:
-        self.folder, self.args, self.cwd = folder, list(args), cwd
-        self.token_file = folder / "token"
-        self.store = folder / "labels.sqlite"
-        self.port = 0
-        self.proc: subprocess.Popen | None = None
-        self.url = ""
-
-    def start(self) -> RobotServer:
-        cmd = [*CLI, "robot", "serve", *self.args, "--port", str(self.port), "--token-file", str(self.token_file),
-               "--store", str(self.store)]
-        self.proc = subprocess.Popen(cmd, env=ENV, cwd=self.cwd, stdout=subprocess.PIPE,
-                                     stderr=(self.folder / "server.err").open("ab"), text=True)
-        line = self.proc.stdout.readline() if self.proc.stdout else ""
-        if "robot server on http://" not in line:
-            self.stop()
-            raise RuntimeError(f"the robot server did not start: {line!r} {(self.folder / 'server.err').read_text()}")
-        self.url = line.split(" ")[3]
-        self.port = int(self.url.rsplit(":", 1)[1])
-        return self
-
-    def kill(self) -> None:
-        if self.proc is not None:
-            self.proc.send_signal(signal.SIGKILL)
-            self.proc.wait(timeout=30)
-            self.proc = None
-
-    def stop(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
-        self.proc = None
-
-    def token(self) -> str:
-        return self.token_file.read_text().strip()
-
-    def rows(self, table: str) -> list[tuple]:
-        with sqlite3.connect(self.store) as db:
-            return db.execute(f"SELECT run, push_id, attempt FROM {table}").fetchall()
-
-
-@pytest.fixture
-def robot(tmp_path: Path):
-    """`robot(*args)` starts a server (stopped after the test)."""
-    started: list[RobotServer] = []
-
-    def make(*args: str, cwd: Path | None = None) -> RobotServer:
-        folder = tmp_path / f"robot{len(started)}"
-        folder.mkdir()
-        s = RobotServer(folder, *args, cwd=cwd)
-        started.append(s)
-        return s.start()
-
-    yield make
-    for s in started:
-        s.stop()
-
-
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("data") / "cracker_box.parquet"
-    from orchestration.cli.main import main
-
-    assert main(["collect", "--object", "cracker_box", "--n", "60", "--seed", "0", "--out", str(path),
-                 "--backend", "local"]) == 0
-    return path
-
-
-def learn_args(dataset: Path, out: Path, server: RobotServer, *extra: str, token_file: Path | None = None) -> list[str]:
+def learn_args(dataset: Path, out: Path, server: Any, *extra: str, token_file: Path | None = None) -> list[str]:
     return ["learn", "--data", str(dataset), *LEARN, "--labels", "remote", "--robot", server.url,
             "--token-file", str(token_file or server.token_file), "--out", str(out), *extra]
 
@@ -121,9 +39,9 @@ def learn_here(*args: str) -> int:
     return main(list(args))
 
 
-def learn_process(args: list[str], err: Path) -> subprocess.Popen:
+def learn_process(cli: Any, args: list[str], err: Path) -> subprocess.Popen:
     """`activepusher learn` as its own process, stderr to `err`."""
-    return subprocess.Popen([*CLI, *args], env=ENV, stdout=subprocess.DEVNULL, stderr=err.open("w"), text=True)
+    return subprocess.Popen([*cli.argv, *args], env=cli.env, stdout=subprocess.DEVNULL, stderr=err.open("w"), text=True)
 
 
 def simulator_reference(dataset: Path) -> list[dict]:
@@ -184,14 +102,15 @@ def wait_for(what, proc: subprocess.Popen, err: Path, deadline: float) -> None:
         time.sleep(0.05)
 
 
-def test_server_then_learner_killed_mid_round_each_push_labelled_once(dataset: Path, tmp_path: Path, robot) -> None:
+def test_server_then_learner_killed_mid_round_each_push_labelled_once(dataset: Path, tmp_path: Path, robot,
+                                                                      cli) -> None:
     """SIGKILL the server halfway through round 1 and restart it; then SIGKILL the learner halfway
     through round 2 and run the same command again: the labels of an undisturbed run, one label per
     push on both sides, and no push executed twice but the one the server died during."""
     server = robot("--executor", "sim", "--object", "cracker_box", "--option", "pace=0.4")
     out, err = tmp_path / "learn", tmp_path / "learn.err"
     args = learn_args(dataset, out, server)
-    proc = learn_process(args, err)
+    proc = learn_process(cli, args, err)
     deadline = time.monotonic() + 180
     try:
         wait_for(lambda: len(server.rows("labels")) >= 6, proc, err, deadline)  # round 1 (labels 5-8) half done
@@ -280,6 +199,7 @@ def test_no_token_or_a_wrong_one_is_refused(dataset: Path, tmp_path: Path, robot
 
     wrong = tmp_path / "wrong-token"
     wrong.write_text("y" * 43 + "\n")
+    wrong.chmod(0o600)
     capsys.readouterr()
     rc = learn_here(*learn_args(dataset, tmp_path / "learn", server, token_file=wrong))
     lines = capsys.readouterr().err.strip().splitlines()

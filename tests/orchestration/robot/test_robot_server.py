@@ -1,0 +1,172 @@
+"""The robot server under faults and hostile requests, with real server processes on 127.0.0.1:
+
+- SIGTERM or SIGINT mid-batch: the push in progress finishes and is stored, the rest of the batch
+  is answered `shutting_down`, the process exits 0 with no traceback, and nothing is pushed after
+  it; restarted on the same store, the batch completes with each push executed once;
+- one server per store: a second one is refused in one line naming the first;
+- the user's executor is loaded without the working directory first on sys.path (a stray
+  `uvicorn.py` beside it is never imported); token file and store are created 0600;
+- ids beyond SQLite's integers, unknown routes, wrong methods and bodies that do not parse are
+  `ErrorReply`s, never 500s; an executor whose reset raises is `executor_failed`, which the
+  learner does not ask again.
+A stand-in executor that sleeps `pace` seconds per push keeps each test to seconds.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import requests
+
+SLOW = '''
+import time
+
+
+class Slow:
+    """Moves the object `distance` along x, taking `pace` seconds per push; its reset fails."""
+
+    def __init__(self, pace=0.2):
+        self.pace = float(pace)
+
+    def push(self, command):
+        time.sleep(self.pace)
+        return (0.0, 0.0, 0.0), (command.distance, 0.0, 0.0)
+
+    def reset(self, pose):
+        raise RuntimeError("the gripper is open")
+'''
+
+
+def batch(n: int, run: str = "r") -> dict:
+    return {"run": run, "pushes": [{"push_id": i, "side": 0, "offset": 0.0, "distance": 0.05} for i in range(n)]}
+
+
+@pytest.fixture
+def slow(tmp_path: Path) -> Path:
+    """A folder holding the stand-in executor `slow:Slow`."""
+    (tmp_path / "slow.py").write_text(SLOW)
+    return tmp_path
+
+
+@pytest.fixture(scope="module")
+def shared(module_robot, tmp_path_factory):
+    """One `slow:Slow` server (pace 0) that the request tests share, started by the installed
+    console script (which, unlike `python -m`, puts no folder on sys.path, as a user runs it) from
+    a folder that also holds a stray `uvicorn.py`."""
+    folder = tmp_path_factory.mktemp("user")
+    (folder / "slow.py").write_text(SLOW)
+    marker = folder / "stray-imported"
+    (folder / "uvicorn.py").write_text(f"open({str(marker)!r}, 'w').close()\nraise SystemExit('stray uvicorn')\n")
+    return module_robot("--executor", "slow:Slow", "--option", "pace=0", cwd=folder, console=True), marker
+
+
+def wait_until(what, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not what():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.02)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_mid_batch_settles_the_push_in_progress_and_pushes_nothing_after(robot, slow, sig) -> None:
+    server = robot("--executor", "slow:Slow", "--option", "pace=0.3", cwd=slow)
+    reply: dict = {}
+
+    def ask() -> None:
+        r = requests.post(server.url + "/v1/label", json=batch(8), headers=server.auth(), timeout=60)
+        reply.update(status=r.status_code, body=r.json())
+
+    asker = threading.Thread(target=ask)
+    asker.start()
+    wait_until(lambda: len(server.rows("labels")) >= 2)
+    assert server.proc is not None
+    server.proc.send_signal(sig)
+    asker.join(timeout=30)
+    assert server.proc.wait(timeout=30) == 0
+    done = server.rows("labels")
+    assert 2 <= len(done) < 8 and sorted(done) == sorted(server.rows("executions"))  # the one in progress finished
+    assert reply["status"] == 503 and reply["body"]["error"] == "shutting_down"
+    assert f"{len(done)} of the batch's 8 pushes were labelled" in reply["body"]["message"]
+    err = server.err.read_text()
+    assert "Traceback" not in err and "CancelledError" not in err, err
+    assert f"stopped ({signal.Signals(sig).name}); {len(done)} labels" in err
+    time.sleep(0.6)  # two paces: a worker left pushing would have stored another label
+    assert len(server.rows("labels")) == len(done)
+
+    if sig != signal.SIGTERM:
+        return  # one restart shows the replay
+    server.start()  # back on the same store: the stored labels are replayed, the rest pushed once
+    labels = requests.post(server.url + "/v1/label", json=batch(8), headers=server.auth(), timeout=60).json()["labels"]
+    assert [lab["replayed"] for lab in labels] == [True] * len(done) + [False] * (8 - len(done))
+    assert len(server.rows("executions")) == 8
+
+
+def test_a_second_server_on_one_store_is_refused(shared, capsys) -> None:
+    from orchestration.cli.main import main
+
+    first = shared[0]
+    assert first.proc is not None
+    executed = first.rows("executions")
+    rc = main(["robot", "serve", "--executor", "sim", "--object", "cracker_box", "--port", "0",
+               "--token-file", str(first.token_file), "--store", str(first.store)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert f"--store {first.store} is being written by pid {first.proc.pid}" in err
+    assert first.rows("executions") == executed
+
+
+def test_the_executor_loads_without_shadowing_the_servers_imports(shared) -> None:
+    """The user's module is loaded, the stray uvicorn.py beside it is not: the server's own serves."""
+    server, marker = shared
+    labels = requests.post(server.url + "/v1/label", json=batch(2, "shadow"), headers=server.auth(),
+                           timeout=30).json()["labels"]
+    assert [lab["status"] for lab in labels] == ["ok", "ok"]
+    assert not marker.exists()
+    for f in (server.token_file, server.store):  # created for this user only
+        assert f.stat().st_mode & 0o777 == 0o600, f
+
+
+def test_hostile_requests_are_protocol_errors(shared) -> None:
+    server = shared[0]
+    auth = server.auth()
+    executed = server.rows("executions")
+
+    def post(path: str, **kw) -> requests.Response:
+        return requests.post(server.url + path, headers={**auth, **kw.pop("headers", {})}, timeout=30, **kw)
+
+    def error_of(r: requests.Response) -> str:
+        body = r.json()
+        assert set(body) == {"error", "message"}, body  # the protocol's ErrorReply, not {"detail": ...}
+        return body["error"]
+
+    big = [{"push_id": 2**63}, {"push_id": 1e30}, {"push_id": 0, "attempt": 2**64}]
+    for fields in big:
+        r = post("/v1/label", json={"run": "big", "pushes": [{"side": 0, "offset": 0.0, "distance": 0.05, **fields}]})
+        assert r.status_code == 400 and error_of(r) == "bad_request", r.text
+        assert r.json()["message"].startswith(f"body.pushes.0.{next(iter(fields)) if len(fields) == 1 else 'attempt'}:")
+    r = post("/v1/label", data="{", headers={"Content-Type": "application/json"})
+    assert r.status_code == 400 and error_of(r) == "bad_request"
+    r = requests.get(server.url + "/v1/nothing", headers=auth, timeout=30)
+    assert r.status_code == 404 and error_of(r) == "not_found" and "GET /v1/info" in r.json()["message"]
+    r = requests.get(server.url + "/v1/label", headers=auth, timeout=30)
+    assert r.status_code == 405 and error_of(r) == "not_found"
+    r = post("/v1/reset", json={})
+    assert r.status_code == 502 and error_of(r) == "executor_failed"
+    assert "RuntimeError: the gripper is open" in r.json()["message"]
+    assert server.rows("executions") == executed
+    assert requests.get(server.url + "/v1/info", headers=auth, timeout=30).status_code == 200  # still serving
+
+
+def test_a_failed_reset_stops_the_learner_at_once(shared) -> None:
+    from orchestration.execution.remote_labeller import LabellerProtocolError, RemoteLabelsConfig, RobotClient
+
+    server = shared[0]
+    sleeps: list[float] = []
+    client = RobotClient(RemoteLabelsConfig(url=server.url), server.token(), sleep=sleeps.append)
+    with pytest.raises(LabellerProtocolError, match="executor_failed: the executor's reset raised RuntimeError"):
+        client.reset(None)
+    assert sleeps == [] and client.waits == 0  # not asked again
