@@ -45,3 +45,86 @@ class SweepSummary:
         if self.report_dir:
             lines.append(f"report: {self.report_dir}/REPORT.md")
         return "\n".join(lines)
+
+
+# ---- what a sweep's planning costs, before it runs (`sweep --dry-run`) ------------------------
+
+# Worker-seconds per planning problem at the paper's budget (3 s anytime SST per plan; replans
+# 1 s under ours, 3 s under the authors'), planning and executing together, measured on this
+# project's 2-core development machine (one worker per core), by (protocol, closed-loop policy —
+# '' for open loop —, task). One place: the dry run's cost and the sweeps' sizing read them here.
+SECONDS_PER_PROBLEM_MEASURED = "2026-12-17/18"
+SECONDS_PER_PROBLEM: dict[tuple[str, str, str], float] = {
+    # `reproduce` at bd4cf33 (2026-12-17, docs/reproduction/planning.csv: planning_time per problem,
+    # plus 0.17 s of execution and figures): 1 SST call on the edge, 1.25-1.95 re-solves on the region
+    ("authors", "", "push_to_edge"): 3.2,
+    ("authors", "", "push_to_region"): 4.9,
+    ("simulation", "", "push_to_edge"): 3.2,
+    ("simulation", "", "push_to_region"): 3.2,
+    # ours: 6-7 replans of 1 s after a 3 s plan (reproduce, closed loop at 100 pushes)
+    ("simulation", "every_push", "push_to_edge"): 9.6,
+    ("simulation", "every_push", "push_to_region"): 6.3,
+    # the authors' closed loop: a 3 s plan (re-solved), then one 3 s replan for plans short of the
+    # goal (measured 2026-12-18 on a slice of reproduce-planning, 2 problems x 8 cells)
+    ("authors", "authors_once", "push_to_edge"): 4.5,
+    ("authors", "authors_once", "push_to_region"): 6.0,
+}
+MEASURED_TIME_LIMIT = 3.0  # s: the SST budget the figures above were measured at
+
+
+@dataclass(frozen=True)
+class PlanningCost:
+    """The planning cells of a sweep: how many problems, the worker-seconds they take (from
+    `SECONDS_PER_PROBLEM`, scaled by each cell's SST budget against the measured 3 s) and the
+    longest cell's (a cell's problems run one after another on one worker)."""
+
+    cells: int
+    problems: int
+    seconds: float
+    longest_cell: float
+    unmeasured: tuple[str, ...] = ()  # (protocol, policy, task) groups with no measured figure
+
+    @property
+    def core_hours(self) -> float:
+        return self.seconds / 3600
+
+    def wall_seconds(self, cores: int) -> float:
+        """A lower bound on the wall time on `cores` workers: the work spread evenly, but never
+        shorter than the longest cell (learning before it not counted)."""
+        return max(self.seconds / max(cores, 1), self.longest_cell)
+
+    def describe(self, cores: tuple[int, ...]) -> str:
+        walls = ", ".join(f"{_hours(self.wall_seconds(n))} on {n} cores" for n in cores)
+        line = (f"planning: {self.cells} cells, {self.problems:,} problems, {self.core_hours:,.1f} core-hours "
+                f"(seconds per problem measured {SECONDS_PER_PROBLEM_MEASURED}, orchestration/sweep/summary.py); "
+                f"wall time at least {walls} (the longest cell: {_hours(self.longest_cell)})")
+        if self.unmeasured:
+            line += f"; no measured figure for {', '.join(self.unmeasured)}: counted at the time limit"
+        return line
+
+
+def planning_cost(cells: list[Any]) -> PlanningCost:
+    """The cost of the planning cells among `cells` (`orchestration.sweep.cells.Cell`s)."""
+    n_cells = n_problems = 0
+    total = longest = 0.0
+    missing: set[str] = set()
+    for c in cells:
+        if c.kind != "plan":
+            continue
+        planner = c.config["task_config"]["planner"]
+        policy = planner.get("closed_loop_policy", "every_push") if c.config["closed_loop"] else ""
+        key = (c.config.get("protocol", "simulation"), policy, c.config["task"])
+        per = SECONDS_PER_PROBLEM.get(key)
+        if per is None:
+            missing.add("/".join(k or "open" for k in key))
+            per = float(planner["time_limit"])
+        else:
+            per *= float(planner["time_limit"]) / MEASURED_TIME_LIMIT
+        seconds = per * int(c.config["problems"])
+        n_cells, n_problems = n_cells + 1, n_problems + int(c.config["problems"])
+        total, longest = total + seconds, max(longest, seconds)
+    return PlanningCost(n_cells, n_problems, total, longest, tuple(sorted(missing)))
+
+
+def _hours(seconds: float) -> str:
+    return f"{seconds / 3600:.1f} h" if seconds >= 5400 else f"{seconds / 60:.0f} min"
