@@ -8,8 +8,10 @@
 # The paper's learning protocol in full: 4 objects, pool 9,000 + test 1,000 pushes,
 # mlp / residual x random / BAIT, 5 seeds, 10 initial + 9 rounds of 10, 1,000 epochs, the
 # authors' raw input encoding. Both planning tasks at 10 / 50 / 100 pushes, uniform vs active
-# sampling, MLP-random and residual-BAIT, open loop; plus closed loop for both tasks at 100 pushes;
-# the paper's planning budget: 3 s of anytime SST per problem, replans within 1 s.
+# sampling, MLP-random and residual-BAIT, open loop; plus closed loop for both tasks at 100 pushes,
+# each protocol's own (ours: replan after every push within 1 s; the authors': the whole plan, then
+# one 3 s replan from a valid pose short of the goal); the paper's budget: 3 s of anytime SST.
+# Per-problem records with model seeds over every seed and more problems: reproduce-planning.yaml.
 #
 # Documented cuts against `paper`, to fit about 1.5 h on 2 cores with both protocols:
 #   - planning.problems 20 (paper: 100) and planning.repetitions 1 (paper: 5): each point is 20
@@ -56,4 +58,3 @@ planning:
   planner:
     mode: anytime
     time_limit: 3.0
-    replan_time: 1.0
