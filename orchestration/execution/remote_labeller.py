@@ -9,13 +9,17 @@ What it guarantees:
   push already in the journal is never asked again — so a learner that crashes and resumes loses
   no label and asks for nothing twice; the server's own store does the same on its side
   (a retried request is answered from it, not pushed again);
-* a server that cannot be reached (down, restarting, the network gone) is waited for with one
-  line on stderr and retried with exponential backoff; the learner resumes when it answers;
+* a server that cannot be reached (down, restarting, the network gone, or stopping and answering
+  `shutting_down`) is waited for with one line on stderr and retried with exponential backoff; the
+  learner resumes when it answers, and gives up after `give_up_after` seconds, saying so
+  (`LabellerUnreachableError`: the labels so far are kept, the same command resumes);
 * an `ok` reply whose poses are not finite, or whose displacement is beyond what the push could
   cause (`components.label_checks`), is refused with its reason, and the push is asked again with
   the next attempt number, up to `attempts`; then it is recorded as failed (not trained on), as
   is a push the robot reports failed (fell off, tipped, out of its bounds);
-* a wrong or missing token, or a server pushing another object, stops the run with one line.
+* a wrong or missing token, a server pushing another object, a server that is not a labeller
+  (any other web server) or answers outside the protocol, and an executor that failed outside a
+  push (its reset), stop the run with one line, never asked again.
 """
 
 from __future__ import annotations
@@ -28,10 +32,11 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Annotated, Any
+from typing import IO, Annotated, Any, TypeVar
+from urllib.parse import urlsplit
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator
 
 from components import paths
 from components.config import ConfigError, StrictModel
@@ -39,15 +44,19 @@ from components.errors import ActivePusherError, UserError
 from components.label_checks import effect, label_problem
 from components.labeller_protocol import (
     AUTH_SCHEME,
+    INTERNAL,
     INVALID_MEASUREMENT,
     OK,
     PROTOCOL,
     REFUSED,
+    SHUTTING_DOWN,
+    ErrorReply,
     LabelReply,
     LabelRequest,
     Pose,
     PushLabel,
     PushOrder,
+    ResetReply,
     ResetRequest,
     ServerInfo,
     read_token,
@@ -58,6 +67,9 @@ from components.simulation.config import SimConfig
 Positive = Annotated[float, Field(gt=0)]
 PosInt = Annotated[int, Field(gt=0)]
 RETRY_STATUSES = (INVALID_MEASUREMENT,)  # server-side statuses worth asking again (the robot may measure anew)
+# error replies that mean "not now": waited out like an unreachable server (up to give_up_after)
+RETRY_ERRORS = (SHUTTING_DOWN, INTERNAL)
+M = TypeVar("M", bound=BaseModel)
 
 
 class RemoteLabelsConfig(StrictModel):
@@ -70,6 +82,7 @@ class RemoteLabelsConfig(StrictModel):
     request_timeout: Positive = 600.0  # s: a batch on a robot takes its pushes' time
     backoff_initial: Positive = 0.5  # s before the first retry of an unreachable server, doubling …
     backoff_max: Positive = 30.0  # … up to this
+    give_up_after: Annotated[float, Field(gt=0, le=7 * 24 * 3600)] = 900.0  # s unreachable before the run stops
     tolerance: Annotated[float, Field(ge=0)] = 0.01  # m: measurement noise allowed beyond the displacement bound
     pusher_radius: Positive = SimConfig.model_fields["pusher_radius"].default  # m: the rod's, for that bound
     journal_dir: str = str((paths.ROBOT_DIR / "journal").relative_to(paths.REPO_ROOT))  # sweeps' label journals
@@ -77,8 +90,19 @@ class RemoteLabelsConfig(StrictModel):
     @field_validator("url")
     @classmethod
     def _url(cls, v: str) -> str:
-        if not v.startswith(("http://", "https://")) or len(v.split("://", 1)[1].strip("/")) == 0:
-            raise ValueError(f"must be an http:// or https:// address such as http://127.0.0.1:8765, got {v!r}")
+        """Checked where it is declared, so a sweep's --dry-run refuses what the learner could not use."""
+        example = "an http:// or https:// address such as http://127.0.0.1:8765"
+        if any(c.isspace() for c in v) or not v.isprintable():
+            raise ValueError(f"must be {example}, with no spaces; got {v!r}")
+        try:
+            parts = urlsplit(v)
+            port = parts.port  # ValueError for a port out of 0..65535 or not a number
+        except ValueError as e:
+            raise ValueError(f"must be {example}; {v!r}: {e}") from None
+        if parts.scheme not in ("http", "https") or not parts.hostname:
+            raise ValueError(f"must be {example}, got {v!r}")
+        if port == 0 or parts.query or parts.fragment or parts.username is not None:
+            raise ValueError(f"must be {example} (a port in 1..65535, no user, query or fragment), got {v!r}")
         return v.rstrip("/")
 
 
@@ -90,8 +114,14 @@ class LabellerMismatchError(UserError):
     """The robot server speaks another protocol version or pushes another object."""
 
 
-class LabellerProtocolError(ActivePusherError):
-    """The robot server answered something the protocol does not allow."""
+class LabellerProtocolError(UserError):
+    """The robot server answered something the protocol does not allow (or is not a labeller:
+    the URL names another web server), or refused the request for good (a conflict, a failed
+    reset): asking again cannot help, the user must look."""
+
+
+class LabellerUnreachableError(ActivePusherError):
+    """The robot server stayed unreachable for `give_up_after` seconds."""
 
 
 def token_for(config: RemoteLabelsConfig) -> str:
@@ -99,11 +129,14 @@ def token_for(config: RemoteLabelsConfig) -> str:
     return read_token(paths.in_repo(config.token_file))
 
 
-def run_name(identity: dict[str, Any], prefix: str) -> str:
+def run_name(identity: dict[str, Any], prefix: str, data: dict[str, Any]) -> str:
     """The name a learning run's labels are stored under on the server: its prefix and a digest of
-    everything that decides which pushes it asks for (so a changed run does not reuse them)."""
-    digest = hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()[:12]
-    return f"{prefix}/{digest}"
+    everything that decides which pushes it asks for, the pool's content included (a dataset
+    collected again at the same path with another seed is another run, not a conflict)."""
+    h = hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode())
+    for key in ("pool_u", "pool_start", "pool_push_id"):
+        h.update(np.ascontiguousarray(data[key]).tobytes())
+    return f"{prefix}/{h.hexdigest()[:12]}"
 
 
 class RobotClient:
@@ -122,13 +155,24 @@ class RobotClient:
         self.waits = 0  # outages waited out (a test reads it)
 
     def info(self) -> ServerInfo:
-        return ServerInfo.model_validate(self._request("GET", "/v1/info"))
+        return self._reply(ServerInfo, "GET", "/v1/info")
 
     def label(self, req: LabelRequest) -> LabelReply:
-        return LabelReply.model_validate(self._request("POST", "/v1/label", req.model_dump(mode="json")))
+        return self._reply(LabelReply, "POST", "/v1/label", req.model_dump(mode="json"))
 
     def reset(self, pose: Pose | None = None) -> Pose:
-        return Pose.model_validate(self._request("POST", "/v1/reset", ResetRequest(pose=pose).model_dump(mode="json"))["pose"])
+        return self._reply(ResetReply, "POST", "/v1/reset", ResetRequest(pose=pose).model_dump(mode="json")).pose
+
+    def _reply(self, model: type[M], method: str, path: str, body: dict[str, Any] | None = None) -> M:
+        """The reply as the protocol's `model`; anything else is one line naming what is wrong."""
+        value = self._request(method, path, body)
+        try:
+            return model.model_validate(value)
+        except ValidationError as e:
+            err = e.errors(include_url=False)[0]
+            where = ".".join(str(p) for p in err["loc"]) or "(top level)"
+            raise LabellerProtocolError(f"robot labeller at {self.url}: {method} {path} answered no {model.__name__} "
+                                        f"({where}: {err['msg']}; got {str(value)[:120]})") from None
 
     def close(self) -> None:
         self.session.close()
@@ -138,32 +182,50 @@ class RobotClient:
 
         delay = self.config.backoff_initial
         away_since: float | None = None
+        limit = self.config.give_up_after
         while True:
             why = ""
             try:
                 r = self.session.request(method, self.url + path, json=body, timeout=self.config.request_timeout)
-            except requests.ConnectionError as e:
+            except (requests.ConnectionError, requests.exceptions.ChunkedEncodingError) as e:
                 why = f"cannot connect ({_short(e)})"
             except requests.Timeout:
                 why = f"no answer within {self.config.request_timeout:g} s"
+            except requests.RequestException as e:  # a redirect loop, an undecodable body: not a labeller
+                raise LabellerProtocolError(f"robot labeller at {self.url}: {method} {path}: {type(e).__name__}: "
+                                            f"{_short(e)}") from None
             else:
+                error = _error_reply(r)
                 if r.status_code < 400:
                     if away_since is not None:
                         print(f"robot labeller at {self.url}: back after {time.monotonic() - away_since:.1f} s; "
                               "resuming", file=self.out, flush=True)
-                    return _json(r)
-                message = _error_message(r)
-                if r.status_code == 401:
-                    raise LabellerAuthError(f"robot labeller at {self.url} refused the token: {message}")
-                if r.status_code < 500 or r.status_code == 501:
-                    raise LabellerProtocolError(f"robot labeller at {self.url}{path}: HTTP {r.status_code}: {message}")
-                why = f"HTTP {r.status_code}: {message}"
+                    return _json(r, self.url, method, path)
+                if error is None:  # not the protocol's error shape: another web server (or a proxy) answers
+                    if r.status_code in (502, 503, 504):  # a proxy whose robot server is away: wait for it
+                        why = f"HTTP {r.status_code}"
+                    else:
+                        raise LabellerProtocolError(f"robot labeller at {self.url}: {method} {path} answered HTTP "
+                                                    f"{r.status_code} outside the labeller protocol; is {self.url} an "
+                                                    "`activepusher robot serve`?")
+                elif r.status_code == 401:
+                    raise LabellerAuthError(f"robot labeller at {self.url} refused the token: {error.message}")
+                elif error.error in RETRY_ERRORS:
+                    why = f"{error.error}: {error.message}"
+                else:
+                    raise LabellerProtocolError(f"robot labeller at {self.url}: {method} {path}: {error.error}: "
+                                                f"{error.message}")
+            now = time.monotonic()
             if away_since is None:
-                away_since = time.monotonic()
+                away_since = now
                 self.waits += 1
                 print(f"robot labeller at {self.url} unreachable: {why}; waiting (retrying with backoff up to "
-                      f"{self.config.backoff_max:g} s)", file=self.out, flush=True)
-            self.sleep(delay)
+                      f"{self.config.backoff_max:g} s, giving up after {limit:g} s)", file=self.out, flush=True)
+            elif now - away_since >= limit:
+                raise LabellerUnreachableError(f"robot labeller at {self.url} unreachable for {now - away_since:.1f} s "
+                                               f"({why}): giving up (learning.remote.give_up_after = {limit:g} s); "
+                                               "the labels received so far are kept: the same command resumes")
+            self.sleep(min(delay, max(0.0, away_since + limit - now)))
             delay = min(delay * 2, self.config.backoff_max)
 
 
@@ -176,21 +238,26 @@ def _short(e: Exception) -> str:
     return type(e).__name__
 
 
-def _json(r: Any) -> dict[str, Any]:
+def _json(r: Any, url: str, method: str, path: str) -> dict[str, Any]:
     try:
         value = r.json()
     except ValueError:
-        raise LabellerProtocolError(f"robot labeller answered HTTP {r.status_code} with no JSON") from None
+        raise LabellerProtocolError(f"robot labeller at {url}: {method} {path} answered HTTP {r.status_code} with no "
+                                    f"JSON; is {url} an `activepusher robot serve`?") from None
     if not isinstance(value, dict):
-        raise LabellerProtocolError(f"robot labeller answered a {type(value).__name__}, not a JSON object")
+        raise LabellerProtocolError(f"robot labeller at {url}: {method} {path} answered a JSON "
+                                    f"{type(value).__name__}, not an object of the labeller protocol")
     return value
 
 
-def _error_message(r: Any) -> str:
+def _error_reply(r: Any) -> ErrorReply | None:
+    """The reply as the protocol's ErrorReply, or None when it is not one."""
+    if r.status_code < 400:
+        return None
     try:
-        return str(r.json().get("message", r.text))[:300]
-    except ValueError:
-        return r.text[:300]
+        return ErrorReply.model_validate(r.json())
+    except (ValueError, ValidationError):
+        return None
 
 
 class LabelJournal:
@@ -202,8 +269,7 @@ class LabelJournal:
     server's store)."""
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = Path(path)  # its folder is made with the first label, not before
         self.final: dict[int, dict[str, Any]] = {}
         self.tries: dict[int, int] = {}
         if self.path.is_file():
@@ -221,6 +287,7 @@ class LabelJournal:
             self.final.setdefault(pid, entry)
 
     def append(self, entry: dict[str, Any]) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         with self.path.open("a") as f:
             f.write(json.dumps(entry) + "\n")
             f.flush()
@@ -350,7 +417,7 @@ def for_cell(cfg: dict[str, Any], data: dict[str, Any]) -> RemoteLabeller:
 
     config = RemoteLabelsConfig.model_validate(cfg["remote"])
     identity = {k: v for k, v in cfg.items() if k != "remote"}  # how the robot is reached changes no label
-    run = run_name(identity, f"{cfg['object']}/{cfg['model']}-{cfg['strategy']}/seed{cfg['seed']}")
+    run = run_name(identity, f"{cfg['object']}/{cfg['model']}-{cfg['strategy']}/seed{cfg['seed']}", data)
     journal = paths.in_repo(config.journal_dir) / (run.replace("/", "__") + ".jsonl")
     return open_labeller(config, run, data, data["size_xy"], load_object(cfg["object"]).friction, cfg["object"], journal)
 
@@ -370,5 +437,7 @@ def for_learn(config: RemoteLabelsConfig, ident: dict[str, Any], pool: Any, obje
 
     data = {"pool_u": ds.arrays(pool)[0], "pool_start": pool[ds.START_COLUMNS].to_numpy(np.float64),
             "pool_push_id": pool["push_id"].to_numpy(np.int64)}
-    run = run_name(ident, f"learn/{object_name}/{ident['model']}-{ident['strategy']}/seed{ident['seed']}")
-    return open_labeller(config, run, data, size_xy, friction, object_name, out_dir / "labels.jsonl")
+    run = run_name(ident, f"learn/{object_name}/{ident['model']}-{ident['strategy']}/seed{ident['seed']}", data)
+    labeller = open_labeller(config, run, data, size_xy, friction, object_name, out_dir / "labels.jsonl")
+    labeller.check_server()  # a wrong token, URL or server stops here, before --out is made
+    return labeller

@@ -6,16 +6,25 @@ figures and choices), `checkpoints/nN.pt` (the model after N labelled pushes, lo
 components.models.load_checkpoint), `checkpoints/spec.json` (the run and its resolved
 LearningConfig) and, once done, `result.json`, `chosen_indices.json`, `train_indices.json` and
 `learning_curve.png`. Re-running with the same arguments and --out resumes after the last
-round found there; more --rounds extend the run.
+round found there; more --rounds extend the run. One `learn` writes an --out at a time (the
+one-writer lock of collect and sweep): a second one is refused before it does anything.
+
+Labels come from the dataset (`pool`, the paper's protocol), from the simulator replaying each
+chosen push from the start the dataset recorded (`simulator`, as sweeps' `learning.labels`), or
+from a robot server (`remote`), whose token, address and answer are checked before --out is made.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
+
+import numpy as np
 
 from components import dataset as ds
 from components import learning, paths
@@ -27,19 +36,26 @@ from components.push import InvalidPushError
 from components.records import RoundRecord
 from orchestration.cli import options
 from orchestration.execution.learners import payload_bytes, payload_from_bytes
+from orchestration.execution.remote_labeller import LabellerUnreachableError, RemoteLabelsConfig, token_for
 from orchestration.execution.results import learn_result
 from orchestration.store.cell_records import CellRecords
+from orchestration.store.lock import output_lock
 from orchestration.store.runs import CellKind
 from orchestration.sweep.cells import learn_key
-
-if TYPE_CHECKING:
-    from orchestration.execution.remote_labeller import RemoteLabelsConfig
 
 _D = learning.LearningConfig()  # the defaults --help shows are the config's own
 
 
+LABELS = ("pool", "simulator", "remote")  # as a sweep's learning.labels
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("learn", help="one active-learning run (fit → score → acquire → label) on a dataset")
+    p = sub.add_parser("learn", help="one active-learning run (fit → score → acquire → label) on a dataset",
+                       description="One active-learning run in this process: fit the model on the labelled pushes, "
+                                   "score it on the test set, choose the next batch from the pool with the strategy, "
+                                   "label it (from the dataset, the simulator or a robot), for --rounds rounds. "
+                                   "Prints a row per round; writes rounds, checkpoints and the result under --out; "
+                                   "the same command again resumes.")
     p.add_argument("--data", required=True, help="a push dataset, e.g. results/datasets/mug-seed0.parquet")
     p.add_argument("--model", required=True, choices=list(mdl.MODEL_KINDS))
     p.add_argument("--strategy", required=True, help=f"one of {', '.join(STRATEGIES)}")
@@ -60,11 +76,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"one of {', '.join(known_objects())}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any LearningConfig value, e.g. --set training.lr=5e-4 (repeatable)")
-    p.add_argument("--labels", choices=["pool", "remote"], default="pool",
-                   help="pool: the dataset's effects (the paper's protocol); remote: pushed live by a robot server "
-                        "(`activepusher robot serve`), see --robot")
-    p.add_argument("--robot", metavar="URL", help="the robot server, with --labels remote (default http://127.0.0.1:8765)")
-    p.add_argument("--token-file", help="the robot server's token, with --labels remote (default results/robot/token)")
+    p.add_argument("--labels", choices=list(LABELS), default="pool",
+                   help="pool: the dataset's effects (the paper's protocol); simulator: each chosen push simulated "
+                        "again from its recorded start, with the dataset's simulator settings; remote: pushed live by "
+                        "a robot server (`activepusher robot serve`), see --robot")
+    _r = RemoteLabelsConfig()
+    p.add_argument("--robot", metavar="URL", help=f"the robot server, with --labels remote (default {_r.url})")
+    p.add_argument("--token-file", help=f"the robot server's token, with --labels remote (default {_r.token_file})")
+    p.add_argument("--give-up-after", type=options.config_value(RemoteLabelsConfig, "give_up_after", "--give-up-after"),
+                   metavar="SECONDS", help="with --labels remote: how long the robot may stay unreachable before "
+                                           f"the run stops, saying so (default {_r.give_up_after:g})")
     p.add_argument("--out", help="results folder (default results/learn/<object>/<model>-<strategy>-seed<S>)")
     p.set_defaults(func=run)
 
@@ -103,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
     learning.check_arguments(args.model, args.strategy, config)
     remote = _remote_config(args)
     obj = load_object(_object_name(args))
-    check_stored_object(ds.read_metadata(args.data), obj, str(args.data))  # one object for learning and execution
+    meta = ds.read_metadata(args.data)
+    check_stored_object(meta, obj, str(args.data))  # one object for learning and execution
     df = ds.read(args.data)
     try:
         pool_df, test_df = ds.split_pool_test(df, config.n_pool, config.n_test)
@@ -118,20 +140,43 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"{args.data}: {e}") from None
     out = Path(args.out) if args.out else paths.learn_dir(obj.name, args.model, args.strategy, args.seed)
     paths.check_output(out, "--out")  # before the first file is written
-    ident = {"data": str(Path(args.data).resolve()), "object": obj.name, "model": args.model,
-             "strategy": args.strategy, "seed": args.seed}
-    if remote is not None:  # a run labelled by a robot is another run than the pool-labelled one
-        ident["labels"] = "remote"
+    # the data's content, not only its path: a dataset collected again there is another run
+    ident = {"data": str(Path(args.data).resolve()), "data_digest": _digest(pool_df, test_df), "object": obj.name,
+             "model": args.model, "strategy": args.strategy, "seed": args.seed}
+    if args.labels != "pool":  # a run labelled live is another run than the pool-labelled one
+        ident["labels"] = args.labels
     # the run's identity: more rounds extend a run, anything else is another run
     run = LearnRun(learn_key(obj.name, args.model, args.strategy, args.seed),
                    {**ident, "learning": config.model_dump(mode="json")},
                    config_hash({**ident, "learning": config.model_copy(update={"rounds": 0}).model_dump(mode="json")}))
+    with output_lock(out, f"--out {out}"):
+        try:
+            _run(args, obj, config, run, remote, meta, pool_df, pool_u, pool_y, test_u, test_y, ident, out)
+        except LabellerUnreachableError as e:  # a fault, not bad input: one line, the rounds so far are kept
+            print(f"activepusher learn: error: {e}", file=sys.stderr)
+            return 1
+    return 0
+
+
+def _run(args: argparse.Namespace, obj: Any, config: learning.LearningConfig, run: LearnRun,
+         remote: RemoteLabelsConfig | None, meta: Mapping[str, Any], pool_df: Any, pool_u: Any, pool_y: Any,
+         test_u: Any, test_y: Any, ident: dict[str, Any], out: Path) -> None:
+    """The run, holding --out's lock: its labeller (a robot checked first), then --out, then the rounds."""
     records = CellRecords(out, {run.key: run})
     resume = _resume(records, run, config.rounds)
-    out.mkdir(parents=True, exist_ok=True)
+    labeller: Any = pool_y
+    if remote is not None:
+        from orchestration.execution.remote_labeller import for_learn
 
+        # the robot server knows the run by this identity (the schedule's hash without its rounds)
+        robot_run = {**ident, "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}
+        labeller = for_learn(remote, robot_run, pool_df, obj.name, obj.size_xy, obj.friction, out)
+    elif args.labels == "simulator":
+        labeller = _simulator_labeller(obj, meta, pool_df, pool_u, pool_y, test_u, test_y)
+    out.mkdir(parents=True, exist_ok=True)
     print(f"{obj.name}: {args.model}/{args.strategy} seed {args.seed}, pool {len(pool_u)}, test {len(test_u)}, "
-          f"{config.initial_size} + {config.rounds} × {config.batch_size} pushes, {config.training.epochs} epochs")
+          f"{config.initial_size} + {config.rounds} × {config.batch_size} pushes, {config.training.epochs} epochs"
+          f"{'' if args.labels == 'pool' else f', labels from the {args.labels}'}")
     print(f"{'round':>5} {'labelled':>8} {'SE2':>9} {'pos[m]':>9} {'rot[rad]':>9} {'fit[s]':>7} {'select[s]':>9}")
     for rec in resume:
         _print_row(rec, resumed=True)
@@ -142,13 +187,6 @@ def run(args: argparse.Namespace) -> int:
         records.write_rounds(run, done[-1:])
         _print_row(rec)
 
-    labeller: Any = pool_y
-    if remote is not None:
-        from orchestration.execution.remote_labeller import for_learn
-
-        # the robot server knows the run by this identity (the schedule's hash without its rounds)
-        robot_run = {**ident, "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}
-        labeller = for_learn(remote, robot_run, pool_df, obj.name, obj.size_xy, obj.friction, out)
     # the rounds so far, replayed; only the last one's checkpoint is the model to continue from
     prior = [r.for_learner() for r in [r.with_checkpoint(None) for r in resume[:-1]] + resume[-1:]]
     if prior and prior[-1]["checkpoint"] is not None:
@@ -157,22 +195,45 @@ def run(args: argparse.Namespace) -> int:
                  object_name=obj.name, config=config, seed=args.seed, on_round=on_round, resume=prior)
     records.write_result(run, learn_result(done, 0))
     print(f"results in {out}")
-    return 0
+
+
+def _digest(*frames: Any) -> str:
+    """A digest of the pushes, starts and effects the run learns from."""
+    h = hashlib.sha256()
+    for df in frames:
+        for col in ("push_id", *ds.PUSH_COLUMNS, *ds.START_COLUMNS, *ds.EFFECT_COLUMNS):
+            h.update(np.ascontiguousarray(df[col].to_numpy()).tobytes())
+    return h.hexdigest()[:16]
+
+
+def _simulator_labeller(obj: Any, meta: Mapping[str, Any], pool_df: Any, pool_u: Any, pool_y: Any, test_u: Any,
+                        test_y: Any) -> Any:
+    """`labels: simulator` in this process: one simulator with the settings the dataset was
+    collected with, replaying each chosen push from the start the dataset recorded for it."""
+    from orchestration.execution.actors import SimulatorActor
+    from orchestration.execution.learners import SimulatorLabeller
+    from orchestration.execution.requests import ObjectData
+    from orchestration.execution.runtime import LocalRuntime
+
+    rt = LocalRuntime()
+    sim = rt.start_actor(SimulatorActor, obj.model_dump(mode="json"), meta.get("table"), None, meta.get("sim"))
+    data = ObjectData(object=obj.name, size_xy=obj.size_xy, pool_u=pool_u, pool_y=pool_y, test_u=test_u, test_y=test_y,
+                      pool_start=pool_df[ds.START_COLUMNS].to_numpy(np.float64),
+                      pool_push_id=pool_df["push_id"].to_numpy(np.int64))
+    return SimulatorLabeller(rt, [sim], data)
 
 
 def _remote_config(args: argparse.Namespace) -> RemoteLabelsConfig | None:
-    """With --labels remote: --robot / --token-file as a RemoteLabelsConfig, its token file
-    checked before any work."""
-    from orchestration.execution.remote_labeller import RemoteLabelsConfig, check_config
-
+    """With --labels remote: --robot / --token-file / --give-up-after as a RemoteLabelsConfig,
+    its token file checked before any work."""
+    given = {k: v for k, v in (("url", args.robot), ("token_file", args.token_file and str(Path(args.token_file).resolve())),
+                                ("give_up_after", args.give_up_after)) if v is not None}
     if args.labels != "remote":
-        if args.robot or args.token_file:
-            raise ConfigError("--robot and --token-file go with --labels remote")
+        if given:
+            raise ConfigError(f"--robot, --token-file and --give-up-after go with --labels remote (not {args.labels})")
         return None
-    given = {k: v for k, v in (("url", args.robot), ("token_file", args.token_file and str(Path(args.token_file).resolve())))
-             if v}
     config = validate(RemoteLabelsConfig, given, source="--robot/--token-file")
-    check_config(config)
+    token_for(config)  # a token file that cannot be read is named in one line, before any work
     return config
 
 

@@ -96,6 +96,15 @@ def test_remote_labels_from_the_sim_executor_equal_simulator_labels(dataset: Pat
     assert len(labels) == len(set(labels)) == len(executions) == 12  # each push executed once
 
 
+def test_learn_with_simulator_labels_equals_the_simulator_labeller(dataset: Path, tmp_path: Path, capsys) -> None:
+    """`learn --labels simulator` (as a sweep's learning.labels): each chosen push simulated again
+    from its recorded start, in this process: the labels of the simulator labeller, seed for seed."""
+    args = ["learn", "--data", str(dataset), *LEARN, "--labels", "simulator", "--out", str(tmp_path / "sim")]
+    assert learn_here(*args) == 0, capsys.readouterr().err
+    assert "labels from the simulator" in capsys.readouterr().out
+    assert_same_labels(rounds(tmp_path / "sim"), simulator_reference(dataset))
+
+
 def wait_for(what, proc: subprocess.Popen, err: Path, deadline: float) -> None:
     while not what():
         assert proc.poll() is None and time.monotonic() < deadline, err.read_text()
@@ -205,6 +214,7 @@ def test_no_token_or_a_wrong_one_is_refused(dataset: Path, tmp_path: Path, robot
     lines = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(lines) == 1 and "refused the token" in lines[0]
     assert server.rows("executions") == []
+    assert not (tmp_path / "learn").exists()  # refused before --out was made
 
 
 def test_a_push_outside_the_bounds_never_reaches_the_executor(dataset: Path, tmp_path: Path, robot, capsys) -> None:
