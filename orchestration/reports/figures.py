@@ -128,7 +128,7 @@ def plot_planning(curves: pd.DataFrame, metric: str, out: Path, band: str = "95 
     tasks, panels = sorted(curves["task"].unique()), _panels(curves)
     colours = config_colours(curves["config"])
     fig, axes = plt.subplots(len(tasks), len(panels), figsize=(3.4 * len(panels) + 0.6, 2.8 * len(tasks) + 0.8),
-                             squeeze=False, sharex=True, sharey="row" if metric == "success" else False,
+                             squeeze=False, sharex=True, sharey="row",
                              layout="constrained")
     for i, task in enumerate(tasks):
         for j, (protocol, loop) in enumerate(panels):

@@ -63,6 +63,7 @@ NOT_RESOLVED = "not resolved"
 BAND_UNRESOLVED = "longer, band unresolved"
 NO_PAIRING = "no per-problem pairing"
 NO_PAIRS = "no pairs"
+NO_DATA = "no data"
 
 Z = float(stats.norm.ppf(0.5 + CONFIDENCE / 2))
 
@@ -101,12 +102,13 @@ def pairs(problems: pd.DataFrame, metric: str, where: Callable[[pd.DataFrame], p
         raise ValueError("planning problems: more than one row for " +
                          ", ".join(f"{k}={first[k]}" for k in [*key, "sampler"]))
     cols = sorted({metric, "success", "plan_solved", "start_in_goal", *TRACKING, *LENGTHS} & set(df.columns))
-    wide = df.pivot(index=key, columns="sampler", values=cols)
-    if wide.empty or not set(SAMPLERS) <= set(wide.columns.get_level_values(1)):
+    side = {s: df.loc[df["sampler"] == s, [*key, *cols]].rename(columns={c: f"{c}_{s}" for c in cols})
+            for s in SAMPLERS}
+    wide = side["uniform"].merge(side["active"], on=key, how="inner")
+    wide = wide.dropna(subset=[f"{metric}_uniform", f"{metric}_active"])
+    if wide.empty:
         return pd.DataFrame(columns=[*key, "uniform", "active", "start_in_goal"])
-    wide.columns = [f"{c}_{s}" for c, s in wide.columns]
-    wide = wide.dropna(subset=[f"{metric}_uniform", f"{metric}_active"]).reset_index()
-    if where is not None and not wide.empty:
+    if where is not None:
         wide = wide[where(wide)]
     goal = wide["start_in_goal_uniform"].astype(bool) | wide["start_in_goal_active"].astype(bool)
     return wide.assign(uniform=wide[f"{metric}_uniform"], active=wide[f"{metric}_active"],
@@ -348,7 +350,7 @@ def rate(problems: pd.DataFrame, claim: str, scope: str = "all", floor: float | 
     floor = clopper_pearson(PAPER_PROBLEMS, PAPER_PROBLEMS)[0] if floor is None else floor
     method = f"exact (Clopper-Pearson) interval against ≥ {100 * floor:.1f} %"
     if problems.empty:
-        return Result(claim, scope, math.nan, math.nan, math.nan, 0, 0, method, NO_PAIRS, NO_PAIRS)
+        return Result(claim, scope, math.nan, math.nan, math.nan, 0, 0, method, NO_DATA, NO_DATA)
     goal = problems["start_in_goal"].astype(bool) if "start_in_goal" in problems else \
         pd.Series(False, index=problems.index)
     kept = problems[~goal]

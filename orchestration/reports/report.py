@@ -92,7 +92,10 @@ def _paired_section(problems: pd.DataFrame, claims: pd.DataFrame) -> str:
             f"{paired.BOOTSTRAP_SEED}). Success: active − uniform; lengths and tracking errors: relative change "
             "of active against uniform in %; `n_for_2pts`: the problems a ±2-point interval would need.\n\n")
     shown = claims[["protocol", "claim", "scope", "estimate", "lo", "hi", "n", "n_for_2pts", "verdict", "detail"]]
-    return text + _table(shown, ".3g")
+    pooled = shown["scope"] == "all"
+    return (text + "Pooled over tasks × sizes × seeds:\n\n" + _table(shown[pooled], ".3g")
+            + "\nBroken down (each part on its own; where a claim is not supported, this is who carries it):\n\n"
+            + _table(shown[~pooled].drop(columns="detail"), ".3g"))
 
 
 README_TABLE_START = "<!-- reproduction table: `activepusher report {sweep} --readme` writes it from the sweep's records -->"

@@ -36,7 +36,7 @@ import pandas as pd
 from orchestration.reports import hacman, paired
 from orchestration.reports.analysis import mean_share, with_method
 
-NO_DATA = "no data"
+NO_DATA = paired.NO_DATA
 PROTOCOL_COLUMNS = ("authors", "simulation")  # always shown, in this order; other labels after them
 LENGTHS = {"se2": "SE(2) length, planner metric", "pushes": "number of planned pushes"}
 

@@ -12,9 +12,10 @@ import pandas as pd
 import pytest
 
 from components.config import ConfigError
-from orchestration.reports import analysis, runs
+from orchestration.reports import analysis, paired, runs
 from orchestration.reports import report as reports
 from orchestration.store import tracking as tr
+from tests.orchestration.reports import synthetic
 
 NS = [10, 20, 30, 40]
 # per method: error per n, one row per seed
@@ -220,3 +221,55 @@ def test_the_readme_table_is_replaced_between_its_markers_and_nowhere_else(track
         reports.with_reproduction_table(readme, "other", out)
     with pytest.raises(ValueError, match="end of the reproduction table"):
         reports.with_reproduction_table(f"{start}\n| old |\n", "rep", out)
+
+
+# --- per-problem records: the committed table, the paired verdicts, HACMan (issues 26, 27) -----
+
+def _record_with_problems(t: tr.Tracker, tmp_path: Path) -> pd.DataFrame:
+    """A sweep whose planning runs each log their problems.csv (the model column as the planner
+    names it, the model kind); returns the table the runs hold."""
+    table = synthetic.problems_table(seeds=1, problems=8)
+    exp = t.experiment("paired")
+    parent = t.parent_run(exp, "paired", {})
+    cell_keys = ["protocol", "task", "model", "sampler", "closed_loop", "model_seed", "data_size", "repetition"]
+    for i, (key, rows) in enumerate(table.groupby(cell_keys)):
+        protocol, task, method, sampler, closed, seed, size, rep = key
+        model, strategy = method.split("-")
+        params = {"task": task, "sampler": sampler, "model": model, "strategy": strategy, "data_size": size,
+                  "repetition": rep, "closed_loop": bool(closed), "protocol": protocol}
+        run = t.start_cell(exp, parent, f"plan/{i}", "plan", "h", params)
+        t.log(run, [(m, v, size) for m, v in {**PLAN_VALUES, "success_rate": rows["success"].mean()}.items()])
+        folder = tmp_path / "cells" / str(i)
+        folder.mkdir(parents=True)
+        rows.drop(columns="loop").assign(model=model).to_csv(folder / "problems.csv", index=False)
+        t.log_artifacts(run, folder)
+        t.finish(run)
+    return table
+
+
+def test_report_commits_the_problems_and_redoes_every_verdict_from_them(tracker: tr.Tracker, tmp_path: Path) -> None:
+    table = _record_with_problems(tracker, tmp_path)
+    out = tmp_path / "report"
+    out.mkdir()
+    synthetic.hacman_curves().to_csv(out / "hacman_curves.csv", index=False)  # kept beside the report
+    files = {p.name for p in reports.write_report(tracker, "paired", out)}
+    assert {"planning_problems.csv", "paired_claims.csv", "closed_loop.png", "planning_success.png",
+            "planning_path_length.png", "planning_tracking_error_push.png"} <= files
+
+    problems = pd.read_csv(out / "planning_problems.csv")
+    assert len(problems) == len(table) and set(problems["model"]) == {"mlp-random", "residual-bait"}  # named by run
+    again = paired.planning_claims(problems)  # what a reader holding the committed table gets
+    committed = pd.read_csv(out / "paired_claims.csv")
+    pd.testing.assert_frame_equal(again.reset_index(drop=True), committed, check_dtype=False)
+
+    claims = pd.read_csv(out / "reproduction.csv", keep_default_na=False).set_index("claim")
+    pooled = again[again["scope"] == "all"].set_index(["protocol", "key"])
+    for protocol in ("authors", "simulation"):
+        success = claims.loc["active ≥ regular planning in success"]
+        assert success[f"ci_verdict_{protocol}"] == pooled.loc[(protocol, "success"), "verdict"]
+        assert int(success[f"ci_n_{protocol}"]) == pooled.loc[(protocol, "success"), "n"]
+        assert "McNemar" in success[f"ci_{protocol}"]
+        edge = claims.loc["edge: HACMan stays below ActivePusher"]
+        assert edge[f"ci_verdict_{protocol}"] in (paired.SUPPORTED, paired.NOT_RESOLVED, paired.CONTRADICTED)
+    md = (out / "REPORT.md").read_text()
+    assert "## Paired statistics, per problem" in md and "Broken down" in md and "![closed-loop" in md
