@@ -64,10 +64,13 @@ SECONDS_PER_PROBLEM: dict[tuple[str, str, str], float] = {
     # ours: 6-7 replans of 1 s after a 3 s plan (reproduce, closed loop at 100 pushes)
     ("simulation", "every_push", "push_to_edge"): 9.6,
     ("simulation", "every_push", "push_to_region"): 6.3,
-    # the authors' closed loop: a 3 s plan (re-solved), then one 3 s replan for plans short of the
-    # goal (measured 2026-12-18 on a slice of reproduce-planning, 2 problems x 8 cells)
+    # the authors' closed loop: their open-loop figure above plus one replan (3 s, re-solved) for
+    # the plans that end valid and short of the goal, up to ~35 % at 100 pushes (reproduce), rounded
+    # up. Beside it, a slice of reproduce-planning (2026-12-18, 10-push models, load 5-7): 3.0 s on
+    # the edge (every plan ended invalid, no replan), 10.8 s on the region (one problem re-solved 8
+    # times); ours there: 9.3 s and 6.4 s, as above
     ("authors", "authors_once", "push_to_edge"): 4.5,
-    ("authors", "authors_once", "push_to_region"): 6.0,
+    ("authors", "authors_once", "push_to_region"): 6.5,
 }
 MEASURED_TIME_LIMIT = 3.0  # s: the SST budget the figures above were measured at
 
