@@ -57,6 +57,11 @@ class HACManConfig(StrictModel):
     # (HACMan's location_model_temperature 0.1, used for both), and its epsilon-greedy share
     temperature: Positive = 0.1
     egreedy: Unit = 0.1
+    # Gaussian noise on the explored motion (TD3's own exploration, in the actor's [-1, 1] units),
+    # which HACMan's runs did not set: our motion has a do-nothing end (distance 0) that random
+    # pushes make look best at first, and without noise the actor settles there before the
+    # critic tells good pushes from bad, after which exploration never shows it otherwise
+    motion_noise: Annotated[float, Field(ge=0)] = 0.1
     # interactions with uniformly random points and motions before learning starts (HACMan: 10,000)
     learning_starts: Annotated[int, Field(ge=0)] = 10_000
     # the critic's target clamped to [q_min, q_max] (HACMan's bin-environment run: -20, 0;

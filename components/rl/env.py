@@ -6,7 +6,7 @@ its goal, its planning target, its starts, what makes a pose plannable), MuJoCo 
 `components.evaluation.SimulatorWorld`, and the closed loop's verdicts (`components.evaluation`:
 what makes a push invalid). An episode ends like a closed-loop problem: success once the goal
 is reached, an irrecoverable failure on an invalid push (hit an obstacle, fell off, tipped,
-unstable, a start the world refuses) or a pose no plan could start from, and it is cut
+unstable, a start the world refuses, a pose execution refuses), and it is cut
 (truncated, not failed, for learning) after `max_pushes` pushes, where the closed loop would
 fail with 'push_budget'.
 
@@ -22,7 +22,8 @@ Reward, HACMan's: minus the mean distance of the object's points from where they
 the goal pose (its "flow"), after each push. HACMan's goal is one pose; ours is a set (a region
 at any yaw, or a corner over an edge), so the goal pose is the nearest pose of the task's
 planning target, the same box SST plans to: the position clamped into it, the yaw the target's
-yaw centre nearest to the object's (or its own, when any yaw will do). The points are the
+yaw centre nearest to the object's (the edge: the box's long side over the edge), or the
+object's own where success takes any yaw (the region). The points are the
 contact grid's (`components.rl.contacts`). HACMan's bin has no irrecoverable failure; here one
 ends the episode, and an episode that ends early collects no more negative rewards, so failing
 would pay. A failed push is therefore rewarded as if the object had stayed where it was for the
@@ -48,7 +49,7 @@ from components import se2
 from components.evaluation import SimulatorWorld, _invalid_reason
 from components.outcomes import Failure, PushResult
 from components.planning import geometry as geo
-from components.planning.tasks import StartNotPlannableError, Task
+from components.planning.tasks import Task
 from components.rl.config import TrainingScene
 from components.rl.contacts import ContactGrid
 from components.scene import ObstacleConfig
@@ -73,18 +74,21 @@ def with_obstacles(task: Task, layout: Layout) -> Task:
 
 
 def goal_pose(task: Task, pose: np.ndarray) -> np.ndarray:
-    """The pose the reward's flow points to: the nearest pose of the task's planning target
-    (the region goal itself when the task has no target), keeping the yaw when any yaw will do."""
+    """The pose the reward's flow points to: the nearest position of the task's planning target
+    (the region goal itself when the task has no target), and the object's own yaw when the
+    success goal takes any yaw (a region): the reward asks for no more than success does, where
+    the region's planning target (yaw 0 ± π/12) would make a turn the push rarely gives
+    outweigh the distance (learning then stops pushing at all)."""
     pose = np.asarray(pose, dtype=np.float64)
     box = task.target_box
     if box is None:
-        g = task.cfg.goal
+        g = task.goal
         if g.kind != "region":
             raise ValueError(f"task {task.name!r}: an edge goal needs a planning target to steer to")
         box = geo.TargetBox((float(g.centre[0]), float(g.centre[1])), (g.size[0] / 2, g.size[1] / 2), (), 0.0)
     x = np.clip(pose[0], box.centre[0] - box.half[0], box.centre[0] + box.half[0])
     y = np.clip(pose[1], box.centre[1] - box.half[1], box.centre[1] + box.half[1])
-    yaw = geo.nearest_yaw(box, float(pose[2]))
+    yaw = None if task.goal.kind == "region" else geo.nearest_yaw(box, float(pose[2]))
     return np.array([x, y, pose[2] if yaw is None else yaw])
 
 
@@ -199,14 +203,9 @@ class PushTaskEnv(gym.Env):
         failure = _invalid_reason(self.layout_task, out)
         end = np.asarray(out.end_pose, dtype=np.float64)
         success = False
-        if not failure:
+        if not failure:  # a pose execution accepts is a replanning start (`Task.refusal`)
             self.pose = end.copy()
             success = bool(self.task.in_goal(self.pose))
-            if not success:
-                try:
-                    self.layout_task.check_start(self.pose)
-                except StartNotPlannableError:
-                    failure = Failure.REPLAN_START_INVALID
         if failure:
             reward = -before * (self.max_pushes - self.pushes + 1)
         else:

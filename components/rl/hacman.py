@@ -70,7 +70,10 @@ class HACMan:
             index[uniform] = rng.integers(self.grid.n_points, size=int(uniform.sum()))
         else:
             index = q.argmax(axis=1)
-        return np.stack([index.astype(np.float64), motion[np.arange(len(q)), index]], axis=-1)
+        chosen = motion[np.arange(len(q)), index]
+        if explore and self.cfg.motion_noise > 0:
+            chosen = np.clip(chosen + rng.normal(0.0, self.cfg.motion_noise, len(chosen)), -1.0, 1.0)
+        return np.stack([index.astype(np.float64), chosen], axis=-1)
 
     def random_act(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Uniform points and motions: the interactions before learning starts."""

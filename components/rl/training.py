@@ -44,6 +44,7 @@ from components.rl.config import HACManConfig
 from components.rl.env import LayoutWorlds, PushRequest, PushTaskEnv
 from components.rl.hacman import HACMan
 from components.rl.network import distance_of
+from components.threads import torch_threads
 
 CHECKPOINT = "checkpoint.pt"
 FORMAT = 1
@@ -112,6 +113,27 @@ def evaluate(agent: HACMan, task: Task, problems: np.ndarray, executor: PushExec
     return success, failure, pushes
 
 
+def identity(task: Task | str, seed: int, cfg: HACManConfig) -> dict[str, Any]:
+    """What a checkpoint must match to be resumed: the task, the seed and every setting."""
+    return {"task": task.name if isinstance(task, Task) else str(task), "seed": int(seed),
+            "config": cfg.model_dump(mode="json")}
+
+
+def check_checkpoint(folder: str | Path, task: Task | str, seed: int, cfg: HACManConfig) -> None:
+    """CheckpointMismatchError if `folder` holds a checkpoint of another run (before any work)."""
+    path = Path(folder) / CHECKPOINT
+    if path.is_file():
+        _check_identity(path, torch.load(path, weights_only=False), identity(task, seed, cfg))
+
+
+def _check_identity(path: Path, state: dict[str, Any], want: dict[str, Any]) -> None:
+    found = {k: state.get(k) for k in want}
+    if state.get("format") != FORMAT or found != want:
+        what = [k for k in want if found[k] != want[k]] or ["format"]
+        raise CheckpointMismatchError(f"{path} holds a run with another {', '.join(what)}; "
+                                      "use another folder, or the same settings to resume it")
+
+
 class Trainer:
     """One HACMan training run on one task (see the module docstring); `run` trains up to a
     number of interactions, resuming from `folder`'s checkpoint when there is one."""
@@ -120,7 +142,7 @@ class Trainer:
                  folder: str | Path | None = None, sim_config: Any = None) -> None:
         self.task, self.cfg, self.seed, self.executor = task, cfg, int(seed), executor
         self.folder = Path(folder) if folder is not None else None
-        self.identity = {"task": task.name, "seed": self.seed, "config": cfg.model_dump(mode="json")}
+        self.identity = identity(task, self.seed, cfg)
         self.problems = task.problems(cfg.eval_problems, cfg.problem_seed)
         self.envs = [PushTaskEnv(task, None, cfg.scene, cfg.max_pushes, cfg.points_per_side) for _ in range(cfg.envs)]
         self.grid = self.envs[0].grid
@@ -143,6 +165,11 @@ class Trainer:
     # ---- the loop ----------------------------------------------------------------------------
     def run(self, interactions: int, on_eval: Callable[[CurvePoint], None] | None = None,
             on_checkpoint: Callable[[Trainer], None] | None = None) -> list[CurvePoint]:
+        with torch_threads(1):  # small networks: intra-op threads only cost on a shared CPU
+            return self._run(interactions, on_eval, on_checkpoint)
+
+    def _run(self, interactions: int, on_eval: Callable[[CurvePoint], None] | None,
+             on_checkpoint: Callable[[Trainer], None] | None) -> list[CurvePoint]:
         cfg = self.cfg
         if not self.curve:
             self._evaluate(on_eval)
@@ -219,11 +246,7 @@ class Trainer:
         if path is None or not path.is_file():
             return False
         state = torch.load(path, weights_only=False)
-        found = {k: state.get(k) for k in self.identity}
-        if state.get("format") != FORMAT or found != self.identity:
-            what = [k for k in self.identity if found[k] != self.identity[k]] or ["format"]
-            raise CheckpointMismatchError(f"{path} holds a run with another {', '.join(what)}; "
-                                          "use another folder, or the same settings to resume it")
+        _check_identity(path, state, self.identity)
         self.interactions, self.update_credit = int(state["interactions"]), float(state["update_credit"])
         self.agent.load_state_dict(state["agent"])
         self.buffer = state["buffer"]

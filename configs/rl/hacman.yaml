@@ -14,6 +14,7 @@ target_noise_clip: 0.5
 updates_per_interaction: 2.0   # HACMan: 40 gradient steps per step of 20 environments
 temperature: 0.1
 egreedy: 0.1
+motion_noise: 0.1        # not HACMan's: see HACManConfig
 learning_starts: 10000
 q_min: -20.0
 q_max: 0.0
