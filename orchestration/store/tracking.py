@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 from components.config import REPO_ROOT
 from components.errors import ActivePusherError, UserError
 from components.paths import MLFLOW_DB as DEFAULT_DB  # components.paths owns every results path
-from components.paths import mlflow_artifacts
+from components.paths import RESULTS_DIR, mlflow_artifacts
 from orchestration.store.runs import RunStatus
 
 if TYPE_CHECKING:
@@ -76,9 +76,45 @@ def default_tracking_uri() -> str:
     return f"sqlite:///{DEFAULT_DB}"
 
 
-def resolve_tracking_uri(uri: str | None = None) -> str:
-    """An explicit URI, else MLFLOW_TRACKING_URI, else the project's embedded sqlite store."""
-    return uri or os.environ.get("MLFLOW_TRACKING_URI") or default_tracking_uri()
+def resolve_tracking_uri(uri: str | None = None, results_dir: str | Path | None = None) -> str:
+    """An explicit URI, else MLFLOW_TRACKING_URI, else the embedded sqlite store of `results_dir`
+    (a sweep's --results-dir: its store moves with its records), else the project's."""
+    if uri or os.environ.get("MLFLOW_TRACKING_URI"):
+        return uri or os.environ["MLFLOW_TRACKING_URI"]
+    if results_dir is not None:
+        return f"sqlite:///{Path(results_dir).resolve() / DEFAULT_DB.relative_to(RESULTS_DIR)}"
+    return default_tracking_uri()
+
+
+def existing_store(uri: str | None = None) -> Tracker:
+    """The store that `ui` and `report` read, refused at once (TrackingError, one line naming it)
+    unless it is already there: an embedded store that is missing (a mistyped path, which MLflow
+    would create), a folder (MLflow would retry it for minutes), or a file that is not an MLflow
+    database (MLflow would add its tables to it) — checked read-only, so nothing is written. A
+    server URI is left to `Tracker.check`."""
+    import sqlite3
+
+    t = Tracker(uri)
+    if not t.is_sqlite:
+        return t
+    given = (f"--tracking-uri {uri}" if uri else f"MLFLOW_TRACKING_URI {t.uri}" if os.environ.get("MLFLOW_TRACKING_URI")
+             else "the project's store")
+    db = t.db_path
+    if db.is_dir():
+        raise TrackingError(f"{given}: {db} is a folder, not an MLflow store (the store is the .db file a sweep writes)")
+    if not db.is_file():
+        raise TrackingError(f"{given}: no MLflow store at {db} (a sweep creates it; check the path)")
+    try:
+        con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            tables = {row[0] for row in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        finally:
+            con.close()
+    except sqlite3.Error as e:
+        raise TrackingError(f"{given}: {db} is not an MLflow store ({e})") from None
+    if not {"experiments", "runs"} <= tables:
+        raise TrackingError(f"{given}: {db} is a database but not an MLflow store (it has no experiments or runs table)")
+    return t
 
 
 _COMMITS: dict[Path, str] = {}
@@ -208,10 +244,14 @@ class Tracker:
         self.uri = resolve_tracking_uri(uri)
         self.is_sqlite = self.uri.startswith("sqlite:")
         if artifact_root is None and self.is_sqlite:
-            db_path = Path(self.uri.removeprefix("sqlite:///"))
-            artifact_root = mlflow_artifacts(db_path)
+            artifact_root = mlflow_artifacts(self.db_path)
         self.artifact_root = Path(artifact_root).resolve() if artifact_root is not None else None
         self._client: MlflowClient | None = None
+
+    @property
+    def db_path(self) -> Path:
+        """The file of an embedded (sqlite) store."""
+        return Path(self.uri.removeprefix("sqlite:///"))
 
     # ---- connection ---------------------------------------------------------------------
     @property
@@ -225,7 +265,7 @@ class Tracker:
     def check(self, timeout_s: float = 10.0) -> None:
         """Raise TrackingError unless the store answers (and, for sqlite, its folder is writable)."""
         if self.is_sqlite:
-            db_path = Path(self.uri.removeprefix("sqlite:///"))
+            db_path = self.db_path
             try:
                 db_path.parent.mkdir(parents=True, exist_ok=True)
                 probe = db_path.parent / f".write-probe-{os.getpid()}"

@@ -42,12 +42,18 @@ def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None
     from orchestration.execution.runtime import make_runtime
 
     check_sweep(cfg)
+    for d in (paths.sweep_dir(cfg.name, results_dir), paths.report_dir(cfg.name, results_dir)):
+        paths.check_output(d, "--results-dir" if results_dir is not None else "")  # before any file
+    cfg = journal_under(cfg, results_dir)
     cells = expand(cfg)
     check_stored_datasets(cells)
-    tracker = tr.Tracker(tracking_uri or cfg.tracking_uri)
+    tracker = tr.Tracker(tr.resolve_tracking_uri(tracking_uri or cfg.tracking_uri, results_dir))
     if dry_run:
         print(f"sweep {cfg.name}: {len(cells)} cells ({', '.join(f'{n} {k}' for k, n in count_by_kind(cells).items())}); "
               f"store {tracker.uri}")
+        if cfg.learning.labels == "remote":
+            print(f"labels from the robot at {cfg.learning.remote.url}; journals under "
+                  f"{paths.in_repo(cfg.learning.remote.journal_dir)}")
         for c in cells:
             print(f"  {c.key}  [{c.config_hash}]")
         return SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
@@ -68,6 +74,18 @@ def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None
     return summary
 
 
+def journal_under(cfg: SweepConfig, results_dir: str | Path | None) -> SweepConfig:
+    """`cfg` with its robot-label journals under `results_dir` (a sweep's --results-dir), where its
+    records and store go, unless learning.remote.journal_dir was set: a results folder holds the
+    whole of a sweep's outputs, and another one never reads this one's labels."""
+    remote = cfg.learning.remote
+    if results_dir is None or "journal_dir" in remote.model_fields_set:
+        return cfg
+    default = paths.in_repo(remote.journal_dir).relative_to(paths.RESULTS_DIR)
+    moved = remote.model_copy(update={"journal_dir": str(Path(results_dir).resolve() / default)})
+    return cfg.model_copy(update={"learning": cfg.learning.model_copy(update={"remote": moved})})
+
+
 class Driver:
     def __init__(self, cfg: SweepConfig, cells: list[Cell], tracker: tr.Tracker, results_dir: Path | None,
                  hook: Hook | None = None, progress: bool = True):
@@ -81,11 +99,11 @@ class Driver:
 
     def run(self, rt: Any) -> SweepSummary:
         t0, name = time.perf_counter(), self.cfg.name
+        self.records.root.mkdir(parents=True, exist_ok=True)  # before the parent run: it never stays RUNNING for it
+        (self.records.root / "sweep.yaml").write_text(dump(self.cfg))  # the resolved config of the latest start
         exp = self.summary.experiment_id = self.tracker.experiment(name)
         parent = self.summary.parent_run_id = self.tracker.parent_run(
             exp, name, flatten(self.cfg), tags={"activepusher.cells": str(len(self.cells)), "activepusher.backend": rt.name})
-        self.records.root.mkdir(parents=True, exist_ok=True)
-        (self.records.root / "sweep.yaml").write_text(dump(self.cfg))  # the resolved config of the latest start
         self.tracker.log_artifacts(parent, self.records.root / "sweep.yaml")
         mlflow = MlflowRecorder(self.tracker, exp, parent, name, self.cells, self.records,
                                 inputs=lambda k: self.data.inputs(k), outputs=lambda k: self.data.outputs(k))

@@ -17,10 +17,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from components import paths
     from components.config import REPO_ROOT
     from orchestration.cli.errors import UsageError
     from orchestration.reports.report import check_readme_markers, with_reproduction_table, write_report
-    from orchestration.store.tracking import Tracker
+    from orchestration.store.tracking import existing_store
 
     readme = REPO_ROOT / "README.md"
     if args.readme:  # checked before any work: a README without the markers is refused at once
@@ -28,7 +29,9 @@ def run(args: argparse.Namespace) -> int:
             check_readme_markers(readme.read_text(), args.sweep)
         except (OSError, ValueError) as e:
             raise UsageError(f"--readme: {e}") from None
-    tracker = Tracker(args.tracking_uri)
+    if args.out is not None:
+        paths.check_output(args.out, "--out")  # a folder; a file there (or among its parents) is refused
+    tracker = existing_store(args.tracking_uri)  # a mistyped store is refused, never created
     tracker.check()
     files = write_report(tracker, args.sweep, args.out, log_to_parent=not args.no_log)
     report = next(f for f in files if f.name == "REPORT.md")

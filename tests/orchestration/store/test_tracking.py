@@ -133,3 +133,38 @@ def test_ui_serves_the_store_on_localhost(tmp_path: Path, alive_in_group, free_p
             for g in {proc.pid, server} - {None}:
                 os.killpg(g, 9)
             proc.wait(timeout=30)
+
+
+def test_the_ui_server_dies_with_the_command_even_on_sigkill(tmp_path: Path, alive_in_group, free_port, port_is_free,
+                                                            server_group, wait_healthy) -> None:
+    """SIGKILL of `activepusher ui` (which it cannot pass on): the MLflow server it started still
+    goes, every process of its group, within seconds; the port is free again."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    tr.Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}").check()
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "orchestration.cli.main", "ui", "--port", str(port),
+                             "--tracking-uri", f"sqlite:///{tmp_path / 'mlflow.db'}"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    server = None
+    try:
+        wait_healthy(f"http://127.0.0.1:{port}", proc)
+        server = server_group(proc.pid)
+        assert server, "the MLflow server runs in a process group of its own"
+        proc.send_signal(signal.SIGKILL)
+        assert proc.wait(timeout=30) == -signal.SIGKILL
+        deadline = time.monotonic() + 30
+        while alive_in_group(server) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not alive_in_group(server), "server processes outlived `activepusher ui`"
+        assert port_is_free(port), f"port {port} still held after `activepusher ui` was killed"
+    finally:
+        for g in {proc.pid, server} - {None}:
+            try:
+                os.killpg(g, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        proc.wait(timeout=30)
