@@ -145,13 +145,12 @@ def path_length_change(psum: pd.DataFrame) -> pd.DataFrame:
 # ---- planning curves, as the figures draw them ---------------------------------------------
 
 CURVE_COLUMNS = ["task", "protocol", "loop", "config", "data_size", "mean", "lo", "hi", "n"]
-LOOPS = {"": "open loop", "every_push": "closed loop (replans after every push)",
-         "authors_once": "closed loop (authors': replans once)"}
+LOOPS = {"": "open loop", "every_push": "closed, replan every push", "authors_once": "closed, authors' replan once"}
 SOLVED_ONLY = ("path_length", "planned_pushes")  # lengths of exact plans only, as `plan_metrics` counts them
 
 
 def loop_label(policy: str) -> str:
-    return LOOPS.get(policy, f"closed loop ({policy})")
+    return LOOPS.get(policy, f"closed, {policy}")
 
 
 def planning_curves(problems: pd.DataFrame, metric: str) -> pd.DataFrame:
@@ -193,7 +192,7 @@ def cell_curves(psum: pd.DataFrame, metric: str) -> pd.DataFrame:
     if psum.empty or col not in psum:
         return pd.DataFrame(columns=CURVE_COLUMNS)
     std = psum[f"{col}_std"] if f"{col}_std" in psum else 0.0
-    df = psum.assign(loop=psum["loop"].map({"open": loop_label(""), "closed": "closed loop"}),
+    df = psum.assign(loop=psum["loop"].map({"open": loop_label(""), "closed": "closed"}),
                      config=psum["method"] + "/" + psum["sampler"], mean=psum[col],
                      lo=psum[col] - std, hi=psum[col] + std, n=psum["reps"])
     return df[np.isfinite(df["mean"].astype(float))][CURVE_COLUMNS].reset_index(drop=True)

@@ -127,22 +127,36 @@ def plot_planning(curves: pd.DataFrame, metric: str, out: Path, band: str = "95 
     plt = _plt()
     tasks, panels = sorted(curves["task"].unique()), _panels(curves)
     colours = config_colours(curves["config"])
-    fig, axes = plt.subplots(len(tasks), len(panels), figsize=(3.4 * len(panels) + 0.6, 2.8 * len(tasks) + 0.8),
-                             squeeze=False, sharex=True, sharey="row",
-                             layout="constrained")
+    # a panel measured at one size (closed loop, often) is drawn narrow, around that size
+    sizes = {k: sorted(curves[(curves["protocol"] == k[0]) & (curves["loop"] == k[1])]["data_size"].unique())
+             for k in panels}
+    widths = [1.0 if len(sizes[k]) > 1 else 0.5 for k in panels]
+    lo_x, hi_x = float(curves["data_size"].min()), float(curves["data_size"].max())
+    pad = 0.06 * (hi_x - lo_x) if hi_x > lo_x else 0.1 * hi_x
+    fig, axes = plt.subplots(len(tasks), len(panels), figsize=(3.4 * sum(widths) + 0.8, 2.8 * len(tasks) + 0.8),
+                             squeeze=False, sharey="row", width_ratios=widths, layout="constrained")
     for i, task in enumerate(tasks):
         for j, (protocol, loop) in enumerate(panels):
             ax = axes[i][j]
+            if len(sizes[(protocol, loop)]) > 1:
+                ax.set_xlim(lo_x - pad, hi_x + pad)
+            else:
+                only = float(sizes[(protocol, loop)][0])
+                ax.set_xlim(only - pad, only + pad)
+                ax.set_xticks([only])
             g = curves[(curves["task"] == task) & (curves["protocol"] == protocol) & (curves["loop"] == loop)]
             for k, (config, colour) in enumerate(colours.items()):
                 c = g[g["config"] == config].sort_values("data_size")
                 if c.empty:
                     continue
                 _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], colour, dodge=DODGE * (k - (len(colours) - 1) / 2))
-            ax.set_title(f"{task} · {protocol}\n{loop}", fontsize=8)
+            narrow = len(sizes[(protocol, loop)]) == 1
+            ax.set_title(f"{task}\n{protocol}\n{loop}" if narrow else f"{task} · {protocol}\n{loop}", fontsize=7.5)
             ax.grid(alpha=0.3)
             if i == len(tasks) - 1:
                 ax.set_xlabel("labelled pushes")
+            else:
+                ax.tick_params(labelbottom=False)
             if j == 0:
                 ax.set_ylabel(PLANNING_FIGURES.get(metric, metric), fontsize=8)
             if metric == "success":

@@ -39,14 +39,19 @@ def read_curves(path: Path | None) -> pd.DataFrame | None:
     with one that is there but unreadable."""
     if path is None or not Path(path).is_file():
         return None
-    df = pd.read_csv(path)
+    try:
+        df = pd.read_csv(path)
+    except (ValueError, UnicodeDecodeError) as e:  # pandas' parser and empty-file errors are ValueErrors
+        raise ConfigError(f"{path}: not a CSV of HACMan curves ({type(e).__name__}: {e})") from None
     missing = [c for c in CURVE_COLUMNS if c not in df]
     if missing:
         raise ConfigError(f"{path}: HACMan curves need the columns {', '.join(CURVE_COLUMNS)}; missing {', '.join(missing)}")
-    bad = ~df["success"].between(0, 1) | (df["n_problems"] <= 0)
+    for c in ("interactions", "success", "n_problems"):
+        df[c] = pd.to_numeric(df[c], errors="coerce")
+    bad = ~df["success"].between(0, 1) | ~(df["n_problems"] > 0) | ~(df["interactions"] > 0)
     if bad.any():
         raise ConfigError(f"{path}: row {int(np.flatnonzero(bad)[0]) + 2}: success must be a rate in [0, 1] "
-                          "over n_problems > 0")
+                          "over n_problems > 0, after interactions > 0")
     return df
 
 

@@ -65,6 +65,9 @@ def test_curves_with_a_missing_column_or_a_bad_rate_are_refused(tmp_path: Path) 
     synthetic.hacman_curves().assign(success=3).to_csv(bad, index=False)
     with pytest.raises(ConfigError, match="row 2: success must be a rate"):
         hacman.read_curves(bad)
+    bad.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(ConfigError, match="not a CSV of HACMan curves"):
+        hacman.read_curves(bad)
 
 
 def test_planning_curves_per_configuration() -> None:
@@ -89,7 +92,7 @@ def test_figures_from_a_synthetic_table(tmp_path: Path) -> None:
                                                                                   tmp_path)]
     assert [p.name for p in made] == [f"planning_{m}.png" for m in figures.PLANNING_FIGURES]
     h, w, _ = mpimg.imread(made[0]).shape
-    assert w > 1.8 * h  # two tasks × four panels (two protocols × open and closed loop)
+    assert w > 1.5 * h  # two tasks × four panels (two protocols × open loop, and a narrow closed loop)
     success = analysis.planning_curves(df, "success")
     with_hacman = figures.plot_closed_loop(success, hacman.pooled(synthetic.hacman_curves()), tmp_path)
     assert [p.name for p in with_hacman] == ["closed_loop.png"]
