@@ -119,6 +119,14 @@ def _band(ax, x, mean, lo, hi, colour: str, marker: str = "o", dodge: float = 0.
                 capsize=2, lw=1.6)
 
 
+def _configs(ax, panel: pd.DataFrame, colours: dict[str, str]) -> None:
+    """Each configuration of one panel's curves, in its colour, dodged apart."""
+    for k, (config, colour) in enumerate(colours.items()):
+        c = panel[panel["config"] == config].sort_values("data_size")
+        if not c.empty:
+            _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], colour, dodge=DODGE * (k - (len(colours) - 1) / 2))
+
+
 def plot_planning(curves: pd.DataFrame, metric: str, out: Path, band: str = "95 % CI over problems") -> list[Path]:
     """One figure for `metric` (`analysis.planning_curves`): a panel per task × protocol × loop,
     a line per configuration with its band, the legend above the panels, outside the data."""
@@ -144,12 +152,8 @@ def plot_planning(curves: pd.DataFrame, metric: str, out: Path, band: str = "95 
                 only = float(sizes[(protocol, loop)][0])
                 ax.set_xlim(only - pad, only + pad)
                 ax.set_xticks([only])
-            g = curves[(curves["task"] == task) & (curves["protocol"] == protocol) & (curves["loop"] == loop)]
-            for k, (config, colour) in enumerate(colours.items()):
-                c = g[g["config"] == config].sort_values("data_size")
-                if c.empty:
-                    continue
-                _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], colour, dodge=DODGE * (k - (len(colours) - 1) / 2))
+            _configs(ax, curves[(curves["task"] == task) & (curves["protocol"] == protocol)
+                                & (curves["loop"] == loop)], colours)
             narrow = len(sizes[(protocol, loop)]) == 1
             ax.set_title(f"{task}\n{protocol}\n{loop}" if narrow else f"{task} · {protocol}\n{loop}", fontsize=7.5)
             ax.grid(alpha=0.3)
@@ -184,12 +188,8 @@ def plot_closed_loop(curves: pd.DataFrame, hacman: pd.DataFrame | None, out: Pat
     for i, (protocol, loop) in enumerate(rows):
         for j, task in enumerate(tasks):
             ax = axes[i][j]
-            g = closed[(closed["task"] == task) & (closed["protocol"] == protocol) & (closed["loop"] == loop)]
-            for k, (config, colour) in enumerate(colours.items()):
-                c = g[g["config"] == config].sort_values("data_size")
-                if c.empty:
-                    continue
-                _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], colour, dodge=DODGE * (k - (len(colours) - 1) / 2))
+            _configs(ax, closed[(closed["task"] == task) & (closed["protocol"] == protocol)
+                                & (closed["loop"] == loop)], colours)
             h = hacman[hacman["task"] == task] if hacman is not None else None
             if h is not None and not h.empty:
                 h = h.sort_values("interactions")
