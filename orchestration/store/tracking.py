@@ -18,6 +18,7 @@ Why it looks like this:
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import subprocess
@@ -39,6 +40,10 @@ if TYPE_CHECKING:
     from mlflow.tracking import MlflowClient
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+# MLflow says at INFO, twice for every new embedded store, that it creates and updates its tables
+# (alembic, what it migrates): noise in a sweep's log. Their warnings and errors still show.
+for _logger in ("mlflow.store.db.utils", "alembic"):
+    logging.getLogger(_logger).setLevel(logging.WARNING)
 
 
 TAG_SWEEP = "activepusher.sweep"

@@ -1,11 +1,19 @@
-"""The sweep's one progress line (tqdm): cells finished of all, what runs and failed, and what
-the running work is at (a learning cell's round, a dataset's collection). It listens to the
-scheduler; the driver tells it about collection, which runs outside the scheduler's cells."""
+"""The sweep's progress: cells finished of all, what runs and failed, and what the running work is
+at (a learning cell's round, a dataset's collection). It listens to the scheduler; the driver
+tells it about collection, which runs outside the scheduler's cells.
+
+On a terminal it is one tqdm line, redrawn in place. Anywhere else (a job's log, `make run > log
+2>&1`, `ray job submit`) redrawing in place piles every frame onto one line of carriage returns,
+so there it writes plain lines instead: one per cell started, finished or failed (a retry is the
+worker pool's own line), and the progress at most every `ACTIVEPUSHER_LOG_EVERY_S` seconds."""
 
 from __future__ import annotations
 
+import os
+import sys
+import time
 from collections.abc import Mapping
-from typing import Any
+from typing import IO, Any
 
 from tqdm import tqdm
 
@@ -13,18 +21,43 @@ from orchestration.store.cell_records import Rounds
 from orchestration.sweep.cells import Cell
 from orchestration.sweep.scheduler import CellState, Scheduler
 
+LOG_EVERY_ENV = "ACTIVEPUSHER_LOG_EVERY_S"
+LOG_EVERY_S = 30.0  # seconds between progress lines in a log (events are written as they happen)
+
+
+def _log_every() -> float:
+    try:
+        return max(0.0, float(os.environ.get(LOG_EVERY_ENV, LOG_EVERY_S)))
+    except ValueError:
+        return LOG_EVERY_S
+
 
 class ProgressLine:
-    def __init__(self, sched: Scheduler, cells: Mapping[str, Cell], desc: str, enabled: bool = True):
-        self.sched, self.cells = sched, cells
+    def __init__(self, sched: Scheduler, cells: Mapping[str, Cell], desc: str, enabled: bool = True,
+                 stream: IO[str] | None = None):
+        self.sched, self.cells, self.desc = sched, cells, desc
+        self.stream = stream or sys.stderr
+        terminal = enabled and self.stream.isatty()
+        self.log = enabled and not terminal  # plain lines instead of a redrawn bar
+        self.every, self.last = _log_every(), time.monotonic()
         self.bar = tqdm(total=len(cells), initial=sched.count(CellState.DONE), desc=desc, unit="cell",
-                        disable=not enabled, smoothing=0.05)
+                        disable=not terminal, smoothing=0.05, file=self.stream)
+
+    def _counts(self) -> str:
+        s = self.sched
+        return (f"done {s.count(CellState.DONE)} running {s.count(CellState.RUNNING)} "
+                f"failed {s.count(CellState.FAILED)}")
+
+    def _say(self, text: str) -> None:
+        print(f"{time.strftime('%H:%M:%S')} {self.desc}: {text}", file=self.stream, flush=True)
 
     def show(self, detail: str = "") -> None:
-        s = self.sched
-        counts = (f"done {s.count(CellState.DONE)} running {s.count(CellState.RUNNING)} "
-                  f"failed {s.count(CellState.FAILED)}")
-        self.bar.set_postfix_str(f"{counts} | {detail}" if detail else counts)
+        counts = self._counts()
+        if not self.log:
+            self.bar.set_postfix_str(f"{counts} | {detail}" if detail else counts)
+        elif time.monotonic() - self.last >= self.every:
+            self.last = time.monotonic()
+            self._say(f"{counts} of {len(self.cells)}" + (f" | {detail}" if detail else ""))
 
     def collecting(self, obj: str, pushes: int, of: int, rate: float) -> None:
         self.show(f"collecting {obj}: {pushes}/{of} new pushes, {rate:.0f}/s")
@@ -34,6 +67,8 @@ class ProgressLine:
 
     # ---- scheduler listener -------------------------------------------------------------
     def on_start(self, key: str, attempt: int) -> None:
+        if self.log:
+            self._say(f"started {key}" + (f" (attempt {attempt + 1})" if attempt else ""))
         self.show()
 
     def on_progress(self, key: str, payload: Any) -> None:
@@ -42,8 +77,13 @@ class ProgressLine:
 
     def on_done(self, key: str, payload: Any) -> None:
         self.bar.update(1)
+        if self.log:
+            self._say(f"finished {key} ({self._counts()} of {len(self.cells)})")
         self.show()
 
     def on_failed(self, key: str, error: str) -> None:
         self.bar.update(1)
+        if self.log:
+            lines = error.strip().splitlines()
+            self._say(f"FAILED {key}: {lines[-1] if lines else '?'}")
         self.show()

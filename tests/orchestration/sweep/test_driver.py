@@ -339,3 +339,34 @@ def test_ready_cells_fail_naming_the_missing_cpu_once_the_wait_is_over(tmp_path:
     learn = "learn/cracker_box/residual-bait/seed0"
     assert errors[learn].startswith("not run: no CPU for a worker within 0 s (the cluster has 1 CPUs"), errors
     assert all(f"the cell it needs failed ({learn})" in e for k, e in errors.items() if k.startswith("plan/"))
+
+
+def test_a_sweep_logged_to_a_pipe_reads_as_plain_lines(tmp_path: Path, data_dir: Path) -> None:
+    """Output that is not a terminal (a job's log, `make run > log 2>&1`): one line per cell started
+    and finished and a progress line now and then, never tqdm's carriage-return frames; MLflow's
+    INFO lines about its new store are not there."""
+    import os
+    import subprocess
+    import sys
+
+    from orchestration.sweep.cells import expand
+    from orchestration.sweep.progress import LOG_EVERY_ENV
+
+    small = ["planning.enabled=false", "learning.strategies=[random]"]  # a data, a baseline and a learning cell
+    cfg = _cfg(data_dir, *small)
+    log = subprocess.run([sys.executable, "-m", "orchestration.cli.main", "sweep", "smoke", "--backend", "local",
+                          "--set", f"data.dir={data_dir}", *(a for o in small for a in ("--set", o)),
+                          "--results-dir", str(tmp_path), "--no-report"],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env={**os.environ, LOG_EVERY_ENV: "1"},
+                         timeout=500)
+    text = log.stdout.decode()
+    assert log.returncode == 0, text[-3000:]
+    lines = text.splitlines()
+    assert "\r" not in text and "\x1b" not in text, text[:3000]
+    keys = [c.key for c in expand(cfg)]
+    for key in keys:
+        assert sum(ln.endswith(f"started {key}") for ln in lines) == 1, (key, text)
+        assert sum(f"finished {key} (" in ln for ln in lines) == 1, (key, text)
+    assert any(f" of {len(keys)}" in ln and "started" not in ln and "finished" not in ln for ln in lines), text
+    assert "INFO mlflow" not in text and "database tables" not in text, text
+    assert max(map(len, lines)) < 500 and len(text) < 400 * (2 * len(keys) + 10), text  # bounded, one event a line
