@@ -22,8 +22,6 @@ import os
 import time
 from typing import Any
 
-import numpy as np
-
 from orchestration.cli import options
 
 
