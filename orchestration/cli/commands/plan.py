@@ -41,7 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--allow-long", action="store_true",
                    help="run even when the estimate says it takes more than a week")
     p.add_argument("--seed", type=options.seed(), default=0)
-    p.add_argument("--closed-loop", action="store_true", help="replan from the measured pose when short of the goal")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="replan from the measured pose when short of the goal: after every push (ours), or once after the "
+                        "whole plan with --set planner.closed_loop_policy=authors_once (the authors' preset's)")
     p.add_argument("--world", choices=["sim", "model"], default="sim",
                    help="execute in MuJoCo (default) or with the planning model itself")
     p.add_argument("--time-limit", type=options.config_value(PlannerConfig, "time_limit", "--time-limit"),
