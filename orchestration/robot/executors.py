@@ -138,7 +138,7 @@ def _import(spec: str, module_name: str) -> ModuleType:
     except ConfigError:
         raise
     except ModuleNotFoundError as e:
-        if e.name and module_name.startswith(e.name):
+        if e.name and (module_name == e.name or module_name.startswith(e.name + ".")):
             raise ConfigError(f"--executor {spec!r}: cannot import {module_name!r}: no module {e.name!r} in {here} "
                               "nor installed") from None
         raise ConfigError(f"--executor {spec!r}: importing {module_name!r} raised {_why(e)}") from None
