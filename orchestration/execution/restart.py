@@ -46,6 +46,7 @@ class RestartPolicy:
 DEFAULT_POLICY = RestartPolicy()
 
 
+MEMORY_KILL = "worker killed by Ray"  # how `Cause.describe` says a memory kill (and recognises it said again)
 _RAY_MEMORY = re.compile(r"Memory on the node \(IP: ([^,]+), ID: [^)]*\) was ([\d.]+)GB used / ([\d.]+)GB limit \(([\d.]+)\)")
 # the threshold Ray killed at, as a fraction ("threshold of 0.95") or a percentage ("(17.7% of ...B limit)")
 _RAY_THRESHOLD = re.compile(r"threshold of (?:([\d.]+)\b(?!B)|\d+B \(([\d.]+)% of)")
@@ -68,14 +69,16 @@ class Cause:
     @classmethod
     def of(cls, error: BaseException | str | None) -> Cause:
         """The cause an error carries (`runtime.ActorDiedError.cause`), else read from its text."""
-        carried = getattr(error, "cause", None)
+        carried = getattr(error, "cause", None)  # ours, or the error a worker raised (Ray's RayTaskError.cause)
         if isinstance(carried, Cause):
             return carried
+        if isinstance(carried, BaseException) and carried is not error:
+            return cls.of(carried)
         text = str(error or "")
         m = _RAY_MEMORY.search(text)
-        if m is None:
-            return cls(memory="NODE_OUT_OF_MEMORY" in text or "OutOfMemoryError" in text
-                       or "running low on memory" in text)
+        if m is None:  # Ray's words, or ours once said (`describe`), e.g. in a worker's error about its simulator
+            return cls(memory=any(w in text for w in ("NODE_OUT_OF_MEMORY", "OutOfMemoryError", "running low on memory",
+                                                      MEMORY_KILL)))
         t = _RAY_THRESHOLD.search(text)
         threshold = 0.0 if t is None else float(t.group(1)) if t.group(1) else float(t.group(2)) / 100
         return cls(True, float(m.group(2)), float(m.group(3)), m.group(1), threshold)
@@ -84,13 +87,13 @@ class Cause:
         if not self.memory:
             return "worker died (killed, crashed or its node lost)"
         if not self.limit_gb:
-            return "worker killed by Ray for the node's memory"
+            return f"{MEMORY_KILL} for the node's memory"
         said = [f"Ray kills above {100 * self.threshold:.0f} %"] if self.threshold else []
         other = _other_processes_gb(self.used_gb)
         if other is not None:
             said.append(f"other processes {other:.1f} GB")
         held = f" ({'; '.join(said)})" if said else ""
-        return f"node memory at {100 * self.used_gb / self.limit_gb:.0f} %{held}: worker killed by Ray"
+        return f"node memory at {100 * self.used_gb / self.limit_gb:.0f} %{held}: {MEMORY_KILL}"
 
 
 def _other_processes_gb(used_gb: float) -> float | None:

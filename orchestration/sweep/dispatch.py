@@ -275,10 +275,12 @@ class Dispatcher:
         """A worker of the cell died: redo it (learning after its last recorded round) after the
         restart policy's pause, or fail it after too many faults of its own."""
         self.summary.restarts += 1
+        lines = str(error or "").strip().splitlines()  # a worker's error about its simulator carries its traceback
+        said = lines[-1] if lines else "?"
         if again is None:
-            self.sched.fail(key, f"its worker died {self.pool.faults.of(key)} times: {error}")
+            self.sched.fail(key, f"its worker died {self.pool.faults.of(key)} times: {said}")
         else:
-            self.sched.retry(key, str(error), delay_s=max(0.0, again.not_before - self.sched.clock()))
+            self.sched.retry(key, said, delay_s=max(0.0, again.not_before - self.sched.clock()))
 
     def _rounds_in(self, cell: Cell, value: LearnReply) -> bool:
         """Keep a learner's new rounds (disk, then MLflow); True once the cell's last round is in."""
