@@ -11,9 +11,9 @@ The wire, version `PROTOCOL` (the README's "Your robot" documents it for impleme
     GET  /v1/info    → ServerInfo                    what the server executes, its push bounds
     POST /v1/label   LabelRequest → LabelReply        execute (or replay) a batch of pushes
     POST /v1/reset   ResetRequest → ResetReply        put the object back (executors that can)
-    any error        → ErrorReply, HTTP 4xx / 5xx     401 no or wrong token, 400 a malformed
-                                                      request, 409 a push id reused for another
-                                                      push, 501 reset unsupported
+    any error        → ErrorReply, HTTP 4xx / 5xx     its `error` one of ERROR_CODES (below):
+                                                      what went wrong, and whether asking again
+                                                      later can help (shutting_down, internal)
 
 Every request carries `Authorization: Bearer TOKEN`. A label is keyed by (run, push_id,
 attempt): the server stores it before it answers, so asking again with the same key returns the

@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from orchestration.robot.server import RobotService
 
 DEFAULT_PORT = 8765
+MAX_RETRIES = 10
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,7 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "on purpose to serve learners elsewhere)")
     s.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT}; 0: any free one)")
     s.add_argument("--token-file", default=str(paths.ROBOT_TOKEN),
-                   help="file holding the shared token; created with a random one if missing "
+                   help="file holding the shared token; created (mode 0600) with a random one if missing, refused if "
+                        "other users may read it "
                         f"(default {paths.ROBOT_TOKEN.relative_to(paths.REPO_ROOT)})")
     s.add_argument("--store", default=str(paths.ROBOT_DIR / "labels.sqlite"),
                    help="the label store (sqlite); keep it across restarts so retried pushes are not pushed again "
@@ -53,7 +55,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"pushes with |offset| above this are refused (default {DEFAULT_BOUNDS.offset_max})")
     s.add_argument("--distance-max", type=float, default=DEFAULT_BOUNDS.distance_max,
                    help=f"pushes longer than this (m) are refused (default {DEFAULT_BOUNDS.distance_max})")
-    s.add_argument("--retries", type=int, default=2, help="times an executor's TryAgain is retried (default 2)")
+    s.add_argument("--retries", type=int, default=2,
+                   help="times an executor's TryAgain is retried, after 1 s, 2 s, … doubling (default 2); then the "
+                        "push is labelled failed")
     s.add_argument("--quiet", action="store_true", help="do not print a line per push on stderr")
     s.set_defaults(func=run)
 
@@ -66,8 +70,9 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0 <= args.port <= 65535:
         raise ConfigError(f"--port {args.port}: must be in 0..65535")
-    if args.retries < 0:
-        raise ConfigError(f"--retries {args.retries}: must be ≥ 0")
+    if not 0 <= args.retries <= MAX_RETRIES:
+        raise ConfigError(f"--retries {args.retries}: must be in 0..{MAX_RETRIES} (the pauses double: "
+                          f"{MAX_RETRIES} retries wait {2**MAX_RETRIES - 1} s in all)")
     try:
         bounds = PushBounds(offset_max=args.offset_max, distance_max=args.distance_max)
     except ValueError as e:

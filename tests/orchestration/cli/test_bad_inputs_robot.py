@@ -35,6 +35,7 @@ MODULES = {
 # (id, argv with {d} the table's input files, {r} this table's, {w} the working folder, {port} one in use, words)
 ROWS = [
     ("serve-relative-executor", [*SERVE, "--executor", ".rel:X", *OUTS], ["--executor '.rel:X'", "not a module"]),
+    ("serve-retries-huge", [*SERVE, *SIM, "--retries", "99", *OUTS], ["--retries 99", "0..10"]),
     ("serve-pace-text", [*SERVE, *SIM, "--option", "pace=abc", *OUTS], ["--option", "pace"]),
     ("serve-pace-list", [*SERVE, *SIM, "--option", "pace=[1,2]", *OUTS], ["--option", "pace"]),
     ("serve-pace-nan", [*SERVE, *SIM, "--option", "pace=nan", *OUTS], ["--option", "pace", "finite"]),

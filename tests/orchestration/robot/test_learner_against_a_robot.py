@@ -64,8 +64,9 @@ def free_port() -> int:
 
 @pytest.fixture
 def fake() -> Iterator[Any]:
-    """`fake(replies)`: an HTTP server on 127.0.0.1 answering each path with its JSON reply (200),
-    standing for a server that speaks something else than the protocol."""
+    """`fake(replies)`: an HTTP server on 127.0.0.1 answering each path with its JSON reply (200,
+    or a (status, reply) pair), standing for a server that speaks something else than the protocol,
+    or a robot server in one state."""
     servers: list[http.server.ThreadingHTTPServer] = []
 
     def start(replies: dict[str, Any]) -> str:
@@ -73,8 +74,10 @@ def fake() -> Iterator[Any]:
             def _answer(self) -> None:
                 length = int(self.headers.get("Content-Length") or 0)
                 self.rfile.read(length)
-                body = json.dumps(replies[self.path]).encode()
-                self.send_response(200)
+                reply = replies[self.path]
+                status, reply = reply if isinstance(reply, tuple) else (200, reply)
+                body = json.dumps(reply).encode()
+                self.send_response(status)
                 self.send_header("Content-Type", "application/json")
                 self.send_header("Content-Length", str(len(body)))
                 self.end_headers()
@@ -142,6 +145,14 @@ def test_an_unreachable_robot_is_given_up_after_the_stated_time(dataset, tmp_pat
     assert "giving up (learning.remote.give_up_after = 1.5 s)" in lines[1] and "the same command resumes" in lines[1]
     assert 1.5 <= time.monotonic() - t0 < 30
     assert not (tmp_path / "out").exists()
+
+
+def test_a_server_that_stays_shutting_down_is_waited_for_then_given_up(dataset, tmp_path, token, fake) -> None:
+    """503 `shutting_down` is a server on its way back: waited for like an unreachable one."""
+    stopping = (503, {"error": "shutting_down", "message": "the server is stopping"})
+    rc, lines = learn(dataset, tmp_path / "out", fake({"/v1/info": stopping}), token, "--give-up-after", "1")
+    assert rc == 1 and len(lines) == 2, lines
+    assert "unreachable: shutting_down: the server is stopping; waiting" in lines[0] and "giving up" in lines[1]
 
 
 def test_a_dataset_collected_again_at_its_path_is_another_run(dataset, tmp_path, robot) -> None:
