@@ -199,3 +199,19 @@ def test_a_start_in_the_goal_is_counted_as_such():
     drawn = load_task("push_to_region", ["planner.protocol=authors"]).problems(200, 0)  # the authors keep them
     task = load_task("push_to_region", ["planner.protocol=authors"])
     assert 0 < int(task.in_goal(drawn).sum()) < 40
+
+
+def test_the_authors_closed_loop_succeeds_wherever_their_open_loop_does_problem_by_problem():
+    """Its first plan is the open loop's (same seed; first-solution SST is reproducible), so closing
+    the loop can only add successes: closed-loop success below open loop is impossible under it."""
+    task, pred = _region()
+    world = ModelWorld(task, Predictor(lambda u: 0.8 * pred.effects(u), name="short"))
+    opened, closed = [], []
+    for i, start in enumerate(task.problems(4, 5)):
+        o = evaluate_problem(task, Planner(task, pred), world, start, seed=i)
+        c = evaluate_problem(task, Planner(task, pred), world, start, seed=i, closed_loop=True)
+        assert np.array_equal(o.plans[0].pushes, c.plans[0].pushes)
+        np.testing.assert_allclose(c.execution.poses[: o.execution.n_pushes + 1], o.execution.poses)
+        opened.append(o.record.success)
+        closed.append(c.record.success)
+    assert all(c >= o for o, c in zip(opened, closed)) and sum(closed) > sum(opened)
