@@ -108,7 +108,8 @@ def existing_store(uri: str | None = None) -> Tracker:
     if db.is_dir():
         raise TrackingError(f"{given}: {db} is a folder, not an MLflow store (the store is the .db file a sweep writes)")
     if not db.is_file():
-        raise TrackingError(f"{given}: no MLflow store at {db} (a sweep creates it; check the path)")
+        hint = "a sweep creates it; check the path" if uri else "a sweep creates it; run one, or pass --tracking-uri"
+        raise TrackingError(f"{given}: no MLflow store at {db} ({hint})")
     try:
         con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
         try:
