@@ -171,7 +171,11 @@ def plot_planning(curves: pd.DataFrame, metric: str, out: Path, band: str = "95 
     return [_save(plt, fig, out / f"planning_{metric}.png", tight=False)]
 
 
-def plot_closed_loop(curves: pd.DataFrame, hacman: pd.DataFrame | None, out: Path) -> list[Path]:
+PAPER_INTERACTIONS = 100_000  # the paper's HACMan axis ends here: drawn to it with or without curves
+
+
+def plot_closed_loop(curves: pd.DataFrame, hacman: pd.DataFrame | None, out: Path,
+                     band: str = "95 % CI over problems") -> list[Path]:
     """The paper's closed-loop figure: success against data on a log axis, per task (columns)
     and protocol (rows): ActivePusher's closed-loop configurations against labelled pushes
     (`analysis.planning_curves` of success, closed loops only), HACMan against environment
@@ -183,6 +187,7 @@ def plot_closed_loop(curves: pd.DataFrame, hacman: pd.DataFrame | None, out: Pat
     tasks = sorted(set(closed["task"]) | (set(hacman["task"]) if hacman is not None else set()))
     rows = sorted(closed[["protocol", "loop"]].drop_duplicates().itertuples(index=False, name=None))
     colours = config_colours(closed["config"])
+    right = max(PAPER_INTERACTIONS, float(hacman["interactions"].max()) if hacman is not None and len(hacman) else 0.0)
     fig, axes = plt.subplots(len(rows), len(tasks), figsize=(4.2 * len(tasks) + 0.6, 3.0 * len(rows) + 0.8),
                              squeeze=False, sharey=True, layout="constrained")
     for i, (protocol, loop) in enumerate(rows):
@@ -197,6 +202,7 @@ def plot_closed_loop(curves: pd.DataFrame, hacman: pd.DataFrame | None, out: Pat
             else:
                 ax.text(0.97, 0.05, "no HACMan curves", transform=ax.transAxes, ha="right", fontsize=8, color="0.4")
             ax.set_xscale("log")
+            ax.set_xlim(0.5 * float(closed["data_size"].min()), 2.0 * right)
             ax.set_ylim(-0.03, 1.03)
             ax.grid(alpha=0.3, which="both")
             ax.set_title(f"{task} · {protocol}\n{loop}", fontsize=8)
@@ -210,5 +216,5 @@ def plot_closed_loop(curves: pd.DataFrame, hacman: pd.DataFrame | None, out: Pat
         handles.append(plt.Line2D([], [], color=HACMAN_COLOUR, marker="s", lw=1.4))
         labels.append("HACMan (seeds pooled)")
     fig.legend(handles, labels, loc="outside upper center", ncol=len(labels), fontsize=8,
-               title="closed-loop success: mean, band 95 % CI over problems", title_fontsize=8)
+               title=f"closed-loop success: mean, band {band}", title_fontsize=8)
     return [_save(plt, fig, out / "closed_loop.png", tight=False)]

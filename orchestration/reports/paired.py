@@ -6,10 +6,15 @@ redo every verdict:
     from orchestration.reports import paired
     claims = paired.planning_claims(pd.read_csv("docs/reproduction/planning_problems.csv"))
 
-Uniform and active sampling are compared on the same problem, planned with the same model:
-two rows pair when they agree on `PAIR_KEY`. Why paired: the problems and the models are most of
-the variance, and a pair cancels both, so a paired test sees a difference that the two samplers'
-means, compared as independent, would need several times the problems to see.
+The table needs, per row: the pairing key `PAIR_KEY` (model as MODEL-STRATEGY, e.g.
+residual-bait; closed_loop_policy "" for open loop), `sampler`, `closed_loop`, `start_in_goal`,
+`success`, `plan_solved`, and for the lengths and tracking errors `planned_pushes`,
+`path_length`, `tracking_error_push`, `tracking_error_state` (`components.records.ProblemRecord`'s
+columns, as the report gathers them). Uniform and active sampling are compared on the same
+problem, planned with the same model: two rows pair when they agree on `PAIR_KEY`. Why
+paired: the problems and the models are most of the variance, and a pair cancels both, so a
+paired test sees a difference that the two samplers' means, compared as independent, would need
+several times the problems to see.
 
 - success: exact McNemar test on the discordant pairs, and the paired difference with Newcombe's
   hybrid score interval for paired proportions (Wilson limits per margin, the correlation term
@@ -23,7 +28,9 @@ means, compared as independent, would need several times the problems to see.
 Verdicts are three-valued: supported (the 95 % interval lies on the claimed side), contradicted
 (on the other side), not resolved (neither); the path-length band adds "longer, band
 unresolved". Every row carries n and the n that the same interval, at the observed proportions
-or spread, would need to be ±2 points wide. Problems that start in the goal are free
+or spread, would need to be ±2 points wide. The intervals treat pairs as independent: pooled
+over model seeds, a seed whose model is worse than the others weighs as its problems do; the
+breakdown by `model_seed` is where that shows. Problems that start in the goal are free
 successes: success is given with and without them, and the verdicts are taken without them.
 No plotting here.
 """

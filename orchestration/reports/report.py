@@ -130,13 +130,12 @@ def planning_figures(problems: pd.DataFrame, psum: pd.DataFrame, curves: pd.Data
     recorded one, else from the cells' summaries (bands ± std over repetitions)."""
     per_problem = not problems.empty and set(paired.RECORD_COLUMNS) <= set(problems.columns)
     files: list[Path] = []
+    band = "95 % CI over problems" if per_problem else "± std over repetitions"
     for metric in PLANNING_FIGURES:
-        if per_problem:
-            files += plot_planning(planning_curves(problems, metric), metric, out)
-        else:
-            files += plot_planning(cell_curves(psum, metric), metric, out, band="± std over repetitions")
+        drawn = planning_curves(problems, metric) if per_problem else cell_curves(psum, metric)
+        files += plot_planning(drawn, metric, out, band=band)
     success = planning_curves(problems, "success") if per_problem else cell_curves(psum, "success")
-    files += plot_closed_loop(success, hacman.pooled(curves) if curves is not None else None, out)
+    files += plot_closed_loop(success, hacman.pooled(curves) if curves is not None else None, out, band=band)
     return files
 
 
