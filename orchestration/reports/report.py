@@ -86,8 +86,9 @@ def _paired_section(problems: pd.DataFrame, claims: pd.DataFrame) -> str:
         return head + f"_{paired.NO_PAIRING}_: this sweep's planning runs recorded no problems that pair " \
                       "(task, protocol, model, model seed, data size, closed-loop policy, problem, repetition).\n"
     goal = problems[paired.normalised(problems)["start_in_goal"]] if "start_in_goal" in problems else problems[:0]
-    text = (head + f"From `{PROBLEMS_FILE}` alone ({len(problems)} problems; {len(goal)} start in the goal and are "
-            "left out of the success verdicts, counted beside them): `paired.planning_claims(pd.read_csv("
+    text = (head + f"From `{PROBLEMS_FILE}` alone ({len(problems)} rows, one per problem planned by a configuration; "
+            f"{len(goal)} of them start in the goal and are left out of the success verdicts, counted beside them): "
+            "`paired.planning_claims(pd.read_csv("
             f"'{PROBLEMS_FILE}'))` gives this table again (`{CLAIMS_FILE}`; bootstrap seed "
             f"{paired.BOOTSTRAP_SEED}). Success: active − uniform; lengths and tracking errors: relative change "
             "of active against uniform in %; `n_for_2pts`: the problems a ±2-point interval would need.\n\n")
