@@ -52,9 +52,11 @@ PLAN_CALL_SECONDS = 1e-3
 POSE_BYTES = 24.0
 # One simulated push's result, held until a bench compares them (tracemalloc over 20: 3.6 kB).
 PUSH_RESULT_BYTES = 3500.0
-# A rate no one device exceeds at the precisions used here (float32/float64 dense matmul: an
-# H100's is ~6.7e13 FLOP/s in float32), so FLOPs ÷ this is a floor on any device's time.
-FLOPS_CEILING = 1e15
+# Rates no one device of a kind exceeds at the precisions used here (float32/float64 dense
+# matmul), so FLOPs ÷ the rate is a floor on its time: a CPU (a two-socket, 192-core server peaks
+# near 1.5e13 FLOP/s in float32; this machine measures 1e11), any accelerator (an H100 ~6.7e13 in
+# float32, 5e14 in TF32).
+FLOPS_CEILING = {"cpu": 3e13, "accelerator": 1e15}
 
 
 class TooLargeError(UserError):
@@ -109,9 +111,10 @@ def available_memory() -> float:
 def combine(what: str, *parts: Estimate) -> Estimate:
     """One request made of several parts done one after another (a bench's measurements): their
     times, disk and memory added (memory too: a bench holds each part's inputs to the end)."""
-    return Estimate(what, seconds=sum(p.seconds for p in parts), disk_bytes=sum(p.disk_bytes for p in parts),
-                    memory_bytes=sum(p.memory_bytes for p in parts),
-                    basis="; ".join(p.basis for p in parts if p.basis and p.seconds))
+    seconds = sum(p.seconds for p in parts)
+    return Estimate(what, seconds=seconds, disk_bytes=sum(p.disk_bytes for p in parts),
+                    memory_bytes=sum(p.memory_bytes for p in parts),  # the basis of the parts that matter:
+                    basis="; ".join(p.basis for p in parts if p.basis and p.seconds >= 0.01 * seconds))
 
 
 def check(estimate: Estimate, *, out: str | Path | None = None, allow_long: bool | None = False) -> None:
@@ -168,7 +171,7 @@ def simulate_estimate(what: str, pushes: int, passes: float, timestep: float = P
     per_push = push_seconds(timestep)
     return Estimate(what, seconds=pushes * passes * per_push,
                     memory_bytes=pushes * (2 * POSE_BYTES + kept * PUSH_RESULT_BYTES),
-                    basis=f"{passes:g} passes at {per_push:.2g} s per push")
+                    basis=f"{passes:g} pass{'' if passes == 1 else 'es'} at {per_push:.2g} s per push")
 
 
 def training_steps(n: float, epochs: float, batch_size: int) -> float:
@@ -206,7 +209,10 @@ def planner_calls_estimate(what: str, calls: int, seconds_each: float = 0.0) -> 
                     basis=f"{calls:,} planner calls at {per:g} s")
 
 
-def compute_estimate(what: str, flops: float, memory_bytes: float) -> Estimate:
-    """A computation of `flops` floating-point operations holding `memory_bytes` at its peak."""
-    return Estimate(what, seconds=flops / FLOPS_CEILING, memory_bytes=memory_bytes,
-                    basis=f"{flops:.3g} FLOP at {FLOPS_CEILING:.0e} FLOP/s, above any one device")
+def compute_estimate(what: str, flops: float, memory_bytes: float, device: str = "cpu") -> Estimate:
+    """A computation of `flops` floating-point operations holding `memory_bytes` at its peak, on a
+    `device` ('cpu', or the type of an accelerator: 'cuda', 'mps', …)."""
+    kind = "cpu" if device == "cpu" else "accelerator"
+    rate = FLOPS_CEILING[kind]
+    return Estimate(what, seconds=flops / rate, memory_bytes=memory_bytes,
+                    basis=f"{flops:.3g} FLOP at {rate:.0e} FLOP/s, above any {'CPU' if kind == 'cpu' else 'accelerator'}")

@@ -91,9 +91,10 @@ def seed(flag: str = "--seed") -> Callable[[str], int]:
     return _integer(flag, 0, SEED_MAX, f"in [0, {SEED_MAX}]")
 
 
-def count(flag: str, low: int = 1) -> Callable[[str], int]:
-    """A number of things (problems, workers, pushes per shard): a whole number ≥ `low`."""
-    return _integer(flag, low, None, "positive" if low == 1 else f"at least {low}")
+def count(flag: str, low: int = 1, high: int | None = None) -> Callable[[str], int]:
+    """A number of things (problems, workers, pushes per shard): a whole number ≥ `low` (and ≤ `high`)."""
+    what = "positive" if low == 1 else f"at least {low}"
+    return _integer(flag, low, high, what if high is None else f"in [{low}, {high}]")
 
 
 def port(flag: str = "--port") -> Callable[[str], int]:

@@ -36,6 +36,16 @@ def add_object_arg(p: argparse.ArgumentParser) -> None:
                         f"one of {', '.join(known_objects())})")
 
 
+MAX_THREADS = 1024  # torch threads: more than any one machine's cores; a typo of 10⁶ would try to start them
+
+
+def add_threads_arg(p: argparse.ArgumentParser, default: int = 0, help: str = "torch threads (0: torch's default)") -> None:
+    from orchestration.cli import options
+
+    p.add_argument("--threads", type=options.count("--threads", low=0 if default == 0 else 1, high=MAX_THREADS),
+                   default=default, help=help)
+
+
 def usable_device(name: str) -> torch.device:
     """The torch device `--device` names, tried once, so a device this machine lacks (cuda without a
     GPU) is one clear UsageError before any work."""

@@ -26,14 +26,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from components import push
+from components import budget, push
 from components.acquisition import select
 from components.models import ModelConfig, build_model, mlp_layers
 from components.uncertainty import UncertaintyModel, block_rows, packed_layout, variance_flops
+from orchestration.cli import options
 from orchestration.cli.benchmarks._limits import (
     Phase,
     Rates,
     add_object_arg,
+    add_threads_arg,
     object_size,
     paired_fraction,
     phase_lines,
@@ -46,13 +48,14 @@ from orchestration.cli.benchmarks._limits import (
 
 def register(targets: argparse._SubParsersAction) -> None:
     p = targets.add_parser("bait", help="one BAIT batch from a 9,000 pool: forward-backward, forward, vs random")
-    p.add_argument("--pool", type=int, default=9000)
-    p.add_argument("--train", type=int, default=100)
-    p.add_argument("--batch", type=int, default=10)
+    p.add_argument("--pool", type=options.count("--pool"), default=9000,
+                   help="pool pushes (default 9,000; more time or memory than can be had is refused up front)")
+    p.add_argument("--train", type=options.count("--train"), default=100, help="training pushes (default 100)")
+    p.add_argument("--batch", type=options.count("--batch"), default=10, help="pushes selected (default 10)")
     p.add_argument("--model", default="residual", choices=["mlp", "residual"])
     add_object_arg(p)
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.add_argument("--repeats", type=options.count("--repeats"), default=3, help="timed repeats (median reported)")
+    add_threads_arg(p)
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda (default cpu)")
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.set_defaults(func=run)
@@ -110,12 +113,31 @@ def bait_phases(model, n_train: int, n_pool: int, n_select: int) -> list[Phase]:
             Phase("greedy", n_select * per_step_flops, n_select * per_step_bytes)]
 
 
-def run(args: argparse.Namespace) -> int:
+def estimate(args: argparse.Namespace, model, device: torch.device) -> budget.Estimate:
+    """The least the bench takes: the selection's phases (`bait_phases`) for each forward-backward,
+    forward-only and paired call, and the naive step's five conditionings over train ∪ pool; in
+    memory the pool's and the training set's packed factors in float64 (the objective holds them)."""
+    layers = mlp_layers(model.net)
+    assert layers is not None
+    height, _ = packed_layout(layers)
+    n_x = args.train + args.pool
+    select_flops = sum(ph.flops for ph in bait_phases(model, args.train, args.pool, min(args.pool, 2 * args.batch)))
+    naive = 5 * n_x * sum(variance_flops(layers, args.train + 1).values())
+    memory = 8 * (n_x * height + 3 * n_x + 3 * args.train**2)
+    return budget.compute_estimate(f"--pool {args.pool} --train {args.train} --repeats {args.repeats}",
+                                   3 * args.repeats * select_flops + naive, memory, device.type)
 
+
+def run(args: argparse.Namespace) -> int:
+    from orchestration.cli.errors import UsageError
+
+    if args.batch > args.pool:
+        raise UsageError(f"--batch {args.batch} is larger than --pool {args.pool}")
     device = usable_device(args.device)
     if args.threads:
         torch.set_num_threads(args.threads)
     model = build_model(args.model, object_size(args.object), ModelConfig(), seed=0).to(device)
+    budget.check(estimate(args, model, device), allow_long=None)  # before the pool is drawn
     u_train, u_pool = push.sample(args.train, 1), push.sample(args.pool, 2)
     one_thread = device.type == "cpu" and torch.get_num_threads() == 1
     early = Rates.measure(torch.float32, device)  # the rates before the timing, too (`Rates.best`)

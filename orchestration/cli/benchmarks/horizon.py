@@ -15,15 +15,22 @@ import os
 
 import numpy as np
 
+from components import budget
+from components.planning.tasks import PlannerConfig
+from orchestration.cli import options
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("horizon", help="plan success with and without SST's planning horizon, same problems")
     p.add_argument("--task", action="append", default=None, help="task (repeatable; default both)")
-    p.add_argument("--problems", type=int, default=20, help="seeded problems per task (default 20)")
-    p.add_argument("--horizon", type=int, default=10, help="the horizon to compare against none (default 10)")
-    p.add_argument("--time-limit", type=float, default=3.0, help="seconds per problem (default 3, the paper's)")
+    p.add_argument("--problems", type=options.count("--problems"), default=20,
+                   help="seeded problems per task (default 20; more than a week is refused up front)")
+    p.add_argument("--horizon", type=options.count("--horizon"), default=10,
+                   help="the horizon to compare against none (default 10)")
+    p.add_argument("--time-limit", type=options.config_value(PlannerConfig, "time_limit", "--time-limit"), default=3.0,
+                   help="seconds per problem (default 3, the paper's)")
     p.add_argument("--mode", choices=["first", "anytime"], default="anytime", help="SST mode (default anytime)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=options.seed(), default=0)
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.set_defaults(func=run)
 
@@ -35,12 +42,14 @@ def run(args: argparse.Namespace) -> int:
     from components.planning.tasks import known_tasks, load_task
     from orchestration.cli.errors import UsageError
 
-    if args.problems < 1 or args.horizon < 1 or not args.time_limit > 0:
-        raise UsageError("--problems, --horizon and --time-limit must be positive")
     names = args.task or ["push_to_region", "push_to_edge"]
     for n in names:
         if n not in known_tasks():
             raise UsageError(f"unknown task {n!r}; known tasks: {', '.join(known_tasks())}")
+    # every problem planned twice (with and without the horizon); anytime plans for its whole limit
+    calls = 2 * len(names) * args.problems
+    budget.check(budget.planner_calls_estimate(f"--problems {args.problems} × {len(names)} task(s)", calls,
+                                               args.time_limit if args.mode == "anytime" else 0.0), allow_long=None)
     sides = {"horizon": str(args.horizon), "none": "null"}
     out: dict[str, dict] = {}
     for name in names:

@@ -20,6 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from components import paths
+from orchestration.cli import options
+from orchestration.cli.benchmarks._limits import MAX_THREADS
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.runs import CellKind
 from orchestration.sweep.cells import Cell, expand
@@ -34,7 +36,10 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.add_argument("sweep", nargs="?", default="quick", help="sweep config name or path (default quick)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config value")
     p.add_argument("--backend", choices=["ray", "local"], default="ray", help="as `sweep` (default ray)")
-    p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: the machine's)")
+    p.add_argument("--num-cpus", type=options.count("--num-cpus", high=MAX_THREADS), default=None,
+                   help="CPUs of the local Ray (default: the machine's)")
+    p.add_argument("--allow-long", action="store_true",
+                   help="as `sweep`: collect even when the datasets' estimate says more than a week")
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.set_defaults(func=run)
 
@@ -50,7 +55,10 @@ def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
+    from orchestration.cli.commands.sweep import _check_collection_size
+
     base = load_sweep(args.sweep, [*args.set, "planning.enabled=false"])
+    _check_collection_size(base, args.backend, None, args.allow_long)  # the sweep's own bound, before any work
     res: dict[str, Any] = {"bench": "learning", "sweep": base.name, "load_average_1min": round(os.getloadavg()[0], 2)}
     rounds: dict[str, dict[str, list[dict[str, Any]]]] = {}
     with tempfile.TemporaryDirectory(prefix="bench-learning-") as tmp:

@@ -39,18 +39,29 @@ from typing import Any
 import numpy as np
 import torch
 
+from components import budget
+from components.models import TrainingConfig
+from components.planning.tasks import PlannerConfig
+from orchestration.cli import options
 from orchestration.cli.benchmarks._limits import usable_device
+
+ANYTIME_PROBLEMS = 3  # problems of the anytime phase (each sampler's, and the floor's recorded and replayed)
+MODEL_EPOCHS = 100  # of the benchmark model's fit
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="SST propagations/s and time to first solution, uniform vs active sampling")
     p.add_argument("--task", default="push_to_region")
-    p.add_argument("--problems", type=int, default=10, help="fixed seeded problems (default 10)")
-    p.add_argument("--time-limit", type=float, default=3.0, help="seconds per problem (default 3)")
-    p.add_argument("--anytime", type=float, default=1.0,
+    p.add_argument("--problems", type=options.count("--problems"), default=10,
+                   help="fixed seeded problems (default 10; more than a week or the memory available is refused "
+                        "up front with the estimate)")
+    p.add_argument("--time-limit", type=options.config_value(PlannerConfig, "time_limit", "--time-limit"), default=3.0,
+                   help="seconds per problem (default 3)")
+    p.add_argument("--anytime", type=options.number("--anytime", low=0), default=1.0,
                    help="seconds of anytime refinement per problem for the steady-state rate (default 1; 0 skips)")
-    p.add_argument("--train-size", type=int, default=50, help="training pushes of the benchmark model")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--train-size", type=options.count("--train-size"), default=50,
+                   help="training pushes of the benchmark model")
+    p.add_argument("--seed", type=options.seed(), default=0)
     p.add_argument("--device", default="cpu", help="torch device of the model (default cpu)")
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.set_defaults(func=run)
@@ -64,7 +75,7 @@ def _model(task, n: int, seed: int):
     u = push_mod.sample(n, np.random.default_rng(seed))
     y = push_physics(torch.as_tensor(u), task.size_xy).numpy()
     model = models.build_model("residual", task.size_xy, seed=seed)
-    models.fit(model, u, y, models.TrainingConfig(epochs=100), seed=seed)
+    models.fit(model, u, y, models.TrainingConfig(epochs=MODEL_EPOCHS), seed=seed)
     return model, u
 
 
@@ -129,18 +140,30 @@ def floor_run(problem, rec: dict[str, list], params) -> tuple[int, float, float,
     return len(rec["propagate"]), end_t - t, end_c - c, res
 
 
+def estimate(args: argparse.Namespace, samplers: int) -> budget.Estimate:
+    """The least the bench takes: the benchmark model's fit and its training kernel; a planner call
+    per sampler per problem (and a warm-up each); the anytime phase's searches, each planning for
+    its whole limit (every sampler's, then the uniform one's recorded and replayed)."""
+    n = args.train_size
+    fit = budget.train_estimate("", 1, n, MODEL_EPOCHS, TrainingConfig().batch_size)
+    kernel = budget.compute_estimate("", n**3 / 3, 8 * 2 * n * n)
+    first = budget.planner_calls_estimate("", samplers * (args.problems + 1))
+    k = min(ANYTIME_PROBLEMS, args.problems) if args.anytime > 0 else 0
+    anytime = budget.planner_calls_estimate("", (samplers + 2) * k, args.anytime)
+    return budget.combine(f"--problems {args.problems} --train-size {n}"
+                          + (f" --anytime {args.anytime:g}" if k else ""), fit, kernel, first, anytime)
+
+
 def run(args: argparse.Namespace) -> int:
     from components.evaluation import problem_seed
     from components.planning.planner import Planner
     from components.planning.predictors import learned_predictor
     from components.planning.sampling import SAMPLERS
     from components.planning.tasks import load_task
-    from orchestration.cli.errors import UsageError
 
-    if args.problems < 1 or args.train_size < 1 or not args.time_limit > 0:
-        raise UsageError("--problems, --train-size and --time-limit must be positive")
     task = load_task(args.task, ["planner.horizon=null"])  # see the docstring: the floor replays every propagation
     device = usable_device(args.device)
+    budget.check(estimate(args, len(SAMPLERS)), allow_long=None)  # before the model is fitted
     model, train_u = _model(task, args.train_size, args.seed)
     model = model.to(device)
     predictor = learned_predictor(model, train_u, task.cfg.planner.sigma)
@@ -164,7 +187,7 @@ def run(args: argparse.Namespace) -> int:
             r["var"].append(p.mean_variance)
             r["model"] += p.model_time
     if args.anytime > 0:
-        for i, s in enumerate(starts[:3]):
+        for i, s in enumerate(starts[:ANYTIME_PROBLEMS]):
             for name, planner in planners.items():
                 cpu = time.thread_time()  # this thread's CPU seconds: what a busy machine does not inflate
                 p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.anytime, mode="anytime")
@@ -175,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
         # the floor: the uniform planner's anytime searches again, recorded, then replayed
         records: list[tuple[Any, Any, dict[str, list]]] = []
         with recorded_problems(records):
-            for i, s in enumerate(starts[:3]):
+            for i, s in enumerate(starts[:ANYTIME_PROBLEMS]):
                 planners["uniform"].plan(s, problem_seed(args.seed, i), time_limit=args.anytime, mode="anytime")
         f_props, f_wall, f_cpu = 0, 0.0, 0.0
         for problem, params, rec in records:

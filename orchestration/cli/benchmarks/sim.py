@@ -25,18 +25,21 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from components import se2
+from components import budget, se2
 from components.objects import known_objects, load_object
 from components.simulation import PushSimulator, SimConfig
+from orchestration.cli import options
 from orchestration.execution.collection import CollectJob, push_plan
 
 
 def register(targets: argparse._SubParsersAction) -> None:
     p = targets.add_parser("sim", help="simulated pushes/s: one core, two workers, vs the raw mj_step limit")
     p.add_argument("--object", default="cracker_box", help=f"one of {', '.join(known_objects())}")
-    p.add_argument("--pushes", type=int, default=100, help="pushes per measurement")
-    p.add_argument("--alt-timestep", type=float, default=0.002,
-                   help="another timestep to compare (default 0.002 s, the default before 0.005 s; 0: skip)")
+    p.add_argument("--pushes", type=options.count("--pushes"), default=100,
+                   help="pushes per measurement (a number that would take more than a week, or more memory than "
+                        "is available, is refused up front with the estimate)")
+    p.add_argument("--alt-timestep", type=options.zero_or(options.config_value(SimConfig, "timestep", "--alt-timestep")),
+                   default=0.002, help="another timestep to compare (default 0.002 s, the default before 0.005 s; 0: skip)")
     p.add_argument("--geometry", choices=["mesh", "primitives"], default=None,
                    help="the shape to measure (default: the object config's); the other one is compared")
     p.add_argument("--no-geometry-compare", action="store_true", help="skip the mesh-vs-primitives comparison")
@@ -226,7 +229,22 @@ def measure(obj_name: str, n: int, alt_timestep: float, with_ray: bool, geometry
     return out
 
 
+def estimate(args: argparse.Namespace) -> budget.Estimate:
+    """The least the measurements take: every push simulated on one core, its steps again for the
+    raw rate and half of them in the Python loop; with Ray, on one and then two workers; with the
+    geometry comparison, on both shapes again; at the other timestep once more."""
+    obj = load_object(args.object, [f"geometry={args.geometry}"] if args.geometry else [])
+    geometry = not args.no_geometry_compare and obj.mesh is not None
+    passes = 2.5 + (0 if args.no_ray else 1.5) + (2 if geometry else 0)
+    parts = [budget.simulate_estimate("", args.pushes, passes, SimConfig().timestep, kept=1 + geometry)]
+    if args.alt_timestep > 0:
+        parts.append(budget.simulate_estimate("", args.pushes, 1, args.alt_timestep, kept=1))
+    alt = f" with --alt-timestep {args.alt_timestep:g}" if args.alt_timestep > 0 else ""
+    return budget.combine(f"--pushes {args.pushes}{alt}", *parts)
+
+
 def run(args: argparse.Namespace) -> int:
+    budget.check(estimate(args), allow_long=None)  # before any simulation
     out = measure(args.object, args.pushes, args.alt_timestep, not args.no_ray, args.geometry, not args.no_geometry_compare)
     if args.json:
         print(json.dumps(out, indent=1))

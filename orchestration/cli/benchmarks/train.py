@@ -24,23 +24,25 @@ import time
 import numpy as np
 import torch
 
-from components import push
+from components import budget, push
 from components.models import ModelConfig, TrainingConfig, build_model, fit, fit_seeds
 from components.physics import push_physics
 from components.se2 import se2_error
-from orchestration.cli.benchmarks._limits import add_object_arg, object_size, usable_device
+from orchestration.cli import options
+from orchestration.cli.benchmarks._limits import add_object_arg, add_threads_arg, object_size, usable_device
 
 
 def register(targets: argparse._SubParsersAction) -> None:
     p = targets.add_parser("train", help="1000 epochs on 100 pushes: fused vs autograd vs a DataLoader loop")
-    p.add_argument("--pushes", type=int, default=100)
-    p.add_argument("--epochs", type=int, default=1000)
+    p.add_argument("--pushes", type=options.count("--pushes"), default=100, help="training pushes (default 100)")
+    p.add_argument("--epochs", type=options.config_value(TrainingConfig, "epochs", "--epochs"), default=1000,
+                   help="epochs of each fit (default 1000; fits that would take more than a week are refused up front)")
     p.add_argument("--model", default="residual", choices=["mlp", "residual"])
     add_object_arg(p)
-    p.add_argument("--threads", type=int, default=1, help="torch threads (small nets run best on one)")
-    p.add_argument("--noise-seeds", type=int, default=3,
+    add_threads_arg(p, default=1, help="torch threads (small nets run best on one)")
+    p.add_argument("--noise-seeds", type=options.count("--noise-seeds", low=0), default=3,
                    help="extra fused fits with other seeds: the spread of the final loss, the noise it is judged in")
-    p.add_argument("--seeds", type=int, default=5,
+    p.add_argument("--seeds", type=options.count("--seeds", low=0), default=5,
                    help="seeds fitted one by one and then together as one batched network (default 5; 0 skips)")
     p.add_argument("--device", default="cpu", help="torch device of the fit engines, e.g. cpu or cuda (default cpu)")
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
@@ -96,9 +98,17 @@ def seeds_fused(args: argparse.Namespace, size: tuple[float, float], cfg: Traini
             "seeds_load_average_1min": round(os.getloadavg()[0], 2)}
 
 
-def run(args: argparse.Namespace) -> int:
+def estimate(args: argparse.Namespace) -> budget.Estimate:
+    """The least the bench takes: its fits one after another (the DataLoader loop, both engines, the
+    noise seeds, then the seeds one by one and together), each at least the fused fit's steps."""
+    fits = 3 + args.noise_seeds + 2 * args.seeds
+    return budget.train_estimate(f"--epochs {args.epochs} --pushes {args.pushes} --seeds {args.seeds} --noise-seeds "
+                                 f"{args.noise_seeds}", fits, args.pushes, args.epochs, TrainingConfig().batch_size)
 
+
+def run(args: argparse.Namespace) -> int:
     device = usable_device(args.device)
+    budget.check(estimate(args), allow_long=None)  # before the first fit
     torch.set_num_threads(args.threads)
     size = object_size(args.object)
     u = push.sample(args.pushes, 0)

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from components import push
+from components import budget, push
 from components.models import ModelConfig, build_model, mlp_layers
 from components.threads import torch_threads
 from components.uncertainty import (
@@ -46,10 +46,12 @@ from components.uncertainty import (
     packed_layout,
     variance_flops,
 )
+from orchestration.cli import options
 from orchestration.cli.benchmarks._limits import (
     Phase,
     Rates,
     add_object_arg,
+    add_threads_arg,
     matmul_gflops,
     object_size,
     paired_fraction,
@@ -66,13 +68,16 @@ PAPER_GPU_MS = 8.1
 
 def register(targets: argparse._SubParsersAction) -> None:
     p = targets.add_parser("uncertainty", help="NTK posterior variance: fast path vs plain formula, Jacobian and the limit")
-    p.add_argument("--candidates", type=int, default=10_000, help="query pushes (default 10,000)")
-    p.add_argument("--train", type=int, default=100, help="training pushes (default 100)")
+    p.add_argument("--candidates", type=options.count("--candidates"), default=10_000,
+                   help="query pushes (default 10,000; more than the memory available is refused up front)")
+    p.add_argument("--train", type=options.count("--train"), default=100, help="training pushes (default 100)")
     p.add_argument("--model", default="residual", choices=["mlp", "residual"])
     add_object_arg(p)
-    p.add_argument("--repeats", type=int, default=20, help="timed repeats of the fast path (median reported)")
-    p.add_argument("--baseline-repeats", type=int, default=3, help="timed repeats of the plain and Jacobian baselines")
-    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.add_argument("--repeats", type=options.count("--repeats"), default=20,
+                   help="timed repeats of the fast path (median reported)")
+    p.add_argument("--baseline-repeats", type=options.count("--baseline-repeats"), default=3,
+                   help="timed repeats of the plain and Jacobian baselines")
+    add_threads_arg(p)
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda (default cpu)")
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.set_defaults(func=run)
@@ -123,16 +128,29 @@ def kernel_gemms(layers: Layers, n_train: int) -> list[tuple[int, int, int]]:
     return [(n_train, k, chunk) for k in block_rows(layers)]
 
 
-def run(args: argparse.Namespace) -> int:
-    from orchestration.cli.errors import UsageError
+def estimate(args: argparse.Namespace, layers: Layers, device: torch.device) -> budget.Estimate:
+    """The least the bench takes: the variance of every query set (fast path), of the baseline
+    sets twice (plain, Jacobian) and of the reference once, at `variance_flops`; in memory the
+    query sets, one set's packed factors (the plain formula holds them whole) and the training
+    kernel."""
+    height, _ = packed_layout(layers)
+    n, t = args.candidates, args.train
+    calls = 1 + args.repeats + 2 * (1 + args.baseline_repeats) + 1
+    flops = calls * n * sum(variance_flops(layers, t).values()) + t**3 / 3
+    memory = 8 * (3 * n * (args.repeats + 1) + n * height + 3 * t * t)
+    return budget.compute_estimate(f"--candidates {n} --train {t} --repeats {args.repeats}", flops, memory,
+                                   device.type)
 
-    if args.candidates < 1 or args.train < 1 or args.repeats < 1 or args.baseline_repeats < 1:
-        raise UsageError("--candidates, --train, --repeats and --baseline-repeats must be positive")
+
+def run(args: argparse.Namespace) -> int:
     device = usable_device(args.device)
     if args.threads:
         torch.set_num_threads(args.threads)
     size = object_size(args.object)
     model = build_model(args.model, size, ModelConfig(), seed=0).to(device)
+    layers = mlp_layers(model.net)
+    assert layers is not None
+    budget.check(estimate(args, layers, device), allow_long=None)  # before any query set is drawn
     twin = build_model(args.model, size, ModelConfig(dtype="float64"), seed=0).to(device)
     twin.load_state_dict({k: v.double() for k, v in model.state_dict().items()})
     u_train, u_query = push.sample(args.train, 1), push.sample(args.candidates, 2)
@@ -168,8 +186,6 @@ def run(args: argparse.Namespace) -> int:
     at_train = fast.variance(u_train).double()
     rel = float(((v_fast.double() - ref).abs() / ref.abs().clamp_min(1e-300)).max())
 
-    layers = mlp_layers(model.net)
-    assert layers is not None
     flops = variance_flops(layers, args.train)
     total_flops = sum(flops.values()) * args.candidates
     phases = variance_phases(layers, args.train, args.candidates)
