@@ -193,8 +193,12 @@ class WorkerPool:
                 else:  # died as it started: the others do the work
                     errors.append(done.error)
                     self.rt.kill(a)
+            started = [a for a in calls.values() if a.alive]
+            if started and errors:
+                self.notify(f"{Cause.of(errors[0]).describe()}: {len(errors)} of {n} {kind}s did not start; "
+                            f"the {len(started)} started do the work")
             if self.idle[kind] or not errors:
-                return [a for a in calls.values() if a.alive]
+                return started
             if not all(isinstance(e, ActorDiedError) for e in errors):
                 raise errors[0]  # the class itself fails to start (its own error): no retry mends that
             retry = self.fault((kind, "start"), errors[0], what=f"the start of {n} {kind}{'s' * (n > 1)}")
