@@ -225,12 +225,13 @@ def test_the_readme_table_is_replaced_between_its_markers_and_nowhere_else(track
 
 # --- per-problem records: the committed table, the paired verdicts, HACMan (issues 26, 27) -----
 
-def _record_with_problems(t: tr.Tracker, tmp_path: Path) -> pd.DataFrame:
+def _record_with_problems(t: tr.Tracker, tmp_path: Path, sweep: str = "paired", drop: tuple[str, ...] = ()
+                          ) -> pd.DataFrame:
     """A sweep whose planning runs each log their problems.csv (the model column as the planner
-    names it, the model kind); returns the table the runs hold."""
+    names it, the model kind; without the columns in `drop`); returns the table the runs hold."""
     table = synthetic.problems_table(seeds=1, problems=8)
-    exp = t.experiment("paired")
-    parent = t.parent_run(exp, "paired", {})
+    exp = t.experiment(sweep)
+    parent = t.parent_run(exp, sweep, {})
     cell_keys = ["protocol", "task", "model", "sampler", "closed_loop", "model_seed", "data_size", "repetition"]
     for i, (key, rows) in enumerate(table.groupby(cell_keys)):
         protocol, task, method, sampler, closed, seed, size, rep = key
@@ -239,9 +240,9 @@ def _record_with_problems(t: tr.Tracker, tmp_path: Path) -> pd.DataFrame:
                   "repetition": rep, "closed_loop": bool(closed), "protocol": protocol}
         run = t.start_cell(exp, parent, f"plan/{i}", "plan", "h", params)
         t.log(run, [(m, v, size) for m, v in {**PLAN_VALUES, "success_rate": rows["success"].mean()}.items()])
-        folder = tmp_path / "cells" / str(i)
+        folder = tmp_path / sweep / str(i)
         folder.mkdir(parents=True)
-        rows.drop(columns="loop").assign(model=model).to_csv(folder / "problems.csv", index=False)
+        rows.drop(columns=["loop", *drop]).assign(model=model).to_csv(folder / "problems.csv", index=False)
         t.log_artifacts(run, folder)
         t.finish(run)
     return table
@@ -273,3 +274,19 @@ def test_report_commits_the_problems_and_redoes_every_verdict_from_them(tracker:
         assert edge[f"ci_verdict_{protocol}"] in (paired.SUPPORTED, paired.NOT_RESOLVED, paired.CONTRADICTED)
     md = (out / "REPORT.md").read_text()
     assert "## Paired statistics, per problem" in md and "Broken down" in md and "![closed-loop" in md
+
+
+def test_problems_recorded_before_pairing_give_figures_and_say_there_is_no_pairing(tracker: tr.Tracker,
+                                                                                   tmp_path: Path) -> None:
+    _record_with_problems(tracker, tmp_path, "older", drop=("model_seed", "closed_loop_policy", "start_in_goal",
+                                                             "data_size", "repetition"))
+    out = tmp_path / "report"
+    files = {p.name for p in reports.write_report(tracker, "older", out)}
+    assert {"planning_problems.csv", "planning_success.png", "closed_loop.png"} <= files
+    problems = pd.read_csv(out / "planning_problems.csv")
+    assert set(problems["data_size"]) == set(synthetic.SIZES)  # taken from the runs
+    claims = pd.read_csv(out / "reproduction.csv", keep_default_na=False).set_index("claim")
+    row = claims.loc["active ≥ regular planning in success"]
+    assert row["ci_verdict_authors"] == row["ci_simulation"] == "no per-problem pairing"
+    assert row["verdict_authors"] in ("holds", "does not hold")  # the mean-based verdict still stands
+    assert "_no per-problem pairing_" in (out / "REPORT.md").read_text()
