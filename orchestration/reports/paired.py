@@ -46,6 +46,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from components.config import ConfigError
+
 PAIR_KEY = ("task", "protocol", "model", "model_seed", "data_size", "closed_loop_policy", "problem", "repetition")
 # the columns a sweep recorded before per-problem pairing lacks
 PAIRING_COLUMNS = ("model_seed", "data_size", "repetition", "closed_loop_policy", "start_in_goal")
@@ -100,14 +102,15 @@ def pairs(problems: pd.DataFrame, metric: str, where: Callable[[pd.DataFrame], p
     """One row per pair (`PAIR_KEY`): `metric` of the uniform (`uniform`) and the active
     (`active`) row, `start_in_goal` of the problem; `where` (on the wide frame of both samplers'
     rows, columns `COL_uniform`, `COL_active`) keeps some pairs. A key with more than one row per
-    sampler is an error in the table, not something to average."""
+    sampler is an error in the table, not something to average (ConfigError naming it)."""
     key = list(PAIR_KEY)
     df = problems[problems["sampler"].isin(SAMPLERS)]
     dup = df.duplicated([*key, "sampler"])
     if dup.any():
         first = df[dup].iloc[0]
-        raise ValueError("planning problems: more than one row for " +
-                         ", ".join(f"{k}={first[k]}" for k in [*key, "sampler"]))
+        raise ConfigError("planning problems: more than one row for " +
+                          ", ".join(f"{k}={first[k]}" for k in [*key, "sampler"]) +
+                          " (cells that differ only in a setting the pairing key does not name cannot be paired)")
     cols = sorted({metric, "success", "plan_solved", "start_in_goal", *TRACKING, *LENGTHS} & set(df.columns))
     side = {s: df.loc[df["sampler"] == s, [*key, *cols]].rename(columns={c: f"{c}_{s}" for c in cols})
             for s in SAMPLERS}

@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
+from components.config import ConfigError
 from orchestration.reports import paired
 from tests.orchestration.reports import synthetic
 
@@ -176,7 +177,7 @@ def test_path_length_pairs_only_problems_both_solved_exactly() -> None:
 
 def test_a_key_with_two_rows_per_sampler_is_refused() -> None:
     df = _pair_rows([(True, False)] * 2)
-    with pytest.raises(ValueError, match="more than one row for task=push_to_region.*problem=0"):
+    with pytest.raises(ConfigError, match="more than one row for task=push_to_region.*problem=0"):
         paired.pairs(pd.concat([df, df.iloc[[0]]]), "success")
 
 
