@@ -143,7 +143,9 @@ def test_workers_killed_for_memory_as_they_start_are_retried_and_the_sweep_finis
     monkeypatch.setenv("RAY_memory_usage_threshold", f"{threshold:.4f}")
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     monkeypatch.setattr(restart, "DEFAULT_POLICY", RestartPolicy(memory_backoff_s=2.0))
-    cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}"])
+    # a dataset, a baseline and a learning cell: simulators, then learners start (planners start as learners do)
+    cfg = load_sweep("smoke", [f"data.dir={tmp_path / 'datasets'}", "planning.enabled=false",
+                               "learning.strategies=[random]"])
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     helpers: list[subprocess.Popen[str]] = []
 
