@@ -81,7 +81,10 @@ def journal_under(cfg: SweepConfig, results_dir: str | Path | None) -> SweepConf
     remote = cfg.learning.remote
     if results_dir is None or "journal_dir" in remote.model_fields_set:
         return cfg
-    default = paths.in_repo(remote.journal_dir).relative_to(paths.RESULTS_DIR)
+    try:
+        default = paths.in_repo(remote.journal_dir).relative_to(paths.RESULTS_DIR)
+    except ValueError:  # a default outside results/ is not a results folder's to move
+        return cfg
     moved = remote.model_copy(update={"journal_dir": str(Path(results_dir).resolve() / default)})
     return cfg.model_copy(update={"learning": cfg.learning.model_copy(update={"remote": moved})})
 
