@@ -24,7 +24,7 @@ import yaml
 from components.config import ConfigError, check_value
 from components.meshes import rotation_to_z
 from components.objects import ObjectConfig, assets_dir, known_objects, objects_dir
-from components.paths import PathError, require_file
+from components.paths import PathError, check_output, require_file
 from components.scene import TableConfig
 
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,39}$")
@@ -129,6 +129,11 @@ def check_inputs(name: str, mass: float, friction: float, force: bool) -> None:
             check_value(ObjectConfig, field, value, label=f"--{field}")
         except ConfigError as e:
             raise ObjectImportError(str(e)) from None
+    try:  # where it will be written, before any work: a file in the way would fail after CoACD
+        check_output(assets_dir() / name, "the object's assets")
+        check_output(objects_dir() / f"{name}.yaml", "the object's config", folder=False)
+    except PathError as e:
+        raise ObjectImportError(str(e)) from None
     exists = name in known_objects() or (assets_dir() / name).exists()
     if exists and not force:
         raise ObjectImportError(f"object {name!r} already exists ({objects_dir() / (name + '.yaml')}); "

@@ -18,7 +18,9 @@ import re
 from pathlib import Path
 from typing import Any
 
+from components import paths
 from components.config import REPO_ROOT
+from orchestration.cli import options
 
 BENCHES = ("uncertainty", "bait", "train", "plan")
 README = REPO_ROOT / "README.md"
@@ -38,9 +40,10 @@ def register(targets: argparse._SubParsersAction) -> None:
     p = targets.add_parser("readme", help="regenerate README's measured-figures rows from the benches' --json output")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", action="store_true", help="run the uncertainty, bait, train and plan benches now")
-    src.add_argument("--from", dest="from_file", type=Path, help="a file of the benches' --json lines")
+    src.add_argument("--from", dest="from_file", type=options.input_file("--from"),
+                     help="a file of the benches' --json lines")
     p.add_argument("--write", action="store_true", help="replace the four rows in README.md")
-    p.add_argument("--readme", type=Path, default=README, help=argparse.SUPPRESS)
+    p.add_argument("--readme", type=options.input_file("--readme"), default=README, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
 
@@ -144,11 +147,15 @@ def _ms(seconds: float) -> str:
     return f"{seconds * 1000:.0f} ms" if math.isfinite(seconds) else "none: most unsolved"
 
 
+def _row_pattern(name: str) -> re.Pattern[str]:
+    return re.compile(rf"^\| `activepusher bench {name}` \|.*\|$", re.M)
+
+
 def replace_rows(text: str, rows: list[str]) -> str:
     """README text with each `| \\`activepusher bench NAME\\` | … |` row replaced by its new one."""
     for new in rows:
         name = re.match(r"\| `activepusher bench (\w+)`", new).group(1)  # type: ignore[union-attr]
-        pattern = re.compile(rf"^\| `activepusher bench {name}` \|.*\|$", re.M)
+        pattern = _row_pattern(name)
         if not pattern.search(text):
             raise ValueError(f"README has no row for `activepusher bench {name}`")
         def verbatim(_: re.Match[str], row: str = new) -> str:  # the row verbatim, no escapes
@@ -158,26 +165,49 @@ def replace_rows(text: str, rows: list[str]) -> str:
     return text
 
 
+def _check_readme(path: Path) -> None:
+    """Before any bench runs: --write can write `path` and finds a row there for every bench."""
+    from orchestration.cli.errors import UsageError
+
+    try:
+        paths.check_output(path, "--readme", folder=False)
+        text = path.read_text(encoding="utf-8")
+    except (paths.PathError, OSError, UnicodeDecodeError) as e:
+        raise UsageError(f"--write: {e}") from None
+    missing = [name for name in BENCHES if not _row_pattern(name).search(text)]
+    if missing:
+        raise UsageError(f"--write: {path} has no row for " + ", ".join(f"`activepusher bench {n}`" for n in missing))
+
+
 def run(args: argparse.Namespace) -> int:
     from orchestration.cli.errors import UsageError
 
+    if args.write:
+        _check_readme(args.readme)
     if args.from_file is not None:
-        if not args.from_file.is_file():
-            raise UsageError(f"--from {args.from_file}: no such file")
+        try:
+            lines = args.from_file.read_text(encoding="utf-8").splitlines()
+        except (OSError, UnicodeDecodeError) as e:
+            raise UsageError(f"--from {args.from_file}: not readable as text ({e})") from None
         results = []
-        for i, line in enumerate(args.from_file.read_text().splitlines(), 1):
+        for i, line in enumerate(lines, 1):
             if line.strip():
                 try:
-                    results.append(json.loads(line))
-                except json.JSONDecodeError:
+                    result = json.loads(line)
+                except (json.JSONDecodeError, RecursionError):
                     raise UsageError(f"--from {args.from_file}: line {i} is not JSON") from None
+                if not isinstance(result, dict):
+                    raise UsageError(f"--from {args.from_file}: line {i} is not a bench's JSON object")
+                results.append(result)
     else:
         results = _run_benches()
     try:
         last = {r["bench"]: r for r in results if r.get("bench") in BENCHES}  # a bench run twice: its last run
         rows = [row(last[name]) for name in BENCHES if name in last]
-    except (KeyError, ValueError) as e:
+    except KeyError as e:
         raise UsageError(f"bench JSON without the field {e}: rerun the benches with this version's --json") from None
+    except (TypeError, ValueError) as e:
+        raise UsageError(f"bench JSON with a field of the wrong kind ({e}): rerun the benches with --json") from None
     if not rows:
         raise UsageError("no uncertainty, bait, train or plan bench results in the input")
     print("\n".join(rows))

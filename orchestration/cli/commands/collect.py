@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-from pathlib import Path
 
 from pydantic import Field
 
@@ -30,14 +29,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--allow-long", action="store_true",
                    help="collect even when the estimate says it takes more than a week")
     p.add_argument("--seed", type=options.seed(), default=0, help="seed: push i of seed S is always the same push")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=options.output("--out"), default=None,
                    help="output parquet (default results/datasets/OBJECT-seedS.parquet, where a sweep looks)")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local (in-process) or ray")
     p.add_argument("--workers", type=options.count("--workers"), default=None,
                    help="simulator actors (default: the CPUs Ray sees; 1 locally)")
     p.add_argument("--address", default=None, help="Ray cluster to join (default: RAY_ADDRESS, else start a local Ray)")
     p.add_argument("--shard-size", type=options.count("--shard-size"), default=50, help="pushes per shard file / per actor call")
-    p.add_argument("--margin", type=float, default=0.1,
+    p.add_argument("--margin", type=options.number("--margin", low=0), default=0.1,
                    help="free space (m) between the object's circumcircle and the table edge at the start")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override settings: object.mass=0.5, sim.timestep=0.001, table.size=[1.2,0.8], "

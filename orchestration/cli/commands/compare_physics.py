@@ -8,19 +8,20 @@ import json
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from components import dataset, se2
 from components.config import ConfigError, validate
 from components.models import ModelConfig
 from components.objects import ObjectConfig, load_object
-from components.physics import C_RATIO, push_physics
+from components.physics import C_RATIO
 from orchestration.cli import options
+from orchestration.cli.commands.predict import physics_effects
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare-physics", help="SE(2) error of the analytical push model on a simulated dataset")
-    p.add_argument("--data", type=Path, action="append", required=True, help="dataset parquet (repeatable)")
+    p.add_argument("--data", type=options.input_file("--data"), action="append", required=True,
+                   help="dataset parquet (repeatable)")
     p.add_argument("--c-ratio", type=options.config_value(ModelConfig, "c_ratio", "--c-ratio"), default=C_RATIO,
                    help=f"frictional moment/force ratio c (m, default {C_RATIO})")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -50,7 +51,7 @@ def compare(path: Path, c_ratio: float = C_RATIO) -> dict:
     u, obs = dataset.arrays(df)
     if len(u) == 0:
         raise ConfigError(f"{path}: no pushes with status 'ok'")
-    pred = push_physics(torch.as_tensor(u), obj.size_xy, c_ratio=c_ratio).numpy()
+    pred = physics_effects(u, obj.size_xy, c_ratio).numpy()
     err = se2.se2_error(pred, obs)
     pos, rot = se2.position_error(pred, obs), se2.rotation_error(pred, obs)
     zero = se2.se2_error(np.zeros_like(obs), obs)
@@ -88,13 +89,25 @@ def between(a: Path, b: Path) -> dict:
             "per_side": per, "status_changes": changed}
 
 
+def _same_object(a: Path, b: Path) -> None:
+    """`--between` compares the same pushes of one object collected two ways (geometry, timestep):
+    two objects' effects differ by their shapes, which says nothing about either."""
+    try:
+        names = [_object_of(p).name for p in (a, b)]
+    except dataset.DatasetError as e:
+        raise ConfigError(str(e)) from None
+    if names[0] != names[1]:
+        raise ConfigError(f"--between: {a} holds {names[0]!r} but {b} holds {names[1]!r}: compare two datasets of the "
+                          "same object (e.g. collected with geometry mesh and primitives)")
+
+
 def run(args: argparse.Namespace) -> int:
-    results = [compare(p, args.c_ratio) for p in args.data]
-    pair = None
-    if args.between:
+    if args.between:  # before any work
         if len(args.data) != 2:
             raise ConfigError("--between needs exactly two --data files")
-        pair = between(*args.data)
+        _same_object(*args.data)
+    results = [compare(p, args.c_ratio) for p in args.data]
+    pair = between(*args.data) if args.between else None
     if args.json:
         print(json.dumps(results + ([pair] if pair else []), indent=1))
         return 0

@@ -6,7 +6,8 @@ with the measured extents; then `collect`, `learn`, `plan --object NAME` and swe
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+
+from orchestration.cli import options
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -14,7 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     a = actions.add_parser("add", help="import a mesh (OBJ/STL, metres) as a new object")
     a.add_argument("name", help="object name (lower-case letters, digits, _)")
-    a.add_argument("--mesh", type=Path, required=True, help="a watertight OBJ or STL surface mesh, in metres")
+    a.add_argument("--mesh", type=options.input_file("--mesh"), required=True,
+                   help="a watertight OBJ or STL surface mesh, in metres")
     a.add_argument("--mass", type=float, default=0.2, help="mass in kg (default 0.2)")
     a.add_argument("--friction", type=float, default=0.2, help="sliding friction with the table and the rod (default 0.2)")
     pose = a.add_mutually_exclusive_group()

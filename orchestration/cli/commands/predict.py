@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
 import torch
 
 from components import push as push_mod
@@ -33,10 +34,23 @@ def _parse(text: str) -> list[float]:
     return vals
 
 
+def physics_effects(u: np.ndarray, size_xy: tuple[float, float], c_ratio: float) -> torch.Tensor:
+    """The analytical model's effects, or a UsageError naming --c-ratio where they are not finite
+    numbers (c² overflows for c near 1e154, and a c far beyond the object's size means nothing):
+    a table of NaN is never an answer."""
+    from orchestration.cli.errors import UsageError
+
+    effect = push_physics(torch.as_tensor(u), size_xy, c_ratio=c_ratio)
+    if not bool(torch.isfinite(effect).all()):
+        raise UsageError(f"--c-ratio {c_ratio:g}: the analytical model's effects are not finite numbers; c is a "
+                         f"length of the order of the object's size (default {C_RATIO} m)")
+    return effect
+
+
 def run(args: argparse.Namespace) -> int:
     obj = load_object(args.object)
     u = push_mod.validate([_parse(t) for t in args.push])
-    effect = push_physics(torch.as_tensor(u), obj.size_xy, c_ratio=args.c_ratio)
+    effect = physics_effects(u, obj.size_xy, args.c_ratio)
     print(f"object {obj.name}  size_xy {obj.size_xy[0]:.4f} x {obj.size_xy[1]:.4f} m  c_ratio {args.c_ratio}")
     print(f"{'side':>4} {'offset':>7} {'dist[m]':>8} | {'dx[m]':>8} {'dy[m]':>8} {'dθ[rad]':>8}")
     for (s, o, d), (dx, dy, dth) in zip(u.tolist(), effect.tolist()):

@@ -4,15 +4,16 @@ save a top-down figure (and, where offscreen rendering works, a short video)."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
 from components import paths
+from components import push as push_mod
 from components.config import ConfigError, validate
 from components.objects import known_objects, load_object
 from components.push import InvalidPushError
 from components.scene import ObstacleConfig
+from orchestration.cli import options
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,12 +23,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--push", action="append", required=True, metavar="SIDE,OFFSET,DISTANCE",
                    help="a push (repeat for a sequence, each from the pose the previous one left)")
     p.add_argument("--obstacle", action="append", default=[], metavar="X,Y[,RADIUS]", help="a cylinder obstacle")
-    p.add_argument("--figure", type=Path, default=None, help="top-down figure (default results/figures/OBJECT-sim.png)")
-    p.add_argument("--video", type=Path, default=None, help="animated GIF of the first push (needs offscreen GL); "
+    p.add_argument("--figure", type=options.output("--figure"), default=None,
+                   help="top-down figure (default results/figures/OBJECT-sim.png)")
+    p.add_argument("--video", type=options.output("--video"), default=None,
+                   help="animated GIF of the first push (needs offscreen GL); "
                    "a mesh object shows its textured visual mesh")
-    p.add_argument("--render", type=Path, default=None,
+    p.add_argument("--render", type=options.output("--render"), default=None,
                    help="PNG rendered by MuJoCo (textured meshes) of the object at rest after the first push")
-    p.add_argument("--save-mjcf", type=Path, default=None,
+    p.add_argument("--save-mjcf", type=options.output("--save-mjcf"), default=None,
                    help="also write the composed scene as MJCF XML (for the MuJoCo viewer)")
     p.set_defaults(func=run)
 
@@ -57,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from components.simulation.figures import plot_push, plot_sequence
 
     sim = PushSimulator(obj, obstacles=obstacles)
+    pushes, start = push_mod.validate(pushes), sim.check_start_pose(start)  # before the MJCF is written
     if args.save_mjcf:
         from components.simulation.scene import build_spec
 
