@@ -11,9 +11,10 @@ Two claims (the paper's closed-loop figure):
 "Below" is read from the 95 % interval of HACMan − ActivePusher (Newcombe's hybrid score
 interval for independent proportions: the curves carry rates, not per-problem outcomes), at the
 evaluation that comes closest to ActivePusher; ActivePusher's success is its paper method's
-(residual-BAIT, active sampling) at its largest closed-loop data size, over all its problems,
-starts in the goal included, as HACMan's evaluation counts them. Seeds are pooled per
-interaction count. No plotting here.
+(residual-BAIT, active sampling) at its largest closed-loop data size, over its problems that
+do not start in the goal (free successes, which would flatter it; HACMan's curves carry rates
+only, so any of its own cannot be taken out). Seeds are pooled per interaction count. No
+plotting here.
 """
 
 from __future__ import annotations
@@ -70,6 +71,8 @@ def _reference(problems: pd.DataFrame, task: str) -> tuple[int, int, int]:
     if problems.empty or not set(paired.RECORD_COLUMNS) <= set(problems.columns):
         return 0, 0, 0
     df = paired.closed_loop_cells(paired.normalised(problems), task)
+    if "start_in_goal" in df:
+        df = df[~df["start_in_goal"]]
     if df.empty:
         return 0, 0, 0
     return int(df["success"].sum()), len(df), int(df["data_size"].max())

@@ -27,9 +27,9 @@ def test_no_curves_says_so(authors: pd.DataFrame) -> None:
 
 
 def test_region_hacman_below_activepusher_up_to_ten_times_supports_the_claim(authors: pd.DataFrame) -> None:
-    # ActivePusher: 36/36 outside the goal (+4 in it) at 100 pushes; HACMan 0.2 at 1,000 interactions (40 problems)
+    # ActivePusher: 36/36 outside the goal (4 more in it) at 100 pushes; HACMan 0.2 at 1,000 interactions (40 problems)
     r = hacman.claim(synthetic.hacman_curves(region_at=20_000), authors, "push_to_region")
-    assert r.verdict == paired.SUPPORTED and r.hi < 0 and r.n == 40
+    assert r.verdict == paired.SUPPORTED and r.hi < 0 and r.n == 36  # its starts in the goal left out
     assert "HACMan closest 8/40 at 1000 interactions" in r.detail
     assert "first at or above it at 20000 interactions (200×)" in r.detail
 
