@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -11,6 +12,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tracking-uri", default=None, help="MLflow tracking URI (default: the project's store under results/)")
     p.add_argument("--out", default=None, help="output folder (default results/reports/SWEEP)")
     p.add_argument("--no-log", action="store_true", help="do not log the files to the sweep's parent run")
+    p.add_argument("--hacman-curves", default=None,
+                   help="HACMan's closed-loop curves (csv: task, seed, interactions, success, n_problems; "
+                        "default: hacman_curves.csv in the output folder)")
     p.add_argument("--readme", action="store_true",
                    help="also replace README.md's reproduction table (between its markers) with this report's")
     p.set_defaults(func=run)
@@ -20,6 +24,7 @@ def run(args: argparse.Namespace) -> int:
     from components import paths
     from components.config import REPO_ROOT
     from orchestration.cli.errors import UsageError
+    from orchestration.reports.hacman import read_curves
     from orchestration.reports.report import check_readme_markers, with_reproduction_table, write_report
     from orchestration.store.tracking import existing_store
 
@@ -29,11 +34,16 @@ def run(args: argparse.Namespace) -> int:
             check_readme_markers(readme.read_text(), args.sweep)
         except (OSError, ValueError) as e:
             raise UsageError(f"--readme: {e}") from None
+    if args.hacman_curves is not None:  # read before the store is opened: a bad file leaves nothing behind
+        if not Path(args.hacman_curves).is_file():
+            raise UsageError(f"--hacman-curves: {args.hacman_curves} is not a file")
+        read_curves(Path(args.hacman_curves))
     if args.out is not None:
         paths.check_output(args.out, "--out")  # a folder; a file there (or among its parents) is refused
     tracker = existing_store(args.tracking_uri)  # a mistyped store is refused, never created
     tracker.check()
-    files = write_report(tracker, args.sweep, args.out, log_to_parent=not args.no_log)
+    files = write_report(tracker, args.sweep, args.out, log_to_parent=not args.no_log,
+                         hacman_curves=args.hacman_curves)
     report = next(f for f in files if f.name == "REPORT.md")
     print(f"wrote {len(files)} files to {report.parent}  (open {report})")
     if args.readme:

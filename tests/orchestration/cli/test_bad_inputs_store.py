@@ -53,6 +53,13 @@ ROWS = [
      ["--out", "plain.txt", "is a file"]),
     ("report-out-under-a-file", ["report", "smoke", "--tracking-uri", "sqlite:///{d}/mlflow.db",
                                  "--out", "{d}/plain.txt/r"], ["--out", "plain.txt", "cannot be created"]),
+    ("report-hacman-curves-missing", ["report", "smoke", "--tracking-uri", "sqlite:///{d}/mlflow.db",
+                                      "--hacman-curves", "{d}/no_curves.csv"],
+     ["--hacman-curves", "no_curves.csv", "not a file"]),
+    ("report-hacman-curves-a-folder", ["report", "smoke", "--tracking-uri", "sqlite:///{d}/mlflow.db",
+                                       "--hacman-curves", "{d}/folder"], ["--hacman-curves", "folder", "not a file"]),
+    ("report-hacman-curves-not-curves", ["report", "smoke", "--tracking-uri", "sqlite:///{d}/mlflow.db",
+                                         "--out", "{w}/rep", "--hacman-curves", "{d}/plain.txt"], ["plain.txt", "HACMan curves"]),
 ]
 
 
