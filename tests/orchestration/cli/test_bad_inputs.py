@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,13 +22,14 @@ import torch
 
 from components.config import REPO_ROOT
 from orchestration.cli.main import main
+from orchestration.cli.options import MAX_ERROR_CHARS
 
 LEARN = ["--model", "mlp", "--strategy", "random", "--pool", "40", "--test", "10", "--initial", "8",
          "--rounds", "1", "--batch", "5", "--epochs", "1"]
 PLAN = ["plan", "--task", "push_to_edge", "--model", "physics", "--sampler", "uniform"]
 
 
-def _dataset(path: Path, n: int = 60, **change: object) -> Path:
+def _dataset(path: Path, n: int = 60, obj: str = "cracker_box", **change: object) -> Path:
     """A push dataset as parquet, with `change` applied: side=(row, value) puts a value in one
     row's side; offset="text" stores the offsets as text."""
     rng = np.random.default_rng(0)
@@ -44,7 +46,7 @@ def _dataset(path: Path, n: int = 60, **change: object) -> Path:
     if change.get("status") == "int":
         df["status"] = 1
     table = pa.Table.from_pandas(df, preserve_index=False)
-    meta = {b"activepusher": json.dumps({"format_version": 1, "object": "cracker_box"}).encode()}
+    meta = {b"activepusher": json.dumps({"format_version": 1, "object": obj}).encode()}
     pq.write_table(table.replace_schema_metadata(meta), path)
     return path
 
@@ -67,6 +69,16 @@ def files(tmp_path_factory) -> Path:
     (d / "plain.txt").write_text("a file where a folder is wanted\n")
     (d / "folder").mkdir()
     trimesh.creation.box([0.1, 0.08, 0.05]).export(d / "box.stl")
+    _dataset(d / "mug.parquet", obj="mug")
+    # configs no one should be able to feed the loader: 1 kB that expands to 9⁹ values, 40 kB of
+    # nested brackets, Latin-1 text, a key given twice
+    bomb = ["name: smoke", "objects: [cracker_box]", "a0: &a0 [x, x, x, x, x, x, x, x, x]"]
+    bomb += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 9)]
+    (d / "bomb.yaml").write_text("\n".join(bomb) + "\n")
+    (d / "nested.yaml").write_text("name: smoke\nobjects: " + "[" * 20_000 + "]" * 20_000 + "\n")
+    (d / "latin1.yaml").write_bytes("name: smoke\ndescription: café\nobjects: [mug]\n".encode("latin-1"))
+    (d / "twice.yaml").write_text("name: smoke\nobjects: [cracker_box]\nobjects: [mug]\n")
+    (d / "list.jsonl").write_text("[1, 2]\n")
     return d
 
 
@@ -141,6 +153,105 @@ ROWS = [
      ["planning.problems 1000000000", "memory"]),
     ("plan-a-billion", [*PLAN, "--problems", "1000000000", "--out", "{w}/p"], ["--problems 1000000000", "memory", "years"]),
     ("plan-a-million-anytime", [*PLAN, "--problems", "1000000", "--out", "{w}/p"], ["--problems 1000000", "--allow-long"]),
+    # issue 28: every bench size through the same budget as collect's --n
+    ("bench-sim-a-billion", ["bench", "sim", "--pushes", "1e9"], ["--pushes 1000000000", "years"]),
+    ("bench-uncertainty-1e10", ["bench", "uncertainty", "--candidates", "1e10"], ["--candidates 10000000000", "memory"]),
+    ("bench-bait-a-billion", ["bench", "bait", "--pool", "1e9"], ["--pool 1000000000", "memory"]),
+    ("bench-bait-repeats", ["bench", "bait", "--repeats", "1e9"], ["--repeats 1000000000", "days"]),
+    ("bench-plan-a-billion", ["bench", "plan", "--problems", "1e9"], ["--problems 1000000000", "days"]),
+    ("bench-plan-train-size", ["bench", "plan", "--train-size", "1e7"], ["--train-size 10000000", "memory"]),
+    ("bench-plan-anytime-1e9", ["bench", "plan", "--anytime", "1e9"], ["--anytime 1e+09", "years"]),
+    ("bench-train-epochs-1e12", ["bench", "train", "--epochs", "1e12"], ["--epochs 1000000000000", "years"]),
+    ("bench-train-seeds", ["bench", "train", "--seeds", "1e9"], ["--seeds 1000000000", "years"]),
+    ("bench-horizon-a-billion", ["bench", "horizon", "--problems", "1e9"], ["--problems 1000000000", "years"]),
+    ("bench-learning-a-billion-pushes", ["bench", "learning", "smoke", "--backend", "local", "--set",
+                                         "data.n_pool=1000000000", "--set", "data.dir={w}/data"],
+     ["data.n_pool + data.n_test", "days"]),
+    # issue 28: every other bench flag, absurd or malformed
+    ("bench-sim-pushes-0", ["bench", "sim", "--pushes", "0"], ["--pushes 0", "positive"]),
+    ("bench-sim-alt-timestep-nan", ["bench", "sim", "--alt-timestep", "nan"], ["--alt-timestep", "finite"]),
+    ("bench-sim-alt-timestep-tiny", ["bench", "sim", "--alt-timestep", "1e-9"], ["--alt-timestep 1e-09", "days"]),
+    ("bench-uncertainty-threads", ["bench", "uncertainty", "--threads", "1000000"], ["--threads 1000000", "1024"]),
+    ("bench-uncertainty-repeats-text", ["bench", "uncertainty", "--repeats", "many"], ["--repeats 'many'", "whole"]),
+    ("bench-bait-batch-over-pool", ["bench", "bait", "--pool", "5", "--batch", "10"], ["--batch 10", "--pool 5"]),
+    ("bench-plan-time-limit-inf", ["bench", "plan", "--time-limit", "inf"], ["--time-limit", "finite"]),
+    ("bench-plan-anytime-negative", ["bench", "plan", "--anytime", "-1"], ["--anytime -1", "at least 0"]),
+    ("bench-plan-seed", ["bench", "plan", "--seed", "1e20"], ["--seed 1e20", "4294967295"]),
+    ("bench-horizon-time-limit-nan", ["bench", "horizon", "--time-limit", "nan"], ["--time-limit", "finite"]),
+    ("bench-train-epochs-0", ["bench", "train", "--epochs", "0"], ["--epochs", "greater than 0"]),
+    ("bench-readme-from-missing", ["bench", "readme", "--from", "{w}/none.jsonl"], ["--from", "not found"]),
+    ("bench-readme-from-a-list", ["bench", "readme", "--from", "{d}/list.jsonl"], ["list.jsonl", "line 1"]),
+    ("bench-readme-write-to-a-folder", ["bench", "readme", "--from", "{d}/list.jsonl", "--write", "--readme",
+                                        "{d}/folder"], ["--readme", "is a folder"]),
+    # issue 28: configs the YAML loader must refuse cheaply, in one line
+    ("config-alias-bomb", ["config", "sweep", "{d}/bomb.yaml"], ["bomb.yaml", "line", "aliases"]),
+    ("sweep-alias-bomb", ["sweep", "{d}/bomb.yaml", "--backend", "local", "--dry-run", "--results-dir", "{w}/res"],
+     ["bomb.yaml", "aliases"]),
+    ("config-nested-40kB", ["config", "sweep", "{d}/nested.yaml"], ["nested.yaml", "nest"]),
+    ("config-latin-1", ["config", "sweep", "{d}/latin1.yaml"], ["latin1.yaml", "not UTF-8", "0xe9"]),
+    ("config-key-twice", ["config", "sweep", "{d}/twice.yaml"], ["twice.yaml", "line 3", "'objects' appears twice"]),
+    ("config-a-folder", ["config", "sweep", "{d}/folder"], ["folder"]),
+    ("set-100kB-value", ["config", "sweep", "smoke", "--set", "learning.seeds=[" + ",".join(["1"] * 50_000) + "]"],
+     ["learning.seeds", "characters)"]),
+    ("set-alias-bomb", ["config", "sweep", "smoke", "--set",
+                        "description=[&a [x,x,x,x,x,x,x,x,x,x], &b [*a,*a,*a,*a,*a,*a,*a,*a,*a,*a], "
+                        "&c [*b,*b,*b,*b,*b,*b,*b,*b,*b,*b], &d [*c,*c,*c,*c,*c,*c,*c,*c,*c,*c], "
+                        "&e [*d,*d,*d,*d,*d,*d,*d,*d,*d,*d], [*e,*e]]"], ["override", "aliases"]),
+    ("set-key-twice", ["config", "object", "mug", "--set", "size_xy={{a: 1, a: 2}}"], ["'a' appears twice"]),
+    # issue 28: every path flag through one output check
+    ("collect-out-trailing-slash", ["collect", "--object", "cracker_box", "--n", "5", "--out", "{w}/new/"],
+     ["--out", "new/ ends in /", "one file"]),
+    ("collect-out-a-folder", ["collect", "--object", "cracker_box", "--n", "5", "--out", "{d}/folder"],
+     ["--out", "is a folder, not a file"]),
+    ("collect-out-under-a-file", ["collect", "--object", "cracker_box", "--n", "5", "--out", "{d}/plain.txt/c.parquet"],
+     ["--out", "plain.txt is a file"]),
+    ("collect-out-empty", ["collect", "--object", "cracker_box", "--n", "5", "--out", ""], ["--out is empty"]),
+    ("collect-margin-nan", ["collect", "--object", "cracker_box", "--n", "5", "--margin", "nan", "--out",
+                            "{w}/c.parquet"], ["--margin nan", "finite"]),
+    ("simulate-video-a-folder", ["simulate", "--object", "cracker_box", "--push", "0,0,0.1", "--figure", "{w}/f.png",
+                                 "--video", "{d}/folder"], ["--video", "is a folder"]),
+    ("simulate-render-trailing-slash", ["simulate", "--object", "cracker_box", "--push", "0,0,0.1", "--figure",
+                                        "{w}/f.png", "--render", "{w}/r/"], ["--render", "ends in /"]),
+    ("simulate-bad-push-writes-no-mjcf", ["simulate", "--object", "cracker_box", "--push", "9,0,0.1", "--save-mjcf",
+                                          "{w}/scene.xml", "--figure", "{w}/f.png"], ["side must be one of"]),
+    ("simulate-start-nan-writes-no-mjcf", ["simulate", "--object", "cracker_box", "--push", "0,0,0.1", "--start",
+                                           "0,0,nan", "--save-mjcf", "{w}/scene.xml", "--figure", "{w}/f.png"],
+     ["start pose", "finite"]),
+    ("object-mesh-missing", ["object", "add", "newbox", "--mesh", "{w}/none.stl"], ["--mesh", "not found"]),
+    ("compare-data-missing", ["compare-physics", "--data", "{w}/none.parquet"], ["--data", "not found"]),
+    # issue 28: silent nonsense
+    ("compare-between-two-objects", ["compare-physics", "--data", "{d}/good.parquet", "--data", "{d}/mug.parquet",
+                                     "--between"], ["--between", "'cracker_box'", "'mug'"]),
+    ("predict-c-ratio-1e300", ["predict", "--object", "cracker_box", "--push", "0,0.2,0.1", "--c-ratio", "1e300"],
+     ["--c-ratio 1e+300", "not finite"]),
+    ("compare-c-ratio-1e300", ["compare-physics", "--data", "{d}/good.parquet", "--c-ratio", "1e300"],
+     ["--c-ratio 1e+300", "not finite"]),
+    ("collect-n-text", ["collect", "--object", "cracker_box", "--n", "lots", "--out", "{w}/c.parquet"],
+     ["--n 'lots'", "whole number"]),
+    ("collect-n-fraction", ["collect", "--object", "cracker_box", "--n", "2.5", "--out", "{w}/c.parquet"],
+     ["--n '2.5'", "whole number"]),
+    ("collect-n-5000-digits", ["collect", "--object", "cracker_box", "--n", "9" * 5000, "--out", "{w}/c.parquet"],
+     ["--n", "characters)"]),
+]
+
+# issue 28's sweep and learn checks: refused once orchestration/sweep/config.py uses components.config's
+# Seed, FolderName and SomePath, and the sweep and learn commands check budget.learning_estimate
+# (the lines are in the cli-inputs report). The sweep rows are dry runs: strict, so that the marks go
+# when the lines land. The learn rows are skipped until then: unrefused, they would train for 1e12 epochs.
+_PENDING = pytest.mark.xfail(strict=True, reason="needs the sweep/learn lines of the cli-inputs report")
+_PENDING_LEARN = pytest.mark.skip(reason="needs the learn lines of the cli-inputs report (else it trains for ages)")
+SWEEP = ["sweep", "smoke", "--backend", "local", "--dry-run", "--set", "data.dir={w}/data", "--results-dir", "{w}/res"]
+PENDING_ROWS = [
+    ("sweep-seed-1e20", [*SWEEP, "--set", "learning.seeds=[100000000000000000000]"], ["learning.seeds", "4294967295"]),
+    ("sweep-name-dot-dot", [*SWEEP, "--set", "name=.."], ["name = '..'", "folder name"]),
+    ("sweep-data-dir-empty", ["sweep", "smoke", "--backend", "local", "--dry-run", "--set", "data.dir=",
+                              "--results-dir", "{w}/res"], ["data.dir", "empty"]),
+    ("sweep-epochs-1e12", [*SWEEP, "--set", "learning.training.epochs=1000000000000"],
+     ["learning.training.epochs 1000000000000", "years"]),
+    ("learn-epochs-1e12", ["learn", "--data", "{d}/good.parquet", *LEARN, "--epochs", "1e12", "--out", "{w}/l"],
+     ["--epochs 1000000000000", "years"]),
+    ("learn-rounds-1e6", ["learn", "--data", "{d}/good.parquet", *LEARN, "--rounds", "1e6", "--pool", "6000000",
+                          "--out", "{w}/l"], ["--rounds 1000000", "days"]),
 ]
 
 
@@ -187,22 +298,40 @@ def workdir(tmp_path, monkeypatch) -> Iterator[Path]:
             subprocess.run(["chattr", "-i", str(tmp_path / "ro")], check=True)
 
 
-@pytest.mark.parametrize("argv, words", [pytest.param(a, w, id=i) for i, a, w in ROWS])
-def test_bad_input_is_one_line_exit_2_and_writes_nothing(files, workdir, capsys, argv, words) -> None:
-    if "{w}/ro/" in " ".join(argv) and os.access(workdir / "ro", os.W_OK):
-        pytest.skip("no way to make a folder read-only for this user here")
-    argv = [a.format(d=files, w=workdir) for a in argv]
-    before = _listing(files, workdir)
+def _refused(argv: list[str], words: list[str], roots: tuple[Path, ...], capsys) -> None:
+    """`argv` exits 2 with one short line naming `words`, no traceback, nothing written under `roots`."""
+    before = _listing(*roots)
     rc = main(argv)
     out, err = capsys.readouterr()
     err = err.strip()
     assert rc == 2, (out, err)
     assert "Traceback" not in err and len(err.splitlines()) == 1, err
-    assert err.startswith(f"activepusher {argv[0]}: error: "), err
+    assert re.match(rf"activepusher {argv[0]}( [a-z]+)?: error: ", err), err  # `bench sim`'s parser names its target
+    assert len(err) <= MAX_ERROR_CHARS + 100, f"{len(err)} characters: {err[:300]}"
     for w in words:
         assert w in err, (w, err)
     assert "\x1b" not in err and "weights_only" not in err and "np.int64" not in err and "np.float64" not in err, err
-    assert _listing(files, workdir) == before
+    assert _listing(*roots) == before
+
+
+ALL_ROWS = [pytest.param(a, w, id=i) for i, a, w in ROWS] + [
+    pytest.param(a, w, id=i, marks=_PENDING_LEARN if a[0] == "learn" else _PENDING) for i, a, w in PENDING_ROWS]
+
+
+@pytest.mark.parametrize("argv, words", ALL_ROWS)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(files, workdir, capsys, argv, words) -> None:
+    if "{w}/ro/" in " ".join(argv) and os.access(workdir / "ro", os.W_OK):
+        pytest.skip("no way to make a folder read-only for this user here")
+    _refused([a.format(d=files, w=workdir) for a in argv], words, (files, workdir), capsys)
+
+
+@pytest.mark.parametrize("where", ["ACTIVEPUSHER_ASSETS_DIR", "ACTIVEPUSHER_OBJECTS_DIR"])
+def test_object_add_refuses_a_place_it_cannot_write_before_writing_anything(files, workdir, capsys, monkeypatch,
+                                                                            where) -> None:
+    """Its assets or its config under a file: refused before CoACD and before the other is written."""
+    monkeypatch.setenv(where, str(files / "plain.txt" / "inside"))
+    _refused(["object", "add", "newbox", "--mesh", str(files / "box.stl")], ["plain.txt is a file"],
+             (files, workdir), capsys)
 
 
 def test_allow_long_lifts_the_time_bound_only() -> None:
