@@ -355,3 +355,44 @@ def test_a_collection_estimate_scales_with_workers_and_timestep() -> None:
     assert budget.collect_estimate("--n", 1000, workers=4).seconds == pytest.approx(one.seconds / 4)
     assert budget.collect_estimate("--n", 1000, workers=1, timestep=0.001).seconds == pytest.approx(2 * one.seconds)
     assert one.disk_bytes == pytest.approx(1000 * budget.PUSH_ROW_BYTES * budget.COLLECT_DISK_COPIES)
+
+
+def test_a_learning_estimate_counts_every_fit_of_every_round() -> None:
+    from components import budget
+
+    initial, rounds, batch, epochs, train_batch = 10, 9, 10, 1000, 20
+    pushes = sum(initial + r * batch for r in range(rounds + 1))  # labelled at each fit: 10, 20, …, 100
+    est = budget.learning_estimate("x", 4, initial, rounds, batch, epochs, train_batch, workers=2)
+    assert est.seconds == pytest.approx(4 * epochs * pushes / train_batch * budget.TRAIN_STEP_SECONDS / 2)
+    # the paper's schedule is far inside a week; a million rounds is not
+    budget.check(est)
+    with pytest.raises(budget.TooLargeError, match="more than 7 days"):
+        budget.check(budget.learning_estimate("--rounds 1000000", 1, initial, 10**6, batch, epochs, train_batch))
+
+
+def test_a_command_without_allow_long_does_not_offer_it() -> None:
+    from components import budget
+
+    week = budget.LONG_RUN_SECONDS
+    parts = [budget.Estimate("", seconds=week, basis="a"), budget.Estimate("", seconds=week, memory_bytes=8, basis="b")]
+    both = budget.combine("--n 9", *parts)
+    assert both.seconds == 2 * week and both.memory_bytes == 8 and both.basis == "a; b"
+    with pytest.raises(budget.TooLargeError) as e:
+        budget.check(both, allow_long=None)
+    assert "--allow-long" not in str(e.value) and "ask for fewer" in str(e.value)
+
+
+def test_whole_number_flags_take_scientific_notation_and_outputs_keep_their_trailing_slash(tmp_path) -> None:
+    import argparse
+
+    from components import paths
+    from orchestration.cli import options
+
+    assert options.count("--n")("1e6") == 1_000_000 and options.count("--n")("12") == 12
+    for bad in ("2.5", "1e400", "nan", "x"):
+        with pytest.raises(argparse.ArgumentTypeError, match="whole number"):
+            options.count("--n")(bad)
+    assert paths.check_output(f"{tmp_path}/new/", "--out", folder=True) == tmp_path / "new"  # a folder: fine
+    with pytest.raises(paths.PathError, match="ends in /"):
+        paths.check_output(f"{tmp_path}/new/", "--out", folder=False)
+    assert not (tmp_path / "new").exists()
