@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import os
 import secrets
+import stat
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, NamedTuple
@@ -275,8 +276,13 @@ def read_token(path: str | Path) -> str:
     thing that lets a process move the robot, a warning scrolls past in a log, and the fix is one
     `chmod 600` (ssh refuses a private key on the same grounds)."""
     p = Path(path)
+    if not str(path).strip():
+        raise ConfigError("token file: the path is empty; give the token file's path")
     try:
         st = p.stat()
+        if not stat.S_ISREG(st.st_mode):  # a folder, or a pipe that would block the read
+            raise ConfigError(f"token file {p}: is {'a folder' if stat.S_ISDIR(st.st_mode) else 'not a regular file'}, "
+                              "not a token file")
         raw = p.read_bytes()
     except OSError as e:
         raise ConfigError(f"token file {p}: cannot read it ({e.strerror or e})") from None
@@ -298,10 +304,13 @@ def read_token(path: str | Path) -> str:
 def check_token_file(path: str | Path) -> None:
     """Before anything is written: the token file reads, or it can be created where it is named."""
     p = Path(path)
-    if p.exists() or p.is_symlink():
-        read_token(p)
-    else:
-        paths.check_output(p, "token file", folder=False)
+    try:
+        if p.exists() or p.is_symlink():
+            read_token(path)
+        else:
+            paths.check_output(path, "token file", folder=False)  # as typed: '' and a trailing / keep their meaning
+    except OSError as e:  # a name too long, a folder that cannot be searched
+        raise ConfigError(f"token file {p}: cannot use it ({e.strerror or e})") from None
 
 
 def ensure_token(path: str | Path) -> tuple[str, bool]:

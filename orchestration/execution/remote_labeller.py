@@ -76,7 +76,8 @@ class RemoteLabelsConfig(StrictModel):
     """How a learner reaches a robot server and judges its replies (`learning.remote.*`)."""
 
     url: str = "http://127.0.0.1:8765"
-    token_file: str = str(paths.ROBOT_TOKEN.relative_to(paths.REPO_ROOT))  # relative to the repository unless absolute
+    # relative to the repository unless absolute ('' would name the repository itself)
+    token_file: Annotated[str, Field(min_length=1)] = str(paths.ROBOT_TOKEN.relative_to(paths.REPO_ROOT))
     pushes_per_request: PosInt = 10  # a request's batch; its labels are journalled as its reply arrives
     attempts: PosInt = 3  # asks per push before a refused reply makes it a failed label
     request_timeout: Positive = 600.0  # s: a batch on a robot takes its pushes' time
@@ -187,6 +188,10 @@ class RobotClient:
             why = ""
             try:
                 r = self.session.request(method, self.url + path, json=body, timeout=self.config.request_timeout)
+            except requests.exceptions.SSLError as e:  # a setting, not an outage: waiting cannot mend it
+                raise LabellerProtocolError(f"robot labeller at {self.url}: {method} {path}: the TLS handshake failed "
+                                            f"({_short(e)}); `activepusher robot serve` speaks plain http://, so an "
+                                            "https:// URL needs a TLS proxy in front of it") from None
             except (requests.ConnectionError, requests.exceptions.ChunkedEncodingError) as e:
                 why = f"cannot connect ({_short(e)})"
             except requests.Timeout:

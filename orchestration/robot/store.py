@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
+import stat
 import threading
 import time
 from pathlib import Path
@@ -45,8 +46,16 @@ def check_store(path: str | Path, what: str = "--store") -> None:
     """Refuse (PathError, one line naming `what` and the file) a store that cannot be opened as a
     label store; writes nothing."""
     p = Path(path)
-    paths.check_output(p, what, folder=False)
-    if not p.exists() or p.stat().st_size == 0:  # new (or empty: SQLite's own new-file state)
+    try:
+        paths.check_output(path, what, folder=False)  # as typed: '' and a trailing / keep their meaning
+        if not p.exists():
+            return
+        st = p.stat()
+    except OSError as e:  # a name too long, a folder that cannot be searched
+        raise paths.PathError(f"{what} {p}: cannot use it ({e.strerror or e})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise paths.PathError(f"{what} {p} is not a regular file (a device or a pipe), so not a robot label store")
+    if st.st_size == 0:  # SQLite's own new-file state
         return
     try:
         with p.open("rb") as f:
@@ -81,16 +90,25 @@ def _push_key(order: PushOrder) -> str:
 
 class LabelStore:
     def __init__(self, path: str | Path) -> None:
+        """Open (or create, 0600) the store; PathError, with nothing left behind, if the file
+        `check_store` passed still cannot be opened as SQLite."""
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))  # before SQLite makes it 0644
-        except FileExistsError:
-            pass
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
-        self._db.execute("PRAGMA synchronous=FULL")
-        self._db.executescript(SCHEMA)
+        created = False
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))  # before SQLite makes it 0644
+                created = True
+            except FileExistsError:
+                pass
+            self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+            self._db.execute("PRAGMA synchronous=FULL")
+            self._db.executescript(SCHEMA)
+        except (OSError, sqlite3.Error) as e:
+            if created:
+                self.path.unlink(missing_ok=True)
+            raise paths.PathError(f"--store {self.path}: cannot open it as a label store ({e})") from None
 
     def get(self, run: str, order: PushOrder) -> PushLabel | None:
         """The stored label of (run, push, attempt), or None; PushConflictError if that key

@@ -14,6 +14,7 @@ import argparse
 import logging
 import socket
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from components import paths
@@ -76,17 +77,22 @@ def run(args: argparse.Namespace) -> int:
     try:
         bounds = PushBounds(offset_max=args.offset_max, distance_max=args.distance_max)
     except ValueError as e:
-        raise ConfigError(f"push bounds: {e}") from None
-    options = apply_overrides({}, args.options)
+        raise ConfigError(f"--offset-max {args.offset_max:g} --distance-max {args.distance_max:g}: {e}") from None
+    try:
+        options = apply_overrides({}, args.options)
+    except ConfigError as e:
+        raise ConfigError(f"--option: {e}") from None
+    if args.store.strip() and Path(args.store).resolve() == Path(args.token_file).resolve():
+        raise ConfigError(f"--store and --token-file both name {args.store}: the token and the labels need a file each")
     sock = bind(args.host, args.port)
     try:
         check_token_file(args.token_file)
         check_store(args.store)
         with output_lock(args.store, f"--store {args.store}"):  # one server per store: no push executed twice
             executor = load_executor(args.executor, options, args.object)
-            token, created = ensure_token(args.token_file)
-            store = LabelStore(args.store)
+            store = LabelStore(args.store)  # the store first: it is the one that can still fail to open
             try:
+                token, created = ensure_token(args.token_file)
                 service = RobotService(executor, store, bounds, args.executor, args.object, retries=args.retries)
                 return _serve(args, sock, service, token, created)
             finally:

@@ -6,6 +6,7 @@ once every input is good; the address is bound first, and released)."""
 
 from __future__ import annotations
 
+import os
 import socket
 import sys
 from collections.abc import Iterator
@@ -53,6 +54,23 @@ ROWS = [
      ["--store", "plain.txt", "not an SQLite file"]),
     ("serve-store-an-mlflow-database", [*SERVE, *SIM, "--token-file", "{w}/t", "--store", "{r}/mlflow.db"],
      ["--store", "mlflow.db", "another program's database", "alembic_version"]),
+    ("serve-store-a-device", [*SERVE, *SIM, "--token-file", "{w}/t", "--store", "/dev/null"],
+     ["--store /dev/null", "not a regular file"]),
+    ("serve-store-is-the-token-file", [*SERVE, *SIM, "--token-file", "{w}/same", "--store", "{w}/same"],
+     ["--store and --token-file both name", "same"]),
+    ("serve-store-name-too-long", [*SERVE, *SIM, "--token-file", "{w}/t", "--store", "{w}/" + "s" * 300],
+     ["--store", "File name too long"]),
+    ("serve-store-empty", [*SERVE, *SIM, "--token-file", "{w}/t", "--store", ""], ["--store is empty"]),
+    ("serve-store-ends-in-slash", [*SERVE, *SIM, "--token-file", "{w}/t", "--store", "{w}/new/"],
+     ["--store", "ends in /"]),
+    ("serve-token-empty", [*SERVE, *SIM, "--token-file", "", "--store", "{w}/s.sqlite"], ["token file", "empty"]),
+    ("serve-token-a-pipe", [*SERVE, *SIM, "--token-file", "{r}/fifo-token", "--store", "{w}/s.sqlite"],
+     ["fifo-token", "not a regular file"]),
+    ("serve-token-name-too-long", [*SERVE, *SIM, "--token-file", "{w}/" + "t" * 300, "--store", "{w}/s.sqlite"],
+     ["token file", "File name too long"]),
+    ("serve-option-without-value", [*SERVE, *SIM, "--option", "pace", *OUTS],
+     ["--option", "pace", "key.path=value"]),
+    ("serve-offset-max-nan", [*SERVE, *SIM, "--offset-max", "nan", *OUTS], ["--offset-max nan", "offset_max"]),
     ("serve-executor-syntax-error", [*SERVE, "--executor", "broken_syntax:Pusher", *OUTS],
      ["--executor 'broken_syntax:Pusher'", "broken_syntax.py, line 2: SyntaxError"]),
     ("serve-executor-raises-on-import", [*SERVE, "--executor", "raises_on_import:Pusher", *OUTS],
@@ -71,6 +89,7 @@ ROWS = [
     ("learn-token-not-utf8", [*LEARN, "--token-file", "{r}/latin1-token"], ["latin1-token", "not UTF-8"]),
     ("learn-token-under-a-file", [*LEARN, "--token-file", "{d}/plain.txt/token"], ["token file", "plain.txt"]),
     ("learn-token-readable-by-others", [*LEARN, "--token-file", "{r}/open-token"], ["open-token", "chmod 600"]),
+    ("learn-token-empty", [*LEARN, "--token-file", ""], ["token_file", "at least 1 character"]),
     ("learn-give-up-after-0", [*LEARN, "--give-up-after", "0"], ["--give-up-after", "greater than 0"]),
     ("sweep-robot-port-out-of-range", [*DRY, "--set", "learning.remote.url=http://127.0.0.1:99999"],
      ["learning.remote.url", "99999"]),
@@ -80,6 +99,7 @@ ROWS = [
      ["learning.remote.token_file", "latin1-token", "not UTF-8"]),
     ("sweep-token-blank", [*DRY, "--set", "learning.remote.token_file={r}/blank-token"],
      ["learning.remote.token_file", "blank-token", "holds no token"]),
+    ("sweep-token-empty", [*DRY, "--set", "learning.remote.token_file="], ["learning.remote.token_file"]),
     ("sweep-token-under-a-file", [*DRY, "--set", "learning.remote.token_file={d}/plain.txt/token"],
      ["learning.remote.token_file", "plain.txt", "cannot read it"]),
 ]
@@ -95,6 +115,7 @@ def robot_files(tmp_path_factory) -> Path:
                                 ("open-token", b"o" * 43 + b"\n", 0o644)]:
         (d / name).write_bytes(content)
         (d / name).chmod(mode)
+    os.mkfifo(d / "fifo-token", 0o600)  # reading it would block: refused before it is opened
     mlflow.MlflowClient(tracking_uri=f"sqlite:///{d / 'mlflow.db'}").search_experiments()  # creates its tables
     return d
 
