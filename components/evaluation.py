@@ -526,6 +526,7 @@ def plan_and_evaluate(
     data_size: int | None = None,
     model_seed: int = 0,
     repetition: int = 0,
+    strategy: str = "",
 ) -> list[ProblemRecord]:
     """Plan and execute `problems` (a count of seeded problems, or start poses (N, 3)) and return
     one record per problem. Everything is checked before the first plan starts. `physics` is
@@ -534,8 +535,8 @@ def plan_and_evaluate(
     `planner.controls` 'pool' SST plans with its pushes not in `train_u`, and with
     `planner.execution` 'lookup' the plans are scored on their recorded effects (the `world`
     argument is then not used). `plan_seed` seeds SST (default `seed`, which draws the starts).
-    `data_size` (default: the training pushes given), `model_seed` and `repetition` go into
-    every record, so rows of other cells pair with them."""
+    `data_size` (default: the training pushes given), `model_seed`, `repetition` and the model's
+    learning `strategy` go into every record, so rows of other cells pair with them."""
     task = load_task(task) if isinstance(task, str) else task
     p = task.cfg.planner
     if sampler not in SAMPLERS:
@@ -575,8 +576,9 @@ def plan_and_evaluate(
         if other is not None:
             out.record = rescore(task, out, other)
         rec = dataclasses.replace(out.record, task=task.name, object=task.cfg.object, model=predictor.name,
-                                  sampler=sampler, protocol=p.protocol, closed_loop=bool(closed_loop), seed=int(seed),
-                                  problem=i, repetition=int(repetition), data_size=int(size), model_seed=int(model_seed),
+                                  strategy=strategy, sampler=sampler, protocol=p.protocol, closed_loop=bool(closed_loop),
+                                  seed=int(seed), problem=i, repetition=int(repetition), data_size=int(size),
+                                  model_seed=int(model_seed),
                                   closed_loop_policy=p.closed_loop_policy if closed_loop else "")
         if figures_dir is not None:
             fig = plot_problem(task, out, Path(figures_dir) / f"{task.name}_{sampler}_{i:03d}.png",

@@ -63,13 +63,14 @@ class ProblemRecord(_Record):
     task: str = ""
     object: str = ""
     model: str = ""
+    strategy: str = ""  # how the model's pushes were chosen (random, bait, ...), '' when not known
     sampler: str = ""
     protocol: str = ""  # the planning protocol it ran under (`components.planning.protocol`)
     closed_loop: bool = False
     seed: int = 0  # the seed its start was drawn with
     problem: int = 0
-    # with `problem`, task, protocol, model, sampler and closed-loop policy: the row's identity, on
-    # which the samplers (and models) pair, problem by problem
+    # with `problem`, task, protocol, model, strategy, sampler and closed-loop policy: the row's
+    # identity, on which the samplers (and models) pair, problem by problem
     repetition: int = 0  # the planning repetition (0-based)
     data_size: int = 0  # labelled pushes the model was trained on
     model_seed: int = 0  # the learning seed of the model

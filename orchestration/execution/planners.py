@@ -58,7 +58,8 @@ class PlannerActor(Worker):
                                         seed=req.problem_seed, closed_loop=req.closed_loop,
                                         world="sim", figures_dir=tmp if k else None, physics=physics,
                                         pool=req.pool, plan_seed=req.plan_seed, data_size=req.data_size,
-                                        model_seed=req.model_seed, repetition=req.repetition)
+                                        model_seed=req.model_seed, repetition=req.repetition,
+                                        strategy=req.strategy)
             for rec in records:
                 if rec.figure and rec.problem < k:
                     files[f"figures/{Path(rec.figure).name}"] = Path(rec.figure).read_bytes()

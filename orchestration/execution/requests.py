@@ -160,6 +160,7 @@ class PlanRequest:
     data_size: int = 0
     model_seed: int = 0
     repetition: int = 0
+    strategy: str = ""
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ def plan_request(spec: PlanSpec, checkpoint: bytes, train_u: np.ndarray, dataset
                        problem_seed=spec.problem_seed, closed_loop=spec.closed_loop, learn_cell=spec.learn_cell,
                        simulation=spec.simulation, checkpoint=checkpoint, train_u=train_u, dataset_meta=dataset_meta,
                        plan_seed=spec.plan_seed, pool=pool, data_size=spec.data_size, model_seed=spec.learn_seed,
-                       repetition=spec.repetition)
+                       repetition=spec.repetition, strategy=spec.strategy)
 
 
 def spec_of(cell: Cell) -> BaselineSpec | LearnSpec | PlanSpec:

@@ -91,10 +91,10 @@ def test_the_authors_preset_selects_their_closed_loop_and_records_name_the_polic
     assert (ours.closed_loop_policy, ours.replan_time, ours.max_pushes) == ("every_push", 1.0, 10)
     task = load_task("push_to_region", FIRST)
     closed = plan_and_evaluate(task, "physics", problems=1, seed=0, world="model", closed_loop=True,
-                               time_limit=0.5, repetition=3, model_seed=2, data_size=50)
+                               time_limit=0.5, repetition=3, model_seed=2, data_size=50, strategy="bait")
     opened = plan_and_evaluate(task, "physics", problems=1, seed=0, world="model", time_limit=0.5)
     assert closed[0].closed_loop_policy == "every_push" and opened[0].closed_loop_policy == ""
-    assert (closed[0].repetition, closed[0].model_seed, closed[0].data_size) == (3, 2, 50)
+    assert (closed[0].repetition, closed[0].model_seed, closed[0].data_size, closed[0].strategy) == (3, 2, 50, "bait")
 
 
 @pytest.fixture(scope="module")

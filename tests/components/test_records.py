@@ -60,7 +60,7 @@ def test_a_problem_record_serializes_to_plain_columns_and_back():
                         tracking_error_state=0.25)
     row = rec.to_dict()
     assert row["failure"] == "hit_obstacle" and type(row["failure"]) is str and "figure" not in row
-    assert list(row)[:8] == ["task", "object", "model", "sampler", "protocol", "closed_loop", "seed", "problem"]
+    assert list(row)[:9] == ["task", "object", "model", "strategy", "sampler", "protocol", "closed_loop", "seed", "problem"]
     assert rec["pushes_used"] == 2 and dict(rec) == {k: getattr(rec, k) for k in row}  # it reads as a mapping
     assert ProblemRecord.from_dict(json.loads(rec.to_json())).to_json() == rec.to_json()  # (NaN ≠ NaN, so by text)
     back = ProblemRecord.from_dict(pd.read_csv(pd.io.common.StringIO(pd.DataFrame([row]).to_csv(index=False)))

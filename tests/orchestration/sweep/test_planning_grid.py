@@ -101,3 +101,13 @@ def test_the_planning_cost_counts_every_problem_at_its_measured_seconds_and_scal
     assert half.seconds == pytest.approx(cost.seconds / 2)
     text = cost.describe((64,))
     assert f"{cost.core_hours:,.1f} core-hours" in text and "on 64 cores" in text
+
+
+def test_a_planning_cells_request_carries_who_its_records_are_of():
+    import numpy as np
+
+    from orchestration.sweep.work import plan_request
+
+    cell = _cells("reproduce-planning")["plan/push_to_edge/active/residual-bait/n50/authors/rep3"]
+    req = plan_request(cell.spec, b"", np.zeros((50, 3)), None)
+    assert (req.data_size, req.model_seed, req.repetition, req.strategy) == (50, 3, 3, "bait")
