@@ -294,7 +294,7 @@ def known_names(directory: Path) -> list[str]:
 def load_named(model_cls: type[M], directory: Path, kind: str, name: str, overrides: Iterable[str] = ()) -> M:
     """Load `directory/NAME.yaml` whose `name` key must equal NAME; an unknown name lists the known ones."""
     path = Path(directory) / f"{name}.yaml"
-    if not path.is_file():
+    if not path.is_file() or Path(name).name != name or name.startswith("."):  # a name, not a path elsewhere
         raise ConfigError(f"unknown {kind} {name!r}; known {kind}s: {', '.join(known_names(directory))}")
     cfg = load(model_cls, path, overrides)
     if getattr(cfg, "name", name) != name:

@@ -70,6 +70,8 @@ def require_file(path: str | Path, what: str) -> Path:
     p = Path(path)
     if p.is_dir():
         raise PathError(f"{what} {p} is a folder, not a file")
+    if p.exists() and not p.is_file():
+        raise PathError(f"{what} {p} is not a regular file (a device, a pipe or a socket)")
     if not p.is_file():
         raise PathError(f"{what} not found: {p}")
     return p

@@ -36,6 +36,7 @@ def add_object_arg(p: argparse.ArgumentParser) -> None:
                         f"one of {', '.join(known_objects())})")
 
 
+COMPUTE_DEVICES = ("cpu", "cuda", "mps", "xpu")  # torch device types that run the benches' kernels
 MAX_THREADS = 1024  # torch threads: more than any one machine's cores; a typo of 10⁶ would try to start them
 
 
@@ -56,6 +57,8 @@ def usable_device(name: str) -> torch.device:
         torch.empty(0, device=device)
     except (RuntimeError, AssertionError) as e:
         raise UsageError(f"--device {name!r} is not usable here: {str(e).splitlines()[0]}") from None
+    if device.type not in COMPUTE_DEVICES:  # e.g. `meta` allocates nothing and computes nothing
+        raise UsageError(f"--device {name!r}: not a device that computes; use one of {', '.join(COMPUTE_DEVICES)}")
     return device
 
 
