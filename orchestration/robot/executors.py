@@ -107,7 +107,7 @@ def load_executor(spec: str, options: dict[str, Any], object_name: str | None) -
     try:
         return cls(**options)
     except (Exception, SystemExit) as e:  # noqa: BLE001 - the user's constructor: any failure is theirs to fix
-        raise ConfigError(f"--executor {spec!r}: {cls_name}(**{options}) raised {_why(e)}") from None
+        raise ConfigError(f"--executor {spec!r}: {cls_name}(**{options}) raised {describe(e)}") from None
 
 
 def _import(spec: str, module_name: str) -> ModuleType:
@@ -141,14 +141,15 @@ def _import(spec: str, module_name: str) -> ModuleType:
         if e.name and (module_name == e.name or module_name.startswith(e.name + ".")):
             raise ConfigError(f"--executor {spec!r}: cannot import {module_name!r}: no module {e.name!r} in {here} "
                               "nor installed") from None
-        raise ConfigError(f"--executor {spec!r}: importing {module_name!r} raised {_why(e)}") from None
+        raise ConfigError(f"--executor {spec!r}: importing {module_name!r} raised {describe(e)}") from None
     except SyntaxError as e:
         raise ConfigError(f"--executor {spec!r}: {e.filename}, line {e.lineno}: SyntaxError: {e.msg}") from None
     except (Exception, SystemExit) as e:  # noqa: BLE001 - the user's module: any failure is theirs to fix
-        raise ConfigError(f"--executor {spec!r}: importing {module_name!r} raised {_why(e)}") from None
+        raise ConfigError(f"--executor {spec!r}: importing {module_name!r} raised {describe(e)}") from None
 
 
-def _why(e: BaseException) -> str:
+def describe(e: BaseException) -> str:
+    """`Type: message`, or the type alone when the message is empty (`MemoryError`, not `MemoryError: `)."""
     return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
 
 

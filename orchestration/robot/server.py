@@ -27,6 +27,7 @@ import queue
 import signal
 import socket
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from types import FrameType
@@ -69,16 +70,67 @@ from components.labeller_protocol import (
     ServerInfo,
     TryAgain,
 )
-from orchestration.robot.executors import can_reset
+from orchestration.robot.executors import can_reset, describe
 from orchestration.robot.store import LabelStore, PushConflictError
 
 log = logging.getLogger("activepusher.robot")
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 ROUTES = "GET /v1/info, POST /v1/label, POST /v1/reset"
+# bytes: a full batch (LabelRequest's 1000 pushes) is about 150 kB; a larger body is refused as it arrives, so
+# a client cannot make the server hold an unbounded one in memory
+MAX_BODY = 4 * 2**20
+# s the answers of a stopping server get to be written once its executor is idle; a client still holding a
+# connection after that (a body never sent) is not waited for
+REPLY_GRACE = 5.0
 
 
 def _error(status: int, code: str, message: str) -> JSONResponse:
     return JSONResponse(ErrorReply(error=code, message=message).model_dump(), status_code=status)
+
+
+class _Gate:
+    """ASGI middleware in front of every route: the token checked (in constant time) before any
+    of the body is read, then the body read whole, refused (413 `bad_request`) beyond MAX_BODY
+    whether or not it declares its length, and handed to the app. Plain ASGI rather than a
+    framework middleware, so that a client leaving mid-body simply ends its request."""
+
+    def __init__(self, app: Any, token: str) -> None:
+        self.app = app
+        self.expected = f"{AUTH_SCHEME} {token}".encode()
+
+    async def __call__(self, scope: dict[str, Any], receive: Callable[[], Any], send: Callable[..., Any]) -> None:
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        headers = dict(scope["headers"])
+        got = headers.get(b"authorization", b"")
+        if not hmac.compare_digest(got, self.expected):
+            why = "no token presented" if not got else "wrong token"
+            reply = _error(401, UNAUTHORIZED, f"{why}: send 'Authorization: {AUTH_SCHEME} TOKEN' with the server's token")
+            return await reply(scope, receive, send)
+        body, more = b"", True
+        declared = headers.get(b"content-length", b"0")
+        too_big = not declared.isdigit() or int(declared) > MAX_BODY
+        while more and not too_big:
+            message = await receive()
+            if message["type"] != "http.request":  # the client went away
+                return None
+            body += message.get("body", b"")
+            more = message.get("more_body", False)
+            too_big = len(body) > MAX_BODY
+        if too_big:
+            reply = _error(413, BAD_REQUEST, f"the request body is over {MAX_BODY} bytes (a batch of "
+                                             "LabelRequest's 1000 pushes is about 150 kB)")
+            return await reply(scope, receive, send)
+        delivered = False
+
+        async def replay() -> dict[str, Any]:
+            nonlocal delivered
+            if delivered:
+                return await receive()  # after the body: the disconnect, when it comes
+            delivered = True
+            return {"type": "http.request", "body": body, "more_body": False}
+
+        return await self.app(scope, replay, send)
 
 
 class ServerStopping(Exception):  # noqa: N818 - a state, not a fault
@@ -91,16 +143,22 @@ class ExecutorFailed(Exception):  # noqa: N818 - wraps the user's exception
 
 class _ExecutorThread:
     """The one thread that calls the executor. A daemon, so that a second Ctrl-C can end the
-    process even while a push hangs; a first one lets the push in progress finish (`close`)."""
+    process even while a push hangs; a first one lets the push in progress finish (`finish`)."""
 
     def __init__(self) -> None:
         self._jobs: queue.SimpleQueue[tuple[Future[Any], Callable[..., Any], tuple[Any, ...]] | None] = queue.SimpleQueue()
+        self._finished = False
+        self._lock = threading.Lock()  # no job queued behind the last one, where nothing would ever run it
         self._thread = threading.Thread(target=self._run, name="robot-executor", daemon=True)
         self._thread.start()
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
         fut: Future[Any] = Future()
-        self._jobs.put((fut, fn, args))
+        with self._lock:
+            if self._finished:
+                fut.set_exception(ServerStopping("the server is stopping; ask again once it is back"))
+            else:
+                self._jobs.put((fut, fn, args))
         return fut
 
     def _run(self) -> None:
@@ -113,10 +171,14 @@ class _ExecutorThread:
             except BaseException as e:  # noqa: BLE001 - handed to the request that asked
                 fut.set_exception(e)
 
-    def close(self) -> None:
-        """Wait for the job in progress (later ones see the service stopping and return at once)."""
-        self._jobs.put(None)
-        self._thread.join()
+    def finish(self) -> None:
+        """Let the jobs queued so far run (a stopping service answers them at once), then end."""
+        with self._lock:
+            self._finished = True
+            self._jobs.put(None)
+
+    def busy(self) -> bool:
+        return self._thread.is_alive()
 
 
 class RobotService:
@@ -138,25 +200,21 @@ class RobotService:
         """No executor call starts from now on; the one in progress finishes."""
         self.stopping.set()
 
-    def close(self) -> None:
-        self.stop()
-        self.thread.close()
-
     async def run(self, fn: Callable[..., Any], *args: Any) -> Any:
         """`fn(*args)` on the executor thread, awaited without holding the event loop."""
         return await asyncio.wrap_future(self.thread.submit(fn, *args))
 
     def label(self, req: LabelRequest) -> LabelReply:
+        stored = [self.store.get(req.run, order) for order in req.pushes]  # a conflict refuses the batch before any push
         labels: list[PushLabel] = []
-        for order in req.pushes:
+        for order, known in zip(req.pushes, stored):
             if self.stopping.is_set():
                 raise ServerStopping(f"the server is stopping: {len(labels)} of the batch's {len(req.pushes)} pushes "
                                      "were labelled and stored; ask again once it is back")
-            labels.append(self._one(req.run, order))
+            labels.append(self._one(req.run, order, known))
         return LabelReply(labels=labels)
 
-    def _one(self, run: str, order: PushOrder) -> PushLabel:
-        stored = self.store.get(run, order)
+    def _one(self, run: str, order: PushOrder, stored: PushLabel | None) -> PushLabel:
         if stored is not None:
             return stored.model_copy(update={"replayed": True})
         try:
@@ -190,9 +248,9 @@ class RobotService:
                 continue
             except PushFailed as e:
                 return PushLabel(**base, status=e.status, reason=e.reason)
-            except Exception as e:  # noqa: BLE001 - a faulty executor fails its push, not the server
+            except (Exception, SystemExit) as e:  # noqa: BLE001 - a faulty executor (or its SDK's sys.exit) fails its push, not the server
                 log.exception("the executor raised on push %d", order.push_id)
-                return PushLabel(**base, status=FAILED, reason=f"the executor raised {type(e).__name__}: {e}")
+                return PushLabel(**base, status=FAILED, reason=f"the executor raised {describe(e)}")
             start = m.start if m.start is not None and m.start.finite else None
             end = m.end if m.end is not None and m.end.finite else None
             if m.status == OK and (start is None or end is None):
@@ -209,24 +267,16 @@ class RobotService:
             return ResetReply(pose=pose if isinstance(pose, Pose) else Pose.of(pose))
         except UserError:
             raise
-        except Exception as e:  # noqa: BLE001 - the user's reset: its failure is the reply, not a dead server
+        except (Exception, SystemExit) as e:  # noqa: BLE001 - the user's reset: its failure is the reply, not a dead server
             log.exception("the executor's reset raised")
-            raise ExecutorFailed(f"the executor's reset raised {type(e).__name__}: {e}") from None
+            raise ExecutorFailed(f"the executor's reset raised {describe(e)}") from None
 
 
 def build_app(service: RobotService, token: str) -> FastAPI:
     """The HTTP face of `service`: token check, routes, and every error as an `ErrorReply`."""
     app = FastAPI(title="ActivePusher robot labeller", version=service.info.protocol, docs_url=None, redoc_url=None,
                   openapi_url=None)
-    expected = f"{AUTH_SCHEME} {token}".encode()
-
-    @app.middleware("http")
-    async def _auth(request: Request, call_next: Any) -> Any:
-        got = request.headers.get("authorization", "").encode()
-        if not hmac.compare_digest(got, expected):
-            why = "no token presented" if not got else "wrong token"
-            return _error(401, UNAUTHORIZED, f"{why}: send 'Authorization: {AUTH_SCHEME} TOKEN' with the server's token")
-        return await call_next(request)
+    app.add_middleware(_Gate, token=token)
 
     @app.exception_handler(RequestValidationError)
     async def _bad_request(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -301,9 +351,10 @@ def bind(host: str, port: int) -> socket.socket:
 
 
 def serve(app: FastAPI, sock: socket.socket, service: RobotService, on_stop: Callable[[str], None]) -> str:
-    """Serve until SIGINT or SIGTERM; returns the signal's name once every request is answered
-    and the executor thread is idle. A first signal stops new pushes (the one in progress
-    finishes); a second returns at once (the process then ends as if killed: a push in progress
+    """Serve until SIGINT or SIGTERM; returns the signal's name once the executor thread is idle
+    and the answers were written (a connection still open REPLY_GRACE s later is dropped, so a
+    stalled client cannot hold the server up). A first signal stops new pushes (the one in
+    progress finishes); a second returns at once (the process then ends as if killed: a push in progress
     has no label and is executed again when asked). HTTP runs on its own (daemon) thread so that
     the signals stay this (the main) thread's: no handler of uvicorn's, no signal re-raised into
     the rest of the process after it returns, no request task cancelled under a reply."""
@@ -323,14 +374,28 @@ def serve(app: FastAPI, sock: socket.socket, service: RobotService, on_stop: Cal
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         http.start()
-        while http.is_alive() and len(got) < 2:
+        while http.is_alive() and not got:
             http.join(0.2)
+        service.stop()
+        service.thread.finish()  # the push in progress ends, later jobs answer shutting_down
+        _until(lambda: not service.thread.busy() or len(got) > 1)
+        grace = time.monotonic() + REPLY_GRACE
+        _until(lambda: not http.is_alive() or len(got) > 1 or time.monotonic() > grace)
+        if http.is_alive():  # a client holds a connection (a body never sent): uvicorn would wait for it forever
+            logging.getLogger("uvicorn.error").setLevel(logging.CRITICAL)  # its request, cancelled on purpose
+            server.force_exit = True
         if len(got) < 2:
-            service.close()
+            http.join(REPLY_GRACE)
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
     return got[0] if got else "the server ended"
+
+
+def _until(done: Callable[[], bool]) -> None:
+    """Poll (the main thread stays free for a second signal) until `done()`."""
+    while not done():
+        time.sleep(0.1)
 
 
 def is_loopback(host: str) -> bool:

@@ -6,17 +6,22 @@
 - one server per store: a second one is refused in one line naming the first;
 - the user's executor is loaded without the working directory first on sys.path (a stray
   `uvicorn.py` beside it is never imported); token file and store are created 0600;
-- ids beyond SQLite's integers, unknown routes, wrong methods and bodies that do not parse are
-  `ErrorReply`s, never 500s; an executor whose reset raises is `executor_failed`, which the
-  learner does not ask again.
+- ids beyond SQLite's integers, unknown routes, wrong methods, bodies that do not parse and
+  bodies over the size limit (declared or streamed) are `ErrorReply`s, never 500s; an executor
+  whose reset raises is `executor_failed`, which the learner does not ask again; a push that
+  raises SystemExit is a failed label, the server goes on serving;
+- a batch holding a conflicting push id is refused before any of its pushes is executed;
+- a client holding a connection open (a body never sent) does not keep a stopped server alive.
 A stand-in executor that sleeps `pace` seconds per push keeps each test to seconds.
 """
 
 from __future__ import annotations
 
 import signal
+import socket
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -34,6 +39,8 @@ class Slow:
 
     def push(self, command):
         time.sleep(self.pace)
+        if command.distance == 0.25:
+            raise SystemExit("robot SDK: emergency stop")  # what some robot SDKs do on a fault
         return (0.0, 0.0, 0.0), (command.distance, 0.0, 0.0)
 
     def reset(self, pose):
@@ -170,3 +177,55 @@ def test_a_failed_reset_stops_the_learner_at_once(shared) -> None:
     with pytest.raises(LabellerProtocolError, match="executor_failed: the executor's reset raised RuntimeError"):
         client.reset(None)
     assert sleeps == [] and client.waits == 0  # not asked again
+
+
+def test_a_stalled_client_does_not_keep_a_stopped_server_alive(robot, slow) -> None:
+    from orchestration.robot.server import REPLY_GRACE
+
+    server = robot("--executor", "slow:Slow", "--option", "pace=0", cwd=slow)
+    with socket.create_connection(("127.0.0.1", server.port)) as stalled:
+        stalled.sendall(b"POST /v1/label HTTP/1.1\r\nHost: robot\r\nAuthorization: Bearer " + server.token().encode()
+                        + b"\r\nContent-Type: application/json\r\nContent-Length: 1000\r\n\r\n{\"run\"")
+        time.sleep(0.5)
+        assert server.proc is not None
+        server.proc.send_signal(signal.SIGTERM)
+        assert server.proc.wait(timeout=REPLY_GRACE + 30) == 0  # before: waited for the body as long as it stayed open
+    err = server.err.read_text()
+    assert "Traceback" not in err and "CancelledError" not in err and "stopped (SIGTERM)" in err, err
+
+
+def test_bodies_over_the_limit_are_refused_as_they_arrive(shared) -> None:
+    from orchestration.robot.server import MAX_BODY
+
+    server = shared[0]
+    head = b'{"run": "big", "pushes": [{"push_id": 0, "side": 0, "offset": 0.0, "distance": 0.05}]'
+    headers = {**server.auth(), "Content-Type": "application/json"}
+
+    def streamed() -> Iterator[bytes]:  # no Content-Length: chunked
+        yield head
+        for _ in range(MAX_BODY // 2**20 + 1):
+            yield b" " * 2**20
+        yield b"}"
+
+    for body in (head + b" " * MAX_BODY + b"}", streamed()):
+        r = requests.post(server.url + "/v1/label", data=body, headers=headers, timeout=60)
+        assert r.status_code == 413 and r.json()["error"] == "bad_request", r.text
+        assert f"over {MAX_BODY} bytes" in r.json()["message"]
+    assert ("big", 0, 0) not in server.rows("executions")
+
+
+def test_a_conflicting_batch_executes_nothing_and_a_push_raising_systemexit_fails_alone(shared) -> None:
+    server = shared[0]
+    url, auth = server.url + "/v1/label", server.auth()
+    assert requests.post(url, json=batch(1, "conflict"), headers=auth, timeout=30).status_code == 200
+    executed = server.rows("executions")
+    clash = {"run": "conflict", "pushes": [{"push_id": 5, "side": 0, "offset": 0.0, "distance": 0.05},
+                                           {"push_id": 0, "side": 1, "offset": 0.0, "distance": 0.05}]}
+    r = requests.post(url, json=clash, headers=auth, timeout=30)
+    assert r.status_code == 409 and r.json()["error"] == "conflict", r.text
+    assert server.rows("executions") == executed  # push 5 was not pushed before the refusal
+
+    stop = {"run": "sdk", "pushes": [{"push_id": 0, "side": 0, "offset": 0.0, "distance": 0.25}]}
+    (label,) = requests.post(url, json=stop, headers=auth, timeout=30).json()["labels"]
+    assert label["status"] == "failed" and label["reason"] == "the executor raised SystemExit: robot SDK: emergency stop"
+    assert requests.post(url, json=batch(1, "sdk-after"), headers=auth, timeout=30).json()["labels"][0]["status"] == "ok"
