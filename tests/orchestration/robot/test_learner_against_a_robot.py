@@ -192,3 +192,13 @@ def test_learn_help_describes_it_and_offers_the_sweeps_labels(capsys) -> None:
     assert main(["learn", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "One active-learning run in this process" in text and "{pool,simulator,remote}" in text
+
+
+def test_an_https_url_to_a_plain_http_server_is_one_line_at_once(dataset, tmp_path, token, fake) -> None:
+    """A TLS handshake that fails is a setting to fix, not an outage: not waited for (900 s before)."""
+    url = fake({"/v1/info": INFO}).replace("http://", "https://")
+    t0 = time.monotonic()
+    rc, lines = learn(dataset, tmp_path / "out", url, token)
+    assert rc == 2 and len(lines) == 1, lines
+    assert "the TLS handshake failed" in lines[0] and "plain http://" in lines[0], lines
+    assert time.monotonic() - t0 < 60 and not (tmp_path / "out").exists()
