@@ -52,6 +52,11 @@ PLAN_CALL_SECONDS = 1e-3
 POSE_BYTES = 24.0
 # One simulated push's result, held until a bench compares them (tracemalloc over 20: 3.6 kB).
 PUSH_RESULT_BYTES = 3500.0
+# One sweep cell as the driver holds it from expansion on, and the time to expand it (its spec and
+# config hash): 5.0 kB and 6.8 ms (tracemalloc and the clock over the smoke sweep's 404 cells at
+# planning.repetitions=200), the time rounded down.
+CELL_BYTES = 5000.0
+CELL_SECONDS = 1e-3
 # Rates no one device of a kind exceeds at the precisions used here (float32/float64 dense
 # matmul), so FLOPs ÷ the rate is a floor on its time: a CPU (a two-socket, 192-core server peaks
 # near 1.5e13 FLOP/s in float32; this machine measures 1e11), any accelerator (an H100 ~6.7e13 in
@@ -216,3 +221,10 @@ def compute_estimate(what: str, flops: float, memory_bytes: float, device: str =
     rate = FLOPS_CEILING[kind]
     return Estimate(what, seconds=flops / rate, memory_bytes=memory_bytes,
                     basis=f"{flops:.3g} FLOP at {rate:.0e} FLOP/s, above any {'CPU' if kind == 'cpu' else 'accelerator'}")
+
+
+def cells_estimate(what: str, cells: float) -> Estimate:
+    """A sweep of `cells` cells expanded and held before the first runs (e.g.
+    planning.repetitions=1000000000: even --dry-run would build them all)."""
+    return Estimate(what, seconds=cells * CELL_SECONDS, memory_bytes=cells * CELL_BYTES,
+                    basis=f"{cells:.3g} cells at {CELL_SECONDS * 1e3:g} ms each to expand")

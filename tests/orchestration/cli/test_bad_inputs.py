@@ -399,3 +399,11 @@ def test_whole_number_flags_take_scientific_notation_and_outputs_keep_their_trai
     with pytest.raises(paths.PathError, match="ends in /"):
         paths.check_output(f"{tmp_path}/new/", "--out", folder=False)
     assert not (tmp_path / "new").exists()
+
+
+def test_a_billion_cells_are_refused_before_they_are_expanded() -> None:
+    from components import budget
+
+    budget.check(budget.cells_estimate("paper", 288))
+    with pytest.raises(budget.TooLargeError, match="1e\\+09 cells"):
+        budget.check(budget.cells_estimate("planning.repetitions 1000000000", 1e9))
