@@ -57,7 +57,10 @@ RunName = Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0
 # ids and attempts are stored as SQLite integers (signed 64-bit): bounded here, a larger one is a
 # malformed request (400), never an overflow deep in the store
 MAX_ID = 2**63 - 1
-PushId = Annotated[int, Field(ge=0, le=MAX_ID)]
+# wire numbers are strict: `true` or "1" is a client's bug to report, not a push to execute on side 1
+PushId = Annotated[int, Field(ge=0, le=MAX_ID, strict=True)]
+WireInt = Annotated[int, Field(strict=True)]
+WireFloat = Annotated[float, Field(strict=True)]  # an integer is still a number (0 for 0.0)
 StatusName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[a-z][a-z0-9_]*$")]
 
 
@@ -72,9 +75,9 @@ class Pose(StrictModel):
 
     model_config = READINGS
 
-    x: float
-    y: float
-    theta: float
+    x: WireFloat
+    y: WireFloat
+    theta: WireFloat
 
     @classmethod
     def of(cls, p: Sequence[float] | np.ndarray) -> Pose:
@@ -116,9 +119,9 @@ class PushOrder(StrictModel):
 
     push_id: PushId
     attempt: PushId = 0
-    side: int
-    offset: float
-    distance: float
+    side: WireInt
+    offset: WireFloat
+    distance: WireFloat
     start: Pose | None = None
 
     def u(self) -> np.ndarray:
@@ -162,9 +165,17 @@ class LabelReply(StrictModel):
 
 
 class ResetRequest(StrictModel):
-    """Put the object at `pose` (None: the executor's home pose)."""
+    """Put the object at `pose` (None: the executor's home pose). A command, not a reading: a pose
+    that is not finite is a bad request, never handed to the robot."""
 
     pose: Pose | None = None
+
+    @field_validator("pose")
+    @classmethod
+    def _finite(cls, v: Pose | None) -> Pose | None:
+        if v is not None and not v.finite:
+            raise ValueError(f"a reset pose must be finite, got ({v.x}, {v.y}, {v.theta})")
+        return v
 
 
 class ResetReply(StrictModel):

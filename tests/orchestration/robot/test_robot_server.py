@@ -155,6 +155,12 @@ def test_hostile_requests_are_protocol_errors(shared) -> None:
         r = post("/v1/label", json={"run": "big", "pushes": [{"side": 0, "offset": 0.0, "distance": 0.05, **fields}]})
         assert r.status_code == 400 and error_of(r) == "bad_request", r.text
         assert r.json()["message"].startswith(f"body.pushes.0.{next(iter(fields)) if len(fields) == 1 else 'attempt'}:")
+    for fields in [{"side": True}, {"push_id": "1"}, {"offset": "0.1"}]:  # JSON of the wrong type: not coerced
+        r = post("/v1/label", json={"run": "lax", "pushes": [{"push_id": 1, "side": 0, "offset": 0.0, "distance": 0.05,
+                                                              **fields}]})
+        assert r.status_code == 400 and error_of(r) == "bad_request", (fields, r.text)
+    r = post("/v1/reset", data='{"pose": {"x": NaN, "y": 0, "theta": 0}}', headers={"Content-Type": "application/json"})
+    assert r.status_code == 400 and "a reset pose must be finite" in r.json()["message"], r.text  # never reached reset
     r = post("/v1/label", data="{", headers={"Content-Type": "application/json"})
     assert r.status_code == 400 and error_of(r) == "bad_request"
     r = requests.get(server.url + "/v1/nothing", headers=auth, timeout=30)
