@@ -14,7 +14,7 @@ mid-cell. The layout of one cell folder:
     checkpoints/spec.json        the cell's identity beside its checkpoints
     train_indices.json           the labelled pool indices, in labelling order
 
-As a scheduler listener it keeps rounds on `on_progress` and results on `on_done`; subscribe it
+As a scheduler listener it keeps rounds on `on_round` and results on `on_finished`; subscribe it
 before the MLflow recorder, which logs this folder as the run's artifacts.
 """
 
@@ -23,12 +23,12 @@ from __future__ import annotations
 import json
 import shutil
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 from components.metrics import labelled_count
 from components.records import CellResult, RoundRecord
+from orchestration.store.listener import Rounds, SweepListener
 
 
 class RecordedCell(Protocol):
@@ -46,21 +46,10 @@ class RecordedCell(Protocol):
     def slug(self) -> str: ...
 
 
-@dataclass(frozen=True)
-class Rounds:
-    """Learning rounds of a running cell (a scheduler progress payload): `replayed` when they are
-    an earlier driver's, read back from disk (to be logged to the new run, not written again)."""
-
-    records: list[RoundRecord]
-    replayed: bool = False
-    live_labels: int = 0  # labels the simulators delivered for these rounds
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
-class CellRecords:
+class CellRecords(SweepListener):
     """The folder of one sweep (`components.paths.sweep_dir`) and its cells' records."""
 
-    def __init__(self, root: Path, cells: Mapping[str, RecordedCell]):
+    def __init__(self, root: Path, cells: Mapping[str, RecordedCell]) -> None:
         self.root = root
         self.cells = cells
 
@@ -144,10 +133,9 @@ class CellRecords:
             (d / f"round{rec.round:03d}.json").write_text(rec.to_json())
 
     # ---- scheduler listener -------------------------------------------------------------
-    def on_progress(self, key: str, payload: Any) -> None:
-        if isinstance(payload, Rounds) and not payload.replayed:
-            self.write_rounds(self.cells[key], payload.records)
+    def on_round(self, key: str, rounds: Rounds) -> None:
+        if not rounds.replayed:
+            self.write_rounds(self.cells[key], rounds.records)
 
-    def on_done(self, key: str, payload: Any) -> None:
-        if isinstance(payload, CellResult):
-            self.write_result(self.cells[key], payload)
+    def on_finished(self, key: str, result: CellResult) -> None:
+        self.write_result(self.cells[key], result)

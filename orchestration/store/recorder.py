@@ -6,6 +6,9 @@ when it fails. Only the driver process holds one; workers never talk to MLflow.
 Resume reads the store (`resume`): a cell is done when a FINISHED run with its key and config
 hash exists; runs left RUNNING by a killed driver are marked KILLED; finished runs of an older
 config are hidden (superseded) once the cell finishes again, so a cell is only ever finished once.
+
+The parent run (`ParentRun`) is a listener too: opened (or reopened, on resume) with the sweep's
+resolved config before any cell, given the sweep's closing figures and status when it ends.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ from typing import Any
 from components.config import flatten
 from components.metrics import round_metrics
 from components.records import CellResult
-from orchestration.store.cell_records import CellRecords, RecordedCell, Rounds
+from orchestration.store.cell_records import CellRecords, RecordedCell
+from orchestration.store.listener import Rounds, SweepEnd, SweepListener
 from orchestration.store.runs import RunStatus
 from orchestration.store.tracking import Tracker
 
@@ -26,16 +30,35 @@ from orchestration.store.tracking import Tracker
 DatasetInput = tuple[str, Any, str | Path, str]
 
 
-class MlflowRecorder:
-    """The child runs of one sweep's cells. `inputs(key)` names the datasets a cell reads (logged
-    when its run opens); `outputs(key)` those it made (logged when it is done)."""
+class ParentRun(SweepListener):
+    """The sweep's parent run in its experiment (both made on the first start, reopened on a
+    resume): the resolved config as params, `config_file` as an artifact; the cells' runs are its
+    children. When the sweep ends it gets the closing figures and the sweep's status, unless the
+    store was lost."""
 
-    def __init__(self, tracker: Tracker, experiment_id: str, parent_id: str, sweep: str,
-                 cells: Mapping[str, RecordedCell], records: CellRecords,
+    def __init__(self, tracker: Tracker, sweep: str, params: Mapping[str, Any], tags: Mapping[str, str],
+                 config_file: Path) -> None:
+        self.tracker, self.sweep = tracker, sweep
+        self.experiment_id = tracker.experiment(sweep)
+        self.run_id = tracker.parent_run(self.experiment_id, sweep, params, tags=tags)
+        tracker.log_artifacts(self.run_id, config_file)
+
+    def on_sweep_end(self, end: SweepEnd) -> None:
+        if end.store_lost:  # nothing can be recorded; the driver's error says why
+            return
+        self.tracker.log(self.run_id, [(k, v, 0) for k, v in end.metrics.items()])
+        self.tracker.finish(self.run_id, end.status)
+
+
+class MlflowRecorder(SweepListener):
+    """The child runs of one sweep's cells, under `parent`. `inputs(key)` names the datasets a
+    cell reads (logged when its run opens); `outputs(key)` those it made (logged when it is done)."""
+
+    def __init__(self, tracker: Tracker, parent: ParentRun, cells: Mapping[str, RecordedCell], records: CellRecords,
                  inputs: Callable[[str], list[DatasetInput]] = lambda key: [],
-                 outputs: Callable[[str], list[DatasetInput]] = lambda key: []):
+                 outputs: Callable[[str], list[DatasetInput]] = lambda key: []) -> None:
         self.tracker = tracker
-        self.experiment_id, self.parent_id, self.sweep = experiment_id, parent_id, sweep
+        self.experiment_id, self.parent_id, self.sweep = parent.experiment_id, parent.run_id, parent.sweep
         self.cells = cells
         self.records = records
         self.inputs, self.outputs = inputs, outputs
@@ -80,26 +103,24 @@ class MlflowRecorder:
         return self.runs[key]
 
     # ---- scheduler listener -------------------------------------------------------------
-    def on_start(self, key: str, attempt: int) -> None:
+    def on_started(self, key: str, attempt: int) -> None:
         self._open(key)  # a retry or a deferred start goes on in the same run
 
-    def on_progress(self, key: str, payload: Any) -> None:
-        if isinstance(payload, Rounds):
-            self.tracker.log(self._open(key), [m for rec in payload.records for m in round_metrics(rec)])
+    def on_round(self, key: str, rounds: Rounds) -> None:
+        self.tracker.log(self._open(key), [m for rec in rounds.records for m in round_metrics(rec)])
 
-    def on_done(self, key: str, payload: Any) -> None:
+    def on_finished(self, key: str, result: CellResult) -> None:
         run_id = self._open(key)
         made = self.outputs(key)
         if made:
             self.tracker.log_datasets(run_id, made)
-        if isinstance(payload, CellResult):
-            self.tracker.log(run_id, payload.mlflow_metrics())
+        self.tracker.log(run_id, result.mlflow_metrics())
         self.tracker.log_artifacts(run_id, self.records.dir(self.cells[key]))
         self.tracker.finish(run_id)
         for old in self.superseded.pop(key, []):
             self.tracker.mark_superseded(old, run_id)
         self.done[key] = run_id
 
-    def on_failed(self, key: str, error: str) -> None:
+    def on_failed(self, key: str, why: str) -> None:
         # a cell that never started (a dependency failed) gets a run of its own, without inputs
-        self.tracker.finish(self._open(key, with_inputs=False), RunStatus.FAILED, error=error)
+        self.tracker.finish(self._open(key, with_inputs=False), RunStatus.FAILED, error=why)

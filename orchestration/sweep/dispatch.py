@@ -36,7 +36,8 @@ from orchestration.execution.requests import (
 from orchestration.execution.restart import Retry
 from orchestration.execution.results import baseline_result, learn_result, plan_result
 from orchestration.execution.runtime import ActorDiedError, NoCapacityError
-from orchestration.store.cell_records import CellRecords, Rounds
+from orchestration.store.cell_records import CellRecords
+from orchestration.store.listener import Rounds
 from orchestration.store.runs import CellKind
 from orchestration.sweep.cells import Cell
 from orchestration.sweep.config import SweepConfig

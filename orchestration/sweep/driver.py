@@ -4,7 +4,8 @@ Everything is checked before any work (config, stored datasets, the tracking sto
 directory's one-writer lock is taken; resume comes from the store (a cell with a FINISHED run of its
 config is done). Datasets are collected first, then the other cells share the pool's CPU slots
 (`dispatch`). The work's results go to the scheduler, whose listeners keep them: on disk first
-(`CellRecords`), then MLflow (`MlflowRecorder`), the summary, the progress line, the tests' hook."""
+(`CellRecords`), then MLflow (`MlflowRecorder`), the progress line, the parent run (`ParentRun`,
+closed when the sweep ends), the summary and the tests' hook (the driver itself)."""
 
 from __future__ import annotations
 
@@ -16,10 +17,12 @@ from typing import Any
 
 from components import paths
 from components.config import dump, flatten
+from components.records import CellResult
 from orchestration.store import tracking as tr
 from orchestration.store.cell_records import CellRecords
+from orchestration.store.listener import SweepEnd, SweepListener
 from orchestration.store.lock import output_lock
-from orchestration.store.recorder import MlflowRecorder
+from orchestration.store.recorder import MlflowRecorder, ParentRun
 from orchestration.store.runs import CellKind, RunStatus
 from orchestration.sweep.cells import Cell, check_stored_datasets, count_by_kind, expand
 from orchestration.sweep.config import SweepConfig, check_sweep
@@ -89,9 +92,13 @@ def journal_under(cfg: SweepConfig, results_dir: str | Path | None) -> SweepConf
     return cfg.model_copy(update={"learning": cfg.learning.model_copy(update={"remote": moved})})
 
 
-class Driver:
+class Driver(SweepListener):
+    """One sweep's run: the scheduler and its listeners (the cell folders, the cells' MLflow runs,
+    the parent run, the progress line), the datasets first, then the dispatcher. As a listener
+    itself it counts outcomes into the summary and tells the tests' hook."""
+
     def __init__(self, cfg: SweepConfig, cells: list[Cell], tracker: tr.Tracker, results_dir: Path | None,
-                 hook: Hook | None = None, progress: bool = True):
+                 hook: Hook | None = None, progress: bool = True) -> None:
         self.cfg, self.hook, self.show = cfg, hook, progress
         self.cells = {c.key: c for c in cells}
         self.timing = SweepTiming()
@@ -100,24 +107,29 @@ class Driver:
         self.summary = SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
         self.sched = Scheduler({c.key: c.deps for c in cells}, lambda k: int(self.cells[k].kind == CellKind.PLAN))
 
-    def run(self, rt: Any) -> SweepSummary:
-        t0, name = time.perf_counter(), self.cfg.name
+    def _listen(self, rt: Any) -> None:
+        """The parent run opened, resume read from the store, the listeners subscribed (disk
+        before MLflow)."""
+        name = self.cfg.name
         self.records.root.mkdir(parents=True, exist_ok=True)  # before the parent run: it never stays RUNNING for it
         (self.records.root / "sweep.yaml").write_text(dump(self.cfg))  # the resolved config of the latest start
-        exp = self.summary.experiment_id = self.tracker.experiment(name)
-        parent = self.summary.parent_run_id = self.tracker.parent_run(
-            exp, name, flatten(self.cfg), tags={"activepusher.cells": str(len(self.cells)), "activepusher.backend": rt.name})
-        self.tracker.log_artifacts(parent, self.records.root / "sweep.yaml")
-        mlflow = MlflowRecorder(self.tracker, exp, parent, name, self.cells, self.records,
+        parent = ParentRun(self.tracker, name, flatten(self.cfg), config_file=self.records.root / "sweep.yaml",
+                           tags={"activepusher.cells": str(len(self.cells)), "activepusher.backend": rt.name})
+        self.summary.experiment_id, self.summary.parent_run_id = parent.experiment_id, parent.run_id
+        mlflow = MlflowRecorder(self.tracker, parent, self.cells, self.records,
                                 inputs=lambda k: self.data.inputs(k), outputs=lambda k: self.data.outputs(k))
         self.data = Datasets(self.cells, self.records, mlflow.fetch)
         for key in mlflow.resume():
             self.sched.resumed(key)
         self.summary.skipped = self.sched.count(CellState.DONE)
         self.line = ProgressLine(self.sched, self.cells, f"sweep {name}", self.show)
-        for listener in (self.records, mlflow, self.summary, self.line, self):  # disk before MLflow
+        for listener in (self.records, mlflow, self.line, parent, self):
             self.sched.subscribe(listener)
-        status: RunStatus | str = RunStatus.FINISHED
+
+    def run(self, rt: Any) -> SweepSummary:
+        t0 = time.perf_counter()
+        self._listen(rt)
+        status, lost = RunStatus.FINISHED, False
         try:
             for key in [k for k in self.sched.ready() if self.cells[k].kind == CellKind.DATA]:
                 self._collect(self.cells[key], rt)
@@ -126,7 +138,7 @@ class Driver:
         except Exception as e:
             status = RunStatus.KILLED
             if not self.tracker.answers():  # the store went away mid-sweep: say so, keep what is on disk
-                status = "LOST"
+                lost = True
                 raise tr.TrackingLostError(
                     f"the tracking store {self.tracker.uri} stopped answering during the sweep "
                     f"({type(e).__name__}); {self.summary.done} cells were recorded before. Results computed "
@@ -137,26 +149,30 @@ class Driver:
             status = RunStatus.KILLED
             raise
         finally:
-            self.line.close()
-            s = self.summary
-            s.seconds = time.perf_counter() - t0
-            status = RunStatus.FAILED if status == RunStatus.FINISHED and s.failed else status
-            s.timing = self.timing.summary(s.seconds, s.done)
-            if status != "LOST":  # a lost store records nothing; the error raised above says why
-                self.tracker.log(parent, [("cells_done", self.sched.count(CellState.DONE), 0),
-                                          ("cells_failed", self.sched.count(CellState.FAILED), 0),
-                                          ("sweep_seconds", s.seconds, 0), *[(k, v, 0) for k, v in s.timing.items()]])
-                self.tracker.client.set_terminated(parent, status=status)
+            self.sched.end(self._end(time.perf_counter() - t0, status, lost))
         return self.summary
+
+    def _end(self, seconds: float, status: RunStatus, lost: bool) -> SweepEnd:
+        """The summary's closing figures, and the parent run's: a sweep that ran to its end with a
+        failed cell is FAILED."""
+        s = self.summary
+        s.seconds = seconds
+        s.timing = self.timing.summary(s.seconds, s.done)
+        metrics = {"cells_done": self.sched.count(CellState.DONE), "cells_failed": self.sched.count(CellState.FAILED),
+                   "sweep_seconds": s.seconds, **s.timing}
+        return SweepEnd(RunStatus.FAILED if status == RunStatus.FINISHED and s.failed else status, metrics, lost)
 
     def tell_hook(self, cell: Cell, rt: Any = None, actor: Any = None, event: str = "start") -> None:
         if self.hook is not None:
             self.hook(event, cell, rt, actor)
 
-    def on_done(self, key: str, payload: Any) -> None:  # the hook hears what the scheduler tells
+    # ---- scheduler listener: the summary's counts and the tests' hook ---------------------
+    def on_finished(self, key: str, result: CellResult) -> None:
+        self.summary.on_done(key, result)
         self.tell_hook(self.cells[key], event="done")
 
-    def on_failed(self, key: str, error: str) -> None:
+    def on_failed(self, key: str, why: str) -> None:
+        self.summary.on_failed(key, why)
         self.tell_hook(self.cells[key], event="failed")
 
     def _collect(self, cell: Cell, rt: Any) -> None:

@@ -13,11 +13,12 @@ import os
 import sys
 import time
 from collections.abc import Mapping
-from typing import IO, Any
+from typing import IO
 
 from tqdm import tqdm
 
-from orchestration.store.cell_records import Rounds
+from components.records import CellResult
+from orchestration.store.listener import Rounds, SweepEnd, SweepListener
 from orchestration.sweep.cells import Cell
 from orchestration.sweep.scheduler import CellState, Scheduler
 
@@ -32,9 +33,9 @@ def _log_every() -> float:
         return LOG_EVERY_S
 
 
-class ProgressLine:
+class ProgressLine(SweepListener):
     def __init__(self, sched: Scheduler, cells: Mapping[str, Cell], desc: str, enabled: bool = True,
-                 stream: IO[str] | None = None):
+                 stream: IO[str] | None = None) -> None:
         self.sched, self.cells, self.desc = sched, cells, desc
         self.stream = stream or sys.stderr
         terminal = enabled and self.stream.isatty()
@@ -62,28 +63,28 @@ class ProgressLine:
     def collecting(self, obj: str, pushes: int, of: int, rate: float) -> None:
         self.show(f"collecting {obj}: {pushes}/{of} new pushes, {rate:.0f}/s")
 
-    def close(self) -> None:
-        self.bar.close()
-
     # ---- scheduler listener -------------------------------------------------------------
-    def on_start(self, key: str, attempt: int) -> None:
+    def on_started(self, key: str, attempt: int) -> None:
         if self.log:
             self._say(f"started {key}" + (f" (attempt {attempt + 1})" if attempt else ""))
         self.show()
 
-    def on_progress(self, key: str, payload: Any) -> None:
-        if isinstance(payload, Rounds) and payload.records:
-            self.show(f"{key} round {payload.records[-1]['round']}/{self.cells[key].config['learning']['rounds']}")
+    def on_round(self, key: str, rounds: Rounds) -> None:
+        if rounds.records:
+            self.show(f"{key} round {rounds.records[-1].round}/{self.cells[key].config['learning']['rounds']}")
 
-    def on_done(self, key: str, payload: Any) -> None:
+    def on_finished(self, key: str, result: CellResult) -> None:
         self.bar.update(1)
         if self.log:
             self._say(f"finished {key} ({self._counts()} of {len(self.cells)})")
         self.show()
 
-    def on_failed(self, key: str, error: str) -> None:
+    def on_failed(self, key: str, why: str) -> None:
         self.bar.update(1)
         if self.log:
-            lines = error.strip().splitlines()
+            lines = why.strip().splitlines()
             self._say(f"FAILED {key}: {lines[-1] if lines else '?'}")
         self.show()
+
+    def on_sweep_end(self, end: SweepEnd) -> None:
+        self.bar.close()

@@ -3,7 +3,8 @@
 Pure bookkeeping, so it can be read and tested on its own: no Ray, no MLflow, no files; time
 comes from an injected clock. The driver asks it which cells are ready, tells it what happened
 (started, a round came in, done, failed, its worker died), and the scheduler tells its listeners
-— the store's recorders, the progress line, the timing — as Ray Tune tells its logger callbacks.
+(`SweepListener`s: the store's recorders, the progress line, the parent run) through their typed
+hooks, as Ray Tune tells its logger callbacks.
 
 A cell's states:
 
@@ -15,8 +16,8 @@ A cell's states:
 
 `retry` is for a worker that died (the cell is redone, in the same recorded run, after the pause
 the restart policy chose); a cell that raised is `fail`ed, and every cell needing it fails with
-it, naming it. `defer` puts a cell that could not be started (no free CPU) back, uncounted.
-A listener is any object with some of the methods of `Listener`; missing ones are skipped.
+it, naming it (they are told as not run). `defer` puts a cell that could not be started (no
+free CPU) back, uncounted. `end` tells the listeners the sweep is over.
 """
 
 from __future__ import annotations
@@ -25,7 +26,9 @@ import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Any, Protocol
+
+from components.records import CellResult
+from orchestration.store.listener import Rounds, SweepEnd, SweepListener
 
 
 class CellState(StrEnum):
@@ -38,17 +41,6 @@ class CellState(StrEnum):
 
 
 TERMINAL = (CellState.DONE, CellState.FAILED)
-
-
-class Listener(Protocol):
-    """What the scheduler tells (every method optional; Ray Tune's `Callback` in spirit).
-    `attempt` counts the starts of a cell whose worker died (0 on its first start)."""
-
-    def on_start(self, key: str, attempt: int) -> None: ...
-    def on_progress(self, key: str, payload: Any) -> None: ...
-    def on_retry(self, key: str, attempt: int, error: str) -> None: ...
-    def on_done(self, key: str, payload: Any) -> None: ...
-    def on_failed(self, key: str, error: str) -> None: ...
 
 
 @dataclass
@@ -74,7 +66,7 @@ class Scheduler:
     learning before planning, which needs it), then retries, then the given order."""
 
     def __init__(self, deps: Mapping[str, Sequence[str]], priority: Callable[[str], int] = lambda key: 0,
-                 clock: Callable[[], float] = time.monotonic, listeners: Iterable[object] = ()):
+                 clock: Callable[[], float] = time.monotonic, listeners: Iterable[SweepListener] = ()) -> None:
         self.clock = clock
         self._cells = {k: _Cell(k, tuple(d), priority(k), i) for i, (k, d) in enumerate(deps.items())}
         for c in self._cells.values():
@@ -83,14 +75,9 @@ class Scheduler:
                 raise SchedulerError(f"cell {c.key} needs unknown cells {unknown}")
         self._listeners = list(listeners)
 
-    def subscribe(self, listener: object) -> None:
+    def subscribe(self, listener: SweepListener) -> None:
+        """Told after those subscribed before it (the store's folder before its MLflow run)."""
         self._listeners.append(listener)
-
-    def _tell(self, method: str, *args: Any) -> None:
-        for listener in self._listeners:
-            fn = getattr(listener, method, None)
-            if fn is not None:
-                fn(*args)
 
     # ---- reading -------------------------------------------------------------------------
     def state(self, key: str) -> CellState:
@@ -153,7 +140,8 @@ class Scheduler:
         self._promote()
         c = self._move(key, (CellState.READY, CellState.RETRY), CellState.RUNNING)
         c.started_at = self.clock()
-        self._tell("on_start", key, c.attempt)
+        for listener in self._listeners:
+            listener.on_started(key, c.attempt)
 
     def defer(self, key: str) -> None:
         """Could not start after all (no free worker): back to ready (or retry), nothing counted.
@@ -162,40 +150,47 @@ class Scheduler:
         if c.attempt:
             c.state = CellState.RETRY
 
-    def progress(self, key: str, payload: Any) -> None:
-        """Part of a running cell's result came in (a learning round): the listeners keep it."""
+    def progress(self, key: str, rounds: Rounds) -> None:
+        """Part of a running cell's result came in (learning rounds): the listeners keep it."""
         if self._cells[key].state != CellState.RUNNING:
             raise SchedulerError(f"cell {key} is {self._cells[key].state}, not running")
-        self._tell("on_progress", key, payload)
+        for listener in self._listeners:
+            listener.on_round(key, rounds)
 
     def retry(self, key: str, error: str, delay_s: float = 0.0) -> None:
         """Its worker died: start it again after `delay_s` (the restart policy's pause)."""
         c = self._move(key, (CellState.RUNNING,), CellState.RETRY)
         c.attempt += 1
         c.not_before = self.clock() + delay_s
-        self._tell("on_retry", key, c.attempt, error)
+        for listener in self._listeners:
+            listener.on_retried(key, c.attempt, error)
 
-    def finish(self, key: str, payload: Any = None) -> None:
-        """Done: the listeners record `payload` first; a listener that raises leaves it running
+    def finish(self, key: str, result: CellResult) -> None:
+        """Done: the listeners record `result` first; a listener that raises leaves it running
         (the caller then fails it, or stops)."""
         c = self._move(key, (CellState.RUNNING,), CellState.DONE)
         try:
-            self._tell("on_done", key, payload)
+            for listener in self._listeners:
+                listener.on_finished(key, result)
         except BaseException:
             c.state = CellState.RUNNING
             raise
 
     def fail(self, key: str, error: str) -> None:
         """Failed (raised, or its worker died too often, or could not be prepared); every cell
-        that needs it, directly or not, fails too, naming it."""
+        that needs it, directly or not, is not run, naming it."""
+        self._fail(key, error, not_run=False)
+
+    def _fail(self, key: str, error: str, not_run: bool) -> None:
         c = self._move(key, (CellState.PENDING, CellState.READY, CellState.RUNNING, CellState.RETRY),
                        CellState.FAILED)
         c.error = error
-        self._tell("on_failed", key, error)
+        for listener in self._listeners:
+            (listener.on_not_run if not_run else listener.on_failed)(key, error)
         for d in self._cells.values():
             if d.state in (CellState.PENDING, CellState.READY) and key in d.deps:
                 bad = [k for k in d.deps if self._cells[k].state == CellState.FAILED]
-                self.fail(d.key, f"not run: the cell it needs failed ({', '.join(bad)})")
+                self._fail(d.key, f"not run: the cell it needs failed ({', '.join(bad)})", not_run=True)
 
     def fail_unreachable(self, no_worker: str = "no worker could start for it") -> list[str]:
         """Nothing runs and nothing can start: the cells still waiting fail, a ready one with
@@ -204,7 +199,19 @@ class Scheduler:
         for key in stuck:
             c = self._cells[key]
             if c.state != CellState.FAILED:  # not failed along with an earlier one
-                self.fail(key, "not run: " + ("its dependencies did not finish" if c.state == CellState.PENDING
-                                              else no_worker))
+                self._fail(key, "not run: " + ("its dependencies did not finish" if c.state == CellState.PENDING
+                                               else no_worker), not_run=True)
         return stuck
+
+    def end(self, how: SweepEnd) -> None:
+        """The sweep is over (however it stopped): every listener is told, even when one raises;
+        the first error is raised after."""
+        error: BaseException | None = None
+        for listener in self._listeners:
+            try:
+                listener.on_sweep_end(how)
+            except BaseException as e:  # noqa: BLE001 - the others still close; raised below
+                error = error or e
+        if error is not None:
+            raise error
 

@@ -17,10 +17,12 @@ import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, TypeVar, cast
 
 DRIVER = ("collection", "mlflow", "waiting")
 WORKER = ("training", "acquisition", "planning", "plan_execution")
+
+T = TypeVar("T")
 
 
 class SweepTiming:
@@ -37,9 +39,16 @@ class SweepTiming:
         finally:
             self.seconds[bucket] += self.clock() - t
 
-    def timed(self, obj: Any, bucket: str) -> Any:
-        """`obj` with every method call timed into `bucket` (the tracker: all its MLflow calls)."""
-        return _Timed(obj, self, bucket)
+    def timed(self, obj: T, bucket: str) -> T:
+        """`obj` with every method call timed into `bucket` (the tracker: all its MLflow calls),
+        typed as `obj`'s own class, so its callers stay type-checked.
+
+        The cast is sound for what a caller does with the object: every attribute read goes to
+        `obj` (`_Timed.__getattr__`), and a method comes back as a function taking the same
+        arguments and returning what the method returns; only the seconds it took are counted.
+        What the proxy is not: an instance of the class for `isinstance`, nor a place to assign
+        attributes to (a write would land on the proxy) — neither is done with the tracker."""
+        return cast(T, _Timed(obj, self, bucket))
 
     def learn_rounds(self, rounds: Sequence[Mapping[str, Any]]) -> None:
         for r in rounds:
@@ -68,7 +77,9 @@ class SweepTiming:
 
 
 class _Timed:
-    def __init__(self, obj: Any, timing: SweepTiming, bucket: str) -> None:
+    """Stands in for the object it wraps (`SweepTiming.timed`): its methods timed, the rest as is."""
+
+    def __init__(self, obj: object, timing: SweepTiming, bucket: str) -> None:
         self._obj, self._timing, self._bucket = obj, timing, bucket
 
     def __getattr__(self, name: str) -> Any:
