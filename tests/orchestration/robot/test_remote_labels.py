@@ -262,7 +262,7 @@ def test_bad_server_inputs_are_one_line_and_exit_2(tmp_path: Path, capsys) -> No
     cases = [(["--executor", "sim"], "--executor sim needs --object"),
              (["--executor", "nosuchmodule:Robot"], "cannot import 'nosuchmodule'"),
              (["--executor", "robot"], "must be 'sim' or 'module:Class'"),
-             (["--executor", "sim", "--object", "cracker_box", "--distance-max", "-1"], "push bounds"),
+             (["--executor", "sim", "--object", "cracker_box", "--distance-max", "-1"], "--distance-max -1: distance_max"),
              (["--executor", "sim", "--object", "cracker_box", "--option", "colour=red"], "takes the options")]
     for args, message in cases:
         rc = main(["robot", "serve", *args, "--token-file", str(tmp_path / "t"), "--port", "0",
