@@ -101,6 +101,8 @@ def bait_below_random(learning: pd.DataFrame) -> dict:
         return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
     n0 = int(learning["n_labelled"].min())
     rounds = learning[learning["n_labelled"] > n0]  # the initial batch is the same for both strategies
+    if not {"bait", "random"} <= set(rounds["strategy"]):  # no rounds after the initial batch (rounds: 0)
+        return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
     curve = rounds.groupby(["object", "model", "strategy", "seed"])["test_se2"].mean().unstack("strategy")
     curve = curve.dropna(subset=["bait", "random"])
     if curve.empty:

@@ -290,3 +290,14 @@ def test_problems_recorded_before_pairing_give_figures_and_say_there_is_no_pairi
     assert row["ci_verdict_authors"] == row["ci_simulation"] == "no per-problem pairing"
     assert row["verdict_authors"] in ("holds", "does not hold")  # the mean-based verdict still stands
     assert "_no per-problem pairing_" in (out / "REPORT.md").read_text()
+
+
+def test_bait_claim_without_rounds_after_the_initial_batch_says_no_data() -> None:
+    """A sweep run with `learning.rounds=0` has only the initial batch, where both strategies hold the
+    same pushes: the BAIT < random claim has nothing to compare and says so rather than failing."""
+    from orchestration.reports.reproduction import NO_DATA, bait_below_random
+    initial = pd.DataFrame([{"object": "mug", "model": m, "strategy": s, "seed": k, "n_labelled": 10, "test_se2": 0.1}
+                            for m in ("mlp", "residual") for s in ("bait", "random") for k in (0, 1)])
+    assert bait_below_random(initial)["verdict"] == NO_DATA
+    later = initial.assign(n_labelled=20, test_se2=np.where(initial["strategy"] == "bait", 0.05, 0.08))
+    assert bait_below_random(pd.concat([initial, later]))["verdict"] != NO_DATA
