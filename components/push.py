@@ -24,6 +24,11 @@ N_SIDES = 4
 PUSH_DURATION = 2.0  # τ, seconds
 
 
+# a push that travels farther than this after contact crosses any table a task here is set on: a larger
+# bound (a typo, 1e300) can only be a mistake, and it would make sampled pushes leave the table
+MAX_PUSH_DISTANCE = 1.0
+
+
 @dataclass(frozen=True)
 class PushBounds:
     """Limits of the push parameters; the defaults are the paper's."""
@@ -34,8 +39,8 @@ class PushBounds:
     def __post_init__(self) -> None:
         if not (0.0 < self.offset_max < 0.5):
             raise ValueError(f"offset_max must be in (0, 0.5) so contact stays on the face, got {self.offset_max}")
-        if not (self.distance_max > 0.0 and math.isfinite(self.distance_max)):
-            raise ValueError(f"distance_max must be a positive finite distance in metres, got {self.distance_max}")
+        if not (0.0 < self.distance_max <= MAX_PUSH_DISTANCE):
+            raise ValueError(f"distance_max must be a distance in metres in (0, {MAX_PUSH_DISTANCE}], got {self.distance_max}")
 
 
 DEFAULT_BOUNDS = PushBounds()

@@ -71,6 +71,7 @@ ROWS = [
     ("serve-option-without-value", [*SERVE, *SIM, "--option", "pace", *OUTS],
      ["--option", "pace", "key.path=value"]),
     ("serve-offset-max-nan", [*SERVE, *SIM, "--offset-max", "nan", *OUTS], ["--offset-max nan", "offset_max"]),
+    ("serve-distance-max-absurd", [*SERVE, *SIM, "--distance-max", "1e300", *OUTS], ["--distance-max", "distance_max"]),
     ("serve-executor-syntax-error", [*SERVE, "--executor", "broken_syntax:Pusher", *OUTS],
      ["--executor 'broken_syntax:Pusher'", "broken_syntax.py, line 2: SyntaxError"]),
     ("serve-executor-raises-on-import", [*SERVE, "--executor", "raises_on_import:Pusher", *OUTS],
