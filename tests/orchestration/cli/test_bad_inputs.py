@@ -239,10 +239,12 @@ ROWS = [
 
 # issue 28's sweep and learn checks: refused once orchestration/sweep/config.py uses components.config's
 # Seed, FolderName and SomePath, and the sweep and learn commands check budget.learning_estimate
-# (the lines are in the cli-inputs report). The sweep rows are dry runs: strict, so that the marks go
-# when the lines land. The learn rows are skipped until then: unrefused, they would train for 1e12 epochs.
+# (the lines are in the cli-inputs report). The quick ones are strict xfails, so that the marks go
+# when the lines land; those that would run for ages unrefused (training 1e12 epochs, expanding a
+# billion cells) are skipped until then.
 _PENDING = pytest.mark.xfail(strict=True, reason="needs the sweep/learn lines of the cli-inputs report")
-_PENDING_LEARN = pytest.mark.skip(reason="needs the learn lines of the cli-inputs report (else it trains for ages)")
+_PENDING_LONG = pytest.mark.skip(reason="needs the sweep/learn lines of the cli-inputs report (else it runs for ages)")
+_LONG_UNREFUSED = {"sweep-a-billion-repetitions", "learn-epochs-1e12", "learn-rounds-1e6"}
 SWEEP = ["sweep", "smoke", "--backend", "local", "--dry-run", "--set", "data.dir={w}/data", "--results-dir", "{w}/res"]
 PENDING_ROWS = [
     ("sweep-seed-1e20", [*SWEEP, "--set", "learning.seeds=[100000000000000000000]"], ["learning.seeds", "4294967295"]),
@@ -251,6 +253,8 @@ PENDING_ROWS = [
                               "--results-dir", "{w}/res"], ["data.dir", "empty"]),
     ("sweep-epochs-1e12", [*SWEEP, "--set", "learning.training.epochs=1000000000000"],
      ["learning.training.epochs 1000000000000", "years"]),
+    ("sweep-a-billion-repetitions", [*SWEEP, "--set", "planning.repetitions=1000000000"],
+     ["cells (planning.repetitions 1000000000)", "memory"]),
     ("learn-epochs-1e12", ["learn", "--data", "{d}/good.parquet", *LEARN, "--epochs", "1e12", "--out", "{w}/l"],
      ["--epochs 1000000000000", "years"]),
     ("learn-rounds-1e6", ["learn", "--data", "{d}/good.parquet", *LEARN, "--rounds", "1e6", "--pool", "6000000",
@@ -318,7 +322,7 @@ def _refused(argv: list[str], words: list[str], roots: tuple[Path, ...], capsys)
 
 
 ALL_ROWS = [pytest.param(a, w, id=i) for i, a, w in ROWS] + [
-    pytest.param(a, w, id=i, marks=_PENDING_LEARN if a[0] == "learn" else _PENDING) for i, a, w in PENDING_ROWS]
+    pytest.param(a, w, id=i, marks=_PENDING_LONG if i in _LONG_UNREFUSED else _PENDING) for i, a, w in PENDING_ROWS]
 
 
 @pytest.mark.parametrize("argv, words", ALL_ROWS)
