@@ -75,11 +75,57 @@ def kind_of(request: WorkRequest | type[WorkRequest]) -> str:
     return PLANNER if t is PlanRequest else LEARNER
 
 
+class LiveSimulators:
+    """The simulators reserved for live labelling: `n` CPUs, serving one object at a time (the
+    pool moves them to another object once no learner uses them)."""
+
+    def __init__(self, rt: Runtime, n: int, simulation: SimConfig, policy: RestartPolicy) -> None:
+        self.rt, self.n, self.simulation, self.policy = rt, n, simulation, policy
+        self._of: dict[str, list[Actor[SimulatorActor]]] = {}  # object -> its simulators
+
+    def objects(self) -> list[str]:
+        """The objects that have simulators now."""
+        return list(self._of)
+
+    def of(self, obj: str) -> list[Actor[SimulatorActor]]:
+        """The object's simulators: started on first use, topped up to `n` after losses
+        (ActorDiedError if one cannot start: a fault of the work)."""
+        sims = self._of.setdefault(obj, [])
+        if len(sims) < self.n:
+            from components.objects import load_object
+
+            ctor = (load_object(obj).model_dump(mode="json"), None, None, self.simulation.model_dump(mode="json"))
+            while len(sims) < self.n:
+                sims.append(self.rt.start_running(SimulatorActor, *ctor, num_cpus=1, policy=self.policy))
+        return list(sims)
+
+    def restart(self, obj: str) -> None:
+        """After a simulator died mid-label: forget the dead ones; the next `of(obj)` (the round
+        redone) starts their replacements."""
+        kept = []
+        for a in self._of.get(obj, []):
+            alive = a.alive
+            if alive:
+                try:
+                    self.rt.call(a, SimulatorActor.pid)
+                except Exception:  # noqa: BLE001 - any failure means it is gone
+                    alive = False
+            if alive:
+                kept.append(a)
+            else:
+                self.rt.kill(a)
+        self._of[obj] = kept
+
+    def stop(self, obj: str) -> None:
+        for a in self._of.pop(obj, []):
+            self.rt.kill(a)
+
+
 class WorkerPool:
     """Worker actors of registered kinds within the cluster's CPUs.
 
     `live_simulators` CPUs are reserved for the live-labelling simulators of one object at a
-    time (started with `simulation`); `learners`/`planners` cap those kinds (0: no cap)."""
+    time (`sims`, started with `simulation`); `learners`/`planners` cap those kinds (0: no cap)."""
 
     def __init__(self, rt: Runtime, policy: RestartPolicy | None = None, *, torch_threads: int = 1,
                  learners: int = 0, planners: int = 0, live_simulators: int = 0,
@@ -92,10 +138,8 @@ class WorkerPool:
         self.idle: dict[str, list[Actor[Any]]] = {}
         self.busy: dict[Actor[Any], str] = {}
         self.starting: dict[str, list[Launch[Any]]] = {}  # kind -> launched ahead (`prestart`), not yet taken
-        self.n_sims = live_simulators
-        self.simulation = simulation or SimConfig()
+        self.sims = LiveSimulators(rt, live_simulators, simulation or SimConfig(), self.policy)
         self.data_refs: dict[str, Any] = {}  # object -> its arrays in the runtime's object store
-        self.sims: dict[str, list[Actor[SimulatorActor]]] = {}  # object -> its live-labelling simulators
         self.on_object: dict[int, str] = {}  # learner actor id -> object of the work it runs
         self.add_kind(WorkerKind(LEARNER, LearnerActor, (torch_threads,), learners))
         self.add_kind(WorkerKind(PLANNER, PlannerActor, (torch_threads,), planners))
@@ -109,7 +153,7 @@ class WorkerPool:
     @property
     def slots(self) -> int:
         """Worker slots the cluster has now, besides the live-labelling simulators' CPUs."""
-        return max(1, int(self.rt.num_cpus) - self.n_sims)
+        return max(1, int(self.rt.num_cpus) - self.sims.n)
 
     def count(self, kind: str) -> int:
         return len(self.idle[kind]) + len(self.starting[kind]) + sum(1 for k in self.busy.values() if k == kind)
@@ -128,7 +172,7 @@ class WorkerPool:
         slots = self.slots
         if len(self.busy) >= slots:
             return False
-        if live and any(self._learning_on(o) for o in self.sims if o != obj):
+        if live and any(self._learning_on(o) for o in self.sims.objects() if o != obj):
             return False
         if self.idle[kind] or self.starting[kind]:
             return True
@@ -269,8 +313,8 @@ class WorkerPool:
                     self._kill(self.idle[kind].pop())
                 while self.starting[kind]:
                     self._kill(self.starting[kind].pop().actor)
-        for obj in [o for o in self.sims if o not in learning_on and not self._learning_on(o)]:
-            self._stop_simulators(obj)
+        for obj in [o for o in self.sims.objects() if o not in learning_on and not self._learning_on(o)]:
+            self.sims.stop(obj)
 
     def _learning_on(self, obj: str) -> bool:
         return any(k == LEARNER and self.on_object.get(a.id) == obj for a, k in self.busy.items())
@@ -284,43 +328,9 @@ class WorkerPool:
         for a in list(self.busy):
             self._kill(a)
         self.busy.clear()
-        for obj in list(self.sims):
-            self._stop_simulators(obj)
+        for obj in self.sims.objects():
+            self.sims.stop(obj)
         self.data_refs.clear()  # lets the object store free the arrays
-
-    # ---- live-labelling simulators ----------------------------------------------------------
-    def simulators(self, obj: str) -> list[Actor[SimulatorActor]]:
-        """The object's simulator actors for live labels: started on first use, topped up to
-        `live_simulators` after losses (ActorDiedError if one cannot start: a fault of the work)."""
-        sims = self.sims.setdefault(obj, [])
-        if len(sims) < self.n_sims:
-            from components.objects import load_object
-
-            ctor = (load_object(obj).model_dump(mode="json"), None, None, self.simulation.model_dump(mode="json"))
-            while len(sims) < self.n_sims:
-                sims.append(self.rt.start_running(SimulatorActor, *ctor, num_cpus=1, policy=self.policy))
-        return list(sims)
-
-    def restart_simulators(self, obj: str) -> None:
-        """After a simulator died mid-label: forget the dead ones; the next `simulators(obj)`
-        (the round redone) starts their replacements."""
-        kept = []
-        for a in self.sims.get(obj, []):
-            alive = a.alive
-            if alive:
-                try:
-                    self.rt.call(a, SimulatorActor.pid)
-                except Exception:  # noqa: BLE001 - any failure means it is gone
-                    alive = False
-            if alive:
-                kept.append(a)
-            else:
-                self.rt.kill(a)
-        self.sims[obj] = kept
-
-    def _stop_simulators(self, obj: str) -> None:
-        for a in self.sims.pop(obj, []):
-            self.rt.kill(a)
 
     # ---- the sweep's work -------------------------------------------------------------------
     def submit(self, request: WorkRequest, data: ObjectData | None = None,
@@ -330,8 +340,8 @@ class WorkerPool:
         into the runtime's object store once, and every call gets the reference."""
         kind = kind_of(request)
         if isinstance(request, LearnRequest) and request.live:  # (a group is never live)
-            for other in [o for o in self.sims if o != request.object]:
-                self._stop_simulators(other)  # the live simulators move to this object (has_slot said they are free)
+            for other in [o for o in self.sims.objects() if o != request.object]:
+                self.sims.stop(other)  # the live simulators move to this object (has_slot said they are free)
         if actor is None or not actor.alive:
             actor = self.acquire(kind)
         else:
@@ -362,7 +372,7 @@ class WorkerPool:
         """The request as it travels: the rounds so far are replayed, and only the last one's
         checkpoint goes along (the model to continue from); live labels get the object's simulators."""
         resume = tuple(r.with_checkpoint(None) for r in request.resume[:-1]) + request.resume[-1:]
-        sims = tuple(self.simulators(request.object)) if request.live else ()
+        sims = tuple(self.sims.of(request.object)) if request.live else ()
         return dataclasses.replace(request, resume=resume, simulators=sims, backend=self.rt.name)
 
 

@@ -59,10 +59,9 @@ class Dispatcher:
         self.partial: dict[str, list[RoundRecord]] = {}  # learning cell -> rounds so far (with checkpoints)
         self.live_labels: dict[str, int] = {}
         self.inflight: dict[Any, tuple[tuple[str, ...], Any]] = {}  # call -> (its cells' keys, actor)
-        self._fuse: dict[str, str | None] = {}  # cell key -> what its learning group shares (`_fuse_key`)
+        self.groups = LearningGroups(cells, sched, cfg.resources.seeds_per_fit)
         self.live = False  # labels from simulators (set from the config when the pool starts)
-        self.starved_since: float | None = None  # since when ready cells found no CPU with none of ours running
-        self.no_cpu = "no worker could start for it"  # why, once `_wait_for_cpu` has looked
+        self.cpu = CpuWait(sched.clock)
 
     @staticmethod
     def _kind(cell: Cell) -> str:
@@ -84,7 +83,7 @@ class Dispatcher:
                 for key in self.sched.ready():
                     if self.sched.state(key) == CellState.RUNNING:
                         continue  # it started with its group in this pass
-                    if self._has_slot(pool, self.cells[key]) and not self._start(self._group_of(key), pool, rt):
+                    if self._has_slot(pool, self.cells[key]) and not self._start(self.groups.of(key), pool, rt):
                         break  # fewer CPUs than workers (a node was lost): wait for a free one
                 waiting = [self.cells[k] for k in self.sched.keys(CellState.PENDING, CellState.READY, CellState.RETRY)]
                 pool.release_idle({self._kind(c) for c in waiting},
@@ -94,9 +93,9 @@ class Dispatcher:
                     if at is not None and at > self.sched.clock():  # only retries waiting for their pause
                         time.sleep(at - self.sched.clock())
                         continue
-                    if self.sched.keys(CellState.READY, CellState.RETRY) and self._wait_for_cpu(pool, rt):
+                    if self.sched.keys(CellState.READY, CellState.RETRY) and self.cpu.wait(pool, rt):
                         continue
-                    self.sched.fail_unreachable(self.no_cpu)  # nothing runs and nothing can start
+                    self.sched.fail_unreachable(self.cpu.why)  # nothing runs and nothing can start
                     return
                 with self.timing.measure("waiting"):
                     done = pool.wait(self.inflight)
@@ -113,31 +112,9 @@ class Dispatcher:
         for key in self.sched.ready():
             if key in taken or self.sched.state(key) == CellState.RUNNING or not self._has_slot(pool, self.cells[key]):
                 continue
-            taken.update(self._group_of(key, taken))
+            taken.update(self.groups.of(key, taken))
             wanted[self._kind(self.cells[key])] += 1
         return wanted
-
-    def _fuse_key(self, key: str) -> str | None:
-        """What the learning cells that may run as one group share (their config but the seed),
-        or None for a cell that runs alone: not learning, labelled live (a simulator or robot
-        labelling for one cell is that cell's own fault), or the parameter-free physics model."""
-        if key not in self._fuse:
-            cell = self.cells[key]
-            alone = (cell.kind != CellKind.LEARN or cell.config["labels"] != "pool" or cell.config["model"] == "physics"
-                     or self.cfg.resources.seeds_per_fit == 1)
-            self._fuse[key] = None if alone else config_hash({k: v for k, v in cell.config.items() if k != "seed"})
-        return self._fuse[key]
-
-    def _group_of(self, key: str, exclude: set[str] | frozenset[str] = frozenset()) -> list[str]:
-        """`key` and the ready cells that learn as one group with it (up to `seeds_per_fit`),
-        none of `exclude` (cells already in another group)."""
-        fuse = self._fuse_key(key)
-        if fuse is None:
-            return [key]
-        limit = self.cfg.resources.seeds_per_fit or len(self.cells)
-        mates = [k for k in self.sched.ready() if k != key and k not in exclude
-                 and self.sched.state(k) != CellState.RUNNING and self._fuse_key(k) == fuse]
-        return [key, *mates][:limit]
 
     def _request(self, keys: list[str]) -> tuple[WorkRequest, ObjectData | None]:
         if len(keys) == 1:
@@ -186,30 +163,10 @@ class Dispatcher:
                 self.sched.fail(key, error)
             return True
         self.inflight[call] = (tuple(run), actor)
-        self.starved_since = None
+        self.cpu.since = None
         for key in run:
             if self.started is not None and self.sched.attempt(key) == 0:
                 self.started(self.cells[key], rt, actor)
-        return True
-
-    def _wait_for_cpu(self, pool: WorkerPool, rt: Any) -> bool:
-        """Cells are ready, none of ours runs, and none could start: the cluster counts no CPU for
-        a worker now. After a node is lost Ray counts its CPUs, and our actors on it stay alive to
-        us, until it notices the node gone; a node may also join. So wait for a CPU, up to the
-        restart policy's `capacity_wait_s` (saying so once), our idle actors stopped to free what
-        they hold (they start again when needed). False once that time is up: the cells fail."""
-        now = self.sched.clock()
-        limit = pool.policy.capacity_wait_s
-        held = sum(a.num_cpus for a in rt.actors if a.alive)
-        cpus = f"the cluster has {rt.num_cpus} CPUs, this sweep's actors hold {held:g}"
-        self.no_cpu = f"no CPU for a worker within {limit:.0f} s ({cpus})"
-        if self.starved_since is None:
-            self.starved_since = now
-            pool.notify(f"no CPU for a worker ({cpus}): waiting up to {limit:.0f} s for one")
-        if now - self.starved_since >= limit:
-            return False
-        pool.release_idle(needed=())
-        time.sleep(CPU_POLL_S)
         return True
 
     def _returned(self, cells: list[Cell], actor: Any, done: Any, pool: WorkerPool) -> None:
@@ -218,7 +175,7 @@ class Dispatcher:
         if done.actor_died or lost_sims:
             if lost_sims:  # only a cell labelled live, so never a group
                 pool.release(actor)
-                pool.restart_simulators(cells[0].config["object"])
+                pool.sims.restart(cells[0].config["object"])
                 self._fault(keys[0], pool.fault(keys[0], done.error, what=f"{keys[0]} (a simulator labelling for it)"),
                             done.error)
                 return
@@ -291,3 +248,64 @@ class Dispatcher:
         self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + value.live_labels
         self.sched.progress(cell.key, Rounds(list(value.rounds)))
         return bool(records) and records[-1]["round"] >= cell.config["learning"]["rounds"]
+
+
+class LearningGroups:
+    """Which ready learning cells start as one group on one learner: those that differ only in
+    their seed and are labelled from the pool, at most `seeds_per_fit` (0: no cap) at once."""
+
+    def __init__(self, cells: dict[str, Cell], sched: Scheduler, seeds_per_fit: int) -> None:
+        self.cells, self.sched, self.seeds_per_fit = cells, sched, seeds_per_fit
+        self._fuse: dict[str, str | None] = {}  # cell key -> what its learning group shares (`fuse_key`)
+
+    def fuse_key(self, key: str) -> str | None:
+        """What the learning cells that may run as one group share (their config but the seed),
+        or None for a cell that runs alone: not learning, labelled live (a simulator or robot
+        labelling for one cell is that cell's own fault), or the parameter-free physics model."""
+        if key not in self._fuse:
+            cell = self.cells[key]
+            alone = (cell.kind != CellKind.LEARN or cell.config["labels"] != "pool" or cell.config["model"] == "physics"
+                     or self.seeds_per_fit == 1)
+            self._fuse[key] = None if alone else config_hash({k: v for k, v in cell.config.items() if k != "seed"})
+        return self._fuse[key]
+
+    def of(self, key: str, exclude: set[str] | frozenset[str] = frozenset()) -> list[str]:
+        """`key` and the ready cells that learn as one group with it (up to `seeds_per_fit`),
+        none of `exclude` (cells already in another group)."""
+        fuse = self.fuse_key(key)
+        if fuse is None:
+            return [key]
+        limit = self.seeds_per_fit or len(self.cells)
+        mates = [k for k in self.sched.ready() if k != key and k not in exclude
+                 and self.sched.state(k) != CellState.RUNNING and self.fuse_key(k) == fuse]
+        return [key, *mates][:limit]
+
+
+class CpuWait:
+    """Waiting for a CPU when ready cells found none and none of ours runs (`wait`); `why` says,
+    once it has looked, why such cells found no worker."""
+
+    def __init__(self, clock: Callable[[], float]) -> None:
+        self.clock = clock
+        self.since: float | None = None  # since when ready cells found no CPU with none of ours running
+        self.why = "no worker could start for it"
+
+    def wait(self, pool: WorkerPool, rt: Any) -> bool:
+        """Cells are ready, none of ours runs, and none could start: the cluster counts no CPU for
+        a worker now. After a node is lost Ray counts its CPUs, and our actors on it stay alive to
+        us, until it notices the node gone; a node may also join. So wait for a CPU, up to the
+        restart policy's `capacity_wait_s` (saying so once), our idle actors stopped to free what
+        they hold (they start again when needed). False once that time is up: the cells fail."""
+        now = self.clock()
+        limit = pool.policy.capacity_wait_s
+        held = sum(a.num_cpus for a in rt.actors if a.alive)
+        cpus = f"the cluster has {rt.num_cpus} CPUs, this sweep's actors hold {held:g}"
+        self.why = f"no CPU for a worker within {limit:.0f} s ({cpus})"
+        if self.since is None:
+            self.since = now
+            pool.notify(f"no CPU for a worker ({cpus}): waiting up to {limit:.0f} s for one")
+        if now - self.since >= limit:
+            return False
+        pool.release_idle(needed=())
+        time.sleep(CPU_POLL_S)
+        return True

@@ -53,11 +53,11 @@ def test_has_slot_starts_and_stops_nothing(monkeypatch):
     object's simulators as a side effect; now only `submit` moves them."""
     with TwoCpus() as rt:
         pool = WorkerPool(rt, live_simulators=1)
-        sims = pool.simulators("cracker_box")
+        sims = pool.sims.of("cracker_box")
         started = list(rt.actors)
         assert pool.has_slot(LEARNER, "mug", live=True)  # free: no learner uses the box's simulators
         assert pool.has_slot(PLANNER)
-        assert pool.sims["cracker_box"] == sims and all(a.alive for a in sims) and rt.actors == started
+        assert pool.sims.of("cracker_box") == sims and all(a.alive for a in sims) and rt.actors == started
         pool.shutdown()
         assert not rt.actors
 

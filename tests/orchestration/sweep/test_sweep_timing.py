@@ -2,6 +2,8 @@
 and passes results and attributes through, the scheduling remainder is what is left. Time is a
 clock the test moves, so every figure is exact."""
 
+import pytest
+
 from orchestration.sweep.timing import SweepTiming
 
 
@@ -21,9 +23,13 @@ class Store:
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
 
-    def log(self, n):
+    def log(self, n: int) -> int:
         self.clock.t += 0.25
         return n * 2
+
+    def fail(self) -> None:
+        self.clock.t += 0.5
+        raise ConnectionError("store gone")
 
 
 def test_timed_proxy_counts_method_calls_and_passes_everything_through():
@@ -32,6 +38,15 @@ def test_timed_proxy_counts_method_calls_and_passes_everything_through():
     s = t.timed(Store(clock), "mlflow")
     assert s.log(21) == 42 and s.uri == "sqlite:///x"
     assert s.log(1) == 2
+    assert t.seconds["mlflow"] == 0.5
+
+
+def test_a_call_that_raises_passes_its_error_on_and_its_seconds_still_count():
+    clock = Clock()
+    t = SweepTiming(clock)
+    s = t.timed(Store(clock), "mlflow")
+    with pytest.raises(ConnectionError, match="store gone"):
+        s.fail()
     assert t.seconds["mlflow"] == 0.5
 
 
