@@ -34,14 +34,15 @@ Tracking errors, both with the paper's error weight w_o (`components.se2.W_ORIEN
 - `tracking_error_push`: mean SE(2) error between each executed push's predicted effect ΔT and
   its executed effect, both in that push's start frame (the authors' definition).
 
-`plan_and_evaluate` is the plain entry point used by the `plan` command and the sweep driver.
+`PlanJob` is the one way into planning: the `plan` command and the sweep's planners build one and
+hand it to `run_job`; `plan_and_evaluate` is its short form for a notebook.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -267,7 +268,6 @@ class ProblemOutcome:
 
 def evaluate_problem(
     task: Task, planner: Planner, world: World, start: np.ndarray, seed: int, closed_loop: bool = False,
-    time_limit: float | None = None, mode: str | None = None,
 ) -> ProblemOutcome:
     """Plan from `start`, execute, and in closed loop replan by the task's
     `planner.closed_loop_policy`; every call is bounded in time.
@@ -292,14 +292,14 @@ def evaluate_problem(
     else:
         every_push = closed_loop and p.closed_loop_policy == "every_push"
         horizon = _capped(p.horizon, p.max_pushes) if every_push else p.horizon
-        plan = planner.solve(start, seed, time_limit=time_limit, mode=mode, horizon=horizon)
+        plan = planner.solve(start, seed, horizon=horizon)
         plans = [plan]
         if every_push:
-            _closed_loop(task, planner, world, plan, plans, log, seed, mode)
+            _closed_loop(task, planner, world, plan, plans, log, seed)
         else:
             _run_plan(task, plan, world, log)
             if closed_loop and plan.solved and log.reached_at is None and not log.failure:  # valid, short of the goal
-                _replan_once(task, planner, world, plans, log, seed, mode)
+                _replan_once(task, planner, world, plans, log, seed)
     if not log.failure and log.reached_at is None:
         log.failure = Failure.SHORT_OF_GOAL
     success = log.reached_at is not None
@@ -358,14 +358,14 @@ def _replan_seed(seed: int, plans: list[Plan]) -> int:
     return seed + 7919 * len(plans)
 
 
-def _replan_once(task: Task, planner: Planner, world: World, plans: list[Plan], log: SequenceResult, seed: int,
-                 mode: str | None) -> None:
+def _replan_once(task: Task, planner: Planner, world: World, plans: list[Plan], log: SequenceResult,
+                 seed: int) -> None:
     """The authors' closed loop after its first plan ran valid and short of the goal: one plan
     from the final pose under the plan-failure protocol (they re-solved until exact), with the
     obstacles at `replan_obstacle_margin`, run open loop; fills `log`."""
     p = task.cfg.planner
     try:
-        new = planner.solve(log.pose, _replan_seed(seed, plans), time_limit=p.replan_time, mode=mode,
+        new = planner.solve(log.pose, _replan_seed(seed, plans), time_limit=p.replan_time,
                             obstacle_margin=p.replan_obstacle_margin)
     except StartNotPlannableError:  # cannot happen for a pose execution accepted (`Task.refusal`)
         log.failure = Failure.REPLAN_START_INVALID
@@ -375,7 +375,7 @@ def _replan_once(task: Task, planner: Planner, world: World, plans: list[Plan], 
 
 
 def _closed_loop(task: Task, planner: Planner, world: World, plan: Plan, plans: list[Plan], log: SequenceResult,
-                 seed: int, mode: str | None) -> None:
+                 seed: int) -> None:
     """The paper's closed loop from the first plan (see `evaluate_problem`); fills `log`."""
     p = task.cfg.planner
     k = 0  # the next push of the plan in force
@@ -391,7 +391,7 @@ def _closed_loop(task: Task, planner: Planner, world: World, plan: Plan, plans: 
             log.failure = Failure.PUSH_BUDGET
             return
         try:
-            new = planner.plan(log.pose, _replan_seed(seed, plans), time_limit=p.replan_time, mode=mode,
+            new = planner.plan(log.pose, _replan_seed(seed, plans), time_limit=p.replan_time,
                                horizon=_capped(p.horizon, left), obstacle_margin=p.replan_obstacle_margin)
         except StartNotPlannableError:  # cannot happen for a pose execution accepted (`Task.refusal`)
             log.failure = Failure.REPLAN_START_INVALID
@@ -506,83 +506,114 @@ def problem_seed(seed: int, i: int) -> int:
     return int(np.random.SeedSequence([int(seed), int(i)]).generate_state(1)[0])
 
 
-def plan_and_evaluate(
-    task: Task | str,
-    model: Any = "physics",
-    train_u: np.ndarray | None = None,
-    sampler: Sampler = "uniform",
-    problems: int | np.ndarray = 10,
-    seed: int = 0,
-    closed_loop: bool = False,
-    world: str | World = "sim",
-    controls: np.ndarray | None = None,
-    figures_dir: str | Path | None = None,
-    time_limit: float | None = None,
-    mode: str | None = None,
-    progress: bool = False,
-    physics: Physics | None = None,
-    pool: tuple[np.ndarray, np.ndarray] | None = None,
-    plan_seed: int | None = None,
-    data_size: int | None = None,
-    model_seed: int = 0,
-    repetition: int = 0,
-    strategy: str = "",
-) -> list[ProblemRecord]:
-    """Plan and execute `problems` (a count of seeded problems, or start poses (N, 3)) and return
-    one record per problem. Everything is checked before the first plan starts. `physics` is
-    what the 'sim' world runs under: pass the one the model's data was collected with
-    (`dataset_physics`). `pool` (pushes, recorded effects) is the dataset's pool: with
-    `planner.controls` 'pool' SST plans with its pushes not in `train_u`, and with
-    `planner.execution` 'lookup' the plans are scored on their recorded effects (the `world`
-    argument is then not used). `plan_seed` seeds SST (default `seed`, which draws the starts).
-    `data_size` (default: the training pushes given), `model_seed`, `repetition` and the model's
-    learning `strategy` go into every record, so rows of other cells pair with them."""
-    task = load_task(task) if isinstance(task, str) else task
-    p = task.cfg.planner
-    if sampler not in SAMPLERS:
-        raise ConfigError(f"unknown sampler {sampler!r}; choose 'uniform' or 'active'")
+@dataclass(frozen=True, eq=False)
+class PlanJob:
+    """One planning job: the one way into planning. The `plan` command and the sweep's planner
+    actor each build one and hand it to `run_job`; in a notebook the defaults make
+    `run_job(PlanJob(task))` plan ten seeded problems with the analytical model in MuJoCo. How
+    long SST plans and whether it stops at its first solution are the task's
+    (`planner.time_limit`, `planner.mode`), so a job cannot disagree with its task about them."""
+
+    task: Task
+    model: Any = "physics"  # 'physics', a Predictor, or a loaded `components.models` model
+    train_u: np.ndarray | None = None  # the model's training pushes (N, 3): the active sampler's posterior
+    sampler: Sampler = "uniform"
+    problems: int | np.ndarray = 10  # a count of seeded problems, or start poses (N, 3)
+    seed: int = 0  # draws the starts, and seeds SST unless `plan_seed` is given
+    plan_seed: int | None = None
+    closed_loop: bool = False  # by the task's `planner.closed_loop_policy`
+    world: str | World = "sim"  # not used with `planner.execution: lookup` (the pool's effects score)
+    controls: np.ndarray | None = None  # pushes SST samples from instead of the continuous bounds
+    # the dataset's pool (pushes, recorded effects): `planner.controls: pool` plans with its pushes not in
+    # `train_u`, `planner.execution: lookup` scores by its effects
+    pool: tuple[np.ndarray, np.ndarray] | None = None
+    physics: Physics | None = None  # what 'sim' runs under: the model's dataset's (`dataset_physics`)
+    figures_dir: str | Path | None = None
+    progress: bool = False
+    # who the records are of, so rows of other cells pair with them; `data_size` defaults to len(train_u)
+    data_size: int | None = None
+    model_seed: int = 0
+    repetition: int = 0
+    strategy: str = ""
+
+
+@dataclass
+class _Setup:
+    """A job checked and built, before its first plan."""
+
+    predictor: Predictor
+    planner: Planner
+    starts: np.ndarray
+    world: World
+    other: World | None  # the world the same plans are also scored in (`planner.rescore`)
+
+
+def _setup(job: PlanJob) -> _Setup:
+    """Everything checked and built before the first plan starts."""
+    task, p, pool, controls = job.task, job.task.cfg.planner, job.pool, job.controls
+    if job.sampler not in SAMPLERS:
+        raise ConfigError(f"unknown sampler {job.sampler!r}; choose 'uniform' or 'active'")
     if p.controls == "pool":
         if pool is None:
             raise ConfigError("planner.controls = pool needs the dataset's pool (its pushes and recorded effects)")
         if controls is not None:
             raise ConfigError("planner.controls = pool plans with the pool's pushes: pass no other controls")
-        pool = untrained_pool(*pool, train_u)
+        pool = untrained_pool(*pool, job.train_u)
         controls = pool[0]
-    predictor = make_predictor(task, model, train_u, sampler)
-    if isinstance(problems, (int, np.integer)):
-        starts = task.problems(int(problems), seed)
+    predictor = make_predictor(task, job.model, job.train_u, job.sampler)
+    if isinstance(job.problems, (int, np.integer)):
+        starts = task.problems(int(job.problems), job.seed)
     else:
-        starts = np.asarray(problems, dtype=np.float64).reshape(-1, 3)
+        starts = np.asarray(job.problems, dtype=np.float64).reshape(-1, 3)
         for s in starts:
             task.check_start(s)
-    planner = Planner(task, predictor, sampler, controls=controls)
-    w = LookupWorld(task, *pool) if (p.execution == "lookup" and pool is not None) \
-        else make_world(world, task, predictor, physics)
-    other: World | None = None  # the world the same plans are also scored in (`planner.rescore`)
+    planner = Planner(task, predictor, job.sampler, controls=controls)
+    world = LookupWorld(task, *pool) if (p.execution == "lookup" and pool is not None) \
+        else make_world(job.world, task, predictor, job.physics)
+    other: World | None = None
     if p.rescore == "lookup" and pool is not None:
         other = LookupWorld(task, *pool)
     elif p.rescore == "simulate":
-        other = make_world("sim", task, predictor, physics)
-    sst_seed = seed if plan_seed is None else int(plan_seed)
-    size = data_size if data_size is not None else (len(train_u) if train_u is not None else 0)
-    rows = range(len(starts))
-    if progress:
+        other = make_world("sim", task, predictor, job.physics)
+    return _Setup(predictor, planner, starts, world, other)
+
+
+def _identified(job: PlanJob, record: ProblemRecord, i: int, model: str) -> ProblemRecord:
+    """Problem i's record with who planned it."""
+    p = job.task.cfg.planner
+    size = job.data_size if job.data_size is not None else (len(job.train_u) if job.train_u is not None else 0)
+    return dataclasses.replace(record, task=job.task.name, object=job.task.cfg.object, model=model,
+                               strategy=job.strategy, sampler=job.sampler, protocol=p.protocol,
+                               closed_loop=bool(job.closed_loop), seed=int(job.seed), problem=i,
+                               repetition=int(job.repetition), data_size=int(size), model_seed=int(job.model_seed),
+                               closed_loop_policy=p.closed_loop_policy if job.closed_loop else "")
+
+
+def run_job(job: PlanJob) -> list[ProblemRecord]:
+    """Plan and execute the job's problems, one record per problem (problem i's SST seed is fixed
+    by (seed, i) alone); everything is checked before the first plan starts."""
+    task, setup = job.task, _setup(job)
+    sst_seed = job.seed if job.plan_seed is None else int(job.plan_seed)
+    rows: Iterable[int] = range(len(setup.starts))
+    if job.progress:
         from tqdm import tqdm
 
-        rows = tqdm(rows, desc=f"{task.name} {sampler}", unit="problem")
+        rows = tqdm(rows, desc=f"{task.name} {job.sampler}", unit="problem")
     records = []
     for i in rows:
-        out = evaluate_problem(task, planner, w, starts[i], problem_seed(sst_seed, i), closed_loop, time_limit, mode)
-        if other is not None:
-            out.record = rescore(task, out, other)
-        rec = dataclasses.replace(out.record, task=task.name, object=task.cfg.object, model=predictor.name,
-                                  strategy=strategy, sampler=sampler, protocol=p.protocol, closed_loop=bool(closed_loop),
-                                  seed=int(seed), problem=i, repetition=int(repetition), data_size=int(size),
-                                  model_seed=int(model_seed),
-                                  closed_loop_policy=p.closed_loop_policy if closed_loop else "")
-        if figures_dir is not None:
-            fig = plot_problem(task, out, Path(figures_dir) / f"{task.name}_{sampler}_{i:03d}.png",
-                               title=f"{task.name} #{i} ({sampler})")
+        out = evaluate_problem(task, setup.planner, setup.world, setup.starts[i], problem_seed(sst_seed, i),
+                               job.closed_loop)
+        if setup.other is not None:
+            out.record = rescore(task, out, setup.other)
+        rec = _identified(job, out.record, i, setup.predictor.name)
+        if job.figures_dir is not None:
+            fig = plot_problem(task, out, Path(job.figures_dir) / f"{task.name}_{job.sampler}_{i:03d}.png",
+                               title=f"{task.name} #{i} ({job.sampler})")
             rec = rec.with_figure(str(fig))
         records.append(rec)
     return records
+
+
+def plan_and_evaluate(task: Task | str, model: Any = "physics", **job: Any) -> list[ProblemRecord]:
+    """A notebook's short way to `run_job`: the task by name or loaded, `job` any other `PlanJob` field."""
+    return run_job(PlanJob(load_task(task) if isinstance(task, str) else task, model, **job))

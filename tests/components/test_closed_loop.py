@@ -89,10 +89,10 @@ def test_the_authors_preset_selects_their_closed_loop_and_records_name_the_polic
             authors.plan_failures) == ("authors_once", 3.0, 0.0, "resolve")
     ours = load_task("push_to_region").cfg.planner
     assert (ours.closed_loop_policy, ours.replan_time, ours.max_pushes) == ("every_push", 1.0, 10)
-    task = load_task("push_to_region", FIRST)
+    task = load_task("push_to_region", [*FIRST, "planner.time_limit=0.5"])
     closed = plan_and_evaluate(task, "physics", problems=1, seed=0, world="model", closed_loop=True,
-                               time_limit=0.5, repetition=3, model_seed=2, data_size=50, strategy="bait")
-    opened = plan_and_evaluate(task, "physics", problems=1, seed=0, world="model", time_limit=0.5)
+                               repetition=3, model_seed=2, data_size=50, strategy="bait")
+    opened = plan_and_evaluate(task, "physics", problems=1, seed=0, world="model")
     assert closed[0].closed_loop_policy == "every_push" and opened[0].closed_loop_policy == ""
     assert (closed[0].repetition, closed[0].model_seed, closed[0].data_size, closed[0].strategy) == (3, 2, 50, "bait")
 
@@ -199,9 +199,9 @@ def test_the_authors_edge_success_needs_a_corner_0025_beyond_the_edge_ours_003()
 
 
 def test_a_start_in_the_goal_is_counted_as_such():
-    task = load_task("push_to_region", ["planner.redraw_starts_in_goal=false", *FIRST])
+    task = load_task("push_to_region", ["planner.redraw_starts_in_goal=false", "planner.time_limit=0.5", *FIRST])
     starts = np.array([[0.01, -0.02, 1.0], [0.3, 0.1, 0.0]])
-    recs = plan_and_evaluate(task, "physics", problems=starts, seed=0, world="model", time_limit=0.5)
+    recs = plan_and_evaluate(task, "physics", problems=starts, seed=0, world="model")
     assert [r.start_in_goal for r in recs] == [True, False]
     assert recs[0].success and recs[0].pushes_used == 0 and recs[0].planned_pushes == 0
     assert recs[1].pushes_used >= 1 or not recs[1].success

@@ -99,7 +99,7 @@ def test_the_authors_tracking_error_compares_each_pushs_predicted_and_executed_e
 def test_mujoco_pipeline_runs_on_a_tiny_problem_set(tmp_path):
     task = load_task("push_to_region", RESOLVE)  # the tight region target is not always met in one call
     records = plan_and_evaluate(task, "physics", sampler="uniform", problems=2, seed=0, world="sim",
-                                figures_dir=tmp_path, mode="first")
+                                figures_dir=tmp_path)
     assert len(records) == 2
     for r in records:
         assert RECORD_KEYS <= set(r)
@@ -162,11 +162,11 @@ def test_closed_loop_in_mujoco_stays_within_the_push_budget():
 
 
 def test_unsolved_plans_are_recorded_not_executed():
-    task = load_task("push_to_region", FIRST)
+    task = load_task("push_to_region", [*FIRST, "planner.time_limit=0.2"])
     tiny = np.array([[s, 0.0, 0.002] for s in range(4)])
     planner = Planner(task, physics_predictor(task.size_xy), controls=tiny)
     out = evaluate_problem(task, planner, ModelWorld(task, physics_predictor(task.size_xy)),
-                           np.array([0.2, 0.2, 0.0]), seed=0, time_limit=0.2)
+                           np.array([0.2, 0.2, 0.0]), seed=0)
     r = out.record
     assert not r["success"] and r["failure"] == "plan_failed" and r["pushes_used"] == 0
     assert r["planner_status"] != "exact" and r["plan_goal_distance"] > 0.1
@@ -206,7 +206,7 @@ def test_a_checkpoint_of_another_object_is_rejected_before_planning(small_checkp
     with pytest.raises(ConfigError, match="'banana'.*'mustard_bottle'"):
         check_model_object(task, meta, model)
     with pytest.raises(ConfigError, match="size"):
-        plan_and_evaluate(task, model, problems=1, world="model", mode="first")
+        plan_and_evaluate(task, model, problems=1, world="model")
 
 
 def test_plan_command_active_with_a_checkpoint_writes_results(small_checkpoint, tmp_path, capsys):
@@ -304,7 +304,8 @@ def test_an_approximate_plan_is_never_solved_and_its_length_never_enters_path_le
 
     task = load_task("push_to_region", FIRST)
     world = ModelWorld(task, physics_predictor(task.size_xy))
-    bad = evaluate_problem(task, _unsolvable(task), world, STRAY, seed=0, time_limit=0.2).record
+    short = load_task("push_to_region", [*FIRST, "planner.time_limit=0.2"])  # SST's budget is the task's
+    bad = evaluate_problem(short, _unsolvable(short), world, STRAY, seed=0).record
     assert bad["planner_status"] == "approximate" and bad["planned_pushes"] > 0 and bad["path_length"] > 0
     assert not bad["plan_solved"] and bad["failure"] == "plan_failed"
     planner = Planner(task, physics_predictor(task.size_xy))
