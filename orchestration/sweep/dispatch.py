@@ -35,7 +35,7 @@ from orchestration.execution.requests import (
 )
 from orchestration.execution.restart import Retry
 from orchestration.execution.results import baseline_result, learn_result, plan_result
-from orchestration.execution.runtime import ActorDiedError, NoCapacityError
+from orchestration.execution.runtime import ActorDiedError, NoCapacityError, Runtime
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.listener import Rounds
 from orchestration.store.runs import CellKind
@@ -71,7 +71,7 @@ class Dispatcher:
     def _has_slot(self, pool: WorkerPool, cell: Cell) -> bool:
         return pool.has_slot(self._kind(cell), cell.config["object"], self.live and cell.kind == CellKind.LEARN)
 
-    def run(self, rt: Any) -> None:
+    def run(self, rt: Runtime) -> None:
         res = self.cfg.resources
         self.live = self.cfg.learning.labels == "simulator"
         n_sims = (res.simulators or max(1, int(rt.num_cpus) // 4)) if self.live else 0
@@ -122,7 +122,7 @@ class Dispatcher:
         members = [self.data.request(self.cells[k], self.partial[k]) for k in keys]
         return LearnGroupRequest(tuple(req for req, _ in members)), members[0][1]  # type: ignore[misc]
 
-    def _start(self, keys: list[str], pool: WorkerPool, rt: Any) -> bool:
+    def _start(self, keys: list[str], pool: WorkerPool, rt: Runtime) -> bool:
         """Start ready cells (one, or a learning group) on one worker; False when no worker could
         be had after all."""
         run = []
@@ -290,7 +290,7 @@ class CpuWait:
         self.since: float | None = None  # since when ready cells found no CPU with none of ours running
         self.why = "no worker could start for it"
 
-    def wait(self, pool: WorkerPool, rt: Any) -> bool:
+    def wait(self, pool: WorkerPool, rt: Runtime) -> bool:
         """Cells are ready, none of ours runs, and none could start: the cluster counts no CPU for
         a worker now. After a node is lost Ray counts its CPUs, and our actors on it stay alive to
         us, until it notices the node gone; a node may also join. So wait for a CPU, up to the

@@ -18,6 +18,7 @@ from typing import Any
 from components import paths
 from components.config import dump, flatten
 from components.records import CellResult
+from orchestration.execution.runtime import Runtime
 from orchestration.store import tracking as tr
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.listener import SweepEnd, SweepListener
@@ -107,7 +108,7 @@ class Driver(SweepListener):
         self.summary = SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
         self.sched = Scheduler({c.key: c.deps for c in cells}, lambda k: int(self.cells[k].kind == CellKind.PLAN))
 
-    def _listen(self, rt: Any) -> None:
+    def _listen(self, rt: Runtime) -> None:
         """The parent run opened, resume read from the store, the listeners subscribed (disk
         before MLflow)."""
         name = self.cfg.name
@@ -126,7 +127,7 @@ class Driver(SweepListener):
         for listener in (self.records, mlflow, self.line, parent, self):
             self.sched.subscribe(listener)
 
-    def run(self, rt: Any) -> SweepSummary:
+    def run(self, rt: Runtime) -> SweepSummary:
         t0 = time.perf_counter()
         self._listen(rt)
         status, lost = RunStatus.FINISHED, False
@@ -175,7 +176,7 @@ class Driver(SweepListener):
         self.summary.on_failed(key, why)
         self.tell_hook(self.cells[key], event="failed")
 
-    def _collect(self, cell: Cell, rt: Any) -> None:
+    def _collect(self, cell: Cell, rt: Runtime) -> None:
         self.sched.start(cell.key)
         self.tell_hook(cell, rt, None)
         try:
