@@ -30,7 +30,7 @@ from torch import nn
 from components import push as push_mod
 from components.config import ConfigError, StrictModel
 from components.paths import PathError, require_file
-from components.physics import C_RATIO, push_physics
+from components.physics import C_RATIO, C_RATIO_MAX, push_physics
 from components.se2 import W_ORIENTATION, position_error, rotation_error, se2_error
 from components.threads import torch_threads
 
@@ -44,7 +44,7 @@ class ModelConfig(StrictModel):
 
     hidden: list[PosInt] = Field(default_factory=lambda: [32, 64, 64, 32, 32])
     negative_slope: Annotated[float, Field(ge=0, lt=1)] = 0.01  # LeakyReLU; torch's default
-    c_ratio: PosFloat = C_RATIO  # Lynch's frictional moment/force ratio for the physics part
+    c_ratio: Annotated[float, Field(gt=0, le=C_RATIO_MAX)] = C_RATIO  # Lynch's frictional moment/force ratio for the physics part
     dtype: Literal["float32", "float64"] = "float32"
     # how the network sees a push (components.push.encode): 'raw' is the authors' (side/4, offset
     # fraction, distance in m, plus the raw physics prediction for `residual`); 'onehot' is a

@@ -20,6 +20,7 @@ from components import push as push_mod
 from components.se2 import exp_twist
 
 C_RATIO = 0.0187  # m; ratio of maximal frictional moment to force, as recommended by Lynch et al.
+C_RATIO_MAX = 1.0  # m: c is a length of the order of the object's size; far beyond it the model no longer rotates
 _MIN_TURN_RATE = 1e-6  # rad per metre of travel below which the pusher cannot leave the face
 
 

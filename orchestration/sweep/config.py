@@ -21,7 +21,17 @@ from pydantic import Field, field_validator, model_validator
 
 from components import paths
 from components.acquisition import STRATEGIES
-from components.config import CONFIG_ROOT, REPO_ROOT, ConfigError, StrictModel, load, validate
+from components.config import (
+    CONFIG_ROOT,
+    REPO_ROOT,
+    ConfigError,
+    FolderName,
+    Seed,
+    SomePath,
+    StrictModel,
+    load,
+    validate,
+)
 from components.learning import AcquisitionOptions, LearningConfig
 from components.method import Method
 from components.models import ModelConfig, TrainingConfig
@@ -57,8 +67,8 @@ class DataConfig(StrictModel):
     # Extra pushes collected beyond pool + test, as a fraction, because pushes that fall off,
     # tip or do not settle are kept but are not usable; collection tops up if still short.
     spare: Annotated[float, Field(ge=0, le=1)] = 0.05
-    seed: NonNegInt = 0
-    dir: str = str(paths.DATASETS_DIR.relative_to(REPO_ROOT))  # relative to the repository root unless absolute
+    seed: Seed = 0
+    dir: SomePath = str(paths.DATASETS_DIR.relative_to(REPO_ROOT))  # relative to the repository root unless absolute
     simulation: SimConfig = Field(default_factory=SimConfig)  # collection, live labels and plan execution
     push_bounds: PushBounds = DEFAULT_BOUNDS  # the pushes collected, hence learned from and planned with
 
@@ -87,7 +97,7 @@ class LearningGrid(StrictModel):
 
     models: list[Literal["mlp", "residual"]] = ["mlp", "residual"]
     strategies: list[str] = ["random", "bait"]
-    seeds: list[NonNegInt] = [0, 1, 2, 3, 4]
+    seeds: list[Seed] = [0, 1, 2, 3, 4]
     # the schedule's defaults are LearningConfig's (initial_size, rounds, batch_size): one source
     initial: PosInt = _LC["initial_size"].default  # pushes labelled before the first round, spread over the 4 sides
     rounds: NonNegInt = _LC["rounds"].default  # acquisition rounds after the initial batch
@@ -274,7 +284,7 @@ class ResourcesConfig(StrictModel):
 
 
 class SweepConfig(StrictModel):
-    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")]
+    name: FolderName
     description: str = ""
     objects: list[str]
     data: DataConfig = Field(default_factory=DataConfig)
@@ -282,6 +292,15 @@ class SweepConfig(StrictModel):
     planning: PlanningGrid = Field(default_factory=PlanningGrid)
     resources: ResourcesConfig = Field(default_factory=ResourcesConfig)
     tracking_uri: str | None = None  # None: the embedded sqlite store under results/
+
+    def cells_at_least(self) -> int:
+        """A floor on the cells `expand` makes, from the grid alone: an absurd sweep is refused
+        before it is expanded (`budget.cells_estimate`)."""
+        lg, pg = self.learning, self.planning
+        n = len(self.objects) * len(lg.models) * len(lg.strategies) * len(lg.seeds)
+        if pg.enabled:
+            n += len(pg.tasks) * len(pg.samplers) * len(pg.models) * len(pg.data_sizes) * pg.repetitions
+        return n
 
     @field_validator("objects")
     @classmethod

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from components import budget, learning, paths
 from components import dataset as ds
-from components import learning, paths
 from components import models as mdl
 from components.acquisition import STRATEGIES
 from components.config import ConfigError, apply_overrides, config_hash, validate
@@ -122,6 +122,9 @@ def build_config(args: argparse.Namespace) -> learning.LearningConfig:
 def run(args: argparse.Namespace) -> int:
     config = build_config(args)
     learning.check_arguments(args.model, args.strategy, config)
+    budget.check(budget.learning_estimate(f"--rounds {config.rounds} × --epochs {config.training.epochs}", 1,
+                                          config.initial_size, config.rounds, config.batch_size, config.training.epochs,
+                                          config.training.batch_size), allow_long=None)  # before the data is read
     remote = _remote_config(args)
     obj = load_object(_object_name(args))
     meta = ds.read_metadata(args.data)

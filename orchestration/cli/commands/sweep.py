@@ -44,6 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
 
+    from components import budget
     from orchestration.cli.errors import UsageError
     from orchestration.execution.runtime import RuntimeConfigError
     from orchestration.store.tracking import TrackingLostError
@@ -55,7 +56,11 @@ def run(args: argparse.Namespace) -> int:
     address = args.address or os.environ.get("RAY_ADDRESS") or None
     if address and args.backend != "ray":
         raise UsageError("--address (or RAY_ADDRESS) needs --backend ray")
+    n = cfg.cells_at_least()  # before anything is expanded, --dry-run too
+    budget.check(budget.cells_estimate(f"{n:,} cells (planning.repetitions {cfg.planning.repetitions})", n),
+                 allow_long=args.allow_long)
     _check_collection_size(cfg, args.backend, address, args.allow_long)  # before any work, --dry-run too
+    _check_learning_size(cfg, args.backend, address, args.allow_long)
     _check_planning_size(cfg, args.allow_long)
     try:  # run_sweep takes the sweep directory's one-writer lock once the input is checked
         summary = run_sweep(cfg, backend=args.backend, address=address, tracking_uri=args.tracking_uri,
@@ -90,6 +95,21 @@ def _check_collection_size(cfg: SweepConfig, backend: str, address: str | None, 
                                   workers or 1, cfg.data.simulation.timestep)
     budget.check(est if workers else dataclasses.replace(est, seconds=0.0), out=cfg.data.path_for(cfg.objects[0]),
                  allow_long=allow_long)
+
+
+def _check_learning_size(cfg: SweepConfig, backend: str, address: str | None, allow_long: bool) -> None:
+    """Refuse up front learning that could not finish (e.g. --set learning.rounds=1000000 or
+    learning.training.epochs=1e12): every fit of every round, a learning group's seeds counted
+    once (fitted together they cost at least one fit), on the learners this machine has."""
+    from components import budget
+
+    lg = cfg.learning
+    groups = len(cfg.objects) * len(lg.models) * len(lg.strategies)
+    runs = groups * (len(lg.seeds) if cfg.resources.seeds_per_fit == 1 else 1)
+    workers = 1 if backend == "local" else None if address else os.cpu_count() or 1  # a cluster's size is unknown here
+    est = budget.learning_estimate(f"learning.rounds {lg.rounds} × learning.training.epochs {lg.training.epochs}", runs,
+                                   lg.initial, lg.rounds, lg.batch, lg.training.epochs, lg.training.batch_size, workers or 1)
+    budget.check(est if workers else dataclasses.replace(est, seconds=0.0), allow_long=allow_long)
 
 
 def _check_planning_size(cfg: SweepConfig, allow_long: bool) -> None:

@@ -223,9 +223,11 @@ ROWS = [
     ("compare-between-two-objects", ["compare-physics", "--data", "{d}/good.parquet", "--data", "{d}/mug.parquet",
                                      "--between"], ["--between", "'cracker_box'", "'mug'"]),
     ("predict-c-ratio-1e300", ["predict", "--object", "cracker_box", "--push", "0,0.2,0.1", "--c-ratio", "1e300"],
-     ["--c-ratio 1e+300", "not finite"]),
+     ["--c-ratio = 1e+300", "less than or equal to 1"]),
+    ("predict-c-ratio-1e100", ["predict", "--object", "cracker_box", "--push", "0,0.2,0.1", "--c-ratio", "1e100"],
+     ["--c-ratio = 1e+100", "less than or equal to 1"]),
     ("compare-c-ratio-1e300", ["compare-physics", "--data", "{d}/good.parquet", "--c-ratio", "1e300"],
-     ["--c-ratio 1e+300", "not finite"]),
+     ["--c-ratio = 1e+300", "less than or equal to 1"]),
     ("config-object-a-path", ["config", "object", "../sweeps/smoke"], ["unknown object '../sweeps/smoke'"]),
     ("bench-device-meta", ["bench", "train", "--device", "meta"], ["--device 'meta'", "cpu, cuda"]),
     ("object-mesh-a-device", ["object", "add", "newbox", "--mesh", "/dev/null"], ["--mesh", "not a regular file"]),
@@ -237,16 +239,9 @@ ROWS = [
      ["--n", "characters)"]),
 ]
 
-# issue 28's sweep and learn checks: refused once orchestration/sweep/config.py uses components.config's
-# Seed, FolderName and SomePath, and the sweep and learn commands check budget.learning_estimate
-# (the lines are in the cli-inputs report). The quick ones are strict xfails, so that the marks go
-# when the lines land; those that would run for ages unrefused (training 1e12 epochs, expanding a
-# billion cells) are skipped until then.
-_PENDING = pytest.mark.xfail(strict=True, reason="needs the sweep/learn lines of the cli-inputs report")
-_PENDING_LONG = pytest.mark.skip(reason="needs the sweep/learn lines of the cli-inputs report (else it runs for ages)")
-_LONG_UNREFUSED = {"sweep-a-billion-repetitions", "learn-epochs-1e12", "learn-rounds-1e6"}
+# the sweep's config sizes and types, and learn's rounds × epochs (refused before any data is read)
 SWEEP = ["sweep", "smoke", "--backend", "local", "--dry-run", "--set", "data.dir={w}/data", "--results-dir", "{w}/res"]
-PENDING_ROWS = [
+SIZE_ROWS = [
     ("sweep-seed-1e20", [*SWEEP, "--set", "learning.seeds=[100000000000000000000]"], ["learning.seeds", "4294967295"]),
     ("sweep-name-dot-dot", [*SWEEP, "--set", "name=.."], ["name = '..'", "folder name"]),
     ("sweep-data-dir-empty", ["sweep", "smoke", "--backend", "local", "--dry-run", "--set", "data.dir=",
@@ -321,8 +316,7 @@ def _refused(argv: list[str], words: list[str], roots: tuple[Path, ...], capsys)
     assert _listing(*roots) == before
 
 
-ALL_ROWS = [pytest.param(a, w, id=i) for i, a, w in ROWS] + [
-    pytest.param(a, w, id=i, marks=_PENDING_LONG if i in _LONG_UNREFUSED else _PENDING) for i, a, w in PENDING_ROWS]
+ALL_ROWS = [pytest.param(a, w, id=i) for i, a, w in ROWS + SIZE_ROWS]
 
 
 @pytest.mark.parametrize("argv, words", ALL_ROWS)
