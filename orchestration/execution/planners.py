@@ -15,7 +15,7 @@ import os
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,6 +23,10 @@ from components.dataset import DatasetMeta
 from components.simulation.config import SimConfig
 from orchestration.execution.actors import Worker
 from orchestration.execution.requests import PlanReply, PlanRequest
+
+if TYPE_CHECKING:  # planning (OMPL) is imported in the worker only
+    from components.evaluation import Physics, PlanJob
+    from components.planning.tasks import Task
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -39,7 +43,7 @@ class PlannerActor(Worker):
         (`req.dataset_meta`), checked first against the sweep's `data.simulation`. `req.pool` (the
         dataset's pool pushes and recorded effects) serves `planner.controls: pool` and
         `planner.execution: lookup` (the authors' protocol)."""
-        from components.evaluation import check_model_object, plan_and_evaluate
+        from components.evaluation import check_model_object, run_job
         from components.models import model_from_payload
         from components.planning.tasks import Task
         from orchestration.execution.learners import payload_from_bytes
@@ -51,23 +55,26 @@ class PlannerActor(Worker):
         files: dict[str, bytes] = {}
         with tempfile.TemporaryDirectory() as tmp:
             k = min(req.problems, req.figures)
-            starts = task.problems(req.problems, req.problem_seed)
-            # the first k problems with figures, the rest without (plan_and_evaluate seeds problem i by (seed, i)
-            # only through its index, so split runs would reseed: run them all at once, then drop surplus figures)
-            records = plan_and_evaluate(task, model, np.asarray(req.train_u), req.sampler, starts,
-                                        seed=req.problem_seed, closed_loop=req.closed_loop,
-                                        world="sim", figures_dir=tmp if k else None, physics=physics,
-                                        pool=req.pool, plan_seed=req.plan_seed, data_size=req.data_size,
-                                        model_seed=req.model_seed, repetition=req.repetition,
-                                        strategy=req.strategy)
+            # all problems in one job, then the surplus figures dropped: problem i is seeded by (seed, i)
+            records = run_job(plan_job(req, task, model, physics, figures_dir=tmp if k else None))
             for rec in records:
                 if rec.figure and rec.problem < k:
                     files[f"figures/{Path(rec.figure).name}"] = Path(rec.figure).read_bytes()
         return PlanReply([rec.with_figure(None) for rec in records], files)
 
 
-def check_physics(want: SimConfig, dataset_meta: DatasetMeta | Mapping[str, Any] | None, task: Any,
-                  learn_cell: str = "this cell") -> Any:
+def plan_job(req: PlanRequest, task: Task, model: Any, physics: Physics, figures_dir: str | None) -> PlanJob:
+    """The request as the one planning job (`components.evaluation.PlanJob`), executed in MuJoCo."""
+    from components.evaluation import PlanJob
+
+    return PlanJob(task, model, train_u=np.asarray(req.train_u), sampler=req.sampler, problems=req.problems,
+                   seed=req.problem_seed, plan_seed=req.plan_seed, closed_loop=req.closed_loop, world="sim",
+                   pool=req.pool, physics=physics, figures_dir=figures_dir, data_size=req.data_size,
+                   model_seed=req.model_seed, repetition=req.repetition, strategy=req.strategy)
+
+
+def check_physics(want: SimConfig, dataset_meta: DatasetMeta | Mapping[str, Any] | None, task: Task,
+                  learn_cell: str = "this cell") -> Physics:
     """The physics to execute under: the dataset's (object and SimConfig), which must equal the
     sweep's resolved `data.simulation` (`want`); a ConfigError when they differ or the dataset has none."""
     from components.config import ConfigError

@@ -12,11 +12,13 @@ import pandas as pd
 
 from components import budget, dataset, paths
 from components.config import ConfigError
-from components.planning.tasks import PlannerConfig, known_tasks, load_task
+from components.planning.tasks import PlannerConfig, Task, known_tasks, load_task
 from orchestration.cli import options
 
 if TYPE_CHECKING:
+    from components.evaluation import Physics, PlanJob
     from components.models import PushModel
+    from components.records import ProblemRecord
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -87,22 +89,23 @@ def _control_list(args: argparse.Namespace) -> np.ndarray | None:
     return u
 
 
-def run(args: argparse.Namespace) -> int:
-    from components.evaluation import check_model_object, plan_and_evaluate
-    from orchestration.cli.errors import UsageError
-
-    # the task is this command's one typed root: every flag that sets a task value is an override of it
+def _task(args: argparse.Namespace) -> Task:
+    """The task is this command's one typed root: every flag that sets a task value is an override of it."""
     flags = [f"object={args.object}"] if args.object else []
     flags += [f"planner.time_limit={args.time_limit}"] if args.time_limit is not None else []
     flags += [f"planner.mode={args.mode}"] if args.mode is not None else []
-    task = load_task(args.task, args.overrides + flags)
-    out = args.out or paths.plan_dir(task.name, args.sampler, args.seed)
-    paths.check_output(out, "--out")  # before any planning
-    budget.check(budget.plan_estimate(f"--problems {args.problems}", args.problems, task.cfg.planner.time_limit,
-                                      task.cfg.planner.mode), allow_long=args.allow_long)
+    return load_task(args.task, args.overrides + flags)
+
+
+def _job(args: argparse.Namespace, task: Task, out: Path) -> PlanJob:
+    """The flags as the one planning job, every input checked before any planning."""
+    from components.evaluation import PlanJob, check_model_object
+    from orchestration.cli.errors import UsageError
+
     if args.model == "physics" and args.sampler == "active":
         raise UsageError("--sampler active needs a learned model: the analytical model has no posterior variance "
                          "(use --sampler uniform with --model physics)")
+    meta: dict = {}
     if args.model == "physics":
         model: PushModel | str = "physics"
     else:
@@ -111,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         model, meta = load_checkpoint(args.model)
         check_model_object(task, meta, model)
     train_u = _train_pushes(args)
-    if train_u is None and args.model != "physics" and meta.get("train_pushes"):
+    if train_u is None and meta.get("train_pushes"):
         train_u = np.asarray(meta["train_pushes"], dtype=np.float64).reshape(-1, 3)
     pool = None
     if task.cfg.planner.controls == "pool":  # the authors' protocol: the --controls dataset is the pool
@@ -121,25 +124,47 @@ def run(args: argparse.Namespace) -> int:
             pool = dataset.arrays(dataset.read(args.controls))
         except dataset.DatasetError as e:
             raise ConfigError(str(e)) from None
-        controls = None  # plan_and_evaluate leaves out the training pushes
+        controls = None  # the job leaves out the training pushes
     else:
         controls = _control_list(args)
     if args.sampler == "active" and train_u is None:
         raise UsageError("--sampler active needs the pushes the model was trained on: the checkpoint holds "
                          "none, so give --train-data")
-    physics = None
-    if args.train_data is not None and args.world == "sim":  # execute under the physics the data was collected with
-        from components.evaluation import dataset_physics
-        from components.objects import check_stored_object
+    return PlanJob(task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed,
+                   closed_loop=args.closed_loop, world=args.world, controls=controls, pool=pool,
+                   physics=_physics(args, task), figures_dir=None if args.no_figures else out / "figures",
+                   progress=True)
 
-        meta_data = dataset.read_metadata(args.train_data)
-        check_stored_object(meta_data, task.object, str(args.train_data))  # one object for planning and execution
-        physics = dataset_physics(meta_data, task, source=str(args.train_data))
-    records = plan_and_evaluate(
-        task, model, train_u=train_u, sampler=args.sampler, problems=args.problems, seed=args.seed, controls=controls,
-        closed_loop=args.closed_loop, world=args.world, figures_dir=None if args.no_figures else out / "figures",
-        progress=True, physics=physics, pool=pool,
-    )
+
+def _physics(args: argparse.Namespace, task: Task) -> Physics | None:
+    """Execute under the physics the training data was collected with, when it is given and runs in MuJoCo."""
+    if args.train_data is None or args.world != "sim":
+        return None
+    from components.evaluation import dataset_physics
+    from components.objects import check_stored_object
+
+    meta_data = dataset.read_metadata(args.train_data)
+    check_stored_object(meta_data, task.object, str(args.train_data))  # one object for planning and execution
+    return dataset_physics(meta_data, task, source=str(args.train_data))
+
+
+def run(args: argparse.Namespace) -> int:
+    from components.evaluation import run_job
+
+    task = _task(args)
+    out = args.out or paths.plan_dir(task.name, args.sampler, args.seed)
+    paths.check_output(out, "--out")  # before any planning
+    budget.check(budget.plan_estimate(f"--problems {args.problems}", args.problems, task.cfg.planner.time_limit,
+                                      task.cfg.planner.mode), allow_long=args.allow_long)
+    records = run_job(_job(args, task, out))
+    _report(args, task, records, out)
+    return 0
+
+
+def _report(args: argparse.Namespace, task: Task, records: list[ProblemRecord], out: Path) -> None:
+    """Write results.csv, print the per-problem table and the sweep's scores."""
+    from components.metrics import plan_metrics
+
     df = pd.DataFrame([r.to_dict() for r in records])
     out.mkdir(parents=True, exist_ok=True)
     df.to_csv(out / "results.csv", index=False)
@@ -148,8 +173,6 @@ def run(args: argparse.Namespace) -> int:
             "planning_time", "planner_status"]
     with pd.option_context("display.width", 160, "display.max_columns", 20, "display.float_format", "{:.3f}".format):
         print(df[cols].to_string(index=False))
-    from components.metrics import plan_metrics
-
     s = plan_metrics(records)  # the sweep's metrics: path length over exact plans only
     loop = "closed loop" if args.closed_loop else "open loop"
     world = "lookup" if task.cfg.planner.execution == "lookup" else args.world
@@ -160,4 +183,3 @@ def run(args: argparse.Namespace) -> int:
           f"path length {s['path_length']:.3f} (SE(2)) {s['planned_pushes']:.1f} (planned pushes)  "
           f"pushes {s['pushes']:.1f}  planning time {s['planning_time']:.3f} s")
     print(f"results: {out / 'results.csv'}" + ("" if args.no_figures else f"  figures: {out / 'figures'}"))
-    return 0
