@@ -12,6 +12,7 @@ obstacles at (0.45, ±0.1), between the starts and the +x edge they push to.
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
@@ -272,6 +273,15 @@ class Task:
     @property
     def name(self) -> str:
         return self.cfg.name
+
+    def with_obstacles(self, obstacles: list[ObstacleConfig]) -> Task:
+        """This task with its obstacles replaced and everything else (goal, target, table, starts)
+        kept. Copied rather than rebuilt: construction re-reads the object and re-checks the goal's
+        feasibility (~80 ms), which obstacles do not enter, and RL training draws a layout per episode."""
+        moved = copy.copy(self)
+        moved.cfg = self.cfg.model_copy(update={"obstacles": list(obstacles)})
+        moved.obstacles = geo.obstacle_array(moved.cfg.obstacles)
+        return moved
 
     # --- judging poses -------------------------------------------------------------------
     def valid(self, poses: np.ndarray) -> np.ndarray:

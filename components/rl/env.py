@@ -36,7 +36,6 @@ Pushes can also run elsewhere (simulator actors on Ray): `request` gives what to
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -62,15 +61,8 @@ def layout_of(obstacles: list[ObstacleConfig] | tuple[ObstacleConfig, ...]) -> L
 
 
 def with_obstacles(task: Task, layout: Layout) -> Task:
-    """The task with its obstacles moved to `layout`: everything else (goal, target, table,
-    starts) is the task's. Copied rather than rebuilt, because building a Task re-reads the
-    object and re-checks the goal's feasibility (~80 ms), which obstacles away from the goal
-    leave as it was; training draws a layout per episode."""
-    moved = copy.copy(task)
-    obstacles = [ObstacleConfig(x=x, y=y, radius=r, height=h) for x, y, r, h in layout]
-    moved.cfg = task.cfg.model_copy(update={"obstacles": obstacles})
-    moved.obstacles = geo.obstacle_array(obstacles)
-    return moved
+    """The task with its obstacles at `layout` (`Task.with_obstacles`)."""
+    return task.with_obstacles([ObstacleConfig(x=x, y=y, radius=r, height=h) for x, y, r, h in layout])
 
 
 def goal_pose(task: Task, pose: np.ndarray) -> np.ndarray:
