@@ -9,6 +9,7 @@ closed when the sweep ends), the summary and the tests' hook (the driver itself)
 
 from __future__ import annotations
 
+import os
 import time
 import traceback
 from collections.abc import Callable
@@ -31,7 +32,7 @@ from orchestration.sweep.datasets import Datasets, collect_dataset
 from orchestration.sweep.dispatch import Dispatcher
 from orchestration.sweep.progress import ProgressLine
 from orchestration.sweep.scheduler import CellState, Scheduler
-from orchestration.sweep.summary import SweepSummary
+from orchestration.sweep.summary import SweepSummary, planning_cost
 from orchestration.sweep.timing import SweepTiming
 
 # tests act at a precise moment: (event "start" (the actor holds the cell)|"done"|"failed", cell, runtime, actor)
@@ -60,6 +61,8 @@ def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None
                   f"{paths.in_repo(cfg.learning.remote.journal_dir)}")
         for c in cells:
             print(f"  {c.key}  [{c.config_hash}]")
+        if cfg.planning.enabled:  # SST's budget is wall time: what the planning cells will take, here and on a cluster
+            print(planning_cost(cells).describe((num_cpus or os.cpu_count() or 1, 64, 256)))
         return SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
     with output_lock(paths.sweep_dir(cfg.name, results_dir), f"sweep {cfg.name}"):  # one writer, input checked
         tracker.check()

@@ -17,7 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="run or resume a sweep (configs/sweeps/*.yaml) on Ray or in-process",
                        description="Run a sweep: data collection, active learning, planning and execution, recorded "
                                    "in MLflow. Re-running the same command resumes: finished cells are skipped.")
-    p.add_argument("config", help="a sweep name (smoke, quick, paper, reproduce) or a path to a sweep YAML")
+    p.add_argument("config", help="a sweep name (smoke, quick, paper, reproduce, reproduce-planning, paper-planning) "
+                                   "or a path to a sweep YAML")
     p.add_argument("--object", dest="objects", action="append", default=[], metavar="NAME",
                    help="run the sweep on these objects (repeatable; same as --set objects=[...]), e.g. one "
                         "added with `activepusher object add`; tasks name their own objects, so add "

@@ -2,6 +2,8 @@
 the closed-loop cells' own protocol and pairs, model seeds per repetition), that the existing
 sweeps keep their keys and hashes, and what `planning_cost` says a grid costs."""
 
+import os
+
 import pytest
 
 from components.config import ConfigError, config_hash
@@ -101,6 +103,20 @@ def test_the_planning_cost_counts_every_problem_at_its_measured_seconds_and_scal
     assert half.seconds == pytest.approx(cost.seconds / 2)
     text = cost.describe((64,))
     assert f"{cost.core_hours:,.1f} core-hours" in text and "on 64 cores" in text
+
+
+def test_a_dry_run_prints_the_planning_cost_on_the_given_cores_and_a_cluster(capsys, tmp_path):
+    """`sweep --dry-run` says what the planning cells will cost before anything runs; a sweep
+    without planning prints no such line."""
+    from orchestration.cli.main import main
+
+    base = ["--backend", "local", "--dry-run", "--results-dir", str(tmp_path / "r"), "--set", f"data.dir={tmp_path}/d"]
+    assert main(["sweep", "reproduce-planning", *base]) == 0
+    cores = (os.cpu_count() or 1, 64, 256)
+    expected = planning_cost(expand(load_sweep("reproduce-planning", [f"data.dir={tmp_path}/d"]))).describe(cores)
+    assert expected in capsys.readouterr().out.splitlines()
+    assert main(["sweep", "smoke", *base, "--set", "planning.enabled=false"]) == 0
+    assert "core-hours" not in capsys.readouterr().out
 
 
 def test_a_planning_cells_request_carries_who_its_records_are_of():
