@@ -201,7 +201,9 @@ def make_world(kind: str | World, task: Task, predictor: Predictor | None = None
 # execution
 
 
-def _invalid_reason(task: Task, out: PushResult) -> Failure:
+def invalid_reason(task: Task, out: PushResult) -> Failure:
+    """Why a push's outcome ends a problem (NONE: it does not); the planners' executor and the RL
+    environment both judge by it, so an episode ends exactly where a plan would."""
     if out.hit_obstacle and task.cfg.planner.validity == "swept":  # a contact on the way
         return Failure.HIT_OBSTACLE
     if out.status in INVALID_STATUSES:
@@ -234,7 +236,7 @@ def _step(task: Task, plan: Plan, k: int, world: World, log: SequenceResult) -> 
                                            end_pose=np.asarray(out.end_pose, dtype=np.float64)))
     log.planned.append(plan.states[k + 1])
     log.predicted.append(np.asarray(plan.effects[k], dtype=np.float64))
-    reason = _invalid_reason(task, out)
+    reason = invalid_reason(task, out)
     if reason:
         log.invalid_at, log.failure = log.n_pushes, reason
         return False

@@ -93,6 +93,13 @@ def check_output(path: str | Path, what: str, folder: bool = True, writable: boo
     name = f"{what} {p}" if what else str(p)
     if not folder and str(path).endswith(("/", os.sep)):
         raise PathError(f"{name}/ ends in /, so it names a folder, but this output is one file: give the file's path")
+    try:
+        return _check_output(p, name, folder, writable)
+    except OSError as e:  # a name the file system refuses even to look up (too long, a loop of links)
+        raise PathError(f"{name}: {e.strerror or e}") from None
+
+
+def _check_output(p: Path, name: str, folder: bool, writable: bool) -> Path:
     if p.exists():
         if folder and not p.is_dir():
             raise PathError(f"{name} is a file, not a folder")

@@ -56,7 +56,7 @@ class _Record(Mapping[str, Any]):
 
 @dataclass(frozen=True)
 class ProblemRecord(_Record):
-    """One planning problem: who planned it (filled by `plan_and_evaluate`), where it started,
+    """One planning problem: who planned it (filled by `components.evaluation.run_job`), where it started,
     how it ended, and the planner's figures (see `components.evaluation` for their meaning)."""
 
     # identity of the problem (empty for a bare `evaluate_problem`)

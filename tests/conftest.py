@@ -1,6 +1,8 @@
 """Shared test setup (a headless matplotlib, quiet MLflow) and every helper that more than one
 test module uses, as fixtures: test modules never import each other or a helper module, they
-name what they need as an argument. The fixtures return functions (or a small object), so a
+name what they need as an argument (one exception: the bad-input tables for the robot and the store
+import the main table's fixtures and listing from tests/orchestration/cli/test_bad_inputs.py).
+The fixtures return functions (or a small object), so a
 test calls them as before; the heavier helpers live in two modules imported only from here, and
 only when a test asks for them (most tests never import MLflow):
 

@@ -45,7 +45,7 @@ import numpy as np
 
 from components import push as push_mod
 from components import se2
-from components.evaluation import SimulatorWorld, _invalid_reason
+from components.evaluation import SimulatorWorld, invalid_reason
 from components.outcomes import Failure, PushResult
 from components.planning import geometry as geo
 from components.planning.tasks import Task
@@ -192,7 +192,7 @@ class PushTaskEnv(gym.Env):
         """The step's result from the push's outcome (from any world that ran `request`'s push)."""
         before = mean_flow(self.points_obj, self.pose, goal_pose(self.task, self.pose))
         self.pushes += 1
-        failure = _invalid_reason(self.layout_task, out)
+        failure = invalid_reason(self.layout_task, out)
         end = np.asarray(out.end_pose, dtype=np.float64)
         success = False
         if not failure:  # a pose execution accepts is a replanning start (`Task.refusal`)

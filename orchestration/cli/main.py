@@ -31,8 +31,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parse_args(parser, argv)
+    try:  # building the parser imports every command (seconds under load): Ctrl-C there is no traceback either
+        args = parse_args(build_parser(), argv)
+    except KeyboardInterrupt:
+        print("activepusher: interrupted before it started; nothing was done", file=sys.stderr)
+        return 130
     if isinstance(args, int):  # --help, or a bad flag already reported on one line
         return args
     try:

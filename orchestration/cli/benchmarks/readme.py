@@ -1,9 +1,9 @@
-"""`activepusher bench readme`: the README's measured-figures rows for uncertainty, bait, train and
+"""`activepusher bench readme`: the measured-figures rows (docs/measurements.md) for uncertainty, bait, train and
 plan, regenerated from the benches' `--json` output (so the table says what the benches said).
 
   activepusher bench readme --run            run the four benches now (in this process), print the rows
   activepusher bench readme --from FILE      rows from saved `--json` lines (one bench per line)
-  … --write                                  also replace those four rows in README.md
+  … --write                                  also replace those four rows in docs/measurements.md
 Other rows of the table (e.g. `bench sim`) are left as they are.
 """
 
@@ -23,7 +23,8 @@ from components.config import REPO_ROOT
 from orchestration.cli import options
 
 BENCHES = ("uncertainty", "bait", "train", "plan")
-README = REPO_ROOT / "README.md"
+# the dated figures live beside README, never in it: nothing a user runs rewrites README
+README = REPO_ROOT / "docs" / "measurements.md"
 
 
 def _seeds_together(r: dict) -> str:
@@ -37,12 +38,12 @@ def _seeds_together(r: dict) -> str:
 
 
 def register(targets: argparse._SubParsersAction) -> None:
-    p = targets.add_parser("readme", help="regenerate README's measured-figures rows from the benches' --json output")
+    p = targets.add_parser("readme", help="regenerate the measured-figures rows (docs/measurements.md) from the benches' --json")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", action="store_true", help="run the uncertainty, bait, train and plan benches now")
     src.add_argument("--from", dest="from_file", type=options.input_file("--from"),
                      help="a file of the benches' --json lines")
-    p.add_argument("--write", action="store_true", help="replace the four rows in README.md")
+    p.add_argument("--write", action="store_true", help="replace the four rows in docs/measurements.md")
     p.add_argument("--readme", type=options.input_file("--readme"), default=README, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
@@ -157,7 +158,7 @@ def replace_rows(text: str, rows: list[str]) -> str:
         name = re.match(r"\| `activepusher bench (\w+)`", new).group(1)  # type: ignore[union-attr]
         pattern = _row_pattern(name)
         if not pattern.search(text):
-            raise ValueError(f"README has no row for `activepusher bench {name}`")
+            raise ValueError(f"the measured-figures table has no row for `activepusher bench {name}`")
         def verbatim(_: re.Match[str], row: str = new) -> str:  # the row verbatim, no escapes
             return row
 

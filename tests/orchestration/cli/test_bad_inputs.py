@@ -117,6 +117,8 @@ ROWS = [
     ("predict-c-ratio-negative", ["predict", "--object", "cracker_box", "--push", "0,0,0.1", "--c-ratio", "-1"],
      ["--c-ratio", "greater than 0"]),
     ("compare-c-ratio-nan", ["compare-physics", "--data", "{d}/good.parquet", "--c-ratio", "nan"], ["--c-ratio"]),
+    ("collect-out-name-too-long", ["collect", "--object", "cracker_box", "--n", "5", "--out", "{w}/" + "a" * 300 + "/c.parquet"],
+     ["--out", "File name too long"]),
     ("collect-margin", ["collect", "--object", "cracker_box", "--n", "5", "--margin", "-1", "--out", "{w}/c.parquet"],
      ["--margin"]),
     ("sweep-data-dir-is-a-file", ["sweep", "smoke", "--backend", "local", "--dry-run", "--set", "data.dir={d}/plain.txt",

@@ -80,7 +80,7 @@ def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
         assert main(["bench", *args, "--json"]) == 0
         lines.append(capsys.readouterr().out.strip())
     (tmp_path / "b.jsonl").write_text("\n".join(lines) + "\n")
-    readme = REPO_ROOT / "README.md"
+    readme = REPO_ROOT / "docs" / "measurements.md"  # the dated figures, beside README
     (tmp_path / "README.md").write_text(readme.read_text())
     assert main(["bench", "readme", "--from", str(tmp_path / "b.jsonl"), "--write", "--readme", str(tmp_path / "README.md")]) == 0
     new = (tmp_path / "README.md").read_text()
