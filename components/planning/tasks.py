@@ -114,8 +114,10 @@ class PlannerConfig(StrictModel):
     selection_radius: Positive = 0.2
     pruning_radius: Positive = 0.1
     goal_bias: Annotated[float, Field(ge=0, le=1)] = 0.05
-    batch_size: Annotated[int, Field(ge=1)] = 10_000  # controls drawn (and predicted) at once
-    candidates: Annotated[int, Field(ge=1)] = 5  # b: candidates per active sample
+    # bounded at 100x the defaults: both are held in memory at once with the model's predictions and
+    # variances, so a typo (1e12) is refused when the config is read rather than when memory runs out
+    batch_size: Annotated[int, Field(ge=1, le=1_000_000)] = 10_000  # controls drawn (and predicted) at once
+    candidates: Annotated[int, Field(ge=1, le=500)] = 5  # b: candidates per active sample
     sigma: Positive = SIGMA  # σ_d: noise of the GP posterior used by the active sampler (the learning's default)
     motion_checks: Annotated[int, Field(ge=1)] = 6  # poses checked along each push
     replan_time: Positive = 1.0  # s per closed-loop replan (the paper: within 1 s)

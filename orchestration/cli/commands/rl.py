@@ -75,17 +75,18 @@ def train(args: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
 
     args.out.mkdir(parents=True, exist_ok=True)
-    previous = _stop_on_sigterm()
-    try:
-        with output_lock(args.out, f"the RL run {args.out}"):
+    with output_lock(args.out, f"the RL run {args.out}"):
+        try:
+            runtime = make_runtime(args.backend, args.address)
+        except RuntimeConfigError as e:
+            raise UsageError(str(e)) from None
+        with runtime:
+            # after Ray has started: ray.init installs a handler of its own that dumps a stack and exits
+            previous = _stop_on_sigterm()
             try:
-                runtime = make_runtime(args.backend, args.address)
-            except RuntimeConfigError as e:
-                raise UsageError(str(e)) from None
-            with runtime:
                 curve = run_hacman(spec, tracker, args.out, runtime, workers=args.workers, progress=progress)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+            finally:
+                signal.signal(signal.SIGTERM, previous)
     last = curve[-1]
     print(f"{args.out}: {spec.key} trained to {last.interactions} interactions; closed-loop success "
           f"{last.successes}/{last.n_problems} on the task's planning problems (curve: {args.out / 'curve.csv'})")

@@ -344,7 +344,8 @@ def test_ready_cells_fail_naming_the_missing_cpu_once_the_wait_is_over(tmp_path:
 def test_a_sweep_logged_to_a_pipe_reads_as_plain_lines(tmp_path: Path, data_dir: Path) -> None:
     """Output that is not a terminal (a job's log, `make run > log 2>&1`): one line per cell started
     and finished and a progress line now and then, never tqdm's carriage-return frames; MLflow's
-    INFO lines about its new store are not there."""
+    INFO lines about its new store are not there. The progress interval is 0 here (a progress line at
+    every event): a sweep this small may end within any longer interval, on a quiet machine."""
     import os
     import subprocess
     import sys
@@ -357,7 +358,7 @@ def test_a_sweep_logged_to_a_pipe_reads_as_plain_lines(tmp_path: Path, data_dir:
     log = subprocess.run([sys.executable, "-m", "orchestration.cli.main", "sweep", "smoke", "--backend", "local",
                           "--set", f"data.dir={data_dir}", *(a for o in small for a in ("--set", o)),
                           "--results-dir", str(tmp_path), "--no-report"],
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env={**os.environ, LOG_EVERY_ENV: "1"},
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env={**os.environ, LOG_EVERY_ENV: "0"},
                          timeout=500)
     text = log.stdout.decode()
     assert log.returncode == 0, text[-3000:]
