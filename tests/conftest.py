@@ -7,6 +7,7 @@ test calls them as before; the heavier helpers live in two modules imported only
 only when a test asks for them (most tests never import MLflow):
 
 - `synthetic`, `per_sample_gradients`: push data and the explicit-gradient reference (below);
+- `tracker`: a new MLflow store in the test's folder;
 - tests/sweep_checks.py: a sweep read back from its MLflow store and checked;
 - tests/servers.py: free ports, an `mlflow server` process, what /proc says of its processes.
 """
@@ -16,6 +17,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -177,6 +179,16 @@ def is_loopback() -> Callable[[str], bool]:
     from servers import is_loopback
 
     return is_loopback
+
+
+@pytest.fixture()
+def tracker(tmp_path: Path) -> Any:
+    """A new MLflow store (sqlite) in the test's folder, checked to answer."""
+    from orchestration.store import tracking as tr
+
+    t = tr.Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    t.check()
+    return t
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -4,8 +4,10 @@ processes a server left. Imported only by conftest.py: tests get these as fixtur
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
+import sys
 import time
 import urllib.request
 from collections.abc import Iterator
@@ -13,6 +15,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from orchestration.cli.commands.ui import command, server_env, stop_group
+
+GUARD = command.__module__  # `ui`'s guard, run as `python -m GUARD PARENT_PID CMD...`
 
 
 def free_port() -> int:
@@ -47,7 +51,10 @@ class MlflowServer:
 
     def start(self) -> MlflowServer:
         self.folder.mkdir(parents=True, exist_ok=True)
-        cmd = command(f"sqlite:///{self.folder / 'mlflow.db'}", self.port)
+        # under `ui`'s guard, which stops the server when this process is gone: a pytest killed
+        # from outside (a timeout, SIGKILL) would otherwise leave it holding its port
+        cmd = [sys.executable, "-m", GUARD, str(os.getpid()),
+               *command(f"sqlite:///{self.folder / 'mlflow.db'}", self.port)]
         env = server_env()
         with self.log.open("ab") as log:
             self.proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)

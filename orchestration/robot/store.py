@@ -27,6 +27,7 @@ from pathlib import Path
 from components import paths
 from components.errors import ActivePusherError
 from components.labeller_protocol import PushLabel, PushOrder
+from orchestration.store.sqlite_files import table_names
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS labels (
@@ -65,11 +66,7 @@ def check_store(path: str | Path, what: str = "--store") -> None:
     if header != SQLITE_HEADER:
         raise paths.PathError(f"{what} {p} is not an SQLite file, so not a robot label store")
     try:
-        db = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True)
-        try:
-            tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-        finally:
-            db.close()
+        tables = table_names(p)
     except sqlite3.Error as e:
         raise paths.PathError(f"{what} {p}: cannot read it as SQLite ({e})") from None
     other = sorted(tables - TABLES)

@@ -99,6 +99,8 @@ def existing_store(uri: str | None = None) -> Tracker:
     server URI is left to `Tracker.check`."""
     import sqlite3
 
+    from orchestration.store.sqlite_files import table_names
+
     t = Tracker(uri)
     if not t.is_sqlite:
         return t
@@ -111,11 +113,7 @@ def existing_store(uri: str | None = None) -> Tracker:
         hint = "a sweep creates it; check the path" if uri else "a sweep creates it; run one, or pass --tracking-uri"
         raise TrackingError(f"{given}: no MLflow store at {db} ({hint})")
     try:
-        con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
-        try:
-            tables = {row[0] for row in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        finally:
-            con.close()
+        tables = table_names(db)
     except sqlite3.Error as e:
         raise TrackingError(f"{given}: {db} is not an MLflow store ({e})") from None
     if not {"experiments", "runs"} <= tables:

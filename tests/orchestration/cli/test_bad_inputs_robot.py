@@ -13,9 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from test_bad_inputs import _listing, files, workdir  # noqa: F401 - the table's fixtures
-
-from orchestration.cli.main import main
+from test_bad_inputs import _refused, files, workdir  # noqa: F401 - the table's fixtures
 
 SERVE = ["robot", "serve", "--port", "0"]
 SIM = ["--executor", "sim", "--object", "cracker_box"]
@@ -141,13 +139,4 @@ def test_bad_robot_input_is_one_line_exit_2_and_writes_nothing(files, robot_file
     fill = {"d": files, "r": robot_files, "w": workdir, "port": busy_port}
     argv = [a.format(**fill) for a in argv]
     words = [w.format(**fill) for w in words]
-    before = _listing(files, robot_files, workdir)
-    rc = main(argv)
-    out, err = capsys.readouterr()
-    err = err.strip()
-    assert rc == 2, (out, err)
-    assert "Traceback" not in err and len(err.splitlines()) == 1, err
-    assert err.startswith(f"activepusher {argv[0]}: error: "), err
-    for w in words:
-        assert w in err, (w, err)
-    assert _listing(files, robot_files, workdir) == before
+    _refused(argv, words, (files, robot_files, workdir), capsys)  # the main table's check: one line, exit 2, nothing written

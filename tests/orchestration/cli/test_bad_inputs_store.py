@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from test_bad_inputs import _listing, files, workdir  # noqa: F401 - the table's fixtures, used by name
+from test_bad_inputs import _refused, files, workdir  # noqa: F401 - the table's fixtures, used by name
 
 from components import paths
 from orchestration.cli.main import main
@@ -92,16 +92,7 @@ def test_bad_store_or_results_input_is_one_line_exit_2_and_writes_nothing(
     fill = {"d": stores, "w": workdir, "port": taken_port, "free": free_port()}
     argv = [a.format(**fill) for a in argv]
     words = [w.format(**fill) for w in words]
-    before = _listing(stores, workdir)
-    rc = main(argv)
-    out, err = capsys.readouterr()
-    err = err.strip()
-    assert rc == 2, (out, err)
-    assert "Traceback" not in err and len(err.splitlines()) == 1, err
-    assert err.startswith(f"activepusher {argv[0]}: error: "), err
-    for w in words:
-        assert w in err, (w, err)
-    assert _listing(stores, workdir) == before
+    _refused(argv, words, (stores, workdir), capsys)  # the main table's check: one line, exit 2, nothing written
 
 
 def test_results_dir_holds_the_store_and_the_robot_label_journals(workdir, capsys) -> None:  # noqa: F811

@@ -60,11 +60,6 @@ def _record_sweep(t: tr.Tracker) -> str:
     return parent
 
 
-@pytest.fixture()
-def tracker(tmp_path: Path) -> tr.Tracker:
-    return tr.Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}")
-
-
 def test_budget_to_reach_interpolates() -> None:
     assert analysis.budget_to_reach(np.array([10, 20, 30]), np.array([0.1, 0.06, 0.04]), 0.08) == pytest.approx(15.0)
     assert analysis.budget_to_reach(np.array([10, 20]), np.array([0.05, 0.04]), 0.06) == 10.0

@@ -6,21 +6,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
 from components.records import CellResult
 from orchestration.store import tracking as tr
 from orchestration.store.listener import SweepEnd
 from orchestration.store.recorder import ParentRun
 from orchestration.store.runs import RunStatus
 from orchestration.sweep.scheduler import Scheduler
-
-
-@pytest.fixture()
-def tracker(tmp_path: Path) -> tr.Tracker:
-    t = tr.Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}")
-    t.check()
-    return t
 
 
 def _open(tracker: tr.Tracker, tmp_path: Path) -> ParentRun:

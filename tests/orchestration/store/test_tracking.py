@@ -12,13 +12,6 @@ from components import paths
 from orchestration.store import tracking as tr
 
 
-@pytest.fixture()
-def tracker(tmp_path: Path) -> tr.Tracker:
-    t = tr.Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}")
-    t.check()
-    return t
-
-
 def test_parent_and_child_runs_roundtrip(tracker: tr.Tracker, tmp_path: Path) -> None:
     exp = tracker.experiment("s1")
     assert tracker.experiment("s1") == exp  # idempotent
