@@ -1,5 +1,5 @@
-"""A learning method: a model kind (`components.models.MODEL_KINDS`) trained on pushes an
-acquisition strategy (`components.acquisition.STRATEGIES`) chose, written MODEL-STRATEGY
+"""A learning method: a model kind (`components.learning.models.MODEL_KINDS`) trained on pushes an
+acquisition strategy (`components.learning.acquisition.STRATEGIES`) chose, written MODEL-STRATEGY
 (`residual-bait`, `mlp-random`).
 
 That written form is a name the user types (a sweep's `planning.models`), a part of cell keys

@@ -30,7 +30,7 @@ ROUND_EXTRAS = ("fit_seconds", "select_seconds", "train_loss", "n_failed")  # lo
 
 def test_errors(pred: Any, obs: Any, w_o: float = se2.W_ORIENTATION) -> dict[str, float]:
     """A model's errors on a test set: mean SE(2) (weight `w_o`), position (m) and rotation (rad)."""
-    from components.models import errors  # torch; imported only when scoring a model
+    from components.learning.models import errors  # torch; imported only when scoring a model
 
     err = errors(pred, obs, w_o)
     return {"test_se2": err["se2"], "test_position": err["position"], "test_rotation": err["rotation"]}

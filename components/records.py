@@ -1,6 +1,6 @@
 """Typed records that cross layers, each serializing itself.
 
-`ProblemRecord` is one planning problem's outcome: built by `components.evaluation`, shipped
+`ProblemRecord` is one planning problem's outcome: built by `components.planning.evaluation`, shipped
 from a planner worker to the driver, written as a row of `problems.csv` and scored by
 `components.metrics.plan_metrics`. It is a frozen dataclass that also reads as a mapping
 (`rec["success"]`, `dict(rec)`), so tables and older callers that index by column name keep
@@ -56,8 +56,8 @@ class _Record(Mapping[str, Any]):
 
 @dataclass(frozen=True)
 class ProblemRecord(_Record):
-    """One planning problem: who planned it (filled by `components.evaluation.run_job`), where it started,
-    how it ended, and the planner's figures (see `components.evaluation` for their meaning)."""
+    """One planning problem: who planned it (filled by `components.planning.evaluation.run_job`), where it started,
+    how it ended, and the planner's figures (see `components.planning.evaluation` for their meaning)."""
 
     # identity of the problem (empty for a bare `evaluate_problem`)
     task: str = ""
@@ -123,7 +123,7 @@ class ProblemRecord(_Record):
 
 @dataclass(frozen=True)
 class RoundRecord(_Record):
-    """One round of an active-learning run (`components.learning.run`'s per-round record) as it
+    """One round of an active-learning run (`components.learning.rounds.run`'s per-round record) as it
     travels from a learner to the driver: the round's test errors, the pool indices labelled
     just before its fit (`chosen`, with their effects), all labelled so far, and the fit's
     figures. The model checkpoint rides along as bytes (`checkpoint`), kept out of the mapping

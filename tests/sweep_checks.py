@@ -116,7 +116,7 @@ def reference_learning(cfg: SweepConfig) -> dict[str, list[dict[str, Any]]]:
     """Every learning cell of the sweep run again in this process, labels from the pool, nothing
     disturbed: {cell key: its rounds}, what a sweep on any backend must reproduce."""
     from components import dataset as ds
-    from components import learning
+    from components.learning import rounds as learning
     from components.objects import load_object
     from orchestration.sweep.config import learning_config_from
 

@@ -15,12 +15,12 @@ import numpy as np
 import torch
 
 from components.errors import UserError
+from components.learning.uncertainty import SIGMA
 from components.physics import C_RATIO, push_physics
 from components.threads import torch_threads
-from components.uncertainty import SIGMA
 
 VARIANCE_CHUNK = 4096  # query pushes per posterior-variance call: bounds the NTK features' memory
-MODEL_THREADS = 1  # torch threads during planner model calls (see `components.models.torch_threads`)
+MODEL_THREADS = 1  # torch threads during planner model calls (see `components.learning.models.torch_threads`)
 
 
 class PlanningModelError(UserError):
@@ -124,7 +124,7 @@ def uncertainty_model(model: Any, train_u: np.ndarray, sigma: float,
     """The GP posterior of `model` given `train_u`, built once per (weights, training set, σ,
     precision) in this process and reused: a planning worker serves many problems and cells with
     the same checkpoint, and conditioning (factors, Cholesky) need not be redone for each."""
-    from components.uncertainty import UncertaintyModel
+    from components.learning.uncertainty import UncertaintyModel
 
     weights = [p.detach().cpu().numpy() for p in model.parameters()]
     key = (type(model).__name__, getattr(model, "size_xy", None), _fingerprint(*weights, train_u), float(sigma), precision)
@@ -140,12 +140,12 @@ def uncertainty_model(model: Any, train_u: np.ndarray, sigma: float,
 
 
 def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: float = SIGMA) -> Predictor:
-    """A model from `components.models` as a planner model. With its training pushes, it also
+    """A model from `components.learning.models` as a planner model. With its training pushes, it also
     gives the NTK posterior variance: float64 for what is reported (`variance`), float32 for
     ranking the active sampler's candidates (`rank_variance`; measured against float64 in
     tests/components/test_uncertainty.py). Both conditioned once per model and training set
     (`uncertainty_model`)."""
-    from components import models as models_mod  # the learning package; imported only when used
+    from components.learning import models as models_mod  # the learning package; imported only when used
 
     params = list(model.parameters())
     dtype = params[0].dtype if params else torch.float64
@@ -171,7 +171,7 @@ def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: floa
 
         if isinstance(model, models_mod.PushModel):
             def pick(u: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
-                from components.uncertainty import check_inputs, network_inputs
+                from components.learning.uncertainty import check_inputs, network_inputs
 
                 xq = check_inputs(model, u, "candidates")
                 zq = network_inputs(model, xq)  # encoding and physics, once (cached on the model)

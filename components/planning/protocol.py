@@ -25,7 +25,7 @@ too: a plan runs to its end even past the goal (`stop_at_goal: false`: success i
 reached at some push, and the tracking errors average over all planned pushes), and edge
 success needs a corner 0.025 m beyond the edge (`goal_overhang`; the paper says 0.03).
 
-Closed loop (`closed_loop_policy`, `components.evaluation`): ours is the paper's text
+Closed loop (`closed_loop_policy`, `components.planning.evaluation`): ours is the paper's text
 (`every_push`): after every push that leaves the object valid and outside the goal, replan from
 the measured pose within `replan_time` (1 s); more than `max_pushes` pushes, a collision or
 falling off the table is irrecoverable. The authors' script (`authors_once`): the whole first

@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from components.config import CONFIG_ROOT, ConfigError, StrictModel, known_names, load_named
+from components.learning.uncertainty import SIGMA
 from components.objects import known_objects, load_object
 from components.outcomes import Failure
 from components.planning import geometry as geo
@@ -28,7 +29,6 @@ from components.planning.protocol import PAPER_HORIZON, ProtocolName, protocol_s
 from components.push import DEFAULT_BOUNDS, PushBounds
 from components.scene import ObstacleConfig, TableConfig
 from components.simulation.config import SimConfig
-from components.uncertainty import SIGMA
 
 
 class StartNotPlannableError(ConfigError):
@@ -164,7 +164,7 @@ class PlannerConfig(StrictModel):
     # set r; 'authors' the first seed's model on the first problem set every time, only SST's
     # seed varying (the authors' n_reps)
     repetition_seeds: Literal["independent", "authors"] = "independent"
-    # how a closed loop replans (`components.evaluation`): 'every_push' after every push that
+    # how a closed loop replans (`components.planning.evaluation`): 'every_push' after every push that
     # leaves the object valid outside the goal, within `replan_time`, at most `max_pushes` in all
     # (the paper's text, ours); 'authors_once' runs the whole first plan, then replans once from
     # the final pose of a plan that ended valid and short of the goal, under the plan-failure

@@ -3,7 +3,7 @@ task's obstacles, one push per step.
 
 The pieces are the project's own, never re-implemented: the task (`components.planning.tasks`:
 its goal, its planning target, its starts, what makes a pose plannable), MuJoCo through
-`components.evaluation.SimulatorWorld`, and the closed loop's verdicts (`components.evaluation`:
+`components.planning.evaluation.SimulatorWorld`, and the closed loop's verdicts (`components.planning.evaluation`:
 what makes a push invalid). An episode ends like a closed-loop problem: success once the goal
 is reached, an irrecoverable failure on an invalid push (hit an obstacle, fell off, tipped,
 unstable, a start the world refuses, a pose execution refuses), and it is cut
@@ -45,9 +45,9 @@ import numpy as np
 
 from components import push as push_mod
 from components import se2
-from components.evaluation import SimulatorWorld, invalid_reason
 from components.outcomes import Failure, PushResult
 from components.planning import geometry as geo
+from components.planning.evaluation import SimulatorWorld, invalid_reason
 from components.planning.tasks import Task
 from components.rl.config import TrainingScene
 from components.rl.contacts import ContactGrid

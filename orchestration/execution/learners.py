@@ -1,5 +1,5 @@
 """The learner actor: holds one object's pool and test set and runs active-learning cells on
-them by calling `components.learning`. Thin on purpose: all science is in components.
+them by calling `components.learning.rounds`. Thin on purpose: all science is in components.
 
 Results go back to the driver as plain data (a `RoundRecord` per round, its checkpoint as bytes),
 because only the driver writes to the tracking store and to results/ — a learner on another
@@ -13,7 +13,7 @@ keeps every finished round, so a simulator (or learner) that dies costs only the
 flight: the driver replaces it and the round is redone; rounds already labelled are replayed
 from their records, never labelled again — no label is lost or counted twice. Pool-labelled cells
 that differ only in their seed come as one group (`run_learning_group`): each of its runs goes one
-round per call too, their fits one batched network (`components.learning.run_seeds`).
+round per call too, their fits one batched network (`components.learning.rounds.run_seeds`).
 """
 
 from __future__ import annotations
@@ -74,14 +74,14 @@ class LearnerActor(Worker):
 
     def run_baseline(self, req: BaselineRequest, data: ObjectData) -> BaselineReply:
         """Score the analytical model on the object's test set."""
+        from components.learning.models import build_model, predict
         from components.metrics import test_errors
-        from components.models import build_model, predict
 
         model = build_model("physics", data.size_xy, req.physics)
         return BaselineReply(test_errors(predict(model, data.test_u), data.test_y))
 
     def run_learning(self, req: LearnRequest, data: ObjectData) -> LearnReply:
-        """Rounds len(req.resume) … req.last_round of one active-learning run (`components.learning.run`).
+        """Rounds len(req.resume) … req.last_round of one active-learning run (`components.learning.rounds.run`).
 
         The driver calls this a round at a time with the records it already holds as `resume`:
         each round's record reaches the driver (and disk, and MLflow) as soon as it exists, and a
@@ -108,14 +108,14 @@ class LearnerActor(Worker):
 
     def run_learning_group(self, req: LearnGroupRequest, data: ObjectData) -> LearnGroupReply:
         """The next round of each of the group's runs, labelled from the pool and fitted
-        together (`components.learning.run_seeds`): per run, what `run_learning` would return."""
+        together (`components.learning.rounds.run_seeds`): per run, what `run_learning` would return."""
         return LearnGroupReply(_run_seeds(req.members, data.pool_y, data))
 
 
 def _run_seeds(reqs: tuple[LearnRequest, ...], labeller: Any, data: ObjectData) -> tuple[LearnReply, ...]:
     """Each request's next rounds after its `resume` (`LearnRequest.last_round`), as replies whose
     rounds carry their checkpoints as bytes. The requests share object, model, strategy and config."""
-    from components import learning
+    from components.learning import rounds as learning
 
     first = reqs[0]
     priors = []

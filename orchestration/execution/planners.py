@@ -1,5 +1,5 @@
 """The pool of planners: worker actors that plan one cell's problems with SST and execute the
-plans in MuJoCo (`components.evaluation.plan_and_evaluate`), returning per-problem records
+plans in MuJoCo (`components.planning.evaluation.plan_and_evaluate`), returning per-problem records
 (`components.records.ProblemRecord`) and figures as plain data to the driver; the cell's scores
 are `components.metrics.plan_metrics` of those records.
 
@@ -25,7 +25,7 @@ from orchestration.execution.actors import Worker
 from orchestration.execution.requests import PlanReply, PlanRequest
 
 if TYPE_CHECKING:  # planning (OMPL) is imported in the worker only
-    from components.evaluation import Physics, PlanJob
+    from components.planning.evaluation import Physics, PlanJob
     from components.planning.tasks import Task
 
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -43,8 +43,8 @@ class PlannerActor(Worker):
         (`req.dataset_meta`), checked first against the sweep's `data.simulation`. `req.pool` (the
         dataset's pool pushes and recorded effects) serves `planner.controls: pool` and
         `planner.execution: lookup` (the authors' protocol)."""
-        from components.evaluation import check_model_object, run_job
-        from components.models import model_from_payload
+        from components.learning.models import model_from_payload
+        from components.planning.evaluation import check_model_object, run_job
         from components.planning.tasks import Task
         from orchestration.execution.learners import payload_from_bytes
 
@@ -64,8 +64,8 @@ class PlannerActor(Worker):
 
 
 def plan_job(req: PlanRequest, task: Task, model: Any, physics: Physics, figures_dir: str | None) -> PlanJob:
-    """The request as the one planning job (`components.evaluation.PlanJob`), executed in MuJoCo."""
-    from components.evaluation import PlanJob
+    """The request as the one planning job (`components.planning.evaluation.PlanJob`), executed in MuJoCo."""
+    from components.planning.evaluation import PlanJob
 
     return PlanJob(task, model, train_u=np.asarray(req.train_u), sampler=req.sampler, problems=req.problems,
                    seed=req.problem_seed, plan_seed=req.plan_seed, closed_loop=req.closed_loop, world="sim",
@@ -78,7 +78,7 @@ def check_physics(want: SimConfig, dataset_meta: DatasetMeta | Mapping[str, Any]
     """The physics to execute under: the dataset's (object and SimConfig), which must equal the
     sweep's resolved `data.simulation` (`want`); a ConfigError when they differ or the dataset has none."""
     from components.config import ConfigError
-    from components.evaluation import dataset_physics
+    from components.planning.evaluation import dataset_physics
 
     physics = dataset_physics(dataset_meta, task, source=f"the dataset of {learn_cell}")
     if physics.sim != want:

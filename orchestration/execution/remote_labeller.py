@@ -1,6 +1,6 @@
 """Labels from a robot: the learner's side of the labeller protocol (`learning.labels=remote`).
 
-`RemoteLabeller` is a labeller for `components.learning.run` (pushes (B, 3) → effects (B, 3)):
+`RemoteLabeller` is a labeller for `components.learning.rounds.run` (pushes (B, 3) → effects (B, 3)):
 each pool push is sent to a robot server (`activepusher robot serve`) with its push id and the
 start pose the dataset recorded, and the server's measured start and end poses become ΔT.
 
@@ -14,7 +14,7 @@ What it guarantees:
   learner resumes when it answers, and gives up after `give_up_after` seconds, saying so
   (`LabellerUnreachableError`: the labels so far are kept, the same command resumes);
 * an `ok` reply whose poses are not finite, or whose displacement is beyond what the push could
-  cause (`components.label_checks`), is refused with its reason, and the push is asked again with
+  cause (`components.learning.label_checks`), is refused with its reason, and the push is asked again with
   the next attempt number, up to `attempts`; then it is recorded as failed (not trained on), as
   is a push the robot reports failed (fell off, tipped, out of its bounds);
 * a wrong or missing token, a server pushing another object, a server that is not a labeller
@@ -41,8 +41,8 @@ from pydantic import BaseModel, Field, ValidationError, field_validator
 from components import paths
 from components.config import ConfigError, StrictModel
 from components.errors import ActivePusherError, UserError
-from components.label_checks import effect, label_problem
-from components.labeller_protocol import (
+from components.learning.label_checks import effect, label_problem
+from components.learning.labeller_protocol import (
     AUTH_SCHEME,
     INTERNAL,
     INVALID_MEASUREMENT,

@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from components.dataset import DatasetMeta
-from components.learning import LearningConfig
-from components.models import ModelConfig
+from components.learning.models import ModelConfig
+from components.learning.rounds import LearningConfig
 from components.planning.sampling import Sampler
 from components.planning.tasks import TaskConfig
 from components.records import ProblemRecord, RoundRecord
@@ -109,7 +109,7 @@ class LearnReply:
 @dataclass(frozen=True)
 class LearnGroupRequest:
     """The next round of learning runs that differ only in their seed, run in lockstep on one
-    learner so that their fits are one batched network (`components.learning.run_seeds`). Only
+    learner so that their fits are one batched network (`components.learning.rounds.run_seeds`). Only
     runs labelled from the pool group: nothing of theirs can fail alone but the worker itself,
     while a simulator or robot labelling for one run is that run's own fault."""
 

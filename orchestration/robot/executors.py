@@ -2,7 +2,7 @@
 
 An executor is any class with one method, `push(command: PushCommand)`, that executes one push on
 the object as it lies now and returns the poses measured before and after
-(`components.labeller_protocol.Measurement`, or a `(start, end)` pair of (x, y, θ)). It may raise
+(`components.learning.labeller_protocol.Measurement`, or a `(start, end)` pair of (x, y, θ)). It may raise
 `PushFailed(reason)` (the push could not be done or measured) or `TryAgain` (not ready yet,
 nothing moved). An optional `reset(pose)` puts the object at `pose` (None: its home) and returns
 the pose measured there. `activepusher robot serve --executor module:Class` loads one with
@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import Field
 
 from components.config import ConfigError, StrictModel, validate
-from components.labeller_protocol import OK, Measurement, Pose, PushCommand
+from components.learning.labeller_protocol import OK, Measurement, Pose, PushCommand
 from components.objects import load_object
 from components.outcomes import Status
 from components.simulation.config import SimConfig

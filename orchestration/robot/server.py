@@ -1,4 +1,4 @@
-"""The robot server: speaks the labeller protocol (`components.labeller_protocol`) over HTTP and
+"""The robot server: speaks the labeller protocol (`components.learning.labeller_protocol`) over HTTP and
 hands each push to an executor, one at a time (one robot, one object).
 
 What it guarantees, whatever the executor:
@@ -41,7 +41,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from components import push as push_mod
 from components.errors import UserError
-from components.labeller_protocol import (
+from components.learning.labeller_protocol import (
     AUTH_SCHEME,
     BAD_REQUEST,
     CONFLICT,

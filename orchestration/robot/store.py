@@ -26,7 +26,7 @@ from pathlib import Path
 
 from components import paths
 from components.errors import ActivePusherError
-from components.labeller_protocol import PushLabel, PushOrder
+from components.learning.labeller_protocol import PushLabel, PushOrder
 from orchestration.store.sqlite_files import table_names
 
 SCHEMA = """

@@ -10,7 +10,7 @@ mid-cell. The layout of one cell folder:
     <files of the result>        e.g. problems.csv and figures, chosen_indices.json, learning_curve.png
     rounds/config_hash           the config the rounds below belong to (others are removed)
     rounds/roundNNN.json         one learning round (`components.records.RoundRecord`)
-    checkpoints/nN.pt            the model after N labelled pushes (`components.models` payload)
+    checkpoints/nN.pt            the model after N labelled pushes (`components.learning.models` payload)
     checkpoints/spec.json        the cell's identity beside its checkpoints
     train_indices.json           the labelled pool indices, in labelling order
 

@@ -32,9 +32,9 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from components.config import ConfigError, StrictModel, config_hash, differences
-from components.learning import LearningConfig
+from components.learning.models import ModelConfig
+from components.learning.rounds import LearningConfig
 from components.method import Method
-from components.models import ModelConfig
 from components.objects import ObjectConfig, check_stored_object, load_object
 from components.planning.protocol import protocol_settings
 from components.planning.sampling import Sampler

@@ -20,7 +20,6 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from components import paths
-from components.acquisition import STRATEGIES
 from components.config import (
     CONFIG_ROOT,
     REPO_ROOT,
@@ -32,9 +31,10 @@ from components.config import (
     load,
     validate,
 )
-from components.learning import AcquisitionOptions, LearningConfig
+from components.learning.acquisition import STRATEGIES
+from components.learning.models import ModelConfig, TrainingConfig
+from components.learning.rounds import AcquisitionOptions, LearningConfig
 from components.method import Method
-from components.models import ModelConfig, TrainingConfig
 from components.objects import known_objects
 from components.planning.protocol import PROTOCOLS, protocol_settings
 from components.planning.sampling import SAMPLERS, Sampler
@@ -379,7 +379,7 @@ def check_sweep(cfg: SweepConfig) -> None:
 # ---- the owners' config models, resolved from the sweep ---------------------------------------
 
 def learning_config(cfg: SweepConfig) -> LearningConfig:
-    """The fully resolved `components.learning.LearningConfig` of the sweep's learning cells."""
+    """The fully resolved `components.learning.rounds.LearningConfig` of the sweep's learning cells."""
     lg = cfg.learning
     return LearningConfig(model=lg.model, training=lg.training, initial_size=lg.initial, rounds=lg.rounds,
                           batch_size=lg.batch, n_pool=cfg.data.n_pool, n_test=cfg.data.n_test,

@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 import torch
 
-from components import acquisition as acq
-from components import models as mdl
 from components import push
 from components.config import ConfigError
+from components.learning import acquisition as acq
+from components.learning import models as mdl
+from components.learning.uncertainty import NoParametersError
 from components.push import InvalidPushError
-from components.uncertainty import NoParametersError
 
 SIGMA = 0.005
 
@@ -89,7 +89,7 @@ def test_bait_picks_of_a_float32_model_are_those_of_its_float64_twin():
 
 
 def test_bald_takes_the_largest_variances_and_batchbald_spreads_out(setup):
-    from components.uncertainty import posterior_variance
+    from components.learning.uncertainty import posterior_variance
     model, ut, up = setup
     var = posterior_variance(model, ut, up).numpy()
     bald = acq.select("bald", model, ut, up, 5)
@@ -166,7 +166,7 @@ def test_physics_model_only_allows_random():
 def test_packed_row_norms_are_the_plain_row_norms():
     """The fast kernel (`PackedPoolKernel.row_sq`) against the readable `posterior_row_sq`, in float64
     (so only rounding separates them) and in the float32 the selection runs in."""
-    from components.uncertainty import UncertaintyModel, check_inputs
+    from components.learning.uncertainty import UncertaintyModel, check_inputs
 
     for dtype, rtol in (("float64", 1e-10), ("float32", 5e-2)):
         m = mdl.build_model("residual", (0.1, 0.2), mdl.ModelConfig(dtype=dtype), seed=3)

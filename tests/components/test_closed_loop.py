@@ -6,10 +6,10 @@ claim that a start is planned from."""
 import numpy as np
 import pytest
 
-from components.evaluation import ModelWorld, evaluate_problem, execute, plan_and_evaluate
 from components.outcomes import Failure, PushResult, Status
 from components.planning import geometry as geo
 from components.planning import load_task
+from components.planning.evaluation import ModelWorld, evaluate_problem, execute, plan_and_evaluate
 from components.planning.planner import Plan, Planner
 from components.planning.predictors import Predictor, physics_predictor
 

@@ -12,11 +12,11 @@ import torch
 from components import dataset
 from components import push as push_mod
 from components.config import ConfigError
-from components.evaluation import ModelWorld, check_model_object, evaluate_problem, execute, plan_and_evaluate
 from components.metrics import tracking_error_push, tracking_error_state
 from components.outcomes import INVALID_STATUSES, PushResult
 from components.physics import push_physics
 from components.planning import load_task
+from components.planning.evaluation import ModelWorld, check_model_object, evaluate_problem, execute, plan_and_evaluate
 from components.planning.planner import Plan, Planner
 from components.planning.predictors import Predictor, physics_predictor
 from orchestration.cli.main import main
@@ -111,7 +111,7 @@ def test_mujoco_pipeline_runs_on_a_tiny_problem_set(tmp_path):
 
 
 def test_mujoco_runs_pushes_from_an_overhanging_but_supported_pose():
-    from components.evaluation import SimulatorWorld
+    from components.planning.evaluation import SimulatorWorld
 
     task = load_task("push_to_edge", FIRST)
     world = SimulatorWorld(task)
@@ -177,7 +177,7 @@ def test_unsolved_plans_are_recorded_not_executed():
 
 @pytest.fixture(scope="module")
 def small_checkpoint(tmp_path_factory):
-    from components import models
+    from components.learning import models
 
     d = tmp_path_factory.mktemp("model")
     task = load_task("push_to_region")
@@ -198,7 +198,7 @@ def small_checkpoint(tmp_path_factory):
 
 
 def test_a_checkpoint_of_another_object_is_rejected_before_planning(small_checkpoint):
-    from components.models import load_checkpoint
+    from components.learning.models import load_checkpoint
 
     paths, _ = small_checkpoint
     task = load_task("push_to_region")
@@ -253,7 +253,7 @@ def test_plan_command_rejects_a_checkpoint_of_another_object(small_checkpoint, c
 
 
 def test_active_plan_uses_the_training_pushes_stored_in_the_checkpoint(small_checkpoint, tmp_path, capsys):
-    from components import models
+    from components.learning import models
 
     paths, train = small_checkpoint
     model, meta = models.load_checkpoint(paths["mustard_bottle"])
@@ -329,8 +329,8 @@ def test_the_resolve_protocol_replans_a_bounded_number_of_times():
 
 
 def test_executions_run_under_the_datasets_physics_an_overridden_friction_reaches_them():
-    from components.evaluation import SimulatorWorld, dataset_physics
     from components.objects import load_object
+    from components.planning.evaluation import SimulatorWorld, dataset_physics
     from components.simulation.config import SimConfig
     from orchestration.execution.planners import check_physics
 
@@ -366,7 +366,7 @@ def _pool(task, n=400, seed=0):
 
 def test_lookup_execution_equals_composing_the_recorded_effects_by_hand():
     from components import se2
-    from components.evaluation import LookupWorld
+    from components.planning.evaluation import LookupWorld
 
     task = load_task("push_to_region", ["planner.protocol=authors", *FIRST, "planner.resolve_attempts=3"])
     u, y = _pool(task)
@@ -386,7 +386,7 @@ def test_lookup_execution_equals_composing_the_recorded_effects_by_hand():
 
 
 def test_pool_controls_never_hold_a_training_push():
-    from components.evaluation import untrained_pool
+    from components.planning.evaluation import untrained_pool
 
     task = load_task("push_to_region", ["planner.protocol=authors", *FIRST, "planner.resolve_attempts=2"])
     u, y = _pool(task)

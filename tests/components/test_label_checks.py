@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from components import push
-from components.label_checks import displacement_bound, effect, label_problem
-from components.labeller_protocol import LabelRequest, Measurement, Pose
+from components.learning.label_checks import displacement_bound, effect, label_problem
+from components.learning.labeller_protocol import LabelRequest, Measurement, Pose
 from components.objects import load_object
 from components.outcomes import Status
 from components.simulation import PushSimulator, SimConfig
@@ -65,7 +65,7 @@ def test_protocol_models() -> None:
 
 
 def test_a_commands_rod_path_is_the_simulators() -> None:
-    from components.labeller_protocol import PushCommand
+    from components.learning.labeller_protocol import PushCommand
 
     obj, cfg = load_object("cracker_box"), SimConfig()
     sim = PushSimulator(obj)

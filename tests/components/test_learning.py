@@ -9,9 +9,9 @@ import pytest
 import torch
 
 from components import dataset as ds
-from components import learning
-from components import models as mdl
 from components.config import ConfigError
+from components.learning import models as mdl
+from components.learning import rounds as learning
 from orchestration.cli.main import main
 
 CFG = learning.LearningConfig(initial_size=8, rounds=2, batch_size=4, training=mdl.TrainingConfig(epochs=25))

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from components import models as mdl
 from components.config import ConfigError
+from components.learning import models as mdl
 from components.physics import push_physics
 
 

@@ -288,7 +288,7 @@ def test_importing_ompl_through_the_adapter_exits_cleanly():
 @pytest.fixture(scope="module")
 def trained(region):
     """A small MLP trained on side-0/1 pushes only, so its uncertainty differs across the push space."""
-    from components import models
+    from components.learning import models
     from components.planning.predictors import learned_predictor
 
     rng = np.random.default_rng(0)
@@ -337,7 +337,7 @@ def test_active_sampling_from_a_predefined_control_list_keeps_to_the_list(region
 def test_the_uncertainty_model_is_conditioned_once_per_model_and_training_set(region, trained, monkeypatch):
     """Planning many problems (and cells) with one checkpoint conditions the GP once per precision,
     not once per problem; another training set is conditioned anew."""
-    from components import uncertainty
+    from components.learning import uncertainty
     from components.planning import predictors
 
     model, u, _ = trained
@@ -375,7 +375,7 @@ def test_active_batches_start_small_and_double(region, trained):
 def test_the_fused_active_step_picks_and_predicts_what_rank_and_effects_do(region, kind):
     """`lowest_variance` in one pass (the learned predictor's `pick`) chooses the same candidate
     of each group as ranking by `rank_variance`, and its effects are `effects` of those pushes."""
-    from components import models
+    from components.learning import models
     from components.planning.predictors import learned_predictor
 
     rng = np.random.default_rng(3)

@@ -15,7 +15,6 @@ import pytest
 from components import dataset as ds
 from components.config import ConfigError
 from components.errors import UserError
-from components.evaluation import ModelWorld, evaluate_problem
 from components.metrics import FAILURE_METRICS, plan_metrics
 from components.outcomes import (
     EXECUTION_FAILURES,
@@ -25,6 +24,7 @@ from components.outcomes import (
     Status,
 )
 from components.planning import load_task
+from components.planning.evaluation import ModelWorld, evaluate_problem
 from components.planning.planner import Plan
 from components.planning.predictors import PlanningModelError, physics_predictor
 from components.planning.tasks import StartNotPlannableError

@@ -5,10 +5,10 @@ import pytest
 import torch
 from torch import nn
 
-from components import models as mdl
 from components import push
+from components.learning import models as mdl
+from components.learning.uncertainty import NoParametersError, UncertaintyModel, posterior_variance
 from components.push import InvalidPushError
-from components.uncertainty import NoParametersError, UncertaintyModel, posterior_variance
 
 SIGMA = 0.005
 

@@ -27,9 +27,9 @@ import numpy as np
 import torch
 
 from components import budget, push
-from components.acquisition import select
-from components.models import ModelConfig, build_model, mlp_layers
-from components.uncertainty import UncertaintyModel, block_rows, packed_layout, variance_flops
+from components.learning.acquisition import select
+from components.learning.models import ModelConfig, build_model, mlp_layers
+from components.learning.uncertainty import UncertaintyModel, block_rows, packed_layout, variance_flops
 from orchestration.cli import options
 from orchestration.cli.benchmarks._limits import (
     Phase,
@@ -156,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
         fa, fs = um.factors(x_all), um.factors(np.concatenate([u_train, u_pool[sel]]))
         k_as = um.prior_kernel(fa, fs)
         a = um.prior_kernel(fs, fs) + um.sigma**2 * torch.eye(k_as.shape[1], dtype=torch.float64, device=k_as.device)
-        from components.uncertainty import kernel_diag
+        from components.learning.uncertainty import kernel_diag
         return float(kernel_diag(fa).double().sum() * um.scale - torch.trace(k_as @ torch.linalg.solve(a, k_as.t())))
     n_sel = min(args.pool, int(round(2.0 * args.batch)))
     phases = bait_phases(model, args.train, args.pool, n_sel)

@@ -36,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from components.evaluation import problem_seed
+    from components.planning.evaluation import problem_seed
     from components.planning.planner import Planner
     from components.planning.predictors import physics_predictor
     from components.planning.tasks import known_tasks, load_task

@@ -40,7 +40,7 @@ import numpy as np
 import torch
 
 from components import budget
-from components.models import TrainingConfig
+from components.learning.models import TrainingConfig
 from components.planning.tasks import PlannerConfig
 from orchestration.cli import options
 from orchestration.cli.benchmarks._limits import usable_device
@@ -68,8 +68,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _model(task, n: int, seed: int):
-    from components import models
     from components import push as push_mod
+    from components.learning import models
     from components.physics import push_physics
 
     u = push_mod.sample(n, np.random.default_rng(seed))
@@ -155,7 +155,7 @@ def estimate(args: argparse.Namespace, samplers: int) -> budget.Estimate:
 
 
 def run(args: argparse.Namespace) -> int:
-    from components.evaluation import problem_seed
+    from components.planning.evaluation import problem_seed
     from components.planning.planner import Planner
     from components.planning.predictors import learned_predictor
     from components.planning.sampling import SAMPLERS

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from components import budget, push
-from components.models import ModelConfig, TrainingConfig, build_model, fit, fit_seeds
+from components.learning.models import ModelConfig, TrainingConfig, build_model, fit, fit_seeds
 from components.physics import push_physics
 from components.se2 import se2_error
 from orchestration.cli import options

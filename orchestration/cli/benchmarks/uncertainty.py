@@ -3,7 +3,7 @@ training pushes with the paper's network, and how far that is from this machine'
 
 In the same process:
   fast       `UncertaintyModel.variance` (what the planner and BAIT use): the packed,
-             column-batched kernel `components.uncertainty.packed_variance`, float64 throughout,
+             column-batched kernel `components.learning.uncertainty.packed_variance`, float64 throughout,
              on one intra-op thread on CPU (its docstring says why; the limit below is the
              machine's, at torch's thread count);
   plain      the readable formula in float64 (factor lists, `kernel`, L⁻¹), the reference the
@@ -34,9 +34,8 @@ import numpy as np
 import torch
 
 from components import budget, push
-from components.models import ModelConfig, build_model, mlp_layers
-from components.threads import torch_threads
-from components.uncertainty import (
+from components.learning.models import ModelConfig, build_model, mlp_layers
+from components.learning.uncertainty import (
     Layers,
     UncertaintyModel,
     block_rows,
@@ -46,6 +45,7 @@ from components.uncertainty import (
     packed_layout,
     variance_flops,
 )
+from components.threads import torch_threads
 from orchestration.cli import options
 from orchestration.cli.benchmarks._limits import (
     Phase,

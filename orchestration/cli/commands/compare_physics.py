@@ -11,7 +11,7 @@ import numpy as np
 
 from components import dataset, se2
 from components.config import ConfigError, validate
-from components.models import ModelConfig
+from components.learning.models import ModelConfig
 from components.objects import ObjectConfig, load_object
 from components.physics import C_RATIO
 from orchestration.cli import options

@@ -3,7 +3,7 @@
 Prints a row per round as it finishes and writes, under --out, the same records a sweep writes
 for a learning cell (`orchestration.store.cell_records`): `rounds/roundNNN.json` (every round's
 figures and choices), `checkpoints/nN.pt` (the model after N labelled pushes, loadable with
-components.models.load_checkpoint), `checkpoints/spec.json` (the run and its resolved
+components.learning.models.load_checkpoint), `checkpoints/spec.json` (the run and its resolved
 LearningConfig) and, once done, `result.json`, `chosen_indices.json`, `train_indices.json` and
 `learning_curve.png`. Re-running with the same arguments and --out resumes after the last
 round found there; more --rounds extend the run. One `learn` writes an --out at a time (the
@@ -26,11 +26,12 @@ from typing import Any
 
 import numpy as np
 
-from components import budget, learning, paths
+from components import budget, paths
 from components import dataset as ds
-from components import models as mdl
-from components.acquisition import STRATEGIES
 from components.config import ConfigError, apply_overrides, config_hash, validate
+from components.learning import models as mdl
+from components.learning import rounds as learning
+from components.learning.acquisition import STRATEGIES
 from components.objects import check_stored_object, known_objects, load_object
 from components.push import InvalidPushError
 from components.records import RoundRecord

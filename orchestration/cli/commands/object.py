@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from components.object_import import import_object
+    from components.simulation.object_import import import_object
 
     done = import_object(args.name, args.mesh, mass=args.mass, friction=args.friction, flat=args.flat,
                          force=args.force)

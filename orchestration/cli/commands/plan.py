@@ -16,8 +16,8 @@ from components.planning.tasks import PlannerConfig, Task, known_tasks, load_tas
 from orchestration.cli import options
 
 if TYPE_CHECKING:
-    from components.evaluation import Physics, PlanJob
-    from components.models import PushModel
+    from components.learning.models import PushModel
+    from components.planning.evaluation import Physics, PlanJob
     from components.records import ProblemRecord
 
 
@@ -99,7 +99,7 @@ def _task(args: argparse.Namespace) -> Task:
 
 def _job(args: argparse.Namespace, task: Task, out: Path) -> PlanJob:
     """The flags as the one planning job, every input checked before any planning."""
-    from components.evaluation import PlanJob, check_model_object
+    from components.planning.evaluation import PlanJob, check_model_object
     from orchestration.cli.errors import UsageError
 
     if args.model == "physics" and args.sampler == "active":
@@ -109,7 +109,7 @@ def _job(args: argparse.Namespace, task: Task, out: Path) -> PlanJob:
     if args.model == "physics":
         model: PushModel | str = "physics"
     else:
-        from components.models import load_checkpoint
+        from components.learning.models import load_checkpoint
 
         model, meta = load_checkpoint(args.model)
         check_model_object(task, meta, model)
@@ -140,8 +140,8 @@ def _physics(args: argparse.Namespace, task: Task) -> Physics | None:
     """Execute under the physics the training data was collected with, when it is given and runs in MuJoCo."""
     if args.train_data is None or args.world != "sim":
         return None
-    from components.evaluation import dataset_physics
     from components.objects import check_stored_object
+    from components.planning.evaluation import dataset_physics
 
     meta_data = dataset.read_metadata(args.train_data)
     check_stored_object(meta_data, task.object, str(args.train_data))  # one object for planning and execution
@@ -149,7 +149,7 @@ def _physics(args: argparse.Namespace, task: Task) -> Physics | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from components.evaluation import run_job
+    from components.planning.evaluation import run_job
 
     task = _task(args)
     out = args.out or paths.plan_dir(task.name, args.sampler, args.seed)

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from components import push as push_mod
-from components.models import ModelConfig
+from components.learning.models import ModelConfig
 from components.objects import known_objects, load_object
 from components.physics import C_RATIO, push_physics
 from orchestration.cli import options

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 from components import paths
 from components.config import ConfigError, apply_overrides
-from components.labeller_protocol import check_token_file, ensure_token
+from components.learning.labeller_protocol import check_token_file, ensure_token
 from components.push import DEFAULT_BOUNDS, PushBounds
 
 if TYPE_CHECKING:

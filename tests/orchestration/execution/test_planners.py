@@ -32,7 +32,7 @@ WHO_AND_WHERE = ["task", "object", "model", "strategy", "sampler", "protocol", "
 def _model_and_data(d, task):
     """A small residual model of the task's object, and the pushes it learned from, as a dataset
     that records the physics they were collected with."""
-    from components import models
+    from components.learning import models
 
     u = push_mod.sample(30, np.random.default_rng(0))
     y = push_physics(torch.as_tensor(u), task.size_xy).numpy()

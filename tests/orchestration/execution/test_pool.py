@@ -9,8 +9,8 @@ import os
 import numpy as np
 import pytest
 
-from components.learning import LearningConfig
-from components.models import ModelConfig
+from components.learning.models import ModelConfig
+from components.learning.rounds import LearningConfig
 from components.objects import load_object
 from orchestration.execution.actors import SimulatorActor
 from orchestration.execution.learners import LearnerActor

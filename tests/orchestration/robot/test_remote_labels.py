@@ -48,7 +48,7 @@ def simulator_reference(dataset: Path) -> list[dict]:
     """The same run in this process with `labels=simulator`'s labeller: simulator actors on the
     local runtime, each pool push replayed from its recorded start."""
     from components import dataset as ds
-    from components import learning
+    from components.learning import rounds as learning
     from components.objects import load_object
     from orchestration.execution.actors import SimulatorActor
     from orchestration.execution.learners import SimulatorLabeller
@@ -149,7 +149,7 @@ def test_server_then_learner_killed_mid_round_each_push_labelled_once(dataset: P
 
 
 BAD_EXECUTOR = '''
-from components.labeller_protocol import Measurement, Pose
+from components.learning.labeller_protocol import Measurement, Pose
 
 class Liar:
     """Per push: first a pose that is not finite, then a jump of 2 m, then a plausible 1 cm."""
@@ -313,7 +313,7 @@ def test_a_sweep_labels_through_the_robot_server(tmp_path: Path, robot, referenc
 
 def test_the_server_retries_an_executor_not_ready_and_survives_one_that_fails(tmp_path: Path, robot) -> None:
     (tmp_path / "flaky.py").write_text('''
-from components.labeller_protocol import PushFailed, TryAgain
+from components.learning.labeller_protocol import PushFailed, TryAgain
 
 class Flaky:
     def __init__(self):

@@ -13,7 +13,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from components.config import StrictModel, read_yaml
-from components.models import TrainingConfig
+from components.learning.models import TrainingConfig
 from orchestration.store import tracking as tr
 from orchestration.sweep.cells import expand
 from orchestration.sweep.config import SWEEPS_DIR, load_sweep
@@ -148,7 +148,7 @@ def test_values_shared_by_learning_simulation_and_planning_are_set_once() -> Non
         assert (p["pusher_radius"], p["pusher_clearance"], p["sigma"]) == (0.012, 0.03, 0.002)
     for p in planners("data.simulation.pusher_radius=0.012", "planning.planner.pusher_radius=0.015"):
         assert p["pusher_radius"] == 0.015  # the planner's own setting wins
-    from components.learning import LearningConfig
+    from components.learning.rounds import LearningConfig
     from components.planning.tasks import PlannerConfig
     from components.simulation.config import SimConfig
 

@@ -19,7 +19,7 @@ from orchestration.sweep.driver import run_sweep
 
 
 def test_a_simulation_set_reaches_collection_live_labels_and_execution(tmp_path: Path, monkeypatch) -> None:
-    from components import evaluation
+    from components.planning import evaluation
     from orchestration.execution import actors
 
     assert SimConfig().path_every != 5 and SimConfig().settle_max_time != 1.5  # the sets below change something
@@ -154,7 +154,7 @@ def test_push_bounds_set_once_reach_collection_and_the_planner(tmp_path: Path, c
 
 
 def test_plan_refuses_training_data_whose_stored_object_differs_from_today(tmp_path: Path, capsys) -> None:
-    from components import models
+    from components.learning import models
 
     today = load_object("mustard_bottle")
     ckpt = models.save_checkpoint(tmp_path / "m.pt", models.build_model("mlp", today.size_xy,

@@ -181,7 +181,7 @@ class ResidualModel(PushModel):
 
 class PhysicsModel(PushModel):
     """The analytical model alone: nothing to train. It has no parameters, so it has no NTK;
-    `components.uncertainty` refuses it with a clear error rather than pretend to know."""
+    `components.learning.uncertainty` refuses it with a clear error rather than pretend to know."""
 
     kind = "physics"
 

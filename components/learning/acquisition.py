@@ -1,5 +1,5 @@
 """Batch acquisition: which pool pushes to label next. Every strategy but `random` works on the
-same kernel, the scaled empirical NTK of `components.uncertainty` with noise σ.
+same kernel, the scaled empirical NTK of `components.learning.uncertainty` with noise σ.
 
   random     uniform without replacement (seeded).
   bald       the B largest posterior variances given the training set (no batch awareness).
@@ -36,9 +36,8 @@ import torch
 from torch import nn
 
 from components.config import ConfigError
-from components.models import mlp_layers
-from components.threads import torch_threads
-from components.uncertainty import (
+from components.learning.models import mlp_layers
+from components.learning.uncertainty import (
     SIGMA,
     Factors,
     NoParametersError,
@@ -56,6 +55,7 @@ from components.uncertainty import (
     packed_layout,
     take,
 )
+from components.threads import torch_threads
 
 STRATEGIES = ("random", "bait", "bald", "batchbald", "badge", "lcmd", "coreset")
 OPTIONS: dict[str, dict[str, Any]] = {
@@ -131,7 +131,7 @@ def _has_params(model: nn.Module) -> bool:
 
 def _rows(x: Any) -> np.ndarray:
     """For the parameterless model with random selection: a finite (N, 3) push matrix."""
-    from components.models import check_pushes
+    from components.learning.models import check_pushes
 
     return check_pushes(x, "x_pool")
 
@@ -254,7 +254,7 @@ def posterior_row_sq(um: UncertaintyModel, fp: Factors, vp: torch.Tensor, vt: to
 class PackedPoolKernel:
     """BAIT's row norms on an MLP (`posterior_row_sq`: the same numbers to float rounding, tested
     equal) from the packed, transposed factors of the pool and the training set
-    (`components.uncertainty.packed_factors`, in the model's dtype: each layer's δ and [h; 1] are
+    (`components.learning.uncertainty.packed_factors`, in the model's dtype: each layer's δ and [h; 1] are
     contiguous row blocks and the ones row folds the bias term in).
 
     Fast because each tile of the posterior kernel s k − vᵀv is built in one buffer with no

@@ -485,7 +485,7 @@ def check_model_object(task: Task, meta: dict | None = None, model: Any = None) 
 
 
 def make_predictor(task: Task, model: Any, train_u: np.ndarray | None, sampler: str) -> Predictor:
-    """A planner model from 'physics', a Predictor, or a `components.models` module."""
+    """A planner model from 'physics', a Predictor, or a `components.learning.models` module."""
     if isinstance(model, Predictor):
         return model
     if isinstance(model, str):
@@ -517,7 +517,7 @@ class PlanJob:
     (`planner.time_limit`, `planner.mode`), so a job cannot disagree with its task about them."""
 
     task: Task
-    model: Any = "physics"  # 'physics', a Predictor, or a loaded `components.models` model
+    model: Any = "physics"  # 'physics', a Predictor, or a loaded `components.learning.models` model
     train_u: np.ndarray | None = None  # the model's training pushes (N, 3): the active sampler's posterior
     sampler: Sampler = "uniform"
     problems: int | np.ndarray = 10  # a count of seeded problems, or start poses (N, 3)

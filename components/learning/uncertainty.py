@@ -12,7 +12,7 @@ Two ways to get the kernel, same numbers:
     a sum of small Gram products. No per-sample Jacobian is ever formed.
   * 'jacobian' (any nn.Module): per-sample gradients with torch.func (vmap of grad), or an
     autograd loop where vmap cannot trace the module; k = G_a G_bᵀ.
-Push models (components.models.PushModel) are differentiated through their network only: the
+Push models (components.learning.models.PushModel) are differentiated through their network only: the
 encoding and the physics base have no parameters, so they do not change the gradient.
 
 The posterior variance (`UncertaintyModel.variance`) of our MLPs goes through one fast
@@ -47,7 +47,7 @@ import torch
 from torch import nn
 
 from components.errors import UserError
-from components.models import PushModel, check_pushes, mlp_layers
+from components.learning.models import PushModel, check_pushes, mlp_layers
 from components.threads import torch_threads
 
 SIGMA = 0.005  # the paper's σ_d

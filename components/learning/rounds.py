@@ -20,11 +20,11 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field
 
-from components import acquisition as acq
-from components import models as mdl
 from components.config import ConfigError, StrictModel
+from components.learning import acquisition as acq
+from components.learning import models as mdl
+from components.learning.uncertainty import SIGMA
 from components.metrics import test_errors
-from components.uncertainty import SIGMA
 
 Labeller = Callable[[np.ndarray], np.ndarray]
 PosInt = Annotated[int, Field(gt=0)]
