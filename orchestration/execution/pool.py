@@ -1,6 +1,8 @@
 """The one worker pool: actors within the cluster's CPUs, and the one restart policy for the
 work they hold. Collection (simulators), learning and baselines (learners), planning (planners)
-and live labelling (simulators reserved for learners) all run through it.
+and live labelling (simulators reserved for learners) all run through it: `ActorPool` holds
+actors of any registered kind (collection's and RL's simulators), `WorkerPool` is the sweep's,
+with its learners, planners, live simulators and typed requests.
 
 Every worker actor holds one logical CPU. Ray would queue an actor that finds no free CPU
 behind idle actors forever, so the pool keeps the number of live actors within the cluster's
@@ -10,16 +12,16 @@ other kinds, and an idle actor of one kind is released when another kind needs i
 actors the ready work will take are launched together (`prestart`), so they load in parallel.
 
 A worker that dies is forgotten (`lost`), and the work it held is a fault of that unit of work
-under the pool's `RestartPolicy` (`fault`): retried after a pause, failed only after its own
-repeated faults. The pool runs what it is given and decides nothing about cells: the caller
-(collection, the sweep driver) says which work runs next and reads the replies.
+under the pool's `RestartPolicy` (`fault`, through the pool's one `restart.Retries`): retried
+after a pause, failed only after its own repeated faults. The pool runs what it is given and
+decides nothing about cells: the caller (collection, the sweep driver) says which work runs next
+and reads the replies.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import sys
-import time
 from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass
 from typing import Any, Concatenate, ParamSpec, TypeVar
@@ -41,7 +43,7 @@ from orchestration.execution.requests import (
     PlanRequest,
     WorkRequest,
 )
-from orchestration.execution.restart import Cause, Faults, RestartPolicy, Retry
+from orchestration.execution.restart import Cause, Faults, RestartPolicy, Retries, Retry
 from orchestration.execution.runtime import Actor, ActorDiedError, Call, Done, Launch, NoCapacityError, Runtime
 
 
@@ -50,6 +52,12 @@ def _say(line: str) -> None:
     from tqdm import tqdm
 
     tqdm.write(line, file=sys.stderr)
+
+
+def _died(error: BaseException) -> bool:
+    """A worker that died: a fault of the work it held, not the work's own error."""
+    return isinstance(error, ActorDiedError)
+
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -121,28 +129,21 @@ class LiveSimulators:
             self.rt.kill(a)
 
 
-class WorkerPool:
-    """Worker actors of registered kinds within the cluster's CPUs.
+class ActorPool:
+    """Worker actors of registered kinds within the cluster's CPUs (less `reserved` of them), and
+    the one restart policy for the work they hold (`fault`, `retries`)."""
 
-    `live_simulators` CPUs are reserved for the live-labelling simulators of one object at a
-    time (`sims`, started with `simulation`); `learners`/`planners` cap those kinds (0: no cap)."""
+    reserved = 0  # CPUs held outside the slots (the sweep pool's live-labelling simulators)
 
-    def __init__(self, rt: Runtime, policy: RestartPolicy | None = None, *, torch_threads: int = 1,
-                 learners: int = 0, planners: int = 0, live_simulators: int = 0,
-                 simulation: SimConfig | None = None, notify: Callable[[str], None] = _say):
+    def __init__(self, rt: Runtime, policy: RestartPolicy | None = None, *, notify: Callable[[str], None] = _say):
         self.rt = rt
         self.policy = policy or restart.DEFAULT_POLICY  # read when the pool is made: the one default
         self.notify = notify  # where the one line per fault goes
-        self.faults = Faults(self.policy)
+        self.retries = Retries(self.policy, notify)  # every redo of the pool's work, and its pause
         self.kinds: dict[str, WorkerKind] = {}
         self.idle: dict[str, list[Actor[Any]]] = {}
         self.busy: dict[Actor[Any], str] = {}
         self.starting: dict[str, list[Launch[Any]]] = {}  # kind -> launched ahead (`prestart`), not yet taken
-        self.sims = LiveSimulators(rt, live_simulators, simulation or SimConfig(), self.policy)
-        self.data_refs: dict[str, Any] = {}  # object -> its arrays in the runtime's object store
-        self.on_object: dict[int, str] = {}  # learner actor id -> object of the work it runs
-        self.add_kind(WorkerKind(LEARNER, LearnerActor, (torch_threads,), learners))
-        self.add_kind(WorkerKind(PLANNER, PlannerActor, (torch_threads,), planners))
 
     def add_kind(self, kind: WorkerKind) -> None:
         self.kinds[kind.name] = kind
@@ -152,8 +153,8 @@ class WorkerPool:
     # ---- slots (all pure: asking never starts or stops an actor) ---------------------------
     @property
     def slots(self) -> int:
-        """Worker slots the cluster has now, besides the live-labelling simulators' CPUs."""
-        return max(1, int(self.rt.num_cpus) - self.sims.n)
+        """Worker slots the cluster has now, besides the `reserved` CPUs."""
+        return max(1, int(self.rt.num_cpus) - self.reserved)
 
     def count(self, kind: str) -> int:
         return len(self.idle[kind]) + len(self.starting[kind]) + sum(1 for k in self.busy.values() if k == kind)
@@ -165,14 +166,10 @@ class WorkerPool:
     def live(self, kind: str) -> list[Actor[Any]]:
         return [a for a in self.idle[kind] if a.alive] + [a for a, k in self.busy.items() if k == kind and a.alive]
 
-    def has_slot(self, kind: str, obj: str = "", live: bool = False) -> bool:
-        """Whether work of `kind` (on object `obj`, with live labels) can start now. With live
-        labels, the simulators serve one object at a time: work on another object waits until no
-        learner uses them (the switch itself happens in `submit`)."""
+    def has_slot(self, kind: str) -> bool:
+        """Whether work of `kind` can start now."""
         slots = self.slots
         if len(self.busy) >= slots:
-            return False
-        if live and any(self._learning_on(o) for o in self.sims.objects() if o != obj):
             return False
         if self.idle[kind] or self.starting[kind]:
             return True
@@ -224,31 +221,31 @@ class WorkerPool:
         others; when every one died (memory another program holds as we start, a lost node), the
         start is a fault under the policy: tried again after its pause (the memory one when Ray
         killed them for memory), said in one line, ActorDiedError after too many."""
+        return self.retries.redo((kind, "start"), lambda: self._start_once(kind, n), _died,
+                                 what=f"the start of {n} {kind}{'s' * (n > 1)}")
+
+    def _start_once(self, kind: str, n: int) -> list[Actor[Any]]:
+        """The actors of one try of `start` that run; the error of one that did not when none does."""
         k = self.kinds[kind]
-        while True:
-            launches: list[Launch[Any]] = [self.rt.launch(k.cls, *k.args, num_cpus=1) for _ in range(n)]
-            calls = {la.call: la.actor for la in launches}
-            errors = []
-            for done in self.rt.as_completed(list(calls)):
-                a = calls[done.call]
-                if done.error is None:
-                    a.pid = done.value
-                    self.idle[kind].append(a)
-                else:  # died as it started: the others do the work
-                    errors.append(done.error)
-                    self.rt.kill(a)
-            started = [a for a in calls.values() if a.alive]
-            if started and errors:
-                self.notify(f"{Cause.of(errors[0]).describe()}: {len(errors)} of {n} {kind}s did not start; "
-                            f"the {len(started)} started do the work")
-            if self.idle[kind] or not errors:
-                return started
-            if not all(isinstance(e, ActorDiedError) for e in errors):
-                raise errors[0]  # the class itself fails to start (its own error): no retry mends that
-            retry = self.fault((kind, "start"), errors[0], what=f"the start of {n} {kind}{'s' * (n > 1)}")
-            if retry is None:
-                raise errors[0]
-            time.sleep(max(0.0, retry.not_before - self.faults.clock()))
+        launches: list[Launch[Any]] = [self.rt.launch(k.cls, *k.args, num_cpus=1) for _ in range(n)]
+        calls = {la.call: la.actor for la in launches}
+        errors = []
+        for done in self.rt.as_completed(list(calls)):
+            a = calls[done.call]
+            if done.error is None:
+                a.pid = done.value
+                self.idle[kind].append(a)
+            else:  # died as it started: the others do the work
+                errors.append(done.error)
+                self.rt.kill(a)
+        started = [a for a in calls.values() if a.alive]
+        if started and errors:
+            self.notify(f"{Cause.of(errors[0]).describe()}: {len(errors)} of {n} {kind}s did not start; "
+                        f"the {len(started)} started do the work")
+        if self.idle[kind] or not errors:
+            return started
+        # a start's own error (the class itself fails to start) first: no retry mends that
+        raise next((e for e in errors if not _died(e)), errors[0])
 
     def run(self, actor: Actor[T], method: Callable[Concatenate[T, P], R], *args: P.args,
             **kwargs: P.kwargs) -> Call[R]:
@@ -282,52 +279,86 @@ class WorkerPool:
         when to redo the unit; None means the unit had too many faults of its own and fails."""
         if actor is not None:
             self.lost(actor)
-        retry = self.faults.record(key, error)
-        name = what or str(key)
-        if retry is None:
-            self.notify(f"{Cause.of(error).describe()}: {name} fails after {self.faults.of(key)} faults of its own")
-        else:
-            self.notify(retry.describe(name))
-        return retry
+        return self.retries.fault(key, error, what)
+
+    @property
+    def faults(self) -> Faults:
+        return self.retries.faults
 
     @property
     def restarts(self) -> int:
         """Faults recorded so far (each one a redo of a unit of work)."""
-        return self.faults.total
+        return self.retries.total
 
     def wait(self, calls: Iterable[Call[R]], timeout: float | None = None) -> Done[R]:
         """The first of `calls` to finish (TimeoutError after `timeout` s)."""
         return next(iter(self.rt.as_completed(list(calls), timeout=timeout)))
 
     def _kill(self, actor: Actor[Any]) -> None:
-        self.on_object.pop(actor.id, None)
         self.rt.kill(actor)
+
+    def release_idle(self, needed: Iterable[str]) -> None:
+        """Stop the idle (and still starting) actors of kinds no pending work needs."""
+        needed = set(needed)
+        for kind in self.kinds:
+            if kind not in needed:
+                self._stop_idle(kind)
+
+    def _stop_idle(self, kind: str) -> None:
+        while self.idle[kind]:
+            self._kill(self.idle[kind].pop())
+        while self.starting[kind]:
+            self._kill(self.starting[kind].pop().actor)
+
+    def shutdown(self) -> None:
+        for kind in self.kinds:
+            self._stop_idle(kind)
+        for a in list(self.busy):
+            self._kill(a)
+        self.busy.clear()
+
+
+class WorkerPool(ActorPool):
+    """The sweep's pool: learners (which run baselines too) and planners, typed requests onto
+    them, and `live_simulators` CPUs reserved for the live-labelling simulators of one object at a
+    time (`sims`, started with `simulation`); `learners`/`planners` cap those kinds (0: no cap)."""
+
+    def __init__(self, rt: Runtime, policy: RestartPolicy | None = None, *, torch_threads: int = 1,
+                 learners: int = 0, planners: int = 0, live_simulators: int = 0,
+                 simulation: SimConfig | None = None, notify: Callable[[str], None] = _say):
+        super().__init__(rt, policy, notify=notify)
+        self.reserved = live_simulators
+        self.sims = LiveSimulators(rt, live_simulators, simulation or SimConfig(), self.policy)
+        self.data_refs: dict[str, Any] = {}  # object -> its arrays in the runtime's object store
+        self.on_object: dict[int, str] = {}  # learner actor id -> object of the work it runs
+        self.add_kind(WorkerKind(LEARNER, LearnerActor, (torch_threads,), learners))
+        self.add_kind(WorkerKind(PLANNER, PlannerActor, (torch_threads,), planners))
+
+    def has_slot(self, kind: str, obj: str = "", live: bool = False) -> bool:
+        """Whether work of `kind` (on object `obj`, with live labels) can start now. With live
+        labels, the simulators serve one object at a time: work on another object waits until no
+        learner uses them (the switch itself happens in `submit`)."""
+        if live and any(self._learning_on(o) for o in self.sims.objects() if o != obj):
+            return False
+        return super().has_slot(kind)
 
     def release_idle(self, needed: Iterable[str], learning_on: Iterable[str] = ()) -> None:
         """Stop idle actors of kinds no pending work needs, and the live simulators of objects
         no pending or running learning uses."""
-        needed, learning_on = set(needed), set(learning_on)
-        for kind in self.kinds:
-            if kind not in needed:
-                while self.idle[kind]:
-                    self._kill(self.idle[kind].pop())
-                while self.starting[kind]:
-                    self._kill(self.starting[kind].pop().actor)
+        super().release_idle(needed)
+        learning_on = set(learning_on)
         for obj in [o for o in self.sims.objects() if o not in learning_on and not self._learning_on(o)]:
             self.sims.stop(obj)
 
     def _learning_on(self, obj: str) -> bool:
         return any(k == LEARNER and self.on_object.get(a.id) == obj for a, k in self.busy.items())
 
+    def _kill(self, actor: Actor[Any]) -> None:
+        self.on_object.pop(actor.id, None)
+        super()._kill(actor)
+
     def shutdown(self) -> None:
-        for kind in self.idle:
-            while self.idle[kind]:
-                self._kill(self.idle[kind].pop())
-            while self.starting[kind]:
-                self._kill(self.starting[kind].pop().actor)
-        for a in list(self.busy):
-            self._kill(a)
-        self.busy.clear()
+        super().shutdown()
         for obj in self.sims.objects():
             self.sims.stop(obj)
         self.data_refs.clear()  # lets the object store free the arrays
@@ -378,4 +409,5 @@ class WorkerPool:
 
 Reply = BaselineReply | LearnReply | LearnGroupReply | PlanReply
 
-__all__ = ["LEARNER", "PLANNER", "SIMULATOR", "NoCapacityError", "Reply", "WorkerKind", "WorkerPool", "kind_of"]
+__all__ = ["LEARNER", "PLANNER", "SIMULATOR", "ActorPool", "NoCapacityError", "Reply", "WorkerKind", "WorkerPool",
+           "kind_of"]

@@ -17,6 +17,10 @@ import re
 import time
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
+from typing import Generic, TypeVar
+
+T = TypeVar("T")
+U = TypeVar("U")
 
 
 @dataclass(frozen=True)
@@ -155,3 +159,90 @@ class Faults:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+def _silent(line: str) -> None:
+    """Where the fault lines of a retry nobody needs to hear about go."""
+
+
+@dataclass
+class Retries:
+    """The one wait-and-retry loop under one injected policy: each fault of a unit of work is
+    counted, said in one line (`notify`), and its redo waits out the policy's pause; the unit
+    fails after `max_faults` faults of its own. The pool, the collection of shards and the start
+    of an actor all redo their work through one of these."""
+
+    policy: RestartPolicy
+    notify: Callable[[str], None] = _silent
+    clock: Callable[[], float] = time.monotonic
+    sleep: Callable[[float], None] = time.sleep
+    faults: Faults = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.faults = Faults(self.policy, self.clock)
+
+    def fault(self, key: Hashable, error: BaseException | str | None, what: str = "") -> Retry | None:
+        """The worker of unit `key` (`what`, for the message) died with `error`: count the fault
+        and say it. The Retry says when to redo the unit; None: it had too many and fails."""
+        retry = self.faults.record(key, error)
+        name = what or str(key)
+        if retry is None:
+            self.notify(f"{Cause.of(error).describe()}: {name} fails after {self.faults.of(key)} faults of its own")
+        else:
+            self.notify(retry.describe(name))
+        return retry
+
+    def pause(self, retry: Retry) -> None:
+        """Wait until the unit may be redone."""
+        self.sleep(max(0.0, retry.not_before - self.clock()))
+
+    def redo(self, key: Hashable, attempt: Callable[[], T], redo_if: Callable[[BaseException], bool],
+             what: str = "") -> T:
+        """`attempt()`, done again after each error `redo_if` calls a fault of unit `key` (a worker
+        that died) once its pause is over; any other error, or the fault one too many, is raised."""
+        while True:
+            try:
+                return attempt()
+            except Exception as e:
+                if not redo_if(e):
+                    raise
+                retry = self.fault(key, e, what)
+                if retry is None:
+                    raise
+                self.pause(retry)
+
+    @property
+    def total(self) -> int:
+        """Faults recorded so far (each one a redo of a unit of work)."""
+        return self.faults.total
+
+
+class Waiting(Generic[U]):
+    """Units of work whose worker died, each waiting out its pause before it is redone (on a
+    free worker, while other work goes on): the unit faulted last is redone first."""
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self.clock = clock
+        self._units: list[tuple[Retry, U]] = []
+
+    def put(self, retry: Retry, unit: U) -> None:
+        """Unit `retry.key` waits until `retry.not_before` (a unit already waiting waits anew)."""
+        self._units = [(retry, unit)] + [(r, u) for r, u in self._units if r.key != retry.key]
+
+    def take(self) -> U | None:
+        """A unit whose pause is over (taken out), or None."""
+        now = self.clock()
+        for i, (retry, unit) in enumerate(self._units):
+            if retry.not_before <= now:
+                del self._units[i]
+                return unit
+        return None
+
+    def due_in(self) -> float | None:
+        """Seconds until the next unit may be redone (0: one may now), None when none waits."""
+        if not self._units:
+            return None
+        return max(0.0, min(r.not_before for r, _ in self._units) - self.clock())
+
+    def __len__(self) -> int:
+        return len(self._units)

@@ -8,7 +8,7 @@ A small general API, used by data collection and the sweep driver alike:
         calls = [rt.submit(a, SimulatorActor.run_pushes, batch) for batch in ...]
         for done in rt.as_completed(calls):
             if done.actor_died:            # the process is gone: its work must be redone
-                a2 = rt.restart(done.call.actor)
+                a2 = rt.restart(done.call.actor, policy)
                 ...
             elif done.error: raise done.error
             else: use(done.value)
@@ -26,6 +26,7 @@ checks the arguments and the result type (`Call[R]`, `Done[R]`).
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import itertools
 import logging
@@ -39,8 +40,7 @@ from dataclasses import dataclass, field
 from typing import Any, Concatenate, Generic, ParamSpec, TypeVar
 
 from components.errors import ActivePusherError, UserError
-from orchestration.execution import restart
-from orchestration.execution.restart import Cause, RestartPolicy
+from orchestration.execution.restart import Cause, RestartPolicy, Retries
 
 BACKENDS = ("local", "ray")
 STALL_NOTICE_S = 60.0  # seconds without any result before the ray runtime says what it waits for
@@ -176,52 +176,59 @@ class Runtime(ABC):
         actor = self.start_actor(cls, *args, num_cpus=num_cpus, **kwargs)
         return Launch(actor, self.submit(actor, pid_method))
 
-    def running(self, launch: Launch[T], attempts: int | None = None,
-                policy: RestartPolicy | None = None) -> Actor[T]:
+    def running(self, launch: Launch[T], policy: RestartPolicy, attempts: int | None = None) -> Actor[T]:
         """Wait until a launched actor runs (it answers `pid()`, stored as `actor.pid`).
 
         An actor placed on a node that is going away dies before it starts: it is replaced, up
-        to `attempts` times, so a lost node costs a retry instead of the cell it was meant for.
+        to `attempts` times in all, after the pauses of `policy` (the caller's: the pool's), so a
+        lost node costs a retry instead of the cell it was meant for.
         An actor killed for the node's memory as it starts raises ActorDiedError at once: that
         pressure lasts, and the caller pauses the unit of work it was for (`WorkerPool.fault`)
         without holding up the rest, as for a worker killed mid-run.
         An actor that cannot get a CPU because this runtime's own actors hold all the cluster has
         (fewer CPUs than when they were started: a node was lost) raises NoCapacityError instead
         of waiting for ever: the caller frees one or waits for one of its calls to finish.
-        `policy` is the caller's restart policy (the pool's); `attempts` defaults to its `max_faults`."""
-        policy = policy or restart.DEFAULT_POLICY  # read now: the one default, as the pool's
+        `attempts` defaults to the policy's `max_faults`."""
         attempts = policy.max_faults if attempts is None else attempts
-        for k in range(attempts):
-            actor, call = launch.actor, launch.call
-            waited = 0.0
-            while True:
-                try:
-                    done = next(iter(self.as_completed([call], timeout=PLACEMENT_POLL_S)))
-                    break
-                except TimeoutError:
-                    waited += PLACEMENT_POLL_S
-                    held = sum(a.num_cpus for a in self.actors if a is not actor and a.alive)
-                    if held + actor.num_cpus > self.num_cpus:
-                        self.kill(actor)
-                        raise NoCapacityError(
-                            f"no CPU for a new {actor.cls.__name__}: this job's {len(self.actors)} actors hold "
-                            f"{held:g} of the cluster's {self.num_cpus} CPUs") from None
-                    if waited % STALL_NOTICE_S < PLACEMENT_POLL_S:
-                        self._stall_notice([call], waited)
-            if done.error is None:
-                actor.pid = done.value
-                return actor
-            self.kill(actor)
-            if not done.actor_died or k + 1 == attempts or Cause.of(done.error).memory:
-                raise done.error
-            time.sleep(policy.delay(k + 1))
-            launch = self.launch(actor.cls, *actor.args, num_cpus=actor.num_cpus, **actor.kwargs)
-        raise AssertionError("unreachable")
+        first, launches = launch.actor, [launch]
 
-    def start_running(self, cls: type[T], *args: Any, num_cpus: float = 1.0, attempts: int | None = None,
-                      policy: RestartPolicy | None = None, **kwargs: Any) -> Actor[T]:
-        """Start an actor and wait until it runs (`launch`, then `running`)."""
-        return self.running(self.launch(cls, *args, num_cpus=num_cpus, **kwargs), attempts, policy)
+        def attempt() -> Actor[T]:
+            la = launches.pop() if launches else self.launch(first.cls, *first.args, num_cpus=first.num_cpus,
+                                                             **first.kwargs)
+            return self._await_pid(la)
+
+        # the starts of this one actor are its own unit: its faults are not the work's (said by nobody)
+        starts = Retries(dataclasses.replace(policy, max_faults=max(0, attempts - 1)))
+        return starts.redo(("start", first.id), attempt, _died_starting)
+
+    def _await_pid(self, launch: Launch[T]) -> Actor[T]:
+        """The launched actor, once it answered its pid; its error (it is stopped) if it died first."""
+        actor, call = launch.actor, launch.call
+        waited = 0.0
+        while True:
+            try:
+                done = next(iter(self.as_completed([call], timeout=PLACEMENT_POLL_S)))
+                break
+            except TimeoutError:
+                waited += PLACEMENT_POLL_S
+                held = sum(a.num_cpus for a in self.actors if a is not actor and a.alive)
+                if held + actor.num_cpus > self.num_cpus:
+                    self.kill(actor)
+                    raise NoCapacityError(
+                        f"no CPU for a new {actor.cls.__name__}: this job's {len(self.actors)} actors hold "
+                        f"{held:g} of the cluster's {self.num_cpus} CPUs") from None
+                if waited % STALL_NOTICE_S < PLACEMENT_POLL_S:
+                    self._stall_notice([call], waited)
+        if done.error is not None:
+            self.kill(actor)
+            raise done.error
+        actor.pid = done.value
+        return actor
+
+    def start_running(self, cls: type[T], *args: Any, policy: RestartPolicy, num_cpus: float = 1.0,
+                      attempts: int | None = None, **kwargs: Any) -> Actor[T]:
+        """Start an actor and wait until it runs (`launch`, then `running` under `policy`)."""
+        return self.running(self.launch(cls, *args, num_cpus=num_cpus, **kwargs), policy, attempts)
 
     def _stall_notice(self, calls: list[Call[Any]], waited: float) -> None:  # noqa: B027 (a hook, a no-op but on Ray)
         """Say on stderr what a long wait is waiting for (Ray only)."""
@@ -260,10 +267,10 @@ class Runtime(ABC):
         if actor in self.actors:
             self.actors.remove(actor)
 
-    def restart(self, actor: Actor[T]) -> Actor[T]:
+    def restart(self, actor: Actor[T], policy: RestartPolicy) -> Actor[T]:
         """Replace an actor (dead or alive) by a fresh, running one built with the same arguments."""
         self.kill(actor)
-        return self.start_running(actor.cls, *actor.args, num_cpus=actor.num_cpus, **actor.kwargs)
+        return self.start_running(actor.cls, *actor.args, policy=policy, num_cpus=actor.num_cpus, **actor.kwargs)
 
     def shutdown(self) -> None:
         for a in list(self.actors):
@@ -274,6 +281,13 @@ class Runtime(ABC):
 
     def __exit__(self, *exc: Any) -> None:
         self.shutdown()
+
+
+def _died_starting(error: BaseException) -> bool:
+    """A start worth trying again: the actor died before it ran, neither for the node's memory
+    (that pressure lasts: the caller pauses its work) nor for want of a CPU (none will come by
+    starting again)."""
+    return isinstance(error, ActorDiedError) and not isinstance(error, NoCapacityError) and not Cause.of(error).memory
 
 
 def _method_name(cls: type, method: Callable[..., Any]) -> str:

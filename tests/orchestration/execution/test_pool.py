@@ -23,8 +23,8 @@ from orchestration.execution.requests import (
     PlanRequest,
     PushBatch,
 )
-from orchestration.execution.restart import Faults, RestartPolicy
-from orchestration.execution.runtime import LocalRuntime
+from orchestration.execution.restart import Faults, RestartPolicy, Retries, Retry, Waiting
+from orchestration.execution.runtime import ActorDiedError, LocalRuntime
 
 
 class TwoCpus(LocalRuntime):
@@ -46,6 +46,66 @@ def test_the_restart_policy_backs_off_and_counts_each_unit_on_its_own():
     assert f.record("a") is not None and f.record("a") is not None
     assert f.record("a") is None  # the fourth fault of its own: "a" fails
     assert (f.of("a"), f.of("b"), f.total) == (4, 1, 5)
+
+
+class Clock:
+    """A clock that a sleep advances: the pauses the retry loop waits, without waiting them."""
+
+    def __init__(self) -> None:
+        self.now, self.slept = 0.0, []
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, s: float) -> None:
+        self.slept.append(s)
+        self.now += s
+
+
+def test_the_one_retry_loop_redoes_a_unit_after_its_pause_and_gives_up_after_its_own_faults():
+    clock, lines = Clock(), []
+    retries = Retries(RestartPolicy(max_faults=2, backoff_s=1.0), lines.append, clock=clock, sleep=clock.sleep)
+    tries: list[float] = []
+
+    def dies_twice() -> str:
+        tries.append(clock.now)
+        if len(tries) <= 2:
+            raise ActorDiedError(f"actor {len(tries)} was killed")
+        return "done"
+
+    died = lambda e: isinstance(e, ActorDiedError)  # noqa: E731
+    assert retries.redo("u", dies_twice, died, what="unit u") == "done"
+    assert tries == [0.0, 1.0, 3.0] and clock.slept == [1.0, 2.0]  # each redo after its growing pause
+    crash = "worker died (killed, crashed or its node lost)"
+    assert lines == [f"{crash}: retrying unit u in 1 s (fault 1)", f"{crash}: retrying unit u in 2 s (fault 2)"]
+
+    def always_dies() -> str:
+        raise ActorDiedError("killed")
+
+    with pytest.raises(ActorDiedError):  # its third fault of its own: given up, the error raised
+        retries.redo("u", always_dies, died, what="unit u")
+    assert lines[-1] == f"{crash}: unit u fails after 3 faults of its own" and retries.total == 3
+
+    def own_error() -> str:
+        raise ValueError("the work itself failed")
+
+    with pytest.raises(ValueError):  # the work's own error: its result, never retried nor counted
+        retries.redo("v", own_error, died)
+    assert retries.faults.of("v") == 0 and len(lines) == 3
+
+
+def test_units_wait_out_their_pause_and_the_last_faulted_goes_first():
+    clock = Clock()
+    waiting: Waiting[str] = Waiting(clock)
+    assert waiting.due_in() is None and waiting.take() is None
+    waiting.put(Retry("a", 1, 5.0, 5.0), "A")
+    waiting.put(Retry("b", 1, 2.0, 2.0), "B")
+    assert waiting.due_in() == 2.0 and waiting.take() is None  # nothing may start yet
+    clock.now = 6.0
+    assert waiting.due_in() == 0.0 and [waiting.take(), waiting.take(), waiting.take()] == ["B", "A", None]
+    waiting.put(Retry("a", 1, 1.0, 7.0), "A")
+    waiting.put(Retry("a", 2, 2.0, 9.0), "A")  # a unit already waiting waits anew, once
+    assert len(waiting) == 1 and waiting.due_in() == 3.0
 
 
 def test_has_slot_starts_and_stops_nothing(monkeypatch):

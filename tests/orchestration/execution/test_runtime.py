@@ -7,7 +7,10 @@ import time
 
 import pytest
 
+from orchestration.execution.restart import RestartPolicy
 from orchestration.execution.runtime import ActorDiedError, LocalRuntime, RuntimeConfigError, make_runtime
+
+POLICY = RestartPolicy(backoff_s=0.0)
 
 
 class Counter:
@@ -39,10 +42,36 @@ def test_local_runtime_runs_the_same_classes_in_process():
         bad = next(iter(rt.as_completed([rt.submit(a, Counter.fail)])))
         assert isinstance(bad.error, ValueError) and not bad.actor_died
         assert rt.call(a, Counter.pid) == os.getpid()
-        b = rt.restart(a)
+        b = rt.restart(a, POLICY)
         assert rt.call(b, Counter.add, 0) == 10  # a fresh instance with the same arguments
         dead = next(iter(rt.as_completed([rt.submit(a, Counter.add, 1)])))
         assert dead.actor_died
+
+
+class LosesTheFirstStarts(LocalRuntime):
+    """In-process, but the first `n` actors die before they run (placed on a node going away)."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__()
+        self.lose = n
+
+    def _create(self, actor):
+        if self.lose:
+            self.lose -= 1
+            actor.alive = False
+        return super()._create(actor)
+
+
+def test_an_actor_that_dies_before_it_runs_is_replaced_under_the_policy_it_is_given():
+    with LosesTheFirstStarts(2) as rt:
+        a = rt.start_running(Counter, 5, policy=RestartPolicy(max_faults=3, backoff_s=0.0))
+        assert a.alive and a.pid == os.getpid() and rt.call(a, Counter.add, 1) == 6 and rt.actors == [a]
+    with LosesTheFirstStarts(1) as rt, pytest.raises(ActorDiedError):  # this policy allows one start only
+        rt.start_running(Counter, 5, policy=RestartPolicy(max_faults=1, backoff_s=0.0))
+    with LosesTheFirstStarts(3) as rt:
+        with pytest.raises(ActorDiedError):  # `attempts` caps the starts
+            rt.start_running(Counter, 5, policy=RestartPolicy(max_faults=9, backoff_s=0.0), attempts=3)
+        assert rt.lose == 0 and not rt.actors  # three starts, each dead one stopped and forgotten
 
 
 class Other:
@@ -98,7 +127,7 @@ def test_ray_runtime_results_errors_and_a_killed_actor():
         os.kill(pid_b, signal.SIGKILL)
         dead = next(iter(rt.as_completed([slow], timeout=60)))
         assert dead.actor_died and isinstance(dead.error, ActorDiedError)
-        b2 = rt.restart(b)
+        b2 = rt.restart(b, POLICY)
         assert rt.call(b2, Counter.add, 1) == 101
 
 
@@ -124,7 +153,7 @@ def test_a_stale_ray_current_cluster_does_not_stop_a_local_ray(monkeypatch):
         assert not ray.is_initialized()
         with make_runtime("ray", num_cpus=1) as rt:
             assert rt.num_cpus == 1
-            a = rt.start_running(Counter, 1, num_cpus=1)
+            a = rt.start_running(Counter, 1, num_cpus=1, policy=POLICY)
             assert rt.call(a, Counter.add, 1) == 2
         assert not ray.is_initialized()
     finally:
