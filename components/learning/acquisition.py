@@ -22,20 +22,23 @@ same kernel, the scaled empirical NTK of `components.learning.uncertainty` with 
 Distances for badge, lcmd and coreset are those of the (scaled, prior) NTK feature space, as
 in Holzmüller et al.; bald, batchbald and bait use the posterior given the training set.
 
-All inputs are checked before any kernel is computed. The physics-only model has no kernel:
-only `random` works with it (others raise NoParametersError).
+Each is a `Strategy` subclass below, named as users type it, with its own options model (only
+BAIT has options); `strategy(name, options)` builds one, `Strategy.select` runs it. All inputs are
+checked before any kernel is computed. The physics-only model has no kernel: only `random` works
+with it (others raise NoParametersError).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 import torch
+from pydantic import Field
 from torch import nn
 
-from components.config import ConfigError
+from components.config import ConfigError, StrictModel, validate
 from components.learning.models import mlp_layers
 from components.learning.uncertainty import (
     SIGMA,
@@ -57,17 +60,7 @@ from components.learning.uncertainty import (
 )
 from components.threads import torch_threads
 
-STRATEGIES = ("random", "bait", "bald", "batchbald", "badge", "lcmd", "coreset")
-OPTIONS: dict[str, dict[str, Any]] = {
-    "random": {},
-    "bald": {},
-    "batchbald": {},
-    "bait": {"mode": "forward_backward", "oversample": 2.0},
-    "badge": {},
-    "lcmd": {},
-    "coreset": {},
-}
-BAIT_MODES = ("forward_backward", "forward")
+BaitMode = Literal["forward_backward", "forward"]
 _CHUNK = 2048  # rows of a kernel block computed at once (bounds temporary memory)
 
 
@@ -75,54 +68,128 @@ class UnknownStrategyError(ConfigError):
     """A strategy name that is not one of STRATEGIES."""
 
 
-def check_strategy(strategy: str, options: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The strategy's options with defaults filled in; unknown names and options are errors."""
-    if strategy not in STRATEGIES:
-        raise UnknownStrategyError(f"unknown acquisition strategy {strategy!r}; known strategies: {', '.join(STRATEGIES)}")
-    options = dict(options or {})
-    allowed = OPTIONS[strategy]
-    extra = sorted(set(options) - set(allowed))
-    if extra:
-        raise ConfigError(f"strategy {strategy!r} has no option(s) {extra}; its options: {sorted(allowed) or 'none'}")
-    out = {**allowed, **options}
-    if strategy == "bait":
-        if out["mode"] not in BAIT_MODES:
-            raise ConfigError(f"bait mode {out['mode']!r} is not one of {', '.join(BAIT_MODES)}")
-        if not (isinstance(out["oversample"], (int, float)) and out["oversample"] >= 1):
-            raise ConfigError(f"bait oversample must be a number ≥ 1, got {out['oversample']!r}")
-    return out
+class NoOptions(StrictModel):
+    """The options of a strategy that takes none."""
 
 
-def select(strategy: str, model: nn.Module, x_train: Any, x_pool: Any, batch_size: int, *,
+class BaitOptions(StrictModel):
+    """BAIT's variant: forward greedy to `oversample`·B then backward removal to B, or forward only."""
+
+    mode: BaitMode = "forward_backward"
+    oversample: Annotated[float, Field(ge=1)] = 2.0
+
+
+class AcquisitionOptions(StrictModel):
+    """How a batch is acquired: the GP noise and BAIT's variant. A sweep sets these as
+    `learning.options.*` (flat names, so that a config's keys and hash stay those it always had);
+    `LearningConfig` inherits them, so each is defined once."""
+
+    sigma: Annotated[float, Field(gt=0)] = SIGMA  # σ_d, the GP noise of the NTK posterior
+    bait_mode: BaitMode = BaitOptions.model_fields["mode"].default
+    bait_oversample: Annotated[float, Field(ge=1)] = BaitOptions.model_fields["oversample"].default
+
+    def strategy(self, name: str) -> Strategy:
+        """The strategy `name` with the options these settings give it."""
+        return strategy_class(name).from_settings(self)
+
+
+class Strategy:
+    """One way to choose the next batch: a name users type, an options model, and `select`.
+
+    `select` makes every check before any kernel is computed and is deterministic given the seed;
+    a subclass says what it needs (`needs_kernel`) and how it picks (`pick`)."""
+
+    name: ClassVar[str]
+    Options: ClassVar[type[StrictModel]] = NoOptions
+    needs_kernel: ClassVar[bool] = True
+
+    def __init__(self, options: StrictModel | None = None) -> None:
+        self.options = options if options is not None else self.Options()
+        if not isinstance(self.options, self.Options):
+            raise TypeError(f"strategy {self.name!r} takes {self.Options.__name__}, got {type(self.options).__name__}")
+
+    @classmethod
+    def with_options(cls, options: dict[str, Any] | None = None) -> Strategy:
+        """This strategy with `options` (defaults filled in); unknown or bad options are a ConfigError."""
+        options = dict(options or {})
+        allowed = cls.Options.model_fields
+        extra = sorted(set(options) - set(allowed))
+        if extra:
+            raise ConfigError(f"strategy {cls.name!r} has no option(s) {extra}; its options: {sorted(allowed) or 'none'}")
+        return cls(validate(cls.Options, options, source=f"{cls.name} options"))
+
+    @classmethod
+    def from_settings(cls, settings: AcquisitionOptions) -> Strategy:
+        """This strategy with its options as a sweep or a learning config sets them."""
+        return cls()
+
+    def select(self, model: nn.Module, x_train: Any, x_pool: Any, batch_size: int, *,
+               sigma: float = SIGMA, seed: int = 0) -> np.ndarray:
+        """Indices (batch_size,) of distinct pool rows to label next.
+
+        x_train and x_pool are in the model's input space (canonical pushes for push models).
+        """
+        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
+            raise ConfigError(f"batch_size must be a positive integer, got {batch_size!r}")
+        if self.needs_kernel:
+            _check_model(model)
+        pool = check_inputs(model, x_pool, "x_pool") if self.needs_kernel or _has_params(model) else _rows(x_pool)
+        if batch_size > len(pool):
+            raise ConfigError(f"batch_size {batch_size} is larger than the pool ({len(pool)} pushes)")
+        train = check_inputs(model, x_train, "x_train") if _has_params(model) else None
+        idx = np.asarray(self.pick(model, x_train, train, pool, batch_size, sigma, np.random.default_rng(seed)),
+                         dtype=np.int64)
+        assert len(np.unique(idx)) == batch_size, "a strategy returned repeated indices"
+        return idx
+
+    def pick(self, model: nn.Module, x_train: Any, train: Any, pool: Any, b: int, sigma: float,
+             rng: np.random.Generator) -> np.ndarray:
+        """b distinct indices into the checked `pool` (`train`: the checked x_train, None for a
+        model without parameters)."""
+        raise NotImplementedError
+
+
+class KernelStrategy(Strategy):
+    """A strategy on the NTK posterior of the model given the training set (`UncertaintyModel`)."""
+
+    def pick(self, model: nn.Module, x_train: Any, train: Any, pool: Any, b: int, sigma: float,
+             rng: np.random.Generator) -> np.ndarray:
+        um = UncertaintyModel(model, x_train, sigma)
+        return self.pick_from(um, um.factors(pool, "x_pool"), b, rng, (pool, train))
+
+    # the strategy's function of (um, pool factors, b, rng) below, for those that need nothing else
+    rule: ClassVar[staticmethod[[UncertaintyModel, Factors, int, np.random.Generator], np.ndarray]]
+
+    def pick_from(self, um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator,
+                  inputs: tuple[torch.Tensor, torch.Tensor]) -> np.ndarray:
+        """b pool indices from the pool's factors `fp`; `inputs`: the checked (pool, train) pushes."""
+        return type(self).rule(um, fp, b, rng)
+
+
+def strategy_class(name: str) -> type[Strategy]:
+    """The strategy users call `name`; UnknownStrategyError naming the known ones otherwise."""
+    try:
+        return _BY_NAME[name]
+    except (KeyError, TypeError):
+        raise UnknownStrategyError(f"unknown acquisition strategy {name!r}; known strategies: "
+                                   f"{', '.join(STRATEGIES)}") from None
+
+
+def strategy(name: str, options: dict[str, Any] | None = None) -> Strategy:
+    """The strategy `name` with `options` (see `Strategy.with_options`)."""
+    return strategy_class(name).with_options(options)
+
+
+def select(strategy_: str | Strategy, model: nn.Module, x_train: Any, x_pool: Any, batch_size: int, *,
            sigma: float = SIGMA, seed: int = 0, **options: Any) -> np.ndarray:
-    """Indices (batch_size,) of distinct pool rows to label next, chosen by `strategy`.
-
-    x_train and x_pool are in the model's input space (canonical pushes for push models).
-    Deterministic given the seed (only random and badge draw random numbers).
-    """
-    opts = check_strategy(strategy, options)
-    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-        raise ConfigError(f"batch_size must be a positive integer, got {batch_size!r}")
-    if strategy != "random":
-        _check_model(model)
-    pool = check_inputs(model, x_pool, "x_pool") if strategy != "random" or _has_params(model) else _rows(x_pool)
-    if batch_size > len(pool):
-        raise ConfigError(f"batch_size {batch_size} is larger than the pool ({len(pool)} pushes)")
-    if _has_params(model):
-        check_inputs(model, x_train, "x_train")
-    if strategy == "random":
-        return np.random.default_rng(seed).choice(len(pool), size=batch_size, replace=False).astype(np.int64)
-    um = UncertaintyModel(model, x_train, sigma)
-    fp = um.factors(pool, "x_pool")
-    fn: Callable[..., np.ndarray] = {
-        "bald": _bald, "batchbald": _batchbald, "bait": _bait, "badge": _badge, "lcmd": _lcmd, "coreset": _coreset,
-    }[strategy]
-    # BAIT's fast kernel operations start from the network's inputs (`PackedPoolKernel`)
-    extra = {"inputs": (pool, check_inputs(model, x_train, "x_train"))} if strategy == "bait" else {}
-    idx = fn(um, fp, batch_size, np.random.default_rng(seed), **opts, **extra)
-    idx = np.asarray(idx, dtype=np.int64)
-    assert len(np.unique(idx)) == batch_size, "a strategy returned repeated indices"
-    return idx
+    """`Strategy.select` of a strategy given by name and options (or given whole, with no options)."""
+    if isinstance(strategy_, Strategy):
+        if options:
+            raise ConfigError(f"options {sorted(options)} go into the strategy, not beside it")
+        chosen = strategy_
+    else:
+        chosen = strategy(strategy_, options)
+    return chosen.select(model, x_train, x_pool, batch_size, sigma=sigma, seed=seed)
 
 
 def _has_params(model: nn.Module) -> bool:
@@ -326,8 +393,9 @@ class PackedPoolKernel:
         return row_sq
 
 
-def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator, mode: str = OPTIONS["bait"]["mode"],
-          oversample: float = OPTIONS["bait"]["oversample"],
+def _bait(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator,
+          mode: BaitMode = BaitOptions.model_fields["mode"].default,
+          oversample: float = BaitOptions.model_fields["oversample"].default,
           inputs: tuple[torch.Tensor, torch.Tensor] | None = None) -> np.ndarray:
     """Minimize Σ_{u ∈ train ∪ pool} k[train ∪ S](u, u) over batches S (see module docstring).
 
@@ -486,4 +554,65 @@ def _lcmd(um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator) -
     return np.array(chosen)
 
 
-__all__ = ["STRATEGIES", "OPTIONS", "select", "check_strategy", "NoParametersError", "UnknownStrategyError"]
+# ---------------------------------------------------------------------------------------------
+# the strategies users name
+
+
+class Random(Strategy):
+    """Uniform without replacement: needs no kernel, so it also runs the physics-only model."""
+
+    name = "random"
+    needs_kernel = False
+
+    def pick(self, model: nn.Module, x_train: Any, train: Any, pool: Any, b: int, sigma: float,
+             rng: np.random.Generator) -> np.ndarray:
+        return rng.choice(len(pool), size=b, replace=False)
+
+
+class Bait(KernelStrategy):
+    name = "bait"
+    Options = BaitOptions
+
+    @classmethod
+    def from_settings(cls, settings: AcquisitionOptions) -> Strategy:
+        return cls(BaitOptions(mode=settings.bait_mode, oversample=settings.bait_oversample))
+
+    def pick_from(self, um: UncertaintyModel, fp: Factors, b: int, rng: np.random.Generator,
+                  inputs: tuple[torch.Tensor, torch.Tensor]) -> np.ndarray:
+        opts = self.options
+        assert isinstance(opts, BaitOptions)
+        # BAIT's fast kernel operations start from the network's inputs (`PackedPoolKernel`)
+        return _bait(um, fp, b, rng, mode=opts.mode, oversample=opts.oversample, inputs=inputs)
+
+
+class Bald(KernelStrategy):
+    name = "bald"
+    rule = staticmethod(_bald)
+
+
+class BatchBald(KernelStrategy):
+    name = "batchbald"
+    rule = staticmethod(_batchbald)
+
+
+class Badge(KernelStrategy):
+    name = "badge"
+    rule = staticmethod(_badge)
+
+
+class Lcmd(KernelStrategy):
+    name = "lcmd"
+    rule = staticmethod(_lcmd)
+
+
+class Coreset(KernelStrategy):
+    name = "coreset"
+    rule = staticmethod(_coreset)
+
+
+_BY_NAME: dict[str, type[Strategy]] = {c.name: c for c in (Random, Bait, Bald, BatchBald, Badge, Lcmd, Coreset)}
+STRATEGIES = tuple(_BY_NAME)  # the names users type, in the order help and errors list them
+
+
+__all__ = ["STRATEGIES", "Strategy", "AcquisitionOptions", "BaitOptions", "select", "strategy",
+           "strategy_class", "NoParametersError", "UnknownStrategyError"]

@@ -16,6 +16,7 @@ forward(u) = base(u) + net(features(u)). Training precomputes features and base 
 
 from __future__ import annotations
 
+import io
 import math
 import re
 import time
@@ -716,6 +717,19 @@ def write_payload(path: str | Path, payload: dict[str, Any]) -> Path:
     torch.save(payload, tmp)
     tmp.replace(p)
     return p
+
+
+def payload_bytes(payload: dict[str, Any]) -> bytes:
+    """A payload from `checkpoint_payload` as the bytes of its file (how a round's checkpoint
+    travels from a learner to the driver, and is stored by it)."""
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    return buf.getvalue()
+
+
+def payload_from_bytes(blob: bytes) -> dict[str, Any]:
+    """`payload_bytes` read back, with weights_only=True (tensors and plain values, nothing else)."""
+    return cast(dict[str, Any], torch.load(io.BytesIO(blob), weights_only=True, map_location="cpu"))
 
 
 def model_from_payload(payload: dict[str, Any]) -> tuple[PushModel, dict[str, Any]]:

@@ -1,9 +1,10 @@
 """One active-learning run, the paper's protocol: an initial batch spread evenly over the four
 faces, then rounds of fit → score on the test set → acquire a batch → label.
 
-Labels come from a labeller: the pool dataset's own effects (the paper's pool-based protocol)
-or any callable mapping pushes (B, 3) to effects (B, 3) (live simulators). A label row that is
-not finite (the push failed: the object fell off, tipped, ...) is recorded but not trained on.
+Labels come from a labeller (`components.learning.labellers`): the pool dataset's own effects
+(the paper's pool-based protocol), live simulators or a robot, or any callable mapping pushes
+(B, 3) to effects (B, 3). A label row that is not finite (the push failed: the object fell off,
+tipped, ...) is recorded but not trained on.
 
 Every random choice derives from (seed, round, purpose) through numpy's SeedSequence, and the
 model is rebuilt and retrained from scratch each round, so a run is a pure function of its
@@ -15,28 +16,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 import numpy as np
 from pydantic import Field
 
-from components.config import ConfigError, StrictModel
-from components.learning import acquisition as acq
+from components.config import ConfigError
 from components.learning import models as mdl
-from components.learning.uncertainty import SIGMA
+from components.learning.acquisition import AcquisitionOptions, Strategy
+from components.learning.labellers import Labeller, as_labeller
 from components.metrics import test_errors
 
-Labeller = Callable[[np.ndarray], np.ndarray]
 PosInt = Annotated[int, Field(gt=0)]
-
-
-class AcquisitionOptions(StrictModel):
-    """How a batch is acquired: the GP noise and BAIT's variant. A sweep sets these as
-    `learning.options.*`; `LearningConfig` inherits them, so each is defined once."""
-
-    sigma: Annotated[float, Field(gt=0)] = SIGMA  # σ_d, the GP noise of the NTK posterior
-    bait_mode: Literal["forward_backward", "forward"] = acq.OPTIONS["bait"]["mode"]  # BAIT's defaults are acquisition's
-    bait_oversample: Annotated[float, Field(ge=1)] = acq.OPTIONS["bait"]["oversample"]
+LabelSource = np.ndarray | Labeller | Callable[[np.ndarray], Any]  # what `run` takes (`labellers.as_labeller`)
 
 
 class LearningConfig(AcquisitionOptions):
@@ -49,9 +41,6 @@ class LearningConfig(AcquisitionOptions):
     batch_size: PosInt = 10
     n_pool: PosInt = 9000
     n_test: PosInt = 1000
-
-    def strategy_options(self, strategy: str) -> dict[str, Any]:
-        return {"mode": self.bait_mode, "oversample": self.bait_oversample} if strategy == "bait" else {}
 
 
 def derived_seed(seed: int, round_: int, purpose: str) -> int:
@@ -78,43 +67,18 @@ def initial_batch(pool_u: np.ndarray, size: int, seed: int) -> np.ndarray:
     return np.array(chosen, dtype=np.int64)
 
 
-class PoolLabeller:
-    """Labels from the pool dataset itself (the paper's protocol): the effect stored for a push."""
-
-    def __init__(self, effects: Any, n_pool: int) -> None:
-        self.effects = mdl.check_effects(effects, n_pool, "pool effects")
-
-    def by_index(self, idx: np.ndarray) -> np.ndarray:
-        return self.effects[idx]
-
-
-def _as_labeller(labeller: np.ndarray | Labeller | PoolLabeller, n_pool: int) -> Labeller | PoolLabeller:
-    if isinstance(labeller, PoolLabeller) or callable(labeller):
-        return labeller
-    return PoolLabeller(labeller, n_pool)
-
-
-def _label(labeller: Labeller | PoolLabeller, pool_u: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    if isinstance(labeller, PoolLabeller):
-        return labeller.by_index(idx)
-    out = np.asarray(labeller(pool_u[idx].copy()), dtype=np.float64)
-    if out.shape != (len(idx), 3):
-        raise ValueError(f"the labeller returned shape {out.shape} for {len(idx)} pushes; expected ({len(idx)}, 3)")
-    return out
-
-
-def check_arguments(kind: str, strategy: str, config: LearningConfig) -> dict[str, Any]:
-    """The strategy's options; raises for an unknown kind or strategy, or physics with a kernel
-    strategy (the physics model has no parameters, hence no NTK, and learns nothing)."""
+def check_arguments(kind: str, strategy: str, config: LearningConfig) -> Strategy:
+    """The strategy with the config's options; raises for an unknown kind or strategy, or physics
+    with a kernel strategy (the physics model has no parameters, hence no NTK, and learns nothing)."""
     if kind not in mdl.MODEL_KINDS:
         raise ConfigError(f"unknown model kind {kind!r}; known kinds: {', '.join(mdl.MODEL_KINDS)}")
-    opts = acq.check_strategy(strategy, config.strategy_options(strategy))
-    if kind == "physics" and strategy != "random":
+    chosen = config.strategy(strategy)
+    if kind == "physics" and chosen.needs_kernel:
         raise ConfigError(
             f"the physics model has no parameters, so it has no NTK for {strategy!r} to use and learns nothing "
             "from labels: run it with strategy 'random' (its error is the same every round)"
         )
-    return opts
+    return chosen
 
 
 def check_pool_size(config: LearningConfig, n_pool: int) -> None:
@@ -128,11 +92,11 @@ def check_pool_size(config: LearningConfig, n_pool: int) -> None:
 
 
 def check_run(pool_u: Any, test_u: Any, test_y: Any, *, kind: str, strategy: str, size_xy: Any,
-              config: LearningConfig, seed: int) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray]:
-    """Every check `run` makes before its first fit: (strategy options, pool pushes, test pushes,
+              config: LearningConfig, seed: int) -> tuple[Strategy, np.ndarray, np.ndarray, np.ndarray]:
+    """Every check `run` makes before its first fit: (the strategy, pool pushes, test pushes,
     test effects) or a ConfigError. A caller that writes files for a run calls it first, so a
     refused run leaves nothing behind."""
-    opts = check_arguments(kind, strategy, config)
+    chosen = check_arguments(kind, strategy, config)
     _check_seed(seed)
     pool = mdl.check_pushes(pool_u, "pool pushes")
     test = mdl.check_pushes(test_u, "test pushes")
@@ -141,12 +105,12 @@ def check_run(pool_u: Any, test_u: Any, test_y: Any, *, kind: str, strategy: str
     if len(test) == 0:
         raise ConfigError("the test set is empty")
     mdl.build_model(kind, size_xy, config.model)  # bad size_xy fails here, before any labelling
-    return opts, pool, test, test_eff
+    return chosen, pool, test, test_eff
 
 
 def run(
     pool_u: Any,
-    labeller: np.ndarray | Labeller | PoolLabeller,
+    labeller: LabelSource,
     test_u: Any,
     test_y: Any,
     *,
@@ -178,7 +142,7 @@ def run(
 
 def run_seeds(
     pool_u: Any,
-    labeller: np.ndarray | Labeller | PoolLabeller,
+    labeller: LabelSource,
     test_u: Any,
     test_y: Any,
     *,
@@ -210,7 +174,7 @@ def run_seeds(
     config = config or LearningConfig()
     if not seeds:
         raise ConfigError("run_seeds needs at least one seed")
-    opts, pool, test, test_eff = check_run(pool_u, test_u, test_y, kind=kind, strategy=strategy, size_xy=size_xy,
+    acquire, pool, test, test_eff = check_run(pool_u, test_u, test_y, kind=kind, strategy=strategy, size_xy=size_xy,
                                            config=config, seed=seeds[0])
     for s in seeds:
         _check_seed(s)
@@ -219,13 +183,13 @@ def run_seeds(
     if not len(resumes) == len(last) == len(seeds):
         raise ConfigError(f"run_seeds needs one resume and one last round per seed: {len(seeds)} seeds, "
                           f"{len(resumes)} resumes, {len(last)} last rounds")
-    label_fn = _as_labeller(labeller, len(pool))
+    label_fn = as_labeller(labeller, pool)
     runs = [_Run(pool, kind, strategy, size_xy, object_name, config, int(s), resume) for s, resume in zip(seeds, resumes)]
     while True:
         due = [i for i, r in enumerate(runs) if r.next_round <= min(last[i], config.rounds)]
         if not due:
             return [r.records for r in runs]
-        selected = [runs[i].choose_and_label(opts, label_fn) for i in due]
+        selected = [runs[i].choose_and_label(acquire, label_fn) for i in due]
         fitted = _fit_together([runs[i] for i in due])
         for i, (chosen, new, select_seconds), (model, hist) in zip(due, selected, fitted):
             rec = runs[i].record(model, hist, chosen, new, select_seconds, test, test_eff)
@@ -274,8 +238,7 @@ class _Run:
         """Which labels are trained on: the finite ones (a failed push is recorded, not learned)."""
         return np.asarray(np.isfinite(self.effects).all(1))
 
-    def choose_and_label(self, opts: dict[str, Any],
-                         label_fn: Labeller | PoolLabeller) -> tuple[np.ndarray, np.ndarray, float]:
+    def choose_and_label(self, acquire: Strategy, label_fn: Labeller) -> tuple[np.ndarray, np.ndarray, float]:
         """The next round's batch (the initial one, or acquired by the last model), labelled and
         added to the training set; returns (chosen, their effects, seconds choosing)."""
         t0, r = time.perf_counter(), self.next_round
@@ -284,12 +247,12 @@ class _Run:
         else:
             assert self.model is not None
             rest = np.setdiff1d(np.arange(len(self.pool)), self.labelled)
-            pick = acq.select(self.strategy, self.model, self.pool[self.labelled[self.usable]], self.pool[rest],
-                              self.config.batch_size, sigma=self.config.sigma,
-                              seed=derived_seed(self.seed, r, "select"), **opts)
+            pick = acquire.select(self.model, self.pool[self.labelled[self.usable]], self.pool[rest],
+                                  self.config.batch_size, sigma=self.config.sigma,
+                                  seed=derived_seed(self.seed, r, "select"))
             chosen = rest[pick]
         select_seconds = time.perf_counter() - t0
-        new = _label(label_fn, self.pool, chosen)
+        new = label_fn.label(chosen)
         self.labelled = np.concatenate([self.labelled, chosen])
         self.effects = np.concatenate([self.effects, new])
         return chosen, new, select_seconds

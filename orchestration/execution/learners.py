@@ -19,13 +19,12 @@ round per call too, their fits one batched network (`components.learning.rounds.
 from __future__ import annotations
 
 import dataclasses
-import io
 import time
-from typing import Any
 
 import numpy as np
 
 from components.errors import ActivePusherError
+from components.learning.labellers import Labeller, LiveLabeller
 from components.records import RoundRecord
 from orchestration.execution.actors import SimulatorActor, Worker
 from orchestration.execution.requests import (
@@ -46,20 +45,6 @@ def _torch_threads(n: int) -> None:
     import torch
 
     torch.set_num_threads(max(1, int(n)))
-
-
-def payload_bytes(payload: dict[str, Any]) -> bytes:
-    import torch
-
-    buf = io.BytesIO()
-    torch.save(payload, buf)
-    return buf.getvalue()
-
-
-def payload_from_bytes(blob: bytes) -> dict[str, Any]:
-    import torch
-
-    return torch.load(io.BytesIO(blob), weights_only=True, map_location="cpu")
 
 
 class LearnerActor(Worker):
@@ -90,8 +75,8 @@ class LearnerActor(Worker):
         labels, `req.simulators` are the simulator `Actor`s the driver's runtime started, called
         through the `req.backend` runtime (`orchestration.execution.runtime.attach`).
         """
-        labeller: Any = data.pool_y
-        live: Any = None  # a labeller that counts what it labelled (simulators or a robot)
+        labeller: np.ndarray | Labeller = data.pool_y
+        live: LiveLabeller | None = None  # a labeller that counts what it labelled (simulators or a robot)
         if req.live:
             from orchestration.execution.runtime import attach
 
@@ -112,10 +97,12 @@ class LearnerActor(Worker):
         return LearnGroupReply(_run_seeds(req.members, data.pool_y, data))
 
 
-def _run_seeds(reqs: tuple[LearnRequest, ...], labeller: Any, data: ObjectData) -> tuple[LearnReply, ...]:
+def _run_seeds(reqs: tuple[LearnRequest, ...], labeller: np.ndarray | Labeller,
+               data: ObjectData) -> tuple[LearnReply, ...]:
     """Each request's next rounds after its `resume` (`LearnRequest.last_round`), as replies whose
     rounds carry their checkpoints as bytes. The requests share object, model, strategy and config."""
     from components.learning import rounds as learning
+    from components.learning.models import payload_bytes, payload_from_bytes
 
     first = reqs[0]
     priors = []
@@ -139,10 +126,11 @@ class LabellerLostError(ActivePusherError, RuntimeError):
     """A simulator actor died while labelling: the driver restarts the simulators and redoes the cell."""
 
 
-class SimulatorLabeller:
-    """Labels pushes live: each push u (a pool row) is executed in MuJoCo by one of the
-    simulator actors, from the start pose recorded for it in the dataset, and the measured ΔT
-    is returned (NaN when the push did not end well: the learner then does not train on it).
+class SimulatorLabeller(LiveLabeller):
+    """Labels pool rows live (`components.learning.labellers.Labeller`): each push is executed in
+    MuJoCo by one of the simulator actors, from the start pose recorded for it in the dataset, and
+    the measured ΔT is returned (NaN when the push did not end well: the learner then does not
+    train on it).
 
     `sims` are simulator `Actor`s (`orchestration.execution.runtime`), called through the runtime `rt`,
     never around it: a batch is spread over them and gathered, and a simulator that died comes
@@ -153,21 +141,12 @@ class SimulatorLabeller:
     def __init__(self, rt: Runtime, sims: list[Actor[SimulatorActor]], data: ObjectData):
         if not sims:
             raise ValueError("live labelling needs at least one simulator actor")
+        super().__init__(data.pool_u, data.pool_start, data.pool_push_id)
         self.rt = rt
         self.sims = list(sims)
-        self.pool_u, self.pool_start, self.pool_push_id = data.pool_u, data.pool_start, data.pool_push_id
-        self._index = {row.tobytes(): i for i, row in enumerate(np.ascontiguousarray(self.pool_u))}
-        self.labelled = 0
-        self.statuses: dict[str, int] = {}
 
-    def _indices(self, u: np.ndarray) -> np.ndarray:
-        try:
-            return np.array([self._index[row.tobytes()] for row in np.ascontiguousarray(u, dtype=np.float64)])
-        except KeyError:
-            raise ValueError("live labelling got a push that is not a pool row") from None
-
-    def __call__(self, u: np.ndarray) -> np.ndarray:
-        idx = self._indices(u)
+    def label(self, rows: np.ndarray) -> np.ndarray:
+        idx = np.asarray(rows, dtype=np.int64)
         parts = [p for p in np.array_split(idx, min(len(self.sims), max(1, len(idx)))) if len(p)]
         calls = [self.rt.submit(self.sims[k % len(self.sims)], SimulatorActor.run_pushes,
                                 PushBatch(self.pool_push_id[p].tolist(), self.pool_u[p], self.pool_start[p]))
@@ -180,10 +159,8 @@ class SimulatorLabeller:
             if done.error is not None or done.value is None:
                 raise done.error or RuntimeError("a simulator returned nothing")
             got[part_of[done.call.id]] = done.value
-        rows = [r for k in range(len(calls)) for r in got[k]]  # in the order asked
-        if len(rows) != len(idx):
-            raise RuntimeError(f"asked for {len(idx)} labels, got {len(rows)}")
-        for r in rows:
-            self.statuses[r["status"]] = self.statuses.get(r["status"], 0) + 1
-        self.labelled += len(rows)
-        return np.array([[r["dx"], r["dy"], r["dtheta"]] for r in rows], dtype=np.float64)
+        results = [r for k in range(len(calls)) for r in got[k]]  # in the order asked
+        if len(results) != len(idx):
+            raise RuntimeError(f"asked for {len(idx)} labels, got {len(results)}")
+        self.delivered(r["status"] for r in results)
+        return np.array([[r["dx"], r["dy"], r["dtheta"]] for r in results], dtype=np.float64)

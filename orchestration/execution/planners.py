@@ -43,10 +43,9 @@ class PlannerActor(Worker):
         (`req.dataset_meta`), checked first against the sweep's `data.simulation`. `req.pool` (the
         dataset's pool pushes and recorded effects) serves `planner.controls: pool` and
         `planner.execution: lookup` (the authors' protocol)."""
-        from components.learning.models import model_from_payload
+        from components.learning.models import model_from_payload, payload_from_bytes
         from components.planning.evaluation import check_model_object, run_job
         from components.planning.tasks import Task
-        from orchestration.execution.learners import payload_from_bytes
 
         task = Task(req.task_config)
         model, meta = model_from_payload(payload_from_bytes(req.checkpoint))

@@ -1,8 +1,9 @@
 """Labels from a robot: the learner's side of the labeller protocol (`learning.labels=remote`).
 
-`RemoteLabeller` is a labeller for `components.learning.rounds.run` (pushes (B, 3) → effects (B, 3)):
-each pool push is sent to a robot server (`activepusher robot serve`) with its push id and the
-start pose the dataset recorded, and the server's measured start and end poses become ΔT.
+`RemoteLabeller` is a `components.learning.labellers.Labeller` (pool rows → effects (B, 3)), set
+up by `orchestration.execution.remote_labels_config.RemoteLabelsConfig`: each pool push is sent
+to a robot server (`activepusher robot serve`) with its push id and the start pose the dataset
+recorded, and the server's measured start and end poses become ΔT.
 
 What it guarantees:
 * every label is appended to a journal (JSON lines, flushed and fsynced) as it arrives, and a
@@ -32,14 +33,12 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Annotated, Any, TypeVar
-from urllib.parse import urlsplit
+from typing import IO, Any, TypeVar
 
 import numpy as np
-from pydantic import BaseModel, Field, ValidationError, field_validator
+from pydantic import BaseModel, ValidationError
 
 from components import paths
-from components.config import ConfigError, StrictModel
 from components.errors import ActivePusherError, UserError
 from components.learning.label_checks import effect, label_problem
 from components.learning.labeller_protocol import (
@@ -50,6 +49,7 @@ from components.learning.labeller_protocol import (
     PROTOCOL,
     REFUSED,
     SHUTTING_DOWN,
+    CommandedPose,
     ErrorReply,
     LabelReply,
     LabelRequest,
@@ -59,52 +59,19 @@ from components.learning.labeller_protocol import (
     ResetReply,
     ResetRequest,
     ServerInfo,
-    read_token,
 )
+from components.learning.labellers import LiveLabeller
 from components.outcomes import INVALID_STATUSES
-from components.simulation.config import SimConfig
+from orchestration.execution.remote_labels_config import RemoteLabelsConfig, check_config, token_for
 
-Positive = Annotated[float, Field(gt=0)]
-PosInt = Annotated[int, Field(gt=0)]
+# the settings' names, as the sweep and `learn` import them from here today
+__all__ = ["RemoteLabelsConfig", "check_config", "token_for", "RemoteLabeller", "RobotClient", "LabelJournal",
+           "open_labeller", "for_cell", "for_learn", "LabellerAuthError", "LabellerMismatchError",
+           "LabellerProtocolError", "LabellerUnreachableError"]
 RETRY_STATUSES = (INVALID_MEASUREMENT,)  # server-side statuses worth asking again (the robot may measure anew)
 # error replies that mean "not now": waited out like an unreachable server (up to give_up_after)
 RETRY_ERRORS = (SHUTTING_DOWN, INTERNAL)
 M = TypeVar("M", bound=BaseModel)
-
-
-class RemoteLabelsConfig(StrictModel):
-    """How a learner reaches a robot server and judges its replies (`learning.remote.*`)."""
-
-    url: str = "http://127.0.0.1:8765"
-    # relative to the repository unless absolute ('' would name the repository itself)
-    token_file: Annotated[str, Field(min_length=1)] = str(paths.ROBOT_TOKEN.relative_to(paths.REPO_ROOT))
-    pushes_per_request: PosInt = 10  # a request's batch; its labels are journalled as its reply arrives
-    attempts: PosInt = 3  # asks per push before a refused reply makes it a failed label
-    request_timeout: Positive = 600.0  # s: a batch on a robot takes its pushes' time
-    backoff_initial: Positive = 0.5  # s before the first retry of an unreachable server, doubling …
-    backoff_max: Positive = 30.0  # … up to this
-    give_up_after: Annotated[float, Field(gt=0, le=7 * 24 * 3600)] = 900.0  # s unreachable before the run stops
-    tolerance: Annotated[float, Field(ge=0)] = 0.01  # m: measurement noise allowed beyond the displacement bound
-    pusher_radius: Positive = SimConfig.model_fields["pusher_radius"].default  # m: the rod's, for that bound
-    journal_dir: str = str((paths.ROBOT_DIR / "journal").relative_to(paths.REPO_ROOT))  # sweeps' label journals
-
-    @field_validator("url")
-    @classmethod
-    def _url(cls, v: str) -> str:
-        """Checked where it is declared, so a sweep's --dry-run refuses what the learner could not use."""
-        example = "an http:// or https:// address such as http://127.0.0.1:8765"
-        if any(c.isspace() for c in v) or not v.isprintable():
-            raise ValueError(f"must be {example}, with no spaces; got {v!r}")
-        try:
-            parts = urlsplit(v)
-            port = parts.port  # ValueError for a port out of 0..65535 or not a number
-        except ValueError as e:
-            raise ValueError(f"must be {example}; {v!r}: {e}") from None
-        if parts.scheme not in ("http", "https") or not parts.hostname:
-            raise ValueError(f"must be {example}, got {v!r}")
-        if port == 0 or parts.query or parts.fragment or parts.username is not None:
-            raise ValueError(f"must be {example} (a port in 1..65535, no user, query or fragment), got {v!r}")
-        return v.rstrip("/")
 
 
 class LabellerAuthError(UserError):
@@ -123,11 +90,6 @@ class LabellerProtocolError(UserError):
 
 class LabellerUnreachableError(ActivePusherError):
     """The robot server stayed unreachable for `give_up_after` seconds."""
-
-
-def token_for(config: RemoteLabelsConfig) -> str:
-    """The token the config names (ConfigError, one line, if it cannot be read): checked before any work."""
-    return read_token(paths.in_repo(config.token_file))
 
 
 def run_name(identity: dict[str, Any], prefix: str, data: dict[str, Any]) -> str:
@@ -162,7 +124,8 @@ class RobotClient:
         return self._reply(LabelReply, "POST", "/v1/label", req.model_dump(mode="json"))
 
     def reset(self, pose: Pose | None = None) -> Pose:
-        return self._reply(ResetReply, "POST", "/v1/reset", ResetRequest(pose=pose).model_dump(mode="json")).pose
+        req = ResetRequest.model_validate({"pose": None if pose is None else pose.model_dump()})
+        return self._reply(ResetReply, "POST", "/v1/reset", req.model_dump(mode="json")).pose
 
     def _reply(self, model: type[M], method: str, path: str, body: dict[str, Any] | None = None) -> M:
         """The reply as the protocol's `model`; anything else is one line naming what is wrong."""
@@ -300,29 +263,26 @@ class LabelJournal:
         self._note(entry)
 
 
-class RemoteLabeller:
-    """Labels pool pushes on a robot server; see the module. `data` holds the pool's pushes,
+class RemoteLabeller(LiveLabeller):
+    """Labels pool rows on a robot server; see the module. `data` holds the pool's pushes,
     recorded start poses and push ids (`pool_u`, `pool_start`, `pool_push_id`); `labelled` and
-    `statuses` count the labels delivered, as `SimulatorLabeller`'s do."""
+    `statuses` count the labels delivered (`LiveLabeller`)."""
+
+    what = "remote labelling"
 
     def __init__(self, client: RobotClient, config: RemoteLabelsConfig, run: str, data: dict[str, Any],
                  size_xy: Any, friction: float, object_name: str, journal: LabelJournal,
                  out: IO[str] | None = None) -> None:
+        super().__init__(data["pool_u"], data["pool_start"], data["pool_push_id"])
         self.client = client
         self.config = config
         self.run = run
-        self.pool_u = np.asarray(data["pool_u"], dtype=np.float64)
-        self.pool_start = np.asarray(data["pool_start"], dtype=np.float64)
-        self.pool_push_id = np.asarray(data["pool_push_id"], dtype=np.int64)
-        self._index = {row.tobytes(): i for i, row in enumerate(np.ascontiguousarray(self.pool_u))}
         self.size_xy = [float(s) for s in size_xy]
         self.friction = float(friction)
         self.object_name = object_name
         self.journal = journal
         self.out = out or sys.stderr
         self.info: ServerInfo | None = None
-        self.labelled = 0
-        self.statuses: dict[str, int] = {}
 
     def check_server(self) -> ServerInfo:
         """The server's info (waiting for it if it is away); a protocol or object mismatch is an error."""
@@ -343,11 +303,8 @@ class RemoteLabeller:
             self.info = info
         return self.info
 
-    def __call__(self, u: np.ndarray) -> np.ndarray:
-        try:
-            idx = np.array([self._index[row.tobytes()] for row in np.ascontiguousarray(u, dtype=np.float64)])
-        except KeyError:
-            raise ValueError("remote labelling got a push that is not a pool row") from None
+    def label(self, rows: np.ndarray) -> np.ndarray:
+        idx = np.asarray(rows, dtype=np.int64)
         ids = [int(self.pool_push_id[i]) for i in idx]
         row_of = dict(zip(ids, idx))
         pending = [p for p in ids if p not in self.journal.final]
@@ -369,14 +326,19 @@ class RemoteLabeller:
             entry = self.journal.final[p]
             if entry["verdict"] == "accepted":
                 out[k] = effect(np.asarray(entry["start"]), np.asarray(entry["end"]))
-            self.statuses[entry["status"]] = self.statuses.get(entry["status"], 0) + 1
-        self.labelled += len(ids)
+        self.delivered(self.journal.final[p]["status"] for p in ids)
         return out
 
     def _order(self, push_id: int, row: int) -> PushOrder:
         s, o, d = self.pool_u[row]
+        try:
+            start = CommandedPose.of(self.pool_start[row])
+        except ValidationError as e:  # a dataset's start the protocol cannot carry: the data's fault, named
+            err = e.errors(include_url=False)[0]
+            raise UserError(f"pool push {push_id}: its recorded start pose {self.pool_start[row].tolist()} cannot be sent "
+                            f"to a robot ({'.'.join(map(str, err['loc']))}: {err['msg']})") from None
         return PushOrder(push_id=push_id, attempt=self.journal.tries.get(push_id, 0), side=int(s), offset=float(o),
-                         distance=float(d), start=Pose.of(self.pool_start[row]))
+                         distance=float(d), start=start)
 
     def _judge(self, order: PushOrder, label: PushLabel) -> None:
         """Accept, refuse (ask again) or fail one label, and journal the verdict."""
@@ -425,14 +387,6 @@ def for_cell(cfg: dict[str, Any], data: dict[str, Any]) -> RemoteLabeller:
     run = run_name(identity, f"{cfg['object']}/{cfg['model']}-{cfg['strategy']}/seed{cfg['seed']}", data)
     journal = paths.in_repo(config.journal_dir) / (run.replace("/", "__") + ".jsonl")
     return open_labeller(config, run, data, data["size_xy"], load_object(cfg["object"]).friction, cfg["object"], journal)
-
-
-def check_config(config: RemoteLabelsConfig) -> None:
-    """Before any work: the token file reads (the server may still be away: that is waited for)."""
-    try:
-        token_for(config)
-    except ConfigError as e:
-        raise ConfigError(f"learning.remote.token_file: {e}") from None
 
 
 def for_learn(config: RemoteLabelsConfig, ident: dict[str, Any], pool: Any, object_name: str, size_xy: Any,

@@ -1,5 +1,6 @@
 """Acquisition strategies: BAIT really lowers the total posterior variance; every strategy gives
-distinct, reproducible indices; bad input fails before any kernel is computed."""
+distinct, reproducible indices; each is a `Strategy` class with its own options, built alike from
+its name or from a sweep's settings; bad input fails before any kernel is computed."""
 
 import numpy as np
 import pytest
@@ -148,7 +149,7 @@ def test_bad_input_fails_before_work(setup, monkeypatch):
         acq.select("bald", model, np.zeros((3, 2)), up, 5)
     with pytest.raises(ConfigError, match="no option"):
         acq.select("bait", model, ut, up, 5, sketch=512)
-    with pytest.raises(ConfigError, match="bait mode"):
+    with pytest.raises(ConfigError, match="bait options: mode = 'backward'"):
         acq.select("bait", model, ut, up, 5, mode="backward")
     with pytest.raises(ConfigError, match="positive integer"):
         acq.select("bald", model, ut, up, 0)
@@ -189,3 +190,33 @@ def test_bait_picks_are_those_of_the_plain_path():
         um = acq.UncertaintyModel(m, ut, SIGMA)
         plain = acq._bait(um, um.factors(up, "x_pool"), 8, np.random.default_rng(0), mode=mode)
         assert fast.tolist() == plain.tolist()
+
+
+def test_every_strategy_name_is_a_class_with_its_own_options(setup):
+    model, ut, up = setup
+    assert acq.STRATEGIES == ("random", "bait", "bald", "batchbald", "badge", "lcmd", "coreset")  # as users type them
+    for name in acq.STRATEGIES:
+        cls = acq.strategy_class(name)
+        assert issubclass(cls, acq.Strategy) and cls.name == name
+        built = acq.strategy(name)
+        assert isinstance(built, cls) and isinstance(built.options, cls.Options)
+        # the same picks whether the strategy is named or handed over whole
+        assert built.select(model, ut, up, 4, seed=2).tolist() == acq.select(name, model, ut, up, 4, seed=2).tolist()
+    assert [n for n in acq.STRATEGIES if acq.strategy_class(n).Options.model_fields] == ["bait"]
+    assert not acq.strategy("random").needs_kernel and all(acq.strategy(n).needs_kernel for n in acq.STRATEGIES[1:])
+
+
+def test_a_strategys_options_come_from_its_own_model_or_from_the_settings(setup):
+    model, ut, up = setup
+    with pytest.raises(ConfigError, match=r"strategy 'random' has no option\(s\) \['mode'\]; its options: none"):
+        acq.strategy("random", {"mode": "forward"})
+    with pytest.raises(ConfigError, match="bait options: oversample = 0.5"):
+        acq.strategy("bait", {"oversample": 0.5})
+    with pytest.raises(ConfigError, match="go into the strategy"):
+        acq.select(acq.strategy("bait"), model, ut, up, 3, mode="forward")
+    settings = acq.AcquisitionOptions(bait_mode="forward", bait_oversample=3.0)
+    bait = settings.strategy("bait")
+    assert bait.options == acq.BaitOptions(mode="forward", oversample=3.0)
+    assert bait.select(model, ut, up[:40], 3).tolist() == acq.select("bait", model, ut, up[:40], 3, mode="forward").tolist()
+    assert settings.strategy("bald").options == acq.NoOptions()  # the settings give BAIT's options to BAIT alone
+    assert acq.AcquisitionOptions().strategy("bait").options == acq.BaitOptions()  # one set of defaults

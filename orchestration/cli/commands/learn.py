@@ -32,11 +32,11 @@ from components.config import ConfigError, apply_overrides, config_hash, validat
 from components.learning import models as mdl
 from components.learning import rounds as learning
 from components.learning.acquisition import STRATEGIES
+from components.learning.models import payload_bytes, payload_from_bytes
 from components.objects import check_stored_object, known_objects, load_object
 from components.push import InvalidPushError
 from components.records import RoundRecord
 from orchestration.cli import options
-from orchestration.execution.learners import payload_bytes, payload_from_bytes
 from orchestration.execution.remote_labeller import LabellerUnreachableError, RemoteLabelsConfig, token_for
 from orchestration.execution.results import learn_result
 from orchestration.store.cell_records import CellRecords
