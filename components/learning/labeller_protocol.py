@@ -19,7 +19,10 @@ Every request carries `Authorization: Bearer TOKEN`. A label is keyed by (run, p
 attempt): the server stores it before it answers, so asking again with the same key returns the
 stored label (`replayed`) and never pushes twice; a learner that refuses a reply asks again with
 the next attempt number. Poses are planar (x, y, θ) in metres and radians in the robot's table
-frame; only their relative motion (the effect ΔT in the start frame) is learned from.
+frame; only their relative motion (the effect ΔT in the start frame) is learned from. A pose a
+request commands (a push's start, a reset's target: `CommandedPose`) is finite and within
+POSITION_MAX m and ANGLE_MAX rad, else the request is a 400 naming the field; a pose a reply
+carries is a reading and parses whatever it holds, so that a learner can refuse it with its reason.
 
 This module imports neither ray nor mlflow, nor any web framework: the models are plain
 pydantic, usable from a notebook or a robot-side script.
@@ -94,6 +97,29 @@ class Pose(StrictModel):
         return all(math.isfinite(v) for v in (self.x, self.y, self.theta))
 
 
+# A pose a request carries (a push's start hint, a reset's target) is a command an executor acts on,
+# not a reading: it must be finite and within these bounds, else the request is a 400 naming the
+# field. A table frame's poses lie within metres of its origin, so 10 m is far past any table a robot
+# pushes on (350 is millimetres sent as metres); any orientation is an angle within one turn either way,
+# so ±2π admits [0, 2π) and (−π, π] alike and refuses degrees sent as radians (90) and 1e300, whose
+# float64 holds no angle at all (its spacing there is ~1e284 rad).
+POSITION_MAX = 10.0
+ANGLE_MAX = 2 * math.pi
+Metres = Annotated[float, Field(strict=True, ge=-POSITION_MAX, le=POSITION_MAX)]
+Radians = Annotated[float, Field(strict=True, ge=-ANGLE_MAX, le=ANGLE_MAX)]
+
+
+class CommandedPose(Pose):
+    """A pose a request commands (`PushOrder.start`, `ResetRequest.pose`): finite, x and y in
+    ±POSITION_MAX m, θ in ±ANGLE_MAX rad (see there)."""
+
+    model_config = StrictModel.model_config
+
+    x: Metres
+    y: Metres
+    theta: Radians
+
+
 class PushBoundsInfo(StrictModel):
     """The push parameter limits a server enforces (`components.push.PushBounds`)."""
 
@@ -122,7 +148,7 @@ class PushOrder(StrictModel):
     side: WireInt
     offset: WireFloat
     distance: WireFloat
-    start: Pose | None = None
+    start: CommandedPose | None = None
 
     def u(self) -> np.ndarray:
         return np.array([self.side, self.offset, self.distance], dtype=np.float64)
@@ -166,16 +192,9 @@ class LabelReply(StrictModel):
 
 class ResetRequest(StrictModel):
     """Put the object at `pose` (None: the executor's home pose). A command, not a reading: a pose
-    that is not finite is a bad request, never handed to the robot."""
+    that is not finite or out of a table's range is a bad request, never handed to the robot."""
 
-    pose: Pose | None = None
-
-    @field_validator("pose")
-    @classmethod
-    def _finite(cls, v: Pose | None) -> Pose | None:
-        if v is not None and not v.finite:
-            raise ValueError(f"a reset pose must be finite, got ({v.x}, {v.y}, {v.theta})")
-        return v
+    pose: CommandedPose | None = None
 
 
 class ResetReply(StrictModel):

@@ -35,7 +35,8 @@ HOME = np.zeros(3)  # the sim's home pose: the table's centre, unrotated
 
 
 class SimExecutor:
-    """The MuJoCo simulator of `learning.labels=simulator` (`SimulatorActor`, one per server),
+    """The MuJoCo simulator of `learning.labels=simulator` (one `PushSimulator` per server, built as
+    a simulator actor builds its own: the object, the default table, no obstacles, `simulation`),
     standing in for a robot.
 
     A push runs from its order's start hint when there is one — the pose the dataset recorded for
@@ -45,19 +46,18 @@ class SimExecutor:
     mid-round."""
 
     def __init__(self, object: str, simulation: dict[str, Any] | None = None, pace: float = 0.0) -> None:  # noqa: A002
-        from orchestration.execution.actors import SimulatorActor
+        from components.simulation import PushSimulator
 
         self.object = load_object(object)
         self.sim_config = validate(SimConfig, simulation or {}, source="simulation settings")
-        self.actor = SimulatorActor(self.object.model_dump(mode="json"), None, None,
-                                    self.sim_config.model_dump(mode="json"))
+        self.sim = PushSimulator(self.object, sim=self.sim_config)
         self.pace = float(pace)
         self.pose = HOME.copy()
 
     def push(self, command: PushCommand) -> Measurement:
         start = command.start_hint.array() if command.start_hint is not None else self.pose
         t0 = time.monotonic()
-        r = self.actor.sim.push(start, command.u())
+        r = self.sim.push(start, command.u())
         ok = r.status == Status.OK
         self.pose = r.end_pose.copy() if r.status == Status.OK or r.status == Status.NOT_SETTLED else HOME.copy()
         if self.pace > 0:
@@ -68,7 +68,7 @@ class SimExecutor:
 
     def reset(self, pose: Pose | None) -> Pose:
         target = HOME.copy() if pose is None else pose.array()
-        self.actor.sim.check_start_pose(target)  # StartPoseError (a UserError) for a pose off the table
+        self.sim.check_start_pose(target)  # StartPoseError (a UserError) for a pose off the table
         self.pose = target
         return Pose.of(target)
 

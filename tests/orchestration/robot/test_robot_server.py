@@ -10,6 +10,9 @@
   bodies over the size limit (declared or streamed) are `ErrorReply`s, never 500s; an executor
   whose reset raises is `executor_failed`, which the learner does not ask again; a push that
   raises SystemExit is a failed label, the server goes on serving;
+- the bad-request table: a pose a request commands (a push's start, a reset's target) that is not
+  finite or out of range (an angle of 1e300, degrees, millimetres) is a 400 naming its field, and
+  the simulator executor behind it never runs;
 - a batch holding a conflicting push id is refused before any of its pushes is executed;
 - a client holding a connection open (a body never sent) does not keep a stopped server alive.
 A stand-in executor that sleeps `pace` seconds per push keeps each test to seconds.
@@ -17,6 +20,7 @@ A stand-in executor that sleeps `pace` seconds per push keeps each test to secon
 
 from __future__ import annotations
 
+import json
 import signal
 import socket
 import threading
@@ -159,8 +163,6 @@ def test_hostile_requests_are_protocol_errors(shared) -> None:
         r = post("/v1/label", json={"run": "lax", "pushes": [{"push_id": 1, "side": 0, "offset": 0.0, "distance": 0.05,
                                                               **fields}]})
         assert r.status_code == 400 and error_of(r) == "bad_request", (fields, r.text)
-    r = post("/v1/reset", data='{"pose": {"x": NaN, "y": 0, "theta": 0}}', headers={"Content-Type": "application/json"})
-    assert r.status_code == 400 and "a reset pose must be finite" in r.json()["message"], r.text  # never reached reset
     r = post("/v1/label", data="{", headers={"Content-Type": "application/json"})
     assert r.status_code == 400 and error_of(r) == "bad_request"
     r = requests.get(server.url + "/v1/nothing", headers=auth, timeout=30)
@@ -172,6 +174,58 @@ def test_hostile_requests_are_protocol_errors(shared) -> None:
     assert "RuntimeError: the gripper is open" in r.json()["message"]
     assert server.rows("executions") == executed
     assert requests.get(server.url + "/v1/info", headers=auth, timeout=30).status_code == 200  # still serving
+
+
+PUSH = {"push_id": 0, "side": 0, "offset": 0.0, "distance": 0.05}
+NAN, INF = float("nan"), float("inf")
+
+
+def pushes_from(*starts: tuple[float, float, float]) -> dict:
+    """A label request of one push per start pose (x, y, θ), push ids 0, 1, …"""
+    return {"run": "p", "pushes": [{**PUSH, "push_id": i, "start": dict(zip(("x", "y", "theta"), s))}
+                                   for i, s in enumerate(starts)]}
+
+
+# the robot bad-request table: (id, route, body — json.dumps writes NaN and Infinity as JavaScript does —,
+# the field its 400 names)
+BAD_REQUESTS = [
+    ("start-angle-1e300", "/v1/label", pushes_from((0.0, 0.0, 1e300)), "body.pushes.0.start.theta"),
+    ("start-angle-in-degrees", "/v1/label", pushes_from((0.0, 0.0, -90.0)), "body.pushes.0.start.theta"),
+    ("start-x-in-millimetres", "/v1/label", pushes_from((350.0, 0.0, 0.0)), "body.pushes.0.start.x"),
+    ("start-y-nan", "/v1/label", pushes_from((0.0, NAN, 0.0)), "body.pushes.0.start.y"),
+    ("second-start-angle-infinite", "/v1/label", pushes_from((0.0, 0.0, 0.0), (0.0, 0.0, INF)),
+     "body.pushes.1.start.theta"),
+    ("reset-angle-1e300", "/v1/reset", {"pose": {"x": 0.0, "y": 0.0, "theta": 1e300}}, "body.pose.theta"),
+    ("reset-x-nan", "/v1/reset", {"pose": {"x": NAN, "y": 0.0, "theta": 0.0}}, "body.pose.x"),
+]
+
+
+@pytest.fixture(scope="module")
+def sim_server(module_robot):
+    """`robot serve --executor sim` shared by the bad-request table."""
+    return module_robot("--executor", "sim", "--object", "cracker_box")
+
+
+@pytest.mark.parametrize("route, body, field", [pytest.param(r, b, f, id=i) for i, r, b, f in BAD_REQUESTS])
+def test_a_bad_request_is_a_400_naming_its_field_and_executes_nothing(sim_server, route, body, field) -> None:
+    executed = sim_server.rows("executions")
+    r = requests.post(sim_server.url + route, data=json.dumps(body), timeout=30,
+                      headers={**sim_server.auth(), "Content-Type": "application/json"})
+    assert r.status_code == 400, r.text
+    assert set(r.json()) == {"error", "message"} and r.json()["error"] == "bad_request", r.text
+    assert r.json()["message"].startswith(f"{field}:"), r.text
+    assert sim_server.rows("executions") == executed  # refused before the simulator was asked
+
+
+def test_the_sim_executor_pushes_from_a_start_within_the_bounds(sim_server) -> None:
+    """The table's bounds refuse no usable pose: a start at θ = 6 rad (past π, within 2π) and a reset there run."""
+    r = requests.post(sim_server.url + "/v1/label", timeout=60, headers=sim_server.auth(),
+                      json={"run": "in-range", "pushes": [{**PUSH, "start": {"x": 0.1, "y": -0.1, "theta": 6.0}}]})
+    assert r.status_code == 200 and r.json()["labels"][0]["status"] == "ok", r.text
+    assert r.json()["labels"][0]["start"] == {"x": 0.1, "y": -0.1, "theta": 6.0}
+    r = requests.post(sim_server.url + "/v1/reset", timeout=60, headers=sim_server.auth(),
+                      json={"pose": {"x": 0.0, "y": 0.0, "theta": -6.0}})
+    assert r.status_code == 200 and r.json()["pose"]["theta"] == -6.0, r.text
 
 
 def test_a_failed_reset_stops_the_learner_at_once(shared) -> None:
