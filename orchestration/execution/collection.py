@@ -7,7 +7,7 @@ Guarantees, and how:
   interrupted run loses at most the shards in flight; re-running the same command skips the
   push ids already on disk and merges everything into OUT (then removes the shards).
 - A worker that dies mid-shard returns nothing for that shard: the shard is resubmitted to a
-  restarted actor after the pause of the one restart policy (`WorkerPool.fault`), and a shard
+  restarted actor after the pause of the one restart policy (`ActorPool.fault`), and a shard
   is only ever written whole, so every push id appears exactly once (the merge checks it).
 - A file or shard folder made with another object, seed or settings is never appended to.
 - Bounded memory whatever N is: the ids still to do are made a shard at a time (block k holds
@@ -25,7 +25,6 @@ import math
 import os
 import shutil
 import sys
-import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -45,9 +44,10 @@ from components.objects import ObjectConfig
 from components.scene import TableConfig
 from components.simulation.config import SimConfig
 from orchestration.execution.actors import SimulatorActor
-from orchestration.execution.pool import SIMULATOR, WorkerKind, WorkerPool
+from orchestration.execution.pool import SIMULATOR, ActorPool, WorkerKind
 from orchestration.execution.requests import DatasetRow, PushBatch
-from orchestration.execution.runtime import Actor, ActorDiedError, Call, NoCapacityError, Runtime
+from orchestration.execution.restart import RestartPolicy, Retry, Waiting
+from orchestration.execution.runtime import Actor, ActorDiedError, Call, Done, NoCapacityError, Runtime
 
 
 class CollectError(UserError):
@@ -292,6 +292,9 @@ def _merge(job: CollectJob, parts: list[_Part]) -> tuple[int, dict[str, int]]:
     return n, statuses
 
 
+Shard = tuple[int, np.ndarray]  # (block k, the push ids of it still to simulate)
+
+
 def collect(
     job: CollectJob,
     runtime: Runtime,
@@ -299,8 +302,10 @@ def collect(
     progress: bool = True,
     on_shard: Callable[[dict[str, Any]], None] | None = None,
     max_shards: int | None = None,
+    policy: RestartPolicy | None = None,
 ) -> CollectReport:
-    """Run (or resume) the job on `runtime` with `workers` simulator actors.
+    """Run (or resume) the job on `runtime` with `workers` simulator actors, redoing the shards
+    of workers that died under `policy` (default: the one restart policy).
 
     One writer per output: the callers (the `collect` command, the sweep's data cells) hold OUT's
     lock (`orchestration.store.lock.output_lock`) around this call. `on_shard(info)` is called after
@@ -311,134 +316,153 @@ def collect(
     parts = _parts(job)
     done = np.unique(np.concatenate([p.ids for p in parts])) if parts else np.empty(0, dtype=np.int64)
     n_done = int(np.searchsorted(done, job.n))  # of the ids this job asks for
-    n_todo = job.n - n_done
-    if n_todo == 0:
-        if any(p.path != job.out for p in parts):
-            n_total, statuses = _merge(job, parts)
-        else:
-            n_total = sum(len(p.ids) for p in parts)
-            statuses = parts[0].statuses if parts else {}
-        shutil.rmtree(job.shard_dir, ignore_errors=True)  # merged, stale or set aside: nothing left to keep
-        return CollectReport(job.out, n_total, 0, statuses, 0, 0)
-
+    if n_done == job.n:
+        return _merged_without_work(job, parts)
     job.shard_dir.mkdir(parents=True, exist_ok=True)
     (job.shard_dir / "manifest.json").write_text(json.dumps(identity(job), sort_keys=True, indent=1))
-    blocks = _todo_blocks(job, done)
-    retries: list[tuple[int, np.ndarray]] = []  # shards whose worker died, redone first
-    not_before: dict[int, float] = {}  # shard -> when its retry may start (after a worker death)
-    # one CPU per simulator actor: more actors than free CPUs would wait for resources forever
-    free = max(1, runtime.available_cpus)
-    if workers is not None and workers > free:
-        print(f"collect: {workers} workers asked, {free} CPUs free; using {free}", file=sys.stderr)
-    n_workers = max(1, min(workers or free, free, -(-n_todo // job.shard_size)))
-    pool = WorkerPool(runtime)
-    ctor: tuple[Any, ...] = (job.obj.model_dump(mode="json"), job.table.model_dump(mode="json"), [],
-                             job.sim.model_dump(mode="json"))
-    pool.add_kind(WorkerKind(SIMULATOR, SimulatorActor, ctor, limit=n_workers))
-    in_flight: dict[Call[list[DatasetRow]], tuple[int, np.ndarray]] = {}
+    n_workers = _worker_count(runtime, workers, job.n - n_done, job.shard_size)
     bar = tqdm(total=job.n, initial=n_done, unit="push", desc=f"collect {job.obj.name}", disable=not progress,
                smoothing=0.1)
-    written = n_new = 0
-    pids: dict[int, int] = {}
-    exhausted = False
-
-    def next_shard(now: float) -> tuple[int, np.ndarray] | None:
-        nonlocal exhausted
-        for r in retries:
-            if not_before.get(r[0], 0.0) <= now:
-                retries.remove(r)
-                return r
-        if not exhausted:
-            nxt = next(blocks, None)
-            if nxt is not None:
-                return nxt
-            exhausted = True
-        return None
-
-    def submit_ready() -> None:
-        """Give each idle simulator the next shard whose pause (if any) is over."""
-        now = time.monotonic()
-        for actor in list(pool.idle[SIMULATOR]):
-            shard = next_shard(now)
-            if shard is None:
-                return
-            pushes, starts = push_plan(job, shard[1])
-            batch = PushBatch(shard[1].tolist(), pushes, starts)
-            in_flight[pool.run(actor, SimulatorActor.run_pushes, batch)] = shard
-
-    def shard_fault(shard: tuple[int, np.ndarray], error: BaseException | None, actor: Actor[Any] | None) -> None:
-        """The shard's worker died (or a replacement could not start): redo the whole shard
-        (nothing of it was written) after the policy's pause, on a fresh worker if the cluster
-        still has a CPU for one (a lost node has none: a replacement would wait for it forever;
-        the live workers take over its shards)."""
-        k = shard[0]
-        retry = pool.fault(("shard", k), error, actor, what=f"shard {k} of {job.obj.name}")
-        if retry is None:
-            raise RuntimeError(f"shard {k} lost its worker {pool.faults.of(('shard', k))} times; giving up") \
-                from error
-        if all(r[0] != k for r in retries):
-            retries.insert(0, shard)
-        not_before[k] = retry.not_before
-        live = pool.live(SIMULATOR)
-        if live and len(live) >= runtime.num_cpus:
-            bar.set_postfix_str(f"lost a worker ({pool.restarts}); {len(live)} left")
-            return
-        if not live:  # no worker left to take the shard: wait out the pause before starting one
-            time.sleep(max(0.0, retry.not_before - time.monotonic()))
-        try:
-            fresh = pool.acquire(SIMULATOR)
-        except NoCapacityError:
-            if not live:
-                raise
-            bar.set_postfix_str(f"lost a worker ({pool.restarts}); {len(live)} left")
-        except ActorDiedError as e:  # the replacement died as it started (the pressure goes on)
-            if live:
-                return
-            shard_fault(shard, e, None)
-        else:
-            pool.release(fresh)
-            pids[fresh.id] = int(fresh.pid or 0)
-            bar.set_postfix_str(f"restarted a dead worker ({pool.restarts})")
-
+    run = _Collection(job, ActorPool(runtime, policy), n_workers, bar)
     try:
-        for a in pool.start(SIMULATOR, n_workers):  # all at once: they load in parallel
-            pids[a.id] = int(a.pid or 0)
-        while True:
-            submit_ready()
-            if not in_flight:
-                if not retries:
-                    break
-                # every shard left waits for its pause after a worker death
-                time.sleep(max(0.0, min(not_before.get(k, 0.0) for k, _ in retries) - time.monotonic()))
-                continue
-            now = time.monotonic()
-            paused = [not_before[k] - now for k, _ in retries if not_before.get(k, 0.0) > now]
-            try:  # wake up when a paused shard may start on an idle worker
-                result = pool.wait(in_flight, timeout=min(paused) if paused and pool.idle[SIMULATOR] else None)
-            except TimeoutError:
-                continue
-            shard = in_flight.pop(result.call)
-            k, ids = shard
-            actor = result.call.actor
-            if result.actor_died:
-                shard_fault(shard, result.error, actor)
-                continue
-            if result.error is not None or result.value is None:
-                raise result.error or RuntimeError(f"shard {k} came back empty")
-            rows = pd.DataFrame(result.value)
-            dataset.check_frame(rows, f"shard {k}")
-            dataset.write(rows, job.shard_dir / f"shard-{int(ids[0]):07d}-{int(ids[-1]):07d}.parquet")
-            written += 1
-            n_new += len(rows)
-            bar.update(len(rows))
-            pool.release(actor)
-            if on_shard is not None:
-                on_shard({"actor": actor, "actor_pids": dict(pids), "shards_done": written})
-            if max_shards is not None and written >= max_shards:
-                return CollectReport(job.out, 0, n_new, {}, pool.restarts, written)
+        finished = run.until_done(_todo_blocks(job, done), on_shard, max_shards)
     finally:
         bar.close()
-        pool.shutdown()  # only ours: the runtime may hold other actors (a sweep driver's)
+        run.pool.shutdown()  # only ours: the runtime may hold other actors (a sweep driver's)
+    if not finished:
+        return CollectReport(job.out, 0, run.n_new, {}, run.pool.restarts, run.written)
     n_total, statuses = _merge(job, _parts(job))
     shutil.rmtree(job.shard_dir)
-    return CollectReport(job.out, n_total, n_new, statuses, pool.restarts, written)
+    return CollectReport(job.out, n_total, run.n_new, statuses, run.pool.restarts, run.written)
+
+
+def _merged_without_work(job: CollectJob, parts: list[_Part]) -> CollectReport:
+    """Every push asked for is on disk already: the shards (if any) merged into OUT."""
+    if any(p.path != job.out for p in parts):
+        n_total, statuses = _merge(job, parts)
+    else:
+        n_total = sum(len(p.ids) for p in parts)
+        statuses = parts[0].statuses if parts else {}
+    shutil.rmtree(job.shard_dir, ignore_errors=True)  # merged, stale or set aside: nothing left to keep
+    return CollectReport(job.out, n_total, 0, statuses, 0, 0)
+
+
+def _worker_count(runtime: Runtime, asked: int | None, n_todo: int, shard_size: int) -> int:
+    """Simulators to start: one CPU each (more actors than free CPUs would wait for resources
+    forever), no more than asked, nor than there are shards to do."""
+    free = max(1, runtime.available_cpus)
+    if asked is not None and asked > free:
+        print(f"collect: {asked} workers asked, {free} CPUs free; using {free}", file=sys.stderr)
+    return max(1, min(asked or free, free, -(-n_todo // shard_size)))
+
+
+def _died_starting(error: BaseException) -> bool:
+    """A replacement simulator that died as it started (not one that found no CPU)."""
+    return isinstance(error, ActorDiedError) and not isinstance(error, NoCapacityError)
+
+
+class _Collection:
+    """The job's remaining shards on a pool of simulators: each idle simulator takes the next
+    shard, a redone one first once its pause is over; each reply is written whole as a shard file.
+    A shard whose worker died waits out the pool's restart policy (`restart.Waiting`) and is redone
+    whole (nothing of it was written), on a fresh worker if the cluster still has a CPU for one (a
+    lost node has none: a replacement would wait for it forever; the live workers take over)."""
+
+    def __init__(self, job: CollectJob, pool: ActorPool, n_workers: int, bar: tqdm) -> None:
+        self.job, self.pool, self.rt, self.n_workers, self.bar = job, pool, pool.rt, n_workers, bar
+        ctor: tuple[Any, ...] = (job.obj.model_dump(mode="json"), job.table.model_dump(mode="json"), [],
+                                 job.sim.model_dump(mode="json"))
+        self.pool.add_kind(WorkerKind(SIMULATOR, SimulatorActor, ctor, limit=n_workers))
+        self.waiting: Waiting[Shard] = Waiting(self.pool.retries.clock)
+        self.in_flight: dict[Call[list[DatasetRow]], Shard] = {}
+        self.pids: dict[int, int] = {}  # actor id -> its process id (tests kill workers by it)
+        self.written = self.n_new = 0
+
+    def until_done(self, blocks: Iterator[Shard], on_shard: Callable[[dict[str, Any]], None] | None,
+                   max_shards: int | None) -> bool:
+        """Simulate and write every shard of `blocks`: True once all are written, False when
+        stopped after `max_shards`."""
+        for a in self.pool.start(SIMULATOR, self.n_workers):  # all at once: they load in parallel
+            self.pids[a.id] = int(a.pid or 0)
+        while True:
+            self._submit_ready(blocks)
+            if not self.in_flight:
+                pause = self.waiting.due_in()
+                if pause is None:
+                    return True
+                self.pool.retries.sleep(pause)  # every shard left waits for its pause after a worker death
+                continue
+            # wake up when a paused shard may start on an idle worker
+            try:
+                done = self.pool.wait(self.in_flight, timeout=self.waiting.due_in() if self.pool.idle[SIMULATOR]
+                                      else None)
+            except TimeoutError:
+                continue
+            shard = self.in_flight.pop(done.call)
+            if done.actor_died:
+                self._fault(shard, done.error, done.call.actor)
+                continue
+            self._write(shard, done)
+            if on_shard is not None:
+                on_shard({"actor": done.call.actor, "actor_pids": dict(self.pids), "shards_done": self.written})
+            if max_shards is not None and self.written >= max_shards:
+                return False
+
+    def _submit_ready(self, blocks: Iterator[Shard]) -> None:
+        """Give each idle simulator the next shard: a redone one whose pause is over, else a new one."""
+        for actor in list(self.pool.idle[SIMULATOR]):
+            shard = self.waiting.take() or next(blocks, None)
+            if shard is None:
+                return
+            pushes, starts = push_plan(self.job, shard[1])
+            batch = PushBatch(shard[1].tolist(), pushes, starts)
+            self.in_flight[self.pool.run(actor, SimulatorActor.run_pushes, batch)] = shard
+
+    def _write(self, shard: Shard, done: Done[list[DatasetRow]]) -> None:
+        k, ids = shard
+        if done.error is not None or done.value is None:
+            raise done.error or RuntimeError(f"shard {k} came back empty")
+        rows = pd.DataFrame(done.value)
+        dataset.check_frame(rows, f"shard {k}")
+        dataset.write(rows, self.job.shard_dir / f"shard-{int(ids[0]):07d}-{int(ids[-1]):07d}.parquet")
+        self.written += 1
+        self.n_new += len(rows)
+        self.bar.update(len(rows))
+        self.pool.release(done.call.actor)
+
+    def _fault(self, shard: Shard, error: BaseException | None, actor: Actor[Any]) -> None:
+        """The shard's worker died: the shard waits for its redo, and a fresh worker replaces the
+        dead one where the cluster has a CPU for it."""
+        key, what = ("shard", shard[0]), f"shard {shard[0]} of {self.job.obj.name}"
+        retry = self.pool.fault(key, error, actor, what=what)
+        if retry is None:
+            raise self._given_up(key) from error
+        self.waiting.put(retry, shard)
+        live = self.pool.live(SIMULATOR)
+        fresh = self._replacement(key, what, retry, live) if len(live) < self.rt.num_cpus else None
+        if fresh is None:
+            self.bar.set_postfix_str(f"lost a worker ({self.pool.restarts}); {len(live)} left")
+            return
+        self.pool.release(fresh)
+        self.pids[fresh.id] = int(fresh.pid or 0)
+        self.bar.set_postfix_str(f"restarted a dead worker ({self.pool.restarts})")
+
+    def _replacement(self, key: tuple[str, int], what: str, retry: Retry, live: list[Actor[Any]]) -> Actor[Any] | None:
+        """A fresh simulator for the dead one. With `live` ones left, None when none can start (no
+        CPU, or the pressure goes on): they take over. With none left, it starts once the shard's
+        pause is over, again after each death, and the shard fails after its own faults."""
+        if live:
+            try:
+                return self.pool.acquire(SIMULATOR)
+            except ActorDiedError:  # NoCapacityError too
+                return None
+        self.pool.retries.pause(retry)
+        try:
+            return self.pool.retries.redo(key, lambda: self.pool.acquire(SIMULATOR), _died_starting, what)
+        except NoCapacityError:
+            raise
+        except ActorDiedError as e:
+            raise self._given_up(key) from e
+
+    def _given_up(self, key: tuple[str, int]) -> RuntimeError:
+        return RuntimeError(f"shard {key[1]} lost its worker {self.pool.faults.of(key)} times; giving up")

@@ -8,6 +8,7 @@ from components import dataset
 from components.objects import load_object
 from orchestration.cli.main import main
 from orchestration.execution.collection import CollectError, CollectJob, collect, push_plan
+from orchestration.execution.restart import RestartPolicy
 from orchestration.execution.runtime import LocalRuntime
 
 BOX = load_object("cracker_box")
@@ -100,3 +101,36 @@ def test_cli_collect_and_clear_errors(tmp_path, capsys):
     assert "timestep" in capsys.readouterr().err
     assert main(["collect", "--object", "banana", "--n", "3", "--seed", "1", "--out", str(out)]) == 2
     assert "Not appending" in capsys.readouterr().err
+
+
+def test_a_worker_that_died_is_replaced_and_its_shard_redone_whole(tmp_path):
+    rt, killed = LocalRuntime(), []
+
+    def kill_the_worker_once(info):
+        if not killed:
+            killed.append(info["actor"])
+            rt.kill(info["actor"])  # its next shard finds it dead
+
+    report = collect(job(tmp_path, name="k.parquet"), rt, progress=False, on_shard=kill_the_worker_once,
+                     policy=RestartPolicy(backoff_s=0.0))
+    assert killed and report.restarts == 1 and report.n_new == 12
+    whole = collect(job(tmp_path, name="whole.parquet"), LocalRuntime(), progress=False)
+    pd.testing.assert_frame_equal(dataset.read(report.path), dataset.read(whole.path))  # every push id once
+
+
+class KillsEveryWorkerAtWork(LocalRuntime):
+    """In-process, but every simulator dies as its pushes are sent (a machine that keeps killing them)."""
+
+    def _submit(self, call):
+        if call.name == "run_pushes":
+            call.actor.alive = False
+        return super()._submit(call)
+
+
+def test_a_shard_whose_workers_keep_dying_fails_after_its_own_faults_and_nothing_is_written(tmp_path, capsys):
+    j = job(tmp_path, n=4)
+    with pytest.raises(RuntimeError, match="shard 0 lost its worker 3 times; giving up"):
+        collect(j, KillsEveryWorkerAtWork(), progress=False, policy=RestartPolicy(max_faults=2, backoff_s=0.0))
+    err = capsys.readouterr().err
+    assert "retrying shard 0 of cracker_box in 0 s (fault 2)" in err and "shard 0 of cracker_box fails after 3" in err
+    assert not j.out.exists() and not list(j.shard_dir.glob("shard-*.parquet"))
