@@ -355,13 +355,13 @@ class RayRuntime(Runtime):
                 if address:
                     # a cluster whose nodes are on 127.0.0.1 (the tests', or `ray start --head
                     # --node-ip-address 127.0.0.1`) is joined as such; any other keeps Ray's behaviour
-                    with loopback_node() if _loopback_cluster(address) else nullcontext():
+                    with loopback_node() if _loopback_cluster(address) else nullcontext(), sigterm_kept():
                         ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
                 else:
                     # "local": a new Ray of our own, whatever an earlier (killed) Ray left in
                     # RAY_TMPDIR's ray_current_cluster; without it ray.init would try to join that
                     # stale address and refuse num_cpus
-                    with loopback_node():
+                    with loopback_node(), sigterm_kept():
                         ray.init(address="local", num_cpus=num_cpus or os.cpu_count() or 1,
                                  include_dashboard=False, logging_level=logging.WARNING, log_to_driver=False)
             except (ConnectionError, RuntimeError, ValueError) as e:
@@ -483,6 +483,23 @@ def loopback_node() -> Iterator[None]:
             os.environ.pop(LOCAL_ONLY_ENV, None)
         else:
             os.environ[LOCAL_ONLY_ENV] = saved_env
+
+
+@contextmanager
+def sigterm_kept() -> Iterator[None]:
+    """While Ray starts: `ray.init` replaces SIGTERM's handler with its own (`sys.exit`, and its
+    core worker's stack dump); a handler the program had set is put back afterwards, so the
+    program decides how it stops (`activepusher` unwinds as on Ctrl-C: orchestration/cli/signals.py)."""
+    import signal
+    import threading
+
+    main = threading.current_thread() is threading.main_thread()  # handlers are the main thread's to set
+    previous = signal.getsignal(signal.SIGTERM) if main else None
+    try:
+        yield
+    finally:
+        if callable(previous):
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _loopback_cluster(address: str, timeout: float = 2.0) -> bool:

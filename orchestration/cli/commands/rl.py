@@ -4,7 +4,6 @@ MuJoCo with rollouts on simulator actors; resumable (rerun the same command), re
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from pathlib import Path
@@ -40,15 +39,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.set_defaults(func=train)
 
 
-def _stop_on_sigterm() -> Any:
-    """SIGTERM as Ctrl-C, so the simulator actors and a local Ray stop with us."""
-
-    def on_term(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    return signal.signal(signal.SIGTERM, on_term)
-
-
 def train(args: argparse.Namespace) -> int:
     from components.rl.training import check_checkpoint
     from orchestration.store.tracking import Tracker
@@ -80,13 +70,8 @@ def train(args: argparse.Namespace) -> int:
             runtime = make_runtime(args.backend, args.address)
         except RuntimeConfigError as e:
             raise UsageError(str(e)) from None
-        with runtime:
-            # after Ray has started: ray.init installs a handler of its own that dumps a stack and exits
-            previous = _stop_on_sigterm()
-            try:
-                curve = run_hacman(spec, tracker, args.out, runtime, workers=args.workers, progress=progress)
-            finally:
-                signal.signal(signal.SIGTERM, previous)
+        with runtime:  # SIGTERM stops it as Ctrl-C does (orchestration/cli/signals.py): actors and a local Ray stop
+            curve = run_hacman(spec, tracker, args.out, runtime, workers=args.workers, progress=progress)
     last = curve[-1]
     print(f"{args.out}: {spec.key} trained to {last.interactions} interactions; closed-loop success "
           f"{last.successes}/{last.n_problems} on the task's planning problems (curve: {args.out / 'curve.csv'})")
