@@ -24,7 +24,7 @@ from orchestration.cli import options
 
 BENCHES = ("uncertainty", "bait", "train", "plan")
 # the dated figures live beside README, never in it: nothing a user runs rewrites README
-README = REPO_ROOT / "docs" / "measurements.md"
+MEASUREMENTS = REPO_ROOT / "docs" / "measurements.md"
 
 
 def _seeds_together(r: dict) -> str:
@@ -44,7 +44,8 @@ def register(targets: argparse._SubParsersAction) -> None:
     src.add_argument("--from", dest="from_file", type=options.input_file("--from"),
                      help="a file of the benches' --json lines")
     p.add_argument("--write", action="store_true", help="replace the four rows in docs/measurements.md")
-    p.add_argument("--readme", type=options.input_file("--readme"), default=README, help=argparse.SUPPRESS)
+    # another copy of the table to write (the tests'); hidden: the table of record is MEASUREMENTS
+    p.add_argument("--table", type=options.input_file("--table"), default=MEASUREMENTS, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
 
@@ -153,7 +154,7 @@ def _row_pattern(name: str) -> re.Pattern[str]:
 
 
 def replace_rows(text: str, rows: list[str]) -> str:
-    """README text with each `| \\`activepusher bench NAME\\` | … |` row replaced by its new one."""
+    """The table's text with each `| \\`activepusher bench NAME\\` | … |` row replaced by its new one."""
     for new in rows:
         name = re.match(r"\| `activepusher bench (\w+)`", new).group(1)  # type: ignore[union-attr]
         pattern = _row_pattern(name)
@@ -166,12 +167,12 @@ def replace_rows(text: str, rows: list[str]) -> str:
     return text
 
 
-def _check_readme(path: Path) -> None:
+def _check_table(path: Path) -> None:
     """Before any bench runs: --write can write `path` and finds a row there for every bench."""
     from orchestration.cli.errors import UsageError
 
     try:
-        paths.check_output(path, "--readme", folder=False)
+        paths.check_output(path, "--table", folder=False)
         text = path.read_text(encoding="utf-8")
     except (paths.PathError, OSError, UnicodeDecodeError) as e:
         raise UsageError(f"--write: {e}") from None
@@ -184,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
     from orchestration.cli.errors import UsageError
 
     if args.write:
-        _check_readme(args.readme)
+        _check_table(args.table)
     if args.from_file is not None:
         try:
             lines = args.from_file.read_text(encoding="utf-8").splitlines()
@@ -213,6 +214,6 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("no uncertainty, bait, train or plan bench results in the input")
     print("\n".join(rows))
     if args.write:
-        args.readme.write_text(replace_rows(args.readme.read_text(), rows))
-        print(f"wrote {len(rows)} rows into {args.readme}")
+        args.table.write_text(replace_rows(args.table.read_text(), rows))
+        print(f"wrote {len(rows)} rows into {args.table}")
     return 0

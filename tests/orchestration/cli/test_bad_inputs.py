@@ -188,8 +188,8 @@ ROWS = [
     ("bench-train-epochs-0", ["bench", "train", "--epochs", "0"], ["--epochs", "greater than 0"]),
     ("bench-readme-from-missing", ["bench", "readme", "--from", "{w}/none.jsonl"], ["--from", "not found"]),
     ("bench-readme-from-a-list", ["bench", "readme", "--from", "{d}/list.jsonl"], ["list.jsonl", "line 1"]),
-    ("bench-readme-write-to-a-folder", ["bench", "readme", "--from", "{d}/list.jsonl", "--write", "--readme",
-                                        "{d}/folder"], ["--readme", "is a folder"]),
+    ("bench-readme-write-to-a-folder", ["bench", "readme", "--from", "{d}/list.jsonl", "--write", "--table",
+                                        "{d}/folder"], ["--table", "is a folder"]),
     # issue 28: configs the YAML loader must refuse cheaply, in one line
     ("config-alias-bomb", ["config", "sweep", "{d}/bomb.yaml"], ["bomb.yaml", "line", "aliases"]),
     ("sweep-alias-bomb", ["sweep", "{d}/bomb.yaml", "--backend", "local", "--dry-run", "--results-dir", "{w}/res"],

@@ -81,9 +81,10 @@ def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
         lines.append(capsys.readouterr().out.strip())
     (tmp_path / "b.jsonl").write_text("\n".join(lines) + "\n")
     readme = REPO_ROOT / "docs" / "measurements.md"  # the dated figures, beside README
-    (tmp_path / "README.md").write_text(readme.read_text())
-    assert main(["bench", "readme", "--from", str(tmp_path / "b.jsonl"), "--write", "--readme", str(tmp_path / "README.md")]) == 0
-    new = (tmp_path / "README.md").read_text()
+    (tmp_path / "measurements.md").write_text(readme.read_text())
+    assert main(["bench", "readme", "--from", str(tmp_path / "b.jsonl"), "--write", "--table",
+                 str(tmp_path / "measurements.md")]) == 0
+    new = (tmp_path / "measurements.md").read_text()
     mine = tuple(f"| `activepusher bench {b}` |" for b in ("uncertainty", "bait", "train"))
     old_lines, new_lines = readme.read_text().splitlines(), new.splitlines()
     assert len(old_lines) == len(new_lines)  # rows replaced in place, nothing added or lost
