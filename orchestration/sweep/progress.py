@@ -26,7 +26,8 @@ LOG_EVERY_ENV = "ACTIVEPUSHER_LOG_EVERY_S"
 LOG_EVERY_S = 30.0  # seconds between progress lines in a log (events are written as they happen)
 
 
-def _log_every() -> float:
+def log_every() -> float:
+    """Seconds between progress lines in a log (the sweep's and the collect command's)."""
     try:
         return max(0.0, float(os.environ.get(LOG_EVERY_ENV, LOG_EVERY_S)))
     except ValueError:
@@ -40,7 +41,7 @@ class ProgressLine(SweepListener):
         self.stream = stream or sys.stderr
         terminal = enabled and self.stream.isatty()
         self.log = enabled and not terminal  # plain lines instead of a redrawn bar
-        self.every, self.last = _log_every(), time.monotonic()
+        self.every, self.last = log_every(), time.monotonic()
         self.bar = tqdm(total=len(cells), initial=sched.count(CellState.DONE), desc=desc, unit="cell",
                         disable=not terminal, smoothing=0.05, file=self.stream)
 

@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
 
 from pydantic import Field
 
@@ -41,7 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override settings: object.mass=0.5, sim.timestep=0.001, table.size=[1.2,0.8], "
                         "push_bounds.distance_max=0.2 (repeatable)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress (a bar on a terminal; elsewhere, a line every ACTIVEPUSHER_LOG_EVERY_S seconds)")
     p.set_defaults(func=run)
 
 
@@ -83,6 +88,26 @@ def _estimate(args: argparse.Namespace, job: CollectJob) -> budget.Estimate:
     return est if workers else dataclasses.replace(est, seconds=0.0)
 
 
+def _log_lines(job: CollectJob) -> Callable[[dict[str, Any]], None]:
+    """The progress off a terminal (a job's log, `collect … > log 2>&1`), as the sweep writes it
+    there: a plain line at most every ACTIVEPUSHER_LOG_EVERY_S seconds (30), and at the last shard."""
+    from orchestration.sweep.progress import log_every
+
+    every, t0 = log_every(), time.monotonic()
+    last = t0
+    shards = -(-job.n // job.shard_size)  # at most: a resumed run has fewer to do
+
+    def on_shard(info: dict[str, Any]) -> None:
+        nonlocal last
+        now, k = time.monotonic(), min(job.n, info["shards_done"] * job.shard_size)
+        if now - last >= every or info["shards_done"] >= shards:
+            last = now
+            print(f"{time.strftime('%H:%M:%S')} collect {job.obj.name}: {k} new pushes of --n {job.n}, "
+                  f"{k / max(now - t0, 1e-9):.0f}/s", file=sys.stderr, flush=True)
+
+    return on_shard
+
+
 def run(args: argparse.Namespace) -> int:
     job = build_job(args)  # every input error is raised here, before any simulation
     paths.check_output(job.out, "--out", folder=False)
@@ -93,8 +118,10 @@ def run(args: argparse.Namespace) -> int:
             runtime = make_runtime(args.backend, args.address)
         except RuntimeConfigError as e:
             raise CollectError(str(e)) from None
+        terminal = sys.stderr.isatty()  # tqdm's bar off a terminal piles its frames onto one line of a log
         with runtime:
-            report = collect(job, runtime, workers=args.workers, progress=not args.quiet)
+            report = collect(job, runtime, workers=args.workers, progress=not args.quiet and terminal,
+                             on_shard=None if args.quiet or terminal else _log_lines(job))
     counts = ", ".join(f"{k} {v}" for k, v in report.statuses.items() if v)
     print(f"{report.path}: {report.n_total} pushes ({report.n_new} new; {counts}); worker restarts: {report.restarts}")
     return 0

@@ -97,3 +97,24 @@ def test_the_two_worker_bench_gives_each_shard_to_an_idle_worker(monkeypatch):
     assert sorted(i for _, ids in ran for i in ids) == [0, 1, 2, 3, 4]
     # the first two shards went one to each worker; the third to the one whose shard finished first
     assert [ids for _, ids in ran] == [[0, 1], [2], [3, 4]] and ran[2][0] == ran[0][0] != ran[1][0]
+
+
+def test_collect_logged_to_a_pipe_writes_plain_progress_lines(tmp_path):
+    """`collect` whose stderr is not a terminal (a job's log, `collect … > log 2>&1`): a plain
+    progress line per interval (0 here: one per shard), never tqdm's carriage-return frames."""
+    import os
+    import subprocess
+    import sys
+
+    from orchestration.sweep.progress import LOG_EVERY_ENV
+
+    out = tmp_path / "d.parquet"
+    log = subprocess.run([sys.executable, "-m", "orchestration.cli.main", "collect", "--object", "cracker_box",
+                          "--n", "12", "--shard-size", "4", "--out", str(out)], stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, env={**os.environ, LOG_EVERY_ENV: "0"}, timeout=300)
+    text = log.stdout.decode()
+    assert log.returncode == 0, text[-3000:]
+    assert "\r" not in text and "\x1b" not in text, text
+    progress = [ln for ln in text.splitlines() if " collect cracker_box: " in ln]
+    assert [ln.split(": ", 1)[1].split(",")[0] for ln in progress] == [f"{k} new pushes of --n 12" for k in (4, 8, 12)]
+    assert text.splitlines()[-1].startswith(f"{out}: 12 pushes (12 new"), text
