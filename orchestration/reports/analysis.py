@@ -155,8 +155,9 @@ def loop_label(policy: str) -> str:
 
 def planning_curves(problems: pd.DataFrame, metric: str) -> pd.DataFrame:
     """Per task, protocol, loop, configuration (MODEL-STRATEGY/sampler) and data size: `metric`'s
-    mean over problems (all seeds and repetitions) with its 95 % band: Wilson's interval for
-    success, Student's t for the rest (lengths over exact plans only)."""
+    mean over problems (all seeds and repetitions) with its 95 % band: the exact
+    (Clopper-Pearson) interval for success, Student's t for the rest (lengths over exact plans
+    only)."""
     if problems.empty or metric not in problems:
         return pd.DataFrame(columns=CURVE_COLUMNS)
     df = paired.normalised(problems)
@@ -173,7 +174,7 @@ def planning_curves(problems: pd.DataFrame, metric: str) -> pd.DataFrame:
             continue
         m = float(v.mean())
         if metric == "success":
-            lo, hi = paired.wilson(float(v.sum()), len(v))
+            lo, hi = paired.clopper_pearson(float(v.sum()), len(v))
         elif len(v) > 1:
             half = float(stats.t.ppf(0.5 + paired.CONFIDENCE / 2, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
             lo, hi = m - half, m + half

@@ -1,22 +1,31 @@
 """The report's figures (PNG, matplotlib's Agg backend): learning curves per object, data
 efficiency per object, a planning figure per metric (a panel per task × protocol × loop, a line
-per configuration with its band), and the paper's closed-loop figure beside HACMan."""
+per configuration with its band), and the paper's closed-loop figure beside HACMan (a panel
+per task)."""
 
 from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike
 
+from orchestration.reports import paper
 from orchestration.reports.analysis import mean_share, share_label
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
-def _plt():
+def _plt() -> Any:  # matplotlib.pyplot, imported (with its backend) only when a figure is drawn
     import matplotlib
 
     matplotlib.use("Agg")
@@ -44,7 +53,7 @@ def plot_learning_curves(summary: pd.DataFrame, baseline: pd.DataFrame, out: Pat
     return paths
 
 
-def _save(plt, fig, path: Path, tight: bool = True) -> Path:
+def _save(plt: Any, fig: Figure, path: Path, tight: bool = True) -> Path:
     if tight:
         fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -91,7 +100,7 @@ PLANNING_FIGURES = {"success": "success rate", "path_length": "path length, SE(2
                     "tracking_error_state": "tracking error, our state deviation"}
 
 
-def config_colours(configs) -> dict[str, str]:
+def config_colours(configs: Iterable[str]) -> dict[str, str]:
     """A distinct colour per configuration: the paper's three fixed, any other from the spares."""
     spare = iter(SPARE_COLOURS)
     return {c: CONFIG_COLOURS.get(c) or next(spare, "tab:gray") for c in sorted(set(configs), key=_config_order)}
@@ -108,18 +117,19 @@ def _panels(curves: pd.DataFrame) -> list[tuple[str, str]]:
     return sorted(map(tuple, keys.to_numpy()), key=lambda k: (k[0], not str(k[1]).startswith("open"), k[1]))
 
 
-def _band(ax, x, mean, lo, hi, colour: str, marker: str = "o", dodge: float = 0.0) -> None:
+def _band(ax: Axes, x: ArrayLike, mean: ArrayLike, lo: ArrayLike, hi: ArrayLike, colour: str, marker: str = "o",
+          dodge: float = 0.0, ls: str = "-") -> None:
     """A line with its band, and error bars, so that a configuration measured at one size still
     shows its interval; `dodge` shifts it by that fraction of x, so that lines measured at the
     same sizes do not hide each other's bars."""
-    x, m, lo, hi = (np.asarray(v, dtype=float) for v in (x, mean, lo, hi))
-    x = x * (1.0 + dodge)
-    ax.fill_between(x, lo, hi, color=colour, alpha=0.18, lw=0)
-    ax.errorbar(x, m, yerr=[np.clip(m - lo, 0, None), np.clip(hi - m, 0, None)], color=colour, marker=marker, ms=4,
-                capsize=2, lw=1.6)
+    at, m, low, high = (np.asarray(v, dtype=float) for v in (x, mean, lo, hi))
+    at = at * (1.0 + dodge)
+    ax.fill_between(at, low, high, color=colour, alpha=0.18, lw=0)
+    ax.errorbar(at, m, yerr=[np.clip(m - low, 0, None), np.clip(high - m, 0, None)], color=colour, marker=marker,
+                ms=4, capsize=2, lw=1.6, ls=ls)
 
 
-def _configs(ax, panel: pd.DataFrame, colours: dict[str, str]) -> None:
+def _configs(ax: Axes, panel: pd.DataFrame, colours: dict[str, str]) -> None:
     """Each configuration of one panel's curves, in its colour, dodged apart."""
     for k, (config, colour) in enumerate(colours.items()):
         c = panel[panel["config"] == config].sort_values("data_size")
@@ -171,50 +181,63 @@ def plot_planning(curves: pd.DataFrame, metric: str, out: Path, band: str = "95 
     return [_save(plt, fig, out / f"planning_{metric}.png", tight=False)]
 
 
-PAPER_INTERACTIONS = 100_000  # the paper's HACMan axis ends here: drawn to it with or without curves
+
+
+# the closed loops' line styles in the closed-loop figure (marker, line), a configuration keeping its colour
+LOOP_STYLES = {"closed, replan every push": ("o", "-"), "closed, authors' replan once": ("^", "--")}
+OTHER_LOOP_STYLE = ("D", ":")
+CLOSED_DODGE = 0.12  # on the log axis a few per cent hide one point behind another
 
 
 def plot_closed_loop(curves: pd.DataFrame, hacman: pd.DataFrame | None, out: Path,
                      band: str = "95 % CI over problems") -> list[Path]:
-    """The paper's closed-loop figure: success against data on a log axis, per task (columns)
-    and protocol (rows): ActivePusher's closed-loop configurations against labelled pushes
-    (`analysis.planning_curves` of success, closed loops only), HACMan against environment
-    interactions (`hacman.pooled`), each with its 95 % band; "no HACMan curves" when absent."""
+    """The paper's closed-loop figure: success against data on a log axis, a panel per task:
+    each of ActivePusher's closed-loop configurations (configuration × closed loop, with the
+    protocol it ran under) against labelled pushes (`analysis.planning_curves` of success,
+    closed loops only) and HACMan against environment interactions (`hacman.pooled`), each with
+    its exact (Clopper-Pearson) 95 % interval as band and error bars (a configuration measured
+    at one size is a point with its bar); "no HACMan curves" when absent."""
     closed = curves[~curves["loop"].str.startswith("open")] if not curves.empty else curves
     if closed.empty:
         return []
     plt = _plt()
     tasks = sorted(set(closed["task"]) | (set(hacman["task"]) if hacman is not None else set()))
-    rows = sorted(closed[["protocol", "loop"]].drop_duplicates().itertuples(index=False, name=None))
     colours = config_colours(closed["config"])
-    right = max(PAPER_INTERACTIONS, float(hacman["interactions"].max()) if hacman is not None and len(hacman) else 0.0)
-    fig, axes = plt.subplots(len(rows), len(tasks), figsize=(4.2 * len(tasks) + 0.6, 3.0 * len(rows) + 0.8),
-                             squeeze=False, sharey=True, layout="constrained")
-    for i, (protocol, loop) in enumerate(rows):
-        for j, task in enumerate(tasks):
-            ax = axes[i][j]
-            _configs(ax, closed[(closed["task"] == task) & (closed["protocol"] == protocol)
-                                & (closed["loop"] == loop)], colours)
-            h = hacman[hacman["task"] == task] if hacman is not None else None
-            if h is not None and not h.empty:
-                h = h.sort_values("interactions")
-                _band(ax, h["interactions"], h["rate"], h["lo"], h["hi"], HACMAN_COLOUR, marker="s")
-            else:
-                ax.text(0.97, 0.05, "no HACMan curves", transform=ax.transAxes, ha="right", fontsize=8, color="0.4")
-            ax.set_xscale("log")
-            ax.set_xlim(0.5 * float(closed["data_size"].min()), 2.0 * right)
-            ax.set_ylim(-0.03, 1.03)
-            ax.grid(alpha=0.3, which="both")
-            ax.set_title(f"{task} · {protocol}\n{loop}", fontsize=8)
-            if i == len(rows) - 1:
-                ax.set_xlabel("labelled pushes (ActivePusher) / interactions (HACMan)", fontsize=8)
-            if j == 0:
-                ax.set_ylabel("closed-loop success", fontsize=8)
-    handles = [plt.Line2D([], [], color=c, marker="o", lw=1.6) for c in colours.values()]
-    labels = [f"ActivePusher {c}" for c in colours]
+    series = sorted(closed[["config", "loop", "protocol"]].drop_duplicates().itertuples(index=False, name=None),
+                    key=lambda k: (_config_order(k[0]), k[1], k[2]))
+    right = max(paper.HACMAN_INTERACTIONS, float(hacman["interactions"].max()) if hacman is not None and len(hacman) else 0.0)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.4 * len(tasks) + 0.6, 3.6), squeeze=False, sharey=True,
+                             layout="constrained")
+    for j, task in enumerate(tasks):
+        ax = axes[0][j]
+        for k, (config, loop, protocol) in enumerate(series):
+            c = closed[(closed["task"] == task) & (closed["config"] == config) & (closed["loop"] == loop)
+                       & (closed["protocol"] == protocol)].sort_values("data_size")
+            if not c.empty:
+                marker, ls = LOOP_STYLES.get(loop, OTHER_LOOP_STYLE)
+                _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], colours[config], marker=marker, ls=ls,
+                      dodge=CLOSED_DODGE * (k - (len(series) - 1) / 2))
+        h = hacman[hacman["task"] == task] if hacman is not None else None
+        if h is not None and not h.empty:
+            h = h.sort_values("interactions")
+            _band(ax, h["interactions"], h["rate"], h["lo"], h["hi"], HACMAN_COLOUR, marker="s")
+        else:
+            ax.text(0.97, 0.05, "no HACMan curves", transform=ax.transAxes, ha="right", fontsize=8, color="0.4")
+        ax.set_xscale("log")
+        ax.set_xlim(0.5 * float(closed["data_size"].min()), 2.0 * right)
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3, which="both")
+        ax.set_title(task, fontsize=9)
+        ax.set_xlabel("labelled pushes (ActivePusher) / interactions (HACMan)", fontsize=8)
+        if j == 0:
+            ax.set_ylabel("closed-loop success", fontsize=8)
+    handles = [plt.Line2D([], [], color=colours[config], marker=LOOP_STYLES.get(loop, OTHER_LOOP_STYLE)[0],
+                          ls=LOOP_STYLES.get(loop, OTHER_LOOP_STYLE)[1], lw=1.6) for config, loop, _ in series]
+    labels = [f"ActivePusher {config}, {loop} ({protocol})" for config, loop, protocol in series]
     if hacman is not None and not hacman.empty:
         handles.append(plt.Line2D([], [], color=HACMAN_COLOUR, marker="s", lw=1.4))
-        labels.append("HACMan (seeds pooled)")
-    fig.legend(handles, labels, loc="outside upper center", ncol=len(labels), fontsize=8,
+        seeds = int(hacman["seeds"].max()) if "seeds" in hacman else 0
+        labels.append(f"HACMan ({seeds} seed{'s' if seeds != 1 else ''}, pooled)" if seeds else "HACMan")
+    fig.legend(handles, labels, loc="outside upper center", ncol=min(2, len(labels)), fontsize=7.5,
                title=f"closed-loop success: mean, band {band}", title_fontsize=8)
     return [_save(plt, fig, out / "closed_loop.png", tight=False)]

@@ -47,6 +47,7 @@ import pandas as pd
 from scipy import stats
 
 from components.config import ConfigError
+from orchestration.reports import paper
 
 PAIR_KEY = ("task", "protocol", "model", "model_seed", "data_size", "closed_loop_policy", "problem", "repetition")
 # the columns a sweep recorded before per-problem pairing lacks
@@ -58,8 +59,6 @@ CONFIDENCE = 0.95
 HALF_WIDTH = 0.02  # "±2 points": the precision each row says how many problems would reach
 BOOTSTRAP_SEED = 0
 BOOTSTRAP_RESAMPLES = 10_000
-PATH_BAND = (9.0, 13.0)  # the paper's "+9–13 % in average path length", in %
-PAPER_PROBLEMS = 100  # the paper's problems per task: its "100 %" is 100 of 100
 LENGTHS = {"planned_pushes": "planned pushes", "path_length": "SE(2) length"}
 TRACKING = {"tracking_error_push": "the authors' per-push ΔT error", "tracking_error_state": "our state deviation"}
 BREAKDOWN = ("task", "data_size", "model_seed", "model")
@@ -246,9 +245,11 @@ def verdict(lo: float, hi: float, claimed: str = "greater") -> str:
     return SUPPORTED if above else CONTRADICTED if below else NOT_RESOLVED
 
 
-def band_verdict(lo: float, hi: float, band: tuple[float, float] = PATH_BAND) -> str:
-    """The path-length band: the interval inside it supports it; disjoint from it contradicts it;
-    overlapping it while excluding 0 says longer, with the band unresolved; else not resolved."""
+def band_verdict(lo: float, hi: float, band: tuple[float, float] | None = None) -> str:
+    """The path-length band (default the paper's): the interval inside it supports it; disjoint
+    from it contradicts it; overlapping it while excluding 0 says longer, with the band
+    unresolved; else not resolved."""
+    band = paper.PATH_BAND if band is None else band
     if math.isnan(lo) or math.isnan(hi):
         return NO_PAIRS
     if band[0] <= lo and hi <= band[1]:
@@ -325,7 +326,8 @@ def _solved_by_both(w: pd.DataFrame) -> pd.Series:
     return w["plan_solved_uniform"].astype(bool) & w["plan_solved_active"].astype(bool)
 
 
-def _change(problems: pd.DataFrame, metric: str, claim: str, scope: str, where, claimed: str | None,
+def _change(problems: pd.DataFrame, metric: str, claim: str, scope: str,
+            where: Callable[[pd.DataFrame], pd.Series] | None, claimed: str | None,
             what: str) -> Result:
     method = f"relative change of the mean, seeded percentile bootstrap over pairs ({BOOTSTRAP_RESAMPLES} resamples)"
     p = pairs(open_loop(problems), metric, where)
@@ -354,10 +356,15 @@ def tracking_change(problems: pd.DataFrame, metric: str, claim: str = "", scope:
                    "executed by both")
 
 
+def paper_floor() -> float:
+    """The success rate that the paper's 100 % of its problems supports: its exact lower bound."""
+    return clopper_pearson(paper.PROBLEMS, paper.PROBLEMS)[0]
+
+
 def rate(problems: pd.DataFrame, claim: str, scope: str = "all", floor: float | None = None) -> Result:
     """A success count with its exact interval (starts in the goal left out; with them beside),
     against `floor` (default: what the paper's 100 of 100 supports, its exact lower bound)."""
-    floor = clopper_pearson(PAPER_PROBLEMS, PAPER_PROBLEMS)[0] if floor is None else floor
+    floor = paper_floor() if floor is None else floor
     method = f"exact (Clopper-Pearson) interval against ≥ {100 * floor:.1f} %"
     if problems.empty:
         return Result(claim, scope, math.nan, math.nan, math.nan, 0, 0, method, NO_DATA, NO_DATA)

@@ -21,7 +21,9 @@ regenerated at any time, for any sweep in the store, without re-running anything
   problems; the paper's closed-loop figure beside HACMan's curves (`hacman_curves.csv`);
 - the reproduction table: each claim of the paper, its figure, ours, whether it holds, and the
   interval verdicts (`orchestration.reports.reproduction`);
-- REPORT.md with the tables. `write_report` returns the files it wrote.
+- REPORT.md with the tables. `write_report` returns the files it wrote;
+- the README's reproduction table (`with_reproduction_table`): whole, or its learning claims
+  from one sweep and its planning claims from another, a block per marker (`README_ROWS`).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from components import paths
-from orchestration.reports import hacman, paired
+from orchestration.reports import hacman, paired, paper, reproduction
 from orchestration.reports.analysis import (
     cell_curves,
     data_efficiency,
@@ -51,7 +53,7 @@ from orchestration.reports.figures import (
     plot_learning_curves,
     plot_planning,
 )
-from orchestration.reports.reproduction import reproduction_table
+from orchestration.reports.reproduction import PARTS, reproduction_table
 from orchestration.reports.runs import collect
 from orchestration.store import tracking as tr
 
@@ -68,7 +70,7 @@ def _table(df: pd.DataFrame, floatfmt: str = ".4f") -> str:
             if isinstance(v, (float, np.floating)):
                 cells.append("—" if math.isnan(v) else format(v, floatfmt))
             else:
-                cells.append(str(v))
+                cells.append(str(v).replace("|", "\\|"))  # a cell's own bar would split it
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -99,26 +101,73 @@ def _paired_section(problems: pd.DataFrame, claims: pd.DataFrame) -> str:
             + _table(shown[~pooled].drop(columns="detail"), ".3g"))
 
 
-README_TABLE_START = "<!-- reproduction table: `activepusher report {sweep} --readme` writes it from the sweep's records -->"
+def _hacman_verdicts(repro: pd.DataFrame) -> str:
+    """The RL baseline's rows of the reproduction table, one line per claim and protocol that
+    measured it (the table's cells, easier read as text)."""
+    lines = []
+    for _, row in repro[reproduction.parts(repro) == PARTS[2]].iterrows():
+        for p in (c.removeprefix("ci_verdict_") for c in repro.columns if c.startswith("ci_verdict_")):
+            if row[f"ci_verdict_{p}"] in MEASURED:
+                lines.append(f"- **{row['claim']}** ({p} protocol): *{row[f'ci_verdict_{p}']}*. {row[f'ci_{p}']}\n")
+    return "".join(lines) + ("\n" if lines else "")
+
+
+README_TABLE_START = "<!-- reproduction table: `activepusher report {sweep} --readme` writes {rows} from the sweep's records -->"
 README_TABLE_END = "<!-- end of the reproduction table -->"
+# what a marker's block holds (its `{rows}`), as parts of the table (`reproduction.PARTS`): the
+# whole table, or the learning claims from one sweep and the planning claims (with the RL
+# baseline beside the closed loop) from another, each block saying which sweep it is from
+README_ROWS = {"it": PARTS, "its learning claims": ("learning",), "its planning claims": ("planning", "rl")}
+# verdicts that say a protocol's column measured something (a column with none is left out of a block)
+MEASURED = ("holds", "does not hold", paired.SUPPORTED, paired.CONTRADICTED, paired.NOT_RESOLVED,
+            paired.BAND_UNRESOLVED)
 
 
-def check_readme_markers(readme: str, sweep: str) -> tuple[str, str]:
-    """The sweep's reproduction-table markers; ValueError, naming them, when `readme` lacks them:
-    the table is never appended somewhere else."""
-    start, end = README_TABLE_START.format(sweep=sweep), README_TABLE_END
-    if start not in readme or end not in readme.split(start, 1)[1]:
-        raise ValueError(f"README has no line {start!r} followed by {end!r}")
-    return start, end
+def check_readme_markers(readme: str, sweep: str) -> list[str]:
+    """The sweep's reproduction-table start markers in `readme`, in the order they stand;
+    ValueError, naming them, when it has none followed by the end marker: the table is never
+    appended somewhere else."""
+    starts = [m for m in (README_TABLE_START.format(sweep=sweep, rows=rows) for rows in README_ROWS)
+              if m in readme and README_TABLE_END in readme.split(m, 1)[1]]
+    if not starts:
+        rows = "|".join(README_ROWS)
+        raise ValueError(f"README has no line {README_TABLE_START.format(sweep=sweep, rows=rows)!r} "
+                         f"followed by {README_TABLE_END!r}")
+    return sorted(starts, key=readme.index)
+
+
+def readme_block(table: pd.DataFrame, sweep: str, parts: tuple[str, ...]) -> str:
+    """What a README block shows of the report's table (`reproduction.csv`, read as text): all of
+    it, or its rows of `parts` under a line naming the sweep they come from; the learning rows
+    once (they are the same under every protocol), the planning rows with the protocols that
+    measured any of them."""
+    if parts == PARTS:
+        return _table(table)
+    rows = table[reproduction.parts(table).isin(parts)]
+    protocols = [c.removeprefix("verdict_") for c in table.columns if c.startswith("verdict_")]
+    where = f"_Rows from the sweep `{sweep}` (`activepusher report {sweep}`)._\n\n"
+    if parts == README_ROWS["its learning claims"]:
+        first = protocols[0]
+        shown = rows[["claim", "paper", "criterion", f"ours_{first}", f"n_{first}", f"verdict_{first}"]]
+        return where + _table(shown.set_axis(["claim", "paper", "criterion", "ours", "n", "verdict"], axis=1))
+    kept = [p for p in protocols
+            if rows[[c for c in (f"verdict_{p}", f"ci_verdict_{p}") if c in rows]].isin(MEASURED).any(axis=None)]
+    cols = ["claim", "paper", "criterion",
+            *[c for c in table.columns if any(c.endswith(f"_{p}") for p in kept) and c not in ("claim", "paper")]]
+    return where + _table(rows[cols])
 
 
 def with_reproduction_table(readme: str, sweep: str, report_dir: Path) -> str:
-    """`readme` with the text between its reproduction-table markers replaced by the table of the
-    report in `report_dir` (its reproduction.csv, as REPORT.md shows it)."""
-    start, end = check_readme_markers(readme, sweep)
+    """`readme` with the text between each of the sweep's reproduction-table markers replaced by
+    the table of the report in `report_dir` (its reproduction.csv, as REPORT.md shows it), or
+    the part of it the marker names."""
     table = pd.read_csv(report_dir / "reproduction.csv", dtype=str, keep_default_na=False)
-    head, rest = readme.split(start, 1)
-    return f"{head}{start}\n{_table(table)}{end}{rest.split(end, 1)[1]}"
+    for start in check_readme_markers(readme, sweep):
+        rows = next(r for r in README_ROWS if README_TABLE_START.format(sweep=sweep, rows=r) == start)
+        head, rest = readme.split(start, 1)
+        end = README_TABLE_END
+        readme = f"{head}{start}\n{readme_block(table, sweep, README_ROWS[rows])}{end}{rest.split(end, 1)[1]}"
+    return readme
 
 
 PROBLEMS_FILE = "planning_problems.csv"
@@ -131,22 +180,25 @@ def planning_figures(problems: pd.DataFrame, psum: pd.DataFrame, curves: pd.Data
     recorded one, else from the cells' summaries (bands ± std over repetitions)."""
     per_problem = not problems.empty and set(paired.RECORD_COLUMNS) <= set(problems.columns)
     files: list[Path] = []
-    band = "95 % CI over problems" if per_problem else "± std over repetitions"
+    exact = "exact (Clopper-Pearson) 95 % CI over problems" if per_problem else "± std over repetitions"
     for metric in PLANNING_FIGURES:
         drawn = planning_curves(problems, metric) if per_problem else cell_curves(psum, metric)
+        band = exact if metric == "success" or not per_problem else "95 % CI over problems"
         files += plot_planning(drawn, metric, out, band=band)
     success = planning_curves(problems, "success") if per_problem else cell_curves(psum, "success")
-    files += plot_closed_loop(success, hacman.pooled(curves) if curves is not None else None, out, band=band)
+    files += plot_closed_loop(success, hacman.pooled(curves) if curves is not None else None, out, band=exact)
     return files
 
 
 def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = None,
-                 log_to_parent: bool = True, hacman_curves: str | Path | None = None) -> list[Path]:
+                 log_to_parent: bool = True, hacman_curves: pd.DataFrame | str | Path | None = None) -> list[Path]:
     """Write results/reports/SWEEP/ (figures, CSV tables, REPORT.md); log them to the parent run.
-    `hacman_curves`: the RL baseline's curves (default: `hacman_curves.csv` in the output
-    folder, where the reproduction keeps it; the HACMan rows say "no HACMan curves" without)."""
+    `hacman_curves`: the RL baseline's curves, a file or as `hacman.read_curves` read it
+    (default: `hacman_curves.csv` in the output folder, where the reproduction keeps it; the
+    HACMan rows say "no HACMan curves" without)."""
     out = Path(out_dir) if out_dir is not None else paths.report_dir(sweep)
-    curves = hacman.read_curves(Path(hacman_curves) if hacman_curves is not None else out / hacman.CURVES_FILE)
+    curves = hacman_curves if isinstance(hacman_curves, pd.DataFrame) else \
+        hacman.read_curves(Path(hacman_curves) if hacman_curves is not None else out / hacman.CURVES_FILE)
     rec = collect(tracker, sweep)
     out.mkdir(parents=True, exist_ok=True)
     lsum = learning_summary(rec.learning)
@@ -189,8 +241,9 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
         if p.name.startswith("learning_curve_"):
             md.append(_figure(p.stem, p.name, held))
     md.append("\n## Data efficiency\n\nShare of MLP-random's final budget that residual-BAIT needs to reach "
-              "MLP-random's final test error (the paper: 55 % on average): `share` at the first measured size "
-              "that reaches it (as the paper reads its plots), `share_interpolated` between measured sizes.\n\n")
+              f"MLP-random's final test error (the paper: {100 * paper.DATA_SHARE:.0f} % on average): `share` at the "
+              "first measured size that reaches it (as the paper reads its plots), `share_interpolated` between "
+              "measured sizes.\n\n")
     if not eff.empty:
         shown = eff.assign(share=eff["share"].map(share_label),
                            share_interpolated=eff["share_interpolated"].map(share_label))
@@ -213,9 +266,11 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
     for p in files:
         if p.name.startswith("planning_") and p.suffix == ".png":
             md.append(_figure(p.stem, p.name, held))
-    md.append("\n## Path length: active against uniform sampling (the paper: +9–13 %)\n\n" + _table(plc, ".3f"))
+    lo, hi = paper.PATH_BAND
+    md.append(f"\n## Path length: active against uniform sampling (the paper: +{lo:g}–{hi:g} %)\n\n"
+              + _table(plc, ".3f"))
     md.append(_paired_section(rec.problems, claims))
-    md.append("\n## Closed loop beside HACMan\n\n" + ("" if curves is not None else
+    md.append("\n## Closed loop beside HACMan\n\n" + (_hacman_verdicts(repro) if curves is not None else
               f"_{hacman.NO_CURVES}_ (no `{hacman.CURVES_FILE}` beside this report).\n"))
     if (out / "closed_loop.png").exists():
         md.append(_figure("closed-loop success against data (log axis)", "closed_loop.png", held))

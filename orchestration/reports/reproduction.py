@@ -15,9 +15,14 @@ Claims (ICRA 2026, Experiments):
    planner's metric, and the number of planned pushes (what the authors' code counts);
 7. closed-loop push-to-region reaches 100 % success.
 8. (the RL baseline, `orchestration.reports.hacman`) on push-to-region HACMan reaches
-   ActivePusher's closed-loop success only with ≥ 10× more interactions; on push-to-edge it
-   stays below ActivePusher.
-A claim whose data the sweep did not produce is listed with "no data".
+   ActivePusher's closed-loop success only with ≥ 10× more interactions (the ratio, bracketed
+   by HACMan's evaluations); on push-to-edge it stays below ActivePusher (at HACMan's largest
+   budget).
+A claim whose data the sweep did not produce is listed with "no data". The paper's figures
+that the criteria use are `orchestration.reports.paper`'s. `part` names the part of the
+reproduction a row belongs to (`PARTS`: learning, planning, the RL baseline), so that a README
+can show the learning rows of one sweep and the planning rows of another
+(`orchestration.reports.report.README_ROWS`).
 
 Beside each protocol's mean-based verdict stand the interval columns (`ci_`, from the
 per-problem table: `orchestration.reports.paired`): the statistic with its 95 % interval and
@@ -32,13 +37,18 @@ import math
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike
 
-from orchestration.reports import hacman, paired
+from orchestration.reports import hacman, paired, paper
 from orchestration.reports.analysis import mean_share, with_method
 
 NO_DATA = paired.NO_DATA
 PROTOCOL_COLUMNS = ("authors", "simulation")  # always shown, in this order; other labels after them
 LENGTHS = {"se2": "SE(2) length, planner metric", "pushes": "number of planned pushes"}
+SHARE_STEP = 0.10  # one measured size of the learning curves (10 of 100 pushes): the share's reading error
+# which part of the reproduction a row belongs to (the `part` column): the learning claims, the
+# planning claims, the RL baseline beside the planners' closed loop
+PARTS = ("learning", "planning", "rl")
 
 
 CI_FIELDS = ("ci", "ci_n", "n_for_2pts", "ci_verdict")
@@ -48,11 +58,11 @@ NOT_APPLICABLE = {"ci": "—", "ci_n": "", "n_for_2pts": "", "ci_verdict": "—"
 def columns(protocols: list[str]) -> list[str]:
     """The table's columns: the claim, the paper's figure, the criterion, then ours, n and the
     verdict per protocol, each followed by its interval columns (`CI_FIELDS`)."""
-    return ["claim", "paper", "criterion",
+    return ["part", "claim", "paper", "criterion",
             *[f"{k}_{p}" for p in protocols for k in ("ours", "n", "verdict", *CI_FIELDS)]]
 
 
-def _ms(values) -> tuple[float, float, int]:
+def _ms(values: ArrayLike) -> tuple[float, float, int]:
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     if not len(v):
@@ -116,9 +126,11 @@ def bait_below_random(learning: pd.DataFrame) -> dict:
 
 
 def data_efficiency_claim(eff: pd.DataFrame) -> dict:
-    row = {"claim": "residual-BAIT reaches MLP-random's final error with ~55 % of the data",
-           "paper": "55 % on average",
-           "criterion": "every object reaches it and the mean first-measured share ≤ 65 % (55 % + one 10 % step)"}
+    share, most = round(100 * paper.DATA_SHARE), round(100 * (paper.DATA_SHARE + SHARE_STEP))
+    row = {"claim": f"residual-BAIT reaches MLP-random's final error with ~{share} % of the data",
+           "paper": f"{share} % on average",
+           "criterion": f"every object reaches it and the mean first-measured share ≤ {most} % ({share} % + one "
+                        f"{round(100 * SHARE_STEP)} % step)"}
     if eff.empty:
         return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
     m, s, n, missing = mean_share(eff, "share")
@@ -126,7 +138,7 @@ def data_efficiency_claim(eff: pd.DataFrame) -> dict:
     bound = "≥ " if missing else ""
     ours = (f"{bound}{100 * m:.0f} ± {100 * s:.0f} % (first measured size; {missing} of {n} objects not reached, "
             f"counted as 100 %); interpolated: {bound}{100 * mi:.0f} ± {100 * si:.0f} %")
-    return {**row, "ours": ours, "n": n, "verdict": _verdict(missing == 0 and m <= 0.65)}
+    return {**row, "ours": ours, "n": n, "verdict": _verdict(missing == 0 and m <= paper.DATA_SHARE + SHARE_STEP)}
 
 
 def _paired(planning: pd.DataFrame, metric: str) -> pd.DataFrame:
@@ -158,15 +170,17 @@ def active_vs_regular(planning: pd.DataFrame, metric: str, claim: str, higher_is
 
 
 def path_length_claim(plc: pd.DataFrame, protocol: str, length: str) -> dict:
-    row = {"claim": f"active paths +9–13 % longer ({LENGTHS[length]})", "paper": "+9–13 % in average path length",
-           "criterion": f"mean change over open-loop task × model × size within [+9, +13] % (exact plans, "
+    lo, hi = paper.PATH_BAND
+    row = {"claim": f"active paths +{lo:g}–{hi:g} % longer ({LENGTHS[length]})",
+           "paper": f"+{lo:g}–{hi:g} % in average path length",
+           "criterion": f"mean change over open-loop task × model × size within {paper.band_text()} (exact plans, "
                         f"{LENGTHS[length]})"}
     df = plc[(plc["loop"] == "open") & (plc["protocol"] == protocol) & (plc["length"] == length)] \
         if not plc.empty else plc
     if df.empty:
         return {**row, "ours": "—", "n": 0, "verdict": NO_DATA}
     m, s, n = _ms(df["change_pct"])
-    return {**row, "ours": _fmt(m, s, pct=True), "n": n, "verdict": _verdict(9.0 <= m <= 13.0)}
+    return {**row, "ours": _fmt(m, s, pct=True), "n": n, "verdict": _verdict(lo <= m <= hi)}
 
 
 def closed_loop_region(planning: pd.DataFrame, protocol: str) -> dict:
@@ -187,17 +201,35 @@ def closed_loop_region(planning: pd.DataFrame, protocol: str) -> dict:
 
 def hacman_claim(task: str) -> dict:
     """The RL baseline's claim on `task`: no mean-based verdict, only the interval's."""
+    r = paper.HACMAN_RATIO
     if task == "push_to_region":
-        row = {"claim": "region: HACMan reaches ActivePusher's success only with ≥ 10× more interactions",
+        row = {"claim": f"region: HACMan reaches ActivePusher's success only with ≥ {r}× more interactions",
                "paper": "HACMan can also reach 100 % but requires orders of magnitude more data",
-               "criterion": "CI: every HACMan evaluation up to 10× ActivePusher's pushes has HACMan − ActivePusher "
-                            "< 0 (supported); one > 0 with fewer than 10× contradicts"}
+               "criterion": f"CI: the ratio of the first HACMan evaluation not credibly below ActivePusher's "
+                            f"closed-loop success (HACMan − ActivePusher reaching 0) to ActivePusher's pushes, "
+                            f"bracketed by the evaluation before it: ≥ {r}× supports; HACMan credibly above with "
+                            f"under {r}× contradicts"}
     else:
         row = {"claim": "edge: HACMan stays below ActivePusher",
                "paper": "HACMan struggles with distribution shift (obstacles placed differently)",
-               "criterion": "CI: every HACMan evaluation has HACMan − ActivePusher < 0 (supported); one > 0 "
-                            "contradicts"}
+               "criterion": "CI: HACMan at its largest budget − ActivePusher's closed-loop success < 0 supports; "
+                            "> 0 contradicts"}
     return {**row, "ours": "—", "n": "", "verdict": "—"}
+
+
+def _band_rule() -> str:
+    return f"paired bootstrap interval inside {paper.band_text()}; excluding 0 only: longer, band unresolved"
+
+
+def parts(table: pd.DataFrame) -> pd.Series:
+    """Each row's part of the reproduction (`PARTS`): its `part` column, or, in a table written
+    before that column, read from its claim (the learning and RL claims are named as above)."""
+    if "part" in table:
+        return table["part"]
+    empty = pd.DataFrame()
+    learning = {f(empty)["claim"] for f in (residual_below_mlp, bait_below_random, data_efficiency_claim)}
+    rl = {hacman_claim(task)["claim"] for task in hacman.TASK_CLAIMS}
+    return table["claim"].map(lambda c: PARTS[0] if c in learning else PARTS[2] if c in rl else PARTS[1])
 
 
 # the interval each planning row reads (`paired.CLAIMS`), how its estimate is shown, its rule
@@ -208,16 +240,15 @@ CI_ROWS = {
                                      "paired bootstrap of the relative change < 0"),
     "tracking:tracking_error_state": ("{:+.1f} % [{:+.1f}, {:+.1f}] % (active vs uniform)", 1.0,
                                       "paired bootstrap of the relative change < 0"),
-    "length:path_length": ("{:+.1f} % [{:+.1f}, {:+.1f}] % (both solved)", 1.0,
-                           "paired bootstrap interval inside [+9, +13] %; excluding 0 only: longer, band unresolved"),
-    "length:planned_pushes": ("{:+.1f} % [{:+.1f}, {:+.1f}] % (both solved)", 1.0,
-                              "paired bootstrap interval inside [+9, +13] %; excluding 0 only: longer, band "
-                              "unresolved"),
+    "length:path_length": ("{:+.1f} % [{:+.1f}, {:+.1f}] % (both solved)", 1.0, _band_rule()),
+    "length:planned_pushes": ("{:+.1f} % [{:+.1f}, {:+.1f}] % (both solved)", 1.0, _band_rule()),
     "closed_loop_region": ("{:.1f} % [{:.1f}, {:.1f}] %", 100.0,
-                           "exact interval ≥ 96.4 % (what the paper's 100 of 100 supports), starts in the goal "
-                           "left out"),
+                           f"exact interval ≥ {100 * paired.paper_floor():.1f} % (what the paper's {paper.PROBLEMS} "
+                           f"of {paper.PROBLEMS} supports), starts in the goal left out"),
 }
-HACMAN_FORMAT = "{:+.3f} [{:+.3f}, {:+.3f}] (HACMan − ActivePusher)"
+# the HACMan rows' intervals: the region's is the ratio's bracket, the edge's a difference
+HACMAN_FORMATS = {"push_to_region": "interactions ratio in ({1:.3g}×, {2:.3g}×]",
+                  "push_to_edge": "{0:+.3f} [{1:+.3f}, {2:+.3f}] (HACMan − ActivePusher)"}
 
 
 def ci_cells(r: paired.Result, shown: str, scale: float, why: str = "") -> dict:
@@ -273,7 +304,8 @@ def reproduction_table(learning: pd.DataFrame, eff: pd.DataFrame, planning: pd.D
         criterion = base["criterion"]
         if planning_row:
             criterion += f" | CI: {CI_ROWS[keys[i - len(learning_rows)]][2]}"
-        row = {"claim": base["claim"], "paper": base["paper"], "criterion": criterion}
+        row = {"part": PARTS[1] if planning_row else PARTS[0], "claim": base["claim"], "paper": base["paper"],
+               "criterion": criterion}
         for p in protocols:
             r = per_protocol[p][i - len(learning_rows)] if planning_row else base
             ci = _ci_for(claims, p, keys[i - len(learning_rows)]) if planning_row else NOT_APPLICABLE
@@ -282,9 +314,9 @@ def reproduction_table(learning: pd.DataFrame, eff: pd.DataFrame, planning: pd.D
         rows.append(row)
     for task in hacman.TASK_CLAIMS:
         base = hacman_claim(task)
-        row = {k: base[k] for k in ("claim", "paper", "criterion")}
+        row = {"part": PARTS[2], **{k: base[k] for k in ("claim", "paper", "criterion")}}
         for p in protocols:
-            ci = ci_cells(hacman.claim(curves, by_protocol[p], task), HACMAN_FORMAT, 1.0)
+            ci = ci_cells(hacman.claim(curves, by_protocol[p], task), HACMAN_FORMATS[task], 1.0)
             row.update({f"ours_{p}": base["ours"], f"n_{p}": base["n"], f"verdict_{p}": base["verdict"],
                         **{f"{k}_{p}": ci[k] for k in CI_FIELDS}})
         rows.append(row)

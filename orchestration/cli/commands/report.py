@@ -34,16 +34,17 @@ def run(args: argparse.Namespace) -> int:
             check_readme_markers(readme.read_text(), args.sweep)
         except (OSError, ValueError) as e:
             raise UsageError(f"--readme: {e}") from None
-    if args.hacman_curves is not None:  # read before the store is opened: a bad file leaves nothing behind
+    curves = None
+    if args.hacman_curves is not None:  # read (once) before the store is opened: a bad file leaves nothing behind
         if not Path(args.hacman_curves).is_file():
             raise UsageError(f"--hacman-curves: {args.hacman_curves} is not a file")
-        read_curves(Path(args.hacman_curves))
+        curves = read_curves(Path(args.hacman_curves))
     if args.out is not None:
         paths.check_output(args.out, "--out")  # a folder; a file there (or among its parents) is refused
     tracker = existing_store(args.tracking_uri)  # a mistyped store is refused, never created
     tracker.check()
     files = write_report(tracker, args.sweep, args.out, log_to_parent=not args.no_log,
-                         hacman_curves=args.hacman_curves)
+                         hacman_curves=curves)
     report = next(f for f in files if f.name == "REPORT.md")
     print(f"wrote {len(files)} files to {report.parent}  (open {report})")
     if args.readme:

@@ -12,7 +12,7 @@ import pytest
 from scipy import stats
 
 from components.config import ConfigError
-from orchestration.reports import paired
+from orchestration.reports import paired, paper, reproduction
 from tests.orchestration.reports import synthetic
 
 Z = 1.959963984540054
@@ -126,6 +126,18 @@ def test_verdict_boundaries(lo: float, hi: float, claimed: str, want: str) -> No
 ])
 def test_band_verdict_boundaries(lo: float, hi: float, want: str) -> None:
     assert paired.band_verdict(lo, hi) == want
+
+
+def test_the_papers_band_has_one_home(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Both the mean-based row and the interval's verdict read `paper.PATH_BAND`: moved, both move."""
+    plc = pd.DataFrame([{"loop": "open", "protocol": "authors", "length": "se2", "change_pct": 11.0}])
+    row = reproduction.path_length_claim(plc, "authors", "se2")
+    assert row["verdict"] == "holds" and row["claim"].startswith("active paths +9–13 % longer")
+    assert paired.band_verdict(10.0, 12.0) == paired.SUPPORTED
+    monkeypatch.setattr(paper, "PATH_BAND", (20.0, 30.0))
+    row = reproduction.path_length_claim(plc, "authors", "se2")
+    assert row["verdict"] == "does not hold" and "within [+20, +30] %" in row["criterion"]
+    assert paired.band_verdict(10.0, 12.0) == paired.CONTRADICTED
 
 
 def test_floor_verdict_boundaries() -> None:

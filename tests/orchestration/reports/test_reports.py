@@ -5,6 +5,7 @@ that those curves imply, and the files are logged to the sweep's parent run."""
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -189,7 +190,7 @@ def test_data_efficiency_and_reproduction_table_from_a_synthetic_store(tracker: 
     row = claims.loc[success]
     assert row["n_simulation"] == 6 and "0.200 ± 0.000" in row["ours_simulation"]  # 2 tasks × 3 repetitions, +0.2
     assert "-0.100 ± 0.000" in row["ours_authors"]
-    assert ("| claim | paper | criterion | ours_authors | n_authors | verdict_authors | ci_authors | ci_n_authors | "
+    assert ("| part | claim | paper | criterion | ours_authors | n_authors | verdict_authors | ci_authors | ci_n_authors | "
             "n_for_2pts_authors | ci_verdict_authors | ours_simulation | n_simulation | verdict_simulation | "
             "ci_simulation |") in md
     # recorded without per-problem records: the interval columns say so, the HACMan rows lack curves
@@ -204,10 +205,10 @@ def test_the_readme_table_is_replaced_between_its_markers_and_nowhere_else(track
     _record_sweep(tracker)
     out = tmp_path / "rep"
     reports.write_report(tracker, "rep", out)
-    start, end = reports.README_TABLE_START.format(sweep="rep"), reports.README_TABLE_END
+    start, end = reports.README_TABLE_START.format(sweep="rep", rows="it"), reports.README_TABLE_END
     readme = f"# intro\n\n{start}\n| old | table |\n{end}\n\n## after\n"
     new = reports.with_reproduction_table(readme, "rep", out)
-    assert new.startswith(f"# intro\n\n{start}\n| claim |") and new.endswith(f"{end}\n\n## after\n")
+    assert new.startswith(f"# intro\n\n{start}\n| part | claim |") and new.endswith(f"{end}\n\n## after\n")
     assert "| old | table |" not in new and new.count(start) == new.count(end) == 1
     table = new.split(start)[1].split(end)[0]
     assert table.strip() in (out / "REPORT.md").read_text()  # the report's own table, as REPORT.md shows it
@@ -216,6 +217,40 @@ def test_the_readme_table_is_replaced_between_its_markers_and_nowhere_else(track
         reports.with_reproduction_table(readme, "other", out)
     with pytest.raises(ValueError, match="end of the reproduction table"):
         reports.with_reproduction_table(f"{start}\n| old |\n", "rep", out)
+
+
+def test_the_readme_takes_its_learning_rows_from_one_sweep_and_its_planning_rows_from_another(
+        tracker: tr.Tracker, tmp_path: Path) -> None:
+    _record_paper_like(tracker)  # learning and a little planning
+    _record_sweep(tracker)  # planning that differs: active ≥ uniform holds in "rep" only
+    reports.write_report(tracker, "paperlike", tmp_path / "learning")
+    reports.write_report(tracker, "rep", tmp_path / "planning")
+    learning = reports.README_TABLE_START.format(sweep="paperlike", rows="its learning claims")
+    planning = reports.README_TABLE_START.format(sweep="rep", rows="its planning claims")
+    end = reports.README_TABLE_END
+    readme = f"# intro\n{learning}\nold\n{end}\n\ntext\n{planning}\nold\n{end}\n## after\n"
+    with pytest.raises(ValueError, match=re.escape("report other --readme` writes it|its learning claims|its planning claims")):
+        reports.check_readme_markers(readme, "other")
+    new = reports.with_reproduction_table(readme, "paperlike", tmp_path / "learning")
+    assert new.split(planning)[1] == readme.split(planning)[1]  # the other sweep's block untouched
+    new = reports.with_reproduction_table(new, "rep", tmp_path / "planning")
+    first, second = new.split(learning)[1].split(end)[0], new.split(planning)[1].split(end)[0]
+    assert "Rows from the sweep `paperlike`" in first and "Rows from the sweep `rep`" in second
+    assert first.count("\n| ") == 4 and "| claim | paper | criterion | ours | n | verdict |" in first  # 3 learning rows
+    assert "BAIT < random" in first and "active ≥ regular planning in success" not in first
+    assert "BAIT < random" not in second and "edge: HACMan stays below ActivePusher" in second
+    success = next(line for line in second.splitlines() if line.startswith("| active ≥ regular planning in success"))
+    assert "| holds |" in success  # rep's records (paperlike's say "does not hold" under the authors' protocol)
+    assert "verdict_simulation" in second and "verdict_authors" not in second  # rep planned one protocol
+    assert "\\| CI:" in second  # a bar inside a cell is escaped, so the row keeps its columns
+    assert reports.with_reproduction_table(new, "rep", tmp_path / "planning") == new  # regenerating changes nothing
+    # a report written before the part (and interval) columns gives the same learning block
+    (tmp_path / "old").mkdir()
+    table = pd.read_csv(tmp_path / "learning" / "reproduction.csv", dtype=str, keep_default_na=False)
+    table.drop(columns=[c for c in table if c == "part" or c.startswith(("ci", "n_for"))]).to_csv(
+        tmp_path / "old" / "reproduction.csv", index=False)
+    assert reports.with_reproduction_table(readme, "paperlike", tmp_path / "old") == \
+        reports.with_reproduction_table(readme, "paperlike", tmp_path / "learning")
 
 
 # --- per-problem records: the committed table, the paired verdicts, HACMan (issues 26, 27) -----
@@ -269,6 +304,7 @@ def test_report_commits_the_problems_and_redoes_every_verdict_from_them(tracker:
         assert edge[f"ci_verdict_{protocol}"] in (paired.SUPPORTED, paired.NOT_RESOLVED, paired.CONTRADICTED)
     md = (out / "REPORT.md").read_text()
     assert "## Paired statistics, per problem" in md and "Broken down" in md and "![closed-loop" in md
+    assert "- **edge: HACMan stays below ActivePusher** (authors protocol): *" in md
 
 
 def test_problems_recorded_before_pairing_give_figures_and_say_there_is_no_pairing(tracker: tr.Tracker,
