@@ -29,6 +29,7 @@ class CellKind(StrEnum):
     BASELINE = "baseline"  # score the analytical model on the object's test set
     LEARN = "learn"  # one active-learning run
     PLAN = "plan"  # plan and execute a task's problems with one learned model
+    RL = "rl"  # train the RL baseline (HACMan) on a task, evaluated on its planning problems
 
     @property
     def on_learner(self) -> bool:

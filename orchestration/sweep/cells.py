@@ -1,7 +1,7 @@
 """A sweep expanded into cells: the units of work the driver schedules, records and resumes.
 
 A cell has a stable key (its identity across reruns: `learn/mug/residual-bait/seed0`), a kind,
-a typed spec (`DataSpec`, `BaselineSpec`, `LearnSpec`, `PlanSpec`) that nests the owners' fully
+a typed spec (`DataSpec`, `BaselineSpec`, `LearnSpec`, `PlanSpec`, `RLSpec`) that nests the owners' fully
 resolved configs — every value, code defaults included, so a changed default reruns the cell on
 resume and shows in MLflow — and the keys of the cells whose results it needs. `Cell.config` is
 the spec as JSON (what crosses to the workers, is hashed into `config_hash`, logged as MLflow
@@ -13,6 +13,7 @@ params and saved in the cell's result.json and next to its checkpoints).
   plan/TASK/SAMPLER/MODEL-STRATEGY/nN/repR       planning + execution of the task's problems
   plan/TASK/SAMPLER/MODEL-STRATEGY/nN/closed/repR  the same, closed loop (planning.closed_loop_data_sizes)
   plan/TASK/SAMPLER/MODEL-STRATEGY/nN[/closed]/authors/repR  the same under the authors' protocol
+  rl/TASK/hacman/seedS                           the RL baseline trained on the task (the hacman block)
 
 Planning repetition r uses the learning run of seed `seeds[r % len(seeds)]` at N labelled
 pushes, problem seed r and SST seed r (`planner.repetition_seeds: independent`, ours; set it
@@ -38,8 +39,9 @@ from components.method import Method
 from components.objects import ObjectConfig, check_stored_object, load_object
 from components.planning.protocol import protocol_settings
 from components.planning.sampling import Sampler
-from components.planning.tasks import PlannerConfig, TaskConfig
+from components.planning.tasks import PlannerConfig, TaskConfig, load_task
 from components.push import PushBounds
+from components.rl.config import HACManConfig
 from components.simulation.config import SimConfig
 from orchestration.execution.remote_labeller import RemoteLabelsConfig
 from orchestration.store.runs import CellKind
@@ -111,8 +113,20 @@ class PlanSpec(StrictModel):
     protocol: str = "simulation"  # task_config.planner.protocol, likewise
 
 
+class RLSpec(StrictModel):
+    """One HACMan training on a task (`orchestration.sweep.rl_runner`), evaluated closed loop on
+    the task's planning problems; it needs no other cell."""
+
+    task: str
+    task_config: TaskConfig  # the task as configured: its problems, obstacles and table
+    seed: int
+    interactions: int
+    hacman: HACManConfig  # resolved: configs/rl/hacman.yaml with the sweep's hacman.set
+    simulation: SimConfig  # the pushes run under the sweep's physics, as the planners' executions do
+
+
 SPECS: dict[CellKind, type[StrictModel]] = {CellKind.DATA: DataSpec, CellKind.BASELINE: BaselineSpec,
-                                          CellKind.LEARN: LearnSpec, CellKind.PLAN: PlanSpec}
+                                          CellKind.LEARN: LearnSpec, CellKind.PLAN: PlanSpec, CellKind.RL: RLSpec}
 
 
 def _json(spec: BaseModel) -> dict[str, Any]:
@@ -218,7 +232,19 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                                                 plan_failures=tasks[task].planner.plan_failures, protocol=protocol)
                                 key = f"{CellKind.PLAN}/{task}/{sampler}/{method}/n{n}{tag}{ptag}/rep{rep}"
                                 cells.append(Cell(key, CellKind.PLAN, _json(spec), (dep,)))
+    if cfg.hacman is not None:
+        settings = cfg.hacman.settings()
+        for task in cfg.hacman.tasks:
+            task_cfg = load_task(task).cfg
+            for seed in cfg.hacman.seeds:
+                rl = RLSpec(task=task, task_config=task_cfg, seed=seed, interactions=cfg.hacman.interactions,
+                            hacman=settings, simulation=sim)
+                cells.append(Cell(rl_key(task, seed), CellKind.RL, _json(rl)))
     return _chain_hashes(cells)
+
+
+def rl_key(task: str, seed: int) -> str:
+    return f"{CellKind.RL}/{task}/hacman/seed{seed}"
 
 
 def check_stored_datasets(cells: list[Cell]) -> None:

@@ -14,10 +14,11 @@ compose the fully resolved owner configs a cell runs with (`orchestration.sweep.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from components import paths
 from components.config import (
@@ -28,7 +29,10 @@ from components.config import (
     Seed,
     SomePath,
     StrictModel,
+    apply_overrides,
+    flatten,
     load,
+    read_yaml,
     validate,
 )
 from components.learning.acquisition import STRATEGIES
@@ -40,6 +44,7 @@ from components.planning.protocol import PROTOCOLS, protocol_settings
 from components.planning.sampling import SAMPLERS, Sampler
 from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
 from components.push import DEFAULT_BOUNDS, PushBounds
+from components.rl.config import RL_CONFIG, HACManConfig
 from components.simulation.config import SimConfig
 from orchestration.execution.remote_labeller import RemoteLabelsConfig, check_config
 
@@ -57,6 +62,13 @@ def _unique(values: list[Any], what: str) -> list[Any]:
             raise ValueError(f"{what} lists {v!r} twice")
         seen.add(v)
     return values
+
+
+def _listed(values: list[Any], what: str, if_empty: str) -> list[Any]:
+    """A list that must name something, each thing once."""
+    if not values:
+        raise ValueError(f"{what} {if_empty}")
+    return _unique(values, what)
 
 
 class DataConfig(StrictModel):
@@ -126,10 +138,8 @@ class LearningGrid(StrictModel):
 
     @field_validator("models", "strategies")
     @classmethod
-    def _nonempty_unique(cls, v: list[Any], info) -> list[Any]:
-        if not v:
-            raise ValueError(f"learning.{info.field_name} must name at least one")
-        return _unique(v, f"learning.{info.field_name}")
+    def _nonempty_unique(cls, v: list[Any], info: ValidationInfo) -> list[Any]:
+        return _listed(v, f"learning.{info.field_name}", "must name at least one")
 
     @field_validator("seeds")
     @classmethod
@@ -249,10 +259,8 @@ class PlanningGrid(StrictModel):
 
     @field_validator("tasks", "samplers", "models", "data_sizes")
     @classmethod
-    def _nonempty_unique(cls, v: list[Any], info) -> list[Any]:
-        if not v:
-            raise ValueError(f"planning.{info.field_name} must name at least one (or set planning.enabled: false)")
-        return _unique(v, f"planning.{info.field_name}")
+    def _nonempty_unique(cls, v: list[Any], info: ValidationInfo) -> list[Any]:
+        return _listed(v, f"planning.{info.field_name}", "must name at least one (or set planning.enabled: false)")
 
     @model_validator(mode="after")
     def _closed_sizes(self) -> PlanningGrid:
@@ -268,6 +276,52 @@ class PlanningGrid(StrictModel):
         for m in v:
             Method.parse(m)  # ValueError naming the expected shape
         return v
+
+
+PAPER_INTERACTIONS = 100_000  # HACMan's budget per task in the paper's closed-loop figure
+
+
+class HacmanGrid(StrictModel):
+    """The RL baseline's cells (`rl/TASK/hacman/seedS`): HACMan trained on each task with each
+    seed (`orchestration.sweep.rl_runner`), evaluated closed loop on the task's planning problems.
+    Absent from a sweep, no rl cells; `--set hacman.KEY=VALUE` adds the block."""
+
+    tasks: list[str] = ["push_to_region", "push_to_edge"]
+    seeds: list[Seed] = [0]
+    # interactions (pushes) each training runs; at most 100 x the paper's budget (a typo's extra
+    # zeros, months of training here, are refused when the config is read)
+    interactions: Annotated[int, Field(gt=0, le=100 * PAPER_INTERACTIONS)] = PAPER_INTERACTIONS
+    # HACMan's settings over configs/rl/hacman.yaml, as `rl train --set` takes them, e.g.
+    # {eval_every: 1000, scene: {gap: 0.05}}; resolved into each cell (`settings`)
+    set: dict[str, Any] = Field(default_factory=dict)
+    # simulator actors a training pushes on (its learning runs in the driver); the outcomes do
+    # not depend on it, so it is not part of a cell's config
+    workers: PosInt = 2
+
+    @field_validator("tasks", "seeds")
+    @classmethod
+    def _nonempty_unique(cls, v: list[Any], info: ValidationInfo) -> list[Any]:
+        return _listed(v, f"hacman.{info.field_name}", "is empty: name at least one (or leave the hacman block out)")
+
+    @model_validator(mode="after")
+    def _resolvable(self) -> HacmanGrid:
+        envs = self.settings().envs  # a bad key or value of `set` fails here, when the sweep is read
+        if self.interactions % envs:
+            raise ValueError(f"hacman.interactions = {self.interactions} must be a multiple of envs = {envs} "
+                             "(each round steps every parallel episode once)")
+        return self
+
+    def overrides(self) -> list[str]:
+        """`set` as `KEY=VALUE` overrides (JSON values are YAML), what `rl train --set` takes."""
+        return [f"{k}={json.dumps(v)}" for k, v in flatten(self.set).items()]
+
+    def settings(self) -> HACManConfig:
+        """HACMan's fully resolved settings: configs/rl/hacman.yaml with `set` applied."""
+        try:
+            data = apply_overrides(read_yaml(RL_CONFIG), self.overrides())
+        except ConfigError as e:
+            raise ValueError(f"hacman.set: {e}") from None
+        return validate(HACManConfig, data, source=f"hacman.set over {RL_CONFIG.relative_to(REPO_ROOT)}")
 
 
 class ResourcesConfig(StrictModel):
@@ -291,6 +345,8 @@ class SweepConfig(StrictModel):
     learning: LearningGrid = Field(default_factory=LearningGrid)
     planning: PlanningGrid = Field(default_factory=PlanningGrid)
     resources: ResourcesConfig = Field(default_factory=ResourcesConfig)
+    # the RL baseline's cells; absent (and left out of the resolved config), none
+    hacman: HacmanGrid | None = Field(default=None, exclude_if=lambda v: v is None)
     tracking_uri: str | None = None  # None: the embedded sqlite store under results/
 
     def cells_at_least(self) -> int:
@@ -300,14 +356,22 @@ class SweepConfig(StrictModel):
         n = len(self.objects) * len(lg.models) * len(lg.strategies) * len(lg.seeds)
         if pg.enabled:
             n += len(pg.tasks) * len(pg.samplers) * len(pg.models) * len(pg.data_sizes) * pg.repetitions
+        if self.hacman is not None:
+            n += len(self.hacman.tasks) * len(self.hacman.seeds)
         return n
 
     @field_validator("objects")
     @classmethod
     def _objects(cls, v: list[str]) -> list[str]:
-        if not v:
-            raise ValueError("objects must name at least one object")
         return _unique(v, "objects")
+
+    @model_validator(mode="after")
+    def _some_objects(self) -> SweepConfig:
+        """No object is a sweep of the RL baseline alone (no data, learning or planning cells)."""
+        if not self.objects and (self.hacman is None or self.planning.enabled):
+            raise ValueError("objects must name at least one object" + (
+                "" if self.hacman is None else " (a sweep of the hacman block alone sets planning.enabled: false)"))
+        return self
 
     @model_validator(mode="after")
     def _sizes(self) -> SweepConfig:
@@ -366,6 +430,10 @@ def check_sweep(cfg: SweepConfig) -> None:
                 problems.append(f"planning.models: {m!r} is not learned by this sweep "
                                 f"(learning.models {cfg.learning.models} × learning.strategies {cfg.learning.strategies}"
                                 f"{f', learning.methods {cfg.learning.methods}' if cfg.learning.methods else ''})")
+    if cfg.hacman is not None:
+        for t in cfg.hacman.tasks:
+            if t not in known_tasks():
+                problems.append(f"hacman.tasks: unknown task {t!r}; known tasks: {', '.join(known_tasks())}")
     if problems:
         raise ConfigError(f"invalid sweep {cfg.name!r}: " + "; ".join(problems))
     if cfg.learning.labels == "remote":

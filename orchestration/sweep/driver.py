@@ -3,7 +3,9 @@
 Everything is checked before any work (config, stored datasets, the tracking store), then the sweep
 directory's one-writer lock is taken; resume comes from the store (a cell with a FINISHED run of its
 config is done). Datasets are collected first, then the other cells share the pool's CPU slots
-(`dispatch`). The work's results go to the scheduler, whose listeners keep them: on disk first
+(`dispatch`); the RL baseline's cells, if any, train one after another in this process between
+the two, their pushes on simulator actors (`rl_runner`). The work's results go to the scheduler,
+whose listeners keep them: on disk first
 (`CellRecords`), then MLflow (`MlflowRecorder`), the progress line, the parent run (`ParentRun`,
 closed when the sweep ends), the summary and the tests' hook (the driver itself)."""
 
@@ -26,7 +28,7 @@ from orchestration.store.listener import SweepEnd, SweepListener
 from orchestration.store.lock import output_lock
 from orchestration.store.recorder import MlflowRecorder, ParentRun
 from orchestration.store.runs import CellKind, RunStatus
-from orchestration.sweep.cells import Cell, check_stored_datasets, count_by_kind, expand
+from orchestration.sweep.cells import Cell, RLSpec, check_stored_datasets, count_by_kind, expand
 from orchestration.sweep.config import SweepConfig, check_sweep
 from orchestration.sweep.datasets import Datasets, collect_dataset
 from orchestration.sweep.dispatch import Dispatcher
@@ -63,6 +65,11 @@ def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None
             print(f"  {c.key}  [{c.config_hash}]")
         if cfg.planning.enabled:  # SST's budget is wall time: what the planning cells will take, here and on a cluster
             print(planning_cost(cells).describe((num_cpus or os.cpu_count() or 1, 64, 256)))
+        if cfg.hacman is not None:
+            from orchestration.sweep.rl_runner import rl_cost
+
+            rl = [s for s in (c.spec for c in cells if c.kind == CellKind.RL) if isinstance(s, RLSpec)]
+            print(rl_cost([(s.interactions, s.hacman) for s in rl]).describe())
         return SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
     with output_lock(paths.sweep_dir(cfg.name, results_dir), f"sweep {cfg.name}"):  # one writer, input checked
         tracker.check()
@@ -120,8 +127,9 @@ class Driver(SweepListener):
         parent = ParentRun(self.tracker, name, flatten(self.cfg), config_file=self.records.root / "sweep.yaml",
                            tags={"activepusher.cells": str(len(self.cells)), "activepusher.backend": rt.name})
         self.summary.experiment_id, self.summary.parent_run_id = parent.experiment_id, parent.run_id
-        mlflow = MlflowRecorder(self.tracker, parent, self.cells, self.records,
-                                inputs=lambda k: self.data.inputs(k), outputs=lambda k: self.data.outputs(k))
+        mlflow = self.mlflow = MlflowRecorder(self.tracker, parent, self.cells, self.records,
+                                              inputs=lambda k: self.data.inputs(k),
+                                              outputs=lambda k: self.data.outputs(k))
         self.data = Datasets(self.cells, self.records, mlflow.fetch)
         for key in mlflow.resume():
             self.sched.resumed(key)
@@ -137,6 +145,8 @@ class Driver(SweepListener):
         try:
             for key in [k for k in self.sched.ready() if self.cells[k].kind == CellKind.DATA]:
                 self._collect(self.cells[key], rt)
+            for key in [k for k in self.sched.ready() if self.cells[k].kind == CellKind.RL]:
+                self._train(self.cells[key], rt)
             Dispatcher(self.cfg, self.cells, self.sched, self.records, self.data, self.timing, self.summary,
                        self.tell_hook).run(rt)
         except Exception as e:
@@ -178,6 +188,37 @@ class Driver(SweepListener):
     def on_failed(self, key: str, why: str) -> None:
         self.summary.on_failed(key, why)
         self.tell_hook(self.cells[key], event="failed")
+
+    def _train(self, cell: Cell, rt: Runtime) -> None:
+        """An rl cell: HACMan trained in this process, resumed from the cell's folder when it
+        holds the same training (`rl_runner.keep_training`), its evaluations logged to the cell's
+        run as they come; a result an earlier driver could not record is recorded as it is."""
+        from orchestration.sweep.rl_runner import HacmanSpec, keep_training, rl_result, run_hacman
+
+        self.sched.start(cell.key)
+        self.tell_hook(cell, rt, None)
+        try:
+            result = self.records.stored_result(cell)
+            if result is None:
+                spec = cell.spec
+                if not isinstance(spec, RLSpec):
+                    raise TypeError(f"{cell.key}: an rl cell without an RLSpec")
+                folder = self.records.dir(cell)
+                keep_training(folder, spec.model_dump(mode="json", exclude={"interactions"}), spec.interactions)
+                hacman = HacmanSpec(spec.task, spec.seed, spec.interactions, settings=spec.hacman,
+                                    simulation=spec.simulation)
+
+                def shown(t: Any) -> None:
+                    p = t.curve[-1]
+                    self.line.show(f"{cell.key}: {t.interactions}/{spec.interactions} interactions, "
+                                   f"success {p.success:.2f} at {p.interactions}")
+
+                workers = self.cfg.hacman.workers if self.cfg.hacman is not None else 2
+                result = rl_result(run_hacman(hacman, self.tracker, folder, rt, workers=workers,
+                                              run_id=self.mlflow.runs[cell.key], progress=shown))
+            self.sched.finish(cell.key, result)
+        except Exception:  # noqa: BLE001 - a failing cell is recorded and the rest goes on
+            self.sched.fail(cell.key, traceback.format_exc())
 
     def _collect(self, cell: Cell, rt: Runtime) -> None:
         self.sched.start(cell.key)
