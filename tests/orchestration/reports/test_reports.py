@@ -307,6 +307,22 @@ def test_report_commits_the_problems_and_redoes_every_verdict_from_them(tracker:
     assert "- **edge: HACMan stays below ActivePusher** (authors protocol): *" in md
 
 
+def test_report_command_with_hacman_curves_fills_the_hacman_rows(tracker: tr.Tracker, tmp_path: Path) -> None:
+    """`activepusher report --hacman-curves` (the CLI reads the file once and hands the curves on)."""
+    from orchestration.cli.main import main
+
+    _record_with_problems(tracker, tmp_path)
+    curves = tmp_path / "curves.csv"
+    synthetic.hacman_curves().to_csv(curves, index=False)
+    out = tmp_path / "report"
+    assert main(["report", "paired", "--tracking-uri", tracker.uri, "--out", str(out), "--no-log",
+                 "--hacman-curves", str(curves)]) == 0
+    claims = pd.read_csv(out / "reproduction.csv", keep_default_na=False).set_index("claim")
+    region = claims.loc["region: HACMan reaches ActivePusher's success only with ≥ 10× more interactions"]
+    assert region["ci_verdict_authors"] in (paired.SUPPORTED, paired.NOT_RESOLVED, paired.CONTRADICTED)
+    assert "interactions ratio in (" in region["ci_authors"] and not (out / "hacman_curves.csv").exists()
+
+
 def test_problems_recorded_before_pairing_give_figures_and_say_there_is_no_pairing(tracker: tr.Tracker,
                                                                                    tmp_path: Path) -> None:
     _record_with_problems(tracker, tmp_path, "older", drop=("model_seed", "closed_loop_policy", "start_in_goal",
