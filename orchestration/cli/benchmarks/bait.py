@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -28,7 +29,7 @@ import torch
 
 from components import budget, push
 from components.learning.acquisition import select
-from components.learning.models import ModelConfig, build_model, mlp_layers
+from components.learning.models import ModelConfig, PushModel, build_model, mlp_layers
 from components.learning.uncertainty import UncertaintyModel, block_rows, packed_layout, variance_flops
 from orchestration.cli import options
 from orchestration.cli.benchmarks._limits import (
@@ -61,7 +62,7 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _median_s(fn, repeats: int, cpu: list[float] | None = None) -> tuple[float, np.ndarray]:
+def _median_s(fn: Callable[[], Any], repeats: int, cpu: list[float] | None = None) -> tuple[float, np.ndarray]:
     """Median wall seconds of fn and its last result; the median of this thread's CPU seconds
     appended to `cpu` if given."""
     times: list[float] = []
@@ -77,7 +78,7 @@ def _median_s(fn, repeats: int, cpu: list[float] | None = None) -> tuple[float, 
     return float(np.median(times)), out
 
 
-def naive_step_seconds(model, u_train: np.ndarray, u_pool: np.ndarray, n_candidates: int = 5) -> float:
+def naive_step_seconds(model: PushModel, u_train: np.ndarray, u_pool: np.ndarray, n_candidates: int = 5) -> float:
     """Seconds per candidate of the textbook greedy step: condition on T ∪ {c} and sum the posterior
     variance over train ∪ pool, for one candidate at a time (timed on a few, per candidate)."""
     x_all = np.concatenate([u_train, u_pool])
@@ -87,7 +88,7 @@ def naive_step_seconds(model, u_train: np.ndarray, u_pool: np.ndarray, n_candida
     return (time.perf_counter() - t) / n_candidates
 
 
-def row_norm_gemms(model, n_train: int, tile: int = 512) -> list[tuple[int, int, int]]:
+def row_norm_gemms(model: PushModel, n_train: int, tile: int = 512) -> list[tuple[int, int, int]]:
     """The (m, k, n) products of one pool × pool tile of the row norms (`PackedPoolKernel.row_sq`):
     −v_sᵀ v_t, then per layer its δ and [h; 1] row blocks."""
     layers = mlp_layers(model.net)
@@ -95,7 +96,7 @@ def row_norm_gemms(model, n_train: int, tile: int = 512) -> list[tuple[int, int,
     return [(tile, n_train, tile)] + [(tile, k, tile) for k in block_rows(layers)]
 
 
-def bait_phases(model, n_train: int, n_pool: int, n_select: int) -> list[Phase]:
+def bait_phases(model: PushModel, n_train: int, n_pool: int, n_select: int) -> list[Phase]:
     """The selection's roofline phases (see the module docstring); float32 factors and kernel
     tiles, float64 whitened vectors and greedy state."""
     layers = mlp_layers(model.net)
@@ -113,7 +114,7 @@ def bait_phases(model, n_train: int, n_pool: int, n_select: int) -> list[Phase]:
             Phase("greedy", n_select * per_step_flops, n_select * per_step_bytes)]
 
 
-def estimate(args: argparse.Namespace, model, device: torch.device) -> budget.Estimate:
+def estimate(args: argparse.Namespace, model: PushModel, device: torch.device) -> budget.Estimate:
     """The least the bench takes: the selection's phases (`bait_phases`) for each forward-backward,
     forward-only and paired call, and the naive step's five conditionings over train ∪ pool; in
     memory the pool's and the training set's packed factors in float64 (the objective holds them)."""

@@ -34,6 +34,7 @@ import math
 import os
 import statistics
 import time
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -67,7 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _model(task, n: int, seed: int):
+def _model(task: Any, n: int, seed: int) -> tuple[Any, np.ndarray]:
     from components import push as push_mod
     from components.learning import models
     from components.physics import push_physics
@@ -83,7 +84,7 @@ _CALLBACKS = ("is_valid", "propagate", "sample_control", "sample_state", "goal_d
 
 
 @contextlib.contextmanager
-def recorded_problems(out: list[tuple[Any, Any, dict[str, list]]]):
+def recorded_problems(out: list[tuple[Any, Any, dict[str, list]]]) -> Iterator[None]:
     """Inside the block, every SST problem the planner solves records what each of its callbacks
     returned, in call order: (problem, params, {callback: returns}) per problem, appended to
     `out`. The planner
@@ -92,14 +93,14 @@ def recorded_problems(out: list[tuple[Any, Any, dict[str, list]]]):
 
     real = oa.solve_sst
 
-    def recording(problem, params):
+    def recording(problem: Any, params: Any) -> Any:
         rec: dict[str, list] = {name: [] for name in _CALLBACKS}
         out.append((problem, params, rec))
 
-        def wrap(name):
+        def wrap(name: str) -> Callable[..., Any]:
             fn, log = getattr(problem, name), rec[name].append
 
-            def call(*a):
+            def call(*a: Any) -> Any:
                 r = fn(*a)
                 log(r)
                 return r
@@ -113,7 +114,7 @@ def recorded_problems(out: list[tuple[Any, Any, dict[str, list]]]):
         oa.solve_sst = real
 
 
-def floor_run(problem, rec: dict[str, list], params) -> tuple[int, float, float, Any]:
+def floor_run(problem: Any, rec: dict[str, list], params: Any) -> tuple[int, float, float, Any]:
     """The same SST on the same problem with callbacks that only return, in order, what the real
     callbacks returned (`recorded_problems`): OMPL's search depends on nothing else, so it grows
     the same tree, with none of our per-propagation work. Returns the recorded propagations and
@@ -123,7 +124,7 @@ def floor_run(problem, rec: dict[str, list], params) -> tuple[int, float, float,
 
     done: list[tuple[float, float]] = []
 
-    def then_repeat(name):
+    def then_repeat(name: str) -> Iterator[Any]:
         last = rec[name][-1] if rec[name] else None
         if name == "propagate":
             done.append((time.perf_counter(), time.thread_time()))

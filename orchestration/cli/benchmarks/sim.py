@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,7 @@ import mujoco
 import numpy as np
 
 from components import budget, se2
-from components.objects import known_objects, load_object
+from components.objects import ObjectConfig, known_objects, load_object
 from components.simulation import PushSimulator, SimConfig
 from orchestration.cli import options
 from orchestration.execution.collection import CollectJob, push_plan
@@ -48,7 +49,7 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _plan(obj, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _plan(obj: ObjectConfig, n: int) -> tuple[np.ndarray, np.ndarray]:
     job = CollectJob(obj=obj, n=n, seed=12345, out=Path("unused.parquet"))
     return push_plan(job, np.arange(n))
 
@@ -98,13 +99,14 @@ def python_loop_push(sim: PushSimulator, start: np.ndarray, u: np.ndarray) -> np
     return sim.object_pose()
 
 
-def _rate(fn, pushes: np.ndarray, starts: np.ndarray) -> tuple[float, list]:
+def _rate(fn: Callable[[np.ndarray, np.ndarray], Any], pushes: np.ndarray, starts: np.ndarray) -> tuple[float, list]:
     t = time.perf_counter()
     out = [fn(s, u) for u, s in zip(pushes, starts)]
     return len(pushes) / (time.perf_counter() - t), out
 
 
-def two_workers(obj, pushes: np.ndarray, starts: np.ndarray, shard: int = 2, rounds: int = 3) -> tuple[float, float]:
+def two_workers(obj: ObjectConfig, pushes: np.ndarray, starts: np.ndarray, shard: int = 2,
+                rounds: int = 3) -> tuple[float, float]:
     """(pushes/s with two Ray simulator actors, pushes/s with one), measured alternately on the
     same pushes in the same Ray session, so both see the same machine load. Shards go to
     whichever actor is idle, as `collect` hands them out: dealt round-robin instead, the actor

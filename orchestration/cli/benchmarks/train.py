@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from components import budget, push
-from components.learning.models import ModelConfig, TrainingConfig, build_model, fit, fit_seeds
+from components.learning.models import ModelConfig, PushModel, TrainingConfig, build_model, fit, fit_seeds
 from components.physics import push_physics
 from components.se2 import se2_error
 from orchestration.cli import options
@@ -49,7 +49,7 @@ def register(targets: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def dataloader_fit(model, u: np.ndarray, y: np.ndarray, cfg: TrainingConfig, seed: int) -> tuple[float, float]:
+def dataloader_fit(model: PushModel, u: np.ndarray, y: np.ndarray, cfg: TrainingConfig, seed: int) -> tuple[float, float]:
     """The obvious implementation, for comparison."""
     ut, yt = torch.as_tensor(u, dtype=torch.float32), torch.as_tensor(y, dtype=torch.float32)
     loader = torch.utils.data.DataLoader(torch.utils.data.TensorDataset(ut, yt), batch_size=cfg.batch_size,
