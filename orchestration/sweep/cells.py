@@ -3,9 +3,10 @@
 A cell has a stable key (its identity across reruns: `learn/mug/residual-bait/seed0`), a kind,
 a typed spec (`DataSpec`, `BaselineSpec`, `LearnSpec`, `PlanSpec`, `RLSpec`) that nests the owners' fully
 resolved configs — every value, code defaults included, so a changed default reruns the cell on
-resume and shows in MLflow — and the keys of the cells whose results it needs. `Cell.config` is
-the spec as JSON (what crosses to the workers, is hashed into `config_hash`, logged as MLflow
-params and saved in the cell's result.json and next to its checkpoints).
+resume and shows in MLflow — and the keys of the cells whose results it needs. The spec is the
+cell's one source of truth: what runs reads it. `Cell.config` is the spec as JSON, derived once
+(hashed into `config_hash`, logged as MLflow params, saved in the cell's result.json and next to
+its checkpoints); nothing reads a setting back from it.
 
   data/OBJ                                       the object's dataset (collected if missing)
   baseline/OBJ                                   the analytical model scored on the test set
@@ -27,6 +28,7 @@ cells out of the grid; the cells they keep have the keys and hashes they have wi
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Literal
 
@@ -125,8 +127,10 @@ class RLSpec(StrictModel):
     simulation: SimConfig  # the pushes run under the sweep's physics, as the planners' executions do
 
 
-SPECS: dict[CellKind, type[StrictModel]] = {CellKind.DATA: DataSpec, CellKind.BASELINE: BaselineSpec,
-                                          CellKind.LEARN: LearnSpec, CellKind.PLAN: PlanSpec, CellKind.RL: RLSpec}
+CellSpec = DataSpec | BaselineSpec | LearnSpec | PlanSpec | RLSpec
+KINDS: dict[type[StrictModel], CellKind] = {DataSpec: CellKind.DATA, BaselineSpec: CellKind.BASELINE,
+                                           LearnSpec: CellKind.LEARN, PlanSpec: CellKind.PLAN, RLSpec: CellKind.RL}
+SPECS: dict[CellKind, type[StrictModel]] = {kind: spec for spec, kind in KINDS.items()}
 
 
 def _json(spec: BaseModel) -> dict[str, Any]:
@@ -135,19 +139,29 @@ def _json(spec: BaseModel) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class Cell:
+    """One unit of work: its key, its typed spec (the one source of what it runs: every reader
+    reads the spec) and the cells it needs, with their config hashes (`upstream`, set by
+    `expand`). Its JSON form and hash are derived from these once."""
+
     key: str
-    kind: CellKind
-    config: dict[str, Any]  # the spec as JSON (plus `upstream`: the hashes of the cells it needs)
+    spec: CellSpec
     deps: tuple[str, ...] = field(default=())
+    upstream: tuple[tuple[str, str], ...] = field(default=())  # (dependency's key, its config hash)
 
     @property
+    def kind(self) -> CellKind:
+        return KINDS[type(self.spec)]
+
+    @cached_property
+    def config(self) -> dict[str, Any]:
+        """The spec as JSON, plus `upstream` (what is hashed, logged as MLflow params, saved in
+        result.json and next to checkpoints, and handed to a remote labeller); never read back."""
+        data = _json(self.spec)
+        return {**data, "upstream": dict(self.upstream)} if self.upstream else data
+
+    @cached_property
     def config_hash(self) -> str:
         return config_hash(_hashed(self.config))
-
-    @property
-    def spec(self) -> StrictModel:
-        """The typed spec, validated from `config` (the JSON form every process can carry)."""
-        return SPECS[self.kind].model_validate({k: v for k, v in self.config.items() if k != "upstream"})
 
     @property
     def slug(self) -> str:
@@ -187,22 +201,20 @@ def expand(cfg: SweepConfig) -> list[Cell]:
         data_spec = DataSpec(object=obj, object_config=load_object(obj), seed=data.seed, n=data.n_collect,
                         n_pool=data.n_pool, n_test=data.n_test, path=str(data.path_for(obj)), simulation=sim,
                         push_bounds=data.push_bounds)
-        cells.append(Cell(f"data/{obj}", CellKind.DATA, _json(data_spec)))
+        cells.append(Cell(f"data/{obj}", data_spec))
     learning = learning_config(cfg)
     for obj in cfg.objects:
         common: dict[str, Any] = {"object": obj, "data_seed": data.seed, "n_pool": data.n_pool,
                                   "n_test": data.n_test, "dataset": str(data.path_for(obj))}
         if lg.physics_baseline:
-            cells.append(Cell(f"baseline/{obj}", CellKind.BASELINE, _json(BaselineSpec(**common, physics=lg.model)),
-                              (f"data/{obj}",)))
+            cells.append(Cell(f"baseline/{obj}", BaselineSpec(**common, physics=lg.model), (f"data/{obj}",)))
         for model in lg.models:
             for strategy in (s for s in lg.strategies if lg.learns(model, s)):
                 for seed in lg.seeds:
                     learn_spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
                                            learning=learning, simulation=sim if lg.labels == "simulator" else None,
                                            remote=lg.remote if lg.labels == "remote" else None)
-                    cells.append(Cell(learn_key(obj, model, strategy, seed), CellKind.LEARN, _json(learn_spec),
-                                      (f"data/{obj}",)))
+                    cells.append(Cell(learn_key(obj, model, strategy, seed), learn_spec, (f"data/{obj}",)))
     pg = cfg.planning
     if pg.enabled:
         # (data size, closed loop, key tag, one of closed_loop_data_sizes' cells)
@@ -231,7 +243,7 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                                                 learn_cell=dep, simulation=sim,
                                                 plan_failures=tasks[task].planner.plan_failures, protocol=protocol)
                                 key = f"{CellKind.PLAN}/{task}/{sampler}/{method}/n{n}{tag}{ptag}/rep{rep}"
-                                cells.append(Cell(key, CellKind.PLAN, _json(spec), (dep,)))
+                                cells.append(Cell(key, spec, (dep,)))
     if cfg.hacman is not None:
         settings = cfg.hacman.settings()
         for task in cfg.hacman.tasks:
@@ -239,7 +251,7 @@ def expand(cfg: SweepConfig) -> list[Cell]:
             for seed in cfg.hacman.seeds:
                 rl = RLSpec(task=task, task_config=task_cfg, seed=seed, interactions=cfg.hacman.interactions,
                             hacman=settings, simulation=sim)
-                cells.append(Cell(rl_key(task, seed), CellKind.RL, _json(rl)))
+                cells.append(Cell(rl_key(task, seed), rl))
     return _chain_hashes(cells)
 
 
@@ -254,13 +266,15 @@ def check_stored_datasets(cells: list[Cell]) -> None:
     from components import dataset as ds
 
     for c in cells:
-        path = c.config.get("path")
-        if c.kind != CellKind.DATA or not path or not Path(path).is_file():
+        spec = c.spec
+        if not isinstance(spec, DataSpec) or not spec.path or not Path(spec.path).is_file():
             continue
+        path = spec.path
         meta = ds.read_metadata(path)
-        check_stored_object(meta, ObjectConfig.model_validate(c.config["object_config"]), f"dataset {path}")
+        check_stored_object(meta, spec.object_config, f"dataset {path}")
+        written = _json(spec)  # compared as the metadata holds them, in JSON
         for stored, mine in (("sim", "simulation"), ("bounds", "push_bounds")):
-            diff = differences(c.config[mine], meta[stored]) if stored in meta else []
+            diff = differences(written[mine], meta[stored]) if stored in meta else []
             if diff:
                 raise ConfigError(f"dataset {path} was collected with other settings than this sweep's data.{mine} "
                                   f"(differs in: {', '.join(f'{mine}.{k}' for k in diff)}); collect it again "
@@ -274,7 +288,7 @@ def _chain_hashes(cells: list[Cell]) -> list[Cell]:
     out = []
     for c in cells:
         if c.deps:
-            c = Cell(c.key, c.kind, {**c.config, "upstream": {d: hashes[d] for d in c.deps}}, c.deps)
+            c = Cell(c.key, c.spec, c.deps, tuple((d, hashes[d]) for d in c.deps))
         hashes[c.key] = c.config_hash
         out.append(c)
     return out

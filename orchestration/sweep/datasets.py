@@ -15,18 +15,17 @@ from typing import Any
 import numpy as np
 
 from components import dataset as ds
-from components.objects import ObjectConfig, load_object
+from components.objects import load_object
 from components.outcomes import Status
-from components.push import PushBounds
 from components.records import CellResult, RoundRecord
 from orchestration.execution.requests import ObjectData, WorkRequest
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.lock import output_lock
 from orchestration.store.recorder import DatasetInput
 from orchestration.store.runs import CellKind
-from orchestration.sweep.cells import BaselineSpec, Cell, LearnSpec
+from orchestration.sweep.cells import BaselineSpec, Cell, DataSpec, LearnSpec
 from orchestration.sweep.timing import SweepTiming
-from orchestration.sweep.work import baseline_request, learn_request, plan_request, spec_of
+from orchestration.sweep.work import baseline_request, learn_request, learn_spec, plan_request, spec_of
 
 # fetch(key, artifact, dest): a finished cell's artifact copied to dest (`MlflowRecorder.fetch`)
 Fetch = Callable[[str, str, Path], Path]
@@ -39,16 +38,16 @@ def collect_dataset(cell: Cell, rt: Any, timing: SweepTiming, shown: Shown | Non
     """A data cell's dataset, collected with simulator actors (resuming its own shards) and topped
     up while too few pushes came out ok; its metrics and the worker restarts it took."""
     from orchestration.execution.collection import CollectJob, collect
-    from orchestration.sweep.config import simulation_config
 
-    c = cell.config
-    obj = ObjectConfig.model_validate(c["object_config"])  # the object as resolved into the cell
-    sim = simulation_config(c["simulation"])
-    n, need, path = int(c["n"]), c["n_pool"] + c["n_test"], Path(c["path"])
+    spec = cell.spec
+    if not isinstance(spec, DataSpec):
+        raise TypeError(f"{cell.key}: a {cell.kind} cell collects no dataset")
+    obj = spec.object_config  # the object as resolved into the cell
+    n, need, path = spec.n, spec.n_pool + spec.n_test, Path(spec.path)
     t0 = time.perf_counter()
     restarts = 0
     for _ in range(TOP_UPS):
-        job = CollectJob(obj=obj, n=n, seed=int(c["seed"]), out=path, sim=sim, bounds=PushBounds(**c["push_bounds"]))
+        job = CollectJob(obj=obj, n=n, seed=spec.seed, out=path, sim=spec.simulation, bounds=spec.push_bounds)
         t_c = time.perf_counter()
 
         def on_shard(info: dict[str, Any], job: CollectJob = job, t_c: float = t_c) -> None:
@@ -79,17 +78,23 @@ class Datasets:
         self._data: dict[str, ObjectData] = {}
         self._frames: dict[str, tuple[Any, Any]] = {}  # object -> (pool, test) DataFrames, for MLflow inputs
 
+    def _spec(self, obj: str) -> DataSpec:
+        spec = self.cells[f"{CellKind.DATA}/{obj}"].spec
+        if not isinstance(spec, DataSpec):
+            raise TypeError(f"{CellKind.DATA}/{obj}: not a data cell")
+        return spec
+
     def _path(self, obj: str) -> Path:
-        return Path(self.cells[f"{CellKind.DATA}/{obj}"].config["path"])
+        return Path(self._spec(obj).path)
 
     def object_data(self, obj: str) -> ObjectData:
         """The object's pool and test arrays (what learners need)."""
         if obj not in self._data:
-            c = self.cells[f"{CellKind.DATA}/{obj}"].config
-            path = self._path(obj)
+            spec = self._spec(obj)
+            path = Path(spec.path)
             if not path.is_file():  # finished elsewhere (another machine): fetch the run's artifact
                 self.fetch(f"{CellKind.DATA}/{obj}", path.name, path)
-            pool, test = ds.split_pool_test(ds.read(path), c["n_pool"], c["n_test"])
+            pool, test = ds.split_pool_test(ds.read(path), spec.n_pool, spec.n_test)
             self._frames[obj] = (pool, test)
             pu, py = ds.arrays(pool)
             tu, ty = ds.arrays(test)
@@ -113,7 +118,7 @@ class Datasets:
             if not p.is_file():  # recorded by an earlier driver elsewhere: fetch the run's artifact
                 self.fetch(learn.key, art, p)
         train = train_indices_at(json.loads(idx.read_text()), n)
-        return ckpt.read_bytes(), self.object_data(learn.config["object"]).pool_u[train]
+        return ckpt.read_bytes(), self.object_data(learn_spec(learn).object).pool_u[train]
 
     def request(self, cell: Cell, resume: list[RoundRecord] | None = None) -> tuple[WorkRequest, ObjectData | None]:
         """The typed request for a cell's worker, built from its spec (`work`), and the object data
@@ -126,19 +131,20 @@ class Datasets:
             return learn_request(spec, resume, cell.config), self.object_data(spec.object)
         learn = self.cells[spec.learn_cell]
         ckpt, train_u = self.learned_model(learn, spec.data_size)
+        obj = learn_spec(learn).object
         pool = None
         if spec.task_config.planner.controls == "pool":  # the authors' protocol plans with the pool's pushes
-            data = self.object_data(learn.config["object"])
+            data = self.object_data(obj)
             pool = (data.pool_u, data.pool_y)
-        return plan_request(spec, ckpt, train_u, self.dataset_meta(learn.config["object"]), pool), None
+        return plan_request(spec, ckpt, train_u, self.dataset_meta(obj), pool), None
 
     # ---- MLflow dataset inputs (`MlflowRecorder`'s inputs and outputs) ----------------------
     def inputs(self, key: str) -> list[DatasetInput]:
         """The pool and test sets a learning or baseline cell uses."""
-        cell = self.cells[key]
-        if not cell.kind.on_learner:
+        spec = self.cells[key].spec
+        if not isinstance(spec, (LearnSpec, BaselineSpec)):
             return []
-        obj = cell.config["object"]
+        obj = spec.object
         self.object_data(obj)
         pool, test = self._frames[obj]
         path = self._path(obj)
@@ -146,8 +152,8 @@ class Datasets:
 
     def outputs(self, key: str) -> list[DatasetInput]:
         """The dataset a data cell collected."""
-        cell = self.cells[key]
-        if cell.kind != CellKind.DATA:
+        spec = self.cells[key].spec
+        if not isinstance(spec, DataSpec):
             return []
-        path = Path(cell.config["path"])
+        path = Path(spec.path)
         return [(path.stem, ds.read(path), path, "collected")]

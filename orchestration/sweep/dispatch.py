@@ -39,12 +39,13 @@ from orchestration.execution.runtime import ActorDiedError, NoCapacityError, Run
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.listener import Rounds
 from orchestration.store.runs import CellKind
-from orchestration.sweep.cells import Cell
+from orchestration.sweep.cells import Cell, LearnSpec, PlanSpec
 from orchestration.sweep.config import SweepConfig
 from orchestration.sweep.datasets import Datasets
 from orchestration.sweep.scheduler import CellState, Scheduler
 from orchestration.sweep.summary import SweepSummary
 from orchestration.sweep.timing import SweepTiming
+from orchestration.sweep.work import learn_spec, spec_of
 
 CPU_POLL_S = 2.0  # how often ready cells that found no CPU look again
 
@@ -69,7 +70,7 @@ class Dispatcher:
         return PLANNER if cell.kind == CellKind.PLAN else LEARNER
 
     def _has_slot(self, pool: WorkerPool, cell: Cell) -> bool:
-        return pool.has_slot(self._kind(cell), cell.config["object"], self.live and cell.kind == CellKind.LEARN)
+        return pool.has_slot(self._kind(cell), spec_of(cell).object, self.live and cell.kind == CellKind.LEARN)
 
     def run(self, rt: Runtime) -> None:
         res = self.cfg.resources
@@ -87,7 +88,7 @@ class Dispatcher:
                         break  # fewer CPUs than workers (a node was lost): wait for a free one
                 waiting = [self.cells[k] for k in self.sched.keys(CellState.PENDING, CellState.READY, CellState.RETRY)]
                 pool.release_idle({self._kind(c) for c in waiting},
-                                  {c.config["object"] for c in waiting if c.kind == CellKind.LEARN})
+                                  {spec_of(c).object for c in waiting if c.kind == CellKind.LEARN})
                 if not self.inflight:
                     at = self.sched.next_retry_at()
                     if at is not None and at > self.sched.clock():  # only retries waiting for their pause
@@ -133,7 +134,7 @@ class Dispatcher:
                 if first:
                     stored = self.records.stored_result(cell)
                     if cell.kind == CellKind.LEARN:
-                        self.partial[key] = self.records.load_rounds(cell, cell.config["learning"]["rounds"])
+                        self.partial[key] = self.records.load_rounds(cell, learn_spec(cell).learning.rounds)
                         self.sched.progress(key, Rounds(self.partial[key], replayed=True))
                     elif stored is None:
                         self.records.clear(cell)  # no files of an earlier attempt or config end up in this run
@@ -175,7 +176,7 @@ class Dispatcher:
         if done.actor_died or lost_sims:
             if lost_sims:  # only a cell labelled live, so never a group
                 pool.release(actor)
-                pool.sims.restart(cells[0].config["object"])
+                pool.sims.restart(spec_of(cells[0]).object)
                 self._fault(keys[0], pool.fault(keys[0], done.error, what=f"{keys[0]} (a simulator labelling for it)"),
                             done.error)
                 return
@@ -219,8 +220,8 @@ class Dispatcher:
         try:
             if cell.kind == CellKind.LEARN:
                 result = learn_result(self.partial.pop(key), self.live_labels.pop(key, 0))
-            elif isinstance(value, PlanReply):
-                result = plan_result(value, int(cell.config["data_size"]))
+            elif isinstance(value, PlanReply) and isinstance(cell.spec, PlanSpec):
+                result = plan_result(value, cell.spec.data_size)
             elif isinstance(value, BaselineReply):
                 result = baseline_result(value)
             else:
@@ -247,7 +248,7 @@ class Dispatcher:
         records.extend(value.rounds)
         self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + value.live_labels
         self.sched.progress(cell.key, Rounds(list(value.rounds)))
-        return bool(records) and records[-1]["round"] >= cell.config["learning"]["rounds"]
+        return bool(records) and records[-1]["round"] >= learn_spec(cell).learning.rounds
 
 
 class LearningGroups:
@@ -263,10 +264,10 @@ class LearningGroups:
         or None for a cell that runs alone: not learning, labelled live (a simulator or robot
         labelling for one cell is that cell's own fault), or the parameter-free physics model."""
         if key not in self._fuse:
-            cell = self.cells[key]
-            alone = (cell.kind != CellKind.LEARN or cell.config["labels"] != "pool" or cell.config["model"] == "physics"
+            spec = self.cells[key].spec
+            alone = (not isinstance(spec, LearnSpec) or spec.labels != "pool" or spec.model == "physics"
                      or self.seeds_per_fit == 1)
-            self._fuse[key] = None if alone else config_hash({k: v for k, v in cell.config.items() if k != "seed"})
+            self._fuse[key] = None if alone else config_hash(spec.model_dump(mode="json", exclude={"seed"}))
         return self._fuse[key]
 
     def of(self, key: str, exclude: set[str] | frozenset[str] = frozenset()) -> list[str]:

@@ -226,7 +226,7 @@ class Driver(SweepListener):
         try:
             result, restarts = collect_dataset(cell, rt, self.timing, self.line.collecting)
             self.summary.restarts += restarts
-            self.records.keep_copy(cell, Path(cell.config["path"]))
+            self.records.keep_copy(cell, Path(result.extra["dataset"]))
             self.sched.finish(cell.key, result)
         except Exception:  # noqa: BLE001 - a failing cell is recorded and the rest goes on
             self.sched.fail(cell.key, traceback.format_exc())

@@ -38,7 +38,15 @@ def plan_request(spec: PlanSpec, checkpoint: bytes, train_u: np.ndarray, dataset
 
 
 def spec_of(cell: Cell) -> BaselineSpec | LearnSpec | PlanSpec:
+    """The spec of a cell the dispatcher runs on a worker (each names the object it reads)."""
     spec = cell.spec
     if not isinstance(spec, (BaselineSpec, LearnSpec, PlanSpec)):
         raise TypeError(f"{cell.key}: a {cell.kind} cell has no worker request")
+    return spec
+
+
+def learn_spec(cell: Cell) -> LearnSpec:
+    spec = cell.spec
+    if not isinstance(spec, LearnSpec):
+        raise TypeError(f"{cell.key}: a {cell.kind} cell is not a learning run")
     return spec
