@@ -141,7 +141,8 @@ def test_bad_sweep_through_the_cli_is_one_line_and_exit_2(capsys) -> None:
 
 
 def test_unknown_sweep_name_lists_the_known() -> None:
-    with pytest.raises(ConfigError, match="known sweeps: hacman, paper, paper-planning, quick, reproduce, reproduce-planning, smoke"):
+    known = "hacman, paper, paper-planning, quick, reproduce, reproduce-planning, smoke"
+    with pytest.raises(ConfigError, match=f"known sweeps: {known}"):
         load_sweep("huge")
 
 
