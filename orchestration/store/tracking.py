@@ -40,6 +40,9 @@ if TYPE_CHECKING:
     from mlflow.tracking import MlflowClient
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+# MLflow draws a tqdm bar for every artifact download (a resumed sweep fetches its upstream cells' files,
+# the report every cell's): carriage-return frames in a log, and our own progress line says more.
+os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 # MLflow says at INFO, twice for every new embedded store, that it creates and updates its tables
 # (alembic, what it migrates): noise in a sweep's log. Their warnings and errors still show.
 for _logger in ("mlflow.store.db.utils", "alembic"):

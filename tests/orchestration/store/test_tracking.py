@@ -161,3 +161,18 @@ def test_the_ui_server_dies_with_the_command_even_on_sigkill(tmp_path: Path, ali
             except ProcessLookupError:
                 pass
         proc.wait(timeout=30)
+
+
+def test_artifact_downloads_draw_no_progress_bar(tracker: tr.Tracker, tmp_path: Path, capfd) -> None:
+    """A resumed sweep and the report download artifacts; MLflow's tqdm bar for each would put
+    carriage-return frames into a sweep's log."""
+    exp = tracker.experiment("s1")
+    run = tracker.start_cell(exp, tracker.parent_run(exp, "s1", {}), "data/mug", "data", "abc123", {})
+    art = tmp_path / "a.txt"
+    art.write_text("hello")
+    tracker.log_artifacts(run, art, "files")
+    capfd.readouterr()
+    got = Path(tracker.client.download_artifacts(run, "files/a.txt", str(tmp_path)))
+    assert got.read_text() == "hello"
+    err = capfd.readouterr().err
+    assert "Downloading artifacts" not in err and "\r" not in err, err
