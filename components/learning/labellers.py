@@ -13,9 +13,14 @@ caller that holds pushes.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
+
+# Where a run's labels come from, by the name a sweep's `learning.labels` and `learn --labels` use:
+# the pool's stored effects, live simulators replaying the recorded start, or a robot server.
+LabelsName = Literal["pool", "simulator", "remote"]
+LABEL_SOURCES: tuple[LabelsName, ...] = get_args(LabelsName)
 
 
 @runtime_checkable

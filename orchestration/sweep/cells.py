@@ -35,6 +35,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from components.config import ConfigError, StrictModel, config_hash, differences
+from components.learning.labellers import LabelsName
 from components.learning.models import ModelConfig
 from components.learning.rounds import LearningConfig
 from components.method import Method
@@ -86,7 +87,7 @@ class LearnSpec(_OnData):
     model: str
     strategy: str
     seed: int
-    labels: Literal["pool", "simulator", "remote"]
+    labels: LabelsName
     learning: LearningConfig
     simulation: SimConfig | None = None  # live labels only: the simulators' settings
     # labels: remote only (absent otherwise, so other cells' hashes do not change): the robot server

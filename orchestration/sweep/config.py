@@ -36,6 +36,7 @@ from components.config import (
     validate,
 )
 from components.learning.acquisition import STRATEGIES
+from components.learning.labellers import LabelsName
 from components.learning.models import ModelConfig, TrainingConfig
 from components.learning.rounds import AcquisitionOptions, LearningConfig
 from components.method import Method
@@ -114,7 +115,7 @@ class LearningGrid(StrictModel):
     initial: PosInt = _LC["initial_size"].default  # pushes labelled before the first round, spread over the 4 sides
     rounds: NonNegInt = _LC["rounds"].default  # acquisition rounds after the initial batch
     batch: PosInt = _LC["batch_size"].default
-    labels: Literal["pool", "simulator", "remote"] = "pool"
+    labels: LabelsName = "pool"
     remote: RemoteLabelsConfig = Field(default_factory=RemoteLabelsConfig)  # the robot server, with labels: remote
     # only these MODEL-STRATEGY runs of models × strategies (None: all), e.g. the ones a planning
     # sweep plans with: [mlp-random, residual-bait]

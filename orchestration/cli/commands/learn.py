@@ -32,6 +32,7 @@ from components.config import ConfigError, apply_overrides, config_hash, validat
 from components.learning import models as mdl
 from components.learning import rounds as learning
 from components.learning.acquisition import STRATEGIES
+from components.learning.labellers import LABEL_SOURCES
 from components.learning.models import payload_bytes, payload_from_bytes
 from components.objects import check_stored_object, known_objects, load_object
 from components.push import InvalidPushError
@@ -47,7 +48,6 @@ from orchestration.sweep.cells import learn_key
 _D = learning.LearningConfig()  # the defaults --help shows are the config's own
 
 
-LABELS = ("pool", "simulator", "remote")  # as a sweep's learning.labels
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -77,7 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"one of {', '.join(known_objects())}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any LearningConfig value, e.g. --set training.lr=5e-4 (repeatable)")
-    p.add_argument("--labels", choices=list(LABELS), default="pool",
+    p.add_argument("--labels", choices=list(LABEL_SOURCES), default="pool",
                    help="pool: the dataset's effects (the paper's protocol); simulator: each chosen push simulated "
                         "again from its recorded start, with the dataset's simulator settings; remote: pushed live by "
                         "a robot server (`activepusher robot serve`), see --robot")
