@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -117,16 +118,26 @@ def _panels(curves: pd.DataFrame) -> list[tuple[str, str]]:
     return sorted(map(tuple, keys.to_numpy()), key=lambda k: (k[0], not str(k[1]).startswith("open"), k[1]))
 
 
-def _band(ax: Axes, x: ArrayLike, mean: ArrayLike, lo: ArrayLike, hi: ArrayLike, colour: str, marker: str = "o",
-          dodge: float = 0.0, ls: str = "-") -> None:
+@dataclass(frozen=True)
+class Line:
+    """How a configuration's line is drawn: its colour, its marker and its line style (the
+    closed-loop figure tells its loops apart by marker and style, keeping each configuration's colour)."""
+
+    colour: str
+    marker: str = "o"
+    ls: str = "-"
+
+
+def _band(ax: Axes, x: ArrayLike, mean: ArrayLike, lo: ArrayLike, hi: ArrayLike, line: Line, dodge: float = 0.0
+          ) -> None:
     """A line with its band, and error bars, so that a configuration measured at one size still
     shows its interval; `dodge` shifts it by that fraction of x, so that lines measured at the
     same sizes do not hide each other's bars."""
     at, m, low, high = (np.asarray(v, dtype=float) for v in (x, mean, lo, hi))
     at = at * (1.0 + dodge)
-    ax.fill_between(at, low, high, color=colour, alpha=0.18, lw=0)
-    ax.errorbar(at, m, yerr=[np.clip(m - low, 0, None), np.clip(high - m, 0, None)], color=colour, marker=marker,
-                ms=4, capsize=2, lw=1.6, ls=ls)
+    ax.fill_between(at, low, high, color=line.colour, alpha=0.18, lw=0)
+    ax.errorbar(at, m, yerr=[np.clip(m - low, 0, None), np.clip(high - m, 0, None)], color=line.colour,
+                marker=line.marker, ms=4, capsize=2, lw=1.6, ls=line.ls)
 
 
 def _configs(ax: Axes, panel: pd.DataFrame, colours: dict[str, str]) -> None:
@@ -134,7 +145,8 @@ def _configs(ax: Axes, panel: pd.DataFrame, colours: dict[str, str]) -> None:
     for k, (config, colour) in enumerate(colours.items()):
         c = panel[panel["config"] == config].sort_values("data_size")
         if not c.empty:
-            _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], colour, dodge=DODGE * (k - (len(colours) - 1) / 2))
+            _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], Line(colour),
+                  dodge=DODGE * (k - (len(colours) - 1) / 2))
 
 
 def plot_planning(curves: pd.DataFrame, metric: str, out: Path, band: str = "95 % CI over problems") -> list[Path]:
@@ -215,12 +227,12 @@ def plot_closed_loop(curves: pd.DataFrame, hacman: pd.DataFrame | None, out: Pat
                        & (closed["protocol"] == protocol)].sort_values("data_size")
             if not c.empty:
                 marker, ls = LOOP_STYLES.get(loop, OTHER_LOOP_STYLE)
-                _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], colours[config], marker=marker, ls=ls,
+                _band(ax, c["data_size"], c["mean"], c["lo"], c["hi"], Line(colours[config], marker, ls),
                       dodge=CLOSED_DODGE * (k - (len(series) - 1) / 2))
         h = hacman[hacman["task"] == task] if hacman is not None else None
         if h is not None and not h.empty:
             h = h.sort_values("interactions")
-            _band(ax, h["interactions"], h["rate"], h["lo"], h["hi"], HACMAN_COLOUR, marker="s")
+            _band(ax, h["interactions"], h["rate"], h["lo"], h["hi"], Line(HACMAN_COLOUR, marker="s"))
         else:
             ax.text(0.97, 0.05, "no HACMan curves", transform=ax.transAxes, ha="right", fontsize=8, color="0.4")
         ax.set_xscale("log")

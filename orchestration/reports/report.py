@@ -54,7 +54,7 @@ from orchestration.reports.figures import (
     plot_planning,
 )
 from orchestration.reports.reproduction import PARTS, reproduction_table
-from orchestration.reports.runs import collect
+from orchestration.reports.runs import SweepRecords, collect
 from orchestration.store import tracking as tr
 
 
@@ -190,6 +190,86 @@ def planning_figures(problems: pd.DataFrame, psum: pd.DataFrame, curves: pd.Data
     return files
 
 
+def _curves(hacman_curves: pd.DataFrame | str | Path | None, out: Path) -> pd.DataFrame | None:
+    """The RL baseline's curves as given, else read from the file named, else from the output folder."""
+    if isinstance(hacman_curves, pd.DataFrame):
+        return hacman_curves
+    return hacman.read_curves(Path(hacman_curves) if hacman_curves is not None else out / hacman.CURVES_FILE)
+
+
+def _write_tables(tables: list[tuple[str, pd.DataFrame]], out: Path) -> list[Path]:
+    for name, df in tables:
+        df.to_csv(out / name, index=False)
+    return [out / name for name, _ in tables]
+
+
+def _head(sweep: str, uri: str, rec: SweepRecords) -> str:
+    learned = len(rec.learning.groupby(["object", "model", "strategy", "seed"])) if not rec.learning.empty else 0
+    return (f"# Sweep `{sweep}`\n"
+            f"Tracking store: `{uri}`; parent run `{rec.parent_run_id}`.\n"
+            f"Finished cells: {learned} learning, {len(rec.baseline)} physics baseline, {len(rec.planning)} "
+            f"planning; failed cells: {len(rec.failed)}.\n")
+
+
+def _figures(files: list[Path], prefix: str, held: str | None) -> str:
+    """The figures among `files` whose names start with `prefix`, in the order they were drawn."""
+    return "".join(_figure(p.stem, p.name, held) for p in files if p.name.startswith(prefix) and p.suffix == ".png")
+
+
+def _learning_section(lsum: pd.DataFrame, baseline: pd.DataFrame, files: list[Path], held: str | None) -> str:
+    text = "\n## Learning: test SE(2) error (mean ± std over seeds)\n"
+    if not lsum.empty:
+        wide = lsum.assign(cell=lsum.apply(lambda r: f"{r['mean']:.4f} ± {r['std']:.4f}", axis=1))
+        wide = wide.pivot_table(index=["object", "n_labelled"], columns="method", values="cell", aggfunc="first")
+        text += _table(wide.reset_index())
+    else:
+        text += _table(lsum)
+    return text + "\nPure-physics baseline:\n\n" + _table(baseline) + _figures(files, "learning_curve_", held)
+
+
+def _efficiency_section(eff: pd.DataFrame, out: Path, held: str | None) -> str:
+    text = ("\n## Data efficiency\n\nShare of MLP-random's final budget that residual-BAIT needs to reach "
+            f"MLP-random's final test error (the paper: {100 * paper.DATA_SHARE:.0f} % on average): `share` at the "
+            "first measured size that reaches it (as the paper reads its plots), `share_interpolated` between "
+            "measured sizes.\n\n")
+    if not eff.empty:
+        shown = eff.assign(share=eff["share"].map(share_label),
+                           share_interpolated=eff["share_interpolated"].map(share_label))
+        text += _table(shown, ".3f")
+        m, _, n, missing = mean_share(eff)
+        mi, _, _, _ = mean_share(eff, "share_interpolated")
+        bound = "≥ " if missing else ""
+        text += (f"\nMean share (first measured): **{bound}{100 * m:.0f} %** over {n} objects ({missing} not "
+                 f"reached, counted as 100 %); interpolated: {bound}{100 * mi:.0f} %.\n")
+    else:
+        text += _table(eff)
+    if (out / "data_efficiency.png").exists():
+        text += _figure("data efficiency", "data_efficiency.png", held)
+    return text
+
+
+def _planning_section(psum: pd.DataFrame, plc: pd.DataFrame, files: list[Path], held: str | None) -> str:
+    lo, hi = paper.PATH_BAND
+    return ("\n## Planning (mean over repetitions)\n\nSolved = SST's exact status (approximate plans never "
+            "count, nor their lengths); `plan_failure_rate`: no exact plan in the budget; "
+            "`execution_failure_rate`: an exact plan whose execution failed (invalid, short of the goal, push "
+            "budget). Tracking errors: `tracking_error_push` the authors' (each push's predicted vs executed ΔT), "
+            "`tracking_error_state` ours (executed vs planned states). Path length in the planner's SE(2) "
+            "metric (rotation weight `planner.metric_rotation_weight`, default 0.5).\n\n" + _table(psum, ".3f")
+            + _figures(files, "planning_", held)
+            + f"\n## Path length: active against uniform sampling (the paper: +{lo:g}–{hi:g} %)\n\n"
+            + _table(plc, ".3f"))
+
+
+def _closed_loop_section(repro: pd.DataFrame, curves: pd.DataFrame | None, out: Path, held: str | None) -> str:
+    text = "\n## Closed loop beside HACMan\n\n" + (
+        _hacman_verdicts(repro) if curves is not None
+        else f"_{hacman.NO_CURVES}_ (no `{hacman.CURVES_FILE}` beside this report).\n")
+    if (out / "closed_loop.png").exists():
+        text += _figure("closed-loop success against data (log axis)", "closed_loop.png", held)
+    return text
+
+
 def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = None,
                  log_to_parent: bool = True, hacman_curves: pd.DataFrame | str | Path | None = None) -> list[Path]:
     """Write results/reports/SWEEP/ (figures, CSV tables, REPORT.md); log them to the parent run.
@@ -197,8 +277,7 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
     (default: `hacman_curves.csv` in the output folder, where the reproduction keeps it; the
     HACMan rows say "no HACMan curves" without)."""
     out = Path(out_dir) if out_dir is not None else paths.report_dir(sweep)
-    curves = hacman_curves if isinstance(hacman_curves, pd.DataFrame) else \
-        hacman.read_curves(Path(hacman_curves) if hacman_curves is not None else out / hacman.CURVES_FILE)
+    curves = _curves(hacman_curves, out)
     rec = collect(tracker, sweep)
     out.mkdir(parents=True, exist_ok=True)
     lsum = learning_summary(rec.learning)
@@ -215,65 +294,16 @@ def write_report(tracker: tr.Tracker, sweep: str, out_dir: str | Path | None = N
               ("physics_baseline.csv", rec.baseline), ("data_efficiency.csv", eff),
               ("planning.csv", psum), ("planning_runs.csv", rec.planning),
               ("path_length_change.csv", plc), ("reproduction.csv", repro)]
-    if not rec.problems.empty:
+    if not rec.problems.empty:  # no per-problem tables for a sweep that recorded no problems
         tables += [(PROBLEMS_FILE, rec.problems), (CLAIMS_FILE, claims)]
-    for name, df in tables:
-        df.to_csv(out / name, index=False)
-        files.append(out / name)
-    md = [f"# Sweep `{sweep}`\n",
-          f"Tracking store: `{tracker.uri}`; parent run `{rec.parent_run_id}`.\n",
-          f"Finished cells: "
-          f"{len(rec.learning.groupby(['object', 'model', 'strategy', 'seed'])) if not rec.learning.empty else 0} "
-          f"learning, {len(rec.baseline)} physics baseline, {len(rec.planning)} planning; "
-          f"failed cells: {len(rec.failed)}.\n"]
-    md.append("\n## Reproduction of the paper's claims\n\nComputed from this sweep's records (`activepusher "
-              f"report {sweep}`); n counts what each mean ± std is over.\n\n" + _table(repro))
-    md.append("\n## Learning: test SE(2) error (mean ± std over seeds)\n")
-    if not lsum.empty:
-        wide = lsum.assign(cell=lsum.apply(lambda r: f"{r['mean']:.4f} ± {r['std']:.4f}", axis=1))
-        wide = wide.pivot_table(index=["object", "n_labelled"], columns="method", values="cell", aggfunc="first")
-        md.append(_table(wide.reset_index()))
-    else:
-        md.append(_table(lsum))
-    md.append("\nPure-physics baseline:\n\n" + _table(rec.baseline))
+    files += _write_tables(tables, out)
     held = rec.parent_run_id if log_to_parent else None
-    for p in files:
-        if p.name.startswith("learning_curve_"):
-            md.append(_figure(p.stem, p.name, held))
-    md.append("\n## Data efficiency\n\nShare of MLP-random's final budget that residual-BAIT needs to reach "
-              f"MLP-random's final test error (the paper: {100 * paper.DATA_SHARE:.0f} % on average): `share` at the "
-              "first measured size that reaches it (as the paper reads its plots), `share_interpolated` between "
-              "measured sizes.\n\n")
-    if not eff.empty:
-        shown = eff.assign(share=eff["share"].map(share_label),
-                           share_interpolated=eff["share_interpolated"].map(share_label))
-        md.append(_table(shown, ".3f"))
-        m, sd, n, missing = mean_share(eff)
-        mi, _, _, _ = mean_share(eff, "share_interpolated")
-        bound = "≥ " if missing else ""
-        md.append(f"\nMean share (first measured): **{bound}{100 * m:.0f} %** over {n} objects ({missing} not reached, "
-                  f"counted as 100 %); interpolated: {bound}{100 * mi:.0f} %.\n")
-    else:
-        md.append(_table(eff))
-    if (out / "data_efficiency.png").exists():
-        md.append(_figure("data efficiency", "data_efficiency.png", held))
-    md.append("\n## Planning (mean over repetitions)\n\nSolved = SST's exact status (approximate plans never "
-              "count, nor their lengths); `plan_failure_rate`: no exact plan in the budget; "
-              "`execution_failure_rate`: an exact plan whose execution failed (invalid, short of the goal, push "
-              "budget). Tracking errors: `tracking_error_push` the authors' (each push's predicted vs executed ΔT), "
-              "`tracking_error_state` ours (executed vs planned states). Path length in the planner's SE(2) "
-              "metric (rotation weight `planner.metric_rotation_weight`, default 0.5).\n\n" + _table(psum, ".3f"))
-    for p in files:
-        if p.name.startswith("planning_") and p.suffix == ".png":
-            md.append(_figure(p.stem, p.name, held))
-    lo, hi = paper.PATH_BAND
-    md.append(f"\n## Path length: active against uniform sampling (the paper: +{lo:g}–{hi:g} %)\n\n"
-              + _table(plc, ".3f"))
-    md.append(_paired_section(rec.problems, claims))
-    md.append("\n## Closed loop beside HACMan\n\n" + (_hacman_verdicts(repro) if curves is not None else
-              f"_{hacman.NO_CURVES}_ (no `{hacman.CURVES_FILE}` beside this report).\n"))
-    if (out / "closed_loop.png").exists():
-        md.append(_figure("closed-loop success against data (log axis)", "closed_loop.png", held))
+    md = [_head(sweep, tracker.uri, rec),
+          "\n## Reproduction of the paper's claims\n\nComputed from this sweep's records (`activepusher "
+          f"report {sweep}`); n counts what each mean ± std is over.\n\n" + _table(repro),
+          _learning_section(lsum, rec.baseline, files, held), _efficiency_section(eff, out, held),
+          _planning_section(psum, plc, files, held), _paired_section(rec.problems, claims),
+          _closed_loop_section(repro, curves, out, held)]
     if not rec.failed.empty:
         md.append("\n## Failed cells\n\n" + _table(rec.failed))
     report = out / "REPORT.md"
