@@ -34,17 +34,23 @@ import math
 import os
 import statistics
 import time
-from collections.abc import Callable, Iterator
-from typing import Any
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
 from components import budget
 from components.learning.models import TrainingConfig
-from components.planning.tasks import PlannerConfig
+from components.planning.tasks import PlannerConfig, Task
 from orchestration.cli import options
 from orchestration.cli.benchmarks._limits import usable_device
+
+if TYPE_CHECKING:  # the planner and OMPL's adapter are imported when the bench runs, not when the CLI starts
+    from components.planning.ompl_adapter import SSTParams, SSTProblem, SSTResult
+    from components.planning.planner import Planner
+    from components.planning.sampling import Sampler
 
 ANYTIME_PROBLEMS = 3  # problems of the anytime phase (each sampler's, and the floor's recorded and replayed)
 MODEL_EPOCHS = 100  # of the benchmark model's fit
@@ -68,7 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _model(task: Any, n: int, seed: int) -> tuple[Any, np.ndarray]:
+def _model(task: Task, n: int, seed: int) -> tuple[torch.nn.Module, np.ndarray]:
     from components import push as push_mod
     from components.learning import models
     from components.physics import push_physics
@@ -81,10 +87,12 @@ def _model(task: Any, n: int, seed: int) -> tuple[Any, np.ndarray]:
 
 
 _CALLBACKS = ("is_valid", "propagate", "sample_control", "sample_state", "goal_distance")
+# one SST problem the planner solved, its parameters and each callback's returns in call order
+Recorded = tuple["SSTProblem", "SSTParams", dict[str, list[Any]]]
 
 
 @contextlib.contextmanager
-def recorded_problems(out: list[tuple[Any, Any, dict[str, list]]]) -> Iterator[None]:
+def recorded_problems(out: list[Recorded]) -> Iterator[None]:
     """Inside the block, every SST problem the planner solves records what each of its callbacks
     returned, in call order: (problem, params, {callback: returns}) per problem, appended to
     `out`. The planner
@@ -93,8 +101,8 @@ def recorded_problems(out: list[tuple[Any, Any, dict[str, list]]]) -> Iterator[N
 
     real = oa.solve_sst
 
-    def recording(problem: Any, params: Any) -> Any:
-        rec: dict[str, list] = {name: [] for name in _CALLBACKS}
+    def recording(problem: SSTProblem, params: SSTParams) -> SSTResult:
+        rec: dict[str, list[Any]] = {name: [] for name in _CALLBACKS}
         out.append((problem, params, rec))
 
         def wrap(name: str) -> Callable[..., Any]:
@@ -105,7 +113,8 @@ def recorded_problems(out: list[tuple[Any, Any, dict[str, list]]]) -> Iterator[N
                 log(r)
                 return r
             return call
-        return real(dataclasses.replace(problem, **{name: wrap(name) for name in _CALLBACKS}), params)
+        wrapped: dict[str, Any] = {name: wrap(name) for name in _CALLBACKS}
+        return real(dataclasses.replace(problem, **wrapped), params)
 
     oa.solve_sst = recording
     try:
@@ -114,7 +123,8 @@ def recorded_problems(out: list[tuple[Any, Any, dict[str, list]]]) -> Iterator[N
         oa.solve_sst = real
 
 
-def floor_run(problem: Any, rec: dict[str, list], params: Any) -> tuple[int, float, float, Any]:
+def floor_run(problem: SSTProblem, rec: Mapping[str, list[Any]], params: SSTParams
+              ) -> tuple[int, float, float, SSTResult]:
     """The same SST on the same problem with callbacks that only return, in order, what the real
     callbacks returned (`recorded_problems`): OMPL's search depends on nothing else, so it grows
     the same tree, with none of our per-propagation work. Returns the recorded propagations and
@@ -155,68 +165,82 @@ def estimate(args: argparse.Namespace, samplers: int) -> budget.Estimate:
                           + (f" --anytime {args.anytime:g}" if k else ""), fit, kernel, first, anytime)
 
 
-def run(args: argparse.Namespace) -> int:
-    from components.planning.evaluation import problem_seed
-    from components.planning.planner import Planner
-    from components.planning.predictors import learned_predictor
-    from components.planning.sampling import SAMPLERS
-    from components.planning.tasks import load_task
+@dataclass
+class _Tally:
+    """One sampler's searches summed over the problems, per phase: the first-solution searches
+    (`first` per problem, inf when unsolved) and the anytime ones (`any_*`)."""
 
-    task = load_task(args.task, ["planner.horizon=null"])  # see the docstring: the floor replays every propagation
-    device = usable_device(args.device)
-    budget.check(estimate(args, len(SAMPLERS)), allow_long=None)  # before the model is fitted
-    model, train_u = _model(task, args.train_size, args.seed)
-    model = model.to(device)
-    predictor = learned_predictor(model, train_u, task.cfg.planner.sigma)
-    starts = task.problems(args.problems, args.seed)
-    samplers = SAMPLERS
-    planners = {name: Planner(task, predictor, name) for name in samplers}
-    acc: dict[str, dict[str, Any]] = {name: {
-        "first": [], "props": 0, "solve": 0.0, "solved": 0, "var": [], "model": 0.0,
-        "any_props": 0, "any_time": 0.0, "any_model": 0.0, "any_cpu": 0.0} for name in samplers}
-    for planner in planners.values():
-        planner.plan(starts[0], seed=1, time_limit=0.2)  # warm-up: imports, first allocations
-    # the samplers alternate problem by problem, so a machine whose load drifts slows both alike
+    first: list[float] = field(default_factory=list)
+    props: int = 0
+    solve: float = 0.0
+    solved: int = 0
+    var: list[float] = field(default_factory=list)
+    model: float = 0.0
+    any_props: int = 0
+    any_time: float = 0.0
+    any_model: float = 0.0
+    any_cpu: float = 0.0
+
+    def row(self) -> dict[str, float]:
+        """The sampler's row of the table (nan where its phase did not run)."""
+        nan = float("nan")
+        return {"props_per_s": self.props / self.solve if self.solve else nan,
+                "anytime_props_per_s": self.any_props / self.any_time if self.any_time else nan,
+                "anytime_props_per_cpu_s": self.any_props / self.any_cpu if self.any_cpu else nan,
+                "median_first": statistics.median(self.first),
+                "solved": self.solved,
+                "plan_variance": float(np.nanmean(self.var)) if not np.isnan(self.var).all() else nan,
+                "model_share_first": self.model / self.solve if self.solve else nan,
+                "model_share_anytime": self.any_model / self.any_time if self.any_time else nan}
+
+
+def _first_solutions(planners: Mapping[Sampler, Planner], starts: np.ndarray, seed: int, time_limit: float,
+                     tallies: Mapping[Sampler, _Tally]) -> None:
+    """Each sampler's search to its first solution on every problem; the samplers alternate
+    problem by problem, so a machine whose load drifts slows both alike."""
+    from components.planning.evaluation import problem_seed
+
     for i, s in enumerate(starts):
         for name, planner in planners.items():
-            p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.time_limit, mode="first")
-            r = acc[name]
-            r["first"].append(p.planning_time if p.solved else float("inf"))
-            r["props"] += p.propagations
-            r["solve"] += p.planning_time
-            r["solved"] += p.solved
-            r["var"].append(p.mean_variance)
-            r["model"] += p.model_time
-    if args.anytime > 0:
+            p = planner.plan(s, problem_seed(seed, i), time_limit=time_limit, mode="first")
+            r = tallies[name]
+            r.first.append(p.planning_time if p.solved else float("inf"))
+            r.props += p.propagations
+            r.solve += p.planning_time
+            r.solved += p.solved
+            r.var.append(p.mean_variance)
+            r.model += p.model_time
+
+
+def _anytime(planners: Mapping[Sampler, Planner], starts: np.ndarray, seed: int, seconds: float,
+             tallies: Mapping[Sampler, _Tally]) -> tuple[float, float]:
+    """Each sampler's anytime searches on the first problems, then the floor: the uniform
+    planner's anytime searches again, recorded, then replayed. Returns the floor's
+    propagations per wall and per CPU second."""
+    from components.planning.evaluation import problem_seed
+
+    for i, s in enumerate(starts[:ANYTIME_PROBLEMS]):
+        for name, planner in planners.items():
+            cpu = time.thread_time()  # this thread's CPU seconds: what a busy machine does not inflate
+            p = planner.plan(s, problem_seed(seed, i), time_limit=seconds, mode="anytime")
+            tallies[name].any_cpu += time.thread_time() - cpu
+            tallies[name].any_props += p.propagations
+            tallies[name].any_time += p.planning_time
+            tallies[name].any_model += p.model_time
+    records: list[Recorded] = []
+    with recorded_problems(records):
         for i, s in enumerate(starts[:ANYTIME_PROBLEMS]):
-            for name, planner in planners.items():
-                cpu = time.thread_time()  # this thread's CPU seconds: what a busy machine does not inflate
-                p = planner.plan(s, problem_seed(args.seed, i), time_limit=args.anytime, mode="anytime")
-                acc[name]["any_cpu"] += time.thread_time() - cpu
-                acc[name]["any_props"] += p.propagations
-                acc[name]["any_time"] += p.planning_time
-                acc[name]["any_model"] += p.model_time
-        # the floor: the uniform planner's anytime searches again, recorded, then replayed
-        records: list[tuple[Any, Any, dict[str, list]]] = []
-        with recorded_problems(records):
-            for i, s in enumerate(starts[:ANYTIME_PROBLEMS]):
-                planners["uniform"].plan(s, problem_seed(args.seed, i), time_limit=args.anytime, mode="anytime")
-        f_props, f_wall, f_cpu = 0, 0.0, 0.0
-        for problem, params, rec in records:
-            n, w, c, _ = floor_run(problem, rec, params)
-            f_props, f_wall, f_cpu = f_props + n, f_wall + w, f_cpu + c
-        floor_wall, floor_cpu = f_props / f_wall, f_props / f_cpu
-    nan = float("nan")
-    rows = {name: {
-        "props_per_s": r["props"] / r["solve"] if r["solve"] else nan,
-        "anytime_props_per_s": r["any_props"] / r["any_time"] if r["any_time"] else nan,
-        "anytime_props_per_cpu_s": r["any_props"] / r["any_cpu"] if r["any_cpu"] else nan,
-        "median_first": statistics.median(r["first"]),
-        "solved": r["solved"],
-        "plan_variance": float(np.nanmean(r["var"])) if not np.isnan(r["var"]).all() else nan,
-        "model_share_first": r["model"] / r["solve"] if r["solve"] else nan,
-        "model_share_anytime": r["any_model"] / r["any_time"] if r["any_time"] else nan,
-    } for name, r in acc.items()}
+            planners["uniform"].plan(s, problem_seed(seed, i), time_limit=seconds, mode="anytime")
+    props, wall, cpu_s = 0, 0.0, 0.0
+    for problem, params, rec in records:
+        n, w, c, _ = floor_run(problem, rec, params)
+        props, wall, cpu_s = props + n, wall + w, cpu_s + c
+    return props / wall, props / cpu_s
+
+
+def _ratios(rows: Mapping[Sampler, Mapping[str, float]], tallies: Mapping[Sampler, _Tally],
+            floor: tuple[float, float] | None) -> dict[str, float]:
+    """Active against uniform, and uniform against the floor (when the anytime phase ran)."""
     u, a = rows["uniform"], rows["active"]
     ratios = {"props_ratio_first": a["props_per_s"] / u["props_per_s"],
               "props_ratio_anytime": a["anytime_props_per_s"] / u["anytime_props_per_s"],
@@ -224,23 +248,24 @@ def run(args: argparse.Namespace) -> int:
               "first_solution_ratio": a["median_first"] / u["median_first"]}
     # the same on the problems both samplers solved: the speed of a search that succeeds, apart
     # from how many searches succeed within the budget (the median above is inf when most fail)
-    both = [(x, y) for x, y in zip(acc["active"]["first"], acc["uniform"]["first"]) if math.isfinite(x + y)]
+    both = [(x, y) for x, y in zip(tallies["active"].first, tallies["uniform"].first) if math.isfinite(x + y)]
     ratios["both_solved"] = len(both)
     ratios["first_solution_ratio_both_solved"] = (statistics.median(x for x, _ in both)
                                                   / statistics.median(y for _, y in both)) if both else float("nan")
-    if args.anytime > 0:
+    if floor is not None:
+        floor_wall, floor_cpu = floor
         ratios["floor_props_per_s"] = floor_wall
         ratios["floor_props_per_cpu_s"] = floor_cpu
         ratios["fraction_of_floor"] = float(u["anytime_props_per_s"]) / floor_wall
         ratios["fraction_of_floor_cpu"] = float(u["anytime_props_per_cpu_s"]) / floor_cpu
-    if args.json:
-        print(json.dumps({"bench": "plan", "task": task.name, "problems": args.problems, "train_size": args.train_size,
-                          "device": str(device), "load_average_1min": round(os.getloadavg()[0], 2),
-                          "samplers": rows, **{k: round(v, 3) for k, v in ratios.items()}}))
-        return 0
+    return ratios
+
+
+def _print_table(args: argparse.Namespace, task: Task, threads: int, rows: Mapping[Sampler, Mapping[str, float]],
+                 ratios: Mapping[str, float]) -> None:
     print(f"bench plan: task {task.name}, {args.problems} problems, first-solution budget {args.time_limit} s, "
           f"residual model on {args.train_size} pushes, b = {task.cfg.planner.candidates}, "
-          f"batch {task.cfg.planner.batch_size}, model calls on {predictor.threads} torch thread(s)")
+          f"batch {task.cfg.planner.batch_size}, model calls on {threads} torch thread(s)")
     print(f"{'sampler':>8} | {'solved':>6} | {'median t_first [s]':>18} | {'props/s (first)':>15} | "
           f"{'props/s (anytime)':>17} | {'mean var of plan pushes':>23} | {'model share (anytime)':>21}")
     for row_name, r in rows.items():
@@ -255,4 +280,33 @@ def run(args: argparse.Namespace) -> int:
         print(f"floor (the same SST, callbacks that only return precomputed values): {ratios['floor_props_per_s']:.0f} "
               f"propagations/s → uniform runs at {ratios['fraction_of_floor']:.0%} of it "
               f"({ratios['fraction_of_floor_cpu']:.0%} per CPU-second)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from components.planning.planner import Planner
+    from components.planning.predictors import learned_predictor
+    from components.planning.sampling import SAMPLERS
+    from components.planning.tasks import load_task
+
+    task = load_task(args.task, ["planner.horizon=null"])  # see the docstring: the floor replays every propagation
+    device = usable_device(args.device)
+    budget.check(estimate(args, len(SAMPLERS)), allow_long=None)  # before the model is fitted
+    model, train_u = _model(task, args.train_size, args.seed)
+    model = model.to(device)
+    predictor = learned_predictor(model, train_u, task.cfg.planner.sigma)
+    starts = task.problems(args.problems, args.seed)
+    planners = {name: Planner(task, predictor, name) for name in SAMPLERS}
+    tallies = {name: _Tally() for name in SAMPLERS}
+    for planner in planners.values():
+        planner.plan(starts[0], seed=1, time_limit=0.2)  # warm-up: imports, first allocations
+    _first_solutions(planners, starts, args.seed, args.time_limit, tallies)
+    floor = _anytime(planners, starts, args.seed, args.anytime, tallies) if args.anytime > 0 else None
+    rows = {name: r.row() for name, r in tallies.items()}
+    ratios = _ratios(rows, tallies, floor)
+    if args.json:
+        print(json.dumps({"bench": "plan", "task": task.name, "problems": args.problems, "train_size": args.train_size,
+                          "device": str(device), "load_average_1min": round(os.getloadavg()[0], 2),
+                          "samplers": rows, **{k: round(v, 3) for k, v in ratios.items()}}))
+    else:
+        _print_table(args, task, predictor.threads, rows, ratios)
     return 0
