@@ -123,11 +123,13 @@ class ProblemRecord(_Record):
 
 @dataclass(frozen=True)
 class RoundRecord(_Record):
-    """One round of an active-learning run (`components.learning.rounds.run`'s per-round record) as it
-    travels from a learner to the driver: the round's test errors, the pool indices labelled
-    just before its fit (`chosen`, with their effects), all labelled so far, and the fit's
-    figures. The model checkpoint rides along as bytes (`checkpoint`), kept out of the mapping
-    and of the JSON (`rounds/roundNNN.json`), since it is written to its own file."""
+    """One round of an active-learning run, what `components.learning.rounds.run` returns per round
+    and replays on resume, and what travels from a learner to the driver, disk and MLflow: the
+    round's test errors, the pool indices labelled just before its fit (`chosen`, with their
+    effects), all labelled so far, and the fit's figures. The model checkpoint rides along as
+    bytes (`checkpoint`: a pickled payload stays small and crosses processes as it is), kept
+    out of the mapping and of the JSON (`rounds/roundNNN.json`), since it is written to its
+    own file."""
 
     round: int
     n_labelled: int  # usable labels so far (failed pushes are recorded but not trained on)
@@ -148,17 +150,12 @@ class RoundRecord(_Record):
 
     @classmethod
     def from_dict(cls, row: Mapping[str, Any], checkpoint: bytes | None = None) -> RoundRecord:
-        """A round from `learning.run`'s record or from its JSON (its own checkpoint dropped:
-        pass the bytes as `checkpoint`)."""
+        """A round read back from its JSON (`to_dict`; the bytes of its checkpoint file as `checkpoint`)."""
         names = {f.name for f in dataclasses.fields(cls)} - {"checkpoint"}
         return cls(**{k: v for k, v in row.items() if k in names}, checkpoint=checkpoint)
 
     def with_checkpoint(self, checkpoint: bytes | None) -> RoundRecord:
         return dataclasses.replace(self, checkpoint=checkpoint)
-
-    def for_learner(self) -> dict[str, Any]:
-        """The plain record `learning.run(resume=…)` replays (checkpoint bytes included, or None)."""
-        return {**self.to_dict(), "checkpoint": self.checkpoint}
 
 
 @dataclass

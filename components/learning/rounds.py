@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from typing import Annotated, Any
 
 import numpy as np
@@ -26,6 +27,7 @@ from components.learning import models as mdl
 from components.learning.acquisition import AcquisitionOptions, Strategy
 from components.learning.labellers import Labeller, as_labeller
 from components.metrics import test_errors
+from components.records import RoundRecord
 
 PosInt = Annotated[int, Field(gt=0)]
 LabelSource = np.ndarray | Labeller | Callable[[np.ndarray], Any]  # what `run` takes (`labellers.as_labeller`)
@@ -91,71 +93,69 @@ def check_pool_size(config: LearningConfig, n_pool: int) -> None:
         )
 
 
-def check_run(pool_u: Any, test_u: Any, test_y: Any, *, kind: str, strategy: str, size_xy: Any,
-              config: LearningConfig, seed: int) -> tuple[Strategy, np.ndarray, np.ndarray, np.ndarray]:
+@dataclass(frozen=True)
+class LearningData:
+    """The arrays a run chooses from and is scored on, as given (`check_run` checks them): the
+    pool's pushes (N, 3), the test pushes (M, 3) and their effects (M, 3). The pool's effects are
+    not here: they are one labeller among others (`LabelSource`)."""
+
+    pool_u: Any
+    test_u: Any
+    test_y: Any
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What a run is, apart from its seed and its labels: the runs of one spec differ only in
+    their seed, which is what lets `run_seeds` fit them as one network."""
+
+    object_name: str
+    size_xy: Any  # the object's footprint (x, y) in metres
+    kind: str  # a `models.MODEL_KINDS`
+    strategy: str  # an `acquisition.STRATEGIES`
+    config: LearningConfig = field(default_factory=LearningConfig)
+
+
+def check_run(data: LearningData, spec: RunSpec, seed: int) -> tuple[Strategy, np.ndarray, np.ndarray, np.ndarray]:
     """Every check `run` makes before its first fit: (the strategy, pool pushes, test pushes,
     test effects) or a ConfigError. A caller that writes files for a run calls it first, so a
     refused run leaves nothing behind."""
-    chosen = check_arguments(kind, strategy, config)
+    config = spec.config
+    chosen = check_arguments(spec.kind, spec.strategy, config)
     _check_seed(seed)
-    pool = mdl.check_pushes(pool_u, "pool pushes")
-    test = mdl.check_pushes(test_u, "test pushes")
-    test_eff = mdl.check_effects(test_y, len(test), "test effects")
+    pool = mdl.check_pushes(data.pool_u, "pool pushes")
+    test = mdl.check_pushes(data.test_u, "test pushes")
+    test_eff = mdl.check_effects(data.test_y, len(test), "test effects")
     check_pool_size(config, len(pool))
     if len(test) == 0:
         raise ConfigError("the test set is empty")
-    mdl.build_model(kind, size_xy, config.model)  # bad size_xy fails here, before any labelling
+    mdl.build_model(spec.kind, spec.size_xy, config.model)  # bad size_xy fails here, before any labelling
     return chosen, pool, test, test_eff
 
 
-def run(
-    pool_u: Any,
-    labeller: LabelSource,
-    test_u: Any,
-    test_y: Any,
-    *,
-    kind: str,
-    strategy: str,
-    size_xy: Any,
-    object_name: str,
-    config: LearningConfig | None = None,
-    seed: int = 0,
-    on_round: Callable[[dict[str, Any]], None] | None = None,
-    resume: list[dict[str, Any]] | None = None,
-) -> list[dict[str, Any]]:
+def run(data: LearningData, labeller: LabelSource, spec: RunSpec, *, seed: int = 0,
+        on_round: Callable[[RoundRecord], None] | None = None,
+        resume: Sequence[RoundRecord] | None = None) -> list[RoundRecord]:
     """Run (or continue) one active-learning run; returns one record per round.
 
-    Round r's record (r = 0 … rounds): n_labelled, test_se2 / test_position / test_rotation
-    (mean over the test set), chosen (pool indices labelled just before this round's fit; round
-    0: the initial batch), chosen_effects, labelled (all pool indices so far), train_loss,
-    fit_seconds, select_seconds and checkpoint (a `models.checkpoint_payload`: state dict and
-    meta; write it with `models.write_payload`). `on_round(record)` is called as each finishes.
+    Round r's record (r = 0 … rounds; `components.records.RoundRecord`): n_labelled, test_se2 /
+    test_position / test_rotation (mean over the test set), chosen (pool indices labelled just
+    before this round's fit; round 0: the initial batch), chosen_effects, labelled (all pool
+    indices so far), train_loss, fit_seconds, select_seconds and checkpoint (the bytes of a
+    `models.checkpoint_payload`: state dict and meta; `models.payload_from_bytes` reads it).
+    `on_round(record)` is called as each finishes.
 
     `resume`: the records of an earlier call with the same arguments (at least the rounds it
     reported; checkpoints optional). Their choices and labels are replayed, nothing is
     re-labelled, and the run continues with the next round.
     """
     each = None if on_round is None else (lambda _i, rec: on_round(rec))
-    return run_seeds(pool_u, labeller, test_u, test_y, kind=kind, strategy=strategy, size_xy=size_xy,
-                     object_name=object_name, config=config, seeds=[seed], resumes=[resume or []], on_round=each)[0]
+    return run_seeds(data, labeller, spec, seeds=[seed], resumes=[list(resume or [])], on_round=each)[0]
 
 
-def run_seeds(
-    pool_u: Any,
-    labeller: LabelSource,
-    test_u: Any,
-    test_y: Any,
-    *,
-    kind: str,
-    strategy: str,
-    size_xy: Any,
-    object_name: str,
-    seeds: Sequence[int],
-    config: LearningConfig | None = None,
-    resumes: Sequence[list[dict[str, Any]]] | None = None,
-    last_rounds: Sequence[int] | None = None,
-    on_round: Callable[[int, dict[str, Any]], None] | None = None,
-) -> list[list[dict[str, Any]]]:
+def run_seeds(data: LearningData, labeller: LabelSource, spec: RunSpec, *, seeds: Sequence[int],
+              resumes: Sequence[Sequence[RoundRecord]] | None = None, last_rounds: Sequence[int] | None = None,
+              on_round: Callable[[int, RoundRecord], None] | None = None) -> list[list[RoundRecord]]:
     """Runs that differ only in their seed, in lockstep; returns each seed's records, as `run`
     returns them for that seed alone.
 
@@ -171,11 +171,10 @@ def run_seeds(
     runs in this call (default: the config's last); `on_round(i, record)` as each round of seed
     i finishes.
     """
-    config = config or LearningConfig()
+    config = spec.config
     if not seeds:
         raise ConfigError("run_seeds needs at least one seed")
-    acquire, pool, test, test_eff = check_run(pool_u, test_u, test_y, kind=kind, strategy=strategy, size_xy=size_xy,
-                                           config=config, seed=seeds[0])
+    acquire, pool, test, test_eff = check_run(data, spec, seeds[0])
     for s in seeds:
         _check_seed(s)
     resumes = list(resumes) if resumes is not None else [[] for _ in seeds]
@@ -184,7 +183,7 @@ def run_seeds(
         raise ConfigError(f"run_seeds needs one resume and one last round per seed: {len(seeds)} seeds, "
                           f"{len(resumes)} resumes, {len(last)} last rounds")
     label_fn = as_labeller(labeller, pool)
-    runs = [_Run(pool, kind, strategy, size_xy, object_name, config, int(s), resume) for s, resume in zip(seeds, resumes)]
+    runs = [_Run(pool, spec, int(s), resume) for s, resume in zip(seeds, resumes)]
     while True:
         due = [i for i, r in enumerate(runs) if r.next_round <= min(last[i], config.rounds)]
         if not due:
@@ -206,28 +205,26 @@ class _Run:
     """One run between rounds: its records, the pool pushes labelled so far with their effects,
     and the model of its last round (the one that chooses the next batch)."""
 
-    def __init__(self, pool: np.ndarray, kind: str, strategy: str, size_xy: Any, object_name: str,
-                 config: LearningConfig, seed: int, resume: list[dict[str, Any]]) -> None:
-        self.pool, self.kind, self.strategy, self.size_xy, self.object_name = pool, kind, strategy, size_xy, object_name
-        self.config, self.seed = config, seed
-        self.records: list[dict[str, Any]] = []
+    def __init__(self, pool: np.ndarray, spec: RunSpec, seed: int, resume: Sequence[RoundRecord]) -> None:
+        self.pool, self.spec, self.config, self.seed = pool, spec, spec.config, seed
+        self.records: list[RoundRecord] = []
         self.labelled = np.zeros(0, dtype=np.int64)
         self.effects = np.zeros((0, 3))
-        last_payload: dict[str, Any] | None = None
+        last_checkpoint: bytes | None = None
         for rec in resume:
-            if rec["round"] != len(self.records):
-                raise ConfigError(f"resume records must be rounds 0, 1, …; got round {rec['round']} "
+            if rec.round != len(self.records):
+                raise ConfigError(f"resume records must be rounds 0, 1, …; got round {rec.round} "
                                   f"at position {len(self.records)}")
-            self.labelled = np.concatenate([self.labelled, np.asarray(rec["chosen"], dtype=np.int64)])
-            self.effects = np.concatenate([self.effects, np.asarray(rec["chosen_effects"], dtype=np.float64).reshape(-1, 3)])
-            last_payload = rec.get("checkpoint")
+            self.labelled = np.concatenate([self.labelled, np.asarray(rec.chosen, dtype=np.int64)])
+            self.effects = np.concatenate([self.effects, np.asarray(rec.chosen_effects, dtype=np.float64).reshape(-1, 3)])
+            last_checkpoint = rec.checkpoint
             self.records.append(rec)
         self.model: mdl.PushModel | None = None
-        if self.records and self.next_round <= config.rounds:  # the model that made the last reported round
-            if last_payload is not None:
-                self.model, _ = mdl.model_from_payload(last_payload)
+        if self.records and self.next_round <= self.config.rounds:  # the model that made the last reported round
+            if last_checkpoint is not None:
+                self.model, _ = mdl.model_from_payload(mdl.payload_from_bytes(last_checkpoint))
             else:
-                self.model = self.fit_alone(self.records[-1]["round"])[0]
+                self.model = self.fit_alone(self.records[-1].round)[0]
 
     @property
     def next_round(self) -> int:
@@ -258,7 +255,7 @@ class _Run:
         return chosen, new, select_seconds
 
     def fresh_model(self, r: int) -> mdl.PushModel:
-        return mdl.build_model(self.kind, self.size_xy, self.config.model, seed=derived_seed(self.seed, r, "init"))
+        return mdl.build_model(self.spec.kind, self.spec.size_xy, self.config.model, seed=derived_seed(self.seed, r, "init"))
 
     def training_set(self) -> tuple[np.ndarray, np.ndarray]:
         ok = self.usable
@@ -271,30 +268,24 @@ class _Run:
         return model, hist
 
     def record(self, model: mdl.PushModel, hist: dict[str, Any], chosen: np.ndarray, new: np.ndarray,
-               select_seconds: float, test: np.ndarray, test_eff: np.ndarray) -> dict[str, Any]:
+               select_seconds: float, test: np.ndarray, test_eff: np.ndarray) -> RoundRecord:
         """This round's record, with `model` (fitted on the labels so far) as the run's model now."""
         r, ok = self.next_round, self.usable
         self.model = model
         errs = test_errors(mdl.predict(model, test), test_eff, self.config.training.w_o)
         # the training pushes travel with the checkpoint: active planning conditions on them
-        meta = {"object": self.object_name, "kind": self.kind, "size_xy": [float(s) for s in self.size_xy],
-                "round": r, "strategy": self.strategy,
+        spec = self.spec
+        meta = {"object": spec.object_name, "kind": spec.kind, "size_xy": [float(s) for s in spec.size_xy],
+                "round": r, "strategy": spec.strategy,
                 "seed": self.seed, "n_labelled": int(ok.sum()), "train_pushes": self.pool[self.labelled[ok]].tolist(),
                 "model_config": self.config.model.model_dump(mode="json")}
-        rec = {
-            "round": r,
-            "n_labelled": int(ok.sum()),
-            "n_failed": int((~ok).sum()),
-            **errs,  # test_se2, test_position, test_rotation
-            "chosen": chosen.tolist(),
-            "chosen_effects": new.tolist(),
-            "labelled": self.labelled.tolist(),
-            "train_loss": hist["loss"][-1] if hist["loss"] else None,
-            "fit_seconds": hist["seconds"],
-            "fitted_together": hist.get("seeds_fitted_together", 1),
-            "select_seconds": select_seconds,
-            "checkpoint": mdl.checkpoint_payload(model, meta),
-        }
+        rec = RoundRecord(
+            round=r, n_labelled=int(ok.sum()), n_failed=int((~ok).sum()),
+            test_se2=errs["test_se2"], test_position=errs["test_position"], test_rotation=errs["test_rotation"],
+            chosen=chosen.tolist(), chosen_effects=new.tolist(), labelled=self.labelled.tolist(),
+            train_loss=hist["loss"][-1] if hist["loss"] else None, fit_seconds=hist["seconds"],
+            fitted_together=hist.get("seeds_fitted_together", 1), select_seconds=select_seconds,
+            checkpoint=mdl.payload_bytes(mdl.checkpoint_payload(model, meta)))
         self.records.append(rec)
         return rec
 
@@ -320,7 +311,3 @@ def _fit_together(runs: list[_Run]) -> list[tuple[mdl.PushModel, dict[str, Any]]
         out.update({i: (m, h) for i, m, h in zip(members, models, hists)})
     return [out[i] for i in range(len(runs))]
 
-
-def summary(record: dict[str, Any]) -> dict[str, Any]:
-    """A record without its checkpoint: what goes into a JSON results file or MLflow."""
-    return {k: v for k, v in record.items() if k != "checkpoint"}

@@ -25,7 +25,6 @@ import numpy as np
 
 from components.errors import ActivePusherError
 from components.learning.labellers import Labeller, LiveLabeller
-from components.records import RoundRecord
 from orchestration.execution.actors import SimulatorActor, Worker
 from orchestration.execution.requests import (
     BaselineReply,
@@ -102,24 +101,16 @@ def _run_seeds(reqs: tuple[LearnRequest, ...], labeller: np.ndarray | Labeller,
     """Each request's next rounds after its `resume` (`LearnRequest.last_round`), as replies whose
     rounds carry their checkpoints as bytes. The requests share object, model, strategy and config."""
     from components.learning import rounds as learning
-    from components.learning.models import payload_bytes, payload_from_bytes
 
     first = reqs[0]
-    priors = []
-    for req in reqs:
-        prior = [r.for_learner() for r in req.resume]  # RoundRecords → the plain records learning replays
-        if prior and isinstance(prior[-1].get("checkpoint"), (bytes, bytearray)):
-            prior[-1]["checkpoint"] = payload_from_bytes(prior[-1]["checkpoint"])
-        priors.append(prior)
+    spec = learning.RunSpec(object_name=first.object, size_xy=data.size_xy, kind=first.model,
+                            strategy=first.strategy, config=first.learning)
     t0 = time.perf_counter()
-    runs = learning.run_seeds(data.pool_u, labeller, data.test_u, data.test_y, kind=first.model,
-                              strategy=first.strategy, size_xy=data.size_xy, object_name=first.object,
-                              config=first.learning, seeds=[r.seed for r in reqs], resumes=priors,
+    runs = learning.run_seeds(learning.LearningData(data.pool_u, data.test_u, data.test_y), labeller, spec,
+                              seeds=[r.seed for r in reqs], resumes=[r.resume for r in reqs],
                               last_rounds=[r.last_round for r in reqs])
     seconds = (time.perf_counter() - t0) / len(reqs)  # each run's share of the call
-    return tuple(LearnReply([RoundRecord.from_dict(rec, checkpoint=payload_bytes(rec["checkpoint"]))
-                             for rec in records[len(prior):]], seconds)
-                 for records, prior in zip(runs, priors))
+    return tuple(LearnReply(records[len(req.resume):], seconds) for records, req in zip(runs, reqs))
 
 
 class LabellerLostError(ActivePusherError, RuntimeError):

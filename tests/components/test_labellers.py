@@ -72,8 +72,9 @@ def test_a_run_asks_its_labeller_for_exactly_the_rows_it_chose(synthetic) -> Non
             return pool_y[rows]
 
     cfg = learning.LearningConfig(initial_size=6, rounds=2, batch_size=3, training=mdl.TrainingConfig(epochs=5))
-    args = dict(kind="mlp", strategy="random", size_xy=synthetic.size_xy, object_name="mug", config=cfg, seed=1)
-    recs = learning.run(pool_u, Rows(), test_u, test_y, **args)
-    assert asked == [r["chosen"] for r in recs]
-    by_array = learning.run(pool_u, pool_y, test_u, test_y, **args)  # the pool's own effects: the same run
-    assert [r["chosen"] for r in by_array] == asked and [r["test_se2"] for r in by_array] == [r["test_se2"] for r in recs]
+    data = learning.LearningData(pool_u, test_u, test_y)
+    spec = learning.RunSpec(object_name="mug", size_xy=synthetic.size_xy, kind="mlp", strategy="random", config=cfg)
+    recs = learning.run(data, Rows(), spec, seed=1)
+    assert asked == [r.chosen for r in recs]
+    by_array = learning.run(data, pool_y, spec, seed=1)  # the pool's own effects: the same run
+    assert [r.chosen for r in by_array] == asked and [r.test_se2 for r in by_array] == [r.test_se2 for r in recs]

@@ -27,12 +27,12 @@ def data(synthetic):
 def run(synthetic):
     """`run(data, **changes)`: one learning run on the data with the module's defaults."""
 
-    def run(data, **kw):
+    def run(data, labeller=None, seed=0, on_round=None, resume=None, **spec):
         pool_u, pool_y, test_u, test_y = data
-        args = dict(kind="residual", strategy="bait", size_xy=synthetic.size_xy, object_name="mug", config=CFG, seed=0)
-        args.update(kw)
-        labeller = args.pop("labeller", pool_y)
-        return learning.run(pool_u, labeller, test_u, test_y, **args)
+        spec = learning.RunSpec(**{"object_name": "mug", "size_xy": synthetic.size_xy, "kind": "residual",
+                                   "strategy": "bait", "config": CFG, **spec})
+        return learning.run(learning.LearningData(pool_u, test_u, test_y), pool_y if labeller is None else labeller,
+                            spec, seed=seed, on_round=on_round, resume=resume)
 
     return run
 
@@ -44,38 +44,38 @@ def records(data, run):
 
 def test_rounds_grow_the_labelled_set_with_distinct_pool_pushes(data, records):
     pool_u = data[0]
-    assert [r["round"] for r in records] == [0, 1, 2]
-    assert [r["n_labelled"] for r in records] == [8, 12, 16]
-    everything = sum((r["chosen"] for r in records), [])
-    assert len(set(everything)) == 16 and records[-1]["labelled"] == everything
+    assert [r.round for r in records] == [0, 1, 2]
+    assert [r.n_labelled for r in records] == [8, 12, 16]
+    everything = sum((r.chosen for r in records), [])
+    assert len(set(everything)) == 16 and records[-1].labelled == everything
     # the initial batch is spread evenly over the four faces
-    assert np.bincount(pool_u[records[0]["chosen"], 0].astype(int), minlength=4).tolist() == [2, 2, 2, 2]
-    np.testing.assert_allclose(records[1]["chosen_effects"], data[1][records[1]["chosen"]])
+    assert np.bincount(pool_u[records[0].chosen, 0].astype(int), minlength=4).tolist() == [2, 2, 2, 2]
+    np.testing.assert_allclose(records[1].chosen_effects, data[1][records[1].chosen])
     for r in records:
-        assert r["test_se2"] == pytest.approx(r["test_position"] + 0.2 * r["test_rotation"], rel=1e-9)
+        assert r.test_se2 == pytest.approx(r.test_position + 0.2 * r.test_rotation, rel=1e-9)
 
 
 def test_checkpoint_of_a_round_reproduces_its_test_error(data, records):
-    model, meta = mdl.model_from_payload(records[2]["checkpoint"])
+    model, meta = mdl.model_from_payload(mdl.payload_from_bytes(records[2].checkpoint))
     assert meta["object"] == "mug" and meta["kind"] == "residual" and meta["n_labelled"] == 16
     # the checkpoint carries exactly the pushes it was trained on (for active planning)
-    np.testing.assert_array_equal(np.asarray(meta["train_pushes"]), data[0][records[2]["labelled"]])
-    assert mdl.errors(mdl.predict(model, data[2]), data[3])["se2"] == pytest.approx(records[2]["test_se2"])
+    np.testing.assert_array_equal(np.asarray(meta["train_pushes"]), data[0][records[2].labelled])
+    assert mdl.errors(mdl.predict(model, data[2]), data[3])["se2"] == pytest.approx(records[2].test_se2)
 
 
 def test_same_seed_same_run_and_resume_continues_identically(data, records, run):
     calls = []
     again = run(data, on_round=calls.append)
-    assert [r["chosen"] for r in again] == [r["chosen"] for r in records]
-    assert [r["test_se2"] for r in again] == [r["test_se2"] for r in records]
-    assert [c["round"] for c in calls] == [0, 1, 2]
+    assert [r.chosen for r in again] == [r.chosen for r in records]
+    assert [r.test_se2 for r in again] == [r.test_se2 for r in records]
+    assert [c.round for c in calls] == [0, 1, 2]
     # a learner that died after round 0 (checkpoint lost) is restarted from what it reported
-    head = [learning.summary(records[0])]
+    head = [records[0].with_checkpoint(None)]
     resumed = run(data, resume=head)
-    assert [r["chosen"] for r in resumed] == [r["chosen"] for r in records]
-    assert resumed[2]["test_se2"] == records[2]["test_se2"]
+    assert [r.chosen for r in resumed] == [r.chosen for r in records]
+    assert resumed[2].test_se2 == records[2].test_se2
     other = run(data, seed=1)
-    assert other[1]["chosen"] != records[1]["chosen"]
+    assert other[1].chosen != records[1].chosen
 
 
 def test_a_callable_labeller_is_asked_for_exactly_the_chosen_pushes(data, synthetic, run):
@@ -91,22 +91,26 @@ def test_a_callable_labeller_is_asked_for_exactly_the_chosen_pushes(data, synthe
     recs = run(data, labeller=live, strategy="random")
     assert len(asked) == 3
     for u, r in zip(asked, recs):
-        np.testing.assert_array_equal(u, pool_u[r["chosen"]])
-    assert [r["n_failed"] for r in recs] == [1, 2, 3]
-    assert [r["n_labelled"] for r in recs] == [7, 10, 13]
+        np.testing.assert_array_equal(u, pool_u[r.chosen])
+    assert [r.n_failed for r in recs] == [1, 2, 3]
+    assert [r.n_labelled for r in recs] == [7, 10, 13]
 
 
 def _same_run(a: list, b: list) -> None:
     """Two runs' records are the same run: choices, labels, errors, losses and final weights bit
     for bit (the seconds, and how many seeds were fitted together, aside)."""
-    timing = {"fit_seconds", "select_seconds", "fitted_together", "checkpoint"}
+    timing = {"fit_seconds", "select_seconds", "fitted_together"}
     def plain(records: list) -> str:  # as JSON, where a failed push's NaN equals itself
         return json.dumps([{k: v for k, v in r.items() if k not in timing} for r in records])
 
     assert plain(a) == plain(b)
     for ra, rb in zip(a, b):
-        sa, sb = ra["checkpoint"]["state_dict"], rb["checkpoint"]["state_dict"]
+        sa, sb = (mdl.payload_from_bytes(r.checkpoint)["state_dict"] for r in (ra, rb))
         assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def _spec(synthetic) -> learning.RunSpec:
+    return learning.RunSpec(object_name="mug", size_xy=synthetic.size_xy, kind="residual", strategy="bait", config=CFG)
 
 
 def test_seeds_in_lockstep_are_each_seeds_own_run(data, synthetic, run):
@@ -122,37 +126,35 @@ def test_seeds_in_lockstep_are_each_seeds_own_run(data, synthetic, run):
 
     seeds = [0, 1, 2, 3]
     alone = [run(data, seed=s, labeller=labels) for s in seeds]
-    assert [r["n_labelled"] for r in alone[2]] == [7, 11, 15]  # the odd size out
-    resumes = [[], [learning.summary(r) for r in alone[1][:2]], [], []]
+    assert [r.n_labelled for r in alone[2]] == [7, 11, 15]  # the odd size out
+    resumes = [[], [r.with_checkpoint(None) for r in alone[1][:2]], [], []]
     rounds_seen: list[tuple[int, int]] = []
-    together = learning.run_seeds(pool_u, labels, test_u, test_y, kind="residual", strategy="bait",
-                                  size_xy=synthetic.size_xy, object_name="mug", config=CFG, seeds=seeds,
-                                  resumes=resumes, on_round=lambda i, rec: rounds_seen.append((i, rec["round"])))
+    together = learning.run_seeds(learning.LearningData(pool_u, test_u, test_y), labels, _spec(synthetic), seeds=seeds,
+                                  resumes=resumes, on_round=lambda i, rec: rounds_seen.append((i, rec.round)))
     for s, mine, theirs in zip(seeds, together, alone):
         _same_run(mine[len(resumes[s]):], theirs[len(resumes[s]):])
     assert sorted(rounds_seen) == [(0, 0), (0, 1), (0, 2), (1, 2), (2, 0), (2, 1), (2, 2), (3, 0), (3, 1), (3, 2)]
     # seeds 0 and 3 fitted together every round; seed 1 did its round 2 as they did round 0, on
     # another training-set size, and seed 2's failed push kept it a size of its own: both alone
-    assert [r["fitted_together"] for r in together[0]] == [2, 2, 2]
-    assert together[1][2]["fitted_together"] == 1
-    assert [r["fitted_together"] for r in together[2]] == [1, 1, 1]
-    assert [r["fitted_together"] for r in alone[0]] == [1, 1, 1]
+    assert [r.fitted_together for r in together[0]] == [2, 2, 2]
+    assert together[1][2].fitted_together == 1
+    assert [r.fitted_together for r in together[2]] == [1, 1, 1]
+    assert [r.fitted_together for r in alone[0]] == [1, 1, 1]
 
 
 def test_seeds_in_lockstep_stop_at_their_own_last_round(data, synthetic, records):
     pool_u, pool_y, test_u, test_y = data
-    got = learning.run_seeds(pool_u, pool_y, test_u, test_y, kind="residual", strategy="bait", size_xy=synthetic.size_xy,
-                             object_name="mug", config=CFG, seeds=[0, 0], last_rounds=[0, 1])
+    arrays = learning.LearningData(pool_u, test_u, test_y)
+    got = learning.run_seeds(arrays, pool_y, _spec(synthetic), seeds=[0, 0], last_rounds=[0, 1])
     assert [len(g) for g in got] == [1, 2]
     _same_run(got[1], records[:2])
     with pytest.raises(ConfigError, match="one resume and one last round per seed"):
-        learning.run_seeds(pool_u, pool_y, test_u, test_y, kind="residual", strategy="bait", size_xy=synthetic.size_xy,
-                           object_name="mug", config=CFG, seeds=[0, 1], last_rounds=[1])
+        learning.run_seeds(arrays, pool_y, _spec(synthetic), seeds=[0, 1], last_rounds=[1])
 
 
 def test_physics_model_runs_with_random_and_refuses_kernels(data, run):
     recs = run(data, kind="physics", strategy="random")
-    assert len({r["test_se2"] for r in recs}) == 1  # nothing to learn
+    assert len({r.test_se2 for r in recs}) == 1  # nothing to learn
     with pytest.raises(ConfigError, match="physics model has no parameters"):
         run(data, kind="physics", strategy="bait")
 
@@ -168,8 +170,8 @@ def test_bad_input_fails_before_any_labelling(data, synthetic, run):
     bad = test_y.copy()
     bad[4, 0] = np.inf
     with pytest.raises(ValueError, match="test effects.*row 4"):
-        learning.run(pool_u, labeller, test_u, bad, kind="mlp", strategy="random", size_xy=synthetic.size_xy, object_name="mug",
-                     config=CFG)
+        learning.run(learning.LearningData(pool_u, test_u, bad), labeller,
+                     learning.RunSpec(object_name="mug", size_xy=synthetic.size_xy, kind="mlp", strategy="random", config=CFG))
     bad_y = pool_y.copy()
     bad_y[10, 2] = np.nan
     with pytest.raises(ValueError, match="pool effects.*row 10"):

@@ -186,7 +186,9 @@ def test_a_learning_round_record_round_trips_without_its_checkpoint():
     assert rec.checkpoint == b"ckpt" and rec["labelled"] == list(range(20)) and rec.get("train_loss") is None
     back = RoundRecord.from_dict(json.loads(rec.to_json()))
     assert back.to_json() == rec.to_json() and back.checkpoint is None
-    assert rec.for_learner()["checkpoint"] == b"ckpt" and list(rec.for_learner())[:3] == ["round", "n_labelled", "n_failed"]
+    assert list(rec)[:3] == ["round", "n_labelled", "n_failed"]  # the columns in field order
+    lost = rec.with_checkpoint(None)  # a round whose checkpoint is gone is still the same round
+    assert lost.checkpoint is None and lost.to_json() == rec.to_json()
 
 
 def test_a_cell_result_is_its_result_json_and_its_mlflow_metrics():

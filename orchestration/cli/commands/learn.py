@@ -22,7 +22,7 @@ import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -32,9 +32,8 @@ from components.config import ConfigError, apply_overrides, config_hash, validat
 from components.learning import models as mdl
 from components.learning import rounds as learning
 from components.learning.acquisition import STRATEGIES
-from components.learning.labellers import LABEL_SOURCES
-from components.learning.models import payload_bytes, payload_from_bytes
-from components.objects import check_stored_object, known_objects, load_object
+from components.learning.labellers import LABEL_SOURCES, Labeller
+from components.objects import ObjectConfig, check_stored_object, known_objects, load_object
 from components.push import InvalidPushError
 from components.records import RoundRecord
 from orchestration.cli import options
@@ -44,6 +43,9 @@ from orchestration.store.cell_records import CellRecords
 from orchestration.store.lock import output_lock
 from orchestration.store.runs import CellKind
 from orchestration.sweep.cells import learn_key
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 _D = learning.LearningConfig()  # the defaults --help shows are the config's own
 
@@ -137,9 +139,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"{args.data}: {e} (see --pool/--test)") from None
     pool_u, pool_y = ds.arrays(pool_df)
     test_u, test_y = ds.arrays(test_df)
+    split = _Split(meta, pool_df, pool_y, learning.LearningData(pool_u, test_u, test_y))
+    spec = learning.RunSpec(object_name=obj.name, size_xy=obj.size_xy, kind=args.model, strategy=args.strategy,
+                            config=config)
     try:
-        learning.check_run(pool_u, test_u, test_y, kind=args.model, strategy=args.strategy, size_xy=obj.size_xy,
-                           config=config, seed=args.seed)
+        learning.check_run(split.arrays, spec, args.seed)
     except InvalidPushError as e:  # the pushes of a file outside the bounds: name the file
         raise ConfigError(f"{args.data}: {e}") from None
     out = Path(args.out) if args.out else paths.learn_dir(obj.name, args.model, args.strategy, args.seed)
@@ -155,20 +159,31 @@ def run(args: argparse.Namespace) -> int:
                    config_hash({**ident, "learning": config.model_copy(update={"rounds": 0}).model_dump(mode="json")}))
     with output_lock(out, f"--out {out}"):
         try:
-            _run(args, obj, config, run, remote, meta, pool_df, pool_u, pool_y, test_u, test_y, ident, out)
+            _run(args, obj, spec, run, remote, split, ident, out)
         except LabellerUnreachableError as e:  # a fault, not bad input: one line, the rounds so far are kept
             print(f"activepusher learn: error: {e}", file=sys.stderr)
             return 1
     return 0
 
 
-def _run(args: argparse.Namespace, obj: Any, config: learning.LearningConfig, run: LearnRun,
-         remote: RemoteLabelsConfig | None, meta: Mapping[str, Any], pool_df: Any, pool_u: Any, pool_y: Any,
-         test_u: Any, test_y: Any, ident: dict[str, Any], out: Path) -> None:
+@dataclass(frozen=True)
+class _Split:
+    """The dataset as a run reads it: its metadata (the simulator settings live labels replay
+    with), the pool's rows (their starts and push ids), the pool's effects and the arrays."""
+
+    meta: Mapping[str, Any]
+    pool_df: pd.DataFrame
+    pool_y: np.ndarray
+    arrays: learning.LearningData
+
+
+def _run(args: argparse.Namespace, obj: ObjectConfig, spec: learning.RunSpec, run: LearnRun,
+         remote: RemoteLabelsConfig | None, split: _Split, ident: dict[str, Any], out: Path) -> None:
     """The run, holding --out's lock: its labeller (a robot checked first), then --out, then the rounds."""
+    config, pool_df = spec.config, split.pool_df
     records = CellRecords(out, {run.key: run})
     resume = _resume(records, run, config.rounds)
-    labeller: Any = pool_y
+    labeller: learning.LabelSource = split.pool_y
     if remote is not None:
         from orchestration.execution.remote_labeller import for_learn
 
@@ -176,9 +191,9 @@ def _run(args: argparse.Namespace, obj: Any, config: learning.LearningConfig, ru
         robot_run = {**ident, "config_hash": config_hash(config.model_copy(update={"rounds": 0}))}
         labeller = for_learn(remote, robot_run, pool_df, obj.name, obj.size_xy, obj.friction, out)
     elif args.labels == "simulator":
-        labeller = _simulator_labeller(obj, meta, pool_df, pool_u, pool_y, test_u, test_y)
+        labeller = _simulator_labeller(obj, split)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"{obj.name}: {args.model}/{args.strategy} seed {args.seed}, pool {len(pool_u)}, test {len(test_u)}, "
+    print(f"{obj.name}: {args.model}/{args.strategy} seed {args.seed}, pool {len(pool_df)}, test {len(split.arrays.test_u)}, "
           f"{config.initial_size} + {config.rounds} × {config.batch_size} pushes, {config.training.epochs} epochs"
           f"{'' if args.labels == 'pool' else f', labels from the {args.labels}'}")
     print(f"{'round':>5} {'labelled':>8} {'SE2':>9} {'pos[m]':>9} {'rot[rad]':>9} {'fit[s]':>7} {'select[s]':>9}")
@@ -186,17 +201,13 @@ def _run(args: argparse.Namespace, obj: Any, config: learning.LearningConfig, ru
         _print_row(rec, resumed=True)
     done = list(resume)
 
-    def on_round(rec: dict) -> None:
-        done.append(RoundRecord.from_dict(rec, checkpoint=payload_bytes(rec["checkpoint"])))
-        records.write_rounds(run, done[-1:])
+    def on_round(rec: RoundRecord) -> None:
+        done.append(rec)
+        records.write_rounds(run, [rec])
         _print_row(rec)
 
-    # the rounds so far, replayed; only the last one's checkpoint is the model to continue from
-    prior = [r.for_learner() for r in [r.with_checkpoint(None) for r in resume[:-1]] + resume[-1:]]
-    if prior and prior[-1]["checkpoint"] is not None:
-        prior[-1]["checkpoint"] = payload_from_bytes(prior[-1]["checkpoint"])
-    learning.run(pool_u, labeller, test_u, test_y, kind=args.model, strategy=args.strategy, size_xy=obj.size_xy,
-                 object_name=obj.name, config=config, seed=args.seed, on_round=on_round, resume=prior)
+    # the rounds so far, replayed: the last one's checkpoint is the model to continue from
+    learning.run(split.arrays, labeller, spec, seed=args.seed, on_round=on_round, resume=resume)
     records.write_result(run, learn_result(done, 0))
     print(f"results in {out}")
 
@@ -210,8 +221,7 @@ def _digest(*frames: Any) -> str:
     return h.hexdigest()[:16]
 
 
-def _simulator_labeller(obj: Any, meta: Mapping[str, Any], pool_df: Any, pool_u: Any, pool_y: Any, test_u: Any,
-                        test_y: Any) -> Any:
+def _simulator_labeller(obj: ObjectConfig, split: _Split) -> Labeller:
     """`labels: simulator` in this process: one simulator with the settings the dataset was
     collected with, replaying each chosen push from the start the dataset recorded for it."""
     from orchestration.execution.actors import SimulatorActor
@@ -219,11 +229,12 @@ def _simulator_labeller(obj: Any, meta: Mapping[str, Any], pool_df: Any, pool_u:
     from orchestration.execution.requests import ObjectData
     from orchestration.execution.runtime import LocalRuntime
 
-    rt = LocalRuntime()
+    rt, meta, arrays = LocalRuntime(), split.meta, split.arrays
     sim = rt.start_actor(SimulatorActor, obj.model_dump(mode="json"), meta.get("table"), None, meta.get("sim"))
-    data = ObjectData(object=obj.name, size_xy=obj.size_xy, pool_u=pool_u, pool_y=pool_y, test_u=test_u, test_y=test_y,
-                      pool_start=pool_df[ds.START_COLUMNS].to_numpy(np.float64),
-                      pool_push_id=pool_df["push_id"].to_numpy(np.int64))
+    data = ObjectData(object=obj.name, size_xy=obj.size_xy, pool_u=arrays.pool_u, pool_y=split.pool_y,
+                      test_u=arrays.test_u, test_y=arrays.test_y,
+                      pool_start=split.pool_df[ds.START_COLUMNS].to_numpy(np.float64),
+                      pool_push_id=split.pool_df["push_id"].to_numpy(np.int64))
     return SimulatorLabeller(rt, [sim], data)
 
 
