@@ -112,7 +112,7 @@ def labelled_indices(results_dir: Path, cfg: SweepConfig) -> dict[str, list[int]
     return out
 
 
-def reference_learning(cfg: SweepConfig) -> dict[str, list[dict[str, Any]]]:
+def reference_learning(cfg: SweepConfig) -> dict[str, list[Any]]:
     """Every learning cell of the sweep run again in this process, labels from the pool, nothing
     disturbed: {cell key: its rounds}, what a sweep on any backend must reproduce."""
     from components import dataset as ds
@@ -126,8 +126,8 @@ def reference_learning(cfg: SweepConfig) -> dict[str, list[dict[str, Any]]]:
     out = {}
     for c in expand(cfg):
         if c.kind == "learn":
-            out[c.key] = learning.run(pu, py, tu, ty, kind=c.config["model"], strategy=c.config["strategy"],
-                                      size_xy=load_object(c.config["object"]).size_xy,
-                                      object_name=c.config["object"], config=learning_config_from(c.config),
-                                      seed=c.config["seed"])
+            spec = learning.RunSpec(object_name=c.config["object"], size_xy=load_object(c.config["object"]).size_xy,
+                                    kind=c.config["model"], strategy=c.config["strategy"],
+                                    config=learning_config_from(c.config))
+            out[c.key] = learning.run(learning.LearningData(pu, tu, ty), py, spec, seed=c.config["seed"])
     return out

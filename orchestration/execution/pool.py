@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import time
 from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any, Concatenate, ParamSpec, TypeVar
 
 from components.simulation.config import SimConfig
@@ -63,7 +65,16 @@ T = TypeVar("T")
 R = TypeVar("R")
 P = ParamSpec("P")
 
-LEARNER, PLANNER, SIMULATOR = "learner", "planner", "simulator"
+class Role(StrEnum):
+    """The roles of worker actors, by the name a pool keys them by (and says them in its lines)."""
+
+    LEARNER = "learner"  # learning rounds and the physics baseline
+    PLANNER = "planner"
+    SIMULATOR = "simulator"  # a dataset's collection, or live labels
+    RL_SIMULATOR = "rl_simulator"  # HACMan's rollouts
+
+
+LEARNER, PLANNER, SIMULATOR = Role.LEARNER, Role.PLANNER, Role.SIMULATOR
 
 
 @dataclass(frozen=True)
@@ -71,13 +82,13 @@ class WorkerKind:
     """A kind of worker: its class and constructor arguments, and how many may live at once
     (0: as many as there are slots)."""
 
-    name: str
+    name: Role
     cls: type
     args: tuple[Any, ...] = ()
     limit: int = 0
 
 
-def kind_of(request: WorkRequest | type[WorkRequest]) -> str:
+def kind_of(request: WorkRequest | type[WorkRequest]) -> Role:
     """The worker kind that runs a request (learners run baselines too)."""
     t = request if isinstance(request, type) else type(request)
     return PLANNER if t is PlanRequest else LEARNER
@@ -87,8 +98,8 @@ class LiveSimulators:
     """The simulators reserved for live labelling: `n` CPUs, serving one object at a time (the
     pool moves them to another object once no learner uses them)."""
 
-    def __init__(self, rt: Runtime, n: int, simulation: SimConfig, policy: RestartPolicy) -> None:
-        self.rt, self.n, self.simulation, self.policy = rt, n, simulation, policy
+    def __init__(self, rt: Runtime, n: int, simulation: SimConfig, retries: Retries) -> None:
+        self.rt, self.n, self.simulation, self.retries = rt, n, simulation, retries
         self._of: dict[str, list[Actor[SimulatorActor]]] = {}  # object -> its simulators
 
     def objects(self) -> list[str]:
@@ -104,7 +115,7 @@ class LiveSimulators:
 
             ctor = (load_object(obj).model_dump(mode="json"), None, None, self.simulation.model_dump(mode="json"))
             while len(sims) < self.n:
-                sims.append(self.rt.start_running(SimulatorActor, *ctor, num_cpus=1, policy=self.policy))
+                sims.append(self.rt.start_running(SimulatorActor, *ctor, num_cpus=1, retries=self.retries))
         return list(sims)
 
     def restart(self, obj: str) -> None:
@@ -135,15 +146,17 @@ class ActorPool:
 
     reserved = 0  # CPUs held outside the slots (the sweep pool's live-labelling simulators)
 
-    def __init__(self, rt: Runtime, policy: RestartPolicy | None = None, *, notify: Callable[[str], None] = _say):
+    def __init__(self, rt: Runtime, policy: RestartPolicy | None = None, *, notify: Callable[[str], None] = _say,
+                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> None:
         self.rt = rt
         self.policy = policy or restart.DEFAULT_POLICY  # read when the pool is made: the one default
         self.notify = notify  # where the one line per fault goes
-        self.retries = Retries(self.policy, notify)  # every redo of the pool's work, and its pause
-        self.kinds: dict[str, WorkerKind] = {}
-        self.idle: dict[str, list[Actor[Any]]] = {}
-        self.busy: dict[Actor[Any], str] = {}
-        self.starting: dict[str, list[Launch[Any]]] = {}  # kind -> launched ahead (`prestart`), not yet taken
+        # every redo of the pool's work and every pause: one loop on one clock (the scheduler's, in a sweep)
+        self.retries = Retries(self.policy, notify, clock, sleep)
+        self.kinds: dict[Role, WorkerKind] = {}
+        self.idle: dict[Role, list[Actor[Any]]] = {}
+        self.busy: dict[Actor[Any], Role] = {}
+        self.starting: dict[Role, list[Launch[Any]]] = {}  # kind -> launched ahead (`prestart`), not yet taken
 
     def add_kind(self, kind: WorkerKind) -> None:
         self.kinds[kind.name] = kind
@@ -156,17 +169,17 @@ class ActorPool:
         """Worker slots the cluster has now, besides the `reserved` CPUs."""
         return max(1, int(self.rt.num_cpus) - self.reserved)
 
-    def count(self, kind: str) -> int:
+    def count(self, kind: Role) -> int:
         return len(self.idle[kind]) + len(self.starting[kind]) + sum(1 for k in self.busy.values() if k == kind)
 
     def total(self) -> int:
         """Worker actors held now, of every kind (busy, idle and starting), besides live simulators."""
         return sum(self.count(k) for k in self.kinds)
 
-    def live(self, kind: str) -> list[Actor[Any]]:
+    def live(self, kind: Role) -> list[Actor[Any]]:
         return [a for a in self.idle[kind] if a.alive] + [a for a, k in self.busy.items() if k == kind and a.alive]
 
-    def has_slot(self, kind: str) -> bool:
+    def has_slot(self, kind: Role) -> bool:
         """Whether work of `kind` can start now."""
         slots = self.slots
         if len(self.busy) >= slots:
@@ -177,14 +190,14 @@ class ActorPool:
         return self.count(kind) < min(slots, limit or slots)
 
     # ---- actors --------------------------------------------------------------------------
-    def acquire(self, kind: str) -> Actor[Any]:
+    def acquire(self, kind: Role) -> Actor[Any]:
         """An idle actor of `kind`, one launched ahead (`prestart`) once it runs, or a new running
         one (idle or starting actors of other kinds are stopped to give it their CPU).
         NoCapacityError when the cluster has no CPU left for it."""
         if self.idle[kind]:
             actor = self.idle[kind].pop()
         elif self.starting[kind]:
-            actor = self.rt.running(self.starting[kind].pop(0), policy=self.policy)
+            actor = self.rt.running(self.starting[kind].pop(0), self.retries)
         else:
             total = self.total()
             for other in [k for k in self.kinds if k != kind]:  # idle ones first, then ones still starting
@@ -192,18 +205,18 @@ class ActorPool:
                     self._kill(self.idle[other].pop() if self.idle[other] else self.starting[other].pop().actor)
                     total -= 1
             k = self.kinds[kind]
-            actor = self.rt.start_running(k.cls, *k.args, num_cpus=1, policy=self.policy)
+            actor = self.rt.start_running(k.cls, *k.args, num_cpus=1, retries=self.retries)
         self.busy[actor] = kind
         return actor
 
-    def prestart(self, wanted: dict[str, int]) -> None:
+    def prestart(self, wanted: dict[Role, int]) -> None:
         """Launch at once the actors that work of these kinds (kind -> units of work ready now)
         will take, within the free slots and each kind's cap; idle and starting ones count. They
         load in parallel (a worker's imports take seconds), where `acquire` alone would start them
         one after another while the replies of the running work wait. Launches only when that
         makes at least two load together: one actor is no faster started ahead."""
         free = self.slots - self.total()
-        plan: dict[str, int] = {}
+        plan: dict[Role, int] = {}
         for kind, n in wanted.items():
             cap = self.kinds[kind].limit or self.slots
             new = max(0, min(n - len(self.idle[kind]) - len(self.starting[kind]), free, cap - self.count(kind)))
@@ -215,7 +228,7 @@ class ActorPool:
             k = self.kinds[kind]
             self.starting[kind].extend(self.rt.launch(k.cls, *k.args, num_cpus=1) for _ in range(n))
 
-    def start(self, kind: str, n: int) -> list[Actor[Any]]:
+    def start(self, kind: Role, n: int) -> list[Actor[Any]]:
         """Start `n` actors of `kind` at once (they load in parallel) and wait until they run;
         they are idle, ready for `acquire`. Those that die as they start leave the work to the
         others; when every one died (memory another program holds as we start, a lost node), the
@@ -224,7 +237,7 @@ class ActorPool:
         return self.retries.redo((kind, "start"), lambda: self._start_once(kind, n), _died,
                                  what=f"the start of {n} {kind}{'s' * (n > 1)}")
 
-    def _start_once(self, kind: str, n: int) -> list[Actor[Any]]:
+    def _start_once(self, kind: Role, n: int) -> list[Actor[Any]]:
         """The actors of one try of `start` that run; the error of one that did not when none does."""
         k = self.kinds[kind]
         launches: list[Launch[Any]] = [self.rt.launch(k.cls, *k.args, num_cpus=1) for _ in range(n)]
@@ -297,14 +310,14 @@ class ActorPool:
     def _kill(self, actor: Actor[Any]) -> None:
         self.rt.kill(actor)
 
-    def release_idle(self, needed: Iterable[str]) -> None:
+    def release_idle(self, needed: Iterable[Role]) -> None:
         """Stop the idle (and still starting) actors of kinds no pending work needs."""
         needed = set(needed)
         for kind in self.kinds:
             if kind not in needed:
                 self._stop_idle(kind)
 
-    def _stop_idle(self, kind: str) -> None:
+    def _stop_idle(self, kind: Role) -> None:
         while self.idle[kind]:
             self._kill(self.idle[kind].pop())
         while self.starting[kind]:
@@ -325,16 +338,17 @@ class WorkerPool(ActorPool):
 
     def __init__(self, rt: Runtime, policy: RestartPolicy | None = None, *, torch_threads: int = 1,
                  learners: int = 0, planners: int = 0, live_simulators: int = 0,
-                 simulation: SimConfig | None = None, notify: Callable[[str], None] = _say):
-        super().__init__(rt, policy, notify=notify)
+                 simulation: SimConfig | None = None, notify: Callable[[str], None] = _say,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(rt, policy, notify=notify, clock=clock)
         self.reserved = live_simulators
-        self.sims = LiveSimulators(rt, live_simulators, simulation or SimConfig(), self.policy)
+        self.sims = LiveSimulators(rt, live_simulators, simulation or SimConfig(), self.retries)
         self.data_refs: dict[str, Any] = {}  # object -> its arrays in the runtime's object store
         self.on_object: dict[int, str] = {}  # learner actor id -> object of the work it runs
         self.add_kind(WorkerKind(LEARNER, LearnerActor, (torch_threads,), learners))
         self.add_kind(WorkerKind(PLANNER, PlannerActor, (torch_threads,), planners))
 
-    def has_slot(self, kind: str, obj: str = "", live: bool = False) -> bool:
+    def has_slot(self, kind: Role, obj: str = "", live: bool = False) -> bool:
         """Whether work of `kind` (on object `obj`, with live labels) can start now. With live
         labels, the simulators serve one object at a time: work on another object waits until no
         learner uses them (the switch itself happens in `submit`)."""
@@ -342,7 +356,7 @@ class WorkerPool(ActorPool):
             return False
         return super().has_slot(kind)
 
-    def release_idle(self, needed: Iterable[str], learning_on: Iterable[str] = ()) -> None:
+    def release_idle(self, needed: Iterable[Role], learning_on: Iterable[str] = ()) -> None:
         """Stop idle actors of kinds no pending work needs, and the live simulators of objects
         no pending or running learning uses."""
         super().release_idle(needed)

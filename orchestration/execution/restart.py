@@ -12,6 +12,7 @@ unit's result (a FAILED cell), never retried.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import time
@@ -194,7 +195,18 @@ class Retries:
 
     def pause(self, retry: Retry) -> None:
         """Wait until the unit may be redone."""
-        self.sleep(max(0.0, retry.not_before - self.clock()))
+        self.wait_until(retry.not_before)
+
+    def wait_until(self, t: float) -> None:
+        """Wait until `t` on this loop's clock (at once if it has passed): every pause of the
+        pool's work, a cell's or a shard's, waits here, so one injected clock and sleep govern them."""
+        self.sleep(max(0.0, t - self.clock()))
+
+    def starts(self, attempts: int) -> Retries:
+        """The retries of one actor's start (`attempts` tries in all): its own unit, whose faults
+        are not the work's and which nobody needs to hear about, paused on this loop's clock."""
+        return Retries(dataclasses.replace(self.policy, max_faults=max(0, attempts - 1)), clock=self.clock,
+                       sleep=self.sleep)
 
     def redo(self, key: Hashable, attempt: Callable[[], T], redo_if: Callable[[BaseException], bool],
              what: str = "") -> T:

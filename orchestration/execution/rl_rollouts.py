@@ -11,7 +11,6 @@ recently (`components.rl.env.LayoutWorlds`).
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -22,10 +21,10 @@ from components.planning.tasks import load_task
 from components.rl.env import LayoutWorlds, PushRequest
 from components.simulation.config import SimConfig
 from orchestration.execution.actors import Worker
-from orchestration.execution.pool import WorkerKind, WorkerPool
+from orchestration.execution.pool import Role, WorkerKind, WorkerPool
 from orchestration.execution.runtime import Actor, Call, Runtime
 
-RL_SIMULATOR = "rl_simulator"
+RL_SIMULATOR = Role.RL_SIMULATOR
 
 
 class RLSimulatorActor(Worker):
@@ -78,7 +77,7 @@ class ActorExecutor:
                                         what=f"{len(share)} pushes of round {self.round}")
                 if retry is None:
                     raise done.error or RuntimeError("a simulator actor failed")
-                time.sleep(retry.delay_s)
+                self.pool.retries.pause(retry)
                 fresh = self.pool.acquire(RL_SIMULATOR)
                 self.actors[self.actors.index(call.actor)] = fresh
                 call = self.pool.run(fresh, RLSimulatorActor.run_pushes, share)

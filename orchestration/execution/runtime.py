@@ -8,7 +8,7 @@ A small general API, used by data collection and the sweep driver alike:
         calls = [rt.submit(a, SimulatorActor.run_pushes, batch) for batch in ...]
         for done in rt.as_completed(calls):
             if done.actor_died:            # the process is gone: its work must be redone
-                a2 = rt.restart(done.call.actor, policy)
+                a2 = rt.restart(done.call.actor, retries)
                 ...
             elif done.error: raise done.error
             else: use(done.value)
@@ -26,7 +26,6 @@ checks the arguments and the result type (`Call[R]`, `Done[R]`).
 
 from __future__ import annotations
 
-import dataclasses
 import inspect
 import itertools
 import logging
@@ -40,7 +39,7 @@ from dataclasses import dataclass, field
 from typing import Any, Concatenate, Generic, ParamSpec, TypeVar
 
 from components.errors import ActivePusherError, UserError
-from orchestration.execution.restart import Cause, RestartPolicy, Retries
+from orchestration.execution.restart import Cause, Retries
 
 BACKENDS = ("local", "ray")
 STALL_NOTICE_S = 60.0  # seconds without any result before the ray runtime says what it waits for
@@ -176,11 +175,11 @@ class Runtime(ABC):
         actor = self.start_actor(cls, *args, num_cpus=num_cpus, **kwargs)
         return Launch(actor, self.submit(actor, pid_method))
 
-    def running(self, launch: Launch[T], policy: RestartPolicy, attempts: int | None = None) -> Actor[T]:
+    def running(self, launch: Launch[T], retries: Retries, attempts: int | None = None) -> Actor[T]:
         """Wait until a launched actor runs (it answers `pid()`, stored as `actor.pid`).
 
         An actor placed on a node that is going away dies before it starts: it is replaced, up
-        to `attempts` times in all, after the pauses of `policy` (the caller's: the pool's), so a
+        to `attempts` times in all, after the pauses of `retries`' policy (the caller's: the pool's), so a
         lost node costs a retry instead of the cell it was meant for.
         An actor killed for the node's memory as it starts raises ActorDiedError at once: that
         pressure lasts, and the caller pauses the unit of work it was for (`WorkerPool.fault`)
@@ -189,7 +188,7 @@ class Runtime(ABC):
         (fewer CPUs than when they were started: a node was lost) raises NoCapacityError instead
         of waiting for ever: the caller frees one or waits for one of its calls to finish.
         `attempts` defaults to the policy's `max_faults`."""
-        attempts = policy.max_faults if attempts is None else attempts
+        attempts = retries.policy.max_faults if attempts is None else attempts
         first, launches = launch.actor, [launch]
 
         def attempt() -> Actor[T]:
@@ -197,9 +196,7 @@ class Runtime(ABC):
                                                              **first.kwargs)
             return self._await_pid(la)
 
-        # the starts of this one actor are its own unit: its faults are not the work's (said by nobody)
-        starts = Retries(dataclasses.replace(policy, max_faults=max(0, attempts - 1)))
-        return starts.redo(("start", first.id), attempt, _died_starting)
+        return retries.starts(attempts).redo(("start", first.id), attempt, _died_starting)
 
     def _await_pid(self, launch: Launch[T]) -> Actor[T]:
         """The launched actor, once it answered its pid; its error (it is stopped) if it died first."""
@@ -225,10 +222,10 @@ class Runtime(ABC):
         actor.pid = done.value
         return actor
 
-    def start_running(self, cls: type[T], *args: Any, policy: RestartPolicy, num_cpus: float = 1.0,
+    def start_running(self, cls: type[T], *args: Any, retries: Retries, num_cpus: float = 1.0,
                       attempts: int | None = None, **kwargs: Any) -> Actor[T]:
-        """Start an actor and wait until it runs (`launch`, then `running` under `policy`)."""
-        return self.running(self.launch(cls, *args, num_cpus=num_cpus, **kwargs), policy, attempts)
+        """Start an actor and wait until it runs (`launch`, then `running` under `retries`)."""
+        return self.running(self.launch(cls, *args, num_cpus=num_cpus, **kwargs), retries, attempts)
 
     def _stall_notice(self, calls: list[Call[Any]], waited: float) -> None:  # noqa: B027 (a hook, a no-op but on Ray)
         """Say on stderr what a long wait is waiting for (Ray only)."""
@@ -267,10 +264,10 @@ class Runtime(ABC):
         if actor in self.actors:
             self.actors.remove(actor)
 
-    def restart(self, actor: Actor[T], policy: RestartPolicy) -> Actor[T]:
+    def restart(self, actor: Actor[T], retries: Retries) -> Actor[T]:
         """Replace an actor (dead or alive) by a fresh, running one built with the same arguments."""
         self.kill(actor)
-        return self.start_running(actor.cls, *actor.args, policy=policy, num_cpus=actor.num_cpus, **actor.kwargs)
+        return self.start_running(actor.cls, *actor.args, retries=retries, num_cpus=actor.num_cpus, **actor.kwargs)
 
     def shutdown(self) -> None:
         for a in list(self.actors):

@@ -15,7 +15,6 @@ could not record is recorded without running it again.
 
 from __future__ import annotations
 
-import time
 import traceback
 from collections.abc import Callable
 from typing import Any
@@ -23,14 +22,16 @@ from typing import Any
 from components.config import config_hash
 from components.records import RoundRecord
 from orchestration.execution.learners import LabellerLostError
-from orchestration.execution.pool import LEARNER, PLANNER, WorkerPool
+from orchestration.execution.pool import Role, WorkerPool, kind_of
 from orchestration.execution.requests import (
     BaselineReply,
     LearnGroupReply,
     LearnGroupRequest,
     LearnReply,
+    LearnRequest,
     ObjectData,
     PlanReply,
+    PlanRequest,
     WorkRequest,
 )
 from orchestration.execution.restart import Retry
@@ -62,12 +63,12 @@ class Dispatcher:
         self.inflight: dict[Any, tuple[tuple[str, ...], Any]] = {}  # call -> (its cells' keys, actor)
         self.groups = LearningGroups(cells, sched, cfg.resources.seeds_per_fit)
         self.live = False  # labels from simulators (set from the config when the pool starts)
-        self.cpu = CpuWait(sched.clock)
+        self.cpu = CpuWait()
 
     @staticmethod
-    def _kind(cell: Cell) -> str:
-        """The worker kind a cell runs on (learners run baselines too)."""
-        return PLANNER if cell.kind == CellKind.PLAN else LEARNER
+    def _kind(cell: Cell) -> Role:
+        """The worker kind a cell runs on: that of the request it becomes (`pool.kind_of`)."""
+        return kind_of(PlanRequest if isinstance(cell.spec, PlanSpec) else LearnRequest)
 
     def _has_slot(self, pool: WorkerPool, cell: Cell) -> bool:
         return pool.has_slot(self._kind(cell), spec_of(cell).object, self.live and cell.kind == CellKind.LEARN)
@@ -77,7 +78,8 @@ class Dispatcher:
         self.live = self.cfg.learning.labels == "simulator"
         n_sims = (res.simulators or max(1, int(rt.num_cpus) // 4)) if self.live else 0
         pool = self.pool = WorkerPool(rt, torch_threads=res.torch_threads, learners=res.learners,
-                                      planners=res.planners, live_simulators=n_sims, simulation=self.cfg.data.simulation)
+                                      planners=res.planners, live_simulators=n_sims, simulation=self.cfg.data.simulation,
+                                      clock=self.sched.clock)  # one clock for the cells' pauses and the pool's
         try:
             while True:
                 pool.prestart(self._wanted(pool))
@@ -92,7 +94,7 @@ class Dispatcher:
                 if not self.inflight:
                     at = self.sched.next_retry_at()
                     if at is not None and at > self.sched.clock():  # only retries waiting for their pause
-                        time.sleep(at - self.sched.clock())
+                        pool.retries.wait_until(at)
                         continue
                     if self.sched.keys(CellState.READY, CellState.RETRY) and self.cpu.wait(pool, rt):
                         continue
@@ -105,10 +107,10 @@ class Dispatcher:
         finally:
             pool.shutdown()
 
-    def _wanted(self, pool: WorkerPool) -> dict[str, int]:
+    def _wanted(self, pool: WorkerPool) -> dict[Role, int]:
         """Workers the ready cells that may start now would take, by kind (a learning group takes
         one; a cell waiting for the live simulators another object's learner uses takes none)."""
-        wanted = {LEARNER: 0, PLANNER: 0}
+        wanted = {Role.LEARNER: 0, Role.PLANNER: 0}
         taken: set[str] = set()
         for key in self.sched.ready():
             if key in taken or self.sched.state(key) == CellState.RUNNING or not self._has_slot(pool, self.cells[key]):
@@ -286,8 +288,7 @@ class CpuWait:
     """Waiting for a CPU when ready cells found none and none of ours runs (`wait`); `why` says,
     once it has looked, why such cells found no worker."""
 
-    def __init__(self, clock: Callable[[], float]) -> None:
-        self.clock = clock
+    def __init__(self) -> None:
         self.since: float | None = None  # since when ready cells found no CPU with none of ours running
         self.why = "no worker could start for it"
 
@@ -297,7 +298,7 @@ class CpuWait:
         us, until it notices the node gone; a node may also join. So wait for a CPU, up to the
         restart policy's `capacity_wait_s` (saying so once), our idle actors stopped to free what
         they hold (they start again when needed). False once that time is up: the cells fail."""
-        now = self.clock()
+        now = pool.retries.clock()
         limit = pool.policy.capacity_wait_s
         held = sum(a.num_cpus for a in rt.actors if a.alive)
         cpus = f"the cluster has {rt.num_cpus} CPUs, this sweep's actors hold {held:g}"
@@ -308,5 +309,5 @@ class CpuWait:
         if now - self.since >= limit:
             return False
         pool.release_idle(needed=())
-        time.sleep(CPU_POLL_S)
+        pool.retries.wait_until(now + CPU_POLL_S)
         return True

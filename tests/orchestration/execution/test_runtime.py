@@ -7,10 +7,10 @@ import time
 
 import pytest
 
-from orchestration.execution.restart import RestartPolicy
+from orchestration.execution.restart import RestartPolicy, Retries
 from orchestration.execution.runtime import ActorDiedError, LocalRuntime, RuntimeConfigError, make_runtime
 
-POLICY = RestartPolicy(backoff_s=0.0)
+POLICY = Retries(RestartPolicy(backoff_s=0.0))  # the pauses of the actors' starts
 
 
 class Counter:
@@ -64,14 +64,31 @@ class LosesTheFirstStarts(LocalRuntime):
 
 def test_an_actor_that_dies_before_it_runs_is_replaced_under_the_policy_it_is_given():
     with LosesTheFirstStarts(2) as rt:
-        a = rt.start_running(Counter, 5, policy=RestartPolicy(max_faults=3, backoff_s=0.0))
+        a = rt.start_running(Counter, 5, retries=Retries(RestartPolicy(max_faults=3, backoff_s=0.0)))
         assert a.alive and a.pid == os.getpid() and rt.call(a, Counter.add, 1) == 6 and rt.actors == [a]
     with LosesTheFirstStarts(1) as rt, pytest.raises(ActorDiedError):  # this policy allows one start only
-        rt.start_running(Counter, 5, policy=RestartPolicy(max_faults=1, backoff_s=0.0))
+        rt.start_running(Counter, 5, retries=Retries(RestartPolicy(max_faults=1, backoff_s=0.0)))
     with LosesTheFirstStarts(3) as rt:
         with pytest.raises(ActorDiedError):  # `attempts` caps the starts
-            rt.start_running(Counter, 5, policy=RestartPolicy(max_faults=9, backoff_s=0.0), attempts=3)
+            rt.start_running(Counter, 5, retries=Retries(RestartPolicy(max_faults=9, backoff_s=0.0)), attempts=3)
         assert rt.lose == 0 and not rt.actors  # three starts, each dead one stopped and forgotten
+
+
+def test_an_actors_restarts_pause_on_the_callers_clock_and_count_apart_from_its_work():
+    """The starts of an actor wait out the policy's growing pauses through the loop that asked for
+    it (its injected sleep), not a sleep of their own, and their faults are not the work's."""
+    now, slept = [0.0], []
+
+    def sleep(s: float) -> None:
+        slept.append(s)
+        now[0] += s
+
+    work = Retries(RestartPolicy(max_faults=3, backoff_s=2.0), clock=lambda: now[0], sleep=sleep)
+    with LosesTheFirstStarts(2) as rt:
+        a = rt.start_running(Counter, 5, retries=work)
+        assert a.alive and rt.call(a, Counter.add, 1) == 6
+    assert slept == [2.0, 4.0] and now[0] == 6.0  # two dead starts: the policy's pauses, on the caller's clock
+    assert work.total == 0  # nothing counted against the work the actor was for
 
 
 class Other:
@@ -153,7 +170,7 @@ def test_a_stale_ray_current_cluster_does_not_stop_a_local_ray(monkeypatch):
         assert not ray.is_initialized()
         with make_runtime("ray", num_cpus=1) as rt:
             assert rt.num_cpus == 1
-            a = rt.start_running(Counter, 1, num_cpus=1, policy=POLICY)
+            a = rt.start_running(Counter, 1, num_cpus=1, retries=POLICY)
             assert rt.call(a, Counter.add, 1) == 2
         assert not ray.is_initialized()
     finally:

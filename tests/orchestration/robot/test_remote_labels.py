@@ -66,8 +66,8 @@ def simulator_reference(dataset: Path) -> list[dict]:
                       pool_push_id=pool["push_id"].to_numpy(np.int64))
     config = learning.LearningConfig(initial_size=4, rounds=2, batch_size=4, n_pool=40, n_test=15,
                                      training={"epochs": 5})
-    return learning.run(pu, SimulatorLabeller(rt, [sim], data), tu, ty, kind="mlp", strategy="bait",
-                        size_xy=obj.size_xy, object_name="cracker_box", config=config, seed=3)
+    spec = learning.RunSpec(object_name="cracker_box", size_xy=obj.size_xy, kind="mlp", strategy="bait", config=config)
+    return learning.run(learning.LearningData(pu, tu, ty), SimulatorLabeller(rt, [sim], data), spec, seed=3)
 
 
 def rounds(out: Path) -> list[dict]:  # `learn`'s records: rounds/roundNNN.json, as a sweep's learning cell
