@@ -9,17 +9,26 @@ generator, the evaluation and the figures all judge a pose the same way.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from components import se2
+from components.scene import ObstacleConfig
+
+if TYPE_CHECKING:  # the task's config models, which themselves resolve through this module
+    from components.planning.tasks import EdgeGoal, EdgeTarget, RegionGoal, RegionTarget
 
 _CORNER_SIGNS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
 EDGE_NAMES = ("+x", "-x", "+y", "-y")
+XY = tuple[float, float]  # an (x, y) pair: an object's footprint size, a table's half extents, a centre
+PoseCheck = Callable[[float, float, float], bool]  # one pose (x, y, θ) in plain Python
+PoseDistance = Callable[[float, float, float], float]
 
 
-def footprint(poses: np.ndarray, size_xy) -> np.ndarray:
+def footprint(poses: np.ndarray, size_xy: XY) -> np.ndarray:
     """Corners (..., 4, 2) of the object's oriented bounding box at `poses` (..., 3)."""
     poses = np.asarray(poses, dtype=np.float64)
     local = _CORNER_SIGNS * (np.asarray(size_xy, dtype=np.float64) / 2)
@@ -29,12 +38,12 @@ def footprint(poses: np.ndarray, size_xy) -> np.ndarray:
     return np.stack([x, y], axis=-1)
 
 
-def obstacle_array(obstacles) -> np.ndarray:
+def obstacle_array(obstacles: Iterable[ObstacleConfig]) -> np.ndarray:
     """Obstacles as an (M, 3) array of (x, y, radius)."""
     return np.array([[o.x, o.y, o.radius] for o in obstacles], dtype=np.float64).reshape(-1, 3)
 
 
-def obstacle_clearance(poses: np.ndarray, size_xy, obstacles: np.ndarray) -> np.ndarray:
+def obstacle_clearance(poses: np.ndarray, size_xy: XY, obstacles: np.ndarray) -> np.ndarray:
     """Distance (..., M) from the footprint at each pose to each cylinder's surface; negative
     when they overlap. Exact for a rectangle and a circle: the obstacle centre is moved into
     the object frame and its distance to the box is taken there."""
@@ -52,12 +61,12 @@ def obstacle_clearance(poses: np.ndarray, size_xy, obstacles: np.ndarray) -> np.
     return outside + inside - obstacles[:, 2]
 
 
-def centre_on_table(poses: np.ndarray, table_half: tuple[float, float]) -> np.ndarray:
+def centre_on_table(poses: np.ndarray, table_half: XY) -> np.ndarray:
     poses = np.asarray(poses)
     return (np.abs(poses[..., 0]) <= table_half[0]) & (np.abs(poses[..., 1]) <= table_half[1])
 
 
-def valid(poses: np.ndarray, size_xy, table_half, obstacles: np.ndarray, margin: float,
+def valid(poses: np.ndarray, size_xy: XY, table_half: XY, obstacles: np.ndarray, margin: float,
           contained: tuple[str, ...] = EDGE_NAMES) -> np.ndarray:
     """Valid poses: the centre on the table top, the footprint inside every edge named in
     `contained` (it may hang over the others, as push-to-edge needs) and at least `margin`
@@ -74,7 +83,7 @@ def valid(poses: np.ndarray, size_xy, table_half, obstacles: np.ndarray, margin:
     return ok
 
 
-def region_distance(poses: np.ndarray, centre, size) -> np.ndarray:
+def region_distance(poses: np.ndarray, centre: XY, size: XY) -> np.ndarray:
     """How far the centre is outside an axis-aligned square goal (0 inside), any yaw."""
     poses = np.asarray(poses)
     ox = np.maximum(np.abs(poses[..., 0] - centre[0]) - size[0] / 2, 0.0)
@@ -82,13 +91,13 @@ def region_distance(poses: np.ndarray, centre, size) -> np.ndarray:
     return np.sqrt(ox * ox + oy * oy)
 
 
-def half_extents(yaw: np.ndarray, size_xy) -> tuple[np.ndarray, np.ndarray]:
+def half_extents(yaw: np.ndarray, size_xy: XY) -> tuple[np.ndarray, np.ndarray]:
     """Half extents along the table's x and y of the footprint turned by `yaw`."""
     c, s = np.abs(np.cos(yaw)), np.abs(np.sin(yaw))
     return (size_xy[0] * c + size_xy[1] * s) / 2, (size_xy[0] * s + size_xy[1] * c) / 2
 
 
-def overhang(poses: np.ndarray, size_xy, table_half, edge: str) -> np.ndarray:
+def overhang(poses: np.ndarray, size_xy: XY, table_half: XY, edge: str) -> np.ndarray:
     """How far the footprint's furthest corner reaches beyond the named table edge (m)."""
     poses = np.asarray(poses, dtype=np.float64)
     axis = 0 if edge[1] == "x" else 1
@@ -96,7 +105,8 @@ def overhang(poses: np.ndarray, size_xy, table_half, edge: str) -> np.ndarray:
     return sign * poses[..., axis] + half_extents(poses[..., 2], size_xy)[axis] - table_half[axis]
 
 
-def edge_distance(poses: np.ndarray, size_xy, table_half, edges, min_overhang: float) -> np.ndarray:
+def edge_distance(poses: np.ndarray, size_xy: XY, table_half: XY, edges: Sequence[str],
+                  min_overhang: float) -> np.ndarray:
     """0 when the centre is on the table and a corner reaches ≥ min_overhang beyond one of
     `edges`; otherwise the shortfall (plus how far the centre is off the table)."""
     poses = np.asarray(poses)
@@ -111,14 +121,15 @@ def edge_distance(poses: np.ndarray, size_xy, table_half, edges, min_overhang: f
 
 
 def sample_edge_goal(
-    rng: np.random.Generator, size_xy, table_half, edges, min_overhang: float, max_tries: int = 100
+    rng: np.random.Generator, size_xy: XY, table_half: XY, edges: Sequence[str], min_overhang: float,
+    max_tries: int = 100,
 ) -> np.ndarray | None:
     """A pose that meets the edge goal: random yaw, a random one of `edges`, the centre at a
     random place along it and placed so the overhang lies in [min_overhang, the most that
     keeps the centre on the table]. None when the yaws tried leave no such place."""
     for _ in range(max_tries):
         yaw = rng.uniform(-math.pi, math.pi)
-        edge = edges[rng.integers(len(edges))]
+        edge = edges[int(rng.integers(len(edges)))]
         axis = 0 if edge[1] == "x" else 1
         c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
         half_ext = (size_xy[0] * c + size_xy[1] * s) / 2 if axis == 0 else (size_xy[0] * s + size_xy[1] * c) / 2
@@ -145,7 +156,7 @@ class TargetBox:
     tolerance: float
 
 
-def target_box(target, table_half) -> TargetBox:
+def target_box(target: RegionTarget | EdgeTarget, table_half: XY) -> TargetBox:
     """A task's `RegionTarget` or `EdgeTarget` config as a box on this table."""
     yaws = tuple(float(y) for y in target.yaws)
     if target.kind == "region":
@@ -196,7 +207,7 @@ def target_distance(poses: np.ndarray, box: TargetBox, yaw_centre: float | None)
     return d
 
 
-def target_check(box: TargetBox, yaw_centre: float | None):
+def target_check(box: TargetBox, yaw_centre: float | None) -> PoseDistance:
     """The scalar `target_distance` for one pose (x, y, θ), in plain Python (the planner's goal test)."""
     cx, cy = box.centre
     hx, hy = box.half
@@ -233,8 +244,8 @@ def motion_steps(delta: np.ndarray, steps: int) -> np.ndarray:
     return rel
 
 
-def pose_checks(size_xy, table_half, obstacles: np.ndarray, margin: float, goal,
-                contained: tuple[str, ...] = EDGE_NAMES) -> tuple:
+def pose_checks(size_xy: XY, table_half: XY, obstacles: np.ndarray, margin: float, goal: RegionGoal | EdgeGoal,
+                contained: tuple[str, ...] = EDGE_NAMES) -> tuple[PoseCheck, PoseDistance]:
     """Scalar versions of `valid` and the goal distance for one pose (x, y, θ), in plain Python:
     the planner calls them once per propagation, where numpy's per-call overhead dominates.
     They agree with the batched functions (tested)."""

@@ -13,10 +13,12 @@ as a safety net; a plan that reached it is `capped`). SST never plans deeper tha
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from components import se2
 from components.planning import geometry as geo
@@ -74,7 +76,7 @@ class Planner:
         predictor: Predictor,
         sampler: Sampler = "uniform",
         controls: np.ndarray | None = None,
-    ):
+    ) -> None:
         self.task, self.predictor, self.sampler, self.controls = task, predictor, sampler, controls
         # fail now, not at the first problem, when active sampling has no variance to use
         ControlCache(predictor, np.random.default_rng(0), sampler, controls=controls)
@@ -83,13 +85,11 @@ class Planner:
         p = self.task.cfg.planner
         rod = (p.pusher_radius, p.pusher_clearance) if (p.check_pusher and p.validity == "swept"
                                                          and len(self.task.obstacles)) else None
-        return ControlCache(
-            self.predictor, rng, self.sampler, batch_size=p.batch_size, candidates=p.candidates,
-            motion_checks=p.motion_checks, controls=self.controls, bounds=p.push_bounds, size_xy=self.task.size_xy,
-            rod=rod,
-        )
+        return ControlCache(self.predictor, rng, self.sampler, p, controls=self.controls, size_xy=self.task.size_xy,
+                            rod=rod)
 
-    def propagator(self, cache: ControlCache, margins: tuple[float, tuple[str, ...]] | None = None):
+    def propagator(self, cache: ControlCache,
+                   margins: tuple[float, tuple[str, ...]] | None = None) -> Callable[[oa.Pose, int], oa.Pose | None]:
         """propagate(pose, index) → the pose after cached push `index`, or None when the object
         passes an invalid pose on the way (the end pose is left to the validity checker) or the
         pusher rod's path comes within the margin of an obstacle; with `planner.validity`
@@ -98,7 +98,7 @@ class Planner:
         task, p = self.task, self.task.cfg.planner
         margin, contained = margins if margins is not None else (task.cfg.obstacle_margin, task.contained)
         if p.validity == "end_state":  # only the end pose, which the validity checker judges
-            def propagate_end(pose, index):
+            def propagate_end(pose: oa.Pose, index: int) -> oa.Pose:
                 x, y, yaw = pose
                 c, s = math.cos(yaw), math.sin(yaw)
                 rx, ry, rt = cache.motion(index)[-1]
@@ -110,7 +110,7 @@ class Planner:
                  for o in task.obstacles]
         cos, sin, remainder, two_pi = math.cos, math.sin, math.remainder, 2 * math.pi
 
-        def propagate(pose, index):
+        def propagate(pose: oa.Pose, index: int) -> oa.Pose | None:
             x, y, yaw = pose
             c, s = cos(yaw), sin(yaw)
             steps = cache.motion(index)
@@ -128,7 +128,7 @@ class Planner:
 
         return propagate
 
-    def plan(self, start, seed: int, time_limit: float | None = None, mode: str | None = None,
+    def plan(self, start: ArrayLike, seed: int, time_limit: float | None = None, mode: str | None = None,
              horizon: int | None | Literal["task"] = "task", obstacle_margin: float | None = None) -> Plan:
         """Plan from `start` (checked first: any pose execution accepts) with the per-problem
         `seed`, at most `horizon` pushes deep ('task': the task's `planner.horizon`; a closed loop
@@ -144,7 +144,7 @@ class Planner:
         wx, wy, pi = hx - -hx, hy - -hy, math.pi
         random = rng.random
 
-        def sample_state():
+        def sample_state() -> oa.Pose:
             if p.goal_bias > 0 and random() < p.goal_bias:
                 g = task.sample_target(rng, start)
                 if g is not None:
@@ -162,10 +162,10 @@ class Planner:
         propagate = self.propagator(cache, margins)
         pb = p.push_bounds
 
-        def is_valid(pose):
+        def is_valid(pose: oa.Pose) -> bool:
             return valid_xy(pose[0], pose[1], pose[2])
 
-        def goal_distance(pose):
+        def goal_distance(pose: oa.Pose) -> float:
             return goal_xy(pose[0], pose[1], pose[2])
 
         problem = oa.SSTProblem(
@@ -184,14 +184,14 @@ class Planner:
         res = oa.solve_sst(problem, params)
         return self._to_plan(start, res, cache)
 
-    def empty_plan(self, start) -> Plan:
+    def empty_plan(self, start: ArrayLike) -> Plan:
         """The plan of a problem that starts in the goal: no pushes, nothing to plan."""
         start = np.asarray(start, dtype=np.float64).reshape(3)
         return Plan(start=start, states=start[None, :].copy(), pushes=np.zeros((0, 3)), effects=np.zeros((0, 3)),
                     solved=True, status="exact", goal_distance=float(self.task.goal_distance(start)),
                     planning_time=0.0, propagations=0, path_length=0.0, target_distance=math.nan, attempts=0)
 
-    def solve(self, start, seed: int, time_limit: float | None = None, mode: str | None = None,
+    def solve(self, start: ArrayLike, seed: int, time_limit: float | None = None, mode: str | None = None,
               horizon: int | None | Literal["task"] = "task", obstacle_margin: float | None = None) -> Plan:
         """`plan` under the task's plan-failure protocol: 'bounded' returns the one attempt;
         'resolve' plans again (seeds derived from `seed`) until an exact plan or

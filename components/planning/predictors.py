@@ -97,7 +97,7 @@ class Predictor:
         return rows, self.effects(u[rows])
 
 
-def physics_predictor(size_xy, c_ratio: float = C_RATIO) -> Predictor:
+def physics_predictor(size_xy: tuple[float, float], c_ratio: float = C_RATIO) -> Predictor:
     """The analytical (Lynch) model as a planner model; it has no posterior variance."""
 
     def effects(u: np.ndarray) -> np.ndarray:

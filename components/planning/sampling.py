@@ -29,6 +29,7 @@ import numpy as np
 from components import push as push_mod
 from components.planning import geometry as geo
 from components.planning.predictors import Predictor
+from components.planning.tasks import PlannerConfig
 
 Sampler = Literal["uniform", "active"]  # how SST draws pushes (not an acquisition strategy)
 SAMPLERS: tuple[Sampler, ...] = get_args(Sampler)
@@ -38,38 +39,39 @@ ACTIVE_MAX_BATCH = 1024  # pushes (5,120 candidates at b = 5): see the module do
 
 
 class ControlCache:
-    """Drawn pushes, their predicted effects and the relative poses along their motion."""
+    """Drawn pushes, their predicted effects and the relative poses along their motion.
+
+    Its batch size, candidates per active push, motion checks and push bounds are the planner
+    config's (`settings`; None: its defaults), so they have one default, the config's."""
 
     def __init__(
         self,
         predictor: Predictor,
         rng: np.random.Generator,
         strategy: Sampler = "uniform",
-        batch_size: int = 10_000,
-        candidates: int = 5,
-        motion_checks: int = 6,
+        settings: PlannerConfig | None = None,
         controls: np.ndarray | None = None,
-        bounds: push_mod.PushBounds = push_mod.DEFAULT_BOUNDS,
-        size_xy=None,
+        size_xy: geo.XY | None = None,
         rod: tuple[float, float] | None = None,
-    ):
+    ) -> None:
         if strategy not in SAMPLERS:
             raise ValueError(f"unknown sampler {strategy!r}; choose one of {', '.join(SAMPLERS)}")
         if strategy == "active" and not predictor.has_variance:
             predictor.variance(np.zeros((0, 3)))  # raises the clear PlanningModelError
+        s = settings if settings is not None else PlannerConfig()
         self.predictor, self.rng, self.strategy = predictor, rng, strategy
-        self.batch_size, self.candidates, self.motion_checks = batch_size, candidates, motion_checks
-        self.bounds = bounds
+        self.batch_size, self.candidates, self.motion_checks = s.batch_size, s.candidates, s.motion_checks
+        self.bounds = s.push_bounds
         if rod is not None and size_xy is None:
             raise ValueError("the pusher rod's path needs the object's size_xy")
         self.size_xy, self.rod = size_xy, rod  # rod: (radius, clearance of its approach start)
-        self._rod = np.zeros((0, motion_checks + 2, 2))
-        self.controls = None if controls is None else push_mod.validate(controls, bounds)
+        self._rod = np.zeros((0, self.motion_checks + 2, 2))
+        self.controls = None if controls is None else push_mod.validate(controls, self.bounds)
         self._control_var: np.ndarray | None = None
         self._pushes = np.zeros((0, 3))  # canonical pushes handed out by index
         self._sides = np.zeros(0)  # their continuous side in [0, 4)
         self._effects = np.zeros((0, 3))
-        self._motion = np.zeros((0, motion_checks, 3))  # per index: K relative poses (x, y, θ)
+        self._motion = np.zeros((0, self.motion_checks, 3))  # per index: K relative poses (x, y, θ)
         # the same as plain Python values, for the planner's per-propagation calls (numpy's
         # scalar indexing and `tolist` per call cost more than the arithmetic they feed)
         self._controls: list[tuple[float, float, float, int]] = []

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydantic import Field, model_validator
 
 from components.config import CONFIG_ROOT, ConfigError, StrictModel, known_names, load_named
@@ -264,8 +265,9 @@ class Task:
         self.goal: RegionGoal | EdgeGoal = (cfg.goal.model_copy(update={"overhang": over})
                                             if isinstance(cfg.goal, EdgeGoal) and over is not None else cfg.goal)
         self.object = load_object(cfg.object)
-        self.size_xy = tuple(float(v) for v in self.object.size_xy)
-        self.table_half = (cfg.table.size[0] / 2, cfg.table.size[1] / 2)
+        sx, sy = self.object.size_xy
+        self.size_xy: geo.XY = (float(sx), float(sy))
+        self.table_half: geo.XY = (cfg.table.size[0] / 2, cfg.table.size[1] / 2)
         self.obstacles = geo.obstacle_array(cfg.obstacles)
         self.contained = tuple(e for e in geo.EDGE_NAMES if e not in cfg.allow_overhang)
         self.target_box = geo.target_box(cfg.target, self.table_half) if cfg.target is not None else None
@@ -319,7 +321,7 @@ class Task:
         return geo.sample_edge_goal(rng, self.size_xy, self.table_half, g.edges, g.overhang)
 
     # --- the planning target ---------------------------------------------------------------
-    def target_yaw(self, start) -> float | None:
+    def target_yaw(self, start: ArrayLike) -> float | None:
         """The target's yaw centre for a problem from `start` (by `planner.target_yaw`: the
         nearest of its yaws, or the authors' signed rule), or None when any yaw will do (or
         there is no target)."""
@@ -328,16 +330,16 @@ class Task:
         rule = geo.YAW_RULES[self.cfg.planner.target_yaw]
         return rule(self.target_box, float(np.asarray(start, dtype=np.float64).reshape(-1)[2]))
 
-    def target_distance(self, poses: np.ndarray, start) -> np.ndarray:
+    def target_distance(self, poses: np.ndarray, start: ArrayLike) -> np.ndarray:
         """What SST plans to reach, 0 exactly inside: the target for `start`, else the goal."""
         if self.target_box is None:
             return self.goal_distance(poses)
         return geo.target_distance(poses, self.target_box, self.target_yaw(start))
 
-    def in_target(self, poses: np.ndarray, start) -> np.ndarray:
+    def in_target(self, poses: np.ndarray, start: ArrayLike) -> np.ndarray:
         return self.target_distance(poses, start) <= 0.0
 
-    def sample_target(self, rng: np.random.Generator, start) -> np.ndarray | None:
+    def sample_target(self, rng: np.random.Generator, start: ArrayLike) -> np.ndarray | None:
         """A pose to steer toward (goal bias): in the target for `start`, else in the goal."""
         if self.target_box is None:
             return self.sample_goal(rng)
@@ -382,7 +384,7 @@ class Task:
             raise ConfigError(f"task {self.name!r}: the planning target {self.cfg.target.model_dump()} is not inside "
                               f"the goal (e.g. pose {tuple(p.round(4).tolist())} is in the target but misses the goal)")
 
-    def refusal(self, pose) -> Failure:
+    def refusal(self, pose: ArrayLike) -> Failure:
         """Why execution refuses a measured pose (`Failure.NONE` when it accepts it): the centre
         off the table ('fell_off') or the footprint overlapping an obstacle ('hit_obstacle').
         The one validity rule for a pose: the executor judges every measured pose by it and the
@@ -397,7 +399,7 @@ class Task:
             return Failure.HIT_OBSTACLE
         return Failure.NONE
 
-    def check_start(self, pose) -> np.ndarray:
+    def check_start(self, pose: ArrayLike) -> np.ndarray:
         """The start as a float array (3,), or a StartNotPlannableError (a ConfigError) naming why
         it cannot be planned from: exactly the poses execution refuses (`refusal`)."""
         p = np.asarray(pose, dtype=np.float64).reshape(-1)
@@ -415,7 +417,7 @@ class Task:
                 f"{tuple(self.obstacles[i, :2].tolist())} (clearance {clear[i]:.3f} m)")
         return p
 
-    def planning_margins(self, start, obstacle_margin: float | None = None) -> tuple[float, tuple[str, ...]]:
+    def planning_margins(self, start: ArrayLike, obstacle_margin: float | None = None) -> tuple[float, tuple[str, ...]]:
         """The obstacle margin and the edges the footprint must stay inside for the poses a plan
         from `start` passes through: the task's (`obstacle_margin`, or the one given), relaxed
         where the start itself lies within them — a start nearer an obstacle than the margin

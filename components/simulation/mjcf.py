@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from components.meshes import quat_of
 from components.objects import REPO_ASSETS, ObjectConfig
@@ -38,7 +39,7 @@ def object_mjcf(obj: ObjectConfig) -> Path:
     return obj.mesh.path() / obj.mesh.mjcf
 
 
-def _fmt(v) -> str:
+def _fmt(v: ArrayLike) -> str:
     return " ".join(f"{float(x):.6g}" for x in np.atleast_1d(v))
 
 

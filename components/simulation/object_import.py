@@ -16,7 +16,7 @@ import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -26,6 +26,9 @@ from components.meshes import rotation_to_z
 from components.objects import ObjectConfig, assets_dir, known_objects, objects_dir
 from components.paths import PathError, check_output, require_file
 from components.scene import TableConfig
+
+if TYPE_CHECKING:  # for the annotations only: the functions import it where they use it (~1 s to import)
+    import trimesh
 
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,39}$")
 RESERVED = {"ycb", "scene"}  # folders under assets/ that are not user objects
@@ -55,7 +58,7 @@ class ImportedObject:
                 f"{self.config_path}")
 
 
-def resting_up(mesh, com: np.ndarray, flat: bool) -> np.ndarray:
+def resting_up(mesh: trimesh.Trimesh, com: np.ndarray, flat: bool) -> np.ndarray:
     """The mesh-frame direction that points up when it rests on the table: a stable pose of the
     convex hull with this centre of mass (trimesh), the most probable one for `flat`, else the one
     whose up direction is nearest the mesh's own +z (the object as it was modelled)."""
@@ -92,7 +95,7 @@ def _rot_z(a: float) -> np.ndarray:
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
-def load_mesh(path: Path):
+def load_mesh(path: Path) -> trimesh.Trimesh:
     """The mesh at `path` as one trimesh.Trimesh, or ObjectImportError saying why not."""
     import trimesh
 

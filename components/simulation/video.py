@@ -8,12 +8,20 @@ import json
 import os
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from components.errors import ActivePusherError
+
+if TYPE_CHECKING:  # for the annotations only: `_main` imports them where it builds the simulator
+    from components.objects import ObjectConfig
+    from components.scene import ObstacleConfig, TableConfig
+    from components.simulation.config import SimConfig
+    from components.simulation.simulator import PushSimulator
 
 _PROBE = (
     "import mujoco\n"
@@ -45,7 +53,7 @@ def find_offscreen_gl() -> str:
     raise RenderingUnavailable("offscreen MuJoCo rendering is not available (" + "; ".join(tried) + "); video skipped")
 
 
-def render_push_video(sim, start_pose: np.ndarray, u: np.ndarray, path: str | Path | None, fps: int = 25,
+def render_push_video(sim: PushSimulator, start_pose: np.ndarray, u: np.ndarray, path: str | Path | None, fps: int = 25,
                       size: tuple[int, int] = (480, 360), snapshot: str | Path | None = None) -> Path | None:
     """Replay push u from start_pose in `sim` (a PushSimulator built with visual=True, so a mesh
     object shows its textured visual mesh), rendering frames from above at an angle, and save them
@@ -84,7 +92,8 @@ def render_push_video(sim, start_pose: np.ndarray, u: np.ndarray, path: str | Pa
     return out
 
 
-def save_push_video(obj, table, obstacles, sim_config, start_pose, u, path: str | Path | None,
+def save_push_video(obj: ObjectConfig, table: TableConfig, obstacles: Sequence[ObstacleConfig], sim_config: SimConfig,
+                    start_pose: np.ndarray, u: np.ndarray, path: str | Path | None,
                     snapshot: str | Path | None = None) -> tuple[Path | None, str]:
     """Render push u as a GIF (and/or a PNG of its end) in a child process with a working
     MUJOCO_GL (GL is chosen when mujoco is first imported, so this process cannot switch it).

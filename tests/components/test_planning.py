@@ -18,6 +18,7 @@ from components.planning import load_task
 from components.planning.planner import Planner
 from components.planning.predictors import PlanningModelError, Predictor, physics_predictor
 from components.planning.sampling import ControlCache
+from components.planning.tasks import PlannerConfig
 
 FIRST = ["planner.mode=first"]  # stop at the first solution: the tests need plans, not refined ones
 
@@ -178,7 +179,7 @@ def test_the_model_is_called_per_batch_never_per_propagation(edge):
 
 def test_cache_controls_are_canonical_pushes_with_their_predicted_effect(region):
     pred = physics_predictor(region.size_xy)
-    cache = ControlCache(pred, np.random.default_rng(0), batch_size=300)
+    cache = ControlCache(pred, np.random.default_rng(0), settings=PlannerConfig(batch_size=300))
     drawn = [cache.draw() for _ in range(700)]  # spans several batches
     sides = np.array([d[0] for d in drawn])
     assert (sides >= 0).all() and (sides < 4).all()
@@ -304,7 +305,7 @@ def test_active_pushes_have_lower_posterior_variance_than_uniform(region, traine
     _, _, pred = trained
     var = {}
     for strategy in ("uniform", "active"):
-        cache = ControlCache(pred, np.random.default_rng(1), strategy, batch_size=2000, candidates=5)
+        cache = ControlCache(pred, np.random.default_rng(1), strategy, PlannerConfig(batch_size=2000, candidates=5))
         for _ in range(2000):
             cache.draw()
         var[strategy] = pred.variance(cache.drawn_pushes()).mean()
@@ -326,7 +327,7 @@ def test_active_planning_draws_lower_variance_pushes_and_still_solves(region, tr
 def test_active_sampling_from_a_predefined_control_list_keeps_to_the_list(region, trained):
     _, _, pred = trained
     pool = push_mod.sample(300, np.random.default_rng(5))
-    cache = ControlCache(pred, np.random.default_rng(0), "active", batch_size=500, controls=pool)
+    cache = ControlCache(pred, np.random.default_rng(0), "active", PlannerConfig(batch_size=500), controls=pool)
     for _ in range(500):
         cache.draw()
     drawn = cache.drawn_pushes()
@@ -365,7 +366,7 @@ def test_active_batches_start_small_and_double(region, trained):
     _, _, pred = trained
     sizes = []
     counted = Predictor(pred.effects, pred.variance, rank=lambda u: sizes.append(len(u)) or pred.rank_variance(u))
-    cache = ControlCache(counted, np.random.default_rng(0), "active", batch_size=1000, candidates=5)
+    cache = ControlCache(counted, np.random.default_rng(0), "active", PlannerConfig(batch_size=1000, candidates=5))
     for _ in range(FIRST_ACTIVE_BATCH * 4 + 1):
         cache.draw()
     assert sizes[:4] == [5 * FIRST_ACTIVE_BATCH, 5 * FIRST_ACTIVE_BATCH, 10 * FIRST_ACTIVE_BATCH, 20 * FIRST_ACTIVE_BATCH]
@@ -401,12 +402,12 @@ def test_active_batches_stop_doubling_at_the_cap(region, trained):
     _, _, pred = trained
     sizes = []
     counted = Predictor(pred.effects, pred.variance, rank=lambda u: sizes.append(len(u)) or pred.rank_variance(u))
-    cache = ControlCache(counted, np.random.default_rng(0), "active", batch_size=10_000, candidates=5)
+    cache = ControlCache(counted, np.random.default_rng(0), "active", PlannerConfig(batch_size=10_000, candidates=5))
     doublings = int(np.log2(ACTIVE_MAX_BATCH // FIRST_ACTIVE_BATCH))
     for _ in range(FIRST_ACTIVE_BATCH * 2**doublings + 2 * ACTIVE_MAX_BATCH + 1):
         cache.draw()
     assert max(sizes) == 5 * ACTIVE_MAX_BATCH and sizes[-3:] == [5 * ACTIVE_MAX_BATCH] * 3
-    uniform = ControlCache(pred, np.random.default_rng(0), "uniform", batch_size=10_000)
+    uniform = ControlCache(pred, np.random.default_rng(0), "uniform", PlannerConfig(batch_size=10_000))
     for _ in range(4001):
         uniform.draw()
     assert len(uniform._sides) == 8000  # 1000, 1000, 2000, 4000: not capped
@@ -417,7 +418,6 @@ def test_active_batches_stop_doubling_at_the_cap(region, trained):
 
 def test_the_simulation_preset_is_the_planner_configs_defaults_and_authors_sets_theirs():
     from components.planning.protocol import PRESETS
-    from components.planning.tasks import PlannerConfig
 
     defaults = PlannerConfig()
     assert defaults.protocol == "simulation"
