@@ -25,6 +25,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import ompl
 
@@ -87,112 +88,152 @@ class SSTResult:
     propagations: int = 0
 
 
-def _pose(s: ob.State) -> Pose:
+class _SE2State(Protocol):
+    """The part of an OMPL SE(2) state (its Python binding) the adapter reads and writes."""
+
+    def getX(self) -> float: ...  # noqa: N802 (OMPL's names)
+    def getY(self) -> float: ...  # noqa: N802
+    def getYaw(self) -> float: ...  # noqa: N802
+    def setX(self, x: float) -> None: ...  # noqa: N802
+    def setY(self, y: float) -> None: ...  # noqa: N802
+    def setYaw(self, yaw: float) -> None: ...  # noqa: N802
+
+
+class _Control(Protocol):
+    """An OMPL real-vector control: its values by index."""
+
+    def __getitem__(self, i: int) -> float: ...
+    def __setitem__(self, i: int, value: float) -> None: ...
+
+
+def _pose(s: _SE2State) -> Pose:
     return (s.getX(), s.getY(), s.getYaw())
 
 
-def solve_sst(problem: SSTProblem, params: SSTParams) -> SSTResult:
-    """Run SST once on `problem` within `params.time_limit` seconds; never retries."""
-    space = ob.SE2StateSpace()
-    space.setSubspaceWeight(1, params.rotation_weight)
-    bounds = ob.RealVectorBounds(2)
-    for i, (lo, hi) in enumerate(problem.bounds_xy):
+def _set_pose(s: _SE2State, pose: Pose) -> None:
+    s.setX(pose[0])
+    s.setY(pose[1])
+    s.setYaw(pose[2])
+
+
+def _bounds(limits: list[tuple[float, float]]) -> ob.RealVectorBounds:
+    bounds = ob.RealVectorBounds(len(limits))
+    for i, (lo, hi) in enumerate(limits):
         bounds.setLow(i, lo)
         bounds.setHigh(i, hi)
-    space.setBounds(bounds)
+    return bounds
 
-    class _StateSampler(ob.StateSampler):
-        def sampleUniform(self, s):  # noqa: N802 (OMPL's names)
-            x, y, yaw = problem.sample_state()
-            s.setX(x)
-            s.setY(y)
-            s.setYaw(yaw)
 
-        def sampleUniformNear(self, s, near, distance):  # noqa: N802
-            self.sampleUniform(s)
+class _StateSampler(ob.StateSampler):
+    """Every state SST samples is the problem's `sample_state()`: the per-problem RNG, goal bias included."""
 
-        def sampleGaussian(self, s, mean, stddev):  # noqa: N802
-            self.sampleUniform(s)
+    def __init__(self, space: ob.StateSpace, sample_state: Callable[[], Pose]) -> None:
+        super().__init__(space)
+        self._sample_state = sample_state
 
-    keep: list = []  # OMPL holds raw pointers to the Python samplers: keep them alive
+    def sampleUniform(self, s: _SE2State) -> None:  # noqa: N802 (OMPL's names)
+        _set_pose(s, self._sample_state())
 
-    def _alloc_state_sampler(sp):
-        sampler = _StateSampler(sp)
-        keep.append(sampler)
-        return sampler
+    def sampleUniformNear(self, s: _SE2State, near: _SE2State, distance: float) -> None:  # noqa: N802
+        self.sampleUniform(s)
 
-    space.setStateSamplerAllocator(ob.StateSamplerAllocator(_alloc_state_sampler))
+    def sampleGaussian(self, s: _SE2State, mean: _SE2State, stddev: float) -> None:  # noqa: N802
+        self.sampleUniform(s)
 
-    cspace = oc.RealVectorControlSpace(space, CONTROL_DIM)
-    cbounds = ob.RealVectorBounds(CONTROL_DIM)
-    for i, (lo, hi) in enumerate([*problem.control_bounds, (0.0, 2.0**52)]):
-        cbounds.setLow(i, lo)
-        cbounds.setHigh(i, hi)
-    cspace.setBounds(cbounds)
 
-    class _ControlSampler(oc.ControlSampler):
-        def sample(self, c):
-            side, offset, distance, index = problem.sample_control()
-            c[0] = side
-            c[1] = offset
-            c[2] = distance
-            c[3] = float(index)
+class _ControlSampler(oc.ControlSampler):
+    """Every control SST samples is the problem's `sample_control()`, its cache index the last value."""
 
-    def _alloc_control_sampler(cs):
-        sampler = _ControlSampler(cs)
-        keep.append(sampler)
-        return sampler
+    def __init__(self, space: oc.ControlSpace, sample_control: Callable[[], tuple[float, float, float, int]]) -> None:
+        super().__init__(space)
+        self._sample_control = sample_control
 
-    cspace.setControlSamplerAllocator(oc.ControlSamplerAllocator(_alloc_control_sampler))
+    def sample(self, c: _Control) -> None:
+        side, offset, distance, index = self._sample_control()
+        c[0] = side
+        c[1] = offset
+        c[2] = distance
+        c[3] = float(index)
 
-    ss = oc.SimpleSetup(cspace)
-    counter = [0]
-    horizon = params.horizon
-    depth: dict[Pose, int] = {problem.start: 0}  # pushes from the start, per tree state (see the docstring)
 
-    def _valid(s) -> bool:
+class _Goal(ob.GoalRegion):
+    """The problem's goal test as OMPL's goal region: distance 0 exactly on the goal."""
+
+    def __init__(self, si: oc.SpaceInformation, goal_distance: Callable[[Pose], float]) -> None:
+        super().__init__(si)
+        self.setThreshold(1e-12)
+        self._goal_distance = goal_distance
+
+    def distanceGoal(self, s: _SE2State) -> float:  # noqa: N802
         x = s.getX()
-        return x == x and problem.is_valid((x, s.getY(), s.getYaw()))
+        return math.inf if x != x else float(self._goal_distance((x, s.getY(), s.getYaw())))
 
-    def _propagate(start, control, duration, result) -> None:
-        counter[0] += 1
-        here = _pose(start)
+
+class _Propagation:
+    """SST's state propagator over `problem.propagate`: counts its calls and keeps each tree
+    state's depth, so no node is extended past the horizon (see the module docstring)."""
+
+    def __init__(self, problem: SSTProblem, horizon: int | None) -> None:
+        self.calls = 0
+        self._propagate, self._horizon = problem.propagate, horizon
+        self._depth: dict[Pose, int] = {problem.start: 0}  # pushes from the start, per tree state
+
+    def __call__(self, start: _SE2State, control: _Control, duration: float, result: _SE2State) -> None:
+        self.calls += 1
+        here, horizon = _pose(start), self._horizon
         if horizon is None:
-            end = problem.propagate(here, int(control[3]))
+            end = self._propagate(here, int(control[3]))
         else:
+            depth = self._depth
             d = depth.get(here, 0) + 1
-            end = problem.propagate(here, int(control[3])) if d <= horizon else None
+            end = self._propagate(here, int(control[3])) if d <= horizon else None
             if end is not None and d < depth.get(end, d + 1):
                 depth[end] = d
-        if end is None:
-            result.setX(_INVALID)
-            result.setY(0.0)
-            result.setYaw(0.0)
-        else:
-            result.setX(end[0])
-            result.setY(end[1])
-            result.setYaw(end[2])
+        _set_pose(result, (_INVALID, 0.0, 0.0) if end is None else end)
 
-    ss.setStateValidityChecker(ob.StateValidityCheckerFn(_valid))
-    ss.setStatePropagator(oc.StatePropagatorFn(_propagate))
+
+def _spaces(problem: SSTProblem, params: SSTParams,
+            keep: list[object]) -> tuple[ob.SE2StateSpace, oc.RealVectorControlSpace]:
+    """The SE(2) state space and the push control space, sampling through the problem's callables.
+    OMPL holds raw pointers to the Python samplers: `keep` holds them alive for the search."""
+    space = ob.SE2StateSpace()
+    space.setSubspaceWeight(1, params.rotation_weight)
+    space.setBounds(_bounds(list(problem.bounds_xy)))
+
+    def state_sampler(sp: ob.StateSpace) -> _StateSampler:
+        keep.append(sampler := _StateSampler(sp, problem.sample_state))
+        return sampler
+
+    space.setStateSamplerAllocator(ob.StateSamplerAllocator(state_sampler))
+    cspace = oc.RealVectorControlSpace(space, CONTROL_DIM)
+    cspace.setBounds(_bounds([*problem.control_bounds, (0.0, 2.0**52)]))
+
+    def control_sampler(cs: oc.ControlSpace) -> _ControlSampler:
+        keep.append(sampler := _ControlSampler(cs, problem.sample_control))
+        return sampler
+
+    cspace.setControlSamplerAllocator(oc.ControlSamplerAllocator(control_sampler))
+    return space, cspace
+
+
+def _setup(problem: SSTProblem, params: SSTParams, propagation: _Propagation, keep: list[object]) -> oc.SimpleSetup:
+    """SST on `problem`, set up and ready to solve; the objects OMPL refers to are kept in `keep`."""
+    space, cspace = _spaces(problem, params, keep)
+    ss = oc.SimpleSetup(cspace)
+    is_valid = problem.is_valid
+
+    def valid(s: _SE2State) -> bool:
+        x = s.getX()
+        return x == x and is_valid((x, s.getY(), s.getYaw()))
+
+    ss.setStateValidityChecker(ob.StateValidityCheckerFn(valid))
+    ss.setStatePropagator(oc.StatePropagatorFn(propagation))
     si = ss.getSpaceInformation()
     si.setPropagationStepSize(1.0)
     si.setMinMaxControlDuration(1, 1)  # one push per tree edge
-
-    class _Goal(ob.GoalRegion):
-        def __init__(self, si_):
-            super().__init__(si_)
-            self.setThreshold(1e-12)
-
-        def distanceGoal(self, s):  # noqa: N802
-            x = s.getX()
-            return math.inf if x != x else float(problem.goal_distance((x, s.getY(), s.getYaw())))
-
-    goal = _Goal(si)
+    goal = _Goal(si, problem.goal_distance)
     start = ob.State(space)
-    start().setX(problem.start[0])
-    start().setY(problem.start[1])
-    start().setYaw(problem.start[2])
+    _set_pose(start(), problem.start)
     ss.setStartState(start)  # start and goal before setup(): setup() without them can crash
     ss.setGoal(goal)
     objective = ob.PathLengthOptimizationObjective(si)
@@ -204,11 +245,19 @@ def solve_sst(problem: SSTProblem, params: SSTParams) -> SSTResult:
     planner.setGoalBias(0.0)  # applied by problem.sample_state, from the per-problem RNG
     ss.setPlanner(planner)
     ss.setup()
+    keep.extend([space, cspace, si, goal, start, objective, planner])
+    return ss
 
+
+def solve_sst(problem: SSTProblem, params: SSTParams) -> SSTResult:
+    """Run SST once on `problem` within `params.time_limit` seconds; never retries."""
+    keep: list[object] = []
+    propagation = _Propagation(problem, params.horizon)
+    ss = _setup(problem, params, propagation, keep)
     t0 = time.perf_counter()
     status = ss.solve(params.time_limit)
     elapsed = time.perf_counter() - t0
-    result = SSTResult(status=status.asString(), exact=False, solve_time=elapsed, propagations=counter[0])
+    result = SSTResult(status=status.asString(), exact=False, solve_time=elapsed, propagations=propagation.calls)
     pdef = ss.getProblemDefinition()
     if pdef.hasSolution():
         result.exact = bool(pdef.hasExactSolution())
