@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any, TypeVar, cast
+
+from components.records import ProblemRecord, RoundRecord
 
 DRIVER = ("collection", "mlflow", "waiting")
 WORKER = ("training", "acquisition", "planning", "plan_execution")
@@ -50,14 +52,14 @@ class SweepTiming:
         attributes to (a write would land on the proxy) — neither is done with the tracker."""
         return cast(T, _Timed(obj, self, bucket))
 
-    def learn_rounds(self, rounds: Sequence[Mapping[str, Any]]) -> None:
+    def learn_rounds(self, rounds: Sequence[RoundRecord]) -> None:
         for r in rounds:
-            self.seconds["training"] += float(r.get("fit_seconds") or 0.0)
-            self.seconds["acquisition"] += float(r.get("select_seconds") or 0.0)
+            self.seconds["training"] += r.fit_seconds
+            self.seconds["acquisition"] += r.select_seconds
 
-    def planning_cell(self, records: Sequence[Mapping[str, Any]], in_flight_seconds: float) -> None:
+    def planning_cell(self, records: Sequence[ProblemRecord], in_flight_seconds: float) -> None:
         """A planning cell's SST time (per problem) and the rest of its time in the worker."""
-        sst = sum(float(r.get("planning_time") or 0.0) for r in records)
+        sst = sum(r.planning_time for r in records)
         self.seconds["planning"] += sst
         self.seconds["plan_execution"] += max(0.0, in_flight_seconds - sst)
 

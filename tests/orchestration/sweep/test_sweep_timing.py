@@ -4,6 +4,7 @@ clock the test moves, so every figure is exact."""
 
 import pytest
 
+from components.records import ProblemRecord, RoundRecord
 from orchestration.sweep.timing import SweepTiming
 
 
@@ -53,8 +54,11 @@ def test_a_call_that_raises_passes_its_error_on_and_its_seconds_still_count():
 def test_rounds_planning_and_the_remainder():
     clock = Clock()
     t = SweepTiming(clock)
-    t.learn_rounds([{"fit_seconds": 1.5, "select_seconds": 0.25}, {"fit_seconds": 2.0, "select_seconds": None}])
-    t.planning_cell([{"planning_time": 1.0}, {"planning_time": 2.0}], in_flight_seconds=5.0)
+    rounds = [RoundRecord(round=r, n_labelled=4, n_failed=0, test_se2=1.0, test_position=1.0, test_rotation=1.0,
+                          chosen=[], chosen_effects=[], labelled=[], fit_seconds=fit, select_seconds=select)
+              for r, (fit, select) in enumerate([(1.5, 0.25), (2.0, 0.0)])]
+    t.learn_rounds(rounds)
+    t.planning_cell([ProblemRecord(planning_time=1.0), ProblemRecord(planning_time=2.0)], in_flight_seconds=5.0)
     with t.measure("waiting"):
         clock.t += 0.5
     out = t.summary(wall=10.0, cells=4)
