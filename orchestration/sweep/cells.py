@@ -32,7 +32,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, computed_field
 
 from components.config import ConfigError, StrictModel, config_hash, differences
 from components.learning.labellers import LabelsName
@@ -40,15 +40,15 @@ from components.learning.models import ModelConfig
 from components.learning.rounds import LearningConfig
 from components.method import Method
 from components.objects import ObjectConfig, check_stored_object, load_object
-from components.planning.protocol import protocol_settings
+from components.planning.protocol import ProtocolName, protocol_settings
 from components.planning.sampling import Sampler
 from components.planning.tasks import PlannerConfig, TaskConfig, load_task
 from components.push import PushBounds
 from components.rl.config import HACManConfig
 from components.simulation.config import SimConfig
-from orchestration.execution.remote_labeller import RemoteLabelsConfig
+from orchestration.execution.remote_labels_config import RemoteLabelsConfig
 from orchestration.store.runs import CellKind
-from orchestration.sweep.config import SweepConfig, learning_config, task_config, task_object
+from orchestration.sweep.config import LearnedModel, SweepConfig, learning_config, task_config, task_object
 
 
 class DataSpec(StrictModel):
@@ -84,14 +84,26 @@ class BaselineSpec(_OnData):
 class LearnSpec(_OnData):
     """One active-learning run with its fully resolved LearningConfig."""
 
-    model: str
+    model: LearnedModel
     strategy: str
     seed: int
     labels: LabelsName
     learning: LearningConfig
-    simulation: SimConfig | None = None  # live labels only: the simulators' settings
+    # the settings of where the labels come from, each set with its `labels` only (`expand`, from
+    # `LearningGrid.remote_labels` and `simulated_labels`): readers ask for the settings they need
+    simulation: SimConfig | None = None  # labels: simulator only: the simulators' settings
     # labels: remote only (absent otherwise, so other cells' hashes do not change): the robot server
     remote: RemoteLabelsConfig | None = Field(default=None, exclude_if=lambda v: v is None)
+
+    @property
+    def live(self) -> bool:
+        """Labelled by simulators replaying the recorded starts (`labels: simulator`)."""
+        return self.simulation is not None
+
+    @property
+    def from_pool(self) -> bool:
+        """Labelled from the pool's recorded effects (`labels: pool`): neither simulators nor a robot."""
+        return self.simulation is None and self.remote is None
 
 
 class PlanSpec(StrictModel):
@@ -101,7 +113,7 @@ class PlanSpec(StrictModel):
     task_config: TaskConfig  # resolved: the task's YAML with the sweep's planner settings
     object: str
     sampler: Sampler
-    model: str
+    model: LearnedModel
     strategy: str
     data_size: int
     repetition: int
@@ -112,8 +124,21 @@ class PlanSpec(StrictModel):
     closed_loop: bool
     learn_cell: str
     simulation: SimConfig  # executions run under the dataset's physics, checked against this
-    plan_failures: str  # task_config.planner.plan_failures, as a top-level param the report groups by
-    protocol: str = "simulation"  # task_config.planner.protocol, likewise
+
+    # Two planner settings again at the top of the JSON, as params the report groups runs by.
+    # Derived, not stored: `task_config.planner` is their one source, so they cannot disagree;
+    # computed fields are serialized after the fields, in this order, which keeps the JSON, the
+    # MLflow params and the hashes the cells had when they were fields (set from the planner).
+    # A spec is never rebuilt from its JSON (which, holding them, a PlanSpec would refuse).
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def plan_failures(self) -> str:
+        return self.task_config.planner.plan_failures
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def protocol(self) -> ProtocolName:
+        return self.task_config.planner.protocol
 
 
 class RLSpec(StrictModel):
@@ -213,8 +238,8 @@ def expand(cfg: SweepConfig) -> list[Cell]:
             for strategy in (s for s in lg.strategies if lg.learns(model, s)):
                 for seed in lg.seeds:
                     learn_spec = LearnSpec(**common, model=model, strategy=strategy, seed=seed, labels=lg.labels,
-                                           learning=learning, simulation=sim if lg.labels == "simulator" else None,
-                                           remote=lg.remote if lg.labels == "remote" else None)
+                                           learning=learning, simulation=sim if lg.simulated_labels else None,
+                                           remote=lg.remote_labels)
                     cells.append(Cell(learn_key(obj, model, strategy, seed), learn_spec, (f"data/{obj}",)))
     pg = cfg.planning
     if pg.enabled:
@@ -241,8 +266,7 @@ def expand(cfg: SweepConfig) -> list[Cell]:
                                                 model=method.model, strategy=method.strategy, data_size=n,
                                                 repetition=rep, learn_seed=seed, problem_seed=0 if authors else rep,
                                                 plan_seed=rep, problems=pg.problems, closed_loop=closed,
-                                                learn_cell=dep, simulation=sim,
-                                                plan_failures=tasks[task].planner.plan_failures, protocol=protocol)
+                                                learn_cell=dep, simulation=sim)
                                 key = f"{CellKind.PLAN}/{task}/{sampler}/{method}/n{n}{tag}{ptag}/rep{rep}"
                                 cells.append(Cell(key, spec, (dep,)))
     if cfg.hacman is not None:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
@@ -41,19 +41,23 @@ from components.learning.models import ModelConfig, TrainingConfig
 from components.learning.rounds import AcquisitionOptions, LearningConfig
 from components.method import Method
 from components.objects import known_objects
-from components.planning.protocol import PROTOCOLS, protocol_settings
+from components.planning.protocol import ProtocolName, protocol_settings
 from components.planning.sampling import SAMPLERS, Sampler
 from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
 from components.push import DEFAULT_BOUNDS, PushBounds
 from components.rl.config import RL_CONFIG, HACManConfig
 from components.simulation.config import SimConfig
-from orchestration.execution.remote_labeller import RemoteLabelsConfig, check_config
+from orchestration.execution.remote_labels_config import RemoteLabelsConfig, check_config
 
 SWEEPS_DIR = CONFIG_ROOT / "sweeps"
 
 PosInt = Annotated[int, Field(gt=0)]
 _LC = LearningConfig.model_fields  # the owner of the learning schedule's and the data sizes' defaults
 NonNegInt = Annotated[int, Field(ge=0)]
+# the model kinds a learning run trains (`components.learning.models.MODEL_KINDS` but the analytical one)
+LearnedModel = Literal["mlp", "residual"]
+# a planning grid's protocols: one of them, or every one (`components.planning.protocol.ProtocolName`)
+ProtocolChoice = Literal["simulation", "authors", "both"]
 
 
 def _unique(values: list[Any], what: str) -> list[Any]:
@@ -108,7 +112,7 @@ class DataConfig(StrictModel):
 class LearningGrid(StrictModel):
     """Active-learning cells: object × model × strategy × seed."""
 
-    models: list[Literal["mlp", "residual"]] = ["mlp", "residual"]
+    models: list[LearnedModel] = ["mlp", "residual"]
     strategies: list[str] = ["random", "bait"]
     seeds: list[Seed] = [0, 1, 2, 3, 4]
     # the schedule's defaults are LearningConfig's (initial_size, rounds, batch_size): one source
@@ -162,6 +166,19 @@ class LearningGrid(StrictModel):
                                      f"learning.strategies {self.strategies}")
         return self
 
+    @property
+    def remote_labels(self) -> RemoteLabelsConfig | None:
+        """The robot server the learning cells label through (`labels: remote`), else None: the
+        one reading of `labels` for a robot, so every branch on one (checks, cells, requests, the
+        dry run) agrees, and `remote` set without it changes nothing."""
+        return self.remote if self.labels == "remote" else None
+
+    @property
+    def simulated_labels(self) -> bool:
+        """Whether the learning cells label live in simulators (`labels: simulator`): the one
+        reading of `labels` for them, as `remote_labels` is for a robot."""
+        return self.labels == "simulator"
+
     def learns(self, model: str, strategy: str) -> bool:
         """Whether the grid runs this model with this strategy."""
         return self.methods is None or str(Method(model, strategy)) in self.methods
@@ -189,7 +206,7 @@ class PlanningGrid(StrictModel):
     # the planning protocol(s) the cells run under (`components.planning.protocol`): 'simulation'
     # (ours, the default), 'authors' (as the authors' scripts ran it) or 'both', paired on the
     # same problems and models; a protocol's preset sits under the fields set in `planner`
-    protocol: Literal["simulation", "authors", "both"] = "simulation"
+    protocol: ProtocolChoice = "simulation"
     # only these MODEL-STRATEGY/SAMPLER pairs of models × samplers (None: every model with every
     # sampler), e.g. the paper's three curves: [residual-bait/uniform, residual-bait/active,
     # mlp-random/uniform]; uniform and active pair on the same problems wherever both are listed
@@ -197,7 +214,7 @@ class PlanningGrid(StrictModel):
     # the protocol(s) and pairs of the closed-loop cells that closed_loop_data_sizes adds (None:
     # planning.protocol and planning.combinations), e.g. closed loop under both protocols beside
     # an open-loop grid under the authors' only
-    closed_loop_protocol: Literal["simulation", "authors", "both"] | None = None
+    closed_loop_protocol: ProtocolChoice | None = None
     closed_loop_combinations: list[str] | None = None
     # the planner settings of every task: the fields set here (YAML or --set) override each task's
     # `planner:`; the rest stay the task's (`task_config` resolves them per task). Which learned
@@ -209,20 +226,20 @@ class PlanningGrid(StrictModel):
     planner: PlannerConfig = Field(default_factory=PlannerConfig)
 
     @property
-    def protocols(self) -> list[str]:
+    def protocols(self) -> list[ProtocolName]:
         """The protocols the open-loop cells run under, in order."""
         return _protocols(self.protocol)
 
     @property
-    def closed_protocols(self) -> list[str]:
+    def closed_protocols(self) -> list[ProtocolName]:
         """The protocols the cells of closed_loop_data_sizes run under, in order."""
         return _protocols(self.closed_loop_protocol or self.protocol)
 
     @property
-    def all_protocols(self) -> list[str]:
+    def all_protocols(self) -> list[ProtocolName]:
         """Every protocol some planning cell runs under, in order."""
         used = set(self.protocols) | (set(self.closed_protocols) if self.closed_loop_data_sizes else set())
-        return [p for p in PROTOCOLS if p in used]
+        return [p for p in _protocols("both") if p in used]
 
     def plans(self, model: str, sampler: str, closed_extra: bool = False) -> bool:
         """Whether the grid plans with this MODEL-STRATEGY and sampler (in the cells that
@@ -391,8 +408,9 @@ class SweepConfig(StrictModel):
         return self
 
 
-def _protocols(choice: str) -> list[str]:
-    return list(PROTOCOLS) if choice == "both" else [choice]
+def _protocols(choice: ProtocolChoice) -> list[ProtocolName]:
+    every: tuple[ProtocolName, ...] = get_args(ProtocolName)
+    return list(every) if choice == "both" else [choice]
 
 
 # ---- cross checks against the rest of the project -------------------------------------------
@@ -437,8 +455,8 @@ def check_sweep(cfg: SweepConfig) -> None:
                 problems.append(f"hacman.tasks: unknown task {t!r}; known tasks: {', '.join(known_tasks())}")
     if problems:
         raise ConfigError(f"invalid sweep {cfg.name!r}: " + "; ".join(problems))
-    if cfg.learning.labels == "remote":
-        check_config(cfg.learning.remote)
+    if cfg.learning.remote_labels is not None:
+        check_config(cfg.learning.remote_labels)
     if cfg.planning.enabled:  # the tasks with the sweep's planner settings must still be feasible
         for t in cfg.planning.tasks:
             for protocol in cfg.planning.all_protocols:

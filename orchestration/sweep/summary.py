@@ -3,9 +3,11 @@ the scheduler (a cell done, a cell failed), plus what the driver adds (restarts,
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
 
+from components.records import CellResult
+from orchestration.sweep.cells import Cell, PlanSpec
 from orchestration.sweep.timing import SweepTiming
 
 
@@ -26,7 +28,7 @@ class SweepSummary:
     timing: dict[str, float] = field(default_factory=dict)  # `SweepTiming.summary`: where the time went
 
     # ---- scheduler listener -------------------------------------------------------------
-    def on_done(self, key: str, payload: Any) -> None:
+    def on_done(self, key: str, result: CellResult) -> None:
         self.done += 1
 
     def on_failed(self, key: str, error: str) -> None:
@@ -106,25 +108,24 @@ class PlanningCost:
         return line
 
 
-def planning_cost(cells: list[Any]) -> PlanningCost:
-    """The cost of the planning cells among `cells` (`orchestration.sweep.cells.Cell`s)."""
+def planning_cost(cells: Iterable[Cell]) -> PlanningCost:
+    """The cost of the planning cells among `cells`."""
     n_cells = n_problems = 0
     total = longest = 0.0
     missing: set[str] = set()
-    for c in cells:
-        if c.kind != "plan":
+    for spec in (c.spec for c in cells):
+        if not isinstance(spec, PlanSpec):
             continue
-        planner = c.config["task_config"]["planner"]
-        policy = planner.get("closed_loop_policy", "every_push") if c.config["closed_loop"] else ""
-        key = (c.config.get("protocol", "simulation"), policy, c.config["task"])
+        planner = spec.task_config.planner
+        key = (spec.protocol, planner.closed_loop_policy if spec.closed_loop else "", spec.task)
         per = SECONDS_PER_PROBLEM.get(key)
         if per is None:
             missing.add("/".join(k or "open" for k in key))
-            per = float(planner["time_limit"])
+            per = float(planner.time_limit)
         else:
-            per *= float(planner["time_limit"]) / MEASURED_TIME_LIMIT
-        seconds = per * int(c.config["problems"])
-        n_cells, n_problems = n_cells + 1, n_problems + int(c.config["problems"])
+            per *= float(planner.time_limit) / MEASURED_TIME_LIMIT
+        seconds = per * spec.problems
+        n_cells, n_problems = n_cells + 1, n_problems + spec.problems
         total, longest = total + seconds, max(longest, seconds)
     return PlanningCost(n_cells, n_problems, total, longest, tuple(sorted(missing)))
 
