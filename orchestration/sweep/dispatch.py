@@ -36,7 +36,7 @@ from orchestration.execution.requests import (
 )
 from orchestration.execution.restart import Retry
 from orchestration.execution.results import baseline_result, learn_result, plan_result
-from orchestration.execution.runtime import ActorDiedError, NoCapacityError, Runtime
+from orchestration.execution.runtime import Actor, ActorDiedError, Call, Done, NoCapacityError, Runtime
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.listener import Rounds
 from orchestration.store.runs import CellKind
@@ -50,7 +50,7 @@ from orchestration.sweep.work import learn_spec, spec_of
 
 CPU_POLL_S = 2.0  # how often ready cells that found no CPU look again
 
-StartHook = Callable[[Cell, Any, Any], None]  # (cell, runtime, actor) once a cell's first worker holds it
+StartHook = Callable[[Cell, Runtime, Actor[Any]], None]  # (cell, runtime, actor) once a cell's first worker holds it
 
 
 class Dispatcher:
@@ -60,7 +60,7 @@ class Dispatcher:
         self.timing, self.summary, self.started = timing, summary, started
         self.partial: dict[str, list[RoundRecord]] = {}  # learning cell -> rounds so far (with checkpoints)
         self.live_labels: dict[str, int] = {}
-        self.inflight: dict[Any, tuple[tuple[str, ...], Any]] = {}  # call -> (its cells' keys, actor)
+        self.inflight: dict[Call[Any], tuple[tuple[str, ...], Actor[Any]]] = {}  # call -> (its cells' keys, actor)
         self.groups = LearningGroups(cells, sched, cfg.resources.seeds_per_fit)
         self.live = False  # labels from simulators (set from the config when the pool starts)
         self.cpu = CpuWait()
@@ -172,7 +172,7 @@ class Dispatcher:
                 self.started(self.cells[key], rt, actor)
         return True
 
-    def _returned(self, cells: list[Cell], actor: Any, done: Any, pool: WorkerPool) -> None:
+    def _returned(self, cells: list[Cell], actor: Actor[Any], done: Done[Any], pool: WorkerPool) -> None:
         keys = [c.key for c in cells]
         lost_sims = done.error is not None and isinstance(done.error, LabellerLostError)
         if done.actor_died or lost_sims:
@@ -216,7 +216,7 @@ class Dispatcher:
             self.timing.planning_cell(done.value.records, self.sched.clock() - started)
         self._finish(cell, done.value)
 
-    def _finish(self, cell: Cell, value: Any) -> None:
+    def _finish(self, cell: Cell, value: PlanReply | BaselineReply | None) -> None:
         """A cell's work is in (a learning cell's rounds in `partial`): its result to the scheduler."""
         key = cell.key
         try:
