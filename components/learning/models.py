@@ -349,6 +349,58 @@ def mlp_layers(net: nn.Module) -> list[tuple[nn.Linear, float | None]] | None:
     return out if out[-1][1] is None else None
 
 
+_TWO_PI = 2 * math.pi
+
+
+def _layer_shapes(layers: list[tuple[nn.Linear, float | None]]) -> tuple[list[tuple[int, int]], list[int]]:
+    """Each layer's [W | b] block shape (out, in + 1) and size in the fused trainers' flat vector."""
+    shapes = [(lin.out_features, lin.in_features + 1) for lin, _ in layers]
+    return shapes, [o * i for o, i in shapes]
+
+
+def _flat_weights(layers: list[tuple[nn.Linear, float | None]]) -> torch.Tensor:
+    """A net's parameters as the fused trainers hold them: one vector, each layer's [W | b] in turn."""
+    return torch.cat([torch.cat([lin.weight.detach(), lin.bias.detach()[:, None]], 1).reshape(-1) for lin, _ in layers])
+
+
+def _copy_back(layers: list[tuple[nn.Linear, float | None]], blocks: list[torch.Tensor]) -> None:
+    """The trained [W | b] blocks written back into the net's layers."""
+    for (lin, _), wa in zip(layers, blocks):
+        lin.weight.copy_(wa[:, :-1])
+        lin.bias.copy_(wa[:, -1])
+
+
+def _adam(params: list[torch.Tensor], grads: list[torch.Tensor], m1: list[torch.Tensor], m2: list[torch.Tensor],
+          steps: list[torch.Tensor], lr: float) -> None:
+    """One step of torch.optim's own fused Adam (its defaults; weight decay is added to the
+    gradient beforehand, as `torch.optim.Adam` does) on flat vectors."""
+    torch._fused_adam_(params, grads, m1, m2, [], steps, lr=lr, beta1=0.9, beta2=0.999,
+                       weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
+
+
+def _se2_loss_grad(buf: dict[str, Any], tb: torch.Tensor, rb: torch.Tensor, thb: torch.Tensor, w_o: float) -> None:
+    """The SE(2) loss ‖Δp‖ + w_o |wrap Δθ| of a minibatch, per sample, into rb and thb, and k ×
+    its gradient w.r.t. the prediction into buf["g"]: the last layer's pre-activation becomes
+    prediction − target in place (the fused trainers' buffers, `_step_buffers`)."""
+    buf["pre"][-1].sub_(tb)
+    torch.hypot(buf["d0"], buf["d1"], out=rb)
+    torch.add(buf["d2"], math.pi, out=thb).remainder_(_TWO_PI).sub_(math.pi)  # wrapped Δθ
+    torch.nn.functional.normalize(buf["d01"], dim=-1, eps=1e-30, out=buf["g01"])  # Δp/‖Δp‖, 0 at 0
+    torch.sign(thb, out=buf["g2"]).mul_(w_o)
+
+
+def _step_buffers(layers: list[tuple[nn.Linear, float | None]], k: int, dtype: torch.dtype,
+                  dev: torch.device) -> dict[str, Any]:
+    """`_fit_fused`'s buffers for a minibatch of k (the last of an epoch may be smaller):
+    activations with their ones column, pre-activations, the loss gradient, and fixed views."""
+    hidden = [torch.ones(k, lin.in_features + 1, dtype=dtype, device=dev) for lin, _ in layers[1:]]
+    pre = [torch.empty(k, lin.out_features, dtype=dtype, device=dev) for lin, _ in layers]
+    g = torch.empty(k, 3, dtype=dtype, device=dev)
+    out = pre[-1]
+    return {"hidden": hidden, "hidden_out": [h[:, :-1] for h in hidden], "pre": pre, "g": g,
+            "d0": out[:, 0], "d1": out[:, 1], "d2": out[:, 2], "d01": out[:, :2], "g01": g[:, :2], "g2": g[:, 2]}
+
+
 def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Tensor,
                config: TrainingConfig, seed: int) -> tuple[list[float], float]:
     """The autograd loop's algorithm with every per-step cost that is not arithmetic removed.
@@ -374,10 +426,8 @@ def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Ten
     layers = mlp_layers(model.net)
     assert layers is not None
     dtype, dev = x.dtype, x.device
-    shapes = [(lin.out_features, lin.in_features + 1) for lin, _ in layers]
-    sizes = [o * i for o, i in shapes]
-    flat = torch.cat([torch.cat([lin.weight.detach(), lin.bias.detach()[:, None]], 1).reshape(-1)
-                      for lin, _ in layers]).to(dtype)
+    shapes, sizes = _layer_shapes(layers)
+    flat = _flat_weights(layers).to(dtype)
     grad = torch.zeros_like(flat)
     Wa = [v.view(sh) for v, sh in zip(torch.split(flat, sizes), shapes)]  # [W | b] per layer
     gWa = [v.view(sh) for v, sh in zip(torch.split(grad, sizes), shapes)]
@@ -391,22 +441,11 @@ def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Ten
     n, bs = len(x), min(config.batch_size, len(x))
     target = yt - b  # pred − y = net(x) − (y − base)
     x_aug = torch.cat([x, torch.ones(n, 1, dtype=dtype, device=dev)], 1)  # the first layer's [h; 1]
-
-    # per batch size k (the last batch of an epoch may be smaller): preallocated activations (with
-    # their ones column), pre-activations and the loss gradient, and fixed views into them
-    def buffers(k: int) -> dict[str, Any]:
-        hidden = [torch.ones(k, lin.in_features + 1, dtype=dtype, device=dev) for lin, _ in layers[1:]]
-        pre = [torch.empty(k, lin.out_features, dtype=dtype, device=dev) for lin, _ in layers]
-        g = torch.empty(k, 3, dtype=dtype, device=dev)
-        out = pre[-1]
-        return {"hidden": hidden, "hidden_out": [h[:, :-1] for h in hidden], "pre": pre, "g": g,
-                "d0": out[:, 0], "d1": out[:, 1], "d2": out[:, 2], "d01": out[:, :2], "g01": g[:, :2], "g2": g[:, 2]}
-    bufs = {k: buffers(k) for k in {bs, n % bs or bs}}
+    bufs = {k: _step_buffers(layers, k, dtype, dev) for k in {bs, n % bs or bs}}
     r_all = torch.empty(n, dtype=dtype, device=dev)
     th_all = torch.empty(n, dtype=dtype, device=dev)
     losses: list[float] = []
     last = len(layers) - 1
-    two_pi = 2 * math.pi
     with torch.no_grad():
         for _ in range(config.epochs):
             perm = torch.randperm(n, generator=gen).to(dev)
@@ -414,21 +453,15 @@ def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Ten
             rs, ths = r_all.split(bs), th_all.split(bs)
             lr = plateau.lr
             for xb, tb, rb, thb in zip(xs, ts, rs, ths):
-                k = len(xb)
-                buf = bufs[k]
+                buf = bufs[len(xb)]
                 pre, hidden_out, g = buf["pre"], buf["hidden_out"], buf["g"]
                 acts = [xb, *buf["hidden"]]
                 for i, s in enumerate(slopes):
                     torch.mm(acts[i], Wa[i].t(), out=pre[i])
                     if s is not None:
                         torch._C._nn.leaky_relu(pre[i], s, out=hidden_out[i])
-                # SE(2) loss mean(‖Δp‖ + w_o |wrap Δθ|) and k × its gradient w.r.t. the prediction
-                pre[last].sub_(tb)
-                torch.hypot(buf["d0"], buf["d1"], out=rb)
-                torch.add(buf["d2"], math.pi, out=thb).remainder_(two_pi).sub_(math.pi)  # wrapped Δθ
-                torch.nn.functional.normalize(buf["d01"], dim=1, eps=1e-30, out=buf["g01"])  # Δp/‖Δp‖, 0 at 0
-                torch.sign(thb, out=buf["g2"]).mul_(w_o)
-                gi = g
+                _se2_loss_grad(buf, tb, rb, thb, w_o)  # k × the gradient w.r.t. the prediction, in g
+                gi, k = g, len(xb)
                 for i in range(last, -1, -1):  # the mean's 1/k enters as alpha of each weight gradient
                     torch.addmm(gWa[i], gi.t(), acts[i], beta=0, alpha=1.0 / k, out=gWa[i])
                     if i > 0:
@@ -436,13 +469,10 @@ def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Ten
                 if wd:
                     grad.add_(flat, alpha=wd)
                 step_t += 1
-                torch._fused_adam_([flat], [grad], [m1], [m2], [], [step_t], lr=lr, beta1=0.9, beta2=0.999,
-                                   weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
+                _adam([flat], [grad], [m1], [m2], [step_t], lr)
             losses.append(float(r_all.sum() + w_o * th_all.abs().sum()) / n)
             plateau.step(losses[-1])
-        for (lin, _), wa in zip(layers, Wa):
-            lin.weight.copy_(wa[:, :-1])
-            lin.bias.copy_(wa[:, -1])
+        _copy_back(layers, Wa)
     return losses, plateau.lr
 
 
@@ -501,97 +531,82 @@ def fit_seeds(models: list[PushModel], data: list[tuple[Any, Any]], seeds: list[
              "seeds_fitted_together": len(models)} for loss, lr in zip(losses, lrs)]
 
 
-def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x: torch.Tensor, target: torch.Tensor,
-                     config: TrainingConfig, seeds: list[int]) -> tuple[list[list[float]], list[float]]:
-    """`_fit_fused` for S networks at once: x (S, n, d) features, target (S, n, 3) = y − base.
-    The same operations as `_fit_fused` with a leading seed dimension, each seed's parameters one
-    flat row laid out as `_fit_fused`'s vector (each layer's [W | b] of all seeds a strided
-    (S, out, in + 1) view), so Adam runs on the same vectors, and every seed's block of every
-    buffer starts 64-byte aligned as a tensor of its own does (`per_seed`). A layer's forward
-    GEMM and its backward product gi @ W are one bmm for all seeds where a probe on the very
-    buffers shows bmm rounding as the per-seed GEMMs do (`batched_where_equal`; here all but the
-    3-wide output layer and minibatches of 1 and 4), else one GEMM per seed. Every weight
-    gradient runs as one addmm per seed: baddbmm is that same loop inside, on slices it makes
-    each call (most of its time), so the views are made once instead. So each seed's arithmetic
-    is its single fit's, bit for bit, on any machine (tested). Loss sums and the plateau schedule
-    are per seed, in the same order as `_fit_fused`."""
-    n_seeds, n = x.shape[0], x.shape[1]
-    dtype, dev = x.dtype, x.device
-    layers0 = layer_lists[0]
-    slopes = [s for _, s in layers0]
-    shapes = [(lin.out_features, lin.in_features + 1) for lin, _ in layers0]
-    sizes = [o * i for o, i in shapes]
-    def per_seed(*tail: int) -> torch.Tensor:
+class _SeedNets:
+    """S networks of one architecture as one set of buffers, for `_fit_fused_seeds`: each seed's
+    parameters one flat row laid out as `_fit_fused`'s vector (each layer's [W | b] of all seeds
+    a strided (S, out, in + 1) view), and every seed's block of every buffer 64-byte aligned as a
+    tensor of its own is (`per_seed`): MKL's GEMMs round some small shapes differently at other
+    alignments, and each seed must round as its own fit does."""
+
+    def __init__(self, layer_lists: list[list[tuple[nn.Linear, float | None]]], dtype: torch.dtype,
+                 dev: torch.device) -> None:
+        self.n_seeds, self.dtype, self.dev = len(layer_lists), dtype, dev
+        self.layers = layer_lists[0]
+        self.last = len(self.layers) - 1
+        self.slopes = [s for _, s in self.layers]
+        shapes, sizes = _layer_shapes(self.layers)
+        self.flat, self.grad, self.m1, self.m2 = (self.per_seed(sum(sizes)) for _ in range(4))
+        for row, ls in zip(self.flat, layer_lists):
+            row.copy_(_flat_weights(ls))
+        self.Wa = [v.view(self.n_seeds, *sh) for v, sh in zip(torch.split(self.flat, sizes, dim=1), shapes)]
+        self.gWa = [v.view(self.n_seeds, *sh) for v, sh in zip(torch.split(self.grad, sizes, dim=1), shapes)]
+        self.W = [w[:, :, :-1] for w in self.Wa]
+        self.bufs: dict[int, dict[str, Any]] = {}
+
+    def per_seed(self, *tail: int) -> torch.Tensor:
         """An (S, *tail) buffer whose seed blocks each start 64-byte aligned, as a tensor of its
-        own does: MKL's GEMMs round some of these small shapes differently at other alignments."""
+        own does."""
         m = math.prod(tail)
-        return torch.zeros(n_seeds, -(-m // 16) * 16, dtype=dtype, device=dev)[:, :m].view(n_seeds, *tail)
+        return torch.zeros(self.n_seeds, -(-m // 16) * 16, dtype=self.dtype, device=self.dev)[:, :m].view(self.n_seeds, *tail)
 
-    # each seed's parameters one flat row, laid out as `_fit_fused` lays out its vector
-    flat, grad, m1, m2 = (per_seed(sum(sizes)) for _ in range(4))
-    for row, ls in zip(flat, layer_lists):
-        row.copy_(torch.cat([torch.cat([lin.weight.detach(), lin.bias.detach()[:, None]], 1).reshape(-1) for lin, _ in ls]))
-    Wa = [v.view(n_seeds, *sh) for v, sh in zip(torch.split(flat, sizes, dim=1), shapes)]  # (S, out, in + 1)
-    gWa = [v.view(n_seeds, *sh) for v, sh in zip(torch.split(grad, sizes, dim=1), shapes)]
-    W = [w[:, :, :-1] for w in Wa]
-    step_t = torch.zeros((), dtype=torch.float32, device=dev)
-    wd, w_o = config.weight_decay, config.w_o
-    gens = [torch.Generator().manual_seed(s) for s in seeds]
-    plateaus = [_Plateau(config.lr, config.plateau_patience, config.plateau_factor) for _ in seeds]
-    bs = min(config.batch_size, n)
-    x_aug = torch.cat([x, torch.ones(n_seeds, n, 1, dtype=dtype, device=dev)], 2)
-    xs_buf, ts_buf = per_seed(*x_aug.shape[1:]), per_seed(*target.shape[1:])
-
-    def buffers(k: int) -> dict[str, Any]:
-        hidden = [per_seed(k, lin.in_features + 1).fill_(1.0) for lin, _ in layers0[1:]]
-        pre = [per_seed(k, lin.out_features) for lin, _ in layers0]
-        g = per_seed(k, 3)
+    def buffers(self, k: int) -> dict[str, Any]:
+        """`_step_buffers` with a leading seed dimension, and the backward pass's own: gi @ W[i]
+        (`back`) and the gradient w.r.t. each layer's output (`gout`; the loss gradient g for the
+        last), so that each layer's weight gradient runs per seed, as baddbmm does inside, on views
+        made once instead of the slices it makes each call."""
+        layers, last = self.layers, self.last
+        hidden = [self.per_seed(k, lin.in_features + 1).fill_(1.0) for lin, _ in layers[1:]]
+        pre = [self.per_seed(k, lin.out_features) for lin, _ in layers]
+        g = self.per_seed(k, 3)
         out = pre[-1]
-        # the backward pass's buffers: gi @ W[i], and the gradient w.r.t. each layer's output
-        # (the loss gradient g for the last), so that each layer's weight gradient runs per seed,
-        # as baddbmm does inside, on views made once instead of the slices it makes each call
-        back = {i: per_seed(k, layers0[i][0].in_features) for i in range(1, last + 1)}
-        gout = {**{i: per_seed(k, layers0[i][0].out_features) for i in range(last)}, last: g}
+        back = {i: self.per_seed(k, layers[i][0].in_features) for i in range(1, last + 1)}
+        gout = {**{i: self.per_seed(k, layers[i][0].out_features) for i in range(last)}, last: g}
         return {"hidden": hidden, "hidden_out": [h[:, :, :-1] for h in hidden], "pre": pre, "g": g,
                 "d0": out[:, :, 0], "d1": out[:, :, 1], "d2": out[:, :, 2], "d01": out[:, :, :2],
                 "g01": g[:, :, :2], "g2": g[:, :, 2], "back": back, "gout": gout}
-    last = len(layers0) - 1
-    bufs = {k: buffers(k) for k in {bs, n % bs or bs}}
-    r_all, th_all = per_seed(n), per_seed(n)
-    losses: list[list[float]] = [[] for _ in seeds]
-    two_pi = 2 * math.pi
-    def per_seed_views(xb: torch.Tensor) -> list[list[tuple[Any, ...]]]:
+
+    def views(self, xb: torch.Tensor) -> list[list[tuple[Any, ...]]]:
         """For each layer, each seed's operands of a minibatch, made once (a view costs as much
         Python time as the tiny GEMM it feeds): input, weights transposed, pre-activation, weight
         gradient, output gradient transposed, output gradient, weights without bias, gi @ W."""
-        buf = bufs[xb.shape[1]]
-        acts, gout, back = [xb, *buf["hidden"]], buf["gout"], buf["back"]
+        buf = self.bufs[xb.shape[1]]
+        acts, gout, back, Wa, gWa, W = [xb, *buf["hidden"]], buf["gout"], buf["back"], self.Wa, self.gWa, self.W
         return [[(acts[i][s], Wa[i][s].t(), buf["pre"][i][s], gWa[i][s], gout[i][s].t(), gout[i][s], W[i][s],
-                  back[i][s] if i > 0 else None) for s in range(n_seeds)] for i in range(last + 1)]
+                  back[i][s] if i > 0 else None) for s in range(self.n_seeds)] for i in range(self.last + 1)]
 
-    def batched_where_equal(xb: torch.Tensor, views: list[list[tuple[Any, ...]]]) -> list[tuple[bool, bool]]:
+    def batched_where_equal(self, xb: torch.Tensor, views: list[list[tuple[Any, ...]]]) -> list[tuple[bool, bool]]:
         """Per layer, whether its forward GEMM and its gi @ W may run as one bmm for all seeds:
         where this machine's bmm rounds exactly as the per-seed GEMMs do, on these very buffers.
         The kernel a GEMM takes depends on shapes, strides and alignment, never on the values,
         so one probe with random inputs decides it (MKL's batched kernels round some small
         shapes, e.g. minibatches of 1 and 4 here, otherwise). The buffers probed are overwritten
         before they are read in training (the hidden ones' ones column is restored)."""
-        buf = bufs[xb.shape[1]]
-        probe = torch.Generator(device=dev).manual_seed(0)
+        buf = self.bufs[xb.shape[1]]
+        probe = torch.Generator(device=self.dev).manual_seed(0)
         acts, out = [xb, *buf["hidden"]], []
-        for i in range(last + 1):
+        for i in range(self.last + 1):
             for t in (acts[i], buf["gout"][i]):
-                t.copy_(torch.rand(t.shape, generator=probe, dtype=dtype, device=dev))
+                t.copy_(torch.rand(t.shape, generator=probe, dtype=self.dtype, device=self.dev))
             fwd_ref, bwd_ref = [], []  # each seed's products as its own GEMMs make them
             for a_s, w_t, out_s, _, _, g_s, w_s, back_s in views[i]:
                 fwd_ref.append(torch.mm(a_s, w_t, out=out_s).clone())
                 if i > 0:
                     bwd_ref.append(torch.mm(g_s, w_s, out=back_s).clone())
-            torch.bmm(acts[i], Wa[i].transpose(1, 2), out=buf["pre"][i])
+            torch.bmm(acts[i], self.Wa[i].transpose(1, 2), out=buf["pre"][i])
             fwd = all(torch.equal(got, ref) for got, ref in zip(buf["pre"][i], fwd_ref))
             bwd = False
             if i > 0:
-                torch.bmm(buf["gout"][i], W[i], out=buf["back"][i])
+                torch.bmm(buf["gout"][i], self.W[i], out=buf["back"][i])
                 bwd = all(torch.equal(got, ref) for got, ref in zip(buf["back"][i], bwd_ref))
             out.append((fwd, bwd))
         for h in buf["hidden"]:
@@ -599,12 +614,68 @@ def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x:
         xb.zero_()
         return out
 
+    def forward_backward(self, batch: tuple[Any, ...], w_o: float) -> None:
+        """One minibatch's forward pass, loss and backward pass into the gradient rows, every
+        seed's products as its own fit makes them: one bmm where `batched_where_equal` found it
+        the same, else one GEMM per seed; every weight gradient one addmm per seed."""
+        xb, tb, rb, thb, views, batched = batch
+        k, last = xb.shape[1], self.last
+        buf = self.bufs[k]
+        pre, hidden_out = buf["pre"], buf["hidden_out"]
+        acts = [xb, *buf["hidden"]]
+        for i, sl in enumerate(self.slopes):
+            if batched[i][0]:
+                torch.bmm(acts[i], self.Wa[i].transpose(1, 2), out=pre[i])
+            else:
+                for a_s, w_t, out_s, *_ in views[i]:  # each seed's GEMM, as its own fit makes it
+                    torch.mm(a_s, w_t, out=out_s)
+            if sl is not None:
+                torch._C._nn.leaky_relu(pre[i], sl, out=hidden_out[i])
+        _se2_loss_grad(buf, tb, rb, thb, w_o)
+        for i in range(last, -1, -1):  # buf["gout"][last] is g, the loss gradient
+            for a_s, _, _, gw_s, g_t, g_s, w_s, back_s in views[i]:
+                torch.addmm(gw_s, g_t, a_s, beta=0, alpha=1.0 / k, out=gw_s)
+                if i > 0 and not batched[i][1]:
+                    torch.mm(g_s, w_s, out=back_s)
+            if i > 0:
+                if batched[i][1]:
+                    torch.bmm(buf["gout"][i], self.W[i], out=buf["back"][i])
+                torch.ops.aten.leaky_relu_backward.grad_input(buf["back"][i], pre[i - 1], self.slopes[i - 1],
+                                                              False, grad_input=buf["gout"][i - 1])
+
+
+def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x: torch.Tensor, target: torch.Tensor,
+                     config: TrainingConfig, seeds: list[int]) -> tuple[list[list[float]], list[float]]:
+    """`_fit_fused` for S networks at once: x (S, n, d) features, target (S, n, 3) = y − base.
+    The same operations as `_fit_fused` with a leading seed dimension, on the seeds' flat rows
+    (`_SeedNets`), so Adam runs on the same vectors. A layer's forward GEMM and its backward
+    product gi @ W are one bmm for all seeds where a probe on the very buffers shows bmm
+    rounding as the per-seed GEMMs do (`_SeedNets.batched_where_equal`; here all but the
+    3-wide output layer and minibatches of 1 and 4), else one GEMM per seed. Every weight
+    gradient runs as one addmm per seed: baddbmm is that same loop inside, on slices it makes
+    each call (most of its time), so the views are made once instead. So each seed's arithmetic
+    is its single fit's, bit for bit, on any machine (tested). Loss sums and the plateau schedule
+    are per seed, in the same order as `_fit_fused`."""
+    n_seeds, n = x.shape[0], x.shape[1]
+    dtype, dev = x.dtype, x.device
+    nets = _SeedNets(layer_lists, dtype, dev)
+    flat, grad, m1, m2 = nets.flat, nets.grad, nets.m1, nets.m2
+    step_t = torch.zeros((), dtype=torch.float32, device=dev)
+    wd, w_o = config.weight_decay, config.w_o
+    gens = [torch.Generator().manual_seed(s) for s in seeds]
+    plateaus = [_Plateau(config.lr, config.plateau_patience, config.plateau_factor) for _ in seeds]
+    bs = min(config.batch_size, n)
+    x_aug = torch.cat([x, torch.ones(n_seeds, n, 1, dtype=dtype, device=dev)], 2)
+    xs_buf, ts_buf = nets.per_seed(*x_aug.shape[1:]), nets.per_seed(*target.shape[1:])
+    nets.bufs = {k: nets.buffers(k) for k in {bs, n % bs or bs}}
+    r_all, th_all = nets.per_seed(n), nets.per_seed(n)
+    losses: list[list[float]] = [[] for _ in seeds]
     # the minibatches: fixed views into the seeds' permuted copies, remade in place each epoch
     batches = []
     for xb, tb, rb, thb in zip(xs_buf.split(bs, dim=1), ts_buf.split(bs, dim=1), r_all.split(bs, dim=1),
                                th_all.split(bs, dim=1)):
-        views = per_seed_views(xb)
-        batches.append((xb, tb, rb, thb, views, batched_where_equal(xb, views)))
+        views = nets.views(xb)
+        batches.append((xb, tb, rb, thb, views, nets.batched_where_equal(xb, views)))
     with torch.no_grad():
         for _ in range(config.epochs):
             for s, gen in enumerate(gens):  # each seed's own minibatch order
@@ -617,47 +688,18 @@ def _fit_fused_seeds(layer_lists: list[list[tuple[nn.Linear, float | None]]], x:
                 groups.setdefault(pl.lr, []).append(s)
             adam = [(lr, [flat[s] for s in ms], [grad[s] for s in ms], [m1[s] for s in ms], [m2[s] for s in ms],
                      [step_t] * len(ms)) for lr, ms in groups.items()]  # per seed's flat vector, as `_fit_fused`
-            for xb, tb, rb, thb, views, batched in batches:
-                k = xb.shape[1]
-                buf = bufs[k]
-                pre, hidden_out = buf["pre"], buf["hidden_out"]
-                acts = [xb, *buf["hidden"]]
-                for i, sl in enumerate(slopes):
-                    if batched[i][0]:
-                        torch.bmm(acts[i], Wa[i].transpose(1, 2), out=pre[i])
-                    else:
-                        for a_s, w_t, out_s, *_ in views[i]:  # each seed's GEMM, as its own fit makes it
-                            torch.mm(a_s, w_t, out=out_s)
-                    if sl is not None:
-                        torch._C._nn.leaky_relu(pre[i], sl, out=hidden_out[i])
-                pre[last].sub_(tb)
-                torch.hypot(buf["d0"], buf["d1"], out=rb)
-                torch.add(buf["d2"], math.pi, out=thb).remainder_(two_pi).sub_(math.pi)
-                torch.nn.functional.normalize(buf["d01"], dim=2, eps=1e-30, out=buf["g01"])
-                torch.sign(thb, out=buf["g2"]).mul_(w_o)
-                for i in range(last, -1, -1):  # buf["gout"][last] is g, the loss gradient
-                    for a_s, _, _, gw_s, g_t, g_s, w_s, back_s in views[i]:
-                        torch.addmm(gw_s, g_t, a_s, beta=0, alpha=1.0 / k, out=gw_s)
-                        if i > 0 and not batched[i][1]:
-                            torch.mm(g_s, w_s, out=back_s)
-                    if i > 0:
-                        if batched[i][1]:
-                            torch.bmm(buf["gout"][i], W[i], out=buf["back"][i])
-                        torch.ops.aten.leaky_relu_backward.grad_input(buf["back"][i], pre[i - 1], slopes[i - 1],
-                                                                      False, grad_input=buf["gout"][i - 1])
+            for batch in batches:
+                nets.forward_backward(batch, w_o)
                 if wd:
                     grad.add_(flat, alpha=wd)
                 step_t += 1
                 for lr, ps, gs, m1s, m2s, steps in adam:  # same rounding as `_fit_fused`
-                    torch._fused_adam_(ps, gs, m1s, m2s, [], steps, lr=lr, beta1=0.9, beta2=0.999,
-                                       weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
+                    _adam(ps, gs, m1s, m2s, steps, lr)
             for s, pl in enumerate(plateaus):
                 losses[s].append(float(r_all[s].sum() + w_o * th_all[s].abs().sum()) / n)
                 pl.step(losses[s][-1])
         for s, ls in enumerate(layer_lists):
-            for (lin, _), wa in zip(ls, Wa):
-                lin.weight.copy_(wa[s, :, :-1])
-                lin.bias.copy_(wa[s, :, -1])
+            _copy_back(ls, [wa[s] for wa in nets.Wa])
     return losses, [pl.lr for pl in plateaus]
 
 
