@@ -31,7 +31,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import IO, Any, TypeVar
 
@@ -61,10 +61,12 @@ from components.learning.labeller_protocol import (
     ServerInfo,
 )
 from components.learning.labellers import LiveLabeller
+from components.method import Method
 from components.outcomes import INVALID_STATUSES
 from orchestration.execution.remote_labels_config import RemoteLabelsConfig, check_config, token_for
+from orchestration.execution.requests import RemoteCell, identity_text
 
-# the settings' names, as the sweep and `learn` import them from here today
+# the settings' names, as `learn` imports them from here today (the sweep reads remote_labels_config)
 __all__ = ["RemoteLabelsConfig", "check_config", "token_for", "RemoteLabeller", "RobotClient", "LabelJournal",
            "open_labeller", "for_cell", "for_learn", "LabellerAuthError", "LabellerMismatchError",
            "LabellerProtocolError", "LabellerUnreachableError"]
@@ -92,11 +94,12 @@ class LabellerUnreachableError(ActivePusherError):
     """The robot server stayed unreachable for `give_up_after` seconds."""
 
 
-def run_name(identity: dict[str, Any], prefix: str, data: dict[str, Any]) -> str:
+def run_name(identity: str, prefix: str, data: Mapping[str, Any]) -> str:
     """The name a learning run's labels are stored under on the server: its prefix and a digest of
-    everything that decides which pushes it asks for, the pool's content included (a dataset
-    collected again at the same path with another seed is another run, not a conflict)."""
-    h = hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode())
+    everything that decides which pushes it asks for (`identity`, as `requests.identity_text`
+    writes it), the pool's content included (a dataset collected again at the same path with
+    another seed is another run, not a conflict)."""
+    h = hashlib.sha256(identity.encode())
     for key in ("pool_u", "pool_start", "pool_push_id"):
         h.update(np.ascontiguousarray(data[key]).tobytes())
     return f"{prefix}/{h.hexdigest()[:12]}"
@@ -270,12 +273,11 @@ class RemoteLabeller(LiveLabeller):
 
     what = "remote labelling"
 
-    def __init__(self, client: RobotClient, config: RemoteLabelsConfig, run: str, data: dict[str, Any],
-                 size_xy: Any, friction: float, object_name: str, journal: LabelJournal,
-                 out: IO[str] | None = None) -> None:
+    def __init__(self, client: RobotClient, run: str, data: Mapping[str, Any], size_xy: Any, friction: float,
+                 object_name: str, journal: LabelJournal, out: IO[str] | None = None) -> None:
         super().__init__(data["pool_u"], data["pool_start"], data["pool_push_id"])
         self.client = client
-        self.config = config
+        self.config = client.config  # the settings the client reaches the server with: one copy
         self.run = run
         self.size_xy = [float(s) for s in size_xy]
         self.friction = float(friction)
@@ -371,22 +373,22 @@ def _list(p: Pose | None) -> list[float | None] | None:
     return None if p is None else [v if math.isfinite(v) else None for v in p.array().tolist()]
 
 
-def open_labeller(config: RemoteLabelsConfig, run: str, data: dict[str, Any], size_xy: Any, friction: float,
+def open_labeller(config: RemoteLabelsConfig, run: str, data: Mapping[str, Any], size_xy: Any, friction: float,
                   object_name: str, journal_path: str | Path, out: IO[str] | None = None) -> RemoteLabeller:
     """A RemoteLabeller with its client (the token read now) and its journal."""
     client = RobotClient(config, token_for(config), out=out)
-    return RemoteLabeller(client, config, run, data, size_xy, friction, object_name, LabelJournal(journal_path), out)
+    return RemoteLabeller(client, run, data, size_xy, friction, object_name, LabelJournal(journal_path), out)
 
 
-def for_cell(cfg: dict[str, Any], data: dict[str, Any]) -> RemoteLabeller:
-    """The labeller of a sweep's learning cell with `labels: remote` (its config: `cfg["remote"]`)."""
+def for_cell(cell: RemoteCell, data: Mapping[str, Any]) -> RemoteLabeller:
+    """The labeller of a sweep's learning cell with `labels: remote`; its journal under the
+    settings' journal_dir, named for the run."""
     from components.objects import load_object
 
-    config = RemoteLabelsConfig.model_validate(cfg["remote"])
-    identity = {k: v for k, v in cfg.items() if k != "remote"}  # how the robot is reached changes no label
-    run = run_name(identity, f"{cfg['object']}/{cfg['model']}-{cfg['strategy']}/seed{cfg['seed']}", data)
-    journal = paths.in_repo(config.journal_dir) / (run.replace("/", "__") + ".jsonl")
-    return open_labeller(config, run, data, data["size_xy"], load_object(cfg["object"]).friction, cfg["object"], journal)
+    run = run_name(cell.identity, f"{cell.object}/{cell.method}/seed{cell.seed}", data)
+    journal = paths.in_repo(cell.settings.journal_dir) / (run.replace("/", "__") + ".jsonl")
+    return open_labeller(cell.settings, run, data, data["size_xy"], load_object(cell.object).friction, cell.object,
+                         journal)
 
 
 def for_learn(config: RemoteLabelsConfig, ident: dict[str, Any], pool: Any, object_name: str, size_xy: Any,
@@ -396,7 +398,8 @@ def for_learn(config: RemoteLabelsConfig, ident: dict[str, Any], pool: Any, obje
 
     data = {"pool_u": ds.arrays(pool)[0], "pool_start": pool[ds.START_COLUMNS].to_numpy(np.float64),
             "pool_push_id": pool["push_id"].to_numpy(np.int64)}
-    run = run_name(ident, f"learn/{object_name}/{ident['model']}-{ident['strategy']}/seed{ident['seed']}", data)
+    method = Method(ident["model"], ident["strategy"])
+    run = run_name(identity_text(ident), f"learn/{object_name}/{method}/seed{ident['seed']}", data)
     labeller = open_labeller(config, run, data, size_xy, friction, object_name, out_dir / "labels.jsonl")
     labeller.check_server()  # a wrong token, URL or server stops here, before --out is made
     return labeller

@@ -11,6 +11,8 @@ the pool puts each object's arrays there once for all its learners.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -19,10 +21,12 @@ import numpy as np
 from components.dataset import DatasetMeta
 from components.learning.models import ModelConfig
 from components.learning.rounds import LearningConfig
+from components.method import Method
 from components.planning.sampling import Sampler
 from components.planning.tasks import TaskConfig
 from components.records import ProblemRecord, RoundRecord
 from components.simulation.config import SimConfig
+from orchestration.execution.remote_labels_config import RemoteLabelsConfig
 
 if TYPE_CHECKING:
     from orchestration.execution.runtime import Actor
@@ -69,6 +73,27 @@ class BaselineReply:
     metrics: dict[str, float]
 
 
+def identity_text(identity: Mapping[str, Any]) -> str:
+    """A run's identity as the digest of its name on a robot server reads it (`remote_labeller.run_name`):
+    JSON with sorted keys, so the same run has the same name wherever the text is made."""
+    return json.dumps(identity, sort_keys=True, default=str)
+
+
+@dataclass(frozen=True)
+class RemoteCell:
+    """A sweep's learning cell labelled by a robot server (`labels: remote`): how its learner
+    reaches the server (`settings`), and who the run is there. The run's name digests `identity`,
+    the cell's config less its `remote` section (how the robot is reached changes no label) as
+    `identity_text`; it travels as that text, not as the config, so the learner reads no dict
+    and a resumed cell finds its labels under the name they were stored under."""
+
+    settings: RemoteLabelsConfig
+    object: str
+    method: Method
+    seed: int
+    identity: str
+
+
 @dataclass(frozen=True)
 class LearnRequest:
     """The next round of one active-learning run: `resume` holds the rounds already recorded
@@ -87,9 +112,9 @@ class LearnRequest:
     simulators: tuple[Actor[Any], ...] = ()
     backend: str = "local"
     upto: int | None = None
-    # labels: remote: the cell's config (its `remote` section: the robot server), from which the learner
-    # opens its robot labeller (`remote_labeller.for_cell`); None otherwise
-    remote_cell: dict[str, Any] | None = None
+    # labels: remote: the robot server and the run's identity there, from which the learner opens its
+    # robot labeller (`remote_labeller.for_cell`); None otherwise
+    remote_cell: RemoteCell | None = None
 
     @property
     def last_round(self) -> int:

@@ -128,7 +128,7 @@ class Datasets:
         if isinstance(spec, BaselineSpec):
             return baseline_request(spec), self.object_data(spec.object)
         if isinstance(spec, LearnSpec):
-            return learn_request(spec, resume, cell.config), self.object_data(spec.object)
+            return learn_request(cell, resume), self.object_data(spec.object)
         learn = self.cells[spec.learn_cell]
         ckpt, train_u = self.learned_model(learn, spec.data_size)
         obj = learn_spec(learn).object

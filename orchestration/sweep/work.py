@@ -3,13 +3,19 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from components.dataset import DatasetMeta
+from components.method import Method
 from components.records import RoundRecord
-from orchestration.execution.requests import BaselineRequest, LearnRequest, PlanRequest
+from orchestration.execution.remote_labels_config import RemoteLabelsConfig
+from orchestration.execution.requests import (
+    BaselineRequest,
+    LearnRequest,
+    PlanRequest,
+    RemoteCell,
+    identity_text,
+)
 from orchestration.sweep.cells import BaselineSpec, Cell, LearnSpec, PlanSpec
 
 
@@ -17,13 +23,19 @@ def baseline_request(spec: BaselineSpec) -> BaselineRequest:
     return BaselineRequest(object=spec.object, physics=spec.physics)
 
 
-def learn_request(spec: LearnSpec, resume: list[RoundRecord] | None = None,
-                  cell_config: dict[str, Any] | None = None) -> LearnRequest:
-    """The next round of a learning cell, after the rounds in `resume`; `cell_config` (the cell's
-    config) goes along with `labels: remote`, whose labeller it identifies the run by."""
+def learn_request(cell: Cell, resume: list[RoundRecord] | None = None) -> LearnRequest:
+    """The next round of a learning cell, after the rounds in `resume`; with `labels: remote`, the
+    robot server and the run's identity there (`RemoteCell`), which the cell's config gives."""
+    spec = learn_spec(cell)
+    remote = None if spec.remote is None else _remote_cell(cell, spec, spec.remote)
     return LearnRequest(object=spec.object, model=spec.model, strategy=spec.strategy, seed=spec.seed,
-                        learning=spec.learning, live=spec.labels == "simulator", resume=tuple(resume or ()),
-                        remote_cell=cell_config if spec.labels == "remote" else None)
+                        learning=spec.learning, live=spec.live, resume=tuple(resume or ()), remote_cell=remote)
+
+
+def _remote_cell(cell: Cell, spec: LearnSpec, settings: RemoteLabelsConfig) -> RemoteCell:
+    identity = dict(cell.config)  # the spec as JSON with its upstream hashes: what decides the labels asked for
+    del identity["remote"]  # how the robot is reached changes no label
+    return RemoteCell(settings, spec.object, Method(spec.model, spec.strategy), spec.seed, identity_text(identity))
 
 
 def plan_request(spec: PlanSpec, checkpoint: bytes, train_u: np.ndarray, dataset_meta: DatasetMeta | None,
