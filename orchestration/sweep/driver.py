@@ -16,7 +16,7 @@ import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 from components import paths
 from components.config import dump, flatten
@@ -37,39 +37,44 @@ from orchestration.sweep.scheduler import CellState, Scheduler
 from orchestration.sweep.summary import SweepSummary, planning_cost
 from orchestration.sweep.timing import SweepTiming
 
+if TYPE_CHECKING:
+    from components.rl.training import Trainer
+    from orchestration.execution.runtime import Actor
+
 # tests act at a precise moment: (event "start" (the actor holds the cell)|"done"|"failed", cell, runtime, actor)
-Hook = Callable[[str, Cell, Any, Any], None]
+Hook = Callable[[str, Cell, "Runtime | None", "Actor[Any] | None"], None]
 
 
-def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None,
-              tracking_uri: str | None = None, report: bool = True, dry_run: bool = False,
-              results_dir: str | Path | None = None, num_cpus: int | None = None,
-              hook: Hook | None = None, progress: bool = True) -> SweepSummary:
-    """Run or resume `cfg`; returns a summary (failed cells are counted, not raised)."""
+class RunOptions(TypedDict, total=False):
+    """Where a sweep runs and records, and what it shows (`run_sweep`'s keywords, each default
+    given where `run_sweep` reads it): the CLI, the benchmarks and the tests set a few each."""
+
+    backend: str  # "ray" (default) or "local"
+    address: str | None  # a Ray cluster to join (backend ray)
+    num_cpus: int | None  # a local Ray's CPUs; also the cores the dry run's planning cost is shown on
+    tracking_uri: str | None  # default: the sweep's tracking_uri, else the embedded store under the results
+    results_dir: str | Path | None  # default: results/
+    report: bool  # REPORT.md written from the store at the end (default True)
+    progress: bool  # the progress line (default True)
+    hook: Hook | None  # the tests' moment to act
+
+
+def run_sweep(cfg: SweepConfig, *, dry_run: bool = False, **options: Unpack[RunOptions]) -> SweepSummary:
+    """Run or resume `cfg` (with `dry_run`, list its cells and what they cost instead); returns a
+    summary (failed cells are counted, not raised)."""
     from orchestration.execution.runtime import make_runtime
 
     check_sweep(cfg)
+    results_dir = options.get("results_dir")
     for d in (paths.sweep_dir(cfg.name, results_dir), paths.report_dir(cfg.name, results_dir)):
         paths.check_output(d, "--results-dir" if results_dir is not None else "")  # before any file
     cfg = journal_under(cfg, results_dir)
     cells = expand(cfg)
     check_stored_datasets(cells)
-    tracker = tr.Tracker(tr.resolve_tracking_uri(tracking_uri or cfg.tracking_uri, results_dir))
+    tracker = tr.Tracker(tr.resolve_tracking_uri(options.get("tracking_uri") or cfg.tracking_uri, results_dir))
+    backend, address, num_cpus = options.get("backend", "ray"), options.get("address"), options.get("num_cpus")
     if dry_run:
-        print(f"sweep {cfg.name}: {len(cells)} cells ({', '.join(f'{n} {k}' for k, n in count_by_kind(cells).items())}); "
-              f"store {tracker.uri}")
-        if cfg.learning.labels == "remote":
-            print(f"labels from the robot at {cfg.learning.remote.url}; journals under "
-                  f"{paths.in_repo(cfg.learning.remote.journal_dir)}")
-        for c in cells:
-            print(f"  {c.key}  [{c.config_hash}]")
-        if cfg.planning.enabled:  # SST's budget is wall time: what the planning cells will take, here and on a cluster
-            print(planning_cost(cells).describe((num_cpus or os.cpu_count() or 1, 64, 256)))
-        if cfg.hacman is not None:
-            from orchestration.sweep.rl_runner import rl_cost
-
-            rl = [s for s in (c.spec for c in cells if c.kind == CellKind.RL) if isinstance(s, RLSpec)]
-            print(rl_cost([(s.interactions, s.hacman) for s in rl]).describe())
+        _list_cells(cfg, cells, tracker, num_cpus)
         return SweepSummary(cfg.name, len(cells), tracking_uri=tracker.uri)
     with output_lock(paths.sweep_dir(cfg.name, results_dir), f"sweep {cfg.name}"):  # one writer, input checked
         tracker.check()
@@ -78,14 +83,35 @@ def run_sweep(cfg: SweepConfig, backend: str = "ray", address: str | None = None
                   "driver writes to it, so it works, but the results stay on this machine; pass --tracking-uri "
                   "http://HOST:PORT (an `mlflow server`) to share them with the cluster", flush=True)
         with make_runtime(backend, address=address, num_cpus=num_cpus) as rt:
-            summary = Driver(cfg, cells, tracker, Path(results_dir) if results_dir else None, hook, progress).run(rt)
-    if report:
+            driver = Driver(cfg, cells, tracker, Path(results_dir) if results_dir else None, options.get("hook"),
+                            options.get("progress", True))
+            summary = driver.run(rt)
+    if options.get("report", True):
         from orchestration.reports.report import write_report
 
         out = paths.report_dir(cfg.name, results_dir)
         write_report(tracker, cfg.name, out)
         summary.report_dir = str(out)
     return summary
+
+
+def _list_cells(cfg: SweepConfig, cells: list[Cell], tracker: tr.Tracker, num_cpus: int | None) -> None:
+    """The dry run: the cells with their hashes, where the labels come from, and what the
+    planning and RL cells will cost (SST's budget is wall time: here and on a cluster)."""
+    print(f"sweep {cfg.name}: {len(cells)} cells ({', '.join(f'{n} {k}' for k, n in count_by_kind(cells).items())}); "
+          f"store {tracker.uri}")
+    remote = cfg.learning.remote_labels
+    if remote is not None:
+        print(f"labels from the robot at {remote.url}; journals under {paths.in_repo(remote.journal_dir)}")
+    for c in cells:
+        print(f"  {c.key}  [{c.config_hash}]")
+    if cfg.planning.enabled:
+        print(planning_cost(cells).describe((num_cpus or os.cpu_count() or 1, 64, 256)))
+    if cfg.hacman is not None:
+        from orchestration.sweep.rl_runner import rl_cost
+
+        rl = [s for s in (c.spec for c in cells) if isinstance(s, RLSpec)]
+        print(rl_cost([(s.interactions, s.hacman) for s in rl]).describe())
 
 
 def journal_under(cfg: SweepConfig, results_dir: str | Path | None) -> SweepConfig:
@@ -176,7 +202,8 @@ class Driver(SweepListener):
                    "sweep_seconds": s.seconds, **s.timing}
         return SweepEnd(RunStatus.FAILED if status == RunStatus.FINISHED and s.failed else status, metrics, lost)
 
-    def tell_hook(self, cell: Cell, rt: Any = None, actor: Any = None, event: str = "start") -> None:
+    def tell_hook(self, cell: Cell, rt: Runtime | None = None, actor: Actor[Any] | None = None,
+                  event: str = "start") -> None:
         if self.hook is not None:
             self.hook(event, cell, rt, actor)
 
@@ -208,7 +235,7 @@ class Driver(SweepListener):
                 hacman = HacmanSpec(spec.task, spec.seed, spec.interactions, settings=spec.hacman,
                                     simulation=spec.simulation)
 
-                def shown(t: Any) -> None:
+                def shown(t: Trainer) -> None:
                     p = t.curve[-1]
                     self.line.show(f"{cell.key}: {t.interactions}/{spec.interactions} interactions, "
                                    f"success {p.success:.2f} at {p.interactions}")
