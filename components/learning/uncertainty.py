@@ -40,7 +40,7 @@ The physics-only model has no parameters, hence no NTK: it is refused with NoPar
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import torch
@@ -373,16 +373,26 @@ def packed_variance(layers: Layers, weights: list[torch.Tensor], z: torch.Tensor
     chunk = chunk or default_chunk(dt)
     out = torch.empty(n, dtype=dt, device=dev)
     full = _Workspace(layers, height, n_t, min(chunk, n), dt, dev)
+    side = _TrainingSide(train, w_t, scale)
     with torch_threads(1 if dev.type == "cpu" else 0):
         for i in range(0, n, chunk):
-            _packed_chunk(layers, weights, blocks, z[i : i + chunk].to(dt), train, w_t, scale, full, out[i : i + chunk])
+            _packed_chunk(layers, weights, blocks, z[i : i + chunk].to(dt), side, full, out[i : i + chunk])
     return out.clamp_min_(0.0)
 
 
+class _TrainingSide(NamedTuple):
+    """What every chunk of `packed_variance` is conditioned on, the same for all of them: the
+    training side's factors per layer (δ_T or None, c [h_T, 1]), the whitening w_t = s L⁻¹ and the scale s."""
+
+    train: list[tuple[torch.Tensor | None, torch.Tensor]]
+    w_t: torch.Tensor
+    scale: float
+
+
 def _packed_chunk(layers: Layers, weights: list[torch.Tensor], blocks: Blocks, zc: torch.Tensor,
-                  train: list[tuple[torch.Tensor | None, torch.Tensor]], w_t: torch.Tensor, scale: float,
-                  full: _Workspace, out: torch.Tensor) -> None:
+                  side: _TrainingSide, full: _Workspace, out: torch.Tensor) -> None:
     """One chunk of `packed_variance`: its posterior variances (unclamped) into out."""
+    train, w_t, scale = side
     nc = len(zc)
     work = full if nc == full.q.shape[1] else full.first(nc)
     q = packed_factors(layers, weights, zc, work.q, work)
