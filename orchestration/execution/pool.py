@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-from collections.abc import Callable, Hashable, Iterable
+from collections.abc import Callable, Hashable, Iterable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any, Concatenate, ParamSpec, TypeVar
@@ -334,10 +334,10 @@ class ActorPool:
 class WorkerPool(ActorPool):
     """The sweep's pool: learners (which run baselines too) and planners, typed requests onto
     them, and `live_simulators` CPUs reserved for the live-labelling simulators of one object at a
-    time (`sims`, started with `simulation`); `learners`/`planners` cap those kinds (0: no cap)."""
+    time (`sims`, started with `simulation`); `limits` caps learners and planners (absent or 0: no cap)."""
 
     def __init__(self, rt: Runtime, policy: RestartPolicy | None = None, *, torch_threads: int = 1,
-                 learners: int = 0, planners: int = 0, live_simulators: int = 0,
+                 limits: Mapping[Role, int] | None = None, live_simulators: int = 0,
                  simulation: SimConfig | None = None, notify: Callable[[str], None] = _say,
                  clock: Callable[[], float] = time.monotonic) -> None:
         super().__init__(rt, policy, notify=notify, clock=clock)
@@ -345,8 +345,9 @@ class WorkerPool(ActorPool):
         self.sims = LiveSimulators(rt, live_simulators, simulation or SimConfig(), self.retries)
         self.data_refs: dict[str, Any] = {}  # object -> its arrays in the runtime's object store
         self.on_object: dict[int, str] = {}  # learner actor id -> object of the work it runs
-        self.add_kind(WorkerKind(LEARNER, LearnerActor, (torch_threads,), learners))
-        self.add_kind(WorkerKind(PLANNER, PlannerActor, (torch_threads,), planners))
+        limits = limits or {}
+        self.add_kind(WorkerKind(LEARNER, LearnerActor, (torch_threads,), limits.get(LEARNER, 0)))
+        self.add_kind(WorkerKind(PLANNER, PlannerActor, (torch_threads,), limits.get(PLANNER, 0)))
 
     def has_slot(self, kind: Role, obj: str = "", live: bool = False) -> bool:
         """Whether work of `kind` (on object `obj`, with live labels) can start now. With live

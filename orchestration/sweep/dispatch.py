@@ -77,8 +77,9 @@ class Dispatcher:
         res = self.cfg.resources
         self.live = self.cfg.learning.labels == "simulator"
         n_sims = (res.simulators or max(1, int(rt.num_cpus) // 4)) if self.live else 0
-        pool = self.pool = WorkerPool(rt, torch_threads=res.torch_threads, learners=res.learners,
-                                      planners=res.planners, live_simulators=n_sims, simulation=self.cfg.data.simulation,
+        pool = self.pool = WorkerPool(rt, torch_threads=res.torch_threads,
+                                      limits={Role.LEARNER: res.learners, Role.PLANNER: res.planners},
+                                      live_simulators=n_sims, simulation=self.cfg.data.simulation,
                                       clock=self.sched.clock)  # one clock for the cells' pauses and the pool's
         try:
             while True:
