@@ -10,7 +10,6 @@ import math
 import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import pandas as pd
 
@@ -56,10 +55,10 @@ def cell_problems(tracker: tr.Tracker, run: tr.RunRow) -> pd.DataFrame:
     """A planning run's problems (its `problems.csv` artifact; empty when it has none), each row
     named as the report names its cell: the run's protocol label, loop, sampler and method stand
     over the row's own words; data size and repetition come from the run when the rows lack them."""
-    if PROBLEMS_ARTIFACT not in {f.path for f in tracker.client.list_artifacts(run.run_id)}:
+    if PROBLEMS_ARTIFACT not in tracker.list_artifacts(run.run_id):
         return pd.DataFrame()
     with tempfile.TemporaryDirectory() as tmp:
-        df = pd.read_csv(Path(tracker.client.download_artifacts(run.run_id, PROBLEMS_ARTIFACT, tmp)))
+        df = pd.read_csv(tracker.download_artifact(run.run_id, PROBLEMS_ARTIFACT, tmp))
     p = run.params
     if "closed_loop_policy" in df:
         df["closed_loop_policy"] = df["closed_loop_policy"].fillna("")
@@ -72,16 +71,14 @@ def cell_problems(tracker: tr.Tracker, run: tr.RunRow) -> pd.DataFrame:
 
 def collect(tracker: tr.Tracker, sweep: str) -> SweepRecords:
     """Read a sweep's finished child runs (the newest per cell key) from the store."""
-    client = tracker.client
-    exp = client.get_experiment_by_name(sweep)
+    exp = tracker.find_experiment(sweep)
     if exp is None:
-        known = [e.name for e in client.search_experiments()]
-        raise ConfigError(f"no sweep {sweep!r} in the tracking store {tracker.uri}; sweeps there: {', '.join(known) or '(none)'}")
-    parents = client.search_runs([exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = 'sweep'")
-    parent_id = parents[0].info.run_id if parents else None
+        known = ", ".join(tracker.experiment_names()) or "(none)"
+        raise ConfigError(f"no sweep {sweep!r} in the tracking store {tracker.uri}; sweeps there: {known}")
+    parent_id = tracker.sweep_run(exp)
     newest: dict[str, tr.RunRow] = {}
     failed_rows = []
-    for r in tracker.runs(exp.experiment_id, f"tags.`{tr.TAG_ROLE}` = 'cell'"):
+    for r in tracker.runs(exp, f"tags.`{tr.TAG_ROLE}` = 'cell'"):
         key = r.tags.get(tr.TAG_CELL_KEY)
         if key is None or r.tags.get(tr.TAG_SUPERSEDED):
             continue

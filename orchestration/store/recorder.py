@@ -16,7 +16,6 @@ from __future__ import annotations
 import shutil
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
 
 from components.config import flatten
 from components.metrics import round_metrics
@@ -24,10 +23,7 @@ from components.records import CellResult
 from orchestration.store.cell_records import CellRecords, RecordedCell
 from orchestration.store.listener import Rounds, SweepEnd, SweepListener
 from orchestration.store.runs import RunStatus
-from orchestration.store.tracking import Tracker
-
-# (name, DataFrame, parquet path, context): a run's MLflow dataset input (`Tracker.log_datasets`)
-DatasetInput = tuple[str, Any, str | Path, str]
+from orchestration.store.tracking import DatasetInput, Tracker
 
 
 class ParentRun(SweepListener):
@@ -36,7 +32,7 @@ class ParentRun(SweepListener):
     children. When the sweep ends it gets the closing figures and the sweep's status, unless the
     store was lost."""
 
-    def __init__(self, tracker: Tracker, sweep: str, params: Mapping[str, Any], tags: Mapping[str, str],
+    def __init__(self, tracker: Tracker, sweep: str, params: Mapping[str, object], tags: Mapping[str, str],
                  config_file: Path) -> None:
         self.tracker, self.sweep = tracker, sweep
         self.experiment_id = tracker.experiment(sweep)
@@ -86,7 +82,7 @@ class MlflowRecorder(SweepListener):
 
     def fetch(self, key: str, artifact: str, dest: Path) -> Path:
         """An artifact of the cell's finished run (recorded by a driver on another machine) at `dest`."""
-        tmp = Path(self.tracker.client.download_artifacts(self.done[key], artifact, str(self.records.root / ".download")))
+        tmp = self.tracker.download_artifact(self.done[key], artifact, self.records.root / ".download")
         dest.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(tmp, dest)
         return dest

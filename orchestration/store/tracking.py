@@ -37,6 +37,7 @@ from components.paths import RESULTS_DIR, mlflow_artifacts
 from orchestration.store.runs import RunStatus
 
 if TYPE_CHECKING:
+    import pandas as pd
     from mlflow.tracking import MlflowClient
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
@@ -204,14 +205,18 @@ class RunRow:
     metrics: dict[str, float]
 
 
-def run_rows(frame: Any) -> Iterator[RunRow]:
+# (name, DataFrame, parquet path, context such as "train"): one MLflow dataset input of a run
+DatasetInput = tuple[str, "pd.DataFrame", str | Path, str]
+
+
+def run_rows(frame: pd.DataFrame) -> Iterator[RunRow]:
     """The rows of an `mlflow.search_runs` DataFrame (columns run_id, status, start_time, tags.*,
     params.*, metrics.*) as RunRows, in the frame's order."""
     import pandas as pd
 
     groups = {pre: [c for c in frame.columns if c.startswith(pre + ".")] for pre in ("tags", "params", "metrics")}
 
-    def part(row: Any, pre: str) -> dict[str, Any]:
+    def part(row: pd.Series, pre: str) -> dict[str, Any]:
         return {c[len(pre) + 1:]: row[c] for c in groups[pre] if row[c] is not None and not pd.isna(row[c])}
 
     for _, row in frame.iterrows():
@@ -263,6 +268,9 @@ class Tracker:
     # ---- connection ---------------------------------------------------------------------
     @property
     def client(self) -> MlflowClient:
+        """MLflow's client, for this module (and tests that inspect the store): callers elsewhere
+        use the Tracker's operations, so every MLflow call the sweep makes is one of them (timed,
+        typed, and found here)."""
         if self._client is None:
             from mlflow.tracking import MlflowClient
 
@@ -323,7 +331,7 @@ class Tracker:
         return self.client.create_experiment(name, artifact_location=location,
                                              tags={TAG_EXPERIMENT_KIND: EXPERIMENT_KIND})
 
-    def parent_run(self, experiment_id: str, sweep: str, params: Mapping[str, Any],
+    def parent_run(self, experiment_id: str, sweep: str, params: Mapping[str, object],
                    tags: Mapping[str, str] | None = None) -> str:
         """The sweep's parent run: the existing one (reopened) on resume, else a new one."""
         runs = self.client.search_runs(
@@ -338,6 +346,20 @@ class Tracker:
         run = self.client.create_run(experiment_id, tags=all_tags, run_name=sweep)
         self.log(run.info.run_id, params=params)
         return run.info.run_id
+
+    def find_experiment(self, name: str) -> str | None:
+        """The id of the experiment named `name`, None when the store has none (nothing is created)."""
+        exp = self.client.get_experiment_by_name(name)
+        return exp.experiment_id if exp is not None else None
+
+    def experiment_names(self) -> list[str]:
+        return [e.name for e in self.client.search_experiments()]
+
+    def sweep_run(self, experiment_id: str) -> str | None:
+        """The experiment's parent (sweep) run as a report names it: the newest, in MLflow's order
+        (a sweep reopens its one parent run, so there is one), None before any."""
+        runs = self.client.search_runs([experiment_id], filter_string=f"tags.`{TAG_ROLE}` = 'sweep'")
+        return runs[0].info.run_id if runs else None
 
     def cell_runs(self, experiment_id: str, parent_id: str | None = None) -> dict[str, list[CellRecord]]:
         """Every earlier child run in the experiment, grouped by cell key (oldest first)."""
@@ -364,7 +386,7 @@ class Tracker:
         return list(run_rows(frame))
 
     def start_cell(self, experiment_id: str, parent_id: str, key: str, kind: str, config_hash: str,
-                   params: Mapping[str, Any], tags: Mapping[str, str] | None = None, sweep: str = "") -> str:
+                   params: Mapping[str, object], tags: Mapping[str, str] | None = None, sweep: str = "") -> str:
         """A new child run for one cell (named by its key), with its resolved config as params."""
         all_tags = {TAG_ROLE: "cell", TAG_PARENT: parent_id, TAG_CELL_KEY: key, TAG_CELL_KIND: kind,
                     TAG_CONFIG_HASH: config_hash, **source_tags(sweep), **dict(tags or {})}
@@ -384,7 +406,7 @@ class Tracker:
 
     # ---- logging -------------------------------------------------------------------------
     def log(self, run_id: str, metrics: Iterable[tuple[str, float, int]] = (),
-            params: Mapping[str, Any] | None = None, tags: Mapping[str, str] | None = None) -> None:
+            params: Mapping[str, object] | None = None, tags: Mapping[str, str] | None = None) -> None:
         """Batched logging: metrics as (name, value, step); params and tags as mappings."""
         from mlflow.entities import Metric, Param, RunTag
 
@@ -395,7 +417,7 @@ class Tracker:
         ts = [RunTag(k, str(v)) for k, v in (tags or {}).items()]
         self.client.log_batch(run_id, metrics=ms, params=ps, tags=ts)  # chunked to MLflow's limits by MLflow
 
-    def log_datasets(self, run_id: str, datasets: Iterable[tuple[str, Any, str | Path, str]]) -> None:
+    def log_datasets(self, run_id: str, datasets: Iterable[DatasetInput]) -> None:
         """Record datasets as the run's MLflow dataset inputs (the UI's Dataset column): each is
         (name, DataFrame, parquet path, context such as "train"), with the parquet file's digest and
         path as source, so runs that used the same file show the same dataset."""
@@ -420,6 +442,15 @@ class Tracker:
         elif p.is_file():
             self.client.log_artifact(run_id, str(p), artifact_path)
 
+    def list_artifacts(self, run_id: str, path: str | None = None) -> list[str]:
+        """The paths of the run's artifacts at `path` (the top level when None), not recursing."""
+        return [f.path for f in self.client.list_artifacts(run_id, path)]
+
+    def download_artifact(self, run_id: str, path: str, dest_dir: str | Path) -> Path:
+        """The run's artifact at `path`, downloaded under `dest_dir` (made if missing); its local path."""
+        Path(dest_dir).mkdir(parents=True, exist_ok=True)
+        return Path(self.client.download_artifacts(run_id, path, str(dest_dir)))
+
     def metric_history(self, run_id: str, key: str) -> list[tuple[int, float]]:
         return sorted((m.step, m.value) for m in self.client.get_metric_history(run_id, key))
 
@@ -429,6 +460,6 @@ def _clean_key(key: str) -> str:
     return "".join(c if c.isalnum() or c in "_-. /:" else "_" for c in str(key))[:250]
 
 
-def _param_value(v: Any) -> str:
+def _param_value(v: object) -> str:
     s = "" if v is None else str(v)
     return s if len(s) <= _MAX_PARAM_VALUE else s[: _MAX_PARAM_VALUE - 3] + "..."

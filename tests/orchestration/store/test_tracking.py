@@ -172,7 +172,31 @@ def test_artifact_downloads_draw_no_progress_bar(tracker: tr.Tracker, tmp_path: 
     art.write_text("hello")
     tracker.log_artifacts(run, art, "files")
     capfd.readouterr()
-    got = Path(tracker.client.download_artifacts(run, "files/a.txt", str(tmp_path)))
+    got = tracker.download_artifact(run, "files/a.txt", tmp_path)
     assert got.read_text() == "hello"
     err = capfd.readouterr().err
     assert "Downloading artifacts" not in err and "\r" not in err, err
+
+
+def test_the_tracker_finds_experiments_sweep_runs_and_artifacts_without_creating_any(tracker: tr.Tracker,
+                                                                                     tmp_path: Path) -> None:
+    """What the report and a resumed sweep ask of the store, through the Tracker: an experiment
+    by name (a missing one is not made), the sweep's parent run, a run's artifacts listed and
+    downloaded into a folder that does not exist yet."""
+    assert tracker.find_experiment("s1") is None
+    assert tracker.experiment_names() == ["Default"]  # looking did not create it
+    exp = tracker.experiment("s1")
+    assert tracker.find_experiment("s1") == exp and "s1" in tracker.experiment_names()
+    assert tracker.sweep_run(exp) is None
+    parent = tracker.parent_run(exp, "s1", {})
+    run = tracker.start_cell(exp, parent, "data/mug", "data", "abc123", {})
+    assert tracker.sweep_run(exp) == parent  # the parent, never a cell's run
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "problems.csv").write_text("problem\n0\n")
+    (tmp_path / "out" / "figs").mkdir()
+    (tmp_path / "out" / "figs" / "f.png").write_bytes(b"png")
+    tracker.log_artifacts(run, tmp_path / "out")
+    assert sorted(tracker.list_artifacts(run)) == ["figs", "problems.csv"]
+    assert tracker.list_artifacts(run, "figs") == ["figs/f.png"]
+    got = tracker.download_artifact(run, "figs/f.png", tmp_path / "new" / "folder")
+    assert got.is_relative_to(tmp_path / "new" / "folder") and got.read_bytes() == b"png"
