@@ -122,6 +122,23 @@ def test_has_slot_starts_and_stops_nothing(monkeypatch):
         assert not rt.actors
 
 
+def test_a_role_capped_at_one_takes_no_second_slot_while_the_other_role_may():
+    """`resources.learners: 1` on a two-CPU machine: the second CPU goes to a planner, never to a
+    second learner; uncapped, it would be a learner's."""
+    with TwoCpus() as rt:
+        pool = WorkerPool(rt, limits={LEARNER: 1})
+        first = pool.acquire(LEARNER)
+        assert not pool.has_slot(LEARNER) and pool.has_slot(PLANNER)
+        pool.release(first)
+        assert pool.has_slot(LEARNER)  # the idle one may take the next learning work
+        pool.shutdown()
+    with TwoCpus() as rt:
+        pool = WorkerPool(rt)
+        pool.acquire(LEARNER)
+        assert pool.has_slot(LEARNER)
+        pool.shutdown()
+
+
 def test_a_dead_worker_is_a_fault_of_its_work_and_is_replaced_within_the_slots():
     with TwoCpus() as rt:
         pool = WorkerPool(rt, RestartPolicy(max_faults=1, backoff_s=0.0))
