@@ -9,6 +9,7 @@ worker pool's own line), and the progress at most every `ACTIVEPUSHER_LOG_EVERY_
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -17,21 +18,38 @@ from typing import IO
 
 from tqdm import tqdm
 
+from components.errors import UserError
 from components.records import CellResult
 from orchestration.store.listener import Rounds, SweepEnd, SweepListener
 from orchestration.sweep.cells import Cell
 from orchestration.sweep.scheduler import CellState, Scheduler
+from orchestration.sweep.work import learn_spec
 
 LOG_EVERY_ENV = "ACTIVEPUSHER_LOG_EVERY_S"
 LOG_EVERY_S = 30.0  # seconds between progress lines in a log (events are written as they happen)
 
 
+class LogEveryError(UserError):
+    """ACTIVEPUSHER_LOG_EVERY_S is not a number of seconds the progress line can wait."""
+
+
 def log_every() -> float:
-    """Seconds between progress lines in a log (the sweep's and the collect command's)."""
-    try:
-        return max(0.0, float(os.environ.get(LOG_EVERY_ENV, LOG_EVERY_S)))
-    except ValueError:
+    """Seconds between progress lines in a log (the sweep's and the collect command's): the
+    variable's value, 0 for every line; unset or empty (`VAR= cmd` in a shell or a job template
+    that leaves it blank both mean "not set") the default. Anything else is refused rather than
+    replaced by the default: a mistyped value would otherwise change the log without a word, and
+    a negative, infinite or nan one would write every line or none."""
+    text = os.environ.get(LOG_EVERY_ENV, "").strip()
+    if not text:
         return LOG_EVERY_S
+    try:
+        seconds = float(text)
+    except ValueError:
+        seconds = math.nan
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise LogEveryError(f"{LOG_EVERY_ENV}={os.environ[LOG_EVERY_ENV]!r} is not a number of seconds "
+                            "(a finite number >= 0; 0 writes every progress line)")
+    return seconds
 
 
 class ProgressLine(SweepListener):
@@ -72,7 +90,7 @@ class ProgressLine(SweepListener):
 
     def on_round(self, key: str, rounds: Rounds) -> None:
         if rounds.records:
-            self.show(f"{key} round {rounds.records[-1].round}/{self.cells[key].config['learning']['rounds']}")
+            self.show(f"{key} round {rounds.records[-1].round}/{learn_spec(self.cells[key]).learning.rounds}")
 
     def on_finished(self, key: str, result: CellResult) -> None:
         self.bar.update(1)
