@@ -51,6 +51,16 @@ class RegionGoal(StrictModel):
     centre: tuple[float, float] = (0.0, 0.0)
     size: tuple[Positive, Positive] = (0.1, 0.1)
 
+    def distance(self, poses: np.ndarray, size_xy: geo.XY, table_half: geo.XY) -> np.ndarray:
+        """How far the centre is outside the region (0 inside); the footprint does not enter."""
+        return geo.region_distance(poses, self.centre, self.size)
+
+    def sample(self, rng: np.random.Generator, size_xy: geo.XY, table_half: geo.XY) -> np.ndarray | None:
+        """A pose in the region, any yaw."""
+        (cx, cy), (w, h) = self.centre, self.size
+        return np.array([rng.uniform(cx - w / 2, cx + w / 2), rng.uniform(cy - h / 2, cy + h / 2),
+                         rng.uniform(-math.pi, math.pi)])
+
 
 class EdgeGoal(StrictModel):
     """The centre on the table and at least one footprint corner `overhang` beyond one of `edges`."""
@@ -58,6 +68,14 @@ class EdgeGoal(StrictModel):
     kind: Literal["edge"] = "edge"
     edges: list[Edge] = Field(default=["+x"], min_length=1)  # pydantic copies the default per instance
     overhang: Positive = 0.03
+
+    def distance(self, poses: np.ndarray, size_xy: geo.XY, table_half: geo.XY) -> np.ndarray:
+        """The overhang still missing beyond the nearest of `edges` (0 when met), plus how far the centre is off."""
+        return geo.edge_distance(poses, size_xy, table_half, self.edges, self.overhang)
+
+    def sample(self, rng: np.random.Generator, size_xy: geo.XY, table_half: geo.XY) -> np.ndarray | None:
+        """A pose meeting the goal (`geometry.sample_edge_goal`; None when no yaw tried fits)."""
+        return geo.sample_edge_goal(rng, size_xy, table_half, self.edges, self.overhang)
 
 
 class RegionTarget(StrictModel):
@@ -299,26 +317,14 @@ class Task:
         return np.asarray((geo.obstacle_clearance(poses, self.size_xy, self.obstacles) <= 0).any(axis=-1))
 
     def goal_distance(self, poses: np.ndarray) -> np.ndarray:
-        g = self.goal
-        if isinstance(g, RegionGoal):
-            return geo.region_distance(poses, g.centre, g.size)
-        return geo.edge_distance(poses, self.size_xy, self.table_half, g.edges, g.overhang)
+        return self.goal.distance(poses, self.size_xy, self.table_half)
 
     def in_goal(self, poses: np.ndarray) -> np.ndarray:
         return self.goal_distance(poses) <= 0.0
 
     def sample_goal(self, rng: np.random.Generator) -> np.ndarray | None:
         """A pose in the goal (possibly invalid: the planner only steers toward it)."""
-        g = self.goal
-        if isinstance(g, RegionGoal):
-            return np.array(
-                [
-                    rng.uniform(g.centre[0] - g.size[0] / 2, g.centre[0] + g.size[0] / 2),
-                    rng.uniform(g.centre[1] - g.size[1] / 2, g.centre[1] + g.size[1] / 2),
-                    rng.uniform(-math.pi, math.pi),
-                ]
-            )
-        return geo.sample_edge_goal(rng, self.size_xy, self.table_half, g.edges, g.overhang)
+        return self.goal.sample(rng, self.size_xy, self.table_half)
 
     # --- the planning target ---------------------------------------------------------------
     def target_yaw(self, start: ArrayLike) -> float | None:
