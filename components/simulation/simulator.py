@@ -31,6 +31,7 @@ from components.objects import ObjectConfig
 from components.outcomes import PushResult, SequenceResult, Status
 from components.scene import ObstacleConfig, TableConfig
 from components.simulation.config import SimConfig
+from components.simulation.measurement import Measurement, yaw_and_tilt
 from components.simulation.scene import build_model
 
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -45,14 +46,6 @@ class StartPoseError(UserError):
 
 def _yaw_quat(theta: float) -> np.ndarray:
     return np.array([math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2)])
-
-
-def _yaw_and_tilt(quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Yaw (rad) and tilt of the body z axis from vertical (rad) of quaternions (..., 4) (w, x, y, z)."""
-    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    zz = 1 - 2 * (x * x + y * y)  # R[2, 2]
-    return yaw, np.arccos(np.clip(zz, -1.0, 1.0))
 
 
 def _profile(n: int, dt: float, length: float) -> tuple[np.ndarray, np.ndarray]:
@@ -93,8 +86,7 @@ class PushSimulator:
         self.n_window = s.steps(s.settle_window)
         self.n_settle_max = s.steps(s.settle_max_time)
         self.nstate = mujoco.mj_stateSize(self.model, STATE_SPEC)
-        self._qpos0 = 1  # FULLPHYSICS state = [time, qpos, qvel, act, ...]
-        self._qvel0 = 1 + self.model.nq
+        self.measurement = Measurement(self.model, self.index, self.sim, self.table, self.obstacles, self.rest_z)
         # preallocated rollout buffers (reused every push)
         self._ctrl = np.zeros((1, self.n_fixed, self.model.nu))
         self._state = np.zeros((1, self.n_fixed, self.nstate))
@@ -137,7 +129,7 @@ class PushSimulator:
     def object_pose(self) -> np.ndarray:
         """Current planar pose (x, y, θ) of the object in the table frame."""
         q = self.data.qpos[self.index.obj_qpos : self.index.obj_qpos + 7]
-        yaw, _ = _yaw_and_tilt(q[3:7])
+        yaw, _ = yaw_and_tilt(q[3:7])
         return np.array([q[0], q[1], float(yaw)])
 
     # ----------------------------------------------------------------- one push
@@ -169,7 +161,7 @@ class PushSimulator:
         return self._push(start, u)
 
     def _push(self, start: np.ndarray, u: np.ndarray) -> PushResult:
-        m, d, ix, s = self.model, self.data, self.index, self.sim
+        m, d, s = self.model, self.data, self.sim
         p0, ref_pos, ref_vel = self.reference_path(start, u)
         self.place(start, pusher_xy=p0)
         self._ctrl[0] = ref_pos + (s.pusher_kv / s.pusher_kp) * ref_vel
@@ -179,7 +171,7 @@ class PushSimulator:
         states = [self._state[0].copy()]
         sens = [self._sens[0].copy()]
         a, b = self.n_approach, self.n_approach + self.n_push
-        pq = self._state[0, :, self._qpos0 + ix.pusher_qpos : self._qpos0 + ix.pusher_qpos + 2]
+        pq = self.measurement.pusher_xy(self._state[0])
         tracking = float(np.max(np.linalg.norm(pq[a:b] - ref_pos[a:b], axis=1)))
 
         # settle in windows, holding the rod where the retreat ended
@@ -188,7 +180,7 @@ class PushSimulator:
         settle_steps = 0
         last = self._state[0, -1]
         while settle_steps < self.n_settle_max:
-            if not np.isfinite(last).all() or self._fallen(last):
+            if not np.isfinite(last).all() or self.measurement.fallen(last):
                 break
             self._init[0] = last
             self._roller.rollout([m], [d], self._init, self._wctrl, control_spec=CTRL_SPEC, skip_checks=True,
@@ -197,72 +189,11 @@ class PushSimulator:
             sens.append(self._wsens[0].copy())
             settle_steps += self.n_window
             last = self._wstate[0, -1]
-            if self._at_rest(self._wstate[0]):
+            if self.measurement.at_rest(self._wstate[0]):
                 settled = True
                 break
-        return self._measure(start, u, np.concatenate(states), np.concatenate(sens), settled,
-                             settle_steps, tracking)
-
-    def _at_rest(self, window: np.ndarray) -> bool:
-        """Whether the object stayed put over a window of states: its planar position moved less
-        than settle_linear_speed·window and its yaw less than settle_angular_speed·window.
-        Judged by the planar pose rather than instantaneous speeds, because a box resting across
-        the table edge chatters vertically (~0.1 mm, velocities flickering around zero) without
-        going anywhere; tipping is judged separately by the tilt."""
-        s, ix = self.sim, self.index
-        q = window[:, self._qpos0 + ix.obj_qpos : self._qpos0 + ix.obj_qpos + 7]
-        if not np.isfinite(q).all():
-            return False
-        yaw, _ = _yaw_and_tilt(q[:, 3:7])
-        duration = len(window) * s.timestep
-        moved = float(np.max(np.ptp(q[:, :2], axis=0)))
-        turned = float(np.ptp(np.unwrap(yaw)))
-        return moved < s.settle_linear_speed * duration and turned < s.settle_angular_speed * duration
-
-    def _fallen(self, state: np.ndarray) -> bool:
-        q = state[self._qpos0 + self.index.obj_qpos : self._qpos0 + self.index.obj_qpos + 3]
-        return bool(q[2] < self.rest_z - self.sim.fall_drop)
-
-    def _measure(self, start: np.ndarray, u: np.ndarray, states: np.ndarray, sens: np.ndarray,
-                 settled: bool, settle_steps: int, tracking: float) -> PushResult:
-        ix, s = self.index, self.sim
-        oq = states[:, self._qpos0 + ix.obj_qpos : self._qpos0 + ix.obj_qpos + 7]
-        ov = states[:, self._qvel0 + ix.obj_qvel : self._qvel0 + ix.obj_qvel + 3]
-        pq = states[:, self._qpos0 + ix.pusher_qpos : self._qpos0 + ix.pusher_qpos + 2]
-        finite = bool(np.isfinite(states).all())
-        yaw, tilt = _yaw_and_tilt(oq[:, 3:7])
-        min_dist = float(np.min(sens[:, ix.sensor_mindist])) if finite else float("nan")
-        hit = bool(ix.sensor_obstacle and np.nanmax(sens[:, list(ix.sensor_obstacle)]) > 0)
-        final = oq[-1]
-        end = np.array([final[0], final[1], yaw[-1]])
-        on_table = bool(self.table.contains(final[:2]))
-        on_top = oq[:, 2] >= self.rest_z - s.fall_drop  # free fall after leaving the table is not a blow-up
-        too_fast = bool(finite and np.any(np.linalg.norm(ov[on_top], axis=1) > s.max_speed))
-        if not finite or min_dist < -s.max_penetration or too_fast:
-            status = Status.UNSTABLE
-        elif not on_table or final[2] < self.rest_z - s.fall_drop:
-            status = Status.FELL_OFF
-        elif tilt[-1] > s.tip_angle:
-            status = Status.TIPPED
-        elif not settled:
-            status = Status.NOT_SETTLED
-        else:
-            status = Status.OK
-        if not finite:
-            end = np.full(3, np.nan)
-        pusher_hit = False
-        for ob in self.obstacles:
-            gap = np.hypot(pq[:, 0] - ob.x, pq[:, 1] - ob.y) - (ob.radius + s.pusher_radius)
-            pusher_hit |= bool(np.nanmin(gap) < 0)
-        k = s.path_every
-        obj_path = np.concatenate([oq[::k, :2], yaw[::k, None]], axis=1)
-        return PushResult(
-            u=u.copy(), start_pose=start.copy(), end_pose=end,
-            delta=se2.relative(start, end) if finite else np.full(3, np.nan),
-            status=status, hit_obstacle=hit, pusher_hit_obstacle=pusher_hit, pusher_path=pq[::k].copy(), object_path=obj_path,
-            tracking_error=tracking, max_tilt=float(np.nanmax(tilt)) if finite else float("nan"),
-            min_distance=min_dist, settle_time=settle_steps * s.timestep, steps=len(states),
-        )
+        return self.measurement.result(start, u, np.concatenate(states), np.concatenate(sens), settled,
+                                       settle_steps, tracking)
 
     # ----------------------------------------------------------------- sequences
     def execute_sequence(self, start_pose: np.ndarray, pushes: np.ndarray) -> SequenceResult:
