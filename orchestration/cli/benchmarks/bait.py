@@ -150,15 +150,9 @@ def run(args: argparse.Namespace) -> int:
     per_cand = naive_step_seconds(model, u_train, u_pool)
     naive_total = per_cand * args.pool * args.batch  # every candidate, every greedy step (forward only)
 
-    # objective reached: total posterior variance over train ∪ pool after adding the batch
-    x_all = np.concatenate([u_train, u_pool])
     def objective(sel: np.ndarray) -> float:
-        um = UncertaintyModel(model, u_train)  # scale fixed by the training set, as the selection sees it
-        fa, fs = um.factors(x_all), um.factors(np.concatenate([u_train, u_pool[sel]]))
-        k_as = um.prior_kernel(fa, fs)
-        a = um.prior_kernel(fs, fs) + um.sigma**2 * torch.eye(k_as.shape[1], dtype=torch.float64, device=k_as.device)
-        from components.learning.uncertainty import kernel_diag
-        return float(kernel_diag(fa).double().sum() * um.scale - torch.trace(k_as @ torch.linalg.solve(a, k_as.t())))
+        return _objective(model, u_train, u_pool, sel)
+
     n_sel = min(args.pool, int(round(2.0 * args.batch)))
     phases = bait_phases(model, args.train, args.pool, n_sel)
     flops = sum(ph.flops for ph in phases)
@@ -193,24 +187,45 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(res))
     else:
-        print(f"BAIT batch of {args.batch} from a pool of {args.pool}, {args.train} training pushes, "
-              f"{args.model} net, {res['threads']} threads (median of {args.repeats})")
-        print(f"  forward-backward (2B → B)  {fb_s:8.3f} s")
-        print(f"  forward only               {f_s:8.3f} s")
-        print(f"  random                     {r_s:8.5f} s")
-        print(f"  limit (roofline): {res['gflop_forward_backward']} GFLOP at this machine's float32 GEMM rate "
-              f"{rates.gflops:.1f} GFLOP/s, bytes at its memory bandwidth {rates.gbps:.1f} GB/s, per phase the larger "
-              f"= {limit_s:.3f} s → forward-backward runs at {res['fraction_of_limit']:.0%} of the limit "
-              f"(load {res['load_average_1min']} on {os.cpu_count()} CPUs)")
-        print("\n".join(phase_lines(roof, gflop_digits=3, ms_digits=1)))
-        print(shapes_line("the row norms' products (a 512 × 512 tile, per layer)", tile_rate, rates))
-        if cpu_limit_s is not None:
-            print(f"  in this thread's CPU time (what waiting for a core does not inflate): {fb_cpu[0]:.3f} s against "
-                  f"a limit of {cpu_limit_s:.3f} s → {res['fraction_of_limit_cpu']:.0%}; call by call against the rate "
-                  f"just before each: {res['fraction_of_limit_paired']:.0%}")
-        print(f"  naive greedy (exact objective per candidate, extrapolated) {naive_total:8.1f} s  "
-              f"→ {res['speedup_vs_naive']}× slower than forward-backward")
-        print(f"  total posterior variance over train ∪ pool: before {res['objective_before']:.4f}, "
-              f"BAIT-FB {res['objective_bait_fb']:.4f}, BAIT-F {res['objective_bait_forward']:.4f}, "
-              f"random (mean of 5) {rand_obj:.4f}")
+        _print_table(args, res, roof, rates, tile_rate)
     return 0
+
+
+def _objective(model: PushModel, u_train: np.ndarray, u_pool: np.ndarray, sel: np.ndarray) -> float:
+    """The objective a batch reaches: the total posterior variance over train ∪ pool after adding
+    it, the scale fixed by the training set, as the selection sees it."""
+    from components.learning.uncertainty import kernel_diag
+
+    um = UncertaintyModel(model, u_train)
+    fa, fs = um.factors(np.concatenate([u_train, u_pool])), um.factors(np.concatenate([u_train, u_pool[sel]]))
+    k_as = um.prior_kernel(fa, fs)
+    a = um.prior_kernel(fs, fs) + um.sigma**2 * torch.eye(k_as.shape[1], dtype=torch.float64, device=k_as.device)
+    return float(kernel_diag(fa).double().sum() * um.scale - torch.trace(k_as @ torch.linalg.solve(a, k_as.t())))
+
+
+def _print_table(args: argparse.Namespace, res: dict[str, Any], roof: dict[str, Any], rates: Rates,
+                 tile_rate: float) -> None:
+    """The bench's result as text: the timings, the limit and its phases, the objectives."""
+    fb_s, f_s, r_s = res["bait_forward_backward_s"], res["bait_forward_s"], res["random_s"]
+    limit_s, naive_total = res["limit_s"], res["naive_greedy_estimate_s"]
+    print(f"BAIT batch of {args.batch} from a pool of {args.pool}, {args.train} training pushes, "
+          f"{args.model} net, {res['threads']} threads (median of {args.repeats})")
+    print(f"  forward-backward (2B → B)  {fb_s:8.3f} s")
+    print(f"  forward only               {f_s:8.3f} s")
+    print(f"  random                     {r_s:8.5f} s")
+    print(f"  limit (roofline): {res['gflop_forward_backward']} GFLOP at this machine's float32 GEMM rate "
+          f"{rates.gflops:.1f} GFLOP/s, bytes at its memory bandwidth {rates.gbps:.1f} GB/s, per phase the larger "
+          f"= {limit_s:.3f} s → forward-backward runs at {res['fraction_of_limit']:.0%} of the limit "
+          f"(load {res['load_average_1min']} on {os.cpu_count()} CPUs)")
+    print("\n".join(phase_lines(roof, gflop_digits=3, ms_digits=1)))
+    print(shapes_line("the row norms' products (a 512 × 512 tile, per layer)", tile_rate, rates))
+    if "limit_cpu_s" in res:
+        print(f"  in this thread's CPU time (what waiting for a core does not inflate): "
+              f"{res['bait_forward_backward_cpu_s']:.3f} s against a limit of {res['limit_cpu_s']:.3f} s → "
+              f"{res['fraction_of_limit_cpu']:.0%}; call by call against the rate just before each: "
+              f"{res['fraction_of_limit_paired']:.0%}")
+    print(f"  naive greedy (exact objective per candidate, extrapolated) {naive_total:8.1f} s  "
+          f"→ {res['speedup_vs_naive']}× slower than forward-backward")
+    print(f"  total posterior variance over train ∪ pool: before {res['objective_before']:.4f}, "
+          f"BAIT-FB {res['objective_bait_fb']:.4f}, BAIT-F {res['objective_bait_forward']:.4f}, "
+          f"random (mean of 5) {res['objective_random_mean5']:.4f}")

@@ -28,13 +28,14 @@ import json
 import os
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
 from components import budget, push
-from components.learning.models import ModelConfig, build_model, mlp_layers
+from components.learning.models import ModelConfig, PushModel, build_model, mlp_layers
 from components.learning.uncertainty import (
     Layers,
     UncertaintyModel,
@@ -161,25 +162,9 @@ def run(args: argparse.Namespace) -> int:
     with torch_threads(kernel_threads if device.type == "cpu" else 0):  # the rates before the timing, too
         early = Rates.measure(torch.float64, device)
         early_cpu = Rates.measure(torch.float64, device, time.thread_time) if kernel_threads == 1 else None
-    sync(device)
-    t = time.perf_counter()
-    fast = UncertaintyModel(model, u_train)
-    sync(device)
-    setup_ms = 1000 * (time.perf_counter() - t)
-    fast_best: list[float] = []
-    fast_cpu: list[float] = []
-    fast_ms, v_fast = median_ms(fast.variance, queries, device, fast_best, fast_cpu)
-    # of which: the network's inputs (encoding and, for residual, the physics base: ~100 small
-    # tensor ops, no NTK FLOPs, so outside the limit below)
-    def inputs(q: np.ndarray) -> torch.Tensor:
-        model.__dict__.pop("_phys_cache", None)  # as fresh as the timed calls above
-        with torch_threads(1 if device.type == "cpu" else 0):  # as `variance` runs them
-            return network_inputs(model, check_inputs(model, q, "x_query"))
-
-    inputs_ms, _ = median_ms(inputs, queries, device)
-    plain_ms, _ = median_ms(lambda q: fast.variance_from_factors(fast.factors(q), exact=True), base_queries, device)
-    jac = UncertaintyModel(model, u_train, method="jacobian")
-    jac_ms, _ = median_ms(jac.variance, base_queries, device)
+    timed = _Timings.measure(model, u_train, queries, base_queries, device)
+    fast, fast_ms, v_fast, inputs_ms, plain_ms, jac_ms = (timed.fast, timed.fast_ms, timed.v_fast, timed.inputs_ms,
+                                                          timed.plain_ms, timed.jac_ms)
 
     ref_um = UncertaintyModel(twin, u_train)
     ref = ref_um.variance_from_factors(ref_um.factors(u_query), exact=True)
@@ -214,17 +199,18 @@ def run(args: argparse.Namespace) -> int:
         "matmul_gflops_float64": round(rates.gflops, 1), "matmul_gflops_float32": round(rate32, 1),
         "memory_gbps": round(rates.gbps, 1), "limit_phases": roof["phases"],
         "limit_ms": round(limit_ms, 2), "fraction_of_limit": round(limit_ms / fast_ms, 4),
-        "fast_best_ms": round(fast_best[0], 2), "fraction_of_limit_best": round(limit_ms / fast_best[0], 4),
+        "fast_best_ms": round(timed.fast_best_ms, 2), "fraction_of_limit_best": round(limit_ms / timed.fast_best_ms, 4),
         **({} if cpu_rates is None else {
-            "fast_cpu_ms": round(fast_cpu[0], 2), "limit_cpu_ms": round(1000 * roofline(phases, cpu_rates)["limit_s"], 2),
-            "fraction_of_limit_cpu": round(1000 * roofline(phases, cpu_rates)["limit_s"] / fast_cpu[0], 4),
+            "fast_cpu_ms": round(timed.fast_cpu_ms, 2),
+            "limit_cpu_ms": round(1000 * roofline(phases, cpu_rates)["limit_s"], 2),
+            "fraction_of_limit_cpu": round(1000 * roofline(phases, cpu_rates)["limit_s"] / timed.fast_cpu_ms, 4),
             "fraction_of_limit_paired": round(paired, 4)}),
         "machine_limit_ms": round(1000 * machine["limit_s"], 2), "machine_threads": torch.get_num_threads(),
         "fraction_of_machine_limit": round(1000 * machine["limit_s"] / fast_ms, 4),
         "limit_if_float32_ms": round(limit32_ms, 2), "kernel_shapes_gflops_float64": round(kernel_rate, 1),
         "kernel_shapes_rate_fraction": round(kernel_rate / rates.gflops, 3),
         "paper_gpu_ms": PAPER_GPU_MS, "ratio_to_paper_gpu": round(fast_ms / PAPER_GPU_MS, 2),
-        "conditioning_setup_ms": round(setup_ms, 2),
+        "conditioning_setup_ms": round(timed.setup_ms, 2),
         "max_rel_difference_vs_float64": rel,
         "min_variance": float(v_fast.min()), "median_variance": float(v_fast.double().median()),
         "max_variance_at_training_points": float(at_train.max()),
@@ -232,9 +218,62 @@ def run(args: argparse.Namespace) -> int:
     }
     if args.json:
         print(json.dumps(res))
-        return 0
+    else:
+        _print_table(args, res, roof, rates, kernel_rate)
+    return 0
+
+
+@dataclass(frozen=True)
+class _Timings:
+    """The timed calls: conditioning on the training set, the fast path (median, fastest and CPU
+    milliseconds, and its variances of the first query set), the network's inputs alone, the
+    plain formula and the materialized Jacobian."""
+
+    fast: UncertaintyModel
+    setup_ms: float
+    fast_ms: float
+    fast_best_ms: float
+    fast_cpu_ms: float
+    v_fast: torch.Tensor
+    inputs_ms: float
+    plain_ms: float
+    jac_ms: float
+
+    @classmethod
+    def measure(cls, model: PushModel, u_train: np.ndarray, queries: list[np.ndarray], base_queries: list[np.ndarray],
+                device: torch.device) -> _Timings:
+        sync(device)
+        t = time.perf_counter()
+        fast = UncertaintyModel(model, u_train)
+        sync(device)
+        setup_ms = 1000 * (time.perf_counter() - t)
+        fast_best: list[float] = []
+        fast_cpu: list[float] = []
+        fast_ms, v_fast = median_ms(fast.variance, queries, device, fast_best, fast_cpu)
+        # of which: the network's inputs (encoding and, for residual, the physics base: ~100 small
+        # tensor ops, no NTK FLOPs, so outside the limit)
+        def inputs(q: np.ndarray) -> torch.Tensor:
+            model.__dict__.pop("_phys_cache", None)  # as fresh as the timed calls above
+            with torch_threads(1 if device.type == "cpu" else 0):  # as `variance` runs them
+                return network_inputs(model, check_inputs(model, q, "x_query"))
+
+        inputs_ms, _ = median_ms(inputs, queries, device)
+        plain_ms, _ = median_ms(lambda q: fast.variance_from_factors(fast.factors(q), exact=True), base_queries, device)
+        jac = UncertaintyModel(model, u_train, method="jacobian")
+        jac_ms, _ = median_ms(jac.variance, base_queries, device)
+        return cls(fast, setup_ms, fast_ms, fast_best[0], fast_cpu[0], v_fast, inputs_ms, plain_ms, jac_ms)
+
+
+def _print_table(args: argparse.Namespace, res: dict[str, Any], roof: dict[str, Any], rates: Rates,
+                 kernel_rate: float) -> None:
+    """The bench's result as text: the timings against the baselines, the limit and its phases,
+    the paper's figure, the accuracy."""
+    fast_ms, inputs_ms, plain_ms, jac_ms = (res["fast_ms"], res["network_inputs_ms"], res["plain_float64_ms"],
+                                            res["materialized_jacobian_ms"])
+    kernel_threads, limit_ms, limit32_ms = res["kernel_threads"], res["limit_ms"], res["limit_if_float32_ms"]
+    rate32, setup_ms, rel = res["matmul_gflops_float32"], res["conditioning_setup_ms"], res["max_rel_difference_vs_float64"]
     print(f"posterior variance, {args.candidates} candidates | {args.train} training pushes | {args.model} net, "
-          f"{res['parameters']} parameters | {device}, {res['threads']} threads | load {res['load_average_1min']} "
+          f"{res['parameters']} parameters | {res['device']}, {res['threads']} threads | load {res['load_average_1min']} "
           f"on {res['cpus']} CPUs")
     print(f"  fast (packed, float64 kernel, one thread on CPU) {fast_ms:9.2f} ms   (median of {args.repeats}; of which "
           f"{inputs_ms:.2f} ms the network's inputs: encoding, physics)")
@@ -246,7 +285,7 @@ def run(args: argparse.Namespace) -> int:
           f"(fastest call {res['fast_best_ms']:.2f} ms: {res['fraction_of_limit_best']:.0%})")
     print("\n".join(phase_lines(roof)))
     print(shapes_line("the kernel phase's products (train × layer width × chunk)", kernel_rate, rates))
-    if cpu_rates is not None:
+    if "fast_cpu_ms" in res:
         print(f"  in this thread's CPU time (what waiting for a core does not inflate): {res['fast_cpu_ms']:.2f} ms "
               f"against a limit of {res['limit_cpu_ms']:.2f} ms → {res['fraction_of_limit_cpu']:.0%}; call by call against "
               f"the rate just before each: {res['fraction_of_limit_paired']:.0%}")
@@ -258,4 +297,3 @@ def run(args: argparse.Namespace) -> int:
     print(f"  conditioning on the training set (once per model and training set): {setup_ms:.2f} ms")
     print(f"  accuracy: max relative difference to the float64 twin {rel:.1e}; min variance {res['min_variance']:.2e} "
           f"(≥ 0), at training points ≤ {res['max_variance_at_training_points']:.2e} vs median {res['median_variance']:.2e}")
-    return 0
