@@ -33,10 +33,10 @@ import sys
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import IO, Any, Literal, TypeVar
 
 import numpy as np
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from components import paths
 from components.errors import ActivePusherError, UserError
@@ -68,7 +68,7 @@ from orchestration.execution.requests import RemoteCell, identity_text
 
 # the settings' names, as `learn` imports them from here today (the sweep reads remote_labels_config)
 __all__ = ["RemoteLabelsConfig", "check_config", "token_for", "RemoteLabeller", "RobotClient", "LabelJournal",
-           "open_labeller", "for_cell", "for_learn", "LabellerAuthError", "LabellerMismatchError",
+           "JournalEntry", "open_labeller", "for_cell", "for_learn", "LabellerAuthError", "LabellerMismatchError",
            "LabellerProtocolError", "LabellerUnreachableError"]
 RETRY_STATUSES = (INVALID_MEASUREMENT,)  # server-side statuses worth asking again (the robot may measure anew)
 # error replies that mean "not now": waited out like an unreachable server (up to give_up_after)
@@ -231,36 +231,63 @@ def _error_reply(r: Any) -> ErrorReply | None:
         return None
 
 
+Verdict = Literal["accepted", "refused", "failed"]  # trained on, asked again, recorded and not trained on
+
+
+class JournalEntry(BaseModel):
+    """One label reply as the journal keeps it (one JSON line, its keys in this order)."""
+
+    model_config = ConfigDict(frozen=True)
+    push_id: int
+    attempt: int
+    verdict: Verdict
+    status: str  # the server's status, or `refused` for a push whose every attempt was refused
+    start: list[float | None] | None  # measured poses; a non-finite value as null
+    end: list[float | None] | None
+    reason: str
+    u: list[float]  # the push (side, offset, distance)
+    replayed: bool  # answered from the server's store
+
+    @property
+    def settled(self) -> bool:
+        """Whether it settles its push (accepted or failed: never asked again)."""
+        return self.verdict != "refused"
+
+
 class LabelJournal:
     """Every label reply this learner received for one run, one JSON line each, in arrival order.
 
-    An entry's `verdict` is `accepted` (trained on), `refused` (asked again) or `failed` (recorded,
-    not trained on); a push is settled by its first accepted or failed entry. A line cut short by
-    a crash is the last one and is ignored (its push is asked again and answered from the
-    server's store)."""
+    A push is settled by its first accepted or failed entry (`JournalEntry.settled`). A line cut
+    short by a crash is the last one and is ignored (its push is asked again and answered from the
+    server's store); a whole line that is not an entry is the journal's damage, named."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)  # its folder is made with the first label, not before
-        self.final: dict[int, dict[str, Any]] = {}
+        self.final: dict[int, JournalEntry] = {}
         self.tries: dict[int, int] = {}
         if self.path.is_file():
-            for line in self.path.read_text().splitlines():
+            for n, line in enumerate(self.path.read_text().splitlines(), 1):
                 try:
-                    entry = json.loads(line)
+                    value = json.loads(line)
                 except ValueError:
                     continue
+                try:
+                    entry = JournalEntry.model_validate(value)
+                except ValidationError as e:
+                    err = e.errors(include_url=False)[0]
+                    raise UserError(f"label journal {self.path}, line {n}: not a journal entry "
+                                    f"({'.'.join(map(str, err['loc'])) or '(top level)'}: {err['msg']})") from None
                 self._note(entry)
 
-    def _note(self, entry: dict[str, Any]) -> None:
-        pid = int(entry["push_id"])
-        self.tries[pid] = max(self.tries.get(pid, 0), int(entry["attempt"]) + 1)
-        if entry["verdict"] != "refused":
-            self.final.setdefault(pid, entry)
+    def _note(self, entry: JournalEntry) -> None:
+        self.tries[entry.push_id] = max(self.tries.get(entry.push_id, 0), entry.attempt + 1)
+        if entry.settled:
+            self.final.setdefault(entry.push_id, entry)
 
-    def append(self, entry: dict[str, Any]) -> None:
+    def append(self, entry: JournalEntry) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with self.path.open("a") as f:
-            f.write(json.dumps(entry) + "\n")
+            f.write(json.dumps(entry.model_dump(mode="json")) + "\n")
             f.flush()
             os.fsync(f.fileno())
         self._note(entry)
@@ -326,9 +353,9 @@ class RemoteLabeller(LiveLabeller):
         out = np.full((len(ids), 3), np.nan)
         for k, p in enumerate(ids):
             entry = self.journal.final[p]
-            if entry["verdict"] == "accepted":
-                out[k] = effect(np.asarray(entry["start"]), np.asarray(entry["end"]))
-        self.delivered(self.journal.final[p]["status"] for p in ids)
+            if entry.verdict == "accepted":
+                out[k] = effect(np.asarray(entry.start), np.asarray(entry.end))
+        self.delivered(self.journal.final[p].status for p in ids)
         return out
 
     def _order(self, push_id: int, row: int) -> PushOrder:
@@ -350,7 +377,8 @@ class RemoteLabeller(LiveLabeller):
                                     self.config.pusher_radius, self.config.tolerance)
         elif label.status in RETRY_STATUSES:
             problem = f"{label.status}: {label.reason}"
-        verdict, status, reason = "failed", label.status, label.reason
+        verdict: Verdict = "failed"
+        status, reason = label.status, label.reason
         if label.status == OK and problem is None:
             verdict = "accepted"
         elif problem is not None:
@@ -358,9 +386,9 @@ class RemoteLabeller(LiveLabeller):
             verdict, status, reason = ("failed", REFUSED, problem) if last else ("refused", label.status, problem)
             print(f"robot labeller: push {order.push_id} refused (attempt {order.attempt + 1}/{self.config.attempts}): "
                   f"{problem}; {'recorded as failed' if last else 'asking again'}", file=self.out, flush=True)
-        self.journal.append({"push_id": order.push_id, "attempt": order.attempt, "verdict": verdict, "status": status,
-                             "start": _list(label.start), "end": _list(label.end), "reason": reason,
-                             "u": order.u().tolist(), "replayed": label.replayed})
+        self.journal.append(JournalEntry(push_id=order.push_id, attempt=order.attempt, verdict=verdict, status=status,
+                                         start=_list(label.start), end=_list(label.end), reason=reason,
+                                         u=order.u().tolist(), replayed=label.replayed))
         if verdict == "failed" and status in INVALID_STATUSES and self.check_server().can_reset:
             self.client.reset(None)  # the object left the table or tipped: have it put back before the next push
 

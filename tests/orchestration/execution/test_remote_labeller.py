@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.execution.remote_labeller import for_cell
+from components.errors import UserError
+from orchestration.execution.remote_labeller import JournalEntry, LabelJournal, for_cell
 from orchestration.sweep.cells import expand
 from orchestration.sweep.config import load_sweep
 from orchestration.sweep.work import learn_request
@@ -83,3 +84,37 @@ def test_cells_labelled_from_the_pool_or_simulators_send_no_robot(token):
         for cell in _learn_cells(f"learning.labels={labels}", f"learning.remote.token_file={token}"):
             request = learn_request(cell)
             assert request.remote_cell is None and request.live is live and "remote" not in cell.config
+
+
+def _entry(push_id: int, attempt: int, verdict: str, **more) -> JournalEntry:
+    fields = {"status": "ok", "start": [0.1, -0.2, 0.3], "end": [0.15, None, 1e-17], "reason": "", "u": [2.0, 0.01, 0.05],
+              "replayed": False, **more}
+    return JournalEntry(push_id=push_id, attempt=attempt, verdict=verdict, **fields)
+
+
+def test_a_journal_read_again_settles_what_it_settled_and_counts_the_tries(tmp_path):
+    path = tmp_path / "run.jsonl"
+    journal = LabelJournal(path)
+    for e in (_entry(7, 0, "refused", status="invalid_measurement", reason="jumped"), _entry(7, 1, "accepted"),
+              _entry(9, 0, "failed", status="fell_off", start=None, end=None, replayed=True), _entry(11, 0, "refused")):
+        journal.append(e)
+    lines = path.read_text().splitlines()
+    assert list(json.loads(lines[0])) == ["push_id", "attempt", "verdict", "status", "start", "end", "reason", "u",
+                                          "replayed"]  # the keys journals on disk hold, in their order
+    assert json.loads(lines[1])["end"] == [0.15, None, 1e-17]
+    again = LabelJournal(path)
+    assert again.final == journal.final and set(again.final) == {7, 9}
+    assert again.final[7].verdict == "accepted" and again.final[9].status == "fell_off"
+    assert again.tries == journal.tries == {7: 2, 9: 1, 11: 1}
+
+
+def test_a_journal_line_cut_short_is_ignored_and_a_damaged_one_named(tmp_path):
+    path = tmp_path / "run.jsonl"
+    LabelJournal(path).append(_entry(3, 0, "accepted"))
+    whole = path.read_text()
+    path.write_text(whole + whole[: len(whole) // 2])  # a crash mid-write: its push is asked again
+    assert set(LabelJournal(path).final) == {3}
+    path.write_text(whole + json.dumps({"push_id": 4, "attempt": 0, "verdict": "maybe"}) + "\n")
+    with pytest.raises(UserError) as e:
+        LabelJournal(path)
+    assert str(e.value).startswith(f"label journal {path}, line 2: not a journal entry") and "\n" not in str(e.value)
