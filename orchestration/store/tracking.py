@@ -245,6 +245,34 @@ def _fluent_uri(uri: str) -> Iterator[None]:
             os.environ["MLFLOW_TRACKING_URI"] = env
 
 
+def _check_writable(uri: str, folder: Path) -> None:
+    """The embedded store's folder can be written (MLflow would fail later, mid-sweep)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".write-probe-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise TrackingError(f"tracking store {uri}: folder {folder} is not writable ({e})") from None
+
+
+def _check_health(uri: str, timeout_s: float) -> None:
+    """A tracking server answers its /health within `timeout_s` (MLflow's client would retry for minutes)."""
+    import urllib.error
+    import urllib.request
+
+    url = uri.rstrip("/") + "/health"
+    try:
+        with urllib.request.urlopen(url, timeout=timeout_s) as r:  # noqa: S310 (user-given URI)
+            if r.status != 200:
+                raise TrackingError(f"tracking server {uri} answered {r.status} on /health")
+    except (urllib.error.URLError, OSError, ValueError) as e:
+        raise TrackingError(
+            f"tracking server {uri} cannot be reached ({e}); start it "
+            f"(mlflow server --host 127.0.0.1 --port PORT ...) or pass another --tracking-uri"
+        ) from None
+
+
 class Tracker:
     """The driver's single handle on the MLflow store.
 
@@ -280,28 +308,9 @@ class Tracker:
     def check(self, timeout_s: float = 10.0) -> None:
         """Raise TrackingError unless the store answers (and, for sqlite, its folder is writable)."""
         if self.is_sqlite:
-            db_path = self.db_path
-            try:
-                db_path.parent.mkdir(parents=True, exist_ok=True)
-                probe = db_path.parent / f".write-probe-{os.getpid()}"
-                probe.write_text("")
-                probe.unlink()
-            except OSError as e:
-                raise TrackingError(f"tracking store {self.uri}: folder {db_path.parent} is not writable ({e})") from None
+            _check_writable(self.uri, self.db_path.parent)
         elif self.uri.startswith(("http://", "https://")):
-            import urllib.error
-            import urllib.request
-
-            url = self.uri.rstrip("/") + "/health"
-            try:
-                with urllib.request.urlopen(url, timeout=timeout_s) as r:  # noqa: S310 (user-given URI)
-                    if r.status != 200:
-                        raise TrackingError(f"tracking server {self.uri} answered {r.status} on /health")
-            except (urllib.error.URLError, OSError, ValueError) as e:
-                raise TrackingError(
-                    f"tracking server {self.uri} cannot be reached ({e}); start it "
-                    f"(mlflow server --host 127.0.0.1 --port PORT ...) or pass another --tracking-uri"
-                ) from None
+            _check_health(self.uri, timeout_s)
         try:
             self.client.search_experiments(max_results=1)
         except Exception as e:  # noqa: BLE001 - any store failure means "cannot use it"
