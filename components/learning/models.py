@@ -21,7 +21,7 @@ import math
 import re
 import time
 from pathlib import Path
-from typing import Annotated, Any, Literal, cast
+from typing import Annotated, Any, Literal, NotRequired, TypedDict, cast
 
 import numpy as np
 import torch
@@ -233,10 +233,22 @@ def check_effects(y: Any, n: int, name: str = "effects") -> np.ndarray:
 # training
 
 
+class FitHistory(TypedDict):
+    """What a fit reports: per-epoch mean training loss, the final learning rate, its seconds
+    (for `fit_seeds`, the whole group's), its epochs and the engine that ran it (fused,
+    fused-seeds, autograd, or none: nothing to train)."""
+
+    loss: list[float]
+    lr: float
+    seconds: float
+    epochs: int
+    engine: str
+    seeds_fitted_together: NotRequired[int]  # `fit_seeds` only: how many were fitted as one network
+
+
 def fit(model: nn.Module, u: Any, y: Any, config: TrainingConfig | None = None, seed: int = 0,
-        engine: Literal["auto", "fused", "autograd"] = "auto") -> dict[str, Any]:
-    """Train `model` in place on pushes u (N, 3) and effects y (N, 3); returns the history
-    {'loss': per-epoch mean training loss, 'lr': final learning rate, 'seconds', 'engine'}.
+        engine: Literal["auto", "fused", "autograd"] = "auto") -> FitHistory:
+    """Train `model` in place on pushes u (N, 3) and effects y (N, 3); returns its history.
 
     Adam on the SE(2) loss, mini-batches drawn by a seeded permutation each epoch, and
     ReduceLROnPlateau on the epoch's training loss: deterministic given the seed.
@@ -477,7 +489,7 @@ def _fit_fused(model: PushModel, x: torch.Tensor, b: torch.Tensor, yt: torch.Ten
 
 
 def fit_seeds(models: list[PushModel], data: list[tuple[Any, Any]], seeds: list[int],
-              config: TrainingConfig | None = None) -> list[dict[str, Any]]:
+              config: TrainingConfig | None = None) -> list[FitHistory]:
     """Train several models of one architecture at once, each on its own data with its own seed,
     as one batched network: model s ends as `fit(models[s], *data[s], config, seeds[s])` would
     leave it, bit for bit on this machine's CPU (tested), and gets the same history.

@@ -261,13 +261,13 @@ class _Run:
         ok = self.usable
         return self.pool[self.labelled[ok]], self.effects[ok]
 
-    def fit_alone(self, r: int) -> tuple[mdl.PushModel, dict[str, Any]]:
+    def fit_alone(self, r: int) -> tuple[mdl.PushModel, mdl.FitHistory]:
         """A fresh model of round r trained on the usable labels so far."""
         model = self.fresh_model(r)
         hist = mdl.fit(model, *self.training_set(), self.config.training, seed=derived_seed(self.seed, r, "train"))
         return model, hist
 
-    def record(self, model: mdl.PushModel, hist: dict[str, Any], chosen: np.ndarray, new: np.ndarray,
+    def record(self, model: mdl.PushModel, hist: mdl.FitHistory, chosen: np.ndarray, new: np.ndarray,
                select_seconds: float, test: np.ndarray, test_eff: np.ndarray) -> RoundRecord:
         """This round's record, with `model` (fitted on the labels so far) as the run's model now."""
         r, ok = self.next_round, self.usable
@@ -290,11 +290,11 @@ class _Run:
         return rec
 
 
-def _fit_together(runs: list[_Run]) -> list[tuple[mdl.PushModel, dict[str, Any]]]:
+def _fit_together(runs: list[_Run]) -> list[tuple[mdl.PushModel, mdl.FitHistory]]:
     """Each run's fresh model of its next round, fitted on its labels so far: runs whose training
     sets have one size as one batched network (`models.fit_seeds`), the others alone. Returns
     (model, history) per run, in order; a history's `seconds` is the run's share of its group's."""
-    out: dict[int, tuple[mdl.PushModel, dict[str, Any]]] = {}
+    out: dict[int, tuple[mdl.PushModel, mdl.FitHistory]] = {}
     groups: dict[int, list[int]] = {}
     data = [r.training_set() for r in runs]
     for i, (u, _) in enumerate(data):
@@ -304,8 +304,9 @@ def _fit_together(runs: list[_Run]) -> list[tuple[mdl.PushModel, dict[str, Any]]
         models = [runs[i].fresh_model(runs[i].next_round) for i in members]
         seeds = [derived_seed(runs[i].seed, runs[i].next_round, "train") for i in members]
         if len(members) > 1 and size > 0 and mdl.has_fused_engine(models[0]):
-            hists = [{**h, "seconds": h["seconds"] / len(members)}
-                     for h in mdl.fit_seeds(models, [data[i] for i in members], seeds, training)]
+            hists = mdl.fit_seeds(models, [data[i] for i in members], seeds, training)
+            for h in hists:  # each its own dict
+                h["seconds"] = h["seconds"] / len(members)
         else:
             hists = [mdl.fit(m, *data[i], training, seed=s) for m, i, s in zip(models, members, seeds)]
         out.update({i: (m, h) for i, m, h in zip(members, models, hists)})
