@@ -109,6 +109,9 @@ def _log_lines(job: CollectJob) -> Callable[[dict[str, Any]], None]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from orchestration.sweep.progress import log_every
+
+    log_every()  # ACTIVEPUSHER_LOG_EVERY_S refused (exit 2) before any work
     job = build_job(args)  # every input error is raised here, before any simulation
     paths.check_output(job.out, "--out", folder=False)
     budget.check(_estimate(args, job), out=job.out, allow_long=args.allow_long)  # before anything is written

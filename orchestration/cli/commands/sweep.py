@@ -51,7 +51,9 @@ def run(args: argparse.Namespace) -> int:
     from orchestration.store.tracking import TrackingLostError
     from orchestration.sweep.config import load_sweep
     from orchestration.sweep.driver import run_sweep
+    from orchestration.sweep.progress import log_every
 
+    log_every()  # ACTIVEPUSHER_LOG_EVERY_S refused (exit 2) before any work, --dry-run too
     overrides = args.overrides + ([f"objects=[{','.join(args.objects)}]"] if args.objects else [])
     cfg = load_sweep(args.config, overrides)
     address = args.address or os.environ.get("RAY_ADDRESS") or None
