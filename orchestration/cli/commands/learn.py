@@ -273,7 +273,7 @@ def _resume(records: CellRecords, run: LearnRun, rounds: int) -> list[RoundRecor
     return records.load_rounds(run, rounds)
 
 
-def _print_row(rec: Mapping[str, Any], resumed: bool = False) -> None:
+def _print_row(rec: RoundRecord, resumed: bool = False) -> None:
     tag = "  (resumed)" if resumed else ""
-    print(f"{rec['round']:>5} {rec['n_labelled']:>8} {rec['test_se2']:>9.5f} {rec['test_position']:>9.5f} "
-          f"{rec['test_rotation']:>9.5f} {rec['fit_seconds']:>7.2f} {rec['select_seconds']:>9.2f}{tag}", flush=True)
+    print(f"{rec.round:>5} {rec.n_labelled:>8} {rec.test_se2:>9.5f} {rec.test_position:>9.5f} "
+          f"{rec.test_rotation:>9.5f} {rec.fit_seconds:>7.2f} {rec.select_seconds:>9.2f}{tag}", flush=True)
