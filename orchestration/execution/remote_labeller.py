@@ -33,7 +33,7 @@ import sys
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import IO, Any, Literal, TypeVar
+from typing import IO, TYPE_CHECKING, Any, Literal, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
@@ -65,6 +65,9 @@ from components.method import Method
 from components.outcomes import INVALID_STATUSES
 from orchestration.execution.remote_labels_config import RemoteLabelsConfig, check_config, token_for
 from orchestration.execution.requests import RemoteCell, identity_text
+
+if TYPE_CHECKING:
+    from requests import Response
 
 # the settings' names, as `learn` imports them from here today (the sweep reads remote_labels_config)
 __all__ = ["RemoteLabelsConfig", "check_config", "token_for", "RemoteLabeller", "RobotClient", "LabelJournal",
@@ -209,7 +212,7 @@ def _short(e: Exception) -> str:
     return type(e).__name__
 
 
-def _json(r: Any, url: str, method: str, path: str) -> dict[str, Any]:
+def _json(r: Response, url: str, method: str, path: str) -> dict[str, Any]:
     try:
         value = r.json()
     except ValueError:
@@ -221,7 +224,7 @@ def _json(r: Any, url: str, method: str, path: str) -> dict[str, Any]:
     return value
 
 
-def _error_reply(r: Any) -> ErrorReply | None:
+def _error_reply(r: Response) -> ErrorReply | None:
     """The reply as the protocol's ErrorReply, or None when it is not one."""
     if r.status_code < 400:
         return None

@@ -10,7 +10,7 @@ import json
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +27,9 @@ from orchestration.sweep.cells import BaselineSpec, Cell, DataSpec, LearnSpec
 from orchestration.sweep.timing import SweepTiming
 from orchestration.sweep.work import baseline_request, learn_request, learn_spec, plan_request, spec_of
 
+if TYPE_CHECKING:
+    from orchestration.execution.runtime import Runtime
+
 # fetch(key, artifact, dest): a finished cell's artifact copied to dest (`MlflowRecorder.fetch`)
 Fetch = Callable[[str, str, Path], Path]
 # shown(object, pushes so far, pushes asked, pushes per second): the progress line's collection part
@@ -34,7 +37,8 @@ Shown = Callable[[str, int, int, float], None]
 TOP_UPS = 5  # collections of one dataset (the first and its top-ups) before the data cell fails
 
 
-def collect_dataset(cell: Cell, rt: Any, timing: SweepTiming, shown: Shown | None = None) -> tuple[CellResult, int]:
+def collect_dataset(cell: Cell, rt: Runtime, timing: SweepTiming,
+                    shown: Shown | None = None) -> tuple[CellResult, int]:
     """A data cell's dataset, collected with simulator actors (resuming its own shards) and topped
     up while too few pushes came out ok; its metrics and the worker restarts it took."""
     from orchestration.execution.collection import CollectJob, collect
