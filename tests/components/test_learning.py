@@ -78,6 +78,18 @@ def test_same_seed_same_run_and_resume_continues_identically(data, records, run)
     assert other[1].chosen != records[1].chosen
 
 
+def test_a_run_resumed_from_its_last_checkpoint_continues_bit_for_bit(data, records, run):
+    """What the sweep's learner hands back: every round so far, only the last with its
+    checkpoint's bytes (the model that chooses the next batch, not refitted)."""
+    head = [records[0].with_checkpoint(None), records[1]]
+    resumed = run(data, resume=head)
+    assert resumed[:2] == head and resumed[2].round == 2
+    _same_run(resumed[2:], records[2:])
+    # a checkpoint that is not the model of that round would choose another batch
+    wrong = [records[0].with_checkpoint(None), records[1].with_checkpoint(records[0].checkpoint)]
+    assert run(data, resume=wrong)[2].chosen != records[2].chosen
+
+
 def test_a_callable_labeller_is_asked_for_exactly_the_chosen_pushes(data, synthetic, run):
     pool_u = data[0]
     asked = []
