@@ -29,7 +29,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 import pandas as pd
@@ -48,6 +48,15 @@ from orchestration.execution.pool import SIMULATOR, ActorPool, WorkerKind
 from orchestration.execution.requests import DatasetRow, PushBatch
 from orchestration.execution.restart import RestartPolicy, Retry, Waiting
 from orchestration.execution.runtime import Actor, ActorDiedError, Call, Done, NoCapacityError, Runtime
+
+
+class ShardWritten(TypedDict):
+    """What `collect`'s `on_shard` is told after each shard it wrote: the actor that simulated it,
+    every simulator's process id by actor id (tests kill workers by it), and the shards written."""
+
+    actor: Actor[Any]
+    actor_pids: dict[int, int]
+    shards_done: int
 
 
 class CollectError(UserError):
@@ -300,7 +309,7 @@ def collect(
     runtime: Runtime,
     workers: int | None = None,
     progress: bool = True,
-    on_shard: Callable[[dict[str, Any]], None] | None = None,
+    on_shard: Callable[[ShardWritten], None] | None = None,
     max_shards: int | None = None,
     policy: RestartPolicy | None = None,
 ) -> CollectReport:
@@ -378,7 +387,7 @@ class _Collection:
         self.pids: dict[int, int] = {}  # actor id -> its process id (tests kill workers by it)
         self.written = self.n_new = 0
 
-    def until_done(self, blocks: Iterator[Shard], on_shard: Callable[[dict[str, Any]], None] | None,
+    def until_done(self, blocks: Iterator[Shard], on_shard: Callable[[ShardWritten], None] | None,
                    max_shards: int | None) -> bool:
         """Simulate and write every shard of `blocks`: True once all are written, False when
         stopped after `max_shards`."""

@@ -21,8 +21,8 @@ from components.records import CellResult, RoundRecord
 from orchestration.execution.requests import ObjectData, WorkRequest
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.lock import output_lock
-from orchestration.store.recorder import DatasetInput
 from orchestration.store.runs import CellKind
+from orchestration.store.tracking import DatasetInput
 from orchestration.sweep.cells import BaselineSpec, Cell, DataSpec, LearnSpec
 from orchestration.sweep.timing import SweepTiming
 from orchestration.sweep.work import baseline_request, learn_request, learn_spec, plan_request, spec_of
@@ -41,7 +41,7 @@ def collect_dataset(cell: Cell, rt: Runtime, timing: SweepTiming,
                     shown: Shown | None = None) -> tuple[CellResult, int]:
     """A data cell's dataset, collected with simulator actors (resuming its own shards) and topped
     up while too few pushes came out ok; its metrics and the worker restarts it took."""
-    from orchestration.execution.collection import CollectJob, collect
+    from orchestration.execution.collection import CollectJob, ShardWritten, collect
 
     spec = cell.spec
     if not isinstance(spec, DataSpec):
@@ -54,7 +54,7 @@ def collect_dataset(cell: Cell, rt: Runtime, timing: SweepTiming,
         job = CollectJob(obj=obj, n=n, seed=spec.seed, out=path, sim=spec.simulation, bounds=spec.push_bounds)
         t_c = time.perf_counter()
 
-        def on_shard(info: dict[str, Any], job: CollectJob = job, t_c: float = t_c) -> None:
+        def on_shard(info: ShardWritten, job: CollectJob = job, t_c: float = t_c) -> None:
             if shown is not None:
                 k = min(job.n, info["shards_done"] * job.shard_size)
                 shown(obj.name, k, job.n, k / max(time.perf_counter() - t_c, 1e-9))

@@ -75,7 +75,7 @@ class Dispatcher:
 
     def run(self, rt: Runtime) -> None:
         res = self.cfg.resources
-        self.live = self.cfg.learning.labels == "simulator"
+        self.live = self.cfg.learning.simulated_labels
         n_sims = (res.simulators or max(1, int(rt.num_cpus) // 4)) if self.live else 0
         pool = self.pool = WorkerPool(rt, torch_threads=res.torch_threads,
                                       limits={Role.LEARNER: res.learners, Role.PLANNER: res.planners},
@@ -265,11 +265,10 @@ class LearningGroups:
     def fuse_key(self, key: str) -> str | None:
         """What the learning cells that may run as one group share (their config but the seed),
         or None for a cell that runs alone: not learning, labelled live (a simulator or robot
-        labelling for one cell is that cell's own fault), or the parameter-free physics model."""
+        labelling for one cell is that cell's own fault), or when groups are off (seeds_per_fit: 1)."""
         if key not in self._fuse:
             spec = self.cells[key].spec
-            alone = (not isinstance(spec, LearnSpec) or spec.labels != "pool" or spec.model == "physics"
-                     or self.seeds_per_fit == 1)
+            alone = not isinstance(spec, LearnSpec) or not spec.from_pool or self.seeds_per_fit == 1
             self._fuse[key] = None if alone else config_hash(spec.model_dump(mode="json", exclude={"seed"}))
         return self._fuse[key]
 

@@ -172,7 +172,8 @@ class Driver(SweepListener):
             for key in [k for k in self.sched.ready() if self.cells[k].kind == CellKind.DATA]:
                 self._collect(self.cells[key], rt)
             for key in [k for k in self.sched.ready() if self.cells[k].kind == CellKind.RL]:
-                self._train(self.cells[key], rt)
+                with self.timing.measure("rl_training"):  # in this process: not the driver's scheduling
+                    self._train(self.cells[key], rt)
             Dispatcher(self.cfg, self.cells, self.sched, self.records, self.data, self.timing, self.summary,
                        self.tell_hook).run(rt)
         except Exception as e:

@@ -2,8 +2,9 @@
 
 Two kinds of seconds, kept apart because they do not add up to each other:
   driver wall seconds   what the driver process spent its time on: collecting datasets (it waits
-                        on the simulator actors), MLflow calls, waiting for a worker's result, and
-                        the rest — its own scheduling and bookkeeping;
+                        on the simulator actors), training HACMan (its networks train in the
+                        driver, its rollouts on simulator actors), MLflow calls, waiting for a
+                        worker's result, and the rest — its own scheduling and bookkeeping;
   worker seconds        summed over the workers, which run in parallel: training (`fit`),
                         acquisition (choosing the next batch), SST planning, and the remainder of
                         a planning cell (executing plans in MuJoCo, figures).
@@ -21,7 +22,7 @@ from typing import Any, TypeVar, cast
 
 from components.records import ProblemRecord, RoundRecord
 
-DRIVER = ("collection", "mlflow", "waiting")
+DRIVER = ("collection", "rl_training", "mlflow", "waiting")
 WORKER = ("training", "acquisition", "planning", "plan_execution")
 
 T = TypeVar("T")
@@ -71,7 +72,8 @@ class SweepTiming:
 
     @staticmethod
     def describe(s: dict[str, float]) -> str:
-        return (f"time: {s['cells_per_s']:.3f} cells/s; driver: collection {s['time_collection_s']:.0f} s, "
+        rl = f"HACMan training {s['time_rl_training_s']:.0f} s, " if s.get("time_rl_training_s") else ""
+        return (f"time: {s['cells_per_s']:.3f} cells/s; driver: collection {s['time_collection_s']:.0f} s, {rl}"
                 f"MLflow {s['time_mlflow_s']:.1f} s, waiting on workers {s['time_waiting_s']:.0f} s, "
                 f"scheduling {s['time_scheduling_s']:.1f} s; worker-seconds: training {s['time_training_s']:.0f}, "
                 f"acquisition {s['time_acquisition_s']:.0f}, SST planning {s['time_planning_s']:.0f}, "

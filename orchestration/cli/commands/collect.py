@@ -8,7 +8,6 @@ import os
 import sys
 import time
 from collections.abc import Callable
-from typing import Any
 
 from pydantic import Field
 
@@ -19,7 +18,7 @@ from components.push import DEFAULT_BOUNDS, PushBounds
 from components.scene import TableConfig
 from components.simulation.config import SimConfig
 from orchestration.cli import options
-from orchestration.execution.collection import CollectError, CollectJob, check_output, collect
+from orchestration.execution.collection import CollectError, CollectJob, ShardWritten, check_output, collect
 from orchestration.execution.runtime import BACKENDS, RuntimeConfigError, make_runtime
 from orchestration.store.lock import output_lock
 
@@ -88,7 +87,7 @@ def _estimate(args: argparse.Namespace, job: CollectJob) -> budget.Estimate:
     return est if workers else dataclasses.replace(est, seconds=0.0)
 
 
-def _log_lines(job: CollectJob) -> Callable[[dict[str, Any]], None]:
+def _log_lines(job: CollectJob) -> Callable[[ShardWritten], None]:
     """The progress off a terminal (a job's log, `collect … > log 2>&1`), as the sweep writes it
     there: a plain line at most every ACTIVEPUSHER_LOG_EVERY_S seconds (30), and at the last shard."""
     from orchestration.sweep.progress import log_every
@@ -97,7 +96,7 @@ def _log_lines(job: CollectJob) -> Callable[[dict[str, Any]], None]:
     last = t0
     shards = -(-job.n // job.shard_size)  # at most: a resumed run has fewer to do
 
-    def on_shard(info: dict[str, Any]) -> None:
+    def on_shard(info: ShardWritten) -> None:
         nonlocal last
         now, k = time.monotonic(), min(job.n, info["shards_done"] * job.shard_size)
         if now - last >= every or info["shards_done"] >= shards:

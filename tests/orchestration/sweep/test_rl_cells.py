@@ -92,6 +92,7 @@ def test_more_interactions_train_on_from_the_checkpoint_and_a_changed_setting_st
     def sweep(cfg, done: int = 1):
         s = run_sweep(cfg, backend="local", tracking_uri=uri, results_dir=tmp_path, progress=False, report=False)
         assert (s.done, s.failed, s.skipped) == (done, 0, 1 - done), s.describe()
+        assert (s.timing["time_rl_training_s"] > 0) == bool(done)  # the driver's training, not its scheduling
         return torch.load(folder / CHECKPOINT, weights_only=False)
 
     sweep(_tiny(20))

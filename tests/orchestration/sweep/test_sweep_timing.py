@@ -68,3 +68,14 @@ def test_rounds_planning_and_the_remainder():
     assert out["cells_per_s"] == 0.4
     assert out["time_scheduling_s"] == 9.5  # wall minus the driver's measured parts
     assert "0.400 cells/s" in SweepTiming.describe(out)
+    assert "HACMan" not in SweepTiming.describe(out)  # said only for a sweep that trained it
+
+
+def test_hacman_training_in_the_driver_is_its_own_part_not_scheduling():
+    clock = Clock()
+    t = SweepTiming(clock)
+    with t.measure("rl_training"):
+        clock.t += 7.0
+    out = t.summary(wall=10.0, cells=1)
+    assert out["time_rl_training_s"] == 7.0 and out["time_scheduling_s"] == 3.0
+    assert "HACMan training 7 s" in SweepTiming.describe(out)
