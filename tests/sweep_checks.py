@@ -118,7 +118,6 @@ def reference_learning(cfg: SweepConfig) -> dict[str, list[Any]]:
     from components import dataset as ds
     from components.learning import rounds as learning
     from components.objects import load_object
-    from orchestration.sweep.config import learning_config_from
 
     data = next(c for c in expand(cfg) if c.kind == "data").config
     pool, test = ds.split_pool_test(ds.read(data["path"]), cfg.data.n_pool, cfg.data.n_test)
@@ -128,6 +127,6 @@ def reference_learning(cfg: SweepConfig) -> dict[str, list[Any]]:
         if c.kind == "learn":
             spec = learning.RunSpec(object_name=c.config["object"], size_xy=load_object(c.config["object"]).size_xy,
                                     kind=c.config["model"], strategy=c.config["strategy"],
-                                    config=learning_config_from(c.config))
+                                    config=c.spec.learning)
             out[c.key] = learning.run(learning.LearningData(pu, tu, ty), py, spec, seed=c.config["seed"])
     return out

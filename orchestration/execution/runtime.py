@@ -36,12 +36,13 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
-from typing import Any, Concatenate, Generic, ParamSpec, TypeVar
+from typing import Any, Concatenate, Generic, Literal, ParamSpec, TypeVar, get_args
 
 from components.errors import ActivePusherError, UserError
 from orchestration.execution.restart import Cause, Retries
 
-BACKENDS = ("local", "ray")
+Backend = Literal["local", "ray"]  # in-process, or Ray (a local one sized to the machine, or a cluster)
+BACKENDS: tuple[Backend, ...] = get_args(Backend)
 STALL_NOTICE_S = 60.0  # seconds without any result before the ray runtime says what it waits for
 PLACEMENT_POLL_S = 2.0  # how often a new actor's start checks that the cluster still has a CPU for it
 

@@ -499,19 +499,6 @@ def task_config(cfg: SweepConfig, task: str, protocol: str | None = None) -> Tas
     return resolved
 
 
-# The two readers of a cell's JSON left, for tests/sweep_checks.py and test_cluster.py (a cell's
-# spec holds both typed: `LearnSpec.learning`, `DataSpec.simulation`); nothing in the sweep reads them.
-def learning_config_from(c: dict[str, Any]) -> LearningConfig:
-    """The LearningConfig a learning cell's config carries (resolved in `orchestration.sweep.cells`)."""
-    return validate(LearningConfig, c["learning"], source="learning cell config")
-
-
-def simulation_config(resolved: dict[str, Any] | SimConfig) -> SimConfig:
-    if isinstance(resolved, SimConfig):
-        return resolved
-    return validate(SimConfig, resolved, source="simulation config")
-
-
 def sweep_path(name_or_path: str) -> Path:
     """`quick` → configs/sweeps/quick.yaml; a path is used as given."""
     p = Path(name_or_path)

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 from components import paths
 from components.config import dump, flatten
 from components.records import CellResult
-from orchestration.execution.runtime import Runtime
+from orchestration.execution.runtime import Backend, Runtime
 from orchestration.store import tracking as tr
 from orchestration.store.cell_records import CellRecords
 from orchestration.store.listener import SweepEnd, SweepListener
@@ -49,7 +49,7 @@ class RunOptions(TypedDict, total=False):
     """Where a sweep runs and records, and what it shows (`run_sweep`'s keywords, each default
     given where `run_sweep` reads it): the CLI, the benchmarks and the tests set a few each."""
 
-    backend: str  # "ray" (default) or "local"
+    backend: Backend  # "ray" (default) or "local"
     address: str | None  # a Ray cluster to join (backend ray)
     num_cpus: int | None  # a local Ray's CPUs; also the cores the dry run's planning cost is shown on
     tracking_uri: str | None  # default: the sweep's tracking_uri, else the embedded store under the results

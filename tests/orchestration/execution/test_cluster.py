@@ -103,15 +103,15 @@ def _check_dataset(cfg) -> None:
     """Every push id of the collection exactly once; pushes equal a local collection of the same ids."""
     from orchestration.execution.collection import CollectJob, collect
     from orchestration.execution.runtime import LocalRuntime
-    from orchestration.sweep.config import simulation_config
 
-    c = next(c for c in expand(cfg) if c.kind == "data").config
+    cell = next(c for c in expand(cfg) if c.kind == "data")
+    c = cell.config
     df = ds.read(c["path"])
     assert sorted(df["push_id"]) == list(range(len(df))) and len(df) >= c["n"]
     ref_path = Path(c["path"]).with_name("local-reference.parquet")
     with LocalRuntime() as rt:
         collect(CollectJob(obj=load_object(c["object"]), n=10, seed=int(c["seed"]), out=ref_path,
-                           sim=simulation_config(c["simulation"])), rt, progress=False)
+                           sim=cell.spec.simulation), rt, progress=False)
     ref = ds.read(ref_path)
     cols = ["push_id", *ds.PUSH_COLUMNS, *ds.START_COLUMNS, *ds.EFFECT_COLUMNS, "status"]
     np.testing.assert_array_equal(df[cols].iloc[:10].to_numpy(), ref[cols].to_numpy())
