@@ -45,7 +45,7 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -59,6 +59,10 @@ from components.planning.predictors import Predictor, learned_predictor, physics
 from components.planning.sampling import SAMPLERS, Sampler
 from components.planning.tasks import RegionGoal, StartNotPlannableError, Task, load_task
 from components.records import ProblemRecord
+
+if TYPE_CHECKING:  # for the annotations only: the functions below import them where they build them
+    from components.objects import ObjectConfig
+    from components.simulation.config import SimConfig
 
 # `INVALID_STATUSES` (components.outcomes): simulator outcomes that end an execution;
 # 'not_settled' (still creeping at the settling cap) is not one of them: the measured pose is
@@ -99,7 +103,7 @@ class SimulatorWorld:
     """MuJoCo: the task's object on its finite table with its obstacles as real bodies. A start
     the simulator refuses (its centre of mass off the table: it would have fallen) is 'rejected'."""
 
-    def __init__(self, task: Task, sim_config: Any = None, obj: Any = None):
+    def __init__(self, task: Task, sim_config: SimConfig | None = None, obj: ObjectConfig | None = None) -> None:
         from components.simulation.simulator import PushSimulator, StartPoseError
 
         self._start_error = StartPoseError
@@ -160,8 +164,8 @@ class Physics:
     and the simulator's (SimConfig). Plans must run under the physics their model's data was
     collected with: `dataset_physics` reads it from the dataset."""
 
-    obj: Any  # components.objects.ObjectConfig
-    sim: Any  # components.simulation.config.SimConfig
+    obj: ObjectConfig
+    sim: SimConfig
 
 
 def dataset_physics(meta: DatasetMeta | Mapping[str, Any] | None, task: Task, source: str = "dataset") -> Physics:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import hashlib
 from collections import OrderedDict
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import torch
@@ -18,6 +18,9 @@ from components.errors import UserError
 from components.learning.uncertainty import SIGMA
 from components.physics import C_RATIO, push_physics
 from components.threads import torch_threads
+
+if TYPE_CHECKING:  # for the annotations: `uncertainty_model` looks the class up when it builds one
+    from components.learning.uncertainty import UncertaintyModel
 
 VARIANCE_CHUNK = 4096  # query pushes per posterior-variance call: bounds the NTK features' memory
 MODEL_THREADS = 1  # torch threads during planner model calls (see `components.learning.models.torch_threads`)
@@ -106,7 +109,8 @@ def physics_predictor(size_xy: tuple[float, float], c_ratio: float = C_RATIO) ->
     return Predictor(effects, None, name="physics")
 
 
-_UNCERTAINTY: OrderedDict[tuple, Any] = OrderedDict()  # (weights, training pushes, σ, precision) → model
+# (model class, size, weights and training pushes, σ, precision) → its posterior
+_UNCERTAINTY: OrderedDict[tuple[object, ...], UncertaintyModel] = OrderedDict()
 _UNCERTAINTY_KEEP = 8
 
 
@@ -119,8 +123,8 @@ def _fingerprint(*arrays: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def uncertainty_model(model: Any, train_u: np.ndarray, sigma: float,
-                      precision: Literal["float64", "float32"] = "float64") -> Any:
+def uncertainty_model(model: torch.nn.Module, train_u: np.ndarray, sigma: float,
+                      precision: Literal["float64", "float32"] = "float64") -> UncertaintyModel:
     """The GP posterior of `model` given `train_u`, built once per (weights, training set, σ,
     precision) in this process and reused: a planning worker serves many problems and cells with
     the same checkpoint, and conditioning (factors, Cholesky) need not be redone for each."""
@@ -139,7 +143,7 @@ def uncertainty_model(model: Any, train_u: np.ndarray, sigma: float,
     return um
 
 
-def learned_predictor(model: Any, train_u: np.ndarray | None = None, sigma: float = SIGMA) -> Predictor:
+def learned_predictor(model: torch.nn.Module, train_u: np.ndarray | None = None, sigma: float = SIGMA) -> Predictor:
     """A model from `components.learning.models` as a planner model. With its training pushes, it also
     gives the NTK posterior variance: float64 for what is reported (`variance`), float32 for
     ranking the active sampler's candidates (`rank_variance`; measured against float64 in
