@@ -13,11 +13,13 @@ import matplotlib
 matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
 
 from components import se2  # noqa: E402
 from components.objects import GeomConfig, ObjectConfig  # noqa: E402
+from components.outcomes import PushResult, SequenceResult  # noqa: E402
 from components.scene import ObstacleConfig, TableConfig  # noqa: E402
 
 
@@ -60,7 +62,7 @@ def outlines(obj: ObjectConfig) -> list[np.ndarray]:
     return [primitive_outline(g) for g in obj.shape()]
 
 
-def draw_object(ax: Any, obj: ObjectConfig, pose: np.ndarray, **style: Any) -> None:
+def draw_object(ax: Axes, obj: ObjectConfig, pose: np.ndarray, **style: Any) -> None:
     """The object's outlines at planar pose (x, y, θ), and its frame's x axis."""
     for ring in outlines(obj):
         ax.add_patch(Polygon(se2.transform_points(np.asarray(pose), ring), closed=True, **style))
@@ -68,7 +70,7 @@ def draw_object(ax: Any, obj: ObjectConfig, pose: np.ndarray, **style: Any) -> N
     ax.plot([pose[0], tip[0]], [pose[1], tip[1]], color=style.get("edgecolor", "k"), lw=0.8)
 
 
-def draw_scene(ax: Any, table: TableConfig, obstacles: Sequence[ObstacleConfig] = ()) -> None:
+def draw_scene(ax: Axes, table: TableConfig, obstacles: Sequence[ObstacleConfig] = ()) -> None:
     sx, sy = table.size
     ax.add_patch(Rectangle((-sx / 2, -sy / 2), sx, sy, facecolor="0.93", edgecolor="0.4"))
     for ob in obstacles:
@@ -78,14 +80,14 @@ def draw_scene(ax: Any, table: TableConfig, obstacles: Sequence[ObstacleConfig] 
     ax.set_ylabel("y [m]")
 
 
-def _zoom(ax: Any, points: np.ndarray, pad: float = 0.15) -> None:
+def _zoom(ax: Axes, points: np.ndarray, pad: float = 0.15) -> None:
     pts = points[np.isfinite(points).all(axis=1)]
     lo, hi = pts.min(0) - pad, pts.max(0) + pad
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
 
 
-def plot_push(result: Any, obj: ObjectConfig, table: TableConfig | None = None,
+def plot_push(result: PushResult, obj: ObjectConfig, table: TableConfig | None = None,
               obstacles: Sequence[ObstacleConfig] = (), rod_radius: float = 0.01, zoom: bool = True) -> plt.Figure:
     """A PushResult from above: footprint before (dashed) and after (filled), rod path."""
     table = table or TableConfig()
@@ -111,7 +113,7 @@ def plot_push(result: Any, obj: ObjectConfig, table: TableConfig | None = None,
     return fig
 
 
-def plot_sequence(seq: Any, obj: ObjectConfig, table: TableConfig | None = None,
+def plot_sequence(seq: SequenceResult, obj: ObjectConfig, table: TableConfig | None = None,
                   obstacles: Sequence[ObstacleConfig] = (), zoom: bool = False) -> plt.Figure:
     """A SequenceResult from above: the footprint at every measured pose and each push's rod path."""
     table = table or TableConfig()
