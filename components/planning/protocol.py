@@ -36,10 +36,10 @@ and that plan runs.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 ProtocolName = Literal["simulation", "authors"]
-PROTOCOLS: tuple[str, ...] = ("simulation", "authors")
+PROTOCOLS: tuple[ProtocolName, ...] = get_args(ProtocolName)
 PAPER_HORIZON = 10  # the paper's closed-loop horizon of 10 pushes
 AUTHORS_EDGE_OVERHANG = 0.025  # m beyond the edge for edge success in the authors' `is_edge_success`
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
@@ -41,7 +41,7 @@ from components.learning.models import ModelConfig, TrainingConfig
 from components.learning.rounds import AcquisitionOptions, LearningConfig
 from components.method import Method
 from components.objects import known_objects
-from components.planning.protocol import ProtocolName, protocol_settings
+from components.planning.protocol import PROTOCOLS, ProtocolName, protocol_settings
 from components.planning.sampling import SAMPLERS, Sampler
 from components.planning.tasks import TASKS_DIR, PlannerConfig, Task, TaskConfig, known_tasks, load_task
 from components.push import DEFAULT_BOUNDS, PushBounds
@@ -409,8 +409,7 @@ class SweepConfig(StrictModel):
 
 
 def _protocols(choice: ProtocolChoice) -> list[ProtocolName]:
-    every: tuple[ProtocolName, ...] = get_args(ProtocolName)
-    return list(every) if choice == "both" else [choice]
+    return list(PROTOCOLS) if choice == "both" else [choice]
 
 
 # ---- cross checks against the rest of the project -------------------------------------------
