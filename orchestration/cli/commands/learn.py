@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -130,8 +130,8 @@ def run(args: argparse.Namespace) -> int:
                                           config.training.batch_size), allow_long=None)  # before the data is read
     remote = _remote_config(args)
     obj = load_object(_object_name(args))
-    meta = ds.read_metadata(args.data)
-    check_stored_object(meta, obj, str(args.data))  # one object for learning and execution
+    meta = ds.read_meta(args.data) or ds.DatasetMeta()
+    check_stored_object(meta.to_dict(), obj, str(args.data))  # one object for learning and execution
     df = ds.read(args.data)
     try:
         pool_df, test_df = ds.split_pool_test(df, config.n_pool, config.n_test)
@@ -171,7 +171,7 @@ class _Split:
     """The dataset as a run reads it: its metadata (the simulator settings live labels replay
     with), the pool's rows (their starts and push ids), the pool's effects and the arrays."""
 
-    meta: Mapping[str, Any]
+    meta: ds.DatasetMeta
     pool_df: pd.DataFrame
     pool_y: np.ndarray
     arrays: learning.LearningData
@@ -230,7 +230,7 @@ def _simulator_labeller(obj: ObjectConfig, split: _Split) -> Labeller:
     from orchestration.execution.runtime import LocalRuntime
 
     rt, meta, arrays = LocalRuntime(), split.meta, split.arrays
-    sim = rt.start_actor(SimulatorActor, obj.model_dump(mode="json"), meta.get("table"), None, meta.get("sim"))
+    sim = rt.start_actor(SimulatorActor, obj.model_dump(mode="json"), meta.table, None, meta.sim)
     data = ObjectData(object=obj.name, size_xy=obj.size_xy, pool_u=arrays.pool_u, pool_y=split.pool_y,
                       test_u=arrays.test_u, test_y=arrays.test_y,
                       pool_start=split.pool_df[ds.START_COLUMNS].to_numpy(np.float64),
