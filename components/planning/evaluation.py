@@ -488,7 +488,7 @@ def check_model_object(task: Task, meta: dict | None = None, model: Any = None) 
             )
 
 
-def make_predictor(task: Task, model: Any, train_u: np.ndarray | None, sampler: str) -> Predictor:
+def make_predictor(task: Task, model: Any, train_u: np.ndarray | None, sampler: Sampler) -> Predictor:
     """A planner model from 'physics', a Predictor, or a `components.learning.models` module."""
     if isinstance(model, Predictor):
         return model

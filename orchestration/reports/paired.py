@@ -47,6 +47,7 @@ import pandas as pd
 from scipy import stats
 
 from components.config import ConfigError
+from components.planning.sampling import SAMPLERS
 from orchestration.reports import paper
 
 PAIR_KEY = ("task", "protocol", "model", "model_seed", "data_size", "closed_loop_policy", "problem", "repetition")
@@ -54,7 +55,6 @@ PAIR_KEY = ("task", "protocol", "model", "model_seed", "data_size", "closed_loop
 PAIRING_COLUMNS = ("model_seed", "data_size", "repetition", "closed_loop_policy", "start_in_goal")
 RECORD_COLUMNS = ("sampler", "closed_loop", "success", "plan_solved")  # every problems.csv has them
 BOOLEAN_COLUMNS = ("success", "plan_solved", "start_in_goal", "closed_loop")
-SAMPLERS = ("uniform", "active")
 CONFIDENCE = 0.95
 HALF_WIDTH = 0.02  # "±2 points": the precision each row says how many problems would reach
 BOOTSTRAP_SEED = 0
