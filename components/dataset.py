@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 import pandas as pd
@@ -42,6 +42,34 @@ EFFECT_COLUMNS = ["dx", "dy", "dtheta"]
 STATUSES = tuple(s.value for s in DATASET_STATUSES)  # the plain strings stored in the column
 REQUIRED_COLUMNS = ["push_id", *PUSH_COLUMNS, *START_COLUMNS, *EFFECT_COLUMNS, "status"]
 EXTRA_COLUMNS = ["end_x", "end_y", "end_theta", "max_tilt", "settle_time", "tracking_error"]
+
+
+class Row(TypedDict):
+    """One push as a simulator labels it and a dataset row holds it (a plain dict at runtime, so it
+    crosses to Ray and into a DataFrame as it is; typed so a reader's key is checked). Its keys are
+    the columns above, in their order: the check below fails at import if the two drift apart."""
+
+    push_id: int
+    side: int
+    offset: float
+    distance: float
+    start_x: float
+    start_y: float
+    start_theta: float
+    dx: float  # NaN unless the push ended ok
+    dy: float
+    dtheta: float
+    status: str  # a `STATUSES`
+    end_x: float
+    end_y: float
+    end_theta: float
+    max_tilt: float
+    settle_time: float
+    tracking_error: float
+
+
+if list(Row.__annotations__) != [*REQUIRED_COLUMNS, *EXTRA_COLUMNS]:
+    raise ImportError("components.dataset.Row and the dataset's columns differ")
 METADATA_KEY = b"activepusher"
 FORMAT_VERSION = 1
 

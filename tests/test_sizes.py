@@ -36,7 +36,9 @@ def oversized(source: str) -> list[str]:
 
 def test_the_reader_counts_lines_and_parameters() -> None:
     body = "\n".join(f"    x{i} = {i}" for i in range(80))
-    src = f"def long():\n{body}\n\ndef ok(self, a, b, c, d, e, f, g, h):\n    pass\n\ndef wide(a, b, c, d, e, f, g, h, *i):\n    pass\n"
+    src = (f"def long():\n{body}\n\n"
+           "def ok(self, a, b, c, d, e, f, g, h):\n    pass\n\n"
+           "def wide(a, b, c, d, e, f, g, h, *i):\n    pass\n")
     assert oversized(src) == ["long: 81 lines", "wide: 9 parameters"]
     methods = "\n".join(f"    def m{i}(self):\n        return {i}\n" for i in range(67))
     assert oversized(f"class Big:\n{methods}") == ["class Big: 201 lines"]

@@ -1,18 +1,18 @@
 """Actor classes: thin holders of state that call components. They run unchanged in-process
-(`local` backend) or as Ray actors, so they take and return plain picklable data: the typed
-requests and replies of `orchestration.execution.requests`."""
+(`local` backend) or as Ray actors, so they take and return picklable data: the configs'
+pydantic models and the typed requests and replies of `orchestration.execution.requests`."""
 
 from __future__ import annotations
 
 import os
-from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 
-from components import dataset
 from components.objects import ObjectConfig
-from components.outcomes import Status
+from components.outcomes import PushResult, Status
 from components.scene import ObstacleConfig, TableConfig
+from components.simulation.config import SimConfig
 from orchestration.execution.requests import DatasetRow, PushBatch
 
 
@@ -23,29 +23,26 @@ class Worker:
         return os.getpid()
 
 
-def push_row(push_id: int, r: Any) -> DatasetRow:
-    """One dataset row from a PushResult, keyed by `components.dataset`'s columns (required, then
-    extra, in order); effect NaN unless ok."""
-    ok = r.status == Status.OK
-    d = r.delta if ok else np.full(3, np.nan)
-    values = [int(push_id), int(r.u[0]), float(r.u[1]), float(r.u[2]), *map(float, r.start_pose), *map(float, d),
-              str(r.status), *map(float, r.end_pose), float(r.max_tilt), float(r.settle_time), float(r.tracking_error)]
-    return dict(zip([*dataset.REQUIRED_COLUMNS, *dataset.EXTRA_COLUMNS], values, strict=True))
+def push_row(push_id: int, r: PushResult) -> DatasetRow:
+    """One dataset row from a PushResult, its columns in the dataset's order (`components.dataset.Row`);
+    effect NaN unless ok."""
+    d = r.delta if r.status == Status.OK else np.full(3, np.nan)
+    start, end = [float(v) for v in r.start_pose], [float(v) for v in r.end_pose]
+    return DatasetRow(push_id=int(push_id), side=int(r.u[0]), offset=float(r.u[1]), distance=float(r.u[2]),
+                      start_x=start[0], start_y=start[1], start_theta=start[2],
+                      dx=float(d[0]), dy=float(d[1]), dtheta=float(d[2]), status=str(r.status),
+                      end_x=end[0], end_y=end[1], end_theta=end[2], max_tilt=float(r.max_tilt),
+                      settle_time=float(r.settle_time), tracking_error=float(r.tracking_error))
 
 
 class SimulatorActor(Worker):
     """Holds one PushSimulator (one MjModel + MjData) and labels pushes with it."""
 
-    def __init__(self, obj: dict, table: dict | None = None, obstacles: list[dict] | None = None,
-                 sim: dict | None = None) -> None:
-        from components.simulation import PushSimulator, SimConfig
+    def __init__(self, obj: ObjectConfig, table: TableConfig | None = None,
+                 obstacles: Sequence[ObstacleConfig] = (), sim: SimConfig | None = None) -> None:
+        from components.simulation import PushSimulator
 
-        self.sim = PushSimulator(
-            ObjectConfig.model_validate(obj),
-            TableConfig.model_validate(table or {}),
-            [ObstacleConfig.model_validate(o) for o in obstacles or []],
-            SimConfig.model_validate(sim or {}),
-        )
+        self.sim = PushSimulator(obj, table or TableConfig(), list(obstacles), sim or SimConfig())
 
     def run_pushes(self, batch: PushBatch) -> list[DatasetRow]:
         """Simulate each push of the batch from its start pose; one dataset row per push id."""

@@ -379,8 +379,7 @@ class _Collection:
 
     def __init__(self, job: CollectJob, pool: ActorPool, n_workers: int, bar: tqdm) -> None:
         self.job, self.pool, self.rt, self.n_workers, self.bar = job, pool, pool.rt, n_workers, bar
-        ctor: tuple[Any, ...] = (job.obj.model_dump(mode="json"), job.table.model_dump(mode="json"), [],
-                                 job.sim.model_dump(mode="json"))
+        ctor = (job.obj, job.table, (), job.sim)
         self.pool.add_kind(WorkerKind(SIMULATOR, SimulatorActor, ctor, limit=n_workers))
         self.waiting: Waiting[Shard] = Waiting(self.pool.retries.clock)
         self.in_flight: dict[Call[list[DatasetRow]], Shard] = {}

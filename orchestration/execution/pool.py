@@ -113,7 +113,7 @@ class LiveSimulators:
         if len(sims) < self.n:
             from components.objects import load_object
 
-            ctor = (load_object(obj).model_dump(mode="json"), None, None, self.simulation.model_dump(mode="json"))
+            ctor = (load_object(obj), None, (), self.simulation)
             while len(sims) < self.n:
                 sims.append(self.rt.start_running(SimulatorActor, *ctor, num_cpus=1, retries=self.retries))
         return list(sims)

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from components.dataset import DatasetMeta
+from components.dataset import DatasetMeta, Row
 from components.learning.models import ModelConfig
 from components.learning.rounds import LearningConfig
 from components.method import Method
@@ -31,7 +31,7 @@ from orchestration.execution.remote_labels_config import RemoteLabelsConfig
 if TYPE_CHECKING:
     from orchestration.execution.runtime import Actor
 
-DatasetRow = dict[str, Any]  # one row of a dataset (`components.dataset` columns), as a simulator returns it
+DatasetRow = Row  # one row of a dataset, as a simulator returns it (`components.dataset.Row`)
 
 
 @dataclass(frozen=True)

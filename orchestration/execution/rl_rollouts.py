@@ -30,8 +30,8 @@ RL_SIMULATOR = Role.RL_SIMULATOR
 class RLSimulatorActor(Worker):
     """MuJoCo scenes of one task's object and table, for whatever obstacles a push runs among."""
 
-    def __init__(self, task: str, overrides: list[str], sim: dict | None = None) -> None:
-        self.worlds = LayoutWorlds(load_task(task, overrides), SimConfig.model_validate(sim or {}))
+    def __init__(self, task: str, overrides: list[str], sim: SimConfig | None = None) -> None:
+        self.worlds = LayoutWorlds(load_task(task, overrides), sim or SimConfig())
 
     def run_pushes(self, requests: list[PushRequest]) -> list[PushResult]:
         return [self._lean(self.worlds.push(r)) for r in requests]
@@ -49,7 +49,7 @@ class ActorExecutor:
     def __init__(self, runtime: Runtime, task: str, overrides: list[str] | tuple[str, ...] = (),
                  sim: SimConfig | None = None, workers: int = 2) -> None:
         self.pool = WorkerPool(runtime)
-        args = (task, list(overrides), (sim or SimConfig()).model_dump(mode="json"))
+        args = (task, list(overrides), sim or SimConfig())
         self.pool.add_kind(WorkerKind(RL_SIMULATOR, RLSimulatorActor, args, limit=workers))
         self.actors: list[Actor[Any]] = self.pool.start(RL_SIMULATOR, workers)
         self.pool.idle[RL_SIMULATOR].clear()  # this executor keeps them; the pool still restarts them

@@ -221,7 +221,7 @@ def test_the_live_labeller_calls_simulators_through_the_runtime():
                       test_u=pool_u, test_y=np.zeros((4, 3)),
                       pool_start=np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.5], [-0.1, 0.1, 1.0], [0.0, -0.1, -1.0]]),
                       pool_push_id=np.arange(4))
-    obj = load_object("cracker_box").model_dump(mode="json")
+    obj = load_object("cracker_box")
     with LocalRuntime() as rt:
         sims = [rt.start_actor(SimulatorActor, obj) for _ in range(2)]
         labeller = SimulatorLabeller(rt, sims, data)

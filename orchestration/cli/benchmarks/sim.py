@@ -120,7 +120,7 @@ def two_workers(obj: ObjectConfig, pushes: np.ndarray, starts: np.ndarray, shard
     from orchestration.execution.runtime import make_runtime
 
     with make_runtime("ray", num_cpus=2) as rt:
-        actors = [rt.start_actor(SimulatorActor, obj.model_dump(mode="json"), num_cpus=1) for _ in range(2)]
+        actors = [rt.start_actor(SimulatorActor, obj, num_cpus=1) for _ in range(2)]
         for a in actors:  # warm up: import, build the model
             rt.call(a, SimulatorActor.run_pushes, PushBatch([0], pushes[:1], starts[:1]))
         t_by = {1: 0.0, 2: 0.0}

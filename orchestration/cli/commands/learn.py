@@ -224,13 +224,17 @@ def _digest(*frames: Any) -> str:
 def _simulator_labeller(obj: ObjectConfig, split: _Split) -> Labeller:
     """`labels: simulator` in this process: one simulator with the settings the dataset was
     collected with, replaying each chosen push from the start the dataset recorded for it."""
+    from components.scene import TableConfig
+    from components.simulation.config import SimConfig
     from orchestration.execution.actors import SimulatorActor
     from orchestration.execution.learners import SimulatorLabeller
     from orchestration.execution.requests import ObjectData
     from orchestration.execution.runtime import LocalRuntime
 
     rt, meta, arrays = LocalRuntime(), split.meta, split.arrays
-    sim = rt.start_actor(SimulatorActor, obj.model_dump(mode="json"), meta.table, None, meta.sim)
+    table = TableConfig.model_validate(meta.table) if meta.table else None  # the settings it was collected with
+    sim_config = SimConfig.model_validate(meta.sim) if meta.sim else None
+    sim = rt.start_actor(SimulatorActor, obj, table, (), sim_config)
     data = ObjectData(object=obj.name, size_xy=obj.size_xy, pool_u=arrays.pool_u, pool_y=split.pool_y,
                       test_u=arrays.test_u, test_y=arrays.test_y,
                       pool_start=split.pool_df[ds.START_COLUMNS].to_numpy(np.float64),

@@ -91,7 +91,7 @@ def test_the_two_worker_bench_gives_each_shard_to_an_idle_worker(monkeypatch):
 
     monkeypatch.setattr(SimulatorActor, "run_pushes", run_pushes)
     with LocalRuntime() as rt:
-        actors = [rt.start_actor(SimulatorActor, obj.model_dump(mode="json")) for _ in range(2)]
+        actors = [rt.start_actor(SimulatorActor, obj) for _ in range(2)]
         chunks = [np.array([0, 1]), np.array([2]), np.array([3, 4])]
         assert _to_idle_actors(rt, actors, chunks, pushes, starts) == 5
     assert sorted(i for _, ids in ran for i in ids) == [0, 1, 2, 3, 4]

@@ -143,7 +143,7 @@ def test_a_dead_worker_is_a_fault_of_its_work_and_is_replaced_within_the_slots()
     with TwoCpus() as rt:
         pool = WorkerPool(rt, RestartPolicy(max_faults=1, backoff_s=0.0))
         box = load_object("cracker_box")
-        pool.add_kind(WorkerKind(SIMULATOR, SimulatorActor, (box.model_dump(mode="json"),), limit=2))
+        pool.add_kind(WorkerKind(SIMULATOR, SimulatorActor, (box,), limit=2))
         a, b = pool.start(SIMULATOR, 2)
         assert a.pid is not None and pool.count(SIMULATOR) == 2 and pool.has_slot(SIMULATOR)  # two idle
         batch = PushBatch([7], np.array([[0, 0.0, 0.05]]), np.zeros((1, 3)))

@@ -60,7 +60,7 @@ def simulator_reference(dataset: Path) -> list[dict]:
     (pu, py), (tu, ty) = ds.arrays(pool), ds.arrays(test)
     obj = load_object("cracker_box")
     rt = LocalRuntime()
-    sim = rt.start_actor(SimulatorActor, obj.model_dump(mode="json"), None, None, None)
+    sim = rt.start_actor(SimulatorActor, obj)
     data = ObjectData(object="cracker_box", size_xy=obj.size_xy, pool_u=pu, pool_y=py, test_u=tu, test_y=ty,
                       pool_start=pool[ds.START_COLUMNS].to_numpy(np.float64),
                       pool_push_id=pool["push_id"].to_numpy(np.int64))

@@ -26,7 +26,7 @@ def test_a_simulation_set_reaches_collection_live_labels_and_execution(tmp_path:
     seen: dict[str, list[SimConfig]] = {"actor": [], "execution": []}
     real_actor, real_world = actors.SimulatorActor.__init__, evaluation.SimulatorWorld.__init__
 
-    def actor_init(self, obj, table=None, obstacles=None, sim=None):
+    def actor_init(self, obj, table=None, obstacles=(), sim=None):
         real_actor(self, obj, table, obstacles, sim)
         seen["actor"].append(self.sim.sim)  # the SimConfig its PushSimulator runs under
 
