@@ -21,6 +21,7 @@ import numpy as np
 
 from components import se2
 from components.outcomes import EXECUTION_FAILURES, Failure, SequenceResult
+from components.records import RoundRecord
 
 # ---- learning -------------------------------------------------------------------------------
 
@@ -36,31 +37,30 @@ def test_errors(pred: Any, obs: Any, w_o: float = se2.W_ORIENTATION) -> dict[str
     return {"test_se2": err["se2"], "test_position": err["position"], "test_rotation": err["rotation"]}
 
 
-def labelled_count(rnd: Mapping[str, Any]) -> int:
+def labelled_count(rnd: RoundRecord) -> int:
     """Pushes labelled so far in a round, including any that failed: the schedule's size (initial + r·batch)."""
-    return len(rnd["labelled"])
+    return len(rnd.labelled)
 
 
-def round_metrics(rnd: Mapping[str, Any]) -> list[tuple[str, float, int]]:
+def round_metrics(rnd: RoundRecord) -> list[tuple[str, float, int]]:
     """One round's stepped metrics (name, value, step), at step = pushes labelled."""
     n = labelled_count(rnd)
     out = [(k, float(rnd[k]), n) for k in LEARN_METRICS]
     for k in ROUND_EXTRAS:
-        v = rnd.get(k)
+        v = rnd[k]
         if v is not None and math.isfinite(float(v)):
             out.append((k, float(v), n))
     return out
 
 
-def learning_metrics(rounds: Sequence[Mapping[str, Any]], live_labels: int) -> dict[str, float]:
+def learning_metrics(rounds: Sequence[RoundRecord], live_labels: int) -> dict[str, float]:
     """A finished learning run's summary: the last round's test errors, labels asked and usable,
     live labels delivered, and the worker seconds spent fitting and choosing."""
     last = rounds[-1]
-    return {"final_test_se2": float(last["test_se2"]), "final_test_position": float(last["test_position"]),
-            "final_test_rotation": float(last["test_rotation"]), "labels": float(labelled_count(last)),
-            "labels_ok": float(last["n_labelled"]), "live_labels": float(live_labels),
-            "seconds": float(sum(float(r.get("fit_seconds") or 0) + float(r.get("select_seconds") or 0)
-                                 for r in rounds))}
+    return {"final_test_se2": float(last.test_se2), "final_test_position": float(last.test_position),
+            "final_test_rotation": float(last.test_rotation), "labels": float(labelled_count(last)),
+            "labels_ok": float(last.n_labelled), "live_labels": float(live_labels),
+            "seconds": float(sum(r.fit_seconds + r.select_seconds for r in rounds))}
 
 
 # ---- planning -------------------------------------------------------------------------------

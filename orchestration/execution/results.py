@@ -27,11 +27,11 @@ def plan_result(reply: PlanReply, data_size: int) -> CellResult:
 
 def learn_result(records: list[RoundRecord], live_labels: int) -> CellResult:
     """The finished learning cell: summary metrics and its files (chosen indices, curve)."""
-    chosen = [{"round": r["round"], "n_labelled": labelled_count(r), "pool_indices": [int(x) for x in r["chosen"]]}
+    chosen = [{"round": r.round, "n_labelled": labelled_count(r), "pool_indices": [int(x) for x in r.chosen]}
               for r in records]
     last = records[-1]
     files = {"chosen_indices.json": json.dumps(chosen, indent=1).encode(),
-             "train_indices.json": json.dumps([int(x) for x in last["labelled"]]).encode(),
+             "train_indices.json": json.dumps([int(x) for x in last.labelled]).encode(),
              "learning_curve.png": _curve_png(records)}
     return CellResult(learning_metrics(records, live_labels), labelled_count(last), files)
 
@@ -52,9 +52,9 @@ def _curve_png(rounds: list[RoundRecord]) -> bytes:
 
     n = [labelled_count(r) for r in rounds]
     fig, ax = plt.subplots(figsize=(4.5, 3.2))
-    ax.plot(n, [r["test_se2"] for r in rounds], "o-", label="SE(2)")
-    ax.plot(n, [r["test_position"] for r in rounds], "s--", ms=3, label="position (m)")
-    ax.plot(n, [r["test_rotation"] for r in rounds], "^--", ms=3, label="rotation (rad)")
+    ax.plot(n, [r.test_se2 for r in rounds], "o-", label="SE(2)")
+    ax.plot(n, [r.test_position for r in rounds], "s--", ms=3, label="position (m)")
+    ax.plot(n, [r.test_rotation for r in rounds], "^--", ms=3, label="rotation (rad)")
     ax.set(xlabel="labelled pushes", ylabel="test error")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)

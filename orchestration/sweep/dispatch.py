@@ -251,7 +251,7 @@ class Dispatcher:
         records.extend(value.rounds)
         self.live_labels[cell.key] = self.live_labels.get(cell.key, 0) + value.live_labels
         self.sched.progress(cell.key, Rounds(list(value.rounds)))
-        return bool(records) and records[-1]["round"] >= learn_spec(cell).learning.rounds
+        return bool(records) and records[-1].round >= learn_spec(cell).learning.rounds
 
 
 class LearningGroups:
