@@ -186,9 +186,9 @@ ROWS = [
     ("bench-plan-seed", ["bench", "plan", "--seed", "1e20"], ["--seed 1e20", "4294967295"]),
     ("bench-horizon-time-limit-nan", ["bench", "horizon", "--time-limit", "nan"], ["--time-limit", "finite"]),
     ("bench-train-epochs-0", ["bench", "train", "--epochs", "0"], ["--epochs", "greater than 0"]),
-    ("bench-readme-from-missing", ["bench", "readme", "--from", "{w}/none.jsonl"], ["--from", "not found"]),
-    ("bench-readme-from-a-list", ["bench", "readme", "--from", "{d}/list.jsonl"], ["list.jsonl", "line 1"]),
-    ("bench-readme-write-to-a-folder", ["bench", "readme", "--from", "{d}/list.jsonl", "--write", "--table",
+    ("bench-figures-from-missing", ["bench", "figures", "--from", "{w}/none.jsonl"], ["--from", "not found"]),
+    ("bench-figures-from-a-list", ["bench", "figures", "--from", "{d}/list.jsonl"], ["list.jsonl", "line 1"]),
+    ("bench-figures-write-to-a-folder", ["bench", "figures", "--from", "{d}/list.jsonl", "--write", "--table",
                                         "{d}/folder"], ["--table", "is a folder"]),
     # issue 28: configs the YAML loader must refuse cheaply, in one line
     ("config-alias-bomb", ["config", "sweep", "{d}/bomb.yaml"], ["bomb.yaml", "line", "aliases"]),

@@ -25,7 +25,7 @@ def test_help_lists_every_command_with_help_text_and_says_how_to_reach_the_other
     assert "143 SIGTERM" in note and "130 Ctrl-C" in note and "2 bad input" in note
     bench = subprocess.run([sys.executable, "-m", "orchestration.cli.main", "bench", "--help"], capture_output=True,
                            text=True)
-    assert bench.returncode == 0 and "uncertainty" in bench.stdout and "readme" in bench.stdout
+    assert bench.returncode == 0 and "uncertainty" in bench.stdout and "figures" in bench.stdout
 
 
 def test_predict_prints_the_analytical_effect(capsys):

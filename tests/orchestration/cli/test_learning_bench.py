@@ -71,7 +71,7 @@ def test_bench_train_all_three_loops_learn(capsys):
     assert res["seeds"] == 5 and res["seeds_max_weight_difference"] == 0.0 and res["seeds_fused_s"] > 0
 
 
-def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
+def test_measured_figures_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
 
     lines = []
     for args in (["uncertainty", "--candidates", "100", "--train", "10", "--repeats", "1", "--baseline-repeats", "1"],
@@ -82,7 +82,7 @@ def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
     (tmp_path / "b.jsonl").write_text("\n".join(lines) + "\n")
     readme = REPO_ROOT / "docs" / "measurements.md"  # the dated figures, beside README
     (tmp_path / "measurements.md").write_text(readme.read_text())
-    assert main(["bench", "readme", "--from", str(tmp_path / "b.jsonl"), "--write", "--table",
+    assert main(["bench", "figures", "--from", str(tmp_path / "b.jsonl"), "--write", "--table",
                  str(tmp_path / "measurements.md")]) == 0
     new = (tmp_path / "measurements.md").read_text()
     mine = tuple(f"| `activepusher bench {b}` |" for b in ("uncertainty", "bait", "train"))
@@ -96,7 +96,7 @@ def test_readme_rows_are_regenerated_from_the_benches_json(capsys, tmp_path):
     rows = {ln.split("|")[1].strip(): ln for ln in new_lines if ln.startswith(mine)}
     assert "100 candidates" in rows["`activepusher bench uncertainty`"]
     assert "from 60" in rows["`activepusher bench bait`"] and "on 20 pushes" in rows["`activepusher bench train`"]
-    assert main(["bench", "readme", "--from", str(tmp_path / "missing.jsonl")]) == 2
+    assert main(["bench", "figures", "--from", str(tmp_path / "missing.jsonl")]) == 2
 
 
 def test_bench_plan_reports_both_samplers_and_their_ratios(capsys):

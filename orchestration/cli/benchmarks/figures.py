@@ -1,8 +1,8 @@
-"""`activepusher bench readme`: the measured-figures rows (docs/measurements.md) for uncertainty, bait, train and
+"""`activepusher bench figures`: the measured-figures rows (docs/measurements.md) for uncertainty, bait, train and
 plan, regenerated from the benches' `--json` output (so the table says what the benches said).
 
-  activepusher bench readme --run            run the four benches now (in this process), print the rows
-  activepusher bench readme --from FILE      rows from saved `--json` lines (one bench per line)
+  activepusher bench figures --run            run the four benches now (in this process), print the rows
+  activepusher bench figures --from FILE      rows from saved `--json` lines (one bench per line)
   … --write                                  also replace those four rows in docs/measurements.md
 Other rows of the table (e.g. `bench sim`) are left as they are.
 """
@@ -38,7 +38,7 @@ def _seeds_together(r: dict) -> str:
 
 
 def register(targets: argparse._SubParsersAction) -> None:
-    p = targets.add_parser("readme", help="regenerate the measured-figures rows (docs/measurements.md) from the benches' --json")
+    p = targets.add_parser("figures", help="regenerate the measured-figures rows (docs/measurements.md) from the benches' --json")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", action="store_true", help="run the uncertainty, bait, train and plan benches now")
     src.add_argument("--from", dest="from_file", type=options.input_file("--from"),
