@@ -4,15 +4,13 @@ same curve), so no interaction was lost or repeated."""
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from rl_checks import kill_mid_training
 
 from components.rl.training import CHECKPOINT
 
@@ -29,24 +27,11 @@ def _command(out: Path) -> list[str]:
     return args
 
 
-def _interactions(path: Path) -> int:
-    try:
-        return int(torch.load(path, weights_only=False)["interactions"])
-    except (FileNotFoundError, EOFError, RuntimeError):
-        return -1
 
 
 def test_sigkill_mid_training_then_rerun_ends_as_an_uninterrupted_run(tmp_path: Path) -> None:
     killed, whole = tmp_path / "killed", tmp_path / "whole"
-    proc = subprocess.Popen(_command(killed), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 240
-    while _interactions(killed / CHECKPOINT) < 12:  # well inside the run: learning has started
-        assert proc.poll() is None, "the run ended before it could be killed"
-        assert time.monotonic() < deadline
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    at_kill = _interactions(killed / CHECKPOINT)
+    at_kill = kill_mid_training(_command(killed), killed / CHECKPOINT, at_least=12, timeout_s=240)
     assert 12 <= at_kill < N
 
     for out in (killed, whole):

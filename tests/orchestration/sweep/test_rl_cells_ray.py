@@ -6,17 +6,15 @@ once, and the networks; the killed driver's run is marked KILLED; a third run sk
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from mlflow.tracking import MlflowClient
+from rl_checks import kill_mid_training
 
 from components.planning.tasks import load_task
 from components.rl.config import load_hacman_config
@@ -37,13 +35,6 @@ SETS = ["hacman.tasks=[push_to_region]", f"hacman.interactions={N}",
         "hacman.set={" + ", ".join(f"{k}: {v}" for k, v in TINY.items()) + "}"]
 
 
-def _interactions(path: Path) -> int:
-    try:
-        return int(torch.load(path, weights_only=False)["interactions"])
-    except (FileNotFoundError, EOFError, RuntimeError):
-        return -1
-
-
 def test_a_killed_sweep_resumes_its_rl_cell_from_the_checkpoint(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
@@ -53,15 +44,7 @@ def test_a_killed_sweep_resumes_its_rl_cell_from_the_checkpoint(tmp_path: Path, 
         cmd += ["--set", s]
     folder = tmp_path / "sweeps" / "hacman" / KEY.replace("/", "__")
 
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 300
-    while _interactions(folder / CHECKPOINT) < 12:  # well inside the training: learning has started
-        assert proc.poll() is None, "the sweep ended before it could be killed"
-        assert time.monotonic() < deadline
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    at_kill = _interactions(folder / CHECKPOINT)
+    at_kill = kill_mid_training(cmd, folder / CHECKPOINT, at_least=12, timeout_s=300)
     assert 12 <= at_kill < N
 
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
